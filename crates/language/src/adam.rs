@@ -1,0 +1,102 @@
+//! Adam (Kingma and Ba, 2015) over candle `Var`s, with state that can be saved and restored, so a
+//! resumed run continues exactly (candle's `AdamW` keeps its moments private).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::{backprop::GradStore, Result, Tensor, Var};
+
+/// Adam's hyper-parameters.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f64,
+    /// First-moment decay.
+    pub beta1: f64,
+    /// Second-moment decay.
+    pub beta2: f64,
+    /// Denominator term.
+    pub eps: f64,
+}
+
+impl Default for AdamConfig {
+    fn default() -> AdamConfig {
+        AdamConfig { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+}
+
+/// Adam over named variables.
+#[derive(Debug)]
+pub struct Adam {
+    vars: Vec<(String, Var)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    step: usize,
+    /// Hyper-parameters; `lr` may be changed between steps (schedules).
+    pub config: AdamConfig,
+}
+
+impl Adam {
+    /// Adam over `vars` (sorted by name so the state file is stable).
+    pub fn new(mut vars: Vec<(String, Var)>, config: AdamConfig) -> Result<Adam> {
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        let m = vars.iter().map(|(_, v)| v.zeros_like()).collect::<Result<Vec<_>>>()?;
+        let v = vars.iter().map(|(_, v)| v.zeros_like()).collect::<Result<Vec<_>>>()?;
+        Ok(Adam { vars, m, v, step: 0, config })
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> usize {
+        self.step
+    }
+
+    /// One update from the gradients; variables without a gradient are left alone.
+    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        self.step += 1;
+        let AdamConfig { lr, beta1, beta2, eps } = self.config;
+        let bias1 = 1.0 - beta1.powi(self.step as i32);
+        let bias2 = 1.0 - beta2.powi(self.step as i32);
+        for (i, (_, var)) in self.vars.iter().enumerate() {
+            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            let m = ((&self.m[i] * beta1)? + (g * (1.0 - beta1))?)?;
+            let v = ((&self.v[i] * beta2)? + (g.sqr()? * (1.0 - beta2))?)?;
+            let update = ((&m / bias1)? / ((&v / bias2)?.sqrt()? + eps)?)?;
+            var.set(&(var.as_tensor() - (update * lr)?)?)?;
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        Ok(())
+    }
+
+    /// The optimizer state as named tensors (`m.<var>`, `v.<var>`, `step`).
+    pub fn state(&self) -> Result<HashMap<String, Tensor>> {
+        let mut state = HashMap::new();
+        for (i, (name, _)) in self.vars.iter().enumerate() {
+            state.insert(format!("m.{name}"), self.m[i].clone());
+            state.insert(format!("v.{name}"), self.v[i].clone());
+        }
+        let device = self.vars.first().map(|(_, v)| v.device().clone()).unwrap_or(candle_core::Device::Cpu);
+        state.insert("step".to_string(), Tensor::new(&[self.step as u32], &device)?);
+        Ok(state)
+    }
+
+    /// Restores the state written by [`Adam::state`] (saved with `candle_core::safetensors`).
+    pub fn load_state(&mut self, path: &Path) -> std::result::Result<(), crate::LanguageError> {
+        let bad = |message: String| crate::LanguageError::Checkpoint { path: path.to_path_buf(), message };
+        let device = self.vars.first().map(|(_, v)| v.device().clone()).unwrap_or(candle_core::Device::Cpu);
+        let state = candle_core::safetensors::load(path, &device)?;
+        for (i, (name, var)) in self.vars.iter().enumerate() {
+            for (slot, prefix) in [(&mut self.m[i], "m"), (&mut self.v[i], "v")] {
+                let key = format!("{prefix}.{name}");
+                let t = state.get(&key).ok_or_else(|| bad(format!("optimizer tensor {key} is missing")))?;
+                if t.dims() != var.dims() {
+                    return Err(bad(format!("optimizer tensor {key} has shape {:?}, the model {:?}", t.dims(), var.dims())));
+                }
+                *slot = t.clone();
+            }
+        }
+        let step = state.get("step").ok_or_else(|| bad("optimizer tensor step is missing".into()))?;
+        self.step = step.to_vec1::<u32>()?.first().copied().unwrap_or(0) as usize;
+        Ok(())
+    }
+}

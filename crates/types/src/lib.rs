@@ -1,0 +1,41 @@
+//! Shared vocabulary of hacr: ALFRED's actions, subgoals, object classes and tasks.
+//!
+//! The types that matter most:
+//! - [`LowAction`]: the 12 ALFRED low-level actions plus the model-only `Stop`.
+//! - [`SubgoalKind`]: the 8 subgoal types plus `NoOp`.
+//! - [`ObjectClass`] and [`ObjectVocab`]: the one 119-class object vocabulary shared by the OEM,
+//!   the interaction policies and the detector, with each class's ALFRED properties.
+//! - [`Manifest`]: the metadata written beside every checkpoint.
+//!
+//! ```
+//! use hacr_types::{LowAction, ObjectClass, SubgoalKind};
+//!
+//! let action = LowAction::from_alfred("MoveAhead_25").unwrap();
+//! assert!(action.is_navigation());
+//! let mug = ObjectClass::from_name("Mug").unwrap();
+//! assert!(mug.props().pickupable && mug.props().receptacle);
+//! assert_eq!(SubgoalKind::from_alfred("HeatObject").unwrap(), SubgoalKind::Heat);
+//! assert_eq!(hacr_types::object_id_class("Sink|-01.99|+01.14|-00.98|SinkBasin"), "SinkBasin");
+//! ```
+//!
+//! This crate knows nothing of tensors, files or simulators.
+
+mod action;
+mod error;
+mod manifest;
+mod mask;
+mod object;
+mod rng;
+mod subgoal;
+mod task;
+
+pub use action::{Action, InteractionTarget, LowAction, Pose};
+pub use error::TypesError;
+pub use manifest::{fnv1a_64, Manifest, MANIFEST_FORMAT_VERSION};
+pub use mask::{Mask, FRAME_SIZE};
+pub use object::{
+    object_id_class, ObjectClass, ObjectProps, ObjectVocab, MOVABLE_RECEPTACLES, N_OBJECT_CLASSES,
+};
+pub use rng::SeededRng;
+pub use subgoal::SubgoalKind;
+pub use task::{PddlParams, TaskDescription, TaskType};

@@ -1,0 +1,1 @@
+//! Repository-wide rules (see repo.rs).
