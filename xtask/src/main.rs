@@ -1,1 +1,56 @@
-fn main() {}
+//! The hacr command line: `cargo xtask <command> --help` explains each command.
+
+mod bench;
+mod common;
+mod data_stats;
+mod language;
+mod quickstart;
+
+use clap::{Parser, Subcommand};
+
+/// hacr: a hierarchical agent for ALFRED-style instruction following.
+///
+/// Commands that read ALFRED take `--alfred DIR` (a folder with json_2.1.0/ and optionally
+/// splits/oct21.json) or the ALFRED_ROOT environment variable. Language commands given neither
+/// use the embedded synthetic data set (template language written for hacr) and say so.
+#[derive(Debug, Parser)]
+#[command(name = "cargo xtask", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Count trajectories, annotations, instructions, subgoals and task types per split, list
+    /// files with problems and split-file entries whose file is absent.
+    DataStats(data_stats::Args),
+    /// Train the policy composition controller (instruction -> subgoal type) into RUN/pcc.
+    TrainPcc(language::TrainArgs),
+    /// Score a trained PCC on a split: accuracy, exact-plan accuracy, per-class metrics.
+    EvalPcc(language::EvalArgs),
+    /// Train the object encoding module (subtask text -> target object class) into RUN/oem.
+    TrainOem(language::TrainArgs),
+    /// Score a trained OEM on a split: accuracy, per-class metrics, confusion pairs.
+    EvalOem(language::EvalArgs),
+    /// Time one training step of a network (`pcc-step`: the paper-sized PCC).
+    Bench(bench::Args),
+    /// No download needed: train and score a small PCC and OEM on the embedded synthetic data.
+    Quickstart(quickstart::Args),
+    /// Write the embedded synthetic data set as an ALFRED root (json_2.1.0/ and splits/).
+    GenFixtures(quickstart::GenArgs),
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::DataStats(args) => data_stats::run(args),
+        Command::TrainPcc(args) => language::train(language::Component::Pcc, args),
+        Command::EvalPcc(args) => language::eval(language::Component::Pcc, args),
+        Command::TrainOem(args) => language::train(language::Component::Oem, args),
+        Command::EvalOem(args) => language::eval(language::Component::Oem, args),
+        Command::Bench(args) => bench::run(args),
+        Command::Quickstart(args) => quickstart::run(args),
+        Command::GenFixtures(args) => quickstart::generate(args),
+    }
+}

@@ -112,7 +112,7 @@ impl AlfredRoot {
             .par_iter()
             .map(|(key, path)| {
                 let mut problems = Vec::new();
-                let result = read_trajectory(path, key.clone(), &mut problems);
+                let result = read_file(path, key.clone(), &mut problems, !split.starts_with("tests"));
                 tick();
                 (result, problems)
             })
@@ -180,10 +180,15 @@ fn collect_files(
     Ok(())
 }
 
-/// Reads and validates one `traj_data.json`.
+/// Reads and validates one `traj_data.json` of a train or validation split (a plan is required).
+/// Problems that only exclude an annotation are pushed to `problems`.
 pub fn read_trajectory(path: &Path, key: String, problems: &mut Vec<Problem>) -> Result<Trajectory, Problem> {
+    read_file(path, key, problems, true)
+}
+
+fn read_file(path: &Path, key: String, problems: &mut Vec<Problem>, plan_required: bool) -> Result<Trajectory, Problem> {
     let bytes = fs::read(path).map_err(|e| Problem::new(path, String::new(), format!("cannot read: {e}")))?;
     let mut de = serde_json::Deserializer::from_slice(&bytes);
     let raw: RawTraj = serde_path_to_error::deserialize(&mut de).map_err(|e| Problem::from_json(path, e))?;
-    validate(raw, key, path, problems)
+    validate(raw, key, path, problems, plan_required)
 }

@@ -27,7 +27,7 @@ impl Problem {
     pub(crate) fn from_json(file: &Path, error: serde_path_to_error::Error<serde_json::Error>) -> Problem {
         let path = error.path().to_string();
         let inner = error.into_inner();
-        let field = if path == "." { String::new() } else { path };
+        let field = if path == "." || path == "?" { String::new() } else { path };
         let message = if inner.is_syntax() || inner.is_eof() {
             format!("invalid JSON: {inner}")
         } else {

@@ -221,8 +221,32 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
     let candidates: Vec<&str> = RECEPTACLES.iter().copied().filter(|r| accepts(r, object)).collect();
     let start = pick(rng, &candidates);
     let mut target = pick(rng, &candidates);
-    let object_id = new_object_id(object, rng);
+    let mut object_id = new_object_id(object, rng);
     let start_id = object_id_for(start, rng);
+    // Some tasks on sliceable objects start by slicing it, as ALFRED's sliced variants do.
+    let sliceable = ObjectClass::from_name(object).map(|c| c.props().sliceable).unwrap_or(false);
+    let sliced = sliceable
+        && matches!(task_type, TaskType::PickAndPlaceSimple | TaskType::PickHeatThenPlace | TaskType::PickCoolThenPlace)
+        && rng.below(3) == 0;
+    if sliced {
+        let knife = pick(rng, &["Knife", "ButterKnife"]);
+        let knife_id = new_object_id(knife, rng);
+        let counter_id = object_id_for("CounterTop", rng);
+        b.nav(rng, "CounterTop");
+        let text = pickup_text(rng, knife, "CounterTop");
+        let i = b.subgoal("PickupObject", &[knife], text);
+        b.act(i, "PickupObject", &knife_id, None);
+        b.nav(rng, start);
+        let templates = ["Slice the {o}.", "Cut the {o} into slices with the knife.", "Use the knife to cut up the {o}."];
+        let text = special_text(rng, &templates, object);
+        let i = b.subgoal("SliceObject", &[object], text);
+        b.act(i, "SliceObject", &object_id, None);
+        b.nav(rng, "CounterTop");
+        let text = put_text(rng, knife, "CounterTop");
+        let i = b.subgoal("PutObject", &[knife, "CounterTop"], text);
+        b.act(i, "PutObject", &knife_id, Some(&counter_id));
+        object_id = format!("{object_id}|{object}Sliced_1");
+    }
     let pickup = |b: &mut Builder, rng: &mut SeededRng, obj: &str, obj_id: &str, from: &str, from_id: &str| {
         b.nav(rng, from);
         let text = pickup_text(rng, obj, from);
@@ -352,12 +376,11 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         anns.push(json!({"task_desc": goal, "high_descs": descs, "votes": [1, 1], "assignment_id": format!("synthetic_{a}")}));
     }
     let scene_num = 1 + rng.below(30) as i64;
-    let sliced = "";
     let folder = format!(
         "{}-{}{}-{}-{}-{}",
         task_type.alfred_name(),
         object,
-        sliced,
+        if sliced { "Sliced" } else { "" },
         if mrecep.is_empty() { "None" } else { &mrecep },
         if toggle.is_empty() { target } else { &toggle },
         scene_num
@@ -369,7 +392,7 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         "task_type": task_type.alfred_name(),
         "pddl_params": {
             "object_target": object,
-            "object_sliced": false,
+            "object_sliced": sliced,
             "parent_target": if task_type == TaskType::LookAtObjInLight { "" } else { target },
             "mrecep_target": mrecep,
             "toggle_target": toggle,

@@ -156,8 +156,12 @@ pub(crate) fn validate(
     key: String,
     path: &Path,
     problems: &mut Vec<Problem>,
+    plan_required: bool,
 ) -> Result<Trajectory, Problem> {
     let problem = |field: String, message: String| Problem::new(path, field, message);
+    if plan_required && raw.plan.is_none() {
+        return Err(problem("plan".into(), "missing field `plan` (only test splits may omit it)".into()));
+    }
     let task_type = match &raw.task_type {
         Some(name) => Some(
             TaskType::from_alfred(name).map_err(|e| problem("task_type".into(), e.to_string()))?,

@@ -1,1 +1,19 @@
-fn main() {}
+//! Criterion benchmark of one paper-sized PCC training step (batch 64, 16 tokens), fused and
+//! composed BiLSTM kernels side by side.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hacr_language::LstmKernel;
+use hacr_pcc::StepBench;
+
+fn pcc_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("pcc_step_b64_t16");
+    group.sample_size(10);
+    for (name, kernel) in [("fused", LstmKernel::Fused), ("composed", LstmKernel::Composed)] {
+        let mut bench = StepBench::paper(64, 16, kernel).expect("build the benchmark network");
+        group.bench_function(name, |b| b.iter(|| bench.step().expect("training step")));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, pcc_step);
+criterion_main!(benches);

@@ -1,0 +1,142 @@
+//! Training and loading the PCC.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use hacr_alfred::{pcc_examples, Trajectory};
+use hacr_language::{
+    train_text_classifier, AdamConfig, LanguageError, LoadedClassifier, LstmKernel, ModelSizes, Progress, TrainConfig,
+    TrainJob, TrainOutcome,
+};
+use hacr_types::SubgoalKind;
+use serde::{Deserialize, Serialize};
+
+/// Component name: folder `<run>/pcc/` and tensor prefix `pcc.`.
+pub const COMPONENT: &str = "pcc";
+
+/// Errors of the PCC.
+#[derive(Debug, thiserror::Error)]
+pub enum PccError {
+    /// From the language crate (tensors, files, checkpoints).
+    #[error(transparent)]
+    Language(#[from] LanguageError),
+    /// The checkpoint predicts a class the 8 subgoal types do not have.
+    #[error("pcc checkpoint {path}: {message}")]
+    BadCheckpoint {
+        /// The component folder.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Network sizes and training settings of a PCC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PccConfig {
+    /// Encoder and head sizes.
+    pub sizes: ModelSizes,
+    /// Optimisation.
+    pub train: TrainConfig,
+}
+
+impl PccConfig {
+    /// The paper's network (embedding 100, BiLSTM 512 per direction, one linear layer `FC_1`)
+    /// trained with Adam 1e-3, batch 64, for 3 epochs, the last at a tenth of the rate.
+    pub fn paper() -> PccConfig {
+        PccConfig {
+            sizes: ModelSizes { embedding: 100, hidden: 512, head_hidden: vec![], kernel: LstmKernel::Fused, min_count: 2 },
+            train: TrainConfig {
+                epochs: 3,
+                batch_size: 64,
+                adam: AdamConfig::default(),
+                lr_decay_epochs: vec![3],
+                lr_decay: 0.1,
+                seed: 1,
+                max_tokens: 64,
+            },
+        }
+    }
+
+    /// A small network for tests and the no-download quick start (hidden 32).
+    pub fn fast() -> PccConfig {
+        let mut config = PccConfig::paper();
+        config.sizes.embedding = 32;
+        config.sizes.hidden = 32;
+        config.sizes.min_count = 1;
+        config.train.adam.lr = 3e-3;
+        config.train.batch_size = 32;
+        config
+    }
+}
+
+/// The PCC's training texts and labels (subgoal class indices 0..8).
+pub fn pcc_training_texts(trajectories: &[Trajectory]) -> (Vec<String>, Vec<u32>) {
+    pcc_examples(trajectories).into_iter().map(|e| (e.text, e.label.index() as u32)).unzip()
+}
+
+/// Class names of the 8-way head, in index order.
+pub(crate) fn class_names() -> Vec<String> {
+    SubgoalKind::PREDICTED.iter().map(|k| k.alfred_name().to_string()).collect()
+}
+
+/// Trains a PCC on `trajectories` into `<run>/pcc/`. With `resume`, a run whose folder already
+/// holds finished epochs continues from there.
+pub fn train_pcc(
+    trajectories: &[Trajectory],
+    config: &PccConfig,
+    run: &Path,
+    resume: bool,
+    training_data: BTreeMap<String, serde_json::Value>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<TrainOutcome, PccError> {
+    let (texts, labels) = pcc_training_texts(trajectories);
+    let dir = run.join(COMPONENT);
+    let job = TrainJob {
+        component: COMPONENT,
+        texts: &texts,
+        labels: &labels,
+        class_names: class_names(),
+        sizes: config.sizes.clone(),
+        train: config.train.clone(),
+        dir: &dir,
+        resume,
+        training_data,
+    };
+    Ok(train_text_classifier(&job, progress)?)
+}
+
+/// A trained PCC.
+#[derive(Debug)]
+pub struct Pcc {
+    classifier: LoadedClassifier,
+}
+
+impl Pcc {
+    /// Loads `<run>/pcc/`, checking its manifest, vocabulary and tensors.
+    pub fn load(run: &Path) -> Result<Pcc, PccError> {
+        let dir = run.join(COMPONENT);
+        let classifier = LoadedClassifier::load(&dir, COMPONENT)?;
+        if classifier.config.class_names != class_names() {
+            return Err(PccError::BadCheckpoint {
+                path: dir,
+                message: format!("its classes {:?} are not the 8 subgoal types", classifier.config.class_names),
+            });
+        }
+        Ok(Pcc { classifier })
+    }
+
+    /// The subgoal type of each instruction, each read alone.
+    pub fn classify(&self, instructions: &[String]) -> Result<Vec<SubgoalKind>, PccError> {
+        Ok(self
+            .classifier
+            .predict(instructions)?
+            .into_iter()
+            .map(|(c, _)| SubgoalKind::from_index(c as usize).unwrap_or(SubgoalKind::Goto))
+            .collect())
+    }
+
+    /// The loaded classifier (vocabulary, config, manifest).
+    pub fn classifier(&self) -> &LoadedClassifier {
+        &self.classifier
+    }
+}

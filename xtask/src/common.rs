@@ -1,0 +1,113 @@
+//! Helpers shared by the commands: finding the data, progress bars, thread counts, JSON output.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use hacr_alfred::{AlfredRoot, LoadOptions, SplitData, SyntheticConfig};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Where the data came from.
+pub struct Data {
+    /// The root to read.
+    pub root: AlfredRoot,
+    /// Description for reports (`path` or `embedded synthetic set`).
+    pub source: String,
+    /// Keeps the temporary folder of the embedded set alive.
+    _tmp: Option<tempfile::TempDir>,
+}
+
+/// `--alfred`, else `ALFRED_ROOT`, else (when allowed) the embedded synthetic set.
+pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Result<Data> {
+    let given = alfred.map(Path::to_path_buf).or_else(|| std::env::var_os("ALFRED_ROOT").map(PathBuf::from));
+    match given {
+        Some(path) => {
+            let root = AlfredRoot::open(&path)?;
+            Ok(Data { root, source: path.display().to_string(), _tmp: None })
+        }
+        None if allow_embedded => {
+            eprintln!(
+                "note: no --alfred and no ALFRED_ROOT: using the embedded synthetic data set \
+                 (template language written for hacr, not ALFRED annotations)"
+            );
+            let tmp = tempfile::tempdir().context("creating a folder for the embedded data set")?;
+            let trajectories = hacr_alfred::generate_synthetic(&SyntheticConfig::default());
+            hacr_alfred::write_synthetic_root(tmp.path(), &trajectories).context("writing the embedded data set")?;
+            let root = AlfredRoot::open(tmp.path())?;
+            Ok(Data { root, source: "embedded synthetic set".into(), _tmp: Some(tmp) })
+        }
+        None => anyhow::bail!("give --alfred DIR (a folder with json_2.1.0/) or set ALFRED_ROOT"),
+    }
+}
+
+/// Loads a split with a progress bar, printing how many problems were found.
+pub fn load_split(data: &Data, split: &str, strict: bool) -> anyhow::Result<SplitData> {
+    let files = data.root.trajectory_files(split)?;
+    let bar = bar(files.len() as u64, &format!("reading {split}"));
+    let loaded = data.root.load_files(split, &files, LoadOptions { strict }, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    if !loaded.problems.is_empty() {
+        eprintln!(
+            "{split}: {} problem(s): {} file(s) skipped, {} annotation(s) excluded (data-stats lists them)",
+            loaded.problems.len(),
+            loaded.skipped_files(),
+            loaded.problems.len() - loaded.skipped_files()
+        );
+    }
+    Ok(loaded)
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub fn bar(len: u64, message: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(message.to_string());
+    bar
+}
+
+/// Sets the number of threads of rayon, gemm and candle.
+pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
+    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    // candle reads RAYON_NUM_THREADS for its matmuls; set it before any tensor work.
+    std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+    rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("configuring the thread pool")?;
+    Ok(n)
+}
+
+/// Writes a JSON report atomically (a temporary file, then a rename).
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+    hacr_language::checkpoint::write_json(path, value).with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+/// Formats a fraction as a percentage with two decimals.
+pub fn pct(x: f64) -> String {
+    format!("{:.2}%", 100.0 * x)
+}
+
+/// Prints a table with aligned columns.
+pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
+    let mut widths: Vec<usize> = header.iter().map(|h| h.len()).collect();
+    for row in rows {
+        for (i, cell) in row.iter().enumerate() {
+            widths[i] = widths[i].max(cell.chars().count());
+        }
+    }
+    let line = |cells: Vec<String>| {
+        let parts: Vec<String> = cells
+            .iter()
+            .enumerate()
+            .map(|(i, c)| if i == 0 { format!("{c:<w$}", w = widths[i]) } else { format!("{c:>w$}", w = widths[i]) })
+            .collect();
+        println!("{}", parts.join("  "));
+    };
+    line(header.iter().map(|h| h.to_string()).collect());
+    println!("{}", widths.iter().map(|&w| "-".repeat(w)).collect::<Vec<_>>().join("  "));
+    for row in rows {
+        line(row.clone());
+    }
+}

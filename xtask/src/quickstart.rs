@@ -1,0 +1,96 @@
+//! `quickstart` and `gen-fixtures`: the no-download path through what is built so far.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use hacr_alfred::{AlfredRoot, LoadOptions, SyntheticConfig};
+use hacr_master_policy::{evaluate_oem, train_oem, Oem, OemConfig};
+use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
+use serde_json::json;
+
+use crate::common::{pct, print_table, set_threads, write_json};
+
+/// Arguments of `quickstart`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Run folder for the checkpoints.
+    #[arg(long, default_value = "runs/quickstart")]
+    out: PathBuf,
+    /// Training epochs of each component.
+    #[arg(long, default_value_t = 3)]
+    epochs: usize,
+    /// Seed of data generation and training.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Also write the results as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Arguments of `gen-fixtures`.
+#[derive(Debug, clap::Args)]
+pub struct GenArgs {
+    /// Folder to write the ALFRED root into.
+    #[arg(long)]
+    out: PathBuf,
+    /// Training trajectories.
+    #[arg(long, default_value_t = 600)]
+    train: usize,
+    /// valid_seen trajectories.
+    #[arg(long, default_value_t = 80)]
+    valid: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+}
+
+/// Runs `gen-fixtures`.
+pub fn generate(args: GenArgs) -> anyhow::Result<()> {
+    let config = SyntheticConfig { splits: vec![("train".into(), args.train), ("valid_seen".into(), args.valid)], annotations: 3, seed: args.seed };
+    let trajectories = hacr_alfred::generate_synthetic(&config);
+    hacr_alfred::write_synthetic_root(&args.out, &trajectories).with_context(|| format!("writing {}", args.out.display()))?;
+    println!("wrote {} synthetic trajectories under {}", trajectories.len(), args.out.display());
+    Ok(())
+}
+
+/// Runs `quickstart`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    set_threads(args.threads)?;
+    println!("hacr quickstart: embedded synthetic data (template language written for hacr), no download.");
+    println!("Built so far: data reader, PCC, OEM, loop escape. The simulator and the acting levels come later.\n");
+    let tmp = tempfile::tempdir()?;
+    let config = SyntheticConfig { seed: args.seed, ..SyntheticConfig::default() };
+    hacr_alfred::write_synthetic_root(tmp.path(), &hacr_alfred::generate_synthetic(&config))?;
+    let root = AlfredRoot::open(tmp.path())?;
+    let train = root.load_split("train", LoadOptions { strict: true })?;
+    let valid = root.load_split("valid_seen", LoadOptions { strict: true })?;
+    let mut pcc_config = PccConfig::fast();
+    pcc_config.train.epochs = args.epochs;
+    pcc_config.train.seed = args.seed;
+    let mut oem_config = OemConfig::fast();
+    oem_config.train.epochs = args.epochs;
+    oem_config.train.seed = args.seed;
+    let data = [("root".to_string(), json!("embedded synthetic set"))].into_iter().collect();
+    eprintln!("training the PCC ({} epochs)...", args.epochs);
+    let pcc_train = train_pcc(&train.trajectories, &pcc_config, &args.out, false, data, &mut |_| {})?;
+    let data = [("root".to_string(), json!("embedded synthetic set"))].into_iter().collect();
+    eprintln!("training the OEM ({} epochs)...", args.epochs);
+    let oem_train = train_oem(&train.trajectories, &oem_config, &args.out, false, data, &mut |_| {})?;
+    let pcc = evaluate_pcc(&Pcc::load(&args.out)?, "valid_seen", &valid.trajectories)?;
+    let oem = evaluate_oem(&Oem::load(&args.out)?, "valid_seen", &valid.trajectories)?;
+    print_table(
+        &["component", "train s", "valid_seen count", "accuracy", "exact plans"],
+        &[
+            vec!["pcc".into(), format!("{:.1}", pcc_train.wall_seconds), pcc.count.to_string(), pct(pcc.accuracy), pct(pcc.exact_plan_accuracy)],
+            vec!["oem".into(), format!("{:.1}", oem_train.wall_seconds), oem.count.to_string(), pct(oem.accuracy), "-".into()],
+        ],
+    );
+    println!("\ncheckpoints in {} (try: cargo xtask eval-pcc --split valid_seen --run {})", args.out.display(), args.out.display());
+    if let Some(path) = &args.json {
+        write_json(path, &json!({"pcc": pcc, "oem": oem, "pcc_train": pcc_train, "oem_train": oem_train}))?;
+    }
+    Ok(())
+}
