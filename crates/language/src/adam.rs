@@ -26,11 +26,14 @@ impl Default for AdamConfig {
 }
 
 /// Adam over named variables.
+///
+/// The moments live in plain vectors and each variable is updated in one pass over its values,
+/// instead of a dozen tensor operations that each allocate a temporary.
 #[derive(Debug)]
 pub struct Adam {
     vars: Vec<(String, Var)>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
     step: usize,
     /// Hyper-parameters; `lr` may be changed between steps (schedules).
     pub config: AdamConfig,
@@ -40,8 +43,8 @@ impl Adam {
     /// Adam over `vars` (sorted by name so the state file is stable).
     pub fn new(mut vars: Vec<(String, Var)>, config: AdamConfig) -> Result<Adam> {
         vars.sort_by(|a, b| a.0.cmp(&b.0));
-        let m = vars.iter().map(|(_, v)| v.zeros_like()).collect::<Result<Vec<_>>>()?;
-        let v = vars.iter().map(|(_, v)| v.zeros_like()).collect::<Result<Vec<_>>>()?;
+        let m: Vec<Vec<f32>> = vars.iter().map(|(_, v)| vec![0f32; v.elem_count()]).collect();
+        let v = m.clone();
         Ok(Adam { vars, m, v, step: 0, config })
     }
 
@@ -56,14 +59,21 @@ impl Adam {
         let AdamConfig { lr, beta1, beta2, eps } = self.config;
         let bias1 = 1.0 - beta1.powi(self.step as i32);
         let bias2 = 1.0 - beta2.powi(self.step as i32);
+        let (b1, b2) = (beta1 as f32, beta2 as f32);
+        // Bias corrections folded into the step size and epsilon, as in the paper's Algorithm 1.
+        let step_size = (lr * bias2.sqrt() / bias1) as f32;
+        let eps_hat = (eps * bias2.sqrt()) as f32;
         for (i, (_, var)) in self.vars.iter().enumerate() {
             let Some(g) = grads.get(var.as_tensor()) else { continue };
-            let m = ((&self.m[i] * beta1)? + (g * (1.0 - beta1))?)?;
-            let v = ((&self.v[i] * beta2)? + (g.sqr()? * (1.0 - beta2))?)?;
-            let update = ((&m / bias1)? / ((&v / bias2)?.sqrt()? + eps)?)?;
-            var.set(&(var.as_tensor() - (update * lr)?)?)?;
-            self.m[i] = m;
-            self.v[i] = v;
+            let g = g.flatten_all()?.to_vec1::<f32>()?;
+            let mut w = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+            let (m, v) = (&mut self.m[i], &mut self.v[i]);
+            for k in 0..w.len() {
+                m[k] = b1 * m[k] + (1.0 - b1) * g[k];
+                v[k] = b2 * v[k] + (1.0 - b2) * g[k] * g[k];
+                w[k] -= step_size * m[k] / (v[k].sqrt() + eps_hat);
+            }
+            var.set(&Tensor::from_vec(w, var.shape(), var.device())?)?;
         }
         Ok(())
     }
@@ -71,9 +81,9 @@ impl Adam {
     /// The optimizer state as named tensors (`m.<var>`, `v.<var>`, `step`).
     pub fn state(&self) -> Result<HashMap<String, Tensor>> {
         let mut state = HashMap::new();
-        for (i, (name, _)) in self.vars.iter().enumerate() {
-            state.insert(format!("m.{name}"), self.m[i].clone());
-            state.insert(format!("v.{name}"), self.v[i].clone());
+        for (i, (name, var)) in self.vars.iter().enumerate() {
+            state.insert(format!("m.{name}"), Tensor::from_slice(&self.m[i], var.shape(), var.device())?);
+            state.insert(format!("v.{name}"), Tensor::from_slice(&self.v[i], var.shape(), var.device())?);
         }
         let device = self.vars.first().map(|(_, v)| v.device().clone()).unwrap_or(candle_core::Device::Cpu);
         state.insert("step".to_string(), Tensor::new(&[self.step as u32], &device)?);
@@ -92,7 +102,7 @@ impl Adam {
                 if t.dims() != var.dims() {
                     return Err(bad(format!("optimizer tensor {key} has shape {:?}, the model {:?}", t.dims(), var.dims())));
                 }
-                *slot = t.clone();
+                *slot = t.flatten_all()?.to_vec1::<f32>()?;
             }
         }
         let step = state.get("step").ok_or_else(|| bad("optimizer tensor step is missing".into()))?;

@@ -9,8 +9,8 @@
 //! Two kernels compute the same function:
 //! - [`LstmKernel::Composed`]: candle ops step by step; autograd does the backward pass. It is the
 //!   reference the fused kernel is tested against.
-//! - [`LstmKernel::Fused`]: one candle custom op ([`crate::fused`]) running both directions' whole
-//!   recurrence over `gemm`, with its own backward-through-time. CPU only.
+//! - [`LstmKernel::Fused`]: one candle custom op ([`fused_bilstm`]) running both directions'
+//!   input projections and recurrences, with its own backward-through-time. CPU only.
 //!
 //! Weights use PyTorch's names and gate order (i, f, g, o): `weight_ih_l0`, `weight_hh_l0`,
 //! `bias_ih_l0`, `bias_hh_l0` and the same with `_reverse`.
@@ -18,7 +18,7 @@
 use candle_core::{DType, Device, Module, Result, Tensor, D};
 use candle_nn::{Init, VarBuilder};
 
-use crate::fused::fused_recurrence;
+use crate::fused::{fused_bilstm, pack_params};
 
 /// Which implementation runs the recurrence.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -96,10 +96,13 @@ impl BiLstm {
     }
 
     fn forward_fused(&self, x: &Tensor, mask: &Tensor) -> Result<Tensor> {
-        let gates = self.input_gates(x)?;
         let [f, r] = &self.directions;
-        let w_hh = Tensor::stack(&[&f.weight_hh, &r.weight_hh], 0)?;
-        fused_recurrence(&gates, &w_hh, &mask.to_dtype(DType::F32)?.contiguous()?)
+        let params = pack_params(
+            [&f.weight_ih, &r.weight_ih],
+            [&f.weight_hh, &r.weight_hh],
+            [&(&f.bias_ih + &f.bias_hh)?, &(&r.bias_ih + &r.bias_hh)?],
+        )?;
+        fused_bilstm(x, &params, &mask.to_dtype(DType::F32)?, self.hidden)
     }
 
     /// The reference: the recurrence written with candle ops, one time step at a time.

@@ -68,7 +68,7 @@ pub struct Encoded {
 }
 
 /// Embedding, BiLSTM and attention pooling. Tensors: `embedding.weight`, `lstm.*`,
-/// `attention.weight`, `attention.bias`.
+/// `attention.weight` (the paper's `w`, no bias).
 #[derive(Debug, Clone)]
 pub struct InstructionEncoder {
     embedding: Embedding,
@@ -81,7 +81,8 @@ pub struct InstructionEncoder {
 pub fn instruction_encoder(config: &EncoderConfig, vb: VarBuilder) -> Result<InstructionEncoder> {
     let embedding = candle_nn::embedding(config.vocab_size, config.embedding, vb.pp("embedding"))?;
     let lstm = bilstm(config.embedding, config.hidden, vb.pp("lstm"))?;
-    let attention = candle_nn::linear(config.output_size(), 1, vb.pp("attention"))?;
+    // No bias: the softmax is shift-invariant, so a bias would never receive a gradient.
+    let attention = candle_nn::linear_no_bias(config.output_size(), 1, vb.pp("attention"))?;
     Ok(InstructionEncoder { embedding, lstm, attention, kernel: config.kernel })
 }
 

@@ -27,6 +27,7 @@
 //!
 //! This crate knows nothing of vision or the simulator.
 
+mod act;
 mod adam;
 mod bilstm;
 pub mod checkpoint;
@@ -37,6 +38,7 @@ mod fused;
 mod metrics;
 mod run;
 mod seeded;
+mod sgemm;
 mod tokenize;
 mod vocab;
 
@@ -48,7 +50,7 @@ pub use classifier::{
 };
 pub use encoder::{instruction_encoder, EncoderConfig, Encoded, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;
-pub use fused::fused_recurrence;
+pub use fused::{fused_bilstm, pack_params, FusedDims};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
     encode_all, train_text_classifier, ClassifierCheckpointConfig, LoadedClassifier, ModelSizes, Progress, TrainJob,
@@ -57,3 +59,10 @@ pub use run::{
 pub use seeded::seeded_var_builder;
 pub use tokenize::tokenize;
 pub use vocab::{Vocab, PAD, UNK};
+#[doc(hidden)]
+pub fn __sgemm_probe(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], reps: usize) {
+    let packed = sgemm::PackedB::new(sgemm::View::rows(b, n), k, n);
+    for _ in 0..reps {
+        sgemm::sgemm_packed(m, sgemm::View::rows(a, k), &packed, c, n, true);
+    }
+}

@@ -1,0 +1,228 @@
+//! Single-precision matrix products for the fused BiLSTM: `C (m x n) [+]= A (m x k) B (k x n)`
+//! with `A` and `B` given by any row and column strides and `C` row-major.
+//!
+//! On x86-64 with AVX-512 both operands are packed into panels (8 rows of `A`, 32 columns of `B`,
+//! contiguous along `k`, zero-padded at the edges) and an 8 x 32 register-blocked kernel does
+//! sixteen fused multiply-adds per step of `k`. Packing avoids the cache-set conflicts that
+//! strided rows of a few kilobytes cause. A `B` that does not change between calls (the LSTM's
+//! weights over the time steps) is packed once with [`PackedB`]. Without AVX-512 the `gemm` crate
+//! does the work.
+
+use gemm::Parallelism;
+
+/// A strided read-only matrix view: element (r, c) is `data[r * rs + c * cs]`.
+#[derive(Clone, Copy)]
+pub(crate) struct View<'a> {
+    pub data: &'a [f32],
+    pub rs: usize,
+    pub cs: usize,
+}
+
+impl<'a> View<'a> {
+    /// A row-major view with leading dimension `ld`.
+    pub fn rows(data: &'a [f32], ld: usize) -> View<'a> {
+        View { data, rs: ld, cs: 1 }
+    }
+
+    fn covers(&self, rows: usize, cols: usize) -> bool {
+        rows == 0 || cols == 0 || self.data.len() > (rows - 1) * self.rs + (cols - 1) * self.cs
+    }
+}
+
+const MR: usize = 8;
+const NR: usize = 32;
+const KC: usize = 256;
+
+fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// A right-hand operand prepared once and reused by many products.
+pub(crate) struct PackedB {
+    k: usize,
+    n: usize,
+    /// AVX-512: panels of 32 columns, `data[(strip * k + kk) * 32 + j]`. Otherwise row-major (k x n).
+    data: Vec<f32>,
+    panels: bool,
+}
+
+impl PackedB {
+    /// Packs `b` (k x n).
+    pub fn new(b: View<'_>, k: usize, n: usize) -> PackedB {
+        assert!(b.covers(k, n), "sgemm: b too small");
+        let panels = avx512();
+        let data = if panels {
+            let strips = n.div_ceil(NR);
+            let mut data = vec![0f32; strips * k * NR];
+            for strip in 0..strips {
+                let cols = NR.min(n - strip * NR);
+                for kk in 0..k {
+                    let dst = &mut data[(strip * k + kk) * NR..(strip * k + kk) * NR + cols];
+                    for (j, v) in dst.iter_mut().enumerate() {
+                        *v = b.data[kk * b.rs + (strip * NR + j) * b.cs];
+                    }
+                }
+            }
+            data
+        } else {
+            let mut data = vec![0f32; k * n];
+            for kk in 0..k {
+                for j in 0..n {
+                    data[kk * n + j] = b.data[kk * b.rs + j * b.cs];
+                }
+            }
+            data
+        };
+        PackedB { k, n, data, panels }
+    }
+}
+
+/// `c (m x n, row stride ldc) = [c +] a (m x k) * b (k x n)`.
+pub(crate) fn sgemm(m: usize, n: usize, k: usize, a: View<'_>, b: View<'_>, c: &mut [f32], ldc: usize, accumulate: bool) {
+    sgemm_packed(m, a, &PackedB::new(b, k, n), c, ldc, accumulate);
+}
+
+/// `c (m x n) = [c +] a (m x k) * b`, with `b` packed beforehand.
+pub(crate) fn sgemm_packed(m: usize, a: View<'_>, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
+    let (n, k) = (b.n, b.k);
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(c.len() >= (m - 1) * ldc + n, "sgemm: c too small");
+    if k == 0 {
+        if !accumulate {
+            for row in 0..m {
+                c[row * ldc..row * ldc + n].fill(0.0);
+            }
+        }
+        return;
+    }
+    assert!(a.covers(m, k), "sgemm: a too small");
+    if b.panels {
+        #[cfg(target_arch = "x86_64")]
+        {
+            // Pack A into panels of 8 rows, contiguous along k, zero-padded.
+            let tiles = m.div_ceil(MR);
+            let mut pa = vec![0f32; tiles * k * MR];
+            for tile in 0..tiles {
+                let rows = MR.min(m - tile * MR);
+                for kk in 0..k {
+                    let dst = &mut pa[(tile * k + kk) * MR..(tile * k + kk) * MR + rows];
+                    for (r, v) in dst.iter_mut().enumerate() {
+                        *v = a.data[(tile * MR + r) * a.rs + kk * a.cs];
+                    }
+                }
+            }
+            // SAFETY: AVX-512F was detected when `b` was packed; the panels cover every tile, and
+            // `c` holds (m - 1) * ldc + n elements, which bounds every store.
+            unsafe { avx512::sgemm(m, n, k, &pa, &b.data, c, ldc, accumulate) };
+        }
+        return;
+    }
+    // SAFETY: `b.data` is row-major (k x n) and the asserts above bound `a` and `c`.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            ldc as isize,
+            accumulate,
+            a.data.as_ptr(),
+            a.cs as isize,
+            a.rs as isize,
+            b.data.as_ptr(),
+            1,
+            n as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    use super::{KC, MR, NR};
+
+    /// One 8 x 32 tile over `kc` steps of packed panels; stores `rows` x `cols` of it.
+    ///
+    /// # Safety
+    /// AVX-512F must be available; `pa` must hold `kc * 8` and `pb` `kc * 32` floats, and `c` must
+    /// be valid for `rows` rows of `cols` columns at row stride `ldc`.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile(kc: usize, pa: *const f32, pb: *const f32, c: *mut f32, ldc: usize, rows: usize, cols: usize, accumulate: bool) {
+        // SAFETY: the caller upholds this function's contract.
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); 2]; MR];
+            let mut a = pa;
+            let mut b = pb;
+            for _ in 0..kc {
+                let b0 = _mm512_loadu_ps(b);
+                let b1 = _mm512_loadu_ps(b.add(16));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let av = _mm512_set1_ps(*a.add(r));
+                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
+                    acc_r[1] = _mm512_fmadd_ps(av, b1, acc_r[1]);
+                }
+                a = a.wrapping_add(MR);
+                b = b.wrapping_add(NR);
+            }
+            let lo: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
+            let hi_cols = cols.saturating_sub(16);
+            let hi: __mmask16 = if hi_cols >= 16 { 0xffff } else { ((1u32 << hi_cols) - 1) as u16 };
+            for (r, acc_r) in acc.iter().enumerate().take(rows) {
+                let row = c.add(r * ldc);
+                let (mut v0, mut v1) = (acc_r[0], acc_r[1]);
+                if accumulate {
+                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(lo, row));
+                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(hi, row.wrapping_add(16)));
+                }
+                _mm512_mask_storeu_ps(row, lo, v0);
+                _mm512_mask_storeu_ps(row.wrapping_add(16), hi, v1);
+            }
+        }
+    }
+
+    /// # Safety
+    /// AVX-512F must be available; `pa` and `pb` are the panels of an (m x k) and a (k x n)
+    /// operand, and `c` holds at least `(m - 1) * ldc + n` floats.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn sgemm(m: usize, n: usize, k: usize, pa: &[f32], pb: &[f32], c: &mut [f32], ldc: usize, accumulate: bool) {
+        let (tiles, strips) = (m.div_ceil(MR), n.div_ceil(NR));
+        debug_assert!(pa.len() >= tiles * k * MR && pb.len() >= strips * k * NR);
+        let c_ptr = c.as_mut_ptr();
+        let mut k0 = 0;
+        while k0 < k {
+            let kc = KC.min(k - k0);
+            let acc = accumulate || k0 > 0;
+            // Strips outer: one strip of B (kc x 32) stays in L1 while every row tile uses it.
+            for strip in 0..strips {
+                let cols = NR.min(n - strip * NR);
+                let pb_strip = pb[(strip * k + k0) * NR..].as_ptr();
+                for tile_i in 0..tiles {
+                    let rows = MR.min(m - tile_i * MR);
+                    let pa_tile = pa[(tile_i * k + k0) * MR..].as_ptr();
+                    // SAFETY: the panel slices hold kc steps from k0, and rows x cols lies inside c.
+                    unsafe { tile(kc, pa_tile, pb_strip, c_ptr.add(tile_i * MR * ldc + strip * NR), ldc, rows, cols, acc) };
+                }
+            }
+            k0 += kc;
+        }
+    }
+}
