@@ -50,7 +50,11 @@ pub struct Args {
 /// Runs `bench`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
-    let kernels = if args.kernel.is_empty() { vec![Kernel::Fused, Kernel::Composed] } else { args.kernel.clone() };
+    let kernels = if args.kernel.is_empty() {
+        vec![Kernel::Fused, Kernel::Composed]
+    } else {
+        args.kernel.clone()
+    };
     let mut results = Vec::new();
     let mut rows = Vec::new();
     for kernel in kernels {
@@ -81,8 +85,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ]);
         results.push(json!({"kernel": name, "median_ms": median, "min_ms": times[0], "max_ms": times[times.len() - 1], "times_ms": times}));
     }
-    println!("batch {}, {} tokens, {threads} threads, {} timed steps after {} warm-up", args.batch, args.seq_len, args.steps, args.warmup);
-    print_table(&["benchmark", "median ms", "min ms", "max ms", "texts/s"], &rows);
+    println!(
+        "batch {}, {} tokens, {threads} threads, {} timed steps after {} warm-up",
+        args.batch, args.seq_len, args.steps, args.warmup
+    );
+    print_table(
+        &["benchmark", "median ms", "min ms", "max ms", "texts/s"],
+        &rows,
+    );
     if let Some(path) = &args.json {
         let median = results[0]["median_ms"].clone();
         write_json(

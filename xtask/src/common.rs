@@ -18,11 +18,17 @@ pub struct Data {
 
 /// `--alfred`, else `ALFRED_ROOT`, else (when allowed) the embedded synthetic set.
 pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Result<Data> {
-    let given = alfred.map(Path::to_path_buf).or_else(|| std::env::var_os("ALFRED_ROOT").map(PathBuf::from));
+    let given = alfred
+        .map(Path::to_path_buf)
+        .or_else(|| std::env::var_os("ALFRED_ROOT").map(PathBuf::from));
     match given {
         Some(path) => {
             let root = AlfredRoot::open(&path)?;
-            Ok(Data { root, source: path.display().to_string(), _tmp: None })
+            Ok(Data {
+                root,
+                source: path.display().to_string(),
+                _tmp: None,
+            })
         }
         None if allow_embedded => {
             eprintln!(
@@ -31,9 +37,14 @@ pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Resu
             );
             let tmp = tempfile::tempdir().context("creating a folder for the embedded data set")?;
             let trajectories = hacr_alfred::generate_synthetic(&SyntheticConfig::default());
-            hacr_alfred::write_synthetic_root(tmp.path(), &trajectories).context("writing the embedded data set")?;
+            hacr_alfred::write_synthetic_root(tmp.path(), &trajectories)
+                .context("writing the embedded data set")?;
             let root = AlfredRoot::open(tmp.path())?;
-            Ok(Data { root, source: "embedded synthetic set".into(), _tmp: Some(tmp) })
+            Ok(Data {
+                root,
+                source: "embedded synthetic set".into(),
+                _tmp: Some(tmp),
+            })
         }
         None => anyhow::bail!("give --alfred DIR (a folder with json_2.1.0/) or set ALFRED_ROOT"),
     }
@@ -43,7 +54,9 @@ pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Resu
 pub fn load_split(data: &Data, split: &str, strict: bool) -> anyhow::Result<SplitData> {
     let files = data.root.trajectory_files(split)?;
     let bar = bar(files.len() as u64, &format!("reading {split}"));
-    let loaded = data.root.load_files(split, &files, LoadOptions { strict }, &|| bar.inc(1))?;
+    let loaded = data
+        .root
+        .load_files(split, &files, LoadOptions { strict }, &|| bar.inc(1))?;
     bar.finish_and_clear();
     if !loaded.problems.is_empty() {
         eprintln!(
@@ -70,16 +83,24 @@ pub fn bar(len: u64, message: &str) -> ProgressBar {
 
 /// Sets the number of threads of rayon, gemm and candle.
 pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
-    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let n = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
     // candle reads RAYON_NUM_THREADS for its matmuls; set it before any tensor work.
     std::env::set_var("RAYON_NUM_THREADS", n.to_string());
-    rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("configuring the thread pool")?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .context("configuring the thread pool")?;
     Ok(n)
 }
 
 /// Writes a JSON report atomically (a temporary file, then a rename).
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
-    hacr_language::checkpoint::write_json(path, value).with_context(|| format!("writing {}", path.display()))?;
+    hacr_language::checkpoint::write_json(path, value)
+        .with_context(|| format!("writing {}", path.display()))?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }
@@ -101,12 +122,25 @@ pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
         let parts: Vec<String> = cells
             .iter()
             .enumerate()
-            .map(|(i, c)| if i == 0 { format!("{c:<w$}", w = widths[i]) } else { format!("{c:>w$}", w = widths[i]) })
+            .map(|(i, c)| {
+                if i == 0 {
+                    format!("{c:<w$}", w = widths[i])
+                } else {
+                    format!("{c:>w$}", w = widths[i])
+                }
+            })
             .collect();
         println!("{}", parts.join("  "));
     };
     line(header.iter().map(|h| h.to_string()).collect());
-    println!("{}", widths.iter().map(|&w| "-".repeat(w)).collect::<Vec<_>>().join("  "));
+    println!(
+        "{}",
+        widths
+            .iter()
+            .map(|&w| "-".repeat(w))
+            .collect::<Vec<_>>()
+            .join("  ")
+    );
     for row in rows {
         line(row.clone());
     }

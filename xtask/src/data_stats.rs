@@ -47,8 +47,17 @@ struct Report {
 /// Runs `data-stats`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
-    let splits = if args.split.is_empty() { data.root.splits()? } else { args.split.clone() };
-    let mut report = Report { root: data.source.clone(), splits: BTreeMap::new(), split_file: None, problems: BTreeMap::new() };
+    let splits = if args.split.is_empty() {
+        data.root.splits()?
+    } else {
+        args.split.clone()
+    };
+    let mut report = Report {
+        root: data.source.clone(),
+        splits: BTreeMap::new(),
+        split_file: None,
+        problems: BTreeMap::new(),
+    };
     for split in &splits {
         let loaded = load_split(&data, split, args.strict)?;
         report.splits.insert(split.clone(), SplitStats::of(&loaded));
@@ -64,7 +73,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     entries: list.len(),
                     missing: missing.len(),
                     folder_present: data.root.path().join("json_2.1.0").join(split).is_dir(),
-                    missing_examples: missing.iter().map(|e| format!("{} (repeat_idx {})", e.task, e.repeat_idx)).collect(),
+                    missing_examples: missing
+                        .iter()
+                        .map(|e| format!("{} (repeat_idx {})", e.task, e.repeat_idx))
+                        .collect(),
                 },
             );
         }
@@ -98,35 +110,67 @@ fn print_report(report: &Report, show: usize) {
         })
         .collect();
     print_table(
-        &["split", "trajectories", "annotations", "instructions", "low actions", "floor plans", "merged ann.", "NoOp added", "bad files", "excluded ann."],
+        &[
+            "split",
+            "trajectories",
+            "annotations",
+            "instructions",
+            "low actions",
+            "floor plans",
+            "merged ann.",
+            "NoOp added",
+            "bad files",
+            "excluded ann.",
+        ],
         &rows,
     );
-    let subgoal_names: Vec<&str> =
-        hacr_types::SubgoalKind::PREDICTED.iter().chain([&hacr_types::SubgoalKind::NoOp]).map(|k| k.alfred_name()).collect();
+    let subgoal_names: Vec<&str> = hacr_types::SubgoalKind::PREDICTED
+        .iter()
+        .chain([&hacr_types::SubgoalKind::NoOp])
+        .map(|k| k.alfred_name())
+        .collect();
     println!("\nsubgoals (as written in the files)");
     let rows: Vec<Vec<String>> = subgoal_names
         .iter()
         .map(|&k| {
             let mut row = vec![k.to_string()];
-            row.extend(report.splits.values().map(|s| s.subgoals.get(k).copied().unwrap_or(0).to_string()));
+            row.extend(
+                report
+                    .splits
+                    .values()
+                    .map(|s| s.subgoals.get(k).copied().unwrap_or(0).to_string()),
+            );
             row
         })
         .collect();
-    let header: Vec<&str> = std::iter::once("subgoal").chain(report.splits.keys().map(String::as_str)).collect();
+    let header: Vec<&str> = std::iter::once("subgoal")
+        .chain(report.splits.keys().map(String::as_str))
+        .collect();
     print_table(&header, &rows);
     println!("\ntask types (trajectories)");
-    let mut types: Vec<&String> = report.splits.values().flat_map(|s| s.task_types.keys()).collect();
+    let mut types: Vec<&String> = report
+        .splits
+        .values()
+        .flat_map(|s| s.task_types.keys())
+        .collect();
     types.sort();
     types.dedup();
     let rows: Vec<Vec<String>> = types
         .iter()
         .map(|&t| {
             let mut row = vec![t.clone()];
-            row.extend(report.splits.values().map(|s| s.task_types.get(t).copied().unwrap_or(0).to_string()));
+            row.extend(
+                report
+                    .splits
+                    .values()
+                    .map(|s| s.task_types.get(t).copied().unwrap_or(0).to_string()),
+            );
             row
         })
         .collect();
-    let header: Vec<&str> = std::iter::once("task type").chain(report.splits.keys().map(String::as_str)).collect();
+    let header: Vec<&str> = std::iter::once("task type")
+        .chain(report.splits.keys().map(String::as_str))
+        .collect();
     print_table(&header, &rows);
     for (split, problems) in &report.problems {
         if problems.is_empty() {
@@ -151,7 +195,11 @@ fn print_report(report: &Report, show: usize) {
                         name.clone(),
                         e.entries.to_string(),
                         e.missing.to_string(),
-                        if e.folder_present { "yes".into() } else { "absent".into() },
+                        if e.folder_present {
+                            "yes".into()
+                        } else {
+                            "absent".into()
+                        },
                     ]
                 })
                 .collect();

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use hacr_alfred::Trajectory;
-use hacr_language::{ClassificationReport, LstmKernel, ModelSizes, Progress, TrainConfig, TrainOutcome};
+use hacr_language::{
+    ClassificationReport, LstmKernel, ModelSizes, Progress, TrainConfig, TrainOutcome,
+};
 use hacr_master_policy::{evaluate_oem, train_oem, Oem, OemConfig};
 use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
 use serde_json::json;
@@ -35,7 +37,7 @@ impl Component {
 pub enum Preset {
     /// The paper's sizes: embedding 100, BiLSTM 512 per direction.
     Paper,
-    /// Embedding 100, BiLSTM 256 per direction: the default with real data.
+    /// Embedding 100, BiLSTM 128 per direction, 4 epochs: the default with real data.
     Standard,
     /// Embedding 32, BiLSTM 32: the default on the embedded synthetic set.
     Fast,
@@ -123,24 +125,29 @@ pub struct EvalArgs {
 fn sizes_and_train(component: Component, preset: Preset) -> (ModelSizes, TrainConfig) {
     match component {
         Component::Pcc => {
-            let mut c = if preset == Preset::Fast { PccConfig::fast() } else { PccConfig::paper() };
-            if preset == Preset::Standard {
-                c.sizes.hidden = 256;
-            }
+            let c = match preset {
+                Preset::Paper => PccConfig::paper(),
+                Preset::Standard => PccConfig::standard(),
+                Preset::Fast => PccConfig::fast(),
+            };
             (c.sizes, c.train)
         }
         Component::Oem => {
-            let mut c = if preset == Preset::Fast { OemConfig::fast() } else { OemConfig::paper() };
-            if preset == Preset::Standard {
-                c.sizes.hidden = 256;
-            }
+            let c = match preset {
+                Preset::Paper => OemConfig::paper(),
+                Preset::Standard => OemConfig::standard(),
+                Preset::Fast => OemConfig::fast(),
+            };
             (c.sizes, c.train)
         }
     }
 }
 
 fn filter_scenes(trajectories: Vec<Trajectory>, keep: impl Fn(i64) -> bool) -> Vec<Trajectory> {
-    trajectories.into_iter().filter(|t| keep(t.scene.scene_num)).collect()
+    trajectories
+        .into_iter()
+        .filter(|t| keep(t.scene.scene_num))
+        .collect()
 }
 
 /// Runs `train-pcc` or `train-oem`.
@@ -148,7 +155,11 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
     let data = resolve_data(args.alfred.as_deref(), true)?;
     let embedded = args.alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none();
-    let preset = args.preset.unwrap_or(if embedded { Preset::Fast } else { Preset::Standard });
+    let preset = args.preset.unwrap_or(if embedded {
+        Preset::Fast
+    } else {
+        Preset::Standard
+    });
     let (mut sizes, mut train) = sizes_and_train(component, preset);
     if let Some(e) = args.epochs {
         train.epochs = e;
@@ -175,7 +186,10 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
     training_data.insert("split".to_string(), json!("train"));
     training_data.insert("trajectories".to_string(), json!(trajectories.len()));
     training_data.insert("excluded_scenes".to_string(), json!(args.exclude_scenes));
-    training_data.insert("preset".to_string(), json!(format!("{preset:?}").to_lowercase()));
+    training_data.insert(
+        "preset".to_string(),
+        json!(format!("{preset:?}").to_lowercase()),
+    );
     eprintln!(
         "training {} on {} trajectories of {} ({preset:?} preset: embedding {}, hidden {}, head {:?}; {} epochs, batch {}, lr {}, seed {}, {threads} threads)",
         component.name(),
@@ -202,20 +216,46 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
         }
         bar.set_position(p.step as u64);
         if !tty && (p.step % (p.steps / 10).max(1) == 0 || p.step == p.steps) {
-            eprintln!("epoch {}/{}: step {}/{}, loss {:.4}", p.epoch, train.epochs, p.step, p.steps, p.loss);
+            eprintln!(
+                "epoch {}/{}: step {}/{}, loss {:.4}",
+                p.epoch, train.epochs, p.step, p.steps, p.loss
+            );
         }
         if p.step % 50 == 0 {
-            bar.set_message(format!("epoch {}/{} loss {:.4}", p.epoch, train.epochs, p.loss));
+            bar.set_message(format!(
+                "epoch {}/{} loss {:.4}",
+                p.epoch, train.epochs, p.loss
+            ));
         }
     };
     let outcome: TrainOutcome = match component {
         Component::Pcc => {
-            let config = PccConfig { sizes: sizes.clone(), train: train.clone() };
-            train_pcc(&trajectories, &config, &args.out, args.resume, training_data, &mut progress)?
+            let config = PccConfig {
+                sizes: sizes.clone(),
+                train: train.clone(),
+            };
+            train_pcc(
+                &trajectories,
+                &config,
+                &args.out,
+                args.resume,
+                training_data,
+                &mut progress,
+            )?
         }
         Component::Oem => {
-            let config = OemConfig { sizes: sizes.clone(), train: train.clone() };
-            train_oem(&trajectories, &config, &args.out, args.resume, training_data, &mut progress)?
+            let config = OemConfig {
+                sizes: sizes.clone(),
+                train: train.clone(),
+            };
+            train_oem(
+                &trajectories,
+                &config,
+                &args.out,
+                args.resume,
+                training_data,
+                &mut progress,
+            )?
         }
     };
     bar.finish_and_clear();
@@ -233,7 +273,10 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
             ]
         })
         .collect();
-    print_table(&["epoch", "loss", "train acc", "lr", "seconds", "texts/s"], &rows);
+    print_table(
+        &["epoch", "loss", "train acc", "lr", "seconds", "texts/s"],
+        &rows,
+    );
     println!(
         "\n{}: {} training texts, vocabulary {}, wall time {:.1} s, throughput {:.0} texts/s{}",
         component.name(),
@@ -241,11 +284,18 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
         outcome.vocab_size,
         outcome.wall_seconds,
         outcome.texts_per_second,
-        if outcome.resumed_epochs > 0 { format!(" ({} epoch(s) resumed from disk)", outcome.resumed_epochs) } else { String::new() }
+        if outcome.resumed_epochs > 0 {
+            format!(" ({} epoch(s) resumed from disk)", outcome.resumed_epochs)
+        } else {
+            String::new()
+        }
     );
     println!("checkpoint: {}", args.out.join(component.name()).display());
     if let Some(path) = &args.json {
-        write_json(path, &json!({"component": component.name(), "sizes": sizes, "train": train, "outcome": outcome}))?;
+        write_json(
+            path,
+            &json!({"component": component.name(), "sizes": sizes, "train": train, "outcome": outcome}),
+        )?;
     }
     Ok(())
 }
@@ -256,18 +306,27 @@ pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), true)?;
     let loaded = load_split(&data, &args.split, false)?;
     let scenes: std::collections::BTreeSet<i64> = args.scenes.iter().copied().collect();
-    let trajectories = filter_scenes(loaded.trajectories, |s| scenes.is_empty() || scenes.contains(&s));
+    let trajectories = filter_scenes(loaded.trajectories, |s| {
+        scenes.is_empty() || scenes.contains(&s)
+    });
     let run: &Path = &args.run;
     match component {
         Component::Pcc => {
-            let pcc = Pcc::load(run).with_context(|| format!("loading the PCC of run {}", run.display()))?;
+            let pcc = Pcc::load(run)
+                .with_context(|| format!("loading the PCC of run {}", run.display()))?;
             let result = evaluate_pcc(&pcc, &args.split, &trajectories)?;
-            println!("PCC on {} ({}): {} instructions, {} annotations", args.split, data.source, result.count, result.annotations);
+            println!(
+                "PCC on {} ({}): {} instructions, {} annotations",
+                args.split, data.source, result.count, result.annotations
+            );
             print_table(
                 &["metric", "value"],
                 &[
                     vec!["instruction accuracy".into(), pct(result.accuracy)],
-                    vec!["exact-plan accuracy".into(), pct(result.exact_plan_accuracy)],
+                    vec![
+                        "exact-plan accuracy".into(),
+                        pct(result.exact_plan_accuracy),
+                    ],
                 ],
             );
             print_classes(&result.report, 0);
@@ -277,13 +336,17 @@ pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
             }
         }
         Component::Oem => {
-            let oem = Oem::load(run).with_context(|| format!("loading the OEM of run {}", run.display()))?;
+            let oem = Oem::load(run)
+                .with_context(|| format!("loading the OEM of run {}", run.display()))?;
             let result = evaluate_oem(&oem, &args.split, &trajectories)?;
             println!(
                 "OEM on {} ({}): {} subtasks (ground-truth cuts), {} left out (target outside the vocabulary)",
                 args.split, data.source, result.count, result.left_out
             );
-            print_table(&["metric", "value"], &[vec!["target-class accuracy".into(), pct(result.accuracy)]]);
+            print_table(
+                &["metric", "value"],
+                &[vec!["target-class accuracy".into(), pct(result.accuracy)]],
+            );
             print_classes(&result.report, 10);
             println!("\nmost frequent confusions (truth -> predicted)");
             let rows: Vec<Vec<String>> = result
@@ -308,23 +371,44 @@ fn print_classes(report: &ClassificationReport, min_support: usize) {
         .classes
         .iter()
         .filter(|c| c.support >= min_support)
-        .map(|c| vec![c.name.clone(), c.support.to_string(), c.predicted.to_string(), pct(c.precision), pct(c.recall)])
+        .map(|c| {
+            vec![
+                c.name.clone(),
+                c.support.to_string(),
+                c.predicted.to_string(),
+                pct(c.precision),
+                pct(c.recall),
+            ]
+        })
         .collect();
     if min_support > 0 {
         println!("classes with at least {min_support} examples (all are in the JSON)");
     }
-    print_table(&["class", "support", "predicted", "precision", "recall"], &rows);
+    print_table(
+        &["class", "support", "predicted", "precision", "recall"],
+        &rows,
+    );
 }
 
 fn print_confusion_matrix(report: &ClassificationReport) {
     println!("\nconfusion matrix (rows: truth, columns: predicted)");
-    let short: Vec<String> = report.confusion_classes.iter().map(|c| c.replace("Object", "").replace("Location", "")).collect();
-    let header: Vec<&str> = std::iter::once("").chain(short.iter().map(String::as_str)).collect();
+    let short: Vec<String> = report
+        .confusion_classes
+        .iter()
+        .map(|c| c.replace("Object", "").replace("Location", ""))
+        .collect();
+    let header: Vec<&str> = std::iter::once("")
+        .chain(short.iter().map(String::as_str))
+        .collect();
     let rows: Vec<Vec<String>> = report
         .confusion
         .iter()
         .zip(&short)
-        .map(|(row, name)| std::iter::once(name.clone()).chain(row.iter().map(|n| n.to_string())).collect())
+        .map(|(row, name)| {
+            std::iter::once(name.clone())
+                .chain(row.iter().map(|n| n.to_string()))
+                .collect()
+        })
         .collect();
     print_table(&header, &rows);
 }

@@ -49,10 +49,22 @@ pub struct GenArgs {
 
 /// Runs `gen-fixtures`.
 pub fn generate(args: GenArgs) -> anyhow::Result<()> {
-    let config = SyntheticConfig { splits: vec![("train".into(), args.train), ("valid_seen".into(), args.valid)], annotations: 3, seed: args.seed };
+    let config = SyntheticConfig {
+        splits: vec![
+            ("train".into(), args.train),
+            ("valid_seen".into(), args.valid),
+        ],
+        annotations: 3,
+        seed: args.seed,
+    };
     let trajectories = hacr_alfred::generate_synthetic(&config);
-    hacr_alfred::write_synthetic_root(&args.out, &trajectories).with_context(|| format!("writing {}", args.out.display()))?;
-    println!("wrote {} synthetic trajectories under {}", trajectories.len(), args.out.display());
+    hacr_alfred::write_synthetic_root(&args.out, &trajectories)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    println!(
+        "wrote {} synthetic trajectories under {}",
+        trajectories.len(),
+        args.out.display()
+    );
     Ok(())
 }
 
@@ -62,7 +74,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("hacr quickstart: embedded synthetic data (template language written for hacr), no download.");
     println!("Built so far: data reader, PCC, OEM, loop escape. The simulator and the acting levels come later.\n");
     let tmp = tempfile::tempdir()?;
-    let config = SyntheticConfig { seed: args.seed, ..SyntheticConfig::default() };
+    let config = SyntheticConfig {
+        seed: args.seed,
+        ..SyntheticConfig::default()
+    };
     hacr_alfred::write_synthetic_root(tmp.path(), &hacr_alfred::generate_synthetic(&config))?;
     let root = AlfredRoot::open(tmp.path())?;
     let train = root.load_split("train", LoadOptions { strict: true })?;
@@ -73,24 +88,67 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut oem_config = OemConfig::fast();
     oem_config.train.epochs = args.epochs;
     oem_config.train.seed = args.seed;
-    let data = [("root".to_string(), json!("embedded synthetic set"))].into_iter().collect();
+    let data = [("root".to_string(), json!("embedded synthetic set"))]
+        .into_iter()
+        .collect();
     eprintln!("training the PCC ({} epochs)...", args.epochs);
-    let pcc_train = train_pcc(&train.trajectories, &pcc_config, &args.out, false, data, &mut |_| {})?;
-    let data = [("root".to_string(), json!("embedded synthetic set"))].into_iter().collect();
+    let pcc_train = train_pcc(
+        &train.trajectories,
+        &pcc_config,
+        &args.out,
+        false,
+        data,
+        &mut |_| {},
+    )?;
+    let data = [("root".to_string(), json!("embedded synthetic set"))]
+        .into_iter()
+        .collect();
     eprintln!("training the OEM ({} epochs)...", args.epochs);
-    let oem_train = train_oem(&train.trajectories, &oem_config, &args.out, false, data, &mut |_| {})?;
+    let oem_train = train_oem(
+        &train.trajectories,
+        &oem_config,
+        &args.out,
+        false,
+        data,
+        &mut |_| {},
+    )?;
     let pcc = evaluate_pcc(&Pcc::load(&args.out)?, "valid_seen", &valid.trajectories)?;
     let oem = evaluate_oem(&Oem::load(&args.out)?, "valid_seen", &valid.trajectories)?;
     print_table(
-        &["component", "train s", "valid_seen count", "accuracy", "exact plans"],
         &[
-            vec!["pcc".into(), format!("{:.1}", pcc_train.wall_seconds), pcc.count.to_string(), pct(pcc.accuracy), pct(pcc.exact_plan_accuracy)],
-            vec!["oem".into(), format!("{:.1}", oem_train.wall_seconds), oem.count.to_string(), pct(oem.accuracy), "-".into()],
+            "component",
+            "train s",
+            "valid_seen count",
+            "accuracy",
+            "exact plans",
+        ],
+        &[
+            vec![
+                "pcc".into(),
+                format!("{:.1}", pcc_train.wall_seconds),
+                pcc.count.to_string(),
+                pct(pcc.accuracy),
+                pct(pcc.exact_plan_accuracy),
+            ],
+            vec![
+                "oem".into(),
+                format!("{:.1}", oem_train.wall_seconds),
+                oem.count.to_string(),
+                pct(oem.accuracy),
+                "-".into(),
+            ],
         ],
     );
-    println!("\ncheckpoints in {} (try: cargo xtask eval-pcc --split valid_seen --run {})", args.out.display(), args.out.display());
+    println!(
+        "\ncheckpoints in {} (try: cargo xtask eval-pcc --split valid_seen --run {})",
+        args.out.display(),
+        args.out.display()
+    );
     if let Some(path) = &args.json {
-        write_json(path, &json!({"pcc": pcc, "oem": oem, "pcc_train": pcc_train, "oem_train": oem_train}))?;
+        write_json(
+            path,
+            &json!({"pcc": pcc, "oem": oem, "pcc_train": pcc_train, "oem_train": oem_train}),
+        )?;
     }
     Ok(())
 }

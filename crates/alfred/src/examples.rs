@@ -65,7 +65,11 @@ pub fn pcc_examples(trajectories: &[Trajectory]) -> Vec<PccExample> {
                 out.push(PccExample {
                     text: text.clone(),
                     label,
-                    source: Source { key: t.key.clone(), repeat_idx: ann.repeat_idx, index: i },
+                    source: Source {
+                        key: t.key.clone(),
+                        repeat_idx: ann.repeat_idx,
+                        index: i,
+                    },
                 });
             }
         }
@@ -82,8 +86,9 @@ pub fn oem_examples(trajectories: &[Trajectory]) -> (Vec<OemExample>, usize) {
     let mut out = Vec::new();
     let mut left_out = 0;
     for t in trajectories {
-        let gotos: Vec<usize> =
-            (0..t.subgoals.len()).filter(|&i| t.subgoals[i].kind == SubgoalKind::Goto).collect();
+        let gotos: Vec<usize> = (0..t.subgoals.len())
+            .filter(|&i| t.subgoals[i].kind == SubgoalKind::Goto)
+            .collect();
         for ann in &t.annotations {
             // Instructions grouped by the subgoal they describe.
             for (j, &goto) in gotos.iter().enumerate() {
@@ -103,7 +108,11 @@ pub fn oem_examples(trajectories: &[Trajectory]) -> (Vec<OemExample>, usize) {
                     Some(label) if !text.is_empty() => out.push(OemExample {
                         text: text.join(" "),
                         label,
-                        source: Source { key: t.key.clone(), repeat_idx: ann.repeat_idx, index: j },
+                        source: Source {
+                            key: t.key.clone(),
+                            repeat_idx: ann.repeat_idx,
+                            index: j,
+                        },
                     }),
                     _ => left_out += 1,
                 }

@@ -35,5 +35,8 @@ pub use examples::{oem_examples, pcc_examples, segments, OemExample, PccExample,
 pub use load::{read_trajectory, AlfredRoot, LoadOptions, SplitData, SplitEntry};
 pub use problem::{AlfredError, Problem};
 pub use stats::SplitStats;
-pub use synthetic::{generate as generate_synthetic, write_root as write_synthetic_root, SyntheticConfig, SyntheticTrajectory};
+pub use synthetic::{
+    generate as generate_synthetic, write_root as write_synthetic_root, SyntheticConfig,
+    SyntheticTrajectory,
+};
 pub use trajectory::{Annotation, InitPose, LowStep, ObjectPose, Scene, Subgoal, Trajectory};

@@ -85,7 +85,10 @@ impl AlfredRoot {
     pub fn trajectory_files(&self, split: &str) -> Result<Vec<(String, PathBuf)>, AlfredError> {
         let dir = self.root.join("json_2.1.0").join(split);
         if !dir.is_dir() {
-            return Err(AlfredError::MissingSplit { split: split.to_string(), path: dir });
+            return Err(AlfredError::MissingSplit {
+                split: split.to_string(),
+                path: dir,
+            });
         }
         let mut files = Vec::new();
         collect_files(&dir, &dir, 0, &mut files)?;
@@ -112,7 +115,12 @@ impl AlfredRoot {
             .par_iter()
             .map(|(key, path)| {
                 let mut problems = Vec::new();
-                let result = read_file(path, key.clone(), &mut problems, !split.starts_with("tests"));
+                let result = read_file(
+                    path,
+                    key.clone(),
+                    &mut problems,
+                    !split.starts_with("tests"),
+                );
                 tick();
                 (result, problems)
             })
@@ -132,7 +140,11 @@ impl AlfredRoot {
             }
             problems = Vec::new();
         }
-        Ok(SplitData { split: split.to_string(), trajectories, problems })
+        Ok(SplitData {
+            split: split.to_string(),
+            trajectories,
+            problems,
+        })
     }
 
     /// Reads `splits/oct21.json`, or `None` when the root has no split file.
@@ -151,7 +163,11 @@ impl AlfredRoot {
     /// Split-file entries of `split` whose trajectory file is absent under this root.
     pub fn missing_entries(&self, split: &str, entries: &[SplitEntry]) -> Vec<SplitEntry> {
         let dir = self.root.join("json_2.1.0").join(split);
-        entries.iter().filter(|e| !dir.join(&e.task).join("traj_data.json").is_file()).cloned().collect()
+        entries
+            .iter()
+            .filter(|e| !dir.join(&e.task).join("traj_data.json").is_file())
+            .cloned()
+            .collect()
     }
 }
 
@@ -163,7 +179,11 @@ fn collect_files(
 ) -> Result<(), AlfredError> {
     let file = dir.join("traj_data.json");
     if depth > 0 && file.is_file() {
-        let key = dir.strip_prefix(base).unwrap_or(dir).to_string_lossy().replace('\\', "/");
+        let key = dir
+            .strip_prefix(base)
+            .unwrap_or(dir)
+            .to_string_lossy()
+            .replace('\\', "/");
         out.push((key, file));
         return Ok(());
     }
@@ -182,13 +202,24 @@ fn collect_files(
 
 /// Reads and validates one `traj_data.json` of a train or validation split (a plan is required).
 /// Problems that only exclude an annotation are pushed to `problems`.
-pub fn read_trajectory(path: &Path, key: String, problems: &mut Vec<Problem>) -> Result<Trajectory, Problem> {
+pub fn read_trajectory(
+    path: &Path,
+    key: String,
+    problems: &mut Vec<Problem>,
+) -> Result<Trajectory, Problem> {
     read_file(path, key, problems, true)
 }
 
-fn read_file(path: &Path, key: String, problems: &mut Vec<Problem>, plan_required: bool) -> Result<Trajectory, Problem> {
-    let bytes = fs::read(path).map_err(|e| Problem::new(path, String::new(), format!("cannot read: {e}")))?;
+fn read_file(
+    path: &Path,
+    key: String,
+    problems: &mut Vec<Problem>,
+    plan_required: bool,
+) -> Result<Trajectory, Problem> {
+    let bytes = fs::read(path)
+        .map_err(|e| Problem::new(path, String::new(), format!("cannot read: {e}")))?;
     let mut de = serde_json::Deserializer::from_slice(&bytes);
-    let raw: RawTraj = serde_path_to_error::deserialize(&mut de).map_err(|e| Problem::from_json(path, e))?;
+    let raw: RawTraj =
+        serde_path_to_error::deserialize(&mut de).map_err(|e| Problem::from_json(path, e))?;
     validate(raw, key, path, problems, plan_required)
 }

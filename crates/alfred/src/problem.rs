@@ -21,13 +21,25 @@ pub struct Problem {
 
 impl Problem {
     pub(crate) fn new(file: &Path, field: String, message: String) -> Problem {
-        Problem { file: file.to_path_buf(), field, message, file_skipped: true }
+        Problem {
+            file: file.to_path_buf(),
+            field,
+            message,
+            file_skipped: true,
+        }
     }
 
-    pub(crate) fn from_json(file: &Path, error: serde_path_to_error::Error<serde_json::Error>) -> Problem {
+    pub(crate) fn from_json(
+        file: &Path,
+        error: serde_path_to_error::Error<serde_json::Error>,
+    ) -> Problem {
         let path = error.path().to_string();
         let inner = error.into_inner();
-        let field = if path == "." || path == "?" { String::new() } else { path };
+        let field = if path == "." || path == "?" {
+            String::new()
+        } else {
+            path
+        };
         let message = if inner.is_syntax() || inner.is_eof() {
             format!("invalid JSON: {inner}")
         } else {
@@ -42,7 +54,13 @@ impl fmt::Display for Problem {
         if self.field.is_empty() {
             write!(f, "{}: {}", self.file.display(), self.message)
         } else {
-            write!(f, "{}: field `{}`: {}", self.file.display(), self.field, self.message)
+            write!(
+                f,
+                "{}: field `{}`: {}",
+                self.file.display(),
+                self.field,
+                self.message
+            )
         }
     }
 }
@@ -79,6 +97,9 @@ pub enum AlfredError {
 
 impl AlfredError {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> AlfredError {
-        AlfredError::Io { path: path.to_path_buf(), source }
+        AlfredError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     }
 }

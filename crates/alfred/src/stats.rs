@@ -44,11 +44,18 @@ impl SplitStats {
             stats.trajectories += 1;
             stats.annotations += t.n_annotations_in_file;
             stats.aligned_annotations += t.annotations.len();
-            stats.instructions += t.annotations.iter().map(|a| a.text.instructions.len()).sum::<usize>();
+            stats.instructions += t
+                .annotations
+                .iter()
+                .map(|a| a.text.instructions.len())
+                .sum::<usize>();
             stats.merged_annotations += t.annotations.iter().filter(|a| a.merged_last).count();
             let n_written = t.subgoals.len() - usize::from(t.noop_appended);
             for s in &t.subgoals[..n_written] {
-                *stats.subgoals.entry(s.kind.alfred_name().to_string()).or_default() += 1;
+                *stats
+                    .subgoals
+                    .entry(s.kind.alfred_name().to_string())
+                    .or_default() += 1;
             }
             stats.noop_appended += usize::from(t.noop_appended);
             stats.low_actions += t.low_actions.len();

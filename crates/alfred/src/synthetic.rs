@@ -46,16 +46,74 @@ pub struct SyntheticTrajectory {
 }
 
 const PICKABLE: &[&str] = &[
-    "Apple", "Bread", "Potato", "Tomato", "Lettuce", "Egg", "Mug", "Cup", "Bowl", "Plate", "Pan",
-    "Pot", "Knife", "ButterKnife", "Fork", "Spoon", "Spatula", "Ladle", "Kettle", "SoapBar",
-    "Cloth", "DishSponge", "CellPhone", "KeyChain", "CreditCard", "RemoteControl", "Book", "Pencil",
-    "Pen", "Vase", "Watch", "Candle", "AlarmClock", "CD", "Laptop", "Pillow", "TissueBox",
-    "SprayBottle", "SoapBottle", "ToiletPaper", "WineBottle", "Newspaper", "Statue", "BaseballBat",
+    "Apple",
+    "Bread",
+    "Potato",
+    "Tomato",
+    "Lettuce",
+    "Egg",
+    "Mug",
+    "Cup",
+    "Bowl",
+    "Plate",
+    "Pan",
+    "Pot",
+    "Knife",
+    "ButterKnife",
+    "Fork",
+    "Spoon",
+    "Spatula",
+    "Ladle",
+    "Kettle",
+    "SoapBar",
+    "Cloth",
+    "DishSponge",
+    "CellPhone",
+    "KeyChain",
+    "CreditCard",
+    "RemoteControl",
+    "Book",
+    "Pencil",
+    "Pen",
+    "Vase",
+    "Watch",
+    "Candle",
+    "AlarmClock",
+    "CD",
+    "Laptop",
+    "Pillow",
+    "TissueBox",
+    "SprayBottle",
+    "SoapBottle",
+    "ToiletPaper",
+    "WineBottle",
+    "Newspaper",
+    "Statue",
+    "BaseballBat",
 ];
 const RECEPTACLES: &[&str] = &[
-    "CounterTop", "DiningTable", "SideTable", "CoffeeTable", "Desk", "Dresser", "Shelf", "Cabinet",
-    "Drawer", "Fridge", "Microwave", "SinkBasin", "GarbageCan", "Sofa", "ArmChair", "Bed", "Safe",
-    "Toilet", "Cart", "Ottoman", "StoveBurner", "BathtubBasin",
+    "CounterTop",
+    "DiningTable",
+    "SideTable",
+    "CoffeeTable",
+    "Desk",
+    "Dresser",
+    "Shelf",
+    "Cabinet",
+    "Drawer",
+    "Fridge",
+    "Microwave",
+    "SinkBasin",
+    "GarbageCan",
+    "Sofa",
+    "ArmChair",
+    "Bed",
+    "Safe",
+    "Toilet",
+    "Cart",
+    "Ottoman",
+    "StoveBurner",
+    "BathtubBasin",
 ];
 
 fn phrase(class: &str, rng: &mut SeededRng) -> String {
@@ -136,11 +194,24 @@ impl Builder {
     fn nav(&mut self, rng: &mut SeededRng, destination: &str) {
         let text = goto_text(rng, destination);
         let idx = self.subgoal("GotoLocation", &[destination], text);
-        let loc = format!("loc|{}|{}|{}|30", rng.below(20), rng.below(20), rng.below(4));
+        let loc = format!(
+            "loc|{}|{}|{}|30",
+            rng.below(20),
+            rng.below(20),
+            rng.below(4)
+        );
         self.high[idx]["planner_action"]["location"] = json!(loc);
         let n = 1 + rng.below(14);
         for _ in 0..n {
-            let action = ["MoveAhead_25", "MoveAhead_25", "MoveAhead_25", "RotateLeft_90", "RotateRight_90", "LookDown_15", "LookUp_15"][rng.below(7)];
+            let action = [
+                "MoveAhead_25",
+                "MoveAhead_25",
+                "MoveAhead_25",
+                "RotateLeft_90",
+                "RotateRight_90",
+                "LookDown_15",
+                "LookUp_15",
+            ][rng.below(7)];
             let api = action.split('_').next().unwrap_or(action);
             self.low.push(json!({
                 "high_idx": idx,
@@ -164,11 +235,16 @@ impl Builder {
 }
 
 fn openable(class: &str) -> bool {
-    ObjectClass::from_name(class).map(|c| c.props().openable).unwrap_or(false)
+    ObjectClass::from_name(class)
+        .map(|c| c.props().openable)
+        .unwrap_or(false)
 }
 
 fn accepts(receptacle: &str, object: &str) -> bool {
-    match (ObjectClass::from_name(receptacle), ObjectClass::from_name(object)) {
+    match (
+        ObjectClass::from_name(receptacle),
+        ObjectClass::from_name(object),
+    ) {
         (Ok(r), Ok(o)) => r.accepts(o),
         _ => false,
     }
@@ -176,57 +252,125 @@ fn accepts(receptacle: &str, object: &str) -> bool {
 
 fn goto_text(rng: &mut SeededRng, place: &str) -> Vec<String> {
     let templates = [
-        "Walk to the {p}.", "Turn around and go to the {p}.", "Head over to the {p} on your left.",
-        "Go straight ahead to the {p}.", "Turn right and walk up to the {p}.",
-        "Move across the room to the {p}.", "Take a few steps to the {p} in front of you.",
+        "Walk to the {p}.",
+        "Turn around and go to the {p}.",
+        "Head over to the {p} on your left.",
+        "Go straight ahead to the {p}.",
+        "Turn right and walk up to the {p}.",
+        "Move across the room to the {p}.",
+        "Take a few steps to the {p} in front of you.",
         "Turn left, then walk forward to reach the {p}.",
     ];
-    (0..4).map(|_| fill(pick(rng, &templates), &[("{p}", &phrase(place, rng))])).collect()
+    (0..4)
+        .map(|_| fill(pick(rng, &templates), &[("{p}", &phrase(place, rng))]))
+        .collect()
 }
 
 fn pickup_text(rng: &mut SeededRng, object: &str, from: &str) -> Vec<String> {
     let templates = [
-        "Pick up the {o}.", "Grab the {o} from the {r}.", "Take the {o} off the {r}.",
-        "Lift the {o} up.", "Pick the {o} up from the {r}.", "Remove the {o} from the {r}.",
+        "Pick up the {o}.",
+        "Grab the {o} from the {r}.",
+        "Take the {o} off the {r}.",
+        "Lift the {o} up.",
+        "Pick the {o} up from the {r}.",
+        "Remove the {o} from the {r}.",
     ];
     (0..4)
-        .map(|_| fill(pick(rng, &templates), &[("{o}", &phrase(object, rng)), ("{r}", &phrase(from, rng))]))
+        .map(|_| {
+            fill(
+                pick(rng, &templates),
+                &[("{o}", &phrase(object, rng)), ("{r}", &phrase(from, rng))],
+            )
+        })
         .collect()
 }
 
 fn put_text(rng: &mut SeededRng, object: &str, into: &str) -> Vec<String> {
     let templates = [
-        "Put the {o} on the {r}.", "Place the {o} in the {r}.", "Set the {o} down on the {r}.",
-        "Drop the {o} into the {r}.", "Leave the {o} on the {r}.", "Open the {r}, put the {o} inside and close it.",
+        "Put the {o} on the {r}.",
+        "Place the {o} in the {r}.",
+        "Set the {o} down on the {r}.",
+        "Drop the {o} into the {r}.",
+        "Leave the {o} on the {r}.",
+        "Open the {r}, put the {o} inside and close it.",
     ];
     (0..4)
-        .map(|_| fill(pick(rng, &templates), &[("{o}", &phrase(object, rng)), ("{r}", &phrase(into, rng))]))
+        .map(|_| {
+            fill(
+                pick(rng, &templates),
+                &[("{o}", &phrase(object, rng)), ("{r}", &phrase(into, rng))],
+            )
+        })
         .collect()
 }
 
 fn special_text(rng: &mut SeededRng, templates: &[&str], object: &str) -> Vec<String> {
-    (0..4).map(|_| fill(pick(rng, templates), &[("{o}", &phrase(object, rng))])).collect()
+    (0..4)
+        .map(|_| fill(pick(rng, templates), &[("{o}", &phrase(object, rng))]))
+        .collect()
 }
 
 fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) -> (String, Value) {
-    let mut b = Builder { high: vec![], low: vec![], sentences: vec![] };
-    let heatable = ["Apple", "Potato", "Tomato", "Bread", "Mug", "Cup", "Egg", "Plate"];
+    let mut b = Builder {
+        high: vec![],
+        low: vec![],
+        sentences: vec![],
+    };
+    let heatable = [
+        "Apple", "Potato", "Tomato", "Bread", "Mug", "Cup", "Egg", "Plate",
+    ];
     let object = match task_type {
         TaskType::PickHeatThenPlace | TaskType::PickCoolThenPlace => pick(rng, &heatable),
-        TaskType::PickCleanThenPlace => pick(rng, &["Apple", "Mug", "Cup", "Bowl", "Pan", "Pot", "Knife", "Fork", "Spoon", "Spatula", "Ladle", "Plate", "Cloth", "SoapBar"]),
-        TaskType::LookAtObjInLight => pick(rng, &["Book", "CellPhone", "KeyChain", "Pencil", "Watch", "CD", "Vase", "AlarmClock", "RemoteControl", "Statue"]),
-        TaskType::PickAndPlaceWithMovableRecep => pick(rng, &["Pencil", "Pen", "Spoon", "Fork", "KeyChain", "Watch", "Apple", "Tomato", "Potato"]),
+        TaskType::PickCleanThenPlace => pick(
+            rng,
+            &[
+                "Apple", "Mug", "Cup", "Bowl", "Pan", "Pot", "Knife", "Fork", "Spoon", "Spatula",
+                "Ladle", "Plate", "Cloth", "SoapBar",
+            ],
+        ),
+        TaskType::LookAtObjInLight => pick(
+            rng,
+            &[
+                "Book",
+                "CellPhone",
+                "KeyChain",
+                "Pencil",
+                "Watch",
+                "CD",
+                "Vase",
+                "AlarmClock",
+                "RemoteControl",
+                "Statue",
+            ],
+        ),
+        TaskType::PickAndPlaceWithMovableRecep => pick(
+            rng,
+            &[
+                "Pencil", "Pen", "Spoon", "Fork", "KeyChain", "Watch", "Apple", "Tomato", "Potato",
+            ],
+        ),
         _ => pick(rng, PICKABLE),
     };
-    let candidates: Vec<&str> = RECEPTACLES.iter().copied().filter(|r| accepts(r, object)).collect();
+    let candidates: Vec<&str> = RECEPTACLES
+        .iter()
+        .copied()
+        .filter(|r| accepts(r, object))
+        .collect();
     let start = pick(rng, &candidates);
     let mut target = pick(rng, &candidates);
     let mut object_id = new_object_id(object, rng);
     let start_id = object_id_for(start, rng);
     // Some tasks on sliceable objects start by slicing it, as ALFRED's sliced variants do.
-    let sliceable = ObjectClass::from_name(object).map(|c| c.props().sliceable).unwrap_or(false);
+    let sliceable = ObjectClass::from_name(object)
+        .map(|c| c.props().sliceable)
+        .unwrap_or(false);
     let sliced = sliceable
-        && matches!(task_type, TaskType::PickAndPlaceSimple | TaskType::PickHeatThenPlace | TaskType::PickCoolThenPlace)
+        && matches!(
+            task_type,
+            TaskType::PickAndPlaceSimple
+                | TaskType::PickHeatThenPlace
+                | TaskType::PickCoolThenPlace
+        )
         && rng.below(3) == 0;
     if sliced {
         let knife = pick(rng, &["Knife", "ButterKnife"]);
@@ -237,7 +381,11 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         let i = b.subgoal("PickupObject", &[knife], text);
         b.act(i, "PickupObject", &knife_id, None);
         b.nav(rng, start);
-        let templates = ["Slice the {o}.", "Cut the {o} into slices with the knife.", "Use the knife to cut up the {o}."];
+        let templates = [
+            "Slice the {o}.",
+            "Cut the {o} into slices with the knife.",
+            "Use the knife to cut up the {o}.",
+        ];
         let text = special_text(rng, &templates, object);
         let i = b.subgoal("SliceObject", &[object], text);
         b.act(i, "SliceObject", &object_id, None);
@@ -247,7 +395,12 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         b.act(i, "PutObject", &knife_id, Some(&counter_id));
         object_id = format!("{object_id}|{object}Sliced_1");
     }
-    let pickup = |b: &mut Builder, rng: &mut SeededRng, obj: &str, obj_id: &str, from: &str, from_id: &str| {
+    let pickup = |b: &mut Builder,
+                  rng: &mut SeededRng,
+                  obj: &str,
+                  obj_id: &str,
+                  from: &str,
+                  from_id: &str| {
         b.nav(rng, from);
         let text = pickup_text(rng, obj, from);
         let i = b.subgoal("PickupObject", &[obj], text);
@@ -259,7 +412,13 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
             b.act(i, "PickupObject", obj_id, None);
         }
     };
-    let put = |b: &mut Builder, rng: &mut SeededRng, obj: &str, obj_id: &str, into: &str, into_id: &str, walk: bool| {
+    let put = |b: &mut Builder,
+               rng: &mut SeededRng,
+               obj: &str,
+               obj_id: &str,
+               into: &str,
+               into_id: &str,
+               walk: bool| {
         if walk {
             b.nav(rng, into);
         }
@@ -277,11 +436,37 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
     let mut toggle = String::new();
     pickup(&mut b, rng, object, &object_id, start, &start_id);
     match task_type {
-        TaskType::PickHeatThenPlace | TaskType::PickCoolThenPlace | TaskType::PickCleanThenPlace => {
+        TaskType::PickHeatThenPlace
+        | TaskType::PickCoolThenPlace
+        | TaskType::PickCleanThenPlace => {
             let (appliance, subgoal, templates): (&str, &str, &[&str]) = match task_type {
-                TaskType::PickHeatThenPlace => ("Microwave", "HeatObject", &["Heat the {o} in the microwave.", "Warm the {o} up in the microwave, then take it out.", "Cook the {o} in the microwave and remove it."]),
-                TaskType::PickCoolThenPlace => ("Fridge", "CoolObject", &["Chill the {o} in the fridge.", "Put the {o} in the refrigerator to cool it, then take it out.", "Cool the {o} down in the fridge."]),
-                _ => ("SinkBasin", "CleanObject", &["Rinse the {o} in the sink.", "Wash the {o} off under the faucet.", "Clean the {o} in the sink, then pick it back up."]),
+                TaskType::PickHeatThenPlace => (
+                    "Microwave",
+                    "HeatObject",
+                    &[
+                        "Heat the {o} in the microwave.",
+                        "Warm the {o} up in the microwave, then take it out.",
+                        "Cook the {o} in the microwave and remove it.",
+                    ],
+                ),
+                TaskType::PickCoolThenPlace => (
+                    "Fridge",
+                    "CoolObject",
+                    &[
+                        "Chill the {o} in the fridge.",
+                        "Put the {o} in the refrigerator to cool it, then take it out.",
+                        "Cool the {o} down in the fridge.",
+                    ],
+                ),
+                _ => (
+                    "SinkBasin",
+                    "CleanObject",
+                    &[
+                        "Rinse the {o} in the sink.",
+                        "Wash the {o} off under the faucet.",
+                        "Clean the {o} in the sink, then pick it back up.",
+                    ],
+                ),
             };
             let appliance_id = object_id_for(appliance, rng);
             b.nav(rng, appliance);
@@ -289,14 +474,38 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
             let i = b.subgoal(subgoal, &[object], text);
             match subgoal {
                 "HeatObject" => {
-                    for (a, r) in [("OpenObject", None), ("PutObject", Some(appliance_id.as_str())), ("CloseObject", None), ("ToggleObjectOn", None), ("ToggleObjectOff", None), ("OpenObject", None), ("PickupObject", None), ("CloseObject", None)] {
-                        let o = if matches!(a, "PutObject" | "PickupObject") { object_id.as_str() } else { appliance_id.as_str() };
+                    for (a, r) in [
+                        ("OpenObject", None),
+                        ("PutObject", Some(appliance_id.as_str())),
+                        ("CloseObject", None),
+                        ("ToggleObjectOn", None),
+                        ("ToggleObjectOff", None),
+                        ("OpenObject", None),
+                        ("PickupObject", None),
+                        ("CloseObject", None),
+                    ] {
+                        let o = if matches!(a, "PutObject" | "PickupObject") {
+                            object_id.as_str()
+                        } else {
+                            appliance_id.as_str()
+                        };
                         b.act(i, a, o, r);
                     }
                 }
                 "CoolObject" => {
-                    for (a, r) in [("OpenObject", None), ("PutObject", Some(appliance_id.as_str())), ("CloseObject", None), ("OpenObject", None), ("PickupObject", None), ("CloseObject", None)] {
-                        let o = if matches!(a, "PutObject" | "PickupObject") { object_id.as_str() } else { appliance_id.as_str() };
+                    for (a, r) in [
+                        ("OpenObject", None),
+                        ("PutObject", Some(appliance_id.as_str())),
+                        ("CloseObject", None),
+                        ("OpenObject", None),
+                        ("PickupObject", None),
+                        ("CloseObject", None),
+                    ] {
+                        let o = if matches!(a, "PutObject" | "PickupObject") {
+                            object_id.as_str()
+                        } else {
+                            appliance_id.as_str()
+                        };
                         b.act(i, a, o, r);
                     }
                 }
@@ -319,21 +528,45 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
             toggle = lamp.to_string();
             let lamp_id = object_id_for(lamp, rng);
             b.nav(rng, lamp);
-            let text = special_text(rng, &["Turn on the {o}.", "Switch the {o} on.", "Turn the {o} on to look at it."], lamp);
+            let text = special_text(
+                rng,
+                &[
+                    "Turn on the {o}.",
+                    "Switch the {o} on.",
+                    "Turn the {o} on to look at it.",
+                ],
+                lamp,
+            );
             let i = b.subgoal("ToggleObject", &[lamp], text);
             b.act(i, "ToggleObjectOn", &lamp_id, None);
         }
         TaskType::PickAndPlaceWithMovableRecep => {
             let container = pick(rng, &["Bowl", "Mug", "Cup", "Plate", "Pan", "Pot"]);
-            let container = if accepts(container, object) { container } else { "Bowl" };
+            let container = if accepts(container, object) {
+                container
+            } else {
+                "Bowl"
+            };
             mrecep = container.to_string();
             let container_id = new_object_id(container, rng);
             b.nav(rng, container);
-            put(&mut b, rng, object, &object_id, container, &container_id, false);
+            put(
+                &mut b,
+                rng,
+                object,
+                &object_id,
+                container,
+                &container_id,
+                false,
+            );
             let text = pickup_text(rng, container, "CounterTop");
             let i = b.subgoal("PickupObject", &[container], text);
             b.act(i, "PickupObject", &container_id, None);
-            let targets: Vec<&str> = RECEPTACLES.iter().copied().filter(|r| accepts(r, container)).collect();
+            let targets: Vec<&str> = RECEPTACLES
+                .iter()
+                .copied()
+                .filter(|r| accepts(r, container))
+                .collect();
             let t = pick(rng, &targets);
             target = t;
             let target_id = object_id_for(t, rng);
@@ -358,17 +591,45 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
     }
     let goal_templates: &[&str] = match task_type {
         TaskType::PickAndPlaceSimple => &["Put a {o} on the {r}.", "Move the {o} to the {r}."],
-        TaskType::PickTwoObjAndPlace => &["Put two {o}s on the {r}.", "Place both {o}s in the {r}."],
-        TaskType::LookAtObjInLight => &["Look at the {o} under the lamp.", "Examine a {o} by the light."],
-        TaskType::PickCleanThenPlace => &["Put a clean {o} on the {r}.", "Wash a {o} and put it in the {r}."],
-        TaskType::PickHeatThenPlace => &["Put a hot {o} on the {r}.", "Heat a {o} and place it in the {r}."],
-        TaskType::PickCoolThenPlace => &["Put a cold {o} on the {r}.", "Chill a {o} and put it in the {r}."],
-        TaskType::PickAndPlaceWithMovableRecep => &["Put a {o} in a {m} on the {r}.", "Move a {m} holding a {o} to the {r}."],
+        TaskType::PickTwoObjAndPlace => {
+            &["Put two {o}s on the {r}.", "Place both {o}s in the {r}."]
+        }
+        TaskType::LookAtObjInLight => &[
+            "Look at the {o} under the lamp.",
+            "Examine a {o} by the light.",
+        ],
+        TaskType::PickCleanThenPlace => &[
+            "Put a clean {o} on the {r}.",
+            "Wash a {o} and put it in the {r}.",
+        ],
+        TaskType::PickHeatThenPlace => &[
+            "Put a hot {o} on the {r}.",
+            "Heat a {o} and place it in the {r}.",
+        ],
+        TaskType::PickCoolThenPlace => &[
+            "Put a cold {o} on the {r}.",
+            "Chill a {o} and put it in the {r}.",
+        ],
+        TaskType::PickAndPlaceWithMovableRecep => &[
+            "Put a {o} in a {m} on the {r}.",
+            "Move a {m} holding a {o} to the {r}.",
+        ],
     };
     let mut anns = Vec::new();
     for a in 0..n_annotations {
-        let goal = fill(pick(rng, goal_templates), &[("{o}", &phrase(object, rng)), ("{r}", &phrase(target, rng)), ("{m}", &phrase(&mrecep, rng))]);
-        let mut descs: Vec<String> = b.sentences.iter().map(|s| s[(a + rng.below(2)) % s.len()].clone()).collect();
+        let goal = fill(
+            pick(rng, goal_templates),
+            &[
+                ("{o}", &phrase(object, rng)),
+                ("{r}", &phrase(target, rng)),
+                ("{m}", &phrase(&mrecep, rng)),
+            ],
+        );
+        let mut descs: Vec<String> = b
+            .sentences
+            .iter()
+            .map(|s| s[(a + rng.below(2)) % s.len()].clone())
+            .collect();
         // Rarely, an annotator writes one instruction fewer than there are subgoals.
         if rng.below(40) == 0 {
             descs.pop();
@@ -385,7 +646,11 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         if toggle.is_empty() { target } else { &toggle },
         scene_num
     );
-    let trial = format!("trial_T20260101_{:06}_{:06}", rng.below(1_000_000), rng.below(1_000_000));
+    let trial = format!(
+        "trial_T20260101_{:06}_{:06}",
+        rng.below(1_000_000),
+        rng.below(1_000_000)
+    );
     let n_low = b.low.len();
     let json = json!({
         "task_id": trial,
@@ -429,7 +694,11 @@ pub fn generate(config: &SyntheticConfig) -> Vec<SyntheticTrajectory> {
         for i in 0..*n {
             let task_type = TaskType::ALL[i % TaskType::ALL.len()];
             let (key, json) = generate_one(&mut rng, task_type, config.annotations);
-            out.push(SyntheticTrajectory { split: split.clone(), key, json });
+            out.push(SyntheticTrajectory {
+                split: split.clone(),
+                key,
+                json,
+            });
         }
     }
     out
@@ -442,8 +711,13 @@ pub fn write_root(root: &Path, trajectories: &[SyntheticTrajectory]) -> std::io:
     for t in trajectories {
         let dir = root.join("json_2.1.0").join(&t.split).join(&t.key);
         fs::create_dir_all(&dir)?;
-        fs::write(dir.join("traj_data.json"), serde_json::to_vec_pretty(&t.json)?)?;
-        let n_anns = t.json["turk_annotations"]["anns"].as_array().map_or(0, |a| a.len());
+        fs::write(
+            dir.join("traj_data.json"),
+            serde_json::to_vec_pretty(&t.json)?,
+        )?;
+        let n_anns = t.json["turk_annotations"]["anns"]
+            .as_array()
+            .map_or(0, |a| a.len());
         let entries = splits.entry(t.split.clone()).or_insert_with(|| json!([]));
         if let Some(list) = entries.as_array_mut() {
             for r in 0..n_anns {
@@ -456,5 +730,8 @@ pub fn write_root(root: &Path, trajectories: &[SyntheticTrajectory]) -> std::io:
         json!([{"task": "pick_and_place_simple-Mug-None-Desk-308/trial_T20260101_000000_000000", "repeat_idx": 0}]),
     );
     fs::create_dir_all(root.join("splits"))?;
-    fs::write(root.join("splits").join("oct21.json"), serde_json::to_vec_pretty(&Value::Object(splits))?)
+    fs::write(
+        root.join("splits").join("oct21.json"),
+        serde_json::to_vec_pretty(&Value::Object(splits))?,
+    )
 }

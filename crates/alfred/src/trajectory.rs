@@ -139,13 +139,18 @@ pub struct Annotation {
 impl Trajectory {
     /// Subgoals other than the final NoOp.
     pub fn n_steps(&self) -> usize {
-        self.subgoals.iter().filter(|s| s.kind != SubgoalKind::NoOp).count()
+        self.subgoals
+            .iter()
+            .filter(|s| s.kind != SubgoalKind::NoOp)
+            .count()
     }
 
     /// The first interaction action of subgoal `index`, if it is an interaction subgoal.
     pub fn first_interaction(&self, index: usize) -> Option<&LowStep> {
         let subgoal = self.subgoals.get(index)?;
-        self.low_actions[subgoal.low.clone()].iter().find(|s| s.action.is_interaction())
+        self.low_actions[subgoal.low.clone()]
+            .iter()
+            .find(|s| s.action.is_interaction())
     }
 }
 
@@ -160,7 +165,10 @@ pub(crate) fn validate(
 ) -> Result<Trajectory, Problem> {
     let problem = |field: String, message: String| Problem::new(path, field, message);
     if plan_required && raw.plan.is_none() {
-        return Err(problem("plan".into(), "missing field `plan` (only test splits may omit it)".into()));
+        return Err(problem(
+            "plan".into(),
+            "missing field `plan` (only test splits may omit it)".into(),
+        ));
     }
     let task_type = match &raw.task_type {
         Some(name) => Some(
@@ -190,16 +198,25 @@ pub(crate) fn validate(
             if high.high_idx != i {
                 return Err(problem(
                     format!("plan.high_pddl[{i}].high_idx"),
-                    format!("is {}, expected {i}: high_idx must run 0..n-1 without gaps", high.high_idx),
+                    format!(
+                        "is {}, expected {i}: high_idx must run 0..n-1 without gaps",
+                        high.high_idx
+                    ),
                 ));
             }
             let kind = SubgoalKind::from_alfred(&high.discrete_action.action).map_err(|e| {
-                problem(format!("plan.high_pddl[{i}].discrete_action.action"), e.to_string())
+                problem(
+                    format!("plan.high_pddl[{i}].discrete_action.action"),
+                    e.to_string(),
+                )
             })?;
             subgoals.push(Subgoal {
                 kind,
                 args: high.discrete_action.args.clone(),
-                location: high.planner_action.as_ref().and_then(|p| p.location.clone()),
+                location: high
+                    .planner_action
+                    .as_ref()
+                    .and_then(|p| p.location.clone()),
                 low: 0..0,
             });
         }
@@ -242,20 +259,29 @@ pub(crate) fn validate(
             }
         } else {
             let n = low_actions.len();
-            subgoals.push(Subgoal { kind: SubgoalKind::NoOp, args: vec![], location: None, low: n..n });
+            subgoals.push(Subgoal {
+                kind: SubgoalKind::NoOp,
+                args: vec![],
+                location: None,
+                low: n..n,
+            });
             noop_appended = true;
         }
     }
 
-    let n_steps = subgoals.iter().filter(|s| s.kind != SubgoalKind::NoOp).count();
+    let n_steps = subgoals
+        .iter()
+        .filter(|s| s.kind != SubgoalKind::NoOp)
+        .count();
     let n_annotations_in_file = raw.turk_annotations.anns.len();
     let mut annotations = Vec::new();
     for (a, ann) in raw.turk_annotations.anns.into_iter().enumerate() {
         match align(ann, a, n_steps, subgoals.is_empty()) {
             Ok(annotation) => annotations.push(annotation),
-            Err((field, message)) => {
-                problems.push(Problem { file_skipped: false, ..problem(field, message) })
-            }
+            Err((field, message)) => problems.push(Problem {
+                file_skipped: false,
+                ..problem(field, message)
+            }),
         }
     }
     let scene = raw.scene;
@@ -284,7 +310,11 @@ pub(crate) fn validate(
                     rotation: [p.rotation.x, p.rotation.y, p.rotation.z],
                 })
                 .collect(),
-            object_toggles: scene.object_toggles.into_iter().map(|t| (t.object_type, t.is_on)).collect(),
+            object_toggles: scene
+                .object_toggles
+                .into_iter()
+                .map(|t| (t.object_type, t.is_on))
+                .collect(),
             dirty_and_empty: scene.dirty_and_empty.unwrap_or(false),
         },
         subgoals,
@@ -316,13 +346,19 @@ fn low_step(
     if low.high_idx >= n_subgoals {
         return Err(problem(
             format!("plan.low_actions[{j}].high_idx"),
-            format!("is {}, but the plan has {n_subgoals} subgoals", low.high_idx),
+            format!(
+                "is {}, but the plan has {n_subgoals} subgoals",
+                low.high_idx
+            ),
         ));
     }
     if low.high_idx < previous_high {
         return Err(problem(
             format!("plan.low_actions[{j}].high_idx"),
-            format!("is {}, after {previous_high}: low actions must follow subgoal order", low.high_idx),
+            format!(
+                "is {}, after {previous_high}: low actions must follow subgoal order",
+                low.high_idx
+            ),
         ));
     }
     if action.is_interaction() && low.api_action.object_id.is_none() {
@@ -348,16 +384,39 @@ fn low_step(
     })
 }
 
-fn align(ann: RawAnn, a: usize, n_steps: usize, no_plan: bool) -> Result<Annotation, (String, String)> {
+fn align(
+    ann: RawAnn,
+    a: usize,
+    n_steps: usize,
+    no_plan: bool,
+) -> Result<Annotation, (String, String)> {
     let n = ann.high_descs.len();
-    let text = TaskDescription { goal: ann.task_desc, instructions: ann.high_descs };
+    let text = TaskDescription {
+        goal: ann.task_desc,
+        instructions: ann.high_descs,
+    };
     if no_plan {
-        return Ok(Annotation { repeat_idx: a, text, subgoal_of: vec![], merged_last: false });
+        return Ok(Annotation {
+            repeat_idx: a,
+            text,
+            subgoal_of: vec![],
+            merged_last: false,
+        });
     }
     if n == n_steps {
-        Ok(Annotation { repeat_idx: a, text, subgoal_of: (0..n).collect(), merged_last: false })
+        Ok(Annotation {
+            repeat_idx: a,
+            text,
+            subgoal_of: (0..n).collect(),
+            merged_last: false,
+        })
     } else if n + 1 == n_steps && n >= 1 {
-        Ok(Annotation { repeat_idx: a, text, subgoal_of: (0..n).collect(), merged_last: true })
+        Ok(Annotation {
+            repeat_idx: a,
+            text,
+            subgoal_of: (0..n).collect(),
+            merged_last: true,
+        })
     } else {
         Err((
             format!("turk_annotations.anns[{a}].high_descs"),

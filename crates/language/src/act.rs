@@ -15,7 +15,10 @@ fn exp_approx(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
     let n = (x * LOG2E + ROUND) - ROUND;
     let r = x - n * LN2_HI - n * LN2_LO;
-    let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
     let scale = f32::from_bits(((n as i32 + 127) << 23) as u32);
     p * scale
 }
@@ -59,7 +62,14 @@ fn lstm_row_body(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
 /// the incoming gradients, writes the pre-activation gate gradients and updates `dc` to the
 /// gradient of the previous cell state.
 #[inline(always)]
-fn lstm_row_backward_body(gates: &[f32], c: &[f32], c_prev: &[f32], dh: &[f32], dc: &mut [f32], dg: &mut [f32]) {
+fn lstm_row_backward_body(
+    gates: &[f32],
+    c: &[f32],
+    c_prev: &[f32],
+    dh: &[f32],
+    dc: &mut [f32],
+    dg: &mut [f32],
+) {
     let n = dc.len();
     let (gi, rest) = gates.split_at(n);
     let (gf, rest) = rest.split_at(n);
@@ -117,7 +127,10 @@ mod tests {
         for i in -800..=800 {
             let x = i as f32 / 10.0;
             let (got, want) = (super::exp_approx(x), x.exp());
-            assert!(((got - want) / want).abs() < 3e-7, "exp({x}) = {got}, want {want}");
+            assert!(
+                ((got - want) / want).abs() < 3e-7,
+                "exp({x}) = {got}, want {want}"
+            );
         }
     }
 

@@ -21,7 +21,12 @@ pub struct AdamConfig {
 
 impl Default for AdamConfig {
     fn default() -> AdamConfig {
-        AdamConfig { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+        AdamConfig {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
     }
 }
 
@@ -43,9 +48,18 @@ impl Adam {
     /// Adam over `vars` (sorted by name so the state file is stable).
     pub fn new(mut vars: Vec<(String, Var)>, config: AdamConfig) -> Result<Adam> {
         vars.sort_by(|a, b| a.0.cmp(&b.0));
-        let m: Vec<Vec<f32>> = vars.iter().map(|(_, v)| vec![0f32; v.elem_count()]).collect();
+        let m: Vec<Vec<f32>> = vars
+            .iter()
+            .map(|(_, v)| vec![0f32; v.elem_count()])
+            .collect();
         let v = m.clone();
-        Ok(Adam { vars, m, v, step: 0, config })
+        Ok(Adam {
+            vars,
+            m,
+            v,
+            step: 0,
+            config,
+        })
     }
 
     /// Steps taken so far.
@@ -56,7 +70,12 @@ impl Adam {
     /// One update from the gradients; variables without a gradient are left alone.
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
         self.step += 1;
-        let AdamConfig { lr, beta1, beta2, eps } = self.config;
+        let AdamConfig {
+            lr,
+            beta1,
+            beta2,
+            eps,
+        } = self.config;
         let bias1 = 1.0 - beta1.powi(self.step as i32);
         let bias2 = 1.0 - beta2.powi(self.step as i32);
         let (b1, b2) = (beta1 as f32, beta2 as f32);
@@ -64,7 +83,9 @@ impl Adam {
         let step_size = (lr * bias2.sqrt() / bias1) as f32;
         let eps_hat = (eps * bias2.sqrt()) as f32;
         for (i, (_, var)) in self.vars.iter().enumerate() {
-            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            let Some(g) = grads.get(var.as_tensor()) else {
+                continue;
+            };
             let g = g.flatten_all()?.to_vec1::<f32>()?;
             let mut w = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
             let (m, v) = (&mut self.m[i], &mut self.v[i]);
@@ -82,30 +103,58 @@ impl Adam {
     pub fn state(&self) -> Result<HashMap<String, Tensor>> {
         let mut state = HashMap::new();
         for (i, (name, var)) in self.vars.iter().enumerate() {
-            state.insert(format!("m.{name}"), Tensor::from_slice(&self.m[i], var.shape(), var.device())?);
-            state.insert(format!("v.{name}"), Tensor::from_slice(&self.v[i], var.shape(), var.device())?);
+            state.insert(
+                format!("m.{name}"),
+                Tensor::from_slice(&self.m[i], var.shape(), var.device())?,
+            );
+            state.insert(
+                format!("v.{name}"),
+                Tensor::from_slice(&self.v[i], var.shape(), var.device())?,
+            );
         }
-        let device = self.vars.first().map(|(_, v)| v.device().clone()).unwrap_or(candle_core::Device::Cpu);
-        state.insert("step".to_string(), Tensor::new(&[self.step as u32], &device)?);
+        let device = self
+            .vars
+            .first()
+            .map(|(_, v)| v.device().clone())
+            .unwrap_or(candle_core::Device::Cpu);
+        state.insert(
+            "step".to_string(),
+            Tensor::new(&[self.step as u32], &device)?,
+        );
         Ok(state)
     }
 
     /// Restores the state written by [`Adam::state`] (saved with `candle_core::safetensors`).
     pub fn load_state(&mut self, path: &Path) -> std::result::Result<(), crate::LanguageError> {
-        let bad = |message: String| crate::LanguageError::Checkpoint { path: path.to_path_buf(), message };
-        let device = self.vars.first().map(|(_, v)| v.device().clone()).unwrap_or(candle_core::Device::Cpu);
+        let bad = |message: String| crate::LanguageError::Checkpoint {
+            path: path.to_path_buf(),
+            message,
+        };
+        let device = self
+            .vars
+            .first()
+            .map(|(_, v)| v.device().clone())
+            .unwrap_or(candle_core::Device::Cpu);
         let state = candle_core::safetensors::load(path, &device)?;
         for (i, (name, var)) in self.vars.iter().enumerate() {
             for (slot, prefix) in [(&mut self.m[i], "m"), (&mut self.v[i], "v")] {
                 let key = format!("{prefix}.{name}");
-                let t = state.get(&key).ok_or_else(|| bad(format!("optimizer tensor {key} is missing")))?;
+                let t = state
+                    .get(&key)
+                    .ok_or_else(|| bad(format!("optimizer tensor {key} is missing")))?;
                 if t.dims() != var.dims() {
-                    return Err(bad(format!("optimizer tensor {key} has shape {:?}, the model {:?}", t.dims(), var.dims())));
+                    return Err(bad(format!(
+                        "optimizer tensor {key} has shape {:?}, the model {:?}",
+                        t.dims(),
+                        var.dims()
+                    )));
                 }
                 *slot = t.flatten_all()?.to_vec1::<f32>()?;
             }
         }
-        let step = state.get("step").ok_or_else(|| bad("optimizer tensor step is missing".into()))?;
+        let step = state
+            .get("step")
+            .ok_or_else(|| bad("optimizer tensor step is missing".into()))?;
         self.step = step.to_vec1::<u32>()?.first().copied().unwrap_or(0) as usize;
         Ok(())
     }

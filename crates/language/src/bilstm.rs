@@ -49,10 +49,21 @@ pub struct BiLstm {
 fn direction(input: usize, hidden: usize, suffix: &str, vb: &VarBuilder) -> Result<Direction> {
     // PyTorch's initialisation: U(-1/sqrt(H), 1/sqrt(H)) for every weight and bias.
     let bound = 1.0 / (hidden as f64).sqrt();
-    let init = Init::Uniform { lo: -bound, up: bound };
+    let init = Init::Uniform {
+        lo: -bound,
+        up: bound,
+    };
     Ok(Direction {
-        weight_ih: vb.get_with_hints((4 * hidden, input), &format!("weight_ih_l0{suffix}"), init)?,
-        weight_hh: vb.get_with_hints((4 * hidden, hidden), &format!("weight_hh_l0{suffix}"), init)?,
+        weight_ih: vb.get_with_hints(
+            (4 * hidden, input),
+            &format!("weight_ih_l0{suffix}"),
+            init,
+        )?,
+        weight_hh: vb.get_with_hints(
+            (4 * hidden, hidden),
+            &format!("weight_hh_l0{suffix}"),
+            init,
+        )?,
         bias_ih: vb.get_with_hints(4 * hidden, &format!("bias_ih_l0{suffix}"), init)?,
         bias_hh: vb.get_with_hints(4 * hidden, &format!("bias_hh_l0{suffix}"), init)?,
     })
@@ -61,7 +72,10 @@ fn direction(input: usize, hidden: usize, suffix: &str, vb: &VarBuilder) -> Resu
 /// Builds a BiLSTM from `input` features to `hidden` per direction.
 pub fn bilstm(input: usize, hidden: usize, vb: VarBuilder) -> Result<BiLstm> {
     Ok(BiLstm {
-        directions: [direction(input, hidden, "", &vb)?, direction(input, hidden, "_reverse", &vb)?],
+        directions: [
+            direction(input, hidden, "", &vb)?,
+            direction(input, hidden, "_reverse", &vb)?,
+        ],
         hidden,
     })
 }

@@ -25,11 +25,17 @@ pub const CONFIG_FILE: &str = "config.json";
 pub const MANIFEST_FILE: &str = "manifest.json";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> LanguageError + '_ {
-    move |source| LanguageError::Io { path: path.to_path_buf(), source }
+    move |source| LanguageError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
     name.push(".tmp");
     path.with_file_name(name)
 }
@@ -46,18 +52,27 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LanguageError> {
 
 /// Writes a JSON value atomically.
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), LanguageError> {
-    let bytes = serde_json::to_vec_pretty(value).map_err(|source| LanguageError::Json { path: path.to_path_buf(), source })?;
+    let bytes = serde_json::to_vec_pretty(value).map_err(|source| LanguageError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
     write_atomic(path, &bytes)
 }
 
 /// Reads a JSON file, naming the file on error.
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, LanguageError> {
     let bytes = fs::read(path).map_err(io(path))?;
-    serde_json::from_slice(&bytes).map_err(|source| LanguageError::Json { path: path.to_path_buf(), source })
+    serde_json::from_slice(&bytes).map_err(|source| LanguageError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Saves tensors as safetensors atomically.
-pub fn save_tensors(path: &Path, tensors: &std::collections::HashMap<String, candle_core::Tensor>) -> Result<(), LanguageError> {
+pub fn save_tensors(
+    path: &Path,
+    tensors: &std::collections::HashMap<String, candle_core::Tensor>,
+) -> Result<(), LanguageError> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(io(parent))?;
     }
@@ -68,7 +83,12 @@ pub fn save_tensors(path: &Path, tensors: &std::collections::HashMap<String, can
 
 /// Writes a component's weights, config and manifest under `dir`; the manifest goes last, so a
 /// folder with a manifest always holds a complete checkpoint.
-pub fn save_checkpoint(dir: &Path, varmap: &VarMap, config: &impl Serialize, manifest: &Manifest) -> Result<(), LanguageError> {
+pub fn save_checkpoint(
+    dir: &Path,
+    varmap: &VarMap,
+    config: &impl Serialize,
+    manifest: &Manifest,
+) -> Result<(), LanguageError> {
     let tensors = varmap
         .data()
         .lock()
@@ -83,18 +103,35 @@ pub fn save_checkpoint(dir: &Path, varmap: &VarMap, config: &impl Serialize, man
 
 /// Reads and checks a component's manifest: right component, known format, and (when given)
 /// the vocabulary hash the caller will encode text with.
-pub fn read_manifest(dir: &Path, component: &str, vocab_hash: Option<&str>) -> Result<Manifest, LanguageError> {
+pub fn read_manifest(
+    dir: &Path,
+    component: &str,
+    vocab_hash: Option<&str>,
+) -> Result<Manifest, LanguageError> {
     let path = dir.join(MANIFEST_FILE);
     if !path.is_file() {
-        return Err(LanguageError::Checkpoint { path, message: "manifest.json is missing: not a checkpoint folder, or an unfinished one".into() });
+        return Err(LanguageError::Checkpoint {
+            path,
+            message: "manifest.json is missing: not a checkpoint folder, or an unfinished one"
+                .into(),
+        });
     }
     let manifest: Manifest = read_json(&path)?;
-    let bad = |message: String| LanguageError::Checkpoint { path: path.clone(), message };
+    let bad = |message: String| LanguageError::Checkpoint {
+        path: path.clone(),
+        message,
+    };
     if manifest.component != component {
-        return Err(bad(format!("holds component {:?}, expected {component:?}", manifest.component)));
+        return Err(bad(format!(
+            "holds component {:?}, expected {component:?}",
+            manifest.component
+        )));
     }
     if manifest.format_version != MANIFEST_FORMAT_VERSION {
-        return Err(bad(format!("format_version {} is not the supported {MANIFEST_FORMAT_VERSION}", manifest.format_version)));
+        return Err(bad(format!(
+            "format_version {} is not the supported {MANIFEST_FORMAT_VERSION}",
+            manifest.format_version
+        )));
     }
     if let Some(hash) = vocab_hash {
         if manifest.vocab_hash != hash {
@@ -112,21 +149,39 @@ pub fn read_manifest(dir: &Path, component: &str, vocab_hash: Option<&str>) -> R
 pub fn load_weights(dir: &Path, varmap: &VarMap) -> Result<(), LanguageError> {
     let path = dir.join(MODEL_FILE);
     if !path.is_file() {
-        return Err(LanguageError::Checkpoint { path, message: "model.safetensors is missing".into() });
+        return Err(LanguageError::Checkpoint {
+            path,
+            message: "model.safetensors is missing".into(),
+        });
     }
-    let bad = |message: String| LanguageError::Checkpoint { path: path.clone(), message };
-    let tensors = candle_core::safetensors::load(&path, &Device::Cpu).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let bad = |message: String| LanguageError::Checkpoint {
+        path: path.clone(),
+        message,
+    };
+    let tensors = candle_core::safetensors::load(&path, &Device::Cpu)
+        .map_err(|e| bad(format!("cannot read: {e}")))?;
     let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     for (name, var) in data.iter() {
-        let t = tensors.get(name).ok_or_else(|| bad(format!("tensor {name} is missing (the model expects shape {:?})", var.dims())))?;
+        let t = tensors.get(name).ok_or_else(|| {
+            bad(format!(
+                "tensor {name} is missing (the model expects shape {:?})",
+                var.dims()
+            ))
+        })?;
         if t.dims() != var.dims() {
-            return Err(bad(format!("tensor {name} has shape {:?}, but the model expects {:?}", t.dims(), var.dims())));
+            return Err(bad(format!(
+                "tensor {name} has shape {:?}, but the model expects {:?}",
+                t.dims(),
+                var.dims()
+            )));
         }
         var.set(&t.to_device(var.device())?.to_dtype(var.dtype())?)?;
     }
     let known: BTreeSet<&String> = data.keys().collect();
     if let Some(extra) = tensors.keys().find(|k| !known.contains(k)) {
-        return Err(bad(format!("tensor {extra} is not part of the model (another configuration?)")));
+        return Err(bad(format!(
+            "tensor {extra} is not part of the model (another configuration?)"
+        )));
     }
     Ok(())
 }

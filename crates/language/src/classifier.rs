@@ -35,8 +35,17 @@ pub fn text_classifier(config: &ClassifierConfig, vb: VarBuilder) -> Result<Text
     let encoder = instruction_encoder(&config.encoder, vb.pp("encoder"))?;
     let mut head = Vec::new();
     let mut width = config.encoder.output_size();
-    for (i, &next) in config.head_hidden.iter().chain(std::iter::once(&config.n_classes)).enumerate() {
-        head.push(candle_nn::linear(width, next, vb.pp("head").pp(i.to_string()))?);
+    for (i, &next) in config
+        .head_hidden
+        .iter()
+        .chain(std::iter::once(&config.n_classes))
+        .enumerate()
+    {
+        head.push(candle_nn::linear(
+            width,
+            next,
+            vb.pp("head").pp(i.to_string()),
+        )?);
         width = next;
     }
     Ok(TextClassifier { encoder, head })
@@ -109,7 +118,12 @@ pub struct EpochReport {
 /// The batches of one epoch: shuffled, then grouped by length within windows of 50 batches so
 /// little padding is computed, then the batch order shuffled again. Deterministic per
 /// (seed, epoch).
-pub fn epoch_batches(examples: &[LabeledText], batch_size: usize, seed: u64, epoch: usize) -> Vec<Vec<usize>> {
+pub fn epoch_batches(
+    examples: &[LabeledText],
+    batch_size: usize,
+    seed: u64,
+    epoch: usize,
+) -> Vec<Vec<usize>> {
     let mut rng = SeededRng::derive(seed, epoch as u64);
     let mut order: Vec<usize> = (0..examples.len()).collect();
     rng.shuffle(&mut order);
@@ -124,14 +138,24 @@ pub fn epoch_batches(examples: &[LabeledText], batch_size: usize, seed: u64, epo
 }
 
 /// One forward and backward pass and one Adam update; returns the loss and the correct count.
-pub fn train_step(model: &TextClassifier, adam: &mut Adam, batch: &[&LabeledText], device: &Device) -> Result<(f32, usize)> {
+pub fn train_step(
+    model: &TextClassifier,
+    adam: &mut Adam,
+    batch: &[&LabeledText],
+    device: &Device,
+) -> Result<(f32, usize)> {
     let ids: Vec<&[u32]> = batch.iter().map(|e| e.ids.as_slice()).collect();
     let tokens = TokenBatch::new(&ids, 0, device)?;
     let labels: Vec<u32> = batch.iter().map(|e| e.label).collect();
     let labels = Tensor::new(labels.as_slice(), device)?;
     let logits = model.logits(&tokens)?;
     let loss = candle_nn::loss::cross_entropy(&logits, &labels)?;
-    let correct = logits.argmax(D::Minus1)?.eq(&labels)?.to_dtype(DType::U32)?.sum_all()?.to_scalar::<u32>()?;
+    let correct = logits
+        .argmax(D::Minus1)?
+        .eq(&labels)?
+        .to_dtype(DType::U32)?
+        .sum_all()?
+        .to_scalar::<u32>()?;
     let grads = loss.backward()?;
     adam.step(&grads)?;
     Ok((loss.to_scalar::<f32>()?, correct as usize))
@@ -148,9 +172,15 @@ pub fn train_epoch(
     progress: &mut dyn FnMut(usize, usize, f32),
 ) -> std::result::Result<EpochReport, LanguageError> {
     if examples.is_empty() {
-        return Err(LanguageError::NoExamples { component: component.to_string() });
+        return Err(LanguageError::NoExamples {
+            component: component.to_string(),
+        });
     }
-    let decays = config.lr_decay_epochs.iter().filter(|&&e| e <= epoch).count();
+    let decays = config
+        .lr_decay_epochs
+        .iter()
+        .filter(|&&e| e <= epoch)
+        .count();
     adam.config.lr = config.adam.lr * config.lr_decay.powi(decays as i32);
     let start = Instant::now();
     let batches = epoch_batches(examples, config.batch_size, config.seed, epoch);
@@ -160,7 +190,12 @@ pub fn train_epoch(
         let batch: Vec<&LabeledText> = batch.iter().map(|&i| &examples[i]).collect();
         let (loss, ok) = train_step(model, adam, &batch, &device)?;
         if !loss.is_finite() {
-            return Err(LanguageError::NonFinite { component: component.to_string(), epoch, step: adam.steps(), loss });
+            return Err(LanguageError::NonFinite {
+                component: component.to_string(),
+                epoch,
+                step: adam.steps(),
+                loss,
+            });
         }
         loss_sum += f64::from(loss) * batch.len() as f64;
         correct += ok;
@@ -180,7 +215,11 @@ pub fn train_epoch(
 
 /// Predicted class and softmax probability of every text, in batches of `batch_size` (sorted by
 /// length internally; results come back in input order).
-pub fn predict(model: &TextClassifier, texts: &[Vec<u32>], batch_size: usize) -> Result<Vec<(u32, f32)>> {
+pub fn predict(
+    model: &TextClassifier,
+    texts: &[Vec<u32>],
+    batch_size: usize,
+) -> Result<Vec<(u32, f32)>> {
     let device = Device::Cpu;
     let mut order: Vec<usize> = (0..texts.len()).collect();
     order.sort_by_key(|&i| texts[i].len());
@@ -200,7 +239,11 @@ pub fn predict(model: &TextClassifier, texts: &[Vec<u32>], batch_size: usize) ->
 
 /// Builds a classifier with fresh weights seeded from `seed`, its tensors named
 /// `<component>.encoder.*` and `<component>.head.*`.
-pub fn init_classifier(config: &ClassifierConfig, component: &str, seed: u64) -> Result<(VarMap, TextClassifier)> {
+pub fn init_classifier(
+    config: &ClassifierConfig,
+    component: &str,
+    seed: u64,
+) -> Result<(VarMap, TextClassifier)> {
     let varmap = VarMap::new();
     let vb = crate::seeded::seeded_var_builder(&varmap, seed, &Device::Cpu);
     let model = text_classifier(config, vb.pp(component))?;

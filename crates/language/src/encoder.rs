@@ -44,7 +44,13 @@ pub struct TokenBatch {
 impl TokenBatch {
     /// Pads `sequences` to `max(longest, min_len, 1)` tokens.
     pub fn new(sequences: &[&[u32]], min_len: usize, device: &Device) -> Result<TokenBatch> {
-        let t = sequences.iter().map(|s| s.len()).max().unwrap_or(0).max(min_len).max(1);
+        let t = sequences
+            .iter()
+            .map(|s| s.len())
+            .max()
+            .unwrap_or(0)
+            .max(min_len)
+            .max(1);
         let b = sequences.len();
         let mut ids = vec![0u32; b * t];
         let mut mask = vec![0f32; b * t];
@@ -52,7 +58,10 @@ impl TokenBatch {
             ids[row * t..row * t + seq.len()].copy_from_slice(seq);
             mask[row * t..row * t + seq.len()].fill(1.0);
         }
-        Ok(TokenBatch { ids: Tensor::from_vec(ids, (b, t), device)?, mask: Tensor::from_vec(mask, (b, t), device)? })
+        Ok(TokenBatch {
+            ids: Tensor::from_vec(ids, (b, t), device)?,
+            mask: Tensor::from_vec(mask, (b, t), device)?,
+        })
     }
 }
 
@@ -83,7 +92,12 @@ pub fn instruction_encoder(config: &EncoderConfig, vb: VarBuilder) -> Result<Ins
     let lstm = bilstm(config.embedding, config.hidden, vb.pp("lstm"))?;
     // No bias: the softmax is shift-invariant, so a bias would never receive a gradient.
     let attention = candle_nn::linear_no_bias(config.output_size(), 1, vb.pp("attention"))?;
-    Ok(InstructionEncoder { embedding, lstm, attention, kernel: config.kernel })
+    Ok(InstructionEncoder {
+        embedding,
+        lstm,
+        attention,
+        kernel: config.kernel,
+    })
 }
 
 impl InstructionEncoder {
@@ -95,12 +109,17 @@ impl InstructionEncoder {
     /// Encodes a batch with an explicit recurrence kernel (tests compare the two).
     pub fn forward_with(&self, batch: &TokenBatch, kernel: LstmKernel) -> Result<Encoded> {
         let mask = batch.mask.to_dtype(DType::F32)?;
-        let embedded = candle_nn::Module::forward(&self.embedding, &batch.ids)?.broadcast_mul(&mask.unsqueeze(2)?)?;
+        let embedded = candle_nn::Module::forward(&self.embedding, &batch.ids)?
+            .broadcast_mul(&mask.unsqueeze(2)?)?;
         let tokens = self.lstm.forward(&embedded, &mask, kernel)?;
         let scores = linear_nd(&self.attention, &tokens)?.squeeze(2)?;
         let scores = (scores + ((&mask - 1.0)? * 1e30)?)?;
         let attention = candle_nn::ops::softmax(&scores, D::Minus1)?;
         let pooled = attention.unsqueeze(1)?.matmul(&tokens)?.squeeze(1)?;
-        Ok(Encoded { tokens, pooled, attention })
+        Ok(Encoded {
+            tokens,
+            pooled,
+            attention,
+        })
     }
 }

@@ -71,15 +71,35 @@ pub fn fused_bilstm(x: &Tensor, params: &Tensor, mask: &Tensor, hidden: usize) -
     let (_, _, input) = x.dims3()?;
     let dims = FusedDims { input, hidden };
     if params.dims1()? != dims.n_params() {
-        candle_core::bail!("fused bilstm: {} parameters, expected {} for input {input} and hidden {hidden}", params.dims1()?, dims.n_params());
+        candle_core::bail!(
+            "fused bilstm: {} parameters, expected {} for input {input} and hidden {hidden}",
+            params.dims1()?,
+            dims.n_params()
+        );
     }
     let x = x.contiguous()?;
     let params = params.contiguous()?;
     let mask = mask.contiguous()?;
     if x.track_op() || params.track_op() {
-        x.apply_op3(&params, &mask, FusedBiLstm { dims, save: true, saved: Mutex::new(None) })
+        x.apply_op3(
+            &params,
+            &mask,
+            FusedBiLstm {
+                dims,
+                save: true,
+                saved: Mutex::new(None),
+            },
+        )
     } else {
-        x.apply_op3_no_bwd(&params, &mask, &FusedBiLstm { dims, save: false, saved: Mutex::new(None) })
+        x.apply_op3_no_bwd(
+            &params,
+            &mask,
+            &FusedBiLstm {
+                dims,
+                save: false,
+                saved: Mutex::new(None),
+            },
+        )
     }
 }
 
@@ -146,12 +166,35 @@ fn time_of(d: usize, s: usize, t: usize) -> usize {
 }
 
 /// Forward recurrence of direction `d`: its output (B, T, H) and what backward needs.
-fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh: Shape3, save: bool) -> (Vec<f32>, DirSaved) {
+fn forward_direction(
+    d: usize,
+    x: &[f32],
+    params: &[f32],
+    lengths: &[usize],
+    sh: Shape3,
+    save: bool,
+) -> (Vec<f32>, DirSaved) {
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
     // W^T as strided views of the row-major weights, packed once for all time steps.
-    let w_ih_t = PackedB::new(View { data: &params[dims.w_ih(d)], rs: 1, cs: i_size }, i_size, g4);
-    let w_hh_t = PackedB::new(View { data: &params[dims.w_hh(d)], rs: 1, cs: h }, h, g4);
+    let w_ih_t = PackedB::new(
+        View {
+            data: &params[dims.w_ih(d)],
+            rs: 1,
+            cs: i_size,
+        },
+        i_size,
+        g4,
+    );
+    let w_hh_t = PackedB::new(
+        View {
+            data: &params[dims.w_hh(d)],
+            rs: 1,
+            cs: h,
+        },
+        h,
+        g4,
+    );
     let bias = &params[dims.bias(d)];
     let mut out = vec![0f32; b * t * h];
     let mut hs = vec![0f32; b * h];
@@ -170,7 +213,11 @@ fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh:
             row.copy_from_slice(bias);
         }
         // Rows b of x at this time step: offset time * I, stride T * I.
-        let x_t = View { data: &x[time * i_size..], rs: t * i_size, cs: 1 };
+        let x_t = View {
+            data: &x[time * i_size..],
+            rs: t * i_size,
+            cs: 1,
+        };
         sgemm_packed(b, x_t, &w_ih_t, &mut gates, g4, true);
         if s > 0 {
             sgemm_packed(b, View::rows(&hs, h), &w_hh_t, &mut gates, g4, true);
@@ -185,7 +232,11 @@ fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh:
                 continue;
             }
             let g = &mut gates[row * g4..(row + 1) * g4];
-            lstm_row(g, &mut cs[row * h..(row + 1) * h], &mut hs[row * h..(row + 1) * h]);
+            lstm_row(
+                g,
+                &mut cs[row * h..(row + 1) * h],
+                &mut hs[row * h..(row + 1) * h],
+            );
             out[pos * h..(pos + 1) * h].copy_from_slice(&hs[row * h..(row + 1) * h]);
             if save {
                 saved.gates[pos * g4..(pos + 1) * g4].copy_from_slice(g);
@@ -204,7 +255,15 @@ struct DirGrads {
     dbias: Vec<f32>,
 }
 
-fn backward_direction(d: usize, dout: &[f32], x: &[f32], params: &[f32], lengths: &[usize], sh: Shape3, saved: &DirSaved) -> DirGrads {
+fn backward_direction(
+    d: usize,
+    dout: &[f32],
+    x: &[f32],
+    params: &[f32],
+    lengths: &[usize],
+    sh: Shape3,
+    saved: &DirSaved,
+) -> DirGrads {
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
     let w_hh = PackedB::new(View::rows(&params[dims.w_hh(d)], h), g4, h);
@@ -251,11 +310,33 @@ fn backward_direction(d: usize, dout: &[f32], x: &[f32], params: &[f32], lengths
     }
     let bt = b * t;
     // dG^T as a strided view: element (gate j, position p) = dgates[p * 4H + j].
-    let dg_t = View { data: &dgates, rs: 1, cs: g4 };
+    let dg_t = View {
+        data: &dgates,
+        rs: 1,
+        cs: g4,
+    };
     let mut dw_hh = vec![0f32; g4 * h];
-    sgemm(g4, h, bt, dg_t, View::rows(&saved.h_prev, h), &mut dw_hh, h, false);
+    sgemm(
+        g4,
+        h,
+        bt,
+        dg_t,
+        View::rows(&saved.h_prev, h),
+        &mut dw_hh,
+        h,
+        false,
+    );
     let mut dw_ih = vec![0f32; g4 * i_size];
-    sgemm(g4, i_size, bt, dg_t, View::rows(x, i_size), &mut dw_ih, i_size, false);
+    sgemm(
+        g4,
+        i_size,
+        bt,
+        dg_t,
+        View::rows(x, i_size),
+        &mut dw_ih,
+        i_size,
+        false,
+    );
     let mut dbias = vec![0f32; g4];
     for row in dgates.chunks(g4) {
         for (acc, v) in dbias.iter_mut().zip(row) {
@@ -263,8 +344,22 @@ fn backward_direction(d: usize, dout: &[f32], x: &[f32], params: &[f32], lengths
         }
     }
     let mut dx = vec![0f32; bt * i_size];
-    sgemm(bt, i_size, g4, View::rows(&dgates, g4), View::rows(w_ih, i_size), &mut dx, i_size, false);
-    DirGrads { dx, dw_ih, dw_hh, dbias }
+    sgemm(
+        bt,
+        i_size,
+        g4,
+        View::rows(&dgates, g4),
+        View::rows(w_ih, i_size),
+        &mut dx,
+        i_size,
+        false,
+    );
+    DirGrads {
+        dx,
+        dw_ih,
+        dw_hh,
+        dbias,
+    }
 }
 
 impl CustomOp3 for FusedBiLstm {
@@ -282,12 +377,20 @@ impl CustomOp3 for FusedBiLstm {
         l_mask: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
         let (b, t, _) = l_x.shape().dims3()?;
-        let sh = Shape3 { b, t, dims: self.dims };
+        let sh = Shape3 {
+            b,
+            t,
+            dims: self.dims,
+        };
         let x = slice_f32(s_x, l_x, "x")?;
         let params = slice_f32(s_p, l_p, "params")?;
         let mask = slice_f32(s_mask, l_mask, "mask")?;
         if l_mask.shape().dims2()? != (b, t) {
-            candle_core::bail!("fused bilstm: mask {:?} does not match x {:?}", l_mask.shape(), l_x.shape());
+            candle_core::bail!(
+                "fused bilstm: mask {:?} does not match x {:?}",
+                l_mask.shape(),
+                l_x.shape()
+            );
         }
         let lengths = lengths_of(mask, b, t)?;
         let save = self.save;
@@ -302,14 +405,28 @@ impl CustomOp3 for FusedBiLstm {
             chunk[h..].copy_from_slice(&out_b[pos * h..(pos + 1) * h]);
         }
         if save {
-            *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some(Saved { lengths, dirs: [saved_f, saved_b] });
+            *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some(Saved {
+                lengths,
+                dirs: [saved_f, saved_b],
+            });
         }
         Ok((CpuStorage::F32(out), Shape::from((b, t, 2 * h))))
     }
 
-    fn bwd(&self, x: &Tensor, params: &Tensor, mask: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    fn bwd(
+        &self,
+        x: &Tensor,
+        params: &Tensor,
+        mask: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let (b, t, i_size) = x.dims3()?;
-        let sh = Shape3 { b, t, dims: self.dims };
+        let sh = Shape3 {
+            b,
+            t,
+            dims: self.dims,
+        };
         let x_v = x.flatten_all()?.to_vec1::<f32>()?;
         let p_v = params.flatten_all()?.to_vec1::<f32>()?;
         let mut guard = self.saved.lock().unwrap_or_else(|e| e.into_inner());
@@ -318,7 +435,10 @@ impl CustomOp3 for FusedBiLstm {
             let lengths = lengths_of(&mask.flatten_all()?.to_vec1::<f32>()?, b, t)?;
             let (_, saved_f) = forward_direction(0, &x_v, &p_v, &lengths, sh, true);
             let (_, saved_b) = forward_direction(1, &x_v, &p_v, &lengths, sh, true);
-            *guard = Some(Saved { lengths, dirs: [saved_f, saved_b] });
+            *guard = Some(Saved {
+                lengths,
+                dirs: [saved_f, saved_b],
+            });
         }
         let saved = guard.as_ref().expect("saved state was just filled");
         let dout = grad.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
@@ -331,7 +451,9 @@ impl CustomOp3 for FusedBiLstm {
             *a += v;
         }
         let mut dparams = Vec::with_capacity(self.dims.n_params());
-        for part in [&gf.dw_ih, &gb.dw_ih, &gf.dw_hh, &gb.dw_hh, &gf.dbias, &gb.dbias] {
+        for part in [
+            &gf.dw_ih, &gb.dw_ih, &gf.dw_hh, &gb.dw_hh, &gf.dbias, &gb.dbias,
+        ] {
             dparams.extend_from_slice(part);
         }
         let dx = Tensor::from_vec(dx, (b, t, i_size), x.device())?;

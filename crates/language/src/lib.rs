@@ -45,24 +45,17 @@ mod vocab;
 pub use adam::{Adam, AdamConfig};
 pub use bilstm::{bilstm, BiLstm, LstmKernel};
 pub use classifier::{
-    adam_for, epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step, ClassifierConfig,
-    EpochReport, LabeledText, TextClassifier, TrainConfig,
+    adam_for, epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step,
+    ClassifierConfig, EpochReport, LabeledText, TextClassifier, TrainConfig,
 };
-pub use encoder::{instruction_encoder, EncoderConfig, Encoded, InstructionEncoder, TokenBatch};
+pub use encoder::{instruction_encoder, Encoded, EncoderConfig, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;
 pub use fused::{fused_bilstm, pack_params, FusedDims};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
-    encode_all, train_text_classifier, ClassifierCheckpointConfig, LoadedClassifier, ModelSizes, Progress, TrainJob,
-    TrainOutcome, TrainState,
+    encode_all, train_text_classifier, ClassifierCheckpointConfig, LoadedClassifier, ModelSizes,
+    Progress, TrainJob, TrainOutcome, TrainState,
 };
 pub use seeded::seeded_var_builder;
 pub use tokenize::tokenize;
 pub use vocab::{Vocab, PAD, UNK};
-#[doc(hidden)]
-pub fn __sgemm_probe(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], reps: usize) {
-    let packed = sgemm::PackedB::new(sgemm::View::rows(b, n), k, n);
-    for _ in 0..reps {
-        sgemm::sgemm_packed(m, sgemm::View::rows(a, k), &packed, c, n, true);
-    }
-}

@@ -56,8 +56,9 @@ impl ClassificationReport {
         for (&t, &p) in labels.iter().zip(predictions) {
             full[t as usize][p as usize] += 1;
         }
-        let used: Vec<usize> =
-            (0..n).filter(|&c| full[c].iter().sum::<usize>() > 0 || full.iter().any(|row| row[c] > 0)).collect();
+        let used: Vec<usize> = (0..n)
+            .filter(|&c| full[c].iter().sum::<usize>() > 0 || full.iter().any(|row| row[c] > 0))
+            .collect();
         let correct: usize = (0..n).map(|c| full[c][c]).sum();
         let classes = used
             .iter()
@@ -78,16 +79,27 @@ impl ClassificationReport {
             .iter()
             .flat_map(|&t| used.iter().map(move |&p| (t, p)))
             .filter(|&(t, p)| t != p && full[t][p] > 0)
-            .map(|(t, p)| Confusion { truth: names[t].clone(), predicted: names[p].clone(), count: full[t][p] })
+            .map(|(t, p)| Confusion {
+                truth: names[t].clone(),
+                predicted: names[p].clone(),
+                count: full[t][p],
+            })
             .collect();
         top_confusions.sort_by(|a, b| b.count.cmp(&a.count).then_with(|| a.truth.cmp(&b.truth)));
         ClassificationReport {
             count: labels.len(),
             correct,
-            accuracy: if labels.is_empty() { 0.0 } else { correct as f64 / labels.len() as f64 },
+            accuracy: if labels.is_empty() {
+                0.0
+            } else {
+                correct as f64 / labels.len() as f64
+            },
             classes,
             confusion_classes: used.iter().map(|&c| names[c].clone()).collect(),
-            confusion: used.iter().map(|&t| used.iter().map(|&p| full[t][p]).collect()).collect(),
+            confusion: used
+                .iter()
+                .map(|&t| used.iter().map(|&p| full[t][p]).collect())
+                .collect(),
             top_confusions,
         }
     }

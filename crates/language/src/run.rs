@@ -15,8 +15,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, read_json, write_json};
 use crate::{
-    adam_for, init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport, LabeledText, LanguageError,
-    LstmKernel, TextClassifier, TrainConfig, Vocab,
+    adam_for, init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport,
+    LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
 };
 
 /// Sizes of a text classifier, before the vocabulary is known.
@@ -120,7 +120,10 @@ pub fn encode_all(vocab: &Vocab, texts: &[String], max_tokens: usize) -> Vec<Vec
 }
 
 /// Trains (or resumes) a component and leaves a complete checkpoint in `job.dir`.
-pub fn train_text_classifier(job: &TrainJob<'_>, progress: &mut dyn FnMut(Progress)) -> Result<TrainOutcome, LanguageError> {
+pub fn train_text_classifier(
+    job: &TrainJob<'_>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<TrainOutcome, LanguageError> {
     let start = Instant::now();
     let dir = job.dir;
     let state_path = dir.join("train_state.json");
@@ -164,13 +167,29 @@ pub fn train_text_classifier(job: &TrainJob<'_>, progress: &mut dyn FnMut(Progre
     }
     let resumed_epochs = state.epochs.len();
     let ids = encode_all(&vocab, job.texts, job.train.max_tokens);
-    let examples: Vec<LabeledText> =
-        ids.into_iter().zip(job.labels).map(|(ids, &label)| LabeledText { ids, label }).collect();
+    let examples: Vec<LabeledText> = ids
+        .into_iter()
+        .zip(job.labels)
+        .map(|(ids, &label)| LabeledText { ids, label })
+        .collect();
     let mut trained = 0usize;
     for epoch in resumed_epochs + 1..=job.train.epochs {
-        let report = train_epoch(job.component, &model, &mut adam, &examples, &job.train, epoch, &mut |step, steps, loss| {
-            progress(Progress { epoch, step, steps, loss })
-        })?;
+        let report = train_epoch(
+            job.component,
+            &model,
+            &mut adam,
+            &examples,
+            &job.train,
+            epoch,
+            &mut |step, steps, loss| {
+                progress(Progress {
+                    epoch,
+                    step,
+                    steps,
+                    loss,
+                })
+            },
+        )?;
         trained += examples.len();
         state.epochs.push(report);
         save_all(job, dir, &varmap, &adam, &config, &vocab, &state)?;
@@ -202,7 +221,10 @@ fn save_all(
     // folder that looks complete.
     let manifest_path = dir.join(checkpoint::MANIFEST_FILE);
     if manifest_path.exists() {
-        std::fs::remove_file(&manifest_path).map_err(|source| LanguageError::Io { path: manifest_path.clone(), source })?;
+        std::fs::remove_file(&manifest_path).map_err(|source| LanguageError::Io {
+            path: manifest_path.clone(),
+            source,
+        })?;
     }
     vocab.save(&dir.join("vocab.json"))?;
     checkpoint::save_tensors(&dir.join(checkpoint::OPTIMIZER_FILE), &adam.state()?)?;
@@ -240,11 +262,17 @@ impl LoadedClassifier {
     /// Loads `<dir>` (a component folder), checking manifest, vocabulary and every tensor.
     pub fn load(dir: &Path, component: &str) -> Result<LoadedClassifier, LanguageError> {
         if !dir.is_dir() {
-            return Err(LanguageError::Checkpoint { path: dir.to_path_buf(), message: format!("no {component} checkpoint folder here") });
+            return Err(LanguageError::Checkpoint {
+                path: dir.to_path_buf(),
+                message: format!("no {component} checkpoint folder here"),
+            });
         }
         let vocab_path = dir.join("vocab.json");
         if !vocab_path.is_file() {
-            return Err(LanguageError::Checkpoint { path: vocab_path, message: "vocab.json is missing".into() });
+            return Err(LanguageError::Checkpoint {
+                path: vocab_path,
+                message: "vocab.json is missing".into(),
+            });
         }
         let vocab = Vocab::load(&vocab_path)?;
         let manifest = checkpoint::read_manifest(dir, component, Some(&vocab.hash()))?;
@@ -252,12 +280,21 @@ impl LoadedClassifier {
         if config.classifier.encoder.vocab_size != vocab.len() {
             return Err(LanguageError::Checkpoint {
                 path: dir.join(checkpoint::CONFIG_FILE),
-                message: format!("vocab_size {} but vocab.json has {} entries", config.classifier.encoder.vocab_size, vocab.len()),
+                message: format!(
+                    "vocab_size {} but vocab.json has {} entries",
+                    config.classifier.encoder.vocab_size,
+                    vocab.len()
+                ),
             });
         }
         let (varmap, model) = init_classifier(&config.classifier, component, 0)?;
         checkpoint::load_weights(dir, &varmap)?;
-        Ok(LoadedClassifier { model, vocab, config, manifest })
+        Ok(LoadedClassifier {
+            model,
+            vocab,
+            config,
+            manifest,
+        })
     }
 
     /// Predicted class index and its probability for each text.

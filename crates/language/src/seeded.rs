@@ -14,11 +14,22 @@ struct SeededBackend {
 }
 
 impl SimpleBackend for SeededBackend {
-    fn get(&self, shape: Shape, name: &str, init: Init, dtype: DType, device: &Device) -> Result<Tensor> {
+    fn get(
+        &self,
+        shape: Shape,
+        name: &str,
+        init: Init,
+        dtype: DType,
+        device: &Device,
+    ) -> Result<Tensor> {
         let mut data = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
         if let Some(var) = data.get(name) {
             if var.shape() != &shape {
-                candle_core::bail!("variable {name} exists with shape {:?}, asked for {:?}", var.shape(), shape);
+                candle_core::bail!(
+                    "variable {name} exists with shape {:?}, asked for {:?}",
+                    var.shape(),
+                    shape
+                );
             }
             return Ok(var.as_tensor().clone());
         }
@@ -26,16 +37,28 @@ impl SimpleBackend for SeededBackend {
         let n = shape.elem_count();
         let values: Vec<f32> = match init {
             Init::Const(c) => vec![c as f32; n],
-            Init::Uniform { lo, up } => (0..n).map(|_| (lo + (up - lo) * rng.unit_f64()) as f32).collect(),
-            Init::Randn { mean, stdev } => (0..n).map(|_| (mean + stdev * rng.normal()) as f32).collect(),
-            Init::Kaiming { dist, fan, non_linearity } => {
+            Init::Uniform { lo, up } => (0..n)
+                .map(|_| (lo + (up - lo) * rng.unit_f64()) as f32)
+                .collect(),
+            Init::Randn { mean, stdev } => (0..n)
+                .map(|_| (mean + stdev * rng.normal()) as f32)
+                .collect(),
+            Init::Kaiming {
+                dist,
+                fan,
+                non_linearity,
+            } => {
                 let std = non_linearity.gain() / (fan.for_shape(&shape) as f64).sqrt();
                 match dist {
                     candle_nn::init::NormalOrUniform::Uniform => {
                         let bound = 3f64.sqrt() * std;
-                        (0..n).map(|_| (bound * (2.0 * rng.unit_f64() - 1.0)) as f32).collect()
+                        (0..n)
+                            .map(|_| (bound * (2.0 * rng.unit_f64() - 1.0)) as f32)
+                            .collect()
                     }
-                    candle_nn::init::NormalOrUniform::Normal => (0..n).map(|_| (std * rng.normal()) as f32).collect(),
+                    candle_nn::init::NormalOrUniform::Normal => {
+                        (0..n).map(|_| (std * rng.normal()) as f32).collect()
+                    }
                 }
             }
         };
@@ -51,11 +74,22 @@ impl SimpleBackend for SeededBackend {
     }
 
     fn contains_tensor(&self, name: &str) -> bool {
-        self.varmap.data().lock().unwrap_or_else(|e| e.into_inner()).contains_key(name)
+        self.varmap
+            .data()
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .contains_key(name)
     }
 }
 
 /// A `VarBuilder` whose new variables land in `varmap`, initialised from `seed`.
 pub fn seeded_var_builder(varmap: &VarMap, seed: u64, device: &Device) -> VarBuilder<'static> {
-    VarBuilder::from_backend(Box::new(SeededBackend { varmap: varmap.clone(), seed }), DType::F32, device.clone())
+    VarBuilder::from_backend(
+        Box::new(SeededBackend {
+            varmap: varmap.clone(),
+            seed,
+        }),
+        DType::F32,
+        device.clone(),
+    )
 }

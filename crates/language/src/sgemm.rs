@@ -21,7 +21,11 @@ pub(crate) struct View<'a> {
 impl<'a> View<'a> {
     /// A row-major view with leading dimension `ld`.
     pub fn rows(data: &'a [f32], ld: usize) -> View<'a> {
-        View { data, rs: ld, cs: 1 }
+        View {
+            data,
+            rs: ld,
+            cs: 1,
+        }
     }
 
     fn covers(&self, rows: usize, cols: usize) -> bool {
@@ -85,12 +89,28 @@ impl PackedB {
 }
 
 /// `c (m x n, row stride ldc) = [c +] a (m x k) * b (k x n)`.
-pub(crate) fn sgemm(m: usize, n: usize, k: usize, a: View<'_>, b: View<'_>, c: &mut [f32], ldc: usize, accumulate: bool) {
+pub(crate) fn sgemm(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: View<'_>,
+    b: View<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
     sgemm_packed(m, a, &PackedB::new(b, k, n), c, ldc, accumulate);
 }
 
 /// `c (m x n) = [c +] a (m x k) * b`, with `b` packed beforehand.
-pub(crate) fn sgemm_packed(m: usize, a: View<'_>, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
+pub(crate) fn sgemm_packed(
+    m: usize,
+    a: View<'_>,
+    b: &PackedB,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
     let (n, k) = (b.n, b.k);
     if m == 0 || n == 0 {
         return;
@@ -165,7 +185,16 @@ mod avx512 {
     /// be valid for `rows` rows of `cols` columns at row stride `ldc`.
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile(kc: usize, pa: *const f32, pb: *const f32, c: *mut f32, ldc: usize, rows: usize, cols: usize, accumulate: bool) {
+    unsafe fn tile(
+        kc: usize,
+        pa: *const f32,
+        pb: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        rows: usize,
+        cols: usize,
+        accumulate: bool,
+    ) {
         // SAFETY: the caller upholds this function's contract.
         unsafe {
             let mut acc = [[_mm512_setzero_ps(); 2]; MR];
@@ -182,9 +211,17 @@ mod avx512 {
                 a = a.wrapping_add(MR);
                 b = b.wrapping_add(NR);
             }
-            let lo: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
+            let lo: __mmask16 = if cols >= 16 {
+                0xffff
+            } else {
+                ((1u32 << cols) - 1) as u16
+            };
             let hi_cols = cols.saturating_sub(16);
-            let hi: __mmask16 = if hi_cols >= 16 { 0xffff } else { ((1u32 << hi_cols) - 1) as u16 };
+            let hi: __mmask16 = if hi_cols >= 16 {
+                0xffff
+            } else {
+                ((1u32 << hi_cols) - 1) as u16
+            };
             for (r, acc_r) in acc.iter().enumerate().take(rows) {
                 let row = c.add(r * ldc);
                 let (mut v0, mut v1) = (acc_r[0], acc_r[1]);
@@ -203,7 +240,16 @@ mod avx512 {
     /// operand, and `c` holds at least `(m - 1) * ldc + n` floats.
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn sgemm(m: usize, n: usize, k: usize, pa: &[f32], pb: &[f32], c: &mut [f32], ldc: usize, accumulate: bool) {
+    pub(super) unsafe fn sgemm(
+        m: usize,
+        n: usize,
+        k: usize,
+        pa: &[f32],
+        pb: &[f32],
+        c: &mut [f32],
+        ldc: usize,
+        accumulate: bool,
+    ) {
         let (tiles, strips) = (m.div_ceil(MR), n.div_ceil(NR));
         debug_assert!(pa.len() >= tiles * k * MR && pb.len() >= strips * k * NR);
         let c_ptr = c.as_mut_ptr();
@@ -219,7 +265,18 @@ mod avx512 {
                     let rows = MR.min(m - tile_i * MR);
                     let pa_tile = pa[(tile_i * k + k0) * MR..].as_ptr();
                     // SAFETY: the panel slices hold kc steps from k0, and rows x cols lies inside c.
-                    unsafe { tile(kc, pa_tile, pb_strip, c_ptr.add(tile_i * MR * ldc + strip * NR), ldc, rows, cols, acc) };
+                    unsafe {
+                        tile(
+                            kc,
+                            pa_tile,
+                            pb_strip,
+                            c_ptr.add(tile_i * MR * ldc + strip * NR),
+                            ldc,
+                            rows,
+                            cols,
+                            acc,
+                        )
+                    };
                 }
             }
             k0 += kc;

@@ -31,15 +31,23 @@ impl Vocab {
                 *counts.entry(token).or_default() += 1;
             }
         }
-        let mut words: Vec<(String, usize)> =
-            counts.into_iter().filter(|(_, n)| *n >= min_count.max(1)).collect();
+        let mut words: Vec<(String, usize)> = counts
+            .into_iter()
+            .filter(|(_, n)| *n >= min_count.max(1))
+            .collect();
         words.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
-        let tokens = [PAD.to_string(), UNK.to_string()].into_iter().chain(words.into_iter().map(|w| w.0));
+        let tokens = [PAD.to_string(), UNK.to_string()]
+            .into_iter()
+            .chain(words.into_iter().map(|w| w.0));
         Vocab::from_tokens(tokens.collect())
     }
 
     fn from_tokens(tokens: Vec<String>) -> Vocab {
-        let index = tokens.iter().enumerate().map(|(i, t)| (t.clone(), i as u32)).collect();
+        let index = tokens
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.clone(), i as u32))
+            .collect();
         Vocab { tokens, index }
     }
 
@@ -76,16 +84,30 @@ impl Vocab {
 
     /// Writes `vocab.json` (atomically: a temporary file, then a rename).
     pub fn save(&self, path: &Path) -> Result<(), LanguageError> {
-        let json = serde_json::to_vec_pretty(self).map_err(|e| LanguageError::Json { path: path.to_path_buf(), source: e })?;
+        let json = serde_json::to_vec_pretty(self).map_err(|e| LanguageError::Json {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
         crate::checkpoint::write_atomic(path, &json)
     }
 
     /// Reads `vocab.json`.
     pub fn load(path: &Path) -> Result<Vocab, LanguageError> {
-        let bytes = std::fs::read(path).map_err(|e| LanguageError::Io { path: path.to_path_buf(), source: e })?;
-        let vocab: Vocab = serde_json::from_slice(&bytes).map_err(|e| LanguageError::Json { path: path.to_path_buf(), source: e })?;
-        if vocab.tokens.first().map(String::as_str) != Some(PAD) || vocab.tokens.get(1).map(String::as_str) != Some(UNK) {
-            return Err(LanguageError::BadVocab { path: path.to_path_buf(), message: format!("must start with {PAD:?} and {UNK:?}") });
+        let bytes = std::fs::read(path).map_err(|e| LanguageError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        let vocab: Vocab = serde_json::from_slice(&bytes).map_err(|e| LanguageError::Json {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        if vocab.tokens.first().map(String::as_str) != Some(PAD)
+            || vocab.tokens.get(1).map(String::as_str) != Some(UNK)
+        {
+            return Err(LanguageError::BadVocab {
+                path: path.to_path_buf(),
+                message: format!("must start with {PAD:?} and {UNK:?}"),
+            });
         }
         Ok(Vocab::from_tokens(vocab.tokens))
     }

@@ -20,4 +20,6 @@
 
 mod oem;
 
-pub use oem::{evaluate_oem, oem_training_texts, train_oem, Oem, OemConfig, OemError, OemEvaluation, COMPONENT};
+pub use oem::{
+    evaluate_oem, oem_training_texts, train_oem, Oem, OemConfig, OemError, OemEvaluation, COMPONENT,
+};

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use hacr_alfred::{oem_examples, Trajectory};
 use hacr_language::{
-    train_text_classifier, AdamConfig, ClassificationReport, LanguageError, LoadedClassifier, LstmKernel, ModelSizes,
-    Progress, TrainConfig, TrainJob, TrainOutcome,
+    train_text_classifier, AdamConfig, ClassificationReport, LanguageError, LoadedClassifier,
+    LstmKernel, ModelSizes, Progress, TrainConfig, TrainJob, TrainOutcome,
 };
 use hacr_types::{ObjectClass, ObjectVocab};
 use serde::{Deserialize, Serialize};
@@ -44,7 +44,13 @@ impl OemConfig {
     /// (1024 -> 512 -> 119), Adam 1e-3, batch 64, 4 epochs, the last at a tenth of the rate.
     pub fn paper() -> OemConfig {
         OemConfig {
-            sizes: ModelSizes { embedding: 100, hidden: 512, head_hidden: vec![512], kernel: LstmKernel::Fused, min_count: 2 },
+            sizes: ModelSizes {
+                embedding: 100,
+                hidden: 512,
+                head_hidden: vec![512],
+                kernel: LstmKernel::Fused,
+                min_count: 2,
+            },
             train: TrainConfig {
                 epochs: 4,
                 batch_size: 64,
@@ -55,6 +61,17 @@ impl OemConfig {
                 max_tokens: 128,
             },
         }
+    }
+
+    /// The default with real data: the paper's embedding and head, a BiLSTM of 128 per direction
+    /// (the size of the reference in the issue tracker's acceptance notes), 4 epochs with the
+    /// last at a tenth of the rate. It trains in minutes on 2 cores.
+    pub fn standard() -> OemConfig {
+        let mut config = OemConfig::paper();
+        config.sizes.hidden = 128;
+        config.train.epochs = 4;
+        config.train.lr_decay_epochs = vec![4];
+        config
     }
 
     /// A small network for tests and the no-download quick start (hidden 32).
@@ -74,7 +91,10 @@ impl OemConfig {
 /// out because their target is outside the vocabulary.
 pub fn oem_training_texts(trajectories: &[Trajectory]) -> (Vec<String>, Vec<u32>, usize) {
     let (examples, left_out) = oem_examples(trajectories);
-    let (texts, labels) = examples.into_iter().map(|e| (e.text, e.label.index() as u32)).unzip();
+    let (texts, labels) = examples
+        .into_iter()
+        .map(|e| (e.text, e.label.index() as u32))
+        .unzip();
     (texts, labels, left_out)
 }
 
@@ -119,7 +139,10 @@ impl Oem {
         let dir = run.join(COMPONENT);
         let classifier = LoadedClassifier::load(&dir, COMPONENT)?;
         if classifier.config.class_names != class_names() {
-            return Err(OemError::BadCheckpoint { path: dir, message: "its classes are not hacr's 119-class object vocabulary".into() });
+            return Err(OemError::BadCheckpoint {
+                path: dir,
+                message: "its classes are not hacr's 119-class object vocabulary".into(),
+            });
         }
         Ok(Oem { classifier })
     }
@@ -151,9 +174,23 @@ pub struct OemEvaluation {
 }
 
 /// Scores an OEM on the subtasks of `trajectories`, cut at the ground-truth GotoLocations.
-pub fn evaluate_oem(oem: &Oem, split: &str, trajectories: &[Trajectory]) -> Result<OemEvaluation, OemError> {
+pub fn evaluate_oem(
+    oem: &Oem,
+    split: &str,
+    trajectories: &[Trajectory],
+) -> Result<OemEvaluation, OemError> {
     let (texts, labels, left_out) = oem_training_texts(trajectories);
-    let predictions: Vec<u32> = oem.predict(&texts)?.into_iter().map(|c| c.index() as u32).collect();
+    let predictions: Vec<u32> = oem
+        .predict(&texts)?
+        .into_iter()
+        .map(|c| c.index() as u32)
+        .collect();
     let report = ClassificationReport::new(&labels, &predictions, &class_names());
-    Ok(OemEvaluation { split: split.to_string(), count: report.count, accuracy: report.accuracy, left_out, report })
+    Ok(OemEvaluation {
+        split: split.to_string(),
+        count: report.count,
+        accuracy: report.accuracy,
+        left_out,
+        report,
+    })
 }

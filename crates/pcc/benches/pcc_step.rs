@@ -8,7 +8,10 @@ use hacr_pcc::StepBench;
 fn pcc_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("pcc_step_b64_t16");
     group.sample_size(10);
-    for (name, kernel) in [("fused", LstmKernel::Fused), ("composed", LstmKernel::Composed)] {
+    for (name, kernel) in [
+        ("fused", LstmKernel::Fused),
+        ("composed", LstmKernel::Composed),
+    ] {
         let mut bench = StepBench::paper(64, 16, kernel).expect("build the benchmark network");
         group.bench_function(name, |b| b.iter(|| bench.step().expect("training step")));
     }

@@ -3,8 +3,8 @@
 
 use candle_core::Device;
 use hacr_language::{
-    adam_for, init_classifier, train_step, Adam, AdamConfig, ClassifierConfig, EncoderConfig, LabeledText, LstmKernel,
-    TextClassifier,
+    adam_for, init_classifier, train_step, Adam, AdamConfig, ClassifierConfig, EncoderConfig,
+    LabeledText, LstmKernel, TextClassifier,
 };
 use hacr_types::SeededRng;
 
@@ -19,10 +19,19 @@ pub struct StepBench {
 
 impl StepBench {
     /// Builds the network and a batch of `batch` texts of exactly `seq_len` tokens.
-    pub fn paper(batch: usize, seq_len: usize, kernel: LstmKernel) -> candle_core::Result<StepBench> {
+    pub fn paper(
+        batch: usize,
+        seq_len: usize,
+        kernel: LstmKernel,
+    ) -> candle_core::Result<StepBench> {
         let vocab_size = 2_400;
         let config = ClassifierConfig {
-            encoder: EncoderConfig { vocab_size, embedding: 100, hidden: 512, kernel },
+            encoder: EncoderConfig {
+                vocab_size,
+                embedding: 100,
+                hidden: 512,
+                kernel,
+            },
             head_hidden: vec![256],
             n_classes: 8,
         };
@@ -31,7 +40,9 @@ impl StepBench {
         let mut rng = SeededRng::new(2);
         let batch = (0..batch)
             .map(|_| LabeledText {
-                ids: (0..seq_len).map(|_| 2 + rng.below(vocab_size - 2) as u32).collect(),
+                ids: (0..seq_len)
+                    .map(|_| 2 + rng.below(vocab_size - 2) as u32)
+                    .collect(),
                 label: rng.below(8) as u32,
             })
             .collect();

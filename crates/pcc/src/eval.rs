@@ -27,15 +27,25 @@ pub struct PccEvaluation {
 }
 
 /// Classifies every instruction of every aligned annotation of `trajectories`.
-pub fn evaluate_pcc(pcc: &Pcc, split: &str, trajectories: &[Trajectory]) -> Result<PccEvaluation, PccError> {
+pub fn evaluate_pcc(
+    pcc: &Pcc,
+    split: &str,
+    trajectories: &[Trajectory],
+) -> Result<PccEvaluation, PccError> {
     let examples = pcc_examples(trajectories);
     let texts: Vec<String> = examples.iter().map(|e| e.text.clone()).collect();
-    let predictions: Vec<u32> = pcc.classify(&texts)?.into_iter().map(|k| k.index() as u32).collect();
+    let predictions: Vec<u32> = pcc
+        .classify(&texts)?
+        .into_iter()
+        .map(|k| k.index() as u32)
+        .collect();
     let labels: Vec<u32> = examples.iter().map(|e| e.label.index() as u32).collect();
     let report = ClassificationReport::new(&labels, &predictions, &class_names());
     let mut plans: BTreeMap<(&str, usize), bool> = BTreeMap::new();
     for ((e, &p), &l) in examples.iter().zip(&predictions).zip(&labels) {
-        let ok = plans.entry((e.source.key.as_str(), e.source.repeat_idx)).or_insert(true);
+        let ok = plans
+            .entry((e.source.key.as_str(), e.source.repeat_idx))
+            .or_insert(true);
         *ok &= p == l;
     }
     let exact = plans.values().filter(|&&ok| ok).count();
@@ -44,7 +54,11 @@ pub fn evaluate_pcc(pcc: &Pcc, split: &str, trajectories: &[Trajectory]) -> Resu
         count: report.count,
         accuracy: report.accuracy,
         annotations: plans.len(),
-        exact_plan_accuracy: if plans.is_empty() { 0.0 } else { exact as f64 / plans.len() as f64 },
+        exact_plan_accuracy: if plans.is_empty() {
+            0.0
+        } else {
+            exact as f64 / plans.len() as f64
+        },
         report,
     })
 }

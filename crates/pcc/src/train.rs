@@ -5,8 +5,8 @@ use std::path::Path;
 
 use hacr_alfred::{pcc_examples, Trajectory};
 use hacr_language::{
-    train_text_classifier, AdamConfig, LanguageError, LoadedClassifier, LstmKernel, ModelSizes, Progress, TrainConfig,
-    TrainJob, TrainOutcome,
+    train_text_classifier, AdamConfig, LanguageError, LoadedClassifier, LstmKernel, ModelSizes,
+    Progress, TrainConfig, TrainJob, TrainOutcome,
 };
 use hacr_types::SubgoalKind;
 use serde::{Deserialize, Serialize};
@@ -44,7 +44,13 @@ impl PccConfig {
     /// trained with Adam 1e-3, batch 64, for 3 epochs, the last at a tenth of the rate.
     pub fn paper() -> PccConfig {
         PccConfig {
-            sizes: ModelSizes { embedding: 100, hidden: 512, head_hidden: vec![], kernel: LstmKernel::Fused, min_count: 2 },
+            sizes: ModelSizes {
+                embedding: 100,
+                hidden: 512,
+                head_hidden: vec![],
+                kernel: LstmKernel::Fused,
+                min_count: 2,
+            },
             train: TrainConfig {
                 epochs: 3,
                 batch_size: 64,
@@ -55,6 +61,17 @@ impl PccConfig {
                 max_tokens: 64,
             },
         }
+    }
+
+    /// The default with real data: the paper's embedding and head, a BiLSTM of 128 per direction
+    /// (the size of the reference in the issue tracker's acceptance notes), 4 epochs with the
+    /// last at a tenth of the rate. It trains in minutes on 2 cores.
+    pub fn standard() -> PccConfig {
+        let mut config = PccConfig::paper();
+        config.sizes.hidden = 128;
+        config.train.epochs = 4;
+        config.train.lr_decay_epochs = vec![4];
+        config
     }
 
     /// A small network for tests and the no-download quick start (hidden 32).
@@ -71,12 +88,18 @@ impl PccConfig {
 
 /// The PCC's training texts and labels (subgoal class indices 0..8).
 pub fn pcc_training_texts(trajectories: &[Trajectory]) -> (Vec<String>, Vec<u32>) {
-    pcc_examples(trajectories).into_iter().map(|e| (e.text, e.label.index() as u32)).unzip()
+    pcc_examples(trajectories)
+        .into_iter()
+        .map(|e| (e.text, e.label.index() as u32))
+        .unzip()
 }
 
 /// Class names of the 8-way head, in index order.
 pub(crate) fn class_names() -> Vec<String> {
-    SubgoalKind::PREDICTED.iter().map(|k| k.alfred_name().to_string()).collect()
+    SubgoalKind::PREDICTED
+        .iter()
+        .map(|k| k.alfred_name().to_string())
+        .collect()
 }
 
 /// Trains a PCC on `trajectories` into `<run>/pcc/`. With `resume`, a run whose folder already
@@ -119,7 +142,10 @@ impl Pcc {
         if classifier.config.class_names != class_names() {
             return Err(PccError::BadCheckpoint {
                 path: dir,
-                message: format!("its classes {:?} are not the 8 subgoal types", classifier.config.class_names),
+                message: format!(
+                    "its classes {:?} are not the 8 subgoal types",
+                    classifier.config.class_names
+                ),
             });
         }
         Ok(Pcc { classifier })

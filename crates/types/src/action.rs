@@ -88,7 +88,10 @@ impl LowAction {
         LowAction::ALL
             .into_iter()
             .find(|a| a.alfred_name() == name)
-            .ok_or_else(|| TypesError::UnknownName { vocabulary: "low action", name: name.to_string() })
+            .ok_or_else(|| TypesError::UnknownName {
+                vocabulary: "low action",
+                name: name.to_string(),
+            })
     }
 
     /// The index of this action in [`LowAction::ALL`].
@@ -133,7 +136,10 @@ impl Action {
 
     /// An interaction aimed at an explicit objectId.
     pub fn on_object(kind: LowAction, object_id: impl Into<String>) -> Action {
-        Action { kind, target: Some(InteractionTarget::ObjectId(object_id.into())) }
+        Action {
+            kind,
+            target: Some(InteractionTarget::ObjectId(object_id.into())),
+        }
     }
 }
 

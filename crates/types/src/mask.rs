@@ -17,7 +17,10 @@ pub struct Mask {
 impl Mask {
     /// An all-zero mask of the given side.
     pub fn empty(size: usize) -> Mask {
-        Mask { size, pixels: vec![0; size * size] }
+        Mask {
+            size,
+            pixels: vec![0; size * size],
+        }
     }
 
     /// Decodes ALFRED's mask encoding: `[start, length]` runs over the row-major flattened
@@ -27,7 +30,11 @@ impl Mask {
         let n = FRAME_SIZE * FRAME_SIZE;
         for &[start, length] in runs {
             if start.checked_add(length).is_none_or(|end| end > n) {
-                return Err(TypesError::MaskOutOfFrame { start, length, size: FRAME_SIZE });
+                return Err(TypesError::MaskOutOfFrame {
+                    start,
+                    length,
+                    size: FRAME_SIZE,
+                });
             }
             mask.pixels[start..start + length].fill(1);
         }

@@ -16,24 +16,125 @@ pub const N_OBJECT_CLASSES: usize = 119;
 
 const NAMES: [&str; N_OBJECT_CLASSES] = [
     "<<background>>",
-    "AlarmClock", "Apple", "ArmChair", "BaseballBat", "BasketBall", "Bathtub", "BathtubBasin",
-    "Bed", "Blinds", "Book", "Boots", "Bowl", "Box", "Bread", "ButterKnife", "Cabinet", "Candle",
-    "Cart", "CD", "CellPhone", "Chair", "Cloth", "CoffeeMachine", "CounterTop", "CreditCard", "Cup",
-    "Curtains", "Desk", "DeskLamp", "DishSponge", "Drawer", "Dresser", "Egg", "FloorLamp",
-    "Footstool", "Fork", "Fridge", "GarbageCan", "Glassbottle", "HandTowel", "HandTowelHolder",
-    "HousePlant", "Kettle", "KeyChain", "Knife", "Ladle", "Laptop", "LaundryHamper",
-    "LaundryHamperLid", "Lettuce", "LightSwitch", "Microwave", "Mirror", "Mug", "Newspaper",
-    "Ottoman", "Painting", "Pan", "PaperTowel", "PaperTowelRoll", "Pen", "Pencil", "PepperShaker",
-    "Pillow", "Plate", "Plunger", "Poster", "Pot", "Potato", "RemoteControl", "Safe", "SaltShaker",
-    "ScrubBrush", "Shelf", "ShowerDoor", "ShowerGlass", "Sink", "SinkBasin", "SoapBar",
-    "SoapBottle", "Sofa", "Spatula", "Spoon", "SprayBottle", "Statue", "StoveBurner", "StoveKnob",
-    "DiningTable", "CoffeeTable", "SideTable", "TeddyBear", "Television", "TennisRacket",
-    "TissueBox", "Toaster", "Toilet", "ToiletPaper", "ToiletPaperHanger", "ToiletPaperRoll",
-    "Tomato", "Towel", "TowelHolder", "TVStand", "Vase", "Watch", "WateringCan", "Window",
+    "AlarmClock",
+    "Apple",
+    "ArmChair",
+    "BaseballBat",
+    "BasketBall",
+    "Bathtub",
+    "BathtubBasin",
+    "Bed",
+    "Blinds",
+    "Book",
+    "Boots",
+    "Bowl",
+    "Box",
+    "Bread",
+    "ButterKnife",
+    "Cabinet",
+    "Candle",
+    "Cart",
+    "CD",
+    "CellPhone",
+    "Chair",
+    "Cloth",
+    "CoffeeMachine",
+    "CounterTop",
+    "CreditCard",
+    "Cup",
+    "Curtains",
+    "Desk",
+    "DeskLamp",
+    "DishSponge",
+    "Drawer",
+    "Dresser",
+    "Egg",
+    "FloorLamp",
+    "Footstool",
+    "Fork",
+    "Fridge",
+    "GarbageCan",
+    "Glassbottle",
+    "HandTowel",
+    "HandTowelHolder",
+    "HousePlant",
+    "Kettle",
+    "KeyChain",
+    "Knife",
+    "Ladle",
+    "Laptop",
+    "LaundryHamper",
+    "LaundryHamperLid",
+    "Lettuce",
+    "LightSwitch",
+    "Microwave",
+    "Mirror",
+    "Mug",
+    "Newspaper",
+    "Ottoman",
+    "Painting",
+    "Pan",
+    "PaperTowel",
+    "PaperTowelRoll",
+    "Pen",
+    "Pencil",
+    "PepperShaker",
+    "Pillow",
+    "Plate",
+    "Plunger",
+    "Poster",
+    "Pot",
+    "Potato",
+    "RemoteControl",
+    "Safe",
+    "SaltShaker",
+    "ScrubBrush",
+    "Shelf",
+    "ShowerDoor",
+    "ShowerGlass",
+    "Sink",
+    "SinkBasin",
+    "SoapBar",
+    "SoapBottle",
+    "Sofa",
+    "Spatula",
+    "Spoon",
+    "SprayBottle",
+    "Statue",
+    "StoveBurner",
+    "StoveKnob",
+    "DiningTable",
+    "CoffeeTable",
+    "SideTable",
+    "TeddyBear",
+    "Television",
+    "TennisRacket",
+    "TissueBox",
+    "Toaster",
+    "Toilet",
+    "ToiletPaper",
+    "ToiletPaperHanger",
+    "ToiletPaperRoll",
+    "Tomato",
+    "Towel",
+    "TowelHolder",
+    "TVStand",
+    "Vase",
+    "Watch",
+    "WateringCan",
+    "Window",
     "WineBottle",
     // Extras of the detector vocabulary.
-    "AppleSliced", "ShowerCurtain", "TomatoSliced", "LettuceSliced", "Lamp", "ShowerHead",
-    "EggCracked", "BreadSliced", "PotatoSliced", "Faucet",
+    "AppleSliced",
+    "ShowerCurtain",
+    "TomatoSliced",
+    "LettuceSliced",
+    "Lamp",
+    "ShowerHead",
+    "EggCracked",
+    "BreadSliced",
+    "PotatoSliced",
+    "Faucet",
 ];
 
 // alfred-facts.md §7.2; `PaintingHanger` is a receptacle outside the vocabulary.
@@ -151,8 +252,11 @@ fn words(list: &'static str) -> impl Iterator<Item = &'static str> {
 fn tables() -> &'static Tables {
     static TABLES: OnceLock<Tables> = OnceLock::new();
     TABLES.get_or_init(|| {
-        let by_name: HashMap<&'static str, ObjectClass> =
-            NAMES.iter().enumerate().map(|(i, &n)| (n, ObjectClass(i as u16))).collect();
+        let by_name: HashMap<&'static str, ObjectClass> = NAMES
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| (n, ObjectClass(i as u16)))
+            .collect();
         let idx = |name: &str| {
             by_name.get(name).map(|c| c.0 as usize).unwrap_or_else(|| {
                 panic!("object table names {name:?}, which is not in the vocabulary")
@@ -169,7 +273,13 @@ fn tables() -> &'static Tables {
         let list = |s: &'static str| words(s).map(idx).collect::<Vec<_>>();
         allow(&["Shelf"], list(SHELF));
         allow(&["Desk"], list(DESK));
-        allow(&["Dresser"], words(DESK).filter(|&w| w != "SoapBottle").map(idx).collect());
+        allow(
+            &["Dresser"],
+            words(DESK)
+                .filter(|&w| w != "SoapBottle")
+                .map(idx)
+                .collect(),
+        );
         allow(&["Plate"], list(PLATE));
         allow(&["Cabinet"], list(CABINET));
         allow(&["Drawer"], list(DRAWER));
@@ -236,7 +346,11 @@ fn tables() -> &'static Tables {
         for i in list(CLEANABLE) {
             props[i].cleanable = true;
         }
-        Tables { by_name, props, accepts }
+        Tables {
+            by_name,
+            props,
+            accepts,
+        }
     })
 }
 
@@ -255,7 +369,10 @@ impl ObjectClass {
             .by_name
             .get(name)
             .copied()
-            .ok_or_else(|| TypesError::UnknownName { vocabulary: "object class", name: name.to_string() })
+            .ok_or_else(|| TypesError::UnknownName {
+                vocabulary: "object class",
+                name: name.to_string(),
+            })
     }
 
     /// The class of the object an ALFRED objectId names (see [`object_id_class`]).

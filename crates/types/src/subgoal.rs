@@ -74,7 +74,10 @@ impl SubgoalKind {
             .into_iter()
             .chain([SubgoalKind::NoOp])
             .find(|k| k.alfred_name() == name)
-            .ok_or_else(|| TypesError::UnknownName { vocabulary: "subgoal", name: name.to_string() })
+            .ok_or_else(|| TypesError::UnknownName {
+                vocabulary: "subgoal",
+                name: name.to_string(),
+            })
     }
 
     /// The class index (0..8 for the predicted types, 8 for `NoOp`).

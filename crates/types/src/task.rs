@@ -53,7 +53,10 @@ impl TaskType {
         TaskType::ALL
             .into_iter()
             .find(|t| t.alfred_name() == name)
-            .ok_or_else(|| TypesError::UnknownName { vocabulary: "task type", name: name.to_string() })
+            .ok_or_else(|| TypesError::UnknownName {
+                vocabulary: "task type",
+                name: name.to_string(),
+            })
     }
 }
 

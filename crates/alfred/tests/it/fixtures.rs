@@ -8,8 +8,12 @@ use crate::mini_root;
 #[test]
 fn official_and_light_files_load_alike() {
     let root = AlfredRoot::open(mini_root()).unwrap();
-    let train = root.load_split("train", LoadOptions { strict: true }).unwrap();
-    let valid = root.load_split("valid_seen", LoadOptions { strict: true }).unwrap();
+    let train = root
+        .load_split("train", LoadOptions { strict: true })
+        .unwrap();
+    let valid = root
+        .load_split("valid_seen", LoadOptions { strict: true })
+        .unwrap();
     let (a, b) = (&train.trajectories[0], &valid.trajectories[0]);
     assert_eq!(a.n_images, Some(32));
     assert_eq!(b.n_images, Some(32));
@@ -22,8 +26,14 @@ fn official_and_light_files_load_alike() {
 #[test]
 fn trajectory_fields_are_read() {
     let root = AlfredRoot::open(mini_root()).unwrap();
-    let t = &root.load_split("train", LoadOptions::default()).unwrap().trajectories[0];
-    assert_eq!(t.key, "pick_clean_then_place_in_recep-Mug-None-Shelf-5/trial_T20260101_000001_000001");
+    let t = &root
+        .load_split("train", LoadOptions::default())
+        .unwrap()
+        .trajectories[0];
+    assert_eq!(
+        t.key,
+        "pick_clean_then_place_in_recep-Mug-None-Shelf-5/trial_T20260101_000001_000001"
+    );
     assert_eq!(t.task_type, Some(TaskType::PickCleanThenPlace));
     assert_eq!(t.pddl.parent_target.as_deref(), Some("Shelf"));
     assert_eq!(t.pddl.mrecep_target, None);
@@ -32,19 +42,33 @@ fn trajectory_fields_are_read() {
     let kinds: Vec<SubgoalKind> = t.subgoals.iter().map(|s| s.kind).collect();
     assert_eq!(
         kinds,
-        [SubgoalKind::Goto, SubgoalKind::Pickup, SubgoalKind::Goto, SubgoalKind::Clean, SubgoalKind::Goto, SubgoalKind::Put, SubgoalKind::NoOp]
+        [
+            SubgoalKind::Goto,
+            SubgoalKind::Pickup,
+            SubgoalKind::Goto,
+            SubgoalKind::Clean,
+            SubgoalKind::Goto,
+            SubgoalKind::Put,
+            SubgoalKind::NoOp
+        ]
     );
     assert!(!t.noop_appended);
     assert_eq!(t.subgoals[3].low, 7..11);
     assert_eq!(t.low_actions[8].action, LowAction::ToggleOn);
-    assert_eq!(t.low_actions[7].target_id(), Some("Sink|+02.00|+00.80|-01.00|SinkBasin"));
+    assert_eq!(
+        t.low_actions[7].target_id(),
+        Some("Sink|+02.00|+00.80|-01.00|SinkBasin")
+    );
     assert_eq!(t.subgoals[0].location.as_deref(), Some("loc|5|-2|1|45"));
 }
 
 #[test]
 fn short_annotation_merges_the_last_subgoal() {
     let root = AlfredRoot::open(mini_root()).unwrap();
-    let t = &root.load_split("train", LoadOptions::default()).unwrap().trajectories[0];
+    let t = &root
+        .load_split("train", LoadOptions::default())
+        .unwrap()
+        .trajectories[0];
     assert_eq!(t.annotations.len(), 2);
     assert!(!t.annotations[0].merged_last);
     let merged = &t.annotations[1];
@@ -56,7 +80,10 @@ fn short_annotation_merges_the_last_subgoal() {
 fn stats_count_the_fixture() {
     let root = AlfredRoot::open(mini_root()).unwrap();
     let stats = SplitStats::of(&root.load_split("train", LoadOptions::default()).unwrap());
-    assert_eq!((stats.trajectories, stats.annotations, stats.instructions), (1, 2, 11));
+    assert_eq!(
+        (stats.trajectories, stats.annotations, stats.instructions),
+        (1, 2, 11)
+    );
     assert_eq!(stats.merged_annotations, 1);
     assert_eq!(stats.subgoals["GotoLocation"], 3);
     assert_eq!(stats.subgoals["NoOp"], 1);
@@ -70,14 +97,24 @@ fn split_file_entries_without_files_are_reported() {
     assert!(root.missing_entries("train", &splits["train"]).is_empty());
     let missing = root.missing_entries("valid_unseen", &splits["valid_unseen"]);
     assert_eq!(missing.len(), 1);
-    assert_eq!(root.missing_entries("tests_seen", &splits["tests_seen"]).len(), 1);
+    assert_eq!(
+        root.missing_entries("tests_seen", &splits["tests_seen"])
+            .len(),
+        1
+    );
 }
 
 #[test]
 fn absent_split_is_an_error_naming_it() {
     let root = AlfredRoot::open(mini_root()).unwrap();
-    let err = root.load_split("valid_unseen", LoadOptions::default()).unwrap_err().to_string();
-    assert!(err.contains("valid_unseen") && err.contains("absent"), "{err}");
+    let err = root
+        .load_split("valid_unseen", LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("valid_unseen") && err.contains("absent"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -90,5 +127,8 @@ fn folder_without_json_is_not_a_root() {
 #[test]
 fn splits_lists_the_folders() {
     let root = AlfredRoot::open(mini_root()).unwrap();
-    assert_eq!(root.splits().unwrap(), vec!["train".to_string(), "valid_seen".to_string()]);
+    assert_eq!(
+        root.splits().unwrap(),
+        vec!["train".to_string(), "valid_seen".to_string()]
+    );
 }

@@ -18,7 +18,11 @@ fn fixture_json() -> Value {
 fn check(broken: &str, field: &str, message: &str) {
     let dir = tempfile::tempdir().unwrap();
     let write = |name: &str, content: &str| {
-        let folder = dir.path().join("json_2.1.0/train").join(name).join("trial_T1");
+        let folder = dir
+            .path()
+            .join("json_2.1.0/train")
+            .join(name)
+            .join("trial_T1");
         std::fs::create_dir_all(&folder).unwrap();
         std::fs::write(folder.join("traj_data.json"), content).unwrap();
     };
@@ -29,13 +33,24 @@ fn check(broken: &str, field: &str, message: &str) {
     assert_eq!(data.trajectories.len(), 1, "the good file still loads");
     assert_eq!(data.problems.len(), 1, "{:?}", data.problems);
     let p = &data.problems[0];
-    assert!(p.file.ends_with(Path::new("broken-task/trial_T1/traj_data.json")), "{}", p.file.display());
+    assert!(
+        p.file
+            .ends_with(Path::new("broken-task/trial_T1/traj_data.json")),
+        "{}",
+        p.file.display()
+    );
     assert_eq!(p.field, field);
     assert!(p.message.contains(message), "{p}");
     assert!(p.file_skipped);
     // In strict mode the same file stops the load with the same description.
-    let err = root.load_split("train", LoadOptions { strict: true }).unwrap_err().to_string();
-    assert!(err.contains("broken-task") && err.contains(message), "{err}");
+    let err = root
+        .load_split("train", LoadOptions { strict: true })
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("broken-task") && err.contains(message),
+        "{err}"
+    );
 }
 
 fn edited(edit: impl FnOnce(&mut Value)) -> String {
@@ -63,7 +78,11 @@ fn missing_plan() {
     let data = root.load_split("train", LoadOptions::default()).unwrap();
     assert_eq!(data.problems.len(), 1);
     assert_eq!(data.problems[0].field, "plan");
-    assert!(data.problems[0].message.contains("missing field `plan`"), "{}", data.problems[0]);
+    assert!(
+        data.problems[0].message.contains("missing field `plan`"),
+        "{}",
+        data.problems[0]
+    );
 }
 
 #[test]
@@ -74,14 +93,26 @@ fn high_idx_gap() {
 
 #[test]
 fn unknown_low_action() {
-    let text = edited(|j| j["plan"]["low_actions"][1]["discrete_action"]["action"] = Value::from("Teleport_90"));
-    check(&text, "plan.low_actions[1].discrete_action.action", "unknown low action name \"Teleport_90\"");
+    let text = edited(|j| {
+        j["plan"]["low_actions"][1]["discrete_action"]["action"] = Value::from("Teleport_90")
+    });
+    check(
+        &text,
+        "plan.low_actions[1].discrete_action.action",
+        "unknown low action name \"Teleport_90\"",
+    );
 }
 
 #[test]
 fn unknown_subgoal() {
-    let text = edited(|j| j["plan"]["high_pddl"][1]["discrete_action"]["action"] = Value::from("JumpObject"));
-    check(&text, "plan.high_pddl[1].discrete_action.action", "unknown subgoal name \"JumpObject\"");
+    let text = edited(|j| {
+        j["plan"]["high_pddl"][1]["discrete_action"]["action"] = Value::from("JumpObject")
+    });
+    check(
+        &text,
+        "plan.high_pddl[1].discrete_action.action",
+        "unknown subgoal name \"JumpObject\"",
+    );
 }
 
 #[test]
@@ -93,15 +124,26 @@ fn wrong_type_names_the_nested_field() {
 #[test]
 fn interaction_without_object_id() {
     let text = edited(|j| {
-        j["plan"]["low_actions"][3]["api_action"].as_object_mut().unwrap().remove("objectId");
+        j["plan"]["low_actions"][3]["api_action"]
+            .as_object_mut()
+            .unwrap()
+            .remove("objectId");
     });
-    check(&text, "plan.low_actions[3].api_action.objectId", "is missing");
+    check(
+        &text,
+        "plan.low_actions[3].api_action.objectId",
+        "is missing",
+    );
 }
 
 #[test]
 fn low_action_of_an_unknown_subgoal() {
     let text = edited(|j| j["plan"]["low_actions"][15]["high_idx"] = Value::from(9));
-    check(&text, "plan.low_actions[15].high_idx", "the plan has 7 subgoals");
+    check(
+        &text,
+        "plan.low_actions[15].high_idx",
+        "the plan has 7 subgoals",
+    );
 }
 
 #[test]
@@ -122,14 +164,22 @@ fn misaligned_annotation_is_excluded_not_the_file() {
     let folder = dir.path().join("json_2.1.0/train/t/trial");
     std::fs::create_dir_all(&folder).unwrap();
     let text = edited(|j| {
-        let descs = j["turk_annotations"]["anns"][0]["high_descs"].as_array_mut().unwrap();
+        let descs = j["turk_annotations"]["anns"][0]["high_descs"]
+            .as_array_mut()
+            .unwrap();
         descs.truncate(3);
     });
     std::fs::write(folder.join("traj_data.json"), text).unwrap();
-    let data = AlfredRoot::open(dir.path()).unwrap().load_split("train", LoadOptions::default()).unwrap();
+    let data = AlfredRoot::open(dir.path())
+        .unwrap()
+        .load_split("train", LoadOptions::default())
+        .unwrap();
     assert_eq!(data.trajectories.len(), 1);
     assert_eq!(data.trajectories[0].annotations.len(), 1);
     assert_eq!(data.problems.len(), 1);
-    assert_eq!(data.problems[0].field, "turk_annotations.anns[0].high_descs");
+    assert_eq!(
+        data.problems[0].field,
+        "turk_annotations.anns[0].high_descs"
+    );
     assert!(!data.problems[0].file_skipped);
 }

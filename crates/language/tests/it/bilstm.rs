@@ -2,7 +2,9 @@
 
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
-use hacr_language::{bilstm, instruction_encoder, seeded_var_builder, EncoderConfig, LstmKernel, TokenBatch};
+use hacr_language::{
+    bilstm, instruction_encoder, seeded_var_builder, EncoderConfig, LstmKernel, TokenBatch,
+};
 
 use crate::{max_diff, prefix_mask, randn};
 
@@ -10,7 +12,12 @@ const KERNELS: [LstmKernel; 2] = [LstmKernel::Fused, LstmKernel::Composed];
 
 fn build(input: usize, hidden: usize, seed: u64) -> (VarMap, hacr_language::BiLstm) {
     let varmap = VarMap::new();
-    let lstm = bilstm(input, hidden, seeded_var_builder(&varmap, seed, &Device::Cpu).pp("lstm")).unwrap();
+    let lstm = bilstm(
+        input,
+        hidden,
+        seeded_var_builder(&varmap, seed, &Device::Cpu).pp("lstm"),
+    )
+    .unwrap();
     (varmap, lstm)
 }
 
@@ -32,7 +39,14 @@ fn check_kernels_agree(b: usize, t: usize, input: usize, hidden: usize, lengths:
             .lock()
             .unwrap()
             .iter()
-            .map(|(n, v)| (n.clone(), g.get(v.as_tensor()).expect("gradient for every weight").clone()))
+            .map(|(n, v)| {
+                (
+                    n.clone(),
+                    g.get(v.as_tensor())
+                        .expect("gradient for every weight")
+                        .clone(),
+                )
+            })
             .collect();
         per_var.sort_by(|a, b| a.0.cmp(&b.0));
         per_var.push(("input".into(), g.get(x.as_tensor()).unwrap().clone()));
@@ -42,9 +56,21 @@ fn check_kernels_agree(b: usize, t: usize, input: usize, hidden: usize, lengths:
     let d = max_diff(&outputs[0], &outputs[1]);
     assert!(d < 1e-5, "outputs differ by {d}");
     for ((name, fused), (_, composed)) in grads[0].iter().zip(&grads[1]) {
-        let scale = composed.abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap().max(1.0);
+        let scale = composed
+            .abs()
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .max(0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+            .max(1.0);
         let d = max_diff(fused, composed);
-        assert!(d / scale < 1e-4, "gradient of {name} differs by {d} (scale {scale})");
+        assert!(
+            d / scale < 1e-4,
+            "gradient of {name} differs by {d} (scale {scale})"
+        );
     }
 }
 
@@ -76,7 +102,16 @@ fn padded_positions_output_zeros() {
     for kernel in KERNELS {
         let out = lstm.forward(&x, &mask, kernel).unwrap();
         let tail = out.narrow(0, 0, 1).unwrap().narrow(1, 2, 3).unwrap();
-        assert_eq!(tail.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap(), 0.0, "{kernel:?}");
+        assert_eq!(
+            tail.abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap(),
+            0.0,
+            "{kernel:?}"
+        );
     }
 }
 
@@ -91,7 +126,11 @@ fn extra_padding_changes_no_output() {
     let mask_long = prefix_mask(&[4, 2], 7);
     for kernel in KERNELS {
         let short = lstm.forward(&x, &mask, kernel).unwrap();
-        let long = lstm.forward(&x_long, &mask_long, kernel).unwrap().narrow(1, 0, 4).unwrap();
+        let long = lstm
+            .forward(&x_long, &mask_long, kernel)
+            .unwrap()
+            .narrow(1, 0, 4)
+            .unwrap();
         assert!(max_diff(&short, &long) < 1e-6, "{kernel:?}");
     }
 }
@@ -101,8 +140,18 @@ fn backward_direction_starts_at_the_last_token() {
     // With masking, a row of length 2 padded to 5 must equal the same row alone at length 2.
     let (_, lstm) = build(3, 4, 8);
     let x = randn((1, 5, 3), 4);
-    let short = lstm.forward(&x.narrow(1, 0, 2).unwrap(), &prefix_mask(&[2], 2), LstmKernel::Fused).unwrap();
-    let long = lstm.forward(&x, &prefix_mask(&[2], 5), LstmKernel::Fused).unwrap().narrow(1, 0, 2).unwrap();
+    let short = lstm
+        .forward(
+            &x.narrow(1, 0, 2).unwrap(),
+            &prefix_mask(&[2], 2),
+            LstmKernel::Fused,
+        )
+        .unwrap();
+    let long = lstm
+        .forward(&x, &prefix_mask(&[2], 5), LstmKernel::Fused)
+        .unwrap()
+        .narrow(1, 0, 2)
+        .unwrap();
     assert!(max_diff(&short, &long) < 1e-6);
 }
 
@@ -111,13 +160,21 @@ fn non_prefix_mask_is_an_error() {
     let (_, lstm) = build(2, 2, 1);
     let x = randn((1, 3, 2), 1);
     let mask = Tensor::new(&[[1f32, 0.0, 1.0]], &Device::Cpu).unwrap();
-    let err = lstm.forward(&x, &mask, LstmKernel::Fused).unwrap_err().to_string();
+    let err = lstm
+        .forward(&x, &mask, LstmKernel::Fused)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("prefix"), "{err}");
 }
 
 fn encoder(kernel: LstmKernel) -> (VarMap, hacr_language::InstructionEncoder) {
     let varmap = VarMap::new();
-    let config = EncoderConfig { vocab_size: 20, embedding: 6, hidden: 5, kernel };
+    let config = EncoderConfig {
+        vocab_size: 20,
+        embedding: 6,
+        hidden: 5,
+        kernel,
+    };
     let enc = instruction_encoder(&config, seeded_var_builder(&varmap, 21, &Device::Cpu)).unwrap();
     (varmap, enc)
 }
@@ -128,10 +185,16 @@ fn encoder_output_ignores_padding() {
         let (_, enc) = encoder(kernel);
         let a: &[u32] = &[3, 4, 5];
         let b: &[u32] = &[7, 8, 9, 10, 11, 12];
-        let tight = enc.forward(&TokenBatch::new(&[a, b], 0, &Device::Cpu).unwrap()).unwrap();
-        let loose = enc.forward(&TokenBatch::new(&[a, b], 15, &Device::Cpu).unwrap()).unwrap();
+        let tight = enc
+            .forward(&TokenBatch::new(&[a, b], 0, &Device::Cpu).unwrap())
+            .unwrap();
+        let loose = enc
+            .forward(&TokenBatch::new(&[a, b], 15, &Device::Cpu).unwrap())
+            .unwrap();
         assert!(max_diff(&tight.pooled, &loose.pooled) < 1e-6, "{kernel:?}");
-        let alone = enc.forward(&TokenBatch::new(&[a], 0, &Device::Cpu).unwrap()).unwrap();
+        let alone = enc
+            .forward(&TokenBatch::new(&[a], 0, &Device::Cpu).unwrap())
+            .unwrap();
         let first = tight.pooled.narrow(0, 0, 1).unwrap();
         assert!(max_diff(&alone.pooled, &first) < 1e-6, "{kernel:?}");
     }
@@ -141,8 +204,15 @@ fn encoder_output_ignores_padding() {
 fn attention_gives_padding_zero_weight() {
     let (_, enc) = encoder(LstmKernel::Fused);
     let a: &[u32] = &[3, 4];
-    let out = enc.forward(&TokenBatch::new(&[a], 6, &Device::Cpu).unwrap()).unwrap();
-    let weights = out.attention.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let out = enc
+        .forward(&TokenBatch::new(&[a], 6, &Device::Cpu).unwrap())
+        .unwrap();
+    let weights = out
+        .attention
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
     assert!(weights[2..].iter().all(|&w| w == 0.0), "{weights:?}");
     assert!((weights[0] + weights[1] - 1.0).abs() < 1e-6);
 }
@@ -152,13 +222,23 @@ fn every_encoder_parameter_receives_a_gradient() {
     let (varmap, enc) = encoder(LstmKernel::Fused);
     let a: &[u32] = &[3, 4, 5, 6];
     let b: &[u32] = &[7, 2];
-    let out = enc.forward(&TokenBatch::new(&[a, b], 0, &Device::Cpu).unwrap()).unwrap();
+    let out = enc
+        .forward(&TokenBatch::new(&[a, b], 0, &Device::Cpu).unwrap())
+        .unwrap();
     let target = randn((1, 2, 10), 5).squeeze(0).unwrap();
     let loss = (&out.pooled * target).unwrap().sum_all().unwrap();
     let grads = loss.backward().unwrap();
     for (name, var) in varmap.data().lock().unwrap().iter() {
-        let g = grads.get(var.as_tensor()).unwrap_or_else(|| panic!("{name} has no gradient"));
-        let norm = g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+        let g = grads
+            .get(var.as_tensor())
+            .unwrap_or_else(|| panic!("{name} has no gradient"));
+        let norm = g
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(norm > 0.0, "{name} has a zero gradient");
     }
 }
@@ -167,11 +247,25 @@ fn every_encoder_parameter_receives_a_gradient() {
 fn pad_embedding_row_gets_no_gradient() {
     let (varmap, enc) = encoder(LstmKernel::Fused);
     let a: &[u32] = &[3, 4];
-    let out = enc.forward(&TokenBatch::new(&[a], 5, &Device::Cpu).unwrap()).unwrap();
+    let out = enc
+        .forward(&TokenBatch::new(&[a], 5, &Device::Cpu).unwrap())
+        .unwrap();
     let grads = out.pooled.sum_all().unwrap().backward().unwrap();
     let data = varmap.data().lock().unwrap();
     let emb = data.get("embedding.weight").unwrap();
-    let g = grads.get(emb.as_tensor()).unwrap().to_dtype(DType::F32).unwrap();
-    let pad_row = g.narrow(0, 0, 1).unwrap().abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+    let g = grads
+        .get(emb.as_tensor())
+        .unwrap()
+        .to_dtype(DType::F32)
+        .unwrap();
+    let pad_row = g
+        .narrow(0, 0, 1)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
     assert_eq!(pad_row, 0.0);
 }

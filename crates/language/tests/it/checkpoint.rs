@@ -9,7 +9,12 @@ use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 
 fn config(hidden: usize) -> ClassifierConfig {
     ClassifierConfig {
-        encoder: EncoderConfig { vocab_size: 12, embedding: 4, hidden, kernel: LstmKernel::Fused },
+        encoder: EncoderConfig {
+            vocab_size: 12,
+            embedding: 4,
+            hidden,
+            kernel: LstmKernel::Fused,
+        },
         head_hidden: vec![6],
         n_classes: 3,
     }
@@ -42,7 +47,12 @@ fn weights_round_trip_exactly() {
     let a = original.data().lock().unwrap();
     let b = loaded.data().lock().unwrap();
     for (name, var) in a.iter() {
-        let diff = (var.as_tensor() - b[name].as_tensor()).unwrap().abs().unwrap().sum_all().unwrap();
+        let diff = (var.as_tensor() - b[name].as_tensor())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum_all()
+            .unwrap();
         assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0, "{name}");
     }
     assert!(!dir.path().join("model.safetensors.tmp").exists());
@@ -54,15 +64,23 @@ fn shape_mismatch_names_the_tensor_and_both_shapes() {
     let (other, _) = init_classifier(&config(7), "pcc", 1).unwrap();
     let err = load_weights(dir.path(), &other).unwrap_err().to_string();
     assert!(err.contains("model.safetensors"), "{err}");
-    assert!(err.contains("pcc.") && err.contains("has shape") && err.contains("expects"), "{err}");
+    assert!(
+        err.contains("pcc.") && err.contains("has shape") && err.contains("expects"),
+        "{err}"
+    );
 }
 
 #[test]
 fn missing_tensor_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let (varmap, _) = init_classifier(&config(5), "pcc", 1).unwrap();
-    let mut tensors: std::collections::HashMap<String, Tensor> =
-        varmap.data().lock().unwrap().iter().map(|(n, v)| (n.clone(), v.as_tensor().clone())).collect();
+    let mut tensors: std::collections::HashMap<String, Tensor> = varmap
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(n, v)| (n.clone(), v.as_tensor().clone()))
+        .collect();
     tensors.remove("pcc.head.0.weight");
     save_tensors(&dir.path().join("model.safetensors"), &tensors).unwrap();
     let err = load_weights(dir.path(), &varmap).unwrap_err().to_string();
@@ -73,12 +91,23 @@ fn missing_tensor_is_named() {
 fn extra_tensor_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let (varmap, _) = init_classifier(&config(5), "pcc", 1).unwrap();
-    let mut tensors: std::collections::HashMap<String, Tensor> =
-        varmap.data().lock().unwrap().iter().map(|(n, v)| (n.clone(), v.as_tensor().clone())).collect();
-    tensors.insert("pcc.surprise".into(), Tensor::zeros(3, candle_core::DType::F32, &Device::Cpu).unwrap());
+    let mut tensors: std::collections::HashMap<String, Tensor> = varmap
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(n, v)| (n.clone(), v.as_tensor().clone()))
+        .collect();
+    tensors.insert(
+        "pcc.surprise".into(),
+        Tensor::zeros(3, candle_core::DType::F32, &Device::Cpu).unwrap(),
+    );
     save_tensors(&dir.path().join("model.safetensors"), &tensors).unwrap();
     let err = load_weights(dir.path(), &varmap).unwrap_err().to_string();
-    assert!(err.contains("pcc.surprise is not part of the model"), "{err}");
+    assert!(
+        err.contains("pcc.surprise is not part of the model"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -92,21 +121,30 @@ fn missing_weights_file_is_reported() {
 #[test]
 fn manifest_of_another_component_is_refused() {
     let dir = saved(5);
-    let err = read_manifest(dir.path(), "oem", None).unwrap_err().to_string();
-    assert!(err.contains("holds component \"pcc\", expected \"oem\""), "{err}");
+    let err = read_manifest(dir.path(), "oem", None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("holds component \"pcc\", expected \"oem\""),
+        "{err}"
+    );
 }
 
 #[test]
 fn manifest_with_another_vocabulary_is_refused() {
     let dir = saved(5);
     assert!(read_manifest(dir.path(), "pcc", Some("00000000000000aa")).is_ok());
-    let err = read_manifest(dir.path(), "pcc", Some("00000000000000bb")).unwrap_err().to_string();
+    let err = read_manifest(dir.path(), "pcc", Some("00000000000000bb"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("vocabulary"), "{err}");
 }
 
 #[test]
 fn missing_manifest_is_reported() {
     let dir = tempfile::tempdir().unwrap();
-    let err = read_manifest(dir.path(), "pcc", None).unwrap_err().to_string();
+    let err = read_manifest(dir.path(), "pcc", None)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("manifest.json is missing"), "{err}");
 }

@@ -1,14 +1,17 @@
 //! Training a small classifier: it learns, it is deterministic, and resuming replays exactly.
 
 use hacr_language::{
-    train_text_classifier, AdamConfig, LoadedClassifier, LstmKernel, ModelSizes, TrainConfig, TrainJob,
+    train_text_classifier, AdamConfig, LoadedClassifier, LstmKernel, ModelSizes, TrainConfig,
+    TrainJob,
 };
 use hacr_types::SeededRng;
 
 /// A toy task: the label is which of three keywords the sentence contains.
 fn toy_data(n: usize, seed: u64) -> (Vec<String>, Vec<u32>) {
     let mut rng = SeededRng::new(seed);
-    let fillers = ["the", "a", "walk", "then", "turn", "left", "right", "go", "to", "near"];
+    let fillers = [
+        "the", "a", "walk", "then", "turn", "left", "right", "go", "to", "near",
+    ];
     let keywords = ["apple", "fridge", "lamp"];
     let mut texts = Vec::new();
     let mut labels = Vec::new();
@@ -16,8 +19,15 @@ fn toy_data(n: usize, seed: u64) -> (Vec<String>, Vec<u32>) {
         let label = rng.below(3);
         let len = 2 + rng.below(6);
         let pos = rng.below(len);
-        let words: Vec<&str> =
-            (0..len).map(|i| if i == pos { keywords[label] } else { fillers[rng.below(fillers.len())] }).collect();
+        let words: Vec<&str> = (0..len)
+            .map(|i| {
+                if i == pos {
+                    keywords[label]
+                } else {
+                    fillers[rng.below(fillers.len())]
+                }
+            })
+            .collect();
         texts.push(words.join(" "));
         labels.push(label as u32);
     }
@@ -28,7 +38,10 @@ fn train_config(epochs: usize) -> TrainConfig {
     TrainConfig {
         epochs,
         batch_size: 16,
-        adam: AdamConfig { lr: 5e-3, ..AdamConfig::default() },
+        adam: AdamConfig {
+            lr: 5e-3,
+            ..AdamConfig::default()
+        },
         lr_decay_epochs: vec![3],
         lr_decay: 0.5,
         seed: 5,
@@ -37,10 +50,22 @@ fn train_config(epochs: usize) -> TrainConfig {
 }
 
 fn sizes() -> ModelSizes {
-    ModelSizes { embedding: 8, hidden: 8, head_hidden: vec![], kernel: LstmKernel::Fused, min_count: 1 }
+    ModelSizes {
+        embedding: 8,
+        hidden: 8,
+        head_hidden: vec![],
+        kernel: LstmKernel::Fused,
+        min_count: 1,
+    }
 }
 
-fn job<'a>(texts: &'a [String], labels: &'a [u32], dir: &'a std::path::Path, epochs: usize, resume: bool) -> TrainJob<'a> {
+fn job<'a>(
+    texts: &'a [String],
+    labels: &'a [u32],
+    dir: &'a std::path::Path,
+    epochs: usize,
+    resume: bool,
+) -> TrainJob<'a> {
     TrainJob {
         component: "toy",
         texts,
@@ -62,12 +87,17 @@ fn weights(dir: &std::path::Path) -> Vec<u8> {
 fn learns_a_keyword_task() {
     let (texts, labels) = toy_data(300, 1);
     let dir = tempfile::tempdir().unwrap();
-    let outcome = train_text_classifier(&job(&texts, &labels, dir.path(), 4, false), &mut |_| {}).unwrap();
+    let outcome =
+        train_text_classifier(&job(&texts, &labels, dir.path(), 4, false), &mut |_| {}).unwrap();
     assert_eq!(outcome.epochs.len(), 4);
     let (test_texts, test_labels) = toy_data(100, 2);
     let loaded = LoadedClassifier::load(dir.path(), "toy").unwrap();
     let predictions = loaded.predict(&test_texts).unwrap();
-    let correct = predictions.iter().zip(&test_labels).filter(|(p, &l)| p.0 == l).count();
+    let correct = predictions
+        .iter()
+        .zip(&test_labels)
+        .filter(|(p, &l)| p.0 == l)
+        .count();
     assert!(correct >= 95, "only {correct}/100 right");
 }
 
@@ -85,14 +115,20 @@ fn same_seed_gives_identical_weights() {
 fn resuming_replays_an_uninterrupted_run() {
     let (texts, labels) = toy_data(80, 4);
     let straight = tempfile::tempdir().unwrap();
-    train_text_classifier(&job(&texts, &labels, straight.path(), 4, false), &mut |_| {}).unwrap();
+    train_text_classifier(
+        &job(&texts, &labels, straight.path(), 4, false),
+        &mut |_| {},
+    )
+    .unwrap();
     // Two epochs, then the same run extended to four: as if it had been interrupted after two.
     let resumed = tempfile::tempdir().unwrap();
     train_text_classifier(&job(&texts, &labels, resumed.path(), 2, false), &mut |_| {}).unwrap();
     assert_ne!(weights(resumed.path()), weights(straight.path()));
     let mut epochs_run = Vec::new();
-    let outcome =
-        train_text_classifier(&job(&texts, &labels, resumed.path(), 4, true), &mut |p| epochs_run.push(p.epoch)).unwrap();
+    let outcome = train_text_classifier(&job(&texts, &labels, resumed.path(), 4, true), &mut |p| {
+        epochs_run.push(p.epoch)
+    })
+    .unwrap();
     assert_eq!(outcome.resumed_epochs, 2);
     assert_eq!(epochs_run.first(), Some(&3));
     assert_eq!(outcome.epochs.len(), 4);
@@ -106,13 +142,17 @@ fn resuming_with_another_configuration_is_refused() {
     train_text_classifier(&job(&texts, &labels, dir.path(), 1, false), &mut |_| {}).unwrap();
     let mut other = job(&texts, &labels, dir.path(), 1, true);
     other.sizes.hidden = 12;
-    let err = train_text_classifier(&other, &mut |_| {}).unwrap_err().to_string();
+    let err = train_text_classifier(&other, &mut |_| {})
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("another configuration"), "{err}");
 }
 
 #[test]
 fn no_examples_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
-    let err = train_text_classifier(&job(&[], &[], dir.path(), 1, false), &mut |_| {}).unwrap_err().to_string();
+    let err = train_text_classifier(&job(&[], &[], dir.path(), 1, false), &mut |_| {})
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("no training examples"), "{err}");
 }

@@ -1,0 +1,4 @@
+//! Integration tests of hacr-types, one binary.
+
+mod actions;
+mod objects;

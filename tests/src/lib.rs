@@ -1,1 +1,0 @@
-//! Repository-wide rules (see repo.rs).
