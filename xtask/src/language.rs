@@ -215,13 +215,13 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
             bar.set_message(format!("epoch {}/{}", p.epoch, train.epochs));
         }
         bar.set_position(p.step as u64);
-        if !tty && (p.step % (p.steps / 10).max(1) == 0 || p.step == p.steps) {
+        if !tty && (p.step.is_multiple_of((p.steps / 10).max(1)) || p.step == p.steps) {
             eprintln!(
                 "epoch {}/{}: step {}/{}, loss {:.4}",
                 p.epoch, train.epochs, p.step, p.steps, p.loss
             );
         }
-        if p.step % 50 == 0 {
+        if p.step.is_multiple_of(50) {
             bar.set_message(format!(
                 "epoch {}/{} loss {:.4}",
                 p.epoch, train.epochs, p.loss

@@ -89,6 +89,7 @@ impl PackedB {
 }
 
 /// `c (m x n, row stride ldc) = [c +] a (m x k) * b (k x n)`.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn sgemm(
     m: usize,
     n: usize,

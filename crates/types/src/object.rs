@@ -308,7 +308,7 @@ fn tables() -> &'static Tables {
         allow(&["Toaster"], vec![idx("BreadSliced")]);
         // The four tables take every placeable class but three (filled below, once the
         // placeable set is known from the other rows).
-        let mut placeable = vec![false; N_OBJECT_CLASSES];
+        let mut placeable = [false; N_OBJECT_CLASSES];
         for row in &accepts {
             for (a, &ok) in row.iter().enumerate() {
                 placeable[a] |= ok;
