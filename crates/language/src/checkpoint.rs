@@ -89,6 +89,13 @@ pub fn save_checkpoint(
     config: &impl Serialize,
     manifest: &Manifest,
 ) -> Result<(), LanguageError> {
+    save_weights(dir, varmap)?;
+    write_json(&dir.join(CONFIG_FILE), config)?;
+    write_json(&dir.join(MANIFEST_FILE), manifest)
+}
+
+/// Writes the variables of `varmap` to `<dir>/model.safetensors` atomically.
+pub fn save_weights(dir: &Path, varmap: &VarMap) -> Result<(), LanguageError> {
     let tensors = varmap
         .data()
         .lock()
@@ -96,9 +103,7 @@ pub fn save_checkpoint(
         .iter()
         .map(|(name, var)| (name.clone(), var.as_tensor().clone()))
         .collect();
-    save_tensors(&dir.join(MODEL_FILE), &tensors)?;
-    write_json(&dir.join(CONFIG_FILE), config)?;
-    write_json(&dir.join(MANIFEST_FILE), manifest)
+    save_tensors(&dir.join(MODEL_FILE), &tensors)
 }
 
 /// Reads and checks a component's manifest: right component, known format, and (when given)

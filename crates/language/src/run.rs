@@ -152,6 +152,12 @@ pub fn train_text_classifier(
     let mut adam = adam_for(&varmap, job.train.adam)?;
     let mut state = TrainState::default();
     if resuming {
+        if !dir.join(checkpoint::MANIFEST_FILE).is_file() {
+            return Err(LanguageError::Checkpoint {
+                path: dir.to_path_buf(),
+                message: "cannot resume: the last save was interrupted (no manifest.json); train again without --resume".into(),
+            });
+        }
         let mut saved: ClassifierCheckpointConfig = read_json(&dir.join(checkpoint::CONFIG_FILE))?;
         // A run may be extended with more epochs; everything else must match.
         saved.train.epochs = config.train.epochs;
@@ -226,9 +232,6 @@ fn save_all(
             source,
         })?;
     }
-    vocab.save(&dir.join("vocab.json"))?;
-    checkpoint::save_tensors(&dir.join(checkpoint::OPTIMIZER_FILE), &adam.state()?)?;
-    write_json(&dir.join("train_state.json"), state)?;
     let mut metrics = BTreeMap::new();
     if let Some(last) = state.epochs.last() {
         metrics.insert("train_loss".to_string(), last.loss);
@@ -242,7 +245,12 @@ fn save_all(
         metrics,
         hacr_version: env!("CARGO_PKG_VERSION").to_string(),
     };
-    checkpoint::save_checkpoint(dir, varmap, config, &manifest)
+    vocab.save(&dir.join("vocab.json"))?;
+    checkpoint::save_tensors(&dir.join(checkpoint::OPTIMIZER_FILE), &adam.state()?)?;
+    checkpoint::save_weights(dir, varmap)?;
+    write_json(&dir.join(checkpoint::CONFIG_FILE), config)?;
+    write_json(&dir.join("train_state.json"), state)?;
+    write_json(&manifest_path, &manifest)
 }
 
 /// A trained classifier read back from its folder.

@@ -156,3 +156,20 @@ fn no_examples_is_an_error() {
         .to_string();
     assert!(err.contains("no training examples"), "{err}");
 }
+
+#[test]
+fn resuming_after_an_interrupted_save_is_refused() {
+    let (texts, labels) = toy_data(40, 6);
+    let dir = tempfile::tempdir().unwrap();
+    train_text_classifier(&job(&texts, &labels, dir.path(), 1, false), &mut |_| {}).unwrap();
+    // A save that died before its last write leaves no manifest behind.
+    std::fs::remove_file(dir.path().join("manifest.json")).unwrap();
+    let err = train_text_classifier(&job(&texts, &labels, dir.path(), 2, true), &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("interrupted"), "{err}");
+    let err = LoadedClassifier::load(dir.path(), "toy")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("manifest.json is missing"), "{err}");
+}
