@@ -4,7 +4,10 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use candle_core::{backprop::GradStore, Result, Tensor, Var};
+use std::sync::Mutex;
+
+use candle_core::{backprop::GradStore, CpuStorage, InplaceOp2, Layout, Result, Tensor, Var};
+use rayon::prelude::*;
 
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -82,20 +85,25 @@ impl Adam {
         // Bias corrections folded into the step size and epsilon, as in the paper's Algorithm 1.
         let step_size = (lr * bias2.sqrt() / bias1) as f32;
         let eps_hat = (eps * bias2.sqrt()) as f32;
-        for (i, (_, var)) in self.vars.iter().enumerate() {
-            let Some(g) = grads.get(var.as_tensor()) else {
-                continue;
-            };
-            let g = g.flatten_all()?.to_vec1::<f32>()?;
-            let mut w = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
-            let (m, v) = (&mut self.m[i], &mut self.v[i]);
-            for k in 0..w.len() {
-                m[k] = b1 * m[k] + (1.0 - b1) * g[k];
-                v[k] = b2 * v[k] + (1.0 - b2) * g[k] * g[k];
-                w[k] -= step_size * m[k] / (v[k].sqrt() + eps_hat);
-            }
-            var.set(&Tensor::from_vec(w, var.shape(), var.device())?)?;
-        }
+        // Each variable is updated in place, in one pass, with the variables spread over rayon's
+        // threads.
+        self.vars
+            .par_iter()
+            .zip(self.m.par_iter_mut())
+            .zip(self.v.par_iter_mut())
+            .try_for_each(|(((_, var), m), v)| -> Result<()> {
+                let Some(g) = grads.get(var.as_tensor()) else {
+                    return Ok(());
+                };
+                let update = AdamUpdate {
+                    moments: Mutex::new((m.as_mut_slice(), v.as_mut_slice())),
+                    b1,
+                    b2,
+                    step_size,
+                    eps_hat,
+                };
+                var.as_tensor().inplace_op2(&g.contiguous()?, &update)
+            })?;
         Ok(())
     }
 
@@ -156,6 +164,64 @@ impl Adam {
             .get("step")
             .ok_or_else(|| bad("optimizer tensor step is missing".into()))?;
         self.step = step.to_vec1::<u32>()?.first().copied().unwrap_or(0) as usize;
+        Ok(())
+    }
+}
+
+/// One Adam update of one variable, in place in the variable's storage.
+struct AdamUpdate<'a> {
+    moments: Mutex<(&'a mut [f32], &'a mut [f32])>,
+    b1: f32,
+    b2: f32,
+    step_size: f32,
+    eps_hat: f32,
+}
+
+fn contiguous<'a>(storage: &'a CpuStorage, layout: &Layout, name: &str) -> Result<&'a [f32]> {
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| candle_core::Error::Msg(format!("adam: {name} is not contiguous")))?;
+    match storage {
+        CpuStorage::F32(data) => Ok(&data[start..end]),
+        _ => candle_core::bail!("adam: {name} must be f32"),
+    }
+}
+
+impl InplaceOp2 for AdamUpdate<'_> {
+    fn name(&self) -> &'static str {
+        "adam-update"
+    }
+
+    fn cpu_fwd(
+        &self,
+        dst: &mut CpuStorage,
+        dst_l: &Layout,
+        g_storage: &CpuStorage,
+        g_layout: &Layout,
+    ) -> Result<()> {
+        let g = contiguous(g_storage, g_layout, "gradient")?;
+        let (start, end) = dst_l
+            .contiguous_offsets()
+            .ok_or_else(|| candle_core::Error::Msg("adam: variable is not contiguous".into()))?;
+        let w = match dst {
+            CpuStorage::F32(data) => &mut data[start..end],
+            _ => candle_core::bail!("adam: variable must be f32"),
+        };
+        let mut moments = self.moments.lock().unwrap_or_else(|e| e.into_inner());
+        let (m, v) = &mut *moments;
+        if g.len() != w.len() || m.len() != w.len() {
+            candle_core::bail!(
+                "adam: gradient of {} values for a variable of {}",
+                g.len(),
+                w.len()
+            );
+        }
+        let (b1, b2, step_size, eps_hat) = (self.b1, self.b2, self.step_size, self.eps_hat);
+        for k in 0..w.len() {
+            m[k] = b1 * m[k] + (1.0 - b1) * g[k];
+            v[k] = b2 * v[k] + (1.0 - b2) * g[k] * g[k];
+            w[k] -= step_size * m[k] / (v[k].sqrt() + eps_hat);
+        }
         Ok(())
     }
 }
