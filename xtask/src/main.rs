@@ -42,6 +42,7 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    keep_freed_memory();
     let cli = Cli::parse();
     match cli.command {
         Command::DataStats(args) => data_stats::run(args),
@@ -52,5 +53,18 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Quickstart(args) => quickstart::run(args),
         Command::GenFixtures(args) => quickstart::generate(args),
+    }
+}
+
+/// Training frees and reallocates tens of megabytes every step. glibc serves blocks that large
+/// with `mmap` and returns them on free, so every step would page-fault its memory in again
+/// (about an eighth of a PCC step in a profile). Keeping freed memory in the heap avoids that.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds; it is called before any other thread
+    // exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
     }
 }

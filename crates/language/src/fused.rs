@@ -17,6 +17,7 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
 use crate::act::{lstm_row, lstm_row_backward};
+use crate::pool::Buf;
 use crate::sgemm::{sgemm, sgemm_packed, PackedB, View};
 
 /// Sizes of a fused BiLSTM.
@@ -116,15 +117,14 @@ struct Saved {
 }
 
 /// Per direction, rows indexed `b * T + t` like `x`.
-#[derive(Default)]
 struct DirSaved {
     /// Activated gates (i, f, g, o), (B T, 4H); zero on padded rows.
-    gates: Vec<f32>,
+    gates: Buf,
     /// Cell state after the step, (B T, H).
-    c: Vec<f32>,
+    c: Buf,
     /// Hidden and cell state before the step, (B T, H) each.
-    h_prev: Vec<f32>,
-    c_prev: Vec<f32>,
+    h_prev: Buf,
+    c_prev: Buf,
 }
 
 #[derive(Clone, Copy)]
@@ -173,7 +173,7 @@ fn forward_direction(
     lengths: &[usize],
     sh: Shape3,
     save: bool,
-) -> (Vec<f32>, DirSaved) {
+) -> (Buf, DirSaved) {
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
     // W^T as strided views of the row-major weights, packed once for all time steps.
@@ -196,17 +196,18 @@ fn forward_direction(
         g4,
     );
     let bias = &params[dims.bias(d)];
-    let mut out = vec![0f32; b * t * h];
+    let mut out = Buf::zeros(b * t * h);
     let mut hs = vec![0f32; b * h];
     let mut cs = vec![0f32; b * h];
-    let mut gates = vec![0f32; b * g4];
-    let mut saved = DirSaved::default();
-    if save {
-        saved.gates = vec![0f32; b * t * g4];
-        saved.c = vec![0f32; b * t * h];
-        saved.h_prev = vec![0f32; b * t * h];
-        saved.c_prev = vec![0f32; b * t * h];
-    }
+    let mut gates = Buf::zeros(b * g4);
+    // Without saving, the buffers are empty and never written.
+    let n = |len: usize| Buf::zeros(if save { len } else { 0 });
+    let mut saved = DirSaved {
+        gates: n(b * t * g4),
+        c: n(b * t * h),
+        h_prev: n(b * t * h),
+        c_prev: n(b * t * h),
+    };
     for s in 0..t {
         let time = time_of(d, s, t);
         for row in gates.chunks_mut(g4) {
@@ -249,9 +250,9 @@ fn forward_direction(
 
 /// Gradients of one direction.
 struct DirGrads {
-    dx: Vec<f32>,
-    dw_ih: Vec<f32>,
-    dw_hh: Vec<f32>,
+    dx: Buf,
+    dw_ih: Buf,
+    dw_hh: Buf,
     dbias: Vec<f32>,
 }
 
@@ -268,8 +269,8 @@ fn backward_direction(
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
     let w_hh = PackedB::new(View::rows(&params[dims.w_hh(d)], h), g4, h);
     let w_ih = &params[dims.w_ih(d)];
-    let mut dgates = vec![0f32; b * t * g4];
-    let mut dg_step = vec![0f32; b * g4];
+    let mut dgates = Buf::zeros(b * t * g4);
+    let mut dg_step = Buf::zeros(b * g4);
     let mut dh_next = vec![0f32; b * h];
     let mut dh_prev = vec![0f32; b * h];
     let mut dc = vec![0f32; b * h];
@@ -315,7 +316,7 @@ fn backward_direction(
         rs: 1,
         cs: g4,
     };
-    let mut dw_hh = vec![0f32; g4 * h];
+    let mut dw_hh = Buf::zeros(g4 * h);
     sgemm(
         g4,
         h,
@@ -326,7 +327,7 @@ fn backward_direction(
         h,
         false,
     );
-    let mut dw_ih = vec![0f32; g4 * i_size];
+    let mut dw_ih = Buf::zeros(g4 * i_size);
     sgemm(
         g4,
         i_size,
@@ -343,7 +344,7 @@ fn backward_direction(
             *acc += v;
         }
     }
-    let mut dx = vec![0f32; bt * i_size];
+    let mut dx = Buf::zeros(bt * i_size);
     sgemm(
         bt,
         i_size,
@@ -446,13 +447,18 @@ impl CustomOp3 for FusedBiLstm {
             || backward_direction(0, &dout, &x_v, &p_v, &saved.lengths, sh, &saved.dirs[0]),
             || backward_direction(1, &dout, &x_v, &p_v, &saved.lengths, sh, &saved.dirs[1]),
         );
-        let mut dx = gf.dx;
-        for (a, v) in dx.iter_mut().zip(&gb.dx) {
+        let mut dx = gf.dx.into_vec();
+        for (a, v) in dx.iter_mut().zip(gb.dx.iter()) {
             *a += v;
         }
         let mut dparams = Vec::with_capacity(self.dims.n_params());
         for part in [
-            &gf.dw_ih, &gb.dw_ih, &gf.dw_hh, &gb.dw_hh, &gf.dbias, &gb.dbias,
+            &gf.dw_ih[..],
+            &gb.dw_ih[..],
+            &gf.dw_hh[..],
+            &gb.dw_hh[..],
+            &gf.dbias[..],
+            &gb.dbias[..],
         ] {
             dparams.extend_from_slice(part);
         }

@@ -36,6 +36,7 @@ mod encoder;
 mod error;
 mod fused;
 mod metrics;
+mod pool;
 mod run;
 mod seeded;
 mod sgemm;

@@ -10,6 +10,8 @@
 
 use gemm::Parallelism;
 
+use crate::pool::Buf;
+
 /// A strided read-only matrix view: element (r, c) is `data[r * rs + c * cs]`.
 #[derive(Clone, Copy)]
 pub(crate) struct View<'a> {
@@ -53,7 +55,7 @@ pub(crate) struct PackedB {
     k: usize,
     n: usize,
     /// AVX-512: panels of 32 columns, `data[(strip * k + kk) * 32 + j]`. Otherwise row-major (k x n).
-    data: Vec<f32>,
+    data: Buf,
     panels: bool,
 }
 
@@ -64,7 +66,7 @@ impl PackedB {
         let panels = avx512();
         let data = if panels {
             let strips = n.div_ceil(NR);
-            let mut data = vec![0f32; strips * k * NR];
+            let mut data = Buf::zeros(strips * k * NR);
             for strip in 0..strips {
                 let cols = NR.min(n - strip * NR);
                 for kk in 0..k {
@@ -76,7 +78,7 @@ impl PackedB {
             }
             data
         } else {
-            let mut data = vec![0f32; k * n];
+            let mut data = Buf::zeros(k * n);
             for kk in 0..k {
                 for j in 0..n {
                     data[kk * n + j] = b.data[kk * b.rs + j * b.cs];
@@ -131,7 +133,7 @@ pub(crate) fn sgemm_packed(
         {
             // Pack A into panels of 8 rows, contiguous along k, zero-padded.
             let tiles = m.div_ceil(MR);
-            let mut pa = vec![0f32; tiles * k * MR];
+            let mut pa = Buf::zeros(tiles * k * MR);
             for tile in 0..tiles {
                 let rows = MR.min(m - tile * MR);
                 for kk in 0..k {

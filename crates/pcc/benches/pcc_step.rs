@@ -6,6 +6,13 @@ use hacr_language::LstmKernel;
 use hacr_pcc::StepBench;
 
 fn pcc_step(c: &mut Criterion) {
+    // As `cargo xtask` does: keep freed memory in the heap, so steps do not page-fault it back in.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
     let mut group = c.benchmark_group("pcc_step_b64_t16");
     group.sample_size(10);
     for (name, kernel) in [
