@@ -117,6 +117,9 @@ pub struct EvalArgs {
     /// How many confusion pairs to print.
     #[arg(long, default_value_t = 15)]
     show: usize,
+    /// Also score each floor plan on its own (a table, and `by_scene` in the JSON).
+    #[arg(long)]
+    by_scene: bool,
     /// Also write the results as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -331,8 +334,18 @@ pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
             );
             print_classes(&result.report, 0);
             print_confusion_matrix(&result.report);
+            let by_scene = if args.by_scene {
+                per_scene(&trajectories, |t| {
+                    Ok(evaluate_pcc(&pcc, &args.split, t).map(|r| (r.count, r.accuracy))?)
+                })?
+            } else {
+                Vec::new()
+            };
             if let Some(path) = &args.json {
-                write_json(path, &result)?;
+                write_json(
+                    path,
+                    &with_scenes(serde_json::to_value(&result)?, &by_scene),
+                )?;
             }
         }
         Component::Oem => {
@@ -357,12 +370,59 @@ pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
                 .map(|c| vec![c.truth.clone(), c.predicted.clone(), c.count.to_string()])
                 .collect();
             print_table(&["truth", "predicted", "count"], &rows);
+            let by_scene = if args.by_scene {
+                per_scene(&trajectories, |t| {
+                    Ok(evaluate_oem(&oem, &args.split, t).map(|r| (r.count, r.accuracy))?)
+                })?
+            } else {
+                Vec::new()
+            };
             if let Some(path) = &args.json {
-                write_json(path, &result)?;
+                write_json(
+                    path,
+                    &with_scenes(serde_json::to_value(&result)?, &by_scene),
+                )?;
             }
         }
     }
     Ok(())
+}
+
+/// Scores each floor plan alone and prints the table; returns (scene, count, accuracy) rows.
+fn per_scene(
+    trajectories: &[Trajectory],
+    score: impl Fn(&[Trajectory]) -> anyhow::Result<(usize, f64)>,
+) -> anyhow::Result<Vec<(i64, usize, f64)>> {
+    let scenes: std::collections::BTreeSet<i64> =
+        trajectories.iter().map(|t| t.scene.scene_num).collect();
+    let mut rows = Vec::new();
+    for scene in scenes {
+        let subset: Vec<Trajectory> = trajectories
+            .iter()
+            .filter(|t| t.scene.scene_num == scene)
+            .cloned()
+            .collect();
+        let (count, accuracy) = score(&subset)?;
+        rows.push((scene, count, accuracy));
+    }
+    println!("\nper floor plan");
+    let table: Vec<Vec<String>> = rows
+        .iter()
+        .map(|(s, n, a)| vec![format!("FloorPlan{s}"), n.to_string(), pct(*a)])
+        .collect();
+    print_table(&["floor plan", "count", "accuracy"], &table);
+    Ok(rows)
+}
+
+/// The report as JSON, with `by_scene` rows added when there are any.
+fn with_scenes(mut report: serde_json::Value, rows: &[(i64, usize, f64)]) -> serde_json::Value {
+    if !rows.is_empty() {
+        report["by_scene"] = rows
+            .iter()
+            .map(|(s, n, a)| json!({"scene": s, "count": n, "accuracy": a}))
+            .collect();
+    }
+    report
 }
 
 fn print_classes(report: &ClassificationReport, min_support: usize) {
