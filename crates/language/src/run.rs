@@ -305,6 +305,28 @@ impl LoadedClassifier {
         })
     }
 
+    /// Loads `<run>/<component>/` and checks that its classes are `class_names`, in order.
+    pub fn load_component(
+        run: &Path,
+        component: &str,
+        class_names: &[String],
+    ) -> Result<LoadedClassifier, LanguageError> {
+        let dir = run.join(component);
+        let loaded = LoadedClassifier::load(&dir, component)?;
+        if loaded.config.class_names != class_names {
+            return Err(LanguageError::Checkpoint {
+                path: dir.join(checkpoint::CONFIG_FILE),
+                message: format!(
+                    "its {} classes are not the {} classes of a {component} (first: {:?})",
+                    loaded.config.class_names.len(),
+                    class_names.len(),
+                    loaded.config.class_names.first()
+                ),
+            });
+        }
+        Ok(loaded)
+    }
+
     /// Predicted class index and its probability for each text.
     pub fn predict(&self, texts: &[String]) -> Result<Vec<(u32, f32)>, LanguageError> {
         let ids = encode_all(&self.vocab, texts, self.config.train.max_tokens);

@@ -20,14 +20,6 @@ pub enum OemError {
     /// From the language crate (tensors, files, checkpoints).
     #[error(transparent)]
     Language(#[from] LanguageError),
-    /// The checkpoint's classes are not the shared object vocabulary.
-    #[error("oem checkpoint {path}: {message}")]
-    BadCheckpoint {
-        /// The component folder.
-        path: std::path::PathBuf,
-        /// What is wrong.
-        message: String,
-    },
 }
 
 /// Network sizes and training settings of an OEM.
@@ -136,14 +128,7 @@ pub struct Oem {
 impl Oem {
     /// Loads `<run>/oem/`, checking its manifest, vocabulary and tensors.
     pub fn load(run: &Path) -> Result<Oem, OemError> {
-        let dir = run.join(COMPONENT);
-        let classifier = LoadedClassifier::load(&dir, COMPONENT)?;
-        if classifier.config.class_names != class_names() {
-            return Err(OemError::BadCheckpoint {
-                path: dir,
-                message: "its classes are not hacr's 119-class object vocabulary".into(),
-            });
-        }
+        let classifier = LoadedClassifier::load_component(run, COMPONENT, &class_names())?;
         Ok(Oem { classifier })
     }
 

@@ -20,14 +20,6 @@ pub enum PccError {
     /// From the language crate (tensors, files, checkpoints).
     #[error(transparent)]
     Language(#[from] LanguageError),
-    /// The checkpoint predicts a class the 8 subgoal types do not have.
-    #[error("pcc checkpoint {path}: {message}")]
-    BadCheckpoint {
-        /// The component folder.
-        path: std::path::PathBuf,
-        /// What is wrong.
-        message: String,
-    },
 }
 
 /// Network sizes and training settings of a PCC.
@@ -137,17 +129,7 @@ pub struct Pcc {
 impl Pcc {
     /// Loads `<run>/pcc/`, checking its manifest, vocabulary and tensors.
     pub fn load(run: &Path) -> Result<Pcc, PccError> {
-        let dir = run.join(COMPONENT);
-        let classifier = LoadedClassifier::load(&dir, COMPONENT)?;
-        if classifier.config.class_names != class_names() {
-            return Err(PccError::BadCheckpoint {
-                path: dir,
-                message: format!(
-                    "its classes {:?} are not the 8 subgoal types",
-                    classifier.config.class_names
-                ),
-            });
-        }
+        let classifier = LoadedClassifier::load_component(run, COMPONENT, &class_names())?;
         Ok(Pcc { classifier })
     }
 

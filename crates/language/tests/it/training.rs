@@ -194,3 +194,30 @@ fn adam_takes_the_textbook_first_step() {
     }
     assert_eq!(adam.steps(), 1);
 }
+
+#[test]
+fn component_with_other_classes_is_refused() {
+    let (texts, labels) = toy_data(40, 7);
+    let run = tempfile::tempdir().unwrap();
+    train_text_classifier(
+        &job(&texts, &labels, &run.path().join("toy"), 1, false),
+        &mut |_| {},
+    )
+    .unwrap();
+    let right: Vec<String> = ["apple", "fridge", "lamp"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    assert!(LoadedClassifier::load_component(run.path(), "toy", &right).is_ok());
+    let wrong: Vec<String> = ["GotoLocation", "PickupObject"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let err = LoadedClassifier::load_component(run.path(), "toy", &wrong)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("config.json") && err.contains("3 classes are not the 2 classes"),
+        "{err}"
+    );
+}
