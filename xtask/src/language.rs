@@ -334,19 +334,9 @@ pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
             );
             print_classes(&result.report, 0);
             print_confusion_matrix(&result.report);
-            let by_scene = if args.by_scene {
-                per_scene(&trajectories, |t| {
-                    Ok(evaluate_pcc(&pcc, &args.split, t).map(|r| (r.count, r.accuracy))?)
-                })?
-            } else {
-                Vec::new()
-            };
-            if let Some(path) = &args.json {
-                write_json(
-                    path,
-                    &with_scenes(serde_json::to_value(&result)?, &by_scene),
-                )?;
-            }
+            finish(&args, &trajectories, &result, |t| {
+                Ok(evaluate_pcc(&pcc, &args.split, t).map(|r| (r.count, r.accuracy))?)
+            })?;
         }
         Component::Oem => {
             let oem = Oem::load(run)
@@ -370,20 +360,29 @@ pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
                 .map(|c| vec![c.truth.clone(), c.predicted.clone(), c.count.to_string()])
                 .collect();
             print_table(&["truth", "predicted", "count"], &rows);
-            let by_scene = if args.by_scene {
-                per_scene(&trajectories, |t| {
-                    Ok(evaluate_oem(&oem, &args.split, t).map(|r| (r.count, r.accuracy))?)
-                })?
-            } else {
-                Vec::new()
-            };
-            if let Some(path) = &args.json {
-                write_json(
-                    path,
-                    &with_scenes(serde_json::to_value(&result)?, &by_scene),
-                )?;
-            }
+            finish(&args, &trajectories, &result, |t| {
+                Ok(evaluate_oem(&oem, &args.split, t).map(|r| (r.count, r.accuracy))?)
+            })?;
         }
+    }
+    Ok(())
+}
+
+/// The common end of `eval-*`: the per-floor-plan table when asked for, then the JSON report
+/// (with `by_scene` rows when there are any).
+fn finish(
+    args: &EvalArgs,
+    trajectories: &[Trajectory],
+    result: &impl serde::Serialize,
+    score: impl Fn(&[Trajectory]) -> anyhow::Result<(usize, f64)>,
+) -> anyhow::Result<()> {
+    let by_scene = if args.by_scene {
+        per_scene(trajectories, score)?
+    } else {
+        Vec::new()
+    };
+    if let Some(path) = &args.json {
+        write_json(path, &with_scenes(serde_json::to_value(result)?, &by_scene))?;
     }
     Ok(())
 }

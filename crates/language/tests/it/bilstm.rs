@@ -6,7 +6,7 @@ use hacr_language::{
     bilstm, instruction_encoder, seeded_var_builder, EncoderConfig, LstmKernel, TokenBatch,
 };
 
-use crate::{max_diff, prefix_mask, randn};
+use crate::{max_abs, max_diff, prefix_mask, randn};
 
 const KERNELS: [LstmKernel; 2] = [LstmKernel::Fused, LstmKernel::Composed];
 
@@ -56,16 +56,7 @@ fn check_kernels_agree(b: usize, t: usize, input: usize, hidden: usize, lengths:
     let d = max_diff(&outputs[0], &outputs[1]);
     assert!(d < 1e-5, "outputs differ by {d}");
     for ((name, fused), (_, composed)) in grads[0].iter().zip(&grads[1]) {
-        let scale = composed
-            .abs()
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .max(0)
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-            .max(1.0);
+        let scale = max_abs(composed).max(1.0);
         let d = max_diff(fused, composed);
         assert!(
             d / scale < 1e-4,
