@@ -54,8 +54,8 @@ pub use error::LanguageError;
 pub use fused::{fused_bilstm, pack_params, FusedDims};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
-    encode_all, train_text_classifier, ClassifierCheckpointConfig, LoadedClassifier, ModelSizes,
-    Progress, TrainJob, TrainOutcome, TrainState,
+    encode_all, fast_preset, standard_preset, train_text_classifier, ClassifierCheckpointConfig,
+    LoadedClassifier, ModelSizes, Progress, TrainJob, TrainOutcome, TrainState,
 };
 pub use seeded::seeded_var_builder;
 pub use tokenize::tokenize;

@@ -34,6 +34,24 @@ pub struct ModelSizes {
     pub min_count: usize,
 }
 
+/// Shrinks a paper-sized setting to the `standard` preset shared by the PCC and the OEM:
+/// BiLSTM 128 per direction, 4 epochs with the last at the decayed rate.
+pub fn standard_preset(sizes: &mut ModelSizes, train: &mut TrainConfig) {
+    sizes.hidden = 128;
+    train.epochs = 4;
+    train.lr_decay_epochs = vec![4];
+}
+
+/// Shrinks a paper-sized setting to the `fast` preset of tests and the quick start: embedding
+/// and BiLSTM 32, every word kept, Adam 3e-3, batch 32.
+pub fn fast_preset(sizes: &mut ModelSizes, train: &mut TrainConfig) {
+    sizes.embedding = 32;
+    sizes.hidden = 32;
+    sizes.min_count = 1;
+    train.adam.lr = 3e-3;
+    train.batch_size = 32;
+}
+
 /// `config.json` of a text-classifier component.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassifierCheckpointConfig {

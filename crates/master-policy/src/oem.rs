@@ -5,8 +5,9 @@ use std::path::Path;
 
 use hacr_alfred::{oem_examples, Trajectory};
 use hacr_language::{
-    train_text_classifier, AdamConfig, ClassificationReport, LanguageError, LoadedClassifier,
-    LstmKernel, ModelSizes, Progress, TrainConfig, TrainJob, TrainOutcome,
+    fast_preset, standard_preset, train_text_classifier, AdamConfig, ClassificationReport,
+    LanguageError, LoadedClassifier, LstmKernel, ModelSizes, Progress, TrainConfig, TrainJob,
+    TrainOutcome,
 };
 use hacr_types::{ObjectClass, ObjectVocab};
 use serde::{Deserialize, Serialize};
@@ -60,21 +61,15 @@ impl OemConfig {
     /// last at a tenth of the rate. It trains in minutes on 2 cores.
     pub fn standard() -> OemConfig {
         let mut config = OemConfig::paper();
-        config.sizes.hidden = 128;
-        config.train.epochs = 4;
-        config.train.lr_decay_epochs = vec![4];
+        standard_preset(&mut config.sizes, &mut config.train);
         config
     }
 
     /// A small network for tests and the no-download quick start (hidden 32).
     pub fn fast() -> OemConfig {
         let mut config = OemConfig::paper();
-        config.sizes.embedding = 32;
-        config.sizes.hidden = 32;
+        fast_preset(&mut config.sizes, &mut config.train);
         config.sizes.head_hidden = vec![64];
-        config.sizes.min_count = 1;
-        config.train.adam.lr = 3e-3;
-        config.train.batch_size = 32;
         config
     }
 }
