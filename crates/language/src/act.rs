@@ -33,21 +33,24 @@ fn tanh(x: f32) -> f32 {
     2.0 * sigmoid(2.0 * x) - 1.0
 }
 
-/// Activates one row of gates in place (i, f, o by sigmoid, g by tanh) and updates the cell and
-/// hidden state: `c = f c + i g`, `h = o tanh(c)`.
+/// Adds the bias to one row of gates and activates it in place (i, f, o by sigmoid, g by tanh),
+/// then updates the cell and hidden state: `c = f c + i g`, `h = o tanh(c)`.
 #[inline(always)]
-fn lstm_row_body(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
+fn lstm_row_body(gates: &mut [f32], bias: &[f32], c: &mut [f32], h: &mut [f32]) {
     let n = c.len();
     let (gi, rest) = gates.split_at_mut(n);
     let (gf, rest) = rest.split_at_mut(n);
     let (gg, go) = rest.split_at_mut(n);
-    let go = &mut go[..n];
+    let (bi, rest) = bias.split_at(n);
+    let (bf, rest) = rest.split_at(n);
+    let (bg, bo) = rest.split_at(n);
+    let (go, bo) = (&mut go[..n], &bo[..n]);
     let h = &mut h[..n];
     for k in 0..n {
-        let i = sigmoid(gi[k]);
-        let f = sigmoid(gf[k]);
-        let g = tanh(gg[k]);
-        let o = sigmoid(go[k]);
+        let i = sigmoid(gi[k] + bi[k]);
+        let f = sigmoid(gf[k] + bf[k]);
+        let g = tanh(gg[k] + bg[k]);
+        let o = sigmoid(go[k] + bo[k]);
         gi[k] = i;
         gf[k] = f;
         gg[k] = g;
@@ -59,14 +62,16 @@ fn lstm_row_body(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
 }
 
 /// Backward of one row: from the activated gates, the cell state before and after the step and
-/// the incoming gradients, writes the pre-activation gate gradients and updates `dc` to the
-/// gradient of the previous cell state.
+/// the gradient reaching `h` (the sum of `dh_out`, from the output, and `dh_next`, from the next
+/// step), writes the pre-activation gate gradients and updates `dc` to the gradient of the
+/// previous cell state.
 #[inline(always)]
 fn lstm_row_backward_body(
     gates: &[f32],
     c: &[f32],
     c_prev: &[f32],
-    dh: &[f32],
+    dh_out: &[f32],
+    dh_next: &[f32],
     dc: &mut [f32],
     dg: &mut [f32],
 ) {
@@ -77,15 +82,17 @@ fn lstm_row_backward_body(
     let (dgi, rest) = dg.split_at_mut(n);
     let (dgf, rest) = rest.split_at_mut(n);
     let (dgg, dgo) = rest.split_at_mut(n);
-    let (go, dgo, c, c_prev, dh) = (&go[..n], &mut dgo[..n], &c[..n], &c_prev[..n], &dh[..n]);
+    let (go, dgo, c, c_prev) = (&go[..n], &mut dgo[..n], &c[..n], &c_prev[..n]);
+    let (dh_out, dh_next) = (&dh_out[..n], &dh_next[..n]);
     for k in 0..n {
         let (i, f, g, o) = (gi[k], gf[k], gg[k], go[k]);
+        let dh = dh_out[k] + dh_next[k];
         let tc = tanh(c[k]);
-        let d = dc[k] + dh[k] * o * (1.0 - tc * tc);
+        let d = dc[k] + dh * o * (1.0 - tc * tc);
         dgi[k] = d * g * i * (1.0 - i);
         dgf[k] = d * c_prev[k] * f * (1.0 - f);
         dgg[k] = d * i * (1.0 - g * g);
-        dgo[k] = dh[k] * tc * o * (1.0 - o);
+        dgo[k] = dh * tc * o * (1.0 - o);
         dc[k] = d * f;
     }
 }
@@ -112,12 +119,25 @@ macro_rules! dispatch {
     };
 }
 
-dispatch!(lstm_row, lstm_row_body, lstm_row_avx512, (gates: &mut [f32], c: &mut [f32], h: &mut [f32]));
+dispatch!(
+    lstm_row,
+    lstm_row_body,
+    lstm_row_avx512,
+    (gates: &mut [f32], bias: &[f32], c: &mut [f32], h: &mut [f32])
+);
 dispatch!(
     lstm_row_backward,
     lstm_row_backward_body,
     lstm_row_backward_avx512,
-    (gates: &[f32], c: &[f32], c_prev: &[f32], dh: &[f32], dc: &mut [f32], dg: &mut [f32])
+    (
+        gates: &[f32],
+        c: &[f32],
+        c_prev: &[f32],
+        dh_out: &[f32],
+        dh_next: &[f32],
+        dc: &mut [f32],
+        dg: &mut [f32]
+    )
 );
 
 #[cfg(test)]

@@ -4,21 +4,23 @@
 //! Inputs: `x` (B, T, I), the flat parameter vector of [`pack_params`] and a prefix mask (B, T).
 //! Output (B, T, 2H), forward direction first. Gate order i, f, g, o (PyTorch's).
 //!
-//! Per direction and time step, two products ([`crate::sgemm`]) add `x_t W_ih^T` and
-//! `h_{t-1} W_hh^T` to the bias, then one pass activates the gates and updates the state
-//! ([`crate::act`]). The forward pass keeps the activated gates and the cell states; the backward
-//! pass walks time in reverse with one product per step for the gradient reaching `h_{t-1}`,
-//! then forms `dW_hh`, `dW_ih`, the bias gradient and `dx` with one product each over all steps.
+//! Per direction, one product ([`crate::sgemm`]) adds `x W_ih^T` for all time steps to the
+//! bias; then, step by step, a second adds `h_{t-1} W_hh^T` and one pass activates the gates and
+//! updates the state ([`crate::act`]). Everything a step produces is written where the backward
+//! pass will read it (step-major buffers), so nothing is copied. The backward pass walks the steps
+//! in reverse with one product per step, `dG [W_hh | W_ih]`, giving the gradient reaching
+//! `h_{t-1}` and `dx_t` together, then forms `dW_hh` and `dW_ih` with one product each over all
+//! steps from a single packing of `dG^T`, writing straight into the parameter gradient.
 //! The two directions run side by side on rayon. Rows past a sequence's end neither update the
 //! state nor output anything, so gradients pass through them unchanged.
 
 use std::sync::Mutex;
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Storage, Tensor};
 
 use crate::act::{lstm_row, lstm_row_backward};
 use crate::pool::Buf;
-use crate::sgemm::{sgemm, sgemm_packed, PackedB, View};
+use crate::sgemm::{sgemm_both, sgemm_packed, PackedA, PackedB, View};
 
 /// Sizes of a fused BiLSTM.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,15 +118,16 @@ struct Saved {
     dirs: [DirSaved; 2],
 }
 
-/// Per direction, rows indexed `b * T + t` like `x`.
+/// One direction's forward pass. Every buffer is step-major: position `p = s * B + row` holds
+/// batch row `row` at step `s` (time `s` forwards, `T - 1 - s` backwards).
 struct DirSaved {
-    /// Activated gates (i, f, g, o), (B T, 4H); zero on padded rows.
+    /// The inputs in step order, (T B, I).
+    x: Buf,
+    /// Activated gates (i, f, g, o), (T B, 4H); unspecified on padded rows.
     gates: Buf,
-    /// Cell state after the step, (B T, H).
+    /// Hidden and cell states before each step and after the last, ((T + 1) B, H) each.
+    h: Buf,
     c: Buf,
-    /// Hidden and cell state before the step, (B T, H) each.
-    h_prev: Buf,
-    c_prev: Buf,
 }
 
 #[derive(Clone, Copy)]
@@ -142,6 +145,16 @@ fn slice_f32<'a>(storage: &'a CpuStorage, layout: &Layout, name: &str) -> Result
     match layout.contiguous_offsets() {
         Some((start, end)) => Ok(&data[start..end]),
         None => candle_core::bail!("fused bilstm: {name} must be contiguous"),
+    }
+}
+
+/// Runs `f` on the contiguous `f32` contents of a CPU tensor without copying them.
+fn with_f32<R>(tensor: &Tensor, name: &str, f: impl FnOnce(&[f32]) -> Result<R>) -> Result<R> {
+    let tensor = tensor.contiguous()?;
+    let (storage, layout) = tensor.storage_and_layout();
+    match &*storage {
+        Storage::Cpu(cpu) => f(slice_f32(cpu, layout, name)?),
+        _ => candle_core::bail!("fused bilstm: {name} must be on the CPU"),
     }
 }
 
@@ -165,27 +178,36 @@ fn time_of(d: usize, s: usize, t: usize) -> usize {
     }
 }
 
-/// Forward recurrence of direction `d`: its output (B, T, H) and what backward needs.
-fn forward_direction(
-    d: usize,
-    x: &[f32],
-    params: &[f32],
-    lengths: &[usize],
-    sh: Shape3,
-    save: bool,
-) -> (Buf, DirSaved) {
+/// Forward recurrence of direction `d` over `x` (B, T, I).
+fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh: Shape3) -> DirSaved {
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
-    // W^T as strided views of the row-major weights, packed once for all time steps.
-    let w_ih_t = PackedB::new(
-        View {
-            data: &params[dims.w_ih(d)],
-            rs: 1,
-            cs: i_size,
-        },
-        i_size,
+    let (bt, bh) = (b * t, b * h);
+    let mut xs = Buf::scratch(bt * i_size);
+    for s in 0..t {
+        let time = time_of(d, s, t);
+        for row in 0..b {
+            let (src, dst) = ((row * t + time) * i_size, (s * b + row) * i_size);
+            xs[dst..dst + i_size].copy_from_slice(&x[src..src + i_size]);
+        }
+    }
+    // Gates start as x W_ih^T for every step, in one product; the bias is added on activation.
+    let mut gates = Buf::scratch(bt * g4);
+    let w_ih_t = View {
+        data: &params[dims.w_ih(d)],
+        rs: 1,
+        cs: i_size,
+    };
+    sgemm_packed(
+        bt,
+        View::rows(&xs, i_size),
+        &PackedB::new(w_ih_t, i_size, g4),
+        &mut gates,
         g4,
+        false,
     );
+    let bias = &params[dims.bias(d)];
+    // W_hh^T as a strided view of the row-major weights, packed once for all steps.
     let w_hh_t = PackedB::new(
         View {
             data: &params[dims.w_hh(d)],
@@ -195,88 +217,81 @@ fn forward_direction(
         h,
         g4,
     );
-    let bias = &params[dims.bias(d)];
-    let mut out = Buf::zeros(b * t * h);
-    let mut hs = vec![0f32; b * h];
-    let mut cs = vec![0f32; b * h];
-    let mut gates = Buf::zeros(b * g4);
-    // Without saving, the buffers are empty and never written.
-    let n = |len: usize| Buf::zeros(if save { len } else { 0 });
-    let mut saved = DirSaved {
-        gates: n(b * t * g4),
-        c: n(b * t * h),
-        h_prev: n(b * t * h),
-        c_prev: n(b * t * h),
-    };
+    let mut hs = Buf::scratch((t + 1) * bh);
+    let mut cs = Buf::scratch((t + 1) * bh);
+    hs[..bh].fill(0.0);
+    cs[..bh].fill(0.0);
     for s in 0..t {
         let time = time_of(d, s, t);
-        for row in gates.chunks_mut(g4) {
-            row.copy_from_slice(bias);
-        }
-        // Rows b of x at this time step: offset time * I, stride T * I.
-        let x_t = View {
-            data: &x[time * i_size..],
-            rs: t * i_size,
-            cs: 1,
-        };
-        sgemm_packed(b, x_t, &w_ih_t, &mut gates, g4, true);
+        let g_step = &mut gates[s * b * g4..(s + 1) * b * g4];
         if s > 0 {
-            sgemm_packed(b, View::rows(&hs, h), &w_hh_t, &mut gates, g4, true);
+            sgemm_packed(b, View::rows(&hs[s * bh..(s + 1) * bh], h), &w_hh_t, g_step, g4, true);
         }
+        let (h_done, h_rest) = hs.split_at_mut((s + 1) * bh);
+        let (c_done, c_rest) = cs.split_at_mut((s + 1) * bh);
+        let (h_prev, h_next) = (&h_done[s * bh..], &mut h_rest[..bh]);
+        let (c_prev, c_next) = (&c_done[s * bh..], &mut c_rest[..bh]);
+        c_next.copy_from_slice(c_prev);
         for row in 0..b {
-            let pos = row * t + time;
-            if save {
-                saved.h_prev[pos * h..(pos + 1) * h].copy_from_slice(&hs[row * h..(row + 1) * h]);
-                saved.c_prev[pos * h..(pos + 1) * h].copy_from_slice(&cs[row * h..(row + 1) * h]);
-            }
+            let r = row * h..(row + 1) * h;
             if time >= lengths[row] {
+                h_next[r.clone()].copy_from_slice(&h_prev[r]);
                 continue;
             }
-            let g = &mut gates[row * g4..(row + 1) * g4];
             lstm_row(
-                g,
-                &mut cs[row * h..(row + 1) * h],
-                &mut hs[row * h..(row + 1) * h],
+                &mut g_step[row * g4..(row + 1) * g4],
+                bias,
+                &mut c_next[r.clone()],
+                &mut h_next[r],
             );
-            out[pos * h..(pos + 1) * h].copy_from_slice(&hs[row * h..(row + 1) * h]);
-            if save {
-                saved.gates[pos * g4..(pos + 1) * g4].copy_from_slice(g);
-                saved.c[pos * h..(pos + 1) * h].copy_from_slice(&cs[row * h..(row + 1) * h]);
-            }
         }
     }
-    (out, saved)
+    DirSaved {
+        x: xs,
+        gates,
+        h: hs,
+        c: cs,
+    }
 }
 
-/// Gradients of one direction.
-struct DirGrads {
-    dx: Buf,
-    dw_ih: Buf,
-    dw_hh: Buf,
-    dbias: Vec<f32>,
+/// Where one direction's parameter gradients go (slices of the flat gradient vector).
+struct DirGrads<'a> {
+    w_ih: &'a mut [f32],
+    w_hh: &'a mut [f32],
+    bias: &'a mut [f32],
 }
 
+/// Backward pass of direction `d`: fills `grads` and returns this direction's part of `dx`
+/// (B, T, I).
 fn backward_direction(
     d: usize,
     dout: &[f32],
-    x: &[f32],
     params: &[f32],
     lengths: &[usize],
     sh: Shape3,
     saved: &DirSaved,
-) -> DirGrads {
+    grads: DirGrads<'_>,
+) -> Buf {
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
-    let w_hh = PackedB::new(View::rows(&params[dims.w_hh(d)], h), g4, h);
-    let w_ih = &params[dims.w_ih(d)];
-    let mut dgates = Buf::zeros(b * t * g4);
-    let mut dg_step = Buf::zeros(b * g4);
-    let mut dh_next = vec![0f32; b * h];
-    let mut dh_prev = vec![0f32; b * h];
-    let mut dc = vec![0f32; b * h];
-    let mut dh = vec![0f32; h];
+    let (bt, hi) = (b * t, h + i_size);
+    // [W_hh | W_ih] (4H x (H + I)): one product per step gives dh_{t-1} and dx_t together.
+    let (w_hh, w_ih) = (&params[dims.w_hh(d)], &params[dims.w_ih(d)]);
+    let w_cat = PackedB::from_fn(g4, hi, |kk, j| {
+        if j < h {
+            w_hh[kk * h + j]
+        } else {
+            w_ih[kk * i_size + j - h]
+        }
+    });
+    let mut dgates = Buf::scratch(bt * g4);
+    let mut dx = Buf::scratch(bt * i_size);
+    let mut prod = Buf::scratch(b * hi);
+    let mut dh_next = Buf::zeros(b * h);
+    let mut dc = Buf::zeros(b * h);
     for s in (0..t).rev() {
         let time = time_of(d, s, t);
+        let dg_step = &mut dgates[s * b * g4..(s + 1) * b * g4];
         for row in 0..b {
             let dg = &mut dg_step[row * g4..(row + 1) * g4];
             if time >= lengths[row] {
@@ -284,83 +299,49 @@ fn backward_direction(
                 continue;
             }
             let pos = row * t + time;
-            let dout_row = &dout[(pos * 2 + d) * h..(pos * 2 + d + 1) * h];
-            for (k, v) in dh.iter_mut().enumerate() {
-                *v = dout_row[k] + dh_next[row * h + k];
-            }
+            let p = s * b + row;
             lstm_row_backward(
-                &saved.gates[pos * g4..(pos + 1) * g4],
-                &saved.c[pos * h..(pos + 1) * h],
-                &saved.c_prev[pos * h..(pos + 1) * h],
-                &dh,
+                &saved.gates[p * g4..(p + 1) * g4],
+                &saved.c[(p + b) * h..(p + b + 1) * h],
+                &saved.c[p * h..(p + 1) * h],
+                &dout[(pos * 2 + d) * h..(pos * 2 + d + 1) * h],
+                &dh_next[row * h..(row + 1) * h],
                 &mut dc[row * h..(row + 1) * h],
                 dg,
             );
-            dgates[pos * g4..(pos + 1) * g4].copy_from_slice(dg);
         }
-        if s == 0 {
-            break;
-        }
-        // dh_{t-1} = dG W_hh for rows that ran this step; padded rows pass dh through.
-        sgemm_packed(b, View::rows(&dg_step, g4), &w_hh, &mut dh_prev, h, false);
+        sgemm_packed(b, View::rows(dg_step, g4), &w_cat, &mut prod, hi, false);
+        // Padded rows have dG = 0: their dx_t is zero and dh passes through unchanged.
         for row in 0..b {
+            let pos = row * t + time;
+            let out_row = &prod[row * hi..(row + 1) * hi];
+            dx[pos * i_size..(pos + 1) * i_size].copy_from_slice(&out_row[h..]);
             if time < lengths[row] {
-                dh_next[row * h..(row + 1) * h].copy_from_slice(&dh_prev[row * h..(row + 1) * h]);
+                dh_next[row * h..(row + 1) * h].copy_from_slice(&out_row[..h]);
             }
         }
     }
-    let bt = b * t;
-    // dG^T as a strided view: element (gate j, position p) = dgates[p * 4H + j].
-    let dg_t = View {
-        data: &dgates,
-        rs: 1,
-        cs: g4,
-    };
-    let mut dw_hh = Buf::zeros(g4 * h);
-    sgemm(
+    // dW = dG^T [h_prev | x] over all positions; dG^T is packed once for both products.
+    let dg_t = PackedA::new(
+        View {
+            data: &dgates,
+            rs: 1,
+            cs: g4,
+        },
         g4,
-        h,
         bt,
-        dg_t,
-        View::rows(&saved.h_prev, h),
-        &mut dw_hh,
-        h,
-        false,
     );
-    let mut dw_ih = Buf::zeros(g4 * i_size);
-    sgemm(
-        g4,
-        i_size,
-        bt,
-        dg_t,
-        View::rows(x, i_size),
-        &mut dw_ih,
-        i_size,
-        false,
-    );
-    let mut dbias = vec![0f32; g4];
+    let h_prev = PackedB::new(View::rows(&saved.h[..bt * h], h), bt, h);
+    sgemm_both(&dg_t, &h_prev, grads.w_hh, h, false);
+    let x_steps = PackedB::new(View::rows(&saved.x, i_size), bt, i_size);
+    sgemm_both(&dg_t, &x_steps, grads.w_ih, i_size, false);
+    grads.bias.fill(0.0);
     for row in dgates.chunks(g4) {
-        for (acc, v) in dbias.iter_mut().zip(row) {
+        for (acc, v) in grads.bias.iter_mut().zip(row) {
             *acc += v;
         }
     }
-    let mut dx = Buf::zeros(bt * i_size);
-    sgemm(
-        bt,
-        i_size,
-        g4,
-        View::rows(&dgates, g4),
-        View::rows(w_ih, i_size),
-        &mut dx,
-        i_size,
-        false,
-    );
-    DirGrads {
-        dx,
-        dw_ih,
-        dw_hh,
-        dbias,
-    }
+    dx
 }
 
 impl CustomOp3 for FusedBiLstm {
@@ -394,21 +375,29 @@ impl CustomOp3 for FusedBiLstm {
             );
         }
         let lengths = lengths_of(mask, b, t)?;
-        let save = self.save;
-        let ((out_f, saved_f), (out_b, saved_b)) = rayon::join(
-            || forward_direction(0, x, params, &lengths, sh, save),
-            || forward_direction(1, x, params, &lengths, sh, save),
+        let (fwd, bwd) = rayon::join(
+            || forward_direction(0, x, params, &lengths, sh),
+            || forward_direction(1, x, params, &lengths, sh),
         );
         let h = self.dims.hidden;
         let mut out = vec![0f32; b * t * 2 * h];
-        for (pos, chunk) in out.chunks_mut(2 * h).enumerate() {
-            chunk[..h].copy_from_slice(&out_f[pos * h..(pos + 1) * h]);
-            chunk[h..].copy_from_slice(&out_b[pos * h..(pos + 1) * h]);
+        for (d, dir) in [&fwd, &bwd].into_iter().enumerate() {
+            for s in 0..t {
+                let time = time_of(d, s, t);
+                for (row, &len) in lengths.iter().enumerate() {
+                    if time < len {
+                        let state = (s + 1) * b + row;
+                        let pos = row * t + time;
+                        out[(pos * 2 + d) * h..(pos * 2 + d + 1) * h]
+                            .copy_from_slice(&dir.h[state * h..(state + 1) * h]);
+                    }
+                }
+            }
         }
-        if save {
+        if self.save {
             *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some(Saved {
                 lengths,
-                dirs: [saved_f, saved_b],
+                dirs: [fwd, bwd],
             });
         }
         Ok((CpuStorage::F32(out), Shape::from((b, t, 2 * h))))
@@ -418,7 +407,7 @@ impl CustomOp3 for FusedBiLstm {
         &self,
         x: &Tensor,
         params: &Tensor,
-        mask: &Tensor,
+        _mask: &Tensor,
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
@@ -428,42 +417,48 @@ impl CustomOp3 for FusedBiLstm {
             t,
             dims: self.dims,
         };
-        let x_v = x.flatten_all()?.to_vec1::<f32>()?;
-        let p_v = params.flatten_all()?.to_vec1::<f32>()?;
-        let mut guard = self.saved.lock().unwrap_or_else(|e| e.into_inner());
-        if guard.is_none() {
-            // The forward pass ran without saving: recompute it.
-            let lengths = lengths_of(&mask.flatten_all()?.to_vec1::<f32>()?, b, t)?;
-            let (_, saved_f) = forward_direction(0, &x_v, &p_v, &lengths, sh, true);
-            let (_, saved_b) = forward_direction(1, &x_v, &p_v, &lengths, sh, true);
-            *guard = Some(Saved {
-                lengths,
-                dirs: [saved_f, saved_b],
-            });
-        }
-        let saved = guard.as_ref().expect("saved state was just filled");
-        let dout = grad.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
-        let (gf, gb) = rayon::join(
-            || backward_direction(0, &dout, &x_v, &p_v, &saved.lengths, sh, &saved.dirs[0]),
-            || backward_direction(1, &dout, &x_v, &p_v, &saved.lengths, sh, &saved.dirs[1]),
-        );
-        let mut dx = gf.dx.into_vec();
-        for (a, v) in dx.iter_mut().zip(gb.dx.iter()) {
-            *a += v;
-        }
-        let mut dparams = Vec::with_capacity(self.dims.n_params());
-        for part in [
-            &gf.dw_ih[..],
-            &gb.dw_ih[..],
-            &gf.dw_hh[..],
-            &gb.dw_hh[..],
-            &gf.dbias[..],
-            &gb.dbias[..],
-        ] {
-            dparams.extend_from_slice(part);
-        }
+        let guard = self.saved.lock().unwrap_or_else(|e| e.into_inner());
+        let Some(saved) = guard.as_ref() else {
+            candle_core::bail!("fused bilstm: backward pass without a saved forward pass");
+        };
+        let dims = self.dims;
+        let mut dparams = vec![0f32; dims.n_params()];
+        let dx = with_f32(grad, "grad", |dout| {
+            with_f32(params, "params", |p| {
+                // Split the flat gradient into each direction's disjoint parts.
+                let (w_ih, rest) = dparams.split_at_mut(dims.w_ih(1).end);
+                let (w_hh, bias) = rest.split_at_mut(dims.w_hh(1).end - dims.w_ih(1).end);
+                let (w_ih_f, w_ih_b) = w_ih.split_at_mut(dims.w_ih(0).len());
+                let (w_hh_f, w_hh_b) = w_hh.split_at_mut(dims.w_hh(0).len());
+                let (bias_f, bias_b) = bias.split_at_mut(dims.bias(0).len());
+                let lengths = &saved.lengths;
+                let (dx_f, dx_b) = rayon::join(
+                    || {
+                        let grads = DirGrads {
+                            w_ih: w_ih_f,
+                            w_hh: w_hh_f,
+                            bias: bias_f,
+                        };
+                        backward_direction(0, dout, p, lengths, sh, &saved.dirs[0], grads)
+                    },
+                    || {
+                        let grads = DirGrads {
+                            w_ih: w_ih_b,
+                            w_hh: w_hh_b,
+                            bias: bias_b,
+                        };
+                        backward_direction(1, dout, p, lengths, sh, &saved.dirs[1], grads)
+                    },
+                );
+                let mut dx = dx_f.into_vec();
+                for (a, v) in dx.iter_mut().zip(dx_b.iter()) {
+                    *a += v;
+                }
+                Ok(dx)
+            })
+        })?;
         let dx = Tensor::from_vec(dx, (b, t, i_size), x.device())?;
-        let dparams = Tensor::from_vec(dparams, self.dims.n_params(), params.device())?;
+        let dparams = Tensor::from_vec(dparams, dims.n_params(), params.device())?;
         Ok((Some(dx), Some(dparams), None))
     }
 }

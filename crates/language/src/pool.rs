@@ -19,6 +19,14 @@ pub(crate) struct Buf(Vec<f32>);
 impl Buf {
     /// A buffer of `len` zeros, reusing a pooled allocation when one is large enough.
     pub fn zeros(len: usize) -> Buf {
+        let mut buf = Buf::scratch(len);
+        buf.fill(0.0);
+        buf
+    }
+
+    /// A buffer of `len` floats whose values are whatever its last user left (zeros when it is
+    /// fresh), for callers that overwrite every element before reading it.
+    pub fn scratch(len: usize) -> Buf {
         let reused = {
             let mut pool = POOL.lock().unwrap_or_else(|e| e.into_inner());
             // The smallest pooled buffer that fits.
@@ -32,7 +40,7 @@ impl Buf {
         };
         match reused {
             Some(mut v) => {
-                v.clear();
+                v.truncate(len);
                 v.resize(len, 0.0);
                 Buf(v)
             }

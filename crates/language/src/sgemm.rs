@@ -5,8 +5,9 @@
 //! contiguous along `k`, zero-padded at the edges) and an 8 x 32 register-blocked kernel does
 //! sixteen fused multiply-adds per step of `k`. Packing avoids the cache-set conflicts that
 //! strided rows of a few kilobytes cause. A `B` that does not change between calls (the LSTM's
-//! weights over the time steps) is packed once with [`PackedB`]. Without AVX-512 the `gemm` crate
-//! does the work.
+//! weights over the time steps) is packed once with [`PackedB`], and an `A` used by several
+//! products (the gate gradients, for both weight gradients) with [`PackedA`]. Without AVX-512 the
+//! `gemm` crate does the work.
 
 use gemm::Parallelism;
 
@@ -63,25 +64,31 @@ impl PackedB {
     /// Packs `b` (k x n).
     pub fn new(b: View<'_>, k: usize, n: usize) -> PackedB {
         assert!(b.covers(k, n), "sgemm: b too small");
+        PackedB::from_fn(k, n, |kk, j| b.data[kk * b.rs + j * b.cs])
+    }
+
+    /// Packs the (k x n) matrix whose element (kk, j) is `at(kk, j)`.
+    pub fn from_fn(k: usize, n: usize, at: impl Fn(usize, usize) -> f32) -> PackedB {
         let panels = avx512();
         let data = if panels {
             let strips = n.div_ceil(NR);
-            let mut data = Buf::zeros(strips * k * NR);
+            let mut data = Buf::scratch(strips * k * NR);
             for strip in 0..strips {
                 let cols = NR.min(n - strip * NR);
                 for kk in 0..k {
-                    let dst = &mut data[(strip * k + kk) * NR..(strip * k + kk) * NR + cols];
-                    for (j, v) in dst.iter_mut().enumerate() {
-                        *v = b.data[kk * b.rs + (strip * NR + j) * b.cs];
+                    let dst = &mut data[(strip * k + kk) * NR..(strip * k + kk + 1) * NR];
+                    for (j, v) in dst[..cols].iter_mut().enumerate() {
+                        *v = at(kk, strip * NR + j);
                     }
+                    dst[cols..].fill(0.0);
                 }
             }
             data
         } else {
-            let mut data = Buf::zeros(k * n);
+            let mut data = Buf::scratch(k * n);
             for kk in 0..k {
                 for j in 0..n {
-                    data[kk * n + j] = b.data[kk * b.rs + j * b.cs];
+                    data[kk * n + j] = at(kk, j);
                 }
             }
             data
@@ -90,19 +97,45 @@ impl PackedB {
     }
 }
 
-/// `c (m x n, row stride ldc) = [c +] a (m x k) * b (k x n)`.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn sgemm(
+/// A left-hand operand prepared once and reused by several products.
+pub(crate) struct PackedA {
     m: usize,
-    n: usize,
     k: usize,
-    a: View<'_>,
-    b: View<'_>,
-    c: &mut [f32],
-    ldc: usize,
-    accumulate: bool,
-) {
-    sgemm_packed(m, a, &PackedB::new(b, k, n), c, ldc, accumulate);
+    /// AVX-512: panels of 8 rows, `data[(tile * k + kk) * 8 + r]`. Otherwise row-major (m x k).
+    data: Buf,
+    panels: bool,
+}
+
+impl PackedA {
+    /// Packs `a` (m x k).
+    pub fn new(a: View<'_>, m: usize, k: usize) -> PackedA {
+        assert!(a.covers(m, k), "sgemm: a too small");
+        let panels = avx512();
+        let data = if panels {
+            let tiles = m.div_ceil(MR);
+            let mut data = Buf::scratch(tiles * k * MR);
+            for tile in 0..tiles {
+                let rows = MR.min(m - tile * MR);
+                for kk in 0..k {
+                    let dst = &mut data[(tile * k + kk) * MR..(tile * k + kk + 1) * MR];
+                    for (r, v) in dst[..rows].iter_mut().enumerate() {
+                        *v = a.data[(tile * MR + r) * a.rs + kk * a.cs];
+                    }
+                    dst[rows..].fill(0.0);
+                }
+            }
+            data
+        } else {
+            let mut data = Buf::scratch(m * k);
+            for r in 0..m {
+                for kk in 0..k {
+                    data[r * k + kk] = a.data[r * a.rs + kk * a.cs];
+                }
+            }
+            data
+        };
+        PackedA { m, k, data, panels }
+    }
 }
 
 /// `c (m x n) = [c +] a (m x k) * b`, with `b` packed beforehand.
@@ -114,7 +147,16 @@ pub(crate) fn sgemm_packed(
     ldc: usize,
     accumulate: bool,
 ) {
-    let (n, k) = (b.n, b.k);
+    if m == 0 || b.n == 0 {
+        return;
+    }
+    sgemm_both(&PackedA::new(a, m, b.k), b, c, ldc, accumulate);
+}
+
+/// `c (m x n) = [c +] a * b`, both packed beforehand.
+pub(crate) fn sgemm_both(a: &PackedA, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
+    let (m, n, k) = (a.m, b.n, b.k);
+    assert_eq!(a.k, k, "sgemm: inner dimensions differ");
     if m == 0 || n == 0 {
         return;
     }
@@ -127,29 +169,17 @@ pub(crate) fn sgemm_packed(
         }
         return;
     }
-    assert!(a.covers(m, k), "sgemm: a too small");
-    if b.panels {
+    if a.panels && b.panels {
         #[cfg(target_arch = "x86_64")]
         {
-            // Pack A into panels of 8 rows, contiguous along k, zero-padded.
-            let tiles = m.div_ceil(MR);
-            let mut pa = Buf::zeros(tiles * k * MR);
-            for tile in 0..tiles {
-                let rows = MR.min(m - tile * MR);
-                for kk in 0..k {
-                    let dst = &mut pa[(tile * k + kk) * MR..(tile * k + kk) * MR + rows];
-                    for (r, v) in dst.iter_mut().enumerate() {
-                        *v = a.data[(tile * MR + r) * a.rs + kk * a.cs];
-                    }
-                }
-            }
-            // SAFETY: AVX-512F was detected when `b` was packed; the panels cover every tile, and
-            // `c` holds (m - 1) * ldc + n elements, which bounds every store.
-            unsafe { avx512::sgemm(m, n, k, &pa, &b.data, c, ldc, accumulate) };
+            // SAFETY: AVX-512F was detected when the operands were packed; the panels cover every
+            // tile, and `c` holds (m - 1) * ldc + n elements, which bounds every store.
+            unsafe { avx512::sgemm(m, n, k, &a.data, &b.data, c, ldc, accumulate) };
         }
         return;
     }
-    // SAFETY: `b.data` is row-major (k x n) and the asserts above bound `a` and `c`.
+    // SAFETY: both operands are row-major copies, (m x k) and (k x n), and the assert above
+    // bounds `c`.
     unsafe {
         gemm::gemm(
             m,
@@ -160,8 +190,8 @@ pub(crate) fn sgemm_packed(
             ldc as isize,
             accumulate,
             a.data.as_ptr(),
-            a.cs as isize,
-            a.rs as isize,
+            1,
+            k as isize,
             b.data.as_ptr(),
             1,
             n as isize,
