@@ -12,13 +12,16 @@
 //! - [`LstmKernel::Fused`]: one candle custom op ([`fused_bilstm`]) running both directions'
 //!   input projections and recurrences, with its own backward-through-time. CPU only.
 //!
-//! Weights use PyTorch's names and gate order (i, f, g, o): `weight_ih_l0`, `weight_hh_l0`,
-//! `bias_ih_l0`, `bias_hh_l0` and the same with `_reverse`.
+//! All weights live in one tensor, `params`, laid out as [`FusedDims`] says:
+//! `[W_ih fwd, W_ih bwd, W_hh fwd, W_hh bwd, b fwd, b bwd]`, each weight row-major as PyTorch
+//! stores `weight_ih_l0` / `weight_hh_l0` (gate order i, f, g, o) and each `b` standing for
+//! PyTorch's `bias_ih_l0 + bias_hh_l0`. One tensor lets the fused op read and write its
+//! parameters and their gradient in place, with no gathering step on either pass.
 
 use candle_core::{DType, Device, Module, Result, Tensor, D};
 use candle_nn::{Init, VarBuilder};
 
-use crate::fused::{fused_bilstm, pack_params};
+use crate::fused::{fused_bilstm, FusedDims};
 
 /// Which implementation runs the recurrence.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -30,54 +33,24 @@ pub enum LstmKernel {
     Composed,
 }
 
-/// The weights of one direction.
-#[derive(Debug, Clone)]
-struct Direction {
-    weight_ih: Tensor,
-    weight_hh: Tensor,
-    bias_ih: Tensor,
-    bias_hh: Tensor,
-}
-
 /// A one-layer bidirectional LSTM.
 #[derive(Debug, Clone)]
 pub struct BiLstm {
-    directions: [Direction; 2],
-    hidden: usize,
+    params: Tensor,
+    dims: FusedDims,
 }
 
-fn direction(input: usize, hidden: usize, suffix: &str, vb: &VarBuilder) -> Result<Direction> {
+/// Builds a BiLSTM from `input` features to `hidden` per direction.
+pub fn bilstm(input: usize, hidden: usize, vb: VarBuilder) -> Result<BiLstm> {
+    let dims = FusedDims { input, hidden };
     // PyTorch's initialisation: U(-1/sqrt(H), 1/sqrt(H)) for every weight and bias.
     let bound = 1.0 / (hidden as f64).sqrt();
     let init = Init::Uniform {
         lo: -bound,
         up: bound,
     };
-    Ok(Direction {
-        weight_ih: vb.get_with_hints(
-            (4 * hidden, input),
-            &format!("weight_ih_l0{suffix}"),
-            init,
-        )?,
-        weight_hh: vb.get_with_hints(
-            (4 * hidden, hidden),
-            &format!("weight_hh_l0{suffix}"),
-            init,
-        )?,
-        bias_ih: vb.get_with_hints(4 * hidden, &format!("bias_ih_l0{suffix}"), init)?,
-        bias_hh: vb.get_with_hints(4 * hidden, &format!("bias_hh_l0{suffix}"), init)?,
-    })
-}
-
-/// Builds a BiLSTM from `input` features to `hidden` per direction.
-pub fn bilstm(input: usize, hidden: usize, vb: VarBuilder) -> Result<BiLstm> {
-    Ok(BiLstm {
-        directions: [
-            direction(input, hidden, "", &vb)?,
-            direction(input, hidden, "_reverse", &vb)?,
-        ],
-        hidden,
-    })
+    let params = vb.get_with_hints(dims.n_params(), "params", init)?;
+    Ok(BiLstm { params, dims })
 }
 
 fn sigmoid(x: &Tensor) -> Result<Tensor> {
@@ -87,48 +60,52 @@ fn sigmoid(x: &Tensor) -> Result<Tensor> {
 impl BiLstm {
     /// Hidden size per direction.
     pub fn hidden(&self) -> usize {
-        self.hidden
+        self.dims.hidden
     }
 
     /// Runs both directions over `x` (B, T, I) with the prefix `mask` (B, T).
     pub fn forward(&self, x: &Tensor, mask: &Tensor, kernel: LstmKernel) -> Result<Tensor> {
         match (kernel, x.device()) {
-            (LstmKernel::Fused, Device::Cpu) => self.forward_fused(x, mask),
+            (LstmKernel::Fused, Device::Cpu) => fused_bilstm(
+                x,
+                &self.params,
+                &mask.to_dtype(DType::F32)?,
+                self.dims.hidden,
+            ),
             _ => self.forward_composed(x, mask),
         }
     }
 
+    /// A part of the flat parameters with the given shape.
+    fn part(&self, range: std::ops::Range<usize>, shape: &[usize]) -> Result<Tensor> {
+        self.params
+            .narrow(0, range.start, range.len())?
+            .reshape(shape)
+    }
+
     /// Input projections of both directions at once: (B, T, 8H).
     fn input_gates(&self, x: &Tensor) -> Result<Tensor> {
-        let [f, r] = &self.directions;
-        let w = Tensor::cat(&[&f.weight_ih, &r.weight_ih], 0)?;
-        let b = Tensor::cat(&[(&f.bias_ih + &f.bias_hh)?, (&r.bias_ih + &r.bias_hh)?], 0)?;
+        let FusedDims { input, hidden } = self.dims;
+        let w_ih = self.dims.w_ih(0).start..self.dims.w_ih(1).end;
+        let w = self.part(w_ih, &[8 * hidden, input])?;
+        let bias = self.dims.bias(0).start..self.dims.bias(1).end;
+        let b = self.part(bias, &[8 * hidden])?;
         let (b_size, t_size, i_size) = x.dims3()?;
         let flat = x.reshape((b_size * t_size, i_size))?;
         let gates = flat.matmul(&w.t()?)?.broadcast_add(&b)?;
-        gates.reshape((b_size, t_size, 8 * self.hidden))
-    }
-
-    fn forward_fused(&self, x: &Tensor, mask: &Tensor) -> Result<Tensor> {
-        let [f, r] = &self.directions;
-        let params = pack_params(
-            [&f.weight_ih, &r.weight_ih],
-            [&f.weight_hh, &r.weight_hh],
-            [&(&f.bias_ih + &f.bias_hh)?, &(&r.bias_ih + &r.bias_hh)?],
-        )?;
-        fused_bilstm(x, &params, &mask.to_dtype(DType::F32)?, self.hidden)
+        gates.reshape((b_size, t_size, 8 * hidden))
     }
 
     /// The reference: the recurrence written with candle ops, one time step at a time.
     fn forward_composed(&self, x: &Tensor, mask: &Tensor) -> Result<Tensor> {
         let (b_size, t_size, _) = x.dims3()?;
-        let h_size = self.hidden;
+        let h_size = self.dims.hidden;
         let gates = self.input_gates(x)?;
         let mask = mask.to_dtype(x.dtype())?;
         let mut outputs = Vec::with_capacity(2);
-        for (d, dir) in self.directions.iter().enumerate() {
+        for d in 0..2 {
             let gx = gates.narrow(D::Minus1, d * 4 * h_size, 4 * h_size)?;
-            let w_hh_t = dir.weight_hh.t()?;
+            let w_hh_t = self.part(self.dims.w_hh(d), &[4 * h_size, h_size])?.t()?;
             let mut h = Tensor::zeros((b_size, h_size), x.dtype(), x.device())?;
             let mut c = h.clone();
             let mut per_step = vec![None; t_size];

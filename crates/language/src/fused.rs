@@ -1,7 +1,8 @@
 //! The fused BiLSTM: one candle custom op running both directions' input projections and whole
 //! recurrences, with its own backward-through-time.
 //!
-//! Inputs: `x` (B, T, I), the flat parameter vector of [`pack_params`] and a prefix mask (B, T).
+//! Inputs: `x` (B, T, I), the flat parameter vector laid out as [`FusedDims`] says and a prefix
+//! mask (B, T).
 //! Output (B, T, 2H), forward direction first. Gate order i, f, g, o (PyTorch's).
 //!
 //! Per direction, one product ([`crate::sgemm`]) adds `x W_ih^T` for all time steps to the
@@ -22,7 +23,8 @@ use crate::act::{lstm_row, lstm_row_backward};
 use crate::pool::Buf;
 use crate::sgemm::{sgemm_both, sgemm_packed, PackedA, PackedB, View};
 
-/// Sizes of a fused BiLSTM.
+/// Sizes of a fused BiLSTM, and the layout of its flat parameter vector:
+/// `[W_ih fwd, W_ih bwd, W_hh fwd, W_hh bwd, b fwd, b bwd]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FusedDims {
     /// Input features.
@@ -38,35 +40,24 @@ impl FusedDims {
         2 * g4 * self.input + 2 * g4 * self.hidden + 2 * g4
     }
 
-    fn w_ih(self, d: usize) -> std::ops::Range<usize> {
+    /// Where direction `d`'s `W_ih` (4H x I, row-major) lies in the flat vector.
+    pub fn w_ih(self, d: usize) -> std::ops::Range<usize> {
         let size = 4 * self.hidden * self.input;
         d * size..(d + 1) * size
     }
 
-    fn w_hh(self, d: usize) -> std::ops::Range<usize> {
+    /// Where direction `d`'s `W_hh` (4H x H, row-major) lies in the flat vector.
+    pub fn w_hh(self, d: usize) -> std::ops::Range<usize> {
         let start = 2 * 4 * self.hidden * self.input;
         let size = 4 * self.hidden * self.hidden;
         start + d * size..start + (d + 1) * size
     }
 
-    fn bias(self, d: usize) -> std::ops::Range<usize> {
+    /// Where direction `d`'s bias (4H) lies in the flat vector.
+    pub fn bias(self, d: usize) -> std::ops::Range<usize> {
         let start = 2 * 4 * self.hidden * (self.input + self.hidden);
         start + d * 4 * self.hidden..start + (d + 1) * 4 * self.hidden
     }
-}
-
-/// The flat parameter vector: `[W_ih fwd, W_ih bwd, W_hh fwd, W_hh bwd, b fwd, b bwd]`, each
-/// weight row-major as PyTorch stores it and each `b = b_ih + b_hh`.
-pub fn pack_params(w_ih: [&Tensor; 2], w_hh: [&Tensor; 2], bias: [&Tensor; 2]) -> Result<Tensor> {
-    let parts = [
-        w_ih[0].flatten_all()?,
-        w_ih[1].flatten_all()?,
-        w_hh[0].flatten_all()?,
-        w_hh[1].flatten_all()?,
-        bias[0].flatten_all()?,
-        bias[1].flatten_all()?,
-    ];
-    Tensor::cat(&parts, 0)
 }
 
 /// Runs the fused BiLSTM; see the module documentation for shapes.
@@ -179,7 +170,13 @@ fn time_of(d: usize, s: usize, t: usize) -> usize {
 }
 
 /// Forward recurrence of direction `d` over `x` (B, T, I).
-fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh: Shape3) -> DirSaved {
+fn forward_direction(
+    d: usize,
+    x: &[f32],
+    params: &[f32],
+    lengths: &[usize],
+    sh: Shape3,
+) -> DirSaved {
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
     let (bt, bh) = (b * t, b * h);
@@ -191,32 +188,19 @@ fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh:
             xs[dst..dst + i_size].copy_from_slice(&x[src..src + i_size]);
         }
     }
-    // Gates start as x W_ih^T for every step, in one product; the bias is added on activation.
-    let mut gates = Buf::scratch(bt * g4);
-    let w_ih_t = View {
-        data: &params[dims.w_ih(d)],
-        rs: 1,
-        cs: i_size,
-    };
-    sgemm_packed(
-        bt,
-        View::rows(&xs, i_size),
-        &PackedB::new(w_ih_t, i_size, g4),
-        &mut gates,
-        g4,
-        false,
-    );
+    // [W_ih^T; W_hh^T] ((I + H) x 4H), packed once for all steps: each step's gates are one
+    // product [x_t | h_{t-1}] [W_ih^T; W_hh^T], written where the backward pass reads them.
+    let ih = i_size + h;
+    let (w_ih, w_hh) = (&params[dims.w_ih(d)], &params[dims.w_hh(d)]);
+    let w_t = PackedB::from_fn(ih, g4, |kk, j| {
+        if kk < i_size {
+            w_ih[j * i_size + kk]
+        } else {
+            w_hh[j * h + kk - i_size]
+        }
+    });
     let bias = &params[dims.bias(d)];
-    // W_hh^T as a strided view of the row-major weights, packed once for all steps.
-    let w_hh_t = PackedB::new(
-        View {
-            data: &params[dims.w_hh(d)],
-            rs: 1,
-            cs: h,
-        },
-        h,
-        g4,
-    );
+    let mut gates = Buf::scratch(bt * g4);
     let mut hs = Buf::scratch((t + 1) * bh);
     let mut cs = Buf::scratch((t + 1) * bh);
     hs[..bh].fill(0.0);
@@ -224,9 +208,14 @@ fn forward_direction(d: usize, x: &[f32], params: &[f32], lengths: &[usize], sh:
     for s in 0..t {
         let time = time_of(d, s, t);
         let g_step = &mut gates[s * b * g4..(s + 1) * b * g4];
-        if s > 0 {
-            sgemm_packed(b, View::rows(&hs[s * bh..(s + 1) * bh], h), &w_hh_t, g_step, g4, true);
-        }
+        let xh = PackedA::from_fn(b, ih, |row, kk| {
+            if kk < i_size {
+                xs[(s * b + row) * i_size + kk]
+            } else {
+                hs[s * bh + row * h + kk - i_size]
+            }
+        });
+        sgemm_both(&xh, &w_t, g_step, g4, false);
         let (h_done, h_rest) = hs.split_at_mut((s + 1) * bh);
         let (c_done, c_rest) = cs.split_at_mut((s + 1) * bh);
         let (h_prev, h_next) = (&h_done[s * bh..], &mut h_rest[..bh]);
@@ -277,13 +266,13 @@ fn backward_direction(
     let (bt, hi) = (b * t, h + i_size);
     // [W_hh | W_ih] (4H x (H + I)): one product per step gives dh_{t-1} and dx_t together.
     let (w_hh, w_ih) = (&params[dims.w_hh(d)], &params[dims.w_ih(d)]);
-    let w_cat = PackedB::from_fn(g4, hi, |kk, j| {
-        if j < h {
-            w_hh[kk * h + j]
-        } else {
-            w_ih[kk * i_size + j - h]
-        }
-    });
+    let mut w_rows = Buf::scratch(g4 * hi);
+    for (j, row) in w_rows.chunks_mut(hi).enumerate() {
+        row[..h].copy_from_slice(&w_hh[j * h..(j + 1) * h]);
+        row[h..].copy_from_slice(&w_ih[j * i_size..(j + 1) * i_size]);
+    }
+    let w_cat = PackedB::new(View::rows(&w_rows, hi), g4, hi);
+    drop(w_rows);
     let mut dgates = Buf::scratch(bt * g4);
     let mut dx = Buf::scratch(bt * i_size);
     let mut prod = Buf::scratch(b * hi);
@@ -344,6 +333,26 @@ fn backward_direction(
     dx
 }
 
+/// Runs `a` on this thread and `b` on a second one, returning both results.
+///
+/// A scoped thread rather than rayon: the caller is usually not a rayon worker, so `rayon::join`
+/// would park it and wake two workers, and on a two-core machine any thread left spinning (candle's
+/// own pool spins between ops) then takes time from the recurrence. Starting a thread costs tens of
+/// microseconds, against tens of milliseconds of work per direction.
+fn side_by_side<A: Send, B: Send>(
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    std::thread::scope(|scope| {
+        let other = scope.spawn(b);
+        let first = a();
+        let second = other
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (first, second)
+    })
+}
+
 impl CustomOp3 for FusedBiLstm {
     fn name(&self) -> &'static str {
         "fused-bilstm"
@@ -375,7 +384,7 @@ impl CustomOp3 for FusedBiLstm {
             );
         }
         let lengths = lengths_of(mask, b, t)?;
-        let (fwd, bwd) = rayon::join(
+        let (fwd, bwd) = side_by_side(
             || forward_direction(0, x, params, &lengths, sh),
             || forward_direction(1, x, params, &lengths, sh),
         );
@@ -432,7 +441,7 @@ impl CustomOp3 for FusedBiLstm {
                 let (w_hh_f, w_hh_b) = w_hh.split_at_mut(dims.w_hh(0).len());
                 let (bias_f, bias_b) = bias.split_at_mut(dims.bias(0).len());
                 let lengths = &saved.lengths;
-                let (dx_f, dx_b) = rayon::join(
+                let (dx_f, dx_b) = side_by_side(
                     || {
                         let grads = DirGrads {
                             w_ih: w_ih_f,

@@ -51,7 +51,7 @@ pub use classifier::{
 };
 pub use encoder::{instruction_encoder, Encoded, EncoderConfig, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;
-pub use fused::{fused_bilstm, pack_params, FusedDims};
+pub use fused::{fused_bilstm, FusedDims};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
     encode_all, fast_preset, standard_preset, train_text_classifier, ClassifierCheckpointConfig,

@@ -51,6 +51,26 @@ fn avx512() -> bool {
     }
 }
 
+/// Copies `src` into the start of the panel row `dst` (8 or 32 floats) and zeroes the rest.
+/// Full rows are fixed-size array copies, which compile to a few vector moves instead of a call.
+#[inline(always)]
+fn copy_padded(dst: &mut [f32], src: &[f32]) {
+    if let (Ok(d), Ok(s)) = (
+        <&mut [f32; MR]>::try_from(&mut *dst),
+        <&[f32; MR]>::try_from(src),
+    ) {
+        *d = *s;
+    } else if let (Ok(d), Ok(s)) = (
+        <&mut [f32; NR]>::try_from(&mut *dst),
+        <&[f32; NR]>::try_from(src),
+    ) {
+        *d = *s;
+    } else {
+        dst[..src.len()].copy_from_slice(src);
+        dst[src.len()..].fill(0.0);
+    }
+}
+
 /// A right-hand operand prepared once and reused by many products.
 pub(crate) struct PackedB {
     k: usize,
@@ -64,6 +84,24 @@ impl PackedB {
     /// Packs `b` (k x n).
     pub fn new(b: View<'_>, k: usize, n: usize) -> PackedB {
         assert!(b.covers(k, n), "sgemm: b too small");
+        if b.cs == 1 && avx512() {
+            // Rows are contiguous: each panel row is one slice copy.
+            let strips = n.div_ceil(NR);
+            let mut data = Buf::scratch(strips * k * NR);
+            for strip in 0..strips {
+                let (j0, cols) = (strip * NR, NR.min(n - strip * NR));
+                for kk in 0..k {
+                    let dst = &mut data[(strip * k + kk) * NR..(strip * k + kk + 1) * NR];
+                    copy_padded(dst, &b.data[kk * b.rs + j0..kk * b.rs + j0 + cols]);
+                }
+            }
+            return PackedB {
+                k,
+                n,
+                data,
+                panels: true,
+            };
+        }
         PackedB::from_fn(k, n, |kk, j| b.data[kk * b.rs + j * b.cs])
     }
 
@@ -110,6 +148,29 @@ impl PackedA {
     /// Packs `a` (m x k).
     pub fn new(a: View<'_>, m: usize, k: usize) -> PackedA {
         assert!(a.covers(m, k), "sgemm: a too small");
+        if a.rs == 1 && avx512() {
+            // Columns are contiguous (a transposed view): each panel column is one slice copy.
+            let tiles = m.div_ceil(MR);
+            let mut data = Buf::scratch(tiles * k * MR);
+            for tile in 0..tiles {
+                let (r0, rows) = (tile * MR, MR.min(m - tile * MR));
+                for kk in 0..k {
+                    let dst = &mut data[(tile * k + kk) * MR..(tile * k + kk + 1) * MR];
+                    copy_padded(dst, &a.data[kk * a.cs + r0..kk * a.cs + r0 + rows]);
+                }
+            }
+            return PackedA {
+                m,
+                k,
+                data,
+                panels: true,
+            };
+        }
+        PackedA::from_fn(m, k, |r, kk| a.data[r * a.rs + kk * a.cs])
+    }
+
+    /// Packs the (m x k) matrix whose element (r, kk) is `at(r, kk)`.
+    pub fn from_fn(m: usize, k: usize, at: impl Fn(usize, usize) -> f32) -> PackedA {
         let panels = avx512();
         let data = if panels {
             let tiles = m.div_ceil(MR);
@@ -119,7 +180,7 @@ impl PackedA {
                 for kk in 0..k {
                     let dst = &mut data[(tile * k + kk) * MR..(tile * k + kk + 1) * MR];
                     for (r, v) in dst[..rows].iter_mut().enumerate() {
-                        *v = a.data[(tile * MR + r) * a.rs + kk * a.cs];
+                        *v = at(tile * MR + r, kk);
                     }
                     dst[rows..].fill(0.0);
                 }
@@ -129,7 +190,7 @@ impl PackedA {
             let mut data = Buf::scratch(m * k);
             for r in 0..m {
                 for kk in 0..k {
-                    data[r * k + kk] = a.data[r * a.rs + kk * a.cs];
+                    data[r * k + kk] = at(r, kk);
                 }
             }
             data

@@ -30,6 +30,7 @@ fn config(epochs: usize) -> PccConfig {
     config.sizes.hidden = 16;
     config.sizes.embedding = 16;
     config.train.epochs = epochs;
+    config.train.lr_decay_epochs.clear();
     config
 }
 
@@ -49,11 +50,16 @@ fn train(run: &Path, trajectories: &[Trajectory], epochs: usize) {
 fn learns_the_synthetic_instructions() {
     let (train_set, valid) = synthetic(1, 140);
     let run = tempfile::tempdir().unwrap();
-    train(run.path(), &train_set, 3);
+    train(run.path(), &train_set, 4);
     let pcc = Pcc::load(run.path()).unwrap();
     let result = evaluate_pcc(&pcc, "valid_seen", &valid).unwrap();
     assert!(result.count > 500, "{} instructions", result.count);
-    assert!(result.accuracy > 0.95, "accuracy {}", result.accuracy);
+    assert!(
+        result.accuracy > 0.95,
+        "accuracy {} {:?}",
+        result.accuracy,
+        result.report.confusion
+    );
     assert!(result.exact_plan_accuracy <= result.accuracy + 1e-9);
     assert_eq!(result.annotations, 105);
     assert_eq!(
@@ -137,7 +143,7 @@ fn checkpoint_layout_and_tensor_names() {
         &candle_core::Device::Cpu,
     )
     .unwrap();
-    assert!(tensors.contains_key("pcc.encoder.lstm.weight_hh_l0_reverse"));
+    assert!(tensors.contains_key("pcc.encoder.lstm.params"));
     assert!(tensors.contains_key("pcc.head.0.weight"));
     assert!(tensors.keys().all(|k| k.starts_with("pcc.")));
 }
