@@ -21,7 +21,7 @@ use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Storage, Tensor}
 
 use crate::act::{lstm_row, lstm_row_backward};
 use crate::pool::Buf;
-use crate::sgemm::{sgemm_both, sgemm_packed, PackedA, PackedB, View};
+use crate::sgemm::{sgemm_both, sgemm_packed, sgemm_range, PackedA, PackedB, View};
 
 /// Sizes of a fused BiLSTM, and the layout of its flat parameter vector:
 /// `[W_ih fwd, W_ih bwd, W_hh fwd, W_hh bwd, b fwd, b bwd]`.
@@ -190,15 +190,8 @@ fn forward_direction(
     }
     // [W_ih^T; W_hh^T] ((I + H) x 4H), packed once for all steps: each step's gates are one
     // product [x_t | h_{t-1}] [W_ih^T; W_hh^T], written where the backward pass reads them.
-    let ih = i_size + h;
     let (w_ih, w_hh) = (&params[dims.w_ih(d)], &params[dims.w_hh(d)]);
-    let w_t = PackedB::from_fn(ih, g4, |kk, j| {
-        if kk < i_size {
-            w_ih[j * i_size + kk]
-        } else {
-            w_hh[j * h + kk - i_size]
-        }
-    });
+    let w_t = PackedB::from_column_parts(g4, &[(w_ih, i_size, i_size), (w_hh, h, h)]);
     let bias = &params[dims.bias(d)];
     let mut gates = Buf::scratch(bt * g4);
     let mut hs = Buf::scratch((t + 1) * bh);
@@ -208,14 +201,16 @@ fn forward_direction(
     for s in 0..t {
         let time = time_of(d, s, t);
         let g_step = &mut gates[s * b * g4..(s + 1) * b * g4];
-        let xh = PackedA::from_fn(b, ih, |row, kk| {
-            if kk < i_size {
-                xs[(s * b + row) * i_size + kk]
-            } else {
-                hs[s * bh + row * h + kk - i_size]
-            }
-        });
-        sgemm_both(&xh, &w_t, g_step, g4, false);
+        let xh = PackedA::from_parts(
+            b,
+            &[
+                (&xs[s * b * i_size..], i_size, i_size),
+                (&hs[s * bh..], h, h),
+            ],
+        );
+        // h_0 = 0: the first step needs only the input part.
+        let ks = if s == 0 { 0..i_size } else { 0..i_size + h };
+        sgemm_range(&xh, &w_t, ks, g_step, g4, false);
         let (h_done, h_rest) = hs.split_at_mut((s + 1) * bh);
         let (c_done, c_rest) = cs.split_at_mut((s + 1) * bh);
         let (h_prev, h_next) = (&h_done[s * bh..], &mut h_rest[..bh]);
@@ -321,7 +316,8 @@ fn backward_direction(
         bt,
     );
     let h_prev = PackedB::new(View::rows(&saved.h[..bt * h], h), bt, h);
-    sgemm_both(&dg_t, &h_prev, grads.w_hh, h, false);
+    // The first step's h_prev is zero: its positions (the first B) add nothing to dW_hh.
+    sgemm_range(&dg_t, &h_prev, b..bt, grads.w_hh, h, false);
     let x_steps = PackedB::new(View::rows(&saved.x, i_size), bt, i_size);
     sgemm_both(&dg_t, &x_steps, grads.w_ih, i_size, false);
     grads.bias.fill(0.0);

@@ -71,6 +71,43 @@ fn copy_padded(dst: &mut [f32], src: &[f32]) {
     }
 }
 
+/// A matrix given by its lines: line `l` is the concatenation over `parts` of
+/// `data[l * ld..l * ld + len]` for each `(data, ld, len)`. Rows of `A` or columns of `B`.
+pub(crate) type Parts<'a> = [(&'a [f32], usize, usize)];
+
+fn parts_len(parts: &Parts<'_>) -> usize {
+    parts.iter().map(|&(_, _, len)| len).sum()
+}
+
+/// Interleaves up to eight lines: `dst[q * stride + r] = lines[r][q]` for `q < len`.
+fn interleave(lines: &[&[f32]], len: usize, dst: &mut [f32], stride: usize) {
+    let mut q0 = 0;
+    #[cfg(target_arch = "x86_64")]
+    if lines.len() == 8 && avx512() && len >= 8 {
+        let full = len / 8 * 8;
+        assert!(lines.iter().all(|l| l.len() >= full) && dst.len() >= (full - 1) * stride + 8);
+        // SAFETY: AVX (part of AVX-512F) was detected; the assert bounds every load and store.
+        unsafe { avx512::interleave8(lines, full, dst, stride) };
+        q0 = full;
+    }
+    for (r, line) in lines.iter().enumerate() {
+        for q in q0..len {
+            dst[q * stride + r] = line[q];
+        }
+    }
+}
+
+/// Element `q` of line `l` of `parts`.
+fn column_at(parts: &Parts<'_>, l: usize, mut q: usize) -> f32 {
+    for &(src, ld, len) in parts {
+        if q < len {
+            return src[l * ld + q];
+        }
+        q -= len;
+    }
+    panic!("sgemm: index past the end of the parts")
+}
+
 /// A right-hand operand prepared once and reused by many products.
 pub(crate) struct PackedB {
     k: usize,
@@ -102,7 +139,47 @@ impl PackedB {
                 panels: true,
             };
         }
+        if b.rs == 1 {
+            // A transposed view: each column is contiguous.
+            return PackedB::from_column_parts(n, &[(b.data, b.cs, k)]);
+        }
         PackedB::from_fn(k, n, |kk, j| b.data[kk * b.rs + j * b.cs])
+    }
+
+    /// Packs the (k x n) matrix whose columns are the lines of `parts` (k = their total length).
+    pub fn from_column_parts(n: usize, parts: &Parts<'_>) -> PackedB {
+        let k = parts_len(parts);
+        if !avx512() {
+            let at = |kk: usize, j: usize| column_at(parts, j, kk);
+            return PackedB::from_fn(k, n, at);
+        }
+        let strips = n.div_ceil(NR);
+        let mut data = Buf::scratch(strips * k * NR);
+        for strip in 0..strips {
+            let panel = &mut data[strip * k * NR..(strip + 1) * k * NR];
+            let cols = NR.min(n - strip * NR);
+            if cols < NR {
+                panel.fill(0.0);
+            }
+            for group in (0..cols).step_by(8) {
+                let width = 8.min(cols - group);
+                let mut kk0 = 0;
+                for &(src, ld, len) in parts {
+                    let j0 = strip * NR + group;
+                    let lines: Vec<&[f32]> = (j0..j0 + width)
+                        .map(|j| &src[j * ld..j * ld + len])
+                        .collect();
+                    interleave(&lines, len, &mut panel[kk0 * NR + group..], NR);
+                    kk0 += len;
+                }
+            }
+        }
+        PackedB {
+            k,
+            n,
+            data,
+            panels: true,
+        }
     }
 
     /// Packs the (k x n) matrix whose element (kk, j) is `at(kk, j)`.
@@ -166,7 +243,42 @@ impl PackedA {
                 panels: true,
             };
         }
+        if a.cs == 1 {
+            return PackedA::from_parts(m, &[(a.data, a.rs, k)]);
+        }
         PackedA::from_fn(m, k, |r, kk| a.data[r * a.rs + kk * a.cs])
+    }
+
+    /// Packs the (m x k) matrix whose rows are the lines of `parts` (k = their total length).
+    pub fn from_parts(m: usize, parts: &Parts<'_>) -> PackedA {
+        let k = parts_len(parts);
+        if !avx512() {
+            return PackedA::from_fn(m, k, |r, kk| column_at(parts, r, kk));
+        }
+        let tiles = m.div_ceil(MR);
+        let mut data = Buf::scratch(tiles * k * MR);
+        for tile in 0..tiles {
+            let panel = &mut data[tile * k * MR..(tile + 1) * k * MR];
+            let rows = MR.min(m - tile * MR);
+            if rows < MR {
+                panel.fill(0.0);
+            }
+            let mut kk0 = 0;
+            for &(src, ld, len) in parts {
+                let r0 = tile * MR;
+                let lines: Vec<&[f32]> = (r0..r0 + rows)
+                    .map(|r| &src[r * ld..r * ld + len])
+                    .collect();
+                interleave(&lines, len, &mut panel[kk0 * MR..], MR);
+                kk0 += len;
+            }
+        }
+        PackedA {
+            m,
+            k,
+            data,
+            panels: true,
+        }
     }
 
     /// Packs the (m x k) matrix whose element (r, kk) is `at(r, kk)`.
@@ -216,13 +328,30 @@ pub(crate) fn sgemm_packed(
 
 /// `c (m x n) = [c +] a * b`, both packed beforehand.
 pub(crate) fn sgemm_both(a: &PackedA, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
+    sgemm_range(a, b, 0..b.k, c, ldc, accumulate);
+}
+
+/// `c (m x n) = [c +] a[.., ks] * b[ks, ..]`: the product over the inner indices `ks` only (the
+/// rest are known to contribute nothing, e.g. a zero initial state).
+pub(crate) fn sgemm_range(
+    a: &PackedA,
+    b: &PackedB,
+    ks: std::ops::Range<usize>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
     let (m, n, k) = (a.m, b.n, b.k);
     assert_eq!(a.k, k, "sgemm: inner dimensions differ");
+    assert!(
+        ks.start <= ks.end && ks.end <= k,
+        "sgemm: inner range out of bounds"
+    );
     if m == 0 || n == 0 {
         return;
     }
     assert!(c.len() >= (m - 1) * ldc + n, "sgemm: c too small");
-    if k == 0 {
+    if ks.is_empty() {
         if !accumulate {
             for row in 0..m {
                 c[row * ldc..row * ldc + n].fill(0.0);
@@ -234,26 +363,27 @@ pub(crate) fn sgemm_both(a: &PackedA, b: &PackedB, c: &mut [f32], ldc: usize, ac
         #[cfg(target_arch = "x86_64")]
         {
             // SAFETY: AVX-512F was detected when the operands were packed; the panels cover every
-            // tile, and `c` holds (m - 1) * ldc + n elements, which bounds every store.
-            unsafe { avx512::sgemm(m, n, k, &a.data, &b.data, c, ldc, accumulate) };
+            // tile and `ks` lies inside them, and `c` holds (m - 1) * ldc + n elements, which
+            // bounds every store.
+            unsafe { avx512::sgemm(m, n, k, ks, &a.data, &b.data, c, ldc, accumulate) };
         }
         return;
     }
-    // SAFETY: both operands are row-major copies, (m x k) and (k x n), and the assert above
-    // bounds `c`.
+    // SAFETY: both operands are row-major copies, (m x k) and (k x n), `ks` lies inside them, and
+    // the assert above bounds `c`.
     unsafe {
         gemm::gemm(
             m,
             n,
-            k,
+            ks.len(),
             c.as_mut_ptr(),
             1,
             ldc as isize,
             accumulate,
-            a.data.as_ptr(),
+            a.data.as_ptr().add(ks.start),
             1,
             k as isize,
-            b.data.as_ptr(),
+            b.data.as_ptr().add(ks.start * n),
             1,
             n as isize,
             1.0,
@@ -271,6 +401,54 @@ mod avx512 {
     use std::arch::x86_64::*;
 
     use super::{KC, MR, NR};
+
+    /// `dst[q * stride + r] = lines[r][q]` for eight lines and `q < len`, `len` a multiple of 8,
+    /// by 8 x 8 register transposes.
+    ///
+    /// # Safety
+    /// AVX must be available; every line must hold `len` floats and `dst` `(len - 1) * stride + 8`.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn interleave8(lines: &[&[f32]], len: usize, dst: &mut [f32], stride: usize) {
+        // SAFETY: the caller upholds this function's contract.
+        unsafe {
+            let p: [*const f32; 8] = std::array::from_fn(|r| lines[r].as_ptr());
+            let out = dst.as_mut_ptr();
+            let mut q = 0;
+            while q < len {
+                let r: [__m256; 8] = std::array::from_fn(|i| _mm256_loadu_ps(p[i].add(q)));
+                let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+                let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+                let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+                let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+                let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+                let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+                let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+                let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+                let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+                let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+                let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+                let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+                let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+                let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+                let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+                let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+                let cols = [
+                    _mm256_permute2f128_ps::<0x20>(u0, u4),
+                    _mm256_permute2f128_ps::<0x20>(u1, u5),
+                    _mm256_permute2f128_ps::<0x20>(u2, u6),
+                    _mm256_permute2f128_ps::<0x20>(u3, u7),
+                    _mm256_permute2f128_ps::<0x31>(u0, u4),
+                    _mm256_permute2f128_ps::<0x31>(u1, u5),
+                    _mm256_permute2f128_ps::<0x31>(u2, u6),
+                    _mm256_permute2f128_ps::<0x31>(u3, u7),
+                ];
+                for (c, v) in cols.iter().enumerate() {
+                    _mm256_storeu_ps(out.add((q + c) * stride), *v);
+                }
+                q += 8;
+            }
+        }
+    }
 
     /// One 8 x 32 tile over `kc` steps of packed panels; stores `rows` x `cols` of it.
     ///
@@ -331,13 +509,14 @@ mod avx512 {
 
     /// # Safety
     /// AVX-512F must be available; `pa` and `pb` are the panels of an (m x k) and a (k x n)
-    /// operand, and `c` holds at least `(m - 1) * ldc + n` floats.
+    /// operand, `ks` lies in `0..k`, and `c` holds at least `(m - 1) * ldc + n` floats.
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn sgemm(
         m: usize,
         n: usize,
         k: usize,
+        ks: std::ops::Range<usize>,
         pa: &[f32],
         pb: &[f32],
         c: &mut [f32],
@@ -347,10 +526,10 @@ mod avx512 {
         let (tiles, strips) = (m.div_ceil(MR), n.div_ceil(NR));
         debug_assert!(pa.len() >= tiles * k * MR && pb.len() >= strips * k * NR);
         let c_ptr = c.as_mut_ptr();
-        let mut k0 = 0;
-        while k0 < k {
-            let kc = KC.min(k - k0);
-            let acc = accumulate || k0 > 0;
+        let mut k0 = ks.start;
+        while k0 < ks.end {
+            let kc = KC.min(ks.end - k0);
+            let acc = accumulate || k0 > ks.start;
             // Strips outer: one strip of B (kc x 32) stays in L1 while every row tile uses it.
             for strip in 0..strips {
                 let cols = NR.min(n - strip * NR);
@@ -374,6 +553,120 @@ mod avx512 {
                 }
             }
             k0 += kc;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(m: usize, n: usize, k: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
+        let mut c = vec![0f32; m * n];
+        for r in 0..m {
+            for j in 0..n {
+                c[r * n + j] = (0..k).map(|q| a[r * k + q] * b[q * n + j]).sum();
+            }
+        }
+        c
+    }
+
+    fn values(len: usize, seed: usize) -> Vec<f32> {
+        (0..len)
+            .map(|i| ((i * 7 + seed * 13) % 23) as f32 / 11.0 - 1.0)
+            .collect()
+    }
+
+    fn transpose(x: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+        let mut t = vec![0f32; x.len()];
+        for r in 0..rows {
+            for c in 0..cols {
+                t[c * rows + r] = x[r * cols + c];
+            }
+        }
+        t
+    }
+
+    fn assert_close(got: &[f32], want: &[f32]) {
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            assert!(
+                (g - w).abs() < 1e-4 * (1.0 + w.abs()),
+                "element {i}: {g} vs {w}"
+            );
+        }
+    }
+
+    #[test]
+    fn every_packing_path_gives_the_plain_product() {
+        // Sizes with partial 8-row tiles, partial 32-column strips, odd k and k past one block.
+        for &(m, n, k) in &[
+            (1, 1, 1),
+            (8, 32, 8),
+            (11, 45, 19),
+            (17, 70, 300),
+            (64, 33, 9),
+        ] {
+            let (a, b) = (values(m * k, 1), values(k * n, 2));
+            let want = naive(m, n, k, &a, &b);
+            let (a_t, b_t) = (transpose(&a, m, k), transpose(&b, k, n));
+            let a_views = [
+                View::rows(&a, k),
+                View {
+                    data: &a_t,
+                    rs: 1,
+                    cs: m,
+                },
+            ];
+            let b_views = [
+                View::rows(&b, n),
+                View {
+                    data: &b_t,
+                    rs: 1,
+                    cs: k,
+                },
+            ];
+            for a_view in a_views {
+                for b_view in b_views {
+                    let mut c = vec![0f32; m * n];
+                    sgemm_packed(m, a_view, &PackedB::new(b_view, k, n), &mut c, n, false);
+                    assert_close(&c, &want);
+                }
+            }
+            // Lines split in two parts: rows of A and columns of B.
+            let split = k / 3;
+            let (a_left, a_right): (Vec<f32>, Vec<f32>) = (
+                (0..m)
+                    .flat_map(|r| a[r * k..r * k + split].to_vec())
+                    .collect(),
+                (0..m)
+                    .flat_map(|r| a[r * k + split..(r + 1) * k].to_vec())
+                    .collect(),
+            );
+            let (b_top, b_bottom): (Vec<f32>, Vec<f32>) = (
+                (0..n)
+                    .flat_map(|j| b_t[j * k..j * k + split].to_vec())
+                    .collect(),
+                (0..n)
+                    .flat_map(|j| b_t[j * k + split..(j + 1) * k].to_vec())
+                    .collect(),
+            );
+            let pa = PackedA::from_parts(
+                m,
+                &[(&a_left, split, split), (&a_right, k - split, k - split)],
+            );
+            let pb = PackedB::from_column_parts(
+                n,
+                &[(&b_top, split, split), (&b_bottom, k - split, k - split)],
+            );
+            let mut c = vec![1f32; m * n];
+            sgemm_both(&pa, &pb, &mut c, n, true);
+            let shifted: Vec<f32> = want.iter().map(|w| w + 1.0).collect();
+            assert_close(&c, &shifted);
+            // An inner range: the product of the column block and the row block it selects.
+            let ks = split..k;
+            let a_right_b = naive(m, n, k - split, &a_right, &b[split * n..]);
+            sgemm_range(&pa, &pb, ks, &mut c, n, false);
+            assert_close(&c, &a_right_b);
         }
     }
 }
