@@ -82,6 +82,10 @@ pub struct TrainArgs {
     /// LSTM hidden size per direction (overrides the preset).
     #[arg(long)]
     hidden: Option<usize>,
+    /// Probability of replacing each training token by <unk> (word dropout; default: the
+    /// preset's: 0.25 for the standard OEM, else 0).
+    #[arg(long)]
+    word_dropout: Option<f64>,
     /// Recurrence kernel.
     #[arg(long, value_enum, default_value = "fused")]
     kernel: Kernel,
@@ -175,6 +179,13 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(h) = args.hidden {
         sizes.hidden = h;
+    }
+    if let Some(p) = args.word_dropout {
+        anyhow::ensure!(
+            (0.0..1.0).contains(&p),
+            "--word-dropout must be in [0, 1), got {p}"
+        );
+        train.word_dropout = p;
     }
     sizes.kernel = match args.kernel {
         Kernel::Fused => LstmKernel::Fused,

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adam::{Adam, AdamConfig};
 use crate::encoder::{instruction_encoder, EncoderConfig, InstructionEncoder, TokenBatch};
+use crate::vocab::UNK_ID;
 use crate::LanguageError;
 
 /// Sizes of a text classifier.
@@ -96,6 +97,10 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Texts longer than this many tokens are truncated.
     pub max_tokens: usize,
+    /// Probability that a training token is replaced by `<unk>` (word dropout), drawn afresh for
+    /// every batch from the seed; 0 turns it off.
+    #[serde(default)]
+    pub word_dropout: f64,
 }
 
 /// What one epoch did.
@@ -161,6 +166,22 @@ pub fn train_step(
     Ok((loss.to_scalar::<f32>()?, correct as usize))
 }
 
+/// Stream tag of the word-dropout draws (kept apart from the batch order's stream).
+const WORD_DROPOUT_STREAM: u64 = 0x776f_7264_6472_6f70;
+
+/// A copy of `example` with each token replaced by `<unk>` with probability `p`.
+fn word_dropout(example: &LabeledText, p: f64, rng: &mut SeededRng) -> LabeledText {
+    let ids = example
+        .ids
+        .iter()
+        .map(|&id| if rng.unit_f64() < p { UNK_ID } else { id })
+        .collect();
+    LabeledText {
+        ids,
+        label: example.label,
+    }
+}
+
 /// Trains one epoch. `progress(done, total, loss)` is called after every step.
 pub fn train_epoch(
     component: &str,
@@ -186,8 +207,19 @@ pub fn train_epoch(
     let batches = epoch_batches(examples, config.batch_size, config.seed, epoch);
     let device = Device::Cpu;
     let (mut loss_sum, mut correct, mut seen) = (0f64, 0usize, 0usize);
+    // Word dropout draws from its own stream per epoch, so a resumed epoch replays exactly.
+    let mut dropout_rng = SeededRng::derive(config.seed ^ WORD_DROPOUT_STREAM, epoch as u64);
     for (b, batch) in batches.iter().enumerate() {
-        let batch: Vec<&LabeledText> = batch.iter().map(|&i| &examples[i]).collect();
+        let dropped: Vec<LabeledText>;
+        let batch: Vec<&LabeledText> = if config.word_dropout > 0.0 {
+            dropped = batch
+                .iter()
+                .map(|&i| word_dropout(&examples[i], config.word_dropout, &mut dropout_rng))
+                .collect();
+            dropped.iter().collect()
+        } else {
+            batch.iter().map(|&i| &examples[i]).collect()
+        };
         let (loss, ok) = train_step(model, adam, &batch, &device)?;
         if !loss.is_finite() {
             return Err(LanguageError::NonFinite {
@@ -260,4 +292,42 @@ pub fn adam_for(varmap: &VarMap, config: AdamConfig) -> Result<Adam> {
         .map(|(n, v)| (n.clone(), v.clone()))
         .collect();
     Adam::new(vars, config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn word_dropout_replaces_about_p_of_the_tokens_and_replays() {
+        let example = LabeledText {
+            ids: (2..2002).collect(),
+            label: 3,
+        };
+        let dropped = word_dropout(&example, 0.25, &mut SeededRng::new(7));
+        let unk = dropped.ids.iter().filter(|&&id| id == UNK_ID).count();
+        assert!((400..600).contains(&unk), "{unk} of 2000 replaced");
+        // Kept tokens are unchanged and in place; the label is kept.
+        for (a, b) in example.ids.iter().zip(&dropped.ids) {
+            assert!(b == a || *b == UNK_ID);
+        }
+        assert_eq!(dropped.label, 3);
+        assert_eq!(
+            word_dropout(&example, 0.25, &mut SeededRng::new(7)).ids,
+            dropped.ids
+        );
+        assert_eq!(
+            word_dropout(&example, 0.0, &mut SeededRng::new(7)).ids,
+            example.ids
+        );
+    }
+
+    #[test]
+    fn train_config_without_word_dropout_still_loads() {
+        let json = r#"{"epochs": 2, "batch_size": 8, "adam": {"lr": 0.001, "beta1": 0.9,
+            "beta2": 0.999, "eps": 1e-8}, "lr_decay_epochs": [],
+            "lr_decay": 0.1, "seed": 1, "max_tokens": 16}"#;
+        let config: TrainConfig = serde_json::from_str(json).unwrap();
+        assert_eq!(config.word_dropout, 0.0);
+    }
 }

@@ -12,6 +12,8 @@ use crate::{tokenize, LanguageError};
 pub const PAD: &str = "<pad>";
 /// Unknown-word token, always index 1.
 pub const UNK: &str = "<unk>";
+/// The index of [`UNK`].
+pub(crate) const UNK_ID: u32 = 1;
 
 /// A word vocabulary. Index 0 is [`PAD`], 1 is [`UNK`], then words by falling count (ties
 /// broken alphabetically), so the same corpus always gives the same indices.
@@ -63,7 +65,7 @@ impl Vocab {
 
     /// The index of a token, or [`UNK`]'s.
     pub fn id(&self, token: &str) -> u32 {
-        self.index.get(token).copied().unwrap_or(1)
+        self.index.get(token).copied().unwrap_or(UNK_ID)
     }
 
     /// Tokenizes and looks up a text.

@@ -52,16 +52,22 @@ impl OemConfig {
                 lr_decay: 0.1,
                 seed: 1,
                 max_tokens: 128,
+                word_dropout: 0.0,
             },
         }
     }
 
     /// The default with real data: the paper's embedding and head, a BiLSTM of 128 per direction
     /// (the size of the reference in the issue tracker's acceptance notes), 4 epochs with the
-    /// last at a tenth of the rate. It trains in minutes on 2 cores.
+    /// last at a tenth of the rate, and word dropout 0.25. It trains in minutes on 2 cores.
+    ///
+    /// Word dropout was chosen on train floor plans held out of training (never on valid_seen):
+    /// on the eight held-out plans of the README it raised accuracy from 87.3% to 88.4% (seed 1)
+    /// and 87.5% (seed 2).
     pub fn standard() -> OemConfig {
         let mut config = OemConfig::paper();
         standard_preset(&mut config.sizes, &mut config.train);
+        config.train.word_dropout = 0.25;
         config
     }
 

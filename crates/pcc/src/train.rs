@@ -51,6 +51,7 @@ impl PccConfig {
                 lr_decay: 0.1,
                 seed: 1,
                 max_tokens: 64,
+                word_dropout: 0.0,
             },
         }
     }

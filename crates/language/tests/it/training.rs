@@ -46,6 +46,7 @@ fn train_config(epochs: usize) -> TrainConfig {
         lr_decay: 0.5,
         seed: 5,
         max_tokens: 32,
+        word_dropout: 0.0,
     }
 }
 
