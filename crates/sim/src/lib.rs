@@ -1,0 +1,44 @@
+//! The embedded household simulator of hacr: a world that follows ALFRED's rules, so every level
+//! can be trained and scored without AI2-THOR.
+//!
+//! Built so far: the world state on ALFRED's 0.25 m grid ([`World`]), the 12 actions with
+//! ALFRED's rules and a typed [`Failure`] for every refusal ([`World::step`]), ALFRED's
+//! `visible` flag computed geometrically ([`is_visible`]), the goal conditions of the seven task
+//! types ([`goal_progress`]) and the episode metrics ([`Metrics`]). Not built yet: the renderer
+//! (so mask targets fail with [`Failure::MaskWithoutRenderer`]), procedural scenes, the expert
+//! planner, ALFRED replica scenes and the `Environment` trait.
+//!
+//! ```
+//! use hacr_sim::{Grid, World};
+//! use hacr_types::{Action, LowAction, ObjectClass, Pose};
+//!
+//! let pose = Pose { gx: 0, gz: 0, rotation: 0, horizon: 30 };
+//! let mut world = World::new(Grid::open(-2, -2, 5, 5), pose, 0.9);
+//! let apple = world.add_object(
+//!     "Apple|+00.00|+00.90|+00.50",
+//!     ObjectClass::from_name("Apple").unwrap(),
+//!     [0.0, 0.9, 0.5],
+//!     [0.05, 0.05, 0.05],
+//! );
+//! world.step(&Action::on_object(LowAction::Pickup, "Apple|+00.00|+00.90|+00.50")).unwrap();
+//! assert_eq!(world.agent.held, Some(apple));
+//! assert!(world.step(&Action::plain(LowAction::LookUp)).is_ok());
+//! world.check_invariants().unwrap();
+//! ```
+//!
+//! This crate knows nothing of policies or tensors.
+
+mod goals;
+mod metrics;
+mod rules;
+mod visibility;
+mod world;
+
+pub use goals::{goal_progress, GoalProgress};
+pub use metrics::{EpisodeResult, Metrics};
+pub use rules::Failure;
+pub use visibility::{camera_axes, is_visible, line_of_sight, project};
+pub use world::{
+    Agent, Cell, Grid, ObjectHandle, ObjectState, SimObject, World, CAMERA_HEIGHT, FIELD_OF_VIEW,
+    HORIZON_RANGE, VISIBILITY_DISTANCE, WALL_HEIGHT,
+};

@@ -1,0 +1,129 @@
+//! Whether the agent can interact with an object: ALFRED's `visible` flag, decided here without
+//! a renderer.
+//!
+//! An object is visible when it exists, is not hidden inside a closed openable receptacle, the
+//! nearest point of its box is within 1.5 m of the camera, and at least one of nine sample points
+//! (its centre and its box corners pulled a fifth of the way in) projects inside the 60-degree
+//! square frame with a clear line of sight: no obstacle cell between the camera and the point
+//! rises above the line. The point's own cell and the camera's cell never block.
+
+use hacr_types::Pose;
+
+use crate::world::{Cell, Grid, ObjectHandle, World, FIELD_OF_VIEW, VISIBILITY_DISTANCE};
+
+/// Camera axes for a yaw and pitch (alfred-facts.md §1): forward, right and up.
+pub fn camera_axes(pose: Pose) -> [[f64; 3]; 3] {
+    let (yaw, pitch) = (
+        f64::from(pose.rotation).to_radians(),
+        f64::from(pose.horizon).to_radians(),
+    );
+    let forward = [
+        yaw.sin() * pitch.cos(),
+        -pitch.sin(),
+        yaw.cos() * pitch.cos(),
+    ];
+    let right = [yaw.cos(), 0.0, -yaw.sin()];
+    let up = [
+        yaw.sin() * pitch.sin(),
+        pitch.cos(),
+        yaw.cos() * pitch.sin(),
+    ];
+    [forward, right, up]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Where a world point lands in a square frame of `size` pixels: (column, row), or `None`
+/// behind the camera.
+pub fn project(camera: [f64; 3], pose: Pose, point: [f64; 3], size: f64) -> Option<(f64, f64)> {
+    let [forward, right, up] = camera_axes(pose);
+    let d = [
+        point[0] - camera[0],
+        point[1] - camera[1],
+        point[2] - camera[2],
+    ];
+    let depth = dot(d, forward);
+    if depth <= 1e-6 {
+        return None;
+    }
+    let focal = size / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
+    Some((
+        size / 2.0 + focal * dot(d, right) / depth,
+        size / 2.0 - focal * dot(d, up) / depth,
+    ))
+}
+
+/// Distance from `p` to the nearest point of the box at `centre` with `half` extents.
+fn box_distance(p: [f64; 3], centre: [f64; 3], half: [f64; 3]) -> f64 {
+    (0..3)
+        .map(|i| ((p[i] - centre[i]).abs() - half[i]).max(0.0).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Whether the segment from `from` to `to` passes over no obstacle cell taller than the segment
+/// at that cell, ignoring the end cells.
+pub fn line_of_sight(grid: &Grid, from: [f64; 3], to: [f64; 3]) -> bool {
+    let start = Grid::cell_of(from[0], from[2]);
+    let end = Grid::cell_of(to[0], to[2]);
+    let length = ((to[0] - from[0]).powi(2) + (to[2] - from[2]).powi(2)).sqrt();
+    let steps = (length / 0.05).ceil().max(1.0) as usize;
+    for s in 1..steps {
+        let t = s as f64 / steps as f64;
+        let p = [
+            from[0] + t * (to[0] - from[0]),
+            from[1] + t * (to[1] - from[1]),
+            from[2] + t * (to[2] - from[2]),
+        ];
+        let cell = Grid::cell_of(p[0], p[2]);
+        if cell == start || cell == end {
+            continue;
+        }
+        if let Cell::Obstacle { height } = grid.cell(cell.0, cell.1) {
+            if p[1] < height {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// ALFRED's `visible` for one object, as the module documentation defines it.
+pub fn is_visible(world: &World, handle: ObjectHandle) -> bool {
+    let o = world.object(handle);
+    if !o.exists {
+        return false;
+    }
+    let hidden = world.ancestors(handle).into_iter().any(|a| {
+        let a = world.object(a);
+        a.class.props().openable && !a.state.open
+    });
+    if hidden {
+        return false;
+    }
+    let camera = world.agent.camera();
+    if box_distance(camera, o.position, o.half_size) > VISIBILITY_DISTANCE {
+        return false;
+    }
+    let pose = world.agent.pose;
+    let inset = 0.8;
+    let mut samples = vec![o.position];
+    for sx in [-1.0, 1.0] {
+        for sy in [-1.0, 1.0] {
+            for sz in [-1.0, 1.0] {
+                samples.push([
+                    o.position[0] + sx * inset * o.half_size[0],
+                    o.position[1] + sy * inset * o.half_size[1],
+                    o.position[2] + sz * inset * o.half_size[2],
+                ]);
+            }
+        }
+    }
+    samples.into_iter().any(|p| {
+        let in_frame = project(camera, pose, p, 1.0)
+            .is_some_and(|(c, r)| (0.0..=1.0).contains(&c) && (0.0..=1.0).contains(&r));
+        in_frame && line_of_sight(&world.grid, camera, p)
+    })
+}

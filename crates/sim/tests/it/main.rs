@@ -1,0 +1,7 @@
+//! Integration tests of hacr-sim, one binary.
+
+mod fixtures;
+mod goals;
+mod invariants;
+mod metrics;
+mod rules;
