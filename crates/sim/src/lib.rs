@@ -2,11 +2,13 @@
 //! can be trained and scored without AI2-THOR.
 //!
 //! Built so far: the world state on ALFRED's 0.25 m grid ([`World`]), the 12 actions with
-//! ALFRED's rules and a typed [`Failure`] for every refusal ([`World::step`]), ALFRED's
-//! `visible` flag computed geometrically ([`is_visible`]), the goal conditions of the seven task
-//! types ([`goal_progress`]) and the episode metrics ([`Metrics`]). Not built yet: the renderer
-//! (so mask targets fail with [`Failure::MaskWithoutRenderer`]), procedural scenes, the expert
-//! planner, ALFRED replica scenes and the `Environment` trait.
+//! ALFRED's rules and a typed [`Failure`] for every refusal ([`World::step`]), targets given by
+//! objectId or by a 300x300 mask resolved with ALFRED's IoU rule ([`resolve_mask`]) over the
+//! rendered instances, ALFRED's `visible` flag computed geometrically ([`is_visible`]), a
+//! software renderer giving RGB, depth and instance ids ([`render`]), the goal conditions of the
+//! seven task types ([`goal_progress`]) and the episode metrics ([`Metrics`]). Not built yet:
+//! procedural scenes, the expert planner, ALFRED replica scenes, panoramas and the
+//! `Environment` trait.
 //!
 //! ```
 //! use hacr_sim::{Grid, World};
@@ -29,13 +31,17 @@
 //! This crate knows nothing of policies or tensors.
 
 mod goals;
+mod mask_rule;
 mod metrics;
+mod render;
 mod rules;
 mod visibility;
 mod world;
 
 pub use goals::{goal_progress, GoalProgress};
+pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
+pub use render::{render, Frame, Palette, NO_INSTANCE};
 pub use rules::Failure;
 pub use visibility::{camera_axes, is_visible, line_of_sight, project};
 pub use world::{

@@ -5,8 +5,10 @@
 //! One deliberate difference from ALFRED: turning a faucet on with no sink basin in view fails
 //! *and leaves the faucet off* (ALFRED reports the failure but leaves the faucet running).
 
-use hacr_types::{Action, InteractionTarget, LowAction, ObjectClass};
+use hacr_types::{Action, InteractionTarget, LowAction, ObjectClass, FRAME_SIZE};
 
+use crate::mask_rule::resolve_mask;
+use crate::render::render;
 use crate::visibility::is_visible;
 use crate::world::{ObjectHandle, World, HORIZON_RANGE};
 
@@ -22,9 +24,12 @@ pub enum Failure {
     /// An interaction without a target, or a target on a navigation action.
     #[error("{0:?} needs an object target")]
     NoTarget(LowAction),
-    /// A mask target: resolving masks needs the renderer's instance frame (not built yet).
-    #[error("mask targets need the renderer, which is not built yet")]
-    MaskWithoutRenderer,
+    /// A mask whose size is not the frame size the simulator renders for masks (300).
+    #[error("a {0}x{0} mask; interaction masks are 300x300")]
+    MaskSize(usize),
+    /// The mask selects no interactable object (an empty mask included).
+    #[error("the mask covers no interactable object")]
+    MaskSelectsNothing,
     /// `Stop` is a model token, not a simulator action.
     #[error("Stop is not a simulator action")]
     Stop,
@@ -122,7 +127,13 @@ impl World {
         }
         let target = match &action.target {
             None => return Err(Failure::NoTarget(kind)),
-            Some(InteractionTarget::Mask(_)) => return Err(Failure::MaskWithoutRenderer),
+            Some(InteractionTarget::Mask(mask)) => {
+                if mask.size() != FRAME_SIZE {
+                    return Err(Failure::MaskSize(mask.size()));
+                }
+                let frame = render(self, self.agent.pose, FRAME_SIZE, &self.palette());
+                resolve_mask(self, mask, &frame).ok_or(Failure::MaskSelectsNothing)?
+            }
             Some(InteractionTarget::ObjectId(id)) => self
                 .find(id)
                 .ok_or_else(|| Failure::UnknownObject(id.clone()))?,

@@ -5,6 +5,8 @@ use std::collections::BTreeSet;
 
 use hacr_types::{ObjectClass, Pose};
 
+use crate::render::Palette;
+
 /// Height of the camera above the agent's body position (alfred-facts.md §1).
 pub const CAMERA_HEIGHT: f64 = 0.675;
 /// Objects farther than this from the camera cannot be interacted with.
@@ -178,6 +180,8 @@ pub struct World {
     pub heated: BTreeSet<ObjectHandle>,
     /// Objects a closing fridge has cooled (`cooled_objects`).
     pub cooled: BTreeSet<ObjectHandle>,
+    /// Seed of the floor plan's look (wall, floor and light colours).
+    pub scene_seed: u64,
 }
 
 impl World {
@@ -194,7 +198,13 @@ impl World {
             cleaned: BTreeSet::new(),
             heated: BTreeSet::new(),
             cooled: BTreeSet::new(),
+            scene_seed: 0,
         }
+    }
+
+    /// The floor plan's colours.
+    pub fn palette(&self) -> Palette {
+        Palette::for_scene(self.scene_seed)
     }
 
     /// Adds an object (not yet in any receptacle) and returns its handle.
@@ -267,19 +277,29 @@ impl World {
         }
     }
 
-    /// Moves `object` (and what it holds) to rest on `receptacle`: centred over it, its bottom on
-    /// the top of a surface, or on the middle shelf (at the box centre) of an openable such as a
-    /// fridge or cabinet.
+    /// Moves `object` (and what it holds) to rest on `receptacle`: horizontally where it is,
+    /// pulled inside the receptacle's footprint; its bottom on the top of a surface, or on the
+    /// middle shelf (at the box centre) of an openable such as a fridge or cabinet.
     pub(crate) fn settle(&mut self, object: ObjectHandle, receptacle: ObjectHandle) {
         let r = self.object(receptacle);
         let (r_pos, r_half, inside) = (r.position, r.half_size, r.class.props().openable);
-        let half = self.object(object).half_size;
+        let (pos, half) = (self.object(object).position, self.object(object).half_size);
         let base = if inside {
             r_pos[1]
         } else {
             r_pos[1] + r_half[1]
         };
-        let target = [r_pos[0], base + half[1], r_pos[2]];
+        // A margin keeps contents off the walls and door of what holds them.
+        let margin = if inside { 0.03 } else { 0.01 };
+        let fit = |axis: usize| {
+            let room = r_half[axis] - half[axis] - margin;
+            if room <= 0.0 {
+                r_pos[axis]
+            } else {
+                pos[axis].clamp(r_pos[axis] - room, r_pos[axis] + room)
+            }
+        };
+        let target = [fit(0), base + half[1], fit(2)];
         self.move_tree(object, target);
     }
 

@@ -4,4 +4,5 @@ mod fixtures;
 mod goals;
 mod invariants;
 mod metrics;
+mod render;
 mod rules;

@@ -268,7 +268,7 @@ fn targets_are_checked_before_anything_happens() {
         kind: LowAction::Pickup,
         target: Some(hacr_types::InteractionTarget::Mask(Mask::empty(300))),
     };
-    assert_eq!(fails(&mut world, masked), Failure::MaskWithoutRenderer);
+    assert_eq!(fails(&mut world, masked), Failure::MaskSelectsNothing);
     act(&mut world, LowAction::Pickup, &apple).unwrap();
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Put, &apple)),

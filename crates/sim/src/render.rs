@@ -1,0 +1,461 @@
+//! The egocentric camera: a software rasteriser of boxes giving RGB, depth and instance ids.
+//!
+//! The scene is the floor, the walls around the grid, one box per obstacle cell and one box per
+//! existing object (an open openable leaves out its face towards the camera, so its contents show).
+//! Faces are clipped at the near plane, projected with the pinhole model of alfred-facts.md §1
+//! (60 degrees, square frame) and filled with a depth test; depth and the face's texture
+//! coordinates are interpolated perspective-correctly.
+//!
+//! Appearance is meant not to give the class away pixel by pixel: classes share a small palette
+//! of base hues, each instance shifts its colour, a per-class pattern (stripes, checks, dots or
+//! plain) at a per-class scale modulates it, and walls, floor and light colour vary per floor plan.
+
+use hacr_types::{fnv1a_64, Pose, SeededRng};
+
+use crate::visibility::camera_axes;
+use crate::world::{Cell, ObjectHandle, World, FIELD_OF_VIEW, WALL_HEIGHT};
+
+/// Instance id of pixels showing no object (floor, walls, obstacles, nothing).
+pub const NO_INSTANCE: u32 = 0;
+
+/// One rendered view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Width and height in pixels.
+    pub size: usize,
+    /// Row-major RGB.
+    pub rgb: Vec<[u8; 3]>,
+    /// Distance along the camera axis, metres; infinite where nothing was drawn.
+    pub depth: Vec<f32>,
+    /// `handle.index() + 1` of the object seen, or [`NO_INSTANCE`].
+    pub instance: Vec<u32>,
+}
+
+impl Frame {
+    /// The object seen at a pixel.
+    pub fn object_at(&self, row: usize, col: usize) -> Option<ObjectHandle> {
+        match self.instance[row * self.size + col] {
+            NO_INSTANCE => None,
+            id => Some(ObjectHandle(id - 1)),
+        }
+    }
+}
+
+/// Colours of one floor plan: walls, floor, obstacles and the light.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Palette {
+    wall: [f32; 3],
+    floor: [f32; 3],
+    obstacle: [f32; 3],
+    light: [f32; 3],
+}
+
+impl Palette {
+    /// The palette of a floor plan, drawn from its seed.
+    pub fn for_scene(seed: u64) -> Palette {
+        let mut rng = SeededRng::derive(seed, 0x7061_6c65);
+        let mut colour = |lo: f64, hi: f64| {
+            let mut c = [0f32; 3];
+            for v in &mut c {
+                *v = (lo + (hi - lo) * rng.unit_f64()) as f32;
+            }
+            c
+        };
+        let wall = colour(0.55, 0.9);
+        let floor = colour(0.25, 0.6);
+        let obstacle = colour(0.3, 0.7);
+        let light = colour(0.8, 1.0);
+        Palette {
+            wall,
+            floor,
+            obstacle,
+            light,
+        }
+    }
+}
+
+/// Base hues shared by many classes: the class is not in the colour alone.
+const HUES: [[f32; 3]; 8] = [
+    [0.80, 0.25, 0.20],
+    [0.85, 0.65, 0.25],
+    [0.35, 0.65, 0.30],
+    [0.25, 0.45, 0.80],
+    [0.60, 0.40, 0.70],
+    [0.75, 0.75, 0.70],
+    [0.45, 0.32, 0.22],
+    [0.30, 0.30, 0.32],
+];
+
+/// What a face looks like.
+#[derive(Clone, Copy)]
+struct Material {
+    colour: [f32; 3],
+    /// 0 plain, 1 stripes, 2 checks, 3 dots.
+    pattern: u8,
+    /// Pattern periods per metre.
+    scale: f32,
+}
+
+fn class_material(world: &World, handle: ObjectHandle) -> Material {
+    let o = world.object(handle);
+    let class_hash = fnv1a_64(o.class.name().as_bytes());
+    let instance_hash = fnv1a_64(o.id.as_bytes());
+    let hue = HUES[(class_hash % HUES.len() as u64) as usize];
+    let mut rng = SeededRng::new(instance_hash);
+    let mut colour = hue;
+    for c in &mut colour {
+        *c = (*c + (rng.unit_f64() as f32 - 0.5) * 0.3).clamp(0.05, 1.0);
+    }
+    Material {
+        colour,
+        pattern: ((class_hash >> 8) % 4) as u8,
+        scale: 8.0 + ((class_hash >> 16) % 24) as f32,
+    }
+}
+
+fn shade(material: Material, u: f32, v: f32, normal_light: f32, light: [f32; 3]) -> [u8; 3] {
+    let (pu, pv) = (u * material.scale, v * material.scale);
+    let texture = match material.pattern {
+        1 => {
+            if pu.floor() as i64 % 2 == 0 {
+                1.0
+            } else {
+                0.75
+            }
+        }
+        2 => {
+            if (pu.floor() as i64 + pv.floor() as i64) % 2 == 0 {
+                1.0
+            } else {
+                0.7
+            }
+        }
+        3 => {
+            let (fu, fv) = (pu.fract() - 0.5, pv.fract() - 0.5);
+            if fu * fu + fv * fv < 0.08 {
+                0.6
+            } else {
+                1.0
+            }
+        }
+        _ => 1.0,
+    };
+    let k = texture * normal_light;
+    let mut out = [0u8; 3];
+    for i in 0..3 {
+        out[i] = ((material.colour[i] * light[i] * k).clamp(0.0, 1.0) * 255.0) as u8;
+    }
+    out
+}
+
+/// A convex planar polygon to draw: world-space corners, texture coordinates, appearance.
+struct Face {
+    corners: Vec<[f64; 3]>,
+    uv: Vec<[f32; 2]>,
+    material: Material,
+    /// Diffuse factor of the face's orientation.
+    light: f32,
+    instance: u32,
+}
+
+/// The six faces of an axis-aligned box, each with its outward normal axis and sign.
+fn box_faces(centre: [f64; 3], half: [f64; 3]) -> Vec<(usize, f64, Vec<[f64; 3]>)> {
+    let mut faces = Vec::with_capacity(6);
+    for axis in 0..3 {
+        for sign in [-1.0, 1.0] {
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            let mut corners = Vec::with_capacity(4);
+            for (sa, sb) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                let mut p = centre;
+                p[axis] += sign * half[axis];
+                p[a] += sa * half[a];
+                p[b] += sb * half[b];
+                corners.push(p);
+            }
+            faces.push((axis, sign, corners));
+        }
+    }
+    faces
+}
+
+/// Diffuse factor of a face with this outward normal: top faces brightest.
+fn face_light(axis: usize, sign: f64) -> f32 {
+    match (axis, sign > 0.0) {
+        (1, true) => 1.0,
+        (1, false) => 0.45,
+        (0, _) => 0.8,
+        _ => 0.65,
+    }
+}
+
+/// Texture coordinates of a face's corners: the two in-plane world axes, in metres.
+fn face_uv(axis: usize, corners: &[[f64; 3]]) -> Vec<[f32; 2]> {
+    let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+    corners.iter().map(|p| [p[a] as f32, p[b] as f32]).collect()
+}
+
+/// Every face the camera could see, for a world and a floor plan palette.
+fn scene_faces(world: &World, palette: &Palette, camera: [f64; 3]) -> Vec<Face> {
+    let mut faces = Vec::new();
+    let g = &world.grid;
+    let half = 0.125;
+    let (x0, z0) = (
+        f64::from(g.min_gx) * 0.25 - half,
+        f64::from(g.min_gz) * 0.25 - half,
+    );
+    let (x1, z1) = (x0 + g.width as f64 * 0.25, z0 + g.depth as f64 * 0.25);
+    let plain = |colour| Material {
+        colour,
+        pattern: 2,
+        scale: 4.0,
+    };
+    // Floor and the four walls around the grid.
+    let floor = vec![[x0, 0.0, z0], [x1, 0.0, z0], [x1, 0.0, z1], [x0, 0.0, z1]];
+    faces.push(Face {
+        uv: face_uv(1, &floor),
+        corners: floor,
+        material: plain(palette.floor),
+        light: 1.0,
+        instance: 0,
+    });
+    let h = WALL_HEIGHT;
+    for (axis, corners) in [
+        (
+            2,
+            vec![[x0, 0.0, z0], [x1, 0.0, z0], [x1, h, z0], [x0, h, z0]],
+        ),
+        (
+            2,
+            vec![[x0, 0.0, z1], [x1, 0.0, z1], [x1, h, z1], [x0, h, z1]],
+        ),
+        (
+            0,
+            vec![[x0, 0.0, z0], [x0, 0.0, z1], [x0, h, z1], [x0, h, z0]],
+        ),
+        (
+            0,
+            vec![[x1, 0.0, z0], [x1, 0.0, z1], [x1, h, z1], [x1, h, z0]],
+        ),
+    ] {
+        faces.push(Face {
+            uv: face_uv(axis, &corners),
+            corners,
+            material: Material {
+                colour: palette.wall,
+                pattern: 0,
+                scale: 1.0,
+            },
+            light: face_light(axis, 1.0),
+            instance: 0,
+        });
+    }
+    // Obstacle cells not taken by furniture (a receptacle or appliance box over the cell's
+    // centre draws itself): only the faces towards a free cell or up.
+    let furnished = |gx: i32, gz: i32| {
+        let (x, z) = (f64::from(gx) * 0.25, f64::from(gz) * 0.25);
+        world.handles().any(|h| {
+            let o = world.object(h);
+            !o.class.props().pickupable
+                && (x - o.position[0]).abs() <= o.half_size[0]
+                && (z - o.position[2]).abs() <= o.half_size[2]
+        })
+    };
+    for gz in g.min_gz..g.min_gz + g.depth as i32 {
+        for gx in g.min_gx..g.min_gx + g.width as i32 {
+            let Cell::Obstacle { height } = g.cell(gx, gz) else {
+                continue;
+            };
+            if furnished(gx, gz) {
+                continue;
+            }
+            let centre = [f64::from(gx) * 0.25, height / 2.0, f64::from(gz) * 0.25];
+            for (axis, sign, corners) in box_faces(centre, [half, height / 2.0, half]) {
+                let neighbour = match (axis, sign > 0.0) {
+                    (0, true) => Some((gx + 1, gz)),
+                    (0, false) => Some((gx - 1, gz)),
+                    (2, true) => Some((gx, gz + 1)),
+                    (2, false) => Some((gx, gz - 1)),
+                    (1, true) => None,
+                    _ => continue,
+                };
+                if let Some((nx, nz)) = neighbour {
+                    if !g.is_free(nx, nz) {
+                        continue;
+                    }
+                }
+                faces.push(Face {
+                    uv: face_uv(axis, &corners),
+                    corners,
+                    material: plain(palette.obstacle),
+                    light: face_light(axis, sign),
+                    instance: 0,
+                });
+            }
+        }
+    }
+    for handle in world.handles() {
+        let o = world.object(handle);
+        let open_front = o.class.props().openable && o.state.open;
+        let material = class_material(world, handle);
+        for (axis, sign, corners) in box_faces(o.position, o.half_size) {
+            // Skip faces turned away from the camera (back faces); an open openable also drops
+            // the face turned towards it.
+            let facing = (camera[axis] - o.position[axis]) * sign > o.half_size[axis];
+            if !facing && !open_front {
+                continue;
+            }
+            if facing && open_front && axis != 1 {
+                continue;
+            }
+            faces.push(Face {
+                uv: face_uv(axis, &corners),
+                corners,
+                material,
+                light: face_light(axis, sign),
+                instance: handle.0 + 1,
+            });
+        }
+    }
+    faces
+}
+
+/// Renders the view from `pose` (the agent's body height and the world's objects) at `size`
+/// pixels square, with the floor plan's `palette`.
+pub fn render(world: &World, pose: Pose, size: usize, palette: &Palette) -> Frame {
+    let mut agent = world.agent;
+    agent.pose = pose;
+    let camera = agent.camera();
+    let [forward, right, up] = camera_axes(pose);
+    let focal = size as f64 / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
+    let mut frame = Frame {
+        size,
+        rgb: vec![[0, 0, 0]; size * size],
+        depth: vec![f32::INFINITY; size * size],
+        instance: vec![NO_INSTANCE; size * size],
+    };
+    let near = 0.02;
+    for face in scene_faces(world, palette, camera) {
+        // Camera space (right, up, forward) with texture coordinates, clipped at the near plane.
+        let verts: Vec<([f64; 3], [f32; 2])> = face
+            .corners
+            .iter()
+            .zip(&face.uv)
+            .map(|(p, uv)| {
+                let d = [p[0] - camera[0], p[1] - camera[1], p[2] - camera[2]];
+                let dot = |a: [f64; 3]| a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
+                ([dot(right), dot(up), dot(forward)], *uv)
+            })
+            .collect();
+        let clipped = clip_near(&verts, near);
+        if clipped.len() < 3 {
+            continue;
+        }
+        let screen: Vec<[f64; 5]> = clipped
+            .iter()
+            .map(|(c, uv)| {
+                let w = 1.0 / c[2];
+                [
+                    size as f64 / 2.0 + focal * c[0] * w,
+                    size as f64 / 2.0 - focal * c[1] * w,
+                    w,
+                    f64::from(uv[0]) * w,
+                    f64::from(uv[1]) * w,
+                ]
+            })
+            .collect();
+        for i in 1..screen.len() - 1 {
+            fill_triangle(
+                &mut frame,
+                [screen[0], screen[i], screen[i + 1]],
+                &face,
+                palette.light,
+            );
+        }
+    }
+    frame
+}
+
+/// Sutherland-Hodgman clipping of a polygon to `z >= near` in camera space.
+fn clip_near(verts: &[([f64; 3], [f32; 2])], near: f64) -> Vec<([f64; 3], [f32; 2])> {
+    let mut out = Vec::with_capacity(verts.len() + 2);
+    for i in 0..verts.len() {
+        let (a, b) = (verts[i], verts[(i + 1) % verts.len()]);
+        let (ina, inb) = (a.0[2] >= near, b.0[2] >= near);
+        if ina {
+            out.push(a);
+        }
+        if ina != inb {
+            let t = (near - a.0[2]) / (b.0[2] - a.0[2]);
+            let lerp = |x: f64, y: f64| x + t * (y - x);
+            let p = [lerp(a.0[0], b.0[0]), lerp(a.0[1], b.0[1]), near];
+            let uv = [
+                lerp(f64::from(a.1[0]), f64::from(b.1[0])) as f32,
+                lerp(f64::from(a.1[1]), f64::from(b.1[1])) as f32,
+            ];
+            out.push((p, uv));
+        }
+    }
+    out
+}
+
+/// Fills one screen-space triangle of (x, y, 1/z, u/z, v/z) vertices with a depth test.
+fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 3]) {
+    let size = frame.size as f64;
+    let area =
+        (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[2][0] - v[0][0]) * (v[1][1] - v[0][1]);
+    if area.abs() < 1e-12 {
+        return;
+    }
+    let min_x = v
+        .iter()
+        .map(|p| p[0])
+        .fold(f64::INFINITY, f64::min)
+        .floor()
+        .max(0.0);
+    let max_x = v
+        .iter()
+        .map(|p| p[0])
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil()
+        .min(size);
+    let min_y = v
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::INFINITY, f64::min)
+        .floor()
+        .max(0.0);
+    let max_y = v
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil()
+        .min(size);
+    if min_x >= max_x || min_y >= max_y {
+        return;
+    }
+    let n = frame.size;
+    for py in min_y as usize..max_y as usize {
+        let y = py as f64 + 0.5;
+        for px in min_x as usize..max_x as usize {
+            let x = px as f64 + 0.5;
+            // Barycentric weights from edge functions, normalised by the signed area.
+            let w0 = ((v[1][0] - x) * (v[2][1] - y) - (v[2][0] - x) * (v[1][1] - y)) / area;
+            let w1 = ((v[2][0] - x) * (v[0][1] - y) - (v[0][0] - x) * (v[2][1] - y)) / area;
+            let w2 = 1.0 - w0 - w1;
+            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                continue;
+            }
+            let inv_z = w0 * v[0][2] + w1 * v[1][2] + w2 * v[2][2];
+            let depth = (1.0 / inv_z) as f32;
+            let i = py * n + px;
+            if depth >= frame.depth[i] {
+                continue;
+            }
+            let u = ((w0 * v[0][3] + w1 * v[1][3] + w2 * v[2][3]) / inv_z) as f32;
+            let t = ((w0 * v[0][4] + w1 * v[1][4] + w2 * v[2][4]) / inv_z) as f32;
+            frame.depth[i] = depth;
+            frame.instance[i] = face.instance;
+            frame.rgb[i] = shade(face.material, u, t, face.light, light);
+        }
+    }
+}

@@ -1,0 +1,131 @@
+//! The renderer's geometry and the mask rule on rendered instances.
+
+use hacr_sim::{project, render, resolve_mask, Frame, World, NO_INSTANCE};
+use hacr_types::{Action, InteractionTarget, LowAction, Mask};
+
+use crate::fixtures::{add, add_on, face, kitchen, room};
+
+fn frame(world: &World) -> Frame {
+    render(world, world.agent.pose, 300, &world.palette())
+}
+
+/// Pixel (row, col) where an object's centre projects.
+fn centre_pixel(world: &World, h: hacr_sim::ObjectHandle) -> (usize, usize) {
+    let (c, r) = project(
+        world.agent.camera(),
+        world.agent.pose,
+        world.object(h).position,
+        300.0,
+    )
+    .unwrap();
+    (r as usize, c as usize)
+}
+
+/// The mask of every pixel showing `h`.
+fn mask_of(frame: &Frame, h: hacr_sim::ObjectHandle) -> Mask {
+    let mut mask = Mask::empty(frame.size);
+    for (i, &id) in frame.instance.iter().enumerate() {
+        if id == h.index() as u32 + 1 {
+            mask.set(i / frame.size, i % frame.size, true);
+        }
+    }
+    mask
+}
+
+#[test]
+fn an_object_in_front_shows_at_its_projected_centre_at_its_depth() {
+    let mut world = room();
+    let table = add(&mut world, "SideTable", [0.0, 0.4, 0.75], [0.2, 0.4, 0.2]);
+    let apple = add_on(&mut world, "Apple", table, 0.0);
+    let f = frame(&world);
+    let (r, c) = centre_pixel(&world, apple);
+    assert_eq!(f.object_at(r, c), Some(apple));
+    let camera = world.agent.camera();
+    let [forward, _, _] = hacr_sim::camera_axes(world.agent.pose);
+    let p = world.object(apple).position;
+    let along = (0..3).map(|i| (p[i] - camera[i]) * forward[i]).sum::<f64>();
+    let depth = f64::from(f.depth[r * 300 + c]);
+    // The surface seen lies in front of the centre, by at most the apple's size.
+    assert!(
+        depth < along && depth > along - 0.15,
+        "depth {depth} vs {along}"
+    );
+    // The table is under it, the floor and walls carry no instance.
+    assert!(f.instance.iter().any(|&i| i == table.index() as u32 + 1));
+    assert!(f.instance.contains(&NO_INSTANCE));
+    assert_eq!(f, frame(&world), "rendering is deterministic");
+}
+
+#[test]
+fn nearer_objects_occlude_farther_ones() {
+    let mut world = room();
+    let table = add(&mut world, "SideTable", [0.0, 0.4, 1.0], [0.2, 0.4, 0.2]);
+    let apple = add_on(&mut world, "Apple", table, 0.0);
+    let (r, c) = centre_pixel(&world, apple);
+    assert_eq!(frame(&world).object_at(r, c), Some(apple));
+    // A box on a stand between the camera and the apple.
+    let stand = add(&mut world, "Shelf", [0.0, 0.4, 0.5], [0.05, 0.4, 0.05]);
+    let _ = stand;
+    let cardboard = add(&mut world, "Box", [0.0, 1.1, 0.45], [0.15, 0.15, 0.05]);
+    let f = frame(&world);
+    assert_eq!(f.object_at(r, c), Some(cardboard));
+}
+
+#[test]
+fn a_closed_fridge_hides_its_contents_and_an_open_one_shows_them() {
+    let (mut world, k) = kitchen();
+    face(&mut world, 270);
+    world.objects[k.fridge.index()].state.open = true;
+    world.place(k.apple, k.fridge);
+    let shows = |w: &World| frame(w).instance.contains(&(k.apple.index() as u32 + 1));
+    assert!(shows(&world));
+    world.objects[k.fridge.index()].state.open = false;
+    assert!(!shows(&world));
+}
+
+#[test]
+fn the_mask_rule_picks_the_highest_iou_and_skips_the_held_object() {
+    let (mut world, k) = kitchen();
+    let f = frame(&world);
+    let apple_mask = mask_of(&f, k.apple);
+    assert!(
+        apple_mask.area() > 20,
+        "the apple covers {} pixels",
+        apple_mask.area()
+    );
+    assert_eq!(resolve_mask(&world, &apple_mask, &f), Some(k.apple));
+    // A mask over the apple and a sliver of the counter still picks the apple.
+    let mut wider = apple_mask.clone();
+    let counter_pixel = f
+        .instance
+        .iter()
+        .position(|&i| i == k.counter.index() as u32 + 1)
+        .unwrap();
+    wider.set(counter_pixel / 300, counter_pixel % 300, true);
+    assert_eq!(resolve_mask(&world, &wider, &f), Some(k.apple));
+    // One shared pixel is enough.
+    let mut one = Mask::empty(300);
+    one.set(counter_pixel / 300, counter_pixel % 300, true);
+    assert_eq!(resolve_mask(&world, &one, &f), Some(k.counter));
+    assert_eq!(resolve_mask(&world, &Mask::empty(300), &f), None);
+    // Through World::step: pick the apple up by its mask; the held apple is then skipped.
+    let pickup = Action {
+        kind: LowAction::Pickup,
+        target: Some(InteractionTarget::Mask(apple_mask)),
+    };
+    world.step(&pickup).unwrap();
+    assert_eq!(world.agent.held, Some(k.apple));
+    let f = frame(&world);
+    let held_mask = mask_of(&f, k.apple);
+    if held_mask.area() > 0 {
+        assert_ne!(resolve_mask(&world, &held_mask, &f), Some(k.apple));
+    }
+    let wrong_size = Action {
+        kind: LowAction::Open,
+        target: Some(InteractionTarget::Mask(Mask::empty(100))),
+    };
+    assert_eq!(
+        world.step(&wrong_size),
+        Err(hacr_sim::Failure::MaskSize(100))
+    );
+}
