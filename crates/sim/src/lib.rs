@@ -6,9 +6,10 @@
 //! objectId or by a 300x300 mask resolved with ALFRED's IoU rule ([`resolve_mask`]) over the
 //! rendered instances, ALFRED's `visible` flag computed geometrically ([`is_visible`]), a
 //! software renderer giving RGB, depth and instance ids ([`render`]), the goal conditions of the
-//! seven task types ([`goal_progress`]) and the episode metrics ([`Metrics`]). Not built yet:
-//! procedural scenes, the expert planner, ALFRED replica scenes, panoramas and the
-//! `Environment` trait.
+//! seven task types ([`goal_progress`]), the episode metrics ([`Metrics`]), panoramic views
+//! ([`panorama`]) and seeded rooms of ALFRED's four room types ([`generate_room`]). Not built
+//! yet: task sampling, the expert planner, template language and traj_data export, ALFRED
+//! replica scenes, the `Environment` trait, and the simulator's commands and benchmarks.
 //!
 //! ```
 //! use hacr_sim::{Grid, World};
@@ -33,6 +34,7 @@
 mod goals;
 mod mask_rule;
 mod metrics;
+mod procedural;
 mod render;
 mod rules;
 mod visibility;
@@ -41,7 +43,8 @@ mod world;
 pub use goals::{goal_progress, GoalProgress};
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
-pub use render::{render, Frame, Palette, NO_INSTANCE};
+pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
+pub use render::{panorama, panorama_poses, render, Frame, Palette, NO_INSTANCE};
 pub use rules::Failure;
 pub use visibility::{camera_axes, is_visible, line_of_sight, project};
 pub use world::{

@@ -459,3 +459,23 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
         }
     }
 }
+
+/// The poses of HACR's panoramic input: the agent's own view, then RotateLeft, RotateRight,
+/// LookUp and LookDown of it. Pitches past the action limits are rendered all the same.
+pub fn panorama_poses(pose: Pose) -> [Pose; 5] {
+    let turn = |d: i32| Pose {
+        rotation: (pose.rotation + d).rem_euclid(360),
+        ..pose
+    };
+    let look = |d: i32| Pose {
+        horizon: pose.horizon + d,
+        ..pose
+    };
+    [pose, turn(-90), turn(90), look(-15), look(15)]
+}
+
+/// The five panoramic views from the agent's pose, rendered without moving it.
+pub fn panorama(world: &World, size: usize) -> [Frame; 5] {
+    let palette = world.palette();
+    panorama_poses(world.agent.pose).map(|p| render(world, p, size, &palette))
+}

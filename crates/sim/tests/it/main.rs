@@ -4,5 +4,6 @@ mod fixtures;
 mod goals;
 mod invariants;
 mod metrics;
+mod procedural;
 mod render;
 mod rules;

@@ -129,3 +129,20 @@ fn the_mask_rule_picks_the_highest_iou_and_skips_the_held_object() {
         Err(hacr_sim::Failure::MaskSize(100))
     );
 }
+
+#[test]
+fn panoramic_views_turn_and_tilt_without_moving_the_agent() {
+    let (world, _) = kitchen();
+    let before = world.clone();
+    let views = hacr_sim::panorama(&world, 64);
+    assert_eq!(world, before);
+    let poses = hacr_sim::panorama_poses(world.agent.pose);
+    assert_eq!((poses[1].rotation, poses[2].rotation), (270, 90));
+    assert_eq!((poses[3].horizon, poses[4].horizon), (15, 45));
+    assert_eq!(
+        views[0],
+        render(&world, world.agent.pose, 64, &world.palette())
+    );
+    assert_ne!(views[1], views[2]);
+    assert!(views.iter().all(|v| v.size == 64 && v.rgb.len() == 64 * 64));
+}
