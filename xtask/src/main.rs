@@ -5,6 +5,7 @@ mod common;
 mod data_stats;
 mod language;
 mod quickstart;
+mod sim;
 
 use clap::{Parser, Subcommand};
 
@@ -39,6 +40,8 @@ enum Command {
     Quickstart(quickstart::Args),
     /// Write the embedded synthetic data set as an ALFRED root (json_2.1.0/ and splits/).
     GenFixtures(quickstart::GenArgs),
+    /// Render what the agent sees in a procedural room as a PNG (and its panoramic views).
+    Render(sim::RenderArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -53,6 +56,7 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Quickstart(args) => quickstart::run(args),
         Command::GenFixtures(args) => quickstart::generate(args),
+        Command::Render(args) => sim::render_command(args),
     }
 }
 

@@ -1,0 +1,140 @@
+//! Simulator commands: `render` writes what the agent sees as a PNG.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use hacr_sim::{generate_room, panorama, render, Frame, RoomType};
+
+/// Room types on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum RoomKind {
+    /// A kitchen (ALFRED floor plans 1-30).
+    Kitchen,
+    /// A living room (201-230).
+    LivingRoom,
+    /// A bedroom (301-330).
+    Bedroom,
+    /// A bathroom (401-430).
+    Bathroom,
+}
+
+impl RoomKind {
+    fn room_type(self) -> RoomType {
+        match self {
+            RoomKind::Kitchen => RoomType::Kitchen,
+            RoomKind::LivingRoom => RoomType::LivingRoom,
+            RoomKind::Bedroom => RoomType::Bedroom,
+            RoomKind::Bathroom => RoomType::Bathroom,
+        }
+    }
+}
+
+/// Arguments of `render`.
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// Room type of the procedural scene.
+    #[arg(long, value_enum, default_value = "kitchen")]
+    room: RoomKind,
+    /// Seed of the procedural scene.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Frame width and height in pixels (300 is ALFRED's).
+    #[arg(long, default_value_t = 300)]
+    size: usize,
+    /// Also write the five panoramic views (ego, RotateLeft, RotateRight, LookUp, LookDown) side
+    /// by side to `<out stem>-panorama.png`.
+    #[arg(long)]
+    panorama: bool,
+    /// Also write the instance ids as false colours to `<out stem>-instances.png`.
+    #[arg(long)]
+    instances: bool,
+    /// The PNG to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `render`.
+pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (8..=1024).contains(&args.size),
+        "--size must be 8..=1024, got {}",
+        args.size
+    );
+    let room = generate_room(args.room.room_type(), args.seed);
+    let world = &room.world;
+    let frame = render(world, world.agent.pose, args.size, &world.palette());
+    write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
+    let seen: std::collections::BTreeSet<String> = frame
+        .instance
+        .iter()
+        .filter(|&&id| id != hacr_sim::NO_INSTANCE)
+        .map(|&id| world.objects[id as usize - 1].class.name().to_string())
+        .collect();
+    let pose = world.agent.pose;
+    eprintln!(
+        "{:?} seed {}: {} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
+        args.room,
+        args.seed,
+        world.handles().count(),
+        pose.gx,
+        pose.gz,
+        pose.rotation,
+        pose.horizon,
+        seen.into_iter().collect::<Vec<_>>().join(", ")
+    );
+    if args.instances {
+        let path = sibling(&args.out, "instances");
+        write_png(&path, &[&frame], |f, i| false_colour(f.instance[i]))?;
+    }
+    if args.panorama {
+        let views = panorama(world, args.size);
+        let refs: Vec<&Frame> = views.iter().collect();
+        write_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
+    }
+    Ok(())
+}
+
+/// `dir/stem-suffix.png` beside `path`.
+fn sibling(path: &Path, suffix: &str) -> PathBuf {
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
+    path.with_file_name(format!("{stem}-{suffix}.png"))
+}
+
+/// A distinct colour per instance id (black for none).
+fn false_colour(id: u32) -> [u8; 3] {
+    if id == hacr_sim::NO_INSTANCE {
+        return [0, 0, 0];
+    }
+    let h = hacr_types::fnv1a_64(&id.to_le_bytes());
+    [
+        (h >> 8) as u8 | 0x40,
+        (h >> 16) as u8 | 0x40,
+        (h >> 24) as u8 | 0x40,
+    ]
+}
+
+/// Writes frames side by side as one PNG, through a temporary file renamed into place.
+fn write_png(
+    path: &Path,
+    frames: &[&Frame],
+    pixel: impl Fn(&Frame, usize) -> [u8; 3],
+) -> anyhow::Result<()> {
+    let size = frames[0].size;
+    let width = size * frames.len();
+    let mut image = image::RgbImage::new(width as u32, size as u32);
+    for (k, f) in frames.iter().enumerate() {
+        for row in 0..size {
+            for col in 0..size {
+                let p = pixel(f, row * size + col);
+                image.put_pixel((k * size + col) as u32, row as u32, image::Rgb(p));
+            }
+        }
+    }
+    let tmp = path.with_extension("png.tmp");
+    image
+        .save_with_format(&tmp, image::ImageFormat::Png)
+        .with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
