@@ -31,6 +31,7 @@
 //!
 //! This crate knows nothing of policies or tensors.
 
+mod bench;
 mod goals;
 mod mask_rule;
 mod metrics;
@@ -40,6 +41,7 @@ mod rules;
 mod visibility;
 mod world;
 
+pub use bench::SimBench;
 pub use goals::{goal_progress, GoalProgress};
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};

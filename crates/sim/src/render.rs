@@ -334,7 +334,9 @@ pub fn render(world: &World, pose: Pose, size: usize, palette: &Palette) -> Fram
         instance: vec![NO_INSTANCE; size * size],
     };
     let near = 0.02;
-    for face in scene_faces(world, palette, camera) {
+    // Objects were listed last: drawing them first lets the depth test skip the walls and
+    // floor behind them before any shading.
+    for face in scene_faces(world, palette, camera).into_iter().rev() {
         // Camera space (right, up, forward) with texture coordinates, clipped at the near plane.
         let verts: Vec<([f64; 3], [f32; 2])> = face
             .corners
@@ -399,6 +401,9 @@ fn clip_near(verts: &[([f64; 3], [f32; 2])], near: f64) -> Vec<([f64; 3], [f32; 
 }
 
 /// Fills one screen-space triangle of (x, y, 1/z, u/z, v/z) vertices with a depth test.
+///
+/// The barycentric weights are affine in the pixel position, so each row solves for the span
+/// where all three are non-negative and walks only that span.
 fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 3]) {
     let size = frame.size as f64;
     let area =
@@ -406,18 +411,6 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
     if area.abs() < 1e-12 {
         return;
     }
-    let min_x = v
-        .iter()
-        .map(|p| p[0])
-        .fold(f64::INFINITY, f64::min)
-        .floor()
-        .max(0.0);
-    let max_x = v
-        .iter()
-        .map(|p| p[0])
-        .fold(f64::NEG_INFINITY, f64::max)
-        .ceil()
-        .min(size);
     let min_y = v
         .iter()
         .map(|p| p[1])
@@ -430,29 +423,66 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
         .fold(f64::NEG_INFINITY, f64::max)
         .ceil()
         .min(size);
-    if min_x >= max_x || min_y >= max_y {
+    if min_y >= max_y {
         return;
     }
+    // w_i(x, y) = a_i x + b_i y + c_i, the weight of vertex i.
+    let weight = |j: usize, k: usize| {
+        let (xj, yj, xk, yk) = (v[j][0], v[j][1], v[k][0], v[k][1]);
+        let a = (yj - yk) / area;
+        let b = (xk - xj) / area;
+        let c = (xj * yk - xk * yj) / area;
+        (a, b, c)
+    };
+    let w = [weight(1, 2), weight(2, 0), weight(0, 1)];
+    // Each interpolated attribute q is affine too: q = qa x + qb y + qc.
+    let attr = |k: usize| {
+        let (mut qa, mut qb, mut qc) = (0.0, 0.0, 0.0);
+        for (i, &(a, b, c)) in w.iter().enumerate() {
+            qa += a * v[i][k];
+            qb += b * v[i][k];
+            qc += c * v[i][k];
+        }
+        (qa, qb, qc)
+    };
+    let (za, zb, zc) = attr(2);
+    let (ua, ub, uc) = attr(3);
+    let (ta, tb, tc) = attr(4);
     let n = frame.size;
     for py in min_y as usize..max_y as usize {
         let y = py as f64 + 0.5;
-        for px in min_x as usize..max_x as usize {
+        let (mut lo, mut hi) = (0.0f64, size);
+        for &(a, b, c) in &w {
+            let rest = b * y + c;
+            if a.abs() < 1e-15 {
+                if rest < 0.0 {
+                    lo = hi;
+                }
+            } else if a > 0.0 {
+                lo = lo.max(-rest / a);
+            } else {
+                hi = hi.min(-rest / a);
+            }
+        }
+        if lo >= hi {
+            continue;
+        }
+        let start = (lo - 0.5).ceil().max(0.0) as usize;
+        let end = ((hi - 0.5).floor() + 1.0).min(size) as usize;
+        let row = py * n;
+        for px in start..end {
             let x = px as f64 + 0.5;
-            // Barycentric weights from edge functions, normalised by the signed area.
-            let w0 = ((v[1][0] - x) * (v[2][1] - y) - (v[2][0] - x) * (v[1][1] - y)) / area;
-            let w1 = ((v[2][0] - x) * (v[0][1] - y) - (v[0][0] - x) * (v[2][1] - y)) / area;
-            let w2 = 1.0 - w0 - w1;
-            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+            let inv_z = za * x + zb * y + zc;
+            if inv_z <= 0.0 {
                 continue;
             }
-            let inv_z = w0 * v[0][2] + w1 * v[1][2] + w2 * v[2][2];
             let depth = (1.0 / inv_z) as f32;
-            let i = py * n + px;
+            let i = row + px;
             if depth >= frame.depth[i] {
                 continue;
             }
-            let u = ((w0 * v[0][3] + w1 * v[1][3] + w2 * v[2][3]) / inv_z) as f32;
-            let t = ((w0 * v[0][4] + w1 * v[1][4] + w2 * v[2][4]) / inv_z) as f32;
+            let u = ((ua * x + ub * y + uc) / inv_z) as f32;
+            let t = ((ta * x + tb * y + tc) / inv_z) as f32;
             frame.depth[i] = depth;
             frame.instance[i] = face.instance;
             frame.rgb[i] = shade(face.material, u, t, face.light, light);

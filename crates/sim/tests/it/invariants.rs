@@ -76,3 +76,40 @@ fn the_same_seed_and_actions_replay_exactly() {
     assert_eq!(run(9), run(9));
     assert_ne!(run(9).1, run(10).1);
 }
+
+#[test]
+fn replays_give_identical_frames_and_metrics() {
+    use hacr_sim::{goal_progress, render, RoomType};
+    use hacr_types::{fnv1a_64, PddlParams, TaskType};
+    let run = |seed: u64| {
+        let mut world = hacr_sim::generate_room(RoomType::Kitchen, seed).world;
+        let mut rng = SeededRng::new(seed);
+        let mut hashes = Vec::new();
+        for _ in 0..150 {
+            let action = random_action(&world, &mut rng);
+            let _ = world.step(&action);
+            let frame = render(&world, world.agent.pose, 48, &world.palette());
+            let mut bytes = Vec::new();
+            for (rgb, (d, id)) in frame
+                .rgb
+                .iter()
+                .zip(frame.depth.iter().zip(&frame.instance))
+            {
+                bytes.extend_from_slice(rgb);
+                bytes.extend_from_slice(&d.to_bits().to_le_bytes());
+                bytes.extend_from_slice(&id.to_le_bytes());
+            }
+            hashes.push(fnv1a_64(&bytes));
+        }
+        let params = PddlParams {
+            object_target: Some("Mug".into()),
+            parent_target: Some("CounterTop".into()),
+            ..PddlParams::default()
+        };
+        let progress = goal_progress(&world, TaskType::PickAndPlaceSimple, &params);
+        (hashes, progress)
+    };
+    let (a, b) = (run(4), run(4));
+    assert_eq!(a, b);
+    assert_ne!(a.0, run(5).0);
+}

@@ -146,3 +146,12 @@ fn panoramic_views_turn_and_tilt_without_moving_the_agent() {
     assert_ne!(views[1], views[2]);
     assert!(views.iter().all(|v| v.size == 64 && v.rgb.len() == 64 * 64));
 }
+
+#[test]
+fn the_bench_scene_renders_every_step() {
+    let mut bench = hacr_sim::SimBench::new(hacr_sim::RoomType::Kitchen, 3, 32);
+    for _ in 0..50 {
+        assert_eq!(bench.step().size, 32);
+    }
+    assert_eq!(bench.panorama().len(), 5);
+}
