@@ -52,7 +52,7 @@ impl SimBench {
     /// interaction with a random object), then the ego view rendered. The room restarts every
     /// 500 steps so the scene does not drift.
     pub fn step(&mut self) -> Frame {
-        if self.steps % 500 == 0 {
+        if self.steps.is_multiple_of(500) {
             self.world = self.start.clone();
         }
         self.steps += 1;
