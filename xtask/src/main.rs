@@ -42,6 +42,9 @@ enum Command {
     GenFixtures(quickstart::GenArgs),
     /// Render what the agent sees in a procedural room as a PNG (and its panoramic views).
     Render(sim::RenderArgs),
+    /// Run the expert planner on procedural episodes and score its trajectories (SR / GC per
+    /// task type, and why the rest failed).
+    Expert(sim::ExpertArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -57,6 +60,7 @@ fn main() -> anyhow::Result<()> {
         Command::Quickstart(args) => quickstart::run(args),
         Command::GenFixtures(args) => quickstart::generate(args),
         Command::Render(args) => sim::render_command(args),
+        Command::Expert(args) => sim::expert_command(args),
     }
 }
 

@@ -138,3 +138,119 @@ fn write_png(
     eprintln!("wrote {}", path.display());
     Ok(())
 }
+
+/// Arguments of `expert`.
+#[derive(Debug, clap::Args)]
+pub struct ExpertArgs {
+    /// Run the expert on procedural episodes (the only source so far; ALFRED replicas come later).
+    #[arg(long)]
+    procedural: bool,
+    /// Episodes; task types take turns, so 700 gives 100 of each.
+    #[arg(long, default_value_t = 700)]
+    episodes: usize,
+    /// Seed of the episode series.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Also write the results as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs `expert`: the planner's own trajectories, scored by the goal conditions.
+pub fn expert_command(args: ExpertArgs) -> anyhow::Result<()> {
+    use hacr_sim::{procedural_episode, run_expert, EpisodeResult, Metrics};
+    use serde_json::json;
+    anyhow::ensure!(args.procedural, "only --procedural episodes exist so far");
+    let bar = crate::common::bar(args.episodes as u64, "expert");
+    let start = std::time::Instant::now();
+    let mut results = Vec::new();
+    let mut failures = Vec::new();
+    let mut actions = 0usize;
+    for index in 0..args.episodes {
+        bar.inc(1);
+        let Some(episode) = procedural_episode(args.seed, index) else {
+            let task_type = hacr_types::TaskType::ALL[index % 7];
+            failures.push(json!({"episode": index, "task_type": task_type.alfred_name(), "reason": "no room could host the task"}));
+            results.push(EpisodeResult {
+                task_type,
+                satisfied: 0,
+                total: 1,
+                expert_steps: 0,
+                steps: 0,
+            });
+            continue;
+        };
+        let mut world = episode.world.clone();
+        let task_type = episode.task.task_type;
+        match run_expert(&mut world, &episode.task) {
+            Ok(t) => {
+                actions += t.actions.len();
+                if !t.success {
+                    failures.push(json!({"episode": index, "task_type": task_type.alfred_name(), "reason": format!("goal conditions {}/{} after the plan", t.satisfied, t.total)}));
+                }
+                results.push(EpisodeResult {
+                    task_type,
+                    satisfied: t.satisfied,
+                    total: t.total,
+                    expert_steps: t.actions.len(),
+                    steps: t.actions.len(),
+                });
+            }
+            Err(e) => {
+                let total = hacr_sim::goal_progress(&world, task_type, &episode.task.params).total;
+                failures.push(json!({"episode": index, "task_type": task_type.alfred_name(), "room": format!("{:?}", episode.room), "reason": e.to_string()}));
+                results.push(EpisodeResult {
+                    task_type,
+                    satisfied: 0,
+                    total,
+                    expert_steps: 1,
+                    steps: 1,
+                });
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let overall = Metrics::of(&results);
+    let per_type = Metrics::per_task_type(&results);
+    let mut rows = Vec::new();
+    let mut per_json = serde_json::Map::new();
+    for (t, m) in &per_type {
+        rows.push(vec![
+            t.alfred_name().to_string(),
+            m.episodes.to_string(),
+            crate::common::pct(m.success_rate),
+            crate::common::pct(m.goal_condition_rate),
+        ]);
+        per_json.insert(t.alfred_name().to_string(), json!({"episodes": m.episodes, "success_rate": m.success_rate, "goal_condition_rate": m.goal_condition_rate}));
+    }
+    rows.push(vec![
+        "all".into(),
+        overall.episodes.to_string(),
+        crate::common::pct(overall.success_rate),
+        crate::common::pct(overall.goal_condition_rate),
+    ]);
+    println!(
+        "expert on {} procedural episodes (seed {}): {} actions, {:.1} s",
+        args.episodes, args.seed, actions, wall
+    );
+    crate::common::print_table(&["task type", "episodes", "SR", "GC"], &rows);
+    if !failures.is_empty() {
+        println!("\nfailures ({}):", failures.len());
+        for f in failures.iter().take(30) {
+            println!(
+                "  episode {} ({}): {}",
+                f["episode"],
+                f["task_type"].as_str().unwrap_or(""),
+                f["reason"].as_str().unwrap_or("")
+            );
+        }
+    }
+    if let Some(path) = &args.json {
+        crate::common::write_json(
+            path,
+            &json!({"episodes": overall.episodes, "success_rate": overall.success_rate, "goal_condition_rate": overall.goal_condition_rate, "per_task_type": per_json, "failures": failures, "actions": actions, "wall_s": wall}),
+        )?;
+    }
+    Ok(())
+}

@@ -32,6 +32,7 @@
 //! This crate knows nothing of policies or tensors.
 
 mod bench;
+mod expert;
 mod goals;
 mod mask_rule;
 mod metrics;
@@ -42,6 +43,10 @@ mod visibility;
 mod world;
 
 pub use bench::SimBench;
+pub use expert::{
+    procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,
+    Subgoal, Target, Task,
+};
 pub use goals::{goal_progress, GoalProgress};
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};

@@ -1,5 +1,6 @@
 //! Integration tests of hacr-sim, one binary.
 
+mod expert;
 mod fixtures;
 mod goals;
 mod invariants;
