@@ -45,6 +45,9 @@ enum Command {
     /// Run the expert planner on procedural episodes and score its trajectories (SR / GC per
     /// task type, and why the rest failed).
     Expert(sim::ExpertArgs),
+    /// Write expert episodes in procedural rooms, with template language, as an ALFRED root
+    /// that every other command reads like ALFRED's own files.
+    GenProcedural(sim::GenProceduralArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -61,6 +64,7 @@ fn main() -> anyhow::Result<()> {
         Command::GenFixtures(args) => quickstart::generate(args),
         Command::Render(args) => sim::render_command(args),
         Command::Expert(args) => sim::expert_command(args),
+        Command::GenProcedural(args) => sim::gen_procedural(args),
     }
 }
 

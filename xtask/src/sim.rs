@@ -254,3 +254,67 @@ pub fn expert_command(args: ExpertArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Arguments of `gen-procedural`.
+#[derive(Debug, clap::Args)]
+pub struct GenProceduralArgs {
+    /// Folder to write the ALFRED root to (`json_2.1.0/` and `splits/oct21.json`).
+    #[arg(long)]
+    out: PathBuf,
+    /// Episodes (task types take turns; every tenth goes to valid_seen).
+    #[arg(long, default_value_t = 700)]
+    episodes: usize,
+    /// Seed of the episode series.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Annotations (template language) per episode.
+    #[arg(long, default_value_t = 3)]
+    annotations: usize,
+}
+
+/// Runs `gen-procedural`: expert episodes in procedural rooms, written as traj_data.json files.
+pub fn gen_procedural(args: GenProceduralArgs) -> anyhow::Result<()> {
+    use hacr_sim::{export_episode, procedural_episode, run_expert, write_episodes};
+    anyhow::ensure!(args.annotations > 0, "--annotations must be at least 1");
+    let bar = crate::common::bar(args.episodes as u64, "gen-procedural");
+    let mut exported = Vec::new();
+    let mut skipped = Vec::new();
+    for index in 0..args.episodes {
+        bar.inc(1);
+        let Some(episode) = procedural_episode(args.seed, index) else {
+            skipped.push(format!("episode {index}: no room could host the task"));
+            continue;
+        };
+        let mut world = episode.world.clone();
+        match run_expert(&mut world, &episode.task) {
+            Ok(t) if t.success => exported.push(export_episode(
+                &episode,
+                &t,
+                args.seed,
+                index,
+                args.annotations,
+            )),
+            Ok(t) => skipped.push(format!(
+                "episode {index}: goal conditions {}/{}",
+                t.satisfied, t.total
+            )),
+            Err(e) => skipped.push(format!("episode {index}: {e}")),
+        }
+    }
+    bar.finish_and_clear();
+    write_episodes(&args.out, &exported)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let valid = exported.iter().filter(|e| e.split == "valid_seen").count();
+    println!(
+        "wrote {} episodes under {} ({} train, {} valid_seen); {} skipped",
+        exported.len(),
+        args.out.display(),
+        exported.len() - valid,
+        valid,
+        skipped.len()
+    );
+    for s in &skipped {
+        println!("  skipped {s}");
+    }
+    Ok(())
+}

@@ -29,6 +29,7 @@ mod problem;
 mod raw;
 mod stats;
 mod synthetic;
+pub mod templates;
 mod trajectory;
 
 pub use examples::{oem_examples, pcc_examples, segments, OemExample, PccExample, Segment, Source};

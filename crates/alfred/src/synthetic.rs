@@ -11,6 +11,11 @@ use std::fs;
 use std::path::Path;
 
 use hacr_types::{ObjectClass, SeededRng, TaskType};
+
+use crate::templates::{
+    fill, goal_templates, goto_text, phrase, pick, pickup_text, put_text, special_text, CLEAN,
+    COOL, HEAT, SLICE, TOGGLE,
+};
 use serde_json::{json, Value};
 
 /// What to generate.
@@ -116,58 +121,10 @@ const RECEPTACLES: &[&str] = &[
     "BathtubBasin",
 ];
 
-fn phrase(class: &str, rng: &mut SeededRng) -> String {
-    let options: &[&str] = match class {
-        "CounterTop" => &["counter", "kitchen counter", "countertop", "counter top"],
-        "DiningTable" => &["table", "dining table", "kitchen table"],
-        "SideTable" => &["side table", "end table", "small table"],
-        "CoffeeTable" => &["coffee table", "low table"],
-        "SinkBasin" => &["sink", "sink basin", "basin"],
-        "BathtubBasin" => &["bathtub", "tub"],
-        "StoveBurner" => &["stove", "burner", "stove top"],
-        "GarbageCan" => &["trash can", "garbage can", "bin"],
-        "Fridge" => &["fridge", "refrigerator"],
-        "Microwave" => &["microwave", "microwave oven"],
-        "CellPhone" => &["phone", "cell phone", "cellphone"],
-        "RemoteControl" => &["remote", "remote control", "tv remote"],
-        "KeyChain" => &["keys", "key chain", "keychain"],
-        "ButterKnife" => &["butter knife", "dull knife"],
-        "DishSponge" => &["sponge", "dish sponge"],
-        "DeskLamp" => &["desk lamp", "lamp"],
-        "FloorLamp" => &["floor lamp", "tall lamp"],
-        "ArmChair" => &["arm chair", "armchair", "chair"],
-        _ => &[],
-    };
-    if options.is_empty() {
-        let mut words = String::new();
-        for (i, c) in class.chars().enumerate() {
-            if i > 0 && c.is_uppercase() {
-                words.push(' ');
-            }
-            words.extend(c.to_lowercase());
-        }
-        words
-    } else {
-        options[rng.below(options.len())].to_string()
-    }
-}
-
-fn pick<'a>(rng: &mut SeededRng, items: &[&'a str]) -> &'a str {
-    items[rng.below(items.len())]
-}
-
 fn new_object_id(class: &str, rng: &mut SeededRng) -> String {
     let mut coord = || (rng.below(1200) as f64 - 600.0) / 100.0;
     let (x, y, z) = (coord(), coord().abs() / 4.0, coord());
     format!("{class}|{x:+06.2}|{y:+06.2}|{z:+06.2}")
-}
-
-fn fill(template: &str, values: &[(&str, &str)]) -> String {
-    let mut s = template.to_string();
-    for (k, v) in values {
-        s = s.replace(k, v);
-    }
-    s
 }
 
 /// A trajectory under construction.
@@ -250,66 +207,6 @@ fn accepts(receptacle: &str, object: &str) -> bool {
     }
 }
 
-fn goto_text(rng: &mut SeededRng, place: &str) -> Vec<String> {
-    let templates = [
-        "Walk to the {p}.",
-        "Turn around and go to the {p}.",
-        "Head over to the {p} on your left.",
-        "Go straight ahead to the {p}.",
-        "Turn right and walk up to the {p}.",
-        "Move across the room to the {p}.",
-        "Take a few steps to the {p} in front of you.",
-        "Turn left, then walk forward to reach the {p}.",
-    ];
-    (0..4)
-        .map(|_| fill(pick(rng, &templates), &[("{p}", &phrase(place, rng))]))
-        .collect()
-}
-
-fn pickup_text(rng: &mut SeededRng, object: &str, from: &str) -> Vec<String> {
-    let templates = [
-        "Pick up the {o}.",
-        "Grab the {o} from the {r}.",
-        "Take the {o} off the {r}.",
-        "Lift the {o} up.",
-        "Pick the {o} up from the {r}.",
-        "Remove the {o} from the {r}.",
-    ];
-    (0..4)
-        .map(|_| {
-            fill(
-                pick(rng, &templates),
-                &[("{o}", &phrase(object, rng)), ("{r}", &phrase(from, rng))],
-            )
-        })
-        .collect()
-}
-
-fn put_text(rng: &mut SeededRng, object: &str, into: &str) -> Vec<String> {
-    let templates = [
-        "Put the {o} on the {r}.",
-        "Place the {o} in the {r}.",
-        "Set the {o} down on the {r}.",
-        "Drop the {o} into the {r}.",
-        "Leave the {o} on the {r}.",
-        "Open the {r}, put the {o} inside and close it.",
-    ];
-    (0..4)
-        .map(|_| {
-            fill(
-                pick(rng, &templates),
-                &[("{o}", &phrase(object, rng)), ("{r}", &phrase(into, rng))],
-            )
-        })
-        .collect()
-}
-
-fn special_text(rng: &mut SeededRng, templates: &[&str], object: &str) -> Vec<String> {
-    (0..4)
-        .map(|_| fill(pick(rng, templates), &[("{o}", &phrase(object, rng))]))
-        .collect()
-}
-
 fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) -> (String, Value) {
     let mut b = Builder {
         high: vec![],
@@ -381,12 +278,7 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         let i = b.subgoal("PickupObject", &[knife], text);
         b.act(i, "PickupObject", &knife_id, None);
         b.nav(rng, start);
-        let templates = [
-            "Slice the {o}.",
-            "Cut the {o} into slices with the knife.",
-            "Use the knife to cut up the {o}.",
-        ];
-        let text = special_text(rng, &templates, object);
+        let text = special_text(rng, SLICE, object);
         let i = b.subgoal("SliceObject", &[object], text);
         b.act(i, "SliceObject", &object_id, None);
         b.nav(rng, "CounterTop");
@@ -440,33 +332,9 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         | TaskType::PickCoolThenPlace
         | TaskType::PickCleanThenPlace => {
             let (appliance, subgoal, templates): (&str, &str, &[&str]) = match task_type {
-                TaskType::PickHeatThenPlace => (
-                    "Microwave",
-                    "HeatObject",
-                    &[
-                        "Heat the {o} in the microwave.",
-                        "Warm the {o} up in the microwave, then take it out.",
-                        "Cook the {o} in the microwave and remove it.",
-                    ],
-                ),
-                TaskType::PickCoolThenPlace => (
-                    "Fridge",
-                    "CoolObject",
-                    &[
-                        "Chill the {o} in the fridge.",
-                        "Put the {o} in the refrigerator to cool it, then take it out.",
-                        "Cool the {o} down in the fridge.",
-                    ],
-                ),
-                _ => (
-                    "SinkBasin",
-                    "CleanObject",
-                    &[
-                        "Rinse the {o} in the sink.",
-                        "Wash the {o} off under the faucet.",
-                        "Clean the {o} in the sink, then pick it back up.",
-                    ],
-                ),
+                TaskType::PickHeatThenPlace => ("Microwave", "HeatObject", HEAT),
+                TaskType::PickCoolThenPlace => ("Fridge", "CoolObject", COOL),
+                _ => ("SinkBasin", "CleanObject", CLEAN),
             };
             let appliance_id = object_id_for(appliance, rng);
             b.nav(rng, appliance);
@@ -528,15 +396,7 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
             toggle = lamp.to_string();
             let lamp_id = object_id_for(lamp, rng);
             b.nav(rng, lamp);
-            let text = special_text(
-                rng,
-                &[
-                    "Turn on the {o}.",
-                    "Switch the {o} on.",
-                    "Turn the {o} on to look at it.",
-                ],
-                lamp,
-            );
+            let text = special_text(rng, TOGGLE, lamp);
             let i = b.subgoal("ToggleObject", &[lamp], text);
             b.act(i, "ToggleObjectOn", &lamp_id, None);
         }
@@ -589,32 +449,7 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         let idx = b.high.len();
         b.high.push(json!({"high_idx": idx, "discrete_action": {"action": "NoOp", "args": []}, "planner_action": {"action": "End", "value": 1}}));
     }
-    let goal_templates: &[&str] = match task_type {
-        TaskType::PickAndPlaceSimple => &["Put a {o} on the {r}.", "Move the {o} to the {r}."],
-        TaskType::PickTwoObjAndPlace => {
-            &["Put two {o}s on the {r}.", "Place both {o}s in the {r}."]
-        }
-        TaskType::LookAtObjInLight => &[
-            "Look at the {o} under the lamp.",
-            "Examine a {o} by the light.",
-        ],
-        TaskType::PickCleanThenPlace => &[
-            "Put a clean {o} on the {r}.",
-            "Wash a {o} and put it in the {r}.",
-        ],
-        TaskType::PickHeatThenPlace => &[
-            "Put a hot {o} on the {r}.",
-            "Heat a {o} and place it in the {r}.",
-        ],
-        TaskType::PickCoolThenPlace => &[
-            "Put a cold {o} on the {r}.",
-            "Chill a {o} and put it in the {r}.",
-        ],
-        TaskType::PickAndPlaceWithMovableRecep => &[
-            "Put a {o} in a {m} on the {r}.",
-            "Move a {m} holding a {o} to the {r}.",
-        ],
-    };
+    let goal_templates = goal_templates(task_type);
     let mut anns = Vec::new();
     for a in 0..n_annotations {
         let goal = fill(

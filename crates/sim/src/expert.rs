@@ -15,7 +15,7 @@ use hacr_types::{
 use crate::goals::goal_progress;
 use crate::procedural::{generate_room, RoomType};
 use crate::rules::Failure;
-use crate::visibility::is_visible;
+use crate::visibility::{in_sight, is_visible};
 use crate::world::{ObjectHandle, World, HORIZON_RANGE};
 
 /// An object a subgoal is about: a handle, or "a slice of" an object sliced earlier.
@@ -344,14 +344,26 @@ pub fn run_expert(world: &mut World, task: &Task) -> Result<ExpertTrajectory, Ex
     })
 }
 
+/// Every existing slice of `h`, in id order.
+fn slices_of(world: &World, h: ObjectHandle) -> Vec<ObjectHandle> {
+    let prefix = format!("{}|", world.object(h).id);
+    world
+        .handles()
+        .filter(|&s| world.object(s).id.starts_with(&prefix))
+        .collect()
+}
+
+/// The object a target names now: for a slice, one in view if there is one, else the first.
 fn resolve(world: &World, subgoal: usize, target: Target) -> Result<ObjectHandle, ExpertError> {
     match target {
         Target::Object(h) => Ok(h),
         Target::SliceOf(h) => {
-            let prefix = format!("{}|", world.object(h).id);
-            world
-                .handles()
-                .find(|&s| world.object(s).id.starts_with(&prefix))
+            let slices = slices_of(world, h);
+            slices
+                .iter()
+                .copied()
+                .find(|&s| is_visible(world, s))
+                .or_else(|| slices.first().copied())
                 .ok_or_else(|| ExpertError::NoSlice {
                     subgoal,
                     object: world.object(h).id.clone(),
@@ -400,6 +412,7 @@ fn interact(
     see(world, i, &needed, out)?;
     act(world, i, on(world, kind, h), out)?;
     if let Some(c) = container {
+        see(world, i, &[c], out)?;
         act(world, i, on(world, LowAction::Close, c), out)?;
     }
     Ok(())
@@ -415,7 +428,7 @@ fn see(
     if needed.iter().all(|&h| is_visible(world, h)) {
         return Ok(());
     }
-    let path = navigate(world, needed, None).ok_or_else(|| ExpertError::Unreachable {
+    let path = navigate(world, needed, None, false).ok_or_else(|| ExpertError::Unreachable {
         subgoal: i,
         target: world.object(needed[0]).id.clone(),
     })?;
@@ -441,6 +454,25 @@ fn expand(
 ) -> Result<(), ExpertError> {
     use LowAction::*;
     match subgoal {
+        Subgoal::Goto(Target::SliceOf(whole)) => {
+            // Walk to whichever slice some pose shows, trying them in turn.
+            let slices = slices_of(world, whole);
+            let path = slices
+                .iter()
+                .find_map(|&s| {
+                    let container = closed_container(world, s);
+                    let mut needed = vec![s];
+                    needed.extend(container);
+                    navigate(world, &needed, container, true)
+                })
+                .ok_or_else(|| ExpertError::Unreachable {
+                    subgoal: i,
+                    target: format!("a slice of {}", world.object(whole).id),
+                })?;
+            for kind in path {
+                act(world, i, Action::plain(kind), out)?;
+            }
+        }
         Subgoal::Goto(target) => {
             let h = resolve(world, i, target)?;
             let mut needed = vec![h];
@@ -461,11 +493,12 @@ fn expand(
                     needed.push(f);
                 }
             }
-            let path =
-                navigate(world, &needed, container).ok_or_else(|| ExpertError::Unreachable {
+            let path = navigate(world, &needed, container, true).ok_or_else(|| {
+                ExpertError::Unreachable {
                     subgoal: i,
                     target: world.object(h).id.clone(),
-                })?;
+                }
+            })?;
             for kind in path {
                 act(world, i, Action::plain(kind), out)?;
             }
@@ -480,6 +513,7 @@ fn expand(
             if o.class.props().openable && !o.state.open {
                 act(world, i, on(world, Open, r), out)?;
                 interact(world, i, Put, r, out)?;
+                see(world, i, &[r], out)?;
                 act(world, i, on(world, Close, r), out)?;
             } else {
                 interact(world, i, Put, r, out)?;
@@ -496,7 +530,6 @@ fn expand(
             let at = world.object(basin).position;
             let faucet = named(world, "Faucet")
                 .into_iter()
-                .filter(|&f| is_visible(world, f))
                 .min_by(|&a, &b| {
                     let d = |x: ObjectHandle| {
                         let p = world.object(x).position;
@@ -508,6 +541,7 @@ fn expand(
                     subgoal: i,
                     target: "Faucet".into(),
                 })?;
+            see(world, i, &[faucet, basin], out)?;
             act(world, i, on(world, ToggleOn, faucet), out)?;
             act(world, i, on(world, ToggleOff, faucet), out)?;
             if let Some(h) = held {
@@ -524,6 +558,7 @@ fn expand(
                 see(world, i, &[h, mw], out)?;
                 act(world, i, on(world, Pickup, h), out)?;
             }
+            see(world, i, &[mw], out)?;
             act(world, i, on(world, Close, mw), out)?;
         }
         Subgoal::Cool(target) => {
@@ -536,6 +571,7 @@ fn expand(
                 see(world, i, &[h, fridge], out)?;
                 act(world, i, on(world, Pickup, h), out)?;
             }
+            see(world, i, &[fridge], out)?;
             act(world, i, on(world, Close, fridge), out)?;
         }
         Subgoal::Toggle(target) => {
@@ -547,18 +583,36 @@ fn expand(
 }
 
 /// The shortest action sequence (MoveAhead, turns, looks) to a pose from which every object in
-/// `needed` is visible; with `container`, visibility is judged as if it were open.
+/// `needed` is visible; with `container`, visibility is judged as if it were open. With
+/// `at_least_one`, the current pose does not count, so a navigation subgoal always owns an
+/// action (ALFRED's rule for every subgoal but NoOp).
 fn navigate(
     world: &mut World,
     needed: &[ObjectHandle],
     container: Option<ObjectHandle>,
+    at_least_one: bool,
 ) -> Option<Vec<LowAction>> {
     let start = world.agent.pose;
     if let Some(c) = container {
         world.object_mut(c).state.open = true;
     }
+    // The held object moves with the camera and may hide a target, so it is carried along; the
+    // positions of it and what it holds are restored exactly afterwards.
+    let mut carried = Vec::new();
+    if let Some(h) = world.agent.held {
+        let mut stack = vec![h];
+        while let Some(x) = stack.pop() {
+            carried.push((x, world.object(x).position));
+            stack.extend(world.object(x).contents.iter().copied());
+        }
+    }
+    // The cheap geometric test screens poses; the rendered one confirms.
     let sees = |world: &mut World, pose: Pose| {
         world.agent.pose = pose;
+        if !needed.iter().all(|&h| in_sight(world, h)) {
+            return false;
+        }
+        world.carry_held();
         needed.iter().all(|&h| is_visible(world, h))
     };
     let mut parent: HashMap<Pose, (Pose, LowAction)> = HashMap::new();
@@ -566,7 +620,7 @@ fn navigate(
     let mut found = None;
     let mut visited = std::collections::HashSet::from([start]);
     while let Some(pose) = queue.pop_front() {
-        if sees(world, pose) {
+        if (pose != start || !at_least_one) && sees(world, pose) {
             found = Some(pose);
             break;
         }
@@ -592,6 +646,9 @@ fn navigate(
         }
     }
     world.agent.pose = start;
+    for (x, at) in carried {
+        world.object_mut(x).position = at;
+    }
     if let Some(c) = container {
         world.object_mut(c).state.open = false;
     }

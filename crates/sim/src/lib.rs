@@ -33,6 +33,7 @@
 
 mod bench;
 mod expert;
+mod export;
 mod goals;
 mod mask_rule;
 mod metrics;
@@ -47,13 +48,14 @@ pub use expert::{
     procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,
     Subgoal, Target, Task,
 };
+pub use export::{export_episode, write_episodes, ExportedEpisode};
 pub use goals::{goal_progress, GoalProgress};
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
-pub use render::{panorama, panorama_poses, render, Frame, Palette, NO_INSTANCE};
+pub use render::{panorama, panorama_poses, render, render_instances, Frame, Palette, NO_INSTANCE};
 pub use rules::Failure;
-pub use visibility::{camera_axes, is_visible, line_of_sight, project};
+pub use visibility::{camera_axes, in_sight, is_visible, line_of_sight, project};
 pub use world::{
     Agent, Cell, Grid, ObjectHandle, ObjectState, SimObject, World, CAMERA_HEIGHT, FIELD_OF_VIEW,
     HORIZON_RANGE, VISIBILITY_DISTANCE, WALL_HEIGHT,

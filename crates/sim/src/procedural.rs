@@ -15,7 +15,8 @@ use std::collections::VecDeque;
 
 use hacr_types::{ObjectClass, Pose, SeededRng};
 
-use crate::world::{Cell, Grid, ObjectHandle, World};
+use crate::visibility::{in_sight, is_visible};
+use crate::world::{Cell, Grid, ObjectHandle, World, HORIZON_RANGE};
 
 /// ALFRED's four room types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -146,7 +147,7 @@ impl RoomType {
             RoomType::Kitchen => &[
                 ("CounterTop", Wall(4)),
                 ("CounterTop", Wall(3)),
-                ("Fridge", Wall(1)),
+                ("Fridge", Wall(2)),
                 ("DiningTable", Middle),
                 ("GarbageCan", Wall(1)),
                 ("Shelf", Wall(1)),
@@ -363,13 +364,22 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
                 }
             }
             Stand::OnCounter => {
-                if let Some(&counter) = counters.get(rng.below(counters.len().max(1))) {
-                    add_on_top(&mut world, class, counter, &mut rng);
+                // Counters in a random order, until one has room.
+                let mut order = counters.clone();
+                rng.shuffle(&mut order);
+                for counter in order {
+                    if add_on_top(&mut world, class, counter, &mut rng) {
+                        break;
+                    }
                 }
             }
             Stand::OnTable => {
-                if let Some(&table) = tables.get(rng.below(tables.len().max(1))) {
-                    add_on_top(&mut world, class, table, &mut rng);
+                let mut order = tables.clone();
+                rng.shuffle(&mut order);
+                for table in order {
+                    if add_on_top(&mut world, class, table, &mut rng) {
+                        break;
+                    }
                 }
             }
             Stand::UnderCounter => {
@@ -389,6 +399,7 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
         .collect();
     let count = 8 + rng.below(8);
     let movables = room.movables();
+    let reachable = reachable_cells(&world.grid, start);
     for _ in 0..count {
         let class_name = movables[rng.below(movables.len())];
         let class = ObjectClass::from_name(class_name).expect("room classes are in the vocabulary");
@@ -401,22 +412,86 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
             continue;
         }
         let r = fits[rng.below(fits.len())];
-        let rp = world.object(r).position;
-        let rh = world.object(r).half_size;
+        let (rp, rh) = (world.object(r).position, world.object(r).half_size);
         let half = movable_half_size(class_name);
-        let p = [
-            rp[0] + (rng.unit_f64() * 2.0 - 1.0) * rh[0],
-            rp[1] + rh[1] + half[1],
-            rp[2] + (rng.unit_f64() * 2.0 - 1.0) * rh[2],
-        ];
+        // A free spot on the receptacle, or none: objects never interpenetrate.
+        let spot = (0..12).find_map(|_| {
+            let near = [
+                rp[0] + (rng.unit_f64() * 2.0 - 1.0) * rh[0],
+                rp[1],
+                rp[2] + (rng.unit_f64() * 2.0 - 1.0) * rh[2],
+            ];
+            let at = world.resting_position(near, half, r);
+            (!world.box_collides(at, half, Some(r))).then_some(at)
+        });
+        let Some(p) = spot else { continue };
         let id = unique_id(&world, class_name, p);
         let h = world.add_object(id, class, p, half);
         world.place(h, r);
+        // An object no reachable pose shows (behind others, under a counter top) is taken away.
+        if !seen_from_somewhere(&mut world, &reachable, h) {
+            world.take_out(h);
+            world.object_mut(h).exists = false;
+            continue;
+        }
         if class.props().cleanable && rng.below(4) == 0 {
             world.object_mut(h).state.dirty = true;
         }
     }
     ProceduralRoom { room, world }
+}
+
+/// Every free cell reachable from the start.
+fn reachable_cells(grid: &Grid, start: Pose) -> Vec<(i32, i32)> {
+    let mut seen = std::collections::HashSet::from([(start.gx, start.gz)]);
+    let mut queue = VecDeque::from([(start.gx, start.gz)]);
+    let mut out = Vec::new();
+    while let Some((x, z)) = queue.pop_front() {
+        out.push((x, z));
+        for (dx, dz) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let n = (x + dx, z + dz);
+            if grid.is_free(n.0, n.1) && seen.insert(n) {
+                queue.push_back(n);
+            }
+        }
+    }
+    out
+}
+
+/// Whether some pose on `cells` shows `h` on screen, with whatever closed receptacle holds it
+/// opened for the test.
+fn seen_from_somewhere(world: &mut World, cells: &[(i32, i32)], h: ObjectHandle) -> bool {
+    let closed: Vec<ObjectHandle> = world
+        .ancestors(h)
+        .into_iter()
+        .filter(|&a| world.object(a).class.props().openable && !world.object(a).state.open)
+        .collect();
+    for &c in &closed {
+        world.object_mut(c).state.open = true;
+    }
+    let saved = world.agent.pose;
+    let mut found = false;
+    'search: for &(gx, gz) in cells {
+        for rotation in [0, 90, 180, 270] {
+            for horizon in (HORIZON_RANGE.0..=HORIZON_RANGE.1).step_by(15) {
+                world.agent.pose = Pose {
+                    gx,
+                    gz,
+                    rotation,
+                    horizon,
+                };
+                if in_sight(world, h) && is_visible(world, h) {
+                    found = true;
+                    break 'search;
+                }
+            }
+        }
+    }
+    world.agent.pose = saved;
+    for &c in &closed {
+        world.object_mut(c).state.open = false;
+    }
+    found
 }
 
 /// An id not yet in the world (positions are rounded to centimetres, so nudge on a clash).
@@ -452,13 +527,14 @@ fn add_furniture(
         (height / 2.0, height / 2.0)
     };
     let p = [(x0 + x1) / 2.0, y, (z0 + z1) / 2.0];
-    let half = [(x1 - x0) / 2.0 + 0.11, half_y, (z1 - z0) / 2.0 + 0.11];
+    let half = [(x1 - x0) / 2.0 + 0.12, half_y, (z1 - z0) / 2.0 + 0.12];
     let id = unique_id(world, class, p);
     world.add_object(id, class_id, p, half)
 }
 
 /// An appliance or lamp standing on a surface, on one of its cells.
-fn add_on_top(world: &mut World, class: &str, surface: ObjectHandle, rng: &mut SeededRng) {
+/// Returns whether the surface had room.
+fn add_on_top(world: &mut World, class: &str, surface: ObjectHandle, rng: &mut SeededRng) -> bool {
     let s = world.object(surface).clone();
     let half = match class {
         "Microwave" => [0.11, 0.15, 0.11],
@@ -472,11 +548,18 @@ fn add_on_top(world: &mut World, class: &str, surface: ObjectHandle, rng: &mut S
         (s.half_size[0] - half[0]).max(0.0),
         (s.half_size[2] - half[2]).max(0.0),
     ];
-    let p = [
-        s.position[0] + (rng.unit_f64() * 2.0 - 1.0) * span[0],
-        s.position[1] + s.half_size[1] + half[1],
-        s.position[2] + (rng.unit_f64() * 2.0 - 1.0) * span[1],
-    ];
+    // A free spot on the surface (a sink's faucet needs room above the basin), or none.
+    let clear = [half[0], half[1] + 0.12, half[2]];
+    let spot = (0..12).find_map(|_| {
+        let p = [
+            s.position[0] + (rng.unit_f64() * 2.0 - 1.0) * span[0],
+            s.position[1] + s.half_size[1] + half[1],
+            s.position[2] + (rng.unit_f64() * 2.0 - 1.0) * span[1],
+        ];
+        let probe = [p[0], p[1] + 0.12, p[2]];
+        (!world.box_collides(probe, clear, Some(surface))).then_some(p)
+    });
+    let Some(p) = spot else { return false };
     let c = ObjectClass::from_name(class).expect("appliance classes are in the vocabulary");
     let id = if class == "SinkBasin" {
         // ALFRED names the basin through its sink: `Sink|x|y|z|SinkBasin`.
@@ -488,11 +571,13 @@ fn add_on_top(world: &mut World, class: &str, surface: ObjectHandle, rng: &mut S
     // receptacle table has no entry for them.
     world.add_object(id, c, p, half);
     if class == "SinkBasin" {
-        let faucet_at = [p[0], p[1] + 0.12, p[2]];
+        // A tall spout, so what lies in the basin does not hide it.
+        let faucet_at = [p[0], p[1] + half[1] + 0.2, p[2]];
         let faucet = ObjectClass::from_name("Faucet").expect("Faucet is in the vocabulary");
         let id = unique_id(world, "Faucet", faucet_at);
-        world.add_object(id, faucet, faucet_at, [0.02, 0.08, 0.02]);
+        world.add_object(id, faucet, faucet_at, [0.02, 0.2, 0.02]);
     }
+    true
 }
 
 /// A cabinet or drawer in the space under a counter top, on one of its cells.
@@ -527,7 +612,7 @@ fn add_under(world: &mut World, class: &str, counter: ObjectHandle, rng: &mut Se
 /// A free run of `len` cells along one wall, not in a corner.
 fn wall_run(grid: &Grid, blocked: &[bool], len: usize, rng: &mut SeededRng) -> Option<Run> {
     let (w, d) = (grid.width as i32, grid.depth as i32);
-    for _ in 0..40 {
+    for _ in 0..200 {
         let side = rng.below(4);
         let (cells, inward): (Vec<(i32, i32)>, (i32, i32)) = match side {
             0 | 1 => {
@@ -560,7 +645,7 @@ fn wall_run(grid: &Grid, blocked: &[bool], len: usize, rng: &mut SeededRng) -> O
 /// A free 2 x 2 block at least two cells from every wall.
 fn middle_block(grid: &Grid, blocked: &[bool], rng: &mut SeededRng) -> Option<Run> {
     let (w, d) = (grid.width as i32, grid.depth as i32);
-    for _ in 0..40 {
+    for _ in 0..200 {
         let x = 2 + rng.below((w - 5).max(1) as usize) as i32;
         let z = 2 + rng.below((d - 5).max(1) as usize) as i32;
         let cells = vec![(x, z), (x + 1, z), (x, z + 1), (x + 1, z + 1)];

@@ -322,6 +322,16 @@ fn scene_faces(world: &World, palette: &Palette, camera: [f64; 3]) -> Vec<Face> 
 /// Renders the view from `pose` (the agent's body height and the world's objects) at `size`
 /// pixels square, with the floor plan's `palette`.
 pub fn render(world: &World, pose: Pose, size: usize, palette: &Palette) -> Frame {
+    rasterize(world, pose, size, palette, true)
+}
+
+/// Like [`render`] but only depth and instance ids (the RGB stays black): what the mask rule and
+/// the visibility check need, at a fraction of the cost.
+pub fn render_instances(world: &World, pose: Pose, size: usize) -> Frame {
+    rasterize(world, pose, size, &Palette::for_scene(0), false)
+}
+
+fn rasterize(world: &World, pose: Pose, size: usize, palette: &Palette, shading: bool) -> Frame {
     let mut agent = world.agent;
     agent.pose = pose;
     let camera = agent.camera();
@@ -371,6 +381,7 @@ pub fn render(world: &World, pose: Pose, size: usize, palette: &Palette) -> Fram
                 [screen[0], screen[i], screen[i + 1]],
                 &face,
                 palette.light,
+                shading,
             );
         }
     }
@@ -404,7 +415,7 @@ fn clip_near(verts: &[([f64; 3], [f32; 2])], near: f64) -> Vec<([f64; 3], [f32; 
 ///
 /// The barycentric weights are affine in the pixel position, so each row solves for the span
 /// where all three are non-negative and walks only that span.
-fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 3]) {
+fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 3], shading: bool) {
     let size = frame.size as f64;
     let area =
         (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[2][0] - v[0][0]) * (v[1][1] - v[0][1]);
@@ -481,11 +492,13 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
             if depth >= frame.depth[i] {
                 continue;
             }
-            let u = ((ua * x + ub * y + uc) / inv_z) as f32;
-            let t = ((ta * x + tb * y + tc) / inv_z) as f32;
             frame.depth[i] = depth;
             frame.instance[i] = face.instance;
-            frame.rgb[i] = shade(face.material, u, t, face.light, light);
+            if shading {
+                let u = ((ua * x + ub * y + uc) / inv_z) as f32;
+                let t = ((ta * x + tb * y + tc) / inv_z) as f32;
+                frame.rgb[i] = shade(face.material, u, t, face.light, light);
+            }
         }
     }
 }

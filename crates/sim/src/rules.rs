@@ -8,8 +8,8 @@
 use hacr_types::{Action, InteractionTarget, LowAction, ObjectClass, FRAME_SIZE};
 
 use crate::mask_rule::resolve_mask;
-use crate::render::render;
-use crate::visibility::is_visible;
+use crate::render::render_instances;
+use crate::visibility::{camera_axes, is_visible};
 use crate::world::{ObjectHandle, World, HORIZON_RANGE};
 
 /// Why an action did nothing.
@@ -131,7 +131,7 @@ impl World {
                 if mask.size() != FRAME_SIZE {
                     return Err(Failure::MaskSize(mask.size()));
                 }
-                let frame = render(self, self.agent.pose, FRAME_SIZE, &self.palette());
+                let frame = render_instances(self, self.agent.pose, FRAME_SIZE);
                 resolve_mask(self, mask, &frame).ok_or(Failure::MaskSelectsNothing)?
             }
             Some(InteractionTarget::ObjectId(id)) => self
@@ -176,16 +176,14 @@ impl World {
         }
     }
 
-    /// Keeps the held object just in front of the camera, low in the view.
-    fn carry_held(&mut self) {
+    /// Keeps the held object in the lower right of the view, 0.4 m ahead of the camera, as a
+    /// hand would hold it (whatever the pitch), so it hides little of the scene.
+    pub(crate) fn carry_held(&mut self) {
         let Some(held) = self.agent.held else { return };
         let camera = self.agent.camera();
-        let yaw = f64::from(self.agent.pose.rotation).to_radians();
-        let target = [
-            camera[0] + 0.3 * yaw.sin(),
-            camera[1] - 0.25,
-            camera[2] + 0.3 * yaw.cos(),
-        ];
+        let [forward, right, up] = camera_axes(self.agent.pose);
+        let target: [f64; 3] =
+            std::array::from_fn(|i| camera[i] + 0.4 * forward[i] + 0.16 * right[i] - 0.16 * up[i]);
         self.move_tree(held, target);
     }
 
@@ -225,7 +223,7 @@ impl World {
             return Err(Failure::InsideHeld(id));
         }
         self.agent.held = None;
-        self.place(held, receptacle);
+        self.place_clear(held, receptacle);
         Ok(())
     }
 

@@ -1,13 +1,17 @@
-//! Whether the agent can interact with an object: ALFRED's `visible` flag, decided here without
-//! a renderer.
+//! Whether the agent can interact with an object: ALFRED's `visible` flag.
 //!
-//! An object is visible when it exists, is not hidden inside a closed openable receptacle, the
-//! nearest point of its box is within 1.5 m of the camera, and at least one of nine sample points
-//! (its centre and its box corners pulled a fifth of the way in) projects inside the 60-degree
-//! square frame with a clear line of sight: no obstacle cell between the camera and the point
-//! rises above the line. The point's own cell and the camera's cell never block.
+//! Two tests, the cheap one first. [`in_sight`]: the object exists, is not hidden inside a closed
+//! openable receptacle, the nearest point of its box is within 1.5 m of the camera, and at least
+//! one of nine sample points (its centre and its box corners pulled a fifth of the way in)
+//! projects inside the 60-degree square frame with a clear line of sight (no obstacle cell between
+//! the camera and the point rises above the line; the point's own cell and the camera's cell never
+//! block). [`is_visible`]: in sight, and at least one pixel of the object shows in the 300 x 300
+//! instance frame, so other objects (the one in hand included) occlude it as they do on screen,
+//! and whatever is visible can be aimed at with a mask.
 
-use hacr_types::Pose;
+use hacr_types::{Pose, FRAME_SIZE};
+
+use crate::render::render_instances;
 
 use crate::world::{Cell, Grid, ObjectHandle, World, FIELD_OF_VIEW, VISIBILITY_DISTANCE};
 
@@ -90,8 +94,18 @@ pub fn line_of_sight(grid: &Grid, from: [f64; 3], to: [f64; 3]) -> bool {
     true
 }
 
-/// ALFRED's `visible` for one object, as the module documentation defines it.
+/// ALFRED's `visible` for one object: in sight and on screen (see the module documentation).
 pub fn is_visible(world: &World, handle: ObjectHandle) -> bool {
+    if !in_sight(world, handle) {
+        return false;
+    }
+    let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
+    let want = handle.index() as u32 + 1;
+    frame.instance.contains(&want)
+}
+
+/// The geometric part of visibility, without rendering (see the module documentation).
+pub fn in_sight(world: &World, handle: ObjectHandle) -> bool {
     let o = world.object(handle);
     if !o.exists {
         return false;

@@ -277,13 +277,25 @@ impl World {
         }
     }
 
-    /// Moves `object` (and what it holds) to rest on `receptacle`: horizontally where it is,
-    /// pulled inside the receptacle's footprint; its bottom on the top of a surface, or on the
-    /// middle shelf (at the box centre) of an openable such as a fridge or cabinet.
+    /// Moves `object` (and what it holds) to rest on `receptacle` (see
+    /// [`World::resting_position`]).
     pub(crate) fn settle(&mut self, object: ObjectHandle, receptacle: ObjectHandle) {
+        let o = self.object(object);
+        let target = self.resting_position(o.position, o.half_size, receptacle);
+        self.move_tree(object, target);
+    }
+
+    /// Where a box of `half` extents near `position` comes to rest on `receptacle`: horizontally
+    /// where it is, pulled inside the receptacle's footprint; its bottom on the top of a surface,
+    /// or on the middle shelf (at the box centre) of an openable such as a fridge or cabinet.
+    pub fn resting_position(
+        &self,
+        position: [f64; 3],
+        half: [f64; 3],
+        receptacle: ObjectHandle,
+    ) -> [f64; 3] {
         let r = self.object(receptacle);
         let (r_pos, r_half, inside) = (r.position, r.half_size, r.class.props().openable);
-        let (pos, half) = (self.object(object).position, self.object(object).half_size);
         let base = if inside {
             r_pos[1]
         } else {
@@ -296,11 +308,87 @@ impl World {
             if room <= 0.0 {
                 r_pos[axis]
             } else {
-                pos[axis].clamp(r_pos[axis] - room, r_pos[axis] + room)
+                position[axis].clamp(r_pos[axis] - room, r_pos[axis] + room)
             }
         };
-        let target = [fit(0), base + half[1], fit(2)];
-        self.move_tree(object, target);
+        [fit(0), base + half[1], fit(2)]
+    }
+
+    /// Puts `object` on `receptacle` at a free spot: where it would rest, or else the nearest
+    /// point of a 7 x 7 grid over the receptacle's footprint (on two shelves of a tall openable)
+    /// where it touches nothing (what it holds moves with it). With no free spot it rests where
+    /// it would have.
+    pub(crate) fn place_clear(&mut self, object: ObjectHandle, receptacle: ObjectHandle) {
+        let o = self.object(object);
+        let (pos, half) = (o.position, o.half_size);
+        let first = self.resting_position(pos, half, receptacle);
+        let (r_pos, r_half) = (
+            self.object(receptacle).position,
+            self.object(receptacle).half_size,
+        );
+        // Everything that moves with the object is not an obstacle to it.
+        let mut moving = vec![object];
+        let mut k = 0;
+        while k < moving.len() {
+            moving.extend(self.object(moving[k]).contents.iter().copied());
+            k += 1;
+        }
+        let free = |at: [f64; 3]| {
+            !self.handles().any(|h| {
+                if h == receptacle || moving.contains(&h) {
+                    return false;
+                }
+                let b = self.object(h);
+                (0..3).all(|i| (at[i] - b.position[i]).abs() < half[i] + b.half_size[i] - 1e-3)
+            })
+        };
+        let mut spot = first;
+        if !free(first) {
+            let mut candidates = Vec::new();
+            // Tall openables (fridges, tall cabinets) have a lower shelf too.
+            let tall = self.object(receptacle).class.props().openable && r_half[1] > 0.3;
+            let lower = -r_half[1] / 2.0;
+            for a in -3..=3 {
+                for b in -3..=3 {
+                    let near = [
+                        r_pos[0] + f64::from(a) / 3.0 * r_half[0],
+                        r_pos[1],
+                        r_pos[2] + f64::from(b) / 3.0 * r_half[2],
+                    ];
+                    let rest = self.resting_position(near, half, receptacle);
+                    candidates.push(rest);
+                    if tall {
+                        candidates.push([rest[0], rest[1] + lower, rest[2]]);
+                    }
+                }
+            }
+            let d = |p: &[f64; 3]| (p[0] - first[0]).powi(2) + (p[2] - first[2]).powi(2);
+            candidates.sort_by(|x, y| d(x).total_cmp(&d(y)));
+            if let Some(c) = candidates.into_iter().find(|&c| free(c)) {
+                spot = c;
+            }
+        }
+        self.detach(object);
+        self.object_mut(object).parent = Some(receptacle);
+        self.object_mut(receptacle).contents.push(object);
+        self.move_tree(object, spot);
+    }
+
+    /// Whether a box at `centre` with `half` extents intersects an existing object other than
+    /// `except` (touching faces do not count).
+    pub fn box_collides(
+        &self,
+        centre: [f64; 3],
+        half: [f64; 3],
+        except: Option<ObjectHandle>,
+    ) -> bool {
+        self.handles().any(|h| {
+            if Some(h) == except {
+                return false;
+            }
+            let o = self.object(h);
+            (0..3).all(|i| (centre[i] - o.position[i]).abs() < half[i] + o.half_size[i] - 1e-3)
+        })
     }
 
     /// Moves an object to `target` and everything it holds by the same offset.

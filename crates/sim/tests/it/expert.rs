@@ -11,12 +11,20 @@ fn the_expert_solves_every_task_type_and_its_actions_replay() {
     let mut sliced = 0;
     for index in 0..140 {
         let episode = procedural_episode(7, index).expect("a room hosts the task");
-        assert_eq!(Some(&episode), procedural_episode(7, index).as_ref(), "episodes are seeded");
+        assert_eq!(
+            Some(&episode),
+            procedural_episode(7, index).as_ref(),
+            "episodes are seeded"
+        );
         assert_eq!(episode.task.task_type, TaskType::ALL[index % 7]);
         sliced += usize::from(episode.task.params.object_sliced);
         let mut world = episode.world.clone();
         let trajectory = run_expert(&mut world, &episode.task).unwrap();
-        assert!(trajectory.success, "episode {index}: {}/{}", trajectory.satisfied, trajectory.total);
+        assert!(
+            trajectory.success,
+            "episode {index}: {}/{}",
+            trajectory.satisfied, trajectory.total
+        );
         // Replaying the recorded actions from the start reaches the same final state.
         let mut replay = episode.world.clone();
         for (_, action) in &trajectory.actions {
@@ -28,7 +36,10 @@ fn the_expert_solves_every_task_type_and_its_actions_replay() {
         assert!(indices.windows(2).all(|w| w[0] <= w[1]));
         for (k, sg) in episode.task.plan.iter().enumerate() {
             if !matches!(sg, Subgoal::Goto(_)) {
-                assert!(indices.contains(&k), "episode {index}: subgoal {k} {sg:?} has no action");
+                assert!(
+                    indices.contains(&k),
+                    "episode {index}: subgoal {k} {sg:?} has no action"
+                );
             }
         }
     }
@@ -42,7 +53,9 @@ fn an_unreachable_target_is_an_error_with_the_subgoal() {
     let apple = add_on(&mut world, "Apple", table, 0.0);
     // Wall the agent into its cell, facing away.
     for (x, z) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-        world.grid.set(x, z, hacr_sim::Cell::Obstacle { height: 2.5 });
+        world
+            .grid
+            .set(x, z, hacr_sim::Cell::Obstacle { height: 2.5 });
     }
     world.agent.pose.rotation = 180;
     let task = Task {
@@ -52,7 +65,10 @@ fn an_unreachable_target_is_an_error_with_the_subgoal() {
             parent_target: Some("SideTable".into()),
             ..PddlParams::default()
         },
-        plan: vec![Subgoal::Goto(Target::Object(apple)), Subgoal::Pickup(Target::Object(apple))],
+        plan: vec![
+            Subgoal::Goto(Target::Object(apple)),
+            Subgoal::Pickup(Target::Object(apple)),
+        ],
     };
     match run_expert(&mut world, &task) {
         Err(ExpertError::Unreachable { subgoal: 0, .. }) => {}

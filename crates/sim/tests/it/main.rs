@@ -1,6 +1,7 @@
 //! Integration tests of hacr-sim, one binary.
 
 mod expert;
+mod export;
 mod fixtures;
 mod goals;
 mod invariants;

@@ -1,0 +1,60 @@
+//! Procedural episodes exported as traj_data.json read back through hacr-alfred like ALFRED's.
+
+use hacr_alfred::{pcc_examples, AlfredRoot, LoadOptions};
+use hacr_sim::{export_episode, procedural_episode, run_expert, write_episodes};
+
+#[test]
+fn exported_episodes_load_strictly_and_match_the_expert() {
+    let mut exported = Vec::new();
+    let mut lengths = Vec::new();
+    for index in 0..20 {
+        let episode = procedural_episode(3, index).unwrap();
+        let mut world = episode.world.clone();
+        let t = run_expert(&mut world, &episode.task).unwrap();
+        lengths.push((episode.task.plan.len(), t.actions.len()));
+        exported.push(export_episode(&episode, &t, 3, index, 2));
+    }
+    assert_eq!(
+        exported[4],
+        {
+            let episode = procedural_episode(3, 4).unwrap();
+            let mut world = episode.world.clone();
+            let t = run_expert(&mut world, &episode.task).unwrap();
+            export_episode(&episode, &t, 3, 4, 2)
+        },
+        "export is deterministic"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    write_episodes(dir.path(), &exported).unwrap();
+    let root = AlfredRoot::open(dir.path()).unwrap();
+    let train = root
+        .load_split("train", LoadOptions { strict: true })
+        .unwrap();
+    let valid = root
+        .load_split("valid_seen", LoadOptions { strict: true })
+        .unwrap();
+    assert!(train.problems.is_empty() && valid.problems.is_empty());
+    assert_eq!(train.trajectories.len() + valid.trajectories.len(), 20);
+    assert_eq!(
+        valid.trajectories.len(),
+        2,
+        "indices 9 and 19 go to valid_seen"
+    );
+    for t in train.trajectories.iter().chain(&valid.trajectories) {
+        let index: usize = t.task_id.rsplit('_').next().unwrap().parse().unwrap();
+        let (plan, actions) = lengths[index];
+        // The plan plus the final NoOp, and every expert action.
+        assert_eq!(t.subgoals.len(), plan + 1, "{}", t.task_id);
+        assert_eq!(t.low_actions.len(), actions, "{}", t.task_id);
+        assert_eq!(t.annotations.len(), 2);
+        // Interactions carry a box and a point inside it.
+        for step in t.low_actions.iter().filter(|s| s.action.is_interaction()) {
+            let (b, p) = (step.bbox.unwrap(), step.point.unwrap());
+            assert!(
+                b[0] <= p[0] && p[0] <= b[2] && b[1] <= p[1] && p[1] <= b[3],
+                "{b:?} {p:?}"
+            );
+        }
+    }
+    assert!(!pcc_examples(&train.trajectories).is_empty());
+}
