@@ -48,6 +48,9 @@ enum Command {
     /// Write expert episodes in procedural rooms, with template language, as an ALFRED root
     /// that every other command reads like ALFRED's own files.
     GenProcedural(sim::GenProceduralArgs),
+    /// Fit a per-pixel colour -> class lookup on frames of some rooms and report its accuracy on
+    /// the object pixels of other rooms (the renderer should keep it below 50%).
+    RenderStats(sim::RenderStatsArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -65,6 +68,7 @@ fn main() -> anyhow::Result<()> {
         Command::Render(args) => sim::render_command(args),
         Command::Expert(args) => sim::expert_command(args),
         Command::GenProcedural(args) => sim::gen_procedural(args),
+        Command::RenderStats(args) => sim::render_stats(args),
     }
 }
 

@@ -318,3 +318,61 @@ pub fn gen_procedural(args: GenProceduralArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Arguments of `render-stats`.
+#[derive(Debug, clap::Args)]
+pub struct RenderStatsArgs {
+    /// Rooms of each type to fit on, and as many other rooms to score on.
+    #[arg(long, default_value_t = 5)]
+    rooms: usize,
+    /// Random views per room.
+    #[arg(long, default_value_t = 10)]
+    frames: usize,
+    /// Frame size in pixels.
+    #[arg(long, default_value_t = 300)]
+    size: usize,
+    /// First seed of the fitting rooms (the scoring rooms start 1,000,000 later).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Also write the result as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs `render-stats`: how well a per-pixel colour -> class lookup fitted on some rooms does on
+/// the object pixels of other rooms (lower is better: appearance should not give classes away).
+pub fn render_stats(args: RenderStatsArgs) -> anyhow::Result<()> {
+    use serde_json::json;
+    let start = std::time::Instant::now();
+    let test_seed = args.seed + 1_000_000;
+    let score =
+        hacr_sim::colour_lookup_score(args.rooms, args.frames, args.size, args.seed, test_seed);
+    println!(
+        "colour -> class lookup (4 bits per channel) fitted on {} rooms per type (seeds {}..), scored on {} others (seeds {}..): {} frames of {}x{}, {:.1} s",
+        args.rooms,
+        args.seed,
+        args.rooms,
+        test_seed,
+        score.frames,
+        args.size,
+        args.size,
+        start.elapsed().as_secs_f64()
+    );
+    crate::common::print_table(
+        &["metric", "value"],
+        &[
+            vec!["object pixels scored".into(), score.pixels.to_string()],
+            vec![
+                "object-pixel accuracy".into(),
+                crate::common::pct(score.accuracy),
+            ],
+        ],
+    );
+    if let Some(path) = &args.json {
+        crate::common::write_json(
+            path,
+            &json!({"object_pixel_accuracy": score.accuracy, "pixels": score.pixels, "frames": score.frames, "size": args.size}),
+        )?;
+    }
+    Ok(())
+}

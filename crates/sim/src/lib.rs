@@ -31,6 +31,7 @@
 //!
 //! This crate knows nothing of policies or tensors.
 
+mod appearance;
 mod bench;
 mod expert;
 mod export;
@@ -43,6 +44,7 @@ mod rules;
 mod visibility;
 mod world;
 
+pub use appearance::{colour_lookup_score, LookupScore};
 pub use bench::SimBench;
 pub use expert::{
     procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,

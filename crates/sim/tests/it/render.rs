@@ -155,3 +155,15 @@ fn the_bench_scene_renders_every_step() {
     }
     assert_eq!(bench.panorama().len(), 5);
 }
+
+#[test]
+fn colour_alone_does_not_give_the_class_away() {
+    let score = hacr_sim::colour_lookup_score(1, 4, 64, 1, 1_000_001);
+    assert!(score.pixels > 1000, "{} object pixels", score.pixels);
+    assert!(
+        score.accuracy < 0.5,
+        "a colour lookup is right on {:.1}% of object pixels",
+        100.0 * score.accuracy
+    );
+    assert!(score.accuracy > 0.0);
+}
