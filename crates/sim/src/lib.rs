@@ -7,9 +7,10 @@
 //! rendered instances, ALFRED's `visible` flag computed geometrically ([`is_visible`]), a
 //! software renderer giving RGB, depth and instance ids ([`render`]), the goal conditions of the
 //! seven task types ([`goal_progress`]), the episode metrics ([`Metrics`]), panoramic views
-//! ([`panorama`]) and seeded rooms of ALFRED's four room types ([`generate_room`]). Not built
-//! yet: task sampling, the expert planner, template language and traj_data export, ALFRED
-//! replica scenes, the `Environment` trait, and the simulator's commands and benchmarks.
+//! ([`panorama`]), seeded rooms of ALFRED's four room types ([`generate_room`]), tasks and the
+//! expert planner ([`procedural_episode`], [`run_expert`]), traj_data export
+//! ([`export_episode`]), and the `Environment` trait of hacr-types ([`SimEnvironment`]). Not
+//! built yet: ALFRED replica scenes.
 //!
 //! ```
 //! use hacr_sim::{Grid, World};
@@ -33,6 +34,7 @@
 
 mod appearance;
 mod bench;
+mod env;
 mod expert;
 mod export;
 mod goals;
@@ -46,6 +48,7 @@ mod world;
 
 pub use appearance::{colour_lookup_score, LookupScore};
 pub use bench::SimBench;
+pub use env::{EnvError, SimEnvironment};
 pub use expert::{
     procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,
     Subgoal, Target, Task,

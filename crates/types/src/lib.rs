@@ -21,6 +21,7 @@
 //! This crate knows nothing of tensors, files or simulators.
 
 mod action;
+mod env;
 mod error;
 mod manifest;
 mod mask;
@@ -30,6 +31,7 @@ mod subgoal;
 mod task;
 
 pub use action::{Action, InteractionTarget, LowAction, Pose};
+pub use env::{Environment, Observation, RgbFrame};
 pub use error::TypesError;
 pub use manifest::{fnv1a_64, Manifest, MANIFEST_FORMAT_VERSION};
 pub use mask::{Mask, FRAME_SIZE};

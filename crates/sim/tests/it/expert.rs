@@ -76,3 +76,28 @@ fn an_unreachable_target_is_an_error_with_the_subgoal() {
     }
     let _ = goal_progress;
 }
+
+#[test]
+fn the_environment_shows_frames_and_reports_failures_and_progress() {
+    use hacr_sim::SimEnvironment;
+    use hacr_types::{Action, Environment, LowAction};
+    let episode = procedural_episode(7, 3).unwrap();
+    let mut env = SimEnvironment::new(32);
+    let first = env.reset(&episode).unwrap();
+    assert_eq!(
+        (first.rgb.size, first.rgb.pixels.len(), first.failure),
+        (32, 32 * 32, None)
+    );
+    let (_, total) = env.goal_progress();
+    let mut world = episode.world.clone();
+    let trajectory = run_expert(&mut world, &episode.task).unwrap();
+    for (_, action) in &trajectory.actions {
+        assert_eq!(env.step(action).failure, None);
+    }
+    assert_eq!(env.goal_progress(), (total, total));
+    assert_eq!(env.oracle(), &world);
+    // A refused action is reported, not an error.
+    let refused = env.step(&Action::on_object(LowAction::Pickup, "Nothing|+0|+0|+0"));
+    assert!(refused.failure.unwrap().contains("no object"));
+    assert_eq!(env.panorama().len(), 5);
+}
