@@ -101,32 +101,41 @@ fn look_at_needs_the_object_in_hand_and_a_lit_visible_lamp() {
     assert_eq!(progress(&world, TaskType::LookAtObjInLight, &p), (1, 2));
 }
 
+/// Clean, heat and cool: the state change and the placement must hold for one object.
+fn state_change_then_place(task: TaskType) {
+    let mut world = room();
+    let counter = add(&mut world, "CounterTop", [0.0, 0.45, 0.5], [0.4, 0.45, 0.2]);
+    let table = add(&mut world, "DiningTable", [1.0, 0.4, 0.5], [0.4, 0.4, 0.3]);
+    let p = params("Mug", "DiningTable");
+    let changed = add_on(&mut world, "Mug", counter, -0.1);
+    let other = add_on(&mut world, "Mug", counter, 0.1);
+    assert_eq!(progress(&world, task, &p), (0, 3), "{task:?}");
+    match task {
+        TaskType::PickCleanThenPlace => world.cleaned.insert(changed),
+        TaskType::PickHeatThenPlace => world.heated.insert(changed),
+        _ => world.cooled.insert(changed),
+    };
+    assert_eq!(progress(&world, task, &p), (1, 3), "{task:?}");
+    // The other mug on the table: placed and changed, but not the same mug.
+    world.place(other, table);
+    assert_eq!(progress(&world, task, &p), (2, 3), "{task:?}");
+    world.place(changed, table);
+    assert_eq!(progress(&world, task, &p), (3, 3), "{task:?}");
+}
+
 #[test]
-fn clean_heat_and_cool_need_the_state_change_and_the_placement_on_one_object() {
-    for task in [
-        TaskType::PickCleanThenPlace,
-        TaskType::PickHeatThenPlace,
-        TaskType::PickCoolThenPlace,
-    ] {
-        let mut world = room();
-        let counter = add(&mut world, "CounterTop", [0.0, 0.45, 0.5], [0.4, 0.45, 0.2]);
-        let table = add(&mut world, "DiningTable", [1.0, 0.4, 0.5], [0.4, 0.4, 0.3]);
-        let p = params("Mug", "DiningTable");
-        let changed = add_on(&mut world, "Mug", counter, -0.1);
-        let other = add_on(&mut world, "Mug", counter, 0.1);
-        assert_eq!(progress(&world, task, &p), (0, 3), "{task:?}");
-        match task {
-            TaskType::PickCleanThenPlace => world.cleaned.insert(changed),
-            TaskType::PickHeatThenPlace => world.heated.insert(changed),
-            _ => world.cooled.insert(changed),
-        };
-        assert_eq!(progress(&world, task, &p), (1, 3), "{task:?}");
-        // The other mug on the table: placed and changed, but not the same mug.
-        world.place(other, table);
-        assert_eq!(progress(&world, task, &p), (2, 3), "{task:?}");
-        world.place(changed, table);
-        assert_eq!(progress(&world, task, &p), (3, 3), "{task:?}");
-    }
+fn clean_needs_a_cleaned_object_in_the_parent() {
+    state_change_then_place(TaskType::PickCleanThenPlace);
+}
+
+#[test]
+fn heat_needs_a_heated_object_in_the_parent() {
+    state_change_then_place(TaskType::PickHeatThenPlace);
+}
+
+#[test]
+fn cool_needs_a_cooled_object_in_the_parent() {
+    state_change_then_place(TaskType::PickCoolThenPlace);
 }
 
 #[test]
