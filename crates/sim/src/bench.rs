@@ -17,24 +17,6 @@ pub struct SimBench {
     steps: usize,
 }
 
-const NAVIGATION: [LowAction; 5] = [
-    LowAction::MoveAhead,
-    LowAction::RotateLeft,
-    LowAction::RotateRight,
-    LowAction::LookUp,
-    LowAction::LookDown,
-];
-
-const INTERACTIONS: [LowAction; 7] = [
-    LowAction::Pickup,
-    LowAction::Put,
-    LowAction::Open,
-    LowAction::Close,
-    LowAction::ToggleOn,
-    LowAction::ToggleOff,
-    LowAction::Slice,
-];
-
 impl SimBench {
     /// A room of `room` type from `seed`, rendering `size` x `size` frames.
     pub fn new(room: RoomType, seed: u64, size: usize) -> SimBench {
@@ -57,9 +39,12 @@ impl SimBench {
         }
         self.steps += 1;
         let action = if self.rng.below(10) < 8 {
-            Action::plain(NAVIGATION[self.rng.below(NAVIGATION.len())])
+            let nav = LowAction::NAVIGATION;
+            Action::plain(nav[self.rng.below(nav.len())])
         } else {
-            let kind = INTERACTIONS[self.rng.below(INTERACTIONS.len())];
+            // The seven interactions follow the navigation actions in `LowAction::ALL`.
+            let interactions = &LowAction::ALL[5..12];
+            let kind = interactions[self.rng.below(interactions.len())];
             let i = self.rng.below(self.world.objects.len());
             Action::on_object(kind, self.world.objects[i].id.clone())
         };

@@ -394,6 +394,27 @@ fn on(world: &World, kind: LowAction, h: ObjectHandle) -> Action {
     Action::on_object(kind, world.object(h).id.clone())
 }
 
+/// Heat or cool the held object: the appliance actions `before` (ending with the door open),
+/// then take the object out and close the door, stepping to where both show if needed.
+fn appliance_cycle(
+    world: &mut World,
+    i: usize,
+    appliance: ObjectHandle,
+    before: &[LowAction],
+    out: &mut Vec<(usize, Action)>,
+) -> Result<(), ExpertError> {
+    let held = world.agent.held;
+    for &kind in before {
+        act(world, i, on(world, kind, appliance), out)?;
+    }
+    if let Some(h) = held {
+        see(world, i, &[h, appliance], out)?;
+        act(world, i, on(world, LowAction::Pickup, h), out)?;
+    }
+    see(world, i, &[appliance], out)?;
+    act(world, i, on(world, LowAction::Close, appliance), out)
+}
+
 /// One interaction with `h`, opening (and afterwards closing) a closed receptacle that holds it
 /// and stepping to where it shows if it is out of view.
 fn interact(
@@ -481,17 +502,8 @@ fn expand(
             let container = closed_container(world, h);
             needed.extend(container);
             if world.object(h).class.name() == "SinkBasin" {
-                let faucets = named(world, "Faucet");
                 let at = world.object(h).position;
-                if let Some(&f) = faucets.iter().min_by(|&&a, &&b| {
-                    let d = |x: ObjectHandle| {
-                        let p = world.object(x).position;
-                        (p[0] - at[0]).powi(2) + (p[2] - at[2]).powi(2)
-                    };
-                    d(a).total_cmp(&d(b))
-                }) {
-                    needed.push(f);
-                }
+                needed.extend(world.nearest(at, named(world, "Faucet")));
             }
             let path = navigate(world, &needed, container, true).ok_or_else(|| {
                 ExpertError::Unreachable {
@@ -528,19 +540,12 @@ fn expand(
             let held = world.agent.held;
             act(world, i, on(world, Put, basin), out)?;
             let at = world.object(basin).position;
-            let faucet = named(world, "Faucet")
-                .into_iter()
-                .min_by(|&a, &b| {
-                    let d = |x: ObjectHandle| {
-                        let p = world.object(x).position;
-                        (p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) + (p[2] - at[2]).powi(2)
-                    };
-                    d(a).total_cmp(&d(b))
-                })
-                .ok_or_else(|| ExpertError::Unreachable {
+            let faucet = world.nearest(at, named(world, "Faucet")).ok_or_else(|| {
+                ExpertError::Unreachable {
                     subgoal: i,
                     target: "Faucet".into(),
-                })?;
+                }
+            })?;
             see(world, i, &[faucet, basin], out)?;
             act(world, i, on(world, ToggleOn, faucet), out)?;
             act(world, i, on(world, ToggleOff, faucet), out)?;
@@ -549,30 +554,13 @@ fn expand(
             }
         }
         Subgoal::Heat(target) => {
-            let mw = resolve(world, i, target)?;
-            let held = world.agent.held;
-            for kind in [Open, Put, Close, ToggleOn, ToggleOff, Open] {
-                act(world, i, on(world, kind, mw), out)?;
-            }
-            if let Some(h) = held {
-                see(world, i, &[h, mw], out)?;
-                act(world, i, on(world, Pickup, h), out)?;
-            }
-            see(world, i, &[mw], out)?;
-            act(world, i, on(world, Close, mw), out)?;
+            let microwave = resolve(world, i, target)?;
+            let steps = [Open, Put, Close, ToggleOn, ToggleOff, Open];
+            appliance_cycle(world, i, microwave, &steps, out)?;
         }
         Subgoal::Cool(target) => {
             let fridge = resolve(world, i, target)?;
-            let held = world.agent.held;
-            for kind in [Open, Put, Close, Open] {
-                act(world, i, on(world, kind, fridge), out)?;
-            }
-            if let Some(h) = held {
-                see(world, i, &[h, fridge], out)?;
-                act(world, i, on(world, Pickup, h), out)?;
-            }
-            see(world, i, &[fridge], out)?;
-            act(world, i, on(world, Close, fridge), out)?;
+            appliance_cycle(world, i, fridge, &[Open, Put, Close, Open], out)?;
         }
         Subgoal::Toggle(target) => {
             let h = resolve(world, i, target)?;
@@ -624,13 +612,7 @@ fn navigate(
             found = Some(pose);
             break;
         }
-        for kind in [
-            LowAction::MoveAhead,
-            LowAction::RotateLeft,
-            LowAction::RotateRight,
-            LowAction::LookUp,
-            LowAction::LookDown,
-        ] {
+        for kind in LowAction::NAVIGATION {
             let next = pose.after(kind);
             let ok = match kind {
                 LowAction::MoveAhead => world.grid.is_free(next.gx, next.gz),

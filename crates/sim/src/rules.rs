@@ -280,16 +280,10 @@ impl World {
 
     /// The visible `SinkBasin` nearest the faucet (3-D distance), as ALFRED's env picks it.
     fn closest_visible_basin(&self, faucet: ObjectHandle) -> Option<ObjectHandle> {
-        let at = self.object(faucet).position;
-        self.handles()
-            .filter(|&h| self.object(h).class.name() == "SinkBasin" && is_visible(self, h))
-            .min_by(|&a, &b| {
-                let d = |h: ObjectHandle| {
-                    let p = self.object(h).position;
-                    (p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) + (p[2] - at[2]).powi(2)
-                };
-                d(a).total_cmp(&d(b))
-            })
+        let basins = self
+            .handles()
+            .filter(|&h| self.object(h).class.name() == "SinkBasin" && is_visible(self, h));
+        self.nearest(self.object(faucet).position, basins)
     }
 
     fn slice(&mut self, target: ObjectHandle, id: String) -> Result<(), Failure> {

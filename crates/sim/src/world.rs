@@ -409,6 +409,21 @@ impl World {
         }
     }
 
+    /// The object among `candidates` whose centre is nearest `at` (3-D distance).
+    pub(crate) fn nearest(
+        &self,
+        at: [f64; 3],
+        candidates: impl IntoIterator<Item = ObjectHandle>,
+    ) -> Option<ObjectHandle> {
+        let d = |h: ObjectHandle| {
+            let p = self.object(h).position;
+            (p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) + (p[2] - at[2]).powi(2)
+        };
+        candidates
+            .into_iter()
+            .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+    }
+
     /// Every receptacle holding `object`, innermost first (ALFRED's `parentReceptacles`).
     pub fn ancestors(&self, object: ObjectHandle) -> Vec<ObjectHandle> {
         let mut out = Vec::new();

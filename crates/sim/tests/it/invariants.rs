@@ -5,23 +5,10 @@ use hacr_types::{Action, LowAction, SeededRng};
 
 use crate::fixtures::kitchen;
 
-const KINDS: [LowAction; 12] = [
-    LowAction::MoveAhead,
-    LowAction::RotateLeft,
-    LowAction::RotateRight,
-    LowAction::LookUp,
-    LowAction::LookDown,
-    LowAction::Pickup,
-    LowAction::Put,
-    LowAction::Open,
-    LowAction::Close,
-    LowAction::ToggleOn,
-    LowAction::ToggleOff,
-    LowAction::Slice,
-];
-
 fn random_action(world: &World, rng: &mut SeededRng) -> Action {
-    let kind = KINDS[rng.below(KINDS.len())];
+    // Every action but Stop, which the simulator refuses.
+    let kinds = &LowAction::ALL[..12];
+    let kind = kinds[rng.below(kinds.len())];
     if kind.is_navigation() {
         return Action::plain(kind);
     }
