@@ -51,6 +51,9 @@ enum Command {
     /// Fit a per-pixel colour -> class lookup on frames of some rooms and report its accuracy on
     /// the object pixels of other rooms (the renderer should keep it below 50%).
     RenderStats(sim::RenderStatsArgs),
+    /// Project each pickup target at the replayed pose and report the pixel distance to the
+    /// recorded point (median and 90th percentile).
+    CameraCheck(sim::CameraCheckArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -69,6 +72,7 @@ fn main() -> anyhow::Result<()> {
         Command::Expert(args) => sim::expert_command(args),
         Command::GenProcedural(args) => sim::gen_procedural(args),
         Command::RenderStats(args) => sim::render_stats(args),
+        Command::CameraCheck(args) => sim::camera_check(args),
     }
 }
 

@@ -376,3 +376,46 @@ pub fn render_stats(args: RenderStatsArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Arguments of `camera-check`.
+#[derive(Debug, clap::Args)]
+pub struct CameraCheckArgs {
+    /// ALFRED root (`json_2.1.0/...`); default `ALFRED_ROOT`.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// Split to check.
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// Also write the result as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs `camera-check`: projected pickup targets against the recorded points.
+pub fn camera_check(args: CameraCheckArgs) -> anyhow::Result<()> {
+    use serde_json::json;
+    let data = crate::common::resolve_data(args.alfred.as_deref(), false)?;
+    let loaded = crate::common::load_split(&data, &args.split, false)?;
+    let check = hacr_sim::camera_check(&loaded.trajectories);
+    println!(
+        "camera check on {} ({}): pickups of unmoved objects projected with a 60-degree camera at body + {} m",
+        args.split,
+        data.source,
+        hacr_sim::CAMERA_HEIGHT
+    );
+    crate::common::print_table(
+        &["metric", "value"],
+        &[
+            vec!["pickups".into(), check.count.to_string()],
+            vec!["median px".into(), format!("{:.2}", check.median_px)],
+            vec!["90th percentile px".into(), format!("{:.2}", check.p90_px)],
+        ],
+    );
+    if let Some(path) = &args.json {
+        crate::common::write_json(
+            path,
+            &json!({"split": args.split, "median_px": check.median_px, "p90_px": check.p90_px, "count": check.count}),
+        )?;
+    }
+    Ok(())
+}

@@ -42,6 +42,7 @@ mod mask_rule;
 mod metrics;
 mod procedural;
 mod render;
+mod replica;
 mod rules;
 mod visibility;
 mod world;
@@ -59,6 +60,7 @@ pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
 pub use render::{panorama, panorama_poses, render, render_instances, Frame, Palette, NO_INSTANCE};
+pub use replica::{camera_check, id_position, start_pose, CameraCheck};
 pub use rules::Failure;
 pub use visibility::{camera_axes, in_sight, is_visible, line_of_sight, project};
 pub use world::{

@@ -58,3 +58,27 @@ fn exported_episodes_load_strictly_and_match_the_expert() {
     }
     assert!(!pcc_examples(&train.trajectories).is_empty());
 }
+
+#[test]
+fn the_camera_check_finds_exported_pickups_where_they_were_rendered() {
+    // The expert's rare failures (a target no pose shows) are simply not exported.
+    let exported: Vec<_> = (0..14)
+        .filter_map(|index| {
+            let episode = procedural_episode(5, index).unwrap();
+            let mut world = episode.world.clone();
+            let t = run_expert(&mut world, &episode.task).ok()?;
+            Some(export_episode(&episode, &t, 5, index, 1))
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    write_episodes(dir.path(), &exported).unwrap();
+    let root = AlfredRoot::open(dir.path()).unwrap();
+    let train = root
+        .load_split("train", LoadOptions { strict: true })
+        .unwrap();
+    let check = hacr_sim::camera_check(&train.trajectories);
+    assert!(check.count >= 10, "{} pickups", check.count);
+    // Recorded points are centroids of the rendered pixels; projections are box centres.
+    assert!(check.median_px < 6.0, "median {} px", check.median_px);
+    assert!(check.p90_px >= check.median_px);
+}
