@@ -60,7 +60,10 @@ pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
 pub use render::{panorama, panorama_poses, render, render_instances, Frame, Palette, NO_INSTANCE};
-pub use replica::{camera_check, id_position, start_pose, CameraCheck};
+pub use replica::{
+    camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,
+    CameraCheck, FloorPlan,
+};
 pub use rules::Failure;
 pub use visibility::{camera_axes, in_sight, is_visible, line_of_sight, project};
 pub use world::{

@@ -82,3 +82,50 @@ fn the_camera_check_finds_exported_pickups_where_they_were_rendered() {
     assert!(check.median_px < 6.0, "median {} px", check.median_px);
     assert!(check.p90_px >= check.median_px);
 }
+
+#[test]
+fn replica_worlds_rebuild_the_exported_rooms_from_the_files_alone() {
+    let episode = procedural_episode(11, 0).unwrap();
+    let mut world = episode.world.clone();
+    let t = run_expert(&mut world, &episode.task).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    write_episodes(dir.path(), &[export_episode(&episode, &t, 11, 0, 1)]).unwrap();
+    let root = AlfredRoot::open(dir.path()).unwrap();
+    let train = root
+        .load_split("train", LoadOptions { strict: true })
+        .unwrap();
+    let traj = &train.trajectories[0];
+    let plans = hacr_sim::floor_plans(&train.trajectories);
+    let plan = &plans[&traj.scene.scene_num];
+    let replica = hacr_sim::replica_world(plan, traj);
+    replica.check_invariants().unwrap();
+    // The start pose, and every cell the expert walked, are free.
+    assert_eq!(replica.agent.pose, episode.world.agent.pose);
+    let mut pose = episode.world.agent.pose;
+    for (_, a) in &t.actions {
+        if a.kind.is_navigation() {
+            pose = pose.after(a.kind);
+            assert!(replica.grid.is_free(pose.gx, pose.gz));
+        }
+    }
+    // Every receptacle the plan acted on is a fixed object; every movable is back, by class.
+    for (_, a) in &t.actions {
+        if let Some(hacr_types::InteractionTarget::ObjectId(id)) = &a.target {
+            // The final world lists every object ever made, sliced-away ones included.
+            let class = world.objects.iter().find(|o| &o.id == id).unwrap().class;
+            if !class.props().pickupable && !id.contains("Sliced") {
+                assert!(plan.fixed.contains_key(id), "{id} missing");
+            }
+        }
+    }
+    let movables = |w: &hacr_sim::World| {
+        let mut c: Vec<&str> = w
+            .handles()
+            .filter(|&h| w.object(h).class.props().pickupable)
+            .map(|h| w.object(h).class.name())
+            .collect();
+        c.sort();
+        c
+    };
+    assert_eq!(movables(&replica), movables(&episode.world));
+}
