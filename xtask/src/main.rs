@@ -34,7 +34,8 @@ enum Command {
     TrainOem(language::TrainArgs),
     /// Score a trained OEM on a split: accuracy, per-class metrics, confusion pairs.
     EvalOem(language::EvalArgs),
-    /// Time one training step of a network (`pcc-step`: the paper-sized PCC).
+    /// Time one training step of the paper-sized PCC (`pcc-step`) or simulator steps with a
+    /// render each (`sim`).
     Bench(bench::Args),
     /// No download needed: train and score a small PCC and OEM on the embedded synthetic data.
     Quickstart(quickstart::Args),
