@@ -1,38 +1,51 @@
 //! Procedural episodes exported as traj_data.json read back through hacr-alfred like ALFRED's.
 
-use hacr_alfred::{pcc_examples, AlfredRoot, LoadOptions};
-use hacr_sim::{export_episode, procedural_episode, run_expert, write_episodes};
+use hacr_alfred::{pcc_examples, AlfredRoot, LoadOptions, SplitData};
+use hacr_sim::{
+    export_episode, procedural_episode, run_expert, write_episodes, ExpertTrajectory,
+    ExportedEpisode, ProceduralEpisode,
+};
+
+/// Episode `index` of series `seed` with the expert's trajectory, or `None` if the expert fails.
+fn solved(
+    seed: u64,
+    index: usize,
+) -> Option<(ProceduralEpisode, ExpertTrajectory, hacr_sim::World)> {
+    let episode = procedural_episode(seed, index).unwrap();
+    let mut world = episode.world.clone();
+    let t = run_expert(&mut world, &episode.task).ok()?;
+    Some((episode, t, world))
+}
+
+/// Writes `exported` as an ALFRED root and loads `splits` of it strictly.
+fn written(exported: &[ExportedEpisode], splits: &[&str]) -> (tempfile::TempDir, Vec<SplitData>) {
+    let dir = tempfile::tempdir().unwrap();
+    write_episodes(dir.path(), exported).unwrap();
+    let root = AlfredRoot::open(dir.path()).unwrap();
+    let loaded = splits
+        .iter()
+        .map(|s| root.load_split(s, LoadOptions { strict: true }).unwrap())
+        .collect();
+    (dir, loaded)
+}
 
 #[test]
 fn exported_episodes_load_strictly_and_match_the_expert() {
     let mut exported = Vec::new();
     let mut lengths = Vec::new();
     for index in 0..20 {
-        let episode = procedural_episode(3, index).unwrap();
-        let mut world = episode.world.clone();
-        let t = run_expert(&mut world, &episode.task).unwrap();
+        let (episode, t, _) = solved(3, index).unwrap();
         lengths.push((episode.task.plan.len(), t.actions.len()));
         exported.push(export_episode(&episode, &t, 3, index, 2));
     }
+    let (episode, t, _) = solved(3, 4).unwrap();
     assert_eq!(
         exported[4],
-        {
-            let episode = procedural_episode(3, 4).unwrap();
-            let mut world = episode.world.clone();
-            let t = run_expert(&mut world, &episode.task).unwrap();
-            export_episode(&episode, &t, 3, 4, 2)
-        },
+        export_episode(&episode, &t, 3, 4, 2),
         "export is deterministic"
     );
-    let dir = tempfile::tempdir().unwrap();
-    write_episodes(dir.path(), &exported).unwrap();
-    let root = AlfredRoot::open(dir.path()).unwrap();
-    let train = root
-        .load_split("train", LoadOptions { strict: true })
-        .unwrap();
-    let valid = root
-        .load_split("valid_seen", LoadOptions { strict: true })
-        .unwrap();
+    let (_dir, mut loaded) = written(&exported, &["train", "valid_seen"]);
+    let (valid, train) = (loaded.pop().unwrap(), loaded.pop().unwrap());
     assert!(train.problems.is_empty() && valid.problems.is_empty());
     assert_eq!(train.trajectories.len() + valid.trajectories.len(), 20);
     assert_eq!(
@@ -64,18 +77,12 @@ fn the_camera_check_finds_exported_pickups_where_they_were_rendered() {
     // The expert's rare failures (a target no pose shows) are simply not exported.
     let exported: Vec<_> = (0..14)
         .filter_map(|index| {
-            let episode = procedural_episode(5, index).unwrap();
-            let mut world = episode.world.clone();
-            let t = run_expert(&mut world, &episode.task).ok()?;
+            let (episode, t, _) = solved(5, index)?;
             Some(export_episode(&episode, &t, 5, index, 1))
         })
         .collect();
-    let dir = tempfile::tempdir().unwrap();
-    write_episodes(dir.path(), &exported).unwrap();
-    let root = AlfredRoot::open(dir.path()).unwrap();
-    let train = root
-        .load_split("train", LoadOptions { strict: true })
-        .unwrap();
+    let (_dir, loaded) = written(&exported, &["train"]);
+    let train = &loaded[0];
     let check = hacr_sim::camera_check(&train.trajectories);
     assert!(check.count >= 10, "{} pickups", check.count);
     // Recorded points are centroids of the rendered pixels; projections are box centres.
@@ -85,15 +92,9 @@ fn the_camera_check_finds_exported_pickups_where_they_were_rendered() {
 
 #[test]
 fn replica_worlds_rebuild_the_exported_rooms_from_the_files_alone() {
-    let episode = procedural_episode(11, 0).unwrap();
-    let mut world = episode.world.clone();
-    let t = run_expert(&mut world, &episode.task).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    write_episodes(dir.path(), &[export_episode(&episode, &t, 11, 0, 1)]).unwrap();
-    let root = AlfredRoot::open(dir.path()).unwrap();
-    let train = root
-        .load_split("train", LoadOptions { strict: true })
-        .unwrap();
+    let (episode, t, world) = solved(11, 0).unwrap();
+    let (_dir, loaded) = written(&[export_episode(&episode, &t, 11, 0, 1)], &["train"]);
+    let train = &loaded[0];
     let traj = &train.trajectories[0];
     let plans = hacr_sim::floor_plans(&train.trajectories);
     let plan = &plans[&traj.scene.scene_num];
