@@ -436,24 +436,13 @@ impl CustomOp3 for FusedBiLstm {
                 let (w_ih_f, w_ih_b) = w_ih.split_at_mut(dims.w_ih(0).len());
                 let (w_hh_f, w_hh_b) = w_hh.split_at_mut(dims.w_hh(0).len());
                 let (bias_f, bias_b) = bias.split_at_mut(dims.bias(0).len());
-                let lengths = &saved.lengths;
+                let run = |d: usize, w_ih, w_hh, bias| {
+                    let grads = DirGrads { w_ih, w_hh, bias };
+                    backward_direction(d, dout, p, &saved.lengths, sh, &saved.dirs[d], grads)
+                };
                 let (dx_f, dx_b) = side_by_side(
-                    || {
-                        let grads = DirGrads {
-                            w_ih: w_ih_f,
-                            w_hh: w_hh_f,
-                            bias: bias_f,
-                        };
-                        backward_direction(0, dout, p, lengths, sh, &saved.dirs[0], grads)
-                    },
-                    || {
-                        let grads = DirGrads {
-                            w_ih: w_ih_b,
-                            w_hh: w_hh_b,
-                            bias: bias_b,
-                        };
-                        backward_direction(1, dout, p, lengths, sh, &saved.dirs[1], grads)
-                    },
+                    || run(0, w_ih_f, w_hh_f, bias_f),
+                    || run(1, w_ih_b, w_hh_b, bias_b),
                 );
                 let mut dx = dx_f.into_vec();
                 for (a, v) in dx.iter_mut().zip(dx_b.iter()) {
