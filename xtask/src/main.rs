@@ -5,6 +5,7 @@ mod common;
 mod data_stats;
 mod language;
 mod quickstart;
+mod replay;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -55,6 +56,9 @@ enum Command {
     /// Project each pickup target at the replayed pose and report the pixel distance to the
     /// recorded point (median and 90th percentile).
     CameraCheck(sim::CameraCheckArgs),
+    /// Replay each recorded expert of a split in its rebuilt ALFRED scene and report how many
+    /// episodes end with every goal condition met and how many interactions found their target.
+    Replay(replay::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -74,6 +78,7 @@ fn main() -> anyhow::Result<()> {
         Command::GenProcedural(args) => sim::gen_procedural(args),
         Command::RenderStats(args) => sim::render_stats(args),
         Command::CameraCheck(args) => sim::camera_check(args),
+        Command::Replay(args) => replay::run(args),
     }
 }
 

@@ -48,6 +48,17 @@ pub struct RenderArgs {
     /// Also write the instance ids as false colours to `<out stem>-instances.png`.
     #[arg(long)]
     instances: bool,
+    /// Render an ALFRED episode's replica scene instead of a procedural room: the ALFRED root
+    /// (`json_2.1.0/...`) whose trajectories rebuild the floor plans. Needs `--task`.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// With `--alfred`: the episode, by task id (`trial_...`) or key (`<task folder>/<trial>`).
+    #[arg(long, requires = "alfred")]
+    task: Option<String>,
+    /// With `--alfred`: show the pose before low action K (0 = the start) of the replayed
+    /// expert; at an interaction the recorded point is marked with a red cross.
+    #[arg(long, default_value_t = 0, requires = "task")]
+    step: usize,
     /// The PNG to write.
     #[arg(long)]
     out: PathBuf,
@@ -60,6 +71,9 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
         "--size must be 8..=1024, got {}",
         args.size
     );
+    if args.alfred.is_some() {
+        return render_replica(&args);
+    }
     let room = generate_room(args.room.room_type(), args.seed);
     let world = &room.world;
     let frame = render(world, world.agent.pose, args.size, &world.palette());
@@ -88,6 +102,101 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
     }
     if args.panorama {
         let views = panorama(world, args.size);
+        let refs: Vec<&Frame> = views.iter().collect();
+        write_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
+    }
+    Ok(())
+}
+
+/// `render --alfred --task --step`: the replayed expert's view before step K.
+fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
+    let data = crate::common::resolve_data(args.alfred.as_deref(), false)?;
+    let task = args.task.as_deref().context("--alfred needs --task")?;
+    let mut all = Vec::new();
+    for split in data.root.splits()? {
+        all.extend(crate::common::load_split(&data, &split, false)?.trajectories);
+    }
+    let t = all
+        .iter()
+        .find(|t| t.task_id == task || t.key == task)
+        .with_context(|| format!("no trajectory with task id or key {task} under {}", data.source))?;
+    anyhow::ensure!(
+        args.step <= t.low_actions.len(),
+        "--step {} is past the end: {} has {} low actions",
+        args.step,
+        t.key,
+        t.low_actions.len()
+    );
+    let plans = hacr_sim::floor_plans(all.iter().filter(|o| o.scene.scene_num == t.scene.scene_num));
+    let (replay, world) = hacr_sim::replay_prefix(&plans[&t.scene.scene_num], t, args.step);
+    let mut frame = render(&world, world.agent.pose, args.size, &world.palette());
+    let next = t.low_actions.get(args.step);
+    let scale = args.size as f64 / hacr_types::FRAME_SIZE as f64;
+    if let Some(point) = next.and_then(|s| s.point) {
+        let (x, y) = (
+            (f64::from(point[0]) * scale) as i64,
+            (f64::from(point[1]) * scale) as i64,
+        );
+        for d in -6i64..=6 {
+            for (c, r) in [(x + d, y), (x, y + d)] {
+                if (0..args.size as i64).contains(&c) && (0..args.size as i64).contains(&r) {
+                    frame.rgb[r as usize * args.size + c as usize] = [255, 0, 0];
+                }
+            }
+        }
+    }
+    write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
+    let pose0 = world.agent.pose;
+    if let Some(at) = next.and_then(|s| s.target_id()).and_then(hacr_sim::id_position) {
+        for h in world.handles() {
+            let o = world.object(h);
+            let d = (0..3).map(|i| (o.position[i] - at[i]).powi(2)).sum::<f64>().sqrt();
+            if d < 0.6 || Some(o.class.name()) == next.and_then(|s| s.target_id()).and_then(|i| i.split('|').next()) || o.class.name() == "Fridge" {
+                eprintln!("DEBUG {} at {:?} half {:?} proj {:?} hidden {:?} parent {:?}", o.id, o.position, o.half_size, hacr_sim::project(world.agent.camera(), world.agent.pose, o.position, 300.0), hacr_sim::why_hidden(&world, h), o.parent.map(|p| (world.object(p).id.clone(), world.object(p).position, world.object(p).half_size)));
+            }
+        }
+        eprintln!("DEBUG camera {:?}", world.agent.camera());
+        if let Some(point) = next.and_then(|s| s.point) {
+            let inst = hacr_sim::render_instances(&world, world.agent.pose, 300);
+            let i = point[1] as usize * 300 + point[0] as usize;
+            let who = inst.object_at(point[1] as usize, point[0] as usize).map(|h| world.object(h).id.clone());
+            eprintln!("DEBUG at point: {:?} depth {}", who, inst.depth[i]);
+        }
+        for gz in (pose0.gz - 5..=pose0.gz + 1).rev() {
+            let row: Vec<String> = (pose0.gx - 4..=pose0.gx + 4).map(|gx| match world.grid.cell(gx, gz) { hacr_sim::Cell::Obstacle { height } => format!("{height:4.2}"), _ => "   .".into() }).collect();
+            eprintln!("DEBUG z={gz:3} {}", row.join(" "));
+        }
+    }
+    let pose = world.agent.pose;
+    let seen: std::collections::BTreeSet<String> = frame
+        .instance
+        .iter()
+        .filter(|&&id| id != hacr_sim::NO_INSTANCE)
+        .map(|&id| world.objects[id as usize - 1].class.name().to_string())
+        .collect();
+    eprintln!(
+        "{} step {}: agent at ({}, {}) facing {} looking {}; next: {}; failed so far: {}; in view: {}",
+        t.key,
+        args.step,
+        pose.gx,
+        pose.gz,
+        pose.rotation,
+        pose.horizon,
+        next.map_or("end".to_string(), |s| format!(
+            "{} {}",
+            s.action.alfred_name(),
+            s.target_id().unwrap_or("")
+        )),
+        replay.failures.len(),
+        seen.into_iter().collect::<Vec<_>>().join(", ")
+    );
+    if args.instances {
+        write_png(&sibling(&args.out, "instances"), &[&frame], |f, i| {
+            false_colour(f.instance[i])
+        })?;
+    }
+    if args.panorama {
+        let views = panorama(&world, args.size);
         let refs: Vec<&Frame> = views.iter().collect();
         write_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
     }

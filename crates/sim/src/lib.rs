@@ -42,6 +42,7 @@ mod mask_rule;
 mod metrics;
 mod procedural;
 mod render;
+mod replay;
 mod replica;
 mod rules;
 mod visibility;
@@ -60,12 +61,15 @@ pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
 pub use render::{panorama, panorama_poses, render, render_instances, Frame, Palette, NO_INSTANCE};
+pub use replay::{object_at_point, replay, replay_prefix, Replay, ReplayFailure};
 pub use replica::{
     camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,
-    CameraCheck, FloorPlan,
+    CameraCheck, FixedBox, FloorPlan,
 };
 pub use rules::Failure;
-pub use visibility::{camera_axes, in_sight, is_visible, line_of_sight, project};
+pub use visibility::{
+    camera_axes, in_sight, is_visible, line_of_sight, project, why_hidden, Hidden,
+};
 pub use world::{
     Agent, Cell, Grid, ObjectHandle, ObjectState, SimObject, World, CAMERA_HEIGHT, FIELD_OF_VIEW,
     HORIZON_RANGE, VISIBILITY_DISTANCE, WALL_HEIGHT,

@@ -13,11 +13,13 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use hacr_alfred::{InitPose, Trajectory};
-use hacr_types::{LowAction, ObjectClass, Pose};
+use hacr_types::{LowAction, ObjectClass, Pose, FRAME_SIZE};
 
 use crate::procedural::movable_half_size;
-use crate::visibility::project;
-use crate::world::{Cell, Grid, ObjectHandle, World, CAMERA_HEIGHT, WALL_HEIGHT};
+use crate::visibility::{camera_axes, project};
+use crate::world::{
+    Cell, Grid, ObjectHandle, World, CAMERA_HEIGHT, FIELD_OF_VIEW, WALL_HEIGHT,
+};
 
 /// The start pose of an ALFRED trajectory on the 0.25 m grid, and the body height.
 pub fn start_pose(init: &InitPose) -> (Pose, f64) {
@@ -132,8 +134,159 @@ pub struct FloorPlan {
     /// Every grid cell some expert stood on.
     pub free: BTreeSet<(i32, i32)>,
     /// Fixed objects (receptacles, appliances, lamps, faucets): every objectId of the floor plan
-    /// some plan acts on whose class is not movable, at the position the id encodes.
-    pub fixed: BTreeMap<String, [f64; 3]>,
+    /// some plan acts on whose class is not movable, with its box.
+    pub fixed: BTreeMap<String, FixedBox>,
+    /// For cells some recorded interaction looked across: the height the cell's obstacle must
+    /// stay under for that line of sight to be clear. Other cells that are not free are walls.
+    pub ceilings: BTreeMap<(i32, i32), f64>,
+}
+
+/// Where a fixed object stands and how large it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedBox {
+    /// The position its objectId encodes.
+    pub id_position: [f64; 3],
+    /// Centre of the box.
+    pub centre: [f64; 3],
+    /// Half extents of the box.
+    pub half: [f64; 3],
+    /// Recorded interactions whose bbox the box was estimated from (0: the class table).
+    pub sightings: usize,
+}
+
+/// One recorded interaction with a fixed object: the recorded bbox back-projected at the depth
+/// of the id's position, as world extents along the frame's horizontal axis and the vertical.
+#[derive(Debug, Clone, Copy)]
+struct Sighting {
+    /// The world axis the frame's horizontal runs along (0 for x, 2 for z).
+    axis: usize,
+    /// Lowest and highest world coordinate the bbox spans along `axis`.
+    across: (f64, f64),
+    /// Lowest and highest height the bbox spans.
+    height: (f64, f64),
+}
+
+fn sighting(pose: Pose, body_y: f64, at: [f64; 3], bbox: [i32; 4]) -> Option<Sighting> {
+    let camera = [
+        f64::from(pose.gx) * Pose::GRID,
+        body_y + CAMERA_HEIGHT,
+        f64::from(pose.gz) * Pose::GRID,
+    ];
+    let [forward, right, up] = camera_axes(pose);
+    let axis = if pose.rotation % 180 == 0 { 0 } else { 2 };
+    let d: f64 = (0..3).map(|i| (at[i] - camera[i]) * forward[i]).sum();
+    if d < 0.1 {
+        return None;
+    }
+    let size = f64::from(FRAME_SIZE as u32);
+    let focal = size / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
+    let point = |col: f64, row: f64| -> [f64; 3] {
+        let (cx, cy) = (col - size / 2.0, size / 2.0 - row);
+        std::array::from_fn(|i| {
+            camera[i] + d * forward[i] + cx * d / focal * right[i] + cy * d / focal * up[i]
+        })
+    };
+    let [x1, y1, x2, y2] = bbox.map(f64::from);
+    let (a, b) = (point(x1, y1), point(x2 + 1.0, y2 + 1.0));
+    Some(Sighting {
+        axis,
+        across: (a[axis].min(b[axis]), a[axis].max(b[axis])),
+        height: (a[1].min(b[1]), a[1].max(b[1])),
+    })
+}
+
+/// Lowers the ceilings of the cells between the camera at `pose` and the recorded `point`
+/// back-projected to the depth of `at`, so that line of sight is clear.
+fn clear_sight(
+    ceilings: &mut BTreeMap<(i32, i32), f64>,
+    pose: Pose,
+    body_y: f64,
+    at: [f64; 3],
+    point: [i32; 2],
+) -> Option<([f64; 3], [f64; 3])> {
+    let camera = [
+        f64::from(pose.gx) * Pose::GRID,
+        body_y + CAMERA_HEIGHT,
+        f64::from(pose.gz) * Pose::GRID,
+    ];
+    let [forward, right, up] = camera_axes(pose);
+    let d: f64 = (0..3).map(|i| (at[i] - camera[i]) * forward[i]).sum();
+    if d < 0.1 {
+        return None;
+    }
+    let size = f64::from(FRAME_SIZE as u32);
+    let focal = size / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
+    let (cx, cy) = (
+        f64::from(point[0]) - size / 2.0,
+        size / 2.0 - f64::from(point[1]),
+    );
+    let target: [f64; 3] = std::array::from_fn(|i| {
+        camera[i] + d * forward[i] + cx * d / focal * right[i] + cy * d / focal * up[i]
+    });
+    let start = Grid::cell_of(camera[0], camera[2]);
+    let end = Grid::cell_of(target[0], target[2]);
+    let length = ((target[0] - camera[0]).powi(2) + (target[2] - camera[2]).powi(2)).sqrt();
+    let steps = (length / 0.05).ceil().max(1.0) as usize;
+    for k in 1..steps {
+        let f = k as f64 / steps as f64;
+        let p: [f64; 3] = std::array::from_fn(|i| camera[i] + f * (target[i] - camera[i]));
+        let cell = Grid::cell_of(p[0], p[2]);
+        if cell == start || cell == end {
+            continue;
+        }
+        let e = ceilings.entry(cell).or_insert(WALL_HEIGHT);
+        *e = e.min((p[1] - 0.02).max(0.0));
+    }
+    Some((camera, target))
+}
+
+/// Shrinks `b` so that the segment from `from` to `to` stays outside it: of the six cuts that
+/// each move one face past the segment's part inside the box, the one keeping most volume.
+fn clear_box(b: &mut FixedBox, from: [f64; 3], to: [f64; 3]) {
+    let lo: [f64; 3] = std::array::from_fn(|i| b.centre[i] - b.half[i]);
+    let hi: [f64; 3] = std::array::from_fn(|i| b.centre[i] + b.half[i]);
+    // Slab clipping of the segment against the box.
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for i in 0..3 {
+        let d = to[i] - from[i];
+        if d.abs() < 1e-12 {
+            if from[i] <= lo[i] || from[i] >= hi[i] {
+                return;
+            }
+            continue;
+        }
+        let (a, c) = ((lo[i] - from[i]) / d, (hi[i] - from[i]) / d);
+        t0 = t0.max(a.min(c));
+        t1 = t1.min(a.max(c));
+    }
+    if t0 >= t1 {
+        return;
+    }
+    let (p, q): ([f64; 3], [f64; 3]) = (
+        std::array::from_fn(|i| from[i] + t0 * (to[i] - from[i])),
+        std::array::from_fn(|i| from[i] + t1 * (to[i] - from[i])),
+    );
+    let mut best: Option<([f64; 3], [f64; 3], f64)> = None;
+    for i in 0..3 {
+        let (low, high) = (p[i].min(q[i]), p[i].max(q[i]));
+        for (new_lo, new_hi) in [(lo[i], low - 0.01), (high + 0.01, hi[i])] {
+            if new_hi - new_lo < 0.02 {
+                continue;
+            }
+            let mut l = lo;
+            let mut h = hi;
+            l[i] = new_lo;
+            h[i] = new_hi;
+            let volume = (0..3).map(|k| h[k] - l[k]).product::<f64>();
+            if best.is_none_or(|(_, _, v)| volume > v) {
+                best = Some((l, h, volume));
+            }
+        }
+    }
+    if let Some((l, h, _)) = best {
+        b.centre = std::array::from_fn(|i| (l[i] + h[i]) / 2.0);
+        b.half = std::array::from_fn(|i| (h[i] - l[i]) / 2.0);
+    }
 }
 
 /// The floor plans of `trajectories` (any splits), from their recorded experts only.
@@ -141,17 +294,38 @@ pub fn floor_plans<'a>(
     trajectories: impl IntoIterator<Item = &'a Trajectory>,
 ) -> BTreeMap<i64, FloorPlan> {
     let mut plans: BTreeMap<i64, FloorPlan> = BTreeMap::new();
+    let mut sightings: BTreeMap<(i64, String), Vec<Sighting>> = BTreeMap::new();
+    let mut positions: BTreeMap<(i64, String), [f64; 3]> = BTreeMap::new();
+    // Recorded lines of sight per floor plan: camera, target point, target id.
+    type Line = ([f64; 3], [f64; 3], String);
+    let mut lines: BTreeMap<i64, Vec<Line>> = BTreeMap::new();
     for t in trajectories {
-        let plan = plans.entry(t.scene.scene_num).or_insert_with(|| FloorPlan {
-            scene_num: t.scene.scene_num,
+        let scene = t.scene.scene_num;
+        let plan = plans.entry(scene).or_insert_with(|| FloorPlan {
+            scene_num: scene,
             ..FloorPlan::default()
         });
-        let (mut pose, _) = start_pose(&t.scene.init);
+        let (mut pose, body_y) = start_pose(&t.scene.init);
         plan.free.insert((pose.gx, pose.gz));
+        let mut moved: Vec<&str> = Vec::new();
         for step in &t.low_actions {
             if step.action.is_navigation() {
                 pose = pose.after(step.action);
                 plan.free.insert((pose.gx, pose.gz));
+            }
+            if let (LowAction::Pickup, Some(id), Some(point)) =
+                (step.action, step.object_id.as_deref(), step.point)
+            {
+                if !moved.contains(&id) {
+                    if let Some(at) = object_position(t, id) {
+                        if let Some((from, to)) =
+                            clear_sight(&mut plan.ceilings, pose, body_y, at, point)
+                        {
+                            lines.entry(scene).or_default().push((from, to, id.to_string()));
+                        }
+                    }
+                }
+                moved.push(id);
             }
             for id in [&step.object_id, &step.receptacle_id].into_iter().flatten() {
                 let Ok(class) = ObjectClass::from_object_id(id) else {
@@ -163,13 +337,89 @@ pub fn floor_plans<'a>(
                 {
                     continue;
                 }
-                if let Some(at) = id_position(id) {
-                    plan.fixed.insert(id.clone(), at);
+                let Some(at) = id_position(id) else { continue };
+                positions.insert((scene, id.clone()), at);
+                if step.target_id() == Some(id.as_str()) {
+                    if let Some(point) = step.point {
+                        if let Some((from, to)) =
+                            clear_sight(&mut plan.ceilings, pose, body_y, at, point)
+                        {
+                            lines.entry(scene).or_default().push((from, to, id.clone()));
+                        }
+                    }
+                }
+                if step.target_id() == Some(id.as_str()) {
+                    if let Some(s) = step.bbox.and_then(|b| sighting(pose, body_y, at, b)) {
+                        sightings.entry((scene, id.clone())).or_default().push(s);
+                    }
+                }
+            }
+        }
+    }
+    for ((scene, id), at) in positions {
+        let class = id.split('|').next().unwrap_or("");
+        let seen = sightings.get(&(scene, id.clone())).map_or(&[][..], Vec::as_slice);
+        let fixed = estimate_box(class, at, seen);
+        plans.get_mut(&scene).expect("plan exists").fixed.insert(id, fixed);
+    }
+    // No estimated box may block a line of sight the recorded experts had; each line stops
+    // 10 cm short of its target, whose depth is only known to the id's position.
+    for (scene, lines) in &lines {
+        let plan = plans.get_mut(scene).expect("plan exists");
+        for (from, to, target) in lines {
+            let length = (0..3).map(|i| (to[i] - from[i]).powi(2)).sum::<f64>().sqrt();
+            if length < 0.2 {
+                continue;
+            }
+            let f = (length - 0.1) / length;
+            let end: [f64; 3] = std::array::from_fn(|i| from[i] + f * (to[i] - from[i]));
+            for (id, b) in plan.fixed.iter_mut() {
+                if id != target {
+                    clear_box(b, *from, end);
                 }
             }
         }
     }
     plans
+}
+
+/// A fixed object's box from its sightings: along each axis some sighting measures, the union
+/// of what the sightings span (a bbox clipped by the frame edge only gives a lower bound, so the
+/// union is the best estimate), no larger than four times the class table's extent and not
+/// below the floor; the class table (centred on the id's position) along the other axes.
+fn estimate_box(class: &str, at: [f64; 3], seen: &[Sighting]) -> FixedBox {
+    let table = fixed_half_size(class);
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for s in seen {
+        lo[s.axis] = lo[s.axis].min(s.across.0);
+        hi[s.axis] = hi[s.axis].max(s.across.1);
+        lo[1] = lo[1].min(s.height.0);
+        hi[1] = hi[1].max(s.height.1);
+    }
+    let mut centre = at;
+    let mut half = table;
+    for i in 0..3 {
+        if lo[i] < hi[i] {
+            let (l, h) = if i == 1 { (lo[i].max(0.0), hi[i]) } else { (lo[i], hi[i]) };
+            let limit = 4.0 * table[i];
+            let (l, h) = if h - l > 2.0 * limit {
+                // Too wide to trust: keep the part nearest the id's position.
+                let c = at[i].clamp(l + limit, h - limit);
+                (c - limit, c + limit)
+            } else {
+                (l, h)
+            };
+            centre[i] = (l + h) / 2.0;
+            half[i] = ((h - l) / 2.0).max(0.01);
+        }
+    }
+    FixedBox {
+        id_position: at,
+        centre,
+        half,
+        sightings: seen.len(),
+    }
 }
 
 /// Half extents of a fixed object's box by class, metres: estimates of ALFRED's furniture.
@@ -195,50 +445,80 @@ pub fn fixed_half_size(class: &str) -> [f64; 3] {
 /// cells bordering them, the fixed objects, the episode's movable objects each placed in the
 /// receptacle below it, lamp states, and the agent at `init_action`.
 pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
-    let (min_x, max_x) = plan
-        .free
-        .iter()
-        .fold((i32::MAX, i32::MIN), |(a, b), &(x, _)| (a.min(x), b.max(x)));
-    let (min_z, max_z) = plan
-        .free
-        .iter()
-        .fold((i32::MAX, i32::MIN), |(a, b), &(_, z)| (a.min(z), b.max(z)));
-    let (min_x, min_z) = (min_x - 1, min_z - 1);
-    let (width, depth) = ((max_x - min_x + 2) as usize, (max_z - min_z + 2) as usize);
+    // Non-free cells: a cell under an object is furniture whose top is just below the lowest
+    // object over it; a cell beside such a cell takes the lowest neighbouring top (furniture is
+    // larger than the objects on it); the rest are walls.
+    let mut tops: BTreeMap<(i32, i32), f64> = BTreeMap::new();
+    // Every cell whose centre a box covers, and the cell of the box's centre.
+    let mut note = |at: [f64; 3], half: [f64; 3]| {
+        let top = (at[1] - half[1]).max(0.0);
+        let (lo, hi) = (
+            Grid::cell_of(at[0] - half[0], at[2] - half[2]),
+            Grid::cell_of(at[0] + half[0], at[2] + half[2]),
+        );
+        let centre = Grid::cell_of(at[0], at[2]);
+        let cells = (lo.0..=hi.0)
+            .flat_map(|x| (lo.1..=hi.1).map(move |z| (x, z)))
+            .filter(|&(x, z)| {
+                (f64::from(x) * Pose::GRID - at[0]).abs() <= half[0]
+                    && (f64::from(z) * Pose::GRID - at[2]).abs() <= half[2]
+            })
+            .chain([centre]);
+        for cell in cells {
+            if !plan.free.contains(&cell) {
+                let e = tops.entry(cell).or_insert(top);
+                *e = e.min(top);
+            }
+        }
+    };
+    for b in plan.fixed.values() {
+        note(b.centre, b.half);
+    }
+    for p in &t.scene.object_poses {
+        let class = p.object_name.split('_').next().unwrap_or("");
+        note(p.position, movable_half_size(class));
+    }
+    let mut grown = tops.clone();
+    for (&(x, z), &top) in &tops {
+        for dz in -1..=1 {
+            for dx in -1..=1 {
+                let cell = (x + dx, z + dz);
+                if plan.free.contains(&cell) || tops.contains_key(&cell) {
+                    continue;
+                }
+                let e = grown.entry(cell).or_insert(top);
+                *e = e.min(top);
+            }
+        }
+    }
+    // The grid covers every cell the data says anything about, and a ring of wall around.
+    let known = || plan.free.iter().chain(grown.keys()).chain(plan.ceilings.keys());
+    let min_x = known().map(|c| c.0).min().unwrap_or(0) - 1;
+    let max_x = known().map(|c| c.0).max().unwrap_or(0) + 1;
+    let min_z = known().map(|c| c.1).min().unwrap_or(0) - 1;
+    let max_z = known().map(|c| c.1).max().unwrap_or(0) + 1;
+    let (width, depth) = ((max_x - min_x + 1) as usize, (max_z - min_z + 1) as usize);
     let mut grid = Grid::open(min_x, min_z, width, depth);
     for z in min_z..min_z + depth as i32 {
         for x in min_x..min_x + width as i32 {
             if !plan.free.contains(&(x, z)) {
-                grid.set(
-                    x,
-                    z,
-                    Cell::Obstacle {
-                        height: WALL_HEIGHT,
-                    },
-                );
+                let height = grown
+                    .get(&(x, z))
+                    .copied()
+                    .unwrap_or(WALL_HEIGHT)
+                    .min(plan.ceilings.get(&(x, z)).copied().unwrap_or(WALL_HEIGHT));
+                grid.set(x, z, Cell::Obstacle { height });
             }
         }
     }
     let (pose, body_y) = start_pose(&t.scene.init);
     let mut world = World::new(grid, pose, body_y);
     world.scene_seed = t.scene.scene_num as u64;
-    for (id, &at) in &plan.fixed {
+    for (id, b) in &plan.fixed {
         let Ok(class) = ObjectClass::from_object_id(id) else {
             continue;
         };
-        let half = fixed_half_size(class.name());
-        // Fixed furniture stands on its cells: they block walking but not the view above.
-        let (gx, gz) = Grid::cell_of(at[0], at[2]);
-        if !plan.free.contains(&(gx, gz)) {
-            world.grid.set(
-                gx,
-                gz,
-                Cell::Obstacle {
-                    height: (at[1] - half[1]).max(0.0),
-                },
-            );
-        }
-        world.add_object(id.clone(), class, at, half);
+        world.add_object(id.clone(), class, b.centre, b.half);
     }
     for (class, on) in &t.scene.object_toggles {
         for h in world.handles().collect::<Vec<_>>() {
@@ -259,21 +539,11 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         let p = pose.position;
         let id = format!("{class_name}|{:+06.2}|{:+06.2}|{:+06.2}", p[0], p[1], p[2]);
         let h = world.add_object(id, class, p, movable_half_size(class_name));
-        // The receptacle below: the one accepting the class whose centre is nearest, under it.
-        let below = receptacles
-            .iter()
-            .copied()
-            .filter(|&r| {
-                world.object(r).class.accepts(class) && world.object(r).position[1] <= p[1] + 0.05
-            })
-            .min_by(|&a, &b| {
-                let d = |r: ObjectHandle| {
-                    let q = world.object(r).position;
-                    (q[0] - p[0]).powi(2) + (q[2] - p[2]).powi(2) + 0.25 * (q[1] - p[1]).powi(2)
-                };
-                d(a).total_cmp(&d(b))
-            });
-        if let Some(r) = below {
+        // AI2-THOR's laptops and boxes start open: the experts only ever close them.
+        if class_name == "Laptop" || class_name == "Box" {
+            world.object_mut(h).state.open = true;
+        }
+        if let Some(r) = holder(&world, &receptacles, class, p) {
             world.object_mut(r).contents.push(h);
             world.object_mut(h).parent = Some(r);
         }
@@ -281,5 +551,122 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
             world.object_mut(h).state.dirty = true;
         }
     }
+    fit_fixed_to_movables(&mut world);
     world
+}
+
+/// The receptacle holding a movable of `class` at `p`: an openable one whose box contains it,
+/// else the highest open (not openable) one below it whose footprint contains it, else the nearest open (not
+/// openable) one below it within 0.3 m of its footprint; else none, as when the furniture it
+/// rests on is never acted on and so is not rebuilt.
+fn holder(
+    world: &World,
+    receptacles: &[ObjectHandle],
+    class: ObjectClass,
+    p: [f64; 3],
+) -> Option<ObjectHandle> {
+    let accepting = || {
+        receptacles
+            .iter()
+            .copied()
+            .filter(move |&r| world.object(r).class.accepts(class))
+    };
+    let within = |r: ObjectHandle, axes: &[usize], margin: f64| {
+        let o = world.object(r);
+        axes.iter()
+            .all(|&i| (p[i] - o.position[i]).abs() <= o.half_size[i] + margin)
+    };
+    let bottom = |r: ObjectHandle| world.object(r).position[1] - world.object(r).half_size[1];
+    let top = |r: ObjectHandle| world.object(r).position[1] + world.object(r).half_size[1];
+    let inside = accepting()
+        .filter(|&r| world.object(r).class.props().openable && within(r, &[0, 1, 2], 0.05))
+        .min_by(|&a, &b| {
+            let volume = |r: ObjectHandle| world.object(r).half_size.iter().product::<f64>();
+            volume(a).total_cmp(&volume(b))
+        });
+    if inside.is_some() {
+        return inside;
+    }
+    let under = accepting()
+        .filter(|&r| {
+            !world.object(r).class.props().openable
+                && within(r, &[0, 2], 0.1)
+                && bottom(r) <= p[1]
+                && top(r) <= p[1] + 0.1
+        })
+        .max_by(|&a, &b| top(a).total_cmp(&top(b)));
+    if under.is_some() {
+        return under;
+    }
+    accepting()
+        .filter(|&r| {
+            !world.object(r).class.props().openable
+                && world.object(r).position[1] <= p[1] + 0.05
+                && within(r, &[0, 2], 0.3)
+        })
+        .min_by(|&a, &b| {
+            let d = |r: ObjectHandle| {
+                let q = world.object(r).position;
+                (q[0] - p[0]).powi(2) + (q[2] - p[2]).powi(2) + 0.25 * (q[1] - p[1]).powi(2)
+            };
+            d(a).total_cmp(&d(b))
+        })
+}
+
+/// Fixed boxes are estimates and movable positions are recorded, so no fixed box may cut into a
+/// movable object (other than one an openable receptacle holds: a closed fridge hides its
+/// contents by the rules, not by geometry). A fixed box cutting into a movable loses its part
+/// above the movable's bottom, as the movable rests on it, except when the movable lies in a
+/// closed box below the fixed one's centre (a plate in a cabinet under a counter): then it loses
+/// its part below the movable's top. It keeps at least 2 cm.
+fn fit_fixed_to_movables(world: &mut World) {
+    let handles: Vec<ObjectHandle> = world.handles().collect();
+    let (fixed, movable): (Vec<_>, Vec<_>) = handles
+        .into_iter()
+        .partition(|&h| !world.object(h).class.props().pickupable);
+    for f in fixed {
+        let openable = world.object(f).class.props().openable;
+        for &m in &movable {
+            if openable && world.ancestors(m).contains(&f) {
+                continue;
+            }
+            let (fo, mo) = (world.object(f), world.object(m));
+            let cuts = (0..3).all(|i| {
+                (fo.position[i] - mo.position[i]).abs() < fo.half_size[i] + mo.half_size[i]
+            });
+            if !cuts {
+                continue;
+            }
+            let (mut bottom, mut top) = (
+                fo.position[1] - fo.half_size[1],
+                fo.position[1] + fo.half_size[1],
+            );
+            let (m_bottom, m_top) = (
+                mo.position[1] - mo.half_size[1],
+                mo.position[1] + mo.half_size[1],
+            );
+            // Something inside a closed box lies under the furniture above it; anything else
+            // rests on what it cuts into, which must not hide it from above.
+            let boxed = world
+                .ancestors(m)
+                .iter()
+                .any(|&a| a != f && world.object(a).class.props().openable);
+            if !boxed || mo.position[1] >= fo.position[1] {
+                top = m_bottom.max(bottom + 0.02);
+                if top > m_bottom {
+                    bottom = m_bottom - 0.02;
+                    top = m_bottom;
+                }
+            } else {
+                bottom = m_top.min(top - 0.02);
+                if bottom < m_top {
+                    bottom = m_top;
+                    top = m_top + 0.02;
+                }
+            }
+            let o = world.object_mut(f);
+            o.position[1] = (top + bottom) / 2.0;
+            o.half_size[1] = (top - bottom) / 2.0;
+        }
+    }
 }

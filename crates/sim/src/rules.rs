@@ -2,7 +2,9 @@
 //! when it does nothing.
 //!
 //! Every action either succeeds or fails with a [`Failure`]; a failed action changes nothing.
-//! One deliberate difference from ALFRED: turning a faucet on with no sink basin in view fails
+//! PutObject ignores the receptacle table (`VAL_RECEPTACLE_OBJECTS`), as ALFRED's does: it puts with
+//! `forceAction`, which skips AI2-THOR's placement restrictions (its experts put knives in
+//! fridges). One deliberate difference from ALFRED: turning a faucet on with no sink basin in view fails
 //! *and leaves the faucet off* (ALFRED reports the failure but leaves the faucet running).
 
 use hacr_types::{Action, InteractionTarget, LowAction, ObjectClass, FRAME_SIZE};
@@ -54,14 +56,6 @@ pub enum Failure {
     /// PutObject onto something that is not a receptacle.
     #[error("{0} is not a receptacle")]
     NotReceptacle(String),
-    /// PutObject where ALFRED's receptacle table forbids it.
-    #[error("{receptacle} does not take {object}")]
-    DoesNotFit {
-        /// The receptacle's class.
-        receptacle: String,
-        /// The held object's class.
-        object: String,
-    },
     /// PutObject or PickupObject inside a closed openable receptacle.
     #[error("{0} is closed")]
     ReceptacleClosed(String),
@@ -208,13 +202,6 @@ impl World {
         let props = r.class.props();
         if !props.receptacle {
             return Err(Failure::NotReceptacle(id));
-        }
-        let object_class = self.object(held).class;
-        if !r.class.accepts(object_class) {
-            return Err(Failure::DoesNotFit {
-                receptacle: r.class.name().to_string(),
-                object: object_class.name().to_string(),
-            });
         }
         if props.openable && !r.state.open {
             return Err(Failure::ReceptacleClosed(id));

@@ -1,9 +1,10 @@
 //! Whether the agent can interact with an object: ALFRED's `visible` flag.
 //!
 //! Two tests, the cheap one first. [`in_sight`]: the object exists, is not hidden inside a closed
-//! openable receptacle, the nearest point of its box is within 1.5 m of the camera, and at least
-//! one of nine sample points (its centre and its box corners pulled a fifth of the way in)
-//! projects inside the 60-degree square frame with a clear line of sight (no obstacle cell between
+//! openable receptacle, the nearest point of its box is within 1.5 m of the agent's body (the
+//! vertical from the floor to the camera, as AI2-THOR's capsule test measures it), and at least
+//! one of 27 sample points (its centre, and the corners, edge and face centres of its box pulled
+//! a fifth of the way in) projects inside the 60-degree square frame with a clear line of sight (no obstacle cell between
 //! the camera and the point rises above the line; the point's own cell and the camera's cell never
 //! block). [`is_visible`]: in sight, and at least one pixel of the object shows in the 300 x 300
 //! instance frame, so other objects (the one in hand included) occlude it as they do on screen,
@@ -59,12 +60,14 @@ pub fn project(camera: [f64; 3], pose: Pose, point: [f64; 3], size: f64) -> Opti
     ))
 }
 
-/// Distance from `p` to the nearest point of the box at `centre` with `half` extents.
-fn box_distance(p: [f64; 3], centre: [f64; 3], half: [f64; 3]) -> f64 {
-    (0..3)
-        .map(|i| ((p[i] - centre[i]).abs() - half[i]).max(0.0).powi(2))
-        .sum::<f64>()
-        .sqrt()
+/// Distance from the agent's vertical axis, from the floor up to the camera, to the nearest
+/// point of the box at `centre` with `half` extents: AI2-THOR finds interactable objects with a
+/// capsule of radius 1.5 m around the agent's body, so an object below the camera counts by its
+/// horizontal distance.
+fn reach_distance(camera: [f64; 3], centre: [f64; 3], half: [f64; 3]) -> f64 {
+    let gap = |i: usize| ((camera[i] - centre[i]).abs() - half[i]).max(0.0);
+    let above = (centre[1] - half[1] - camera[1]).max(0.0);
+    (gap(0).powi(2) + gap(2).powi(2) + above.powi(2)).sqrt()
 }
 
 /// Whether the segment from `from` to `to` passes over no obstacle cell taller than the segment
@@ -96,37 +99,74 @@ pub fn line_of_sight(grid: &Grid, from: [f64; 3], to: [f64; 3]) -> bool {
 
 /// ALFRED's `visible` for one object: in sight and on screen (see the module documentation).
 pub fn is_visible(world: &World, handle: ObjectHandle) -> bool {
-    if !in_sight(world, handle) {
-        return false;
+    why_hidden(world, handle).is_none()
+}
+
+/// Why an object is not visible, or `None` when it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hidden {
+    /// It no longer exists (sliced, say).
+    Gone,
+    /// A closed openable receptacle holds it.
+    InsideClosed,
+    /// The nearest point of its box is this many metres from the agent (more than 1.5).
+    TooFar(f64),
+    /// No sample point is both in the frame and in the clear.
+    OutOfSight,
+    /// In sight, but other objects cover every pixel of it.
+    Covered,
+}
+
+impl std::fmt::Display for Hidden {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Hidden::Gone => write!(f, "it no longer exists"),
+            Hidden::InsideClosed => write!(f, "it is inside a closed receptacle"),
+            Hidden::TooFar(d) => write!(f, "it is {d:.2} m away"),
+            Hidden::OutOfSight => write!(f, "it is out of the frame or behind an obstacle"),
+            Hidden::Covered => write!(f, "other objects cover it"),
+        }
+    }
+}
+
+/// The reason `handle` is not visible (see [`is_visible`]), `None` when it is.
+pub fn why_hidden(world: &World, handle: ObjectHandle) -> Option<Hidden> {
+    if let Some(h) = sight_problem(world, handle) {
+        return Some(h);
     }
     let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
     let want = handle.index() as u32 + 1;
-    frame.instance.contains(&want)
+    (!frame.instance.contains(&want)).then_some(Hidden::Covered)
 }
 
 /// The geometric part of visibility, without rendering (see the module documentation).
 pub fn in_sight(world: &World, handle: ObjectHandle) -> bool {
+    sight_problem(world, handle).is_none()
+}
+
+fn sight_problem(world: &World, handle: ObjectHandle) -> Option<Hidden> {
     let o = world.object(handle);
     if !o.exists {
-        return false;
+        return Some(Hidden::Gone);
     }
     let hidden = world.ancestors(handle).into_iter().any(|a| {
         let a = world.object(a);
         a.class.props().openable && !a.state.open
     });
     if hidden {
-        return false;
+        return Some(Hidden::InsideClosed);
     }
     let camera = world.agent.camera();
-    if box_distance(camera, o.position, o.half_size) > VISIBILITY_DISTANCE {
-        return false;
+    let distance = reach_distance(camera, o.position, o.half_size);
+    if distance > VISIBILITY_DISTANCE {
+        return Some(Hidden::TooFar(distance));
     }
     let pose = world.agent.pose;
     let inset = 0.8;
-    let mut samples = vec![o.position];
-    for sx in [-1.0, 1.0] {
-        for sy in [-1.0, 1.0] {
-            for sz in [-1.0, 1.0] {
+    let mut samples = Vec::with_capacity(27);
+    for sx in [0.0, -1.0, 1.0] {
+        for sy in [0.0, -1.0, 1.0] {
+            for sz in [0.0, -1.0, 1.0] {
                 samples.push([
                     o.position[0] + sx * inset * o.half_size[0],
                     o.position[1] + sy * inset * o.half_size[1],
@@ -135,9 +175,10 @@ pub fn in_sight(world: &World, handle: ObjectHandle) -> bool {
             }
         }
     }
-    samples.into_iter().any(|p| {
+    let seen = samples.into_iter().any(|p| {
         let in_frame = project(camera, pose, p, 1.0)
             .is_some_and(|(c, r)| (0.0..=1.0).contains(&c) && (0.0..=1.0).contains(&r));
         in_frame && line_of_sight(&world.grid, camera, p)
-    })
+    });
+    (!seen).then_some(Hidden::OutOfSight)
 }

@@ -88,11 +88,11 @@ fn pickup_and_put_follow_the_receptacle_table() {
         fails(&mut world, Action::on_object(LowAction::Pickup, &mug)),
         Failure::HandFull
     );
-    // An apple does not go in a mug (VAL_RECEPTACLE_OBJECTS).
-    assert!(matches!(
-        fails(&mut world, Action::on_object(LowAction::Put, &mug)),
-        Failure::DoesNotFit { .. }
-    ));
+    // ALFRED puts with forceAction, which skips AI2-THOR's placement table: an apple goes in a
+    // mug although VAL_RECEPTACLE_OBJECTS does not list it.
+    act(&mut world, LowAction::Put, &mug).unwrap();
+    assert_eq!(world.object(k.apple).parent, Some(k.mug));
+    act(&mut world, LowAction::Pickup, &apple).unwrap();
     act(&mut world, LowAction::Put, &counter).unwrap();
     assert_eq!(world.agent.held, None);
     assert_eq!(world.object(k.apple).parent, Some(k.counter));
