@@ -80,13 +80,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let built_s = started.elapsed().as_secs_f64();
     let target = loaded
         .iter()
-        .find(|l| &l.split == &args.split)
+        .find(|l| l.split == args.split)
         .expect("the split was loaded");
     let mut trajectories: Vec<_> = target.trajectories.iter().collect();
     if let Some(limit) = args.limit {
         trajectories.truncate(limit);
     }
-    let progress = bar(trajectories.len() as u64, &format!("replaying {}", args.split));
+    let progress = bar(
+        trajectories.len() as u64,
+        &format!("replaying {}", args.split),
+    );
     let results: Vec<hacr_sim::Replay> = trajectories
         .par_iter()
         .map(|t| {
@@ -122,7 +125,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "task_id": t.task_id, "key": t.key, "step": t.low_actions.len(),
                 "action": "end", "reason": format!("every step ran but only {goal} hold"),
             }));
-            *reasons.entry("goal not met after a clean replay".into()).or_default() += 1;
+            *reasons
+                .entry("goal not met after a clean replay".into())
+                .or_default() += 1;
         }
     }
 
@@ -151,7 +156,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pct(Tally::rate(total.satisfied, total.episodes)),
         pct(Tally::rate(total.hits, total.interactions)),
     ]);
-    print_table(&["task type", "episodes", "goal satisfied", "interactions hit"], &rows);
+    print_table(
+        &[
+            "task type",
+            "episodes",
+            "goal satisfied",
+            "interactions hit",
+        ],
+        &rows,
+    );
     if !reasons.is_empty() {
         let mut by_count: Vec<_> = reasons.iter().collect();
         by_count.sort_by(|a, b| b.1.cmp(a.1));

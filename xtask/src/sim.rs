@@ -119,7 +119,12 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
     let t = all
         .iter()
         .find(|t| t.task_id == task || t.key == task)
-        .with_context(|| format!("no trajectory with task id or key {task} under {}", data.source))?;
+        .with_context(|| {
+            format!(
+                "no trajectory with task id or key {task} under {}",
+                data.source
+            )
+        })?;
     anyhow::ensure!(
         args.step <= t.low_actions.len(),
         "--step {} is past the end: {} has {} low actions",
@@ -127,7 +132,10 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         t.key,
         t.low_actions.len()
     );
-    let plans = hacr_sim::floor_plans(all.iter().filter(|o| o.scene.scene_num == t.scene.scene_num));
+    let plans = hacr_sim::floor_plans(
+        all.iter()
+            .filter(|o| o.scene.scene_num == t.scene.scene_num),
+    );
     let (replay, world) = hacr_sim::replay_prefix(&plans[&t.scene.scene_num], t, args.step);
     let mut frame = render(&world, world.agent.pose, args.size, &world.palette());
     let next = t.low_actions.get(args.step);
@@ -146,27 +154,20 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         }
     }
     write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
-    let pose0 = world.agent.pose;
-    if let Some(at) = next.and_then(|s| s.target_id()).and_then(hacr_sim::id_position) {
-        for h in world.handles() {
-            let o = world.object(h);
-            let d = (0..3).map(|i| (o.position[i] - at[i]).powi(2)).sum::<f64>().sqrt();
-            if d < 0.6 || Some(o.class.name()) == next.and_then(|s| s.target_id()).and_then(|i| i.split('|').next()) || o.class.name() == "Fridge" {
-                eprintln!("DEBUG {} at {:?} half {:?} proj {:?} hidden {:?} parent {:?}", o.id, o.position, o.half_size, hacr_sim::project(world.agent.camera(), world.agent.pose, o.position, 300.0), hacr_sim::why_hidden(&world, h), o.parent.map(|p| (world.object(p).id.clone(), world.object(p).position, world.object(p).half_size)));
-            }
-        }
-        eprintln!("DEBUG camera {:?}", world.agent.camera());
-        if let Some(point) = next.and_then(|s| s.point) {
-            let inst = hacr_sim::render_instances(&world, world.agent.pose, 300);
-            let i = point[1] as usize * 300 + point[0] as usize;
-            let who = inst.object_at(point[1] as usize, point[0] as usize).map(|h| world.object(h).id.clone());
-            eprintln!("DEBUG at point: {:?} depth {}", who, inst.depth[i]);
-        }
-        for gz in (pose0.gz - 5..=pose0.gz + 1).rev() {
-            let row: Vec<String> = (pose0.gx - 4..=pose0.gx + 4).map(|gx| match world.grid.cell(gx, gz) { hacr_sim::Cell::Obstacle { height } => format!("{height:4.2}"), _ => "   .".into() }).collect();
-            eprintln!("DEBUG z={gz:3} {}", row.join(" "));
-        }
-    }
+    // At an interaction: which object the replay would aim at, and whether it is visible.
+    let aim = next.filter(|s| s.action.is_interaction()).and_then(|s| {
+        let class = hacr_types::ObjectClass::from_object_id(s.target_id()?).ok()?;
+        let point = s.point?;
+        Some(
+            match hacr_sim::object_at_point(&world, class, s.action, point) {
+                None => format!("no {} in view", class.name()),
+                Some(h) => match hacr_sim::why_hidden(&world, h) {
+                    None => format!("aims at {} (visible)", world.object(h).id),
+                    Some(why) => format!("aims at {}, not visible: {why}", world.object(h).id),
+                },
+            },
+        )
+    });
     let pose = world.agent.pose;
     let seen: std::collections::BTreeSet<String> = frame
         .instance
@@ -175,7 +176,7 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         .map(|&id| world.objects[id as usize - 1].class.name().to_string())
         .collect();
     eprintln!(
-        "{} step {}: agent at ({}, {}) facing {} looking {}; next: {}; failed so far: {}; in view: {}",
+        "{} step {}: agent at ({}, {}) facing {} looking {}; next: {}{}; failed so far: {}; in view: {}",
         t.key,
         args.step,
         pose.gx,
@@ -187,6 +188,7 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
             s.action.alfred_name(),
             s.target_id().unwrap_or("")
         )),
+        aim.map_or(String::new(), |a| format!(" ({a})")),
         replay.failures.len(),
         seen.into_iter().collect::<Vec<_>>().join(", ")
     );

@@ -9,8 +9,9 @@
 //! seven task types ([`goal_progress`]), the episode metrics ([`Metrics`]), panoramic views
 //! ([`panorama`]), seeded rooms of ALFRED's four room types ([`generate_room`]), tasks and the
 //! expert planner ([`procedural_episode`], [`run_expert`]), traj_data export
-//! ([`export_episode`]), and the `Environment` trait of hacr-types ([`SimEnvironment`]). Not
-//! built yet: ALFRED replica scenes.
+//! ([`export_episode`]), the `Environment` trait of hacr-types ([`SimEnvironment`]), and ALFRED
+//! replica scenes rebuilt from trajectory files ([`floor_plans`], [`replica_world`]) with the
+//! recorded experts replayed in them ([`replay`]).
 //!
 //! ```
 //! use hacr_sim::{Grid, World};
@@ -60,16 +61,18 @@ pub use goals::{goal_progress, GoalProgress};
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
-pub use render::{panorama, panorama_poses, render, render_instances, Frame, Palette, NO_INSTANCE};
-pub use replay::{object_at_point, replay, replay_prefix, Replay, ReplayFailure};
+pub use render::{
+    panorama, panorama_poses, render, render_instances, render_sight, Frame, Palette, NO_INSTANCE,
+};
+pub use replay::{
+    object_at_point, replay, replay_prefix, Replay, ReplayFailure, POINT_TOLERANCE_PX,
+};
 pub use replica::{
     camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,
     CameraCheck, FixedBox, FloorPlan,
 };
 pub use rules::Failure;
-pub use visibility::{
-    camera_axes, in_sight, is_visible, line_of_sight, project, why_hidden, Hidden,
-};
+pub use visibility::{camera_axes, in_sight, is_visible, project, why_hidden, Hidden};
 pub use world::{
     Agent, Cell, Grid, ObjectHandle, ObjectState, SimObject, World, CAMERA_HEIGHT, FIELD_OF_VIEW,
     HORIZON_RANGE, VISIBILITY_DISTANCE, WALL_HEIGHT,

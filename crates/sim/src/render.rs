@@ -195,7 +195,12 @@ fn face_uv(axis: usize, corners: &[[f64; 3]]) -> Vec<[f32; 2]> {
 }
 
 /// Every face the camera could see, for a world and a floor plan palette.
-fn scene_faces(world: &World, palette: &Palette, camera: [f64; 3]) -> Vec<Face> {
+fn scene_faces(
+    world: &World,
+    palette: &Palette,
+    camera: [f64; 3],
+    skip: Option<ObjectHandle>,
+) -> Vec<Face> {
     let mut faces = Vec::new();
     let g = &world.grid;
     let half = 0.125;
@@ -294,6 +299,9 @@ fn scene_faces(world: &World, palette: &Palette, camera: [f64; 3]) -> Vec<Face> 
         }
     }
     for handle in world.handles() {
+        if Some(handle) == skip {
+            continue;
+        }
         let o = world.object(handle);
         let open_front = o.class.props().openable && o.state.open;
         let material = class_material(world, handle);
@@ -305,6 +313,10 @@ fn scene_faces(world: &World, palette: &Palette, camera: [f64; 3]) -> Vec<Face> 
                 continue;
             }
             if facing && open_front && axis != 1 {
+                continue;
+            }
+            // Bins have no lid: their contents show from above.
+            if axis == 1 && sign > 0.0 && open_top(o.class) {
                 continue;
             }
             faces.push(Face {
@@ -319,19 +331,45 @@ fn scene_faces(world: &World, palette: &Palette, camera: [f64; 3]) -> Vec<Face> 
     faces
 }
 
+/// Containers drawn without a top face, so what they hold shows from above. (Basins keep theirs:
+/// a replica basin sits in its counter's box, whose top would show through.)
+pub(crate) fn open_top(class: hacr_types::ObjectClass) -> bool {
+    matches!(class.name(), "GarbageCan" | "LaundryHamper")
+}
+
 /// Renders the view from `pose` (the agent's body height and the world's objects) at `size`
 /// pixels square, with the floor plan's `palette`.
 pub fn render(world: &World, pose: Pose, size: usize, palette: &Palette) -> Frame {
-    rasterize(world, pose, size, palette, true)
+    rasterize(world, pose, size, palette, true, None)
 }
 
 /// Like [`render`] but only depth and instance ids (the RGB stays black): what the mask rule and
 /// the visibility check need, at a fraction of the cost.
 pub fn render_instances(world: &World, pose: Pose, size: usize) -> Frame {
-    rasterize(world, pose, size, &Palette::for_scene(0), false)
+    rasterize(world, pose, size, &Palette::for_scene(0), false, None)
 }
 
-fn rasterize(world: &World, pose: Pose, size: usize, palette: &Palette, shading: bool) -> Frame {
+/// Like [`render_instances`] but without the held object: what visibility sees. AI2-THOR's
+/// visibility rays pass through the object in hand, so it hides nothing it covers on screen.
+pub fn render_sight(world: &World, pose: Pose, size: usize) -> Frame {
+    rasterize(
+        world,
+        pose,
+        size,
+        &Palette::for_scene(0),
+        false,
+        world.agent.held,
+    )
+}
+
+fn rasterize(
+    world: &World,
+    pose: Pose,
+    size: usize,
+    palette: &Palette,
+    shading: bool,
+    skip: Option<ObjectHandle>,
+) -> Frame {
     let mut agent = world.agent;
     agent.pose = pose;
     let camera = agent.camera();
@@ -346,7 +384,7 @@ fn rasterize(world: &World, pose: Pose, size: usize, palette: &Palette, shading:
     let near = 0.02;
     // Objects were listed last: drawing them first lets the depth test skip the walls and
     // floor behind them before any shading.
-    for face in scene_faces(world, palette, camera).into_iter().rev() {
+    for face in scene_faces(world, palette, camera, skip).into_iter().rev() {
         // Camera space (right, up, forward) with texture coordinates, clipped at the near plane.
         let verts: Vec<([f64; 3], [f32; 2])> = face
             .corners

@@ -2,18 +2,21 @@
 //!
 //! Navigation actions run as recorded. An interaction aims at the object of the recorded class
 //! (the receptacle's for PutObject) whose rendered instance lies under the recorded `point`, or
-//! failing that the one with a pixel nearest to it; the action then runs on that object by id.
+//! failing that the one with a pixel nearest to it (see [`object_at_point`] for ties between
+//! neighbouring instances); the action then runs on that object by id.
 //! A failed step is recorded with its reason and the replay goes on, so one miss can cost later
 //! steps too. At the end the task's goal conditions are judged.
+
+use std::collections::BTreeMap;
 
 use hacr_alfred::Trajectory;
 use hacr_types::{Action, LowAction, ObjectClass, FRAME_SIZE};
 
 use crate::goals::{goal_progress, GoalProgress};
-use crate::render::render_instances;
+use crate::render::render_sight;
+use crate::replica::{replica_world, FloorPlan};
 use crate::rules::Failure;
 use crate::visibility::why_hidden;
-use crate::replica::{replica_world, FloorPlan};
 use crate::world::{ObjectHandle, World};
 
 /// One step of a replay that did not do what the expert's did.
@@ -47,12 +50,25 @@ impl Replay {
     }
 }
 
-/// The object of `class` under `point` in the instance frame at the agent's pose, else the one
-/// with a pixel nearest to it; the held object is never chosen.
-pub fn object_at_point(world: &World, class: ObjectClass, point: [i32; 2]) -> Option<ObjectHandle> {
-    let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
+/// How close to the recorded point, in pixels, an instance must come to be a candidate target
+/// when several of the recorded class show there.
+pub const POINT_TOLERANCE_PX: i64 = 10;
+
+/// The object of `class` that `action` aims at through `point`, in the instance frame at the
+/// agent's pose: of the instances of the class with a pixel within [`POINT_TOLERANCE_PX`] of the
+/// point, one in a state the action can work on (closed for OpenObject, open for CloseObject,
+/// an open receptacle for PutObject, ...), nearest first; failing that the nearest instance in
+/// the frame. The held object is never chosen. Replica furniture is estimated, so neighbouring
+/// doors and drawers of one class can overlap by a few pixels where ALFRED's do not.
+pub fn object_at_point(
+    world: &World,
+    class: ObjectClass,
+    action: LowAction,
+    point: [i32; 2],
+) -> Option<ObjectHandle> {
+    let frame = render_sight(world, world.agent.pose, FRAME_SIZE);
     let (px, py) = (i64::from(point[0]), i64::from(point[1]));
-    let mut best: Option<(i64, ObjectHandle)> = None;
+    let mut nearest: BTreeMap<ObjectHandle, i64> = BTreeMap::new();
     for row in 0..FRAME_SIZE {
         for col in 0..FRAME_SIZE {
             let Some(h) = frame.object_at(row, col) else {
@@ -62,12 +78,36 @@ pub fn object_at_point(world: &World, class: ObjectClass, point: [i32; 2]) -> Op
                 continue;
             }
             let d = (col as i64 - px).pow(2) + (row as i64 - py).pow(2);
-            if best.is_none_or(|(b, _)| d < b) {
-                best = Some((d, h));
-            }
+            let e = nearest.entry(h).or_insert(d);
+            *e = (*e).min(d);
         }
     }
-    best.map(|(_, h)| h)
+    let by_distance = |a: &(&ObjectHandle, &i64), b: &(&ObjectHandle, &i64)| a.1.cmp(b.1);
+    let close = nearest
+        .iter()
+        .filter(|(_, &d)| d <= POINT_TOLERANCE_PX.pow(2))
+        .filter(|(&h, _)| workable(world, h, action))
+        .min_by(by_distance);
+    close
+        .or_else(|| nearest.iter().min_by(by_distance))
+        .map(|(&h, _)| h)
+}
+
+/// Whether `action` can work on `h` as far as its own state goes.
+fn workable(world: &World, h: ObjectHandle, action: LowAction) -> bool {
+    let o = world.object(h);
+    let closed_inside = world.ancestors(h).iter().any(|&a| {
+        let a = world.object(a);
+        a.class.props().openable && !a.state.open
+    });
+    match action {
+        LowAction::Open => !o.state.open,
+        LowAction::Close => o.state.open,
+        LowAction::Put => !o.class.props().openable || o.state.open,
+        LowAction::ToggleOn => !o.state.on,
+        LowAction::ToggleOff => o.state.on,
+        _ => !closed_inside,
+    }
 }
 
 /// Replays `t` in its replica world built from `plan`, returning the outcome and the final
@@ -100,7 +140,8 @@ pub fn replay_prefix(plan: &FloorPlan, t: &Trajectory, steps: usize) -> (Replay,
         }
         out.interactions += 1;
         let Some(id) = step.target_id() else {
-            out.failures.push(fail("the recorded step names no object".into()));
+            out.failures
+                .push(fail("the recorded step names no object".into()));
             continue;
         };
         let class = match ObjectClass::from_object_id(id) {
@@ -115,10 +156,11 @@ pub fn replay_prefix(plan: &FloorPlan, t: &Trajectory, steps: usize) -> (Replay,
                 .map(|[x1, y1, x2, y2]| [(x1 + x2) / 2, (y1 + y2) / 2])
         });
         let Some(point) = point else {
-            out.failures.push(fail("the recorded step has no point or bbox".into()));
+            out.failures
+                .push(fail("the recorded step has no point or bbox".into()));
             continue;
         };
-        let Some(target) = object_at_point(&world, class, point) else {
+        let Some(target) = object_at_point(&world, class, step.action, point) else {
             out.failures
                 .push(fail(format!("no {} in view", class.name())));
             continue;

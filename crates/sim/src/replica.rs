@@ -1,9 +1,24 @@
-//! ALFRED's own episodes in the simulator (issue 4, first part): floor plans rebuilt from the
-//! trajectory files, episode worlds in them, and the camera model checked against the recorded
-//! interaction points. Expert replay in these worlds is not built yet.
+//! ALFRED's own episodes in the simulator: floor plans rebuilt from the trajectory files alone,
+//! episode worlds in them, and the camera model checked against the recorded interaction points.
 //!
-//! `floor_plans` gathers, per floor plan, every cell an expert stood on and every fixed object a
-//! plan acts on; `replica_world` builds one episode's world from that and its own object poses.
+//! `floor_plans` reads every trajectory of a root (all splits) once and gathers per floor plan:
+//! - free cells: every cell an expert stood on (`init_action`, then the navigation actions);
+//! - fixed objects: every non-movable objectId a plan acts on, at the position its id encodes,
+//!   with a box estimated from the recorded interaction `bbox`es back-projected at the id's depth
+//!   (the union of what the sightings span, bounded by four times the class table
+//!   [`fixed_half_size`]; the table alone where no bbox was recorded);
+//! - lines of sight: for every recorded interaction, the line from the camera to the recorded
+//!   `point` at the target's depth. Each line lowers the "ceiling" of the cells it crosses and
+//!   cuts every other fixed box it passes through, so no estimated wall or box hides what an
+//!   expert was seen to aim at.
+//!
+//! `replica_world` builds one episode: the grid spans every known cell; a non-free cell under an
+//! object is furniture whose top is just below the lowest object over it (its ring of
+//! neighbours too), under a ceiling where a line of sight crossed it, else a 2.5 m wall; the
+//! fixed boxes; the episode's movables from `scene.object_poses` (several instances of a class
+//! are several objects), each in the receptacle holding it (see `holder`); lamp states from
+//! `object_toggles`; `dirty_and_empty`; laptops and boxes open. No fixed box may cut into a
+//! movable (see `fit_fixed_to_movables`).
 //!
 //! `camera_check` replays each trajectory's start pose (`init_action`) and navigation actions,
 //! and for every pickup of an object that has not moved yet projects the object's position
@@ -16,10 +31,9 @@ use hacr_alfred::{InitPose, Trajectory};
 use hacr_types::{LowAction, ObjectClass, Pose, FRAME_SIZE};
 
 use crate::procedural::movable_half_size;
+use crate::render::open_top;
 use crate::visibility::{camera_axes, project};
-use crate::world::{
-    Cell, Grid, ObjectHandle, World, CAMERA_HEIGHT, FIELD_OF_VIEW, WALL_HEIGHT,
-};
+use crate::world::{Cell, Grid, ObjectHandle, World, CAMERA_HEIGHT, FIELD_OF_VIEW, WALL_HEIGHT};
 
 /// The start pose of an ALFRED trajectory on the 0.25 m grid, and the body height.
 pub fn start_pose(init: &InitPose) -> (Pose, f64) {
@@ -164,6 +178,9 @@ struct Sighting {
     across: (f64, f64),
     /// Lowest and highest height the bbox spans.
     height: (f64, f64),
+    /// Whether the bbox touches the frame's top or bottom edge (the object goes on beyond).
+    clipped_top: bool,
+    clipped_bottom: bool,
 }
 
 fn sighting(pose: Pose, body_y: f64, at: [f64; 3], bbox: [i32; 4]) -> Option<Sighting> {
@@ -192,6 +209,8 @@ fn sighting(pose: Pose, body_y: f64, at: [f64; 3], bbox: [i32; 4]) -> Option<Sig
         axis,
         across: (a[axis].min(b[axis]), a[axis].max(b[axis])),
         height: (a[1].min(b[1]), a[1].max(b[1])),
+        clipped_top: y1 <= 0.0,
+        clipped_bottom: y2 >= size - 1.0,
     })
 }
 
@@ -226,7 +245,8 @@ fn clear_sight(
     let start = Grid::cell_of(camera[0], camera[2]);
     let end = Grid::cell_of(target[0], target[2]);
     let length = ((target[0] - camera[0]).powi(2) + (target[2] - camera[2]).powi(2)).sqrt();
-    let steps = (length / 0.05).ceil().max(1.0) as usize;
+    // Centimetre steps, so each cell's ceiling is the line's lowest point over it.
+    let steps = (length / 0.01).ceil().max(1.0) as usize;
     for k in 1..steps {
         let f = k as f64 / steps as f64;
         let p: [f64; 3] = std::array::from_fn(|i| camera[i] + f * (target[i] - camera[i]));
@@ -235,7 +255,7 @@ fn clear_sight(
             continue;
         }
         let e = ceilings.entry(cell).or_insert(WALL_HEIGHT);
-        *e = e.min((p[1] - 0.02).max(0.0));
+        *e = e.min((p[1] - 0.03).max(0.0));
     }
     Some((camera, target))
 }
@@ -313,18 +333,25 @@ pub fn floor_plans<'a>(
                 pose = pose.after(step.action);
                 plan.free.insert((pose.gx, pose.gz));
             }
-            if let (LowAction::Pickup, Some(id), Some(point)) =
-                (step.action, step.object_id.as_deref(), step.point)
-            {
-                if !moved.contains(&id) {
+            let movable = |id: &str| {
+                id.split('|').count() == 4
+                    && ObjectClass::from_object_id(id).is_ok_and(|c| c.props().pickupable)
+            };
+            if let (Some(id), Some(point)) = (step.target_id(), step.point) {
+                if movable(id) && !moved.contains(&id) {
                     if let Some(at) = object_position(t, id) {
                         if let Some((from, to)) =
                             clear_sight(&mut plan.ceilings, pose, body_y, at, point)
                         {
-                            lines.entry(scene).or_default().push((from, to, id.to_string()));
+                            lines
+                                .entry(scene)
+                                .or_default()
+                                .push((from, to, id.to_string()));
                         }
                     }
                 }
+            }
+            if let (LowAction::Pickup, Some(id)) = (step.action, step.object_id.as_deref()) {
                 moved.push(id);
             }
             for id in [&step.object_id, &step.receptacle_id].into_iter().flatten() {
@@ -358,16 +385,25 @@ pub fn floor_plans<'a>(
     }
     for ((scene, id), at) in positions {
         let class = id.split('|').next().unwrap_or("");
-        let seen = sightings.get(&(scene, id.clone())).map_or(&[][..], Vec::as_slice);
+        let seen = sightings
+            .get(&(scene, id.clone()))
+            .map_or(&[][..], Vec::as_slice);
         let fixed = estimate_box(class, at, seen);
-        plans.get_mut(&scene).expect("plan exists").fixed.insert(id, fixed);
+        plans
+            .get_mut(&scene)
+            .expect("plan exists")
+            .fixed
+            .insert(id, fixed);
     }
     // No estimated box may block a line of sight the recorded experts had; each line stops
     // 10 cm short of its target, whose depth is only known to the id's position.
     for (scene, lines) in &lines {
         let plan = plans.get_mut(scene).expect("plan exists");
         for (from, to, target) in lines {
-            let length = (0..3).map(|i| (to[i] - from[i]).powi(2)).sum::<f64>().sqrt();
+            let length = (0..3)
+                .map(|i| (to[i] - from[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
             if length < 0.2 {
                 continue;
             }
@@ -397,11 +433,24 @@ fn estimate_box(class: &str, at: [f64; 3], seen: &[Sighting]) -> FixedBox {
         lo[1] = lo[1].min(s.height.0);
         hi[1] = hi[1].max(s.height.1);
     }
+    // An object cut off by the frame's top or bottom edge is at least as tall as the table says.
+    if lo[1] < hi[1] {
+        if seen.iter().any(|s| s.clipped_top) {
+            hi[1] = hi[1].max(lo[1] + 2.0 * table[1]);
+        }
+        if seen.iter().any(|s| s.clipped_bottom) {
+            lo[1] = lo[1].min(hi[1] - 2.0 * table[1]);
+        }
+    }
     let mut centre = at;
     let mut half = table;
     for i in 0..3 {
         if lo[i] < hi[i] {
-            let (l, h) = if i == 1 { (lo[i].max(0.0), hi[i]) } else { (lo[i], hi[i]) };
+            let (l, h) = if i == 1 {
+                (lo[i].max(0.0), hi[i])
+            } else {
+                (lo[i], hi[i])
+            };
             let limit = 4.0 * table[i];
             let (l, h) = if h - l > 2.0 * limit {
                 // Too wide to trust: keep the part nearest the id's position.
@@ -429,7 +478,7 @@ pub fn fixed_half_size(class: &str) -> [f64; 3] {
         "SideTable" | "CoffeeTable" | "Ottoman" | "Shelf" => [0.25, 0.05, 0.25],
         "Bed" | "Sofa" => [0.5, 0.1, 0.4],
         "ArmChair" | "Toilet" => [0.25, 0.1, 0.25],
-        "Fridge" => [0.3, 0.5, 0.3],
+        "Fridge" => [0.3, 0.9, 0.3],
         "Cabinet" | "Drawer" | "Safe" => [0.2, 0.15, 0.2],
         "Microwave" | "CoffeeMachine" => [0.2, 0.15, 0.15],
         "SinkBasin" | "BathtubBasin" | "StoveBurner" => [0.2, 0.04, 0.2],
@@ -492,7 +541,12 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         }
     }
     // The grid covers every cell the data says anything about, and a ring of wall around.
-    let known = || plan.free.iter().chain(grown.keys()).chain(plan.ceilings.keys());
+    let known = || {
+        plan.free
+            .iter()
+            .chain(grown.keys())
+            .chain(plan.ceilings.keys())
+    };
     let min_x = known().map(|c| c.0).min().unwrap_or(0) - 1;
     let max_x = known().map(|c| c.0).max().unwrap_or(0) + 1;
     let min_z = known().map(|c| c.1).min().unwrap_or(0) - 1;
@@ -538,7 +592,10 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         };
         let p = pose.position;
         let id = format!("{class_name}|{:+06.2}|{:+06.2}|{:+06.2}", p[0], p[1], p[2]);
-        let h = world.add_object(id, class, p, movable_half_size(class_name));
+        let half = movable_half_size(class_name);
+        // Some classes' recorded position is their base; none sinks into the floor.
+        let p = [p[0], p[1].max(half[1]), p[2]];
+        let h = world.add_object(id, class, p, half);
         // AI2-THOR's laptops and boxes start open: the experts only ever close them.
         if class_name == "Laptop" || class_name == "Box" {
             world.object_mut(h).state.open = true;
@@ -614,8 +671,8 @@ fn holder(
 }
 
 /// Fixed boxes are estimates and movable positions are recorded, so no fixed box may cut into a
-/// movable object (other than one an openable receptacle holds: a closed fridge hides its
-/// contents by the rules, not by geometry). A fixed box cutting into a movable loses its part
+/// movable object (other than one an openable receptacle holds, as a closed fridge hides its
+/// contents by the rules, not by geometry, or one an open-topped bin or basin holds). A fixed box cutting into a movable loses its part
 /// above the movable's bottom, as the movable rests on it, except when the movable lies in a
 /// closed box below the fixed one's centre (a plate in a cabinet under a counter): then it loses
 /// its part below the movable's top. It keeps at least 2 cm.
@@ -625,9 +682,10 @@ fn fit_fixed_to_movables(world: &mut World) {
         .into_iter()
         .partition(|&h| !world.object(h).class.props().pickupable);
     for f in fixed {
-        let openable = world.object(f).class.props().openable;
+        let class = world.object(f).class;
+        let keeps_contents = class.props().openable || open_top(class);
         for &m in &movable {
-            if openable && world.ancestors(m).contains(&f) {
+            if keeps_contents && world.ancestors(m).contains(&f) {
                 continue;
             }
             let (fo, mo) = (world.object(f), world.object(m));

@@ -4,17 +4,16 @@
 //! openable receptacle, the nearest point of its box is within 1.5 m of the agent's body (the
 //! vertical from the floor to the camera, as AI2-THOR's capsule test measures it), and at least
 //! one of 27 sample points (its centre, and the corners, edge and face centres of its box pulled
-//! a fifth of the way in) projects inside the 60-degree square frame with a clear line of sight (no obstacle cell between
-//! the camera and the point rises above the line; the point's own cell and the camera's cell never
-//! block). [`is_visible`]: in sight, and at least one pixel of the object shows in the 300 x 300
-//! instance frame, so other objects (the one in hand included) occlude it as they do on screen,
-//! and whatever is visible can be aimed at with a mask.
+//! a fifth of the way in) projects inside the 60-degree square frame. [`is_visible`]: in sight,
+//! and at least one pixel of the object shows in the 300 x 300 instance frame drawn without the
+//! object in hand, so walls, furniture and other objects occlude it exactly as they do on screen
+//! (AI2-THOR's visibility rays pass through the held object).
 
 use hacr_types::{Pose, FRAME_SIZE};
 
-use crate::render::render_instances;
+use crate::render::render_sight;
 
-use crate::world::{Cell, Grid, ObjectHandle, World, FIELD_OF_VIEW, VISIBILITY_DISTANCE};
+use crate::world::{ObjectHandle, World, FIELD_OF_VIEW, VISIBILITY_DISTANCE};
 
 /// Camera axes for a yaw and pitch (alfred-facts.md §1): forward, right and up.
 pub fn camera_axes(pose: Pose) -> [[f64; 3]; 3] {
@@ -70,33 +69,6 @@ fn reach_distance(camera: [f64; 3], centre: [f64; 3], half: [f64; 3]) -> f64 {
     (gap(0).powi(2) + gap(2).powi(2) + above.powi(2)).sqrt()
 }
 
-/// Whether the segment from `from` to `to` passes over no obstacle cell taller than the segment
-/// at that cell, ignoring the end cells.
-pub fn line_of_sight(grid: &Grid, from: [f64; 3], to: [f64; 3]) -> bool {
-    let start = Grid::cell_of(from[0], from[2]);
-    let end = Grid::cell_of(to[0], to[2]);
-    let length = ((to[0] - from[0]).powi(2) + (to[2] - from[2]).powi(2)).sqrt();
-    let steps = (length / 0.05).ceil().max(1.0) as usize;
-    for s in 1..steps {
-        let t = s as f64 / steps as f64;
-        let p = [
-            from[0] + t * (to[0] - from[0]),
-            from[1] + t * (to[1] - from[1]),
-            from[2] + t * (to[2] - from[2]),
-        ];
-        let cell = Grid::cell_of(p[0], p[2]);
-        if cell == start || cell == end {
-            continue;
-        }
-        if let Cell::Obstacle { height } = grid.cell(cell.0, cell.1) {
-            if p[1] < height {
-                return false;
-            }
-        }
-    }
-    true
-}
-
 /// ALFRED's `visible` for one object: in sight and on screen (see the module documentation).
 pub fn is_visible(world: &World, handle: ObjectHandle) -> bool {
     why_hidden(world, handle).is_none()
@@ -134,7 +106,7 @@ pub fn why_hidden(world: &World, handle: ObjectHandle) -> Option<Hidden> {
     if let Some(h) = sight_problem(world, handle) {
         return Some(h);
     }
-    let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
+    let frame = render_sight(world, world.agent.pose, FRAME_SIZE);
     let want = handle.index() as u32 + 1;
     (!frame.instance.contains(&want)).then_some(Hidden::Covered)
 }
@@ -176,9 +148,8 @@ fn sight_problem(world: &World, handle: ObjectHandle) -> Option<Hidden> {
         }
     }
     let seen = samples.into_iter().any(|p| {
-        let in_frame = project(camera, pose, p, 1.0)
-            .is_some_and(|(c, r)| (0.0..=1.0).contains(&c) && (0.0..=1.0).contains(&r));
-        in_frame && line_of_sight(&world.grid, camera, p)
+        project(camera, pose, p, 1.0)
+            .is_some_and(|(c, r)| (0.0..=1.0).contains(&c) && (0.0..=1.0).contains(&r))
     });
     (!seen).then_some(Hidden::OutOfSight)
 }

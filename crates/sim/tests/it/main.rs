@@ -8,4 +8,5 @@ mod invariants;
 mod metrics;
 mod procedural;
 mod render;
+mod replay;
 mod rules;

@@ -1,0 +1,167 @@
+//! Replica scenes rebuilt from trajectory files, and the recorded experts replayed in them.
+
+use hacr_alfred::{AlfredRoot, LoadOptions, Trajectory};
+use hacr_sim::ObjectHandle;
+use hacr_sim::{
+    export_episode, floor_plans, procedural_episode, replay, run_expert, write_episodes,
+    ExportedEpisode, ProceduralEpisode, RoomType, Subgoal, Target, Task,
+};
+use hacr_types::{PddlParams, TaskType};
+
+use crate::fixtures::kitchen;
+
+/// A pick-and-place task in the hand-built kitchen: `object` into `receptacle`.
+fn place_task(world: &hacr_sim::World, object: ObjectHandle, receptacle: ObjectHandle) -> Task {
+    let name = |h: ObjectHandle| world.object(h).class.name().to_string();
+    Task {
+        task_type: TaskType::PickAndPlaceSimple,
+        params: PddlParams {
+            object_target: Some(name(object)),
+            parent_target: Some(name(receptacle)),
+            ..PddlParams::default()
+        },
+        plan: vec![
+            Subgoal::Goto(Target::Object(object)),
+            Subgoal::Pickup(Target::Object(object)),
+            Subgoal::Goto(Target::Object(receptacle)),
+            Subgoal::Put(Target::Object(receptacle)),
+        ],
+    }
+}
+
+/// The expert's episode of `task` in the hand-built kitchen, exported as episode `index` of
+/// floor plan 7 (every episode of this fixture shares it).
+fn kitchen_episode(index: usize, task: impl Fn(&hacr_sim::World) -> Task) -> ExportedEpisode {
+    let (world, _) = kitchen();
+    let task = task(&world);
+    let episode = ProceduralEpisode {
+        room: RoomType::Kitchen,
+        room_seed: 0,
+        world: world.clone(),
+        task,
+    };
+    let mut played = world;
+    let t = run_expert(&mut played, &episode.task).unwrap();
+    assert!(t.success, "the fixture's expert solves its task");
+    let mut exported = export_episode(&episode, &t, 0, index, 1);
+    exported.json["scene"]["scene_num"] = 7.into();
+    exported.json["scene"]["floor_plan"] = "FloorPlan7".into();
+    exported
+}
+
+/// Loads the train split of an ALFRED root holding `episodes`.
+fn load(episodes: &[ExportedEpisode]) -> (tempfile::TempDir, Vec<Trajectory>) {
+    let dir = tempfile::tempdir().unwrap();
+    write_episodes(dir.path(), episodes).unwrap();
+    let root = AlfredRoot::open(dir.path()).unwrap();
+    let train = root
+        .load_split("train", LoadOptions { strict: true })
+        .unwrap();
+    (dir, train.trajectories)
+}
+
+#[test]
+fn a_hand_built_floor_plan_is_rebuilt_and_its_experts_replay() {
+    let (_, k) = kitchen();
+    let apple_to_basin = kitchen_episode(0, |w| place_task(w, k.apple, k.basin));
+    let mug_to_fridge = kitchen_episode(1, |w| place_task(w, k.mug, k.fridge));
+    // The third episode's file says the expert picked up an egg where the apple is: the kitchen
+    // has no egg, so its replay must fail at that step.
+    let mut egg = kitchen_episode(2, |w| place_task(w, k.apple, k.basin));
+    let low = egg.json["plan"]["low_actions"].as_array_mut().unwrap();
+    let pickup = low
+        .iter()
+        .position(|a| a["api_action"]["action"] == "PickupObject")
+        .unwrap();
+    let id = low[pickup]["api_action"]["objectId"].as_str().unwrap();
+    let egg_id = id.replacen("Apple", "Egg", 1);
+    low[pickup]["api_action"]["objectId"] = egg_id.into();
+
+    let (_dir, trajectories) = load(&[apple_to_basin, mug_to_fridge, egg]);
+    assert_eq!(trajectories.len(), 3);
+    let plans = floor_plans(&trajectories);
+    assert_eq!(plans.len(), 1, "the three episodes share one floor plan");
+    let plan = &plans[&7];
+    let (world, _) = kitchen();
+    // Every fixed object a plan acted on is rebuilt at its id's position, with a box whose
+    // sightings come from the recorded bboxes; the start cell is free.
+    for class in ["SinkBasin", "Fridge"] {
+        let (id, b) = plan
+            .fixed
+            .iter()
+            .find(|(id, _)| id.starts_with(class))
+            .unwrap_or_else(|| panic!("{class} was not rebuilt"));
+        let original = world.objects.iter().find(|o| &o.id == id).unwrap();
+        assert_eq!(
+            b.id_position,
+            original.position.map(|v| (v * 100.0).round() / 100.0)
+        );
+        assert!(b.sightings > 0, "{id} has no sighting");
+    }
+    assert!(plan
+        .free
+        .contains(&(world.agent.pose.gx, world.agent.pose.gz)));
+
+    let by_index = |i: usize| {
+        trajectories
+            .iter()
+            .find(|t| t.task_id.ends_with(&format!("_{i:06}")))
+            .unwrap()
+    };
+    for t in [by_index(0), by_index(1)] {
+        let (r, end) = replay(plan, t);
+        assert!(r.failures.is_empty(), "{}: {:?}", t.key, r.failures);
+        assert_eq!(r.hits, r.interactions);
+        assert!(r.goal_satisfied(), "{}", t.key);
+        end.check_invariants().unwrap();
+    }
+    let (r, _) = replay(plan, by_index(2));
+    assert_eq!(r.failures[0].step, pickup);
+    assert_eq!(r.failures[0].reason, "no Egg in view");
+    assert!(!r.goal_satisfied());
+    // The put that follows finds the basin but has nothing to put.
+    assert!(r.failures.iter().any(|f| f.reason == "the hand is empty"));
+}
+
+/// The replica knows a procedural room only through its files, as it knows ALFRED's: the floors
+/// are the expert's cells, the furniture boxes come from bboxes. These bounds (75% of goals, 85%
+/// of interactions; 11 of 13 and 83 of 95 when written) guard the reconstruction against getting
+/// worse; they are below the ALFRED replay's own figures because a single episode per room
+/// shows little of it.
+#[test]
+fn exported_procedural_experts_replay_in_scenes_rebuilt_from_their_files() {
+    let mut exported = Vec::new();
+    for index in 0..14 {
+        let episode = procedural_episode(21, index).unwrap();
+        let mut world = episode.world.clone();
+        let Ok(t) = run_expert(&mut world, &episode.task) else {
+            continue;
+        };
+        if t.success {
+            exported.push(export_episode(&episode, &t, 21, index, 1));
+        }
+    }
+    let (_dir, trajectories) = load(&exported);
+    assert!(trajectories.len() >= 10);
+    let plans = floor_plans(&trajectories);
+    let (mut satisfied, mut hits, mut interactions) = (0, 0, 0);
+    let mut failures = Vec::new();
+    for t in &trajectories {
+        let (r, _) = replay(&plans[&t.scene.scene_num], t);
+        if !r.goal_satisfied() {
+            failures.push((t.key.clone(), r.failures.clone()));
+        }
+        satisfied += usize::from(r.goal_satisfied());
+        hits += r.hits;
+        interactions += r.interactions;
+    }
+    let n = trajectories.len();
+    assert!(
+        satisfied * 4 >= n * 3,
+        "{satisfied} of {n} replays meet their goals: {failures:#?}"
+    );
+    assert!(
+        hits * 100 >= interactions * 85,
+        "{hits} of {interactions} interactions found their target"
+    );
+}
