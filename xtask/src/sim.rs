@@ -78,12 +78,6 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
     let world = &room.world;
     let frame = render(world, world.agent.pose, args.size, &world.palette());
     write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
-    let seen: std::collections::BTreeSet<String> = frame
-        .instance
-        .iter()
-        .filter(|&&id| id != hacr_sim::NO_INSTANCE)
-        .map(|&id| world.objects[id as usize - 1].class.name().to_string())
-        .collect();
     let pose = world.agent.pose;
     eprintln!(
         "{:?} seed {}: {} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
@@ -94,11 +88,27 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
         pose.gz,
         pose.rotation,
         pose.horizon,
-        seen.into_iter().collect::<Vec<_>>().join(", ")
+        in_view(world, &frame)
     );
+    write_extras(&args, world, &frame)
+}
+
+/// The classes with a pixel in `frame`, in order, comma-separated.
+fn in_view(world: &hacr_sim::World, frame: &Frame) -> String {
+    let seen: std::collections::BTreeSet<&str> = frame
+        .instance
+        .iter()
+        .filter(|&&id| id != hacr_sim::NO_INSTANCE)
+        .map(|&id| world.objects[id as usize - 1].class.name())
+        .collect();
+    seen.into_iter().collect::<Vec<_>>().join(", ")
+}
+
+/// The instance and panorama PNGs that `--instances` and `--panorama` ask for.
+fn write_extras(args: &RenderArgs, world: &hacr_sim::World, frame: &Frame) -> anyhow::Result<()> {
     if args.instances {
         let path = sibling(&args.out, "instances");
-        write_png(&path, &[&frame], |f, i| false_colour(f.instance[i]))?;
+        write_png(&path, &[frame], |f, i| false_colour(f.instance[i]))?;
     }
     if args.panorama {
         let views = panorama(world, args.size);
@@ -169,12 +179,6 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         )
     });
     let pose = world.agent.pose;
-    let seen: std::collections::BTreeSet<String> = frame
-        .instance
-        .iter()
-        .filter(|&&id| id != hacr_sim::NO_INSTANCE)
-        .map(|&id| world.objects[id as usize - 1].class.name().to_string())
-        .collect();
     eprintln!(
         "{} step {}: agent at ({}, {}) facing {} looking {}; next: {}{}; failed so far: {}; in view: {}",
         t.key,
@@ -190,19 +194,9 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         )),
         aim.map_or(String::new(), |a| format!(" ({a})")),
         replay.failures.len(),
-        seen.into_iter().collect::<Vec<_>>().join(", ")
+        in_view(&world, &frame)
     );
-    if args.instances {
-        write_png(&sibling(&args.out, "instances"), &[&frame], |f, i| {
-            false_colour(f.instance[i])
-        })?;
-    }
-    if args.panorama {
-        let views = panorama(&world, args.size);
-        let refs: Vec<&Frame> = views.iter().collect();
-        write_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
-    }
-    Ok(())
+    write_extras(args, &world, &frame)
 }
 
 /// `dir/stem-suffix.png` beside `path`.
