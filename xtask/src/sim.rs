@@ -178,6 +178,29 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
             },
         )
     });
+    // Every instance of the target's class: where it is, what holds it, whether it is visible.
+    if let Some(class) = next
+        .and_then(|s| s.target_id())
+        .and_then(|id| hacr_types::ObjectClass::from_object_id(id).ok())
+    {
+        for h in world.handles().filter(|&h| world.object(h).class == class) {
+            let o = world.object(h);
+            let holder = o
+                .parent
+                .map_or("nothing".to_string(), |p| world.object(p).id.clone());
+            let why = hacr_sim::why_hidden(&world, h).map_or("visible".into(), |w| w.to_string());
+            eprintln!(
+                "  {} at ({:.2}, {:.2}, {:.2}), half ({:.2}, {:.2}, {:.2}), in {holder}: {why}",
+                o.id,
+                o.position[0],
+                o.position[1],
+                o.position[2],
+                o.half_size[0],
+                o.half_size[1],
+                o.half_size[2]
+            );
+        }
+    }
     let pose = world.agent.pose;
     eprintln!(
         "{} step {}: agent at ({}, {}) facing {} looking {}; next: {}{}; failed so far: {}; in view: {}",

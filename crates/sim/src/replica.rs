@@ -83,11 +83,7 @@ pub fn camera_check(trajectories: &[Trajectory]) -> CameraCheck {
                 && id.split('|').count() == 4
             {
                 if let (Some(point), Some(at)) = (step.point, object_position(t, id)) {
-                    let camera = [
-                        f64::from(pose.gx) * Pose::GRID,
-                        body_y + CAMERA_HEIGHT,
-                        f64::from(pose.gz) * Pose::GRID,
-                    ];
+                    let camera = camera_at(pose, body_y);
                     if let Some((col, row)) = project(camera, pose, at, 300.0) {
                         let d = ((col - f64::from(point[0])).powi(2)
                             + (row - f64::from(point[1])).powi(2))
@@ -184,11 +180,7 @@ struct Sighting {
 }
 
 fn sighting(pose: Pose, body_y: f64, at: [f64; 3], bbox: [i32; 4]) -> Option<Sighting> {
-    let camera = [
-        f64::from(pose.gx) * Pose::GRID,
-        body_y + CAMERA_HEIGHT,
-        f64::from(pose.gz) * Pose::GRID,
-    ];
+    let camera = camera_at(pose, body_y);
     let [forward, right, up] = camera_axes(pose);
     let axis = if pose.rotation % 180 == 0 { 0 } else { 2 };
     let d: f64 = (0..3).map(|i| (at[i] - camera[i]) * forward[i]).sum();
@@ -223,11 +215,7 @@ fn clear_sight(
     at: [f64; 3],
     point: [i32; 2],
 ) -> Option<([f64; 3], [f64; 3])> {
-    let camera = [
-        f64::from(pose.gx) * Pose::GRID,
-        body_y + CAMERA_HEIGHT,
-        f64::from(pose.gz) * Pose::GRID,
-    ];
+    let camera = camera_at(pose, body_y);
     let [forward, right, up] = camera_axes(pose);
     let d: f64 = (0..3).map(|i| (at[i] - camera[i]) * forward[i]).sum();
     if d < 0.1 {
@@ -309,12 +297,32 @@ fn clear_box(b: &mut FixedBox, from: [f64; 3], to: [f64; 3]) {
     }
 }
 
+/// One recorded interaction with a fixed object.
+#[derive(Debug, Clone, Copy)]
+struct Record {
+    pose: Pose,
+    body_y: f64,
+    point: Option<[i32; 2]>,
+    bbox: Option<[i32; 4]>,
+    /// Whether the object was closed (or does not open): an open door widens the bbox.
+    closed: bool,
+}
+
+/// The camera of an agent at `pose` whose body is at height `body_y`.
+fn camera_at(pose: Pose, body_y: f64) -> [f64; 3] {
+    [
+        f64::from(pose.gx) * Pose::GRID,
+        body_y + CAMERA_HEIGHT,
+        f64::from(pose.gz) * Pose::GRID,
+    ]
+}
+
 /// The floor plans of `trajectories` (any splits), from their recorded experts only.
 pub fn floor_plans<'a>(
     trajectories: impl IntoIterator<Item = &'a Trajectory>,
 ) -> BTreeMap<i64, FloorPlan> {
     let mut plans: BTreeMap<i64, FloorPlan> = BTreeMap::new();
-    let mut sightings: BTreeMap<(i64, String), Vec<Sighting>> = BTreeMap::new();
+    let mut records: BTreeMap<(i64, String), Vec<Record>> = BTreeMap::new();
     let mut positions: BTreeMap<(i64, String), [f64; 3]> = BTreeMap::new();
     // Recorded lines of sight per floor plan: camera, target point, target id.
     type Line = ([f64; 3], [f64; 3], String);
@@ -328,6 +336,7 @@ pub fn floor_plans<'a>(
         let (mut pose, body_y) = start_pose(&t.scene.init);
         plan.free.insert((pose.gx, pose.gz));
         let mut moved: Vec<&str> = Vec::new();
+        let mut open: Vec<&str> = Vec::new();
         for step in &t.low_actions {
             if step.action.is_navigation() {
                 pose = pose.after(step.action);
@@ -351,8 +360,30 @@ pub fn floor_plans<'a>(
                     }
                 }
             }
+            if let Some(id) = step.target_id() {
+                let fixed = ObjectClass::from_object_id(id).is_ok_and(|c| {
+                    !c.props().pickupable && (id.split('|').count() == 4 || c.props().receptacle)
+                });
+                if fixed {
+                    records
+                        .entry((scene, id.to_string()))
+                        .or_default()
+                        .push(Record {
+                            pose,
+                            body_y,
+                            point: step.point,
+                            bbox: step.bbox,
+                            closed: !open.contains(&id),
+                        });
+                }
+            }
             if let (LowAction::Pickup, Some(id)) = (step.action, step.object_id.as_deref()) {
                 moved.push(id);
+            }
+            match (step.action, step.object_id.as_deref()) {
+                (LowAction::Open, Some(id)) => open.push(id),
+                (LowAction::Close, Some(id)) => open.retain(|&o| o != id),
+                _ => {}
             }
             for id in [&step.object_id, &step.receptacle_id].into_iter().flatten() {
                 let Ok(class) = ObjectClass::from_object_id(id) else {
@@ -364,36 +395,33 @@ pub fn floor_plans<'a>(
                 {
                     continue;
                 }
-                let Some(at) = id_position(id) else { continue };
-                positions.insert((scene, id.clone()), at);
-                if step.target_id() == Some(id.as_str()) {
-                    if let Some(point) = step.point {
-                        if let Some((from, to)) =
-                            clear_sight(&mut plan.ceilings, pose, body_y, at, point)
-                        {
-                            lines.entry(scene).or_default().push((from, to, id.clone()));
-                        }
-                    }
-                }
-                if step.target_id() == Some(id.as_str()) {
-                    if let Some(s) = step.bbox.and_then(|b| sighting(pose, body_y, at, b)) {
-                        sightings.entry((scene, id.clone())).or_default().push(s);
-                    }
+                if let Some(at) = id_position(id) {
+                    positions.insert((scene, id.clone()), at);
                 }
             }
         }
     }
     for ((scene, id), at) in positions {
         let class = id.split('|').next().unwrap_or("");
-        let seen = sightings
+        let seen = records
             .get(&(scene, id.clone()))
             .map_or(&[][..], Vec::as_slice);
-        let fixed = estimate_box(class, at, seen);
-        plans
-            .get_mut(&scene)
-            .expect("plan exists")
-            .fixed
-            .insert(id, fixed);
+        let plan = plans.get_mut(&scene).expect("plan exists");
+        let mut sightings = Vec::new();
+        for r in seen {
+            if let Some(point) = r.point {
+                if let Some((from, to)) =
+                    clear_sight(&mut plan.ceilings, r.pose, r.body_y, at, point)
+                {
+                    lines.entry(scene).or_default().push((from, to, id.clone()));
+                }
+            }
+            if r.closed {
+                sightings.extend(r.bbox.and_then(|b| sighting(r.pose, r.body_y, at, b)));
+            }
+        }
+        let fixed = estimate_box(class, at, &sightings);
+        plan.fixed.insert(id, fixed);
     }
     // No estimated box may block a line of sight the recorded experts had; each line stops
     // 10 cm short of its target, whose depth is only known to the id's position.
