@@ -628,7 +628,20 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         if class_name == "Laptop" || class_name == "Box" {
             world.object_mut(h).state.open = true;
         }
-        if let Some(r) = holder(&world, &receptacles, class, p) {
+        let mut held_by = holder(&world, &receptacles, class, p, true);
+        // The expert picks it up without opening what seems to hold it: it is not inside.
+        if let Some(r) = held_by.filter(|&r| world.object(r).class.props().openable) {
+            let opened_before = |step: usize| {
+                t.low_actions[..step].iter().any(|s| {
+                    s.action == LowAction::Open
+                        && s.object_id.as_deref() == Some(world.object(r).id.as_str())
+                })
+            };
+            if first_pickup(t, class_name, pose.position).is_some_and(|k| !opened_before(k)) {
+                held_by = holder(&world, &receptacles, class, p, false);
+            }
+        }
+        if let Some(r) = held_by {
             world.object_mut(r).contents.push(h);
             world.object_mut(h).parent = Some(r);
         }
@@ -640,15 +653,31 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
     world
 }
 
-/// The receptacle holding a movable of `class` at `p`: an openable one whose box contains it,
-/// else the highest open (not openable) one below it whose footprint contains it, else the nearest open (not
-/// openable) one below it within 0.3 m of its footprint; else none, as when the furniture it
-/// rests on is never acted on and so is not rebuilt.
+/// The step at which `t` first picks up the object of `class` that starts at `at` (its id's
+/// coordinates within 5 cm of `at`).
+fn first_pickup(t: &Trajectory, class: &str, at: [f64; 3]) -> Option<usize> {
+    t.low_actions.iter().position(|s| {
+        s.action == LowAction::Pickup
+            && s.object_id.as_deref().is_some_and(|id| {
+                id.split('|').count() == 4
+                    && id.split('|').next() == Some(class)
+                    && id_position(id).is_some_and(|q| {
+                        (0..3).map(|i| (q[i] - at[i]).powi(2)).sum::<f64>() < 0.05 * 0.05
+                    })
+            })
+    })
+}
+
+/// The receptacle holding a movable of `class` at `p`: with `may_be_inside`, an openable one
+/// whose box contains it, else the highest open (not openable) one below it whose footprint
+/// contains it, else the nearest open one below it within 0.3 m of its footprint; else none, as
+/// when the furniture it rests on is never acted on and so is not rebuilt.
 fn holder(
     world: &World,
     receptacles: &[ObjectHandle],
     class: ObjectClass,
     p: [f64; 3],
+    may_be_inside: bool,
 ) -> Option<ObjectHandle> {
     let accepting = || {
         receptacles
@@ -664,7 +693,9 @@ fn holder(
     let bottom = |r: ObjectHandle| world.object(r).position[1] - world.object(r).half_size[1];
     let top = |r: ObjectHandle| world.object(r).position[1] + world.object(r).half_size[1];
     let inside = accepting()
-        .filter(|&r| world.object(r).class.props().openable && within(r, &[0, 1, 2], 0.05))
+        .filter(|&r| {
+            may_be_inside && world.object(r).class.props().openable && within(r, &[0, 1, 2], 0.05)
+        })
         .min_by(|&a, &b| {
             let volume = |r: ObjectHandle| world.object(r).half_size.iter().product::<f64>();
             volume(a).total_cmp(&volume(b))
