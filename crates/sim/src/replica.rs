@@ -609,10 +609,7 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
             }
         }
     }
-    let receptacles: Vec<ObjectHandle> = world
-        .handles()
-        .filter(|&h| world.object(h).class.props().receptacle)
-        .collect();
+    let mut movables = Vec::new();
     for pose in &t.scene.object_poses {
         let class_name = pose.object_name.split('_').next().unwrap_or("");
         let Ok(class) = ObjectClass::from_name(class_name) else {
@@ -622,13 +619,30 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         let id = format!("{class_name}|{:+06.2}|{:+06.2}|{:+06.2}", p[0], p[1], p[2]);
         let half = movable_half_size(class_name);
         // Some classes' recorded position is their base; none sinks into the floor.
-        let p = [p[0], p[1].max(half[1]), p[2]];
-        let h = world.add_object(id, class, p, half);
+        let at = [p[0], p[1].max(half[1]), p[2]];
+        let h = world.add_object(id, class, at, half);
         // AI2-THOR's laptops and boxes start open: the experts only ever close them.
         if class_name == "Laptop" || class_name == "Box" {
             world.object_mut(h).state.open = true;
         }
-        let mut held_by = holder(&world, &receptacles, class, p, true);
+        if t.scene.dirty_and_empty && class.props().cleanable {
+            world.object_mut(h).state.dirty = true;
+        }
+        movables.push((h, p));
+    }
+    // Holders once every object stands: a fork may be in a cup as well as on a counter.
+    let receptacles: Vec<ObjectHandle> = world
+        .handles()
+        .filter(|&h| world.object(h).class.props().receptacle)
+        .collect();
+    for (h, recorded) in movables {
+        let (class, at) = (world.object(h).class, world.object(h).position);
+        let candidates: Vec<ObjectHandle> = receptacles
+            .iter()
+            .copied()
+            .filter(|&r| r != h && !world.ancestors(r).contains(&h))
+            .collect();
+        let mut held_by = holder(&world, &candidates, class, at, true);
         // The expert picks it up without opening what seems to hold it: it is not inside.
         if let Some(r) = held_by.filter(|&r| world.object(r).class.props().openable) {
             let opened_before = |step: usize| {
@@ -637,16 +651,13 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
                         && s.object_id.as_deref() == Some(world.object(r).id.as_str())
                 })
             };
-            if first_pickup(t, class_name, pose.position).is_some_and(|k| !opened_before(k)) {
-                held_by = holder(&world, &receptacles, class, p, false);
+            if first_pickup(t, class.name(), recorded).is_some_and(|k| !opened_before(k)) {
+                held_by = holder(&world, &candidates, class, at, false);
             }
         }
         if let Some(r) = held_by {
             world.object_mut(r).contents.push(h);
             world.object_mut(h).parent = Some(r);
-        }
-        if t.scene.dirty_and_empty && class.props().cleanable {
-            world.object_mut(h).state.dirty = true;
         }
     }
     fit_fixed_to_movables(&mut world);
@@ -705,8 +716,14 @@ fn holder(
     }
     let under = accepting()
         .filter(|&r| {
+            // A cup or a plate holds only what stands within its own rim.
+            let margin = if world.object(r).class.props().pickupable {
+                0.0
+            } else {
+                0.1
+            };
             !world.object(r).class.props().openable
-                && within(r, &[0, 2], 0.1)
+                && within(r, &[0, 2], margin)
                 && bottom(r) <= p[1]
                 && top(r) <= p[1] + 0.1
         })
@@ -716,7 +733,9 @@ fn holder(
     }
     accepting()
         .filter(|&r| {
-            !world.object(r).class.props().openable
+            let props = world.object(r).class.props();
+            !props.openable
+                && !props.pickupable
                 && world.object(r).position[1] <= p[1] + 0.05
                 && within(r, &[0, 2], 0.3)
         })
