@@ -69,6 +69,16 @@ pub fn load_split(data: &Data, split: &str, strict: bool) -> anyhow::Result<Spli
     Ok(loaded)
 }
 
+/// Every split under the root, with the floor plans rebuilt from all of them.
+pub fn load_replicas(data: &Data) -> anyhow::Result<hacr_sim::Replicas> {
+    let mut splits = Vec::new();
+    for split in data.root.splits()? {
+        let loaded = load_split(data, &split, false)?;
+        splits.push((split, loaded.trajectories));
+    }
+    Ok(hacr_sim::Replicas::new(splits))
+}
+
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub fn bar(len: u64, message: &str) -> ProgressBar {
     let bar = ProgressBar::new(len);

@@ -7,7 +7,9 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde_json::json;
 
-use crate::common::{bar, load_split, pct, print_table, resolve_data, set_threads, write_json};
+use anyhow::Context;
+
+use crate::common::{bar, load_replicas, pct, print_table, resolve_data, set_threads, write_json};
 
 /// Arguments of `replay`.
 #[derive(Debug, clap::Args)]
@@ -64,25 +66,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
     let started = Instant::now();
     let data = resolve_data(args.alfred.as_deref(), false)?;
-    let splits = data.root.splits()?;
-    anyhow::ensure!(
-        splits.contains(&args.split),
-        "{} has no split {} (it has: {})",
-        data.source,
-        args.split,
-        splits.join(", ")
-    );
-    let mut loaded = Vec::new();
-    for split in &splits {
-        loaded.push(load_split(&data, split, false)?);
-    }
-    let plans = hacr_sim::floor_plans(loaded.iter().flat_map(|l| &l.trajectories));
+    let replicas = load_replicas(&data)?;
     let built_s = started.elapsed().as_secs_f64();
-    let target = loaded
+    let mut trajectories: Vec<_> = replicas
+        .trajectories(&args.split)
+        .with_context(|| format!("replaying {}", data.source))?
         .iter()
-        .find(|l| l.split == args.split)
-        .expect("the split was loaded");
-    let mut trajectories: Vec<_> = target.trajectories.iter().collect();
+        .collect();
     if let Some(limit) = args.limit {
         trajectories.truncate(limit);
     }
@@ -93,7 +83,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let results: Vec<hacr_sim::Replay> = trajectories
         .par_iter()
         .map(|t| {
-            let plan = &plans[&t.scene.scene_num];
+            let plan = replicas
+                .plan(t.scene.scene_num)
+                .expect("every loaded trajectory's floor plan is rebuilt");
             let (r, _) = hacr_sim::replay(plan, t);
             progress.inc(1);
             r
@@ -136,8 +128,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.split,
         data.source,
         trajectories.len(),
-        plans.len(),
-        splits.len()
+        replicas.plan_count(),
+        replicas.splits().count()
     );
     let mut rows: Vec<Vec<String>> = per_type
         .iter()

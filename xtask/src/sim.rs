@@ -122,19 +122,13 @@ fn write_extras(args: &RenderArgs, world: &hacr_sim::World, frame: &Frame) -> an
 fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
     let data = crate::common::resolve_data(args.alfred.as_deref(), false)?;
     let task = args.task.as_deref().context("--alfred needs --task")?;
-    let mut all = Vec::new();
-    for split in data.root.splits()? {
-        all.extend(crate::common::load_split(&data, &split, false)?.trajectories);
-    }
-    let t = all
-        .iter()
-        .find(|t| t.task_id == task || t.key == task)
-        .with_context(|| {
-            format!(
-                "no trajectory with task id or key {task} under {}",
-                data.source
-            )
-        })?;
+    let replicas = crate::common::load_replicas(&data)?;
+    let (_, t) = replicas.find(task).with_context(|| {
+        format!(
+            "no trajectory with task id or key {task} under {}",
+            data.source
+        )
+    })?;
     anyhow::ensure!(
         args.step <= t.low_actions.len(),
         "--step {} is past the end: {} has {} low actions",
@@ -142,11 +136,10 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         t.key,
         t.low_actions.len()
     );
-    let plans = hacr_sim::floor_plans(
-        all.iter()
-            .filter(|o| o.scene.scene_num == t.scene.scene_num),
-    );
-    let (replay, world) = hacr_sim::replay_prefix(&plans[&t.scene.scene_num], t, args.step);
+    let plan = replicas
+        .plan(t.scene.scene_num)
+        .expect("every loaded trajectory's floor plan is rebuilt");
+    let (replay, world) = hacr_sim::replay_prefix(plan, t, args.step);
     let mut frame = render(&world, world.agent.pose, args.size, &world.palette());
     let next = t.low_actions.get(args.step);
     let scale = args.size as f64 / hacr_types::FRAME_SIZE as f64;

@@ -1,9 +1,11 @@
 //! The simulator behind the `Environment` trait: policies see RGB frames and failures; experts
 //! and tests reach the world through [`SimEnvironment::oracle`].
 
-use hacr_types::{Action, Environment, Observation, RgbFrame};
+use hacr_types::{
+    Action, Environment, Observation, PddlParams, RgbFrame, TaskDescription, TaskType,
+};
 
-use crate::expert::{ProceduralEpisode, Task};
+use crate::expert::ProceduralEpisode;
 use crate::goals::goal_progress;
 use crate::render::{panorama, render, Frame};
 use crate::world::World;
@@ -16,11 +18,34 @@ pub enum EnvError {
     BadStart(String),
 }
 
+/// An episode the simulator runs: a start state, the task whose goal conditions judge it, and
+/// its language. Procedural episodes and ALFRED replicas ([`crate::Replicas`]) both become one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimEpisode {
+    /// The start state.
+    pub world: World,
+    /// Task type and `pddl_params`; `None` in test splits, whose goals are hidden.
+    pub task: Option<(TaskType, PddlParams)>,
+    /// The goal and step-by-step instructions of each annotation (ALFRED's human ones for
+    /// replicas; none for a procedural episode, whose language comes with its export).
+    pub annotations: Vec<TaskDescription>,
+}
+
+impl From<&ProceduralEpisode> for SimEpisode {
+    fn from(e: &ProceduralEpisode) -> SimEpisode {
+        SimEpisode {
+            world: e.world.clone(),
+            task: Some((e.task.task_type, e.task.params.clone())),
+            annotations: Vec::new(),
+        }
+    }
+}
+
 /// A simulator running one episode at a time, rendering `size` x `size` frames.
 #[derive(Debug, Clone)]
 pub struct SimEnvironment {
     size: usize,
-    state: Option<(World, Task)>,
+    state: Option<(World, Option<(TaskType, PddlParams)>)>,
 }
 
 fn rgb(frame: Frame) -> RgbFrame {
@@ -62,10 +87,10 @@ impl SimEnvironment {
 }
 
 impl Environment for SimEnvironment {
-    type Episode = ProceduralEpisode;
+    type Episode = SimEpisode;
     type Error = EnvError;
 
-    fn reset(&mut self, episode: &ProceduralEpisode) -> Result<Observation, EnvError> {
+    fn reset(&mut self, episode: &SimEpisode) -> Result<Observation, EnvError> {
         episode
             .world
             .check_invariants()
@@ -89,7 +114,9 @@ impl Environment for SimEnvironment {
 
     fn goal_progress(&self) -> (usize, usize) {
         let (world, task) = self.state.as_ref().expect("reset the environment first");
-        let p = goal_progress(world, task.task_type, &task.params);
-        (p.satisfied, p.total)
+        task.as_ref().map_or((0, 0), |(task_type, params)| {
+            let p = goal_progress(world, *task_type, params);
+            (p.satisfied, p.total)
+        })
     }
 }

@@ -51,7 +51,7 @@ mod world;
 
 pub use appearance::{colour_lookup_score, LookupScore};
 pub use bench::SimBench;
-pub use env::{EnvError, SimEnvironment};
+pub use env::{EnvError, SimEnvironment, SimEpisode};
 pub use expert::{
     procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,
     Subgoal, Target, Task,
@@ -65,7 +65,8 @@ pub use render::{
     panorama, panorama_poses, render, render_instances, render_sight, Frame, Palette, NO_INSTANCE,
 };
 pub use replay::{
-    object_at_point, replay, replay_prefix, Replay, ReplayFailure, POINT_TOLERANCE_PX,
+    object_at_point, replay, replay_prefix, Replay, ReplayFailure, ReplicaError, Replicas,
+    POINT_TOLERANCE_PX,
 };
 pub use replica::{
     camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,

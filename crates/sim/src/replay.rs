@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use hacr_alfred::Trajectory;
 use hacr_types::{Action, LowAction, ObjectClass, FRAME_SIZE};
 
+use crate::env::SimEpisode;
 use crate::goals::{goal_progress, GoalProgress};
 use crate::render::render_sight;
 use crate::replica::{replica_world, FloorPlan};
@@ -179,4 +180,101 @@ pub fn replay_prefix(plan: &FloorPlan, t: &Trajectory, steps: usize) -> (Replay,
         .task_type
         .map(|task_type| goal_progress(&world, task_type, &t.pddl));
     (out, world)
+}
+
+/// Why a replica episode could not be had.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ReplicaError {
+    /// The set has no such split.
+    #[error("no split {split} (the set has: {available})")]
+    UnknownSplit {
+        /// The split asked for.
+        split: String,
+        /// The splits there are, comma-separated.
+        available: String,
+    },
+    /// The split has no trajectory with this task id (or key).
+    #[error("split {split} has no trajectory {task}")]
+    UnknownTask {
+        /// The split.
+        split: String,
+        /// The task id or key asked for.
+        task: String,
+    },
+}
+
+/// ALFRED's episodes as simulator episodes: the trajectories of some splits and the floor
+/// plans rebuilt from all of them, so every later level reaches a replica by split and task id
+/// through the same [`crate::SimEnvironment`] as a procedural episode.
+#[derive(Debug, Clone)]
+pub struct Replicas {
+    plans: BTreeMap<i64, FloorPlan>,
+    splits: BTreeMap<String, Vec<Trajectory>>,
+}
+
+impl Replicas {
+    /// The replicas of `splits` (name, trajectories), floor plans rebuilt from all of them.
+    pub fn new(splits: impl IntoIterator<Item = (String, Vec<Trajectory>)>) -> Replicas {
+        let splits: BTreeMap<String, Vec<Trajectory>> = splits.into_iter().collect();
+        let plans = crate::replica::floor_plans(splits.values().flatten());
+        Replicas { plans, splits }
+    }
+
+    /// The trajectories of `split`.
+    pub fn trajectories(&self, split: &str) -> Result<&[Trajectory], ReplicaError> {
+        self.splits
+            .get(split)
+            .map(Vec::as_slice)
+            .ok_or_else(|| ReplicaError::UnknownSplit {
+                split: split.to_string(),
+                available: self.splits.keys().cloned().collect::<Vec<_>>().join(", "),
+            })
+    }
+
+    /// The split names, in order.
+    pub fn splits(&self) -> impl Iterator<Item = &str> {
+        self.splits.keys().map(String::as_str)
+    }
+
+    /// Floor plans rebuilt.
+    pub fn plan_count(&self) -> usize {
+        self.plans.len()
+    }
+
+    /// The trajectory with this task id or key in any split, with its split.
+    pub fn find(&self, task: &str) -> Option<(&str, &Trajectory)> {
+        self.splits.iter().find_map(|(split, ts)| {
+            ts.iter()
+                .find(|t| t.task_id == task || t.key == task)
+                .map(|t| (split.as_str(), t))
+        })
+    }
+
+    /// The rebuilt floor plan of `scene_num`.
+    pub fn plan(&self, scene_num: i64) -> Option<&FloorPlan> {
+        self.plans.get(&scene_num)
+    }
+
+    /// The trajectory of `split` with this task id or key.
+    pub fn trajectory(&self, split: &str, task: &str) -> Result<&Trajectory, ReplicaError> {
+        self.trajectories(split)?
+            .iter()
+            .find(|t| t.task_id == task || t.key == task)
+            .ok_or_else(|| ReplicaError::UnknownTask {
+                split: split.to_string(),
+                task: task.to_string(),
+            })
+    }
+
+    /// Episode `task` (task id or key) of `split`: its replica world, goal conditions and
+    /// human annotations.
+    pub fn episode(&self, split: &str, task: &str) -> Result<SimEpisode, ReplicaError> {
+        let t = self.trajectory(split, task)?;
+        let plan = &self.plans[&t.scene.scene_num];
+        Ok(SimEpisode {
+            world: replica_world(plan, t),
+            task: t.task_type.map(|k| (k, t.pddl.clone())),
+            annotations: t.annotations.iter().map(|a| a.text.clone()).collect(),
+        })
+    }
 }

@@ -83,7 +83,7 @@ fn the_environment_shows_frames_and_reports_failures_and_progress() {
     use hacr_types::{Action, Environment, LowAction};
     let episode = procedural_episode(7, 3).unwrap();
     let mut env = SimEnvironment::new(32);
-    let first = env.reset(&episode).unwrap();
+    let first = env.reset(&hacr_sim::SimEpisode::from(&episode)).unwrap();
     assert_eq!(
         (first.rgb.size, first.rgb.pixels.len(), first.failure),
         (32, 32 * 32, None)

@@ -165,3 +165,44 @@ fn exported_procedural_experts_replay_in_scenes_rebuilt_from_their_files() {
         "{hits} of {interactions} interactions found their target"
     );
 }
+
+#[test]
+fn replica_episodes_run_through_the_environment_by_split_and_task_id() {
+    use hacr_sim::{ReplicaError, Replicas, SimEnvironment};
+    use hacr_types::{Action, Environment, LowAction};
+    let (_, k) = kitchen();
+    let episode = kitchen_episode(0, |w| place_task(w, k.apple, k.basin));
+    let (_dir, trajectories) = load(&[episode]);
+    let task_id = trajectories[0].task_id.clone();
+    let goal = trajectories[0].annotations[0].text.goal.clone();
+    let replicas = Replicas::new([("train".to_string(), trajectories)]);
+    let e = replicas.episode("train", &task_id).unwrap();
+    assert_eq!(e.annotations.len(), 1);
+    assert_eq!(e.annotations[0].goal, goal);
+    let mut env = SimEnvironment::new(32);
+    let first = env.reset(&e).unwrap();
+    assert_eq!((first.rgb.size, first.failure), (32, None));
+    let (satisfied, total) = env.goal_progress();
+    assert!(total > 0 && satisfied < total);
+    // A refused action comes back as a failure in the observation.
+    let mut refused = None;
+    for _ in 0..8 {
+        refused = env.step(&Action::plain(LowAction::MoveAhead)).failure;
+        if refused.is_some() {
+            break;
+        }
+    }
+    assert_eq!(refused.as_deref(), Some("blocked"));
+    assert_eq!(
+        replicas.episode("valid_seen", &task_id).unwrap_err(),
+        ReplicaError::UnknownSplit {
+            split: "valid_seen".into(),
+            available: "train".into()
+        }
+    );
+    let missing = replicas.episode("train", "trial_nope").unwrap_err();
+    assert_eq!(
+        missing.to_string(),
+        "split train has no trajectory trial_nope"
+    );
+}
