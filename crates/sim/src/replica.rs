@@ -750,10 +750,11 @@ fn holder(
 
 /// Fixed boxes are estimates and movable positions are recorded, so no fixed box may cut into a
 /// movable object (other than one an openable receptacle holds, as a closed fridge hides its
-/// contents by the rules, not by geometry, or one an open-topped bin or basin holds). A fixed box cutting into a movable loses its part
-/// above the movable's bottom, as the movable rests on it, except when the movable lies in a
-/// closed box below the fixed one's centre (a plate in a cabinet under a counter): then it loses
-/// its part below the movable's top. It keeps at least 2 cm.
+/// contents by the rules, not by geometry, or one an open-topped bin holds). A fixed box
+/// cutting into what it holds loses its part above the movable's bottom; cutting into a movable
+/// in a closed box below its centre (a plate in a cabinet under a counter), its part below the
+/// movable's top; cutting into anything else, the one face moves that keeps most of the box. It
+/// keeps at least 2 cm.
 fn fit_fixed_to_movables(world: &mut World) {
     let handles: Vec<ObjectHandle> = world.handles().collect();
     let (fixed, movable): (Vec<_>, Vec<_>) = handles
@@ -773,36 +774,59 @@ fn fit_fixed_to_movables(world: &mut World) {
             if !cuts {
                 continue;
             }
-            let (mut bottom, mut top) = (
-                fo.position[1] - fo.half_size[1],
-                fo.position[1] + fo.half_size[1],
-            );
-            let (m_bottom, m_top) = (
-                mo.position[1] - mo.half_size[1],
-                mo.position[1] + mo.half_size[1],
-            );
-            // Something inside a closed box lies under the furniture above it; anything else
-            // rests on what it cuts into, which must not hide it from above.
+            let mut lo: [f64; 3] = std::array::from_fn(|i| fo.position[i] - fo.half_size[i]);
+            let mut hi: [f64; 3] = std::array::from_fn(|i| fo.position[i] + fo.half_size[i]);
+            let m_lo: [f64; 3] = std::array::from_fn(|i| mo.position[i] - mo.half_size[i]);
+            let m_hi: [f64; 3] = std::array::from_fn(|i| mo.position[i] + mo.half_size[i]);
+            let rests_on = world.ancestors(m).contains(&f);
+            // Something inside a closed box lies under the furniture above it.
             let boxed = world
                 .ancestors(m)
                 .iter()
                 .any(|&a| a != f && world.object(a).class.props().openable);
-            if !boxed || mo.position[1] >= fo.position[1] {
-                top = m_bottom.max(bottom + 0.02);
-                if top > m_bottom {
-                    bottom = m_bottom - 0.02;
-                    top = m_bottom;
+            if rests_on {
+                // What it holds rests on its top, which must not hide it from above.
+                hi[1] = m_lo[1].max(lo[1] + 0.02);
+                if hi[1] > m_lo[1] {
+                    (lo[1], hi[1]) = (m_lo[1] - 0.02, m_lo[1]);
+                }
+            } else if boxed && mo.position[1] < fo.position[1] {
+                lo[1] = m_hi[1].min(hi[1] - 0.02);
+                if lo[1] < m_hi[1] {
+                    (lo[1], hi[1]) = (m_hi[1], m_hi[1] + 0.02);
                 }
             } else {
-                bottom = m_top.min(top - 0.02);
-                if bottom < m_top {
-                    bottom = m_top;
-                    top = m_top + 0.02;
+                // Anything else beside it: move the one face that keeps most of the box.
+                let mut best: Option<(usize, bool, f64)> = None;
+                for i in 0..3 {
+                    for upper in [false, true] {
+                        let (l, h) = if upper {
+                            (lo[i], m_lo[i])
+                        } else {
+                            (m_hi[i], hi[i])
+                        };
+                        if h - l < 0.02 {
+                            continue;
+                        }
+                        let volume = (h - l)
+                            * (0..3)
+                                .filter(|&k| k != i)
+                                .map(|k| hi[k] - lo[k])
+                                .product::<f64>();
+                        if best.is_none_or(|(_, _, v)| volume > v) {
+                            best = Some((i, upper, volume));
+                        }
+                    }
+                }
+                match best {
+                    Some((i, true, _)) => hi[i] = m_lo[i],
+                    Some((i, false, _)) => lo[i] = m_hi[i],
+                    None => {}
                 }
             }
             let o = world.object_mut(f);
-            o.position[1] = (top + bottom) / 2.0;
-            o.half_size[1] = (top - bottom) / 2.0;
+            o.position = std::array::from_fn(|i| (lo[i] + hi[i]) / 2.0);
+            o.half_size = std::array::from_fn(|i| (hi[i] - lo[i]) / 2.0);
         }
     }
 }
