@@ -57,9 +57,9 @@ pub const POINT_TOLERANCE_PX: i64 = 10;
 
 /// The object of `class` that `action` aims at through `point`, in the instance frame at the
 /// agent's pose: of the instances of the class with a pixel within [`POINT_TOLERANCE_PX`] of the
-/// point, one in a state the action can work on (closed for OpenObject, open for CloseObject,
-/// an open receptacle for PutObject, ...), nearest first; failing that the nearest instance in
-/// the frame. The held object is never chosen. Replica furniture is estimated, so neighbouring
+/// point (any in view for CloseObject, and for PutObject into an openable class), one in a state
+/// the action can work on (closed for OpenObject, open for CloseObject, an open receptacle for
+/// PutObject, ...), nearest first; failing that the nearest instance in the frame. The held object is never chosen. Replica furniture is estimated, so neighbouring
 /// doors and drawers of one class can overlap by a few pixels where ALFRED's do not.
 pub fn object_at_point(
     world: &World,
@@ -84,9 +84,12 @@ pub fn object_at_point(
         }
     }
     let by_distance = |a: &(&ObjectHandle, &i64), b: &(&ObjectHandle, &i64)| a.1.cmp(b.1);
+    // A door swings open in AI2-THOR and the expert closes it, or puts into what is behind it,
+    // where the door now is: there the open one of the class counts wherever it shows.
+    let anywhere = action == LowAction::Close || action == LowAction::Put && class.props().openable;
     let close = nearest
         .iter()
-        .filter(|(_, &d)| d <= POINT_TOLERANCE_PX.pow(2))
+        .filter(|(_, &d)| anywhere || d <= POINT_TOLERANCE_PX.pow(2))
         .filter(|(&h, _)| workable(world, h, action))
         .min_by(by_distance);
     close
