@@ -751,7 +751,8 @@ fn holder(
 /// Fixed boxes are estimates and movable positions are recorded, so no fixed box may cut into a
 /// movable object (other than one an openable receptacle holds, as a closed fridge hides its
 /// contents by the rules, not by geometry, or one an open-topped bin holds). A fixed box
-/// cutting into what it holds loses its part above the movable's bottom; cutting into a movable
+/// cutting into what it holds, or into a movable whose centre is above its own, loses its part
+/// above the movable's bottom; cutting into a movable
 /// in a closed box below its centre (a plate in a cabinet under a counter), its part below the
 /// movable's top; cutting into anything else, the one face moves that keeps most of the box. It
 /// keeps at least 2 cm.
@@ -784,7 +785,7 @@ fn fit_fixed_to_movables(world: &mut World) {
                 .ancestors(m)
                 .iter()
                 .any(|&a| a != f && world.object(a).class.props().openable);
-            if rests_on {
+            if rests_on || !boxed && mo.position[1] >= fo.position[1] {
                 // What it holds rests on its top, which must not hide it from above.
                 hi[1] = m_lo[1].max(lo[1] + 0.02);
                 if hi[1] > m_lo[1] {
