@@ -748,6 +748,37 @@ fn holder(
         })
 }
 
+/// Shrinks the box `lo..hi` out of the box `r_lo..r_hi` by moving the one face that keeps most
+/// of its volume (and at least 2 cm along that axis); unchanged if no face can.
+fn give_way(lo: &mut [f64; 3], hi: &mut [f64; 3], r_lo: [f64; 3], r_hi: [f64; 3]) {
+    let mut best: Option<(usize, bool, f64)> = None;
+    for i in 0..3 {
+        for upper in [false, true] {
+            let (l, h) = if upper {
+                (lo[i], r_lo[i])
+            } else {
+                (r_hi[i], hi[i])
+            };
+            if h - l < 0.02 {
+                continue;
+            }
+            let volume = (h - l)
+                * (0..3)
+                    .filter(|&k| k != i)
+                    .map(|k| hi[k] - lo[k])
+                    .product::<f64>();
+            if best.is_none_or(|(_, _, v)| volume > v) {
+                best = Some((i, upper, volume));
+            }
+        }
+    }
+    match best {
+        Some((i, true, _)) => hi[i] = r_lo[i],
+        Some((i, false, _)) => lo[i] = r_hi[i],
+        None => {}
+    }
+}
+
 /// Fixed boxes are estimates and movable positions are recorded, so no fixed box may cut into a
 /// movable object (other than one an openable receptacle holds, as a closed fridge hides its
 /// contents by the rules, not by geometry, or one an open-topped bin holds). A fixed box
@@ -798,32 +829,7 @@ fn fit_fixed_to_movables(world: &mut World) {
                 }
             } else {
                 // Anything else beside it: move the one face that keeps most of the box.
-                let mut best: Option<(usize, bool, f64)> = None;
-                for i in 0..3 {
-                    for upper in [false, true] {
-                        let (l, h) = if upper {
-                            (lo[i], m_lo[i])
-                        } else {
-                            (m_hi[i], hi[i])
-                        };
-                        if h - l < 0.02 {
-                            continue;
-                        }
-                        let volume = (h - l)
-                            * (0..3)
-                                .filter(|&k| k != i)
-                                .map(|k| hi[k] - lo[k])
-                                .product::<f64>();
-                        if best.is_none_or(|(_, _, v)| volume > v) {
-                            best = Some((i, upper, volume));
-                        }
-                    }
-                }
-                match best {
-                    Some((i, true, _)) => hi[i] = m_lo[i],
-                    Some((i, false, _)) => lo[i] = m_hi[i],
-                    None => {}
-                }
+                give_way(&mut lo, &mut hi, m_lo, m_hi);
             }
             let o = world.object_mut(f);
             o.position = std::array::from_fn(|i| (lo[i] + hi[i]) / 2.0);
