@@ -181,7 +181,24 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
             let holder = o
                 .parent
                 .map_or("nothing".to_string(), |p| world.object(p).id.clone());
-            let why = hacr_sim::why_hidden(&world, h).map_or("visible".into(), |w| w.to_string());
+            let mut why =
+                hacr_sim::why_hidden(&world, h).map_or("visible".into(), |w| w.to_string());
+            // What shows where its centre would be.
+            let pose = world.agent.pose;
+            if let Some((col, row)) =
+                hacr_sim::project(world.agent.camera(), pose, o.position, args.size as f64)
+            {
+                let (col, row) = (col.round() as i64, row.round() as i64);
+                let n = args.size as i64;
+                if (0..n).contains(&col) && (0..n).contains(&row) {
+                    let sight = hacr_sim::render_sight(&world, pose, args.size);
+                    let at = sight.object_at(row as usize, col as usize);
+                    let depth = sight.depth[row as usize * args.size + col as usize];
+                    let what =
+                        at.map_or("wall or floor".to_string(), |a| world.object(a).id.clone());
+                    why.push_str(&format!(" (its centre shows {what} at depth {depth:.2} m)"));
+                }
+            }
             eprintln!(
                 "  {} at ({:.2}, {:.2}, {:.2}), half ({:.2}, {:.2}, {:.2}), in {holder}: {why}",
                 o.id,

@@ -336,6 +336,7 @@ pub fn floor_plans<'a>(
         let (mut pose, body_y) = start_pose(&t.scene.init);
         plan.free.insert((pose.gx, pose.gz));
         let mut moved: Vec<&str> = Vec::new();
+        let mut put_into: BTreeMap<&str, &str> = BTreeMap::new();
         let mut open: Vec<&str> = Vec::new();
         for step in &t.low_actions {
             if step.action.is_navigation() {
@@ -347,8 +348,15 @@ pub fn floor_plans<'a>(
                     && ObjectClass::from_object_id(id).is_ok_and(|c| c.props().pickupable)
             };
             if let (Some(id), Some(point)) = (step.target_id(), step.point) {
-                if movable(id) && !moved.contains(&id) {
-                    if let Some(at) = object_position(t, id) {
+                // A moved object is where it was last put, as near as the files tell; the line
+                // may cut into that receptacle's estimated box, so that what it holds shows.
+                let at = if moved.contains(&id) {
+                    put_into.get(id).and_then(|r| id_position(r))
+                } else {
+                    object_position(t, id)
+                };
+                if movable(id) {
+                    if let Some(at) = at {
                         if let Some((from, to)) =
                             clear_sight(&mut plan.ceilings, pose, body_y, at, point)
                         {
@@ -379,6 +387,13 @@ pub fn floor_plans<'a>(
             }
             if let (LowAction::Pickup, Some(id)) = (step.action, step.object_id.as_deref()) {
                 moved.push(id);
+            }
+            if let (LowAction::Put, Some(id), Some(r)) = (
+                step.action,
+                step.object_id.as_deref(),
+                step.receptacle_id.as_deref(),
+            ) {
+                put_into.insert(id, r);
             }
             match (step.action, step.object_id.as_deref()) {
                 (LowAction::Open, Some(id)) => open.push(id),
