@@ -179,24 +179,54 @@ struct Sighting {
     clipped_bottom: bool,
 }
 
-fn sighting(pose: Pose, body_y: f64, at: [f64; 3], bbox: [i32; 4]) -> Option<Sighting> {
-    let camera = camera_at(pose, body_y);
-    let [forward, right, up] = camera_axes(pose);
-    let axis = if pose.rotation % 180 == 0 { 0 } else { 2 };
-    let d: f64 = (0..3).map(|i| (at[i] - camera[i]) * forward[i]).sum();
-    if d < 0.1 {
-        return None;
-    }
-    let size = f64::from(FRAME_SIZE as u32);
-    let focal = size / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
-    let point = |col: f64, row: f64| -> [f64; 3] {
-        let (cx, cy) = (col - size / 2.0, size / 2.0 - row);
-        std::array::from_fn(|i| {
-            camera[i] + d * forward[i] + cx * d / focal * right[i] + cy * d / focal * up[i]
+/// The plane through a point facing the camera at a pose, on which recorded pixels are read
+/// back into the world.
+struct ImagePlane {
+    camera: [f64; 3],
+    axes: [[f64; 3]; 3],
+    /// Distance of the plane along the view direction.
+    depth: f64,
+    focal: f64,
+}
+
+impl ImagePlane {
+    /// The plane through `at` for the camera of an agent at `pose` with body height `body_y`;
+    /// `None` when `at` is less than 10 cm in front of the camera.
+    fn new(pose: Pose, body_y: f64, at: [f64; 3]) -> Option<ImagePlane> {
+        let camera = camera_at(pose, body_y);
+        let axes = camera_axes(pose);
+        let depth: f64 = (0..3).map(|i| (at[i] - camera[i]) * axes[0][i]).sum();
+        let size = f64::from(FRAME_SIZE as u32);
+        let focal = size / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
+        (depth >= 0.1).then_some(ImagePlane {
+            camera,
+            axes,
+            depth,
+            focal,
         })
-    };
+    }
+
+    /// The world point on the plane that pixel (`col`, `row`) of the 300x300 frame shows.
+    fn point(&self, col: f64, row: f64) -> [f64; 3] {
+        let size = f64::from(FRAME_SIZE as u32);
+        let (cx, cy) = (col - size / 2.0, size / 2.0 - row);
+        let [forward, right, up] = self.axes;
+        let d = self.depth;
+        std::array::from_fn(|i| {
+            self.camera[i]
+                + d * forward[i]
+                + cx * d / self.focal * right[i]
+                + cy * d / self.focal * up[i]
+        })
+    }
+}
+
+fn sighting(pose: Pose, body_y: f64, at: [f64; 3], bbox: [i32; 4]) -> Option<Sighting> {
+    let axis = if pose.rotation % 180 == 0 { 0 } else { 2 };
+    let plane = ImagePlane::new(pose, body_y, at)?;
+    let size = f64::from(FRAME_SIZE as u32);
     let [x1, y1, x2, y2] = bbox.map(f64::from);
-    let (a, b) = (point(x1, y1), point(x2 + 1.0, y2 + 1.0));
+    let (a, b) = (plane.point(x1, y1), plane.point(x2 + 1.0, y2 + 1.0));
     Some(Sighting {
         axis,
         across: (a[axis].min(b[axis]), a[axis].max(b[axis])),
@@ -215,21 +245,9 @@ fn clear_sight(
     at: [f64; 3],
     point: [i32; 2],
 ) -> Option<([f64; 3], [f64; 3])> {
-    let camera = camera_at(pose, body_y);
-    let [forward, right, up] = camera_axes(pose);
-    let d: f64 = (0..3).map(|i| (at[i] - camera[i]) * forward[i]).sum();
-    if d < 0.1 {
-        return None;
-    }
-    let size = f64::from(FRAME_SIZE as u32);
-    let focal = size / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
-    let (cx, cy) = (
-        f64::from(point[0]) - size / 2.0,
-        size / 2.0 - f64::from(point[1]),
-    );
-    let target: [f64; 3] = std::array::from_fn(|i| {
-        camera[i] + d * forward[i] + cx * d / focal * right[i] + cy * d / focal * up[i]
-    });
+    let plane = ImagePlane::new(pose, body_y, at)?;
+    let camera = plane.camera;
+    let target = plane.point(f64::from(point[0]), f64::from(point[1]));
     let start = Grid::cell_of(camera[0], camera[2]);
     let end = Grid::cell_of(target[0], target[2]);
     let length = ((target[0] - camera[0]).powi(2) + (target[2] - camera[2]).powi(2)).sqrt();
@@ -317,6 +335,20 @@ fn camera_at(pose: Pose, body_y: f64) -> [f64; 3] {
     ]
 }
 
+/// Whether an objectId names a movable object where the episode starts (not a slice).
+fn movable_id(id: &str) -> bool {
+    id.split('|').count() == 4
+        && ObjectClass::from_object_id(id).is_ok_and(|c| c.props().pickupable)
+}
+
+/// Whether an objectId names a fixed object of the floor plan (receptacles, appliances, lamps,
+/// faucets, basins); slices and movables come from each episode's own object poses.
+fn fixed_id(id: &str) -> bool {
+    ObjectClass::from_object_id(id).is_ok_and(|c| {
+        !c.props().pickupable && (id.split('|').count() == 4 || c.props().receptacle)
+    })
+}
+
 /// The floor plans of `trajectories` (any splits), from their recorded experts only.
 pub fn floor_plans<'a>(
     trajectories: impl IntoIterator<Item = &'a Trajectory>,
@@ -343,10 +375,6 @@ pub fn floor_plans<'a>(
                 pose = pose.after(step.action);
                 plan.free.insert((pose.gx, pose.gz));
             }
-            let movable = |id: &str| {
-                id.split('|').count() == 4
-                    && ObjectClass::from_object_id(id).is_ok_and(|c| c.props().pickupable)
-            };
             if let (Some(id), Some(point)) = (step.target_id(), step.point) {
                 // A moved object is where it was last put, as near as the files tell; the line
                 // may cut into that receptacle's estimated box, so that what it holds shows.
@@ -355,7 +383,7 @@ pub fn floor_plans<'a>(
                 } else {
                     object_position(t, id)
                 };
-                if movable(id) {
+                if movable_id(id) {
                     if let Some(at) = at {
                         if let Some((from, to)) =
                             clear_sight(&mut plan.ceilings, pose, body_y, at, point)
@@ -369,10 +397,7 @@ pub fn floor_plans<'a>(
                 }
             }
             if let Some(id) = step.target_id() {
-                let fixed = ObjectClass::from_object_id(id).is_ok_and(|c| {
-                    !c.props().pickupable && (id.split('|').count() == 4 || c.props().receptacle)
-                });
-                if fixed {
+                if fixed_id(id) {
                     records
                         .entry((scene, id.to_string()))
                         .or_default()
@@ -401,13 +426,7 @@ pub fn floor_plans<'a>(
                 _ => {}
             }
             for id in [&step.object_id, &step.receptacle_id].into_iter().flatten() {
-                let Ok(class) = ObjectClass::from_object_id(id) else {
-                    continue;
-                };
-                // Slices and movables come from each episode's own object poses.
-                if class.props().pickupable
-                    || id.split('|').count() > 4 && !class.props().receptacle
-                {
+                if !fixed_id(id) {
                     continue;
                 }
                 if let Some(at) = id_position(id) {
