@@ -157,6 +157,36 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
         }
     }
     write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
+    // What the recorded point shows: an object, or a wall, floor or furniture cell.
+    if let Some(point) = next.and_then(|s| s.point) {
+        let n = hacr_types::FRAME_SIZE;
+        let (col, row) = (
+            point[0].clamp(0, n as i32 - 1) as usize,
+            point[1].clamp(0, n as i32 - 1) as usize,
+        );
+        let sight = hacr_sim::render_sight(&world, world.agent.pose, n);
+        let depth = f64::from(sight.depth[row * n + col]);
+        let what = sight
+            .object_at(row, col)
+            .map_or("no object".to_string(), |h| world.object(h).id.clone());
+        if depth.is_finite() {
+            let [forward, right, up] = hacr_sim::camera_axes(world.agent.pose);
+            let focal = n as f64 / 2.0 / (30f64).to_radians().tan();
+            let (cx, cy) = (
+                col as f64 + 0.5 - n as f64 / 2.0,
+                n as f64 / 2.0 - row as f64 - 0.5,
+            );
+            let camera = world.agent.camera();
+            let p: [f64; 3] = std::array::from_fn(|i| {
+                camera[i] + depth * (forward[i] + cx / focal * right[i] + cy / focal * up[i])
+            });
+            let cell = hacr_sim::Grid::cell_of(p[0], p[2]);
+            eprintln!(
+                "  the recorded point shows {what} at depth {depth:.2} m: ({:.2}, {:.2}, {:.2}), cell {cell:?} = {:?}",
+                p[0], p[1], p[2], world.grid.cell(cell.0, cell.1)
+            );
+        }
+    }
     // At an interaction: which object the replay would aim at, and whether it is visible.
     let aim = next.filter(|s| s.action.is_interaction()).and_then(|s| {
         let class = hacr_types::ObjectClass::from_object_id(s.target_id()?).ok()?;
@@ -199,8 +229,16 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
                     why.push_str(&format!(" (its centre shows {what} at depth {depth:.2} m)"));
                 }
             }
+            // A fixed object's box as the floor plan estimated it, before movables cut it.
+            let estimate = plan.fixed.get(&o.id).map_or(String::new(), |b| {
+                format!(
+                    "; floor-plan box ({:.2}, {:.2}, {:.2}) half ({:.2}, {:.2}, {:.2}) from {} sightings",
+                    b.centre[0], b.centre[1], b.centre[2], b.half[0], b.half[1], b.half[2],
+                    b.sightings
+                )
+            });
             eprintln!(
-                "  {} at ({:.2}, {:.2}, {:.2}), half ({:.2}, {:.2}, {:.2}), in {holder}: {why}",
+                "  {} at ({:.2}, {:.2}, {:.2}), half ({:.2}, {:.2}, {:.2}), in {holder}: {why}{estimate}",
                 o.id,
                 o.position[0],
                 o.position[1],
@@ -280,7 +318,7 @@ fn write_png(
 /// Arguments of `expert`.
 #[derive(Debug, clap::Args)]
 pub struct ExpertArgs {
-    /// Run the expert on procedural episodes (the only source so far; ALFRED replicas come later).
+    /// Run the expert planner on procedural episodes (the recorded ALFRED experts replay with `replay`).
     #[arg(long)]
     procedural: bool,
     /// Episodes; task types take turns, so 700 gives 100 of each.

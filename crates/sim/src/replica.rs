@@ -116,9 +116,14 @@ pub fn camera_check(trajectories: &[Trajectory]) -> CameraCheck {
 /// coordinates (within 5 cm), else the coordinates themselves.
 fn object_position(t: &Trajectory, id: &str) -> Option<[f64; 3]> {
     let at = id_position(id)?;
+    Some(object_pose(t, id).map_or(at, |p| p.position))
+}
+
+/// The `object_poses` entry of an id's class within 5 cm of the id's coordinates.
+fn object_pose<'t>(t: &'t Trajectory, id: &str) -> Option<&'t hacr_alfred::ObjectPose> {
+    let at = id_position(id)?;
     let class = id.split('|').next()?;
-    let near = t
-        .scene
+    t.scene
         .object_poses
         .iter()
         .filter(|p| p.object_name.split('_').next() == Some(class))
@@ -127,13 +132,11 @@ fn object_position(t: &Trajectory, id: &str) -> Option<[f64; 3]> {
                 .map(|i| (p.position[i] - at[i]).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            (d, p.position)
+            (d, p)
         })
-        .min_by(|a, b| a.0.total_cmp(&b.0));
-    Some(match near {
-        Some((d, p)) if d < 0.05 => p,
-        _ => at,
-    })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .filter(|(d, _)| *d < 0.05)
+        .map(|(_, p)| p)
 }
 
 /// What the trajectories under a root tell about one floor plan.
@@ -504,6 +507,12 @@ fn estimate_box(class: &str, at: [f64; 3], seen: &[Sighting]) -> FixedBox {
             lo[1] = lo[1].min(hi[1] - 2.0 * table[1]);
         }
     }
+    // An open-topped bin stands on the floor where its id says so (its id is its base), and its
+    // top, seen from above, back-projects too low: it is at least as tall as the table says.
+    if open_top_class(class) && at[1] < 0.05 && lo[1] < hi[1] {
+        lo[1] = 0.0;
+        hi[1] = hi[1].max(2.0 * table[1]);
+    }
     let mut centre = at;
     let mut half = table;
     for i in 0..3 {
@@ -531,6 +540,11 @@ fn estimate_box(class: &str, at: [f64; 3], seen: &[Sighting]) -> FixedBox {
         half,
         sightings: seen.len(),
     }
+}
+
+/// Whether a class name is a bin drawn without a top face (see `render::open_top`).
+fn open_top_class(class: &str) -> bool {
+    ObjectClass::from_name(class).is_ok_and(open_top)
 }
 
 /// Half extents of a fixed object's box by class, metres: estimates of ALFRED's furniture.
@@ -587,7 +601,7 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
     }
     for p in &t.scene.object_poses {
         let class = p.object_name.split('_').next().unwrap_or("");
-        note(p.position, movable_half_size(class));
+        note(p.position, posed_half_size(class, p.rotation[1]));
     }
     let mut grown = tops.clone();
     for (&(x, z), &top) in &tops {
@@ -651,7 +665,7 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         };
         let p = pose.position;
         let id = format!("{class_name}|{:+06.2}|{:+06.2}|{:+06.2}", p[0], p[1], p[2]);
-        let half = movable_half_size(class_name);
+        let half = posed_half_size(class_name, pose.rotation[1]);
         // Some classes' recorded position is their base; none sinks into the floor.
         let at = [p[0], p[1].max(half[1]), p[2]];
         let h = world.add_object(id, class, at, half);
@@ -694,8 +708,51 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
             world.object_mut(h).parent = Some(r);
         }
     }
+    separate_movables(&mut world);
     fit_fixed_to_movables(&mut world);
     world
+}
+
+/// Movable positions are recorded and their sizes come from a class table, so two movables
+/// whose footprints overlap at about one height (neither holding the other) are smaller than
+/// the table says: both shrink about their centres, in proportion, along the horizontal axis
+/// where they overlap least, until they touch (keeping at least 5% of their size).
+fn separate_movables(world: &mut World) {
+    let movable: Vec<ObjectHandle> = world
+        .handles()
+        .filter(|&h| world.object(h).class.props().pickupable)
+        .collect();
+    for (k, &a) in movable.iter().enumerate() {
+        for &b in &movable[k + 1..] {
+            if world.ancestors(a).contains(&b) || world.ancestors(b).contains(&a) {
+                continue;
+            }
+            let (oa, ob) = (world.object(a), world.object(b));
+            let gap = |i: usize| (oa.position[i] - ob.position[i]).abs();
+            let overlap = |i: usize| oa.half_size[i] + ob.half_size[i] - gap(i);
+            // Side by side on one surface: footprints overlap and heights come within 5 cm.
+            if overlap(0) <= 0.0 || overlap(2) <= 0.0 || overlap(1) <= -0.05 {
+                continue;
+            }
+            let axis = if overlap(0) < overlap(2) { 0 } else { 2 };
+            let total = oa.half_size[axis] + ob.half_size[axis];
+            let scale = (gap(axis) / total).max(0.05);
+            world.object_mut(a).half_size[axis] *= scale;
+            world.object_mut(b).half_size[axis] *= scale;
+        }
+    }
+}
+
+/// A movable object's half extents when turned by `yaw` degrees about the vertical: the class
+/// table's x and z swap for a quarter turn; other turns keep the table (a box turned by 45
+/// degrees would be drawn as its much larger bounding box).
+fn posed_half_size(class: &str, yaw: f64) -> [f64; 3] {
+    let [hx, hy, hz] = movable_half_size(class);
+    if (yaw.rem_euclid(180.0) - 90.0).abs() < 5.0 {
+        [hz, hy, hx]
+    } else {
+        [hx, hy, hz]
+    }
 }
 
 /// The step at which `t` first picks up the object of `class` that starts at `at` (its id's

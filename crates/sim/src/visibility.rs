@@ -2,9 +2,9 @@
 //!
 //! Two tests, the cheap one first. [`in_sight`]: the object exists, is not hidden inside a closed
 //! openable receptacle, the nearest point of its box is within 1.5 m of the agent's body (the
-//! vertical from the floor to the camera, as AI2-THOR's capsule test measures it), and at least
-//! one of 27 sample points (its centre, and the corners, edge and face centres of its box pulled
-//! a fifth of the way in) projects inside the 60-degree square frame. [`is_visible`]: in sight,
+//! vertical from the floor to the camera, as AI2-THOR's capsule test measures it), and its box
+//! reaches into the 60-degree square view frustum (no frustum plane has all eight corners
+//! beyond it). [`is_visible`]: in sight,
 //! and at least one pixel of the object shows in the 300 x 300 instance frame drawn without the
 //! object in hand, so walls, furniture and other objects occlude it exactly as they do on screen
 //! (AI2-THOR's visibility rays pass through the held object).
@@ -83,7 +83,7 @@ pub enum Hidden {
     InsideClosed,
     /// The nearest point of its box is this many metres from the agent (more than 1.5).
     TooFar(f64),
-    /// No sample point is both in the frame and in the clear.
+    /// Its box lies wholly outside the view frustum.
     OutOfSight,
     /// In sight, but other objects cover every pixel of it.
     Covered,
@@ -95,7 +95,7 @@ impl std::fmt::Display for Hidden {
             Hidden::Gone => write!(f, "it no longer exists"),
             Hidden::InsideClosed => write!(f, "it is inside a closed receptacle"),
             Hidden::TooFar(d) => write!(f, "it is {d:.2} m away"),
-            Hidden::OutOfSight => write!(f, "it is out of the frame or behind an obstacle"),
+            Hidden::OutOfSight => write!(f, "it is out of the frame"),
             Hidden::Covered => write!(f, "other objects cover it"),
         }
     }
@@ -133,23 +133,24 @@ fn sight_problem(world: &World, handle: ObjectHandle) -> Option<Hidden> {
     if distance > VISIBILITY_DISTANCE {
         return Some(Hidden::TooFar(distance));
     }
-    let pose = world.agent.pose;
-    let inset = 0.8;
-    let mut samples = Vec::with_capacity(27);
-    for sx in [0.0, -1.0, 1.0] {
-        for sy in [0.0, -1.0, 1.0] {
-            for sz in [0.0, -1.0, 1.0] {
-                samples.push([
-                    o.position[0] + sx * inset * o.half_size[0],
-                    o.position[1] + sy * inset * o.half_size[1],
-                    o.position[2] + sz * inset * o.half_size[2],
-                ]);
-            }
-        }
-    }
-    let seen = samples.into_iter().any(|p| {
-        project(camera, pose, p, 1.0)
-            .is_some_and(|(c, r)| (0.0..=1.0).contains(&c) && (0.0..=1.0).contains(&r))
-    });
+    // The box is out of the frame when all eight corners lie beyond one plane of the view
+    // frustum (behind the camera, or past the left, right, top or bottom edge).
+    let [forward, right, up] = camera_axes(world.agent.pose);
+    let tan = (FIELD_OF_VIEW.to_radians() / 2.0).tan();
+    let corners: Vec<[f64; 3]> = (0..8)
+        .map(|k| {
+            std::array::from_fn(|i| {
+                let sign = if k >> i & 1 == 1 { 1.0 } else { -1.0 };
+                o.position[i] + sign * o.half_size[i] - camera[i]
+            })
+        })
+        .collect();
+    let beyond = |outside: &dyn Fn([f64; 3]) -> bool| corners.iter().all(|&c| outside(c));
+    let depth = |c: [f64; 3]| dot(c, forward);
+    let seen = !beyond(&|c| depth(c) <= 1e-3)
+        && !beyond(&|c| dot(c, right) > tan * depth(c))
+        && !beyond(&|c| dot(c, right) < -tan * depth(c))
+        && !beyond(&|c| dot(c, up) > tan * depth(c))
+        && !beyond(&|c| dot(c, up) < -tan * depth(c));
     (!seen).then_some(Hidden::OutOfSight)
 }
