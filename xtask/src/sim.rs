@@ -208,9 +208,19 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
     {
         for h in world.handles().filter(|&h| world.object(h).class == class) {
             let o = world.object(h);
-            let holder = o
-                .parent
-                .map_or("nothing".to_string(), |p| world.object(p).id.clone());
+            let holder = o.parent.map_or("nothing".to_string(), |p| {
+                let r = world.object(p);
+                format!(
+                    "{} (box ({:.2}, {:.2}, {:.2}) half ({:.2}, {:.2}, {:.2}))",
+                    r.id,
+                    r.position[0],
+                    r.position[1],
+                    r.position[2],
+                    r.half_size[0],
+                    r.half_size[1],
+                    r.half_size[2]
+                )
+            });
             let mut why =
                 hacr_sim::why_hidden(&world, h).map_or("visible".into(), |w| w.to_string());
             // What shows where its centre would be.

@@ -1,7 +1,8 @@
 //! The egocentric camera: a software rasteriser of boxes giving RGB, depth and instance ids.
 //!
 //! The scene is the floor, the walls around the grid, one box per obstacle cell and one box per
-//! existing object (an open openable leaves out its face towards the camera, so its contents show).
+//! existing object (an open openable shows its far faces instead of its near ones, so its
+//! contents show).
 //! Faces are clipped at the near plane, projected with the pinhole model of alfred-facts.md §1
 //! (60 degrees, square frame) and filled with a depth test; depth and the face's texture
 //! coordinates are interpolated perspective-correctly.
@@ -306,13 +307,11 @@ fn scene_faces(
         let open_front = o.class.props().openable && o.state.open;
         let material = class_material(world, handle);
         for (axis, sign, corners) in box_faces(o.position, o.half_size) {
-            // Skip faces turned away from the camera (back faces); an open openable also drops
-            // the face turned towards it.
+            // Skip faces turned away from the camera (back faces); an open openable instead
+            // drops the faces turned towards it (its door, and its top or bottom when seen from
+            // above or below), so what it holds shows.
             let facing = (camera[axis] - o.position[axis]) * sign > o.half_size[axis];
-            if !facing && !open_front {
-                continue;
-            }
-            if facing && open_front && axis != 1 {
+            if facing == open_front {
                 continue;
             }
             // Bins have no lid: their contents show from above.

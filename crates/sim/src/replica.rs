@@ -359,8 +359,9 @@ pub fn floor_plans<'a>(
     let mut plans: BTreeMap<i64, FloorPlan> = BTreeMap::new();
     let mut records: BTreeMap<(i64, String), Vec<Record>> = BTreeMap::new();
     let mut positions: BTreeMap<(i64, String), [f64; 3]> = BTreeMap::new();
-    // Recorded lines of sight per floor plan: camera, target point, target id.
-    type Line = ([f64; 3], [f64; 3], String);
+    // Recorded lines of sight per floor plan: camera, target point, target id, and the
+    // openable or open-topped receptacle the target was put into, which the line looks into.
+    type Line = ([f64; 3], [f64; 3], String, Option<String>);
     let mut lines: BTreeMap<i64, Vec<Line>> = BTreeMap::new();
     for t in trajectories {
         let scene = t.scene.scene_num;
@@ -391,10 +392,20 @@ pub fn floor_plans<'a>(
                         if let Some((from, to)) =
                             clear_sight(&mut plan.ceilings, pose, body_y, at, point)
                         {
-                            lines
-                                .entry(scene)
-                                .or_default()
-                                .push((from, to, id.to_string()));
+                            let within = put_into
+                                .get(id)
+                                .filter(|_| moved.contains(&id))
+                                .filter(|r| {
+                                    ObjectClass::from_object_id(r)
+                                        .is_ok_and(|c| c.props().openable || open_top(c))
+                                })
+                                .map(|r| r.to_string());
+                            lines.entry(scene).or_default().push((
+                                from,
+                                to,
+                                id.to_string(),
+                                within,
+                            ));
                         }
                     }
                 }
@@ -450,7 +461,10 @@ pub fn floor_plans<'a>(
                 if let Some((from, to)) =
                     clear_sight(&mut plan.ceilings, r.pose, r.body_y, at, point)
                 {
-                    lines.entry(scene).or_default().push((from, to, id.clone()));
+                    lines
+                        .entry(scene)
+                        .or_default()
+                        .push((from, to, id.clone(), None));
                 }
             }
             if r.closed {
@@ -460,11 +474,12 @@ pub fn floor_plans<'a>(
         let fixed = estimate_box(class, at, &sightings);
         plan.fixed.insert(id, fixed);
     }
-    // No estimated box may block a line of sight the recorded experts had; each line stops
-    // 10 cm short of its target, whose depth is only known to the id's position.
+    // No estimated box may block a line of sight the recorded experts had (other than the
+    // openable or bin the line looks into); each line stops 10 cm short of its target, whose
+    // depth is only known to the id's position.
     for (scene, lines) in &lines {
         let plan = plans.get_mut(scene).expect("plan exists");
-        for (from, to, target) in lines {
+        for (from, to, target, within) in lines {
             let length = (0..3)
                 .map(|i| (to[i] - from[i]).powi(2))
                 .sum::<f64>()
@@ -475,7 +490,7 @@ pub fn floor_plans<'a>(
             let f = (length - 0.1) / length;
             let end: [f64; 3] = std::array::from_fn(|i| from[i] + f * (to[i] - from[i]));
             for (id, b) in plan.fixed.iter_mut() {
-                if id != target {
+                if id != target && within.as_ref() != Some(id) {
                     clear_box(b, *from, end);
                 }
             }
