@@ -84,6 +84,26 @@ fn a_closed_fridge_hides_its_contents_and_an_open_one_shows_them() {
 }
 
 #[test]
+fn an_open_cabinet_above_the_camera_shows_its_contents_from_below() {
+    let mut world = room();
+    world.agent.pose.horizon = -30;
+    // A wall cabinet just over the camera, holding a cup on its floor: every line of sight to
+    // the cup enters through the cabinet's bottom, none through its door.
+    let cabinet = add(&mut world, "Cabinet", [0.0, 1.8, 0.35], [0.25, 0.15, 0.3]);
+    let cup = add(&mut world, "Cup", [0.0, 1.72, 0.35], [0.04, 0.05, 0.04]);
+    world.objects[cup.index()].parent = Some(cabinet);
+    world.objects[cabinet.index()].contents.push(cup);
+    let shows = |w: &World| frame(w).instance.contains(&(cup.index() as u32 + 1));
+    // Closed, its bottom face hides the cup; open, the near faces (door and bottom) go.
+    assert!(!shows(&world));
+    world.objects[cabinet.index()].state.open = true;
+    assert!(shows(&world));
+    assert!(frame(&world)
+        .instance
+        .contains(&(cabinet.index() as u32 + 1)));
+}
+
+#[test]
 fn the_mask_rule_picks_the_highest_iou_and_skips_the_held_object() {
     let (mut world, k) = kitchen();
     let f = frame(&world);

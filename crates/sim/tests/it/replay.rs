@@ -206,3 +206,46 @@ fn replica_episodes_run_through_the_environment_by_split_and_task_id() {
         "split train has no trajectory trial_nope"
     );
 }
+
+#[test]
+fn replica_movables_take_their_quarter_turns_and_shrink_where_they_would_overlap() {
+    use hacr_sim::{movable_half_size, replica_world};
+    let (world, k) = kitchen();
+    let mut episode = kitchen_episode(0, |w| place_task(w, k.apple, k.basin));
+    // Three more movables on the counter: a knife turned a quarter, and two tomatoes 5 cm apart,
+    // closer than the class table's boxes allow.
+    let top = world.object(k.counter).position[1] + world.object(k.counter).half_size[1];
+    let pose = |name: &str, x: f64, yaw: f64| {
+        serde_json::json!({
+            "objectName": name,
+            "position": {"x": x, "y": top + 0.04, "z": 0.45},
+            "rotation": {"x": 0.0, "y": yaw, "z": 0.0},
+        })
+    };
+    let poses = episode.json["scene"]["object_poses"]
+        .as_array_mut()
+        .unwrap();
+    poses.push(pose("ButterKnife_00000001", -0.3, 90.0));
+    poses.push(pose("Tomato_00000002", 0.25, 0.0));
+    poses.push(pose("Tomato_00000003", 0.30, 0.0));
+    let (_dir, trajectories) = load(&[episode]);
+    let plans = floor_plans(&trajectories);
+    let built = replica_world(&plans[&7], &trajectories[0]);
+    let find = |prefix: &str| {
+        built
+            .handles()
+            .find(|&h| built.object(h).id.starts_with(prefix))
+            .map(|h| built.object(h).clone())
+            .unwrap_or_else(|| panic!("no {prefix}"))
+    };
+    let table = movable_half_size("ButterKnife");
+    let knife = find("ButterKnife|-00.30");
+    assert_eq!(knife.half_size, [table[2], table[1], table[0]]);
+    let (a, b) = (find("Tomato|+00.25"), find("Tomato|+00.30"));
+    // They keep their recorded centres and now just touch along x.
+    assert_eq!((a.position[0], b.position[0]), (0.25, 0.30));
+    let reach = a.half_size[0] + b.half_size[0];
+    assert!((reach - 0.05).abs() < 1e-9, "half widths add to {reach}");
+    assert!(a.half_size[0] < movable_half_size("Tomato")[0]);
+    assert_eq!(a.half_size[2], movable_half_size("Tomato")[2]);
+}
