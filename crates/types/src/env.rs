@@ -2,8 +2,8 @@
 //!
 //! A policy gets RGB frames and whether its last action failed; it acts with [`Action`]s. What
 //! the world knows beyond that (object ids, poses, instance masks) stays behind each
-//! environment's own oracle API, for experts and tests; masks are to reach a policy only
-//! through a mask adapter (not built yet).
+//! environment's own oracle API, for experts and tests; masks reach a policy only through an
+//! [`ObjectMasker`](crate::ObjectMasker).
 
 use crate::Action;
 

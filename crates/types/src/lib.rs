@@ -6,6 +6,7 @@
 //! - [`ObjectClass`] and [`ObjectVocab`]: the one 119-class object vocabulary shared by the OEM,
 //!   the interaction policies and the detector, with each class's ALFRED properties.
 //! - [`Manifest`]: the metadata written beside every checkpoint.
+//! - [`Environment`] and [`ObjectMasker`]: the traits a world and a detector implement.
 //!
 //! ```
 //! use hacr_types::{LowAction, ObjectClass, SubgoalKind};
@@ -25,6 +26,7 @@ mod env;
 mod error;
 mod manifest;
 mod mask;
+mod masker;
 mod object;
 mod rng;
 mod subgoal;
@@ -35,6 +37,7 @@ pub use env::{Environment, Observation, RgbFrame};
 pub use error::TypesError;
 pub use manifest::{fnv1a_64, Manifest, MANIFEST_FORMAT_VERSION};
 pub use mask::{Mask, FRAME_SIZE};
+pub use masker::{ObjectMasker, ScoredMask};
 pub use object::{
     object_id_class, ObjectClass, ObjectProps, ObjectVocab, MOVABLE_RECEPTACLES, N_OBJECT_CLASSES,
 };

@@ -26,19 +26,7 @@ impl Mask {
     /// Decodes ALFRED's mask encoding: `[start, length]` runs over the row-major flattened
     /// 300x300 frame (not COCO RLE; a run may wrap onto the next row).
     pub fn from_alfred_runs(runs: &[[usize; 2]]) -> Result<Mask, TypesError> {
-        let mut mask = Mask::empty(FRAME_SIZE);
-        let n = FRAME_SIZE * FRAME_SIZE;
-        for &[start, length] in runs {
-            if start.checked_add(length).is_none_or(|end| end > n) {
-                return Err(TypesError::MaskOutOfFrame {
-                    start,
-                    length,
-                    size: FRAME_SIZE,
-                });
-            }
-            mask.pixels[start..start + length].fill(1);
-        }
-        Ok(mask)
+        Mask::from_runs(FRAME_SIZE, runs)
     }
 
     /// Side of the frame.
@@ -64,5 +52,57 @@ impl Mask {
     /// The pixels, one byte each, row-major.
     pub fn pixels(&self) -> &[u8] {
         &self.pixels
+    }
+
+    /// A mask of side `size` from runs in ALFRED's encoding (see [`Mask::from_alfred_runs`]).
+    pub fn from_runs(size: usize, runs: &[[usize; 2]]) -> Result<Mask, TypesError> {
+        let mut mask = Mask::empty(size);
+        for &[start, length] in runs {
+            if start
+                .checked_add(length)
+                .is_none_or(|end| end > size * size)
+            {
+                return Err(TypesError::MaskOutOfFrame {
+                    start,
+                    length,
+                    size,
+                });
+            }
+            mask.pixels[start..start + length].fill(1);
+        }
+        Ok(mask)
+    }
+
+    /// The set pixels as `[start, length]` runs over the row-major frame, ALFRED's encoding.
+    pub fn to_runs(&self) -> Vec<[usize; 2]> {
+        let mut runs = Vec::new();
+        let mut start = None;
+        for (i, &p) in self.pixels.iter().enumerate() {
+            match (p != 0, start) {
+                (true, None) => start = Some(i),
+                (false, Some(s)) => {
+                    runs.push([s, i - s]);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(s) = start {
+            runs.push([s, self.pixels.len() - s]);
+        }
+        runs
+    }
+
+    /// The mean (row, column) of the set pixels, `None` for an empty mask.
+    pub fn centroid(&self) -> Option<(f64, f64)> {
+        let (mut n, mut r, mut c) = (0usize, 0.0, 0.0);
+        for (i, &p) in self.pixels.iter().enumerate() {
+            if p != 0 {
+                n += 1;
+                r += (i / self.size) as f64;
+                c += (i % self.size) as f64;
+            }
+        }
+        (n > 0).then(|| (r / n as f64, c / n as f64))
     }
 }

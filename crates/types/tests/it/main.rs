@@ -1,4 +1,5 @@
 //! Integration tests of hacr-types, one binary.
 
 mod actions;
+mod masks;
 mod objects;

@@ -1,0 +1,43 @@
+//! Object masks for hacr's interaction policies: implementations of
+//! [`ObjectMasker`](hacr_types::ObjectMasker) and the rule that picks one instance.
+//!
+//! - [`OracleMasker`]: the simulator's own instance ids (upper bounds, ablations, tests). It
+//!   ignores the RGB and answers from the instance frame of the last [`OracleMasker::observe`].
+//! - [`ExternalMasker`]: a separate detector process (a real Mask R-CNN, say) spoken to over the
+//!   JSON-lines protocol below, started once and kept for every frame.
+//! - [`InstanceChoice`]: hacr-model.md §10's rule: no instance of the class is an explicit
+//!   `None` (a failed attempt, never an empty mask); a class other than the previous one in this
+//!   invocation (which starts at background) takes the highest score; the same class takes the
+//!   instance whose centroid is nearest the previous mask's; an optional minimum score.
+//!
+//! # The detector protocol
+//!
+//! One JSON object per line each way, over the detector's stdin and stdout (its stderr is left
+//! to the terminal). A request:
+//!
+//! ```json
+//! {"id": 7, "class": "Apple", "size": 300, "rgb": "<base64 of size*size*3 bytes>"}
+//! ```
+//!
+//! `rgb` is the frame row-major, three bytes (R, G, B) per pixel, in standard base64 with
+//! padding. The reply carries the same id and either the instances or an error:
+//!
+//! ```json
+//! {"id": 7, "instances": [{"class": "Apple", "score": 0.92, "runs": [[4512, 9], [4812, 11]]}]}
+//! {"id": 7, "error": "model not loaded"}
+//! ```
+//!
+//! `class` is a name of hacr's object vocabulary; `runs` are `[start, length]` runs over the
+//! row-major flattened frame (ALFRED's own mask encoding; a run may wrap onto the next row).
+//! A detector may return instances of other classes too; the adapter keeps the requested class.
+//! The bundled `hacr-colour-key-detector` is a minimal peer of this protocol.
+
+mod external;
+mod oracle;
+mod protocol;
+mod select;
+
+pub use external::{ExternalMasker, MaskerError};
+pub use oracle::OracleMasker;
+pub use protocol::{Reply, ReplyInstance, Request};
+pub use select::InstanceChoice;

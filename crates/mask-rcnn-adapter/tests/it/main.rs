@@ -1,0 +1,5 @@
+//! Integration tests of hacr-mask-rcnn-adapter, one binary.
+
+mod external;
+mod oracle;
+mod select;

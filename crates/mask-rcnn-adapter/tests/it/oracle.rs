@@ -1,0 +1,102 @@
+//! The simulator oracle: its masks are the rendered instances, and ALFRED's rule maps them back.
+
+use hacr_mask_rcnn_adapter::{MaskerError, OracleMasker};
+use hacr_sim::{render, render_instances, Grid, World};
+use hacr_types::{
+    Action, InteractionTarget, LowAction, ObjectClass, ObjectMasker, Pose, RgbFrame, FRAME_SIZE,
+};
+
+fn world_with_two_apples() -> World {
+    let pose = Pose {
+        gx: 0,
+        gz: 0,
+        rotation: 0,
+        horizon: 30,
+    };
+    let mut world = World::new(Grid::open(-4, -4, 9, 9), pose, 0.9);
+    let class = |n: &str| ObjectClass::from_name(n).unwrap();
+    let table = world.add_object(
+        "SideTable|+00.00|+00.40|+00.75",
+        class("SideTable"),
+        [0.0, 0.4, 0.75],
+        [0.3, 0.4, 0.2],
+    );
+    for (id, x) in [
+        ("Apple|-00.15|+00.85|+00.75", -0.15),
+        ("Apple|+00.15|+00.85|+00.75", 0.15),
+    ] {
+        let h = world.add_object(id, class("Apple"), [x, 0.85, 0.75], [0.05, 0.05, 0.05]);
+        world.place(h, table);
+    }
+    world
+}
+
+fn rgb(world: &World) -> RgbFrame {
+    let f = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+    RgbFrame {
+        size: FRAME_SIZE,
+        pixels: f.rgb,
+    }
+}
+
+#[test]
+fn the_oracle_returns_each_visible_instance_and_its_mask_picks_that_object() {
+    let mut world = world_with_two_apples();
+    let mut oracle = OracleMasker::new(FRAME_SIZE);
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let frame = rgb(&world);
+    // Before observing, it sees nothing.
+    assert!(oracle.instances(&frame, apple).unwrap().is_empty());
+    oracle.observe(&world);
+    let found = oracle.instances(&frame, apple).unwrap();
+    assert_eq!(found.len(), 2);
+    let truth = render_instances(&world, world.agent.pose, FRAME_SIZE);
+    for m in &found {
+        assert_eq!(m.score, 1.0);
+        // Every pixel of the mask shows one and the same apple.
+        let ids: std::collections::BTreeSet<u32> = (0..FRAME_SIZE * FRAME_SIZE)
+            .filter(|&i| m.mask.pixels()[i] != 0)
+            .map(|i| truth.instance[i])
+            .collect();
+        assert_eq!(ids.len(), 1);
+    }
+    assert!(found[0].mask.area() >= found[1].mask.area());
+    let table = ObjectClass::from_name("SideTable").unwrap();
+    assert_eq!(oracle.instances(&frame, table).unwrap().len(), 1);
+    assert!(oracle
+        .instances(&frame, ObjectClass::from_name("Mug").unwrap())
+        .unwrap()
+        .is_empty());
+    // The mask, given to the simulator, picks up that apple.
+    let action = Action {
+        kind: LowAction::Pickup,
+        target: Some(InteractionTarget::Mask(found[0].mask.clone())),
+    };
+    world.step(&action).unwrap();
+    assert!(world.agent.held.is_some());
+}
+
+#[test]
+fn the_oracle_refuses_a_frame_of_another_size() {
+    let world = world_with_two_apples();
+    let mut oracle = OracleMasker::new(FRAME_SIZE);
+    oracle.observe(&world);
+    let small = RgbFrame {
+        size: 64,
+        pixels: vec![[0; 3]; 64 * 64],
+    };
+    let err = oracle
+        .instances(&small, ObjectClass::from_name("Apple").unwrap())
+        .unwrap_err();
+    assert!(matches!(
+        err,
+        MaskerError::FrameSize {
+            expected: 300,
+            got: 64
+        }
+    ));
+    assert_eq!(
+        err.to_string(),
+        "frame is 64x64 pixels, the masker works on 300x300"
+    );
+}
