@@ -4,6 +4,7 @@ mod bench;
 mod common;
 mod data_stats;
 mod language;
+mod masker;
 mod quickstart;
 mod replay;
 mod sim;
@@ -59,6 +60,12 @@ enum Command {
     /// Replay each recorded expert of a split in its rebuilt ALFRED scene and report how many
     /// episodes end with every goal condition met and how many interactions found their target.
     Replay(replay::Args),
+    /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
+    /// experts' interactions into RUN/masker.
+    TrainMasker(masker::TrainArgs),
+    /// Score the learned masker at the replayed experts' interactions: how often its mask for
+    /// the target's class, chosen and resolved by ALFRED's rules, hits the target; mean IoU.
+    EvalMasker(masker::EvalArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -79,6 +86,8 @@ fn main() -> anyhow::Result<()> {
         Command::RenderStats(args) => sim::render_stats(args),
         Command::CameraCheck(args) => sim::camera_check(args),
         Command::Replay(args) => replay::run(args),
+        Command::TrainMasker(args) => masker::train(args),
+        Command::EvalMasker(args) => masker::eval(args),
     }
 }
 

@@ -58,6 +58,15 @@ pub enum MaskerError {
         /// Its message.
         message: String,
     },
+    /// A tensor operation of the learned masker failed.
+    #[error("masker tensor error: {0}")]
+    Tensor(String),
+    /// A masker checkpoint is missing, incomplete or of another component.
+    #[error("{0}")]
+    Checkpoint(String),
+    /// Training stopped (a non-finite loss, naming the epoch and step).
+    #[error("masker training: {0}")]
+    Training(String),
     /// A frame of another size than the masker was set up for.
     #[error("frame is {got}x{got} pixels, the masker works on {expected}x{expected}")]
     FrameSize {

@@ -3,6 +3,8 @@
 //!
 //! - [`OracleMasker`]: the simulator's own instance ids (upper bounds, ablations, tests). It
 //!   ignores the RGB and answers from the instance frame of the last [`OracleMasker::observe`].
+//! - [`LearnedMasker`]: a small fully convolutional segmenter trained on rendered frames (see
+//!   [`segmenter`]); a class's instances are the connected regions of cells it wins.
 //! - [`ExternalMasker`]: a separate detector process (a real Mask R-CNN, say) spoken to over the
 //!   JSON-lines protocol below, started once and kept for every frame.
 //! - [`InstanceChoice`]: hacr-model.md §10's rule: no instance of the class is an explicit
@@ -32,12 +34,16 @@
 //! A detector may return instances of other classes too; the adapter keeps the requested class.
 //! The bundled `hacr-colour-key-detector` is a minimal peer of this protocol.
 
+pub mod conv;
 mod external;
+mod learned;
 mod oracle;
 mod protocol;
+pub mod segmenter;
 mod select;
 
 pub use external::{ExternalMasker, MaskerError};
+pub use learned::{LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, COMPONENT};
 pub use oracle::OracleMasker;
 pub use protocol::{Reply, ReplyInstance, Request};
 pub use select::InstanceChoice;

@@ -123,6 +123,18 @@ pub fn replay(plan: &FloorPlan, t: &Trajectory) -> (Replay, World) {
 /// Replays the first `steps` low actions of `t` (all of them if there are fewer); the goal
 /// conditions are judged on the world after them.
 pub fn replay_prefix(plan: &FloorPlan, t: &Trajectory, steps: usize) -> (Replay, World) {
+    replay_visiting(plan, t, steps, |_, _, _| {})
+}
+
+/// Like [`replay_prefix`], calling `visit(world, step, target)` before each recorded
+/// interaction runs: the world as the expert saw it, the step's index, and the object the
+/// replay aims at (`None` when no instance of the recorded class shows).
+pub fn replay_visiting(
+    plan: &FloorPlan,
+    t: &Trajectory,
+    steps: usize,
+    mut visit: impl FnMut(&World, usize, Option<ObjectHandle>),
+) -> (Replay, World) {
     let mut world = replica_world(plan, t);
     let mut out = Replay {
         goal: None,
@@ -164,7 +176,9 @@ pub fn replay_prefix(plan: &FloorPlan, t: &Trajectory, steps: usize) -> (Replay,
                 .push(fail("the recorded step has no point or bbox".into()));
             continue;
         };
-        let Some(target) = object_at_point(&world, class, step.action, point) else {
+        let aimed = object_at_point(&world, class, step.action, point);
+        visit(&world, i, aimed);
+        let Some(target) = aimed else {
             out.failures
                 .push(fail(format!("no {} in view", class.name())));
             continue;

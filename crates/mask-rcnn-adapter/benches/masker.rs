@@ -1,0 +1,55 @@
+//! Criterion benchmarks of the learned masker (default sizes, untrained weights: the cost does
+//! not depend on them): one 300x300 frame's instances, and one training step of 16 frames.
+//! Frames per second are the throughput criterion prints.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use hacr_mask_rcnn_adapter::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
+use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerTrainConfig, SegSample};
+use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, SeededRng, FRAME_SIZE};
+
+fn masker(c: &mut Criterion) {
+    let mut rng = SeededRng::new(5);
+    let frame = RgbFrame {
+        size: FRAME_SIZE,
+        pixels: (0..FRAME_SIZE * FRAME_SIZE)
+            .map(|_| {
+                [
+                    rng.below(256) as u8,
+                    rng.below(256) as u8,
+                    rng.below(256) as u8,
+                ]
+            })
+            .collect(),
+    };
+    let mut masker = LearnedMasker::untrained(Default::default(), 1).unwrap();
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let mut group = c.benchmark_group("masker");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(1));
+    group.bench_function("instances_300", |b| {
+        b.iter(|| masker.instances(&frame, apple).unwrap())
+    });
+    let samples: Vec<SegSample> = (0..16)
+        .map(|_| SegSample {
+            pixels: (0..3 * INPUT_SIZE * INPUT_SIZE)
+                .map(|_| rng.unit_f64() as f32)
+                .collect(),
+            labels: (0..OUTPUT_SIZE * OUTPUT_SIZE)
+                .map(|_| rng.below(119) as u32)
+                .collect(),
+        })
+        .collect();
+    let one_step = MaskerTrainConfig {
+        epochs: 1,
+        batch: 16,
+        ..MaskerTrainConfig::default()
+    };
+    group.throughput(Throughput::Elements(16));
+    group.bench_function("train_step_16", |b| {
+        b.iter(|| masker.train(&samples, one_step, |_, _, _, _| {}).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, masker);
+criterion_main!(benches);

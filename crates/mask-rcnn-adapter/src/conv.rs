@@ -1,0 +1,453 @@
+//! A 2-D convolution as a candle custom op: im2col and one `gemm` product per frame forward,
+//! and two products and a col2im backward, frames in parallel. candle's own conv2d backward is
+//! several times slower on the CPU (about 2 s for a segmenter step that this op does in a
+//! fraction of it; see the bench).
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Storage, Tensor};
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+/// Kernel size, stride, dilation and zero padding of a convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvGeometry {
+    /// Kernel side.
+    pub k: usize,
+    /// Stride.
+    pub stride: usize,
+    /// Dilation.
+    pub dilation: usize,
+    /// Zero padding on each side.
+    pub pad: usize,
+}
+
+impl ConvGeometry {
+    fn out_side(&self, n: usize) -> usize {
+        (n + 2 * self.pad - self.dilation * (self.k - 1) - 1) / self.stride + 1
+    }
+
+    /// Fills `cols` (C*k*k rows, Ho*Wo columns) from one frame `x` (C, H, W).
+    fn im2col(&self, x: &[f32], (c, h, w): (usize, usize, usize), cols: &mut [f32]) {
+        let (ho, wo) = (self.out_side(h), self.out_side(w));
+        let kk = self.k * self.k;
+        for ch in 0..c {
+            for ky in 0..self.k {
+                for kx in 0..self.k {
+                    let row = (ch * kk + ky * self.k + kx) * ho * wo;
+                    for oy in 0..ho {
+                        let iy =
+                            (oy * self.stride + ky * self.dilation) as isize - self.pad as isize;
+                        let dst = &mut cols[row + oy * wo..row + (oy + 1) * wo];
+                        if iy < 0 || iy >= h as isize {
+                            dst.fill(0.0);
+                            continue;
+                        }
+                        let src = &x[ch * h * w + iy as usize * w..][..w];
+                        for (ox, d) in dst.iter_mut().enumerate() {
+                            let ix = (ox * self.stride + kx * self.dilation) as isize
+                                - self.pad as isize;
+                            *d = if ix < 0 || ix >= w as isize {
+                                0.0
+                            } else {
+                                src[ix as usize]
+                            };
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Adds `cols` back into the frame gradient `dx` (C, H, W): the transpose of `im2col`.
+    fn col2im(&self, cols: &[f32], (c, h, w): (usize, usize, usize), dx: &mut [f32]) {
+        let (ho, wo) = (self.out_side(h), self.out_side(w));
+        let kk = self.k * self.k;
+        for ch in 0..c {
+            for ky in 0..self.k {
+                for kx in 0..self.k {
+                    let row = (ch * kk + ky * self.k + kx) * ho * wo;
+                    for oy in 0..ho {
+                        let iy =
+                            (oy * self.stride + ky * self.dilation) as isize - self.pad as isize;
+                        if iy < 0 || iy >= h as isize {
+                            continue;
+                        }
+                        let dst = &mut dx[ch * h * w + iy as usize * w..][..w];
+                        for (ox, &v) in cols[row + oy * wo..row + (oy + 1) * wo].iter().enumerate()
+                        {
+                            let ix = (ox * self.stride + kx * self.dilation) as isize
+                                - self.pad as isize;
+                            if ix >= 0 && ix < w as isize {
+                                dst[ix as usize] += v;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `C (m x n) = A (m x k) B (k x n)` (or `+=` with `accumulate`) for row-major slices, with
+/// `A` or `B` read transposed when asked.
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    (m, n, k): (usize, usize, usize),
+    a: &[f32],
+    a_transposed: bool,
+    b: &[f32],
+    b_transposed: bool,
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    let (a_rs, a_cs) = if a_transposed { (1, m) } else { (k, 1) };
+    let (b_rs, b_cs) = if b_transposed { (1, k) } else { (n, 1) };
+    // SAFETY: the asserts above keep every index gemm reads or writes inside the slices.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+}
+
+fn slice_f32<'a>(storage: &'a CpuStorage, layout: &Layout, name: &str) -> Result<&'a [f32]> {
+    let data = match storage {
+        CpuStorage::F32(data) => data.as_slice(),
+        _ => candle_core::bail!("conv: {name} must be f32"),
+    };
+    match layout.contiguous_offsets() {
+        Some((start, end)) => Ok(&data[start..end]),
+        None => candle_core::bail!("conv: {name} must be contiguous"),
+    }
+}
+
+fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
+    t.flatten_all()?.to_vec1::<f32>()
+}
+
+/// The op: (input (B, C, H, W), weight (O, C*k*k), bias (O)) -> (B, O, Ho, Wo), with a ReLU
+/// after the bias when `relu`.
+#[derive(Debug, Clone, Copy)]
+struct ConvOp {
+    geometry: ConvGeometry,
+    relu: bool,
+}
+
+impl ConvOp {
+    fn plain(&self) -> bool {
+        let g = self.geometry;
+        g.k == 1 && g.stride == 1 && g.pad == 0
+    }
+}
+
+impl CustomOp3 for ConvOp {
+    fn name(&self) -> &'static str {
+        "im2col-conv2d"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s_x: &CpuStorage,
+        l_x: &Layout,
+        s_w: &CpuStorage,
+        l_w: &Layout,
+        s_b: &CpuStorage,
+        l_b: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let g = self.geometry;
+        let (b, c, h, w) = l_x.shape().dims4()?;
+        let (o, ckk) = l_w.shape().dims2()?;
+        if ckk != c * g.k * g.k || l_b.shape().dims1()? != o {
+            candle_core::bail!(
+                "conv: weight {:?} and bias {:?} do not fit input {:?}",
+                l_w.shape(),
+                l_b.shape(),
+                l_x.shape()
+            );
+        }
+        let x = slice_f32(s_x, l_x, "input")?;
+        let wt = slice_f32(s_w, l_w, "weight")?;
+        let bias = slice_f32(s_b, l_b, "bias")?;
+        let (ho, wo) = (g.out_side(h), g.out_side(w));
+        let n = ho * wo;
+        let mut out = vec![0f32; b * o * n];
+        out.par_chunks_mut(o * n).enumerate().for_each(|(i, y)| {
+            for (row, &bo) in y.chunks_mut(n).zip(bias) {
+                row.fill(bo);
+            }
+            let xi = &x[i * c * h * w..(i + 1) * c * h * w];
+            if self.plain() {
+                matmul((o, n, ckk), wt, false, xi, false, y, true);
+            } else {
+                let mut cols = vec![0f32; ckk * n];
+                g.im2col(xi, (c, h, w), &mut cols);
+                matmul((o, n, ckk), wt, false, &cols, false, y, true);
+            }
+            if self.relu {
+                for v in y.iter_mut() {
+                    *v = v.max(0.0);
+                }
+            }
+        });
+        Ok((CpuStorage::F32(out), Shape::from((b, o, ho, wo))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        weight: &Tensor,
+        _bias: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let g = self.geometry;
+        let (b, c, h, w) = x.dims4()?;
+        let (o, ckk) = weight.dims2()?;
+        let (xs, ws, mut dy) = (to_vec(x)?, to_vec(weight)?, to_vec(grad)?);
+        if self.relu {
+            let out = to_vec(res)?;
+            dy.par_iter_mut().zip(&out).for_each(|(d, &y)| {
+                if y <= 0.0 {
+                    *d = 0.0;
+                }
+            });
+        }
+        let (ho, wo) = (g.out_side(h), g.out_side(w));
+        let n = ho * wo;
+        let mut dx = vec![0f32; b * c * h * w];
+        let partial: Vec<(Vec<f32>, Vec<f32>)> = dx
+            .par_chunks_mut(c * h * w)
+            .enumerate()
+            .map(|(i, dxi)| {
+                let xi = &xs[i * c * h * w..(i + 1) * c * h * w];
+                let dyi = &dy[i * o * n..(i + 1) * o * n];
+                let db: Vec<f32> = dyi.chunks(n).map(|r| r.iter().sum()).collect();
+                let mut dw = vec![0f32; o * ckk];
+                if self.plain() {
+                    // dW_i = dY_i (O x N) x_iᵀ (N x C); dx_i = Wᵀ (C x O) dY_i (O x N).
+                    matmul((o, ckk, n), dyi, false, xi, true, &mut dw, false);
+                    matmul((ckk, n, o), &ws, true, dyi, false, dxi, false);
+                } else {
+                    // The same through the columns, which then go back into the frame.
+                    let mut cols = vec![0f32; ckk * n];
+                    g.im2col(xi, (c, h, w), &mut cols);
+                    matmul((o, ckk, n), dyi, false, &cols, true, &mut dw, false);
+                    matmul((ckk, n, o), &ws, true, dyi, false, &mut cols, false);
+                    g.col2im(&cols, (c, h, w), dxi);
+                }
+                (dw, db)
+            })
+            .collect();
+        let mut dw = vec![0f32; o * ckk];
+        let mut db = vec![0f32; o];
+        for (pw, pb) in &partial {
+            dw.iter_mut().zip(pw).for_each(|(a, v)| *a += v);
+            db.iter_mut().zip(pb).for_each(|(a, v)| *a += v);
+        }
+        let device = x.device();
+        Ok((
+            Some(Tensor::from_vec(dx, (b, c, h, w), device)?),
+            Some(Tensor::from_vec(dw, (o, ckk), device)?),
+            Some(Tensor::from_vec(db, o, device)?),
+        ))
+    }
+}
+
+/// Convolves `x` (B, C, H, W) with `weight` (O, C*k*k) (input channel slowest, then kernel row,
+/// then kernel column), adds `bias` (O) and applies a ReLU when `relu`.
+pub fn conv2d(
+    x: &Tensor,
+    weight: &Tensor,
+    bias: &Tensor,
+    geometry: ConvGeometry,
+    relu: bool,
+) -> Result<Tensor> {
+    let x = x.contiguous()?;
+    if !matches!(&*x.storage_and_layout().0, Storage::Cpu(_)) {
+        candle_core::bail!("conv: only the CPU is supported");
+    }
+    x.apply_op3(
+        &weight.contiguous()?,
+        &bias.contiguous()?,
+        ConvOp { geometry, relu },
+    )
+}
+
+/// The op: nearest-neighbour doubling of (B, C, h, w) cropped to (B, C, H, W).
+#[derive(Debug, Clone, Copy)]
+struct Upsample2 {
+    h: usize,
+    w: usize,
+}
+
+impl candle_core::CustomOp1 for Upsample2 {
+    fn name(&self) -> &'static str {
+        "upsample2-crop"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (b, c, h0, w0) = l.shape().dims4()?;
+        let (h, w) = (self.h, self.w);
+        if h > 2 * h0 || w > 2 * w0 {
+            candle_core::bail!("upsample: {h0}x{w0} doubled cannot cover {h}x{w}");
+        }
+        let x = slice_f32(s, l, "input")?;
+        let mut out = vec![0f32; b * c * h * w];
+        out.par_chunks_mut(h * w)
+            .enumerate()
+            .for_each(|(plane, y)| {
+                let src = &x[plane * h0 * w0..(plane + 1) * h0 * w0];
+                for r in 0..h {
+                    for (col, v) in y[r * w..(r + 1) * w].iter_mut().enumerate() {
+                        *v = src[(r / 2) * w0 + col / 2];
+                    }
+                }
+            });
+        Ok((CpuStorage::F32(out), Shape::from((b, c, h, w))))
+    }
+
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let (b, c, h0, w0) = arg.dims4()?;
+        let (h, w) = (self.h, self.w);
+        let dy = to_vec(grad)?;
+        let mut dx = vec![0f32; b * c * h0 * w0];
+        dx.par_chunks_mut(h0 * w0)
+            .enumerate()
+            .for_each(|(plane, d)| {
+                let src = &dy[plane * h * w..(plane + 1) * h * w];
+                for r in 0..h {
+                    for col in 0..w {
+                        d[(r / 2) * w0 + col / 2] += src[r * w + col];
+                    }
+                }
+            });
+        Ok(Some(Tensor::from_vec(dx, (b, c, h0, w0), arg.device())?))
+    }
+}
+
+/// Doubles `x` (B, C, h, w) by nearest neighbour and crops it to `h` x `w` rows and columns
+/// (at most twice the input's).
+pub fn upsample2(x: &Tensor, h: usize, w: usize) -> Result<Tensor> {
+    x.contiguous()?.apply_op1(Upsample2 { h, w })
+}
+
+/// The op: mean cross-entropy of logits (B, K, H, W) against class labels (B * H * W, u32).
+#[derive(Debug, Clone, Copy)]
+struct CellCrossEntropy;
+
+/// Per-cell log-sum-exp of a (K, N) plane of logits.
+fn log_sum_exp(plane: &[f32], k: usize, n: usize) -> Vec<f32> {
+    let mut max = vec![f32::NEG_INFINITY; n];
+    for row in plane.chunks(n).take(k) {
+        for (m, &v) in max.iter_mut().zip(row) {
+            *m = m.max(v);
+        }
+    }
+    let mut sum = vec![0f32; n];
+    for row in plane.chunks(n).take(k) {
+        for ((s, &v), &m) in sum.iter_mut().zip(row).zip(&max) {
+            *s += (v - m).exp();
+        }
+    }
+    sum.iter().zip(&max).map(|(s, m)| s.ln() + m).collect()
+}
+
+impl candle_core::CustomOp2 for CellCrossEntropy {
+    fn name(&self) -> &'static str {
+        "cell-cross-entropy"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s_x: &CpuStorage,
+        l_x: &Layout,
+        s_y: &CpuStorage,
+        l_y: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (b, k, h, w) = l_x.shape().dims4()?;
+        let n = h * w;
+        let x = slice_f32(s_x, l_x, "logits")?;
+        let labels = match s_y {
+            CpuStorage::U32(v) => match l_y.contiguous_offsets() {
+                Some((s, e)) => &v[s..e],
+                None => candle_core::bail!("cross-entropy: labels must be contiguous"),
+            },
+            _ => candle_core::bail!("cross-entropy: labels must be u32"),
+        };
+        if labels.len() != b * n || labels.iter().any(|&l| l as usize >= k) {
+            candle_core::bail!("cross-entropy: need {} labels below {k}", b * n);
+        }
+        let total: f64 = (0..b)
+            .into_par_iter()
+            .map(|i| {
+                let plane = &x[i * k * n..(i + 1) * k * n];
+                let lse = log_sum_exp(plane, k, n);
+                (0..n)
+                    .map(|j| f64::from(lse[j] - plane[labels[i * n + j] as usize * n + j]))
+                    .sum::<f64>()
+            })
+            .sum();
+        Ok((
+            CpuStorage::F32(vec![(total / (b * n) as f64) as f32]),
+            Shape::from(()),
+        ))
+    }
+
+    fn bwd(
+        &self,
+        logits: &Tensor,
+        labels: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let (b, k, h, w) = logits.dims4()?;
+        let n = h * w;
+        let x = to_vec(logits)?;
+        let y: Vec<u32> = labels.flatten_all()?.to_vec1()?;
+        let scale = grad.to_scalar::<f32>()? / (b * n) as f32;
+        let mut dx = vec![0f32; b * k * n];
+        dx.par_chunks_mut(k * n).enumerate().for_each(|(i, d)| {
+            let plane = &x[i * k * n..(i + 1) * k * n];
+            let lse = log_sum_exp(plane, k, n);
+            for (row, (dr, xr)) in d.chunks_mut(n).zip(plane.chunks(n)).enumerate() {
+                for j in 0..n {
+                    let onehot = if y[i * n + j] as usize == row {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    dr[j] = ((xr[j] - lse[j]).exp() - onehot) * scale;
+                }
+            }
+        });
+        Ok((
+            Some(Tensor::from_vec(dx, (b, k, h, w), logits.device())?),
+            None,
+        ))
+    }
+}
+
+/// Mean cross-entropy of logits (B, K, H, W) against per-cell labels (B * H * W values, u32).
+pub fn cell_cross_entropy(logits: &Tensor, labels: &Tensor) -> Result<Tensor> {
+    logits
+        .contiguous()?
+        .apply_op2(&labels.contiguous()?, CellCrossEntropy)
+}

@@ -1,0 +1,251 @@
+//! The learned masker: training the segmenter on rendered frames, saving and loading it, and
+//! answering [`ObjectMasker`] queries with it.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use candle_core::{Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+
+use hacr_language::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
+use hacr_language::{seeded_var_builder, Adam, AdamConfig, LanguageError};
+use hacr_types::{
+    Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
+    MANIFEST_FORMAT_VERSION,
+};
+
+use crate::segmenter::{
+    input_batch, input_pixels, instances_of, loss, predictions, probabilities, Segmenter,
+    SegmenterConfig,
+};
+use crate::MaskerError;
+
+/// The checkpoint component name, and the prefix of its tensor names.
+pub const COMPONENT: &str = "masker";
+
+/// One training frame: its input pixels and its per-cell class labels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegSample {
+    /// `input_pixels` of the RGB frame.
+    pub pixels: Vec<f32>,
+    /// `cell_labels` of its instance frame.
+    pub labels: Vec<u32>,
+}
+
+/// How to train the segmenter.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MaskerTrainConfig {
+    /// Passes over the samples.
+    pub epochs: usize,
+    /// Frames per step.
+    pub batch: usize,
+    /// Adam's learning rate (the last epoch runs at a tenth of it).
+    pub lr: f64,
+    /// Seeds the weights and the sample order.
+    pub seed: u64,
+}
+
+impl Default for MaskerTrainConfig {
+    fn default() -> MaskerTrainConfig {
+        MaskerTrainConfig {
+            epochs: 4,
+            batch: 16,
+            lr: 2e-3,
+            seed: 1,
+        }
+    }
+}
+
+/// What one epoch did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MaskerEpoch {
+    /// Epoch index from 0.
+    pub epoch: usize,
+    /// Mean training loss.
+    pub loss: f64,
+    /// Share of cells whose arg-max class is right, over the epoch.
+    pub cell_accuracy: f64,
+    /// Share of object (non-background) cells whose arg-max class is right.
+    pub object_cell_accuracy: f64,
+}
+
+/// A trained segmenter with its configuration.
+pub struct LearnedMasker {
+    model: Segmenter,
+    config: SegmenterConfig,
+    varmap: VarMap,
+}
+
+impl std::fmt::Debug for LearnedMasker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LearnedMasker")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LearnedMasker {
+    /// A fresh, untrained segmenter whose weights are seeded by `seed`.
+    pub fn untrained(config: SegmenterConfig, seed: u64) -> Result<LearnedMasker, MaskerError> {
+        let varmap = VarMap::new();
+        let vb = seeded_var_builder(&varmap, seed, &Device::Cpu);
+        let model = Segmenter::new(config, vb.pp(COMPONENT)).map_err(tensor)?;
+        Ok(LearnedMasker {
+            model,
+            config,
+            varmap,
+        })
+    }
+
+    /// Trains on `samples`, calling `progress(epoch, step, steps, loss)` after every step, and
+    /// returns each epoch's figures. Fails on a non-finite loss, naming the epoch and step.
+    pub fn train(
+        &mut self,
+        samples: &[SegSample],
+        train: MaskerTrainConfig,
+        mut progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<Vec<MaskerEpoch>, MaskerError> {
+        let vars = self.varmap.data().lock().map_or_else(
+            |e| {
+                e.into_inner()
+                    .iter()
+                    .map(|(k, v)| (k.clone(), v.clone()))
+                    .collect()
+            },
+            |d| {
+                d.iter()
+                    .map(|(k, v)| (k.clone(), v.clone()))
+                    .collect::<Vec<_>>()
+            },
+        );
+        let mut adam = Adam::new(
+            vars,
+            AdamConfig {
+                lr: train.lr,
+                ..AdamConfig::default()
+            },
+        )
+        .map_err(tensor)?;
+        let mut rng = SeededRng::derive(train.seed, 17);
+        let mut order: Vec<usize> = (0..samples.len()).collect();
+        let steps = samples.len().div_ceil(train.batch.max(1));
+        let mut epochs = Vec::new();
+        for epoch in 0..train.epochs {
+            if epoch + 1 == train.epochs && train.epochs > 1 {
+                adam.config.lr = train.lr / 10.0;
+            }
+            rng.shuffle(&mut order);
+            let (mut total, mut right, mut cells, mut obj_right, mut obj_cells) =
+                (0.0, 0usize, 0usize, 0usize, 0usize);
+            for (step, chunk) in order.chunks(train.batch.max(1)).enumerate() {
+                let pixels: Vec<&[f32]> = chunk
+                    .iter()
+                    .map(|&i| samples[i].pixels.as_slice())
+                    .collect();
+                let labels: Vec<u32> = chunk
+                    .iter()
+                    .flat_map(|&i| samples[i].labels.iter().copied())
+                    .collect();
+                let x = input_batch(&pixels, &Device::Cpu).map_err(tensor)?;
+                let y = Tensor::new(labels.as_slice(), &Device::Cpu).map_err(tensor)?;
+                let logits = self.model.forward(&x).map_err(tensor)?;
+                let l = loss(&logits, &y).map_err(tensor)?;
+                let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
+                if !value.is_finite() {
+                    return Err(MaskerError::Training(format!(
+                        "component {COMPONENT}: loss {value} at epoch {epoch}, step {step}"
+                    )));
+                }
+                let grads = l.backward().map_err(tensor)?;
+                adam.step(&grads).map_err(tensor)?;
+                for (p, t) in predictions(&logits).map_err(tensor)?.iter().zip(&labels) {
+                    cells += 1;
+                    right += usize::from(p == t);
+                    if *t != 0 {
+                        obj_cells += 1;
+                        obj_right += usize::from(p == t);
+                    }
+                }
+                total += value;
+                progress(epoch, step, steps, value);
+            }
+            epochs.push(MaskerEpoch {
+                epoch,
+                loss: total / steps.max(1) as f64,
+                cell_accuracy: right as f64 / cells.max(1) as f64,
+                object_cell_accuracy: obj_right as f64 / obj_cells.max(1) as f64,
+            });
+        }
+        Ok(epochs)
+    }
+
+    /// Writes `<dir>/{model.safetensors, config.json, manifest.json}` (the manifest last).
+    pub fn save(
+        &self,
+        dir: &Path,
+        training_data: BTreeMap<String, serde_json::Value>,
+        metrics: BTreeMap<String, f64>,
+    ) -> Result<(), MaskerError> {
+        let manifest = Manifest {
+            component: COMPONENT.to_string(),
+            format_version: MANIFEST_FORMAT_VERSION,
+            vocab_hash: String::new(),
+            training_data,
+            metrics,
+            hacr_version: env!("CARGO_PKG_VERSION").to_string(),
+        };
+        save_checkpoint(dir, &self.varmap, &self.config, &manifest).map_err(checkpoint)
+    }
+
+    /// Loads a checkpoint written by [`LearnedMasker::save`], checking its manifest and every
+    /// tensor's name and shape.
+    pub fn load(dir: &Path) -> Result<LearnedMasker, MaskerError> {
+        read_manifest(dir, COMPONENT, None).map_err(checkpoint)?;
+        let config: SegmenterConfig =
+            read_json(&dir.join(hacr_language::checkpoint::CONFIG_FILE)).map_err(checkpoint)?;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &Device::Cpu);
+        let model = Segmenter::new(config, vb.pp(COMPONENT)).map_err(tensor)?;
+        load_weights(dir, &varmap).map_err(checkpoint)?;
+        Ok(LearnedMasker {
+            model,
+            config,
+            varmap,
+        })
+    }
+
+    /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).
+    pub fn cell_probabilities(&self, frame: &RgbFrame) -> Result<Vec<f32>, MaskerError> {
+        if frame.size != FRAME_SIZE {
+            return Err(MaskerError::FrameSize {
+                expected: FRAME_SIZE,
+                got: frame.size,
+            });
+        }
+        let pixels = input_pixels(frame);
+        let x = input_batch(&[&pixels], &Device::Cpu).map_err(tensor)?;
+        let logits = self.model.forward(&x).map_err(tensor)?;
+        probabilities(&logits).map_err(tensor)
+    }
+}
+
+impl ObjectMasker for LearnedMasker {
+    type Error = MaskerError;
+
+    fn instances(
+        &mut self,
+        frame: &RgbFrame,
+        class: ObjectClass,
+    ) -> Result<Vec<ScoredMask>, MaskerError> {
+        let probs = self.cell_probabilities(frame)?;
+        Ok(instances_of(&probs, class, frame.size))
+    }
+}
+
+fn tensor(e: candle_core::Error) -> MaskerError {
+    MaskerError::Tensor(e.to_string())
+}
+
+fn checkpoint(e: LanguageError) -> MaskerError {
+    MaskerError::Checkpoint(e.to_string())
+}

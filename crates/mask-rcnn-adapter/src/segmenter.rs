@@ -1,0 +1,270 @@
+//! A small fully convolutional segmenter for rendered frames: each output cell gets one of the
+//! vocabulary's classes (background included), and the connected regions of a class are its
+//! instances.
+//!
+//! The 300x300 frame is averaged down to 150x150; two stride-2 convolutions bring it to 38x38,
+//! two dilated convolutions (dilation 2 and 4) widen the context, and a decoder at 75x75 joins
+//! the upsampled context with the first layer's features before a 1x1 head over the classes.
+//! One output cell covers 4x4 frame pixels. Sizes were chosen so a training step of 16 frames
+//! stays well under a second on 2 cores.
+
+use candle_core::{DType, Device, Result, Tensor};
+use candle_nn::VarBuilder;
+
+use crate::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
+use serde::{Deserialize, Serialize};
+
+use hacr_types::{Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, N_OBJECT_CLASSES};
+
+/// Side of the network's input, pixels.
+pub const INPUT_SIZE: usize = 150;
+/// Side of the network's output grid; each cell covers `FRAME_SIZE / OUTPUT_SIZE` pixels.
+pub const OUTPUT_SIZE: usize = 75;
+
+/// Channel widths of the segmenter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SegmenterConfig {
+    /// Channels of the first (75x75) layer.
+    pub stem: usize,
+    /// Channels of the 38x38 context layers.
+    pub context: usize,
+    /// Channels of the 75x75 decoder.
+    pub decoder: usize,
+}
+
+impl Default for SegmenterConfig {
+    fn default() -> SegmenterConfig {
+        SegmenterConfig {
+            stem: 32,
+            context: 64,
+            decoder: 48,
+        }
+    }
+}
+
+/// A convolution layer over [`conv2d`] (im2col and `gemm`, forward and backward); `weight` is
+/// (out, in * k * k) with the input channel slowest.
+#[derive(Debug, Clone)]
+struct Conv {
+    weight: Tensor,
+    bias: Tensor,
+    k: usize,
+    dilation: usize,
+    stride: usize,
+    relu: bool,
+}
+
+impl Conv {
+    fn new(
+        vb: &VarBuilder,
+        name: &str,
+        (cin, cout, k): (usize, usize, usize),
+        stride: usize,
+        dilation: usize,
+        relu: bool,
+    ) -> Result<Conv> {
+        let vb = vb.pp(name);
+        let fan_in = cin * k * k;
+        // He initialisation for the ReLUs that follow: uniform with variance 2 / fan_in.
+        let bound = (6.0 / fan_in as f64).sqrt();
+        let weight = vb.get_with_hints(
+            (cout, fan_in),
+            "weight",
+            candle_nn::init::Init::Uniform {
+                lo: -bound,
+                up: bound,
+            },
+        )?;
+        let bias = vb.get_with_hints(cout, "bias", candle_nn::init::Init::Const(0.0))?;
+        Ok(Conv {
+            weight,
+            bias,
+            k,
+            dilation,
+            stride,
+            relu,
+        })
+    }
+
+    /// (B, in, H, W) -> (B, out, H / stride, W / stride) (rounded up), zero padding.
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let geometry = ConvGeometry {
+            k: self.k,
+            stride: self.stride,
+            dilation: self.dilation,
+            pad: self.dilation * (self.k / 2),
+        };
+        conv2d(x, &self.weight, &self.bias, geometry, self.relu)
+    }
+}
+
+/// The segmenter's layers; tensor names follow the fields (`stem.weight`, `down.weight`, ...).
+#[derive(Debug, Clone)]
+pub struct Segmenter {
+    stem: Conv,
+    down: Conv,
+    context1: Conv,
+    context2: Conv,
+    decoder: Conv,
+    head: Conv,
+}
+
+impl Segmenter {
+    /// Builds the layers from `vb` (fresh or loaded weights).
+    pub fn new(config: SegmenterConfig, vb: VarBuilder) -> Result<Segmenter> {
+        let SegmenterConfig {
+            stem,
+            context,
+            decoder,
+        } = config;
+        Ok(Segmenter {
+            stem: Conv::new(&vb, "stem", (3, stem, 3), 2, 1, true)?,
+            down: Conv::new(&vb, "down", (stem, context, 3), 2, 1, true)?,
+            context1: Conv::new(&vb, "context1", (context, context, 3), 1, 2, true)?,
+            context2: Conv::new(&vb, "context2", (context, context, 3), 1, 4, true)?,
+            decoder: Conv::new(&vb, "decoder", (context + stem, decoder, 1), 1, 1, true)?,
+            head: Conv::new(&vb, "head", (decoder, N_OBJECT_CLASSES, 1), 1, 1, false)?,
+        })
+    }
+
+    /// Class logits (B, classes, 75, 75) for input frames (B, 3, 150, 150) scaled to [0, 1].
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let s = self.stem.forward(x)?;
+        let c = self.down.forward(&s)?;
+        let c = self.context1.forward(&c)?;
+        let c = self.context2.forward(&c)?;
+        // Twice the context grid, cropped to the stem's 75x75.
+        let up = upsample2(&c, s.dim(2)?, s.dim(3)?)?;
+        let d = self.decoder.forward(&Tensor::cat(&[&up, &s], 1)?)?;
+        self.head.forward(&d)
+    }
+}
+
+/// A 300x300 frame as the network's input: 2x2 averages, channels first, scaled to [0, 1].
+pub fn input_pixels(frame: &RgbFrame) -> Vec<f32> {
+    let (n, step) = (INPUT_SIZE, frame.size / INPUT_SIZE);
+    let mut out = vec![0f32; 3 * n * n];
+    let scale = 1.0 / (255.0 * (step * step) as f32);
+    for r in 0..n {
+        for c in 0..n {
+            let mut sum = [0u32; 3];
+            for dr in 0..step {
+                for dc in 0..step {
+                    let p = frame.pixels[(r * step + dr) * frame.size + c * step + dc];
+                    for k in 0..3 {
+                        sum[k] += u32::from(p[k]);
+                    }
+                }
+            }
+            for k in 0..3 {
+                out[k * n * n + r * n + c] = sum[k] as f32 * scale;
+            }
+        }
+    }
+    out
+}
+
+/// The training target of a 300x300 instance frame: each output cell's class, read at the
+/// centre of its 4x4 block (`class_of(instance)` maps an instance id to its class index).
+pub fn cell_labels(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32) -> Vec<u32> {
+    let step = size / OUTPUT_SIZE;
+    let mut out = vec![0u32; OUTPUT_SIZE * OUTPUT_SIZE];
+    for r in 0..OUTPUT_SIZE {
+        for c in 0..OUTPUT_SIZE {
+            let id = instance[(r * step + step / 2) * size + c * step + step / 2];
+            out[r * OUTPUT_SIZE + c] = class_of(id);
+        }
+    }
+    out
+}
+
+/// Stacks frames' input pixels into a (B, 3, 150, 150) tensor.
+pub fn input_batch(pixels: &[&[f32]], device: &Device) -> Result<Tensor> {
+    let flat: Vec<f32> = pixels.iter().flat_map(|p| p.iter().copied()).collect();
+    Tensor::from_vec(flat, (pixels.len(), 3, INPUT_SIZE, INPUT_SIZE), device)
+}
+
+/// Per-cell probabilities (classes x 75 x 75, row-major) of one frame's logits (1, classes,
+/// 75, 75).
+pub fn probabilities(logits: &Tensor) -> Result<Vec<f32>> {
+    candle_nn::ops::softmax(&logits.squeeze(0)?, 0)?
+        .to_dtype(DType::F32)?
+        .flatten_all()?
+        .to_vec1()
+}
+
+/// The instances of `class` in one frame's per-cell probabilities: each 4-connected region of
+/// cells whose most likely class is `class`, as a mask over `size` x `size` pixels, scored by the
+/// region's mean probability of the class; highest score first.
+pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
+    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+    let k = class.index();
+    let best = |i: usize| {
+        (0..N_OBJECT_CLASSES)
+            .max_by(|&a, &b| probs[a * cells + i].total_cmp(&probs[b * cells + i]))
+            .unwrap_or(0)
+    };
+    let is_class: Vec<bool> = (0..cells).map(|i| best(i) == k).collect();
+    let mut seen = vec![false; cells];
+    let mut out = Vec::new();
+    for start in 0..cells {
+        if seen[start] || !is_class[start] {
+            continue;
+        }
+        let mut region = Vec::new();
+        let mut stack = vec![start];
+        seen[start] = true;
+        while let Some(i) = stack.pop() {
+            region.push(i);
+            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+            let mut next = Vec::with_capacity(4);
+            if r > 0 {
+                next.push(i - OUTPUT_SIZE);
+            }
+            if r + 1 < OUTPUT_SIZE {
+                next.push(i + OUTPUT_SIZE);
+            }
+            if c > 0 {
+                next.push(i - 1);
+            }
+            if c + 1 < OUTPUT_SIZE {
+                next.push(i + 1);
+            }
+            for j in next {
+                if !seen[j] && is_class[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        let score = region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32;
+        let mut mask = Mask::empty(size);
+        for &i in &region {
+            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+            let (r0, r1) = (r * size / OUTPUT_SIZE, (r + 1) * size / OUTPUT_SIZE);
+            let (c0, c1) = (c * size / OUTPUT_SIZE, (c + 1) * size / OUTPUT_SIZE);
+            for rr in r0..r1 {
+                for cc in c0..c1 {
+                    mask.set(rr, cc, true);
+                }
+            }
+        }
+        out.push(ScoredMask { class, mask, score });
+    }
+    out.sort_by(|a, b| b.score.total_cmp(&a.score));
+    out
+}
+
+/// Mean cross-entropy of logits (B, classes, 75, 75) against per-cell labels (B * 75 * 75).
+pub fn loss(logits: &Tensor, labels: &Tensor) -> Result<Tensor> {
+    cell_cross_entropy(logits, labels)
+}
+
+/// Arg-max class of each cell of logits (B, classes, 75, 75), flattened.
+pub fn predictions(logits: &Tensor) -> Result<Vec<u32>> {
+    logits.argmax(1)?.flatten_all()?.to_vec1()
+}
+
+// The frame divides evenly into input pixels and output cells.
+const _: () =
+    assert!(FRAME_SIZE.is_multiple_of(INPUT_SIZE) && FRAME_SIZE.is_multiple_of(OUTPUT_SIZE));

@@ -1,0 +1,129 @@
+//! The im2col convolution, upsampling and cross-entropy ops against candle's own, values and
+//! gradients.
+
+use candle_core::{DType, Device, Tensor, Var};
+use hacr_mask_rcnn_adapter::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
+
+fn close(a: &Tensor, b: &Tensor, tol: f32) {
+    let (a, b): (Vec<f32>, Vec<f32>) = (
+        a.flatten_all().unwrap().to_vec1().unwrap(),
+        b.flatten_all().unwrap().to_vec1().unwrap(),
+    );
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
+    assert!(worst < tol, "largest difference {worst}");
+}
+
+#[test]
+fn the_convolution_matches_candles_in_value_and_gradient() {
+    let dev = Device::Cpu;
+    for (cin, cout, side, k, stride, dilation, relu) in [
+        (3, 4, 9, 3, 2, 1, true),
+        (2, 3, 7, 3, 1, 2, false),
+        (4, 2, 5, 1, 1, 1, true),
+        (2, 2, 8, 3, 2, 1, false),
+    ] {
+        let x = Var::randn(0f32, 1.0, (2, cin, side, side), &dev).unwrap();
+        let w = Var::randn(0f32, 1.0, (cout, cin * k * k), &dev).unwrap();
+        let b = Var::randn(0f32, 1.0, cout, &dev).unwrap();
+        let pad = dilation * (k / 2);
+        let g = ConvGeometry {
+            k,
+            stride,
+            dilation,
+            pad,
+        };
+        let ours = conv2d(x.as_tensor(), w.as_tensor(), b.as_tensor(), g, relu).unwrap();
+        let kernel = w.as_tensor().reshape((cout, cin, k, k)).unwrap();
+        let mut theirs = x
+            .as_tensor()
+            .conv2d(&kernel, pad, stride, dilation, 1)
+            .unwrap()
+            .broadcast_add(&b.as_tensor().reshape((1, cout, 1, 1)).unwrap())
+            .unwrap();
+        if relu {
+            theirs = theirs.relu().unwrap();
+        }
+        close(&ours, &theirs, 1e-4);
+        // A weighted sum, so every output's gradient differs.
+        let weights = Tensor::randn(0f32, 1.0, ours.shape(), &dev).unwrap();
+        let g1 = (ours * &weights)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let g2 = (theirs * &weights)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        for v in [&x, &w, &b] {
+            close(
+                g1.get(v.as_tensor()).unwrap(),
+                g2.get(v.as_tensor()).unwrap(),
+                1e-3,
+            );
+        }
+    }
+}
+
+#[test]
+fn upsampling_and_cross_entropy_match_candles() {
+    let dev = Device::Cpu;
+    let x = Var::randn(0f32, 1.0, (2, 3, 4, 4), &dev).unwrap();
+    let ours = upsample2(x.as_tensor(), 7, 7).unwrap();
+    let theirs = x
+        .as_tensor()
+        .upsample_nearest2d(8, 8)
+        .unwrap()
+        .narrow(2, 0, 7)
+        .unwrap()
+        .narrow(3, 0, 7)
+        .unwrap();
+    close(&ours, &theirs, 1e-6);
+    let weights = Tensor::randn(0f32, 1.0, (2, 3, 7, 7), &dev).unwrap();
+    let g1 = (ours * &weights)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let g2 = (theirs * &weights)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    close(
+        g1.get(x.as_tensor()).unwrap(),
+        g2.get(x.as_tensor()).unwrap(),
+        1e-5,
+    );
+
+    let logits = Var::randn(0f32, 2.0, (2, 5, 3, 3), &dev).unwrap();
+    let labels: Vec<u32> = (0..18).map(|i| (i * 7 % 5) as u32).collect();
+    let labels = Tensor::new(labels.as_slice(), &dev).unwrap();
+    let ours = cell_cross_entropy(logits.as_tensor(), &labels).unwrap();
+    let flat = logits
+        .as_tensor()
+        .permute((0, 2, 3, 1))
+        .unwrap()
+        .reshape((18, 5))
+        .unwrap();
+    let theirs = candle_nn::loss::cross_entropy(&flat, &labels).unwrap();
+    close(&ours, &theirs, 1e-5);
+    let g1 = ours.backward().unwrap();
+    let g2 = theirs.backward().unwrap();
+    close(
+        g1.get(logits.as_tensor()).unwrap(),
+        g2.get(logits.as_tensor()).unwrap(),
+        1e-5,
+    );
+    assert_eq!(ours.dtype(), DType::F32);
+}

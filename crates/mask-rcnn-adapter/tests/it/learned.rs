@@ -1,0 +1,84 @@
+//! The learned masker: it learns a toy segmentation, and a saved checkpoint loads back exactly.
+
+use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, SegmenterConfig};
+use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerError, MaskerTrainConfig, SegSample};
+use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
+
+/// A grey 300x300 frame with a red square of side 120 at (`row`, `col`), and its labels (the
+/// square is an apple, the rest background).
+fn toy(row: usize, col: usize) -> (RgbFrame, SegSample) {
+    let apple = ObjectClass::from_name("Apple").unwrap().index() as u32;
+    let mut pixels = vec![[120u8, 120, 120]; FRAME_SIZE * FRAME_SIZE];
+    let mut instance = vec![0u32; FRAME_SIZE * FRAME_SIZE];
+    for r in row..row + 120 {
+        for c in col..col + 120 {
+            pixels[r * FRAME_SIZE + c] = [220, 30, 30];
+            instance[r * FRAME_SIZE + c] = 1;
+        }
+    }
+    let frame = RgbFrame {
+        size: FRAME_SIZE,
+        pixels,
+    };
+    let labels = cell_labels(&instance, FRAME_SIZE, |id| if id == 1 { apple } else { 0 });
+    let sample = SegSample {
+        pixels: input_pixels(&frame),
+        labels,
+    };
+    (frame, sample)
+}
+
+#[test]
+fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
+    let samples: Vec<SegSample> = [(20, 20), (100, 170), (170, 30), (150, 150)]
+        .iter()
+        .map(|&(r, c)| toy(r, c).1)
+        .collect();
+    let config = SegmenterConfig {
+        stem: 8,
+        context: 8,
+        decoder: 8,
+    };
+    let mut masker = LearnedMasker::untrained(config, 3).unwrap();
+    let train = MaskerTrainConfig {
+        epochs: 80,
+        batch: 2,
+        lr: 3e-3,
+        seed: 3,
+    };
+    let epochs = masker.train(&samples, train, |_, _, _, _| {}).unwrap();
+    let (first, last) = (epochs[0], *epochs.last().unwrap());
+    assert!(
+        last.loss < first.loss / 4.0,
+        "loss {} -> {}",
+        first.loss,
+        last.loss
+    );
+    assert!(last.object_cell_accuracy > 0.9, "{last:?}");
+    // A square where none was seen in training is found as one apple over it.
+    let (frame, _) = toy(120, 60);
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let found = masker.instances(&frame, apple).unwrap();
+    assert!(!found.is_empty());
+    let m = &found[0].mask;
+    assert!(m.get(150, 90) && !m.get(10, 280));
+    assert!(found[0].score > 0.5);
+    // Saved and loaded, it gives the same probabilities.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("masker");
+    masker
+        .save(&run, Default::default(), Default::default())
+        .unwrap();
+    let loaded = LearnedMasker::load(&run).unwrap();
+    assert_eq!(
+        loaded.cell_probabilities(&frame).unwrap(),
+        masker.cell_probabilities(&frame).unwrap()
+    );
+    // A folder without a checkpoint says so.
+    let err = LearnedMasker::load(dir.path()).unwrap_err();
+    assert!(matches!(err, MaskerError::Checkpoint(_)));
+    assert!(
+        err.to_string().contains("manifest.json is missing"),
+        "{err}"
+    );
+}

@@ -1,0 +1,354 @@
+//! `train-masker` and `eval-masker`: the learned segmenter on replayed expert frames.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, instances_of};
+use hacr_mask_rcnn_adapter::{
+    InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
+};
+use hacr_sim::{render, render_instances, replay_visiting, resolve_mask, World, NO_INSTANCE};
+use hacr_types::{Mask, ObjectClass, RgbFrame, FRAME_SIZE};
+use serde_json::json;
+
+use crate::common::{bar, load_replicas, pct, print_table, resolve_data, set_threads, write_json};
+
+/// Arguments of `train-masker`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// Split whose replayed experts give the training frames.
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// Run folder; the checkpoint goes to RUN/masker.
+    #[arg(long)]
+    out: PathBuf,
+    /// Trajectories to take frames from, spread evenly over the split (0: all).
+    #[arg(long, default_value_t = 1500)]
+    trajectories: usize,
+    /// Passes over the frames.
+    #[arg(long, default_value_t = 4)]
+    epochs: usize,
+    /// Frames per training step.
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// Adam's learning rate (the last epoch runs at a tenth).
+    #[arg(long, default_value_t = 2e-3)]
+    lr: f64,
+    /// Seeds the weights and the frame order.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// Arguments of `eval-masker`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// Split to score.
+    #[arg(long, default_value = "valid_seen")]
+    split: String,
+    /// Run folder holding RUN/masker.
+    #[arg(long)]
+    run: PathBuf,
+    /// Score only the first N trajectories.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Also write the results as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// The RGB frame at the agent's pose, as a policy would get it.
+fn rgb(world: &World) -> RgbFrame {
+    let f = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+    RgbFrame {
+        size: FRAME_SIZE,
+        pixels: f.rgb,
+    }
+}
+
+/// One training frame from a world: the rendered view and its per-cell classes.
+fn sample(world: &World) -> SegSample {
+    let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
+    let classes: BTreeMap<u32, u32> = world
+        .handles()
+        .map(|h| (h.index() as u32 + 1, world.object(h).class.index() as u32))
+        .collect();
+    let labels = cell_labels(&frame.instance, FRAME_SIZE, |id| {
+        if id == NO_INSTANCE {
+            0
+        } else {
+            classes.get(&id).copied().unwrap_or(0)
+        }
+    });
+    SegSample {
+        pixels: input_pixels(&rgb(world)),
+        labels,
+    }
+}
+
+pub fn train(args: TrainArgs) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let data = resolve_data(args.alfred.as_deref(), false)?;
+    let replicas = load_replicas(&data)?;
+    let all = replicas.trajectories(&args.split)?;
+    let take = if args.trajectories == 0 {
+        all.len()
+    } else {
+        args.trajectories.min(all.len())
+    };
+    // Evenly spread, so every floor plan and task type is represented.
+    let chosen: Vec<_> = (0..take).map(|k| &all[k * all.len() / take]).collect();
+    let started = Instant::now();
+    let progress = bar(chosen.len() as u64, "rendering frames");
+    let samples: Vec<SegSample> = {
+        use rayon::prelude::*;
+        chosen
+            .par_iter()
+            .flat_map_iter(|t| {
+                let plan = replicas
+                    .plan(t.scene.scene_num)
+                    .expect("every trajectory's floor plan is rebuilt");
+                let mut out = Vec::new();
+                replay_visiting(plan, t, t.low_actions.len(), |world, _, _| {
+                    out.push(sample(world));
+                });
+                progress.inc(1);
+                out
+            })
+            .collect()
+    };
+    progress.finish_and_clear();
+    eprintln!(
+        "{} frames from {} trajectories of {} in {:.1} s",
+        samples.len(),
+        chosen.len(),
+        args.split,
+        started.elapsed().as_secs_f64()
+    );
+    anyhow::ensure!(!samples.is_empty(), "no interaction frames to train on");
+    let config = MaskerTrainConfig {
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+    };
+    let mut masker = LearnedMasker::untrained(Default::default(), args.seed)?;
+    let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
+    let progress = bar(steps as u64, "training masker");
+    let started = Instant::now();
+    let epochs = masker.train(&samples, config, |epoch, _, _, loss| {
+        progress.set_message(format!("epoch {epoch} loss {loss:.3}"));
+        progress.inc(1);
+    })?;
+    progress.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+    let rows: Vec<Vec<String>> = epochs
+        .iter()
+        .map(|e| {
+            vec![
+                e.epoch.to_string(),
+                format!("{:.4}", e.loss),
+                pct(e.cell_accuracy),
+                pct(e.object_cell_accuracy),
+            ]
+        })
+        .collect();
+    print_table(
+        &["epoch", "loss", "cells right", "object cells right"],
+        &rows,
+    );
+    let last = epochs.last().expect("at least one epoch");
+    let training_data = BTreeMap::from([
+        ("root".to_string(), json!(data.source)),
+        ("split".to_string(), json!(args.split)),
+        ("trajectories".to_string(), json!(chosen.len())),
+        ("frames".to_string(), json!(samples.len())),
+        ("train".to_string(), json!(config)),
+        ("threads".to_string(), json!(threads)),
+    ]);
+    let metrics = BTreeMap::from([
+        ("loss".to_string(), last.loss),
+        ("cell_accuracy".to_string(), last.cell_accuracy),
+        (
+            "object_cell_accuracy".to_string(),
+            last.object_cell_accuracy,
+        ),
+        ("train_wall_s".to_string(), wall),
+    ]);
+    let dir = args.out.join(COMPONENT);
+    masker.save(&dir, training_data, metrics)?;
+    eprintln!("trained in {wall:.1} s; wrote {}", dir.display());
+    Ok(())
+}
+
+/// Which group a class's figures are reported in.
+fn group(class: ObjectClass) -> &'static str {
+    let p = class.props();
+    match (p.pickupable, p.receptacle) {
+        (true, false) => "small objects",
+        (true, true) => "movable receptacles",
+        (false, _) => "fixed objects",
+    }
+}
+
+fn iou(a: &Mask, b: &Mask) -> f64 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (x, y) in a.pixels().iter().zip(b.pixels()) {
+        inter += usize::from(*x != 0 && *y != 0);
+        union += usize::from(*x != 0 || *y != 0);
+    }
+    if union == 0 {
+        0.0
+    } else {
+        inter as f64 / union as f64
+    }
+}
+
+#[derive(Default, Clone)]
+struct Tally {
+    interactions: usize,
+    hits: usize,
+    iou_sum: f64,
+}
+
+pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
+    set_threads(args.threads)?;
+    let data = resolve_data(args.alfred.as_deref(), false)?;
+    let replicas = load_replicas(&data)?;
+    let dir = args.run.join(COMPONENT);
+    let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let all = replicas.trajectories(&args.split)?;
+    let trajectories = &all[..args.limit.unwrap_or(all.len()).min(all.len())];
+    let started = Instant::now();
+    let progress = bar(trajectories.len() as u64, "scoring masker");
+    // Per trajectory: (class, hit, iou) at each interaction whose target the replay found,
+    // and the count of interactions it did not.
+    type Scored = (Vec<(ObjectClass, bool, f64)>, usize);
+    let results: Vec<Scored> = {
+        use rayon::prelude::*;
+        trajectories
+            .par_iter()
+            .map(|t| {
+                let plan = replicas
+                    .plan(t.scene.scene_num)
+                    .expect("every trajectory's floor plan is rebuilt");
+                let mut scored = Vec::new();
+                let mut unaimed = 0;
+                replay_visiting(plan, t, t.low_actions.len(), |world, _, aimed| {
+                    let Some(target) = aimed else {
+                        unaimed += 1;
+                        return;
+                    };
+                    let class = world.object(target).class;
+                    let frame = rgb(world);
+                    // Inference needs no mutable state, so the threads share one masker.
+                    let instances = masker
+                        .cell_probabilities(&frame)
+                        .map(|p| instances_of(&p, class, FRAME_SIZE))
+                        .unwrap_or_default();
+                    let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
+                    let mut target_mask = Mask::empty(FRAME_SIZE);
+                    let want = target.index() as u32 + 1;
+                    for (i, &id) in truth.instance.iter().enumerate() {
+                        if id == want {
+                            target_mask.set(i / FRAME_SIZE, i % FRAME_SIZE, true);
+                        }
+                    }
+                    let chosen = InstanceChoice::new(0.0).choose(class, &instances);
+                    let (hit, overlap) = match chosen {
+                        Some(m) => (
+                            resolve_mask(world, &m, &truth) == Some(target),
+                            iou(&m, &target_mask),
+                        ),
+                        None => (false, 0.0),
+                    };
+                    scored.push((class, hit, overlap));
+                });
+                progress.inc(1);
+                (scored, unaimed)
+            })
+            .collect()
+    };
+    progress.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+    let mut total = Tally::default();
+    let mut groups: BTreeMap<&str, Tally> = BTreeMap::new();
+    let mut unaimed = 0;
+    for (scored, missing) in &results {
+        unaimed += missing;
+        for &(class, hit, overlap) in scored {
+            for t in [&mut total, groups.entry(group(class)).or_default()] {
+                t.interactions += 1;
+                t.hits += usize::from(hit);
+                t.iou_sum += overlap;
+            }
+        }
+    }
+    let rate = |t: &Tally| t.hits as f64 / t.interactions.max(1) as f64;
+    let mean_iou = |t: &Tally| t.iou_sum / t.interactions.max(1) as f64;
+    let mut rows: Vec<Vec<String>> = groups
+        .iter()
+        .map(|(g, t)| {
+            vec![
+                g.to_string(),
+                t.interactions.to_string(),
+                pct(rate(t)),
+                format!("{:.3}", mean_iou(t)),
+            ]
+        })
+        .collect();
+    rows.push(vec![
+        "all".into(),
+        total.interactions.to_string(),
+        pct(rate(&total)),
+        format!("{:.3}", mean_iou(&total)),
+    ]);
+    print_table(
+        &["class group", "interactions", "hit rate", "mean IoU"],
+        &rows,
+    );
+    println!(
+        "{} trajectories of {}; {} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        trajectories.len(),
+        args.split,
+        unaimed
+    );
+    if let Some(path) = &args.json {
+        let per_group: serde_json::Map<String, serde_json::Value> = groups
+            .iter()
+            .map(|(g, t)| {
+                (
+                    g.to_string(),
+                    json!({"interactions": t.interactions, "hit_rate": rate(t), "mean_iou": mean_iou(t)}),
+                )
+            })
+            .collect();
+        write_json(
+            path,
+            &json!({
+                "split": args.split,
+                "trajectories": trajectories.len(),
+                "interactions": total.interactions,
+                "hit_rate": rate(&total),
+                "mean_iou": mean_iou(&total),
+                "per_group": per_group,
+                "unscored_interactions": unaimed,
+                "wall_s": wall,
+            }),
+        )?;
+    }
+    Ok(())
+}
