@@ -10,7 +10,7 @@ use hacr_mask_rcnn_adapter::{
     InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
 };
 use hacr_sim::{render, render_instances, replay_visiting, resolve_mask, World, NO_INSTANCE};
-use hacr_types::{Mask, ObjectClass, RgbFrame, FRAME_SIZE};
+use hacr_types::{InteractionTarget, Mask, ObjectClass, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
 use crate::common::{bar, load_replicas, pct, print_table, resolve_data, set_threads, write_json};
@@ -18,7 +18,7 @@ use crate::common::{bar, load_replicas, pct, print_table, resolve_data, set_thre
 /// Arguments of `train-masker`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT.
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
     #[arg(long)]
     alfred: Option<PathBuf>,
     /// Split whose replayed experts give the training frames.
@@ -27,9 +27,13 @@ pub struct TrainArgs {
     /// Run folder; the checkpoint goes to RUN/masker.
     #[arg(long)]
     out: PathBuf,
-    /// Trajectories to take frames from, spread evenly over the split (0: all).
-    #[arg(long, default_value_t = 1500)]
+    /// Trajectories to take frames from, spread evenly over the split (0: all); without
+    /// ALFRED, procedural episodes.
+    #[arg(long, default_value_t = 1000)]
     trajectories: usize,
+    /// Series of procedural episodes used without ALFRED.
+    #[arg(long, default_value_t = 1)]
+    procedural_seed: u64,
     /// Passes over the frames.
     #[arg(long, default_value_t = 4)]
     epochs: usize,
@@ -50,7 +54,7 @@ pub struct TrainArgs {
 /// Arguments of `eval-masker`.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT.
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
     #[arg(long)]
     alfred: Option<PathBuf>,
     /// Split to score.
@@ -59,9 +63,13 @@ pub struct EvalArgs {
     /// Run folder holding RUN/masker.
     #[arg(long)]
     run: PathBuf,
-    /// Score only the first N trajectories.
+    /// Score only the first N trajectories (without ALFRED: N procedural episodes, 300 by
+    /// default).
     #[arg(long)]
     limit: Option<usize>,
+    /// Series of procedural episodes used without ALFRED (another than training's).
+    #[arg(long, default_value_t = 2)]
+    procedural_seed: u64,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -99,32 +107,109 @@ fn sample(world: &World) -> SegSample {
     }
 }
 
+/// Where interaction frames come from: the replayed experts of an ALFRED split, or the expert
+/// planner in procedural episodes (without `--alfred`).
+enum Source {
+    Replicas {
+        replicas: hacr_sim::Replicas,
+        split: String,
+    },
+    Procedural {
+        seed: u64,
+    },
+}
+
+impl Source {
+    fn open(alfred: Option<&std::path::Path>, split: &str, seed: u64) -> anyhow::Result<Source> {
+        if alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none() {
+            eprintln!(
+                "note: no --alfred and no ALFRED_ROOT: using procedural episodes (series seed \
+                 {seed}) and the expert planner instead of ALFRED's replayed experts"
+            );
+            return Ok(Source::Procedural { seed });
+        }
+        let data = resolve_data(alfred, false)?;
+        Ok(Source::Replicas {
+            replicas: load_replicas(&data)?,
+            split: split.to_string(),
+        })
+    }
+
+    /// Episodes available (procedural series are as long as asked).
+    fn len(&self) -> anyhow::Result<usize> {
+        Ok(match self {
+            Source::Replicas { replicas, split } => replicas.trajectories(split)?.len(),
+            Source::Procedural { .. } => usize::MAX,
+        })
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Source::Replicas { split, .. } => format!("trajectories of {split}"),
+            Source::Procedural { seed } => format!("procedural episodes of series {seed}"),
+        }
+    }
+
+    /// Runs episode `k` and calls `visit(world, target)` before each of its interactions, with
+    /// the object the expert aims at (`None` when a replay finds none of the recorded class).
+    fn visit(&self, k: usize, mut visit: impl FnMut(&World, Option<hacr_sim::ObjectHandle>)) {
+        match self {
+            Source::Replicas { replicas, split } => {
+                let Ok(all) = replicas.trajectories(split) else {
+                    return;
+                };
+                let t = &all[k];
+                let plan = replicas
+                    .plan(t.scene.scene_num)
+                    .expect("every trajectory's floor plan is rebuilt");
+                replay_visiting(plan, t, t.low_actions.len(), |world, _, aimed| {
+                    visit(world, aimed)
+                });
+            }
+            Source::Procedural { seed } => {
+                let Some(episode) = hacr_sim::procedural_episode(*seed, k) else {
+                    return;
+                };
+                let mut planned = episode.world.clone();
+                let Ok(expert) = hacr_sim::run_expert(&mut planned, &episode.task) else {
+                    return;
+                };
+                let mut world = episode.world;
+                for (_, action) in &expert.actions {
+                    if let Some(InteractionTarget::ObjectId(id)) = &action.target {
+                        visit(&world, world.find(id));
+                    }
+                    let _ = world.step(action);
+                }
+            }
+        }
+    }
+}
+
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
-    let data = resolve_data(args.alfred.as_deref(), false)?;
-    let replicas = load_replicas(&data)?;
-    let all = replicas.trajectories(&args.split)?;
-    let take = if args.trajectories == 0 {
-        all.len()
-    } else {
-        args.trajectories.min(all.len())
+    let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    let available = source.len()?;
+    let take = match args.trajectories {
+        0 if available == usize::MAX => anyhow::bail!("--trajectories 0 needs --alfred"),
+        0 => available,
+        n => n.min(available),
     };
-    // Evenly spread, so every floor plan and task type is represented.
-    let chosen: Vec<_> = (0..take).map(|k| &all[k * all.len() / take]).collect();
+    // Evenly spread over a split, so every floor plan and task type is represented.
+    let chosen: Vec<usize> = if available == usize::MAX {
+        (0..take).collect()
+    } else {
+        (0..take).map(|k| k * available / take).collect()
+    };
     let started = Instant::now();
     let progress = bar(chosen.len() as u64, "rendering frames");
     let samples: Vec<SegSample> = {
         use rayon::prelude::*;
         chosen
             .par_iter()
-            .flat_map_iter(|t| {
-                let plan = replicas
-                    .plan(t.scene.scene_num)
-                    .expect("every trajectory's floor plan is rebuilt");
+            .flat_map_iter(|&k| {
                 let mut out = Vec::new();
-                replay_visiting(plan, t, t.low_actions.len(), |world, _, _| {
-                    out.push(sample(world));
-                });
+                source.visit(k, |world, _| out.push(sample(world)));
                 progress.inc(1);
                 out
             })
@@ -132,10 +217,10 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     };
     progress.finish_and_clear();
     eprintln!(
-        "{} frames from {} trajectories of {} in {:.1} s",
+        "{} frames from {} {} in {:.1} s",
         samples.len(),
         chosen.len(),
-        args.split,
+        source.describe(),
         started.elapsed().as_secs_f64()
     );
     anyhow::ensure!(!samples.is_empty(), "no interaction frames to train on");
@@ -172,9 +257,8 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     );
     let last = epochs.last().expect("at least one epoch");
     let training_data = BTreeMap::from([
-        ("root".to_string(), json!(data.source)),
-        ("split".to_string(), json!(args.split)),
-        ("trajectories".to_string(), json!(chosen.len())),
+        ("source".to_string(), json!(source.describe())),
+        ("episodes".to_string(), json!(chosen.len())),
         ("frames".to_string(), json!(samples.len())),
         ("train".to_string(), json!(config)),
         ("threads".to_string(), json!(threads)),
@@ -226,28 +310,28 @@ struct Tally {
 
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
-    let data = resolve_data(args.alfred.as_deref(), false)?;
-    let replicas = load_replicas(&data)?;
+    let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
     let dir = args.run.join(COMPONENT);
     let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
-    let all = replicas.trajectories(&args.split)?;
-    let trajectories = &all[..args.limit.unwrap_or(all.len()).min(all.len())];
+    let available = source.len()?;
+    let count = match (args.limit, available) {
+        (Some(n), a) => n.min(a),
+        (None, usize::MAX) => 300,
+        (None, a) => a,
+    };
     let started = Instant::now();
-    let progress = bar(trajectories.len() as u64, "scoring masker");
-    // Per trajectory: (class, hit, iou) at each interaction whose target the replay found,
-    // and the count of interactions it did not.
+    let progress = bar(count as u64, "scoring masker");
+    // Per episode: (class, hit, iou) at each interaction whose target the expert aimed at,
+    // and the count of interactions where a replay found none.
     type Scored = (Vec<(ObjectClass, bool, f64)>, usize);
     let results: Vec<Scored> = {
         use rayon::prelude::*;
-        trajectories
-            .par_iter()
-            .map(|t| {
-                let plan = replicas
-                    .plan(t.scene.scene_num)
-                    .expect("every trajectory's floor plan is rebuilt");
+        (0..count)
+            .into_par_iter()
+            .map(|k| {
                 let mut scored = Vec::new();
                 let mut unaimed = 0;
-                replay_visiting(plan, t, t.low_actions.len(), |world, _, aimed| {
+                source.visit(k, |world, aimed| {
                     let Some(target) = aimed else {
                         unaimed += 1;
                         return;
@@ -321,10 +405,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         &rows,
     );
     println!(
-        "{} trajectories of {}; {} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
-        trajectories.len(),
-        args.split,
-        unaimed
+        "{count} {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        source.describe(),
     );
     if let Some(path) = &args.json {
         let per_group: serde_json::Map<String, serde_json::Value> = groups
@@ -340,7 +422,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             path,
             &json!({
                 "split": args.split,
-                "trajectories": trajectories.len(),
+                "source": source.describe(),
+                "episodes": count,
                 "interactions": total.interactions,
                 "hit_rate": rate(&total),
                 "mean_iou": mean_iou(&total),
