@@ -46,6 +46,10 @@ pub struct TrainArgs {
     /// Seeds the weights and the frame order.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Cap of the class weights (inverse square root of each class's share of the cells); 0
+    /// weights every cell alike.
+    #[arg(long, default_value_t = 10.0)]
+    class_weight_cap: f32,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -229,6 +233,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         batch: args.batch,
         lr: args.lr,
         seed: args.seed,
+        class_weight_cap: args.class_weight_cap,
     };
     let mut masker = LearnedMasker::untrained(Default::default(), args.seed)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;

@@ -349,9 +349,19 @@ pub fn upsample2(x: &Tensor, h: usize, w: usize) -> Result<Tensor> {
     x.contiguous()?.apply_op1(Upsample2 { h, w })
 }
 
-/// The op: mean cross-entropy of logits (B, K, H, W) against class labels (B * H * W, u32).
-#[derive(Debug, Clone, Copy)]
-struct CellCrossEntropy;
+/// The op: cross-entropy of logits (B, K, H, W) against class labels (B * H * W, u32), each
+/// cell weighted by its label's class weight, averaged over the weights (PyTorch's `weight`
+/// semantics); no weights means all 1.
+#[derive(Debug, Clone)]
+struct CellCrossEntropy {
+    weights: Option<std::sync::Arc<Vec<f32>>>,
+}
+
+impl CellCrossEntropy {
+    fn weight(&self, label: u32) -> f32 {
+        self.weights.as_ref().map_or(1.0, |w| w[label as usize])
+    }
+}
 
 /// Per-cell log-sum-exp of a (K, N) plane of logits.
 fn log_sum_exp(plane: &[f32], k: usize, n: usize) -> Vec<f32> {
@@ -395,18 +405,24 @@ impl candle_core::CustomOp2 for CellCrossEntropy {
         if labels.len() != b * n || labels.iter().any(|&l| l as usize >= k) {
             candle_core::bail!("cross-entropy: need {} labels below {k}", b * n);
         }
-        let total: f64 = (0..b)
+        if self.weights.as_ref().is_some_and(|w| w.len() != k) {
+            candle_core::bail!("cross-entropy: need {k} class weights");
+        }
+        let (total, weight): (f64, f64) = (0..b)
             .into_par_iter()
             .map(|i| {
                 let plane = &x[i * k * n..(i + 1) * k * n];
                 let lse = log_sum_exp(plane, k, n);
-                (0..n)
-                    .map(|j| f64::from(lse[j] - plane[labels[i * n + j] as usize * n + j]))
-                    .sum::<f64>()
+                (0..n).fold((0.0, 0.0), |(t, s), j| {
+                    let label = labels[i * n + j];
+                    let wt = f64::from(self.weight(label));
+                    let nll = f64::from(lse[j] - plane[label as usize * n + j]);
+                    (t + wt * nll, s + wt)
+                })
             })
-            .sum();
+            .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
         Ok((
-            CpuStorage::F32(vec![(total / (b * n) as f64) as f32]),
+            CpuStorage::F32(vec![(total / weight.max(f64::MIN_POSITIVE)) as f32]),
             Shape::from(()),
         ))
     }
@@ -422,19 +438,17 @@ impl candle_core::CustomOp2 for CellCrossEntropy {
         let n = h * w;
         let x = to_vec(logits)?;
         let y: Vec<u32> = labels.flatten_all()?.to_vec1()?;
-        let scale = grad.to_scalar::<f32>()? / (b * n) as f32;
+        let total_weight: f64 = y.iter().map(|&l| f64::from(self.weight(l))).sum();
+        let scale = grad.to_scalar::<f32>()? / total_weight.max(f64::MIN_POSITIVE) as f32;
         let mut dx = vec![0f32; b * k * n];
         dx.par_chunks_mut(k * n).enumerate().for_each(|(i, d)| {
             let plane = &x[i * k * n..(i + 1) * k * n];
             let lse = log_sum_exp(plane, k, n);
             for (row, (dr, xr)) in d.chunks_mut(n).zip(plane.chunks(n)).enumerate() {
                 for j in 0..n {
-                    let onehot = if y[i * n + j] as usize == row {
-                        1.0
-                    } else {
-                        0.0
-                    };
-                    dr[j] = ((xr[j] - lse[j]).exp() - onehot) * scale;
+                    let label = y[i * n + j];
+                    let onehot = if label as usize == row { 1.0 } else { 0.0 };
+                    dr[j] = ((xr[j] - lse[j]).exp() - onehot) * self.weight(label) * scale;
                 }
             }
         });
@@ -445,9 +459,15 @@ impl candle_core::CustomOp2 for CellCrossEntropy {
     }
 }
 
-/// Mean cross-entropy of logits (B, K, H, W) against per-cell labels (B * H * W values, u32).
-pub fn cell_cross_entropy(logits: &Tensor, labels: &Tensor) -> Result<Tensor> {
-    logits
-        .contiguous()?
-        .apply_op2(&labels.contiguous()?, CellCrossEntropy)
+/// Cross-entropy of logits (B, K, H, W) against per-cell labels (B * H * W values, u32),
+/// averaged over the cells, or with `weights` (one per class) a weighted average.
+pub fn cell_cross_entropy(
+    logits: &Tensor,
+    labels: &Tensor,
+    weights: Option<&[f32]>,
+) -> Result<Tensor> {
+    let op = CellCrossEntropy {
+        weights: weights.map(|w| std::sync::Arc::new(w.to_vec())),
+    };
+    logits.contiguous()?.apply_op2(&labels.contiguous()?, op)
 }

@@ -15,8 +15,8 @@ use hacr_types::{
 };
 
 use crate::segmenter::{
-    input_batch, input_pixels, instances_of, loss, predictions, probabilities, Segmenter,
-    SegmenterConfig,
+    balanced_weights, input_batch, input_pixels, instances_of, loss, predictions, probabilities,
+    Segmenter, SegmenterConfig,
 };
 use crate::MaskerError;
 
@@ -43,6 +43,11 @@ pub struct MaskerTrainConfig {
     pub lr: f64,
     /// Seeds the weights and the sample order.
     pub seed: u64,
+    /// Classes are weighted by the inverse square root of their share of the training cells,
+    /// capped at this (0 weights every cell alike). Background fills most cells, small objects
+    /// few, and it is the small objects an interaction most often needs.
+    #[serde(default)]
+    pub class_weight_cap: f32,
 }
 
 impl Default for MaskerTrainConfig {
@@ -52,6 +57,7 @@ impl Default for MaskerTrainConfig {
             batch: 16,
             lr: 2e-3,
             seed: 1,
+            class_weight_cap: 10.0,
         }
     }
 }
@@ -126,6 +132,12 @@ impl LearnedMasker {
             },
         )
         .map_err(tensor)?;
+        let weights = (train.class_weight_cap > 0.0).then(|| {
+            balanced_weights(
+                samples.iter().flat_map(|s| s.labels.iter().copied()),
+                train.class_weight_cap,
+            )
+        });
         let mut rng = SeededRng::derive(train.seed, 17);
         let mut order: Vec<usize> = (0..samples.len()).collect();
         let steps = samples.len().div_ceil(train.batch.max(1));
@@ -149,7 +161,7 @@ impl LearnedMasker {
                 let x = input_batch(&pixels, &Device::Cpu).map_err(tensor)?;
                 let y = Tensor::new(labels.as_slice(), &Device::Cpu).map_err(tensor)?;
                 let logits = self.model.forward(&x).map_err(tensor)?;
-                let l = loss(&logits, &y).map_err(tensor)?;
+                let l = loss(&logits, &y, weights.as_deref()).map_err(tensor)?;
                 let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
                 if !value.is_finite() {
                     return Err(MaskerError::Training(format!(

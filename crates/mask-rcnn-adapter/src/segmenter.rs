@@ -255,9 +255,46 @@ pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<Score
     out
 }
 
-/// Mean cross-entropy of logits (B, classes, 75, 75) against per-cell labels (B * 75 * 75).
-pub fn loss(logits: &Tensor, labels: &Tensor) -> Result<Tensor> {
-    cell_cross_entropy(logits, labels)
+/// Cross-entropy of logits (B, classes, 75, 75) against per-cell labels (B * 75 * 75), with
+/// optional class weights (a weighted mean).
+pub fn loss(logits: &Tensor, labels: &Tensor, weights: Option<&[f32]>) -> Result<Tensor> {
+    cell_cross_entropy(logits, labels, weights)
+}
+
+/// Class weights that balance the classes of `labels`: the inverse square root of each class's
+/// share of the cells, scaled to a mean of 1 over the cells and capped at `cap` (classes never
+/// seen get the cap).
+pub fn balanced_weights(labels: impl Iterator<Item = u32>, cap: f32) -> Vec<f32> {
+    let mut count = vec![0u64; N_OBJECT_CLASSES];
+    for l in labels {
+        count[l as usize] += 1;
+    }
+    let total: u64 = count.iter().sum();
+    let raw: Vec<f64> = count
+        .iter()
+        .map(|&c| {
+            if c == 0 {
+                0.0
+            } else {
+                (total as f64 / c as f64).sqrt()
+            }
+        })
+        .collect();
+    let mean = count
+        .iter()
+        .zip(&raw)
+        .map(|(&c, &w)| c as f64 * w)
+        .sum::<f64>()
+        / total.max(1) as f64;
+    raw.iter()
+        .map(|&w| {
+            if w == 0.0 {
+                cap
+            } else {
+                ((w / mean) as f32).min(cap)
+            }
+        })
+        .collect()
 }
 
 /// Arg-max class of each cell of logits (B, classes, 75, 75), flattened.

@@ -109,7 +109,7 @@ fn upsampling_and_cross_entropy_match_candles() {
     let logits = Var::randn(0f32, 2.0, (2, 5, 3, 3), &dev).unwrap();
     let labels: Vec<u32> = (0..18).map(|i| (i * 7 % 5) as u32).collect();
     let labels = Tensor::new(labels.as_slice(), &dev).unwrap();
-    let ours = cell_cross_entropy(logits.as_tensor(), &labels).unwrap();
+    let ours = cell_cross_entropy(logits.as_tensor(), &labels, None).unwrap();
     let flat = logits
         .as_tensor()
         .permute((0, 2, 3, 1))
@@ -126,4 +126,36 @@ fn upsampling_and_cross_entropy_match_candles() {
         1e-5,
     );
     assert_eq!(ours.dtype(), DType::F32);
+    // With class weights: PyTorch's weighted mean, written out with candle's ops.
+    let weights = [0.5f32, 2.0, 1.0, 3.0, 0.25];
+    let ours = cell_cross_entropy(logits.as_tensor(), &labels, Some(&weights)).unwrap();
+    let per_cell_weight = Tensor::new(&weights, &dev)
+        .unwrap()
+        .index_select(&labels, 0)
+        .unwrap();
+    let nll = candle_nn::ops::log_softmax(&flat, 1)
+        .unwrap()
+        .gather(&labels.unsqueeze(1).unwrap(), 1)
+        .unwrap()
+        .squeeze(1)
+        .unwrap()
+        .neg()
+        .unwrap();
+    let theirs = ((nll * &per_cell_weight).unwrap().sum_all().unwrap()
+        / f64::from(
+            per_cell_weight
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap(),
+        ))
+    .unwrap();
+    close(&ours, &theirs, 1e-5);
+    let g1 = ours.backward().unwrap();
+    let g2 = theirs.backward().unwrap();
+    close(
+        g1.get(logits.as_tensor()).unwrap(),
+        g2.get(logits.as_tensor()).unwrap(),
+        1e-5,
+    );
 }

@@ -45,6 +45,7 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         batch: 2,
         lr: 3e-3,
         seed: 3,
+        class_weight_cap: 0.0,
     };
     let epochs = masker.train(&samples, train, |_, _, _, _| {}).unwrap();
     let (first, last) = (epochs[0], *epochs.last().unwrap());
