@@ -139,11 +139,11 @@ impl Source {
         })
     }
 
-    /// Episodes available (procedural series are as long as asked).
-    fn len(&self) -> anyhow::Result<usize> {
+    /// Episodes available; `None` for a procedural series, which is as long as asked.
+    fn len(&self) -> anyhow::Result<Option<usize>> {
         Ok(match self {
-            Source::Replicas { replicas, split } => replicas.trajectories(split)?.len(),
-            Source::Procedural { .. } => usize::MAX,
+            Source::Replicas { replicas, split } => Some(replicas.trajectories(split)?.len()),
+            Source::Procedural { .. } => None,
         })
     }
 
@@ -194,16 +194,14 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
     let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
     let available = source.len()?;
-    let take = match args.trajectories {
-        0 if available == usize::MAX => anyhow::bail!("--trajectories 0 needs --alfred"),
-        0 => available,
-        n => n.min(available),
-    };
-    // Evenly spread over a split, so every floor plan and task type is represented.
-    let chosen: Vec<usize> = if available == usize::MAX {
-        (0..take).collect()
-    } else {
-        (0..take).map(|k| k * available / take).collect()
+    let chosen: Vec<usize> = match (args.trajectories, available) {
+        (0, None) => anyhow::bail!("--trajectories 0 (all) needs --alfred"),
+        (n, None) => (0..n).collect(),
+        // Evenly spread over a split, so every floor plan and task type is represented.
+        (n, Some(all)) => {
+            let take = if n == 0 { all } else { n.min(all) };
+            (0..take).map(|k| k * all / take).collect()
+        }
     };
     let started = Instant::now();
     let progress = bar(chosen.len() as u64, "rendering frames");
@@ -320,9 +318,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
     let available = source.len()?;
     let count = match (args.limit, available) {
-        (Some(n), a) => n.min(a),
-        (None, usize::MAX) => 300,
-        (None, a) => a,
+        (Some(n), Some(all)) => n.min(all),
+        (Some(n), None) => n,
+        (None, Some(all)) => all,
+        (None, None) => 300,
     };
     let started = Instant::now();
     let progress = bar(count as u64, "scoring masker");

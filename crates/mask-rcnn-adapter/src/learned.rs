@@ -111,19 +111,14 @@ impl LearnedMasker {
         train: MaskerTrainConfig,
         mut progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<MaskerEpoch>, MaskerError> {
-        let vars = self.varmap.data().lock().map_or_else(
-            |e| {
-                e.into_inner()
-                    .iter()
-                    .map(|(k, v)| (k.clone(), v.clone()))
-                    .collect()
-            },
-            |d| {
-                d.iter()
-                    .map(|(k, v)| (k.clone(), v.clone()))
-                    .collect::<Vec<_>>()
-            },
-        );
+        let vars: Vec<(String, candle_core::Var)> = self
+            .varmap
+            .data()
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
         let mut adam = Adam::new(
             vars,
             AdamConfig {
