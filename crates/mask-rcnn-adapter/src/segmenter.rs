@@ -193,6 +193,39 @@ pub fn probabilities(logits: &Tensor) -> Result<Vec<f32>> {
         .to_vec1()
 }
 
+/// The 4-connected regions of the set cells of a `side` x `side` grid (row-major), each as its
+/// cell indices, in the order of their first cell.
+pub fn connected_regions(set: &[bool], side: usize) -> Vec<Vec<usize>> {
+    let mut seen = vec![false; set.len()];
+    let mut regions = Vec::new();
+    for start in 0..set.len() {
+        if seen[start] || !set[start] {
+            continue;
+        }
+        let mut region = Vec::new();
+        let mut stack = vec![start];
+        seen[start] = true;
+        while let Some(i) = stack.pop() {
+            region.push(i);
+            let (r, c) = (i / side, i % side);
+            let neighbours = [
+                (r > 0).then(|| i - side),
+                (r + 1 < side).then(|| i + side),
+                (c > 0).then(|| i - 1),
+                (c + 1 < side).then(|| i + 1),
+            ];
+            for j in neighbours.into_iter().flatten() {
+                if !seen[j] && set[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        regions.push(region);
+    }
+    regions
+}
+
 /// The instances of `class` in one frame's per-cell probabilities: each 4-connected region of
 /// cells whose most likely class is `class`, as a mask over `size` x `size` pixels, scored by the
 /// region's mean probability of the class; highest score first.
@@ -205,38 +238,8 @@ pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<Score
             .unwrap_or(0)
     };
     let is_class: Vec<bool> = (0..cells).map(|i| best(i) == k).collect();
-    let mut seen = vec![false; cells];
     let mut out = Vec::new();
-    for start in 0..cells {
-        if seen[start] || !is_class[start] {
-            continue;
-        }
-        let mut region = Vec::new();
-        let mut stack = vec![start];
-        seen[start] = true;
-        while let Some(i) = stack.pop() {
-            region.push(i);
-            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
-            let mut next = Vec::with_capacity(4);
-            if r > 0 {
-                next.push(i - OUTPUT_SIZE);
-            }
-            if r + 1 < OUTPUT_SIZE {
-                next.push(i + OUTPUT_SIZE);
-            }
-            if c > 0 {
-                next.push(i - 1);
-            }
-            if c + 1 < OUTPUT_SIZE {
-                next.push(i + 1);
-            }
-            for j in next {
-                if !seen[j] && is_class[j] {
-                    seen[j] = true;
-                    stack.push(j);
-                }
-            }
-        }
+    for region in connected_regions(&is_class, OUTPUT_SIZE) {
         let score = region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32;
         let mut mask = Mask::empty(size);
         for &i in &region {

@@ -8,6 +8,7 @@
 
 use std::io::{BufRead, Write};
 
+use hacr_mask_rcnn_adapter::segmenter::connected_regions;
 use hacr_mask_rcnn_adapter::{Reply, ReplyInstance, Request};
 use hacr_types::Mask;
 
@@ -85,37 +86,11 @@ fn answer(request: &Request, keys: &[(String, [u8; 3])]) -> Reply {
     let mut instances = Vec::new();
     for (class, colour) in keys.iter().filter(|(c, _)| *c == request.class) {
         let size = frame.size;
-        let mut seen = vec![false; size * size];
-        for start in 0..size * size {
-            if seen[start] || frame.pixels[start] != *colour {
-                continue;
-            }
-            // One 4-connected region of the key colour.
+        let keyed: Vec<bool> = frame.pixels.iter().map(|p| p == colour).collect();
+        for region in connected_regions(&keyed, size) {
             let mut mask = Mask::empty(size);
-            let mut stack = vec![start];
-            seen[start] = true;
-            while let Some(i) = stack.pop() {
+            for i in region {
                 mask.set(i / size, i % size, true);
-                let (r, c) = (i / size, i % size);
-                let mut next = Vec::with_capacity(4);
-                if r > 0 {
-                    next.push(i - size);
-                }
-                if r + 1 < size {
-                    next.push(i + size);
-                }
-                if c > 0 {
-                    next.push(i - 1);
-                }
-                if c + 1 < size {
-                    next.push(i + 1);
-                }
-                for j in next {
-                    if !seen[j] && frame.pixels[j] == *colour {
-                        seen[j] = true;
-                        stack.push(j);
-                    }
-                }
             }
             let area = mask.area() as f32;
             instances.push(ReplyInstance {
