@@ -18,6 +18,16 @@ fn close(a: &Tensor, b: &Tensor, tol: f32) {
     assert!(worst < tol, "largest difference {worst}");
 }
 
+/// Gradients of a weighted sum of `y`, so that every output's gradient differs.
+fn weighted_grads(y: &Tensor, weights: &Tensor) -> candle_core::backprop::GradStore {
+    (y * weights)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap()
+}
+
 #[test]
 fn the_convolution_matches_candles_in_value_and_gradient() {
     let dev = Device::Cpu;
@@ -49,20 +59,11 @@ fn the_convolution_matches_candles_in_value_and_gradient() {
             theirs = theirs.relu().unwrap();
         }
         close(&ours, &theirs, 1e-4);
-        // A weighted sum, so every output's gradient differs.
         let weights = Tensor::randn(0f32, 1.0, ours.shape(), &dev).unwrap();
-        let g1 = (ours * &weights)
-            .unwrap()
-            .sum_all()
-            .unwrap()
-            .backward()
-            .unwrap();
-        let g2 = (theirs * &weights)
-            .unwrap()
-            .sum_all()
-            .unwrap()
-            .backward()
-            .unwrap();
+        let (g1, g2) = (
+            weighted_grads(&ours, &weights),
+            weighted_grads(&theirs, &weights),
+        );
         for v in [&x, &w, &b] {
             close(
                 g1.get(v.as_tensor()).unwrap(),
@@ -88,18 +89,10 @@ fn upsampling_and_cross_entropy_match_candles() {
         .unwrap();
     close(&ours, &theirs, 1e-6);
     let weights = Tensor::randn(0f32, 1.0, (2, 3, 7, 7), &dev).unwrap();
-    let g1 = (ours * &weights)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
-    let g2 = (theirs * &weights)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
+    let (g1, g2) = (
+        weighted_grads(&ours, &weights),
+        weighted_grads(&theirs, &weights),
+    );
     close(
         g1.get(x.as_tensor()).unwrap(),
         g2.get(x.as_tensor()).unwrap(),
