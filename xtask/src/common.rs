@@ -109,7 +109,7 @@ pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
 
 /// Writes a JSON report atomically (a temporary file, then a rename).
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
-    hacr_language::checkpoint::write_json(path, value)
+    hacr_nn::checkpoint::write_json(path, value)
         .with_context(|| format!("writing {}", path.display()))?;
     eprintln!("wrote {}", path.display());
     Ok(())

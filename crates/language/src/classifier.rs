@@ -8,7 +8,7 @@ use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use hacr_types::SeededRng;
 use serde::{Deserialize, Serialize};
 
-use crate::adam::{Adam, AdamConfig};
+use hacr_nn::{Adam, AdamConfig};
 use crate::encoder::{instruction_encoder, EncoderConfig, InstructionEncoder, TokenBatch};
 use crate::vocab::UNK_ID;
 use crate::LanguageError;
@@ -277,7 +277,7 @@ pub fn init_classifier(
     seed: u64,
 ) -> Result<(VarMap, TextClassifier)> {
     let varmap = VarMap::new();
-    let vb = crate::seeded::seeded_var_builder(&varmap, seed, &Device::Cpu);
+    let vb = hacr_nn::seeded_var_builder(&varmap, seed, &Device::Cpu);
     let model = text_classifier(config, vb.pp(component))?;
     Ok((varmap, model))
 }

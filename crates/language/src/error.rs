@@ -59,3 +59,16 @@ pub enum LanguageError {
         component: String,
     },
 }
+
+impl From<hacr_nn::NnError> for LanguageError {
+    fn from(e: hacr_nn::NnError) -> LanguageError {
+        match e {
+            hacr_nn::NnError::Candle(e) => LanguageError::Candle(e),
+            hacr_nn::NnError::Io { path, source } => LanguageError::Io { path, source },
+            hacr_nn::NnError::Json { path, source } => LanguageError::Json { path, source },
+            hacr_nn::NnError::Checkpoint { path, message } => {
+                LanguageError::Checkpoint { path, message }
+            }
+        }
+    }
+}

@@ -7,7 +7,7 @@
 //! - [`BiLstm`] with two kernels computing the same function: the fused custom op with its own
 //!   backward pass (default on CPU) and the composed reference.
 //! - [`TextClassifier`], [`train_epoch`], [`predict`]: the classifier the PCC and OEM are made of.
-//! - [`Adam`] with savable state, and the checkpoint functions of [`checkpoint`].
+//! - [`Adam`] and [`seeded_var_builder`] from hacr-nn, which also holds the checkpoint functions.
 //!
 //! ```
 //! use candle_core::Device;
@@ -28,9 +28,7 @@
 //! This crate knows nothing of vision or the simulator.
 
 mod act;
-mod adam;
 mod bilstm;
-pub mod checkpoint;
 mod classifier;
 mod encoder;
 mod error;
@@ -38,12 +36,11 @@ mod fused;
 mod metrics;
 mod pool;
 mod run;
-mod seeded;
 mod sgemm;
 mod tokenize;
 mod vocab;
 
-pub use adam::{Adam, AdamConfig};
+pub use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
 pub use bilstm::{bilstm, BiLstm, LstmKernel};
 pub use classifier::{
     adam_for, epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step,
@@ -57,6 +54,5 @@ pub use run::{
     encode_all, fast_preset, standard_preset, train_text_classifier, ClassifierCheckpointConfig,
     LoadedClassifier, ModelSizes, Progress, TrainJob, TrainOutcome, TrainState,
 };
-pub use seeded::seeded_var_builder;
 pub use tokenize::tokenize;
 pub use vocab::{Vocab, PAD, UNK};

@@ -13,7 +13,7 @@ use candle_nn::VarMap;
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{self, read_json, write_json};
+use hacr_nn::checkpoint::{self, read_json, write_json};
 use crate::{
     adam_for, init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport,
     LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
@@ -268,7 +268,7 @@ fn save_all(
     checkpoint::save_weights(dir, varmap)?;
     write_json(&dir.join(checkpoint::CONFIG_FILE), config)?;
     write_json(&dir.join("train_state.json"), state)?;
-    write_json(&manifest_path, &manifest)
+    Ok(write_json(&manifest_path, &manifest)?)
 }
 
 /// A trained classifier read back from its folder.

@@ -90,7 +90,7 @@ impl Vocab {
             path: path.to_path_buf(),
             source: e,
         })?;
-        crate::checkpoint::write_atomic(path, &json)
+        Ok(hacr_nn::checkpoint::write_atomic(path, &json)?)
     }
 
     /// Reads `vocab.json`.

@@ -7,8 +7,8 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
-use hacr_language::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
-use hacr_language::{seeded_var_builder, Adam, AdamConfig, LanguageError};
+use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
+use hacr_nn::{seeded_var_builder, Adam, AdamConfig, NnError};
 use hacr_types::{
     Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
     MANIFEST_FORMAT_VERSION,
@@ -209,7 +209,7 @@ impl LearnedMasker {
     pub fn load(dir: &Path) -> Result<LearnedMasker, MaskerError> {
         read_manifest(dir, COMPONENT, None).map_err(checkpoint)?;
         let config: SegmenterConfig =
-            read_json(&dir.join(hacr_language::checkpoint::CONFIG_FILE)).map_err(checkpoint)?;
+            read_json(&dir.join(hacr_nn::checkpoint::CONFIG_FILE)).map_err(checkpoint)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &Device::Cpu);
         let model = Segmenter::new(config, vb.pp(COMPONENT)).map_err(tensor)?;
@@ -253,6 +253,6 @@ fn tensor(e: candle_core::Error) -> MaskerError {
     MaskerError::Tensor(e.to_string())
 }
 
-fn checkpoint(e: LanguageError) -> MaskerError {
+fn checkpoint(e: NnError) -> MaskerError {
     MaskerError::Checkpoint(e.to_string())
 }

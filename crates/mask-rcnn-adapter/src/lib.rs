@@ -34,7 +34,6 @@
 //! A detector may return instances of other classes too; the adapter keeps the requested class.
 //! The bundled `hacr-colour-key-detector` is a minimal peer of this protocol.
 
-pub mod conv;
 mod external;
 mod learned;
 mod oracle;

@@ -11,7 +11,7 @@
 use candle_core::{DType, Device, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use crate::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
+use hacr_nn::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
 use serde::{Deserialize, Serialize};
 
 use hacr_types::{Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, N_OBJECT_CLASSES};

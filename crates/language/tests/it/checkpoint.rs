@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use candle_core::{Device, Tensor};
-use hacr_language::checkpoint::{load_weights, read_manifest, save_checkpoint, save_tensors};
+use hacr_nn::checkpoint::{load_weights, read_manifest, save_checkpoint, save_tensors};
 use hacr_language::{init_classifier, ClassifierConfig, EncoderConfig, LstmKernel};
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 

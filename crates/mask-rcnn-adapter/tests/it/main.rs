@@ -1,6 +1,5 @@
 //! Integration tests of hacr-mask-rcnn-adapter, one binary.
 
-mod conv;
 mod external;
 mod learned;
 mod oracle;

@@ -133,8 +133,8 @@ impl Adam {
     }
 
     /// Restores the state written by [`Adam::state`] (saved with `candle_core::safetensors`).
-    pub fn load_state(&mut self, path: &Path) -> std::result::Result<(), crate::LanguageError> {
-        let bad = |message: String| crate::LanguageError::Checkpoint {
+    pub fn load_state(&mut self, path: &Path) -> std::result::Result<(), crate::NnError> {
+        let bad = |message: String| crate::NnError::Checkpoint {
             path: path.to_path_buf(),
             message,
         };

@@ -13,7 +13,7 @@ use candle_nn::VarMap;
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 use serde::{de::DeserializeOwned, Serialize};
 
-use crate::LanguageError;
+use crate::NnError;
 
 /// Weights file name.
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -24,8 +24,8 @@ pub const CONFIG_FILE: &str = "config.json";
 /// Manifest file name.
 pub const MANIFEST_FILE: &str = "manifest.json";
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> LanguageError + '_ {
-    move |source| LanguageError::Io {
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
+    move |source| NnError::Io {
         path: path.to_path_buf(),
         source,
     }
@@ -41,7 +41,7 @@ fn tmp_path(path: &Path) -> PathBuf {
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LanguageError> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(io(parent))?;
     }
@@ -51,8 +51,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LanguageError> {
 }
 
 /// Writes a JSON value atomically.
-pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), LanguageError> {
-    let bytes = serde_json::to_vec_pretty(value).map_err(|source| LanguageError::Json {
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), NnError> {
+    let bytes = serde_json::to_vec_pretty(value).map_err(|source| NnError::Json {
         path: path.to_path_buf(),
         source,
     })?;
@@ -60,9 +60,9 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), LanguageErr
 }
 
 /// Reads a JSON file, naming the file on error.
-pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, LanguageError> {
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, NnError> {
     let bytes = fs::read(path).map_err(io(path))?;
-    serde_json::from_slice(&bytes).map_err(|source| LanguageError::Json {
+    serde_json::from_slice(&bytes).map_err(|source| NnError::Json {
         path: path.to_path_buf(),
         source,
     })
@@ -72,7 +72,7 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, LanguageError> {
 pub fn save_tensors(
     path: &Path,
     tensors: &std::collections::HashMap<String, candle_core::Tensor>,
-) -> Result<(), LanguageError> {
+) -> Result<(), NnError> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(io(parent))?;
     }
@@ -88,14 +88,14 @@ pub fn save_checkpoint(
     varmap: &VarMap,
     config: &impl Serialize,
     manifest: &Manifest,
-) -> Result<(), LanguageError> {
+) -> Result<(), NnError> {
     save_weights(dir, varmap)?;
     write_json(&dir.join(CONFIG_FILE), config)?;
     write_json(&dir.join(MANIFEST_FILE), manifest)
 }
 
 /// Writes the variables of `varmap` to `<dir>/model.safetensors` atomically.
-pub fn save_weights(dir: &Path, varmap: &VarMap) -> Result<(), LanguageError> {
+pub fn save_weights(dir: &Path, varmap: &VarMap) -> Result<(), NnError> {
     let tensors = varmap
         .data()
         .lock()
@@ -112,17 +112,17 @@ pub fn read_manifest(
     dir: &Path,
     component: &str,
     vocab_hash: Option<&str>,
-) -> Result<Manifest, LanguageError> {
+) -> Result<Manifest, NnError> {
     let path = dir.join(MANIFEST_FILE);
     if !path.is_file() {
-        return Err(LanguageError::Checkpoint {
+        return Err(NnError::Checkpoint {
             path,
             message: "manifest.json is missing: not a checkpoint folder, or an unfinished one"
                 .into(),
         });
     }
     let manifest: Manifest = read_json(&path)?;
-    let bad = |message: String| LanguageError::Checkpoint {
+    let bad = |message: String| NnError::Checkpoint {
         path: path.clone(),
         message,
     };
@@ -151,15 +151,15 @@ pub fn read_manifest(
 
 /// Loads `model.safetensors` under `dir` into the variables of a built model. Every variable
 /// must be present with its shape, and the file may hold no other tensor.
-pub fn load_weights(dir: &Path, varmap: &VarMap) -> Result<(), LanguageError> {
+pub fn load_weights(dir: &Path, varmap: &VarMap) -> Result<(), NnError> {
     let path = dir.join(MODEL_FILE);
     if !path.is_file() {
-        return Err(LanguageError::Checkpoint {
+        return Err(NnError::Checkpoint {
             path,
             message: "model.safetensors is missing".into(),
         });
     }
-    let bad = |message: String| LanguageError::Checkpoint {
+    let bad = |message: String| NnError::Checkpoint {
         path: path.clone(),
         message,
     };

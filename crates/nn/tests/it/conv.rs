@@ -2,7 +2,7 @@
 //! gradients.
 
 use candle_core::{DType, Device, Tensor, Var};
-use hacr_mask_rcnn_adapter::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
+use hacr_nn::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
 
 fn close(a: &Tensor, b: &Tensor, tol: f32) {
     let (a, b): (Vec<f32>, Vec<f32>) = (

@@ -1,0 +1,21 @@
+//! Training plumbing shared by hacr's learned levels, which must not know each other (the
+//! language and vision crates both train, and neither may depend on the other):
+//!
+//! - [`Adam`] with state that saves and restores exactly, so runs resume bit for bit.
+//! - [`seeded_var_builder`]: candle's `VarBuilder` over a `VarMap` whose initial values come
+//!   from hacr's seeded generator (candle's CPU generator cannot be seeded).
+//! - [`checkpoint`]: `<run>/<component>/{model.safetensors, config.json, manifest.json}`,
+//!   written atomically and checked tensor by tensor on load.
+//! - [`conv`]: an im2col convolution, nearest upsampling and a per-cell cross-entropy as candle
+//!   custom ops with their own backward passes (candle's conv2d backward is several times
+//!   slower on the CPU).
+
+mod adam;
+pub mod checkpoint;
+pub mod conv;
+mod error;
+mod seeded;
+
+pub use adam::{Adam, AdamConfig};
+pub use error::NnError;
+pub use seeded::seeded_var_builder;

@@ -1,0 +1,4 @@
+//! Integration tests of hacr-nn, one binary.
+
+mod adam;
+mod conv;
