@@ -8,10 +8,10 @@ use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use hacr_types::SeededRng;
 use serde::{Deserialize, Serialize};
 
-use hacr_nn::{Adam, AdamConfig};
 use crate::encoder::{instruction_encoder, EncoderConfig, InstructionEncoder, TokenBatch};
 use crate::vocab::UNK_ID;
 use crate::LanguageError;
+use hacr_nn::{Adam, AdamConfig};
 
 /// Sizes of a text classifier.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

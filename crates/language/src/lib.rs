@@ -40,7 +40,6 @@ mod sgemm;
 mod tokenize;
 mod vocab;
 
-pub use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
 pub use bilstm::{bilstm, BiLstm, LstmKernel};
 pub use classifier::{
     adam_for, epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step,
@@ -49,6 +48,7 @@ pub use classifier::{
 pub use encoder::{instruction_encoder, Encoded, EncoderConfig, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;
 pub use fused::{fused_bilstm, FusedDims};
+pub use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
     encode_all, fast_preset, standard_preset, train_text_classifier, ClassifierCheckpointConfig,

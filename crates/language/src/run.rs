@@ -13,11 +13,11 @@ use candle_nn::VarMap;
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 use serde::{Deserialize, Serialize};
 
-use hacr_nn::checkpoint::{self, read_json, write_json};
 use crate::{
     adam_for, init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport,
     LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
 };
+use hacr_nn::checkpoint::{self, read_json, write_json};
 
 /// Sizes of a text classifier, before the vocabulary is known.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

@@ -11,7 +11,7 @@
 use candle_core::{DType, Device, Result, Tensor};
 use candle_nn::VarBuilder;
 
-use hacr_nn::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
+use hacr_nn::conv::{cell_cross_entropy, upsample2, Conv};
 use serde::{Deserialize, Serialize};
 
 use hacr_types::{Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, N_OBJECT_CLASSES};
@@ -39,62 +39,6 @@ impl Default for SegmenterConfig {
             context: 64,
             decoder: 48,
         }
-    }
-}
-
-/// A convolution layer over [`conv2d`] (im2col and `gemm`, forward and backward); `weight` is
-/// (out, in * k * k) with the input channel slowest.
-#[derive(Debug, Clone)]
-struct Conv {
-    weight: Tensor,
-    bias: Tensor,
-    k: usize,
-    dilation: usize,
-    stride: usize,
-    relu: bool,
-}
-
-impl Conv {
-    fn new(
-        vb: &VarBuilder,
-        name: &str,
-        (cin, cout, k): (usize, usize, usize),
-        stride: usize,
-        dilation: usize,
-        relu: bool,
-    ) -> Result<Conv> {
-        let vb = vb.pp(name);
-        let fan_in = cin * k * k;
-        // He initialisation for the ReLUs that follow: uniform with variance 2 / fan_in.
-        let bound = (6.0 / fan_in as f64).sqrt();
-        let weight = vb.get_with_hints(
-            (cout, fan_in),
-            "weight",
-            candle_nn::init::Init::Uniform {
-                lo: -bound,
-                up: bound,
-            },
-        )?;
-        let bias = vb.get_with_hints(cout, "bias", candle_nn::init::Init::Const(0.0))?;
-        Ok(Conv {
-            weight,
-            bias,
-            k,
-            dilation,
-            stride,
-            relu,
-        })
-    }
-
-    /// (B, in, H, W) -> (B, out, H / stride, W / stride) (rounded up), zero padding.
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let geometry = ConvGeometry {
-            k: self.k,
-            stride: self.stride,
-            dilation: self.dilation,
-            pad: self.dilation * (self.k / 2),
-        };
-        conv2d(x, &self.weight, &self.bias, geometry, self.relu)
     }
 }
 

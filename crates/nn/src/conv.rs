@@ -4,6 +4,7 @@
 //! fraction of it; see the bench).
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Storage, Tensor};
+use candle_nn::VarBuilder;
 use gemm::Parallelism;
 use rayon::prelude::*;
 
@@ -470,4 +471,62 @@ pub fn cell_cross_entropy(
         weights: weights.map(|w| std::sync::Arc::new(w.to_vec())),
     };
     logits.contiguous()?.apply_op2(&labels.contiguous()?, op)
+}
+
+/// A convolution layer over [`conv2d`] (im2col and `gemm`, forward and backward); `weight` is
+/// (out, in * k * k) with the input channel slowest.
+#[derive(Debug, Clone)]
+pub struct Conv {
+    weight: Tensor,
+    bias: Tensor,
+    k: usize,
+    dilation: usize,
+    stride: usize,
+    relu: bool,
+}
+
+impl Conv {
+    /// A layer `name` under `vb` taking `cin` channels to `cout` with a `k` x `k` kernel,
+    /// He-initialised weights and zero biases; ReLU after it when `relu`.
+    pub fn new(
+        vb: &VarBuilder,
+        name: &str,
+        (cin, cout, k): (usize, usize, usize),
+        stride: usize,
+        dilation: usize,
+        relu: bool,
+    ) -> Result<Conv> {
+        let vb = vb.pp(name);
+        let fan_in = cin * k * k;
+        // He initialisation for the ReLUs that follow: uniform with variance 2 / fan_in.
+        let bound = (6.0 / fan_in as f64).sqrt();
+        let weight = vb.get_with_hints(
+            (cout, fan_in),
+            "weight",
+            candle_nn::init::Init::Uniform {
+                lo: -bound,
+                up: bound,
+            },
+        )?;
+        let bias = vb.get_with_hints(cout, "bias", candle_nn::init::Init::Const(0.0))?;
+        Ok(Conv {
+            weight,
+            bias,
+            k,
+            dilation,
+            stride,
+            relu,
+        })
+    }
+
+    /// (B, in, H, W) -> (B, out, H / stride, W / stride) (rounded up), zero padding.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let geometry = ConvGeometry {
+            k: self.k,
+            stride: self.stride,
+            dilation: self.dilation,
+            pad: self.dilation * (self.k / 2),
+        };
+        conv2d(x, &self.weight, &self.bias, geometry, self.relu)
+    }
 }

@@ -65,8 +65,8 @@ pub use render::{
     panorama, panorama_poses, render, render_instances, render_sight, Frame, Palette, NO_INSTANCE,
 };
 pub use replay::{
-    object_at_point, replay, replay_prefix, replay_visiting, Replay, ReplayFailure, ReplicaError,
-    Replicas, POINT_TOLERANCE_PX,
+    object_at_point, replay, replay_observing, replay_prefix, replay_visiting, Replay,
+    ReplayFailure, ReplicaError, Replicas, POINT_TOLERANCE_PX,
 };
 pub use replica::{
     camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,

@@ -133,6 +133,27 @@ pub fn replay_visiting(
     plan: &FloorPlan,
     t: &Trajectory,
     steps: usize,
+    visit: impl FnMut(&World, usize, Option<ObjectHandle>),
+) -> (Replay, World) {
+    replay_core(plan, t, steps, |_, _| {}, visit)
+}
+
+/// Replays all of `t`, calling `observe(world, step)` before every recorded step and once more
+/// after the last (with `step` = the number of steps): the states whose views a policy sees,
+/// one per action and the final one.
+pub fn replay_observing(
+    plan: &FloorPlan,
+    t: &Trajectory,
+    observe: impl FnMut(&World, usize),
+) -> (Replay, World) {
+    replay_core(plan, t, t.low_actions.len(), observe, |_, _, _| {})
+}
+
+fn replay_core(
+    plan: &FloorPlan,
+    t: &Trajectory,
+    steps: usize,
+    mut observe: impl FnMut(&World, usize),
     mut visit: impl FnMut(&World, usize, Option<ObjectHandle>),
 ) -> (Replay, World) {
     let mut world = replica_world(plan, t);
@@ -142,7 +163,9 @@ pub fn replay_visiting(
         hits: 0,
         failures: Vec::new(),
     };
+    let steps = steps.min(t.low_actions.len());
     for (i, step) in t.low_actions.iter().take(steps).enumerate() {
+        observe(&world, i);
         let fail = |reason: String| ReplayFailure {
             step: i,
             action: step.action,
@@ -193,6 +216,7 @@ pub fn replay_visiting(
             Err(e) => out.failures.push(fail(e.to_string())),
         }
     }
+    observe(&world, steps);
     out.goal = t
         .task_type
         .map(|task_type| goal_progress(&world, task_type, &t.pddl));

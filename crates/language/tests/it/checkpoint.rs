@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 
 use candle_core::{Device, Tensor};
-use hacr_nn::checkpoint::{load_weights, read_manifest, save_checkpoint, save_tensors};
 use hacr_language::{init_classifier, ClassifierConfig, EncoderConfig, LstmKernel};
+use hacr_nn::checkpoint::{load_weights, read_manifest, save_checkpoint, save_tensors};
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 
 fn config(hidden: usize) -> ClassifierConfig {

@@ -249,3 +249,36 @@ fn replica_movables_take_their_quarter_turns_and_shrink_where_they_would_overlap
     assert!(a.half_size[0] < movable_half_size("Tomato")[0]);
     assert_eq!(a.half_size[2], movable_half_size("Tomato")[2]);
 }
+
+#[test]
+fn observing_a_replay_sees_every_state_once_in_order() {
+    use hacr_sim::replay_observing;
+    let (_, k) = kitchen();
+    let episode = kitchen_episode(0, |w| place_task(w, k.apple, k.basin));
+    let (_dir, trajectories) = load(&[episode]);
+    let t = &trajectories[0];
+    let plans = floor_plans(&trajectories);
+    let mut seen = Vec::new();
+    let mut poses = Vec::new();
+    let (observed, last) = replay_observing(&plans[&t.scene.scene_num], t, |world, step| {
+        seen.push(step);
+        poses.push(world.agent.pose);
+    });
+    let n = t.low_actions.len();
+    assert_eq!(seen, (0..=n).collect::<Vec<_>>());
+    assert_eq!(poses[n], last.agent.pose);
+    // The same replay without an observer ends in the same state with the same outcome.
+    let (plain, world) = replay(&plans[&t.scene.scene_num], t);
+    assert_eq!(
+        (observed.hits, observed.interactions),
+        (plain.hits, plain.interactions)
+    );
+    assert_eq!(world.agent.pose, last.agent.pose);
+    // A navigation step moves or turns the agent between two observations.
+    let first_nav = t
+        .low_actions
+        .iter()
+        .position(|s| s.action.is_navigation())
+        .unwrap();
+    assert_ne!(poses[first_nav], poses[first_nav + 1]);
+}

@@ -1,0 +1,41 @@
+//! Visual features for hacr's policies.
+//!
+//! - [`VisualEncoder`] over [`CompactEncoder`]: the default encoder for rendered frames, 64x7x7
+//!   features from a 300x300 frame (see [`encoder`] for the sizes and why), pre-trained on the
+//!   per-cell class occupancy of rendered frames ([`occupancy`]) and frozen.
+//! - [`ChannelShuffle`]: the paper's RGB channel-order augmentation, one permutation per
+//!   trajectory.
+//! - [`stack_views`], [`CacheWriter`], [`FeatureCache`]: panoramic stacks in the stored view
+//!   order and the resumable f16 safetensors cache of expert trajectories.
+//! - [`PresenceProbe`]: a linear probe on frozen features ("is a class in view?").
+//!
+//! This crate knows nothing of language or the simulator: frames and instance classes come in
+//! as plain pixels.
+//!
+//! ```
+//! use hacr_types::RgbFrame;
+//! use hacr_vision::{ChannelShuffle, EncoderConfig, VisualEncoder};
+//!
+//! let encoder = VisualEncoder::untrained(EncoderConfig::default(), 1)?;
+//! let frame = RgbFrame { size: 300, pixels: vec![[90, 120, 200]; 300 * 300] };
+//! let features = encoder.encode(&[&frame], ChannelShuffle::IDENTITY)?;
+//! assert_eq!(features.dims(), &[1, 64, 7, 7]);
+//! # Ok::<(), hacr_vision::VisionError>(())
+//! ```
+
+mod augment;
+mod cache;
+pub mod encoder;
+mod error;
+mod pretrain;
+mod probe;
+
+pub use augment::{ChannelShuffle, CHANNEL_ORDERS};
+pub use cache::{
+    entry_name, stack_views, CacheConfig, CacheWriter, FeatureCache, CACHE_CONFIG_FILE, INDEX_FILE,
+    VIEW_ORDER,
+};
+pub use encoder::{encoder_pixels, occupancy, CompactEncoder, EncoderConfig, CELLS, GRID};
+pub use error::VisionError;
+pub use pretrain::{AuxReport, AuxSample, PretrainConfig, PretrainEpoch, VisualEncoder, COMPONENT};
+pub use probe::{flatten_features, PresenceProbe, ProbeConfig};

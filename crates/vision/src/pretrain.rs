@@ -1,0 +1,299 @@
+//! Pre-training the compact encoder on the auxiliary occupancy target, scoring it on held-out
+//! frames, saving and loading it, and encoding frames with it once frozen.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use candle_core::{Device, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, CONFIG_FILE};
+use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
+use hacr_types::{Manifest, RgbFrame, SeededRng, MANIFEST_FORMAT_VERSION, N_OBJECT_CLASSES};
+use serde::{Deserialize, Serialize};
+
+use crate::encoder::{
+    encoder_pixels, logistic_loss, occupancy_batch, pixels_batch, CompactEncoder, EncoderConfig,
+    CELLS, DTYPE,
+};
+use crate::{ChannelShuffle, VisionError};
+
+/// The checkpoint component name, and the prefix of its tensor names.
+pub const COMPONENT: &str = "encoder";
+
+/// One pre-training frame: the encoder's input and the occupied (class, cell) pairs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AuxSample {
+    /// [`encoder_pixels`] of the RGB frame.
+    pub pixels: Vec<u8>,
+    /// [`crate::occupancy`] of its instance frame.
+    pub occupied: Vec<u16>,
+}
+
+/// How to pre-train.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PretrainConfig {
+    /// Passes over the samples.
+    pub epochs: usize,
+    /// Frames per step.
+    pub batch: usize,
+    /// Adam's learning rate (the last epoch runs at a tenth of it).
+    pub lr: f64,
+    /// Seeds the weights and the sample order.
+    pub seed: u64,
+    /// Weight of the occupied pairs in the loss: few (cell, class) pairs are occupied, and
+    /// unweighted the head learns to say "empty" almost everywhere.
+    pub positive_weight: f64,
+}
+
+impl Default for PretrainConfig {
+    fn default() -> PretrainConfig {
+        PretrainConfig {
+            epochs: 6,
+            batch: 32,
+            lr: 2e-3,
+            seed: 1,
+            positive_weight: 4.0,
+        }
+    }
+}
+
+/// What one pre-training epoch did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PretrainEpoch {
+    /// Epoch index from 0.
+    pub epoch: usize,
+    /// Mean training loss.
+    pub loss: f64,
+}
+
+/// The auxiliary task's figures on a set of frames, over every (cell, object class) pair with
+/// the decision threshold at probability 0.5.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AuxReport {
+    /// Frames scored.
+    pub frames: usize,
+    /// Share of (cell, class) pairs decided right.
+    pub accuracy: f64,
+    /// The accuracy of answering "empty" everywhere, for scale.
+    pub all_empty_accuracy: f64,
+    /// Of the pairs predicted occupied, the share that are.
+    pub precision: f64,
+    /// Of the occupied pairs, the share predicted.
+    pub recall: f64,
+    /// Harmonic mean of precision and recall.
+    pub f1: f64,
+    /// Mean logistic loss (unweighted).
+    pub loss: f64,
+}
+
+/// A compact encoder with its weights: fresh, pre-trained or loaded.
+pub struct VisualEncoder {
+    model: CompactEncoder,
+    varmap: VarMap,
+}
+
+impl std::fmt::Debug for VisualEncoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VisualEncoder")
+            .field("config", &self.model.config())
+            .finish_non_exhaustive()
+    }
+}
+
+impl VisualEncoder {
+    /// A fresh encoder whose weights are seeded by `seed`.
+    pub fn untrained(config: EncoderConfig, seed: u64) -> Result<VisualEncoder, VisionError> {
+        let varmap = VarMap::new();
+        let vb = seeded_var_builder(&varmap, seed, &Device::Cpu);
+        let model = CompactEncoder::new(config, vb.pp(COMPONENT))?;
+        Ok(VisualEncoder { model, varmap })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> EncoderConfig {
+        self.model.config()
+    }
+
+    /// Trains encoder and head on `samples`, calling `progress(epoch, step, steps, loss)` after
+    /// every step. Fails on an empty set or a non-finite loss, naming the epoch and step.
+    pub fn pretrain(
+        &mut self,
+        samples: &[AuxSample],
+        train: PretrainConfig,
+        mut progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<Vec<PretrainEpoch>, VisionError> {
+        if samples.is_empty() {
+            return Err(VisionError::Training(format!(
+                "{COMPONENT}: no training frames"
+            )));
+        }
+        let vars: Vec<(String, Var)> = self
+            .varmap
+            .data()
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        let mut adam = Adam::new(
+            vars,
+            AdamConfig {
+                lr: train.lr,
+                ..AdamConfig::default()
+            },
+        )?;
+        let batch = train.batch.max(1);
+        let mut rng = SeededRng::derive(train.seed, 23);
+        let mut order: Vec<usize> = (0..samples.len()).collect();
+        let steps = samples.len().div_ceil(batch);
+        let mut epochs = Vec::new();
+        for epoch in 0..train.epochs {
+            if epoch + 1 == train.epochs && train.epochs > 1 {
+                adam.config.lr = train.lr / 10.0;
+            }
+            rng.shuffle(&mut order);
+            let mut total = 0.0;
+            for (step, chunk) in order.chunks(batch).enumerate() {
+                let (x, y) = batch_of(samples, chunk)?;
+                let logits = self.model.aux_logits(&self.model.features(&x)?)?;
+                let loss = logistic_loss(&logits, &y, train.positive_weight)?;
+                let value = f64::from(loss.to_scalar::<f32>()?);
+                if !value.is_finite() {
+                    return Err(VisionError::Training(format!(
+                        "{COMPONENT}: loss {value} at epoch {epoch}, step {step}"
+                    )));
+                }
+                adam.step(&loss.backward()?)?;
+                total += value;
+                progress(epoch, step, steps, value);
+            }
+            epochs.push(PretrainEpoch {
+                epoch,
+                loss: total / steps as f64,
+            });
+        }
+        Ok(epochs)
+    }
+
+    /// The auxiliary task's figures on `samples` (background pairs left out).
+    pub fn evaluate(&self, samples: &[AuxSample]) -> Result<AuxReport, VisionError> {
+        let (mut tp, mut fp, mut fn_, mut pairs, mut occupied) =
+            (0usize, 0usize, 0usize, 0usize, 0usize);
+        let mut loss = 0.0;
+        let chunks: Vec<Vec<usize>> = (0..samples.len())
+            .collect::<Vec<_>>()
+            .chunks(64)
+            .map(<[usize]>::to_vec)
+            .collect();
+        for chunk in &chunks {
+            let (x, y) = batch_of(samples, chunk)?;
+            let logits = self.model.aux_logits(&self.model.features(&x)?)?;
+            loss += f64::from(logistic_loss(&logits, &y, 1.0)?.to_scalar::<f32>()?)
+                * chunk.len() as f64;
+            let logits: Vec<f32> = logits.flatten_all()?.to_vec1()?;
+            let per = N_OBJECT_CLASSES * CELLS;
+            for (b, &i) in chunk.iter().enumerate() {
+                let truth = &samples[i].occupied;
+                // Class 0 (background) is never a target; its pairs are left out.
+                for j in CELLS..per {
+                    let predicted = logits[b * per + j] > 0.0;
+                    let actual = truth.binary_search(&(j as u16)).is_ok();
+                    pairs += 1;
+                    occupied += usize::from(actual);
+                    match (predicted, actual) {
+                        (true, true) => tp += 1,
+                        (true, false) => fp += 1,
+                        (false, true) => fn_ += 1,
+                        (false, false) => {}
+                    }
+                }
+            }
+        }
+        let ratio = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+        let (precision, recall) = (ratio(tp, tp + fp), ratio(tp, tp + fn_));
+        Ok(AuxReport {
+            frames: samples.len(),
+            accuracy: ratio(pairs - fp - fn_, pairs),
+            all_empty_accuracy: ratio(pairs - occupied, pairs),
+            precision,
+            recall,
+            f1: if precision + recall > 0.0 {
+                2.0 * precision * recall / (precision + recall)
+            } else {
+                0.0
+            },
+            loss: loss / samples.len().max(1) as f64,
+        })
+    }
+
+    /// Feature maps (B, channels, 7, 7) of prepared inputs, cut from the graph (the encoder is
+    /// frozen once pre-trained).
+    pub fn encode_pixels(&self, pixels: &[&[u8]]) -> Result<Tensor, VisionError> {
+        let x = pixels_batch(pixels, &Device::Cpu)?;
+        Ok(self.model.features(&x)?.detach())
+    }
+
+    /// Feature maps of frames, each with its channels reordered by `shuffle`.
+    pub fn encode(
+        &self,
+        frames: &[&RgbFrame],
+        shuffle: ChannelShuffle,
+    ) -> Result<Tensor, VisionError> {
+        let pixels = frames
+            .iter()
+            .map(|f| encoder_pixels(f, shuffle))
+            .collect::<Result<Vec<_>, _>>()?;
+        let refs: Vec<&[u8]> = pixels.iter().map(Vec::as_slice).collect();
+        self.encode_pixels(&refs)
+    }
+
+    /// Writes `<dir>/{model.safetensors, config.json, manifest.json}` (the manifest last).
+    pub fn save(
+        &self,
+        dir: &Path,
+        training_data: BTreeMap<String, serde_json::Value>,
+        metrics: BTreeMap<String, f64>,
+    ) -> Result<(), VisionError> {
+        let manifest = Manifest {
+            component: COMPONENT.to_string(),
+            format_version: MANIFEST_FORMAT_VERSION,
+            vocab_hash: String::new(),
+            training_data,
+            metrics,
+            hacr_version: env!("CARGO_PKG_VERSION").to_string(),
+        };
+        Ok(save_checkpoint(
+            dir,
+            &self.varmap,
+            &self.model.config(),
+            &manifest,
+        )?)
+    }
+
+    /// Loads a checkpoint written by [`VisualEncoder::save`], checking its manifest and every
+    /// tensor's name and shape.
+    pub fn load(dir: &Path) -> Result<VisualEncoder, VisionError> {
+        read_manifest(dir, COMPONENT, None)?;
+        let config: EncoderConfig = read_json(&dir.join(CONFIG_FILE))?;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DTYPE, &Device::Cpu);
+        let model = CompactEncoder::new(config, vb.pp(COMPONENT))?;
+        load_weights(dir, &varmap)?;
+        Ok(VisualEncoder { model, varmap })
+    }
+}
+
+fn batch_of(samples: &[AuxSample], chunk: &[usize]) -> Result<(Tensor, Tensor), VisionError> {
+    let pixels: Vec<&[u8]> = chunk
+        .iter()
+        .map(|&i| samples[i].pixels.as_slice())
+        .collect();
+    let lists: Vec<&[u16]> = chunk
+        .iter()
+        .map(|&i| samples[i].occupied.as_slice())
+        .collect();
+    Ok((
+        pixels_batch(&pixels, &Device::Cpu)?,
+        occupancy_batch(&lists, &Device::Cpu)?,
+    ))
+}
