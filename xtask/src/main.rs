@@ -3,11 +3,13 @@
 mod bench;
 mod common;
 mod data_stats;
+mod episodes;
 mod language;
 mod masker;
 mod quickstart;
 mod replay;
 mod sim;
+mod vision;
 
 use clap::{Parser, Subcommand};
 
@@ -66,6 +68,15 @@ enum Command {
     /// Score the learned masker at the replayed experts' interactions: how often its mask for
     /// the target's class, chosen and resolved by ALFRED's rules, hits the target; mean IoU.
     EvalMasker(masker::EvalArgs),
+    /// Pre-train the compact visual encoder on the per-cell class occupancy of rendered expert
+    /// frames (replicas and procedural rooms) into RUN/encoder, and score it on held-out frames.
+    TrainEncoder(vision::TrainArgs),
+    /// Score a pre-trained encoder on held-out frames (auxiliary task) and fit a linear probe on
+    /// its frozen features: is the OEM's target class in view?
+    EvalEncoder(vision::EvalArgs),
+    /// Encode the five panoramic views of every state of a split's expert trajectories into a
+    /// resumable f16 safetensors cache; prints frames, size and time.
+    Features(vision::FeaturesArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -88,6 +99,9 @@ fn main() -> anyhow::Result<()> {
         Command::Replay(args) => replay::run(args),
         Command::TrainMasker(args) => masker::train(args),
         Command::EvalMasker(args) => masker::eval(args),
+        Command::TrainEncoder(args) => vision::train(args),
+        Command::EvalEncoder(args) => vision::eval(args),
+        Command::Features(args) => vision::features(args),
     }
 }
 

@@ -9,11 +9,12 @@ use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, instances_of}
 use hacr_mask_rcnn_adapter::{
     InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
 };
-use hacr_sim::{render, render_instances, replay_visiting, resolve_mask, World, NO_INSTANCE};
-use hacr_types::{InteractionTarget, Mask, ObjectClass, RgbFrame, FRAME_SIZE};
+use hacr_sim::{render, render_instances, resolve_mask, World, NO_INSTANCE};
+use hacr_types::{Mask, ObjectClass, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
-use crate::common::{bar, load_replicas, pct, print_table, resolve_data, set_threads, write_json};
+use crate::common::{bar, pct, print_table, set_threads, write_json};
+use crate::episodes::Source;
 
 /// Arguments of `train-masker`.
 #[derive(Debug, clap::Args)]
@@ -74,6 +75,10 @@ pub struct EvalArgs {
     /// Series of procedural episodes used without ALFRED (another than training's).
     #[arg(long, default_value_t = 2)]
     procedural_seed: u64,
+    /// A cell joins the target class's instances when that class is its most likely one or
+    /// its probability is at least this (above 1: most likely class only).
+    #[arg(long, default_value_t = 2.0)]
+    min_probability: f32,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -111,98 +116,10 @@ fn sample(world: &World) -> SegSample {
     }
 }
 
-/// Where interaction frames come from: the replayed experts of an ALFRED split, or the expert
-/// planner in procedural episodes (without `--alfred`).
-enum Source {
-    Replicas {
-        replicas: hacr_sim::Replicas,
-        split: String,
-    },
-    Procedural {
-        seed: u64,
-    },
-}
-
-impl Source {
-    fn open(alfred: Option<&std::path::Path>, split: &str, seed: u64) -> anyhow::Result<Source> {
-        if alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none() {
-            eprintln!(
-                "note: no --alfred and no ALFRED_ROOT: using procedural episodes (series seed \
-                 {seed}) and the expert planner instead of ALFRED's replayed experts"
-            );
-            return Ok(Source::Procedural { seed });
-        }
-        let data = resolve_data(alfred, false)?;
-        Ok(Source::Replicas {
-            replicas: load_replicas(&data)?,
-            split: split.to_string(),
-        })
-    }
-
-    /// Episodes available; `None` for a procedural series, which is as long as asked.
-    fn len(&self) -> anyhow::Result<Option<usize>> {
-        Ok(match self {
-            Source::Replicas { replicas, split } => Some(replicas.trajectories(split)?.len()),
-            Source::Procedural { .. } => None,
-        })
-    }
-
-    fn describe(&self) -> String {
-        match self {
-            Source::Replicas { split, .. } => format!("trajectories of {split}"),
-            Source::Procedural { seed } => format!("procedural episodes of series {seed}"),
-        }
-    }
-
-    /// Runs episode `k` and calls `visit(world, target)` before each of its interactions, with
-    /// the object the expert aims at (`None` when a replay finds none of the recorded class).
-    fn visit(&self, k: usize, mut visit: impl FnMut(&World, Option<hacr_sim::ObjectHandle>)) {
-        match self {
-            Source::Replicas { replicas, split } => {
-                let Ok(all) = replicas.trajectories(split) else {
-                    return;
-                };
-                let t = &all[k];
-                let plan = replicas
-                    .plan(t.scene.scene_num)
-                    .expect("every trajectory's floor plan is rebuilt");
-                replay_visiting(plan, t, t.low_actions.len(), |world, _, aimed| {
-                    visit(world, aimed)
-                });
-            }
-            Source::Procedural { seed } => {
-                let Some(episode) = hacr_sim::procedural_episode(*seed, k) else {
-                    return;
-                };
-                let mut planned = episode.world.clone();
-                let Ok(expert) = hacr_sim::run_expert(&mut planned, &episode.task) else {
-                    return;
-                };
-                let mut world = episode.world;
-                for (_, action) in &expert.actions {
-                    if let Some(InteractionTarget::ObjectId(id)) = &action.target {
-                        visit(&world, world.find(id));
-                    }
-                    let _ = world.step(action);
-                }
-            }
-        }
-    }
-}
-
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
     let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let available = source.len()?;
-    let chosen: Vec<usize> = match (args.trajectories, available) {
-        (0, None) => anyhow::bail!("--trajectories 0 (all) needs --alfred"),
-        (n, None) => (0..n).collect(),
-        // Evenly spread over a split, so every floor plan and task type is represented.
-        (n, Some(all)) => {
-            let take = if n == 0 { all } else { n.min(all) };
-            (0..take).map(|k| k * all / take).collect()
-        }
-    };
+    let chosen = source.spread(args.trajectories)?;
     let started = Instant::now();
     let progress = bar(chosen.len() as u64, "rendering frames");
     let samples: Vec<SegSample> = {
@@ -211,7 +128,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             .par_iter()
             .flat_map_iter(|&k| {
                 let mut out = Vec::new();
-                source.visit(k, |world, _| out.push(sample(world)));
+                source.visit_interactions(k, |world, _| out.push(sample(world)));
                 progress.inc(1);
                 out
             })
@@ -335,7 +252,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             .map(|k| {
                 let mut scored = Vec::new();
                 let mut unaimed = 0;
-                source.visit(k, |world, aimed| {
+                source.visit_interactions(k, |world, aimed| {
                     let Some(target) = aimed else {
                         unaimed += 1;
                         return;
@@ -345,7 +262,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     // Inference needs no mutable state, so the threads share one masker.
                     let instances = masker
                         .cell_probabilities(&frame)
-                        .map(|p| instances_of(&p, class, FRAME_SIZE))
+                        .map(|p| instances_of(&p, class, FRAME_SIZE, args.min_probability))
                         .unwrap_or_default();
                     let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
                     let mut target_mask = Mask::empty(FRAME_SIZE);

@@ -245,7 +245,7 @@ impl ObjectMasker for LearnedMasker {
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
         let probs = self.cell_probabilities(frame)?;
-        Ok(instances_of(&probs, class, frame.size))
+        Ok(instances_of(&probs, class, frame.size, 2.0))
     }
 }
 

@@ -62,6 +62,15 @@ pub fn entry_name(key: &str, copy: usize) -> String {
     format!("{key}#{copy}")
 }
 
+/// Where a trajectory's stacks are, and how many states they have.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct IndexEntry {
+    /// The shard file's name.
+    pub shard: String,
+    /// States (rows) of the trajectory's stack.
+    pub states: usize,
+}
+
 fn shard_file(shard: usize) -> String {
     format!("shard-{shard:05}.safetensors")
 }
@@ -71,7 +80,7 @@ fn shard_file(shard: usize) -> String {
 pub struct CacheWriter {
     dir: PathBuf,
     config: CacheConfig,
-    index: BTreeMap<String, String>,
+    index: BTreeMap<String, IndexEntry>,
 }
 
 impl CacheWriter {
@@ -122,7 +131,7 @@ impl CacheWriter {
     /// Whether shard `shard` is finished (listed in the index and present).
     pub fn shard_done(&self, shard: usize) -> bool {
         let name = shard_file(shard);
-        self.index.values().any(|s| *s == name) && self.dir.join(&name).is_file()
+        self.index.values().any(|e| e.shard == name) && self.dir.join(&name).is_file()
     }
 
     /// Writes shard `shard` with `entries` (trajectory key, stack (states, 5, C, 7, 7) of any
@@ -149,13 +158,19 @@ impl CacheWriter {
                 });
             }
             if let Some((key, _)) = entry.rsplit_once('#') {
-                keys.push(key.to_string());
+                keys.push((key.to_string(), dims[0]));
             }
             tensors.insert(entry, t.to_dtype(DType::F16)?);
         }
         hacr_nn::checkpoint::save_tensors(&path, &tensors)?;
-        for key in keys {
-            self.index.insert(key, name.clone());
+        for (key, states) in keys {
+            self.index.insert(
+                key,
+                IndexEntry {
+                    shard: name.clone(),
+                    states,
+                },
+            );
         }
         write_json(&self.dir.join(INDEX_FILE), &self.index)?;
         Ok(fs::metadata(&path)
@@ -167,10 +182,15 @@ impl CacheWriter {
     pub fn bytes(&self) -> u64 {
         shard_bytes(&self.dir, &self.index)
     }
+
+    /// States of every trajectory written so far.
+    pub fn states(&self) -> usize {
+        self.index.values().map(|e| e.states).sum()
+    }
 }
 
-fn shard_bytes(dir: &Path, index: &BTreeMap<String, String>) -> u64 {
-    let shards: std::collections::BTreeSet<&String> = index.values().collect();
+fn shard_bytes(dir: &Path, index: &BTreeMap<String, IndexEntry>) -> u64 {
+    let shards: std::collections::BTreeSet<&String> = index.values().map(|e| &e.shard).collect();
     shards
         .into_iter()
         .filter_map(|s| fs::metadata(dir.join(s)).ok())
@@ -183,7 +203,7 @@ fn shard_bytes(dir: &Path, index: &BTreeMap<String, String>) -> u64 {
 pub struct FeatureCache {
     dir: PathBuf,
     config: CacheConfig,
-    index: BTreeMap<String, String>,
+    index: BTreeMap<String, IndexEntry>,
 }
 
 impl FeatureCache {
@@ -225,13 +245,18 @@ impl FeatureCache {
         shard_bytes(&self.dir, &self.index)
     }
 
+    /// States of trajectory `key`'s stack, if it is in the cache.
+    pub fn states(&self, key: &str) -> Option<usize> {
+        self.index.get(key).map(|e| e.states)
+    }
+
     /// The stack (states, 5, C, 7, 7) of copy `copy` of trajectory `key`, as f32.
     pub fn load(&self, key: &str, copy: usize) -> Result<Tensor, VisionError> {
         let shard = self.index.get(key).ok_or_else(|| VisionError::Cache {
             path: self.dir.join(INDEX_FILE),
             message: format!("trajectory {key} is not in the cache"),
         })?;
-        let path = self.dir.join(shard);
+        let path = self.dir.join(&shard.shard);
         let bad = |message: String| VisionError::Cache {
             path: path.clone(),
             message,

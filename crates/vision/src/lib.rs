@@ -7,6 +7,9 @@
 //!   trajectory.
 //! - [`stack_views`], [`CacheWriter`], [`FeatureCache`]: panoramic stacks in the stored view
 //!   order and the resumable f16 safetensors cache of expert trajectories.
+//! - [`ResNet18Trunk`]: torchvision's ResNet-18 up to layer4 (512x7x7 from 224x224) for real
+//!   ALFRED frames, loaded from a user-supplied safetensors file, with [`imagenet_input`].
+//! - [`Backbone`]: either encoder behind one `encode`.
 //! - [`PresenceProbe`]: a linear probe on frozen features ("is a class in view?").
 //!
 //! This crate knows nothing of language or the simulator: frames and instance classes come in
@@ -24,18 +27,22 @@
 //! ```
 
 mod augment;
+mod backbone;
 mod cache;
 pub mod encoder;
 mod error;
 mod pretrain;
 mod probe;
+pub mod resnet;
 
 pub use augment::{ChannelShuffle, CHANNEL_ORDERS};
+pub use backbone::Backbone;
 pub use cache::{
-    entry_name, stack_views, CacheConfig, CacheWriter, FeatureCache, CACHE_CONFIG_FILE, INDEX_FILE,
-    VIEW_ORDER,
+    entry_name, stack_views, CacheConfig, CacheWriter, FeatureCache, IndexEntry, CACHE_CONFIG_FILE,
+    INDEX_FILE, VIEW_ORDER,
 };
 pub use encoder::{encoder_pixels, occupancy, CompactEncoder, EncoderConfig, CELLS, GRID};
 pub use error::VisionError;
 pub use pretrain::{AuxReport, AuxSample, PretrainConfig, PretrainEpoch, VisualEncoder, COMPONENT};
 pub use probe::{flatten_features, PresenceProbe, ProbeConfig};
+pub use resnet::{imagenet_input, ResNet18Trunk};

@@ -63,12 +63,14 @@ fn shards_resume_and_read_back_as_written() {
     )
     .unwrap();
     assert_eq!(w.bytes(), FeatureCache::open(dir.path()).unwrap().bytes());
+    assert_eq!(w.states(), 3 + 2 + 4);
 
     let cache = FeatureCache::open(dir.path()).unwrap();
     assert_eq!(
         cache.keys().collect::<Vec<_>>(),
         ["a/trial_1", "b/trial_2", "c/trial_3"]
     );
+    assert_eq!(cache.states("c/trial_3"), Some(4));
     let back = cache.load("b/trial_2", 1).unwrap();
     assert_eq!(back.dims(), &[2, 5, 4, 7, 7]);
     assert_eq!(back.dtype(), DType::F32);

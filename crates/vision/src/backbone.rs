@@ -1,0 +1,54 @@
+//! One interface over the two encoders: frames in, (B, C, 7, 7) feature maps out.
+
+use std::path::Path;
+
+use candle_core::{Device, Tensor};
+use hacr_types::RgbFrame;
+
+use crate::{imagenet_input, ChannelShuffle, ResNet18Trunk, VisionError, VisualEncoder};
+
+/// The encoder a feature cache is built with.
+#[derive(Debug)]
+pub enum Backbone {
+    /// The compact encoder pre-trained on rendered frames (64x7x7).
+    Compact(VisualEncoder),
+    /// ResNet-18 with user-supplied weights (512x7x7 from 224x224 ImageNet-normalised input).
+    ResNet18(ResNet18Trunk),
+}
+
+impl Backbone {
+    /// ResNet-18 from a safetensors file with torchvision's names.
+    pub fn resnet18(path: &Path) -> Result<Backbone, VisionError> {
+        Ok(Backbone::ResNet18(ResNet18Trunk::load(path)?))
+    }
+
+    /// Channels of the feature map.
+    pub fn channels(&self) -> usize {
+        match self {
+            Backbone::Compact(e) => e.config().channels,
+            Backbone::ResNet18(_) => 512,
+        }
+    }
+
+    /// Feature maps (B, channels, 7, 7) of frames with their channels reordered by `shuffle`.
+    pub fn encode(
+        &self,
+        frames: &[&RgbFrame],
+        shuffle: ChannelShuffle,
+    ) -> Result<Tensor, VisionError> {
+        match self {
+            Backbone::Compact(e) => e.encode(frames, shuffle),
+            Backbone::ResNet18(trunk) => {
+                let shuffled: Vec<RgbFrame>;
+                let frames: Vec<&RgbFrame> = if shuffle.is_identity() {
+                    frames.to_vec()
+                } else {
+                    shuffled = frames.iter().map(|f| shuffle.frame(f)).collect();
+                    shuffled.iter().collect()
+                };
+                let x = imagenet_input(&frames, &Device::Cpu)?;
+                Ok(trunk.forward(&x)?.detach())
+            }
+        }
+    }
+}
