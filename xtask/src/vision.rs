@@ -222,7 +222,7 @@ fn aux_frames(
         .flat_map_iter(|&k| {
             let mut out = Vec::new();
             source.visit_states(k, |world, info| {
-                if info.step % every.max(1) == 0 {
+                if info.step.is_multiple_of(every.max(1)) {
                     let frame = view_frame(world, drawn_view(seed, k, info.step));
                     out.push(aux_sample(world, &frame));
                 }
@@ -413,7 +413,7 @@ fn probe_frames(source: &Source, episodes: &[usize], every: usize, what: &str) -
         .flat_map_iter(|&k| {
             let mut out = Vec::new();
             source.visit_states(k, |world, info: StateInfo| {
-                if !info.navigating || info.step % every.max(1) != 0 {
+                if !info.navigating || !info.step.is_multiple_of(every.max(1)) {
                     return;
                 }
                 let frame = view_frame(world, 0);
@@ -688,7 +688,6 @@ pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
     let shard = args.shard.max(1);
     let config = CacheConfig {
         split: args.split.clone(),
-        trajectories: count,
         shard_trajectories: shard,
         encoder: identity,
         channels: encoder.channels(),

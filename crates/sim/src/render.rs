@@ -114,25 +114,40 @@ fn class_material(world: &World, handle: ObjectHandle) -> Material {
     }
 }
 
+/// `x.floor()` as an integer without a libm call (`floorf` is not inlined on the baseline
+/// x86-64 target, and it was a twentieth of a replica render).
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    if (t as f32) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
 fn shade(material: Material, u: f32, v: f32, normal_light: f32, light: [f32; 3]) -> [u8; 3] {
     let (pu, pv) = (u * material.scale, v * material.scale);
     let texture = match material.pattern {
         1 => {
-            if pu.floor() as i64 % 2 == 0 {
+            if floor_i64(pu) % 2 == 0 {
                 1.0
             } else {
                 0.75
             }
         }
         2 => {
-            if (pu.floor() as i64 + pv.floor() as i64) % 2 == 0 {
+            if (floor_i64(pu) + floor_i64(pv)) % 2 == 0 {
                 1.0
             } else {
                 0.7
             }
         }
         3 => {
-            let (fu, fv) = (pu.fract() - 0.5, pv.fract() - 0.5);
+            // `fract` without the libm `truncf`: the same value, x - trunc(x).
+            let (fu, fv) = (
+                pu - (pu as i64) as f32 - 0.5,
+                pv - (pv as i64) as f32 - 0.5,
+            );
             if fu * fu + fv * fv < 0.08 {
                 0.6
             } else {

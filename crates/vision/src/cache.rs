@@ -36,13 +36,13 @@ pub const CACHE_CONFIG_FILE: &str = "config.json";
 /// Index file of a cache.
 pub const INDEX_FILE: &str = "index.json";
 
-/// What a cache holds; a rerun must match it exactly to resume.
+/// How a cache is built; a rerun must match it exactly to resume. The number of trajectories
+/// is not part of it: shards follow the split's order, so a cache built with a limit is the
+/// prefix of a larger one and a rerun with a higher limit continues it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CacheConfig {
     /// The split (or other source) the trajectories come from.
     pub split: String,
-    /// Trajectories in the cache, in shard order.
-    pub trajectories: usize,
     /// Trajectories per shard.
     pub shard_trajectories: usize,
     /// The encoder: its checkpoint folder and the hash of its weights file.

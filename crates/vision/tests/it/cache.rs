@@ -7,7 +7,6 @@ use hacr_vision::{entry_name, stack_views, CacheConfig, CacheWriter, FeatureCach
 fn config() -> CacheConfig {
     CacheConfig {
         split: "train".into(),
-        trajectories: 3,
         shard_trajectories: 2,
         encoder: "runs/enc/encoder 0123".into(),
         channels: 4,

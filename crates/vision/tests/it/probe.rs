@@ -44,7 +44,7 @@ fn the_probe_reads_a_linearly_coded_class_and_ignores_noise() {
     let right = p
         .iter()
         .zip(&present[400..])
-        .filter(|(row, truth)| (row[7] > 0.5) == !truth.is_empty())
+        .filter(|(row, truth)| (row[7] > 0.5) != truth.is_empty())
         .count();
     assert!(right >= 190, "{right} of 200");
     assert!(p.iter().all(|row| row[8] < 0.2));
