@@ -91,6 +91,20 @@ pub fn bar(len: u64, message: &str) -> ProgressBar {
     bar
 }
 
+/// A progress bar over `steps` training steps, and the callback a trainer calls after each
+/// step with (epoch, step, steps in the epoch, loss).
+pub fn training_bar(
+    steps: usize,
+    message: &str,
+) -> (ProgressBar, impl FnMut(usize, usize, usize, f64)) {
+    let progress = bar(steps as u64, message);
+    let advance = progress.clone();
+    (progress, move |epoch, _, _, loss| {
+        advance.set_message(format!("epoch {epoch} loss {loss:.4}"));
+        advance.inc(1);
+    })
+}
+
 /// Sets the number of threads of rayon, gemm and candle.
 pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
     let n = threads.unwrap_or_else(|| {

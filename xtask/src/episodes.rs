@@ -30,6 +30,18 @@ fn next_targets(targets: &[Option<ObjectClass>]) -> Vec<Option<ObjectClass>> {
     out
 }
 
+/// One expert episode, ready to run.
+enum Episode<'a> {
+    Replica {
+        plan: &'a hacr_sim::FloorPlan,
+        t: &'a hacr_alfred::Trajectory,
+    },
+    Procedural {
+        world: World,
+        actions: Vec<hacr_types::Action>,
+    },
+}
+
 /// Where expert frames come from: the replayed experts of an ALFRED split, or the expert
 /// planner in procedural episodes (without `--alfred`).
 pub enum Source {
@@ -117,6 +129,29 @@ impl Source {
         }
     }
 
+    /// Episode `k`: a recorded trajectory in its rebuilt floor plan, or a procedural world
+    /// with the expert planner's actions (`None` when the planner fails).
+    fn episode(&self, k: usize) -> Option<Episode<'_>> {
+        match self {
+            Source::Replicas { replicas, split } => {
+                let t = &replicas.trajectories(split).ok()?[k];
+                let plan = replicas
+                    .plan(t.scene.scene_num)
+                    .expect("every trajectory's floor plan is rebuilt");
+                Some(Episode::Replica { plan, t })
+            }
+            Source::Procedural { seed } => {
+                let episode = hacr_sim::procedural_episode(*seed, k)?;
+                let mut planned = episode.world.clone();
+                let expert = hacr_sim::run_expert(&mut planned, &episode.task).ok()?;
+                Some(Episode::Procedural {
+                    world: episode.world,
+                    actions: expert.actions.into_iter().map(|(_, a)| a).collect(),
+                })
+            }
+        }
+    }
+
     /// Runs episode `k` and calls `visit(world, target)` before each of its interactions, with
     /// the object the expert aims at (`None` when a replay finds none of the recorded class).
     pub fn visit_interactions(
@@ -124,50 +159,29 @@ impl Source {
         k: usize,
         mut visit: impl FnMut(&World, Option<hacr_sim::ObjectHandle>),
     ) {
-        match self {
-            Source::Replicas { replicas, split } => {
-                let Ok(all) = replicas.trajectories(split) else {
-                    return;
-                };
-                let t = &all[k];
-                let plan = replicas
-                    .plan(t.scene.scene_num)
-                    .expect("every trajectory's floor plan is rebuilt");
+        match self.episode(k) {
+            Some(Episode::Replica { plan, t }) => {
                 replay_visiting(plan, t, t.low_actions.len(), |world, _, aimed| {
                     visit(world, aimed)
                 });
             }
-            Source::Procedural { seed } => {
-                let Some(episode) = hacr_sim::procedural_episode(*seed, k) else {
-                    return;
-                };
-                let mut planned = episode.world.clone();
-                let Ok(expert) = hacr_sim::run_expert(&mut planned, &episode.task) else {
-                    return;
-                };
-                let mut world = episode.world;
-                for (_, action) in &expert.actions {
+            Some(Episode::Procedural { mut world, actions }) => {
+                for action in &actions {
                     if let Some(InteractionTarget::ObjectId(id)) = &action.target {
                         visit(&world, world.find(id));
                     }
                     let _ = world.step(action);
                 }
             }
+            None => {}
         }
     }
 
     /// Runs episode `k` and calls `visit(world, info)` at every state the expert acts from and
     /// at the final one.
     pub fn visit_states(&self, k: usize, mut visit: impl FnMut(&World, StateInfo)) {
-        match self {
-            Source::Replicas { replicas, split } => {
-                let Ok(all) = replicas.trajectories(split) else {
-                    return;
-                };
-                let t = &all[k];
-                let plan = replicas
-                    .plan(t.scene.scene_num)
-                    .expect("every trajectory's floor plan is rebuilt");
+        match self.episode(k) {
+            Some(Episode::Replica { plan, t }) => {
                 let targets: Vec<Option<ObjectClass>> = t
                     .low_actions
                     .iter()
@@ -193,19 +207,10 @@ impl Source {
                     );
                 });
             }
-            Source::Procedural { seed } => {
-                let Some(episode) = hacr_sim::procedural_episode(*seed, k) else {
-                    return;
-                };
-                let mut planned = episode.world.clone();
-                let Ok(expert) = hacr_sim::run_expert(&mut planned, &episode.task) else {
-                    return;
-                };
-                let mut world = episode.world;
-                let targets: Vec<Option<ObjectClass>> = expert
-                    .actions
+            Some(Episode::Procedural { mut world, actions }) => {
+                let targets: Vec<Option<ObjectClass>> = actions
                     .iter()
-                    .map(|(_, a)| match &a.target {
+                    .map(|a| match &a.target {
                         Some(InteractionTarget::ObjectId(id)) => {
                             world.find(id).map(|h| world.object(h).class)
                         }
@@ -213,7 +218,7 @@ impl Source {
                     })
                     .collect();
                 let next = next_targets(&targets);
-                for (step, (_, action)) in expert.actions.iter().enumerate() {
+                for (step, action) in actions.iter().enumerate() {
                     let navigating = action.kind.is_navigation();
                     visit(
                         &world,
@@ -225,7 +230,7 @@ impl Source {
                     );
                     let _ = world.step(action);
                 }
-                let step = expert.actions.len();
+                let step = actions.len();
                 visit(
                     &world,
                     StateInfo {
@@ -235,6 +240,7 @@ impl Source {
                     },
                 );
             }
+            None => {}
         }
     }
 }

@@ -13,7 +13,7 @@ use hacr_sim::{render, render_instances, resolve_mask, World, NO_INSTANCE};
 use hacr_types::{Mask, ObjectClass, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
-use crate::common::{bar, pct, print_table, set_threads, write_json};
+use crate::common::{bar, pct, print_table, set_threads, training_bar, write_json};
 use crate::episodes::Source;
 
 /// Arguments of `train-masker`.
@@ -152,12 +152,9 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     };
     let mut masker = LearnedMasker::untrained(Default::default(), args.seed)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
-    let progress = bar(steps as u64, "training masker");
+    let (progress, advance) = training_bar(steps, "training masker");
     let started = Instant::now();
-    let epochs = masker.train(&samples, config, |epoch, _, _, loss| {
-        progress.set_message(format!("epoch {epoch} loss {loss:.3}"));
-        progress.inc(1);
-    })?;
+    let epochs = masker.train(&samples, config, advance)?;
     progress.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let rows: Vec<Vec<String>> = epochs

@@ -18,7 +18,7 @@ use hacr_vision::{
 use rayon::prelude::*;
 use serde_json::json;
 
-use crate::common::{bar, pct, print_table, set_threads, write_json};
+use crate::common::{bar, pct, print_table, set_threads, training_bar, write_json};
 use crate::episodes::{Source, StateInfo};
 
 /// Arguments of `train-encoder`.
@@ -336,12 +336,9 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     };
     let mut encoder = VisualEncoder::untrained(EncoderConfig::default(), args.seed)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
-    let progress = bar(steps as u64, "pre-training encoder");
+    let (progress, advance) = training_bar(steps, "pre-training encoder");
     let started = Instant::now();
-    let epochs = encoder.pretrain(&samples, config, |epoch, _, _, loss| {
-        progress.set_message(format!("epoch {epoch} loss {loss:.4}"));
-        progress.inc(1);
-    })?;
+    let epochs = encoder.pretrain(&samples, config, advance)?;
     progress.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     print_table(
@@ -500,23 +497,14 @@ fn probe_report(
             ..ProbeConfig::default()
         },
     )?;
-    let scored: Vec<&ProbeFrame> = test.iter().filter(|f| f.target.is_some()).collect();
-    let owned: Vec<ProbeFrame> = scored
-        .iter()
-        .map(|f| ProbeFrame {
-            pixels: f.pixels.clone(),
-            present: f.present.clone(),
-            target: f.target,
-        })
-        .collect();
     let p: Vec<Vec<f32>> = probe
-        .probabilities(&features_of(encoder, &owned)?)?
+        .probabilities(&features_of(encoder, test)?)?
         .to_vec2()?;
-    let pairs: Vec<(f32, bool)> = owned
+    let pairs: Vec<(f32, bool)> = test
         .iter()
         .zip(&p)
         .map(|(f, row)| {
-            let c = f.target.expect("filtered");
+            let c = f.target.expect("test frames have a target");
             (row[usize::from(c)], f.present.binary_search(&c).is_ok())
         })
         .collect();
@@ -575,7 +563,12 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         args.every,
         "probe frames (fit)",
     );
-    let test = probe_frames(&held, &held_episodes, args.every, "probe frames (test)");
+    // Scored frames are those with an interaction ahead (the OEM has a target to look for).
+    let test: Vec<ProbeFrame> =
+        probe_frames(&held, &held_episodes, args.every, "probe frames (test)")
+            .into_iter()
+            .filter(|f| f.target.is_some())
+            .collect();
     let control = VisualEncoder::untrained(encoder.config(), args.seed)?;
     let reports = [
         probe_report("pre-trained", &encoder, &fit, &test, args.seed)?,

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use candle_nn::VarMap;
-use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
+use hacr_types::Manifest;
 use serde::{Deserialize, Serialize};
 
 use crate::{
@@ -255,14 +255,12 @@ fn save_all(
         metrics.insert("train_loss".to_string(), last.loss);
         metrics.insert("train_accuracy".to_string(), last.train_accuracy);
     }
-    let manifest = Manifest {
-        component: job.component.to_string(),
-        format_version: MANIFEST_FORMAT_VERSION,
-        vocab_hash: vocab.hash(),
-        training_data: job.training_data.clone(),
+    let manifest = Manifest::new(
+        job.component,
+        vocab.hash(),
+        job.training_data.clone(),
         metrics,
-        hacr_version: env!("CARGO_PKG_VERSION").to_string(),
-    };
+    );
     vocab.save(&dir.join("vocab.json"))?;
     checkpoint::save_tensors(&dir.join(checkpoint::OPTIMIZER_FILE), &adam.state()?)?;
     checkpoint::save_weights(dir, varmap)?;

@@ -11,7 +11,6 @@ use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoin
 use hacr_nn::{seeded_var_builder, Adam, AdamConfig, NnError};
 use hacr_types::{
     Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
-    MANIFEST_FORMAT_VERSION,
 };
 
 use crate::segmenter::{
@@ -193,14 +192,7 @@ impl LearnedMasker {
         training_data: BTreeMap<String, serde_json::Value>,
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), MaskerError> {
-        let manifest = Manifest {
-            component: COMPONENT.to_string(),
-            format_version: MANIFEST_FORMAT_VERSION,
-            vocab_hash: String::new(),
-            training_data,
-            metrics,
-            hacr_version: env!("CARGO_PKG_VERSION").to_string(),
-        };
+        let manifest = Manifest::new(COMPONENT, String::new(), training_data, metrics);
         save_checkpoint(dir, &self.varmap, &self.config, &manifest).map_err(checkpoint)
     }
 

@@ -144,10 +144,7 @@ fn shade(material: Material, u: f32, v: f32, normal_light: f32, light: [f32; 3])
         }
         3 => {
             // `fract` without the libm `truncf`: the same value, x - trunc(x).
-            let (fu, fv) = (
-                pu - (pu as i64) as f32 - 0.5,
-                pv - (pv as i64) as f32 - 0.5,
-            );
+            let (fu, fv) = (pu - (pu as i64) as f32 - 0.5, pv - (pv as i64) as f32 - 0.5);
             if fu * fu + fv * fv < 0.08 {
                 0.6
             } else {

@@ -26,6 +26,26 @@ pub struct Manifest {
     pub hacr_version: String,
 }
 
+impl Manifest {
+    /// The manifest of `component` written by this build (format and version filled in);
+    /// `vocab_hash` is empty for a component that reads no text.
+    pub fn new(
+        component: &str,
+        vocab_hash: String,
+        training_data: BTreeMap<String, serde_json::Value>,
+        metrics: BTreeMap<String, f64>,
+    ) -> Manifest {
+        Manifest {
+            component: component.to_string(),
+            format_version: MANIFEST_FORMAT_VERSION,
+            vocab_hash,
+            training_data,
+            metrics,
+            hacr_version: env!("CARGO_PKG_VERSION").to_string(),
+        }
+    }
+}
+
 /// The 64-bit FNV-1a hash of a byte string, used to identify vocabularies.
 pub fn fnv1a_64(bytes: &[u8]) -> u64 {
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;

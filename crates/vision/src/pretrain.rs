@@ -8,7 +8,7 @@ use candle_core::{Device, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, CONFIG_FILE};
 use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
-use hacr_types::{Manifest, RgbFrame, SeededRng, MANIFEST_FORMAT_VERSION, N_OBJECT_CLASSES};
+use hacr_types::{Manifest, RgbFrame, SeededRng, N_OBJECT_CLASSES};
 use serde::{Deserialize, Serialize};
 
 use crate::encoder::{
@@ -254,14 +254,7 @@ impl VisualEncoder {
         training_data: BTreeMap<String, serde_json::Value>,
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), VisionError> {
-        let manifest = Manifest {
-            component: COMPONENT.to_string(),
-            format_version: MANIFEST_FORMAT_VERSION,
-            vocab_hash: String::new(),
-            training_data,
-            metrics,
-            hacr_version: env!("CARGO_PKG_VERSION").to_string(),
-        };
+        let manifest = Manifest::new(COMPONENT, String::new(), training_data, metrics);
         Ok(save_checkpoint(
             dir,
             &self.varmap,
