@@ -75,10 +75,6 @@ pub struct EvalArgs {
     /// Series of procedural episodes used without ALFRED (another than training's).
     #[arg(long, default_value_t = 2)]
     procedural_seed: u64,
-    /// A cell joins the target class's instances when that class is its most likely one or
-    /// its probability is at least this (above 1: most likely class only).
-    #[arg(long, default_value_t = 2.0)]
-    min_probability: f32,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -259,7 +255,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     // Inference needs no mutable state, so the threads share one masker.
                     let instances = masker
                         .cell_probabilities(&frame)
-                        .map(|p| instances_of(&p, class, FRAME_SIZE, args.min_probability))
+                        .map(|p| instances_of(&p, class, FRAME_SIZE))
                         .unwrap_or_default();
                     let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
                     let mut target_mask = Mask::empty(FRAME_SIZE);

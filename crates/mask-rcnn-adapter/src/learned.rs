@@ -237,7 +237,7 @@ impl ObjectMasker for LearnedMasker {
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
         let probs = self.cell_probabilities(frame)?;
-        Ok(instances_of(&probs, class, frame.size, 2.0))
+        Ok(instances_of(&probs, class, frame.size))
     }
 }
 

@@ -171,16 +171,9 @@ pub fn connected_regions(set: &[bool], side: usize) -> Vec<Vec<usize>> {
 }
 
 /// The instances of `class` in one frame's per-cell probabilities: each 4-connected region of
-/// cells whose most likely class is `class`, or whose probability of `class` is at least
-/// `min_probability`, as a mask over `size` x `size` pixels, scored by the region's mean
-/// probability of the class; highest score first. A `min_probability` above 1 keeps only the
-/// most likely class's cells.
-pub fn instances_of(
-    probs: &[f32],
-    class: ObjectClass,
-    size: usize,
-    min_probability: f32,
-) -> Vec<ScoredMask> {
+/// cells whose most likely class is `class`, as a mask over `size` x `size` pixels, scored by the
+/// region's mean probability of the class; highest score first.
+pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let k = class.index();
     let best = |i: usize| {
@@ -188,9 +181,7 @@ pub fn instances_of(
             .max_by(|&a, &b| probs[a * cells + i].total_cmp(&probs[b * cells + i]))
             .unwrap_or(0)
     };
-    let is_class: Vec<bool> = (0..cells)
-        .map(|i| probs[k * cells + i] >= min_probability || best(i) == k)
-        .collect();
+    let is_class: Vec<bool> = (0..cells).map(|i| best(i) == k).collect();
     let mut out = Vec::new();
     for region in connected_regions(&is_class, OUTPUT_SIZE) {
         let score = region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32;
