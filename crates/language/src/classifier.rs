@@ -282,18 +282,6 @@ pub fn init_classifier(
     Ok((varmap, model))
 }
 
-/// Adam over every variable of a varmap.
-pub fn adam_for(varmap: &VarMap, config: AdamConfig) -> Result<Adam> {
-    let vars = varmap
-        .data()
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .iter()
-        .map(|(n, v)| (n.clone(), v.clone()))
-        .collect();
-    Adam::new(vars, config)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

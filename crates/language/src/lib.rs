@@ -42,13 +42,13 @@ mod vocab;
 
 pub use bilstm::{bilstm, BiLstm, LstmKernel};
 pub use classifier::{
-    adam_for, epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step,
+    epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step,
     ClassifierConfig, EpochReport, LabeledText, TextClassifier, TrainConfig,
 };
 pub use encoder::{instruction_encoder, Encoded, EncoderConfig, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;
 pub use fused::{fused_bilstm, FusedDims};
-pub use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
+pub use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
     encode_all, fast_preset, standard_preset, train_text_classifier, ClassifierCheckpointConfig,

@@ -14,9 +14,10 @@ use hacr_types::Manifest;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    adam_for, init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport,
-    LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
+    init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport, LabeledText,
+    LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
 };
+use hacr_nn::adam_for;
 use hacr_nn::checkpoint::{self, read_json, write_json};
 
 /// Sizes of a text classifier, before the vocabulary is known.

@@ -8,7 +8,7 @@ use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
-use hacr_nn::{seeded_var_builder, Adam, AdamConfig, NnError};
+use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, NnError};
 use hacr_types::{
     Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
 };
@@ -110,16 +110,8 @@ impl LearnedMasker {
         train: MaskerTrainConfig,
         mut progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<MaskerEpoch>, MaskerError> {
-        let vars: Vec<(String, candle_core::Var)> = self
-            .varmap
-            .data()
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .iter()
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect();
-        let mut adam = Adam::new(
-            vars,
+        let mut adam = adam_for(
+            &self.varmap,
             AdamConfig {
                 lr: train.lr,
                 ..AdamConfig::default()

@@ -7,6 +7,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use candle_core::{backprop::GradStore, CpuStorage, InplaceOp2, Layout, Result, Tensor, Var};
+use candle_nn::VarMap;
 use rayon::prelude::*;
 
 /// Adam's hyper-parameters.
@@ -224,4 +225,16 @@ impl InplaceOp2 for AdamUpdate<'_> {
         }
         Ok(())
     }
+}
+
+/// Adam over every variable of a varmap.
+pub fn adam_for(varmap: &VarMap, config: AdamConfig) -> Result<Adam> {
+    let vars = varmap
+        .data()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .iter()
+        .map(|(n, v)| (n.clone(), v.clone()))
+        .collect();
+    Adam::new(vars, config)
 }

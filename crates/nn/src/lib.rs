@@ -16,6 +16,6 @@ pub mod conv;
 mod error;
 mod seeded;
 
-pub use adam::{Adam, AdamConfig};
+pub use adam::{adam_for, Adam, AdamConfig};
 pub use error::NnError;
 pub use seeded::seeded_var_builder;

@@ -4,10 +4,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use candle_core::{Device, Tensor, Var};
+use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, CONFIG_FILE};
-use hacr_nn::{seeded_var_builder, Adam, AdamConfig};
+use hacr_nn::{adam_for, seeded_var_builder, AdamConfig};
 use hacr_types::{Manifest, RgbFrame, SeededRng, N_OBJECT_CLASSES};
 use serde::{Deserialize, Serialize};
 
@@ -127,16 +127,8 @@ impl VisualEncoder {
                 "{COMPONENT}: no training frames"
             )));
         }
-        let vars: Vec<(String, Var)> = self
-            .varmap
-            .data()
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .iter()
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect();
-        let mut adam = Adam::new(
-            vars,
+        let mut adam = adam_for(
+            &self.varmap,
             AdamConfig {
                 lr: train.lr,
                 ..AdamConfig::default()
