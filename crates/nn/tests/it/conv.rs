@@ -18,6 +18,18 @@ fn close(a: &Tensor, b: &Tensor, tol: f32) {
     assert!(worst < tol, "largest difference {worst}");
 }
 
+/// Two losses agree in value and in their gradient with respect to `logits`.
+fn same_loss_and_gradient(ours: &Tensor, theirs: &Tensor, logits: &Var) {
+    close(ours, theirs, 1e-5);
+    let g1 = ours.backward().unwrap();
+    let g2 = theirs.backward().unwrap();
+    close(
+        g1.get(logits.as_tensor()).unwrap(),
+        g2.get(logits.as_tensor()).unwrap(),
+        1e-5,
+    );
+}
+
 /// Gradients of a weighted sum of `y`, so that every output's gradient differs.
 fn weighted_grads(y: &Tensor, weights: &Tensor) -> candle_core::backprop::GradStore {
     (y * weights)
@@ -110,14 +122,7 @@ fn upsampling_and_cross_entropy_match_candles() {
         .reshape((18, 5))
         .unwrap();
     let theirs = candle_nn::loss::cross_entropy(&flat, &labels).unwrap();
-    close(&ours, &theirs, 1e-5);
-    let g1 = ours.backward().unwrap();
-    let g2 = theirs.backward().unwrap();
-    close(
-        g1.get(logits.as_tensor()).unwrap(),
-        g2.get(logits.as_tensor()).unwrap(),
-        1e-5,
-    );
+    same_loss_and_gradient(&ours, &theirs, &logits);
     assert_eq!(ours.dtype(), DType::F32);
     // With class weights: PyTorch's weighted mean, written out with candle's ops.
     let weights = [0.5f32, 2.0, 1.0, 3.0, 0.25];
@@ -143,12 +148,5 @@ fn upsampling_and_cross_entropy_match_candles() {
                 .unwrap(),
         ))
     .unwrap();
-    close(&ours, &theirs, 1e-5);
-    let g1 = ours.backward().unwrap();
-    let g2 = theirs.backward().unwrap();
-    close(
-        g1.get(logits.as_tensor()).unwrap(),
-        g2.get(logits.as_tensor()).unwrap(),
-        1e-5,
-    );
+    same_loss_and_gradient(&ours, &theirs, &logits);
 }
