@@ -65,6 +65,9 @@ enum Command {
     /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
     /// experts' interactions into RUN/masker.
     TrainMasker(masker::TrainArgs),
+    /// Fit the masker's second stage, a classifier of the segmenter's region proposals, on
+    /// frames of trajectories the segmenter was not trained on, into RUN/masker-regions.
+    TrainRegions(masker::RegionArgs),
     /// Score the learned masker at the replayed experts' interactions: how often its mask for
     /// the target's class, chosen and resolved by ALFRED's rules, hits the target; mean IoU.
     EvalMasker(masker::EvalArgs),
@@ -98,6 +101,7 @@ fn main() -> anyhow::Result<()> {
         Command::CameraCheck(args) => sim::camera_check(args),
         Command::Replay(args) => replay::run(args),
         Command::TrainMasker(args) => masker::train(args),
+        Command::TrainRegions(args) => masker::train_regions(args),
         Command::EvalMasker(args) => masker::eval(args),
         Command::TrainEncoder(args) => vision::train(args),
         Command::EvalEncoder(args) => vision::eval(args),

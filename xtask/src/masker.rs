@@ -5,7 +5,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, instances_of};
+use hacr_mask_rcnn_adapter::regions::{
+    region_features, region_label, RegionHead, RegionSample, RegionTrainConfig, REGION_COMPONENT,
+};
+use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, proposals};
 use hacr_mask_rcnn_adapter::{
     InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
 };
@@ -75,12 +78,54 @@ pub struct EvalArgs {
     /// Series of procedural episodes used without ALFRED (another than training's).
     #[arg(long, default_value_t = 2)]
     procedural_seed: u64,
+    /// Score proposals by their mean class probability even when RUN/masker-regions holds a
+    /// region classifier (an ablation).
+    #[arg(long)]
+    no_regions: bool,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
     /// Also write the results as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
+}
+
+/// Arguments of `train-regions`.
+#[derive(Debug, clap::Args)]
+pub struct RegionArgs {
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// Split whose replayed experts give the frames (the segmenter's own trajectories of it are
+    /// left out).
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// Run folder holding RUN/masker; the classifier goes to RUN/masker-regions.
+    #[arg(long)]
+    run: PathBuf,
+    /// Trajectories to take frames from, spread evenly over those the segmenter did not see;
+    /// without ALFRED, procedural episodes.
+    #[arg(long, default_value_t = 1000)]
+    trajectories: usize,
+    /// Series of procedural episodes used without ALFRED (another than the segmenter's 1 and
+    /// evaluation's 2).
+    #[arg(long, default_value_t = 3)]
+    procedural_seed: u64,
+    /// Passes over the proposals.
+    #[arg(long, default_value_t = 20)]
+    epochs: usize,
+    /// Proposals per training step.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// Adam's learning rate (the last epoch runs at a tenth).
+    #[arg(long, default_value_t = 1e-2)]
+    lr: f64,
+    /// Seeds the weights and the proposal order.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// The RGB frame at the agent's pose, as a policy would get it.
@@ -94,22 +139,26 @@ fn rgb(world: &World) -> RgbFrame {
 
 /// One training frame from a world: the rendered view and its per-cell classes.
 fn sample(world: &World) -> SegSample {
+    SegSample {
+        pixels: input_pixels(&rgb(world)),
+        labels: labels(world),
+    }
+}
+
+/// The per-cell classes of the agent's view.
+fn labels(world: &World) -> Vec<u32> {
     let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
     let classes: BTreeMap<u32, u32> = world
         .handles()
         .map(|h| (h.index() as u32 + 1, world.object(h).class.index() as u32))
         .collect();
-    let labels = cell_labels(&frame.instance, FRAME_SIZE, |id| {
+    cell_labels(&frame.instance, FRAME_SIZE, |id| {
         if id == NO_INSTANCE {
             0
         } else {
             classes.get(&id).copied().unwrap_or(0)
         }
-    });
-    SegSample {
-        pixels: input_pixels(&rgb(world)),
-        labels,
-    }
+    })
 }
 
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
@@ -219,13 +268,31 @@ struct Tally {
     interactions: usize,
     hits: usize,
     iou_sum: f64,
+    /// Interactions where some candidate of the class, not only the chosen one, hit.
+    recalled: usize,
 }
 
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
     let dir = args.run.join(COMPONENT);
-    let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let mut masker =
+        LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let regions_dir = args.run.join(REGION_COMPONENT);
+    if !args.no_regions
+        && regions_dir
+            .join(hacr_nn::checkpoint::MANIFEST_FILE)
+            .is_file()
+    {
+        let head = RegionHead::load(&regions_dir)
+            .with_context(|| format!("loading {}", regions_dir.display()))?;
+        masker.set_regions(Some(head));
+    }
+    let scoring = if masker.has_regions() {
+        "region classifier"
+    } else {
+        "mean class probability"
+    };
     let available = source.len()?;
     let count = match (args.limit, available) {
         (Some(n), Some(all)) => n.min(all),
@@ -235,9 +302,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     let started = Instant::now();
     let progress = bar(count as u64, "scoring masker");
-    // Per episode: (class, hit, iou) at each interaction whose target the expert aimed at,
-    // and the count of interactions where a replay found none.
-    type Scored = (Vec<(ObjectClass, bool, f64)>, usize);
+    // Per episode: (class, hit, iou, whether any candidate would have hit) at each interaction
+    // whose target the expert aimed at, and the count of interactions where a replay found none.
+    type Scored = (Vec<(ObjectClass, bool, f64, bool)>, usize);
     let results: Vec<Scored> = {
         use rayon::prelude::*;
         (0..count)
@@ -253,10 +320,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     let class = world.object(target).class;
                     let frame = rgb(world);
                     // Inference needs no mutable state, so the threads share one masker.
-                    let instances = masker
-                        .cell_probabilities(&frame)
-                        .map(|p| instances_of(&p, class, FRAME_SIZE))
-                        .unwrap_or_default();
+                    let instances = masker.candidates(&frame, class).unwrap_or_default();
                     let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
                     let mut target_mask = Mask::empty(FRAME_SIZE);
                     let want = target.index() as u32 + 1;
@@ -273,7 +337,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         ),
                         None => (false, 0.0),
                     };
-                    scored.push((class, hit, overlap));
+                    let recalled = instances
+                        .iter()
+                        .any(|m| resolve_mask(world, &m.mask, &truth) == Some(target));
+                    scored.push((class, hit, overlap, recalled));
                 });
                 progress.inc(1);
                 (scored, unaimed)
@@ -287,39 +354,41 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let mut unaimed = 0;
     for (scored, missing) in &results {
         unaimed += missing;
-        for &(class, hit, overlap) in scored {
+        for &(class, hit, overlap, recalled) in scored {
             for t in [&mut total, groups.entry(group(class)).or_default()] {
                 t.interactions += 1;
                 t.hits += usize::from(hit);
                 t.iou_sum += overlap;
+                t.recalled += usize::from(recalled);
             }
         }
     }
     let rate = |t: &Tally| t.hits as f64 / t.interactions.max(1) as f64;
     let mean_iou = |t: &Tally| t.iou_sum / t.interactions.max(1) as f64;
-    let mut rows: Vec<Vec<String>> = groups
-        .iter()
-        .map(|(g, t)| {
-            vec![
-                g.to_string(),
-                t.interactions.to_string(),
-                pct(rate(t)),
-                format!("{:.3}", mean_iou(t)),
-            ]
-        })
-        .collect();
-    rows.push(vec![
-        "all".into(),
-        total.interactions.to_string(),
-        pct(rate(&total)),
-        format!("{:.3}", mean_iou(&total)),
-    ]);
+    let recall = |t: &Tally| t.recalled as f64 / t.interactions.max(1) as f64;
+    let row = |name: &str, t: &Tally| {
+        vec![
+            name.to_string(),
+            t.interactions.to_string(),
+            pct(rate(t)),
+            format!("{:.3}", mean_iou(t)),
+            pct(recall(t)),
+        ]
+    };
+    let mut rows: Vec<Vec<String>> = groups.iter().map(|(g, t)| row(g, t)).collect();
+    rows.push(row("all", &total));
     print_table(
-        &["class group", "interactions", "hit rate", "mean IoU"],
+        &[
+            "class group",
+            "interactions",
+            "hit rate",
+            "mean IoU",
+            "some candidate hits",
+        ],
         &rows,
     );
     println!(
-        "{count} {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        "{count} {}; proposals scored by {scoring}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
         source.describe(),
     );
     if let Some(path) = &args.json {
@@ -328,7 +397,12 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             .map(|(g, t)| {
                 (
                     g.to_string(),
-                    json!({"interactions": t.interactions, "hit_rate": rate(t), "mean_iou": mean_iou(t)}),
+                    json!({
+                        "interactions": t.interactions,
+                        "hit_rate": rate(t),
+                        "mean_iou": mean_iou(t),
+                        "candidate_recall": recall(t),
+                    }),
                 )
             })
             .collect();
@@ -337,15 +411,143 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             &json!({
                 "split": args.split,
                 "source": source.describe(),
+                "scoring": scoring,
                 "episodes": count,
                 "interactions": total.interactions,
                 "hit_rate": rate(&total),
                 "mean_iou": mean_iou(&total),
+                "candidate_recall": recall(&total),
                 "per_group": per_group,
                 "unscored_interactions": unaimed,
                 "wall_s": wall,
             }),
         )?;
     }
+    Ok(())
+}
+
+pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let dir = args.run.join(COMPONENT);
+    let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    // The segmenter's own trajectories, from its manifest, are left out.
+    let manifest = hacr_nn::checkpoint::read_manifest(&dir, COMPONENT, None)?;
+    let data = &manifest.training_data;
+    let seen: Vec<usize> = match (source.is_alfred(), data.get("episodes")) {
+        (true, Some(n)) if data.get("source") == Some(&json!(source.describe())) => {
+            let n = n
+                .as_u64()
+                .context("masker manifest: training_data.episodes is not a count")?;
+            source.spread(n as usize)?
+        }
+        _ => Vec::new(),
+    };
+    let chosen: Vec<usize> = match source.len()? {
+        Some(all) => {
+            let unseen: Vec<usize> = (0..all)
+                .filter(|k| seen.binary_search(k).is_err())
+                .collect();
+            anyhow::ensure!(
+                !unseen.is_empty(),
+                "the segmenter saw every trajectory of {}",
+                args.split
+            );
+            let take = if args.trajectories == 0 {
+                unseen.len()
+            } else {
+                args.trajectories.min(unseen.len())
+            };
+            (0..take).map(|j| unseen[j * unseen.len() / take]).collect()
+        }
+        None => source.spread(args.trajectories)?,
+    };
+    let started = Instant::now();
+    let progress = bar(chosen.len() as u64, "proposing regions");
+    let per_episode: Vec<Vec<RegionSample>> = {
+        use rayon::prelude::*;
+        chosen
+            .par_iter()
+            .map(|&k| {
+                let mut out = Vec::new();
+                let mut failed = None;
+                source.visit_interactions(k, |world, _| {
+                    let pixels = input_pixels(&rgb(world));
+                    match masker.pixel_probabilities(&pixels) {
+                        Ok(probs) => {
+                            let truth = labels(world);
+                            for region in proposals(&probs) {
+                                out.push(RegionSample {
+                                    features: region_features(&probs, &pixels, &region),
+                                    label: region_label(&truth, &region),
+                                    cells: region.len(),
+                                });
+                            }
+                        }
+                        Err(e) => failed = Some(e),
+                    }
+                });
+                progress.inc(1);
+                match failed {
+                    Some(e) => Err(anyhow::Error::new(e)
+                        .context(format!("segmenting frames of {}", source.key(k)))),
+                    None => Ok(out),
+                }
+            })
+            .collect::<anyhow::Result<_>>()?
+    };
+    let samples: Vec<RegionSample> = per_episode.into_iter().flatten().collect();
+    progress.finish_and_clear();
+    anyhow::ensure!(!samples.is_empty(), "no region proposals to train on");
+    let background = samples.iter().filter(|s| s.label == 0).count();
+    eprintln!(
+        "{} proposals ({} of no object) from {} {} in {:.1} s",
+        samples.len(),
+        background,
+        chosen.len(),
+        source.describe(),
+        started.elapsed().as_secs_f64()
+    );
+    let config = RegionTrainConfig {
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+    };
+    let mut head = RegionHead::untrained(args.seed)?;
+    let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
+    let (progress, advance) = training_bar(steps, "training region classifier");
+    let started = Instant::now();
+    let epochs = head.train(&samples, config, advance)?;
+    progress.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+    let rows: Vec<Vec<String>> = epochs
+        .iter()
+        .map(|e| {
+            vec![
+                e.epoch.to_string(),
+                format!("{:.4}", e.loss),
+                pct(e.accuracy),
+            ]
+        })
+        .collect();
+    print_table(&["epoch", "loss", "proposals right"], &rows);
+    let last = epochs.last().context("no epochs (--epochs 0)")?;
+    let training_data = BTreeMap::from([
+        ("source".to_string(), json!(source.describe())),
+        ("episodes".to_string(), json!(chosen.len())),
+        ("proposals".to_string(), json!(samples.len())),
+        ("segmenter_episodes_left_out".to_string(), json!(seen.len())),
+        ("train".to_string(), json!(config)),
+        ("threads".to_string(), json!(threads)),
+    ]);
+    let metrics = BTreeMap::from([
+        ("loss".to_string(), last.loss),
+        ("accuracy".to_string(), last.accuracy),
+        ("train_wall_s".to_string(), wall),
+    ]);
+    let out = args.run.join(REGION_COMPONENT);
+    head.save(&out, training_data, metrics)?;
+    eprintln!("trained in {wall:.1} s; wrote {}", out.display());
     Ok(())
 }

@@ -13,9 +13,10 @@ use hacr_types::{
     Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
 };
 
+use crate::regions::{region_features, RegionHead, REGION_FEATURES};
 use crate::segmenter::{
     balanced_weights, input_batch, input_pixels, instances_of, loss, predictions, probabilities,
-    Segmenter, SegmenterConfig,
+    proposals, region_mask, Segmenter, SegmenterConfig,
 };
 use crate::MaskerError;
 
@@ -74,17 +75,20 @@ pub struct MaskerEpoch {
     pub object_cell_accuracy: f64,
 }
 
-/// A trained segmenter with its configuration.
+/// A trained segmenter with its configuration, and optionally the region classifier that
+/// scores its proposals (without one, a proposal scores its mean probability of the class).
 pub struct LearnedMasker {
     model: Segmenter,
     config: SegmenterConfig,
     varmap: VarMap,
+    regions: Option<RegionHead>,
 }
 
 impl std::fmt::Debug for LearnedMasker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LearnedMasker")
             .field("config", &self.config)
+            .field("regions", &self.regions.is_some())
             .finish_non_exhaustive()
     }
 }
@@ -99,6 +103,7 @@ impl LearnedMasker {
             model,
             config,
             varmap,
+            regions: None,
         })
     }
 
@@ -202,19 +207,65 @@ impl LearnedMasker {
             model,
             config,
             varmap,
+            regions: None,
         })
+    }
+
+    /// Scores proposals with `head` from now on (`None`: by the mean class probability).
+    pub fn set_regions(&mut self, head: Option<RegionHead>) {
+        self.regions = head;
+    }
+
+    /// Whether a region classifier scores the proposals.
+    pub fn has_regions(&self) -> bool {
+        self.regions.is_some()
+    }
+
+    /// The candidate instances of `class` in a frame, highest score first: every region
+    /// proposal of the segmenter, scored by the region classifier's probability of `class` when
+    /// there is one, else by the region's mean probability of it
+    /// ([`instances_of`](crate::segmenter::instances_of)).
+    pub fn candidates(
+        &self,
+        frame: &RgbFrame,
+        class: ObjectClass,
+    ) -> Result<Vec<ScoredMask>, MaskerError> {
+        check_size(frame)?;
+        let pixels = input_pixels(frame);
+        let probs = self.pixel_probabilities(&pixels)?;
+        let Some(head) = &self.regions else {
+            return Ok(instances_of(&probs, class, frame.size));
+        };
+        let regions = proposals(&probs);
+        let features: Vec<f32> = regions
+            .iter()
+            .flat_map(|r| region_features(&probs, &pixels, r))
+            .collect();
+        let scores = head.probabilities(&features, regions.len())?;
+        debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
+        let k = class.index();
+        let mut out: Vec<ScoredMask> = regions
+            .iter()
+            .enumerate()
+            .map(|(j, r)| ScoredMask {
+                class,
+                mask: region_mask(r, frame.size),
+                score: scores[j * hacr_types::N_OBJECT_CLASSES + k],
+            })
+            .collect();
+        out.sort_by(|a, b| b.score.total_cmp(&a.score));
+        Ok(out)
     }
 
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).
     pub fn cell_probabilities(&self, frame: &RgbFrame) -> Result<Vec<f32>, MaskerError> {
-        if frame.size != FRAME_SIZE {
-            return Err(MaskerError::FrameSize {
-                expected: FRAME_SIZE,
-                got: frame.size,
-            });
-        }
-        let pixels = input_pixels(frame);
-        let x = input_batch(&[&pixels], &Device::Cpu).map_err(tensor)?;
+        check_size(frame)?;
+        self.pixel_probabilities(&input_pixels(frame))
+    }
+
+    /// Per-cell class probabilities of a frame's [`input_pixels`].
+    pub fn pixel_probabilities(&self, pixels: &[f32]) -> Result<Vec<f32>, MaskerError> {
+        let x = input_batch(&[pixels], &Device::Cpu).map_err(tensor)?;
         let logits = self.model.forward(&x).map_err(tensor)?;
         probabilities(&logits).map_err(tensor)
     }
@@ -228,8 +279,18 @@ impl ObjectMasker for LearnedMasker {
         frame: &RgbFrame,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
-        let probs = self.cell_probabilities(frame)?;
-        Ok(instances_of(&probs, class, frame.size))
+        self.candidates(frame, class)
+    }
+}
+
+fn check_size(frame: &RgbFrame) -> Result<(), MaskerError> {
+    if frame.size == FRAME_SIZE {
+        Ok(())
+    } else {
+        Err(MaskerError::FrameSize {
+            expected: FRAME_SIZE,
+            got: frame.size,
+        })
     }
 }
 

@@ -4,7 +4,9 @@
 //! - [`OracleMasker`]: the simulator's own instance ids (upper bounds, ablations, tests). It
 //!   ignores the RGB and answers from the instance frame of the last [`OracleMasker::observe`].
 //! - [`LearnedMasker`]: a small fully convolutional segmenter trained on rendered frames (see
-//!   [`segmenter`]); a class's instances are the connected regions of cells it wins.
+//!   [`segmenter`]); its region proposals are the connected regions of cells one class wins, and
+//!   a queried class scores every proposal by its mean probability there, or by the
+//!   probability a second-stage [`regions::RegionHead`] gives it.
 //! - [`ExternalMasker`]: a separate detector process (a real Mask R-CNN, say) spoken to over the
 //!   JSON-lines protocol below, started once and kept for every frame.
 //! - [`InstanceChoice`]: hacr-model.md §10's rule: no instance of the class is an explicit
@@ -38,6 +40,7 @@ mod external;
 mod learned;
 mod oracle;
 mod protocol;
+pub mod regions;
 pub mod segmenter;
 mod select;
 

@@ -1,6 +1,6 @@
 //! A small fully convolutional segmenter for rendered frames: each output cell gets one of the
-//! vocabulary's classes (background included), and the connected regions of a class are its
-//! instances.
+//! vocabulary's classes (background included); the connected regions of one arg-max class are
+//! the region proposals, and a queried class scores each proposal by its mean probability.
 //!
 //! The 300x300 frame is averaged down to 150x150; two stride-2 convolutions bring it to 38x38,
 //! two dilated convolutions (dilation 2 and 4) widen the context, and a decoder at 75x75 joins
@@ -140,10 +140,18 @@ pub fn probabilities(logits: &Tensor) -> Result<Vec<f32>> {
 /// The 4-connected regions of the set cells of a `side` x `side` grid (row-major), each as its
 /// cell indices, in the order of their first cell.
 pub fn connected_regions(set: &[bool], side: usize) -> Vec<Vec<usize>> {
-    let mut seen = vec![false; set.len()];
+    let labels: Vec<usize> = set.iter().map(|&s| usize::from(s)).collect();
+    labelled_regions(&labels, side)
+}
+
+/// The 4-connected regions of cells sharing one nonzero label on a `side` x `side` grid
+/// (row-major), each as its cell indices, in the order of their first cell. Label 0 is left out.
+pub fn labelled_regions(labels: &[usize], side: usize) -> Vec<Vec<usize>> {
+    let mut seen = vec![false; labels.len()];
     let mut regions = Vec::new();
-    for start in 0..set.len() {
-        if seen[start] || !set[start] {
+    for start in 0..labels.len() {
+        let label = labels[start];
+        if seen[start] || label == 0 {
             continue;
         }
         let mut region = Vec::new();
@@ -159,7 +167,7 @@ pub fn connected_regions(set: &[bool], side: usize) -> Vec<Vec<usize>> {
                 (c + 1 < side).then(|| i + 1),
             ];
             for j in neighbours.into_iter().flatten() {
-                if !seen[j] && set[j] {
+                if !seen[j] && labels[j] == label {
                     seen[j] = true;
                     stack.push(j);
                 }
@@ -170,36 +178,62 @@ pub fn connected_regions(set: &[bool], side: usize) -> Vec<Vec<usize>> {
     regions
 }
 
-/// The instances of `class` in one frame's per-cell probabilities: each 4-connected region of
-/// cells whose most likely class is `class`, as a mask over `size` x `size` pixels, scored by the
-/// region's mean probability of the class; highest score first.
+/// The region proposals of one frame's per-cell probabilities (classes x 75 x 75): the
+/// 4-connected regions of cells that share one arg-max class other than background.
+pub fn proposals(probs: &[f32]) -> Vec<Vec<usize>> {
+    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+    let best: Vec<usize> = (0..cells)
+        .map(|i| {
+            (0..N_OBJECT_CLASSES)
+                .max_by(|&a, &b| probs[a * cells + i].total_cmp(&probs[b * cells + i]))
+                .unwrap_or(0)
+        })
+        .collect();
+    labelled_regions(&best, OUTPUT_SIZE)
+}
+
+/// The candidate instances of `class` in one frame's per-cell probabilities, highest score
+/// first: every region proposal, as a mask over `size` x `size` pixels, scored by the region's
+/// mean probability of `class`.
+///
+/// Proposals come from every class, not only the regions `class` wins: the segmenter outlines
+/// objects more reliably than it names them, and a target it half mistakes for a look-alike
+/// class still scores above regions that show something else. On 800 interactions of 400 train
+/// trajectories this rule hit 66.4% where the regions the class wins hit 57.6%. A caller's
+/// minimum score ([`crate::InstanceChoice::new`]) drops the weak candidates.
 pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let k = class.index();
-    let best = |i: usize| {
-        (0..N_OBJECT_CLASSES)
-            .max_by(|&a, &b| probs[a * cells + i].total_cmp(&probs[b * cells + i]))
-            .unwrap_or(0)
-    };
-    let is_class: Vec<bool> = (0..cells).map(|i| best(i) == k).collect();
-    let mut out = Vec::new();
-    for region in connected_regions(&is_class, OUTPUT_SIZE) {
-        let score = region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32;
-        let mut mask = Mask::empty(size);
-        for &i in &region {
-            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
-            let (r0, r1) = (r * size / OUTPUT_SIZE, (r + 1) * size / OUTPUT_SIZE);
-            let (c0, c1) = (c * size / OUTPUT_SIZE, (c + 1) * size / OUTPUT_SIZE);
-            for rr in r0..r1 {
-                for cc in c0..c1 {
-                    mask.set(rr, cc, true);
-                }
+    let mut out: Vec<ScoredMask> = proposals(probs)
+        .into_iter()
+        .map(|region| {
+            let score =
+                region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32;
+            ScoredMask {
+                class,
+                mask: region_mask(&region, size),
+                score,
             }
-        }
-        out.push(ScoredMask { class, mask, score });
-    }
+        })
+        .collect();
     out.sort_by(|a, b| b.score.total_cmp(&a.score));
     out
+}
+
+/// The `size` x `size` pixel mask of a region of output cells.
+pub fn region_mask(region: &[usize], size: usize) -> Mask {
+    let mut mask = Mask::empty(size);
+    for &i in region {
+        let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+        let (r0, r1) = (r * size / OUTPUT_SIZE, (r + 1) * size / OUTPUT_SIZE);
+        let (c0, c1) = (c * size / OUTPUT_SIZE, (c + 1) * size / OUTPUT_SIZE);
+        for rr in r0..r1 {
+            for cc in c0..c1 {
+                mask.set(rr, cc, true);
+            }
+        }
+    }
+    mask
 }
 
 /// Cross-entropy of logits (B, classes, 75, 75) against per-cell labels (B * 75 * 75), with

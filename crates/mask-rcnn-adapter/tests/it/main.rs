@@ -3,4 +3,6 @@
 mod external;
 mod learned;
 mod oracle;
+mod regions;
+mod segmenter;
 mod select;

@@ -1,0 +1,338 @@
+//! The second stage of the learned masker: a region classifier over the segmenter's proposals.
+//!
+//! The segmenter outlines objects more reliably than it names them (on valid_seen some
+//! proposal hits the target in ~96% of interactions while the best-scored one hits in ~75%), and
+//! its mistakes follow patterns: look-alike classes, rare small classes under-predicted. A softmax
+//! regression per proposal, over the region's mean class probabilities, its size, place and
+//! shape, and its colour statistics, learns those patterns. It is fitted on frames of trajectories the segmenter was not
+//! trained on, so it sees the segmenter's errors as they are on new frames.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor, D};
+use candle_nn::{Linear, Module, VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+
+use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
+use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, NnError};
+use hacr_types::{Manifest, SeededRng, N_OBJECT_CLASSES};
+
+use crate::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
+use crate::MaskerError;
+
+/// The checkpoint component name, and the prefix of its tensor names.
+pub const REGION_COMPONENT: &str = "masker-regions";
+
+/// Features of one proposal: the mean probability of each class over the region; its relative
+/// log size, bounding-box height and width, and centroid row and column (fractions of the output
+/// grid); the mean and the standard deviation of each colour channel of its input pixels.
+pub const REGION_FEATURES: usize = N_OBJECT_CLASSES + 11;
+
+/// The features of the proposal `region` (cell indices) in per-cell probabilities
+/// (classes x 75 x 75) of the frame whose `input_pixels` are `pixels` (3 x 150 x 150).
+pub fn region_features(probs: &[f32], pixels: &[f32], region: &[usize]) -> Vec<f32> {
+    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+    let n = region.len().max(1) as f32;
+    let mut out: Vec<f32> = (0..N_OBJECT_CLASSES)
+        .map(|k| region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / n)
+        .collect();
+    let side = OUTPUT_SIZE as f32;
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    let (mut rs, mut cs) = (0f32, 0f32);
+    for &i in region {
+        let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+        (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(c), c1.max(c));
+        rs += r as f32;
+        cs += c as f32;
+    }
+    out.push((1.0 + n).ln() / (1.0 + cells as f32).ln());
+    out.push((r1 + 1).saturating_sub(r0) as f32 / side);
+    out.push((c1 + 1).saturating_sub(c0) as f32 / side);
+    out.push(rs / n / side);
+    out.push(cs / n / side);
+    // Each output cell covers 2 x 2 input pixels.
+    let (input, step) = (INPUT_SIZE, INPUT_SIZE / OUTPUT_SIZE);
+    let plane = input * input;
+    let inputs = |k: usize| {
+        region.iter().flat_map(move |&i| {
+            let (r, c) = (i / OUTPUT_SIZE * step, i % OUTPUT_SIZE * step);
+            (0..step * step).map(move |j| k * plane + (r + j / step) * input + c + j % step)
+        })
+    };
+    let count = n * (step * step) as f32;
+    let means: Vec<f32> = (0..3)
+        .map(|k| inputs(k).map(|j| pixels[j]).sum::<f32>() / count)
+        .collect();
+    out.extend(&means);
+    // Two passes, so a flat colour has a deviation of exactly 0.
+    for (k, mean) in means.iter().enumerate() {
+        let squares = inputs(k).map(|j| (pixels[j] - mean).powi(2)).sum::<f32>();
+        out.push((squares / count).sqrt());
+    }
+    out
+}
+
+/// The class a proposal shows: the most frequent of its cells' labels (ties to the lower
+/// class index; background when most of it shows no object).
+pub fn region_label(labels: &[u32], region: &[usize]) -> u32 {
+    let mut count: BTreeMap<u32, usize> = BTreeMap::new();
+    for &i in region {
+        *count.entry(labels[i]).or_default() += 1;
+    }
+    count
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
+        .map_or(0, |(label, _)| label)
+}
+
+/// One training proposal: its features, the class it shows and its size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegionSample {
+    /// [`region_features`] of the proposal.
+    pub features: Vec<f32>,
+    /// [`region_label`] of the proposal.
+    pub label: u32,
+    /// Output cells in the region. A proposal weighs the square root of it in the loss, so the
+    /// many one-cell fragments do not outweigh the objects.
+    pub cells: usize,
+}
+
+/// How to fit the region classifier.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RegionTrainConfig {
+    /// Passes over the proposals.
+    pub epochs: usize,
+    /// Proposals per step.
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Seeds the weights and the sample order.
+    pub seed: u64,
+}
+
+impl Default for RegionTrainConfig {
+    fn default() -> RegionTrainConfig {
+        RegionTrainConfig {
+            epochs: 20,
+            batch: 256,
+            lr: 1e-2,
+            seed: 1,
+        }
+    }
+}
+
+/// One epoch of the region classifier.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegionEpoch {
+    /// Epoch index from 0.
+    pub epoch: usize,
+    /// Mean cross-entropy.
+    pub loss: f64,
+    /// Share of proposals whose arg-max class is their label.
+    pub accuracy: f64,
+}
+
+/// The region classifier: one linear layer and a softmax over the classes (`linear.weight`,
+/// `linear.bias` under the component's prefix).
+pub struct RegionHead {
+    linear: Linear,
+    varmap: VarMap,
+}
+
+impl std::fmt::Debug for RegionHead {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RegionHead").finish_non_exhaustive()
+    }
+}
+
+/// The head has no options; its config file records the feature count it was built for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+struct RegionHeadConfig {
+    features: usize,
+    classes: usize,
+}
+
+impl RegionHead {
+    /// A fresh head whose weights are seeded by `seed`.
+    pub fn untrained(seed: u64) -> Result<RegionHead, MaskerError> {
+        let varmap = VarMap::new();
+        let vb = seeded_var_builder(&varmap, seed, &Device::Cpu);
+        Self::build(varmap, vb)
+    }
+
+    fn build(varmap: VarMap, vb: VarBuilder) -> Result<RegionHead, MaskerError> {
+        let linear = candle_nn::linear(
+            REGION_FEATURES,
+            N_OBJECT_CLASSES,
+            vb.pp(REGION_COMPONENT).pp("linear"),
+        )
+        .map_err(tensor)?;
+        Ok(RegionHead { linear, varmap })
+    }
+
+    /// Fits the head to `samples`, calling `progress(epoch, step, steps, loss)` after every
+    /// step; the last epoch runs at a tenth of the learning rate.
+    pub fn train(
+        &mut self,
+        samples: &[RegionSample],
+        train: RegionTrainConfig,
+        mut progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<Vec<RegionEpoch>, MaskerError> {
+        if let Some((i, s)) = samples
+            .iter()
+            .enumerate()
+            .find(|(_, s)| s.features.len() != REGION_FEATURES)
+        {
+            return Err(MaskerError::Training(format!(
+                "component {REGION_COMPONENT}: sample {i} has {} features, expected {REGION_FEATURES}",
+                s.features.len()
+            )));
+        }
+        let mut adam = adam_for(
+            &self.varmap,
+            AdamConfig {
+                lr: train.lr,
+                ..AdamConfig::default()
+            },
+        )
+        .map_err(tensor)?;
+        let mut rng = SeededRng::derive(train.seed, 23);
+        let mut order: Vec<usize> = (0..samples.len()).collect();
+        let batch = train.batch.max(1);
+        let steps = samples.len().div_ceil(batch);
+        let mut epochs = Vec::new();
+        for epoch in 0..train.epochs {
+            if epoch + 1 == train.epochs && train.epochs > 1 {
+                adam.config.lr = train.lr / 10.0;
+            }
+            rng.shuffle(&mut order);
+            let (mut total, mut right) = (0.0, 0usize);
+            for (step, chunk) in order.chunks(batch).enumerate() {
+                let x: Vec<f32> = chunk
+                    .iter()
+                    .flat_map(|&i| samples[i].features.iter().copied())
+                    .collect();
+                let y: Vec<u32> = chunk.iter().map(|&i| samples[i].label).collect();
+                let w: Vec<f32> = chunk
+                    .iter()
+                    .map(|&i| (samples[i].cells as f32).sqrt())
+                    .collect();
+                let x = Tensor::from_vec(x, (chunk.len(), REGION_FEATURES), &Device::Cpu)
+                    .map_err(tensor)?;
+                let logits = self.linear.forward(&x).map_err(tensor)?;
+                let l = weighted_cross_entropy(&logits, &y, &w).map_err(tensor)?;
+                let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
+                if !value.is_finite() {
+                    return Err(MaskerError::Training(format!(
+                        "component {REGION_COMPONENT}: loss {value} at epoch {epoch}, step {step}"
+                    )));
+                }
+                adam.step(&l.backward().map_err(tensor)?).map_err(tensor)?;
+                let predicted: Vec<u32> = logits
+                    .argmax(D::Minus1)
+                    .and_then(|t| t.to_vec1())
+                    .map_err(tensor)?;
+                right += predicted
+                    .iter()
+                    .zip(chunk)
+                    .filter(|(p, &i)| **p == samples[i].label)
+                    .count();
+                total += value * chunk.len() as f64;
+                progress(epoch, step, steps, value);
+            }
+            let n = samples.len().max(1) as f64;
+            epochs.push(RegionEpoch {
+                epoch,
+                loss: total / n,
+                accuracy: right as f64 / n,
+            });
+        }
+        Ok(epochs)
+    }
+
+    /// Class probabilities (one row of `N_OBJECT_CLASSES` per proposal) of the features of
+    /// `regions` proposals, flattened row by row.
+    pub fn probabilities(&self, features: &[f32], regions: usize) -> Result<Vec<f32>, MaskerError> {
+        if regions == 0 {
+            return Ok(Vec::new());
+        }
+        let x = Tensor::from_slice(features, (regions, REGION_FEATURES), &Device::Cpu)
+            .map_err(tensor)?;
+        let logits = self.linear.forward(&x).map_err(tensor)?;
+        candle_nn::ops::softmax(&logits, D::Minus1)
+            .and_then(|p| p.to_dtype(DType::F32))
+            .and_then(|p| p.flatten_all())
+            .and_then(|p| p.to_vec1())
+            .map_err(tensor)
+    }
+
+    /// Writes `<dir>/{model.safetensors, config.json, manifest.json}` (the manifest last).
+    pub fn save(
+        &self,
+        dir: &Path,
+        training_data: BTreeMap<String, serde_json::Value>,
+        metrics: BTreeMap<String, f64>,
+    ) -> Result<(), MaskerError> {
+        let manifest = Manifest::new(REGION_COMPONENT, String::new(), training_data, metrics);
+        let config = RegionHeadConfig {
+            features: REGION_FEATURES,
+            classes: N_OBJECT_CLASSES,
+        };
+        save_checkpoint(dir, &self.varmap, &config, &manifest).map_err(checkpoint)
+    }
+
+    /// Loads a head written by [`RegionHead::save`], checking its manifest, its feature and
+    /// class counts, and every tensor's name and shape.
+    pub fn load(dir: &Path) -> Result<RegionHead, MaskerError> {
+        read_manifest(dir, REGION_COMPONENT, None).map_err(checkpoint)?;
+        let path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
+        let config: RegionHeadConfig = read_json(&path).map_err(checkpoint)?;
+        let expected = RegionHeadConfig {
+            features: REGION_FEATURES,
+            classes: N_OBJECT_CLASSES,
+        };
+        if config != expected {
+            return Err(MaskerError::Checkpoint(format!(
+                "{}: built for {} features and {} classes, this build has {} and {}",
+                path.display(),
+                config.features,
+                config.classes,
+                expected.features,
+                expected.classes
+            )));
+        }
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let head = Self::build(varmap, vb)?;
+        load_weights(dir, &head.varmap).map_err(checkpoint)?;
+        Ok(head)
+    }
+}
+
+/// Cross-entropy of logits (N, classes) against `labels`, each row weighted by `weights`
+/// (a weighted mean).
+fn weighted_cross_entropy(
+    logits: &Tensor,
+    labels: &[u32],
+    weights: &[f32],
+) -> candle_core::Result<Tensor> {
+    let device = logits.device();
+    let y = Tensor::new(labels, device)?.unsqueeze(1)?;
+    let picked = candle_nn::ops::log_softmax(logits, D::Minus1)?
+        .gather(&y, 1)?
+        .squeeze(1)?;
+    let total: f32 = weights.iter().sum();
+    let w = Tensor::new(weights, device)?;
+    (picked * w)?
+        .sum_all()?
+        .affine(-1.0 / f64::from(total.max(1e-12)), 0.0)
+}
+
+fn tensor(e: candle_core::Error) -> MaskerError {
+    MaskerError::Tensor(e.to_string())
+}
+
+fn checkpoint(e: NnError) -> MaskerError {
+    MaskerError::Checkpoint(e.to_string())
+}
