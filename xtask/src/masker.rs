@@ -10,7 +10,7 @@ use hacr_mask_rcnn_adapter::regions::{
 };
 use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, proposals};
 use hacr_mask_rcnn_adapter::{
-    InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
+    epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
 };
 use hacr_sim::{render, render_instances, resolve_mask, World, NO_INSTANCE};
 use hacr_types::{Mask, ObjectClass, RgbFrame, FRAME_SIZE};
@@ -54,6 +54,10 @@ pub struct TrainArgs {
     /// weights every cell alike.
     #[arg(long, default_value_t = 10.0)]
     class_weight_cap: f32,
+    /// Continue RUN/masker after its last finished epoch (the same settings and frames are
+    /// required); the weights come out as an uninterrupted run's.
+    #[arg(long)]
+    resume: bool,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -195,13 +199,25 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         class_weight_cap: args.class_weight_cap,
     };
+    let training_data = BTreeMap::from([
+        ("source".to_string(), json!(source.describe())),
+        ("episodes".to_string(), json!(chosen.len())),
+        ("frames".to_string(), json!(samples.len())),
+        ("train".to_string(), json!(config)),
+        ("threads".to_string(), json!(threads)),
+    ]);
+    let dir = args.out.join(COMPONENT);
     let mut masker = LearnedMasker::untrained(Default::default(), args.seed)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "training masker");
     let started = Instant::now();
-    let epochs = masker.train(&samples, config, advance)?;
+    let (epochs, resumed) =
+        masker.train_into(&dir, &samples, config, args.resume, &training_data, advance)?;
     progress.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
+    if resumed > 0 {
+        eprintln!("resumed after epoch {} of {}", resumed - 1, args.epochs);
+    }
     let rows: Vec<Vec<String>> = epochs
         .iter()
         .map(|e| {
@@ -217,24 +233,10 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         &["epoch", "loss", "cells right", "object cells right"],
         &rows,
     );
-    let last = epochs.last().expect("at least one epoch");
-    let training_data = BTreeMap::from([
-        ("source".to_string(), json!(source.describe())),
-        ("episodes".to_string(), json!(chosen.len())),
-        ("frames".to_string(), json!(samples.len())),
-        ("train".to_string(), json!(config)),
-        ("threads".to_string(), json!(threads)),
-    ]);
-    let metrics = BTreeMap::from([
-        ("loss".to_string(), last.loss),
-        ("cell_accuracy".to_string(), last.cell_accuracy),
-        (
-            "object_cell_accuracy".to_string(),
-            last.object_cell_accuracy,
-        ),
-        ("train_wall_s".to_string(), wall),
-    ]);
-    let dir = args.out.join(COMPONENT);
+    let last = epochs.last().context("no epochs (--epochs 0)")?;
+    let mut metrics = epoch_metrics(*last);
+    // The wall time of this invocation (a resumed run counts only its own part).
+    metrics.insert("train_wall_s".to_string(), wall);
     masker.save(&dir, training_data, metrics)?;
     eprintln!("trained in {wall:.1} s; wrote {}", dir.display());
     Ok(())

@@ -7,8 +7,11 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
-use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
-use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, NnError};
+use hacr_nn::checkpoint::{
+    load_weights, read_json, read_manifest, save_checkpoint, save_tensors, write_json,
+    OPTIMIZER_FILE,
+};
+use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, NnError};
 use hacr_types::{
     Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
 };
@@ -22,6 +25,17 @@ use crate::MaskerError;
 
 /// The checkpoint component name, and the prefix of its tensor names.
 pub const COMPONENT: &str = "masker";
+
+/// The file of a run folder recording the finished epochs, for `train_into`'s resume.
+pub const TRAIN_STATE_FILE: &str = "train_state.json";
+
+/// What `train_state.json` holds.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct MaskerState {
+    train: MaskerTrainConfig,
+    samples: usize,
+    epochs: Vec<MaskerEpoch>,
+}
 
 /// One training frame: its input pixels and its per-cell class labels.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,7 +77,7 @@ impl Default for MaskerTrainConfig {
 }
 
 /// What one epoch did.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MaskerEpoch {
     /// Epoch index from 0.
     pub epoch: usize,
@@ -113,7 +127,116 @@ impl LearnedMasker {
         &mut self,
         samples: &[SegSample],
         train: MaskerTrainConfig,
+        progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<Vec<MaskerEpoch>, MaskerError> {
+        self.train_from(samples, train, Vec::new(), None, progress, |_, _, _| Ok(()))
+    }
+
+    /// Trains as [`LearnedMasker::train`] does, leaving `dir` a complete checkpoint after every
+    /// epoch (weights, config, optimizer state, `train_state.json`, and the manifest last, with
+    /// `training_data` and the epoch's figures). With `resume` and a finished epoch in `dir`, it
+    /// loads them and goes on after the last finished epoch, giving the weights an uninterrupted
+    /// run gives; a run of another configuration or on other samples is refused, naming what
+    /// differs. Returns every epoch's figures (resumed ones included) and how many were resumed.
+    pub fn train_into(
+        &mut self,
+        dir: &Path,
+        samples: &[SegSample],
+        train: MaskerTrainConfig,
+        resume: bool,
+        training_data: &BTreeMap<String, serde_json::Value>,
+        progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<(Vec<MaskerEpoch>, usize), MaskerError> {
+        let state_path = dir.join(TRAIN_STATE_FILE);
+        let mut done = Vec::new();
+        let mut optimizer = None;
+        if resume && state_path.is_file() {
+            let refuse = |path: &Path, message: String| {
+                MaskerError::Checkpoint(format!("{}: cannot resume: {message}", path.display()))
+            };
+            read_manifest(dir, COMPONENT, None).map_err(|e| {
+                refuse(
+                    dir,
+                    format!("the last save was interrupted ({e}); train again without --resume"),
+                )
+            })?;
+            let config_path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
+            let config: SegmenterConfig = read_json(&config_path).map_err(checkpoint)?;
+            if config != self.config {
+                return Err(refuse(
+                    &config_path,
+                    format!(
+                        "the run's segmenter is {config:?}, this one {:?}",
+                        self.config
+                    ),
+                ));
+            }
+            let state: MaskerState = read_json(&state_path).map_err(checkpoint)?;
+            if state.train != train {
+                return Err(refuse(
+                    &state_path,
+                    format!("the run was trained with {:?}, now {train:?}", state.train),
+                ));
+            }
+            if state.samples != samples.len() {
+                return Err(refuse(
+                    &state_path,
+                    format!(
+                        "the run was trained on {} frames, now {}",
+                        state.samples,
+                        samples.len()
+                    ),
+                ));
+            }
+            load_weights(dir, &self.varmap).map_err(checkpoint)?;
+            done = state.epochs;
+            optimizer = Some(dir.join(OPTIMIZER_FILE));
+        }
+        let resumed = done.len();
+        let config = self.config;
+        let epochs = self.train_from(
+            samples,
+            train,
+            done,
+            optimizer.as_deref(),
+            progress,
+            |varmap, adam, epochs| {
+                // The manifest goes first and comes back last, so a folder with one is complete.
+                let manifest_path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
+                if manifest_path.exists() {
+                    std::fs::remove_file(&manifest_path).map_err(|e| {
+                        MaskerError::Checkpoint(format!("{}: {e}", manifest_path.display()))
+                    })?;
+                }
+                let state = adam.state().map_err(tensor)?;
+                save_tensors(&dir.join(OPTIMIZER_FILE), &state).map_err(checkpoint)?;
+                let record = MaskerState {
+                    train,
+                    samples: samples.len(),
+                    epochs: epochs.to_vec(),
+                };
+                write_json(&state_path, &record).map_err(checkpoint)?;
+                let last = epochs.last().copied();
+                let metrics = last.map_or_else(BTreeMap::new, epoch_metrics);
+                let manifest =
+                    Manifest::new(COMPONENT, String::new(), training_data.clone(), metrics);
+                save_checkpoint(dir, varmap, &config, &manifest).map_err(checkpoint)
+            },
+        )?;
+        Ok((epochs, resumed))
+    }
+
+    /// The epoch loop: epochs already in `epochs` are skipped (their sample order is still
+    /// drawn, so later epochs see the order an uninterrupted run gives them), the optimizer
+    /// starts from `optimizer` when given, and `after_epoch` sees every finished epoch.
+    fn train_from(
+        &mut self,
+        samples: &[SegSample],
+        train: MaskerTrainConfig,
+        mut epochs: Vec<MaskerEpoch>,
+        optimizer: Option<&Path>,
         mut progress: impl FnMut(usize, usize, usize, f64),
+        mut after_epoch: impl FnMut(&VarMap, &Adam, &[MaskerEpoch]) -> Result<(), MaskerError>,
     ) -> Result<Vec<MaskerEpoch>, MaskerError> {
         let mut adam = adam_for(
             &self.varmap,
@@ -123,6 +246,9 @@ impl LearnedMasker {
             },
         )
         .map_err(tensor)?;
+        if let Some(path) = optimizer {
+            adam.load_state(path).map_err(checkpoint)?;
+        }
         let weights = (train.class_weight_cap > 0.0).then(|| {
             balanced_weights(
                 samples.iter().flat_map(|s| s.labels.iter().copied()),
@@ -132,12 +258,14 @@ impl LearnedMasker {
         let mut rng = SeededRng::derive(train.seed, 17);
         let mut order: Vec<usize> = (0..samples.len()).collect();
         let steps = samples.len().div_ceil(train.batch.max(1));
-        let mut epochs = Vec::new();
         for epoch in 0..train.epochs {
             if epoch + 1 == train.epochs && train.epochs > 1 {
                 adam.config.lr = train.lr / 10.0;
             }
             rng.shuffle(&mut order);
+            if epoch < epochs.len() {
+                continue;
+            }
             let (mut total, mut right, mut cells, mut obj_right, mut obj_cells) =
                 (0.0, 0usize, 0usize, 0usize, 0usize);
             for (step, chunk) in order.chunks(train.batch.max(1)).enumerate() {
@@ -178,6 +306,7 @@ impl LearnedMasker {
                 cell_accuracy: right as f64 / cells.max(1) as f64,
                 object_cell_accuracy: obj_right as f64 / obj_cells.max(1) as f64,
             });
+            after_epoch(&self.varmap, &adam, &epochs)?;
         }
         Ok(epochs)
     }
@@ -281,6 +410,18 @@ impl ObjectMasker for LearnedMasker {
     ) -> Result<Vec<ScoredMask>, MaskerError> {
         self.candidates(frame, class)
     }
+}
+
+/// The figures of an epoch as manifest metrics.
+pub fn epoch_metrics(epoch: MaskerEpoch) -> BTreeMap<String, f64> {
+    BTreeMap::from([
+        ("loss".to_string(), epoch.loss),
+        ("cell_accuracy".to_string(), epoch.cell_accuracy),
+        (
+            "object_cell_accuracy".to_string(),
+            epoch.object_cell_accuracy,
+        ),
+    ])
 }
 
 fn check_size(frame: &RgbFrame) -> Result<(), MaskerError> {

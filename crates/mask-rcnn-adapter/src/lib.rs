@@ -45,7 +45,10 @@ pub mod segmenter;
 mod select;
 
 pub use external::{ExternalMasker, MaskerError};
-pub use learned::{LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, COMPONENT};
+pub use learned::{
+    epoch_metrics, LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, COMPONENT,
+    TRAIN_STATE_FILE,
+};
 pub use oracle::OracleMasker;
 pub use protocol::{Reply, ReplyInstance, Request};
 pub use select::InstanceChoice;

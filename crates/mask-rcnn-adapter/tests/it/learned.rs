@@ -96,3 +96,112 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         "{err}"
     );
 }
+
+#[test]
+fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
+    let samples: Vec<SegSample> = [(20, 20), (100, 170), (170, 30)]
+        .iter()
+        .map(|&(r, c)| toy(r, c).1)
+        .collect();
+    let config = SegmenterConfig {
+        stem: 4,
+        context: 4,
+        decoder: 4,
+    };
+    let train = MaskerTrainConfig {
+        epochs: 4,
+        batch: 2,
+        lr: 3e-3,
+        seed: 9,
+        class_weight_cap: 5.0,
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, cut) = (tmp.path().join("whole"), tmp.path().join("cut"));
+    // The uninterrupted run; the folder as it stood after epoch 1 is copied aside, as if the
+    // run had stopped there.
+    let mut uninterrupted = LearnedMasker::untrained(config, 9).unwrap();
+    let (all, resumed) = uninterrupted
+        .train_into(
+            &whole,
+            &samples,
+            train,
+            false,
+            &Default::default(),
+            |epoch, step, _, _| {
+                if epoch == 2 && step == 0 {
+                    std::fs::create_dir_all(&cut).unwrap();
+                    for entry in std::fs::read_dir(&whole).unwrap() {
+                        let path = entry.unwrap().path();
+                        std::fs::copy(&path, cut.join(path.file_name().unwrap())).unwrap();
+                    }
+                }
+            },
+        )
+        .unwrap();
+    assert_eq!((all.len(), resumed), (4, 0));
+    let mut again = LearnedMasker::untrained(config, 9).unwrap();
+    let (epochs, resumed) = again
+        .train_into(
+            &cut,
+            &samples,
+            train,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+    assert_eq!(resumed, 2);
+    assert_eq!(epochs, all);
+    let (frame, _) = toy(120, 60);
+    assert_eq!(
+        again.cell_probabilities(&frame).unwrap(),
+        uninterrupted.cell_probabilities(&frame).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(cut.join("model.safetensors")).unwrap(),
+        std::fs::read(whole.join("model.safetensors")).unwrap()
+    );
+    // Other settings, or other frames, are refused, naming what differs.
+    let other = MaskerTrainConfig { lr: 1e-3, ..train };
+    let err = LearnedMasker::untrained(config, 9)
+        .unwrap()
+        .train_into(
+            &cut,
+            &samples,
+            other,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("cannot resume") && err.to_string().contains("train_state.json"),
+        "{err}"
+    );
+    let err = LearnedMasker::untrained(config, 9)
+        .unwrap()
+        .train_into(
+            &cut,
+            &samples[..2],
+            train,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("3 frames, now 2"), "{err}");
+    // A save cut off before its manifest cannot be resumed.
+    std::fs::remove_file(cut.join("manifest.json")).unwrap();
+    let err = LearnedMasker::untrained(config, 9)
+        .unwrap()
+        .train_into(
+            &cut,
+            &samples,
+            train,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("interrupted"), "{err}");
+}
