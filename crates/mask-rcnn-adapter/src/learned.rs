@@ -11,10 +11,8 @@ use hacr_nn::checkpoint::{
     load_weights, read_json, read_manifest, save_checkpoint, save_tensors, write_json,
     OPTIMIZER_FILE,
 };
-use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, NnError};
-use hacr_types::{
-    Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, SeededRng, FRAME_SIZE,
-};
+use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
+use hacr_types::{Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
 
 use crate::regions::{region_features, RegionHead, REGION_FEATURES};
 use crate::segmenter::{
@@ -255,17 +253,14 @@ impl LearnedMasker {
                 train.class_weight_cap,
             )
         });
-        let mut rng = SeededRng::derive(train.seed, 17);
-        let mut order: Vec<usize> = (0..samples.len()).collect();
         let steps = samples.len().div_ceil(train.batch.max(1));
-        for epoch in 0..train.epochs {
-            if epoch + 1 == train.epochs && train.epochs > 1 {
-                adam.config.lr = train.lr / 10.0;
-            }
-            rng.shuffle(&mut order);
+        let mut schedule =
+            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 17);
+        while let Some((epoch, lr, order)) = schedule.next_epoch() {
             if epoch < epochs.len() {
                 continue;
             }
+            adam.config.lr = lr;
             let (mut total, mut right, mut cells, mut obj_right, mut obj_cells) =
                 (0.0, 0usize, 0usize, 0usize, 0usize);
             for (step, chunk) in order.chunks(train.batch.max(1)).enumerate() {

@@ -15,8 +15,8 @@ use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
-use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, NnError};
-use hacr_types::{Manifest, SeededRng, N_OBJECT_CLASSES};
+use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
+use hacr_types::{Manifest, N_OBJECT_CLASSES};
 
 use crate::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
 use crate::MaskerError;
@@ -197,16 +197,13 @@ impl RegionHead {
             },
         )
         .map_err(tensor)?;
-        let mut rng = SeededRng::derive(train.seed, 23);
-        let mut order: Vec<usize> = (0..samples.len()).collect();
         let batch = train.batch.max(1);
         let steps = samples.len().div_ceil(batch);
         let mut epochs = Vec::new();
-        for epoch in 0..train.epochs {
-            if epoch + 1 == train.epochs && train.epochs > 1 {
-                adam.config.lr = train.lr / 10.0;
-            }
-            rng.shuffle(&mut order);
+        let mut schedule =
+            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 23);
+        while let Some((epoch, lr, order)) = schedule.next_epoch() {
+            adam.config.lr = lr;
             let (mut total, mut right) = (0.0, 0usize);
             for (step, chunk) in order.chunks(batch).enumerate() {
                 let x: Vec<f32> = chunk

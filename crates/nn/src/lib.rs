@@ -9,13 +9,16 @@
 //! - [`conv`]: an im2col convolution, nearest upsampling and a per-cell cross-entropy as candle
 //!   custom ops with their own backward passes (candle's conv2d backward is several times
 //!   slower on the CPU).
+//! - [`EpochSchedule`]: each epoch's learning rate and seeded sample order.
 
 mod adam;
 pub mod checkpoint;
 pub mod conv;
 mod error;
+mod schedule;
 mod seeded;
 
 pub use adam::{adam_for, Adam, AdamConfig};
 pub use error::NnError;
+pub use schedule::EpochSchedule;
 pub use seeded::seeded_var_builder;

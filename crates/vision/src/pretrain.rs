@@ -7,8 +7,8 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, CONFIG_FILE};
-use hacr_nn::{adam_for, seeded_var_builder, AdamConfig};
-use hacr_types::{Manifest, RgbFrame, SeededRng, N_OBJECT_CLASSES};
+use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule};
+use hacr_types::{Manifest, RgbFrame, N_OBJECT_CLASSES};
 use serde::{Deserialize, Serialize};
 
 use crate::encoder::{
@@ -135,15 +135,12 @@ impl VisualEncoder {
             },
         )?;
         let batch = train.batch.max(1);
-        let mut rng = SeededRng::derive(train.seed, 23);
-        let mut order: Vec<usize> = (0..samples.len()).collect();
         let steps = samples.len().div_ceil(batch);
         let mut epochs = Vec::new();
-        for epoch in 0..train.epochs {
-            if epoch + 1 == train.epochs && train.epochs > 1 {
-                adam.config.lr = train.lr / 10.0;
-            }
-            rng.shuffle(&mut order);
+        let mut schedule =
+            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 23);
+        while let Some((epoch, lr, order)) = schedule.next_epoch() {
+            adam.config.lr = lr;
             let mut total = 0.0;
             for (step, chunk) in order.chunks(batch).enumerate() {
                 let (x, y) = batch_of(samples, chunk)?;

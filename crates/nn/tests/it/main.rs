@@ -2,3 +2,4 @@
 
 mod adam;
 mod conv;
+mod schedule;
