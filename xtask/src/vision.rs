@@ -70,6 +70,10 @@ pub struct TrainArgs {
     /// Seeds the weights, the frame order and the view draws.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Continue RUN/encoder after its last finished epoch (the same settings and frames are
+    /// required); the weights come out as an uninterrupted run's.
+    #[arg(long)]
+    resume: bool,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -334,13 +338,25 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         positive_weight: args.positive_weight,
     };
+    let training_data = BTreeMap::from([
+        ("sources".to_string(), json!(described)),
+        ("frames".to_string(), json!(samples.len())),
+        ("every".to_string(), json!(args.every)),
+        ("train".to_string(), json!(config)),
+        ("threads".to_string(), json!(threads)),
+    ]);
+    let dir = args.out.join(COMPONENT);
     let mut encoder = VisualEncoder::untrained(EncoderConfig::default(), args.seed)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "pre-training encoder");
     let started = Instant::now();
-    let epochs = encoder.pretrain(&samples, config, advance)?;
+    let (epochs, resumed) =
+        encoder.pretrain_into(&dir, &samples, config, args.resume, &training_data, advance)?;
     progress.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
+    if resumed > 0 {
+        eprintln!("resumed after epoch {} of {}", resumed - 1, args.epochs);
+    }
     print_table(
         &["epoch", "training loss"],
         &epochs
@@ -356,13 +372,6 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             &report,
         )],
     );
-    let training_data = BTreeMap::from([
-        ("sources".to_string(), json!(described)),
-        ("frames".to_string(), json!(samples.len())),
-        ("every".to_string(), json!(args.every)),
-        ("train".to_string(), json!(config)),
-        ("threads".to_string(), json!(threads)),
-    ]);
     let metrics = BTreeMap::from([
         (
             "loss".to_string(),
@@ -372,7 +381,6 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         ("held_out_f1".to_string(), report.f1),
         ("train_wall_s".to_string(), wall),
     ]);
-    let dir = args.out.join(COMPONENT);
     encoder.save(&dir, training_data, metrics)?;
     println!(
         "pre-trained on {} frames in {wall:.1} s ({:.1} frames/s); wrote {}",

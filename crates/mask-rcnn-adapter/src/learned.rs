@@ -8,8 +8,7 @@ use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
 use hacr_nn::checkpoint::{
-    load_weights, read_json, read_manifest, save_checkpoint, save_tensors, write_json,
-    OPTIMIZER_FILE,
+    self, load_weights, read_json, read_manifest, save_checkpoint, TrainState,
 };
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
@@ -23,17 +22,6 @@ use crate::MaskerError;
 
 /// The checkpoint component name, and the prefix of its tensor names.
 pub const COMPONENT: &str = "masker";
-
-/// The file of a run folder recording the finished epochs, for `train_into`'s resume.
-pub const TRAIN_STATE_FILE: &str = "train_state.json";
-
-/// What `train_state.json` holds.
-#[derive(Debug, serde::Serialize, serde::Deserialize)]
-struct MaskerState {
-    train: MaskerTrainConfig,
-    samples: usize,
-    epochs: Vec<MaskerEpoch>,
-}
 
 /// One training frame: its input pixels and its per-cell class labels.
 #[derive(Debug, Clone, PartialEq)]
@@ -127,7 +115,8 @@ impl LearnedMasker {
         train: MaskerTrainConfig,
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<MaskerEpoch>, MaskerError> {
-        self.train_from(samples, train, Vec::new(), None, progress, |_, _, _| Ok(()))
+        let adam = self.adam(train)?;
+        self.train_from(samples, train, Vec::new(), adam, progress, |_, _, _| Ok(()))
     }
 
     /// Trains as [`LearnedMasker::train`] does, leaving `dir` a complete checkpoint after every
@@ -145,108 +134,70 @@ impl LearnedMasker {
         training_data: &BTreeMap<String, serde_json::Value>,
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<(Vec<MaskerEpoch>, usize), MaskerError> {
-        let state_path = dir.join(TRAIN_STATE_FILE);
-        let mut done = Vec::new();
-        let mut optimizer = None;
-        if resume && state_path.is_file() {
-            let refuse = |path: &Path, message: String| {
-                MaskerError::Checkpoint(format!("{}: cannot resume: {message}", path.display()))
-            };
-            read_manifest(dir, COMPONENT, None).map_err(|e| {
-                refuse(
-                    dir,
-                    format!("the last save was interrupted ({e}); train again without --resume"),
-                )
-            })?;
-            let config_path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
-            let config: SegmenterConfig = read_json(&config_path).map_err(checkpoint)?;
-            if config != self.config {
-                return Err(refuse(
-                    &config_path,
-                    format!(
-                        "the run's segmenter is {config:?}, this one {:?}",
-                        self.config
-                    ),
-                ));
-            }
-            let state: MaskerState = read_json(&state_path).map_err(checkpoint)?;
-            if state.train != train {
-                return Err(refuse(
-                    &state_path,
-                    format!("the run was trained with {:?}, now {train:?}", state.train),
-                ));
-            }
-            if state.samples != samples.len() {
-                return Err(refuse(
-                    &state_path,
-                    format!(
-                        "the run was trained on {} frames, now {}",
-                        state.samples,
-                        samples.len()
-                    ),
-                ));
-            }
-            load_weights(dir, &self.varmap).map_err(checkpoint)?;
-            done = state.epochs;
-            optimizer = Some(dir.join(OPTIMIZER_FILE));
-        }
+        let mut adam = self.adam(train)?;
+        let done = if resume {
+            let n = samples.len();
+            checkpoint::resume(
+                dir,
+                COMPONENT,
+                &self.config,
+                &train,
+                n,
+                &self.varmap,
+                &mut adam,
+            )
+            .map_err(to_checkpoint)?
+            .unwrap_or_default()
+        } else {
+            Vec::new()
+        };
         let resumed = done.len();
         let config = self.config;
         let epochs = self.train_from(
             samples,
             train,
             done,
-            optimizer.as_deref(),
+            adam,
             progress,
             |varmap, adam, epochs| {
-                // The manifest goes first and comes back last, so a folder with one is complete.
-                let manifest_path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
-                if manifest_path.exists() {
-                    std::fs::remove_file(&manifest_path).map_err(|e| {
-                        MaskerError::Checkpoint(format!("{}: {e}", manifest_path.display()))
-                    })?;
-                }
-                let state = adam.state().map_err(tensor)?;
-                save_tensors(&dir.join(OPTIMIZER_FILE), &state).map_err(checkpoint)?;
-                let record = MaskerState {
+                let state = TrainState {
                     train,
                     samples: samples.len(),
                     epochs: epochs.to_vec(),
                 };
-                write_json(&state_path, &record).map_err(checkpoint)?;
-                let last = epochs.last().copied();
-                let metrics = last.map_or_else(BTreeMap::new, epoch_metrics);
+                let metrics = epochs
+                    .last()
+                    .copied()
+                    .map_or_else(BTreeMap::new, epoch_metrics);
                 let manifest =
                     Manifest::new(COMPONENT, String::new(), training_data.clone(), metrics);
-                save_checkpoint(dir, varmap, &config, &manifest).map_err(checkpoint)
+                checkpoint::save_resumable(dir, varmap, adam, &config, &state, &manifest)
+                    .map_err(to_checkpoint)
             },
         )?;
         Ok((epochs, resumed))
     }
 
+    fn adam(&self, train: MaskerTrainConfig) -> Result<Adam, MaskerError> {
+        let config = AdamConfig {
+            lr: train.lr,
+            ..AdamConfig::default()
+        };
+        adam_for(&self.varmap, config).map_err(tensor)
+    }
+
     /// The epoch loop: epochs already in `epochs` are skipped (their sample order is still
-    /// drawn, so later epochs see the order an uninterrupted run gives them), the optimizer
-    /// starts from `optimizer` when given, and `after_epoch` sees every finished epoch.
+    /// drawn, so later epochs see the order an uninterrupted run gives them), and `after_epoch`
+    /// sees every finished epoch.
     fn train_from(
         &mut self,
         samples: &[SegSample],
         train: MaskerTrainConfig,
         mut epochs: Vec<MaskerEpoch>,
-        optimizer: Option<&Path>,
+        mut adam: Adam,
         mut progress: impl FnMut(usize, usize, usize, f64),
         mut after_epoch: impl FnMut(&VarMap, &Adam, &[MaskerEpoch]) -> Result<(), MaskerError>,
     ) -> Result<Vec<MaskerEpoch>, MaskerError> {
-        let mut adam = adam_for(
-            &self.varmap,
-            AdamConfig {
-                lr: train.lr,
-                ..AdamConfig::default()
-            },
-        )
-        .map_err(tensor)?;
-        if let Some(path) = optimizer {
-            adam.load_state(path).map_err(checkpoint)?;
-        }
         let weights = (train.class_weight_cap > 0.0).then(|| {
             balanced_weights(
                 samples.iter().flat_map(|s| s.labels.iter().copied()),
@@ -314,19 +265,19 @@ impl LearnedMasker {
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), MaskerError> {
         let manifest = Manifest::new(COMPONENT, String::new(), training_data, metrics);
-        save_checkpoint(dir, &self.varmap, &self.config, &manifest).map_err(checkpoint)
+        save_checkpoint(dir, &self.varmap, &self.config, &manifest).map_err(to_checkpoint)
     }
 
     /// Loads a checkpoint written by [`LearnedMasker::save`], checking its manifest and every
     /// tensor's name and shape.
     pub fn load(dir: &Path) -> Result<LearnedMasker, MaskerError> {
-        read_manifest(dir, COMPONENT, None).map_err(checkpoint)?;
+        read_manifest(dir, COMPONENT, None).map_err(to_checkpoint)?;
         let config: SegmenterConfig =
-            read_json(&dir.join(hacr_nn::checkpoint::CONFIG_FILE)).map_err(checkpoint)?;
+            read_json(&dir.join(hacr_nn::checkpoint::CONFIG_FILE)).map_err(to_checkpoint)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &Device::Cpu);
         let model = Segmenter::new(config, vb.pp(COMPONENT)).map_err(tensor)?;
-        load_weights(dir, &varmap).map_err(checkpoint)?;
+        load_weights(dir, &varmap).map_err(to_checkpoint)?;
         Ok(LearnedMasker {
             model,
             config,
@@ -434,6 +385,6 @@ fn tensor(e: candle_core::Error) -> MaskerError {
     MaskerError::Tensor(e.to_string())
 }
 
-fn checkpoint(e: NnError) -> MaskerError {
+fn to_checkpoint(e: NnError) -> MaskerError {
     MaskerError::Checkpoint(e.to_string())
 }

@@ -47,7 +47,6 @@ mod select;
 pub use external::{ExternalMasker, MaskerError};
 pub use learned::{
     epoch_metrics, LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, COMPONENT,
-    TRAIN_STATE_FILE,
 };
 pub use oracle::OracleMasker;
 pub use protocol::{Reply, ReplyInstance, Request};

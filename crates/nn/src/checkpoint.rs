@@ -13,7 +13,7 @@ use candle_nn::VarMap;
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 use serde::{de::DeserializeOwned, Serialize};
 
-use crate::NnError;
+use crate::{Adam, NnError};
 
 /// Weights file name.
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -23,6 +23,8 @@ pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 pub const CONFIG_FILE: &str = "config.json";
 /// Manifest file name.
 pub const MANIFEST_FILE: &str = "manifest.json";
+/// File of a resumable run recording its settings and finished epochs.
+pub const TRAIN_STATE_FILE: &str = "train_state.json";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
     move |source| NnError::Io {
@@ -189,4 +191,97 @@ pub fn load_weights(dir: &Path, varmap: &VarMap) -> Result<(), NnError> {
         )));
     }
     Ok(())
+}
+
+/// What a resumable run records beside its weights: the training settings, the number of
+/// samples it trains on, and each finished epoch's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct TrainState<T, E> {
+    /// The training settings.
+    pub train: T,
+    /// Samples per epoch.
+    pub samples: usize,
+    /// The finished epochs' figures, in order.
+    pub epochs: Vec<E>,
+}
+
+/// Writes a checkpoint a run can resume from: weights, `config`, the optimizer's state, `state`
+/// and the manifest. The old manifest is removed first and the new one written last, so a
+/// folder with a manifest always holds one matching set.
+pub fn save_resumable<T: Serialize, E: Serialize>(
+    dir: &Path,
+    varmap: &VarMap,
+    adam: &Adam,
+    config: &impl Serialize,
+    state: &TrainState<T, E>,
+    manifest: &Manifest,
+) -> Result<(), NnError> {
+    let manifest_path = dir.join(MANIFEST_FILE);
+    if manifest_path.exists() {
+        fs::remove_file(&manifest_path).map_err(io(&manifest_path))?;
+    }
+    save_tensors(&dir.join(OPTIMIZER_FILE), &adam.state()?)?;
+    write_json(&dir.join(TRAIN_STATE_FILE), state)?;
+    save_checkpoint(dir, varmap, config, manifest)
+}
+
+/// Loads the run in `dir` into `varmap` and `adam` to continue it, and returns its finished
+/// epochs; `None` when `dir` holds no train state (nothing to resume). Refused, naming the
+/// file: a save cut off before its manifest, another component, a model `config` or training
+/// settings `train` other than the run's, another number of samples.
+pub fn resume<C, T, E>(
+    dir: &Path,
+    component: &str,
+    config: &C,
+    train: &T,
+    samples: usize,
+    varmap: &VarMap,
+    adam: &mut Adam,
+) -> Result<Option<Vec<E>>, NnError>
+where
+    C: DeserializeOwned + PartialEq + std::fmt::Debug,
+    T: DeserializeOwned + PartialEq + std::fmt::Debug,
+    E: DeserializeOwned,
+{
+    let state_path = dir.join(TRAIN_STATE_FILE);
+    if !state_path.is_file() {
+        return Ok(None);
+    }
+    let refuse = |path: &Path, message: String| NnError::Checkpoint {
+        path: path.to_path_buf(),
+        message: format!("cannot resume: {message}"),
+    };
+    read_manifest(dir, component, None).map_err(|e| {
+        refuse(
+            dir,
+            format!("the last save was interrupted or is not this component's ({e}); train again without resuming"),
+        )
+    })?;
+    let config_path = dir.join(CONFIG_FILE);
+    let saved: C = read_json(&config_path)?;
+    if &saved != config {
+        return Err(refuse(
+            &config_path,
+            format!("the run's model is {saved:?}, this one {config:?}"),
+        ));
+    }
+    let state: TrainState<T, E> = read_json(&state_path)?;
+    if &state.train != train {
+        return Err(refuse(
+            &state_path,
+            format!("the run was trained with {:?}, now {train:?}", state.train),
+        ));
+    }
+    if state.samples != samples {
+        return Err(refuse(
+            &state_path,
+            format!(
+                "the run was trained on {} samples, now {samples}",
+                state.samples
+            ),
+        ));
+    }
+    load_weights(dir, varmap)?;
+    adam.load_state(&dir.join(OPTIMIZER_FILE))?;
+    Ok(Some(state.epochs))
 }

@@ -6,8 +6,10 @@ use std::path::Path;
 
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
-use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, CONFIG_FILE};
-use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule};
+use hacr_nn::checkpoint::{
+    self, load_weights, read_json, read_manifest, save_checkpoint, TrainState, CONFIG_FILE,
+};
+use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
 use hacr_types::{Manifest, RgbFrame, N_OBJECT_CLASSES};
 use serde::{Deserialize, Serialize};
 
@@ -58,7 +60,7 @@ impl Default for PretrainConfig {
 }
 
 /// What one pre-training epoch did.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PretrainEpoch {
     /// Epoch index from 0.
     pub epoch: usize,
@@ -120,26 +122,95 @@ impl VisualEncoder {
         &mut self,
         samples: &[AuxSample],
         train: PretrainConfig,
+        progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<Vec<PretrainEpoch>, VisionError> {
+        let adam = self.adam(train)?;
+        self.pretrain_from(samples, train, Vec::new(), adam, progress, |_, _, _| Ok(()))
+    }
+
+    /// Pre-trains as [`VisualEncoder::pretrain`] does, leaving `dir` a complete checkpoint after
+    /// every epoch (weights, config, optimizer state, `train_state.json`, the manifest last, with
+    /// `training_data` and the epoch's loss). With `resume` and a finished epoch in `dir`, it
+    /// goes on after the last one, giving the weights an uninterrupted run gives; a run of other
+    /// settings or on another number of frames is refused, naming the file. Returns every
+    /// epoch's figures (resumed ones included) and how many were resumed.
+    pub fn pretrain_into(
+        &mut self,
+        dir: &Path,
+        samples: &[AuxSample],
+        train: PretrainConfig,
+        resume: bool,
+        training_data: &BTreeMap<String, serde_json::Value>,
+        progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<(Vec<PretrainEpoch>, usize), VisionError> {
+        let mut adam = self.adam(train)?;
+        let config = self.model.config();
+        let done = if resume {
+            let n = samples.len();
+            checkpoint::resume(dir, COMPONENT, &config, &train, n, &self.varmap, &mut adam)?
+                .unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        let resumed = done.len();
+        let epochs = self.pretrain_from(
+            samples,
+            train,
+            done,
+            adam,
+            progress,
+            |varmap, adam, epochs| {
+                let state = TrainState {
+                    train,
+                    samples: samples.len(),
+                    epochs: epochs.to_vec(),
+                };
+                let metrics = epochs
+                    .last()
+                    .map(|e| BTreeMap::from([("loss".to_string(), e.loss)]))
+                    .unwrap_or_default();
+                let manifest =
+                    Manifest::new(COMPONENT, String::new(), training_data.clone(), metrics);
+                Ok(checkpoint::save_resumable(
+                    dir, varmap, adam, &config, &state, &manifest,
+                )?)
+            },
+        )?;
+        Ok((epochs, resumed))
+    }
+
+    fn adam(&self, train: PretrainConfig) -> Result<Adam, VisionError> {
+        let config = AdamConfig {
+            lr: train.lr,
+            ..AdamConfig::default()
+        };
+        Ok(adam_for(&self.varmap, config)?)
+    }
+
+    /// The epoch loop: epochs already in `epochs` are skipped (their sample order is still
+    /// drawn), and `after_epoch` sees every finished epoch.
+    fn pretrain_from(
+        &mut self,
+        samples: &[AuxSample],
+        train: PretrainConfig,
+        mut epochs: Vec<PretrainEpoch>,
+        mut adam: Adam,
         mut progress: impl FnMut(usize, usize, usize, f64),
+        mut after_epoch: impl FnMut(&VarMap, &Adam, &[PretrainEpoch]) -> Result<(), VisionError>,
     ) -> Result<Vec<PretrainEpoch>, VisionError> {
         if samples.is_empty() {
             return Err(VisionError::Training(format!(
                 "{COMPONENT}: no training frames"
             )));
         }
-        let mut adam = adam_for(
-            &self.varmap,
-            AdamConfig {
-                lr: train.lr,
-                ..AdamConfig::default()
-            },
-        )?;
         let batch = train.batch.max(1);
         let steps = samples.len().div_ceil(batch);
-        let mut epochs = Vec::new();
         let mut schedule =
             EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 23);
         while let Some((epoch, lr, order)) = schedule.next_epoch() {
+            if epoch < epochs.len() {
+                continue;
+            }
             adam.config.lr = lr;
             let mut total = 0.0;
             for (step, chunk) in order.chunks(batch).enumerate() {
@@ -160,6 +231,7 @@ impl VisualEncoder {
                 epoch,
                 loss: total / steps as f64,
             });
+            after_epoch(&self.varmap, &adam, &epochs)?;
         }
         Ok(epochs)
     }

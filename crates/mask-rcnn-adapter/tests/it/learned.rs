@@ -189,7 +189,7 @@ fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
             |_, _, _, _| {},
         )
         .unwrap_err();
-    assert!(err.to_string().contains("3 frames, now 2"), "{err}");
+    assert!(err.to_string().contains("3 samples, now 2"), "{err}");
     // A save cut off before its manifest cannot be resumed.
     std::fs::remove_file(cut.join("manifest.json")).unwrap();
     let err = LearnedMasker::untrained(config, 9)

@@ -32,8 +32,14 @@ fn each_epoch_is_a_seeded_permutation_and_the_last_runs_at_a_tenth() {
     }
     // The same settings replay; another seed or stream does not; one epoch keeps its rate.
     assert_eq!(drain(EpochSchedule::new(50, 3, 0.5, 7, 17)), epochs);
-    assert_ne!(drain(EpochSchedule::new(50, 3, 0.5, 8, 17))[0].2, epochs[0].2);
-    assert_ne!(drain(EpochSchedule::new(50, 3, 0.5, 7, 23))[0].2, epochs[0].2);
+    assert_ne!(
+        drain(EpochSchedule::new(50, 3, 0.5, 8, 17))[0].2,
+        epochs[0].2
+    );
+    assert_ne!(
+        drain(EpochSchedule::new(50, 3, 0.5, 7, 23))[0].2,
+        epochs[0].2
+    );
     assert_eq!(drain(EpochSchedule::new(5, 1, 0.5, 7, 17))[0].1, 0.5);
     assert!(drain(EpochSchedule::new(5, 0, 0.5, 7, 17)).is_empty());
 }

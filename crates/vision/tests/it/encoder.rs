@@ -187,3 +187,92 @@ fn a_checkpoint_of_another_shape_or_component_is_refused() {
     let err = VisualEncoder::load(dir.path()).unwrap_err().to_string();
     assert!(err.contains("manifest.json is missing"), "{err}");
 }
+
+#[test]
+fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
+    let config = EncoderConfig {
+        widths: [4, 4, 4, 4],
+        channels: 4,
+    };
+    let samples = toy_samples(24, 5);
+    let train = PretrainConfig {
+        epochs: 3,
+        batch: 8,
+        lr: 5e-3,
+        seed: 6,
+        positive_weight: 4.0,
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, cut) = (tmp.path().join("whole"), tmp.path().join("cut"));
+    // The folder as it stood after epoch 0 is copied aside, as if the run had stopped there.
+    let mut uninterrupted = VisualEncoder::untrained(config, 6).unwrap();
+    let (all, resumed) = uninterrupted
+        .pretrain_into(
+            &whole,
+            &samples,
+            train,
+            false,
+            &Default::default(),
+            |e, s, _, _| {
+                if e == 1 && s == 0 {
+                    std::fs::create_dir_all(&cut).unwrap();
+                    for entry in std::fs::read_dir(&whole).unwrap() {
+                        let path = entry.unwrap().path();
+                        std::fs::copy(&path, cut.join(path.file_name().unwrap())).unwrap();
+                    }
+                }
+            },
+        )
+        .unwrap();
+    assert_eq!((all.len(), resumed), (3, 0));
+    let mut again = VisualEncoder::untrained(config, 6).unwrap();
+    let (epochs, resumed) = again
+        .pretrain_into(
+            &cut,
+            &samples,
+            train,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+    assert_eq!((epochs, resumed), (all, 1));
+    assert_eq!(
+        std::fs::read(cut.join("model.safetensors")).unwrap(),
+        std::fs::read(whole.join("model.safetensors")).unwrap()
+    );
+    // The finished run reloads as an encoder; another model or other settings are refused.
+    VisualEncoder::load(&cut).unwrap();
+    let wider = EncoderConfig {
+        channels: 8,
+        ..config
+    };
+    let err = VisualEncoder::untrained(wider, 6)
+        .unwrap()
+        .pretrain_into(
+            &cut,
+            &samples,
+            train,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("cannot resume") && err.to_string().contains("config.json"),
+        "{err}"
+    );
+    let other = PretrainConfig { seed: 7, ..train };
+    let err = VisualEncoder::untrained(config, 6)
+        .unwrap()
+        .pretrain_into(
+            &cut,
+            &samples,
+            other,
+            true,
+            &Default::default(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("train_state.json"), "{err}");
+}
