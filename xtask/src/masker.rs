@@ -314,6 +314,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             .map(|k| {
                 let mut scored = Vec::new();
                 let mut unaimed = 0;
+                let mut failed = None;
                 source.visit_interactions(k, |world, aimed| {
                     let Some(target) = aimed else {
                         unaimed += 1;
@@ -322,7 +323,13 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     let class = world.object(target).class;
                     let frame = rgb(world);
                     // Inference needs no mutable state, so the threads share one masker.
-                    let instances = masker.candidates(&frame, class).unwrap_or_default();
+                    let instances = match masker.candidates(&frame, class) {
+                        Ok(instances) => instances,
+                        Err(e) => {
+                            failed.get_or_insert(e);
+                            return;
+                        }
+                    };
                     let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
                     let mut target_mask = Mask::empty(FRAME_SIZE);
                     let want = target.index() as u32 + 1;
@@ -345,9 +352,14 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     scored.push((class, hit, overlap, recalled));
                 });
                 progress.inc(1);
-                (scored, unaimed)
+                match failed {
+                    // A masker that fails is a bug to report, not a miss to count.
+                    Some(e) => Err(anyhow::Error::new(e)
+                        .context(format!("masking frames of {}", source.key(k)))),
+                    None => Ok((scored, unaimed)),
+                }
             })
-            .collect()
+            .collect::<anyhow::Result<_>>()?
     };
     progress.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
