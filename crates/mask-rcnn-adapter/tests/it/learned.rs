@@ -162,46 +162,30 @@ fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
         std::fs::read(whole.join("model.safetensors")).unwrap()
     );
     // Other settings, or other frames, are refused, naming what differs.
+    let refused = |train: MaskerTrainConfig, samples: &[SegSample]| {
+        LearnedMasker::untrained(config, 9)
+            .unwrap()
+            .train_into(
+                &cut,
+                samples,
+                train,
+                true,
+                &Default::default(),
+                |_, _, _, _| {},
+            )
+            .unwrap_err()
+            .to_string()
+    };
     let other = MaskerTrainConfig { lr: 1e-3, ..train };
-    let err = LearnedMasker::untrained(config, 9)
-        .unwrap()
-        .train_into(
-            &cut,
-            &samples,
-            other,
-            true,
-            &Default::default(),
-            |_, _, _, _| {},
-        )
-        .unwrap_err();
+    let err = refused(other, &samples);
     assert!(
-        err.to_string().contains("cannot resume") && err.to_string().contains("train_state.json"),
+        err.contains("cannot resume") && err.contains("train_state.json"),
         "{err}"
     );
-    let err = LearnedMasker::untrained(config, 9)
-        .unwrap()
-        .train_into(
-            &cut,
-            &samples[..2],
-            train,
-            true,
-            &Default::default(),
-            |_, _, _, _| {},
-        )
-        .unwrap_err();
-    assert!(err.to_string().contains("3 samples, now 2"), "{err}");
+    let err = refused(train, &samples[..2]);
+    assert!(err.contains("3 samples, now 2"), "{err}");
     // A save cut off before its manifest cannot be resumed.
     std::fs::remove_file(cut.join("manifest.json")).unwrap();
-    let err = LearnedMasker::untrained(config, 9)
-        .unwrap()
-        .train_into(
-            &cut,
-            &samples,
-            train,
-            true,
-            &Default::default(),
-            |_, _, _, _| {},
-        )
-        .unwrap_err();
-    assert!(err.to_string().contains("interrupted"), "{err}");
+    let err = refused(train, &samples);
+    assert!(err.contains("interrupted"), "{err}");
 }

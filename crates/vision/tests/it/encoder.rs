@@ -243,36 +243,29 @@ fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
     );
     // The finished run reloads as an encoder; another model or other settings are refused.
     VisualEncoder::load(&cut).unwrap();
+    let refused = |config: EncoderConfig, train: PretrainConfig| {
+        VisualEncoder::untrained(config, 6)
+            .unwrap()
+            .pretrain_into(
+                &cut,
+                &samples,
+                train,
+                true,
+                &Default::default(),
+                |_, _, _, _| {},
+            )
+            .unwrap_err()
+            .to_string()
+    };
     let wider = EncoderConfig {
         channels: 8,
         ..config
     };
-    let err = VisualEncoder::untrained(wider, 6)
-        .unwrap()
-        .pretrain_into(
-            &cut,
-            &samples,
-            train,
-            true,
-            &Default::default(),
-            |_, _, _, _| {},
-        )
-        .unwrap_err();
+    let err = refused(wider, train);
     assert!(
-        err.to_string().contains("cannot resume") && err.to_string().contains("config.json"),
+        err.contains("cannot resume") && err.contains("config.json"),
         "{err}"
     );
-    let other = PretrainConfig { seed: 7, ..train };
-    let err = VisualEncoder::untrained(config, 6)
-        .unwrap()
-        .pretrain_into(
-            &cut,
-            &samples,
-            other,
-            true,
-            &Default::default(),
-            |_, _, _, _| {},
-        )
-        .unwrap_err();
-    assert!(err.to_string().contains("train_state.json"), "{err}");
+    let err = refused(config, PretrainConfig { seed: 7, ..train });
+    assert!(err.contains("train_state.json"), "{err}");
 }
