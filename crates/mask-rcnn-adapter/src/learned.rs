@@ -16,7 +16,7 @@ use hacr_types::{Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAM
 use crate::regions::{region_features, RegionHead, REGION_FEATURES};
 use crate::segmenter::{
     balanced_weights, input_batch, input_pixels, instances_of, loss, predictions, probabilities,
-    proposals, region_mask, Segmenter, SegmenterConfig,
+    proposals, ranked_candidates, Segmenter, SegmenterConfig,
 };
 use crate::MaskerError;
 
@@ -296,8 +296,8 @@ impl LearnedMasker {
         self.regions.is_some()
     }
 
-    /// The candidate instances of `class` in a frame, highest score first: every region
-    /// proposal of the segmenter, scored by the region classifier's probability of `class` when
+    /// The candidate instances of `class` in a frame, highest score first (at most
+    /// [`crate::segmenter::MAX_CANDIDATES`]): the region proposals of the segmenter, scored by the region classifier's probability of `class` when
     /// there is one, else by the region's mean probability of it
     /// ([`instances_of`](crate::segmenter::instances_of)).
     pub fn candidates(
@@ -319,17 +319,10 @@ impl LearnedMasker {
         let scores = head.probabilities(&features, regions.len())?;
         debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
         let k = class.index();
-        let mut out: Vec<ScoredMask> = regions
-            .iter()
-            .enumerate()
-            .map(|(j, r)| ScoredMask {
-                class,
-                mask: region_mask(r, frame.size),
-                score: scores[j * hacr_types::N_OBJECT_CLASSES + k],
-            })
+        let scores = (0..regions.len())
+            .map(|j| scores[j * hacr_types::N_OBJECT_CLASSES + k])
             .collect();
-        out.sort_by(|a, b| b.score.total_cmp(&a.score));
-        Ok(out)
+        Ok(ranked_candidates(&regions, scores, class, frame.size))
     }
 
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).

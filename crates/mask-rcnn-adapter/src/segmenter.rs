@@ -194,7 +194,7 @@ pub fn proposals(probs: &[f32]) -> Vec<Vec<usize>> {
 
 /// The candidate instances of `class` in one frame's per-cell probabilities, highest score
 /// first: every region proposal, as a mask over `size` x `size` pixels, scored by the region's
-/// mean probability of `class`.
+/// mean probability of `class` (at most [`MAX_CANDIDATES`]).
 ///
 /// Proposals come from every class, not only the regions `class` wins: the segmenter outlines
 /// objects more reliably than it names them, and a target it half mistakes for a look-alike
@@ -204,20 +204,40 @@ pub fn proposals(probs: &[f32]) -> Vec<Vec<usize>> {
 pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let k = class.index();
-    let mut out: Vec<ScoredMask> = proposals(probs)
-        .into_iter()
+    let regions = proposals(probs);
+    let scores = regions
+        .iter()
         .map(|region| {
-            let score =
-                region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32;
-            ScoredMask {
-                class,
-                mask: region_mask(&region, size),
-                score,
-            }
+            region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32
         })
         .collect();
-    out.sort_by(|a, b| b.score.total_cmp(&a.score));
-    out
+    ranked_candidates(&regions, scores, class, size)
+}
+
+/// The most candidates a query returns. Torchvision's Mask R-CNN keeps at most 100 detections
+/// per image (`box_detections_per_img`); a trained segmenter makes about as many proposals, an
+/// untrained one thousands, and each candidate carries a full-frame mask.
+pub const MAX_CANDIDATES: usize = 100;
+
+/// Candidates of `class` from proposals and their scores: highest score first (ties in
+/// proposal order), at most [`MAX_CANDIDATES`], each with its mask over `size` x `size` pixels.
+pub fn ranked_candidates(
+    regions: &[Vec<usize>],
+    scores: Vec<f32>,
+    class: ObjectClass,
+    size: usize,
+) -> Vec<ScoredMask> {
+    let mut order: Vec<usize> = (0..regions.len().min(scores.len())).collect();
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
+    order.truncate(MAX_CANDIDATES);
+    order
+        .into_iter()
+        .map(|j| ScoredMask {
+            class,
+            mask: region_mask(&regions[j], size),
+            score: scores[j],
+        })
+        .collect()
 }
 
 /// The `size` x `size` pixel mask of a region of output cells.

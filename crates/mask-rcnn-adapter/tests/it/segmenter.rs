@@ -2,7 +2,7 @@
 
 use std::ops::Range;
 
-use hacr_mask_rcnn_adapter::segmenter::{instances_of, proposals, OUTPUT_SIZE};
+use hacr_mask_rcnn_adapter::segmenter::{instances_of, proposals, MAX_CANDIDATES, OUTPUT_SIZE};
 use hacr_types::{ObjectClass, FRAME_SIZE, N_OBJECT_CLASSES};
 
 fn class(name: &str) -> ObjectClass {
@@ -66,4 +66,28 @@ fn every_region_one_class_wins_is_a_candidate_scored_by_the_queried_class() {
     let tomatoes = instances_of(&probs, class("Tomato"), FRAME_SIZE);
     assert_eq!(tomatoes[0].mask, apples[1].mask);
     assert!((tomatoes[0].score - 0.6).abs() < 1e-6);
+}
+
+#[test]
+fn a_query_returns_at_most_the_capped_number_of_candidates_best_first() {
+    // A checkerboard of look-alikes makes one proposal per cell, far more than the cap; the
+    // apple's probability grows along the grid, so the best candidates are the last cells.
+    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+    let mut probs = vec![0f32; N_OBJECT_CLASSES * cells];
+    let (tomato, bowl, apple) = (class("Tomato"), class("Bowl"), class("Apple"));
+    for i in 0..cells {
+        let p = 0.4 * i as f32 / cells as f32;
+        let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+        let winner = if (r + c) % 2 == 0 { tomato } else { bowl };
+        probs[winner.index() * cells + i] = 0.6;
+        probs[apple.index() * cells + i] = p;
+        probs[i] = 0.4 - p;
+    }
+    assert_eq!(proposals(&probs).len(), cells);
+    let found = instances_of(&probs, apple, FRAME_SIZE);
+    assert_eq!(found.len(), MAX_CANDIDATES);
+    assert!(found.windows(2).all(|w| w[0].score > w[1].score));
+    let (r, c) = (OUTPUT_SIZE - 1, OUTPUT_SIZE - 1);
+    assert!(found[0].mask.get(r * 4 + 1, c * 4 + 1));
+    assert_eq!(found[0].mask.area(), 16);
 }
