@@ -38,7 +38,8 @@ enum Episode<'a> {
     },
     Procedural {
         world: World,
-        actions: Vec<hacr_types::Action>,
+        /// The expert's actions with the index of the subgoal each belongs to.
+        actions: Vec<(usize, hacr_types::Action)>,
     },
 }
 
@@ -146,29 +147,31 @@ impl Source {
                 let expert = hacr_sim::run_expert(&mut planned, &episode.task).ok()?;
                 Some(Episode::Procedural {
                     world: episode.world,
-                    actions: expert.actions.into_iter().map(|(_, a)| a).collect(),
+                    actions: expert.actions,
                 })
             }
         }
     }
 
-    /// Runs episode `k` and calls `visit(world, target)` before each of its interactions, with
-    /// the object the expert aims at (`None` when a replay finds none of the recorded class).
+    /// Runs episode `k` and calls `visit(world, subgoal, target)` before each of its
+    /// interactions, with the index of the subgoal the interaction belongs to (one invocation of
+    /// an interaction policy) and the object the expert aims at (`None` when a replay finds none
+    /// of the recorded class).
     pub fn visit_interactions(
         &self,
         k: usize,
-        mut visit: impl FnMut(&World, Option<hacr_sim::ObjectHandle>),
+        mut visit: impl FnMut(&World, usize, Option<hacr_sim::ObjectHandle>),
     ) {
         match self.episode(k) {
             Some(Episode::Replica { plan, t }) => {
-                replay_visiting(plan, t, t.low_actions.len(), |world, _, aimed| {
-                    visit(world, aimed)
+                replay_visiting(plan, t, t.low_actions.len(), |world, step, aimed| {
+                    visit(world, t.low_actions[step].high_idx, aimed)
                 });
             }
             Some(Episode::Procedural { mut world, actions }) => {
-                for action in &actions {
+                for (subgoal, action) in &actions {
                     if let Some(InteractionTarget::ObjectId(id)) = &action.target {
-                        visit(&world, world.find(id));
+                        visit(&world, *subgoal, world.find(id));
                     }
                     let _ = world.step(action);
                 }
@@ -210,7 +213,7 @@ impl Source {
             Some(Episode::Procedural { mut world, actions }) => {
                 let targets: Vec<Option<ObjectClass>> = actions
                     .iter()
-                    .map(|a| match &a.target {
+                    .map(|(_, a)| match &a.target {
                         Some(InteractionTarget::ObjectId(id)) => {
                             world.find(id).map(|h| world.object(h).class)
                         }
@@ -218,7 +221,7 @@ impl Source {
                     })
                     .collect();
                 let next = next_targets(&targets);
-                for (step, action) in actions.iter().enumerate() {
+                for (step, (_, action)) in actions.iter().enumerate() {
                     let navigating = action.kind.is_navigation();
                     visit(
                         &world,

@@ -10,10 +10,11 @@ use hacr_mask_rcnn_adapter::regions::{
 };
 use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, proposals};
 use hacr_mask_rcnn_adapter::{
-    epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, SegSample, COMPONENT,
+    epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, OracleMasker, SegSample,
+    COMPONENT,
 };
 use hacr_sim::{render, render_instances, resolve_mask, World, NO_INSTANCE};
-use hacr_types::{Mask, ObjectClass, RgbFrame, FRAME_SIZE};
+use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
 use crate::common::{bar, pct, print_table, set_threads, training_bar, write_json};
@@ -54,6 +55,11 @@ pub struct TrainArgs {
     /// weights every cell alike.
     #[arg(long, default_value_t = 10.0)]
     class_weight_cap: f32,
+    /// Start from the weights of this masker checkpoint folder (an earlier run's RUN/masker)
+    /// instead of seeded ones, to train on longer or on more frames; the new manifest records
+    /// the folder and what it was trained on, and `train-regions` leaves out both runs' frames.
+    #[arg(long)]
+    init: Option<PathBuf>,
     /// Continue RUN/masker after its last finished epoch (the same settings and frames are
     /// required); the weights come out as an uninterrupted run's.
     #[arg(long)]
@@ -72,9 +78,14 @@ pub struct EvalArgs {
     /// Split to score.
     #[arg(long, default_value = "valid_seen")]
     split: String,
-    /// Run folder holding RUN/masker.
-    #[arg(long)]
-    run: PathBuf,
+    /// Run folder holding RUN/masker (not needed with --oracle).
+    #[arg(long, required_unless_present = "oracle")]
+    run: Option<PathBuf>,
+    /// Score the simulator's oracle masker instead of a trained one: every visible instance of
+    /// the class, largest first, so its hit rate is the ceiling the instance choice rule itself
+    /// sets when several instances of the target's class are in view.
+    #[arg(long, conflicts_with = "no_regions")]
+    oracle: bool,
     /// Score only the first N trajectories (without ALFRED: N procedural episodes, 300 by
     /// default).
     #[arg(long)]
@@ -177,7 +188,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             .par_iter()
             .flat_map_iter(|&k| {
                 let mut out = Vec::new();
-                source.visit_interactions(k, |world, _| out.push(sample(world)));
+                source.visit_interactions(k, |world, _, _| out.push(sample(world)));
                 progress.inc(1);
                 out
             })
@@ -199,7 +210,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         class_weight_cap: args.class_weight_cap,
     };
-    let training_data = BTreeMap::from([
+    let mut training_data = BTreeMap::from([
         ("source".to_string(), json!(source.describe())),
         ("episodes".to_string(), json!(chosen.len())),
         ("frames".to_string(), json!(samples.len())),
@@ -207,7 +218,19 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         ("threads".to_string(), json!(threads)),
     ]);
     let dir = args.out.join(COMPONENT);
-    let mut masker = LearnedMasker::untrained(Default::default(), args.seed)?;
+    let mut masker = match &args.init {
+        Some(init) => {
+            let masker = LearnedMasker::load(init)
+                .with_context(|| format!("loading --init {}", init.display()))?;
+            let earlier = hacr_nn::checkpoint::read_manifest(init, COMPONENT, None)?;
+            training_data.insert(
+                "initialised_from".to_string(),
+                json!({"path": init, "training_data": earlier.training_data}),
+            );
+            masker
+        }
+        None => LearnedMasker::untrained(Default::default(), args.seed)?,
+    };
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "training masker");
     let started = Instant::now();
@@ -265,10 +288,28 @@ fn iou(a: &Mask, b: &Mask) -> f64 {
     }
 }
 
+/// One scored interaction.
+struct Scored {
+    class: ObjectClass,
+    /// The rule's choice, with its memory of the subgoal's earlier choices, resolves to the
+    /// target.
+    hit: bool,
+    /// The highest-scored candidate alone resolves to the target.
+    hit_alone: bool,
+    /// The choice resolves to some object of the target's class.
+    class_hit: bool,
+    /// IoU of the chosen mask with the target's rendered mask.
+    iou: f64,
+    /// Some candidate of the class, not only the chosen one, resolves to the target.
+    recalled: bool,
+}
+
 #[derive(Default, Clone)]
 struct Tally {
     interactions: usize,
     hits: usize,
+    hits_alone: usize,
+    class_hits: usize,
     iou_sum: f64,
     /// Interactions where some candidate of the class, not only the chosen one, hit.
     recalled: usize,
@@ -277,23 +318,29 @@ struct Tally {
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let dir = args.run.join(COMPONENT);
-    let mut masker =
-        LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
-    let regions_dir = args.run.join(REGION_COMPONENT);
-    if !args.no_regions
-        && regions_dir
-            .join(hacr_nn::checkpoint::MANIFEST_FILE)
-            .is_file()
-    {
-        let head = RegionHead::load(&regions_dir)
-            .with_context(|| format!("loading {}", regions_dir.display()))?;
-        masker.set_regions(Some(head));
-    }
-    let scoring = if masker.has_regions() {
-        "region classifier"
-    } else {
-        "mean class probability"
+    let masker = match &args.run {
+        Some(run) if !args.oracle => {
+            let dir = run.join(COMPONENT);
+            let mut masker =
+                LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+            let regions_dir = run.join(REGION_COMPONENT);
+            if !args.no_regions
+                && regions_dir
+                    .join(hacr_nn::checkpoint::MANIFEST_FILE)
+                    .is_file()
+            {
+                let head = RegionHead::load(&regions_dir)
+                    .with_context(|| format!("loading {}", regions_dir.display()))?;
+                masker.set_regions(Some(head));
+            }
+            Some(masker)
+        }
+        _ => None,
+    };
+    let scoring = match &masker {
+        None => "oracle (simulator instances, largest first)",
+        Some(m) if m.has_regions() => "region classifier",
+        Some(_) => "mean class probability",
     };
     let available = source.len()?;
     let count = match (args.limit, available) {
@@ -304,10 +351,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     let started = Instant::now();
     let progress = bar(count as u64, "scoring masker");
-    // Per episode: (class, hit, iou, whether any candidate would have hit) at each interaction
-    // whose target the expert aimed at, and the count of interactions where a replay found none.
-    type Scored = (Vec<(ObjectClass, bool, f64, bool)>, usize);
-    let results: Vec<Scored> = {
+    let results: Vec<(Vec<Scored>, usize)> = {
         use rayon::prelude::*;
         (0..count)
             .into_par_iter()
@@ -315,7 +359,14 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 let mut scored = Vec::new();
                 let mut unaimed = 0;
                 let mut failed = None;
-                source.visit_interactions(k, |world, aimed| {
+                // The rule's memory lasts one invocation of an interaction policy: a subgoal.
+                let mut choice = InstanceChoice::new(0.0);
+                let mut invocation = None;
+                source.visit_interactions(k, |world, subgoal, aimed| {
+                    if invocation != Some(subgoal) {
+                        choice.reset();
+                        invocation = Some(subgoal);
+                    }
                     let Some(target) = aimed else {
                         unaimed += 1;
                         return;
@@ -323,7 +374,15 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     let class = world.object(target).class;
                     let frame = rgb(world);
                     // Inference needs no mutable state, so the threads share one masker.
-                    let instances = match masker.candidates(&frame, class) {
+                    let instances = match &masker {
+                        Some(masker) => masker.candidates(&frame, class),
+                        None => {
+                            let mut oracle = OracleMasker::new(FRAME_SIZE);
+                            oracle.observe(world);
+                            oracle.instances(&frame, class)
+                        }
+                    };
+                    let instances = match instances {
                         Ok(instances) => instances,
                         Err(e) => {
                             failed.get_or_insert(e);
@@ -338,18 +397,20 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                             target_mask.set(i / FRAME_SIZE, i % FRAME_SIZE, true);
                         }
                     }
-                    let chosen = InstanceChoice::new(0.0).choose(class, &instances);
-                    let (hit, overlap) = match chosen {
-                        Some(m) => (
-                            resolve_mask(world, &m, &truth) == Some(target),
-                            iou(&m, &target_mask),
-                        ),
-                        None => (false, 0.0),
-                    };
-                    let recalled = instances
-                        .iter()
-                        .any(|m| resolve_mask(world, &m.mask, &truth) == Some(target));
-                    scored.push((class, hit, overlap, recalled));
+                    let resolved = |m: &Mask| resolve_mask(world, m, &truth);
+                    let chosen = choice.choose(class, &instances);
+                    let alone = InstanceChoice::new(0.0)
+                        .choose(class, &instances)
+                        .and_then(|m| resolved(&m));
+                    let picked = chosen.as_ref().and_then(resolved);
+                    scored.push(Scored {
+                        class,
+                        hit: picked == Some(target),
+                        hit_alone: alone == Some(target),
+                        class_hit: picked.is_some_and(|h| world.object(h).class == class),
+                        iou: chosen.map_or(0.0, |m| iou(&m, &target_mask)),
+                        recalled: instances.iter().any(|m| resolved(&m.mask) == Some(target)),
+                    });
                 });
                 progress.inc(1);
                 match failed {
@@ -368,23 +429,30 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let mut unaimed = 0;
     for (scored, missing) in &results {
         unaimed += missing;
-        for &(class, hit, overlap, recalled) in scored {
-            for t in [&mut total, groups.entry(group(class)).or_default()] {
+        for s in scored {
+            for t in [&mut total, groups.entry(group(s.class)).or_default()] {
                 t.interactions += 1;
-                t.hits += usize::from(hit);
-                t.iou_sum += overlap;
-                t.recalled += usize::from(recalled);
+                t.hits += usize::from(s.hit);
+                t.hits_alone += usize::from(s.hit_alone);
+                t.class_hits += usize::from(s.class_hit);
+                t.iou_sum += s.iou;
+                t.recalled += usize::from(s.recalled);
             }
         }
     }
-    let rate = |t: &Tally| t.hits as f64 / t.interactions.max(1) as f64;
+    let share = |n: usize, t: &Tally| n as f64 / t.interactions.max(1) as f64;
+    let rate = |t: &Tally| share(t.hits, t);
+    let alone = |t: &Tally| share(t.hits_alone, t);
+    let class_rate = |t: &Tally| share(t.class_hits, t);
+    let recall = |t: &Tally| share(t.recalled, t);
     let mean_iou = |t: &Tally| t.iou_sum / t.interactions.max(1) as f64;
-    let recall = |t: &Tally| t.recalled as f64 / t.interactions.max(1) as f64;
     let row = |name: &str, t: &Tally| {
         vec![
             name.to_string(),
             t.interactions.to_string(),
             pct(rate(t)),
+            pct(alone(t)),
+            pct(class_rate(t)),
             format!("{:.3}", mean_iou(t)),
             pct(recall(t)),
         ]
@@ -396,6 +464,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             "class group",
             "interactions",
             "hit rate",
+            "top score hits",
+            "class hit",
             "mean IoU",
             "some candidate hits",
         ],
@@ -404,6 +474,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     println!(
         "{count} {}; proposals scored by {scoring}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
         source.describe(),
+    );
+    println!(
+        "hit rate: the instance choice rule, remembering its choices within a subgoal, resolves to the target; top score hits: the highest-scored candidate alone does; class hit: the choice resolves to some object of the target's class"
     );
     if let Some(path) = &args.json {
         let per_group: serde_json::Map<String, serde_json::Value> = groups
@@ -414,6 +487,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     json!({
                         "interactions": t.interactions,
                         "hit_rate": rate(t),
+                        "top_score_hit_rate": alone(t),
+                        "class_hit_rate": class_rate(t),
                         "mean_iou": mean_iou(t),
                         "candidate_recall": recall(t),
                     }),
@@ -429,6 +504,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "episodes": count,
                 "interactions": total.interactions,
                 "hit_rate": rate(&total),
+                "top_score_hit_rate": alone(&total),
+                "class_hit_rate": class_rate(&total),
                 "mean_iou": mean_iou(&total),
                 "candidate_recall": recall(&total),
                 "per_group": per_group,
@@ -445,18 +522,27 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     let dir = args.run.join(COMPONENT);
     let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
     let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    // The segmenter's own trajectories, from its manifest, are left out.
+    // The segmenter's own trajectories, from its manifest, are left out, and those of the run
+    // it was initialised from.
     let manifest = hacr_nn::checkpoint::read_manifest(&dir, COMPONENT, None)?;
-    let data = &manifest.training_data;
-    let seen: Vec<usize> = match (source.is_alfred(), data.get("episodes")) {
-        (true, Some(n)) if data.get("source") == Some(&json!(source.describe())) => {
-            let n = n
-                .as_u64()
-                .context("masker manifest: training_data.episodes is not a count")?;
-            source.spread(n as usize)?
+    let mut seen: Vec<usize> = Vec::new();
+    let mut data = Some(json!(manifest.training_data));
+    while let Some(d) = data {
+        if source.is_alfred() && d.get("source") == Some(&json!(source.describe())) {
+            if let Some(n) = d.get("episodes") {
+                let n = n
+                    .as_u64()
+                    .context("masker manifest: training_data.episodes is not a count")?;
+                seen.extend(source.spread(n as usize)?);
+            }
         }
-        _ => Vec::new(),
-    };
+        data = d
+            .get("initialised_from")
+            .and_then(|i| i.get("training_data"))
+            .cloned();
+    }
+    seen.sort_unstable();
+    seen.dedup();
     let chosen: Vec<usize> = match source.len()? {
         Some(all) => {
             let unseen: Vec<usize> = (0..all)
@@ -485,14 +571,14 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
             .map(|&k| {
                 let mut out = Vec::new();
                 let mut failed = None;
-                source.visit_interactions(k, |world, _| {
-                    let pixels = input_pixels(&rgb(world));
-                    match masker.pixel_probabilities(&pixels) {
+                source.visit_interactions(k, |world, _, _| {
+                    let frame = rgb(world);
+                    match masker.pixel_probabilities(&input_pixels(&frame)) {
                         Ok(probs) => {
                             let truth = labels(world);
                             for region in proposals(&probs) {
                                 out.push(RegionSample {
-                                    features: region_features(&probs, &pixels, &region),
+                                    features: region_features(&probs, &frame, &region),
                                     label: region_label(&truth, &region),
                                     cells: region.len(),
                                 });

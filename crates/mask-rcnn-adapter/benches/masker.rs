@@ -1,8 +1,14 @@
-//! Criterion benchmarks of the learned masker (default sizes, untrained weights: the cost does
-//! not depend on them): one 300x300 frame's instances, and one training step of 16 frames.
-//! Frames per second are the throughput criterion prints.
+//! Criterion benchmarks of the learned masker (default sizes, untrained weights): one 300x300
+//! frame's instances, scored by mean class probability and by a region classifier, and one
+//! training step of 16 frames. Frames per second are the throughput criterion prints.
+//!
+//! The segmenter's cost does not depend on its weights; the region classifier's grows with the
+//! proposals, and an untrained segmenter on a noise frame makes thousands of them where a
+//! trained one on a rendered frame makes about a hundred, so `instances_300_regions` is a
+//! worst case.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use hacr_mask_rcnn_adapter::regions::RegionHead;
 use hacr_mask_rcnn_adapter::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
 use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerTrainConfig, SegSample};
 use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, SeededRng, FRAME_SIZE};
@@ -28,6 +34,11 @@ fn masker(c: &mut Criterion) {
     group.throughput(Throughput::Elements(1));
     group.bench_function("instances_300", |b| {
         b.iter(|| masker.instances(&frame, apple).unwrap())
+    });
+    let mut scored = LearnedMasker::untrained(Default::default(), 1).unwrap();
+    scored.set_regions(Some(RegionHead::untrained(1).unwrap()));
+    group.bench_function("instances_300_regions", |b| {
+        b.iter(|| scored.instances(&frame, apple).unwrap())
     });
     let samples: Vec<SegSample> = (0..16)
         .map(|_| SegSample {

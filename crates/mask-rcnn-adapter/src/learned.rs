@@ -296,10 +296,11 @@ impl LearnedMasker {
         self.regions.is_some()
     }
 
-    /// The candidate instances of `class` in a frame, highest score first (at most
-    /// [`crate::segmenter::MAX_CANDIDATES`]): the region proposals of the segmenter, scored by the region classifier's probability of `class` when
-    /// there is one, else by the region's mean probability of it
-    /// ([`instances_of`](crate::segmenter::instances_of)).
+    /// The candidate instances of `class` in a frame, highest score first: the segmenter's
+    /// region proposals labelled `class` and the best-scored one
+    /// ([`ranked_candidates`](crate::segmenter::ranked_candidates)), scored by the region
+    /// classifier's probability of `class` when there is one, else by the region's mean
+    /// probability of it ([`instances_of`](crate::segmenter::instances_of)).
     pub fn candidates(
         &self,
         frame: &RgbFrame,
@@ -314,15 +315,11 @@ impl LearnedMasker {
         let regions = proposals(&probs);
         let features: Vec<f32> = regions
             .iter()
-            .flat_map(|r| region_features(&probs, &pixels, r))
+            .flat_map(|r| region_features(&probs, frame, r))
             .collect();
-        let scores = head.probabilities(&features, regions.len())?;
         debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
-        let k = class.index();
-        let scores = (0..regions.len())
-            .map(|j| scores[j * hacr_types::N_OBJECT_CLASSES + k])
-            .collect();
-        Ok(ranked_candidates(&regions, scores, class, frame.size))
+        let class_probs = head.probabilities(&features, regions.len())?;
+        Ok(ranked_candidates(&regions, &class_probs, class, frame.size))
     }
 
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).

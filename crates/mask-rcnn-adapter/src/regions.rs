@@ -16,9 +16,9 @@ use serde::{Deserialize, Serialize};
 
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
 use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
-use hacr_types::{Manifest, N_OBJECT_CLASSES};
+use hacr_types::{Manifest, RgbFrame, N_OBJECT_CLASSES};
 
-use crate::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
+use crate::segmenter::{region_means, OUTPUT_SIZE};
 use crate::MaskerError;
 
 /// The checkpoint component name, and the prefix of its tensor names.
@@ -26,17 +26,26 @@ pub const REGION_COMPONENT: &str = "masker-regions";
 
 /// Features of one proposal: the mean probability of each class over the region; its relative
 /// log size, bounding-box height and width, and centroid row and column (fractions of the output
-/// grid); the mean and the standard deviation of each colour channel of its input pixels.
-pub const REGION_FEATURES: usize = N_OBJECT_CLASSES + 11;
+/// grid); the mean and the standard deviation of each colour channel of its frame pixels; and
+/// [`PATTERN_FEATURES`] figures of its texture.
+pub const REGION_FEATURES: usize = N_OBJECT_CLASSES + 11 + PATTERN_FEATURES;
+
+/// Texture figures of a proposal, read from the full-resolution frame, where the renderer's
+/// per-class patterns (stripes, checks, dots at a per-class period) show and the segmenter's
+/// half-resolution input blurs them: the ratio of the 10th to the 90th percentile of the
+/// luminance (how deep the pattern darkens), the share of pixels darker than midway between
+/// them, the share of horizontally and of vertically adjacent pixel pairs that cross between
+/// dark and light (the pattern's frequency in pixels), and those crossings counted across the
+/// region's width and height (tenths; the pattern's frequency over the object, which does not
+/// depend on its distance).
+pub const PATTERN_FEATURES: usize = 6;
 
 /// The features of the proposal `region` (cell indices) in per-cell probabilities
-/// (classes x 75 x 75) of the frame whose `input_pixels` are `pixels` (3 x 150 x 150).
-pub fn region_features(probs: &[f32], pixels: &[f32], region: &[usize]) -> Vec<f32> {
+/// (classes x 75 x 75) of `frame` (300 x 300).
+pub fn region_features(probs: &[f32], frame: &RgbFrame, region: &[usize]) -> Vec<f32> {
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let n = region.len().max(1) as f32;
-    let mut out: Vec<f32> = (0..N_OBJECT_CLASSES)
-        .map(|k| region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / n)
-        .collect();
+    let mut out = region_means(probs, region);
     let side = OUTPUT_SIZE as f32;
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
     let (mut rs, mut cs) = (0f32, 0f32);
@@ -46,31 +55,110 @@ pub fn region_features(probs: &[f32], pixels: &[f32], region: &[usize]) -> Vec<f
         rs += r as f32;
         cs += c as f32;
     }
+    let (height, width) = (
+        (r1 + 1).saturating_sub(r0) as f32,
+        (c1 + 1).saturating_sub(c0) as f32,
+    );
     out.push((1.0 + n).ln() / (1.0 + cells as f32).ln());
-    out.push((r1 + 1).saturating_sub(r0) as f32 / side);
-    out.push((c1 + 1).saturating_sub(c0) as f32 / side);
+    out.push(height / side);
+    out.push(width / side);
     out.push(rs / n / side);
     out.push(cs / n / side);
-    // Each output cell covers 2 x 2 input pixels.
-    let (input, step) = (INPUT_SIZE, INPUT_SIZE / OUTPUT_SIZE);
-    let plane = input * input;
-    let inputs = |k: usize| {
+    // Each output cell covers step x step frame pixels.
+    let size = frame.size;
+    let step = size / OUTPUT_SIZE;
+    let pixel_indices = || {
         region.iter().flat_map(move |&i| {
             let (r, c) = (i / OUTPUT_SIZE * step, i % OUTPUT_SIZE * step);
-            (0..step * step).map(move |j| k * plane + (r + j / step) * input + c + j % step)
+            (0..step * step).map(move |j| (r + j / step) * size + c + j % step)
         })
     };
     let count = n * (step * step) as f32;
+    let value = |j: usize, k: usize| f32::from(frame.pixels[j][k]) / 255.0;
     let means: Vec<f32> = (0..3)
-        .map(|k| inputs(k).map(|j| pixels[j]).sum::<f32>() / count)
+        .map(|k| pixel_indices().map(|j| value(j, k)).sum::<f32>() / count)
         .collect();
     out.extend(&means);
     // Two passes, so a flat colour has a deviation of exactly 0.
     for (k, mean) in means.iter().enumerate() {
-        let squares = inputs(k).map(|j| (pixels[j] - mean).powi(2)).sum::<f32>();
+        let squares = pixel_indices()
+            .map(|j| (value(j, k) - mean).powi(2))
+            .sum::<f32>();
         out.push((squares / count).sqrt());
     }
+    out.extend(pattern_features(frame, region, step, (height, width)));
     out
+}
+
+/// [`PATTERN_FEATURES`] of a region whose cells cover `step` x `step` frame pixels and whose
+/// bounding box is `(height, width)` cells.
+fn pattern_features(
+    frame: &RgbFrame,
+    region: &[usize],
+    step: usize,
+    (height, width): (f32, f32),
+) -> [f32; PATTERN_FEATURES] {
+    let size = frame.size;
+    let luminance = |j: usize| frame.pixels[j].iter().map(|&v| f32::from(v)).sum::<f32>() / 765.0;
+    let mut inside = vec![false; OUTPUT_SIZE * OUTPUT_SIZE];
+    for &i in region {
+        inside[i] = true;
+    }
+    let mut values: Vec<f32> = Vec::with_capacity(region.len() * step * step);
+    for &i in region {
+        let (r, c) = (i / OUTPUT_SIZE * step, i % OUTPUT_SIZE * step);
+        for j in 0..step * step {
+            values.push(luminance((r + j / step) * size + c + j % step));
+        }
+    }
+    if values.is_empty() {
+        return [0.0; PATTERN_FEATURES];
+    }
+    values.sort_by(f32::total_cmp);
+    let at = |q: f32| values[((values.len() - 1) as f32 * q).round() as usize];
+    let (low, high) = (at(0.1), at(0.9));
+    let depth = if high > 0.0 { low / high } else { 1.0 };
+    let middle = (low + high) / 2.0;
+    // A spread under 5% of the light level is shading, not a pattern.
+    let patterned = high - low > 0.05 * high;
+    let dark = if patterned {
+        values.partition_point(|&v| v < middle) as f32 / values.len() as f32
+    } else {
+        0.0
+    };
+    // Crossings between dark and light over pixel pairs inside the region, along rows (dr = 0)
+    // and along columns (dr = 1).
+    let crossings = |dr: usize| {
+        let (mut pairs, mut crossed) = (0usize, 0usize);
+        for &i in region {
+            let (r, c) = (i / OUTPUT_SIZE * step, i % OUTPUT_SIZE * step);
+            for j in 0..step * step {
+                let (y, x) = (r + j / step, c + j % step);
+                let (y2, x2) = (y + dr, x + 1 - dr);
+                if y2 >= size || x2 >= size || !inside[y2 / step * OUTPUT_SIZE + x2 / step] {
+                    continue;
+                }
+                pairs += 1;
+                let (a, b) = (luminance(y * size + x), luminance(y2 * size + x2));
+                crossed += usize::from((a < middle) != (b < middle));
+            }
+        }
+        if patterned && pairs > 0 {
+            crossed as f32 / pairs as f32
+        } else {
+            0.0
+        }
+    };
+    let (across, down) = (crossings(0), crossings(1));
+    let span = step as f32 / 10.0;
+    [
+        depth,
+        dark,
+        across,
+        down,
+        across * width * span,
+        down * height * span,
+    ]
 }
 
 /// The class a proposal shows: the most frequent of its cells' labels (ties to the lower
@@ -133,10 +221,16 @@ pub struct RegionEpoch {
     pub accuracy: f64,
 }
 
-/// The region classifier: one linear layer and a softmax over the classes (`linear.weight`,
-/// `linear.bias` under the component's prefix).
+/// Width of the region classifier's hidden layer.
+pub const REGION_HIDDEN: usize = 256;
+
+/// The region classifier: a hidden layer of [`REGION_HIDDEN`] rectified units and a softmax
+/// over the classes (`hidden.{weight,bias}`, `out.{weight,bias}` under the component's
+/// prefix). The hidden layer lets it combine features, such as a pattern's crossings with the
+/// region's size.
 pub struct RegionHead {
-    linear: Linear,
+    hidden: Linear,
+    out: Linear,
     varmap: VarMap,
 }
 
@@ -150,7 +244,17 @@ impl std::fmt::Debug for RegionHead {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 struct RegionHeadConfig {
     features: usize,
+    hidden: usize,
     classes: usize,
+}
+
+impl RegionHeadConfig {
+    /// The shape this build's head has.
+    const BUILT: RegionHeadConfig = RegionHeadConfig {
+        features: REGION_FEATURES,
+        hidden: REGION_HIDDEN,
+        classes: N_OBJECT_CLASSES,
+    };
 }
 
 impl RegionHead {
@@ -162,13 +266,21 @@ impl RegionHead {
     }
 
     fn build(varmap: VarMap, vb: VarBuilder) -> Result<RegionHead, MaskerError> {
-        let linear = candle_nn::linear(
-            REGION_FEATURES,
-            N_OBJECT_CLASSES,
-            vb.pp(REGION_COMPONENT).pp("linear"),
-        )
-        .map_err(tensor)?;
-        Ok(RegionHead { linear, varmap })
+        let vb = vb.pp(REGION_COMPONENT);
+        let hidden =
+            candle_nn::linear(REGION_FEATURES, REGION_HIDDEN, vb.pp("hidden")).map_err(tensor)?;
+        let out =
+            candle_nn::linear(REGION_HIDDEN, N_OBJECT_CLASSES, vb.pp("out")).map_err(tensor)?;
+        Ok(RegionHead {
+            hidden,
+            out,
+            varmap,
+        })
+    }
+
+    /// Class logits of a batch of features (N, [`REGION_FEATURES`]).
+    fn logits(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.out.forward(&self.hidden.forward(x)?.relu()?)
     }
 
     /// Fits the head to `samples`, calling `progress(epoch, step, steps, loss)` after every
@@ -217,7 +329,7 @@ impl RegionHead {
                     .collect();
                 let x = Tensor::from_vec(x, (chunk.len(), REGION_FEATURES), &Device::Cpu)
                     .map_err(tensor)?;
-                let logits = self.linear.forward(&x).map_err(tensor)?;
+                let logits = self.logits(&x).map_err(tensor)?;
                 let l = weighted_cross_entropy(&logits, &y, &w).map_err(tensor)?;
                 let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
                 if !value.is_finite() {
@@ -256,7 +368,7 @@ impl RegionHead {
         }
         let x = Tensor::from_slice(features, (regions, REGION_FEATURES), &Device::Cpu)
             .map_err(tensor)?;
-        let logits = self.linear.forward(&x).map_err(tensor)?;
+        let logits = self.logits(&x).map_err(tensor)?;
         candle_nn::ops::softmax(&logits, D::Minus1)
             .and_then(|p| p.to_dtype(DType::F32))
             .and_then(|p| p.flatten_all())
@@ -272,11 +384,7 @@ impl RegionHead {
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), MaskerError> {
         let manifest = Manifest::new(REGION_COMPONENT, String::new(), training_data, metrics);
-        let config = RegionHeadConfig {
-            features: REGION_FEATURES,
-            classes: N_OBJECT_CLASSES,
-        };
-        save_checkpoint(dir, &self.varmap, &config, &manifest).map_err(checkpoint)
+        save_checkpoint(dir, &self.varmap, &RegionHeadConfig::BUILT, &manifest).map_err(checkpoint)
     }
 
     /// Loads a head written by [`RegionHead::save`], checking its manifest, its feature and
@@ -285,17 +393,16 @@ impl RegionHead {
         read_manifest(dir, REGION_COMPONENT, None).map_err(checkpoint)?;
         let path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
         let config: RegionHeadConfig = read_json(&path).map_err(checkpoint)?;
-        let expected = RegionHeadConfig {
-            features: REGION_FEATURES,
-            classes: N_OBJECT_CLASSES,
-        };
+        let expected = RegionHeadConfig::BUILT;
         if config != expected {
             return Err(MaskerError::Checkpoint(format!(
-                "{}: built for {} features and {} classes, this build has {} and {}",
+                "{}: built for {} features, {} hidden units and {} classes, this build has {}, {} and {}",
                 path.display(),
                 config.features,
+                config.hidden,
                 config.classes,
                 expected.features,
+                expected.hidden,
                 expected.classes
             )));
         }

@@ -192,26 +192,31 @@ pub fn proposals(probs: &[f32]) -> Vec<Vec<usize>> {
     labelled_regions(&best, OUTPUT_SIZE)
 }
 
+/// The mean probability of each class over a region of cells, in per-cell probabilities
+/// (classes x 75 x 75).
+pub fn region_means(probs: &[f32], region: &[usize]) -> Vec<f32> {
+    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+    let n = region.len().max(1) as f32;
+    (0..N_OBJECT_CLASSES)
+        .map(|k| region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / n)
+        .collect()
+}
+
 /// The candidate instances of `class` in one frame's per-cell probabilities, highest score
-/// first: every region proposal, as a mask over `size` x `size` pixels, scored by the region's
-/// mean probability of `class` (at most [`MAX_CANDIDATES`]).
+/// first: the region proposals, scored by their mean probability of `class`, kept as
+/// [`ranked_candidates`] says.
 ///
-/// Proposals come from every class, not only the regions `class` wins: the segmenter outlines
+/// The best-scored proposal is kept even when another class wins it: the segmenter outlines
 /// objects more reliably than it names them, and a target it half mistakes for a look-alike
 /// class still scores above regions that show something else. On 800 interactions of 400 train
-/// trajectories this rule hit 66.4% where the regions the class wins hit 57.6%. A caller's
-/// minimum score ([`crate::InstanceChoice::new`]) drops the weak candidates.
+/// trajectories that hit 66.4% where the regions the class wins alone hit 57.6%.
 pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
-    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
-    let k = class.index();
     let regions = proposals(probs);
-    let scores = regions
+    let means: Vec<f32> = regions
         .iter()
-        .map(|region| {
-            region.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / region.len() as f32
-        })
+        .flat_map(|r| region_means(probs, r))
         .collect();
-    ranked_candidates(&regions, scores, class, size)
+    ranked_candidates(&regions, &means, class, size)
 }
 
 /// The most candidates a query returns. Torchvision's Mask R-CNN keeps at most 100 detections
@@ -219,23 +224,40 @@ pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<Score
 /// untrained one thousands, and each candidate carries a full-frame mask.
 pub const MAX_CANDIDATES: usize = 100;
 
-/// Candidates of `class` from proposals and their scores: highest score first (ties in
-/// proposal order), at most [`MAX_CANDIDATES`], each with its mask over `size` x `size` pixels.
+/// Candidates of `class` from proposals and their class probabilities (one row of
+/// `N_OBJECT_CLASSES` per proposal): the proposals whose most probable class is `class`, as a
+/// detector labels its detections, and the one that scores `class` highest whatever its label;
+/// scored by their probability of `class`, highest first (ties in proposal order), at most
+/// [`MAX_CANDIDATES`], each with its mask over `size` x `size` pixels.
+///
+/// Keeping only labelled proposals besides the best matters to the instance choice rule's
+/// nearest-centroid step, which ignores scores: among every proposal it would take any
+/// fragment near the previous mask.
 pub fn ranked_candidates(
     regions: &[Vec<usize>],
-    scores: Vec<f32>,
+    class_probs: &[f32],
     class: ObjectClass,
     size: usize,
 ) -> Vec<ScoredMask> {
-    let mut order: Vec<usize> = (0..regions.len().min(scores.len())).collect();
-    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
-    order.truncate(MAX_CANDIDATES);
-    order
-        .into_iter()
+    let k = class.index();
+    let rows = regions.len().min(class_probs.len() / N_OBJECT_CLASSES);
+    let row = |j: usize| &class_probs[j * N_OBJECT_CLASSES..(j + 1) * N_OBJECT_CLASSES];
+    let score = |j: usize| row(j)[k];
+    let mut order: Vec<usize> = (0..rows).collect();
+    order.sort_by(|&a, &b| score(b).total_cmp(&score(a)));
+    let labelled = |j: usize| row(j).iter().all(|&p| p <= score(j));
+    let mut kept: Vec<usize> = order
+        .iter()
+        .enumerate()
+        .filter(|&(rank, &j)| rank == 0 || labelled(j))
+        .map(|(_, &j)| j)
+        .collect();
+    kept.truncate(MAX_CANDIDATES);
+    kept.into_iter()
         .map(|j| ScoredMask {
             class,
             mask: region_mask(&regions[j], size),
-            score: scores[j],
+            score: score(j),
         })
         .collect()
 }

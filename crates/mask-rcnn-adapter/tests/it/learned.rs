@@ -1,9 +1,11 @@
 //! The learned masker: it learns a toy segmentation, and a saved checkpoint loads back exactly.
 
 use hacr_mask_rcnn_adapter::regions::RegionHead;
-use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, SegmenterConfig};
+use hacr_mask_rcnn_adapter::segmenter::{
+    cell_labels, input_pixels, proposals, region_mask, SegmenterConfig,
+};
 use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerError, MaskerTrainConfig, SegSample};
-use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
+use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
 
 /// A grey 300x300 frame with a red square of side 120 at (`row`, `col`), and its labels (the
 /// square is an apple, the rest background).
@@ -76,16 +78,19 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         loaded.cell_probabilities(&frame).unwrap(),
         masker.cell_probabilities(&frame).unwrap()
     );
-    // With a region classifier the candidates are the same proposals, scored by it.
+    // With a region classifier the candidates are proposals of the segmenter, scored by it.
     loaded.set_regions(Some(RegionHead::untrained(1).unwrap()));
     assert!(loaded.has_regions() && !masker.has_regions());
     let rescored = loaded.candidates(&frame, apple).unwrap();
-    let masks = |c: &[ScoredMask]| {
-        let mut m: Vec<Vec<u8>> = c.iter().map(|i| i.mask.pixels().to_vec()).collect();
-        m.sort();
-        m
-    };
-    assert_eq!(masks(&rescored), masks(&found));
+    let probs = masker.cell_probabilities(&frame).unwrap();
+    let all: Vec<Vec<u8>> = proposals(&probs)
+        .iter()
+        .map(|r| region_mask(r, FRAME_SIZE).pixels().to_vec())
+        .collect();
+    assert!(!rescored.is_empty());
+    assert!(rescored
+        .iter()
+        .all(|c| all.contains(&c.mask.pixels().to_vec())));
     assert!(rescored.windows(2).all(|w| w[0].score >= w[1].score));
     assert!(rescored.iter().all(|i| (0.0..=1.0).contains(&i.score)));
     // A folder without a checkpoint says so.

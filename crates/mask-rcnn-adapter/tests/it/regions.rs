@@ -1,41 +1,61 @@
 //! The region classifier: its features and labels, what it learns, and its checkpoint.
 
 use hacr_mask_rcnn_adapter::regions::{
-    region_features, region_label, RegionHead, RegionSample, RegionTrainConfig, REGION_FEATURES,
+    region_features, region_label, RegionHead, RegionSample, RegionTrainConfig, PATTERN_FEATURES,
+    REGION_FEATURES,
 };
-use hacr_mask_rcnn_adapter::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
+use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_mask_rcnn_adapter::MaskerError;
-use hacr_types::{ObjectClass, N_OBJECT_CLASSES};
+use hacr_types::{ObjectClass, RgbFrame, FRAME_SIZE, N_OBJECT_CLASSES};
 
 fn index(name: &str) -> usize {
     ObjectClass::from_name(name).unwrap().index()
 }
 
-/// The features of a proposal whose mean probabilities are `mass` (the rest background), over a
-/// 2 x 3 block of cells at the grid's origin, with one colour.
-fn features(mass: &[(&str, f32)], colour: [f32; 3]) -> Vec<f32> {
+/// Per-cell probabilities that are `mass` (the rest background) over `region`.
+fn probabilities(mass: &[(&str, f32)], region: &[usize]) -> Vec<f32> {
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let mut probs = vec![0f32; N_OBJECT_CLASSES * cells];
-    let region: Vec<usize> = (0..2)
-        .flat_map(|r| (0..3).map(move |c| r * OUTPUT_SIZE + c))
-        .collect();
-    for &i in &region {
+    for &i in region {
         probs[i] = 1.0 - mass.iter().map(|m| m.1).sum::<f32>();
         for &(name, p) in mass {
             probs[index(name) * cells + i] = p;
         }
     }
-    let plane = INPUT_SIZE * INPUT_SIZE;
-    let mut pixels = vec![0f32; 3 * plane];
-    for (k, v) in colour.iter().enumerate() {
-        pixels[k * plane..(k + 1) * plane].fill(*v);
+    probs
+}
+
+/// The cells of a block of `rows` x `cols` at the grid's origin.
+fn block(rows: usize, cols: usize) -> Vec<usize> {
+    (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| r * OUTPUT_SIZE + c))
+        .collect()
+}
+
+/// A 300 x 300 frame whose pixel (row, column) has colour `paint(row, column)`.
+fn frame(paint: impl Fn(usize, usize) -> [u8; 3]) -> RgbFrame {
+    RgbFrame {
+        size: FRAME_SIZE,
+        pixels: (0..FRAME_SIZE * FRAME_SIZE)
+            .map(|i| paint(i / FRAME_SIZE, i % FRAME_SIZE))
+            .collect(),
     }
-    region_features(&probs, &pixels, &region)
+}
+
+/// The features of a proposal whose mean probabilities are `mass`, over a 2 x 3 block of cells
+/// at the grid's origin, in one colour.
+fn features(mass: &[(&str, f32)], colour: [u8; 3]) -> Vec<f32> {
+    let region = block(2, 3);
+    region_features(
+        &probabilities(mass, &region),
+        &frame(|_, _| colour),
+        &region,
+    )
 }
 
 #[test]
 fn features_hold_the_mean_probabilities_shape_and_colour_and_labels_the_majority() {
-    let f = features(&[("Tomato", 0.6), ("Apple", 0.3)], [0.8, 0.2, 0.1]);
+    let f = features(&[("Tomato", 0.6), ("Apple", 0.3)], [204, 51, 26]);
     assert_eq!(f.len(), REGION_FEATURES);
     let close = |a: f32, b: f32| (a - b).abs() < 1e-5;
     assert!(close(f[index("Tomato")], 0.6) && close(f[index("Apple")], 0.3));
@@ -47,10 +67,16 @@ fn features_hold_the_mean_probabilities_shape_and_colour_and_labels_the_majority
     assert!(close(g[1], 2.0 / side) && close(g[2], 3.0 / side), "{g:?}");
     assert!(close(g[3], 0.5 / side) && close(g[4], 1.0 / side), "{g:?}");
     assert!(
-        close(g[5], 0.8) && close(g[6], 0.2) && close(g[7], 0.1),
+        close(g[5], 0.8) && close(g[6], 0.2) && close(g[7], 26.0 / 255.0),
         "{g:?}"
     );
-    assert!(g[8..].iter().all(|&s| close(s, 0.0)), "{g:?}");
+    assert!(g[8..11].iter().all(|&s| close(s, 0.0)), "{g:?}");
+    // A flat colour has no pattern: no darkening, no dark share, no crossings.
+    assert_eq!(g[11..].len(), PATTERN_FEATURES);
+    assert!(
+        close(g[11], 1.0) && g[12..].iter().all(|&s| s == 0.0),
+        "{g:?}"
+    );
     // The most frequent label wins; a tie goes to the lower class.
     assert_eq!(region_label(&[0, 5, 5, 7, 7, 7], &[0, 1, 2, 3, 4, 5]), 7);
     assert_eq!(region_label(&[0, 5, 5, 7, 7, 7], &[1, 2, 3, 4]), 5);
@@ -58,11 +84,49 @@ fn features_hold_the_mean_probabilities_shape_and_colour_and_labels_the_majority
 }
 
 #[test]
+fn pattern_features_measure_how_deep_how_dark_and_how_fine_a_pattern_is() {
+    // Vertical stripes four pixels wide, light 200 and dark 140, over a block of 10 x 10 cells
+    // (40 x 40 pixels): each row crosses 9 times in its 39 pairs inside the block.
+    let region = block(10, 10);
+    let stripes = frame(|_, c| if c / 4 % 2 == 0 { [200; 3] } else { [140; 3] });
+    let f = region_features(
+        &probabilities(&[("Apple", 0.8)], &region),
+        &stripes,
+        &region,
+    );
+    let p = &f[REGION_FEATURES - PATTERN_FEATURES..];
+    let close = |a: f32, b: f32| (a - b).abs() < 1e-5;
+    assert!(close(p[0], 0.7), "{p:?}");
+    assert!(close(p[1], 0.5), "{p:?}");
+    assert!(close(p[2], 9.0 / 39.0) && p[3] == 0.0, "{p:?}");
+    assert!(close(p[4], 9.0 / 39.0 * 4.0) && p[5] == 0.0, "{p:?}");
+    // Turned a quarter, the stripes swap the two directions.
+    let turned = frame(|r, _| if r / 4 % 2 == 0 { [200; 3] } else { [140; 3] });
+    let q = region_features(&probabilities(&[("Apple", 0.8)], &region), &turned, &region);
+    let q = &q[REGION_FEATURES - PATTERN_FEATURES..];
+    assert!(
+        q[2] == 0.0 && close(q[3], p[2]) && close(q[5], p[4]),
+        "{q:?}"
+    );
+    // Dots darken a smaller share than stripes.
+    let dots = frame(|r, c| {
+        if r % 8 < 3 && c % 8 < 3 {
+            [140; 3]
+        } else {
+            [200; 3]
+        }
+    });
+    let d = region_features(&probabilities(&[("Apple", 0.8)], &region), &dots, &region);
+    let d = &d[REGION_FEATURES - PATTERN_FEATURES..];
+    assert!(d[1] > 0.0 && d[1] < 0.2, "{d:?}");
+}
+
+#[test]
 fn the_head_learns_what_the_segmenter_confuses_and_reloads_to_the_same_answers() {
     // The segmenter says "tomato, maybe apple" for both; only the colour tells them apart.
     let look_alike = [("Tomato", 0.6), ("Apple", 0.3)];
-    let apple = features(&look_alike, [0.9, 0.2, 0.2]);
-    let tomato = features(&look_alike, [0.3, 0.1, 0.1]);
+    let apple = features(&look_alike, [230, 51, 51]);
+    let tomato = features(&look_alike, [77, 26, 26]);
     let samples: Vec<RegionSample> = (0..64)
         .map(|i| {
             let (features, name) = if i % 2 == 0 {
@@ -108,7 +172,7 @@ fn the_head_learns_what_the_segmenter_confuses_and_reloads_to_the_same_answers()
     assert_eq!(loaded.probabilities(&both, 2).unwrap(), p);
     // A head built for other features is refused, naming the file.
     let config = run.join("config.json");
-    std::fs::write(&config, r#"{"features": 3, "classes": 119}"#).unwrap();
+    std::fs::write(&config, r#"{"features": 3, "hidden": 256, "classes": 119}"#).unwrap();
     let err = RegionHead::load(&run).unwrap_err();
     assert!(matches!(err, MaskerError::Checkpoint(_)));
     assert!(

@@ -33,55 +33,63 @@ fn probabilities(blocks: &[Block]) -> Vec<f32> {
 }
 
 #[test]
-fn every_region_one_class_wins_is_a_candidate_scored_by_the_queried_class() {
+fn a_query_keeps_the_proposals_its_class_wins_and_the_best_scored_one() {
     let probs = probabilities(&[
         // A tomato-looking region with some apple in it, touching a bowl.
-        (10..20, 10..20, vec![("Tomato", 0.6), ("Apple", 0.3)]),
+        (10..20, 10..20, vec![("Tomato", 0.5), ("Apple", 0.45)]),
         (10..20, 20..30, vec![("Bowl", 0.9), ("Apple", 0.05)]),
-        // A clear apple.
-        (50..55, 50..55, vec![("Apple", 0.8)]),
+        // A clear apple and a doubtful one.
+        (50..55, 50..55, vec![("Apple", 0.4), ("Tomato", 0.3)]),
+        (60..62, 60..62, vec![("Apple", 0.36), ("Bowl", 0.3)]),
     ]);
     // Touching regions of different classes stay apart; background is no proposal.
     let regions = proposals(&probs);
-    assert_eq!(regions.len(), 3);
     assert_eq!(
         regions.iter().map(Vec::len).collect::<Vec<_>>(),
-        [100, 100, 25]
+        [100, 100, 25, 4]
     );
+    // The tomato region scores the apple highest, so it stays; the bowl does not.
     let apples = instances_of(&probs, class("Apple"), FRAME_SIZE);
     let scores: Vec<f32> = apples.iter().map(|m| m.score).collect();
-    assert_eq!(scores.len(), 3);
-    for (got, want) in scores.iter().zip([0.8, 0.3, 0.05]) {
+    assert_eq!(scores.len(), 3, "{scores:?}");
+    for (got, want) in scores.iter().zip([0.45, 0.4, 0.36]) {
         assert!((got - want).abs() < 1e-6, "{scores:?}");
     }
     let cell = |r: usize, c: usize| (r * FRAME_SIZE / OUTPUT_SIZE, c * FRAME_SIZE / OUTPUT_SIZE);
-    let (r, c) = cell(52, 52);
-    assert!(apples[0].mask.get(r, c));
-    assert_eq!(apples[0].mask.area(), 25 * 16);
     let (r, c) = cell(15, 15);
     let (_, c_bowl) = cell(15, 25);
-    assert!(apples[1].mask.get(r, c) && !apples[1].mask.get(r, c_bowl));
+    assert!(apples[0].mask.get(r, c) && !apples[0].mask.get(r, c_bowl));
+    assert_eq!(apples[0].mask.area(), 100 * 16);
+    let (r, c) = cell(52, 52);
+    assert!(apples[1].mask.get(r, c));
     assert!(apples.iter().all(|m| m.class == class("Apple")));
-    // The tomato query puts the same region first.
+    // The tomato query keeps the one region tomato wins; the apple it lost to is not its.
     let tomatoes = instances_of(&probs, class("Tomato"), FRAME_SIZE);
-    assert_eq!(tomatoes[0].mask, apples[1].mask);
-    assert!((tomatoes[0].score - 0.6).abs() < 1e-6);
+    assert_eq!(tomatoes.len(), 1);
+    assert_eq!(tomatoes[0].mask, apples[0].mask);
+    // A class no proposal wins keeps only its best-scored proposal (the first of equals).
+    let potatoes = instances_of(&probs, class("Potato"), FRAME_SIZE);
+    assert_eq!(potatoes.len(), 1);
+    assert_eq!(potatoes[0].score, 0.0);
 }
 
 #[test]
 fn a_query_returns_at_most_the_capped_number_of_candidates_best_first() {
-    // A checkerboard of look-alikes makes one proposal per cell, far more than the cap; the
-    // apple's probability grows along the grid, so the best candidates are the last cells.
+    // A checkerboard of apples and tomatoes makes one proposal per cell, far more than the cap;
+    // the apples' probability grows along the grid, so the best candidates are the last cells.
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let mut probs = vec![0f32; N_OBJECT_CLASSES * cells];
-    let (tomato, bowl, apple) = (class("Tomato"), class("Bowl"), class("Apple"));
+    let (tomato, apple) = (class("Tomato"), class("Apple"));
     for i in 0..cells {
-        let p = 0.4 * i as f32 / cells as f32;
         let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
-        let winner = if (r + c) % 2 == 0 { tomato } else { bowl };
-        probs[winner.index() * cells + i] = 0.6;
-        probs[apple.index() * cells + i] = p;
-        probs[i] = 0.4 - p;
+        if (r + c) % 2 == 0 {
+            let p = 0.5 + 0.4 * i as f32 / cells as f32;
+            probs[apple.index() * cells + i] = p;
+            probs[i] = 1.0 - p;
+        } else {
+            probs[tomato.index() * cells + i] = 0.6;
+            probs[i] = 0.4;
+        }
     }
     assert_eq!(proposals(&probs).len(), cells);
     let found = instances_of(&probs, apple, FRAME_SIZE);
