@@ -144,17 +144,19 @@ fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
         )
         .unwrap();
     assert_eq!((all.len(), resumed), (4, 0));
-    let mut again = LearnedMasker::untrained(config, 9).unwrap();
-    let (epochs, resumed) = again
-        .train_into(
+    // Resumes the run copied aside, into `masker`.
+    let resume = |masker: &mut LearnedMasker, train: MaskerTrainConfig, samples: &[SegSample]| {
+        masker.train_into(
             &cut,
-            &samples,
+            samples,
             train,
             true,
             &Default::default(),
             |_, _, _, _| {},
         )
-        .unwrap();
+    };
+    let mut again = LearnedMasker::untrained(config, 9).unwrap();
+    let (epochs, resumed) = resume(&mut again, train, &samples).unwrap();
     assert_eq!(resumed, 2);
     assert_eq!(epochs, all);
     let (frame, _) = toy(120, 60);
@@ -168,18 +170,8 @@ fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
     );
     // Other settings, or other frames, are refused, naming what differs.
     let refused = |train: MaskerTrainConfig, samples: &[SegSample]| {
-        LearnedMasker::untrained(config, 9)
-            .unwrap()
-            .train_into(
-                &cut,
-                samples,
-                train,
-                true,
-                &Default::default(),
-                |_, _, _, _| {},
-            )
-            .unwrap_err()
-            .to_string()
+        let mut fresh = LearnedMasker::untrained(config, 9).unwrap();
+        resume(&mut fresh, train, samples).unwrap_err().to_string()
     };
     let other = MaskerTrainConfig { lr: 1e-3, ..train };
     let err = refused(other, &samples);

@@ -225,9 +225,9 @@ fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
         )
         .unwrap();
     assert_eq!((all.len(), resumed), (3, 0));
-    let mut again = VisualEncoder::untrained(config, 6).unwrap();
-    let (epochs, resumed) = again
-        .pretrain_into(
+    // Resumes the run copied aside on a fresh encoder of `config`.
+    let resume = |config: EncoderConfig, train: PretrainConfig| {
+        VisualEncoder::untrained(config, 6).unwrap().pretrain_into(
             &cut,
             &samples,
             train,
@@ -235,7 +235,8 @@ fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
             &Default::default(),
             |_, _, _, _| {},
         )
-        .unwrap();
+    };
+    let (epochs, resumed) = resume(config, train).unwrap();
     assert_eq!((epochs, resumed), (all, 1));
     assert_eq!(
         std::fs::read(cut.join("model.safetensors")).unwrap(),
@@ -244,18 +245,7 @@ fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
     // The finished run reloads as an encoder; another model or other settings are refused.
     VisualEncoder::load(&cut).unwrap();
     let refused = |config: EncoderConfig, train: PretrainConfig| {
-        VisualEncoder::untrained(config, 6)
-            .unwrap()
-            .pretrain_into(
-                &cut,
-                &samples,
-                train,
-                true,
-                &Default::default(),
-                |_, _, _, _| {},
-            )
-            .unwrap_err()
-            .to_string()
+        resume(config, train).unwrap_err().to_string()
     };
     let wider = EncoderConfig {
         channels: 8,
