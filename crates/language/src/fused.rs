@@ -9,10 +9,10 @@
 //! bias; then, step by step, a second adds `h_{t-1} W_hh^T` and one pass activates the gates and
 //! updates the state ([`crate::act`]). Everything a step produces is written where the backward
 //! pass will read it (step-major buffers), so nothing is copied. The backward pass walks the steps
-//! in reverse with one product per step, `dG [W_hh | W_ih]`, giving the gradient reaching
-//! `h_{t-1}` and `dx_t` together, then forms `dW_hh` and `dW_ih` with one product each over all
+//! in reverse with one product per step, `dG [W_ih | W_hh]`, giving `dx_t` and the gradient
+//! reaching `h_{t-1}` together, then forms `dW_hh` and `dW_ih` with one product each over all
 //! steps from a single packing of `dG^T`, writing straight into the parameter gradient.
-//! The two directions run side by side on rayon. Rows past a sequence's end neither update the
+//! The two directions run side by side on two threads. Rows past a sequence's end neither update the
 //! state nor output anything, so gradients pass through them unchanged.
 
 use std::sync::Mutex;
@@ -21,7 +21,7 @@ use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Storage, Tensor}
 
 use crate::act::{lstm_row, lstm_row_backward};
 use crate::pool::Buf;
-use crate::sgemm::{sgemm_both, sgemm_packed, sgemm_range, PackedA, PackedB, View};
+use crate::sgemm::{sgemm_both, sgemm_range, PackedA, PackedB, View};
 
 /// Sizes of a fused BiLSTM, and the layout of its flat parameter vector:
 /// `[W_ih fwd, W_ih bwd, W_hh fwd, W_hh bwd, b fwd, b bwd]`.
@@ -210,7 +210,7 @@ fn forward_direction(
         );
         // h_0 = 0: the first step needs only the input part.
         let ks = if s == 0 { 0..i_size } else { 0..i_size + h };
-        sgemm_range(&xh, &w_t, ks, g_step, g4, false);
+        sgemm_range(&xh, &w_t, ks, g4, g_step, g4, false);
         let (h_done, h_rest) = hs.split_at_mut((s + 1) * bh);
         let (c_done, c_rest) = cs.split_at_mut((s + 1) * bh);
         let (h_prev, h_next) = (&h_done[s * bh..], &mut h_rest[..bh]);
@@ -259,12 +259,13 @@ fn backward_direction(
     let Shape3 { b, t, dims } = sh;
     let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
     let (bt, hi) = (b * t, h + i_size);
-    // [W_hh | W_ih] (4H x (H + I)): one product per step gives dh_{t-1} and dx_t together.
+    // [W_ih | W_hh] (4H x (I + H)): one product per step gives dx_t and dh_{t-1} together; the
+    // first step (h_0 = 0, no gradient wanted) takes the dx_t columns only.
     let (w_hh, w_ih) = (&params[dims.w_hh(d)], &params[dims.w_ih(d)]);
     let mut w_rows = Buf::scratch(g4 * hi);
     for (j, row) in w_rows.chunks_mut(hi).enumerate() {
-        row[..h].copy_from_slice(&w_hh[j * h..(j + 1) * h]);
-        row[h..].copy_from_slice(&w_ih[j * i_size..(j + 1) * i_size]);
+        row[..i_size].copy_from_slice(&w_ih[j * i_size..(j + 1) * i_size]);
+        row[i_size..].copy_from_slice(&w_hh[j * h..(j + 1) * h]);
     }
     let w_cat = PackedB::new(View::rows(&w_rows, hi), g4, hi);
     drop(w_rows);
@@ -294,14 +295,16 @@ fn backward_direction(
                 dg,
             );
         }
-        sgemm_packed(b, View::rows(dg_step, g4), &w_cat, &mut prod, hi, false);
+        let dg_rows = PackedA::new(View::rows(dg_step, g4), b, g4);
+        let cols = if s == 0 { i_size } else { hi };
+        sgemm_range(&dg_rows, &w_cat, 0..g4, cols, &mut prod, hi, false);
         // Padded rows have dG = 0: their dx_t is zero and dh passes through unchanged.
         for row in 0..b {
             let pos = row * t + time;
             let out_row = &prod[row * hi..(row + 1) * hi];
-            dx[pos * i_size..(pos + 1) * i_size].copy_from_slice(&out_row[h..]);
-            if time < lengths[row] {
-                dh_next[row * h..(row + 1) * h].copy_from_slice(&out_row[..h]);
+            dx[pos * i_size..(pos + 1) * i_size].copy_from_slice(&out_row[..i_size]);
+            if s > 0 && time < lengths[row] {
+                dh_next[row * h..(row + 1) * h].copy_from_slice(&out_row[i_size..]);
             }
         }
     }
@@ -317,7 +320,7 @@ fn backward_direction(
     );
     let h_prev = PackedB::new(View::rows(&saved.h[..bt * h], h), bt, h);
     // The first step's h_prev is zero: its positions (the first B) add nothing to dW_hh.
-    sgemm_range(&dg_t, &h_prev, b..bt, grads.w_hh, h, false);
+    sgemm_range(&dg_t, &h_prev, b..bt, h, grads.w_hh, h, false);
     let x_steps = PackedB::new(View::rows(&saved.x, i_size), bt, i_size);
     sgemm_both(&dg_t, &x_steps, grads.w_ih, i_size, false);
     grads.bias.fill(0.0);

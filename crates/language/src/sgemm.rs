@@ -37,7 +37,7 @@ impl<'a> View<'a> {
 }
 
 const MR: usize = 8;
-const NR: usize = 32;
+const NR: usize = 48;
 const KC: usize = 256;
 
 fn avx512() -> bool {
@@ -311,42 +311,30 @@ impl PackedA {
     }
 }
 
-/// `c (m x n) = [c +] a (m x k) * b`, with `b` packed beforehand.
-pub(crate) fn sgemm_packed(
-    m: usize,
-    a: View<'_>,
-    b: &PackedB,
-    c: &mut [f32],
-    ldc: usize,
-    accumulate: bool,
-) {
-    if m == 0 || b.n == 0 {
-        return;
-    }
-    sgemm_both(&PackedA::new(a, m, b.k), b, c, ldc, accumulate);
-}
-
 /// `c (m x n) = [c +] a * b`, both packed beforehand.
 pub(crate) fn sgemm_both(a: &PackedA, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
-    sgemm_range(a, b, 0..b.k, c, ldc, accumulate);
+    sgemm_range(a, b, 0..b.k, b.n, c, ldc, accumulate);
 }
 
-/// `c (m x n) = [c +] a[.., ks] * b[ks, ..]`: the product over the inner indices `ks` only (the
-/// rest are known to contribute nothing, e.g. a zero initial state).
+/// `c (m x n) = [c +] a[.., ks] * b[ks, ..n]`: the product over the inner indices `ks` and the
+/// first `n` columns of `b` only (the rest of the inner indices are known to contribute nothing,
+/// e.g. a zero initial state; the rest of the columns are not needed).
 pub(crate) fn sgemm_range(
     a: &PackedA,
     b: &PackedB,
     ks: std::ops::Range<usize>,
+    n: usize,
     c: &mut [f32],
     ldc: usize,
     accumulate: bool,
 ) {
-    let (m, n, k) = (a.m, b.n, b.k);
+    let (m, k) = (a.m, b.k);
     assert_eq!(a.k, k, "sgemm: inner dimensions differ");
     assert!(
         ks.start <= ks.end && ks.end <= k,
         "sgemm: inner range out of bounds"
     );
+    assert!(n <= b.n, "sgemm: more columns than b has");
     if m == 0 || n == 0 {
         return;
     }
@@ -369,8 +357,8 @@ pub(crate) fn sgemm_range(
         }
         return;
     }
-    // SAFETY: both operands are row-major copies, (m x k) and (k x n), `ks` lies inside them, and
-    // the assert above bounds `c`.
+    // SAFETY: both operands are row-major copies, (m x k) and (k x b.n), `ks` and the first `n`
+    // columns lie inside them, and the assert above bounds `c`.
     unsafe {
         gemm::gemm(
             m,
@@ -383,9 +371,9 @@ pub(crate) fn sgemm_range(
             a.data.as_ptr().add(ks.start),
             1,
             k as isize,
-            b.data.as_ptr().add(ks.start * n),
+            b.data.as_ptr().add(ks.start * b.n),
             1,
-            n as isize,
+            b.n as isize,
             1.0,
             1.0,
             false,
@@ -450,14 +438,16 @@ mod avx512 {
         }
     }
 
-    /// One 8 x 32 tile over `kc` steps of packed panels; stores `rows` x `cols` of it.
+    /// One tile of 8 rows and `16 * NV` columns over `kc` steps of packed panels; stores `rows` x
+    /// `cols` of it. The last strip of a matrix whose width is not a multiple of 48 uses fewer
+    /// vectors, so its padding costs no multiply-adds beyond the last 16 columns.
     ///
     /// # Safety
-    /// AVX-512F must be available; `pa` must hold `kc * 8` and `pb` `kc * 32` floats, and `c` must
-    /// be valid for `rows` rows of `cols` columns at row stride `ldc`.
+    /// AVX-512F must be available; `pa` must hold `kc * 8` and `pb` `kc * 48` floats, and `c` must
+    /// be valid for `rows` rows of `cols <= 16 * NV` columns at row stride `ldc`.
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile(
+    unsafe fn tile<const NV: usize>(
         kc: usize,
         pa: *const f32,
         pb: *const f32,
@@ -469,40 +459,39 @@ mod avx512 {
     ) {
         // SAFETY: the caller upholds this function's contract.
         unsafe {
-            let mut acc = [[_mm512_setzero_ps(); 2]; MR];
+            let mut acc = [[_mm512_setzero_ps(); NV]; MR];
             let mut a = pa;
             let mut b = pb;
             for _ in 0..kc {
-                let b0 = _mm512_loadu_ps(b);
-                let b1 = _mm512_loadu_ps(b.add(16));
+                let bv: [__m512; NV] = std::array::from_fn(|v| _mm512_loadu_ps(b.add(16 * v)));
                 for (r, acc_r) in acc.iter_mut().enumerate() {
                     let av = _mm512_set1_ps(*a.add(r));
-                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
-                    acc_r[1] = _mm512_fmadd_ps(av, b1, acc_r[1]);
+                    for (acc_v, b_v) in acc_r.iter_mut().zip(&bv) {
+                        *acc_v = _mm512_fmadd_ps(av, *b_v, *acc_v);
+                    }
                 }
                 a = a.wrapping_add(MR);
                 b = b.wrapping_add(NR);
             }
-            let lo: __mmask16 = if cols >= 16 {
-                0xffff
-            } else {
-                ((1u32 << cols) - 1) as u16
-            };
-            let hi_cols = cols.saturating_sub(16);
-            let hi: __mmask16 = if hi_cols >= 16 {
-                0xffff
-            } else {
-                ((1u32 << hi_cols) - 1) as u16
-            };
+            let masks: [__mmask16; NV] = std::array::from_fn(|v| {
+                let left = cols.saturating_sub(16 * v);
+                if left >= 16 {
+                    0xffff
+                } else {
+                    ((1u32 << left) - 1) as u16
+                }
+            });
             for (r, acc_r) in acc.iter().enumerate().take(rows) {
                 let row = c.add(r * ldc);
-                let (mut v0, mut v1) = (acc_r[0], acc_r[1]);
-                if accumulate {
-                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(lo, row));
-                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(hi, row.wrapping_add(16)));
+                for (v, (&value, &mask)) in acc_r.iter().zip(&masks).enumerate() {
+                    let at = row.wrapping_add(16 * v);
+                    let value = if accumulate {
+                        _mm512_add_ps(value, _mm512_maskz_loadu_ps(mask, at))
+                    } else {
+                        value
+                    };
+                    _mm512_mask_storeu_ps(at, mask, value);
                 }
-                _mm512_mask_storeu_ps(row, lo, v0);
-                _mm512_mask_storeu_ps(row.wrapping_add(16), hi, v1);
             }
         }
     }
@@ -530,7 +519,7 @@ mod avx512 {
         while k0 < ks.end {
             let kc = KC.min(ks.end - k0);
             let acc = accumulate || k0 > ks.start;
-            // Strips outer: one strip of B (kc x 32) stays in L1 while every row tile uses it.
+            // Strips outer: one strip of B (kc x 48) stays in L1 while every row tile uses it.
             for strip in 0..strips {
                 let cols = NR.min(n - strip * NR);
                 let pb_strip = pb[(strip * k + k0) * NR..].as_ptr();
@@ -538,8 +527,13 @@ mod avx512 {
                     let rows = MR.min(m - tile_i * MR);
                     let pa_tile = pa[(tile_i * k + k0) * MR..].as_ptr();
                     // SAFETY: the panel slices hold kc steps from k0, and rows x cols lies inside c.
+                    let run = match cols.div_ceil(16) {
+                        1 => tile::<1>,
+                        2 => tile::<2>,
+                        _ => tile::<3>,
+                    };
                     unsafe {
-                        tile(
+                        run(
                             kc,
                             pa_tile,
                             pb_strip,
@@ -628,7 +622,8 @@ mod tests {
             for a_view in a_views {
                 for b_view in b_views {
                     let mut c = vec![0f32; m * n];
-                    sgemm_packed(m, a_view, &PackedB::new(b_view, k, n), &mut c, n, false);
+                    let (pa, pb) = (PackedA::new(a_view, m, k), PackedB::new(b_view, k, n));
+                    sgemm_both(&pa, &pb, &mut c, n, false);
                     assert_close(&c, &want);
                 }
             }
@@ -665,8 +660,16 @@ mod tests {
             // An inner range: the product of the column block and the row block it selects.
             let ks = split..k;
             let a_right_b = naive(m, n, k - split, &a_right, &b[split * n..]);
-            sgemm_range(&pa, &pb, ks, &mut c, n, false);
+            sgemm_range(&pa, &pb, ks.clone(), n, &mut c, n, false);
             assert_close(&c, &a_right_b);
+            // The first columns only: the rest of c is left as it was.
+            let first = n.div_ceil(2);
+            let mut c = vec![7f32; m * n];
+            sgemm_range(&pa, &pb, ks, first, &mut c, n, false);
+            for r in 0..m {
+                assert_close(&c[r * n..r * n + first], &a_right_b[r * n..r * n + first]);
+                assert!(c[r * n + first..(r + 1) * n].iter().all(|&v| v == 7.0));
+            }
         }
     }
 }

@@ -169,6 +169,9 @@ impl Adam {
     }
 }
 
+/// Elements per parallel piece of one variable's update.
+const ADAM_CHUNK: usize = 1 << 16;
+
 /// One Adam update of one variable, in place in the variable's storage.
 struct AdamUpdate<'a> {
     moments: Mutex<(&'a mut [f32], &'a mut [f32])>,
@@ -218,11 +221,19 @@ impl InplaceOp2 for AdamUpdate<'_> {
             );
         }
         let (b1, b2, step_size, eps_hat) = (self.b1, self.b2, self.step_size, self.eps_hat);
-        for k in 0..w.len() {
-            m[k] = b1 * m[k] + (1.0 - b1) * g[k];
-            v[k] = b2 * v[k] + (1.0 - b2) * g[k] * g[k];
-            w[k] -= step_size * m[k] / (v[k].sqrt() + eps_hat);
-        }
+        // Large variables (the fused BiLSTM's flat parameters) are split over the workers; each
+        // element's update is independent, so the result does not depend on the split.
+        w.par_chunks_mut(ADAM_CHUNK)
+            .zip(m.par_chunks_mut(ADAM_CHUNK))
+            .zip(v.par_chunks_mut(ADAM_CHUNK))
+            .zip(g.par_chunks(ADAM_CHUNK))
+            .for_each(|(((w, m), v), g)| {
+                for k in 0..w.len() {
+                    m[k] = b1 * m[k] + (1.0 - b1) * g[k];
+                    v[k] = b2 * v[k] + (1.0 - b2) * g[k] * g[k];
+                    w[k] -= step_size * m[k] / (v[k].sqrt() + eps_hat);
+                }
+            });
         Ok(())
     }
 }
