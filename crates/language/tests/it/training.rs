@@ -201,3 +201,71 @@ fn component_with_other_classes_is_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn a_training_step_moves_every_weight_as_the_composed_kernel_does() {
+    // Whole training steps (forward, backward, Adam) with the fused kernel update every weight
+    // as the composed kernel's autograd does. Rows of different lengths, two steps.
+    use hacr_language::{
+        adam_for, init_classifier, train_step, ClassifierConfig, EncoderConfig, LabeledText,
+    };
+    let batch: Vec<LabeledText> = [vec![2, 5, 7, 3], vec![4, 4], vec![6, 2, 9]]
+        .into_iter()
+        .enumerate()
+        .map(|(i, ids)| LabeledText {
+            ids,
+            label: (i % 3) as u32,
+        })
+        .collect();
+    let batch: Vec<&LabeledText> = batch.iter().collect();
+    let config = |kernel| ClassifierConfig {
+        encoder: EncoderConfig {
+            vocab_size: 10,
+            embedding: 6,
+            hidden: 5,
+            kernel,
+        },
+        head_hidden: vec![4],
+        n_classes: 3,
+    };
+    let weights = |varmap: &candle_nn::VarMap| {
+        let data = varmap.data().lock().unwrap();
+        let mut weights: Vec<(String, Vec<f32>)> = data
+            .iter()
+            .map(|(name, var)| {
+                let values = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+                (name.clone(), values)
+            })
+            .collect();
+        weights.sort_by(|a, b| a.0.cmp(&b.0));
+        weights
+    };
+    let run = |kernel| {
+        let (varmap, model) = init_classifier(&config(kernel), "toy", 3).unwrap();
+        let mut adam = adam_for(&varmap, AdamConfig::default()).unwrap();
+        for _ in 0..2 {
+            train_step(&model, &mut adam, &batch, &candle_core::Device::Cpu).unwrap();
+        }
+        weights(&varmap)
+    };
+    let start = weights(
+        &init_classifier(&config(LstmKernel::Fused), "toy", 3)
+            .unwrap()
+            .0,
+    );
+    let (fused, composed) = (run(LstmKernel::Fused), run(LstmKernel::Composed));
+    assert_eq!(fused.len(), composed.len());
+    assert_eq!(fused.len(), start.len());
+    let max_diff = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    };
+    for (((name, f), (_, c)), (_, before)) in fused.iter().zip(&composed).zip(&start) {
+        let diff = max_diff(f, c);
+        assert!(diff < 1e-5, "{name}: fused and composed differ by {diff}");
+        let moved = max_diff(f, before);
+        assert!(moved > 1e-4, "{name} did not move ({moved})");
+    }
+}
