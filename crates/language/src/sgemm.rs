@@ -1,13 +1,14 @@
 //! Single-precision matrix products for the fused BiLSTM: `C (m x n) [+]= A (m x k) B (k x n)`
 //! with `A` and `B` given by any row and column strides and `C` row-major.
 //!
-//! On x86-64 with AVX-512 both operands are packed into panels (8 rows of `A`, 32 columns of `B`,
-//! contiguous along `k`, zero-padded at the edges) and an 8 x 32 register-blocked kernel does
-//! sixteen fused multiply-adds per step of `k`. Packing avoids the cache-set conflicts that
-//! strided rows of a few kilobytes cause. A `B` that does not change between calls (the LSTM's
-//! weights over the time steps) is packed once with [`PackedB`], and an `A` used by several
-//! products (the gate gradients, for both weight gradients) with [`PackedA`]. Without AVX-512 the
-//! `gemm` crate does the work.
+//! On x86-64 with AVX-512 both operands are packed into panels (8 rows of `A`, 48 columns of `B`,
+//! contiguous along `k`, zero-padded at the edges) and an 8 x 48 register-blocked kernel does
+//! 24 fused multiply-adds per step of `k` for 11 loads (the last strip of a width that is not a
+//! multiple of 48 computes only the 16-column vectors it needs). Packing avoids the cache-set
+//! conflicts that strided rows of a few kilobytes cause. A `B` that does not change between calls
+//! (the LSTM's weights over the time steps) is packed once with [`PackedB`], and an `A` used by
+//! several products (the gate gradients, for both weight gradients) with [`PackedA`]. Without
+//! AVX-512 the `gemm` crate does the work.
 
 use gemm::Parallelism;
 
