@@ -1,7 +1,7 @@
 //! `train-masker` and `eval-masker`: the learned segmenter on replayed expert frames.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -97,6 +97,16 @@ pub struct EvalArgs {
     /// region classifier (an ablation).
     #[arg(long)]
     no_regions: bool,
+    /// Score only trajectories that neither RUN's segmenter (nor the run it was initialised from)
+    /// nor its region classifier trained on, read from their manifests: a held-out set of the
+    /// training split for choosing settings without touching valid_seen. With --limit N, N of
+    /// them spread evenly.
+    #[arg(long, requires = "run")]
+    held_out: bool,
+    /// The choice rule keeps only candidates scoring at least this much (0, the paper's code,
+    /// keeps all; a choice with no candidate left is a miss).
+    #[arg(long, default_value_t = 0.0)]
+    min_score: f32,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -342,25 +352,37 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         Some(m) if m.has_regions() => "region classifier",
         Some(_) => "mean class probability",
     };
-    let available = source.len()?;
-    let count = match (args.limit, available) {
-        (Some(n), Some(all)) => n.min(all),
-        (Some(n), None) => n,
-        (None, Some(all)) => all,
-        (None, None) => 300,
+    let episodes: Vec<usize> = match &args.run {
+        Some(run) if args.held_out => {
+            let with_regions = masker.as_ref().is_some_and(|m| m.has_regions());
+            spread_over(
+                &held_out_trajectories(&source, run, with_regions)?,
+                args.limit.unwrap_or(0),
+            )
+        }
+        _ => {
+            let count = match (args.limit, source.len()?) {
+                (Some(n), Some(all)) => n.min(all),
+                (Some(n), None) => n,
+                (None, Some(all)) => all,
+                (None, None) => 300,
+            };
+            (0..count).collect()
+        }
     };
+    let count = episodes.len();
     let started = Instant::now();
     let progress = bar(count as u64, "scoring masker");
     let results: Vec<(Vec<Scored>, usize)> = {
         use rayon::prelude::*;
-        (0..count)
-            .into_par_iter()
-            .map(|k| {
+        episodes
+            .par_iter()
+            .map(|&k| {
                 let mut scored = Vec::new();
                 let mut unaimed = 0;
                 let mut failed = None;
                 // The rule's memory lasts one invocation of an interaction policy: a subgoal.
-                let mut choice = InstanceChoice::new(0.0);
+                let mut choice = InstanceChoice::new(args.min_score);
                 let mut invocation = None;
                 source.visit_interactions(k, |world, subgoal, aimed| {
                     if invocation != Some(subgoal) {
@@ -399,7 +421,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     }
                     let resolved = |m: &Mask| resolve_mask(world, m, &truth);
                     let chosen = choice.choose(class, &instances);
-                    let alone = InstanceChoice::new(0.0)
+                    let alone = InstanceChoice::new(args.min_score)
                         .choose(class, &instances)
                         .and_then(|m| resolved(&m));
                     let picked = chosen.as_ref().and_then(resolved);
@@ -472,8 +494,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         &rows,
     );
     println!(
-        "{count} {}; proposals scored by {scoring}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        "{count} {}{}; proposals scored by {scoring}, candidates below score {} left out; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        if args.held_out { "held-out " } else { "" },
         source.describe(),
+        args.min_score,
     );
     println!(
         "hit rate: the instance choice rule, remembering its choices within a subgoal, resolves to the target; top score hits: the highest-scored candidate alone does; class hit: the choice resolves to some object of the target's class"
@@ -501,6 +525,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "split": args.split,
                 "source": source.describe(),
                 "scoring": scoring,
+                "held_out": args.held_out,
+                "min_score": args.min_score,
                 "episodes": count,
                 "interactions": total.interactions,
                 "hit_rate": rate(&total),
@@ -517,14 +543,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let dir = args.run.join(COMPONENT);
-    let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
-    let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    // The segmenter's own trajectories, from its manifest, are left out, and those of the run
-    // it was initialised from.
-    let manifest = hacr_nn::checkpoint::read_manifest(&dir, COMPONENT, None)?;
+/// The trajectories of `source` a segmenter's weights were trained on, from the manifest in
+/// `dir` and those of the runs it was initialised from (none for a procedural source), sorted.
+fn segmenter_trajectories(source: &Source, dir: &Path) -> anyhow::Result<Vec<usize>> {
+    let manifest = hacr_nn::checkpoint::read_manifest(dir, COMPONENT, None)?;
     let mut seen: Vec<usize> = Vec::new();
     let mut data = Some(json!(manifest.training_data));
     while let Some(d) = data {
@@ -543,22 +565,92 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     }
     seen.sort_unstable();
     seen.dedup();
+    Ok(seen)
+}
+
+/// The indices below `all` not in the sorted `seen`.
+fn unseen_of(all: usize, seen: &[usize]) -> Vec<usize> {
+    (0..all)
+        .filter(|k| seen.binary_search(k).is_err())
+        .collect()
+}
+
+/// `n` of `pool` spread evenly (all of it for 0).
+fn spread_over(pool: &[usize], n: usize) -> Vec<usize> {
+    let take = if n == 0 {
+        pool.len()
+    } else {
+        n.min(pool.len())
+    };
+    (0..take).map(|j| pool[j * pool.len() / take]).collect()
+}
+
+/// The `n` trajectories (all for 0) of `all` that `train-regions` takes for a segmenter that saw
+/// the sorted `seen`: spread evenly over the others.
+fn region_trajectories(all: usize, seen: &[usize], n: usize) -> Vec<usize> {
+    spread_over(&unseen_of(all, seen), n)
+}
+
+/// The trajectories of `all` that neither a segmenter that saw the sorted `seen` nor (when
+/// `region_episodes` is given) its region classifier trained on.
+fn held_out_pool(all: usize, seen: &[usize], region_episodes: Option<usize>) -> Vec<usize> {
+    let mut used = seen.to_vec();
+    if let Some(n) = region_episodes {
+        used.extend(region_trajectories(all, seen, n));
+        used.sort_unstable();
+    }
+    unseen_of(all, &used)
+}
+
+/// The trajectories `eval-masker --held-out` scores: those of the split that neither the
+/// segmenter in `run` (with its init chain) nor, when it is used, its region classifier saw.
+fn held_out_trajectories(
+    source: &Source,
+    run: &Path,
+    with_regions: bool,
+) -> anyhow::Result<Vec<usize>> {
+    let all = source
+        .len()?
+        .context("--held-out needs ALFRED trajectories (--alfred)")?;
+    let seen = segmenter_trajectories(source, &run.join(COMPONENT))?;
+    let mut region_episodes = None;
+    if with_regions {
+        let dir = run.join(REGION_COMPONENT);
+        let manifest = hacr_nn::checkpoint::read_manifest(&dir, REGION_COMPONENT, None)?;
+        let data = json!(manifest.training_data);
+        if data.get("source") == Some(&json!(source.describe())) {
+            let n = data
+                .get("episodes")
+                .and_then(|n| n.as_u64())
+                .context("region classifier manifest: training_data.episodes is not a count")?;
+            region_episodes = Some(n as usize);
+        }
+    }
+    let pool = held_out_pool(all, &seen, region_episodes);
+    anyhow::ensure!(
+        !pool.is_empty(),
+        "every trajectory of {} was used in training",
+        source.describe()
+    );
+    Ok(pool)
+}
+
+pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let dir = args.run.join(COMPONENT);
+    let masker = LearnedMasker::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    // The segmenter's own trajectories, from its manifest, are left out, and those of the run
+    // it was initialised from.
+    let seen = segmenter_trajectories(&source, &dir)?;
     let chosen: Vec<usize> = match source.len()? {
         Some(all) => {
-            let unseen: Vec<usize> = (0..all)
-                .filter(|k| seen.binary_search(k).is_err())
-                .collect();
             anyhow::ensure!(
-                !unseen.is_empty(),
+                seen.len() < all,
                 "the segmenter saw every trajectory of {}",
                 args.split
             );
-            let take = if args.trajectories == 0 {
-                unseen.len()
-            } else {
-                args.trajectories.min(unseen.len())
-            };
-            (0..take).map(|j| unseen[j * unseen.len() / take]).collect()
+            region_trajectories(all, &seen, args.trajectories)
         }
         None => source.spread(args.trajectories)?,
     };
@@ -650,4 +742,35 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     head.save(&out, training_data, metrics)?;
     eprintln!("trained in {wall:.1} s; wrote {}", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spreading_takes_evenly_from_the_start_and_all_for_zero() {
+        let pool: Vec<usize> = (10..20).collect();
+        assert_eq!(spread_over(&pool, 0), pool);
+        assert_eq!(spread_over(&pool, 50), pool);
+        assert_eq!(spread_over(&pool, 5), vec![10, 12, 14, 16, 18]);
+        assert_eq!(spread_over(&pool, 3), vec![10, 13, 16]);
+    }
+
+    #[test]
+    fn the_held_out_pool_avoids_both_training_sets_and_keeps_the_rest() {
+        let all = 40;
+        let seen: Vec<usize> = (0..all).filter(|k| k % 3 == 0).collect();
+        let regions = region_trajectories(all, &seen, 7);
+        assert_eq!(regions.len(), 7);
+        let pool = held_out_pool(all, &seen, Some(7));
+        for k in 0..all {
+            let used = seen.contains(&k) || regions.contains(&k);
+            assert_eq!(pool.contains(&k), !used, "trajectory {k}");
+        }
+        // Without a region classifier only the segmenter's trajectories are left out.
+        assert_eq!(held_out_pool(all, &seen, None), unseen_of(all, &seen));
+        // A region classifier that took every remaining trajectory leaves nothing held out.
+        assert!(held_out_pool(all, &seen, Some(0)).is_empty());
+    }
 }
