@@ -12,8 +12,8 @@
 //! in reverse with one product per step, `dG [W_ih | W_hh]`, giving `dx_t` and the gradient
 //! reaching `h_{t-1}` together, then forms `dW_hh` and `dW_ih` with one product each over all
 //! steps from a single packing of `dG^T`, writing straight into the parameter gradient.
-//! The two directions run side by side on two threads. Rows past a sequence's end neither update the
-//! state nor output anything, so gradients pass through them unchanged.
+//! The two directions run side by side on two threads. Rows past a sequence's end neither update
+//! the state nor output anything, so gradients pass through them unchanged.
 
 use std::sync::Mutex;
 

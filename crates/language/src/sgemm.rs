@@ -520,19 +520,19 @@ mod avx512 {
         while k0 < ks.end {
             let kc = KC.min(ks.end - k0);
             let acc = accumulate || k0 > ks.start;
-            // Strips outer: one strip of B (kc x 48) stays in L1 while every row tile uses it.
+            // Strips outer: one strip of B (kc x 48) stays in cache while every row tile uses it.
             for strip in 0..strips {
                 let cols = NR.min(n - strip * NR);
                 let pb_strip = pb[(strip * k + k0) * NR..].as_ptr();
                 for tile_i in 0..tiles {
                     let rows = MR.min(m - tile_i * MR);
                     let pa_tile = pa[(tile_i * k + k0) * MR..].as_ptr();
-                    // SAFETY: the panel slices hold kc steps from k0, and rows x cols lies inside c.
                     let run = match cols.div_ceil(16) {
                         1 => tile::<1>,
                         2 => tile::<2>,
                         _ => tile::<3>,
                     };
+                    // SAFETY: the panel slices hold kc steps from k0, and rows x cols lies inside c.
                     unsafe {
                         run(
                             kc,
