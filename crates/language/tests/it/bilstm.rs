@@ -87,7 +87,8 @@ fn fused_matches_composed_at_a_wider_size() {
 
 #[test]
 fn fused_matches_composed_across_several_panels() {
-    // 11 rows, 4H = 160 and H + I = 61 span several 8-row tiles and 32-column strips with edges.
+    // 11 rows, 4H = 160 and H + I = 61 span several 8-row tiles and 48-column strips with edges
+    // (the last strips one vector wide; the wider size above ends on a two-vector strip).
     check_kernels_agree(11, 6, 21, 40, &[6, 5, 6, 1, 0, 3, 6, 2, 4, 6, 5]);
 }
 
