@@ -108,10 +108,7 @@ impl Source {
         Ok(match (n, self.len()?) {
             (0, None) => anyhow::bail!("0 (all) episodes needs --alfred"),
             (n, None) => (0..n).collect(),
-            (n, Some(all)) => {
-                let take = if n == 0 { all } else { n.min(all) };
-                (0..take).map(|k| k * all / take).collect()
-            }
+            (n, Some(all)) => spread_over(&(0..all).collect::<Vec<_>>(), n),
         })
     }
 
@@ -246,4 +243,14 @@ impl Source {
             None => {}
         }
     }
+}
+
+/// `n` of `pool` spread evenly (all of it for 0).
+pub fn spread_over(pool: &[usize], n: usize) -> Vec<usize> {
+    let take = if n == 0 {
+        pool.len()
+    } else {
+        n.min(pool.len())
+    };
+    (0..take).map(|j| pool[j * pool.len() / take]).collect()
 }

@@ -18,7 +18,7 @@ use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
 use crate::common::{bar, pct, print_table, set_threads, training_bar, write_json};
-use crate::episodes::Source;
+use crate::episodes::{spread_over, Source};
 
 /// Arguments of `train-masker`.
 #[derive(Debug, clap::Args)]
@@ -573,16 +573,6 @@ fn unseen_of(all: usize, seen: &[usize]) -> Vec<usize> {
     (0..all)
         .filter(|k| seen.binary_search(k).is_err())
         .collect()
-}
-
-/// `n` of `pool` spread evenly (all of it for 0).
-fn spread_over(pool: &[usize], n: usize) -> Vec<usize> {
-    let take = if n == 0 {
-        pool.len()
-    } else {
-        n.min(pool.len())
-    };
-    (0..take).map(|j| pool[j * pool.len() / take]).collect()
 }
 
 /// The `n` trajectories (all for 0) of `all` that `train-regions` takes for a segmenter that saw
