@@ -1,6 +1,9 @@
 //! Helpers shared by the commands: finding the data, progress bars, thread counts, JSON output.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
 use anyhow::Context;
 use hacr_alfred::{AlfredRoot, LoadOptions, SplitData, SyntheticConfig};
@@ -79,8 +82,92 @@ pub fn load_replicas(data: &Data) -> anyhow::Result<hacr_sim::Replicas> {
     Ok(hacr_sim::Replicas::new(splits))
 }
 
-/// A progress bar on stderr (hidden when stderr is not a terminal).
-pub fn bar(len: u64, message: &str) -> ProgressBar {
+/// A progress bar on a terminal; without one (a log file, CI) a line on stderr each time a
+/// tenth of the work is done, so long runs still show how far they are.
+#[derive(Clone)]
+pub struct Bar {
+    bar: ProgressBar,
+    lines: Option<Arc<Lines>>,
+}
+
+/// What a [`Bar`] without a terminal needs to print its lines.
+struct Lines {
+    position: AtomicU64,
+    length: AtomicU64,
+    message: Mutex<String>,
+    started: Instant,
+}
+
+impl Bar {
+    /// Advances by `n`, printing a line when it passes a tenth of the length (without a
+    /// terminal).
+    pub fn inc(&self, n: u64) {
+        self.bar.inc(n);
+        if let Some(lines) = &self.lines {
+            let before = lines.position.fetch_add(n, Ordering::Relaxed);
+            lines.print_if_passed(before, before + n);
+        }
+    }
+
+    /// Moves to `position` (forward, as a trainer's step count does).
+    pub fn set_position(&self, position: u64) {
+        self.bar.set_position(position);
+        if let Some(lines) = &self.lines {
+            let before = lines.position.swap(position, Ordering::Relaxed);
+            lines.print_if_passed(before, position);
+        }
+    }
+
+    /// Shows `message` beside the bar (and in the lines).
+    pub fn set_message(&self, message: String) {
+        if let Some(lines) = &self.lines {
+            *lines.message.lock().unwrap_or_else(|e| e.into_inner()) = message.clone();
+        }
+        self.bar.set_message(message);
+    }
+
+    /// Starts over at 0 of `length`.
+    pub fn restart(&self, length: u64) {
+        self.bar.reset();
+        self.bar.set_length(length);
+        if let Some(lines) = &self.lines {
+            lines.position.store(0, Ordering::Relaxed);
+            lines.length.store(length, Ordering::Relaxed);
+        }
+    }
+
+    /// Removes the bar (the lines already printed stay).
+    pub fn finish_and_clear(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Lines {
+    fn print_if_passed(&self, before: u64, after: u64) {
+        let length = self.length.load(Ordering::Relaxed);
+        if let Some(percent) = tenth_passed(before, after, length) {
+            let message = self.message.lock().unwrap_or_else(|e| e.into_inner());
+            eprintln!(
+                "{message}: {}/{length} ({percent}%), {:.0} s",
+                after.min(length),
+                self.started.elapsed().as_secs_f64()
+            );
+        }
+    }
+}
+
+/// The percentage (a multiple of 10) reached when a count of `length` moves from `before` to
+/// `after`, if that passes a tenth; `None` for an empty length.
+fn tenth_passed(before: u64, after: u64, length: u64) -> Option<u64> {
+    if length == 0 {
+        return None;
+    }
+    let tenth = |p: u64| (p.min(length) * 10) / length;
+    (tenth(after) > tenth(before)).then(|| tenth(after) * 10)
+}
+
+/// A [`Bar`] over `len` items, labelled `message`.
+pub fn bar(len: u64, message: &str) -> Bar {
     let bar = ProgressBar::new(len);
     bar.set_style(
         ProgressStyle::with_template("{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}")
@@ -88,19 +175,28 @@ pub fn bar(len: u64, message: &str) -> ProgressBar {
             .progress_chars("=> "),
     );
     bar.set_message(message.to_string());
-    bar
+    let lines = (!std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+        Arc::new(Lines {
+            position: AtomicU64::new(0),
+            length: AtomicU64::new(len),
+            message: Mutex::new(message.to_string()),
+            started: Instant::now(),
+        })
+    });
+    Bar { bar, lines }
 }
 
 /// A progress bar over `steps` training steps, and the callback a trainer calls after each
 /// step with (epoch, step, steps in the epoch, loss).
-pub fn training_bar(
-    steps: usize,
-    message: &str,
-) -> (ProgressBar, impl FnMut(usize, usize, usize, f64)) {
+pub fn training_bar(steps: usize, message: &str) -> (Bar, impl FnMut(usize, usize, usize, f64)) {
     let progress = bar(steps as u64, message);
     let advance = progress.clone();
-    (progress, move |epoch, _, _, loss| {
-        advance.set_message(format!("epoch {epoch} loss {loss:.4}"));
+    let message = message.to_string();
+    (progress, move |epoch, step, _, loss| {
+        // Formatting every step would cost more than some steps do.
+        if step.is_multiple_of(20) {
+            advance.set_message(format!("{message}: epoch {epoch} loss {loss:.4}"));
+        }
         advance.inc(1);
     })
 }
@@ -167,5 +263,24 @@ pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
     );
     for row in rows {
         line(row.clone());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn progress_lines_come_once_per_tenth() {
+        let printed: Vec<u64> = (0..250u64)
+            .filter_map(|p| tenth_passed(p, p + 1, 250))
+            .collect();
+        assert_eq!(printed, (1..=10).map(|t| t * 10).collect::<Vec<_>>());
+        // A jump over several tenths prints once, at the tenth reached; going past the end
+        // counts as the end.
+        assert_eq!(tenth_passed(3, 77, 100), Some(70));
+        assert_eq!(tenth_passed(95, 140, 100), Some(100));
+        assert_eq!(tenth_passed(100, 140, 100), None);
+        assert_eq!(tenth_passed(0, 5, 0), None);
     }
 }

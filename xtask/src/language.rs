@@ -218,29 +218,19 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
         train.seed,
     );
     let bar = bar(0, "");
-    // Without a terminal the bar is hidden, so progress goes to stderr as lines.
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let mut current_epoch = 0;
+    let mut current_epoch = None;
     let mut progress = |p: Progress| {
-        if p.epoch != current_epoch {
-            current_epoch = p.epoch;
-            bar.reset();
-            bar.set_length(p.steps as u64);
-            bar.set_message(format!("epoch {}/{}", p.epoch, train.epochs));
+        if current_epoch != Some(p.epoch) {
+            current_epoch = Some(p.epoch);
+            bar.restart(p.steps as u64);
         }
-        bar.set_position(p.step as u64);
-        if !tty && (p.step.is_multiple_of((p.steps / 10).max(1)) || p.step == p.steps) {
-            eprintln!(
-                "epoch {}/{}: step {}/{}, loss {:.4}",
-                p.epoch, train.epochs, p.step, p.steps, p.loss
-            );
-        }
-        if p.step.is_multiple_of(50) {
+        if p.step.is_multiple_of(50) || p.step == p.steps {
             bar.set_message(format!(
                 "epoch {}/{} loss {:.4}",
                 p.epoch, train.epochs, p.loss
             ));
         }
+        bar.set_position(p.step as u64);
     };
     let outcome: TrainOutcome = match component {
         Component::Pcc => {
