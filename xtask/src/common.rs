@@ -83,7 +83,8 @@ pub fn load_replicas(data: &Data) -> anyhow::Result<hacr_sim::Replicas> {
 }
 
 /// A progress bar on a terminal; without one (a log file, CI) a line on stderr each time a
-/// tenth of the work is done, so long runs still show how far they are.
+/// tenth of the work is done (after its first 3 seconds), so long runs still show how far they
+/// are.
 #[derive(Clone)]
 pub struct Bar {
     bar: ProgressBar,
@@ -145,6 +146,10 @@ impl Bar {
 impl Lines {
     fn print_if_passed(&self, before: u64, after: u64) {
         let length = self.length.load(Ordering::Relaxed);
+        // Work done in a few seconds needs no account of its progress.
+        if self.started.elapsed().as_secs_f64() < 3.0 {
+            return;
+        }
         if let Some(percent) = tenth_passed(before, after, length) {
             let message = self.message.lock().unwrap_or_else(|e| e.into_inner());
             eprintln!(

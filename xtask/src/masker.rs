@@ -6,14 +6,17 @@ use std::time::Instant;
 
 use anyhow::Context;
 use hacr_mask_rcnn_adapter::regions::{
-    region_features, region_label, RegionHead, RegionSample, RegionTrainConfig, REGION_COMPONENT,
+    region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
+    REGION_COMPONENT,
 };
-use hacr_mask_rcnn_adapter::segmenter::{cell_labels, input_pixels, proposals};
+use hacr_mask_rcnn_adapter::segmenter::{
+    cell_labels, input_pixels, proposals, region_mask, OUTPUT_SIZE,
+};
 use hacr_mask_rcnn_adapter::{
     epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, OracleMasker, SegSample,
-    COMPONENT,
+    COMPONENT, DEFAULT_THRESHOLD,
 };
-use hacr_sim::{render, render_instances, resolve_mask, World, NO_INSTANCE};
+use hacr_sim::{render, render_instances, resolve_mask, ObjectHandle, World, NO_INSTANCE};
 use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
@@ -103,6 +106,12 @@ pub struct EvalArgs {
     /// them spread evenly.
     #[arg(long, requires = "run")]
     held_out: bool,
+    /// The masker keeps, besides its best-scored candidate, only those scoring at least this
+    /// much, as a detector drops weak detections (region classifier scores; 0 keeps every
+    /// proposal labelled with the class; the default is detectron2's Mask R-CNN test-time
+    /// threshold). Unlike --min-score, it never leaves a query without a candidate.
+    #[arg(long, default_value_t = DEFAULT_THRESHOLD)]
+    threshold: f32,
     /// The choice rule keeps only candidates scoring at least this much (0, the paper's code,
     /// keeps all; a choice with no candidate left is a miss).
     #[arg(long, default_value_t = 0.0)]
@@ -148,6 +157,11 @@ pub struct RegionArgs {
     /// Seeds the weights and the proposal order.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Weight of the choice loss: at each interaction frame, the softmax over the frame's
+    /// proposals of their log-probabilities of the target's class should pick the proposal that
+    /// selects the target (0: the per-proposal class loss alone).
+    #[arg(long, default_value_t = 1.0)]
+    query_weight: f64,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -275,6 +289,58 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Below this mean probability of a class (from the segmenter) a proposal that is not of the
+/// class does not compete for it in a [`RegionQuery`]: the head scores it near 0 anyway.
+const COMPETING_PROBABILITY: f32 = 0.01;
+
+/// The choice an interaction frame asks of its proposals `regions` (output cells), whose
+/// samples are `samples`, the first being sample `first`: the proposal that selects `target` by
+/// ALFRED's IoU rule (the one covering most of it if several do) among the proposals that are of
+/// the target's class or that the segmenter gives some probability of it; `None` when no
+/// proposal selects the target.
+fn query(
+    world: &World,
+    target: ObjectHandle,
+    regions: &[Vec<usize>],
+    samples: &[RegionSample],
+    first: usize,
+) -> Option<RegionQuery> {
+    let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
+    let want = target.index() as u32 + 1;
+    let class = world.object(target).class.index();
+    let step = FRAME_SIZE / OUTPUT_SIZE;
+    // Target pixels in each output cell.
+    let mut covered = vec![0usize; OUTPUT_SIZE * OUTPUT_SIZE];
+    for (i, &id) in truth.instance.iter().enumerate() {
+        if id == want {
+            covered[(i / FRAME_SIZE / step) * OUTPUT_SIZE + i % FRAME_SIZE / step] += 1;
+        }
+    }
+    // Only a proposal that overlaps the target can select it.
+    let (best, _) = regions
+        .iter()
+        .enumerate()
+        .map(|(j, r)| (j, r.iter().map(|&i| covered[i]).sum::<usize>()))
+        .filter(|&(j, overlap)| {
+            overlap > 0
+                && resolve_mask(world, &region_mask(&regions[j], FRAME_SIZE), &truth)
+                    == Some(target)
+        })
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
+    let competing: Vec<usize> = (0..regions.len())
+        .filter(|&j| {
+            j == best
+                || samples[j].label as usize == class
+                || samples[j].features[class] >= COMPETING_PROBABILITY
+        })
+        .collect();
+    Some(RegionQuery {
+        target: competing.iter().position(|&j| j == best)?,
+        proposals: competing.into_iter().map(|j| j + first).collect(),
+        class: class as u32,
+    })
+}
+
 /// Which group a class's figures are reported in.
 fn group(class: ObjectClass) -> &'static str {
     let p = class.props();
@@ -312,6 +378,8 @@ struct Scored {
     iou: f64,
     /// Some candidate of the class, not only the chosen one, resolves to the target.
     recalled: bool,
+    /// Some proposal of the segmenter, whatever its class, resolves to the target.
+    proposed: bool,
 }
 
 #[derive(Default, Clone)]
@@ -323,6 +391,8 @@ struct Tally {
     iou_sum: f64,
     /// Interactions where some candidate of the class, not only the chosen one, hit.
     recalled: usize,
+    /// Interactions where some proposal, whatever its class, hit.
+    proposed: usize,
 }
 
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
@@ -343,6 +413,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     .with_context(|| format!("loading {}", regions_dir.display()))?;
                 masker.set_regions(Some(head));
             }
+            masker.set_threshold(args.threshold);
             Some(masker)
         }
         _ => None,
@@ -396,16 +467,20 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     let class = world.object(target).class;
                     let frame = rgb(world);
                     // Inference needs no mutable state, so the threads share one masker.
-                    let instances = match &masker {
-                        Some(masker) => masker.candidates(&frame, class),
+                    let found = match &masker {
+                        Some(masker) => masker.candidates_and_proposals(&frame, class),
                         None => {
+                            // The oracle's proposals are its instances of the class.
                             let mut oracle = OracleMasker::new(FRAME_SIZE);
                             oracle.observe(world);
-                            oracle.instances(&frame, class)
+                            oracle.instances(&frame, class).map(|instances| {
+                                let masks = instances.iter().map(|i| i.mask.clone()).collect();
+                                (instances, masks)
+                            })
                         }
                     };
-                    let instances = match instances {
-                        Ok(instances) => instances,
+                    let (instances, proposals) = match found {
+                        Ok(found) => found,
                         Err(e) => {
                             failed.get_or_insert(e);
                             return;
@@ -432,6 +507,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         class_hit: picked.is_some_and(|h| world.object(h).class == class),
                         iou: chosen.map_or(0.0, |m| iou(&m, &target_mask)),
                         recalled: instances.iter().any(|m| resolved(&m.mask) == Some(target)),
+                        proposed: proposals.iter().any(|m| resolved(m) == Some(target)),
                     });
                 });
                 progress.inc(1);
@@ -459,6 +535,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 t.class_hits += usize::from(s.class_hit);
                 t.iou_sum += s.iou;
                 t.recalled += usize::from(s.recalled);
+                t.proposed += usize::from(s.proposed);
             }
         }
     }
@@ -467,6 +544,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let alone = |t: &Tally| share(t.hits_alone, t);
     let class_rate = |t: &Tally| share(t.class_hits, t);
     let recall = |t: &Tally| share(t.recalled, t);
+    let proposed = |t: &Tally| share(t.proposed, t);
     let mean_iou = |t: &Tally| t.iou_sum / t.interactions.max(1) as f64;
     let row = |name: &str, t: &Tally| {
         vec![
@@ -477,6 +555,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             pct(class_rate(t)),
             format!("{:.3}", mean_iou(t)),
             pct(recall(t)),
+            pct(proposed(t)),
         ]
     };
     let mut rows: Vec<Vec<String>> = groups.iter().map(|(g, t)| row(g, t)).collect();
@@ -490,17 +569,19 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             "class hit",
             "mean IoU",
             "some candidate hits",
+            "some proposal hits",
         ],
         &rows,
     );
     println!(
-        "{count} {}{}; proposals scored by {scoring}, candidates below score {} left out; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        "{count} {}{}; proposals scored by {scoring}; the masker keeps candidates scoring at least {} (and its best), the rule those scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
         if args.held_out { "held-out " } else { "" },
         source.describe(),
+        args.threshold,
         args.min_score,
     );
     println!(
-        "hit rate: the instance choice rule, remembering its choices within a subgoal, resolves to the target; top score hits: the highest-scored candidate alone does; class hit: the choice resolves to some object of the target's class"
+        "hit rate: the instance choice rule, remembering its choices within a subgoal, resolves to the target; top score hits: the highest-scored candidate alone does; class hit: the choice resolves to some object of the target's class; some candidate / proposal hits: some candidate of the class / some proposal of any class would resolve to the target"
     );
     if let Some(path) = &args.json {
         let per_group: serde_json::Map<String, serde_json::Value> = groups
@@ -515,6 +596,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         "class_hit_rate": class_rate(t),
                         "mean_iou": mean_iou(t),
                         "candidate_recall": recall(t),
+                        "proposal_recall": proposed(t),
                     }),
                 )
             })
@@ -526,6 +608,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "source": source.describe(),
                 "scoring": scoring,
                 "held_out": args.held_out,
+                "threshold": args.threshold,
                 "min_score": args.min_score,
                 "episodes": count,
                 "interactions": total.interactions,
@@ -534,6 +617,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "class_hit_rate": class_rate(&total),
                 "mean_iou": mean_iou(&total),
                 "candidate_recall": recall(&total),
+                "proposal_recall": proposed(&total),
                 "per_group": per_group,
                 "unscored_interactions": unaimed,
                 "wall_s": wall,
@@ -646,24 +730,35 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     };
     let started = Instant::now();
     let progress = bar(chosen.len() as u64, "proposing regions");
-    let per_episode: Vec<Vec<RegionSample>> = {
+    let per_episode: Vec<(Vec<RegionSample>, Vec<RegionQuery>)> = {
         use rayon::prelude::*;
         chosen
             .par_iter()
             .map(|&k| {
-                let mut out = Vec::new();
+                let (mut out, mut queries) = (Vec::new(), Vec::new());
                 let mut failed = None;
-                source.visit_interactions(k, |world, _, _| {
+                source.visit_interactions(k, |world, _, aimed| {
                     let frame = rgb(world);
                     match masker.pixel_probabilities(&input_pixels(&frame)) {
                         Ok(probs) => {
                             let truth = labels(world);
-                            for region in proposals(&probs) {
+                            let regions = proposals(&probs);
+                            let first = out.len();
+                            for region in &regions {
                                 out.push(RegionSample {
-                                    features: region_features(&probs, &frame, &region),
-                                    label: region_label(&truth, &region),
+                                    features: region_features(&probs, &frame, region),
+                                    label: region_label(&truth, region),
                                     cells: region.len(),
                                 });
+                            }
+                            if let Some(target) = aimed {
+                                queries.extend(query(
+                                    world,
+                                    target,
+                                    &regions,
+                                    &out[first..],
+                                    first,
+                                ));
                             }
                         }
                         Err(e) => failed = Some(e),
@@ -673,19 +768,29 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                 match failed {
                     Some(e) => Err(anyhow::Error::new(e)
                         .context(format!("segmenting frames of {}", source.key(k)))),
-                    None => Ok(out),
+                    None => Ok((out, queries)),
                 }
             })
             .collect::<anyhow::Result<_>>()?
     };
-    let samples: Vec<RegionSample> = per_episode.into_iter().flatten().collect();
+    let (mut samples, mut queries) = (Vec::new(), Vec::new());
+    for (episode_samples, episode_queries) in per_episode {
+        let offset = samples.len();
+        queries.extend(episode_queries.into_iter().map(|q| RegionQuery {
+            proposals: q.proposals.iter().map(|j| j + offset).collect(),
+            ..q
+        }));
+        samples.extend(episode_samples);
+    }
     progress.finish_and_clear();
     anyhow::ensure!(!samples.is_empty(), "no region proposals to train on");
     let background = samples.iter().filter(|s| s.label == 0).count();
     eprintln!(
-        "{} proposals ({} of no object) from {} {} in {:.1} s",
+        "{} proposals ({} of no object) and {} interactions whose target some proposal selects ({:.1} competing proposals each), from {} {} in {:.1} s",
         samples.len(),
         background,
+        queries.len(),
+        queries.iter().map(|q| q.proposals.len()).sum::<usize>() as f64 / queries.len().max(1) as f64,
         chosen.len(),
         source.describe(),
         started.elapsed().as_secs_f64()
@@ -695,12 +800,14 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
         batch: args.batch,
         lr: args.lr,
         seed: args.seed,
+        query_weight: args.query_weight,
     };
-    let mut head = RegionHead::untrained(args.seed)?;
+    let mut head =
+        RegionHead::untrained(args.seed, config.query_weight > 0.0 && !queries.is_empty())?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "training region classifier");
     let started = Instant::now();
-    let epochs = head.train(&samples, config, advance)?;
+    let epochs = head.train(&samples, &queries, config, advance)?;
     progress.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let rows: Vec<Vec<String>> = epochs
@@ -710,15 +817,27 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                 e.epoch.to_string(),
                 format!("{:.4}", e.loss),
                 pct(e.accuracy),
+                format!("{:.4}", e.query_loss),
+                pct(e.query_accuracy),
             ]
         })
         .collect();
-    print_table(&["epoch", "loss", "proposals right"], &rows);
+    print_table(
+        &[
+            "epoch",
+            "loss",
+            "proposals right",
+            "choice loss",
+            "targets ranked first",
+        ],
+        &rows,
+    );
     let last = epochs.last().context("no epochs (--epochs 0)")?;
     let training_data = BTreeMap::from([
         ("source".to_string(), json!(source.describe())),
         ("episodes".to_string(), json!(chosen.len())),
         ("proposals".to_string(), json!(samples.len())),
+        ("queries".to_string(), json!(queries.len())),
         ("segmenter_episodes_left_out".to_string(), json!(seen.len())),
         ("train".to_string(), json!(config)),
         ("threads".to_string(), json!(threads)),
@@ -726,6 +845,8 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     let metrics = BTreeMap::from([
         ("loss".to_string(), last.loss),
         ("accuracy".to_string(), last.accuracy),
+        ("query_loss".to_string(), last.query_loss),
+        ("query_accuracy".to_string(), last.query_accuracy),
         ("train_wall_s".to_string(), wall),
     ]);
     let out = args.run.join(REGION_COMPONENT);

@@ -11,17 +11,24 @@ use hacr_nn::checkpoint::{
     self, load_weights, read_json, read_manifest, save_checkpoint, TrainState,
 };
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
-use hacr_types::{Manifest, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
+use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
 
 use crate::regions::{region_features, RegionHead, REGION_FEATURES};
 use crate::segmenter::{
     balanced_weights, input_batch, input_pixels, instances_of, loss, predictions, probabilities,
-    proposals, ranked_candidates, Segmenter, SegmenterConfig,
+    proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig,
 };
 use crate::MaskerError;
 
 /// The checkpoint component name, and the prefix of its tensor names.
 pub const COMPONENT: &str = "masker";
+
+/// The score under which the masker drops a candidate that is not its best: the test-time
+/// detection threshold of detectron2's Mask R-CNN configurations
+/// (`MODEL.ROI_HEADS.SCORE_THRESH_TEST`, 0.05). With a region classifier that has an aim, the
+/// candidates other than the aimed-at instance score far below it, so the choice rule's
+/// nearest-centroid step is left the instances the masker believes in.
+pub const DEFAULT_THRESHOLD: f32 = 0.05;
 
 /// One training frame: its input pixels and its per-cell class labels.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,6 +89,7 @@ pub struct LearnedMasker {
     config: SegmenterConfig,
     varmap: VarMap,
     regions: Option<RegionHead>,
+    threshold: f32,
 }
 
 impl std::fmt::Debug for LearnedMasker {
@@ -89,6 +97,7 @@ impl std::fmt::Debug for LearnedMasker {
         f.debug_struct("LearnedMasker")
             .field("config", &self.config)
             .field("regions", &self.regions.is_some())
+            .field("threshold", &self.threshold)
             .finish_non_exhaustive()
     }
 }
@@ -104,6 +113,7 @@ impl LearnedMasker {
             config,
             varmap,
             regions: None,
+            threshold: DEFAULT_THRESHOLD,
         })
     }
 
@@ -283,12 +293,20 @@ impl LearnedMasker {
             config,
             varmap,
             regions: None,
+            threshold: DEFAULT_THRESHOLD,
         })
     }
 
     /// Scores proposals with `head` from now on (`None`: by the mean class probability).
     pub fn set_regions(&mut self, head: Option<RegionHead>) {
         self.regions = head;
+    }
+
+    /// Leaves out candidates scoring under `threshold` from now on, but for the best-scored one
+    /// ([`DEFAULT_THRESHOLD`] until set; 0 keeps every labelled proposal). Applies to
+    /// region-classifier scores; the mean-probability scoring keeps every labelled proposal.
+    pub fn set_threshold(&mut self, threshold: f32) {
+        self.threshold = threshold;
     }
 
     /// Whether a region classifier scores the proposals.
@@ -306,20 +324,42 @@ impl LearnedMasker {
         frame: &RgbFrame,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
+        Ok(self.candidates_and_proposals(frame, class)?.0)
+    }
+
+    /// [`LearnedMasker::candidates`], and every region proposal of the frame whatever its
+    /// class, as full-resolution masks (for measuring how often the segmenter outlines a target
+    /// that the scoring then misses).
+    pub fn candidates_and_proposals(
+        &self,
+        frame: &RgbFrame,
+        class: ObjectClass,
+    ) -> Result<(Vec<ScoredMask>, Vec<Mask>), MaskerError> {
         check_size(frame)?;
         let pixels = input_pixels(frame);
         let probs = self.pixel_probabilities(&pixels)?;
-        let Some(head) = &self.regions else {
-            return Ok(instances_of(&probs, class, frame.size));
-        };
         let regions = proposals(&probs);
+        let masks = regions.iter().map(|r| region_mask(r, frame.size)).collect();
+        let Some(head) = &self.regions else {
+            return Ok((instances_of(&probs, class, frame.size), masks));
+        };
         let features: Vec<f32> = regions
             .iter()
             .flat_map(|r| region_features(&probs, frame, r))
             .collect();
         debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
-        let class_probs = head.probabilities(&features, regions.len())?;
-        Ok(ranked_candidates(&regions, &class_probs, class, frame.size))
+        let (class_probs, aim) = head.predict(&features, regions.len())?;
+        Ok((
+            ranked_candidates(
+                &regions,
+                &class_probs,
+                aim.as_deref(),
+                self.threshold,
+                class,
+                frame.size,
+            ),
+            masks,
+        ))
     }
 
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).

@@ -47,6 +47,7 @@ mod select;
 pub use external::{ExternalMasker, MaskerError};
 pub use learned::{
     epoch_metrics, LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, COMPONENT,
+    DEFAULT_THRESHOLD,
 };
 pub use oracle::OracleMasker;
 pub use protocol::{Reply, ReplyInstance, Request};

@@ -2,10 +2,16 @@
 //!
 //! The segmenter outlines objects more reliably than it names them (on valid_seen some
 //! proposal hits the target in ~96% of interactions while the best-scored one hits in ~75%), and
-//! its mistakes follow patterns: look-alike classes, rare small classes under-predicted. A softmax
-//! regression per proposal, over the region's mean class probabilities, its size, place and
-//! shape, and its colour statistics, learns those patterns. It is fitted on frames of trajectories the segmenter was not
-//! trained on, so it sees the segmenter's errors as they are on new frames.
+//! its mistakes follow patterns: look-alike classes, rare small classes under-predicted. A
+//! classifier per proposal (one hidden layer), over the region's mean class probabilities, its
+//! size, place and shape, and its colour and texture statistics, learns those patterns. It is
+//! fitted on frames of trajectories the segmenter was not trained on, so it sees the
+//! segmenter's errors as they are on new frames.
+//!
+//! Beside the class it can score an aim: how likely the proposal is the instance an interaction
+//! in this view is aimed at, learnt from the interaction frames ([`RegionQuery`]). Where several
+//! instances of the queried class are in view, the class cannot choose among them; where they
+//! stand in the view and how large they look can.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -197,6 +203,10 @@ pub struct RegionTrainConfig {
     pub lr: f64,
     /// Seeds the weights and the sample order.
     pub seed: u64,
+    /// Weight of the choice loss of the [`RegionQuery`]s beside the per-proposal class loss (0
+    /// leaves it out; heads fitted before it existed were fitted without).
+    #[serde(default)]
+    pub query_weight: f64,
 }
 
 impl Default for RegionTrainConfig {
@@ -206,8 +216,29 @@ impl Default for RegionTrainConfig {
             batch: 256,
             lr: 1e-2,
             seed: 1,
+            query_weight: 1.0,
         }
     }
+}
+
+/// One interaction frame as the choice rule meets it: the proposals of the frame that compete
+/// for the class an interaction asks for, and which of them selects its target.
+///
+/// A proposal's score for a class is its probability of the class times its aim, the
+/// probability that it is the instance an interaction in this view is aimed at. The choice loss
+/// is the cross-entropy, over the competitors, of a softmax of their log scores: it rewards
+/// ranking the target first, which is what the rule's highest-score choice needs when several
+/// instances of the class are in view, and what the class loss cannot ask for (they are all of
+/// the class). Only the aim learns from it: the class probabilities stay what the class loss
+/// makes them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RegionQuery {
+    /// Sample indices of the competing proposals.
+    pub proposals: Vec<usize>,
+    /// The queried class index.
+    pub class: u32,
+    /// Which of `proposals` selects the target.
+    pub target: usize,
 }
 
 /// One epoch of the region classifier.
@@ -215,10 +246,14 @@ impl Default for RegionTrainConfig {
 pub struct RegionEpoch {
     /// Epoch index from 0.
     pub epoch: usize,
-    /// Mean cross-entropy.
+    /// Mean cross-entropy of the class output (the choice loss apart).
     pub loss: f64,
     /// Share of proposals whose arg-max class is their label.
     pub accuracy: f64,
+    /// Mean choice loss over the queries (0 without any).
+    pub query_loss: f64,
+    /// Share of queries whose target scored highest among its frame's proposals.
+    pub query_accuracy: f64,
 }
 
 /// Width of the region classifier's hidden layer.
@@ -231,6 +266,7 @@ pub const REGION_HIDDEN: usize = 256;
 pub struct RegionHead {
     hidden: Linear,
     out: Linear,
+    aim: Option<Linear>,
     varmap: VarMap,
 }
 
@@ -240,54 +276,70 @@ impl std::fmt::Debug for RegionHead {
     }
 }
 
-/// The head has no options; its config file records the feature count it was built for.
+/// The head's shape, recorded in its config file: the feature count it was built for, and
+/// whether it has an aim output (heads saved before the aim existed have none).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 struct RegionHeadConfig {
     features: usize,
     hidden: usize,
     classes: usize,
+    #[serde(default)]
+    aim: bool,
 }
 
 impl RegionHeadConfig {
-    /// The shape this build's head has.
+    /// The shape this build's fresh heads have.
     const BUILT: RegionHeadConfig = RegionHeadConfig {
         features: REGION_FEATURES,
         hidden: REGION_HIDDEN,
         classes: N_OBJECT_CLASSES,
+        aim: true,
     };
 }
 
 impl RegionHead {
-    /// A fresh head whose weights are seeded by `seed`.
-    pub fn untrained(seed: u64) -> Result<RegionHead, MaskerError> {
+    /// A fresh head whose weights are seeded by `seed`, with an aim output when `aim` (it is
+    /// trained by the choice loss alone, so such a head needs queries to train on).
+    pub fn untrained(seed: u64, aim: bool) -> Result<RegionHead, MaskerError> {
         let varmap = VarMap::new();
         let vb = seeded_var_builder(&varmap, seed, &Device::Cpu);
-        Self::build(varmap, vb)
+        Self::build(varmap, vb, aim)
     }
 
-    fn build(varmap: VarMap, vb: VarBuilder) -> Result<RegionHead, MaskerError> {
+    fn build(varmap: VarMap, vb: VarBuilder, aim: bool) -> Result<RegionHead, MaskerError> {
         let vb = vb.pp(REGION_COMPONENT);
         let hidden =
             candle_nn::linear(REGION_FEATURES, REGION_HIDDEN, vb.pp("hidden")).map_err(tensor)?;
         let out =
             candle_nn::linear(REGION_HIDDEN, N_OBJECT_CLASSES, vb.pp("out")).map_err(tensor)?;
+        let aim = aim
+            .then(|| candle_nn::linear(REGION_HIDDEN, 1, vb.pp("aim")))
+            .transpose()
+            .map_err(tensor)?;
         Ok(RegionHead {
             hidden,
             out,
+            aim,
             varmap,
         })
     }
 
-    /// Class logits of a batch of features (N, [`REGION_FEATURES`]).
-    fn logits(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        self.out.forward(&self.hidden.forward(x)?.relu()?)
+    /// Class logits (N, classes) and aim logits (N, 1) of a batch of features
+    /// (N, [`REGION_FEATURES`]).
+    fn forward(&self, x: &Tensor) -> candle_core::Result<(Tensor, Option<Tensor>)> {
+        let h = self.hidden.forward(x)?.relu()?;
+        let aim = self.aim.as_ref().map(|a| a.forward(&h)).transpose()?;
+        Ok((self.out.forward(&h)?, aim))
     }
 
-    /// Fits the head to `samples`, calling `progress(epoch, step, steps, loss)` after every
-    /// step; the last epoch runs at a tenth of the learning rate.
+    /// Fits the head to `samples` and, with a `query_weight` above 0, to the choices `queries`
+    /// ask of them (spread over the steps, each step taking its share), calling
+    /// `progress(epoch, step, steps, loss)` after every step; the last epoch runs at a tenth of
+    /// the learning rate.
     pub fn train(
         &mut self,
         samples: &[RegionSample],
+        queries: &[RegionQuery],
         train: RegionTrainConfig,
         mut progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<RegionEpoch>, MaskerError> {
@@ -301,6 +353,29 @@ impl RegionHead {
                 s.features.len()
             )));
         }
+        if let Some((i, q)) = queries.iter().enumerate().find(|(_, q)| {
+            q.target >= q.proposals.len()
+                || q.proposals.iter().any(|&j| j >= samples.len())
+                || q.class as usize >= N_OBJECT_CLASSES
+        }) {
+            return Err(MaskerError::Training(format!(
+                "component {REGION_COMPONENT}: query {i} (target {} of {} proposals, class {}) is out of range of {} samples",
+                q.target,
+                q.proposals.len(),
+                q.class,
+                samples.len()
+            )));
+        }
+        let choosing = train.query_weight > 0.0 && !queries.is_empty();
+        if choosing != self.aim.is_some() {
+            return Err(MaskerError::Training(format!(
+                "component {REGION_COMPONENT}: a head {} an aim output, trained with {} queries at weight {}: the aim is trained by the queries alone",
+                if self.aim.is_some() { "with" } else { "without" },
+                queries.len(),
+                train.query_weight
+            )));
+        }
+        let queries: &[RegionQuery] = if choosing { queries } else { &[] };
         let mut adam = adam_for(
             &self.varmap,
             AdamConfig {
@@ -314,10 +389,23 @@ impl RegionHead {
         let mut epochs = Vec::new();
         let mut schedule =
             EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 23);
+        let mut query_schedule =
+            EpochSchedule::new(queries.len(), train.epochs, train.lr, train.seed, 29);
+        let per_step = queries.len().div_ceil(steps.max(1));
         while let Some((epoch, lr, order)) = schedule.next_epoch() {
+            let query_order = query_schedule
+                .next_epoch()
+                .map_or(&[][..], |(_, _, order)| order);
             adam.config.lr = lr;
             let (mut total, mut right) = (0.0, 0usize);
+            let (mut query_total, mut query_right) = (0.0, 0usize);
             for (step, chunk) in order.chunks(batch).enumerate() {
+                let asked: Vec<&RegionQuery> = query_order
+                    .iter()
+                    .skip(step * per_step)
+                    .take(per_step)
+                    .map(|&i| &queries[i])
+                    .collect();
                 let x: Vec<f32> = chunk
                     .iter()
                     .flat_map(|&i| samples[i].features.iter().copied())
@@ -329,8 +417,18 @@ impl RegionHead {
                     .collect();
                 let x = Tensor::from_vec(x, (chunk.len(), REGION_FEATURES), &Device::Cpu)
                     .map_err(tensor)?;
-                let logits = self.logits(&x).map_err(tensor)?;
-                let l = weighted_cross_entropy(&logits, &y, &w).map_err(tensor)?;
+                let logits = self.forward(&x).map_err(tensor)?.0;
+                let mut l = weighted_cross_entropy(&logits, &y, &w).map_err(tensor)?;
+                let class_loss = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
+                if !asked.is_empty() {
+                    let (choice, ranked_first) =
+                        self.choice_loss(samples, &asked).map_err(tensor)?;
+                    query_total +=
+                        f64::from(choice.to_scalar::<f32>().map_err(tensor)?) * asked.len() as f64;
+                    query_right += ranked_first;
+                    l = (l + choice.affine(train.query_weight, 0.0).map_err(tensor)?)
+                        .map_err(tensor)?;
+                }
                 let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
                 if !value.is_finite() {
                     return Err(MaskerError::Training(format!(
@@ -347,33 +445,98 @@ impl RegionHead {
                     .zip(chunk)
                     .filter(|(p, &i)| **p == samples[i].label)
                     .count();
-                total += value * chunk.len() as f64;
+                total += class_loss * chunk.len() as f64;
                 progress(epoch, step, steps, value);
             }
             let n = samples.len().max(1) as f64;
+            let asked = query_order.len().max(1) as f64;
             epochs.push(RegionEpoch {
                 epoch,
                 loss: total / n,
                 accuracy: right as f64 / n,
+                query_loss: query_total / asked,
+                query_accuracy: query_right as f64 / asked,
             });
         }
         Ok(epochs)
     }
 
+    /// The mean choice loss of `queries` and how many of them score their target strictly
+    /// highest.
+    fn choice_loss(
+        &self,
+        samples: &[RegionSample],
+        queries: &[&RegionQuery],
+    ) -> candle_core::Result<(Tensor, usize)> {
+        let rows: usize = queries.iter().map(|q| q.proposals.len()).sum();
+        let x: Vec<f32> = queries
+            .iter()
+            .flat_map(|q| &q.proposals)
+            .flat_map(|&j| samples[j].features.iter().copied())
+            .collect();
+        let x = Tensor::from_vec(x, (rows, REGION_FEATURES), &Device::Cpu)?;
+        let (logits, aim) = self.forward(&x)?;
+        let aim = aim.ok_or_else(|| candle_core::Error::Msg("the head has no aim".into()))?;
+        let log_probs = candle_nn::ops::log_softmax(&logits.detach(), D::Minus1)?;
+        let log_aim = log_sigmoid(&aim.squeeze(1)?)?;
+        let (mut losses, mut first, mut offset) = (Vec::new(), 0usize, 0usize);
+        for q in queries {
+            let n = q.proposals.len();
+            let scores = (log_probs
+                .narrow(0, offset, n)?
+                .narrow(1, q.class as usize, 1)?
+                .squeeze(1)?
+                + log_aim.narrow(0, offset, n)?)?;
+            let ranked = candle_nn::ops::log_softmax(&scores, 0)?;
+            losses.push(ranked.narrow(0, q.target, 1)?.neg()?);
+            let values: Vec<f32> = scores.to_vec1()?;
+            let best = values[q.target];
+            first += usize::from(
+                values
+                    .iter()
+                    .enumerate()
+                    .all(|(j, &v)| j == q.target || v < best),
+            );
+            offset += n;
+        }
+        let loss = Tensor::cat(&losses, 0)?.mean_all()?;
+        Ok((loss, first))
+    }
+
     /// Class probabilities (one row of `N_OBJECT_CLASSES` per proposal) of the features of
     /// `regions` proposals, flattened row by row.
     pub fn probabilities(&self, features: &[f32], regions: usize) -> Result<Vec<f32>, MaskerError> {
+        Ok(self.predict(features, regions)?.0)
+    }
+
+    /// [`RegionHead::probabilities`], and each proposal's aim (`None` for a head fitted without
+    /// one).
+    pub fn predict(
+        &self,
+        features: &[f32],
+        regions: usize,
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), MaskerError> {
         if regions == 0 {
-            return Ok(Vec::new());
+            return Ok((Vec::new(), self.aim.as_ref().map(|_| Vec::new())));
         }
         let x = Tensor::from_slice(features, (regions, REGION_FEATURES), &Device::Cpu)
             .map_err(tensor)?;
-        let logits = self.logits(&x).map_err(tensor)?;
-        candle_nn::ops::softmax(&logits, D::Minus1)
+        let (logits, aim) = self.forward(&x).map_err(tensor)?;
+        let probs = candle_nn::ops::softmax(&logits, D::Minus1)
             .and_then(|p| p.to_dtype(DType::F32))
             .and_then(|p| p.flatten_all())
             .and_then(|p| p.to_vec1())
-            .map_err(tensor)
+            .map_err(tensor)?;
+        let aim = aim
+            .map(|a| candle_nn::ops::sigmoid(&a).and_then(|a| a.flatten_all()?.to_vec1()))
+            .transpose()
+            .map_err(tensor)?;
+        Ok((probs, aim))
+    }
+
+    /// Whether the head scores how likely each proposal is to be aimed at.
+    pub fn has_aim(&self) -> bool {
+        self.aim.is_some()
     }
 
     /// Writes `<dir>/{model.safetensors, config.json, manifest.json}` (the manifest last).
@@ -384,7 +547,11 @@ impl RegionHead {
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), MaskerError> {
         let manifest = Manifest::new(REGION_COMPONENT, String::new(), training_data, metrics);
-        save_checkpoint(dir, &self.varmap, &RegionHeadConfig::BUILT, &manifest).map_err(checkpoint)
+        let config = RegionHeadConfig {
+            aim: self.aim.is_some(),
+            ..RegionHeadConfig::BUILT
+        };
+        save_checkpoint(dir, &self.varmap, &config, &manifest).map_err(checkpoint)
     }
 
     /// Loads a head written by [`RegionHead::save`], checking its manifest, its feature and
@@ -393,7 +560,10 @@ impl RegionHead {
         read_manifest(dir, REGION_COMPONENT, None).map_err(checkpoint)?;
         let path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
         let config: RegionHeadConfig = read_json(&path).map_err(checkpoint)?;
-        let expected = RegionHeadConfig::BUILT;
+        let expected = RegionHeadConfig {
+            aim: config.aim,
+            ..RegionHeadConfig::BUILT
+        };
         if config != expected {
             return Err(MaskerError::Checkpoint(format!(
                 "{}: built for {} features, {} hidden units and {} classes, this build has {}, {} and {}",
@@ -408,7 +578,7 @@ impl RegionHead {
         }
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        let head = Self::build(varmap, vb)?;
+        let head = Self::build(varmap, vb, config.aim)?;
         load_weights(dir, &head.varmap).map_err(checkpoint)?;
         Ok(head)
     }
@@ -431,6 +601,12 @@ fn weighted_cross_entropy(
     (picked * w)?
         .sum_all()?
         .affine(-1.0 / f64::from(total.max(1e-12)), 0.0)
+}
+
+/// log(sigmoid(a)), without overflow for large |a|: min(a, 0) - ln(1 + exp(-|a|)).
+fn log_sigmoid(a: &Tensor) -> candle_core::Result<Tensor> {
+    let tail = (a.abs()?.neg()?.exp()? + 1.0)?.log()?;
+    a.minimum(0f32)? - tail
 }
 
 fn tensor(e: candle_core::Error) -> MaskerError {

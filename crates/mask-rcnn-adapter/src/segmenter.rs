@@ -216,7 +216,7 @@ pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<Score
         .iter()
         .flat_map(|r| region_means(probs, r))
         .collect();
-    ranked_candidates(&regions, &means, class, size)
+    ranked_candidates(&regions, &means, None, 0.0, class, size)
 }
 
 /// The most candidates a query returns. Torchvision's Mask R-CNN keeps at most 100 detections
@@ -227,8 +227,10 @@ pub const MAX_CANDIDATES: usize = 100;
 /// Candidates of `class` from proposals and their class probabilities (one row of
 /// `N_OBJECT_CLASSES` per proposal): the proposals whose most probable class is `class`, as a
 /// detector labels its detections, and the one that scores `class` highest whatever its label;
-/// scored by their probability of `class`, highest first (ties in proposal order), at most
-/// [`MAX_CANDIDATES`], each with its mask over `size` x `size` pixels.
+/// scored by their probability of `class` (times their `aim`, one per proposal, when given),
+/// highest first (ties in proposal order), at most [`MAX_CANDIDATES`], each with its mask over
+/// `size` x `size` pixels. Labelled proposals scoring under `threshold` are left out, as a
+/// detector drops its weak detections; the best-scored proposal always stays.
 ///
 /// Keeping only labelled proposals besides the best matters to the instance choice rule's
 /// nearest-centroid step, which ignores scores: among every proposal it would take any
@@ -236,20 +238,22 @@ pub const MAX_CANDIDATES: usize = 100;
 pub fn ranked_candidates(
     regions: &[Vec<usize>],
     class_probs: &[f32],
+    aim: Option<&[f32]>,
+    threshold: f32,
     class: ObjectClass,
     size: usize,
 ) -> Vec<ScoredMask> {
     let k = class.index();
     let rows = regions.len().min(class_probs.len() / N_OBJECT_CLASSES);
     let row = |j: usize| &class_probs[j * N_OBJECT_CLASSES..(j + 1) * N_OBJECT_CLASSES];
-    let score = |j: usize| row(j)[k];
+    let score = |j: usize| row(j)[k] * aim.map_or(1.0, |a| a[j]);
     let mut order: Vec<usize> = (0..rows).collect();
     order.sort_by(|&a, &b| score(b).total_cmp(&score(a)));
-    let labelled = |j: usize| row(j).iter().all(|&p| p <= score(j));
+    let labelled = |j: usize| row(j).iter().all(|&p| p <= row(j)[k]);
     let mut kept: Vec<usize> = order
         .iter()
         .enumerate()
-        .filter(|&(rank, &j)| rank == 0 || labelled(j))
+        .filter(|&(rank, &j)| rank == 0 || (labelled(j) && score(j) >= threshold))
         .map(|(_, &j)| j)
         .collect();
     kept.truncate(MAX_CANDIDATES);

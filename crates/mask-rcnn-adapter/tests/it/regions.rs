@@ -1,8 +1,8 @@
 //! The region classifier: its features and labels, what it learns, and its checkpoint.
 
 use hacr_mask_rcnn_adapter::regions::{
-    region_features, region_label, RegionHead, RegionSample, RegionTrainConfig, PATTERN_FEATURES,
-    REGION_FEATURES,
+    region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
+    PATTERN_FEATURES, REGION_FEATURES,
 };
 use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_mask_rcnn_adapter::MaskerError;
@@ -141,14 +141,15 @@ fn the_head_learns_what_the_segmenter_confuses_and_reloads_to_the_same_answers()
             }
         })
         .collect();
-    let mut head = RegionHead::untrained(5).unwrap();
+    let mut head = RegionHead::untrained(5, false).unwrap();
     let train = RegionTrainConfig {
         epochs: 150,
         batch: 16,
         lr: 2e-2,
         seed: 5,
+        query_weight: 0.0,
     };
-    let epochs = head.train(&samples, train, |_, _, _, _| {}).unwrap();
+    let epochs = head.train(&samples, &[], train, |_, _, _, _| {}).unwrap();
     let (first, last) = (epochs[0], *epochs.last().unwrap());
     assert!(last.loss < first.loss / 4.0, "{first:?} -> {last:?}");
     assert!((last.accuracy - 1.0).abs() < 1e-9, "{last:?}");
@@ -185,6 +186,102 @@ fn the_head_learns_what_the_segmenter_confuses_and_reloads_to_the_same_answers()
         label: 0,
         cells: 1,
     }];
-    let err = head.train(&bad, train, |_, _, _, _| {}).unwrap_err();
+    let err = head.train(&bad, &[], train, |_, _, _, _| {}).unwrap_err();
     assert!(err.to_string().contains("sample 0 has 4 features"), "{err}");
+}
+
+#[test]
+fn the_choice_loss_ranks_the_aimed_instance_above_its_look_alikes() {
+    // Every frame shows two cabinets the segmenter is equally sure of, one in the middle of the
+    // view and one at its edge, and a patch of floor; the interaction aims at the middle one.
+    // The class loss alone cannot tell the cabinets apart: both are cabinets.
+    let cabinet = index("Cabinet");
+    let at_column = |column: f32| {
+        let mut f = features(&[("Cabinet", 0.9)], [120, 90, 60]);
+        f[N_OBJECT_CLASSES + 4] = column;
+        f
+    };
+    let (middle, edge) = (at_column(0.5), at_column(0.05));
+    let floor = features(&[], [90, 90, 90]);
+    let (mut samples, mut queries) = (Vec::new(), Vec::new());
+    for k in 0..48 {
+        let first = samples.len();
+        // The aimed cabinet's place in the frame's list varies.
+        let order = [[0, 1, 2], [1, 0, 2], [2, 1, 0]][k % 3];
+        let mut target = 0;
+        for (j, &which) in order.iter().enumerate() {
+            let (features, label) = match which {
+                0 => {
+                    target = j;
+                    (middle.clone(), cabinet)
+                }
+                1 => (edge.clone(), cabinet),
+                _ => (floor.clone(), 0),
+            };
+            samples.push(RegionSample {
+                features,
+                label: label as u32,
+                cells: 6,
+            });
+        }
+        queries.push(RegionQuery {
+            proposals: (first..first + 3).collect(),
+            class: cabinet as u32,
+            target,
+        });
+    }
+    let train = RegionTrainConfig {
+        epochs: 60,
+        batch: 16,
+        lr: 1e-2,
+        seed: 3,
+        query_weight: 1.0,
+    };
+    let mut head = RegionHead::untrained(3, true).unwrap();
+    let epochs = head
+        .train(&samples, &queries, train, |_, _, _, _| {})
+        .unwrap();
+    let (first, last) = (epochs[0], *epochs.last().unwrap());
+    assert!(
+        last.query_loss < first.query_loss / 2.0,
+        "{first:?} -> {last:?}"
+    );
+    assert!((last.query_accuracy - 1.0).abs() < 1e-9, "{last:?}");
+    let both: Vec<f32> = middle.iter().chain(&edge).copied().collect();
+    let (p, aim) = head.predict(&both, 2).unwrap();
+    let aim = aim.expect("the head has an aim");
+    // Both stay cabinets to the class probabilities; the aim tells them apart.
+    assert!(
+        p[cabinet] > 0.5 && p[N_OBJECT_CLASSES + cabinet] > 0.5,
+        "{p:?}"
+    );
+    assert!(aim[0] > 2.0 * aim[1], "aim {aim:?}");
+    // Saved and loaded, the aim answers the same.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("masker-regions");
+    head.save(&run, Default::default(), Default::default())
+        .unwrap();
+    let loaded = RegionHead::load(&run).unwrap();
+    assert!(loaded.has_aim());
+    assert_eq!(loaded.predict(&both, 2).unwrap().1.unwrap(), aim);
+    // A query past the samples is refused before training, naming it.
+    let bad = [RegionQuery {
+        proposals: vec![0, samples.len()],
+        class: cabinet as u32,
+        target: 0,
+    }];
+    let err = head
+        .train(&samples, &bad, train, |_, _, _, _| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("query 0"), "{err}");
+    // An aim with nothing to train it is refused, and so are queries for a head without one.
+    let err = head
+        .train(&samples, &[], train, |_, _, _, _| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("aim"), "{err}");
+    let mut plain = RegionHead::untrained(3, false).unwrap();
+    let err = plain
+        .train(&samples, &queries, train, |_, _, _, _| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("aim"), "{err}");
 }

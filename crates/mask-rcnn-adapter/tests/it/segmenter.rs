@@ -2,7 +2,9 @@
 
 use std::ops::Range;
 
-use hacr_mask_rcnn_adapter::segmenter::{instances_of, proposals, MAX_CANDIDATES, OUTPUT_SIZE};
+use hacr_mask_rcnn_adapter::segmenter::{
+    instances_of, proposals, ranked_candidates, region_mask, MAX_CANDIDATES, OUTPUT_SIZE,
+};
 use hacr_types::{ObjectClass, FRAME_SIZE, N_OBJECT_CLASSES};
 
 fn class(name: &str) -> ObjectClass {
@@ -98,4 +100,39 @@ fn a_query_returns_at_most_the_capped_number_of_candidates_best_first() {
     let (r, c) = (OUTPUT_SIZE - 1, OUTPUT_SIZE - 1);
     assert!(found[0].mask.get(r * 4 + 1, c * 4 + 1));
     assert_eq!(found[0].mask.area(), 16);
+}
+
+#[test]
+fn an_aim_reorders_the_candidates_of_a_class_but_labels_stay_the_classes() {
+    let (apple, bowl) = (class("Apple"), class("Bowl"));
+    let regions: Vec<Vec<usize>> = vec![vec![0], vec![10], vec![20]];
+    let mut class_probs = vec![0f32; 3 * N_OBJECT_CLASSES];
+    // Two apples, the first surer, and a bowl with a little apple in it.
+    class_probs[apple.index()] = 0.9;
+    class_probs[N_OBJECT_CLASSES + apple.index()] = 0.8;
+    class_probs[2 * N_OBJECT_CLASSES + bowl.index()] = 0.7;
+    class_probs[2 * N_OBJECT_CLASSES + apple.index()] = 0.3;
+    let aim = [0.2, 0.9, 1.0];
+    let found = ranked_candidates(&regions, &class_probs, Some(&aim), 0.0, apple, FRAME_SIZE);
+    // The aimed-at apple comes first, scored by the product; the bowl, aimed at or not, is no
+    // apple candidate (only the best-scored proposal joins whatever its label, and that is an
+    // apple).
+    let scores: Vec<f32> = found.iter().map(|m| m.score).collect();
+    assert_eq!(scores.len(), 2, "{scores:?}");
+    assert!(
+        (scores[0] - 0.72).abs() < 1e-6 && (scores[1] - 0.18).abs() < 1e-6,
+        "{scores:?}"
+    );
+    assert_eq!(found[0].mask, region_mask(&regions[1], FRAME_SIZE));
+    // Without an aim the class probability alone orders them.
+    let plain = ranked_candidates(&regions, &class_probs, None, 0.0, apple, FRAME_SIZE);
+    assert_eq!(plain[0].mask, region_mask(&regions[0], FRAME_SIZE));
+    assert_eq!(plain.len(), 2);
+    // A threshold drops the weak apple but never the best one.
+    let strong = ranked_candidates(&regions, &class_probs, Some(&aim), 0.5, apple, FRAME_SIZE);
+    assert_eq!(strong.len(), 1);
+    assert_eq!(strong[0].mask, region_mask(&regions[1], FRAME_SIZE));
+    let none = ranked_candidates(&regions, &class_probs, Some(&aim), 0.99, apple, FRAME_SIZE);
+    assert_eq!(none.len(), 1);
+    assert!((none[0].score - 0.72).abs() < 1e-6);
 }
