@@ -157,9 +157,10 @@ pub struct RegionArgs {
     /// Seeds the weights and the proposal order.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Weight of the choice loss: at each interaction frame, the softmax over the frame's
-    /// proposals of their log-probabilities of the target's class should pick the proposal that
-    /// selects the target (0: the per-proposal class loss alone).
+    /// Weight of the choice loss that fits the aim: at each interaction frame, a softmax over
+    /// the proposals competing for the target's class, of their log scores (class probability
+    /// times aim), should pick the proposal that selects the target (0: no aim, the
+    /// per-proposal class loss alone).
     #[arg(long, default_value_t = 1.0)]
     query_weight: f64,
     /// Threads (default: all cores).
