@@ -15,7 +15,7 @@ use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask
 
 use crate::regions::{region_features, RegionHead, REGION_FEATURES};
 use crate::segmenter::{
-    balanced_weights, input_batch, input_pixels, instances_of, loss, predictions, probabilities,
+    balanced_weights, input_batch, input_pixels, loss, mean_scored, predictions, probabilities,
     proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig,
 };
 use crate::MaskerError;
@@ -324,7 +324,7 @@ impl LearnedMasker {
         frame: &RgbFrame,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
-        Ok(self.candidates_and_proposals(frame, class)?.0)
+        Ok(self.candidates_and_regions(frame, class)?.0)
     }
 
     /// [`LearnedMasker::candidates`], and every region proposal of the frame whatever its
@@ -335,13 +335,24 @@ impl LearnedMasker {
         frame: &RgbFrame,
         class: ObjectClass,
     ) -> Result<(Vec<ScoredMask>, Vec<Mask>), MaskerError> {
+        let (candidates, regions) = self.candidates_and_regions(frame, class)?;
+        let masks = regions.iter().map(|r| region_mask(r, frame.size)).collect();
+        Ok((candidates, masks))
+    }
+
+    /// The candidates, and the proposals (output cells) they were chosen from.
+    fn candidates_and_regions(
+        &self,
+        frame: &RgbFrame,
+        class: ObjectClass,
+    ) -> Result<(Vec<ScoredMask>, Vec<Vec<usize>>), MaskerError> {
         check_size(frame)?;
         let pixels = input_pixels(frame);
         let probs = self.pixel_probabilities(&pixels)?;
         let regions = proposals(&probs);
-        let masks = regions.iter().map(|r| region_mask(r, frame.size)).collect();
         let Some(head) = &self.regions else {
-            return Ok((instances_of(&probs, class, frame.size), masks));
+            let candidates = mean_scored(&probs, &regions, class, frame.size);
+            return Ok((candidates, regions));
         };
         let features: Vec<f32> = regions
             .iter()
@@ -349,17 +360,15 @@ impl LearnedMasker {
             .collect();
         debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
         let (class_probs, aim) = head.predict(&features, regions.len())?;
-        Ok((
-            ranked_candidates(
-                &regions,
-                &class_probs,
-                aim.as_deref(),
-                self.threshold,
-                class,
-                frame.size,
-            ),
-            masks,
-        ))
+        let candidates = ranked_candidates(
+            &regions,
+            &class_probs,
+            aim.as_deref(),
+            self.threshold,
+            class,
+            frame.size,
+        );
+        Ok((candidates, regions))
     }
 
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).

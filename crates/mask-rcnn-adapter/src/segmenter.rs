@@ -211,12 +211,21 @@ pub fn region_means(probs: &[f32], region: &[usize]) -> Vec<f32> {
 /// class still scores above regions that show something else. On 800 interactions of 400 train
 /// trajectories that hit 66.4% where the regions the class wins alone hit 57.6%.
 pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
-    let regions = proposals(probs);
+    mean_scored(probs, &proposals(probs), class, size)
+}
+
+/// [`instances_of`] among the given proposals `regions` of `probs`.
+pub(crate) fn mean_scored(
+    probs: &[f32],
+    regions: &[Vec<usize>],
+    class: ObjectClass,
+    size: usize,
+) -> Vec<ScoredMask> {
     let means: Vec<f32> = regions
         .iter()
         .flat_map(|r| region_means(probs, r))
         .collect();
-    ranked_candidates(&regions, &means, None, 0.0, class, size)
+    ranked_candidates(regions, &means, None, 0.0, class, size)
 }
 
 /// The most candidates a query returns. Torchvision's Mask R-CNN keeps at most 100 detections
