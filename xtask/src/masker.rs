@@ -16,7 +16,7 @@ use hacr_mask_rcnn_adapter::{
     epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, OracleMasker, SegSample,
     COMPONENT, DEFAULT_THRESHOLD,
 };
-use hacr_sim::{render, render_instances, resolve_mask, ObjectHandle, World, NO_INSTANCE};
+use hacr_sim::{render, render_instances, resolve_mask, Frame, ObjectHandle, World, NO_INSTANCE};
 use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
@@ -181,13 +181,15 @@ fn rgb(world: &World) -> RgbFrame {
 fn sample(world: &World) -> SegSample {
     SegSample {
         pixels: input_pixels(&rgb(world)),
-        labels: labels(world),
+        labels: labels(
+            world,
+            &render_instances(world, world.agent.pose, FRAME_SIZE),
+        ),
     }
 }
 
-/// The per-cell classes of the agent's view.
-fn labels(world: &World) -> Vec<u32> {
-    let frame = render_instances(world, world.agent.pose, FRAME_SIZE);
+/// The per-cell classes of `frame`, the agent's view of `world`.
+fn labels(world: &World, frame: &Frame) -> Vec<u32> {
     let classes: BTreeMap<u32, u32> = world
         .handles()
         .map(|h| (h.index() as u32 + 1, world.object(h).class.index() as u32))
@@ -294,19 +296,19 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
 /// class does not compete for it in a [`RegionQuery`]: the head scores it near 0 anyway.
 const COMPETING_PROBABILITY: f32 = 0.01;
 
-/// The choice an interaction frame asks of its proposals `regions` (output cells), whose
-/// samples are `samples`, the first being sample `first`: the proposal that selects `target` by
+/// The choice an interaction frame (its instance frame `truth`) asks of its proposals
+/// `regions` (output cells), whose samples are `samples`, the first being sample `first`: the proposal that selects `target` by
 /// ALFRED's IoU rule (the one covering most of it if several do) among the proposals that are of
 /// the target's class or that the segmenter gives some probability of it; `None` when no
 /// proposal selects the target.
 fn query(
     world: &World,
+    truth: &Frame,
     target: ObjectHandle,
     regions: &[Vec<usize>],
     samples: &[RegionSample],
     first: usize,
 ) -> Option<RegionQuery> {
-    let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
     let want = target.index() as u32 + 1;
     let class = world.object(target).class.index();
     let step = FRAME_SIZE / OUTPUT_SIZE;
@@ -324,8 +326,7 @@ fn query(
         .map(|(j, r)| (j, r.iter().map(|&i| covered[i]).sum::<usize>()))
         .filter(|&(j, overlap)| {
             overlap > 0
-                && resolve_mask(world, &region_mask(&regions[j], FRAME_SIZE), &truth)
-                    == Some(target)
+                && resolve_mask(world, &region_mask(&regions[j], FRAME_SIZE), truth) == Some(target)
         })
         .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
     let competing: Vec<usize> = (0..regions.len())
@@ -742,7 +743,8 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                     let frame = rgb(world);
                     match masker.pixel_probabilities(&input_pixels(&frame)) {
                         Ok(probs) => {
-                            let truth = labels(world);
+                            let instances = render_instances(world, world.agent.pose, FRAME_SIZE);
+                            let truth = labels(world, &instances);
                             let regions = proposals(&probs);
                             let first = out.len();
                             for region in &regions {
@@ -755,6 +757,7 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                             if let Some(target) = aimed {
                                 queries.extend(query(
                                     world,
+                                    &instances,
                                     target,
                                     &regions,
                                     &out[first..],
