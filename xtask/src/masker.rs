@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use hacr_mask_rcnn_adapter::regions::{
-    region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
+    proposal_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
     REGION_COMPONENT,
 };
 use hacr_mask_rcnn_adapter::segmenter::{
@@ -163,6 +163,10 @@ pub struct RegionArgs {
     /// per-proposal class loss alone).
     #[arg(long, default_value_t = 1.0)]
     query_weight: f64,
+    /// Also feed the classifier each proposal's surroundings: the mean class probabilities of
+    /// the cells around it, in its bounding box widened by half its larger side.
+    #[arg(long)]
+    context: bool,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -382,7 +386,13 @@ struct Scored {
     recalled: bool,
     /// Some proposal of the segmenter, whatever its class, resolves to the target.
     proposed: bool,
+    /// What a miss resolved to: another instance of the class, an object of another class
+    /// (named), or nothing; `None` for a hit.
+    missed_for: Option<String>,
 }
+
+/// The most frequent kinds of miss `eval-masker` prints (the JSON has them all).
+const MISSES_SHOWN: usize = 12;
 
 #[derive(Default, Clone)]
 struct Tally {
@@ -502,6 +512,18 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         .choose(class, &instances)
                         .and_then(|m| resolved(&m));
                     let picked = chosen.as_ref().and_then(resolved);
+                    let missed_for = match picked {
+                        Some(h) if h == target => None,
+                        Some(h) if world.object(h).class == class => {
+                            Some("another instance".to_string())
+                        }
+                        Some(h) => Some(world.object(h).class.name().to_string()),
+                        None => Some(if chosen.is_some() {
+                            "no object".to_string()
+                        } else {
+                            "no candidate".to_string()
+                        }),
+                    };
                     scored.push(Scored {
                         class,
                         hit: picked == Some(target),
@@ -510,6 +532,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         iou: chosen.map_or(0.0, |m| iou(&m, &target_mask)),
                         recalled: instances.iter().any(|m| resolved(&m.mask) == Some(target)),
                         proposed: proposals.iter().any(|m| resolved(m) == Some(target)),
+                        missed_for,
                     });
                 });
                 progress.inc(1);
@@ -527,9 +550,14 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let mut total = Tally::default();
     let mut groups: BTreeMap<&str, Tally> = BTreeMap::new();
     let mut unaimed = 0;
+    // (target class, what it resolved to) -> misses.
+    let mut misses: BTreeMap<(&str, &str), usize> = BTreeMap::new();
     for (scored, missing) in &results {
         unaimed += missing;
         for s in scored {
+            if let Some(what) = &s.missed_for {
+                *misses.entry((s.class.name(), what)).or_default() += 1;
+            }
             for t in [&mut total, groups.entry(group(s.class)).or_default()] {
                 t.interactions += 1;
                 t.hits += usize::from(s.hit);
@@ -585,6 +613,24 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     println!(
         "hit rate: the instance choice rule, remembering its choices within a subgoal, resolves to the target; top score hits: the highest-scored candidate alone does; class hit: the choice resolves to some object of the target's class; some candidate / proposal hits: some candidate of the class / some proposal of any class would resolve to the target"
     );
+    let mut misses: Vec<((&str, &str), usize)> = misses.into_iter().collect();
+    // Most frequent first; ties by name.
+    misses.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    if !misses.is_empty() {
+        let missed: usize = misses.iter().map(|m| m.1).sum();
+        println!();
+        let rows: Vec<Vec<String>> = misses
+            .iter()
+            .take(MISSES_SHOWN)
+            .map(|((class, what), n)| vec![class.to_string(), what.to_string(), n.to_string()])
+            .collect();
+        print_table(&["target class", "the choice resolved to", "misses"], &rows);
+        println!(
+            "the {} most frequent of {} kinds of miss, {missed} misses in all (\"no object\": the chosen mask selects nothing; \"no candidate\": the masker offered none)",
+            rows.len(),
+            misses.len()
+        );
+    }
     if let Some(path) = &args.json {
         let per_group: serde_json::Map<String, serde_json::Value> = groups
             .iter()
@@ -621,6 +667,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "candidate_recall": recall(&total),
                 "proposal_recall": proposed(&total),
                 "per_group": per_group,
+                "misses": misses
+                    .iter()
+                    .map(|((class, what), n)| json!({"target": class, "resolved_to": what, "count": n}))
+                    .collect::<Vec<_>>(),
                 "unscored_interactions": unaimed,
                 "wall_s": wall,
             }),
@@ -749,7 +799,12 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                             let first = out.len();
                             for region in &regions {
                                 out.push(RegionSample {
-                                    features: region_features(&probs, &frame, region),
+                                    features: proposal_features(
+                                        &probs,
+                                        &frame,
+                                        region,
+                                        args.context,
+                                    ),
                                     label: region_label(&truth, region),
                                     cells: region.len(),
                                 });
@@ -806,8 +861,8 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
         seed: args.seed,
         query_weight: args.query_weight,
     };
-    let mut head =
-        RegionHead::untrained(args.seed, config.query_weight > 0.0 && !queries.is_empty())?;
+    let aim = config.query_weight > 0.0 && !queries.is_empty();
+    let mut head = RegionHead::untrained(args.seed, aim, args.context)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "training region classifier");
     let started = Instant::now();
@@ -842,6 +897,7 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
         ("episodes".to_string(), json!(chosen.len())),
         ("proposals".to_string(), json!(samples.len())),
         ("queries".to_string(), json!(queries.len())),
+        ("context".to_string(), json!(args.context)),
         ("segmenter_episodes_left_out".to_string(), json!(seen.len())),
         ("train".to_string(), json!(config)),
         ("threads".to_string(), json!(threads)),
