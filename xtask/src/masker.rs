@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use hacr_mask_rcnn_adapter::regions::{
-    proposal_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
+    region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
     REGION_COMPONENT,
 };
 use hacr_mask_rcnn_adapter::segmenter::{
@@ -163,10 +163,6 @@ pub struct RegionArgs {
     /// per-proposal class loss alone).
     #[arg(long, default_value_t = 1.0)]
     query_weight: f64,
-    /// Also feed the classifier each proposal's surroundings: the mean class probabilities of
-    /// the cells around it, in its bounding box widened by half its larger side.
-    #[arg(long)]
-    context: bool,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -799,12 +795,7 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                             let first = out.len();
                             for region in &regions {
                                 out.push(RegionSample {
-                                    features: proposal_features(
-                                        &probs,
-                                        &frame,
-                                        region,
-                                        args.context,
-                                    ),
+                                    features: region_features(&probs, &frame, region),
                                     label: region_label(&truth, region),
                                     cells: region.len(),
                                 });
@@ -862,7 +853,7 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
         query_weight: args.query_weight,
     };
     let aim = config.query_weight > 0.0 && !queries.is_empty();
-    let mut head = RegionHead::untrained(args.seed, aim, args.context)?;
+    let mut head = RegionHead::untrained(args.seed, aim)?;
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "training region classifier");
     let started = Instant::now();
@@ -897,7 +888,6 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
         ("episodes".to_string(), json!(chosen.len())),
         ("proposals".to_string(), json!(samples.len())),
         ("queries".to_string(), json!(queries.len())),
-        ("context".to_string(), json!(args.context)),
         ("segmenter_episodes_left_out".to_string(), json!(seen.len())),
         ("train".to_string(), json!(config)),
         ("threads".to_string(), json!(threads)),

@@ -36,7 +36,7 @@ fn masker(c: &mut Criterion) {
         b.iter(|| masker.instances(&frame, apple).unwrap())
     });
     let mut scored = LearnedMasker::untrained(Default::default(), 1).unwrap();
-    scored.set_regions(Some(RegionHead::untrained(1, true, false).unwrap()));
+    scored.set_regions(Some(RegionHead::untrained(1, true).unwrap()));
     group.bench_function("instances_300_regions", |b| {
         b.iter(|| scored.instances(&frame, apple).unwrap())
     });

@@ -13,7 +13,7 @@ use hacr_nn::checkpoint::{
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
 
-use crate::regions::RegionHead;
+use crate::regions::{region_features, RegionHead, REGION_FEATURES};
 use crate::segmenter::{
     balanced_weights, input_batch, input_pixels, loss, mean_scored, predictions, probabilities,
     proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig,
@@ -356,8 +356,9 @@ impl LearnedMasker {
         };
         let features: Vec<f32> = regions
             .iter()
-            .flat_map(|r| head.features(&probs, frame, r))
+            .flat_map(|r| region_features(&probs, frame, r))
             .collect();
+        debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
         let (class_probs, aim) = head.predict(&features, regions.len())?;
         let candidates = ranked_candidates(
             &regions,

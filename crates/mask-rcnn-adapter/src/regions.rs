@@ -167,70 +167,6 @@ fn pattern_features(
     ]
 }
 
-/// Features of a proposal's surroundings: the mean probability of each class over the cells
-/// of its bounding box, widened on every side by half its larger side (at least
-/// [`CONTEXT_MARGIN`] cells), that are not in the proposal.
-///
-/// What a proposal stands among tells a small object on a counter from a fragment at the edge
-/// of a larger object of a look-alike class: the one is ringed by its receptacle, the other
-/// mostly by the object it broke off.
-pub const CONTEXT_FEATURES: usize = N_OBJECT_CLASSES;
-
-/// The least widening of a proposal's box for its [`context_means`], output cells.
-pub const CONTEXT_MARGIN: usize = 2;
-
-/// The [`CONTEXT_FEATURES`] of the proposal `region` in per-cell probabilities
-/// (classes x 75 x 75); all 0 when the widened box holds no cell outside the proposal.
-pub fn context_means(probs: &[f32], region: &[usize]) -> Vec<f32> {
-    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
-    let mut out = vec![0f32; N_OBJECT_CLASSES];
-    let Some(&first) = region.first() else {
-        return out;
-    };
-    let (mut r0, mut r1, mut c0, mut c1) = (first / OUTPUT_SIZE, 0, first % OUTPUT_SIZE, 0);
-    let mut inside = vec![false; cells];
-    for &i in region {
-        let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
-        (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(c), c1.max(c));
-        inside[i] = true;
-    }
-    let margin = ((r1 - r0 + 1).max(c1 - c0 + 1) / 2).max(CONTEXT_MARGIN);
-    let rows = r0.saturating_sub(margin)..(r1 + margin + 1).min(OUTPUT_SIZE);
-    let columns = c0.saturating_sub(margin)..(c1 + margin + 1).min(OUTPUT_SIZE);
-    let ring: Vec<usize> = rows
-        .flat_map(|r| columns.clone().map(move |c| r * OUTPUT_SIZE + c))
-        .filter(|&i| !inside[i])
-        .collect();
-    if ring.is_empty() {
-        return out;
-    }
-    let n = ring.len() as f32;
-    for (k, o) in out.iter_mut().enumerate() {
-        *o = ring.iter().map(|&i| probs[k * cells + i]).sum::<f32>() / n;
-    }
-    out
-}
-
-/// The features a head reads for a proposal: its [`region_features`], followed by its
-/// [`context_means`] when `context`.
-pub fn proposal_features(
-    probs: &[f32],
-    frame: &RgbFrame,
-    region: &[usize],
-    context: bool,
-) -> Vec<f32> {
-    let mut out = region_features(probs, frame, region);
-    if context {
-        out.extend(context_means(probs, region));
-    }
-    out
-}
-
-/// How many features [`proposal_features`] gives.
-pub const fn feature_count(context: bool) -> usize {
-    REGION_FEATURES + if context { CONTEXT_FEATURES } else { 0 }
-}
-
 /// The class a proposal shows: the most frequent of its cells' labels (ties to the lower
 /// class index; background when most of it shows no object).
 pub fn region_label(labels: &[u32], region: &[usize]) -> u32 {
@@ -247,7 +183,7 @@ pub fn region_label(labels: &[u32], region: &[usize]) -> u32 {
 /// One training proposal: its features, the class it shows and its size.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionSample {
-    /// [`proposal_features`] of the proposal.
+    /// [`region_features`] of the proposal.
     pub features: Vec<f32>,
     /// [`region_label`] of the proposal.
     pub label: u32,
@@ -331,7 +267,6 @@ pub struct RegionHead {
     hidden: Linear,
     out: Linear,
     aim: Option<Linear>,
-    context: bool,
     varmap: VarMap,
 }
 
@@ -341,9 +276,8 @@ impl std::fmt::Debug for RegionHead {
     }
 }
 
-/// The head's shape, recorded in its config file: the feature count it was built for, whether
-/// it has an aim output and whether it reads the [`context_means`] (heads saved before either
-/// existed have neither).
+/// The head's shape, recorded in its config file: the feature count it was built for, and
+/// whether it has an aim output (heads saved before the aim existed have none).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 struct RegionHeadConfig {
     features: usize,
@@ -351,42 +285,31 @@ struct RegionHeadConfig {
     classes: usize,
     #[serde(default)]
     aim: bool,
-    #[serde(default)]
-    context: bool,
 }
 
 impl RegionHeadConfig {
-    /// The shape this build gives a head with or without an aim and the context.
-    const fn built(aim: bool, context: bool) -> RegionHeadConfig {
-        RegionHeadConfig {
-            features: feature_count(context),
-            hidden: REGION_HIDDEN,
-            classes: N_OBJECT_CLASSES,
-            aim,
-            context,
-        }
-    }
+    /// The shape this build's fresh heads have.
+    const BUILT: RegionHeadConfig = RegionHeadConfig {
+        features: REGION_FEATURES,
+        hidden: REGION_HIDDEN,
+        classes: N_OBJECT_CLASSES,
+        aim: true,
+    };
 }
 
 impl RegionHead {
     /// A fresh head whose weights are seeded by `seed`, with an aim output when `aim` (it is
-    /// trained by the choice loss alone, so such a head needs queries to train on), reading the
-    /// proposals' [`context_means`] when `context`.
-    pub fn untrained(seed: u64, aim: bool, context: bool) -> Result<RegionHead, MaskerError> {
+    /// trained by the choice loss alone, so such a head needs queries to train on).
+    pub fn untrained(seed: u64, aim: bool) -> Result<RegionHead, MaskerError> {
         let varmap = VarMap::new();
         let vb = seeded_var_builder(&varmap, seed, &Device::Cpu);
-        Self::build(varmap, vb, aim, context)
+        Self::build(varmap, vb, aim)
     }
 
-    fn build(
-        varmap: VarMap,
-        vb: VarBuilder,
-        aim: bool,
-        context: bool,
-    ) -> Result<RegionHead, MaskerError> {
+    fn build(varmap: VarMap, vb: VarBuilder, aim: bool) -> Result<RegionHead, MaskerError> {
         let vb = vb.pp(REGION_COMPONENT);
-        let hidden = candle_nn::linear(feature_count(context), REGION_HIDDEN, vb.pp("hidden"))
-            .map_err(tensor)?;
+        let hidden =
+            candle_nn::linear(REGION_FEATURES, REGION_HIDDEN, vb.pp("hidden")).map_err(tensor)?;
         let out =
             candle_nn::linear(REGION_HIDDEN, N_OBJECT_CLASSES, vb.pp("out")).map_err(tensor)?;
         let aim = aim
@@ -397,29 +320,12 @@ impl RegionHead {
             hidden,
             out,
             aim,
-            context,
             varmap,
         })
     }
 
-    /// Whether the head reads the proposals' [`context_means`] besides their
-    /// [`region_features`].
-    pub fn has_context(&self) -> bool {
-        self.context
-    }
-
-    /// How many features the head reads per proposal.
-    pub fn feature_count(&self) -> usize {
-        feature_count(self.context)
-    }
-
-    /// The [`proposal_features`] this head reads for `region`.
-    pub fn features(&self, probs: &[f32], frame: &RgbFrame, region: &[usize]) -> Vec<f32> {
-        proposal_features(probs, frame, region, self.context)
-    }
-
     /// Class logits (N, classes) and aim logits (N, 1) of a batch of features
-    /// (N, [`RegionHead::feature_count`]).
+    /// (N, [`REGION_FEATURES`]).
     fn forward(&self, x: &Tensor) -> candle_core::Result<(Tensor, Option<Tensor>)> {
         let h = self.hidden.forward(x)?.relu()?;
         let aim = self.aim.as_ref().map(|a| a.forward(&h)).transpose()?;
@@ -437,14 +343,13 @@ impl RegionHead {
         train: RegionTrainConfig,
         mut progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<RegionEpoch>, MaskerError> {
-        let width = self.feature_count();
         if let Some((i, s)) = samples
             .iter()
             .enumerate()
-            .find(|(_, s)| s.features.len() != width)
+            .find(|(_, s)| s.features.len() != REGION_FEATURES)
         {
             return Err(MaskerError::Training(format!(
-                "component {REGION_COMPONENT}: sample {i} has {} features, expected {width}",
+                "component {REGION_COMPONENT}: sample {i} has {} features, expected {REGION_FEATURES}",
                 s.features.len()
             )));
         }
@@ -510,7 +415,8 @@ impl RegionHead {
                     .iter()
                     .map(|&i| (samples[i].cells as f32).sqrt())
                     .collect();
-                let x = Tensor::from_vec(x, (chunk.len(), width), &Device::Cpu).map_err(tensor)?;
+                let x = Tensor::from_vec(x, (chunk.len(), REGION_FEATURES), &Device::Cpu)
+                    .map_err(tensor)?;
                 let logits = self.forward(&x).map_err(tensor)?.0;
                 let mut l = weighted_cross_entropy(&logits, &y, &w).map_err(tensor)?;
                 let class_loss = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
@@ -568,7 +474,7 @@ impl RegionHead {
             .flat_map(|q| &q.proposals)
             .flat_map(|&j| samples[j].features.iter().copied())
             .collect();
-        let x = Tensor::from_vec(x, (rows, self.feature_count()), &Device::Cpu)?;
+        let x = Tensor::from_vec(x, (rows, REGION_FEATURES), &Device::Cpu)?;
         let (logits, aim) = self.forward(&x)?;
         let aim = aim.ok_or_else(|| candle_core::Error::Msg("the head has no aim".into()))?;
         let log_probs = candle_nn::ops::log_softmax(&logits.detach(), D::Minus1)?;
@@ -613,7 +519,7 @@ impl RegionHead {
         if regions == 0 {
             return Ok((Vec::new(), self.aim.as_ref().map(|_| Vec::new())));
         }
-        let x = Tensor::from_slice(features, (regions, self.feature_count()), &Device::Cpu)
+        let x = Tensor::from_slice(features, (regions, REGION_FEATURES), &Device::Cpu)
             .map_err(tensor)?;
         let (logits, aim) = self.forward(&x).map_err(tensor)?;
         let probs = candle_nn::ops::softmax(&logits, D::Minus1)
@@ -641,7 +547,10 @@ impl RegionHead {
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), MaskerError> {
         let manifest = Manifest::new(REGION_COMPONENT, String::new(), training_data, metrics);
-        let config = RegionHeadConfig::built(self.aim.is_some(), self.context);
+        let config = RegionHeadConfig {
+            aim: self.aim.is_some(),
+            ..RegionHeadConfig::BUILT
+        };
         save_checkpoint(dir, &self.varmap, &config, &manifest).map_err(checkpoint)
     }
 
@@ -651,7 +560,10 @@ impl RegionHead {
         read_manifest(dir, REGION_COMPONENT, None).map_err(checkpoint)?;
         let path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
         let config: RegionHeadConfig = read_json(&path).map_err(checkpoint)?;
-        let expected = RegionHeadConfig::built(config.aim, config.context);
+        let expected = RegionHeadConfig {
+            aim: config.aim,
+            ..RegionHeadConfig::BUILT
+        };
         if config != expected {
             return Err(MaskerError::Checkpoint(format!(
                 "{}: built for {} features, {} hidden units and {} classes, this build has {}, {} and {}",
@@ -666,7 +578,7 @@ impl RegionHead {
         }
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        let head = Self::build(varmap, vb, config.aim, config.context)?;
+        let head = Self::build(varmap, vb, config.aim)?;
         load_weights(dir, &head.varmap).map_err(checkpoint)?;
         Ok(head)
     }

@@ -79,7 +79,7 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         masker.cell_probabilities(&frame).unwrap()
     );
     // With a region classifier the candidates are proposals of the segmenter, scored by it.
-    loaded.set_regions(Some(RegionHead::untrained(1, true, false).unwrap()));
+    loaded.set_regions(Some(RegionHead::untrained(1, true).unwrap()));
     assert!(loaded.has_regions() && !masker.has_regions());
     let rescored = loaded.candidates(&frame, apple).unwrap();
     let probs = masker.cell_probabilities(&frame).unwrap();

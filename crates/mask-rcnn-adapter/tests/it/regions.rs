@@ -1,9 +1,8 @@
 //! The region classifier: its features and labels, what it learns, and its checkpoint.
 
 use hacr_mask_rcnn_adapter::regions::{
-    context_means, feature_count, proposal_features, region_features, region_label, RegionHead,
-    RegionQuery, RegionSample, RegionTrainConfig, CONTEXT_FEATURES, PATTERN_FEATURES,
-    REGION_FEATURES,
+    region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
+    PATTERN_FEATURES, REGION_FEATURES,
 };
 use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_mask_rcnn_adapter::MaskerError;
@@ -142,7 +141,7 @@ fn the_head_learns_what_the_segmenter_confuses_and_reloads_to_the_same_answers()
             }
         })
         .collect();
-    let mut head = RegionHead::untrained(5, false, false).unwrap();
+    let mut head = RegionHead::untrained(5, false).unwrap();
     let train = RegionTrainConfig {
         epochs: 150,
         batch: 16,
@@ -238,7 +237,7 @@ fn the_choice_loss_ranks_the_aimed_instance_above_its_look_alikes() {
         seed: 3,
         query_weight: 1.0,
     };
-    let mut head = RegionHead::untrained(3, true, false).unwrap();
+    let mut head = RegionHead::untrained(3, true).unwrap();
     let epochs = head
         .train(&samples, &queries, train, |_, _, _, _| {})
         .unwrap();
@@ -280,154 +279,9 @@ fn the_choice_loss_ranks_the_aimed_instance_above_its_look_alikes() {
         .train(&samples, &[], train, |_, _, _, _| {})
         .unwrap_err();
     assert!(err.to_string().contains("aim"), "{err}");
-    let mut plain = RegionHead::untrained(3, false, false).unwrap();
+    let mut plain = RegionHead::untrained(3, false).unwrap();
     let err = plain
         .train(&samples, &queries, train, |_, _, _, _| {})
         .unwrap_err();
     assert!(err.to_string().contains("aim"), "{err}");
-}
-
-/// The cells of a block of `rows` x `cols` whose top left cell is (`row`, `col`).
-fn block_at(row: usize, col: usize, rows: usize, cols: usize) -> Vec<usize> {
-    block(rows, cols)
-        .into_iter()
-        .map(|i| (row + i / OUTPUT_SIZE) * OUTPUT_SIZE + col + i % OUTPUT_SIZE)
-        .collect()
-}
-
-/// Per-cell probabilities: `class` is certain over each of the `blocks`, in turn.
-fn painted(blocks: &[(&str, &[usize])]) -> Vec<f32> {
-    let cells = OUTPUT_SIZE * OUTPUT_SIZE;
-    let mut probs = vec![0f32; N_OBJECT_CLASSES * cells];
-    for &(name, cells_of) in blocks {
-        for &i in cells_of {
-            for k in 0..N_OBJECT_CLASSES {
-                probs[k * cells + i] = 0.0;
-            }
-            probs[index(name) * cells + i] = 1.0;
-        }
-    }
-    probs
-}
-
-#[test]
-fn context_features_ring_the_proposal_and_a_head_reading_them_tells_alike_proposals_apart() {
-    // A 2 x 2 knife at (10, 10): its box widened by 2 cells spans rows and columns 8..=13, 32
-    // cells besides the knife. A counter fills the two rows under it (12 cells of the ring) and
-    // goes on below, outside the widened box.
-    let knife = block_at(10, 10, 2, 2);
-    let counter = block_at(12, 8, 5, 6);
-    let probs = painted(&[("CounterTop", &counter), ("Knife", &knife)]);
-    let ring = context_means(&probs, &knife);
-    assert_eq!(ring.len(), CONTEXT_FEATURES);
-    assert!(
-        (ring[index("CounterTop")] - 12.0 / 32.0).abs() < 1e-6,
-        "{}",
-        ring[index("CounterTop")]
-    );
-    // The proposal's own cells are not its context.
-    assert_eq!(ring[index("Knife")], 0.0);
-    // A 10 x 4 proposal is widened by 5, half its larger side: a counter cell 5 rows under it
-    // counts, one 6 rows under it does not.
-    let tall = block_at(20, 30, 10, 4);
-    let near = block_at(34, 30, 1, 1);
-    let far = block_at(35, 31, 1, 1);
-    let probs = painted(&[("Fridge", &tall), ("CounterTop", &near), ("Sink", &far)]);
-    let ring = context_means(&probs, &tall);
-    let box_cells = (10 + 10) * (4 + 10) - 40;
-    assert!((ring[index("CounterTop")] - 1.0 / box_cells as f32).abs() < 1e-7);
-    assert_eq!(ring[index("Sink")], 0.0);
-    // At the grid's corner the widened box is clipped; over the whole grid there is no ring.
-    let corner = block(2, 3);
-    let probs = painted(&[("Knife", &corner), ("CounterTop", &block_at(0, 3, 2, 2))]);
-    let ring = context_means(&probs, &corner);
-    assert!((ring[index("CounterTop")] - 4.0 / 14.0).abs() < 1e-6);
-    let everything = block(OUTPUT_SIZE, OUTPUT_SIZE);
-    assert!(context_means(&probs, &everything).iter().all(|&v| v == 0.0));
-
-    // The features a context head reads are the region features, then the ring.
-    let colour = frame(|_, _| [120, 120, 120]);
-    let on_counter = painted(&[("CounterTop", &counter), ("Knife", &knife)]);
-    let in_drawer = painted(&[("Drawer", &counter), ("Knife", &knife)]);
-    let (a, b) = (
-        proposal_features(&on_counter, &colour, &knife, true),
-        proposal_features(&in_drawer, &colour, &knife, true),
-    );
-    assert_eq!(a.len(), feature_count(true));
-    assert_eq!(feature_count(true), REGION_FEATURES + CONTEXT_FEATURES);
-    assert_eq!(
-        a[..REGION_FEATURES],
-        region_features(&on_counter, &colour, &knife)[..]
-    );
-    assert_eq!(
-        proposal_features(&on_counter, &colour, &knife, false).len(),
-        REGION_FEATURES
-    );
-    // Alike in themselves, told apart by what rings them: on the counter a butter knife, in the
-    // drawer a knife (the labels are made up for the test). A head without the context cannot
-    // learn it; one with it does.
-    let samples: Vec<RegionSample> = (0..64)
-        .map(|i| {
-            let (features, name) = if i % 2 == 0 {
-                (a.clone(), "ButterKnife")
-            } else {
-                (b.clone(), "Knife")
-            };
-            RegionSample {
-                features,
-                label: index(name) as u32,
-                cells: 4,
-            }
-        })
-        .collect();
-    let train = RegionTrainConfig {
-        epochs: 100,
-        batch: 16,
-        lr: 2e-2,
-        seed: 7,
-        query_weight: 0.0,
-    };
-    let mut head = RegionHead::untrained(7, false, true).unwrap();
-    assert!(head.has_context());
-    let last = *head
-        .train(&samples, &[], train, |_, _, _, _| {})
-        .unwrap()
-        .last()
-        .unwrap();
-    assert!((last.accuracy - 1.0).abs() < 1e-9, "{last:?}");
-    let blind: Vec<RegionSample> = samples
-        .iter()
-        .map(|s| RegionSample {
-            features: s.features[..REGION_FEATURES].to_vec(),
-            ..s.clone()
-        })
-        .collect();
-    let mut plain = RegionHead::untrained(7, false, false).unwrap();
-    let last_blind = *plain
-        .train(&blind, &[], train, |_, _, _, _| {})
-        .unwrap()
-        .last()
-        .unwrap();
-    assert!(last_blind.accuracy <= 0.5 + 1e-9, "{last_blind:?}");
-    // Saved and loaded, it still reads the context and answers the same.
-    let both: Vec<f32> = a.iter().chain(&b).copied().collect();
-    let p = head.probabilities(&both, 2).unwrap();
-    assert!(p[index("ButterKnife")] > 0.5 && p[N_OBJECT_CLASSES + index("Knife")] > 0.5);
-    let dir = tempfile::tempdir().unwrap();
-    let run = dir.path().join("masker-regions");
-    head.save(&run, Default::default(), Default::default())
-        .unwrap();
-    let loaded = RegionHead::load(&run).unwrap();
-    assert!(loaded.has_context());
-    assert_eq!(loaded.probabilities(&both, 2).unwrap(), p);
-    assert_eq!(loaded.features(&on_counter, &colour, &knife), a);
-    // A head without the context refuses the wider samples, naming the width it expects.
-    let err = plain
-        .train(&samples, &[], train, |_, _, _, _| {})
-        .unwrap_err();
-    assert!(
-        err.to_string()
-            .contains(&format!("expected {REGION_FEATURES}")),
-        "{err}"
-    );
 }
