@@ -390,6 +390,16 @@ struct Scored {
 /// The most frequent kinds of miss `eval-masker` prints (the JSON has them all).
 const MISSES_SHOWN: usize = 12;
 
+/// Counts of (target class, what the choice resolved to), the most frequent first, ties in the
+/// order of the names.
+fn most_frequent_first<'a>(
+    misses: BTreeMap<(&'a str, &'a str), usize>,
+) -> Vec<((&'a str, &'a str), usize)> {
+    let mut misses: Vec<_> = misses.into_iter().collect();
+    misses.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    misses
+}
+
 #[derive(Default, Clone)]
 struct Tally {
     interactions: usize,
@@ -609,9 +619,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     println!(
         "hit rate: the instance choice rule, remembering its choices within a subgoal, resolves to the target; top score hits: the highest-scored candidate alone does; class hit: the choice resolves to some object of the target's class; some candidate / proposal hits: some candidate of the class / some proposal of any class would resolve to the target"
     );
-    let mut misses: Vec<((&str, &str), usize)> = misses.into_iter().collect();
-    // Most frequent first; ties by name.
-    misses.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    let misses = most_frequent_first(misses);
     if !misses.is_empty() {
         let missed: usize = misses.iter().map(|m| m.1).sum();
         println!();
@@ -908,6 +916,24 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn misses_are_listed_most_frequent_first_and_ties_by_name() {
+        let misses = BTreeMap::from([
+            (("Knife", "no object"), 2),
+            (("Cabinet", "another instance"), 5),
+            (("Apple", "Tomato"), 2),
+            (("Faucet", "no object"), 1),
+        ]);
+        let listed: Vec<(&str, usize)> = most_frequent_first(misses)
+            .into_iter()
+            .map(|((class, _), n)| (class, n))
+            .collect();
+        assert_eq!(
+            listed,
+            [("Cabinet", 5), ("Apple", 2), ("Knife", 2), ("Faucet", 1)]
+        );
+    }
 
     #[test]
     fn spreading_takes_evenly_from_the_start_and_all_for_zero() {
