@@ -297,10 +297,10 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
 const COMPETING_PROBABILITY: f32 = 0.01;
 
 /// The choice an interaction frame (its instance frame `truth`) asks of its proposals
-/// `regions` (output cells), whose samples are `samples`, the first being sample `first`: the proposal that selects `target` by
-/// ALFRED's IoU rule (the one covering most of it if several do) among the proposals that are of
-/// the target's class or that the segmenter gives some probability of it; `None` when no
-/// proposal selects the target.
+/// `regions` (output cells), whose samples are `samples`, the first being sample `first`: the
+/// proposal that selects `target` by ALFRED's IoU rule (the one covering most of it if several
+/// do) among the proposals that are of the target's class or that the segmenter gives some
+/// probability of it; `None` when no proposal selects the target.
 fn query(
     world: &World,
     truth: &Frame,
@@ -518,11 +518,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         .choose(class, &instances)
                         .and_then(|m| resolved(&m));
                     let picked = chosen.as_ref().and_then(resolved);
+                    let class_hit = picked.is_some_and(|h| world.object(h).class == class);
                     let missed_for = match picked {
                         Some(h) if h == target => None,
-                        Some(h) if world.object(h).class == class => {
-                            Some("another instance".to_string())
-                        }
+                        Some(_) if class_hit => Some("another instance".to_string()),
                         Some(h) => Some(world.object(h).class.name().to_string()),
                         None => Some(if chosen.is_some() {
                             "no object".to_string()
@@ -534,7 +533,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         class,
                         hit: picked == Some(target),
                         hit_alone: alone == Some(target),
-                        class_hit: picked.is_some_and(|h| world.object(h).class == class),
+                        class_hit,
                         iou: chosen.map_or(0.0, |m| iou(&m, &target_mask)),
                         recalled: instances.iter().any(|m| resolved(&m.mask) == Some(target)),
                         proposed: proposals.iter().any(|m| resolved(m) == Some(target)),
