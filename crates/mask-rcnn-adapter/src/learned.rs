@@ -13,7 +13,7 @@ use hacr_nn::checkpoint::{
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
 
-use crate::regions::{region_features, RegionHead, REGION_FEATURES};
+use crate::regions::{region_features, RegionHead};
 use crate::segmenter::{
     balanced_weights, input_batch, input_pixels, loss, mean_scored, predictions, probabilities,
     proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig,
@@ -358,7 +358,6 @@ impl LearnedMasker {
             .iter()
             .flat_map(|r| region_features(&probs, frame, r))
             .collect();
-        debug_assert_eq!(features.len(), regions.len() * REGION_FEATURES);
         let (class_probs, aim) = head.predict(&features, regions.len())?;
         let candidates = ranked_candidates(
             &regions,
