@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use hacr_mask_rcnn_adapter::regions::{
     region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
-    REGION_COMPONENT,
+    AIM_POWER, COMPETING_PROBABILITY, REGION_COMPONENT,
 };
 use hacr_mask_rcnn_adapter::segmenter::{
     cell_labels, input_pixels, proposals, region_mask, OUTPUT_SIZE,
@@ -116,6 +116,10 @@ pub struct EvalArgs {
     /// keeps all; a choice with no candidate left is a miss).
     #[arg(long, default_value_t = 0.0)]
     min_score: f32,
+    /// The power the masker raises the region classifier's aims to (1 takes them as trained, 0
+    /// ignores them; the default was chosen on held-out train trajectories).
+    #[arg(long, default_value_t = AIM_POWER)]
+    aim_power: f32,
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -292,10 +296,6 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Below this mean probability of a class (from the segmenter) a proposal that is not of the
-/// class does not compete for it in a [`RegionQuery`]: the head scores it near 0 anyway.
-const COMPETING_PROBABILITY: f32 = 0.01;
-
 /// The choice an interaction frame (its instance frame `truth`) asks of its proposals
 /// `regions` (output cells), whose samples are `samples`, the first being sample `first`: the
 /// proposal that selects `target` by ALFRED's IoU rule (the one covering most of it if several
@@ -432,6 +432,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 masker.set_regions(Some(head));
             }
             masker.set_threshold(args.threshold);
+            masker.set_aim_power(args.aim_power);
             Some(masker)
         }
         _ => None,
@@ -609,9 +610,13 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         &rows,
     );
     println!(
-        "{count} {}{}; proposals scored by {scoring}; the masker keeps candidates scoring at least {} (and its best), the rule those scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        "{count} {}{}; proposals scored by {scoring}{}; the masker keeps candidates scoring at least {} (and its best), the rule those scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
         if args.held_out { "held-out " } else { "" },
         source.describe(),
+        match &masker {
+            Some(m) if m.has_regions() => format!(" (aims to the power {})", args.aim_power),
+            _ => String::new(),
+        },
         args.threshold,
         args.min_score,
     );
@@ -661,6 +666,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "held_out": args.held_out,
                 "threshold": args.threshold,
                 "min_score": args.min_score,
+                "aim_power": args.aim_power,
                 "episodes": count,
                 "interactions": total.interactions,
                 "hit_rate": rate(&total),

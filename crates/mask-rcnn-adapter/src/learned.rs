@@ -13,7 +13,7 @@ use hacr_nn::checkpoint::{
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
 
-use crate::regions::{region_features, RegionHead};
+use crate::regions::{query_aims, region_features, RegionHead, AIM_POWER};
 use crate::segmenter::{
     balanced_weights, input_batch, input_pixels, loss, mean_scored, predictions, probabilities,
     proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig,
@@ -90,6 +90,7 @@ pub struct LearnedMasker {
     varmap: VarMap,
     regions: Option<RegionHead>,
     threshold: f32,
+    aim_power: f32,
 }
 
 impl std::fmt::Debug for LearnedMasker {
@@ -98,6 +99,7 @@ impl std::fmt::Debug for LearnedMasker {
             .field("config", &self.config)
             .field("regions", &self.regions.is_some())
             .field("threshold", &self.threshold)
+            .field("aim_power", &self.aim_power)
             .finish_non_exhaustive()
     }
 }
@@ -114,6 +116,7 @@ impl LearnedMasker {
             varmap,
             regions: None,
             threshold: DEFAULT_THRESHOLD,
+            aim_power: AIM_POWER,
         })
     }
 
@@ -294,6 +297,7 @@ impl LearnedMasker {
             varmap,
             regions: None,
             threshold: DEFAULT_THRESHOLD,
+            aim_power: AIM_POWER,
         })
     }
 
@@ -309,6 +313,12 @@ impl LearnedMasker {
         self.threshold = threshold;
     }
 
+    /// Raises the region classifier's aims to `power` from now on ([`AIM_POWER`] until set; 1
+    /// takes them as trained, 0 ignores them).
+    pub fn set_aim_power(&mut self, power: f32) {
+        self.aim_power = power;
+    }
+
     /// Whether a region classifier scores the proposals.
     pub fn has_regions(&self) -> bool {
         self.regions.is_some()
@@ -317,8 +327,10 @@ impl LearnedMasker {
     /// The candidate instances of `class` in a frame, highest score first: the segmenter's
     /// region proposals labelled `class` and the best-scored one
     /// ([`ranked_candidates`](crate::segmenter::ranked_candidates)), scored by the region
-    /// classifier's probability of `class` when there is one, else by the region's mean
-    /// probability of it ([`instances_of`](crate::segmenter::instances_of)).
+    /// classifier's probability of `class` when there is one (times its aim, as
+    /// [`query_aims`] tempers it and leaves out proposals that do not compete for the class),
+    /// else by the region's mean probability of it
+    /// ([`instances_of`](crate::segmenter::instances_of)).
     pub fn candidates(
         &self,
         frame: &RgbFrame,
@@ -359,6 +371,7 @@ impl LearnedMasker {
             .flat_map(|r| region_features(&probs, frame, r))
             .collect();
         let (class_probs, aim) = head.predict(&features, regions.len())?;
+        let aim = aim.map(|a| query_aims(&features, &class_probs, &a, class, self.aim_power));
         let candidates = ranked_candidates(
             &regions,
             &class_probs,

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
 use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
-use hacr_types::{Manifest, RgbFrame, N_OBJECT_CLASSES};
+use hacr_types::{Manifest, ObjectClass, RgbFrame, N_OBJECT_CLASSES};
 
 use crate::segmenter::{region_means, OUTPUT_SIZE};
 use crate::MaskerError;
@@ -165,6 +165,50 @@ fn pattern_features(
         across * width * span,
         down * height * span,
     ]
+}
+
+/// Below this mean probability of a class (from the segmenter) a proposal that is not of the
+/// class does not compete for it: training leaves it out of the class's [`RegionQuery`]s, so
+/// the aim never learns to rank it, and the masker leaves it out of the class's candidates.
+pub const COMPETING_PROBABILITY: f32 = 0.01;
+
+/// The power the masker raises aims to. The choice loss fixes only the differences of the log
+/// aims of competing proposals (its softmax ignores a shift shared by all), and on its training
+/// frames it drives them far apart: aims of 1e-11 beside 1. A power under 1 scales those
+/// differences down, as a temperature does, so on new frames the class probability keeps a say
+/// beside an overconfident aim. Chosen on held-out train trajectories (README, "Masks").
+pub const AIM_POWER: f32 = 0.4;
+
+/// The aims the masker scores proposals with for `class`: each of the head's `aim`s (one per
+/// proposal) raised to `power`, and 0 for a proposal that does not compete for the class, one
+/// to which the segmenter gives under [`COMPETING_PROBABILITY`] of it (the first
+/// `N_OBJECT_CLASSES` of its `features`, [`REGION_FEATURES`] per proposal) and to which the
+/// head (its row of `class_probs`) gives another class more. When no proposal competes, none
+/// is left out.
+pub fn query_aims(
+    features: &[f32],
+    class_probs: &[f32],
+    aim: &[f32],
+    class: ObjectClass,
+    power: f32,
+) -> Vec<f32> {
+    let k = class.index();
+    let competes = |j: usize| {
+        let row = &class_probs[j * N_OBJECT_CLASSES..(j + 1) * N_OBJECT_CLASSES];
+        features[j * REGION_FEATURES + k] >= COMPETING_PROBABILITY
+            || row.iter().all(|&p| p <= row[k])
+    };
+    let any = (0..aim.len()).any(competes);
+    aim.iter()
+        .enumerate()
+        .map(|(j, &a)| {
+            if !any || competes(j) {
+                a.powf(power)
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 /// The class a proposal shows: the most frequent of its cells' labels (ties to the lower

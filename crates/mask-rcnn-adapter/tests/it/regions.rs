@@ -1,8 +1,8 @@
 //! The region classifier: its features and labels, what it learns, and its checkpoint.
 
 use hacr_mask_rcnn_adapter::regions::{
-    region_features, region_label, RegionHead, RegionQuery, RegionSample, RegionTrainConfig,
-    PATTERN_FEATURES, REGION_FEATURES,
+    query_aims, region_features, region_label, RegionHead, RegionQuery, RegionSample,
+    RegionTrainConfig, COMPETING_PROBABILITY, PATTERN_FEATURES, REGION_FEATURES,
 };
 use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_mask_rcnn_adapter::MaskerError;
@@ -284,4 +284,35 @@ fn the_choice_loss_ranks_the_aimed_instance_above_its_look_alikes() {
         .train(&samples, &queries, train, |_, _, _, _| {})
         .unwrap_err();
     assert!(err.to_string().contains("aim"), "{err}");
+}
+
+#[test]
+fn query_aims_temper_the_aims_and_leave_out_proposals_that_do_not_compete() {
+    let (apple, bowl) = (ObjectClass::from_name("Apple").unwrap(), index("Bowl"));
+    // Three proposals: the segmenter gives the first some apple; the head labels the second an
+    // apple though the segmenter gives it none; the third is a bowl to both.
+    let mut features = vec![0f32; 3 * REGION_FEATURES];
+    features[apple.index()] = COMPETING_PROBABILITY;
+    features[REGION_FEATURES + bowl] = 0.9;
+    features[2 * REGION_FEATURES + bowl] = 0.9;
+    let mut class_probs = vec![0f32; 3 * N_OBJECT_CLASSES];
+    class_probs[bowl] = 0.6;
+    class_probs[apple.index()] = 0.4;
+    class_probs[N_OBJECT_CLASSES + apple.index()] = 0.5;
+    class_probs[N_OBJECT_CLASSES + bowl] = 0.5;
+    class_probs[2 * N_OBJECT_CLASSES + bowl] = 1.0;
+    let aim = [0.25, 0.01, 1.0];
+    let tempered = query_aims(&features, &class_probs, &aim, apple, 0.5);
+    let expected = [0.5, 0.1, 0.0];
+    for (got, want) in tempered.iter().zip(expected) {
+        assert!((got - want).abs() < 1e-6, "{tempered:?}");
+    }
+    // Power 1 keeps the aims as trained.
+    assert_eq!(
+        query_aims(&features, &class_probs, &aim, apple, 1.0)[..2],
+        aim[..2]
+    );
+    // For a class no proposal competes for, none is left out.
+    let cup = ObjectClass::from_name("Cup").unwrap();
+    assert_eq!(query_aims(&features, &class_probs, &aim, cup, 1.0), aim);
 }
