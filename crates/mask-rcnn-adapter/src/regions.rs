@@ -176,7 +176,7 @@ pub const COMPETING_PROBABILITY: f32 = 0.01;
 /// aims of competing proposals (its softmax ignores a shift shared by all), and on its training
 /// frames it drives them far apart: aims of 1e-11 beside 1. A power under 1 scales those
 /// differences down, as a temperature does, so on new frames the class probability keeps a say
-/// beside an overconfident aim. Chosen on held-out train trajectories (README, "Masks").
+/// beside an overconfident aim. Chosen on held-out train trajectories (the README's masker results).
 pub const AIM_POWER: f32 = 0.4;
 
 /// The aims the masker scores proposals with for `class`: each of the head's `aim`s (one per
@@ -193,21 +193,17 @@ pub fn query_aims(
     power: f32,
 ) -> Vec<f32> {
     let k = class.index();
-    let competes = |j: usize| {
-        let row = &class_probs[j * N_OBJECT_CLASSES..(j + 1) * N_OBJECT_CLASSES];
-        features[j * REGION_FEATURES + k] >= COMPETING_PROBABILITY
-            || row.iter().all(|&p| p <= row[k])
-    };
-    let any = (0..aim.len()).any(competes);
-    aim.iter()
-        .enumerate()
-        .map(|(j, &a)| {
-            if !any || competes(j) {
-                a.powf(power)
-            } else {
-                0.0
-            }
+    let competes: Vec<bool> = (0..aim.len())
+        .map(|j| {
+            let row = &class_probs[j * N_OBJECT_CLASSES..(j + 1) * N_OBJECT_CLASSES];
+            features[j * REGION_FEATURES + k] >= COMPETING_PROBABILITY
+                || row.iter().all(|&p| p <= row[k])
         })
+        .collect();
+    let any = competes.contains(&true);
+    aim.iter()
+        .zip(&competes)
+        .map(|(&a, &c)| if c || !any { a.powf(power) } else { 0.0 })
         .collect()
 }
 
