@@ -176,7 +176,8 @@ pub const COMPETING_PROBABILITY: f32 = 0.01;
 /// aims of competing proposals (its softmax ignores a shift shared by all), and on its training
 /// frames it drives them far apart: aims of 1e-11 beside 1. A power under 1 scales those
 /// differences down, as a temperature does, so on new frames the class probability keeps a say
-/// beside an overconfident aim. Chosen on held-out train trajectories (the README's masker results).
+/// beside an overconfident aim. Chosen on held-out train trajectories (the README's masker
+/// results).
 pub const AIM_POWER: f32 = 0.4;
 
 /// The aims the masker scores proposals with for `class`: each of the head's `aim`s (one per
