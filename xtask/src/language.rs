@@ -295,6 +295,7 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
         }
     );
     println!("checkpoint: {}", args.out.join(component.name()).display());
+    crate::plot::report(&args.out.join(component.name()));
     if let Some(path) = &args.json {
         write_json(
             path,

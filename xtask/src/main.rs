@@ -6,6 +6,7 @@ mod data_stats;
 mod episodes;
 mod language;
 mod masker;
+mod plot;
 mod quickstart;
 mod replay;
 mod sim;
@@ -80,6 +81,9 @@ enum Command {
     /// Encode the five panoramic views of every state of a split's expert trajectories into a
     /// resumable f16 safetensors cache; prints frames, size and time.
     Features(vision::FeaturesArgs),
+    /// Draw the training curves of a run's components (the epochs each records in its
+    /// train_state.json) into COMPONENT/curves.svg; the training commands draw them too.
+    Plot(plot::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -106,6 +110,7 @@ fn main() -> anyhow::Result<()> {
         Command::TrainEncoder(args) => vision::train(args),
         Command::EvalEncoder(args) => vision::eval(args),
         Command::Features(args) => vision::features(args),
+        Command::Plot(args) => plot::run(args),
     }
 }
 

@@ -293,6 +293,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     metrics.insert("train_wall_s".to_string(), wall);
     masker.save(&dir, training_data, metrics)?;
     eprintln!("trained in {wall:.1} s; wrote {}", dir.display());
+    crate::plot::report(&dir);
     Ok(())
 }
 
@@ -915,6 +916,12 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     let out = args.run.join(REGION_COMPONENT);
     head.save(&out, training_data, metrics)?;
     eprintln!("trained in {wall:.1} s; wrote {}", out.display());
+    // The classifier does not resume, so its epochs go to a file of their own for the chart.
+    write_json(
+        &out.join(crate::plot::EPOCHS_FILE),
+        &json!({ "epochs": epochs }),
+    )?;
+    crate::plot::report(&out);
     Ok(())
 }
 

@@ -72,7 +72,7 @@ pub fn generate(args: GenArgs) -> anyhow::Result<()> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     println!("hacr quickstart: embedded synthetic data (template language written for hacr), no download.");
-    println!("Built so far: data reader, PCC, OEM, loop escape. The simulator and the acting levels come later.\n");
+    println!("Built so far: data reader, PCC, OEM, loop escape, simulator with ALFRED replicas, vision, masker. The interaction policies and the orchestrator come later.\n");
     let tmp = tempfile::tempdir()?;
     let config = SyntheticConfig {
         seed: args.seed,
@@ -139,6 +139,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ],
         ],
     );
+    crate::plot::report(&args.out.join(hacr_pcc::COMPONENT));
+    crate::plot::report(&args.out.join(hacr_master_policy::COMPONENT));
     println!(
         "\ncheckpoints in {} (try: cargo xtask eval-pcc --split valid_seen --run {})",
         args.out.display(),

@@ -388,6 +388,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         (samples.len() * args.epochs) as f64 / wall,
         dir.display()
     );
+    crate::plot::report(&dir);
     if let Some(path) = &args.json {
         write_json(
             path,

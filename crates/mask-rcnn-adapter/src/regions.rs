@@ -283,7 +283,7 @@ pub struct RegionQuery {
 }
 
 /// One epoch of the region classifier.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RegionEpoch {
     /// Epoch index from 0.
     pub epoch: usize,
