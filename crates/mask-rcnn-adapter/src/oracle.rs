@@ -29,7 +29,9 @@ impl OracleMasker {
     pub fn observe(&mut self, world: &World) {
         let frame = render_instances(world, world.agent.pose, self.size);
         self.instance = frame.instance;
-        self.classes = world.handles().map(|h| world.object(h).class).collect();
+        // Indexed by handle (instance id - 1), gone objects included: a sliced object stays in
+        // the list, so skipping it would shift the classes of every object after it.
+        self.classes = world.objects.iter().map(|o| o.class).collect();
     }
 }
 

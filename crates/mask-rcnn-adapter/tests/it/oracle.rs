@@ -100,3 +100,47 @@ fn the_oracle_refuses_a_frame_of_another_size() {
         "frame is 64x64 pixels, the masker works on 300x300"
     );
 }
+
+#[test]
+fn the_oracle_still_names_every_object_after_one_before_it_is_sliced() {
+    let mut world = world_with_two_apples();
+    let class = |n: &str| ObjectClass::from_name(n).unwrap();
+    let knife = world.add_object(
+        "Knife|+00.05|+00.82|+00.75",
+        class("Knife"),
+        [0.05, 0.82, 0.75],
+        [0.08, 0.01, 0.01],
+    );
+    let table = world.find("SideTable|+00.00|+00.40|+00.75").unwrap();
+    world.place(knife, table);
+    let by_id = |id: &str| Action {
+        kind: LowAction::Pickup,
+        target: Some(InteractionTarget::ObjectId(id.to_string())),
+    };
+    world.step(&by_id("Knife|+00.05|+00.82|+00.75")).unwrap();
+    // Slicing the first apple leaves it in the object list, gone, with the slices after the
+    // rest: the second apple keeps its handle.
+    let first = "Apple|-00.15|+00.85|+00.75";
+    world
+        .step(&Action {
+            kind: LowAction::Slice,
+            target: Some(InteractionTarget::ObjectId(first.to_string())),
+        })
+        .unwrap();
+    assert!(world.find(first).is_none());
+    let mut oracle = OracleMasker::new(FRAME_SIZE);
+    oracle.observe(&world);
+    let frame = rgb(&world);
+    let apples = oracle.instances(&frame, class("Apple")).unwrap();
+    assert_eq!(apples.len(), 1, "the apple not sliced");
+    let truth = render_instances(&world, world.agent.pose, FRAME_SIZE);
+    let second = world.find("Apple|+00.15|+00.85|+00.75").unwrap();
+    assert_eq!(
+        hacr_sim::resolve_mask(&world, &apples[0].mask, &truth),
+        Some(second)
+    );
+    assert!(!oracle
+        .instances(&frame, class("AppleSliced"))
+        .unwrap()
+        .is_empty());
+}
