@@ -10,7 +10,7 @@ use hacr_mask_rcnn_adapter::regions::{
     AIM_POWER, COMPETING_PROBABILITY, REGION_COMPONENT,
 };
 use hacr_mask_rcnn_adapter::segmenter::{
-    cell_labels, input_pixels, proposals, region_mask, OUTPUT_SIZE,
+    cell_boundaries, cell_labels, region_mask, SegmenterConfig, OUTPUT_SIZE,
 };
 use hacr_mask_rcnn_adapter::{
     epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, OracleMasker, SegSample,
@@ -20,7 +20,7 @@ use hacr_sim::{render, render_instances, resolve_mask, Frame, ObjectHandle, Worl
 use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
 use serde_json::json;
 
-use crate::common::{bar, pct, print_table, set_threads, training_bar, write_json};
+use crate::common::{bar, pct, print_table, set_threads, training_bar, write_json, write_png};
 use crate::episodes::{spread_over, Source};
 
 /// Arguments of `train-masker`.
@@ -58,6 +58,16 @@ pub struct TrainArgs {
     /// weights every cell alike.
     #[arg(long, default_value_t = 10.0)]
     class_weight_cap: f32,
+    /// Channels of the layer over the full 300x300 frame in front of the stem (0: average the
+    /// frame down to 150x150 instead, as the first checkpoints did). Ignored with --init, which
+    /// keeps its checkpoint's layers.
+    #[arg(long, default_value_t = SegmenterConfig::default().full_stem)]
+    full_stem: usize,
+    /// Also learn which cells border another instance of their class, and cut the proposals
+    /// there (adjacent cabinet doors, stacked drawers, slices then come apart). Ignored with
+    /// --init.
+    #[arg(long)]
+    boundaries: bool,
     /// Start from the weights of this masker checkpoint folder (an earlier run's RUN/masker)
     /// instead of seeded ones, to train on longer or on more frames; the new manifest records
     /// the folder and what it was trained on, and `train-regions` leaves out both runs' frames.
@@ -116,6 +126,18 @@ pub struct EvalArgs {
     /// keeps all; a choice with no candidate left is a miss).
     #[arg(long, default_value_t = 0.0)]
     min_score: f32,
+    /// Also write each miss as a PNG into this folder: the frame, the target's pixels tinted and
+    /// edged green, the chosen mask's red (both: yellow), and beside it the segmenter's proposals in
+    /// false colour (for the oracle, its instances of the class), named by trajectory,
+    /// interaction, target class and what the choice resolved to.
+    #[arg(long)]
+    miss_images: Option<PathBuf>,
+    /// Give the masker the simulator's true instances as its proposals (each output cell goes to
+    /// the instance at its centre, as the segmenter's labels do) in place of the segmenter's
+    /// regions, and score them as usual: the hit rate the scoring and the choice rule reach when
+    /// the outlines are right, which separates outlining errors from naming and choosing ones.
+    #[arg(long, requires = "run", conflicts_with = "oracle")]
+    true_proposals: bool,
     /// The power the masker raises the region classifier's aims to (1 takes them as trained, 0
     /// ignores them; the default was chosen on held-out train trajectories).
     #[arg(long, default_value_t = AIM_POWER)]
@@ -181,36 +203,65 @@ fn rgb(world: &World) -> RgbFrame {
     }
 }
 
-/// One training frame from a world: the rendered view and its per-cell classes.
-fn sample(world: &World) -> SegSample {
+/// One training frame from a world: the rendered view, its per-cell classes and, when
+/// `boundaries`, which cells border another instance of their class.
+fn sample(world: &World, boundaries: bool) -> SegSample {
+    let instances = render_instances(world, world.agent.pose, FRAME_SIZE);
+    let class_of = class_of(world);
     SegSample {
-        pixels: input_pixels(&rgb(world)),
-        labels: labels(
-            world,
-            &render_instances(world, world.agent.pose, FRAME_SIZE),
-        ),
+        frame: rgb(world),
+        labels: cell_labels(&instances.instance, FRAME_SIZE, &class_of),
+        boundaries: if boundaries {
+            cell_boundaries(&instances.instance, FRAME_SIZE, &class_of)
+        } else {
+            Vec::new()
+        },
     }
 }
 
 /// The per-cell classes of `frame`, the agent's view of `world`.
 fn labels(world: &World, frame: &Frame) -> Vec<u32> {
+    cell_labels(&frame.instance, FRAME_SIZE, class_of(world))
+}
+
+/// The class index of each instance id of `world`'s instance frames (0 for none).
+fn class_of(world: &World) -> impl Fn(u32) -> u32 {
     let classes: BTreeMap<u32, u32> = world
         .handles()
         .map(|h| (h.index() as u32 + 1, world.object(h).class.index() as u32))
         .collect();
-    cell_labels(&frame.instance, FRAME_SIZE, |id| {
+    move |id| {
         if id == NO_INSTANCE {
             0
         } else {
             classes.get(&id).copied().unwrap_or(0)
         }
-    })
+    }
 }
 
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
     let source = Source::open(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
     let chosen = source.spread(args.trajectories)?;
+    // An --init run keeps its layers, so its configuration says whether frames need
+    // boundary targets.
+    let (mut masker, initialised_from) = match &args.init {
+        Some(init) => {
+            let masker = LearnedMasker::load(init)
+                .with_context(|| format!("loading --init {}", init.display()))?;
+            let earlier = hacr_nn::checkpoint::read_manifest(init, COMPONENT, None)?;
+            (masker, Some((init.clone(), earlier.training_data)))
+        }
+        None => {
+            let segmenter = SegmenterConfig {
+                full_stem: args.full_stem,
+                boundaries: args.boundaries,
+                ..SegmenterConfig::default()
+            };
+            (LearnedMasker::untrained(segmenter, args.seed)?, None)
+        }
+    };
+    let boundaries = masker.config().boundaries;
     let started = Instant::now();
     let progress = bar(chosen.len() as u64, "rendering frames");
     let samples: Vec<SegSample> = {
@@ -219,7 +270,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             .par_iter()
             .flat_map_iter(|&k| {
                 let mut out = Vec::new();
-                source.visit_interactions(k, |world, _, _| out.push(sample(world)));
+                source.visit_interactions(k, |world, _, _| out.push(sample(world, boundaries)));
                 progress.inc(1);
                 out
             })
@@ -248,20 +299,13 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         ("train".to_string(), json!(config)),
         ("threads".to_string(), json!(threads)),
     ]);
+    if let Some((init, earlier)) = &initialised_from {
+        training_data.insert(
+            "initialised_from".to_string(),
+            json!({"path": init, "training_data": earlier}),
+        );
+    }
     let dir = args.out.join(COMPONENT);
-    let mut masker = match &args.init {
-        Some(init) => {
-            let masker = LearnedMasker::load(init)
-                .with_context(|| format!("loading --init {}", init.display()))?;
-            let earlier = hacr_nn::checkpoint::read_manifest(init, COMPONENT, None)?;
-            training_data.insert(
-                "initialised_from".to_string(),
-                json!({"path": init, "training_data": earlier.training_data}),
-            );
-            masker
-        }
-        None => LearnedMasker::untrained(Default::default(), args.seed)?,
-    };
     let steps = samples.len().div_ceil(args.batch.max(1)) * args.epochs;
     let (progress, advance) = training_bar(steps, "training masker");
     let started = Instant::now();
@@ -342,6 +386,86 @@ fn query(
         proposals: competing.into_iter().map(|j| j + first).collect(),
         class: class as u32,
     })
+}
+
+/// The simulator's instances in an instance frame as proposals: the output cells of each
+/// instance, a cell going to the instance at the centre of its block (as [`cell_labels`] reads
+/// classes), in the order of the instance ids.
+fn true_regions(truth: &Frame) -> Vec<Vec<usize>> {
+    let step = FRAME_SIZE / OUTPUT_SIZE;
+    let mut regions: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for r in 0..OUTPUT_SIZE {
+        for c in 0..OUTPUT_SIZE {
+            let id = truth.instance[(r * step + step / 2) * FRAME_SIZE + c * step + step / 2];
+            if id != NO_INSTANCE {
+                regions.entry(id).or_default().push(r * OUTPUT_SIZE + c);
+            }
+        }
+    }
+    regions.into_values().collect()
+}
+
+/// A miss as an image: the frame with the target's pixels tinted and edged green and the chosen
+/// mask's red, and beside it the proposals in false colour.
+fn miss_image(
+    frame: &RgbFrame,
+    target: &Mask,
+    chosen: Option<&Mask>,
+    proposals: &[Mask],
+) -> image::RgbImage {
+    let size = frame.size;
+    let mut image = image::RgbImage::new(2 * size as u32, size as u32);
+    let mut owner = vec![usize::MAX; size * size];
+    for (j, m) in proposals.iter().enumerate() {
+        for (i, &p) in m.pixels().iter().enumerate() {
+            if p != 0 {
+                owner[i] = j;
+            }
+        }
+    }
+    for (i, &own) in owner.iter().enumerate() {
+        let (row, col) = (i / size, i % size);
+        let [r, g, b] = frame.pixels[i].map(u16::from);
+        let (t, c) = (
+            target.get(row, col),
+            chosen.is_some_and(|m| m.get(row, col)),
+        );
+        // A mask's edge: a pixel of it beside one that is not.
+        let edge = |m: &Mask| {
+            m.get(row, col)
+                && [(0, 1), (2, 1), (1, 0), (1, 2)].iter().any(|&(dr, dc)| {
+                    let (y, x) = ((row + dr).wrapping_sub(1), (col + dc).wrapping_sub(1));
+                    y >= size || x >= size || !m.get(y, x)
+                })
+        };
+        // Edges in full colour, insides half the frame's colour and half the tint.
+        let tinted = if edge(target) {
+            [0, 255, 0]
+        } else if chosen.is_some_and(edge) {
+            [255, 0, 0]
+        } else {
+            match (t, c) {
+                (false, false) => [r, g, b],
+                (true, false) => [r / 2, g / 2 + 127, b / 2],
+                (false, true) => [r / 2 + 127, g / 2, b / 2],
+                (true, true) => [r / 2 + 127, g / 2 + 127, b / 2],
+            }
+        };
+        image.put_pixel(col as u32, row as u32, image::Rgb(tinted.map(|v| v as u8)));
+        let colour = match own {
+            usize::MAX => [0, 0, 0],
+            j => {
+                let h = hacr_types::fnv1a_64(&(j as u64).to_le_bytes());
+                [
+                    (h >> 8) as u8 | 0x40,
+                    (h >> 16) as u8 | 0x40,
+                    (h >> 24) as u8 | 0x40,
+                ]
+            }
+        };
+        image.put_pixel((size + col) as u32, row as u32, image::Rgb(colour));
+    }
+    image
 }
 
 /// Which group a class's figures are reported in.
@@ -440,7 +564,13 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     let scoring = match &masker {
         None => "oracle (simulator instances, largest first)",
+        Some(m) if m.has_regions() && args.true_proposals => {
+            "region classifier, on the true instances as proposals"
+        }
         Some(m) if m.has_regions() => "region classifier",
+        Some(_) if args.true_proposals => {
+            "mean class probability, on the true instances as proposals"
+        }
         Some(_) => "mean class probability",
     };
     let episodes: Vec<usize> = match &args.run {
@@ -462,6 +592,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         }
     };
     let count = episodes.len();
+    if let Some(dir) = &args.miss_images {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let started = Instant::now();
     let progress = bar(count as u64, "scoring masker");
     let results: Vec<(Vec<Scored>, usize)> = {
@@ -472,6 +605,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 let mut scored = Vec::new();
                 let mut unaimed = 0;
                 let mut failed = None;
+                let mut image_failed = None;
                 // The rule's memory lasts one invocation of an interaction policy: a subgoal.
                 let mut choice = InstanceChoice::new(args.min_score);
                 let mut invocation = None;
@@ -486,8 +620,21 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     };
                     let class = world.object(target).class;
                     let frame = rgb(world);
+                    let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
                     // Inference needs no mutable state, so the threads share one masker.
                     let found = match &masker {
+                        Some(masker) if args.true_proposals => {
+                            let regions = true_regions(&truth);
+                            masker.candidates_of_regions(&frame, class, &regions).map(
+                                |candidates| {
+                                    let masks = regions
+                                        .iter()
+                                        .map(|r| region_mask(r, FRAME_SIZE))
+                                        .collect();
+                                    (candidates, masks)
+                                },
+                            )
+                        }
                         Some(masker) => masker.candidates_and_proposals(&frame, class),
                         None => {
                             // The oracle's proposals are its instances of the class.
@@ -506,7 +653,6 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                             return;
                         }
                     };
-                    let truth = render_instances(world, world.agent.pose, FRAME_SIZE);
                     let mut target_mask = Mask::empty(FRAME_SIZE);
                     let want = target.index() as u32 + 1;
                     for (i, &id) in truth.instance.iter().enumerate() {
@@ -531,6 +677,18 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                             "no candidate".to_string()
                         }),
                     };
+                    if let (Some(dir), Some(what)) = (&args.miss_images, &missed_for) {
+                        let name = format!(
+                            "{k:05}-{:03}-{}-as-{}.png",
+                            scored.len(),
+                            class.name(),
+                            what.replace(' ', "-")
+                        );
+                        let image = miss_image(&frame, &target_mask, chosen.as_ref(), &proposals);
+                        if let Err(e) = write_png(&dir.join(name), &image) {
+                            image_failed.get_or_insert(e);
+                        }
+                    }
                     scored.push(Scored {
                         class,
                         hit: picked == Some(target),
@@ -543,6 +701,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     });
                 });
                 progress.inc(1);
+                if let Some(e) = image_failed {
+                    return Err(e);
+                }
                 match failed {
                     // A masker that fails is a bug to report, not a miss to count.
                     Some(e) => Err(anyhow::Error::new(e)
@@ -801,11 +962,10 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
                 let mut failed = None;
                 source.visit_interactions(k, |world, _, aimed| {
                     let frame = rgb(world);
-                    match masker.pixel_probabilities(&input_pixels(&frame)) {
-                        Ok(probs) => {
+                    match masker.proposals(&frame) {
+                        Ok((probs, regions)) => {
                             let instances = render_instances(world, world.agent.pose, FRAME_SIZE);
                             let truth = labels(world, &instances);
-                            let regions = proposals(&probs);
                             let first = out.len();
                             for region in &regions {
                                 out.push(RegionSample {

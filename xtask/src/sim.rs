@@ -77,7 +77,7 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
     let room = generate_room(args.room.room_type(), args.seed);
     let world = &room.world;
     let frame = render(world, world.agent.pose, args.size, &world.palette());
-    write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
+    write_frames_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
     let pose = world.agent.pose;
     eprintln!(
         "{:?} seed {}: {} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
@@ -108,12 +108,12 @@ fn in_view(world: &hacr_sim::World, frame: &Frame) -> String {
 fn write_extras(args: &RenderArgs, world: &hacr_sim::World, frame: &Frame) -> anyhow::Result<()> {
     if args.instances {
         let path = sibling(&args.out, "instances");
-        write_png(&path, &[frame], |f, i| false_colour(f.instance[i]))?;
+        write_frames_png(&path, &[frame], |f, i| false_colour(f.instance[i]))?;
     }
     if args.panorama {
         let views = panorama(world, args.size);
         let refs: Vec<&Frame> = views.iter().collect();
-        write_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
+        write_frames_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
     }
     Ok(())
 }
@@ -156,7 +156,7 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
             }
         }
     }
-    write_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
+    write_frames_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
     // What the recorded point shows: an object, or a wall, floor or furniture cell.
     if let Some(point) = next.and_then(|s| s.point) {
         let n = hacr_types::FRAME_SIZE;
@@ -300,7 +300,7 @@ fn false_colour(id: u32) -> [u8; 3] {
 }
 
 /// Writes frames side by side as one PNG, through a temporary file renamed into place.
-fn write_png(
+fn write_frames_png(
     path: &Path,
     frames: &[&Frame],
     pixel: impl Fn(&Frame, usize) -> [u8; 3],
@@ -316,11 +316,7 @@ fn write_png(
             }
         }
     }
-    let tmp = path.with_extension("png.tmp");
-    image
-        .save_with_format(&tmp, image::ImageFormat::Png)
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    crate::common::write_png(path, &image)?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }

@@ -9,7 +9,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use hacr_mask_rcnn_adapter::regions::RegionHead;
-use hacr_mask_rcnn_adapter::segmenter::{INPUT_SIZE, OUTPUT_SIZE};
+use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerTrainConfig, SegSample};
 use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, SeededRng, FRAME_SIZE};
 
@@ -42,9 +42,8 @@ fn masker(c: &mut Criterion) {
     });
     let samples: Vec<SegSample> = (0..16)
         .map(|_| SegSample {
-            pixels: (0..3 * INPUT_SIZE * INPUT_SIZE)
-                .map(|_| rng.unit_f64() as f32)
-                .collect(),
+            frame: frame.clone(),
+            boundaries: Vec::new(),
             labels: (0..OUTPUT_SIZE * OUTPUT_SIZE)
                 .map(|_| rng.below(119) as u32)
                 .collect(),

@@ -15,8 +15,9 @@ use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask
 
 use crate::regions::{query_aims, region_features, RegionHead, AIM_POWER};
 use crate::segmenter::{
-    balanced_weights, input_batch, input_pixels, loss, mean_scored, predictions, probabilities,
-    proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig,
+    balanced_weights, boundary_loss, boundary_probabilities, input_batch, input_pixels, loss,
+    mean_scored, predictions, probabilities, proposals, ranked_candidates, region_mask, Segmenter,
+    SegmenterConfig, OUTPUT_SIZE,
 };
 use crate::MaskerError;
 
@@ -30,11 +31,16 @@ pub const COMPONENT: &str = "masker";
 /// nearest-centroid step is left the instances the masker believes in.
 pub const DEFAULT_THRESHOLD: f32 = 0.05;
 
-/// One training frame: its input pixels and its per-cell class labels.
+/// One training frame: the RGB frame and its per-cell class labels. Frames are kept as bytes
+/// (as many bytes as a 150x150 input takes in floats) and turned into the network's input one
+/// batch at a time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegSample {
-    /// `input_pixels` of the RGB frame.
-    pub pixels: Vec<f32>,
+    /// The 300x300 RGB frame.
+    pub frame: RgbFrame,
+    /// `cell_boundaries` of its instance frame; needed only by a segmenter with boundaries
+    /// (empty otherwise).
+    pub boundaries: Vec<bool>,
     /// `cell_labels` of its instance frame.
     pub labels: Vec<u32>,
 }
@@ -217,7 +223,17 @@ impl LearnedMasker {
                 train.class_weight_cap,
             )
         });
+        let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+        if self.config.boundaries {
+            if let Some(i) = samples.iter().position(|s| s.boundaries.len() != cells) {
+                return Err(MaskerError::Training(format!(
+                    "component {COMPONENT}: sample {i} has {} boundary targets, a segmenter with boundaries needs {cells}",
+                    samples[i].boundaries.len()
+                )));
+            }
+        }
         let steps = samples.len().div_ceil(train.batch.max(1));
+        let side = self.config.input_side();
         let mut schedule =
             EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 17);
         while let Some((epoch, lr, order)) = schedule.next_epoch() {
@@ -228,18 +244,30 @@ impl LearnedMasker {
             let (mut total, mut right, mut cells, mut obj_right, mut obj_cells) =
                 (0.0, 0usize, 0usize, 0usize, 0usize);
             for (step, chunk) in order.chunks(train.batch.max(1)).enumerate() {
-                let pixels: Vec<&[f32]> = chunk
+                let pixels = chunk
                     .iter()
-                    .map(|&i| samples[i].pixels.as_slice())
-                    .collect();
+                    .map(|&i| {
+                        check_size(&samples[i].frame)?;
+                        Ok(input_pixels(&samples[i].frame, side))
+                    })
+                    .collect::<Result<Vec<Vec<f32>>, MaskerError>>()?;
+                let pixels: Vec<&[f32]> = pixels.iter().map(Vec::as_slice).collect();
                 let labels: Vec<u32> = chunk
                     .iter()
                     .flat_map(|&i| samples[i].labels.iter().copied())
                     .collect();
-                let x = input_batch(&pixels, &Device::Cpu).map_err(tensor)?;
+                let x = input_batch(&pixels, side, &Device::Cpu).map_err(tensor)?;
                 let y = Tensor::new(labels.as_slice(), &Device::Cpu).map_err(tensor)?;
-                let logits = self.model.forward(&x).map_err(tensor)?;
-                let l = loss(&logits, &y, weights.as_deref()).map_err(tensor)?;
+                let (logits, boundary) = self.model.forward(&x).map_err(tensor)?;
+                let mut l = loss(&logits, &y, weights.as_deref()).map_err(tensor)?;
+                if let Some(boundary) = &boundary {
+                    let targets: Vec<bool> = chunk
+                        .iter()
+                        .flat_map(|&i| samples[i].boundaries.iter().copied())
+                        .collect();
+                    l = (l + boundary_loss(boundary, &targets, &labels).map_err(tensor)?)
+                        .map_err(tensor)?;
+                }
                 let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
                 if !value.is_finite() {
                     return Err(MaskerError::Training(format!(
@@ -301,6 +329,11 @@ impl LearnedMasker {
         })
     }
 
+    /// The segmenter's layer sizes and options.
+    pub fn config(&self) -> SegmenterConfig {
+        self.config
+    }
+
     /// Scores proposals with `head` from now on (`None`: by the mean class probability).
     pub fn set_regions(&mut self, head: Option<RegionHead>) {
         self.regions = head;
@@ -358,42 +391,76 @@ impl LearnedMasker {
         frame: &RgbFrame,
         class: ObjectClass,
     ) -> Result<(Vec<ScoredMask>, Vec<Vec<usize>>), MaskerError> {
-        check_size(frame)?;
-        let pixels = input_pixels(frame);
-        let probs = self.pixel_probabilities(&pixels)?;
-        let regions = proposals(&probs);
+        let (probs, regions) = self.proposals(frame)?;
+        let candidates = self.score_regions(frame, &probs, &regions, class)?;
+        Ok((candidates, regions))
+    }
+
+    /// The candidates of `class` among given regions (output-cell indices) instead of the
+    /// segmenter's own proposals, scored as [`LearnedMasker::candidates`] scores those: what the
+    /// scoring reaches when the outlines are right (a diagnostic: give it the true instances).
+    pub fn candidates_of_regions(
+        &self,
+        frame: &RgbFrame,
+        class: ObjectClass,
+        regions: &[Vec<usize>],
+    ) -> Result<Vec<ScoredMask>, MaskerError> {
+        let probs = self.cell_probabilities(frame)?;
+        self.score_regions(frame, &probs, regions, class)
+    }
+
+    fn score_regions(
+        &self,
+        frame: &RgbFrame,
+        probs: &[f32],
+        regions: &[Vec<usize>],
+        class: ObjectClass,
+    ) -> Result<Vec<ScoredMask>, MaskerError> {
         let Some(head) = &self.regions else {
-            let candidates = mean_scored(&probs, &regions, class, frame.size);
-            return Ok((candidates, regions));
+            return Ok(mean_scored(probs, regions, class, frame.size));
         };
         let features: Vec<f32> = regions
             .iter()
-            .flat_map(|r| region_features(&probs, frame, r))
+            .flat_map(|r| region_features(probs, frame, r))
             .collect();
         let (class_probs, aim) = head.predict(&features, regions.len())?;
         let aim = aim.map(|a| query_aims(&features, &class_probs, &a, class, self.aim_power));
-        let candidates = ranked_candidates(
-            &regions,
+        Ok(ranked_candidates(
+            regions,
             &class_probs,
             aim.as_deref(),
             self.threshold,
             class,
             frame.size,
-        );
-        Ok((candidates, regions))
+        ))
     }
 
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).
     pub fn cell_probabilities(&self, frame: &RgbFrame) -> Result<Vec<f32>, MaskerError> {
-        check_size(frame)?;
-        self.pixel_probabilities(&input_pixels(frame))
+        Ok(self.cell_outputs(frame)?.0)
     }
 
-    /// Per-cell class probabilities of a frame's [`input_pixels`].
-    pub fn pixel_probabilities(&self, pixels: &[f32]) -> Result<Vec<f32>, MaskerError> {
-        let x = input_batch(&[pixels], &Device::Cpu).map_err(tensor)?;
-        let logits = self.model.forward(&x).map_err(tensor)?;
-        probabilities(&logits).map_err(tensor)
+    /// The per-cell class probabilities of a 300x300 frame and its region proposals (cut along
+    /// the predicted boundaries, with [`SegmenterConfig::boundaries`]).
+    pub fn proposals(&self, frame: &RgbFrame) -> Result<(Vec<f32>, Vec<Vec<usize>>), MaskerError> {
+        let (probs, boundary) = self.cell_outputs(frame)?;
+        let regions = proposals(&probs, boundary.as_deref());
+        Ok((probs, regions))
+    }
+
+    /// Per-cell class probabilities, and boundary probabilities with boundaries.
+    fn cell_outputs(&self, frame: &RgbFrame) -> Result<(Vec<f32>, Option<Vec<f32>>), MaskerError> {
+        check_size(frame)?;
+        let side = self.config.input_side();
+        let pixels = input_pixels(frame, side);
+        let x = input_batch(&[&pixels], side, &Device::Cpu).map_err(tensor)?;
+        let (logits, boundary) = self.model.forward(&x).map_err(tensor)?;
+        let probs = probabilities(&logits).map_err(tensor)?;
+        let boundary = boundary
+            .map(|b| boundary_probabilities(&b))
+            .transpose()
+            .map_err(tensor)?;
+        Ok((probs, boundary))
     }
 }
 

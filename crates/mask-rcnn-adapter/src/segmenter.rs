@@ -2,7 +2,10 @@
 //! vocabulary's classes (background included); the connected regions of one arg-max class are
 //! the region proposals, and a queried class scores each proposal by its mean probability.
 //!
-//! The 300x300 frame is averaged down to 150x150; two stride-2 convolutions bring it to 38x38,
+//! The 300x300 frame is brought to 150x150, either by a stride-2 convolution over the full
+//! frame ([`SegmenterConfig::full_stem`], the default: the renderer's per-class textures have a
+//! period of a few pixels, which 2x2 averaging blurs) or by averaging 2x2 blocks (the first
+//! checkpoints); two stride-2 convolutions bring it to 38x38,
 //! two dilated convolutions (dilation 2 and 4) widen the context, and a decoder at 75x75 joins
 //! the upsampled context with the first layer's features before a 1x1 head over the classes.
 //! One output cell covers 4x4 frame pixels. Sizes were chosen so a training step of 16 frames
@@ -16,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use hacr_types::{Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, N_OBJECT_CLASSES};
 
-/// Side of the network's input, pixels.
+/// Side of the averaged-down input of a segmenter without a full-resolution layer, pixels.
 pub const INPUT_SIZE: usize = 150;
 /// Side of the network's output grid; each cell covers `FRAME_SIZE / OUTPUT_SIZE` pixels.
 pub const OUTPUT_SIZE: usize = 75;
@@ -30,6 +33,29 @@ pub struct SegmenterConfig {
     pub context: usize,
     /// Channels of the 75x75 decoder.
     pub decoder: usize,
+    /// Channels of a stride-2 layer over the full 300x300 frame in front of the stem; 0 averages
+    /// the frame down to 150x150 instead (absent from a checkpoint's config, it reads as 0, which
+    /// is how the checkpoints written before it was added were built).
+    #[serde(default)]
+    pub full_stem: usize,
+    /// Also predict, per output cell, whether it borders another instance of its class (one more
+    /// 1x1 output), and cut the proposals along those cells, so that instances of one class side
+    /// by side (a row of cabinet doors, stacked drawers, slices) come apart instead of making one
+    /// connected region (absent from a checkpoint's config: no).
+    #[serde(default)]
+    pub boundaries: bool,
+}
+
+impl SegmenterConfig {
+    /// Side of the network's input, pixels: the full frame with a full-resolution layer, else
+    /// [`INPUT_SIZE`].
+    pub fn input_side(&self) -> usize {
+        if self.full_stem > 0 {
+            FRAME_SIZE
+        } else {
+            INPUT_SIZE
+        }
+    }
 }
 
 impl Default for SegmenterConfig {
@@ -38,6 +64,8 @@ impl Default for SegmenterConfig {
             stem: 32,
             context: 64,
             decoder: 48,
+            full_stem: 16,
+            boundaries: false,
         }
     }
 }
@@ -45,12 +73,14 @@ impl Default for SegmenterConfig {
 /// The segmenter's layers; tensor names follow the fields (`stem.weight`, `down.weight`, ...).
 #[derive(Debug, Clone)]
 pub struct Segmenter {
+    full: Option<Conv>,
     stem: Conv,
     down: Conv,
     context1: Conv,
     context2: Conv,
     decoder: Conv,
     head: Conv,
+    boundary: Option<Conv>,
 }
 
 impl Segmenter {
@@ -60,33 +90,50 @@ impl Segmenter {
             stem,
             context,
             decoder,
+            full_stem,
+            boundaries,
         } = config;
+        let full = (full_stem > 0)
+            .then(|| Conv::new(&vb, "full", (3, full_stem, 3), 2, 1, true))
+            .transpose()?;
+        let stem_in = if full_stem > 0 { full_stem } else { 3 };
         Ok(Segmenter {
-            stem: Conv::new(&vb, "stem", (3, stem, 3), 2, 1, true)?,
+            full,
+            stem: Conv::new(&vb, "stem", (stem_in, stem, 3), 2, 1, true)?,
             down: Conv::new(&vb, "down", (stem, context, 3), 2, 1, true)?,
             context1: Conv::new(&vb, "context1", (context, context, 3), 1, 2, true)?,
             context2: Conv::new(&vb, "context2", (context, context, 3), 1, 4, true)?,
             decoder: Conv::new(&vb, "decoder", (context + stem, decoder, 1), 1, 1, true)?,
             head: Conv::new(&vb, "head", (decoder, N_OBJECT_CLASSES, 1), 1, 1, false)?,
+            boundary: boundaries
+                .then(|| Conv::new(&vb, "boundary", (decoder, 1, 1), 1, 1, false))
+                .transpose()?,
         })
     }
 
-    /// Class logits (B, classes, 75, 75) for input frames (B, 3, 150, 150) scaled to [0, 1].
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let s = self.stem.forward(x)?;
+    /// Class logits (B, classes, 75, 75) for input frames (B, 3, side, side) scaled to [0, 1],
+    /// where the side is the configuration's [`SegmenterConfig::input_side`], and with
+    /// [`SegmenterConfig::boundaries`] the boundary logits (B, 1, 75, 75).
+    pub fn forward(&self, x: &Tensor) -> Result<(Tensor, Option<Tensor>)> {
+        let s = match &self.full {
+            Some(full) => self.stem.forward(&full.forward(x)?)?,
+            None => self.stem.forward(x)?,
+        };
         let c = self.down.forward(&s)?;
         let c = self.context1.forward(&c)?;
         let c = self.context2.forward(&c)?;
         // Twice the context grid, cropped to the stem's 75x75.
         let up = upsample2(&c, s.dim(2)?, s.dim(3)?)?;
         let d = self.decoder.forward(&Tensor::cat(&[&up, &s], 1)?)?;
-        self.head.forward(&d)
+        let boundary = self.boundary.as_ref().map(|b| b.forward(&d)).transpose()?;
+        Ok((self.head.forward(&d)?, boundary))
     }
 }
 
-/// A 300x300 frame as the network's input: 2x2 averages, channels first, scaled to [0, 1].
-pub fn input_pixels(frame: &RgbFrame) -> Vec<f32> {
-    let (n, step) = (INPUT_SIZE, frame.size / INPUT_SIZE);
+/// A 300x300 frame as the network's input of side `side` (a divisor of the frame's): averages of
+/// blocks of pixels, channels first, scaled to [0, 1].
+pub fn input_pixels(frame: &RgbFrame, side: usize) -> Vec<f32> {
+    let (n, step) = (side, frame.size / side);
     let mut out = vec![0f32; 3 * n * n];
     let scale = 1.0 / (255.0 * (step * step) as f32);
     for r in 0..n {
@@ -122,10 +169,44 @@ pub fn cell_labels(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32)
     out
 }
 
-/// Stacks frames' input pixels into a (B, 3, 150, 150) tensor.
-pub fn input_batch(pixels: &[&[f32]], device: &Device) -> Result<Tensor> {
+/// The boundary targets of a 300x300 instance frame: whether each output cell's instance (read
+/// at the centre of its block, as [`cell_labels`] reads classes) differs from that of a
+/// 4-neighbour cell of the same class other than background (`class_of` as for
+/// [`cell_labels`]). Both sides of a border between two instances of a class are marked.
+pub fn cell_boundaries(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32) -> Vec<bool> {
+    let step = size / OUTPUT_SIZE;
+    let ids: Vec<u32> = (0..OUTPUT_SIZE * OUTPUT_SIZE)
+        .map(|i| {
+            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+            instance[(r * step + step / 2) * size + c * step + step / 2]
+        })
+        .collect();
+    let classes: Vec<u32> = ids.iter().map(|&id| class_of(id)).collect();
+    (0..ids.len())
+        .map(|i| {
+            classes[i] != 0
+                && neighbours(i, OUTPUT_SIZE).any(|j| classes[j] == classes[i] && ids[j] != ids[i])
+        })
+        .collect()
+}
+
+/// The 4-neighbours of cell `i` of a `side` x `side` grid.
+fn neighbours(i: usize, side: usize) -> impl Iterator<Item = usize> {
+    let (r, c) = (i / side, i % side);
+    [
+        (r > 0).then(|| i - side),
+        (r + 1 < side).then(|| i + side),
+        (c > 0).then(|| i - 1),
+        (c + 1 < side).then(|| i + 1),
+    ]
+    .into_iter()
+    .flatten()
+}
+
+/// Stacks frames' input pixels of side `side` into a (B, 3, side, side) tensor.
+pub fn input_batch(pixels: &[&[f32]], side: usize, device: &Device) -> Result<Tensor> {
     let flat: Vec<f32> = pixels.iter().flat_map(|p| p.iter().copied()).collect();
-    Tensor::from_vec(flat, (pixels.len(), 3, INPUT_SIZE, INPUT_SIZE), device)
+    Tensor::from_vec(flat, (pixels.len(), 3, side, side), device)
 }
 
 /// Per-cell probabilities (classes x 75 x 75, row-major) of one frame's logits (1, classes,
@@ -159,14 +240,7 @@ pub fn labelled_regions(labels: &[usize], side: usize) -> Vec<Vec<usize>> {
         seen[start] = true;
         while let Some(i) = stack.pop() {
             region.push(i);
-            let (r, c) = (i / side, i % side);
-            let neighbours = [
-                (r > 0).then(|| i - side),
-                (r + 1 < side).then(|| i + side),
-                (c > 0).then(|| i - 1),
-                (c + 1 < side).then(|| i + 1),
-            ];
-            for j in neighbours.into_iter().flatten() {
+            for j in neighbours(i, side) {
                 if !seen[j] && labels[j] == label {
                     seen[j] = true;
                     stack.push(j);
@@ -180,7 +254,13 @@ pub fn labelled_regions(labels: &[usize], side: usize) -> Vec<Vec<usize>> {
 
 /// The region proposals of one frame's per-cell probabilities (classes x 75 x 75): the
 /// 4-connected regions of cells that share one arg-max class other than background.
-pub fn proposals(probs: &[f32]) -> Vec<Vec<usize>> {
+///
+/// With per-cell `boundary` probabilities (75 x 75), the cells above one half are cut out
+/// first, so the regions of the other cells split where instances meet; then each cut cell
+/// joins a region of its class that it touches (the regions grow one ring of cells at a time,
+/// a cell touched by several joining the first region in proposal order), and the cut cells no
+/// region reaches make regions of their own.
+pub fn proposals(probs: &[f32], boundary: Option<&[f32]>) -> Vec<Vec<usize>> {
     let cells = OUTPUT_SIZE * OUTPUT_SIZE;
     let best: Vec<usize> = (0..cells)
         .map(|i| {
@@ -189,7 +269,86 @@ pub fn proposals(probs: &[f32]) -> Vec<Vec<usize>> {
                 .unwrap_or(0)
         })
         .collect();
-    labelled_regions(&best, OUTPUT_SIZE)
+    let Some(boundary) = boundary else {
+        return labelled_regions(&best, OUTPUT_SIZE);
+    };
+    let cut: Vec<bool> = (0..cells).map(|i| boundary[i] > 0.5).collect();
+    let inner: Vec<usize> = (0..cells)
+        .map(|i| if cut[i] { 0 } else { best[i] })
+        .collect();
+    let mut regions = labelled_regions(&inner, OUTPUT_SIZE);
+    let mut owner = vec![usize::MAX; cells];
+    for (j, region) in regions.iter().enumerate() {
+        for &i in region {
+            owner[i] = j;
+        }
+    }
+    let mut ring: Vec<(usize, usize)> = regions
+        .iter()
+        .enumerate()
+        .flat_map(|(j, r)| r.iter().map(move |&i| (j, i)))
+        .collect();
+    while !ring.is_empty() {
+        let mut next = Vec::new();
+        for (j, i) in ring {
+            for n in neighbours(i, OUTPUT_SIZE) {
+                if cut[n] && owner[n] == usize::MAX && best[n] == best[i] && best[n] != 0 {
+                    owner[n] = j;
+                    regions[j].push(n);
+                    next.push((j, n));
+                }
+            }
+        }
+        ring = next;
+    }
+    let left: Vec<usize> = (0..cells)
+        .map(|i| {
+            if owner[i] == usize::MAX && cut[i] {
+                best[i]
+            } else {
+                0
+            }
+        })
+        .collect();
+    regions.extend(labelled_regions(&left, OUTPUT_SIZE));
+    regions
+}
+
+/// Per-cell boundary probabilities (75 x 75, row-major) of one frame's boundary logits (1, 1,
+/// 75, 75).
+pub fn boundary_probabilities(logits: &Tensor) -> Result<Vec<f32>> {
+    candle_nn::ops::sigmoid(logits)?.flatten_all()?.to_vec1()
+}
+
+/// How much more a boundary cell weighs in [`boundary_loss`] than another object cell. Borders
+/// between instances of a class are a few cells in a hundred of an object; unweighted, the loss
+/// is met by predicting none. A cut too many costs little, as a partial cut leaves the region
+/// connected around it.
+pub const BOUNDARY_POSITIVE_WEIGHT: f32 = 5.0;
+
+/// Weighted mean binary cross-entropy, max(a, 0) - a y + ln(1 + exp(-|a|)), of boundary logits
+/// (B, 1, 75, 75) against per-cell targets (B * 75 * 75), over the cells whose class `labels`
+/// (B * 75 * 75) is not background, boundary cells weighing [`BOUNDARY_POSITIVE_WEIGHT`].
+pub fn boundary_loss(logits: &Tensor, targets: &[bool], labels: &[u32]) -> Result<Tensor> {
+    let a = logits.flatten_all()?;
+    let device = logits.device();
+    let y: Vec<f32> = targets.iter().map(|&t| f32::from(u8::from(t))).collect();
+    let w: Vec<f32> = targets
+        .iter()
+        .zip(labels)
+        .map(|(&t, &l)| match (l, t) {
+            (0, _) => 0.0,
+            (_, true) => BOUNDARY_POSITIVE_WEIGHT,
+            (_, false) => 1.0,
+        })
+        .collect();
+    let total: f32 = w.iter().sum();
+    let y = Tensor::from_vec(y, targets.len(), device)?;
+    let w = Tensor::from_vec(w, targets.len(), device)?;
+    let tail = (a.abs()?.neg()?.exp()? + 1.0)?.log()?;
+    (((a.relu()? - (&a * &y)?)? + tail)? * w)?
+        .sum_all()?
+        .affine(1.0 / f64::from(total.max(1.0)), 0.0)
 }
 
 /// The mean probability of each class over a region of cells, in per-cell probabilities
@@ -211,7 +370,7 @@ pub fn region_means(probs: &[f32], region: &[usize]) -> Vec<f32> {
 /// class still scores above regions that show something else. On 800 interactions of 400 train
 /// trajectories that hit 66.4% where the regions the class wins alone hit 57.6%.
 pub fn instances_of(probs: &[f32], class: ObjectClass, size: usize) -> Vec<ScoredMask> {
-    mean_scored(probs, &proposals(probs), class, size)
+    mean_scored(probs, &proposals(probs, None), class, size)
 }
 
 /// [`instances_of`] among the given proposals `regions` of `probs`.

@@ -2,7 +2,7 @@
 
 use hacr_mask_rcnn_adapter::regions::RegionHead;
 use hacr_mask_rcnn_adapter::segmenter::{
-    cell_labels, input_pixels, proposals, region_mask, SegmenterConfig,
+    cell_boundaries, cell_labels, proposals, region_mask, SegmenterConfig,
 };
 use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerError, MaskerTrainConfig, SegSample};
 use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
@@ -25,8 +25,9 @@ fn toy(row: usize, col: usize) -> (RgbFrame, SegSample) {
     };
     let labels = cell_labels(&instance, FRAME_SIZE, |id| if id == 1 { apple } else { 0 });
     let sample = SegSample {
-        pixels: input_pixels(&frame),
+        frame: frame.clone(),
         labels,
+        boundaries: Vec::new(),
     };
     (frame, sample)
 }
@@ -41,6 +42,8 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         stem: 8,
         context: 8,
         decoder: 8,
+        full_stem: 4,
+        boundaries: false,
     };
     let mut masker = LearnedMasker::untrained(config, 3).unwrap();
     let train = MaskerTrainConfig {
@@ -83,7 +86,7 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
     assert!(loaded.has_regions() && !masker.has_regions());
     let rescored = loaded.candidates(&frame, apple).unwrap();
     let probs = masker.cell_probabilities(&frame).unwrap();
-    let all: Vec<Vec<u8>> = proposals(&probs)
+    let all: Vec<Vec<u8>> = proposals(&probs, None)
         .iter()
         .map(|r| region_mask(r, FRAME_SIZE).pixels().to_vec())
         .collect();
@@ -112,6 +115,8 @@ fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
         stem: 4,
         context: 4,
         decoder: 4,
+        full_stem: 0,
+        boundaries: false,
     };
     let train = MaskerTrainConfig {
         epochs: 4,
@@ -185,4 +190,131 @@ fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
     std::fs::remove_file(cut.join("manifest.json")).unwrap();
     let err = refused(train, &samples);
     assert!(err.contains("interrupted"), "{err}");
+}
+
+#[test]
+fn a_checkpoint_written_before_the_full_resolution_layer_and_boundaries_still_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (frame, _) = toy(120, 60);
+    // Saves a segmenter and drops `full_stem` and `boundaries` from its config, as the first
+    // checkpoints lack them.
+    let saved_without_field = |full_stem: usize| {
+        let config = SegmenterConfig {
+            stem: 4,
+            context: 4,
+            decoder: 4,
+            full_stem,
+            boundaries: false,
+        };
+        let masker = LearnedMasker::untrained(config, 2).unwrap();
+        let run = dir.path().join(format!("full{full_stem}"));
+        masker
+            .save(&run, Default::default(), Default::default())
+            .unwrap();
+        let path = run.join("config.json");
+        let mut json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(json["full_stem"], full_stem);
+        json.as_object_mut().unwrap().remove("full_stem");
+        json.as_object_mut().unwrap().remove("boundaries");
+        std::fs::write(&path, json.to_string()).unwrap();
+        (masker, run)
+    };
+    // Without the field the segmenter averages the frame down, as those checkpoints did.
+    let (masker, run) = saved_without_field(0);
+    let loaded = LearnedMasker::load(&run).unwrap();
+    assert_eq!(
+        loaded.cell_probabilities(&frame).unwrap(),
+        masker.cell_probabilities(&frame).unwrap()
+    );
+    // Weights of a full-resolution segmenter under such a config are refused, naming a tensor.
+    let (_, run) = saved_without_field(4);
+    let err = LearnedMasker::load(&run).unwrap_err().to_string();
+    assert!(err.contains("masker.stem.weight"), "{err}");
+}
+
+#[test]
+fn a_segmenter_with_boundaries_learns_to_part_two_apples_side_by_side() {
+    // Two apples of 60 x 60 pixels side by side, a dark line of 4 pixels between them.
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let pair = |row: usize, col: usize| {
+        let mut pixels = vec![[120u8, 120, 120]; FRAME_SIZE * FRAME_SIZE];
+        let mut instance = vec![0u32; FRAME_SIZE * FRAME_SIZE];
+        for r in row..row + 60 {
+            for c in col..col + 124 {
+                let (id, colour) = match c - col {
+                    ..60 => (1, [220, 30, 30]),
+                    60..64 => (1, [60, 10, 10]),
+                    _ => (2, [220, 30, 30]),
+                };
+                pixels[r * FRAME_SIZE + c] = colour;
+                instance[r * FRAME_SIZE + c] = id;
+            }
+        }
+        let of = |id: u32| if id == 0 { 0 } else { apple.index() as u32 };
+        let frame = RgbFrame {
+            size: FRAME_SIZE,
+            pixels,
+        };
+        SegSample {
+            frame,
+            labels: cell_labels(&instance, FRAME_SIZE, of),
+            boundaries: cell_boundaries(&instance, FRAME_SIZE, of),
+        }
+    };
+    let samples: Vec<SegSample> = [(20, 20), (100, 140), (200, 40), (140, 100)]
+        .iter()
+        .map(|&(r, c)| pair(r, c))
+        .collect();
+    let config = SegmenterConfig {
+        stem: 8,
+        context: 8,
+        decoder: 8,
+        full_stem: 4,
+        boundaries: true,
+    };
+    let train = MaskerTrainConfig {
+        epochs: 80,
+        batch: 2,
+        lr: 3e-3,
+        seed: 3,
+        class_weight_cap: 0.0,
+    };
+    // Samples without boundary targets are refused, naming the first.
+    let mut masker = LearnedMasker::untrained(config, 3).unwrap();
+    let bare: Vec<SegSample> = samples
+        .iter()
+        .map(|s| SegSample {
+            boundaries: Vec::new(),
+            ..s.clone()
+        })
+        .collect();
+    let err = masker.train(&bare, train, |_, _, _, _| {}).unwrap_err();
+    assert!(
+        err.to_string().contains("sample 0 has 0 boundary targets"),
+        "{err}"
+    );
+    masker.train(&samples, train, |_, _, _, _| {}).unwrap();
+    // On a pair placed where none was seen, the apples are two proposals, each mostly one apple.
+    let test = pair(60, 80);
+    let (probs, regions) = masker.proposals(&test.frame).unwrap();
+    let big: Vec<&Vec<usize>> = regions.iter().filter(|r| r.len() >= 100).collect();
+    assert_eq!(
+        big.len(),
+        2,
+        "{:?}",
+        regions.iter().map(Vec::len).collect::<Vec<_>>()
+    );
+    for r in &big {
+        let apples = r
+            .iter()
+            .filter(|&&i| test.labels[i] == apple.index() as u32)
+            .count();
+        assert!(apples * 10 >= r.len() * 9);
+    }
+    // Without the cut they are one region.
+    let merged = proposals(&probs, None);
+    assert!(merged.iter().filter(|r| r.len() >= 100).count() < 2);
+    let found = masker.instances(&test.frame, apple).unwrap();
+    assert!(found.len() >= 2);
 }

@@ -3,7 +3,8 @@
 use std::ops::Range;
 
 use hacr_mask_rcnn_adapter::segmenter::{
-    instances_of, proposals, ranked_candidates, region_mask, MAX_CANDIDATES, OUTPUT_SIZE,
+    cell_boundaries, instances_of, proposals, ranked_candidates, region_mask, MAX_CANDIDATES,
+    OUTPUT_SIZE,
 };
 use hacr_types::{ObjectClass, FRAME_SIZE, N_OBJECT_CLASSES};
 
@@ -45,7 +46,7 @@ fn a_query_keeps_the_proposals_its_class_wins_and_the_best_scored_one() {
         (60..62, 60..62, vec![("Apple", 0.36), ("Bowl", 0.3)]),
     ]);
     // Touching regions of different classes stay apart; background is no proposal.
-    let regions = proposals(&probs);
+    let regions = proposals(&probs, None);
     assert_eq!(
         regions.iter().map(Vec::len).collect::<Vec<_>>(),
         [100, 100, 25, 4]
@@ -93,7 +94,7 @@ fn a_query_returns_at_most_the_capped_number_of_candidates_best_first() {
             probs[i] = 0.4;
         }
     }
-    assert_eq!(proposals(&probs).len(), cells);
+    assert_eq!(proposals(&probs, None).len(), cells);
     let found = instances_of(&probs, apple, FRAME_SIZE);
     assert_eq!(found.len(), MAX_CANDIDATES);
     assert!(found.windows(2).all(|w| w[0].score > w[1].score));
@@ -135,4 +136,81 @@ fn an_aim_reorders_the_candidates_of_a_class_but_labels_stay_the_classes() {
     let none = ranked_candidates(&regions, &class_probs, Some(&aim), 0.99, apple, FRAME_SIZE);
     assert_eq!(none.len(), 1);
     assert!((none[0].score - 0.72).abs() < 1e-6);
+}
+
+#[test]
+fn boundary_targets_mark_both_sides_of_a_border_between_instances_of_one_class() {
+    // Two apples side by side (ids 1 and 2) and a tomato (id 3) against the second; 4x4 pixels a
+    // cell.
+    let (apple, tomato) = (
+        class("Apple").index() as u32,
+        class("Tomato").index() as u32,
+    );
+    let mut instance = vec![0u32; FRAME_SIZE * FRAME_SIZE];
+    for r in 40..80 {
+        for c in 40..160 {
+            instance[r * FRAME_SIZE + c] = if c < 80 {
+                1
+            } else if c < 120 {
+                2
+            } else {
+                3
+            };
+        }
+    }
+    let of = |id: u32| match id {
+        1 | 2 => apple,
+        3 => tomato,
+        _ => 0,
+    };
+    let marked = cell_boundaries(&instance, FRAME_SIZE, of);
+    let marked_columns: Vec<usize> = (0..OUTPUT_SIZE)
+        .filter(|&c| marked[12 * OUTPUT_SIZE + c])
+        .collect();
+    // Cells 10..20 are the first apple, 20..30 the second: only the cells either side of their
+    // border are marked, not the apple's border with the tomato nor with background.
+    assert_eq!(marked_columns, [19, 20]);
+    assert_eq!(marked.iter().filter(|&&m| m).count(), 2 * 10);
+}
+
+#[test]
+fn boundaries_split_a_region_of_one_class_and_every_cell_stays_in_some_proposal() {
+    // Two apples in one block of apple cells, and a strip of apple cells on its own.
+    let probs = probabilities(&[
+        (10..20, 10..30, vec![("Apple", 0.9)]),
+        (40..42, 40..50, vec![("Apple", 0.9)]),
+    ]);
+    assert_eq!(proposals(&probs, None).len(), 2);
+    // The boundary between the apples at columns 19 and 20; the strip all boundary.
+    let mut boundary = vec![0f32; OUTPUT_SIZE * OUTPUT_SIZE];
+    for r in 10..20 {
+        boundary[r * OUTPUT_SIZE + 19] = 0.9;
+        boundary[r * OUTPUT_SIZE + 20] = 0.8;
+    }
+    for r in 40..42 {
+        for c in 40..50 {
+            boundary[r * OUTPUT_SIZE + c] = 0.7;
+        }
+    }
+    let mut regions = proposals(&probs, Some(&boundary));
+    for r in &mut regions {
+        r.sort_unstable();
+    }
+    assert_eq!(
+        regions.len(),
+        3,
+        "{:?}",
+        regions.iter().map(Vec::len).collect::<Vec<_>>()
+    );
+    // The cut cells join the apple each touches; the strip is a proposal of its own.
+    let cells = |rows: Range<usize>, cols: Range<usize>| -> Vec<usize> {
+        rows.flat_map(|r| cols.clone().map(move |c| r * OUTPUT_SIZE + c))
+            .collect()
+    };
+    assert_eq!(regions[0], cells(10..20, 10..20));
+    assert_eq!(regions[1], cells(10..20, 20..30));
+    assert_eq!(regions[2], cells(40..42, 40..50));
+    // A boundary at or under one half cuts nothing.
+    let weak: Vec<f32> = boundary.iter().map(|&b| b.min(0.5)).collect();
+    assert_eq!(proposals(&probs, Some(&weak)), proposals(&probs, None));
 }
