@@ -75,6 +75,16 @@ pub enum MaskerError {
         /// The size given.
         got: usize,
     },
+    /// A region given to the masker holds a cell outside its output grid.
+    #[error("region {region} holds cell {cell}, the masker's output grid has {cells} cells")]
+    RegionCell {
+        /// The region's index among those given.
+        region: usize,
+        /// The cell index out of range.
+        cell: usize,
+        /// Cells of the output grid.
+        cells: usize,
+    },
 }
 
 /// An [`ObjectMasker`] backed by a detector process, started once.

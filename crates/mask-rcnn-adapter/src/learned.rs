@@ -405,6 +405,16 @@ impl LearnedMasker {
         class: ObjectClass,
         regions: &[Vec<usize>],
     ) -> Result<Vec<ScoredMask>, MaskerError> {
+        let cells = OUTPUT_SIZE * OUTPUT_SIZE;
+        for (region, cells_of) in regions.iter().enumerate() {
+            if let Some(&cell) = cells_of.iter().find(|&&i| i >= cells) {
+                return Err(MaskerError::RegionCell {
+                    region,
+                    cell,
+                    cells,
+                });
+            }
+        }
         let probs = self.cell_probabilities(frame)?;
         self.score_regions(frame, &probs, regions, class)
     }

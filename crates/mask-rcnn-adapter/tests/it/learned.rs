@@ -96,6 +96,17 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         .all(|c| all.contains(&c.mask.pixels().to_vec())));
     assert!(rescored.windows(2).all(|w| w[0].score >= w[1].score));
     assert!(rescored.iter().all(|i| (0.0..=1.0).contains(&i.score)));
+    // Given regions are scored as its own proposals are; a cell off the grid is refused.
+    let given = proposals(&probs, None);
+    let of_given = loaded.candidates_of_regions(&frame, apple, &given).unwrap();
+    assert_eq!(of_given, rescored);
+    let err = loaded
+        .candidates_of_regions(&frame, apple, &[vec![0], vec![3, 75 * 75]])
+        .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "region 1 holds cell 5625, the masker's output grid has 5625 cells"
+    );
     // A folder without a checkpoint says so.
     let err = LearnedMasker::load(dir.path()).unwrap_err();
     assert!(matches!(err, MaskerError::Checkpoint(_)));
