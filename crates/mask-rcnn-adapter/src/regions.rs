@@ -645,7 +645,7 @@ fn weighted_cross_entropy(
 }
 
 /// log(sigmoid(a)), without overflow for large |a|: min(a, 0) - ln(1 + exp(-|a|)).
-fn log_sigmoid(a: &Tensor) -> candle_core::Result<Tensor> {
+pub(crate) fn log_sigmoid(a: &Tensor) -> candle_core::Result<Tensor> {
     let tail = (a.abs()?.neg()?.exp()? + 1.0)?.log()?;
     a.minimum(0f32)? - tail
 }

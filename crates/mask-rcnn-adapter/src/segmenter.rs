@@ -19,6 +19,8 @@ use serde::{Deserialize, Serialize};
 
 use hacr_types::{Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, N_OBJECT_CLASSES};
 
+use crate::regions::log_sigmoid;
+
 /// Side of the averaged-down input of a segmenter without a full-resolution layer, pixels.
 pub const INPUT_SIZE: usize = 150;
 /// Side of the network's output grid; each cell covers `FRAME_SIZE / OUTPUT_SIZE` pixels.
@@ -326,13 +328,13 @@ pub fn boundary_probabilities(logits: &Tensor) -> Result<Vec<f32>> {
 /// connected around it.
 pub const BOUNDARY_POSITIVE_WEIGHT: f32 = 5.0;
 
-/// Weighted mean binary cross-entropy, max(a, 0) - a y + ln(1 + exp(-|a|)), of boundary logits
+/// Weighted mean binary cross-entropy, (1 - y) a - ln(sigmoid(a)), of boundary logits
 /// (B, 1, 75, 75) against per-cell targets (B * 75 * 75), over the cells whose class `labels`
 /// (B * 75 * 75) is not background, boundary cells weighing [`BOUNDARY_POSITIVE_WEIGHT`].
 pub fn boundary_loss(logits: &Tensor, targets: &[bool], labels: &[u32]) -> Result<Tensor> {
     let a = logits.flatten_all()?;
     let device = logits.device();
-    let y: Vec<f32> = targets.iter().map(|&t| f32::from(u8::from(t))).collect();
+    let not: Vec<f32> = targets.iter().map(|&t| f32::from(u8::from(!t))).collect();
     let w: Vec<f32> = targets
         .iter()
         .zip(labels)
@@ -343,10 +345,9 @@ pub fn boundary_loss(logits: &Tensor, targets: &[bool], labels: &[u32]) -> Resul
         })
         .collect();
     let total: f32 = w.iter().sum();
-    let y = Tensor::from_vec(y, targets.len(), device)?;
+    let not = Tensor::from_vec(not, targets.len(), device)?;
     let w = Tensor::from_vec(w, targets.len(), device)?;
-    let tail = (a.abs()?.neg()?.exp()? + 1.0)?.log()?;
-    (((a.relu()? - (&a * &y)?)? + tail)? * w)?
+    (((&a * &not)? - log_sigmoid(&a)?)? * w)?
         .sum_all()?
         .affine(1.0 / f64::from(total.max(1.0)), 0.0)
 }

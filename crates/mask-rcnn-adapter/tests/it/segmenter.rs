@@ -3,8 +3,8 @@
 use std::ops::Range;
 
 use hacr_mask_rcnn_adapter::segmenter::{
-    cell_boundaries, instances_of, proposals, ranked_candidates, region_mask, MAX_CANDIDATES,
-    OUTPUT_SIZE,
+    boundary_loss, cell_boundaries, instances_of, proposals, ranked_candidates, region_mask,
+    MAX_CANDIDATES, OUTPUT_SIZE,
 };
 use hacr_types::{ObjectClass, FRAME_SIZE, N_OBJECT_CLASSES};
 
@@ -213,4 +213,17 @@ fn boundaries_split_a_region_of_one_class_and_every_cell_stays_in_some_proposal(
     // A boundary at or under one half cuts nothing.
     let weak: Vec<f32> = boundary.iter().map(|&b| b.min(0.5)).collect();
     assert_eq!(proposals(&probs, Some(&weak)), proposals(&probs, None));
+}
+
+#[test]
+fn the_boundary_loss_weighs_boundary_cells_more_and_leaves_out_background() {
+    let logits = candle_core::Tensor::new(&[0f32, 2.0, 9.0], &candle_core::Device::Cpu).unwrap();
+    // A boundary cell at logit 0, an inner object cell at 2, a background cell at 9 (ignored).
+    let loss = boundary_loss(&logits, &[true, false, true], &[4, 4, 0])
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    let inner = 2.0 + (1.0 + (-2f32).exp()).ln();
+    let want = (5.0 * 2f32.ln() + inner) / 6.0;
+    assert!((loss - want).abs() < 1e-5, "{loss} against {want}");
 }
