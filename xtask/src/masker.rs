@@ -452,16 +452,10 @@ fn miss_image(
             }
         };
         image.put_pixel(col as u32, row as u32, image::Rgb(tinted.map(|v| v as u8)));
+        // Proposal j takes the colour `render --instances` gives instance j + 1.
         let colour = match own {
             usize::MAX => [0, 0, 0],
-            j => {
-                let h = hacr_types::fnv1a_64(&(j as u64).to_le_bytes());
-                [
-                    (h >> 8) as u8 | 0x40,
-                    (h >> 16) as u8 | 0x40,
-                    (h >> 24) as u8 | 0x40,
-                ]
-            }
+            j => crate::sim::false_colour(j as u32 + 1),
         };
         image.put_pixel((size + col) as u32, row as u32, image::Rgb(colour));
     }

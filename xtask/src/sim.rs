@@ -287,7 +287,7 @@ fn sibling(path: &Path, suffix: &str) -> PathBuf {
 }
 
 /// A distinct colour per instance id (black for none).
-fn false_colour(id: u32) -> [u8; 3] {
+pub(crate) fn false_colour(id: u32) -> [u8; 3] {
     if id == hacr_sim::NO_INSTANCE {
         return [0, 0, 0];
     }
