@@ -10,7 +10,7 @@ use hacr_mask_rcnn_adapter::regions::{
     AIM_POWER, COMPETING_PROBABILITY, REGION_COMPONENT,
 };
 use hacr_mask_rcnn_adapter::segmenter::{
-    cell_boundaries, cell_labels, region_mask, SegmenterConfig, OUTPUT_SIZE,
+    cell_boundaries, cell_instances, cell_labels, region_mask, SegmenterConfig, OUTPUT_SIZE,
 };
 use hacr_mask_rcnn_adapter::{
     epoch_metrics, InstanceChoice, LearnedMasker, MaskerTrainConfig, OracleMasker, SegSample,
@@ -392,14 +392,13 @@ fn query(
 /// instance, a cell going to the instance at the centre of its block (as [`cell_labels`] reads
 /// classes), in the order of the instance ids.
 fn true_regions(truth: &Frame) -> Vec<Vec<usize>> {
-    let step = FRAME_SIZE / OUTPUT_SIZE;
     let mut regions: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
-    for r in 0..OUTPUT_SIZE {
-        for c in 0..OUTPUT_SIZE {
-            let id = truth.instance[(r * step + step / 2) * FRAME_SIZE + c * step + step / 2];
-            if id != NO_INSTANCE {
-                regions.entry(id).or_default().push(r * OUTPUT_SIZE + c);
-            }
+    for (i, id) in cell_instances(&truth.instance, FRAME_SIZE)
+        .into_iter()
+        .enumerate()
+    {
+        if id != NO_INSTANCE {
+            regions.entry(id).or_default().push(i);
         }
     }
     regions.into_values().collect()

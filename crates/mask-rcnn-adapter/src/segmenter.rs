@@ -160,15 +160,22 @@ pub fn input_pixels(frame: &RgbFrame, side: usize) -> Vec<f32> {
 /// The training target of a 300x300 instance frame: each output cell's class, read at the
 /// centre of its 4x4 block (`class_of(instance)` maps an instance id to its class index).
 pub fn cell_labels(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32) -> Vec<u32> {
+    cell_instances(instance, size)
+        .into_iter()
+        .map(class_of)
+        .collect()
+}
+
+/// The instance id of each output cell of a 300x300 instance frame, read at the centre of its
+/// block of pixels (row-major).
+pub fn cell_instances(instance: &[u32], size: usize) -> Vec<u32> {
     let step = size / OUTPUT_SIZE;
-    let mut out = vec![0u32; OUTPUT_SIZE * OUTPUT_SIZE];
-    for r in 0..OUTPUT_SIZE {
-        for c in 0..OUTPUT_SIZE {
-            let id = instance[(r * step + step / 2) * size + c * step + step / 2];
-            out[r * OUTPUT_SIZE + c] = class_of(id);
-        }
-    }
-    out
+    (0..OUTPUT_SIZE * OUTPUT_SIZE)
+        .map(|i| {
+            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
+            instance[(r * step + step / 2) * size + c * step + step / 2]
+        })
+        .collect()
 }
 
 /// The boundary targets of a 300x300 instance frame: whether each output cell's instance (read
@@ -176,13 +183,7 @@ pub fn cell_labels(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32)
 /// 4-neighbour cell of the same class other than background (`class_of` as for
 /// [`cell_labels`]). Both sides of a border between two instances of a class are marked.
 pub fn cell_boundaries(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32) -> Vec<bool> {
-    let step = size / OUTPUT_SIZE;
-    let ids: Vec<u32> = (0..OUTPUT_SIZE * OUTPUT_SIZE)
-        .map(|i| {
-            let (r, c) = (i / OUTPUT_SIZE, i % OUTPUT_SIZE);
-            instance[(r * step + step / 2) * size + c * step + step / 2]
-        })
-        .collect();
+    let ids = cell_instances(instance, size);
     let classes: Vec<u32> = ids.iter().map(|&id| class_of(id)).collect();
     (0..ids.len())
         .map(|i| {
