@@ -36,14 +36,15 @@ pub struct TrainArgs {
     #[arg(long)]
     out: PathBuf,
     /// Trajectories to take frames from, spread evenly over the split (0: all); without
-    /// ALFRED, procedural episodes.
-    #[arg(long, default_value_t = 1000)]
+    /// ALFRED, procedural episodes. The default is the README's headline run (19,277 frames of
+    /// ALFRED's train split, 5.2 GB in memory, about 85 minutes on 2 cores at 5 epochs).
+    #[arg(long, default_value_t = 3000)]
     trajectories: usize,
     /// Series of procedural episodes used without ALFRED.
     #[arg(long, default_value_t = 1)]
     procedural_seed: u64,
     /// Passes over the frames.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 5)]
     epochs: usize,
     /// Frames per training step.
     #[arg(long, default_value_t = 16)]
@@ -164,8 +165,9 @@ pub struct RegionArgs {
     #[arg(long)]
     run: PathBuf,
     /// Trajectories to take frames from, spread evenly over those the segmenter did not see;
-    /// without ALFRED, procedural episodes.
-    #[arg(long, default_value_t = 1000)]
+    /// without ALFRED, procedural episodes. The default is the README's headline run (about
+    /// 2.3 million proposals of ALFRED's train split, 20 to 35 minutes on 2 cores).
+    #[arg(long, default_value_t = 3000)]
     trajectories: usize,
     /// Series of procedural episodes used without ALFRED (another than the segmenter's 1 and
     /// evaluation's 2).

@@ -7,9 +7,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
-use hacr_nn::checkpoint::{
-    self, load_weights, read_json, read_manifest, save_checkpoint, TrainState,
-};
+use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, EpochSaver};
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
 
@@ -154,24 +152,19 @@ impl LearnedMasker {
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<(Vec<MaskerEpoch>, usize), MaskerError> {
         let mut adam = self.adam(train)?;
-        let done = if resume {
-            let n = samples.len();
-            checkpoint::resume(
-                dir,
-                COMPONENT,
-                &self.config,
-                &train,
-                n,
-                &self.varmap,
-                &mut adam,
-            )
-            .map_err(to_checkpoint)?
-            .unwrap_or_default()
-        } else {
-            Vec::new()
-        };
-        let resumed = done.len();
         let config = self.config;
+        let saver = EpochSaver {
+            dir,
+            component: COMPONENT,
+            config: &config,
+            train,
+            samples: samples.len(),
+            training_data,
+        };
+        let done = saver
+            .start(resume, &self.varmap, &mut adam)
+            .map_err(to_checkpoint)?;
+        let resumed = done.len();
         let epochs = self.train_from(
             samples,
             train,
@@ -179,18 +172,12 @@ impl LearnedMasker {
             adam,
             progress,
             |varmap, adam, epochs| {
-                let state = TrainState {
-                    train,
-                    samples: samples.len(),
-                    epochs: epochs.to_vec(),
-                };
                 let metrics = epochs
                     .last()
                     .copied()
                     .map_or_else(BTreeMap::new, epoch_metrics);
-                let manifest =
-                    Manifest::new(COMPONENT, String::new(), training_data.clone(), metrics);
-                checkpoint::save_resumable(dir, varmap, adam, &config, &state, &manifest)
+                saver
+                    .save(varmap, adam, epochs, metrics)
                     .map_err(to_checkpoint)
             },
         )?;

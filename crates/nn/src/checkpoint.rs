@@ -4,7 +4,7 @@
 //! checkpoint. Loading checks the manifest (component, format version, vocabulary hash) before
 //! any tensor, then every tensor's presence and shape, and names the tensor and file that differ.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -223,6 +223,79 @@ pub fn save_resumable<T: Serialize, E: Serialize>(
     save_tensors(&dir.join(OPTIMIZER_FILE), &adam.state()?)?;
     write_json(&dir.join(TRAIN_STATE_FILE), state)?;
     save_checkpoint(dir, varmap, config, manifest)
+}
+
+/// A resumable run's checkpoint folder and what each of its saves records: the component, the
+/// model's configuration, the training settings, the number of samples per epoch and the
+/// manifest's `training_data`. The epoch loop asks it for the epochs to go on from, and calls
+/// [`EpochSaver::save`] after every epoch.
+#[derive(Debug, Clone, Copy)]
+pub struct EpochSaver<'a, C, T> {
+    /// The checkpoint folder.
+    pub dir: &'a Path,
+    /// The component name, which the manifest records and a resume checks.
+    pub component: &'a str,
+    /// The model's configuration.
+    pub config: &'a C,
+    /// The training settings.
+    pub train: T,
+    /// Samples per epoch.
+    pub samples: usize,
+    /// The manifest's `training_data`.
+    pub training_data: &'a BTreeMap<String, serde_json::Value>,
+}
+
+impl<C, T> EpochSaver<'_, C, T>
+where
+    C: Serialize + DeserializeOwned + PartialEq + std::fmt::Debug,
+    T: Serialize + DeserializeOwned + PartialEq + std::fmt::Debug + Clone,
+{
+    /// The finished epochs to go on from: with `resume`, those of the run in the folder (its
+    /// weights and optimizer state loaded into `varmap` and `adam`, as [`resume`] does, refused
+    /// on the same grounds); otherwise, or when the folder holds no run, none.
+    pub fn start<E: DeserializeOwned>(
+        &self,
+        resume_run: bool,
+        varmap: &VarMap,
+        adam: &mut Adam,
+    ) -> Result<Vec<E>, NnError> {
+        if !resume_run {
+            return Ok(Vec::new());
+        }
+        let done = resume(
+            self.dir,
+            self.component,
+            self.config,
+            &self.train,
+            self.samples,
+            varmap,
+            adam,
+        )?;
+        Ok(done.unwrap_or_default())
+    }
+
+    /// Saves the run after its last finished epoch (as [`save_resumable`] does), with `metrics`
+    /// in the manifest.
+    pub fn save<E: Serialize + Clone>(
+        &self,
+        varmap: &VarMap,
+        adam: &Adam,
+        epochs: &[E],
+        metrics: BTreeMap<String, f64>,
+    ) -> Result<(), NnError> {
+        let state = TrainState {
+            train: self.train.clone(),
+            samples: self.samples,
+            epochs: epochs.to_vec(),
+        };
+        let manifest = Manifest::new(
+            self.component,
+            String::new(),
+            self.training_data.clone(),
+            metrics,
+        );
+        save_resumable(self.dir, varmap, adam, self.config, &state, &manifest)
+    }
 }
 
 /// Loads the run in `dir` into `varmap` and `adam` to continue it, and returns its finished

@@ -7,7 +7,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use hacr_nn::checkpoint::{
-    self, load_weights, read_json, read_manifest, save_checkpoint, TrainState, CONFIG_FILE,
+    load_weights, read_json, read_manifest, save_checkpoint, EpochSaver, CONFIG_FILE,
 };
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
 use hacr_types::{Manifest, RgbFrame, N_OBJECT_CLASSES};
@@ -145,13 +145,15 @@ impl VisualEncoder {
     ) -> Result<(Vec<PretrainEpoch>, usize), VisionError> {
         let mut adam = self.adam(train)?;
         let config = self.model.config();
-        let done = if resume {
-            let n = samples.len();
-            checkpoint::resume(dir, COMPONENT, &config, &train, n, &self.varmap, &mut adam)?
-                .unwrap_or_default()
-        } else {
-            Vec::new()
+        let saver = EpochSaver {
+            dir,
+            component: COMPONENT,
+            config: &config,
+            train,
+            samples: samples.len(),
+            training_data,
         };
+        let done = saver.start(resume, &self.varmap, &mut adam)?;
         let resumed = done.len();
         let epochs = self.pretrain_from(
             samples,
@@ -160,20 +162,11 @@ impl VisualEncoder {
             adam,
             progress,
             |varmap, adam, epochs| {
-                let state = TrainState {
-                    train,
-                    samples: samples.len(),
-                    epochs: epochs.to_vec(),
-                };
                 let metrics = epochs
                     .last()
                     .map(|e| BTreeMap::from([("loss".to_string(), e.loss)]))
                     .unwrap_or_default();
-                let manifest =
-                    Manifest::new(COMPONENT, String::new(), training_data.clone(), metrics);
-                Ok(checkpoint::save_resumable(
-                    dir, varmap, adam, &config, &state, &manifest,
-                )?)
+                Ok(saver.save(varmap, adam, epochs, metrics)?)
             },
         )?;
         Ok((epochs, resumed))
