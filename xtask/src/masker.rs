@@ -139,6 +139,11 @@ pub struct EvalArgs {
     /// the outlines are right, which separates outlining errors from naming and choosing ones.
     #[arg(long, requires = "run", conflicts_with = "oracle")]
     true_proposals: bool,
+    /// With --true-proposals, give only the true instances of the target's class: the outlines
+    /// and the naming are right, and the hit rate is that of the masker's choice among the
+    /// instances alone (the oracle's rule ranks the same instances by size).
+    #[arg(long, requires = "true_proposals")]
+    true_class: bool,
     /// The power the masker raises the region classifier's aims to (1 takes them as trained, 0
     /// ignores them; the default was chosen on held-out train trajectories).
     #[arg(long, default_value_t = AIM_POWER)]
@@ -392,14 +397,14 @@ fn query(
 
 /// The simulator's instances in an instance frame as proposals: the output cells of each
 /// instance, a cell going to the instance at the centre of its block (as [`cell_labels`] reads
-/// classes), in the order of the instance ids.
-fn true_regions(truth: &Frame) -> Vec<Vec<usize>> {
+/// classes), in the order of the instance ids; only the instances `keep` accepts.
+fn true_regions(truth: &Frame, keep: impl Fn(u32) -> bool) -> Vec<Vec<usize>> {
     let mut regions: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
     for (i, id) in cell_instances(&truth.instance, FRAME_SIZE)
         .into_iter()
         .enumerate()
     {
-        if id != NO_INSTANCE {
+        if id != NO_INSTANCE && keep(id) {
             regions.entry(id).or_default().push(i);
         }
     }
@@ -559,6 +564,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     let scoring = match &masker {
         None => "oracle (simulator instances, largest first)",
+        Some(m) if m.has_regions() && args.true_class => {
+            "region classifier, on the true instances of the target's class as proposals"
+        }
         Some(m) if m.has_regions() && args.true_proposals => {
             "region classifier, on the true instances as proposals"
         }
@@ -619,7 +627,13 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                     // Inference needs no mutable state, so the threads share one masker.
                     let found = match &masker {
                         Some(masker) if args.true_proposals => {
-                            let regions = true_regions(&truth);
+                            let regions = if args.true_class {
+                                let class_of = class_of(world);
+                                let k = class.index() as u32;
+                                true_regions(&truth, |id| class_of(id) == k)
+                            } else {
+                                true_regions(&truth, |_| true)
+                            };
                             masker.candidates_of_regions(&frame, class, &regions).map(
                                 |candidates| {
                                     let masks = regions
@@ -1100,6 +1114,37 @@ mod tests {
             listed,
             [("Cabinet", 5), ("Apple", 2), ("Knife", 2), ("Faucet", 1)]
         );
+    }
+
+    #[test]
+    fn true_regions_take_each_kept_instance_at_the_cell_centres() {
+        // Instance 3 fills the top-left 8x8 pixels (four cells), instance 5 one pixel that is
+        // no cell's centre, and instance 7 the cell block at the bottom right.
+        let mut instance = vec![NO_INSTANCE; FRAME_SIZE * FRAME_SIZE];
+        for r in 0..8 {
+            for c in 0..8 {
+                instance[r * FRAME_SIZE + c] = 3;
+            }
+        }
+        instance[FRAME_SIZE * 20 + 20] = 5;
+        for r in FRAME_SIZE - 4..FRAME_SIZE {
+            for c in FRAME_SIZE - 4..FRAME_SIZE {
+                instance[r * FRAME_SIZE + c] = 7;
+            }
+        }
+        let n = FRAME_SIZE * FRAME_SIZE;
+        let truth = Frame {
+            size: FRAME_SIZE,
+            rgb: vec![[0; 3]; n],
+            depth: vec![f32::INFINITY; n],
+            instance,
+        };
+        let last = OUTPUT_SIZE * OUTPUT_SIZE - 1;
+        assert_eq!(
+            true_regions(&truth, |_| true),
+            vec![vec![0, 1, OUTPUT_SIZE, OUTPUT_SIZE + 1], vec![last]]
+        );
+        assert_eq!(true_regions(&truth, |id| id == 7), vec![vec![last]]);
     }
 
     #[test]
