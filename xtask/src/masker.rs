@@ -64,6 +64,15 @@ pub struct TrainArgs {
     /// keeps its checkpoint's layers.
     #[arg(long, default_value_t = SegmenterConfig::default().full_stem)]
     full_stem: usize,
+    /// Channels of the stem (the first 75x75 layer). Ignored with --init.
+    #[arg(long, default_value_t = SegmenterConfig::default().stem)]
+    stem: usize,
+    /// Channels of the 38x38 context layers. Ignored with --init.
+    #[arg(long, default_value_t = SegmenterConfig::default().context)]
+    context: usize,
+    /// Channels of the 75x75 decoder in front of the class output. Ignored with --init.
+    #[arg(long, default_value_t = SegmenterConfig::default().decoder)]
+    decoder: usize,
     /// Also learn which cells border another instance of their class, and cut the proposals
     /// there (adjacent cabinet doors, stacked drawers, slices then come apart). Ignored with
     /// --init.
@@ -260,10 +269,19 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             (masker, Some((init.clone(), earlier.training_data)))
         }
         None => {
+            anyhow::ensure!(
+                args.stem > 0 && args.context > 0 && args.decoder > 0,
+                "--stem, --context and --decoder need at least one channel each (got {}, {}, {})",
+                args.stem,
+                args.context,
+                args.decoder
+            );
             let segmenter = SegmenterConfig {
+                stem: args.stem,
+                context: args.context,
+                decoder: args.decoder,
                 full_stem: args.full_stem,
                 boundaries: args.boundaries,
-                ..SegmenterConfig::default()
             };
             (LearnedMasker::untrained(segmenter, args.seed)?, None)
         }
