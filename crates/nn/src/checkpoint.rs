@@ -250,7 +250,7 @@ where
     C: Serialize + DeserializeOwned + PartialEq + std::fmt::Debug,
     T: Serialize + DeserializeOwned + PartialEq + std::fmt::Debug + Clone,
 {
-    /// The finished epochs to go on from: with `resume`, those of the run in the folder (its
+    /// The finished epochs to go on from: with `resume_run`, those of the run in the folder (its
     /// weights and optimizer state loaded into `varmap` and `adam`, as [`resume`] does, refused
     /// on the same grounds); otherwise, or when the folder holds no run, none.
     pub fn start<E: DeserializeOwned>(
