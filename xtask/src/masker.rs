@@ -528,6 +528,29 @@ struct Scored {
     /// What a miss resolved to: another instance of the class, an object of another class
     /// (named), or nothing; `None` for a hit.
     missed_for: Option<String>,
+    /// How many pixels of the frame show the target.
+    area: usize,
+}
+
+/// The upper ends of the target-area bands `eval-masker` reports, in pixels of the 300x300
+/// frame (each band four times the one before); the last band is open.
+const AREA_BANDS: [usize; 4] = [100, 400, 1_600, 6_400];
+
+/// The index of the band of [`AREA_BANDS`] an area of `pixels` falls in.
+fn area_band(pixels: usize) -> usize {
+    AREA_BANDS
+        .iter()
+        .take_while(|&&high| pixels >= high)
+        .count()
+}
+
+/// The name of band `band` of [`AREA_BANDS`].
+fn area_band_name(band: usize) -> String {
+    let low = if band == 0 { 0 } else { AREA_BANDS[band - 1] };
+    match AREA_BANDS.get(band) {
+        Some(high) => format!("{low}-{high} px"),
+        None => format!("{low}+ px"),
+    }
 }
 
 /// The most frequent kinds of miss `eval-masker` prints (the JSON has them all).
@@ -725,6 +748,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         recalled: instances.iter().any(|m| resolved(&m.mask) == Some(target)),
                         proposed: proposals.iter().any(|m| resolved(m) == Some(target)),
                         missed_for,
+                        area: target_mask.pixels().iter().filter(|&&p| p != 0).count(),
                     });
                 });
                 progress.inc(1);
@@ -744,6 +768,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let wall = started.elapsed().as_secs_f64();
     let mut total = Tally::default();
     let mut groups: BTreeMap<&str, Tally> = BTreeMap::new();
+    let mut sizes: BTreeMap<usize, Tally> = BTreeMap::new();
     let mut unaimed = 0;
     // (target class, what it resolved to) -> misses.
     let mut misses: BTreeMap<(&str, &str), usize> = BTreeMap::new();
@@ -753,7 +778,11 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             if let Some(what) = &s.missed_for {
                 *misses.entry((s.class.name(), what)).or_default() += 1;
             }
-            for t in [&mut total, groups.entry(group(s.class)).or_default()] {
+            for t in [
+                &mut total,
+                groups.entry(group(s.class)).or_default(),
+                sizes.entry(area_band(s.area)).or_default(),
+            ] {
                 t.interactions += 1;
                 t.hits += usize::from(s.hit);
                 t.hits_alone += usize::from(s.hit_alone);
@@ -797,6 +826,24 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             "some proposal hits",
         ],
         &rows,
+    );
+    println!();
+    let size_rows: Vec<Vec<String>> = sizes
+        .iter()
+        .map(|(&band, t)| row(&area_band_name(band), t))
+        .collect();
+    print_table(
+        &[
+            "target's area",
+            "interactions",
+            "hit rate",
+            "top score hits",
+            "class hit",
+            "mean IoU",
+            "some candidate hits",
+            "some proposal hits",
+        ],
+        &size_rows,
     );
     println!(
         "{count} {}{}; proposals scored by {scoring}{}; the masker keeps candidates scoring at least {} (and its best), the rule those scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
@@ -846,6 +893,20 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 )
             })
             .collect();
+        let per_size: Vec<serde_json::Value> = sizes
+            .iter()
+            .map(|(&band, t)| {
+                json!({
+                    "min_pixels": if band == 0 { 0 } else { AREA_BANDS[band - 1] },
+                    "max_pixels": AREA_BANDS.get(band),
+                    "interactions": t.interactions,
+                    "hit_rate": rate(t),
+                    "class_hit_rate": class_rate(t),
+                    "mean_iou": mean_iou(t),
+                    "proposal_recall": proposed(t),
+                })
+            })
+            .collect();
         write_json(
             path,
             &json!({
@@ -865,6 +926,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 "candidate_recall": recall(&total),
                 "proposal_recall": proposed(&total),
                 "per_group": per_group,
+                "per_size": per_size,
                 "misses": misses
                     .iter()
                     .map(|((class, what), n)| json!({"target": class, "resolved_to": what, "count": n}))
@@ -1115,6 +1177,26 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn target_areas_fall_in_bands_four_times_wider_each_and_the_last_is_open() {
+        let bands: Vec<usize> = [0, 99, 100, 399, 400, 1_599, 1_600, 6_399, 6_400, 90_000]
+            .into_iter()
+            .map(area_band)
+            .collect();
+        assert_eq!(bands, [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]);
+        let names: Vec<String> = (0..=AREA_BANDS.len()).map(area_band_name).collect();
+        assert_eq!(
+            names,
+            [
+                "0-100 px",
+                "100-400 px",
+                "400-1600 px",
+                "1600-6400 px",
+                "6400+ px"
+            ]
+        );
+    }
 
     #[test]
     fn misses_are_listed_most_frequent_first_and_ties_by_name() {
