@@ -544,9 +544,14 @@ fn area_band(pixels: usize) -> usize {
         .count()
 }
 
+/// The lower end of band `band` of [`AREA_BANDS`], in pixels.
+fn area_band_low(band: usize) -> usize {
+    band.checked_sub(1).map_or(0, |b| AREA_BANDS[b])
+}
+
 /// The name of band `band` of [`AREA_BANDS`].
 fn area_band_name(band: usize) -> String {
-    let low = if band == 0 { 0 } else { AREA_BANDS[band - 1] };
+    let low = area_band_low(band);
     match AREA_BANDS.get(band) {
         Some(high) => format!("{low}-{high} px"),
         None => format!("{low}+ px"),
@@ -814,9 +819,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     let mut rows: Vec<Vec<String>> = groups.iter().map(|(g, t)| row(g, t)).collect();
     rows.push(row("all", &total));
-    print_table(
-        &[
-            "class group",
+    let headers = |first| {
+        [
+            first,
             "interactions",
             "hit rate",
             "top score hits",
@@ -824,27 +829,15 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             "mean IoU",
             "some candidate hits",
             "some proposal hits",
-        ],
-        &rows,
-    );
+        ]
+    };
+    print_table(&headers("class group"), &rows);
     println!();
     let size_rows: Vec<Vec<String>> = sizes
         .iter()
         .map(|(&band, t)| row(&area_band_name(band), t))
         .collect();
-    print_table(
-        &[
-            "target's area",
-            "interactions",
-            "hit rate",
-            "top score hits",
-            "class hit",
-            "mean IoU",
-            "some candidate hits",
-            "some proposal hits",
-        ],
-        &size_rows,
-    );
+    print_table(&headers("target's area"), &size_rows);
     println!(
         "{count} {}{}; proposals scored by {scoring}{}; the masker keeps candidates scoring at least {} (and its best), the rule those scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
         if args.held_out { "held-out " } else { "" },
@@ -897,7 +890,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             .iter()
             .map(|(&band, t)| {
                 json!({
-                    "min_pixels": if band == 0 { 0 } else { AREA_BANDS[band - 1] },
+                    "min_pixels": area_band_low(band),
                     "max_pixels": AREA_BANDS.get(band),
                     "interactions": t.interactions,
                     "hit_rate": rate(t),
