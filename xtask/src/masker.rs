@@ -839,14 +839,21 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         .collect();
     print_table(&headers("target's area"), &size_rows);
     println!(
-        "{count} {}{}; proposals scored by {scoring}{}; the masker keeps candidates scoring at least {} (and its best), the rule those scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
+        "{count} {}{}; proposals scored by {scoring}{}; {}the rule keeps candidates scoring at least {}; {unaimed} interaction(s) whose target the replay itself could not find are not scored; wall {wall:.1} s",
         if args.held_out { "held-out " } else { "" },
         source.describe(),
         match &masker {
             Some(m) if m.has_regions() => format!(" (aims to the power {})", args.aim_power),
             _ => String::new(),
         },
-        args.threshold,
+        // The oracle offers every visible instance; the threshold is the learned masker's.
+        match &masker {
+            Some(_) => format!(
+                "the masker keeps candidates scoring at least {} (and its best), ",
+                args.threshold
+            ),
+            None => String::new(),
+        },
         args.min_score,
     );
     println!(
