@@ -709,10 +709,12 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         }
                     };
                     let mut target_mask = Mask::empty(FRAME_SIZE);
+                    let mut area = 0;
                     let want = target.index() as u32 + 1;
                     for (i, &id) in truth.instance.iter().enumerate() {
                         if id == want {
                             target_mask.set(i / FRAME_SIZE, i % FRAME_SIZE, true);
+                            area += 1;
                         }
                     }
                     let resolved = |m: &Mask| resolve_mask(world, m, &truth);
@@ -753,7 +755,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
                         recalled: instances.iter().any(|m| resolved(&m.mask) == Some(target)),
                         proposed: proposals.iter().any(|m| resolved(m) == Some(target)),
                         missed_for,
-                        area: target_mask.pixels().iter().filter(|&&p| p != 0).count(),
+                        area,
                     });
                 });
                 progress.inc(1);
@@ -876,35 +878,29 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(path) = &args.json {
+        // One tally's figures, as both breakdowns write them.
+        let summary = |t: &Tally| {
+            json!({
+                "interactions": t.interactions,
+                "hit_rate": rate(t),
+                "top_score_hit_rate": alone(t),
+                "class_hit_rate": class_rate(t),
+                "mean_iou": mean_iou(t),
+                "candidate_recall": recall(t),
+                "proposal_recall": proposed(t),
+            })
+        };
         let per_group: serde_json::Map<String, serde_json::Value> = groups
             .iter()
-            .map(|(g, t)| {
-                (
-                    g.to_string(),
-                    json!({
-                        "interactions": t.interactions,
-                        "hit_rate": rate(t),
-                        "top_score_hit_rate": alone(t),
-                        "class_hit_rate": class_rate(t),
-                        "mean_iou": mean_iou(t),
-                        "candidate_recall": recall(t),
-                        "proposal_recall": proposed(t),
-                    }),
-                )
-            })
+            .map(|(g, t)| (g.to_string(), summary(t)))
             .collect();
         let per_size: Vec<serde_json::Value> = sizes
             .iter()
             .map(|(&band, t)| {
-                json!({
-                    "min_pixels": area_band_low(band),
-                    "max_pixels": AREA_BANDS.get(band),
-                    "interactions": t.interactions,
-                    "hit_rate": rate(t),
-                    "class_hit_rate": class_rate(t),
-                    "mean_iou": mean_iou(t),
-                    "proposal_recall": proposed(t),
-                })
+                let mut band_json = summary(t);
+                band_json["min_pixels"] = json!(area_band_low(band));
+                band_json["max_pixels"] = json!(AREA_BANDS.get(band));
+                band_json
             })
             .collect();
         write_json(
