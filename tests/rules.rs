@@ -1,5 +1,7 @@
 //! Repository rules, checked like any other behaviour.
 
+use std::collections::BTreeSet;
+
 use hacr_repo_tests::{files, root};
 
 #[test]
@@ -31,6 +33,81 @@ fn every_workspace_crate_is_described_in_the_architecture() {
             "docs/architecture.md does not describe {package}"
         );
     }
+}
+
+#[test]
+fn every_crate_names_its_hacr_dependencies_in_the_architecture() {
+    let architecture = std::fs::read_to_string(root().join("docs/architecture.md")).unwrap();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    let output = std::process::Command::new(&cargo)
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(root())
+        .output()
+        .unwrap_or_else(|error| panic!("cannot run `{cargo} metadata`: {error}"));
+    assert!(
+        output.status.success(),
+        "`{cargo} metadata` failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let metadata: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let mut errors = Vec::new();
+    for package in metadata["packages"].as_array().unwrap() {
+        let name = package["name"].as_str().unwrap();
+        // Normal dependencies have no kind; dev- and build-dependencies are not declared.
+        let used: BTreeSet<String> = package["dependencies"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|dependency| dependency["kind"].is_null())
+            .filter_map(|dependency| dependency["name"].as_str())
+            .filter(|dependency| dependency.starts_with("hacr-"))
+            .map(str::to_string)
+            .collect();
+        let Some(declared) = declared_dependencies(&architecture, name) else {
+            errors.push(format!(
+                "docs/architecture.md has no `Depends on:` line in a section headed ### `{name}`"
+            ));
+            continue;
+        };
+        for dependency in used.difference(&declared) {
+            errors.push(format!(
+                "{name} depends on {dependency}, which its `Depends on:` line in docs/architecture.md does not name"
+            ));
+        }
+        for dependency in declared.difference(&used) {
+            errors.push(format!(
+                "{name}'s `Depends on:` line in docs/architecture.md names {dependency}, which is not one of its [dependencies]"
+            ));
+        }
+    }
+    assert!(errors.is_empty(), "{}", errors.join("\n"));
+}
+
+/// The crates named by the `Depends on:` line of the section headed ### `package`, or `None`
+/// when there is no such section or line. "Depends on: no hacr crate." names none.
+fn declared_dependencies(architecture: &str, package: &str) -> Option<BTreeSet<String>> {
+    let mut lines = architecture
+        .lines()
+        .skip_while(|line| !(line.starts_with("### ") && line.split('`').nth(1) == Some(package)));
+    lines.next()?;
+    let list = lines
+        .take_while(|line| !line.starts_with('#'))
+        .find_map(|line| line.strip_prefix("Depends on:"))?;
+    let list = list.trim().trim_end_matches('.');
+    if list == "no hacr crate" {
+        return Some(BTreeSet::new());
+    }
+    Some(
+        list.split(',')
+            .map(|name| name.trim().to_string())
+            .collect(),
+    )
 }
 
 #[test]
