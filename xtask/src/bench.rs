@@ -1,7 +1,6 @@
 //! `cargo xtask bench`: timings of training steps, as a table and JSON.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use hacr_language::LstmKernel;
 use hacr_pcc::StepBench;
@@ -76,26 +75,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Kernel::Composed => LstmKernel::Composed,
         };
         let mut bench = StepBench::paper(args.batch, args.seq_len, lstm_kernel)?;
-        for _ in 0..args.warmup {
-            bench.step()?;
-        }
-        let mut times = Vec::with_capacity(args.steps);
-        for _ in 0..args.steps.max(1) {
-            let start = Instant::now();
-            bench.step()?;
-            times.push(start.elapsed().as_secs_f64() * 1000.0);
-        }
-        times.sort_by(f64::total_cmp);
-        let median = times[times.len() / 2];
+        let times = bench.time(args.warmup, args.steps)?;
+        let (median, min, max) = (times[times.len() / 2], times[0], times[times.len() - 1]);
         let name = format!("{kernel:?}").to_lowercase();
-        rows.push(vec![
-            format!("pcc-step ({name})"),
-            format!("{median:.1}"),
-            format!("{:.1}", times[0]),
-            format!("{:.1}", times[times.len() - 1]),
-            format!("{:.0}", args.batch as f64 / (median / 1000.0)),
-        ]);
-        results.push(json!({"kernel": name, "median_ms": median, "min_ms": times[0], "max_ms": times[times.len() - 1], "times_ms": times}));
+        let rate = args.batch as f64 / (median / 1000.0);
+        let ms = [median, min, max].map(|t| format!("{t:.1}"));
+        rows.push(
+            [
+                vec![format!("pcc-step ({name})")],
+                ms.to_vec(),
+                vec![format!("{rate:.0}")],
+            ]
+            .concat(),
+        );
+        results.push(json!({"kernel": name, "median_ms": median, "min_ms": min, "max_ms": max, "times_ms": times}));
     }
     println!(
         "batch {}, {} tokens, {threads} threads, {} timed steps after {} warm-up",
@@ -117,45 +110,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// `bench sim`: steps per second with a render each step, per room type, and the panorama time.
 fn run_sim(args: &Args) -> anyhow::Result<()> {
-    use hacr_sim::{RoomType, SimBench};
-    let mut rows = Vec::new();
-    let mut per_room = serde_json::Map::new();
-    let (mut total_steps, mut total_s, mut panorama_ms) = (0usize, 0f64, Vec::new());
-    for room in RoomType::ALL {
-        let mut bench = SimBench::new(room, 1, args.size);
-        for _ in 0..args.warmup.max(1) * 10 {
-            bench.step();
-        }
-        let start = Instant::now();
-        for _ in 0..args.sim_steps.max(1) {
-            std::hint::black_box(bench.step());
-        }
-        let seconds = start.elapsed().as_secs_f64();
-        let mut views = Vec::new();
-        for _ in 0..20 {
-            let t = Instant::now();
-            std::hint::black_box(bench.panorama());
-            views.push(t.elapsed().as_secs_f64() * 1000.0);
-        }
-        views.sort_by(f64::total_cmp);
-        let pano = views[views.len() / 2];
-        let rate = args.sim_steps.max(1) as f64 / seconds;
-        rows.push(vec![
-            format!("{room:?}"),
-            format!("{rate:.0}"),
-            format!("{pano:.2}"),
-        ]);
-        per_room.insert(
-            format!("{room:?}"),
-            json!({"steps_per_s": rate, "panorama_ms": pano}),
-        );
-        total_steps += args.sim_steps.max(1);
-        total_s += seconds;
-        panorama_ms.push(pano);
-    }
-    panorama_ms.sort_by(f64::total_cmp);
-    let rate = total_steps as f64 / total_s;
-    let pano = panorama_ms[panorama_ms.len() / 2];
+    let timings = hacr_sim::time_rooms(args.sim_steps, args.warmup.max(1) * 10, args.size);
+    let mut rows: Vec<Vec<String>> = timings
+        .iter()
+        .map(|t| {
+            vec![
+                format!("{:?}", t.room),
+                format!("{:.0}", t.steps_per_s),
+                format!("{:.2}", t.panorama_ms),
+            ]
+        })
+        .collect();
+    let rate = timings.iter().map(|t| t.steps).sum::<usize>() as f64
+        / timings.iter().map(|t| t.seconds).sum::<f64>();
+    let mut panoramas: Vec<f64> = timings.iter().map(|t| t.panorama_ms).collect();
+    panoramas.sort_by(f64::total_cmp);
+    let pano = panoramas[panoramas.len() / 2];
     println!(
         "{} steps per room type, {}x{} RGB + depth + instance render each step, 1 thread",
         args.sim_steps, args.size, args.size
@@ -167,6 +137,15 @@ fn run_sim(args: &Args) -> anyhow::Result<()> {
     ]);
     print_table(&["room", "steps/s", "panorama ms (median)"], &rows);
     if let Some(path) = &args.json {
+        let per_room: serde_json::Map<String, serde_json::Value> = timings
+            .iter()
+            .map(|t| {
+                (
+                    format!("{:?}", t.room),
+                    json!({"steps_per_s": t.steps_per_s, "panorama_ms": t.panorama_ms}),
+                )
+            })
+            .collect();
         write_json(
             path,
             &json!({"bench": "sim", "steps_per_s": rate, "panorama_ms": pano, "size": args.size, "per_room": per_room}),

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use hacr_alfred::{AlfredRoot, LoadOptions, SplitData, SyntheticConfig};
+use hacr_episodes::{Progress, Skipped, Source};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Where the data came from.
@@ -80,6 +81,86 @@ pub fn load_replicas(data: &Data) -> anyhow::Result<hacr_sim::Replicas> {
         splits.push((split, loaded.trajectories));
     }
     Ok(hacr_sim::Replicas::new(splits))
+}
+
+/// Where expert episodes come from: the replayed experts of `split` under `--alfred` (or
+/// `ALFRED_ROOT`), else the expert planner in the procedural series `seed`, which is said.
+pub fn episodes(alfred: Option<&Path>, split: &str, seed: u64) -> anyhow::Result<Source> {
+    if alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none() {
+        eprintln!(
+            "note: no --alfred and no ALFRED_ROOT: using procedural episodes (series seed \
+             {seed}) and the expert planner instead of ALFRED's replayed experts"
+        );
+        return Ok(Source::procedural(seed));
+    }
+    let data = resolve_data(alfred, false)?;
+    Ok(Source::replicas(Arc::new(load_replicas(&data)?), split)?)
+}
+
+/// Prints how many episodes could not be walked, and the first few with their reasons.
+pub fn print_skipped(skipped: &[Skipped]) {
+    if skipped.is_empty() {
+        return;
+    }
+    eprintln!(
+        "{} episode(s) could not be walked and are left out:",
+        skipped.len()
+    );
+    for s in skipped.iter().take(10) {
+        eprintln!("  {}: {}", s.key, s.reason);
+    }
+    if skipped.len() > 10 {
+        eprintln!(
+            "  ... {} more (the JSON lists them all)",
+            skipped.len() - 10
+        );
+    }
+}
+
+/// Progress bars for a library job: one bar per phase.
+#[derive(Default)]
+pub struct Bars {
+    current: Mutex<Option<Bar>>,
+}
+
+impl Bars {
+    fn with(&self, f: impl FnOnce(&mut Option<Bar>)) {
+        f(&mut self.current.lock().unwrap_or_else(|e| e.into_inner()));
+    }
+
+    /// Removes the last bar.
+    pub fn finish(&self) {
+        self.with(|c| {
+            if let Some(b) = c.take() {
+                b.finish_and_clear();
+            }
+        });
+    }
+}
+
+impl Progress for Bars {
+    fn phase(&self, name: &str, length: u64) {
+        self.with(|c| {
+            if let Some(b) = c.take() {
+                b.finish_and_clear();
+            }
+            *c = Some(bar(length, name));
+        });
+    }
+
+    fn advance(&self, n: u64) {
+        self.with(|c| c.iter().for_each(|b| b.inc(n)));
+    }
+
+    fn message(&self, message: &str) {
+        self.with(|c| c.iter().for_each(|b| b.set_message(message.to_string())));
+    }
+}
+
+impl Drop for Bars {
+    fn drop(&mut self) {
+        self.finish();
+    }
 }
 
 /// A progress bar on a terminal; without one (a log file, CI) a line on stderr each time a
@@ -191,21 +272,6 @@ pub fn bar(len: u64, message: &str) -> Bar {
     Bar { bar, lines }
 }
 
-/// A progress bar over `steps` training steps, and the callback a trainer calls after each
-/// step with (epoch, step, steps in the epoch, loss).
-pub fn training_bar(steps: usize, message: &str) -> (Bar, impl FnMut(usize, usize, usize, f64)) {
-    let progress = bar(steps as u64, message);
-    let advance = progress.clone();
-    let message = message.to_string();
-    (progress, move |epoch, step, _, loss| {
-        // Formatting every step would cost more than some steps do.
-        if step.is_multiple_of(20) {
-            advance.set_message(format!("{message}: epoch {epoch} loss {loss:.4}"));
-        }
-        advance.inc(1);
-    })
-}
-
 /// Sets the number of threads of rayon, gemm and candle.
 pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
     let n = threads.unwrap_or_else(|| {
@@ -241,43 +307,14 @@ pub fn write_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
 
 /// Formats a fraction as a percentage with two decimals.
 pub fn pct(x: f64) -> String {
-    format!("{:.2}%", 100.0 * x)
+    hacr_types::percent(x)
 }
 
 /// Prints a table with aligned columns.
 pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
-    let mut widths: Vec<usize> = header.iter().map(|h| h.len()).collect();
-    for row in rows {
-        for (i, cell) in row.iter().enumerate() {
-            widths[i] = widths[i].max(cell.chars().count());
-        }
-    }
-    let line = |cells: Vec<String>| {
-        let parts: Vec<String> = cells
-            .iter()
-            .enumerate()
-            .map(|(i, c)| {
-                if i == 0 {
-                    format!("{c:<w$}", w = widths[i])
-                } else {
-                    format!("{c:>w$}", w = widths[i])
-                }
-            })
-            .collect();
-        println!("{}", parts.join("  "));
-    };
-    line(header.iter().map(|h| h.to_string()).collect());
-    println!(
-        "{}",
-        widths
-            .iter()
-            .map(|&w| "-".repeat(w))
-            .collect::<Vec<_>>()
-            .join("  ")
-    );
-    for row in rows {
-        line(row.clone());
-    }
+    let mut table = hacr_types::Table::new(header);
+    table.rows = rows.to_vec();
+    print!("{table}");
 }
 
 #[cfg(test)]

@@ -1,10 +1,10 @@
 //! `train-pcc`, `eval-pcc`, `train-oem`, `eval-oem`: the language levels on real or embedded data.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
-use hacr_alfred::Trajectory;
+use hacr_alfred::{off_scenes, on_scenes, scores_by_scene, SceneScore, Trajectory};
 use hacr_language::{
     ClassificationReport, LstmKernel, ModelSizes, Progress, TrainConfig, TrainOutcome,
 };
@@ -12,7 +12,9 @@ use hacr_master_policy::{evaluate_oem, train_oem, Oem, OemConfig};
 use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
 use serde_json::json;
 
-use crate::common::{bar, load_split, pct, print_table, resolve_data, set_threads, write_json};
+use crate::common::{
+    bar, load_split, pct, print_table, resolve_data, set_threads, write_json, Bar,
+};
 
 /// Which language component a command works on.
 #[derive(Debug, Clone, Copy)]
@@ -129,57 +131,28 @@ pub struct EvalArgs {
     json: Option<PathBuf>,
 }
 
-fn sizes_and_train(component: Component, preset: Preset) -> (ModelSizes, TrainConfig) {
-    match component {
-        Component::Pcc => {
-            let c = match preset {
-                Preset::Paper => PccConfig::paper(),
-                Preset::Standard => PccConfig::standard(),
-                Preset::Fast => PccConfig::fast(),
-            };
-            (c.sizes, c.train)
+/// The preset's sizes and training settings, with the command line's overrides.
+fn configs(
+    component: Component,
+    preset: Preset,
+    args: &TrainArgs,
+) -> anyhow::Result<(ModelSizes, TrainConfig)> {
+    let (mut sizes, mut train) = match (component, preset) {
+        (Component::Pcc, Preset::Paper) => (PccConfig::paper().sizes, PccConfig::paper().train),
+        (Component::Pcc, Preset::Standard) => {
+            (PccConfig::standard().sizes, PccConfig::standard().train)
         }
-        Component::Oem => {
-            let c = match preset {
-                Preset::Paper => OemConfig::paper(),
-                Preset::Standard => OemConfig::standard(),
-                Preset::Fast => OemConfig::fast(),
-            };
-            (c.sizes, c.train)
+        (Component::Pcc, Preset::Fast) => (PccConfig::fast().sizes, PccConfig::fast().train),
+        (Component::Oem, Preset::Paper) => (OemConfig::paper().sizes, OemConfig::paper().train),
+        (Component::Oem, Preset::Standard) => {
+            (OemConfig::standard().sizes, OemConfig::standard().train)
         }
-    }
-}
-
-fn filter_scenes(trajectories: Vec<Trajectory>, keep: impl Fn(i64) -> bool) -> Vec<Trajectory> {
-    trajectories
-        .into_iter()
-        .filter(|t| keep(t.scene.scene_num))
-        .collect()
-}
-
-/// Runs `train-pcc` or `train-oem`.
-pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let data = resolve_data(args.alfred.as_deref(), true)?;
-    let embedded = args.alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none();
-    let preset = args.preset.unwrap_or(if embedded {
-        Preset::Fast
-    } else {
-        Preset::Standard
-    });
-    let (mut sizes, mut train) = sizes_and_train(component, preset);
-    if let Some(e) = args.epochs {
-        train.epochs = e;
-    }
-    if let Some(b) = args.batch_size {
-        train.batch_size = b;
-    }
-    if let Some(lr) = args.lr {
-        train.adam.lr = lr;
-    }
-    if let Some(h) = args.hidden {
-        sizes.hidden = h;
-    }
+        (Component::Oem, Preset::Fast) => (OemConfig::fast().sizes, OemConfig::fast().train),
+    };
+    train.epochs = args.epochs.unwrap_or(train.epochs);
+    train.batch_size = args.batch_size.unwrap_or(train.batch_size);
+    train.adam.lr = args.lr.unwrap_or(train.adam.lr);
+    sizes.hidden = args.hidden.unwrap_or(sizes.hidden);
     if let Some(p) = args.word_dropout {
         anyhow::ensure!(
             (0.0..1.0).contains(&p),
@@ -192,110 +165,51 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
         Kernel::Composed => LstmKernel::Composed,
     };
     train.seed = args.seed;
-    let loaded = load_split(&data, "train", false)?;
-    let excluded: std::collections::BTreeSet<i64> = args.exclude_scenes.iter().copied().collect();
-    let trajectories = filter_scenes(loaded.trajectories, |s| !excluded.contains(&s));
-    let mut training_data = BTreeMap::new();
-    training_data.insert("root".to_string(), json!(data.source));
-    training_data.insert("split".to_string(), json!("train"));
-    training_data.insert("trajectories".to_string(), json!(trajectories.len()));
-    training_data.insert("excluded_scenes".to_string(), json!(args.exclude_scenes));
-    training_data.insert(
-        "preset".to_string(),
-        json!(format!("{preset:?}").to_lowercase()),
+    Ok((sizes, train))
+}
+
+/// Runs `train-pcc` or `train-oem`.
+pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let data = resolve_data(args.alfred.as_deref(), true)?;
+    let embedded = args.alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none();
+    let preset = match (args.preset, embedded) {
+        (Some(preset), _) => preset,
+        (None, true) => Preset::Fast,
+        (None, false) => Preset::Standard,
+    };
+    let (sizes, train) = configs(component, preset, &args)?;
+    let trajectories = off_scenes(
+        load_split(&data, "train", false)?.trajectories,
+        &args.exclude_scenes,
     );
+    let training_data = BTreeMap::from([
+        ("root".to_string(), json!(data.source)),
+        ("split".to_string(), json!("train")),
+        ("trajectories".to_string(), json!(trajectories.len())),
+        ("excluded_scenes".to_string(), json!(args.exclude_scenes)),
+        (
+            "preset".to_string(),
+            json!(format!("{preset:?}").to_lowercase()),
+        ),
+    ]);
     eprintln!(
-        "training {} on {} trajectories of {} ({preset:?} preset: embedding {}, hidden {}, head {:?}; {} epochs, batch {}, lr {}, seed {}, {threads} threads)",
+        "training {} on {} trajectories of {} ({preset:?} preset: {}; {threads} threads)",
         component.name(),
         trajectories.len(),
         data.source,
-        sizes.embedding,
-        sizes.hidden,
-        sizes.head_hidden,
-        train.epochs,
-        train.batch_size,
-        train.adam.lr,
-        train.seed,
+        settings(&sizes, &train)
     );
-    let bar = bar(0, "");
-    let mut current_epoch = None;
-    let mut progress = |p: Progress| {
-        if current_epoch != Some(p.epoch) {
-            current_epoch = Some(p.epoch);
-            bar.restart(p.steps as u64);
-        }
-        if p.step.is_multiple_of(50) || p.step == p.steps {
-            bar.set_message(format!(
-                "epoch {}/{} loss {:.4}",
-                p.epoch, train.epochs, p.loss
-            ));
-        }
-        bar.set_position(p.step as u64);
-    };
-    let outcome: TrainOutcome = match component {
-        Component::Pcc => {
-            let config = PccConfig {
-                sizes: sizes.clone(),
-                train: train.clone(),
-            };
-            train_pcc(
-                &trajectories,
-                &config,
-                &args.out,
-                args.resume,
-                training_data,
-                &mut progress,
-            )?
-        }
-        Component::Oem => {
-            let config = OemConfig {
-                sizes: sizes.clone(),
-                train: train.clone(),
-            };
-            train_oem(
-                &trajectories,
-                &config,
-                &args.out,
-                args.resume,
-                training_data,
-                &mut progress,
-            )?
-        }
-    };
+    let (bar, mut progress) = epoch_bar(train.epochs);
+    let job = (
+        trajectories.as_slice(),
+        &args.out,
+        args.resume,
+        training_data,
+    );
+    let outcome = fit(component, (&sizes, &train), job, &mut progress)?;
     bar.finish_and_clear();
-    let rows: Vec<Vec<String>> = outcome
-        .epochs
-        .iter()
-        .map(|e| {
-            vec![
-                e.epoch.to_string(),
-                format!("{:.4}", e.loss),
-                pct(e.train_accuracy),
-                format!("{:.0e}", e.lr),
-                format!("{:.0}", e.seconds),
-                format!("{:.0}", e.texts_per_second),
-            ]
-        })
-        .collect();
-    print_table(
-        &["epoch", "loss", "train acc", "lr", "seconds", "texts/s"],
-        &rows,
-    );
-    println!(
-        "\n{}: {} training texts, vocabulary {}, wall time {:.1} s, throughput {:.0} texts/s{}",
-        component.name(),
-        outcome.examples,
-        outcome.vocab_size,
-        outcome.wall_seconds,
-        outcome.texts_per_second,
-        if outcome.resumed_epochs > 0 {
-            format!(" ({} epoch(s) resumed from disk)", outcome.resumed_epochs)
-        } else {
-            String::new()
-        }
-    );
-    println!("checkpoint: {}", args.out.join(component.name()).display());
-    crate::plot::report(&args.out.join(component.name()));
+    print_outcome(component, &outcome, &args.out);
     if let Some(path) = &args.json {
         write_json(
             path,
@@ -305,125 +219,208 @@ pub fn train(component: Component, args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Trains the component on `trajectories` into `out` (resuming with `resume`).
+fn fit(
+    component: Component,
+    (sizes, train): (&ModelSizes, &TrainConfig),
+    (trajectories, out, resume, training_data): (
+        &[Trajectory],
+        &PathBuf,
+        bool,
+        BTreeMap<String, serde_json::Value>,
+    ),
+    progress: &mut dyn FnMut(Progress),
+) -> anyhow::Result<TrainOutcome> {
+    let (sizes, train) = (sizes.clone(), train.clone());
+    Ok(match component {
+        Component::Pcc => {
+            let config = PccConfig { sizes, train };
+            train_pcc(trajectories, &config, out, resume, training_data, progress)?
+        }
+        Component::Oem => {
+            let config = OemConfig { sizes, train };
+            train_oem(trajectories, &config, out, resume, training_data, progress)?
+        }
+    })
+}
+
+/// The sizes and training settings in words.
+fn settings(sizes: &ModelSizes, train: &TrainConfig) -> String {
+    format!(
+        "embedding {}, hidden {}, head {:?}; {} epochs, batch {}, lr {}, seed {}",
+        sizes.embedding,
+        sizes.hidden,
+        sizes.head_hidden,
+        train.epochs,
+        train.batch_size,
+        train.adam.lr,
+        train.seed
+    )
+}
+
+/// A bar over each epoch's steps, and the callback the trainer advances it with.
+fn epoch_bar(epochs: usize) -> (Bar, impl FnMut(Progress)) {
+    let bar = bar(0, "");
+    let advance = bar.clone();
+    let mut current_epoch = None;
+    let progress = move |p: Progress| {
+        if current_epoch != Some(p.epoch) {
+            current_epoch = Some(p.epoch);
+            advance.restart(p.steps as u64);
+        }
+        if p.step.is_multiple_of(50) || p.step == p.steps {
+            advance.set_message(format!("epoch {}/{epochs} loss {:.4}", p.epoch, p.loss));
+        }
+        advance.set_position(p.step as u64);
+    };
+    (bar, progress)
+}
+
+/// The epochs of a training run, and where its checkpoint is.
+fn print_outcome(component: Component, outcome: &TrainOutcome, out: &std::path::Path) {
+    let rows: Vec<Vec<String>> = outcome
+        .epochs
+        .iter()
+        .map(|e| {
+            let (lr, s, rate) = (
+                format!("{:.0e}", e.lr),
+                format!("{:.0}", e.seconds),
+                format!("{:.0}", e.texts_per_second),
+            );
+            vec![
+                e.epoch.to_string(),
+                format!("{:.4}", e.loss),
+                pct(e.train_accuracy),
+                lr,
+                s,
+                rate,
+            ]
+        })
+        .collect();
+    print_table(
+        &["epoch", "loss", "train acc", "lr", "seconds", "texts/s"],
+        &rows,
+    );
+    let resumed = match outcome.resumed_epochs {
+        0 => String::new(),
+        n => format!(" ({n} epoch(s) resumed from disk)"),
+    };
+    println!(
+        "\n{}: {} training texts, vocabulary {}, wall time {:.1} s, throughput {:.0} texts/s{resumed}",
+        component.name(), outcome.examples, outcome.vocab_size, outcome.wall_seconds, outcome.texts_per_second,
+    );
+    println!("checkpoint: {}", out.join(component.name()).display());
+    crate::plot::report(&out.join(component.name()));
+}
+
 /// Runs `eval-pcc` or `eval-oem`.
 pub fn eval(component: Component, args: EvalArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let data = resolve_data(args.alfred.as_deref(), true)?;
-    let loaded = load_split(&data, &args.split, false)?;
-    let scenes: std::collections::BTreeSet<i64> = args.scenes.iter().copied().collect();
-    let trajectories = filter_scenes(loaded.trajectories, |s| {
-        scenes.is_empty() || scenes.contains(&s)
-    });
-    let run: &Path = &args.run;
-    match component {
-        Component::Pcc => {
-            let pcc = Pcc::load(run)
-                .with_context(|| format!("loading the PCC of run {}", run.display()))?;
-            let result = evaluate_pcc(&pcc, &args.split, &trajectories)?;
-            println!(
-                "PCC on {} ({}): {} instructions, {} annotations",
-                args.split, data.source, result.count, result.annotations
-            );
-            print_table(
-                &["metric", "value"],
-                &[
-                    vec!["instruction accuracy".into(), pct(result.accuracy)],
-                    vec![
-                        "exact-plan accuracy".into(),
-                        pct(result.exact_plan_accuracy),
-                    ],
-                ],
-            );
-            print_classes(&result.report, 0);
-            print_confusion_matrix(&result.report);
-            finish(&args, &trajectories, &result, |t| {
-                Ok(evaluate_pcc(&pcc, &args.split, t).map(|r| (r.count, r.accuracy))?)
-            })?;
-        }
-        Component::Oem => {
-            let oem = Oem::load(run)
-                .with_context(|| format!("loading the OEM of run {}", run.display()))?;
-            let result = evaluate_oem(&oem, &args.split, &trajectories)?;
-            println!(
-                "OEM on {} ({}): {} subtasks (ground-truth cuts), {} left out (target outside the vocabulary)",
-                args.split, data.source, result.count, result.left_out
-            );
-            print_table(
-                &["metric", "value"],
-                &[vec!["target-class accuracy".into(), pct(result.accuracy)]],
-            );
-            print_classes(&result.report, 10);
-            println!("\nmost frequent confusions (truth -> predicted)");
-            let rows: Vec<Vec<String>> = result
-                .report
-                .top_confusions
-                .iter()
-                .take(args.show)
-                .map(|c| vec![c.truth.clone(), c.predicted.clone(), c.count.to_string()])
-                .collect();
-            print_table(&["truth", "predicted", "count"], &rows);
-            finish(&args, &trajectories, &result, |t| {
-                Ok(evaluate_oem(&oem, &args.split, t).map(|r| (r.count, r.accuracy))?)
-            })?;
-        }
-    }
-    Ok(())
-}
-
-/// The common end of `eval-*`: the per-floor-plan table when asked for, then the JSON report
-/// (with `by_scene` rows when there are any).
-fn finish(
-    args: &EvalArgs,
-    trajectories: &[Trajectory],
-    result: &impl serde::Serialize,
-    score: impl Fn(&[Trajectory]) -> anyhow::Result<(usize, f64)>,
-) -> anyhow::Result<()> {
-    let by_scene = if args.by_scene {
-        per_scene(trajectories, score)?
-    } else {
-        Vec::new()
+    let loaded = load_split(&data, &args.split, false)?.trajectories;
+    let trajectories = on_scenes(loaded, &args.scenes);
+    let (mut report, by_scene) = match component {
+        Component::Pcc => eval_pcc(&args, &data.source, &trajectories)?,
+        Component::Oem => eval_oem(&args, &data.source, &trajectories)?,
     };
     if let Some(path) = &args.json {
-        write_json(path, &with_scenes(serde_json::to_value(result)?, &by_scene))?;
+        if !by_scene.is_empty() {
+            report["by_scene"] = json!(by_scene);
+        }
+        write_json(path, &report)?;
     }
     Ok(())
 }
 
-/// Scores each floor plan alone and prints the table; returns (scene, count, accuracy) rows.
-fn per_scene(
+/// The PCC's figures on `trajectories`, printed, as JSON and per floor plan when asked.
+fn eval_pcc(
+    args: &EvalArgs,
+    source: &str,
     trajectories: &[Trajectory],
-    score: impl Fn(&[Trajectory]) -> anyhow::Result<(usize, f64)>,
-) -> anyhow::Result<Vec<(i64, usize, f64)>> {
-    let scenes: std::collections::BTreeSet<i64> =
-        trajectories.iter().map(|t| t.scene.scene_num).collect();
-    let mut rows = Vec::new();
-    for scene in scenes {
-        let subset: Vec<Trajectory> = trajectories
-            .iter()
-            .filter(|t| t.scene.scene_num == scene)
-            .cloned()
-            .collect();
-        let (count, accuracy) = score(&subset)?;
-        rows.push((scene, count, accuracy));
+) -> anyhow::Result<(serde_json::Value, Vec<SceneScore>)> {
+    let run = &args.run;
+    let pcc =
+        Pcc::load(run).with_context(|| format!("loading the PCC of run {}", run.display()))?;
+    let result = evaluate_pcc(&pcc, &args.split, trajectories)?;
+    println!(
+        "PCC on {} ({source}): {} instructions, {} annotations",
+        args.split, result.count, result.annotations
+    );
+    let rows = [
+        ("instruction accuracy", result.accuracy),
+        ("exact-plan accuracy", result.exact_plan_accuracy),
+    ];
+    print_table(
+        &["metric", "value"],
+        &rows.map(|(m, v)| vec![m.to_string(), pct(v)]),
+    );
+    print_classes(&result.report, 0);
+    print_confusion_matrix(&result.report);
+    let score =
+        |t: &[Trajectory]| evaluate_pcc(&pcc, &args.split, t).map(|r| (r.count, r.accuracy));
+    let by_scene = by_scene_if(args.by_scene, trajectories, score)?;
+    Ok((serde_json::to_value(&result)?, by_scene))
+}
+
+/// The OEM's figures on `trajectories`, printed, as JSON and per floor plan when asked.
+fn eval_oem(
+    args: &EvalArgs,
+    source: &str,
+    trajectories: &[Trajectory],
+) -> anyhow::Result<(serde_json::Value, Vec<SceneScore>)> {
+    let run = &args.run;
+    let oem =
+        Oem::load(run).with_context(|| format!("loading the OEM of run {}", run.display()))?;
+    let result = evaluate_oem(&oem, &args.split, trajectories)?;
+    println!(
+        "OEM on {} ({source}): {} subtasks (ground-truth cuts), {} left out (target outside the vocabulary)",
+        args.split, result.count, result.left_out
+    );
+    let rows = [vec!["target-class accuracy".into(), pct(result.accuracy)]];
+    print_table(&["metric", "value"], &rows);
+    print_classes(&result.report, 10);
+    print_confusions(&result.report, args.show);
+    let score =
+        |t: &[Trajectory]| evaluate_oem(&oem, &args.split, t).map(|r| (r.count, r.accuracy));
+    let by_scene = by_scene_if(args.by_scene, trajectories, score)?;
+    Ok((serde_json::to_value(&result)?, by_scene))
+}
+
+/// With `wanted`, each floor plan scored alone and printed.
+fn by_scene_if<E: std::error::Error + Send + Sync + 'static>(
+    wanted: bool,
+    trajectories: &[Trajectory],
+    score: impl Fn(&[Trajectory]) -> Result<(usize, f64), E>,
+) -> anyhow::Result<Vec<SceneScore>> {
+    if !wanted {
+        return Ok(Vec::new());
     }
+    let rows = scores_by_scene(trajectories, score)?;
     println!("\nper floor plan");
     let table: Vec<Vec<String>> = rows
         .iter()
-        .map(|(s, n, a)| vec![format!("FloorPlan{s}"), n.to_string(), pct(*a)])
+        .map(|r| {
+            vec![
+                format!("FloorPlan{}", r.scene),
+                r.count.to_string(),
+                pct(r.accuracy),
+            ]
+        })
         .collect();
     print_table(&["floor plan", "count", "accuracy"], &table);
     Ok(rows)
 }
 
-/// The report as JSON, with `by_scene` rows added when there are any.
-fn with_scenes(mut report: serde_json::Value, rows: &[(i64, usize, f64)]) -> serde_json::Value {
-    if !rows.is_empty() {
-        report["by_scene"] = rows
-            .iter()
-            .map(|(s, n, a)| json!({"scene": s, "count": n, "accuracy": a}))
-            .collect();
-    }
-    report
+/// The most frequent confusions of the OEM.
+fn print_confusions(report: &ClassificationReport, show: usize) {
+    println!("\nmost frequent confusions (truth -> predicted)");
+    let rows: Vec<Vec<String>> = report
+        .top_confusions
+        .iter()
+        .take(show)
+        .map(|c| vec![c.truth.clone(), c.predicted.clone(), c.count.to_string()])
+        .collect();
+    print_table(&["truth", "predicted", "count"], &rows);
 }
 
 fn print_classes(report: &ClassificationReport, min_support: usize) {

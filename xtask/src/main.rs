@@ -3,7 +3,6 @@
 mod bench;
 mod common;
 mod data_stats;
-mod episodes;
 mod language;
 mod masker;
 mod plot;

@@ -9,13 +9,11 @@ use clap::Parser;
 use plotters::prelude::*;
 use serde_json::Value;
 
+use hacr_episodes::masker::EPOCHS_FILE;
 use hacr_nn::checkpoint::TRAIN_STATE_FILE;
 
 /// The chart file written beside a component's epochs.
 pub const CURVES_FILE: &str = "curves.svg";
-
-/// The epochs of a component that does not resume (`{"epochs": [...]}`).
-pub const EPOCHS_FILE: &str = "epochs.json";
 
 /// The files a component's epochs are read from, the first found.
 const EPOCH_SOURCES: [&str; 2] = [TRAIN_STATE_FILE, EPOCHS_FILE];

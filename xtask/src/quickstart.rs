@@ -1,9 +1,11 @@
 //! `quickstart` and `gen-fixtures`: the no-download path through what is built so far.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_alfred::{AlfredRoot, LoadOptions, SyntheticConfig};
+use hacr_language::TrainOutcome;
 use hacr_master_policy::{evaluate_oem, train_oem, Oem, OemConfig};
 use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
 use serde_json::json;
@@ -72,7 +74,7 @@ pub fn generate(args: GenArgs) -> anyhow::Result<()> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     println!("hacr quickstart: embedded synthetic data (template language written for hacr), no download.");
-    println!("Built so far: data reader, PCC, OEM, loop escape, simulator with ALFRED replicas, vision, masker. The interaction policies and the orchestrator come later.\n");
+    println!("Built so far: data reader, PCC, OEM, loop escape, simulator with ALFRED replicas, vision, masker, expert episodes. The interaction policies and the orchestrator come later.\n");
     let tmp = tempfile::tempdir()?;
     let config = SyntheticConfig {
         seed: args.seed,
@@ -80,77 +82,50 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     hacr_alfred::write_synthetic_root(tmp.path(), &hacr_alfred::generate_synthetic(&config))?;
     let root = AlfredRoot::open(tmp.path())?;
-    let train = root.load_split("train", LoadOptions { strict: true })?;
-    let valid = root.load_split("valid_seen", LoadOptions { strict: true })?;
+    let strict = LoadOptions { strict: true };
+    let train = root.load_split("train", strict)?.trajectories;
+    let valid = root.load_split("valid_seen", strict)?.trajectories;
+    let (out, epochs) = (&args.out, args.epochs);
+    let data = || BTreeMap::from([("root".to_string(), json!("embedded synthetic set"))]);
     let mut pcc_config = PccConfig::fast();
-    pcc_config.train.epochs = args.epochs;
-    pcc_config.train.seed = args.seed;
+    (pcc_config.train.epochs, pcc_config.train.seed) = (epochs, args.seed);
     let mut oem_config = OemConfig::fast();
-    oem_config.train.epochs = args.epochs;
-    oem_config.train.seed = args.seed;
-    let data = [("root".to_string(), json!("embedded synthetic set"))]
-        .into_iter()
-        .collect();
-    eprintln!("training the PCC ({} epochs)...", args.epochs);
-    let pcc_train = train_pcc(
-        &train.trajectories,
-        &pcc_config,
-        &args.out,
-        false,
-        data,
-        &mut |_| {},
-    )?;
-    let data = [("root".to_string(), json!("embedded synthetic set"))]
-        .into_iter()
-        .collect();
-    eprintln!("training the OEM ({} epochs)...", args.epochs);
-    let oem_train = train_oem(
-        &train.trajectories,
-        &oem_config,
-        &args.out,
-        false,
-        data,
-        &mut |_| {},
-    )?;
-    let pcc = evaluate_pcc(&Pcc::load(&args.out)?, "valid_seen", &valid.trajectories)?;
-    let oem = evaluate_oem(&Oem::load(&args.out)?, "valid_seen", &valid.trajectories)?;
-    print_table(
-        &[
-            "component",
-            "train s",
-            "valid_seen count",
-            "accuracy",
-            "exact plans",
-        ],
-        &[
-            vec![
-                "pcc".into(),
-                format!("{:.1}", pcc_train.wall_seconds),
-                pcc.count.to_string(),
-                pct(pcc.accuracy),
-                pct(pcc.exact_plan_accuracy),
-            ],
-            vec![
-                "oem".into(),
-                format!("{:.1}", oem_train.wall_seconds),
-                oem.count.to_string(),
-                pct(oem.accuracy),
-                "-".into(),
-            ],
-        ],
-    );
-    crate::plot::report(&args.out.join(hacr_pcc::COMPONENT));
-    crate::plot::report(&args.out.join(hacr_master_policy::COMPONENT));
+    (oem_config.train.epochs, oem_config.train.seed) = (epochs, args.seed);
+    eprintln!("training the PCC ({epochs} epochs)...");
+    let pcc_train = train_pcc(&train, &pcc_config, out, false, data(), &mut |_| {})?;
+    eprintln!("training the OEM ({epochs} epochs)...");
+    let oem_train = train_oem(&train, &oem_config, out, false, data(), &mut |_| {})?;
+    let pcc = evaluate_pcc(&Pcc::load(out)?, "valid_seen", &valid)?;
+    let oem = evaluate_oem(&Oem::load(out)?, "valid_seen", &valid)?;
+    let seconds = |o: &TrainOutcome| format!("{:.1}", o.wall_seconds);
+    let pcc_cells = [
+        pcc.count.to_string(),
+        pct(pcc.accuracy),
+        pct(pcc.exact_plan_accuracy),
+    ];
+    let oem_cells = [oem.count.to_string(), pct(oem.accuracy), "-".into()];
+    let rows = [
+        [vec!["pcc".into(), seconds(&pcc_train)], pcc_cells.to_vec()].concat(),
+        [vec!["oem".into(), seconds(&oem_train)], oem_cells.to_vec()].concat(),
+    ];
+    let header = [
+        "component",
+        "train s",
+        "valid_seen count",
+        "accuracy",
+        "exact plans",
+    ];
+    print_table(&header, &rows);
+    crate::plot::report(&out.join(hacr_pcc::COMPONENT));
+    crate::plot::report(&out.join(hacr_master_policy::COMPONENT));
+    let shown = out.display();
     println!(
-        "\ncheckpoints in {} (try: cargo xtask eval-pcc --split valid_seen --run {})",
-        args.out.display(),
-        args.out.display()
+        "\ncheckpoints in {shown} (try: cargo xtask eval-pcc --split valid_seen --run {shown})"
     );
     if let Some(path) = &args.json {
-        write_json(
-            path,
-            &json!({"pcc": pcc, "oem": oem, "pcc_train": pcc_train, "oem_train": oem_train}),
-        )?;
+        let report =
+            json!({"pcc": pcc, "oem": oem, "pcc_train": pcc_train, "oem_train": oem_train});
+        write_json(path, &report)?;
     }
     Ok(())
 }

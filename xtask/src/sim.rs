@@ -1,9 +1,14 @@
-//! Simulator commands: `render` writes what the agent sees as a PNG.
+//! Simulator commands: `render`, `expert`, `gen-procedural`, `render-stats`, `camera-check`.
 
 use std::path::{Path, PathBuf};
 
+use crate::common::{write_json, Bars};
 use anyhow::Context;
-use hacr_sim::{generate_room, panorama, render, Frame, RoomType};
+use hacr_episodes::expert::{expert_series, write_procedural_root};
+use hacr_sim::{
+    classes_in_view, generate_room, panorama, render, step_view, Frame, RoomType, World,
+};
+use hacr_types::false_colour;
 
 /// Room types on the command line.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -88,32 +93,24 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
         pose.gz,
         pose.rotation,
         pose.horizon,
-        in_view(world, &frame)
+        classes_in_view(world, &frame)
     );
     write_extras(&args, world, &frame)
 }
 
-/// The classes with a pixel in `frame`, in order, comma-separated.
-fn in_view(world: &hacr_sim::World, frame: &Frame) -> String {
-    let seen: std::collections::BTreeSet<&str> = frame
-        .instance
-        .iter()
-        .filter(|&&id| id != hacr_sim::NO_INSTANCE)
-        .map(|&id| world.objects[id as usize - 1].class.name())
-        .collect();
-    seen.into_iter().collect::<Vec<_>>().join(", ")
-}
-
 /// The instance and panorama PNGs that `--instances` and `--panorama` ask for.
-fn write_extras(args: &RenderArgs, world: &hacr_sim::World, frame: &Frame) -> anyhow::Result<()> {
+fn write_extras(args: &RenderArgs, world: &World, frame: &Frame) -> anyhow::Result<()> {
     if args.instances {
         let path = sibling(&args.out, "instances");
         write_frames_png(&path, &[frame], |f, i| false_colour(f.instance[i]))?;
     }
     if args.panorama {
         let views = panorama(world, args.size);
-        let refs: Vec<&Frame> = views.iter().collect();
-        write_frames_png(&sibling(&args.out, "panorama"), &refs, |f, i| f.rgb[i])?;
+        write_frames_png(
+            &sibling(&args.out, "panorama"),
+            &views.as_array(),
+            |f, i| f.rgb[i],
+        )?;
     }
     Ok(())
 }
@@ -138,165 +135,20 @@ fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
     );
     let plan = replicas
         .plan(t.scene.scene_num)
-        .expect("every loaded trajectory's floor plan is rebuilt");
-    let (replay, world) = hacr_sim::replay_prefix(plan, t, args.step);
-    let mut frame = render(&world, world.agent.pose, args.size, &world.palette());
-    let next = t.low_actions.get(args.step);
-    let scale = args.size as f64 / hacr_types::FRAME_SIZE as f64;
-    if let Some(point) = next.and_then(|s| s.point) {
-        let (x, y) = (
-            (f64::from(point[0]) * scale) as i64,
-            (f64::from(point[1]) * scale) as i64,
-        );
-        for d in -6i64..=6 {
-            for (c, r) in [(x + d, y), (x, y + d)] {
-                if (0..args.size as i64).contains(&c) && (0..args.size as i64).contains(&r) {
-                    frame.rgb[r as usize * args.size + c as usize] = [255, 0, 0];
-                }
-            }
-        }
+        .with_context(|| format!("no floor plan {} was rebuilt", t.scene.scene_num))?;
+    let view = step_view(plan, t, args.step, args.size);
+    write_frames_png(&args.out, &[&view.frame], |f, i| f.rgb[i])?;
+    for line in &view.details {
+        eprintln!("  {line}");
     }
-    write_frames_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
-    // What the recorded point shows: an object, or a wall, floor or furniture cell.
-    if let Some(point) = next.and_then(|s| s.point) {
-        let n = hacr_types::FRAME_SIZE;
-        let (col, row) = (
-            point[0].clamp(0, n as i32 - 1) as usize,
-            point[1].clamp(0, n as i32 - 1) as usize,
-        );
-        let sight = hacr_sim::render_sight(&world, world.agent.pose, n);
-        let depth = f64::from(sight.depth[row * n + col]);
-        let what = sight
-            .object_at(row, col)
-            .map_or("no object".to_string(), |h| world.object(h).id.clone());
-        if depth.is_finite() {
-            let [forward, right, up] = hacr_sim::camera_axes(world.agent.pose);
-            let focal = n as f64 / 2.0 / (30f64).to_radians().tan();
-            let (cx, cy) = (
-                col as f64 + 0.5 - n as f64 / 2.0,
-                n as f64 / 2.0 - row as f64 - 0.5,
-            );
-            let camera = world.agent.camera();
-            let p: [f64; 3] = std::array::from_fn(|i| {
-                camera[i] + depth * (forward[i] + cx / focal * right[i] + cy / focal * up[i])
-            });
-            let cell = hacr_sim::Grid::cell_of(p[0], p[2]);
-            eprintln!(
-                "  the recorded point shows {what} at depth {depth:.2} m: ({:.2}, {:.2}, {:.2}), cell {cell:?} = {:?}",
-                p[0], p[1], p[2], world.grid.cell(cell.0, cell.1)
-            );
-        }
-    }
-    // At an interaction: which object the replay would aim at, and whether it is visible.
-    let aim = next.filter(|s| s.action.is_interaction()).and_then(|s| {
-        let class = hacr_types::ObjectClass::from_object_id(s.target_id()?).ok()?;
-        let point = s.point?;
-        Some(
-            match hacr_sim::object_at_point(&world, class, s.action, point) {
-                None => format!("no {} in view", class.name()),
-                Some(h) => match hacr_sim::why_hidden(&world, h) {
-                    None => format!("aims at {} (visible)", world.object(h).id),
-                    Some(why) => format!("aims at {}, not visible: {why}", world.object(h).id),
-                },
-            },
-        )
-    });
-    // Every instance of the target's class: where it is, what holds it, whether it is visible.
-    if let Some(class) = next
-        .and_then(|s| s.target_id())
-        .and_then(|id| hacr_types::ObjectClass::from_object_id(id).ok())
-    {
-        for h in world.handles().filter(|&h| world.object(h).class == class) {
-            let o = world.object(h);
-            let holder = o.parent.map_or("nothing".to_string(), |p| {
-                let r = world.object(p);
-                format!(
-                    "{} (box ({:.2}, {:.2}, {:.2}) half ({:.2}, {:.2}, {:.2}))",
-                    r.id,
-                    r.position[0],
-                    r.position[1],
-                    r.position[2],
-                    r.half_size[0],
-                    r.half_size[1],
-                    r.half_size[2]
-                )
-            });
-            let mut why =
-                hacr_sim::why_hidden(&world, h).map_or("visible".into(), |w| w.to_string());
-            // What shows where its centre would be.
-            let pose = world.agent.pose;
-            if let Some((col, row)) =
-                hacr_sim::project(world.agent.camera(), pose, o.position, args.size as f64)
-            {
-                let (col, row) = (col.round() as i64, row.round() as i64);
-                let n = args.size as i64;
-                if (0..n).contains(&col) && (0..n).contains(&row) {
-                    let sight = hacr_sim::render_sight(&world, pose, args.size);
-                    let at = sight.object_at(row as usize, col as usize);
-                    let depth = sight.depth[row as usize * args.size + col as usize];
-                    let what =
-                        at.map_or("wall or floor".to_string(), |a| world.object(a).id.clone());
-                    why.push_str(&format!(" (its centre shows {what} at depth {depth:.2} m)"));
-                }
-            }
-            // A fixed object's box as the floor plan estimated it, before movables cut it.
-            let estimate = plan.fixed.get(&o.id).map_or(String::new(), |b| {
-                format!(
-                    "; floor-plan box ({:.2}, {:.2}, {:.2}) half ({:.2}, {:.2}, {:.2}) from {} sightings",
-                    b.centre[0], b.centre[1], b.centre[2], b.half[0], b.half[1], b.half[2],
-                    b.sightings
-                )
-            });
-            eprintln!(
-                "  {} at ({:.2}, {:.2}, {:.2}), half ({:.2}, {:.2}, {:.2}), in {holder}: {why}{estimate}",
-                o.id,
-                o.position[0],
-                o.position[1],
-                o.position[2],
-                o.half_size[0],
-                o.half_size[1],
-                o.half_size[2]
-            );
-        }
-    }
-    let pose = world.agent.pose;
-    eprintln!(
-        "{} step {}: agent at ({}, {}) facing {} looking {}; next: {}{}; failed so far: {}; in view: {}",
-        t.key,
-        args.step,
-        pose.gx,
-        pose.gz,
-        pose.rotation,
-        pose.horizon,
-        next.map_or("end".to_string(), |s| format!(
-            "{} {}",
-            s.action.alfred_name(),
-            s.target_id().unwrap_or("")
-        )),
-        aim.map_or(String::new(), |a| format!(" ({a})")),
-        replay.failures.len(),
-        in_view(&world, &frame)
-    );
-    write_extras(args, &world, &frame)
+    eprintln!("{}", view.summary);
+    write_extras(args, &view.world, &view.frame)
 }
 
 /// `dir/stem-suffix.png` beside `path`.
 fn sibling(path: &Path, suffix: &str) -> PathBuf {
     let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
     path.with_file_name(format!("{stem}-{suffix}.png"))
-}
-
-/// A distinct colour per instance id (black for none).
-pub(crate) fn false_colour(id: u32) -> [u8; 3] {
-    if id == hacr_sim::NO_INSTANCE {
-        return [0, 0, 0];
-    }
-    let h = hacr_types::fnv1a_64(&id.to_le_bytes());
-    [
-        (h >> 8) as u8 | 0x40,
-        (h >> 16) as u8 | 0x40,
-        (h >> 24) as u8 | 0x40,
-    ]
 }
 
 /// Writes frames side by side as one PNG, through a temporary file renamed into place.
@@ -306,14 +158,11 @@ fn write_frames_png(
     pixel: impl Fn(&Frame, usize) -> [u8; 3],
 ) -> anyhow::Result<()> {
     let size = frames[0].size;
-    let width = size * frames.len();
-    let mut image = image::RgbImage::new(width as u32, size as u32);
+    let mut image = image::RgbImage::new((size * frames.len()) as u32, size as u32);
     for (k, f) in frames.iter().enumerate() {
-        for row in 0..size {
-            for col in 0..size {
-                let p = pixel(f, row * size + col);
-                image.put_pixel((k * size + col) as u32, row as u32, image::Rgb(p));
-            }
+        for i in 0..size * size {
+            let (row, col) = (i / size, i % size);
+            image.put_pixel((k * size + col) as u32, row as u32, image::Rgb(pixel(f, i)));
         }
     }
     crate::common::write_png(path, &image)?;
@@ -340,99 +189,23 @@ pub struct ExpertArgs {
 
 /// Runs `expert`: the planner's own trajectories, scored by the goal conditions.
 pub fn expert_command(args: ExpertArgs) -> anyhow::Result<()> {
-    use hacr_sim::{procedural_episode, run_expert, EpisodeResult, Metrics};
-    use serde_json::json;
     anyhow::ensure!(args.procedural, "only --procedural episodes exist so far");
-    let bar = crate::common::bar(args.episodes as u64, "expert");
-    let start = std::time::Instant::now();
-    let mut results = Vec::new();
-    let mut failures = Vec::new();
-    let mut actions = 0usize;
-    for index in 0..args.episodes {
-        bar.inc(1);
-        let Some(episode) = procedural_episode(args.seed, index) else {
-            let task_type = hacr_types::TaskType::ALL[index % 7];
-            failures.push(json!({"episode": index, "task_type": task_type.alfred_name(), "reason": "no room could host the task"}));
-            results.push(EpisodeResult {
-                task_type,
-                satisfied: 0,
-                total: 1,
-                expert_steps: 0,
-                steps: 0,
-            });
-            continue;
-        };
-        let mut world = episode.world.clone();
-        let task_type = episode.task.task_type;
-        match run_expert(&mut world, &episode.task) {
-            Ok(t) => {
-                actions += t.actions.len();
-                if !t.success {
-                    failures.push(json!({"episode": index, "task_type": task_type.alfred_name(), "reason": format!("goal conditions {}/{} after the plan", t.satisfied, t.total)}));
-                }
-                results.push(EpisodeResult {
-                    task_type,
-                    satisfied: t.satisfied,
-                    total: t.total,
-                    expert_steps: t.actions.len(),
-                    steps: t.actions.len(),
-                });
-            }
-            Err(e) => {
-                let total = hacr_sim::goal_progress(&world, task_type, &episode.task.params).total;
-                failures.push(json!({"episode": index, "task_type": task_type.alfred_name(), "room": format!("{:?}", episode.room), "reason": e.to_string()}));
-                results.push(EpisodeResult {
-                    task_type,
-                    satisfied: 0,
-                    total,
-                    expert_steps: 1,
-                    steps: 1,
-                });
-            }
-        }
-    }
-    bar.finish_and_clear();
-    let wall = start.elapsed().as_secs_f64();
-    let overall = Metrics::of(&results);
-    let per_type = Metrics::per_task_type(&results);
-    let mut rows = Vec::new();
-    let mut per_json = serde_json::Map::new();
-    for (t, m) in &per_type {
-        rows.push(vec![
-            t.alfred_name().to_string(),
-            m.episodes.to_string(),
-            crate::common::pct(m.success_rate),
-            crate::common::pct(m.goal_condition_rate),
-        ]);
-        per_json.insert(t.alfred_name().to_string(), json!({"episodes": m.episodes, "success_rate": m.success_rate, "goal_condition_rate": m.goal_condition_rate}));
-    }
-    rows.push(vec![
-        "all".into(),
-        overall.episodes.to_string(),
-        crate::common::pct(overall.success_rate),
-        crate::common::pct(overall.goal_condition_rate),
-    ]);
+    let bars = Bars::default();
+    let report = expert_series(args.seed, args.episodes, &bars);
+    bars.finish();
     println!(
         "expert on {} procedural episodes (seed {}): {} actions, {:.1} s",
-        args.episodes, args.seed, actions, wall
+        args.episodes, args.seed, report.actions, report.wall_s
     );
-    crate::common::print_table(&["task type", "episodes", "SR", "GC"], &rows);
-    if !failures.is_empty() {
-        println!("\nfailures ({}):", failures.len());
-        for f in failures.iter().take(30) {
-            println!(
-                "  episode {} ({}): {}",
-                f["episode"],
-                f["task_type"].as_str().unwrap_or(""),
-                f["reason"].as_str().unwrap_or("")
-            );
+    print!("{}", report.table());
+    if !report.failures.is_empty() {
+        println!("\nfailures ({}):", report.failures.len());
+        for f in report.failures.iter().take(30) {
+            println!("  episode {} ({}): {}", f.episode, f.task_type, f.reason);
         }
     }
     if let Some(path) = &args.json {
-        crate::common::write_json(
-            path,
-            &json!({"episodes": overall.episodes, "success_rate": overall.success_rate, "goal_condition_rate": overall.goal_condition_rate, "per_task_type": per_json, "failures": failures, "actions": actions, "wall_s": wall}),
-        )?;
+        write_json(path, &report.to_json())?;
     }
     Ok(())
 }
@@ -456,46 +229,18 @@ pub struct GenProceduralArgs {
 
 /// Runs `gen-procedural`: expert episodes in procedural rooms, written as traj_data.json files.
 pub fn gen_procedural(args: GenProceduralArgs) -> anyhow::Result<()> {
-    use hacr_sim::{export_episode, procedural_episode, run_expert, write_episodes};
-    anyhow::ensure!(args.annotations > 0, "--annotations must be at least 1");
-    let bar = crate::common::bar(args.episodes as u64, "gen-procedural");
-    let mut exported = Vec::new();
-    let mut skipped = Vec::new();
-    for index in 0..args.episodes {
-        bar.inc(1);
-        let Some(episode) = procedural_episode(args.seed, index) else {
-            skipped.push(format!("episode {index}: no room could host the task"));
-            continue;
-        };
-        let mut world = episode.world.clone();
-        match run_expert(&mut world, &episode.task) {
-            Ok(t) if t.success => exported.push(export_episode(
-                &episode,
-                &t,
-                args.seed,
-                index,
-                args.annotations,
-            )),
-            Ok(t) => skipped.push(format!(
-                "episode {index}: goal conditions {}/{}",
-                t.satisfied, t.total
-            )),
-            Err(e) => skipped.push(format!("episode {index}: {e}")),
-        }
-    }
-    bar.finish_and_clear();
-    write_episodes(&args.out, &exported)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    let valid = exported.iter().filter(|e| e.split == "valid_seen").count();
+    let bars = Bars::default();
+    let root = write_procedural_root(&args.out, args.seed, args.episodes, args.annotations, &bars)?;
+    bars.finish();
     println!(
         "wrote {} episodes under {} ({} train, {} valid_seen); {} skipped",
-        exported.len(),
+        root.train + root.valid_seen,
         args.out.display(),
-        exported.len() - valid,
-        valid,
-        skipped.len()
+        root.train,
+        root.valid_seen,
+        root.skipped.len()
     );
-    for s in &skipped {
+    for s in &root.skipped {
         println!("  skipped {s}");
     }
     Ok(())

@@ -77,7 +77,46 @@ pub fn pcc_examples(trajectories: &[Trajectory]) -> Vec<PccExample> {
     out
 }
 
-/// One example per GotoLocation of every aligned annotation whose next subgoal has an
+/// One subtask of a plan (hacr-model.md §4): a GotoLocation instruction and the interaction
+/// instructions after it up to the next GotoLocation.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Subtask {
+    /// The instructions it joins, as indices into the annotation's instructions.
+    pub instructions: std::ops::Range<usize>,
+    /// Whether it starts with a GotoLocation instruction; only a plan whose first instruction
+    /// is not one has a subtask that does not, its first.
+    pub navigates: bool,
+    /// The instructions joined by spaces, each trimmed: what the OEM and the master read.
+    pub text: String,
+}
+
+/// Cuts a plan's instructions into subtasks at each GotoLocation, given each instruction's
+/// subgoal type: the ground truth in training, the PCC's prediction at inference. The one
+/// definition both use, so a plan predicted right gives exactly the training texts.
+pub fn subtasks(instructions: &[String], kinds: &[SubgoalKind]) -> Vec<Subtask> {
+    let mut starts: Vec<usize> = (0..instructions.len().min(kinds.len()))
+        .filter(|&i| kinds[i] == SubgoalKind::Goto)
+        .collect();
+    if starts.first() != Some(&0) && !instructions.is_empty() {
+        starts.insert(0, 0);
+    }
+    starts
+        .iter()
+        .enumerate()
+        .map(|(j, &start)| {
+            let end = starts.get(j + 1).copied().unwrap_or(instructions.len());
+            let text: Vec<&str> = instructions[start..end].iter().map(|t| t.trim()).collect();
+            Subtask {
+                instructions: start..end,
+                navigates: kinds.get(start) == Some(&SubgoalKind::Goto),
+                text: text.join(" "),
+            }
+        })
+        .collect()
+}
+
+/// One example per GotoLocation instruction of every aligned annotation, its text the
+/// [`subtasks`] of the annotation under the ground-truth plan, whose next subgoal has an
 /// interaction target with a class in the shared vocabulary.
 ///
 /// Returns the examples and the number of subtasks left out because their target's class is
@@ -86,27 +125,19 @@ pub fn oem_examples(trajectories: &[Trajectory]) -> (Vec<OemExample>, usize) {
     let mut out = Vec::new();
     let mut left_out = 0;
     for t in trajectories {
-        let gotos: Vec<usize> = (0..t.subgoals.len())
-            .filter(|&i| t.subgoals[i].kind == SubgoalKind::Goto)
-            .collect();
         for ann in &t.annotations {
-            // Instructions grouped by the subgoal they describe.
-            for (j, &goto) in gotos.iter().enumerate() {
-                let end = gotos.get(j + 1).copied().unwrap_or(t.subgoals.len());
-                let text: Vec<&str> = ann
-                    .subgoal_of
-                    .iter()
-                    .zip(&ann.text.instructions)
-                    .filter(|(&s, _)| s >= goto && s < end)
-                    .map(|(_, text)| text.trim())
-                    .collect();
+            let kinds: Vec<SubgoalKind> =
+                ann.subgoal_of.iter().map(|&s| t.subgoals[s].kind).collect();
+            let cuts = subtasks(&ann.text.instructions, &kinds);
+            for (j, subtask) in cuts.iter().filter(|s| s.navigates).enumerate() {
+                let goto = ann.subgoal_of[subtask.instructions.start];
                 let label = t
                     .first_interaction(goto + 1)
                     .and_then(|step| step.target_id())
                     .and_then(|id| ObjectClass::from_object_id(id).ok());
                 match label {
-                    Some(label) if !text.is_empty() => out.push(OemExample {
-                        text: text.join(" "),
+                    Some(label) if !subtask.text.is_empty() => out.push(OemExample {
+                        text: subtask.text.clone(),
                         label,
                         source: Source {
                             key: t.key.clone(),

@@ -6,7 +6,9 @@
 //! - [`Trajectory`]: one validated `traj_data.json` (plan with a final NoOp, aligned annotations).
 //! - [`Problem`]: one problem in one file, naming the field; broken files are reported and skipped
 //!   unless [`LoadOptions::strict`] is set.
-//! - [`pcc_examples`], [`oem_examples`], [`segments`]: examples for each level.
+//! - [`pcc_examples`], [`oem_examples`], [`segments`]: examples for each level; [`subtasks`]: the
+//!   one rule that cuts a plan's instructions into subtasks, for training and inference.
+//! - [`scores_by_scene`]: a score per floor plan, the stand-in for unseen rooms.
 //!
 //! ```no_run
 //! use hacr_alfred::{pcc_examples, AlfredRoot, LoadOptions};
@@ -27,15 +29,20 @@ mod examples;
 mod load;
 mod problem;
 mod raw;
+mod scenes;
 mod stats;
 mod synthetic;
 pub mod templates;
 mod trajectory;
 
-pub use examples::{oem_examples, pcc_examples, segments, OemExample, PccExample, Segment, Source};
+pub use examples::{
+    oem_examples, pcc_examples, segments, subtasks, OemExample, PccExample, Segment, Source,
+    Subtask,
+};
 pub use load::{read_trajectory, AlfredRoot, LoadOptions, SplitData, SplitEntry};
 pub use problem::{AlfredError, Problem};
-pub use stats::SplitStats;
+pub use scenes::{off_scenes, on_scenes, scores_by_scene, SceneScore};
+pub use stats::{RootReport, SplitFileReport, SplitStats};
 pub use synthetic::{
     generate as generate_synthetic, write_root as write_synthetic_root, SyntheticConfig,
     SyntheticTrajectory,

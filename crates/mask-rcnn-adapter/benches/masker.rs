@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use hacr_mask_rcnn_adapter::regions::RegionHead;
 use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerTrainConfig, SegSample};
-use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, SeededRng, FRAME_SIZE};
+use hacr_types::{ObjectClass, ObjectMasker, Observation, RgbFrame, SeededRng, FRAME_SIZE};
 
 fn masker(c: &mut Criterion) {
     let mut rng = SeededRng::new(5);
@@ -27,18 +27,23 @@ fn masker(c: &mut Criterion) {
             })
             .collect(),
     };
+    let seen = Observation {
+        rgb: frame.clone(),
+        failure: None,
+        instances: None,
+    };
     let mut masker = LearnedMasker::untrained(Default::default(), 1).unwrap();
     let apple = ObjectClass::from_name("Apple").unwrap();
     let mut group = c.benchmark_group("masker");
     group.sample_size(10);
     group.throughput(Throughput::Elements(1));
     group.bench_function("instances_300", |b| {
-        b.iter(|| masker.instances(&frame, apple).unwrap())
+        b.iter(|| masker.instances(&seen, apple).unwrap())
     });
     let mut scored = LearnedMasker::untrained(Default::default(), 1).unwrap();
     scored.set_regions(Some(RegionHead::untrained(1, true).unwrap()));
     group.bench_function("instances_300_regions", |b| {
-        b.iter(|| scored.instances(&frame, apple).unwrap())
+        b.iter(|| scored.instances(&seen, apple).unwrap())
     });
     let samples: Vec<SegSample> = (0..16)
         .map(|_| SegSample {

@@ -3,89 +3,10 @@
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
-use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, TypesError};
+use hacr_types::{Mask, ObjectClass, ObjectMasker, Observation, ScoredMask, TypesError};
 
 use crate::protocol::{Reply, Request};
-
-/// Why a masker could not answer.
-#[derive(Debug, thiserror::Error)]
-pub enum MaskerError {
-    /// The detector command could not be started.
-    #[error("cannot start detector {command:?}: {source}")]
-    Spawn {
-        /// The command line.
-        command: String,
-        /// What the operating system said.
-        source: std::io::Error,
-    },
-    /// Writing to or reading from the detector failed.
-    #[error("detector {command:?}: {source}")]
-    Io {
-        /// The command line.
-        command: String,
-        /// The error.
-        source: std::io::Error,
-    },
-    /// The detector closed its output (it exited or crashed) before answering.
-    #[error("detector {command:?} closed its output before answering request {id}{status}")]
-    Exited {
-        /// The command line.
-        command: String,
-        /// The request left unanswered.
-        id: u64,
-        /// Its exit status, when it has exited.
-        status: String,
-    },
-    /// A reply line that is not the protocol's JSON.
-    #[error("detector {command:?}, reply to request {id}: {reason} (line: {line:?})")]
-    Malformed {
-        /// The command line.
-        command: String,
-        /// The request answered.
-        id: u64,
-        /// What is wrong, naming the field.
-        reason: String,
-        /// The start of the line.
-        line: String,
-    },
-    /// The detector reported an error for a request.
-    #[error("detector {command:?} failed on request {id}: {message}")]
-    Detector {
-        /// The command line.
-        command: String,
-        /// The request.
-        id: u64,
-        /// Its message.
-        message: String,
-    },
-    /// A tensor operation of the learned masker failed.
-    #[error("masker tensor error: {0}")]
-    Tensor(String),
-    /// A masker checkpoint is missing, incomplete or of another component.
-    #[error("{0}")]
-    Checkpoint(String),
-    /// Training stopped (a non-finite loss, naming the epoch and step).
-    #[error("masker training: {0}")]
-    Training(String),
-    /// A frame of another size than the masker was set up for.
-    #[error("frame is {got}x{got} pixels, the masker works on {expected}x{expected}")]
-    FrameSize {
-        /// The size the masker expects.
-        expected: usize,
-        /// The size given.
-        got: usize,
-    },
-    /// A region given to the masker holds a cell outside its output grid.
-    #[error("region {region} holds cell {cell}, the masker's output grid has {cells} cells")]
-    RegionCell {
-        /// The region's index among those given.
-        region: usize,
-        /// The cell index out of range.
-        cell: usize,
-        /// Cells of the output grid.
-        cells: usize,
-    },
-}
+use crate::MaskerError;
 
 /// An [`ObjectMasker`] backed by a detector process, started once.
 #[derive(Debug)]
@@ -182,9 +103,10 @@ impl ObjectMasker for ExternalMasker {
 
     fn instances(
         &mut self,
-        frame: &RgbFrame,
+        observation: &Observation,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
+        let frame = &observation.rgb;
         let id = self.next_id;
         self.next_id += 1;
         let reply = self.ask(&Request::new(id, class.name(), frame))?;

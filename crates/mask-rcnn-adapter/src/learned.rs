@@ -9,13 +9,16 @@ use candle_nn::{VarBuilder, VarMap};
 
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, EpochSaver};
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
-use hacr_types::{Manifest, Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask, FRAME_SIZE};
+use hacr_types::{
+    InstanceFrame, Manifest, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask,
+    FRAME_SIZE,
+};
 
 use crate::regions::{query_aims, region_features, RegionHead, AIM_POWER};
 use crate::segmenter::{
-    balanced_weights, boundary_loss, boundary_probabilities, input_batch, input_pixels, loss,
-    mean_scored, predictions, probabilities, proposals, ranked_candidates, region_mask, Segmenter,
-    SegmenterConfig, OUTPUT_SIZE,
+    balanced_weights, boundary_loss, boundary_probabilities, cell_boundaries, cell_labels,
+    input_batch, input_pixels, instance_regions, loss, mean_scored, predictions, probabilities,
+    proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig, OUTPUT_SIZE,
 };
 use crate::MaskerError;
 
@@ -41,6 +44,23 @@ pub struct SegSample {
     pub boundaries: Vec<bool>,
     /// `cell_labels` of its instance frame.
     pub labels: Vec<u32>,
+}
+
+impl SegSample {
+    /// The training sample of a rendered view: its RGB frame, the per-cell classes of its
+    /// ground-truth instances and, when `boundaries`, which cells border another instance of
+    /// their class.
+    pub fn new(frame: RgbFrame, truth: &InstanceFrame, boundaries: bool) -> SegSample {
+        SegSample {
+            frame,
+            labels: cell_labels(truth),
+            boundaries: if boundaries {
+                cell_boundaries(truth)
+            } else {
+                Vec::new()
+            },
+        }
+    }
 }
 
 /// How to train the segmenter.
@@ -88,6 +108,9 @@ pub struct MaskerEpoch {
 
 /// A trained segmenter with its configuration, and optionally the region classifier that
 /// scores its proposals (without one, a proposal scores its mean probability of the class).
+/// A clone shares the weights (candle's tensors are reference-counted), so each worker of a
+/// parallel evaluation can hold its own masker cheaply.
+#[derive(Clone)]
 pub struct LearnedMasker {
     model: Segmenter,
     config: SegmenterConfig,
@@ -257,9 +280,12 @@ impl LearnedMasker {
                 }
                 let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
                 if !value.is_finite() {
-                    return Err(MaskerError::Training(format!(
-                        "component {COMPONENT}: loss {value} at epoch {epoch}, step {step}"
-                    )));
+                    return Err(MaskerError::NonFiniteLoss {
+                        component: COMPONENT,
+                        epoch,
+                        step,
+                        loss: value,
+                    });
                 }
                 let grads = l.backward().map_err(tensor)?;
                 adam.step(&grads).map_err(tensor)?;
@@ -466,10 +492,85 @@ impl ObjectMasker for LearnedMasker {
 
     fn instances(
         &mut self,
-        frame: &RgbFrame,
+        observation: &Observation,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
-        self.candidates(frame, class)
+        self.candidates(&observation.rgb, class)
+    }
+
+    fn instances_and_regions(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<(Vec<ScoredMask>, Vec<Mask>), MaskerError> {
+        self.candidates_and_proposals(&observation.rgb, class)
+    }
+}
+
+/// The learned masker scoring the true instances of the view in place of its segmenter's
+/// proposals (each output cell going to the instance at its centre, as the training labels
+/// read them): the hit rate the scoring and the choice rule reach when the outlines are right,
+/// which separates outlining errors from naming and choosing ones. With `class_only`, only the
+/// instances of the queried class are offered, so the outlines and the naming are right and
+/// what remains is the choice among the instances. It reads the observation's ground-truth
+/// instances, as the oracle does.
+#[derive(Debug, Clone)]
+pub struct TrueProposals {
+    /// The masker whose scoring is measured.
+    pub masker: LearnedMasker,
+    /// Offer only the instances of the queried class.
+    pub class_only: bool,
+}
+
+impl ObjectMasker for TrueProposals {
+    type Error = MaskerError;
+
+    fn instances(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<Vec<ScoredMask>, MaskerError> {
+        Ok(self.instances_and_regions(observation, class)?.0)
+    }
+
+    fn instances_and_regions(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<(Vec<ScoredMask>, Vec<Mask>), MaskerError> {
+        let truth = observation
+            .instances
+            .as_ref()
+            .ok_or(MaskerError::NoInstances)?;
+        let regions = if self.class_only {
+            instance_regions(truth, |id| truth.class_of(id) == Some(class))
+        } else {
+            instance_regions(truth, |_| true)
+        };
+        let candidates = self
+            .masker
+            .candidates_of_regions(&observation.rgb, class, &regions)?;
+        let masks = regions.iter().map(|r| region_mask(r, FRAME_SIZE)).collect();
+        Ok((candidates, masks))
+    }
+}
+
+impl MaskerEpoch {
+    /// Epochs as a table.
+    pub fn table(epochs: &[MaskerEpoch]) -> hacr_types::Table {
+        let mut table =
+            hacr_types::Table::new(&["epoch", "loss", "cells right", "object cells right"]);
+        for e in epochs {
+            let accuracy = [e.cell_accuracy, e.object_cell_accuracy].map(hacr_types::percent);
+            table.row(
+                [
+                    vec![e.epoch.to_string(), format!("{:.4}", e.loss)],
+                    accuracy.to_vec(),
+                ]
+                .concat(),
+            );
+        }
+        table
     }
 }
 
@@ -497,9 +598,9 @@ fn check_size(frame: &RgbFrame) -> Result<(), MaskerError> {
 }
 
 fn tensor(e: candle_core::Error) -> MaskerError {
-    MaskerError::Tensor(e.to_string())
+    MaskerError::Tensor(e)
 }
 
 fn to_checkpoint(e: NnError) -> MaskerError {
-    MaskerError::Checkpoint(e.to_string())
+    MaskerError::Checkpoint(e)
 }

@@ -1,14 +1,17 @@
 //! Object masks for hacr's interaction policies: implementations of
 //! [`ObjectMasker`](hacr_types::ObjectMasker) and the rule that picks one instance.
 //!
-//! - [`OracleMasker`]: the simulator's own instance ids (upper bounds, ablations, tests). It
-//!   ignores the RGB and answers from the instance frame of the last [`OracleMasker::observe`].
+//! - [`OracleMasker`]: the ground-truth instances an environment adds to its observations when
+//!   asked to (upper bounds, ablations, tests); it ignores the RGB.
 //! - [`LearnedMasker`]: a small fully convolutional segmenter trained on rendered frames (see
 //!   [`segmenter`]); its region proposals are the connected regions of cells one class wins, and
 //!   a queried class scores every proposal by its mean probability there, or by the
 //!   probability a second-stage [`regions::RegionHead`] gives it.
 //! - [`ExternalMasker`]: a separate detector process (a real Mask R-CNN, say) spoken to over the
 //!   JSON-lines protocol below, started once and kept for every frame.
+//! - [`TrueProposals`]: the learned masker's scoring over the true instances, a diagnostic.
+//! - [`evaluation`]: scoring a masker at expert interactions (hits and misses by class group and
+//!   by the target's area, IoU), for any masker behind the trait.
 //! - [`InstanceChoice`]: hacr-model.md §10's rule: no instance of the class is an explicit
 //!   `None` (a failed attempt, never an empty mask); a class other than the previous one in this
 //!   invocation (which starts at background) takes the highest score; the same class takes the
@@ -36,6 +39,8 @@
 //! A detector may return instances of other classes too; the adapter keeps the requested class.
 //! The bundled `hacr-colour-key-detector` is a minimal peer of this protocol.
 
+mod error;
+pub mod evaluation;
 mod external;
 mod learned;
 mod oracle;
@@ -44,10 +49,11 @@ pub mod regions;
 pub mod segmenter;
 mod select;
 
-pub use external::{ExternalMasker, MaskerError};
+pub use error::MaskerError;
+pub use external::ExternalMasker;
 pub use learned::{
-    epoch_metrics, LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, COMPONENT,
-    DEFAULT_THRESHOLD,
+    epoch_metrics, LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, TrueProposals,
+    COMPONENT, DEFAULT_THRESHOLD,
 };
 pub use oracle::OracleMasker;
 pub use protocol::{Reply, ReplyInstance, Request};

@@ -1,37 +1,21 @@
-//! Masks from the simulator's instance ids: what a perfect detector would return.
+//! Masks from the ground-truth instances of a view: what a perfect detector would return.
 
-use hacr_sim::{render_instances, World, NO_INSTANCE};
-use hacr_types::{Mask, ObjectClass, ObjectMasker, RgbFrame, ScoredMask};
+use std::collections::BTreeMap;
+
+use hacr_types::{Mask, ObjectClass, ObjectMasker, Observation, ScoredMask};
 
 use crate::MaskerError;
 
-/// A masker that reads the simulator's instance frame instead of the RGB: every visible
-/// instance of the class, score 1, largest first. Call [`OracleMasker::observe`] after each step
-/// so its instance frame matches the frame a policy is given.
-#[derive(Debug, Clone)]
-pub struct OracleMasker {
-    size: usize,
-    instance: Vec<u32>,
-    classes: Vec<ObjectClass>,
-}
+/// A masker that reads the ground-truth instances an environment adds to its observations
+/// (`SimEnvironment::with_instances`) instead of the RGB: every instance of the class in view,
+/// score 1, largest first. It keeps no state, so any number of workers can share the rule.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OracleMasker;
 
 impl OracleMasker {
-    /// An oracle for frames of `size` pixels square; it sees nothing until it observes a world.
-    pub fn new(size: usize) -> OracleMasker {
-        OracleMasker {
-            size,
-            instance: vec![NO_INSTANCE; size * size],
-            classes: Vec::new(),
-        }
-    }
-
-    /// Renders `world`'s instance frame from the agent's pose.
-    pub fn observe(&mut self, world: &World) {
-        let frame = render_instances(world, world.agent.pose, self.size);
-        self.instance = frame.instance;
-        // Indexed by handle (instance id - 1), gone objects included: a sliced object stays in
-        // the list, so skipping it would shift the classes of every object after it.
-        self.classes = world.objects.iter().map(|o| o.class).collect();
+    /// The oracle.
+    pub fn new() -> OracleMasker {
+        OracleMasker
     }
 }
 
@@ -40,29 +24,29 @@ impl ObjectMasker for OracleMasker {
 
     fn instances(
         &mut self,
-        frame: &RgbFrame,
+        observation: &Observation,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
-        if frame.size != self.size {
+        let truth = observation
+            .instances
+            .as_ref()
+            .ok_or(MaskerError::NoInstances)?;
+        if truth.size != observation.rgb.size {
             return Err(MaskerError::FrameSize {
-                expected: self.size,
-                got: frame.size,
+                expected: observation.rgb.size,
+                got: truth.size,
             });
         }
-        let mut masks: Vec<(u32, Mask)> = Vec::new();
-        for (i, &id) in self.instance.iter().enumerate() {
-            if id == NO_INSTANCE || self.classes.get(id as usize - 1) != Some(&class) {
-                continue;
+        let mut masks: BTreeMap<u32, Mask> = BTreeMap::new();
+        for (i, &id) in truth.ids.iter().enumerate() {
+            if truth.class_of(id) == Some(class) {
+                masks
+                    .entry(id)
+                    .or_insert_with(|| Mask::empty(truth.size))
+                    .set(i / truth.size, i % truth.size, true);
             }
-            let k = match masks.iter().position(|(m, _)| *m == id) {
-                Some(k) => k,
-                None => {
-                    masks.push((id, Mask::empty(self.size)));
-                    masks.len() - 1
-                }
-            };
-            masks[k].1.set(i / self.size, i % self.size, true);
         }
+        let mut masks: Vec<(u32, Mask)> = masks.into_iter().collect();
         // Largest first; equal areas keep the order of the instance ids.
         masks.sort_by_key(|(id, m)| (std::cmp::Reverse(m.area()), *id));
         Ok(masks

@@ -22,9 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
 use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
-use hacr_types::{Manifest, ObjectClass, RgbFrame, N_OBJECT_CLASSES};
+use hacr_types::{InstanceFrame, Manifest, Mask, ObjectClass, RgbFrame, N_OBJECT_CLASSES};
 
-use crate::segmenter::{region_means, OUTPUT_SIZE};
+use crate::segmenter::{labelled_with, region_mask, region_means, OUTPUT_SIZE};
 use crate::MaskerError;
 
 /// The checkpoint component name, and the prefix of its tensor names.
@@ -172,6 +172,15 @@ fn pattern_features(
 /// the aim never learns to rank it, and the masker leaves it out of the class's candidates.
 pub const COMPETING_PROBABILITY: f32 = 0.01;
 
+/// Whether a proposal competes for a class: the segmenter gives it at least
+/// [`COMPETING_PROBABILITY`] of the class (`probability`, its mean over the proposal), or it is
+/// `labelled` with the class (by its true label in training, by the region classifier's most
+/// probable class at inference). The one definition training ([`region_query`]) and inference
+/// ([`query_aims`]) share.
+pub fn competes(probability: f32, labelled: bool) -> bool {
+    probability >= COMPETING_PROBABILITY || labelled
+}
+
 /// The power the masker raises aims to. The choice loss fixes only the differences of the log
 /// aims of competing proposals (its softmax ignores a shift shared by all), and on its training
 /// frames it drives them far apart: aims of 1e-11 beside 1. A power under 1 scales those
@@ -197,8 +206,7 @@ pub fn query_aims(
     let competes: Vec<bool> = (0..aim.len())
         .map(|j| {
             let row = &class_probs[j * N_OBJECT_CLASSES..(j + 1) * N_OBJECT_CLASSES];
-            features[j * REGION_FEATURES + k] >= COMPETING_PROBABILITY
-                || row.iter().all(|&p| p <= row[k])
+            competes(features[j * REGION_FEATURES + k], labelled_with(row, k))
         })
         .collect();
     let any = competes.contains(&true);
@@ -219,6 +227,71 @@ pub fn region_label(labels: &[u32], region: &[usize]) -> u32 {
         .into_iter()
         .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
         .map_or(0, |(label, _)| label)
+}
+
+/// The training proposals of one frame: each of the segmenter's `regions` (output cells) with
+/// its features in the per-cell probabilities `probs` of `frame`, and the class its cells show
+/// in the true per-cell `labels` ([`crate::segmenter::cell_labels`]).
+pub fn region_samples(
+    probs: &[f32],
+    frame: &RgbFrame,
+    regions: &[Vec<usize>],
+    labels: &[u32],
+) -> Vec<RegionSample> {
+    regions
+        .iter()
+        .map(|region| RegionSample {
+            features: region_features(probs, frame, region),
+            label: region_label(labels, region),
+            cells: region.len(),
+        })
+        .collect()
+}
+
+/// The choice an interaction frame asks of its proposals `regions`, whose samples are
+/// `samples` (the first being sample `first` of the training set): the proposal that
+/// `selects` the target (instance `target` of `truth`, of class `class`) by ALFRED's IoU rule,
+/// the one covering most of it if several do, among the proposals that
+/// [`compete`](competes) for the class. `None` when no proposal selects the target.
+pub fn region_query(
+    truth: &InstanceFrame,
+    target: (u32, ObjectClass),
+    regions: &[Vec<usize>],
+    samples: &[RegionSample],
+    first: usize,
+    selects: impl Fn(&Mask) -> bool,
+) -> Option<RegionQuery> {
+    let (target, class) = (target.0, target.1.index());
+    let size = truth.size;
+    let step = size / OUTPUT_SIZE;
+    // Target pixels in each output cell.
+    let mut covered = vec![0usize; OUTPUT_SIZE * OUTPUT_SIZE];
+    for (i, &id) in truth.ids.iter().enumerate() {
+        if id == target {
+            covered[(i / size / step) * OUTPUT_SIZE + i % size / step] += 1;
+        }
+    }
+    // Only a proposal that overlaps the target can select it.
+    let (best, _) = regions
+        .iter()
+        .enumerate()
+        .map(|(j, r)| (j, r.iter().map(|&i| covered[i]).sum::<usize>()))
+        .filter(|&(j, overlap)| overlap > 0 && selects(&region_mask(&regions[j], size)))
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
+    let competing: Vec<usize> = (0..regions.len())
+        .filter(|&j| {
+            j == best
+                || competes(
+                    samples[j].features[class],
+                    samples[j].label as usize == class,
+                )
+        })
+        .collect();
+    Some(RegionQuery {
+        target: competing.iter().position(|&j| j == best)?,
+        proposals: competing.into_iter().map(|j| j + first).collect(),
+        class: class as u32,
+    })
 }
 
 /// One training proposal: its features, the class it shows and its size.
@@ -297,13 +370,37 @@ pub struct RegionEpoch {
     pub query_accuracy: f64,
 }
 
+impl RegionEpoch {
+    /// Epochs as a table.
+    pub fn table(epochs: &[RegionEpoch]) -> hacr_types::Table {
+        let mut table = hacr_types::Table::new(&[
+            "epoch",
+            "loss",
+            "proposals right",
+            "choice loss",
+            "targets ranked first",
+        ]);
+        for e in epochs {
+            table.row([
+                e.epoch.to_string(),
+                format!("{:.4}", e.loss),
+                hacr_types::percent(e.accuracy),
+                format!("{:.4}", e.query_loss),
+                hacr_types::percent(e.query_accuracy),
+            ]);
+        }
+        table
+    }
+}
+
 /// Width of the region classifier's hidden layer.
 pub const REGION_HIDDEN: usize = 256;
 
 /// The region classifier: a hidden layer of [`REGION_HIDDEN`] rectified units and a softmax
 /// over the classes (`hidden.{weight,bias}`, `out.{weight,bias}` under the component's
 /// prefix). The hidden layer lets it combine features, such as a pattern's crossings with the
-/// region's size.
+/// region's size. A clone shares the weights.
+#[derive(Clone)]
 pub struct RegionHead {
     hidden: Linear,
     out: Linear,
@@ -472,9 +569,12 @@ impl RegionHead {
                 }
                 let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
                 if !value.is_finite() {
-                    return Err(MaskerError::Training(format!(
-                        "component {REGION_COMPONENT}: loss {value} at epoch {epoch}, step {step}"
-                    )));
+                    return Err(MaskerError::NonFiniteLoss {
+                        component: REGION_COMPONENT,
+                        epoch,
+                        step,
+                        loss: value,
+                    });
                 }
                 adam.step(&l.backward().map_err(tensor)?).map_err(tensor)?;
                 let predicted: Vec<u32> = logits
@@ -606,16 +706,18 @@ impl RegionHead {
             ..RegionHeadConfig::BUILT
         };
         if config != expected {
-            return Err(MaskerError::Checkpoint(format!(
-                "{}: built for {} features, {} hidden units and {} classes, this build has {}, {} and {}",
-                path.display(),
-                config.features,
-                config.hidden,
-                config.classes,
-                expected.features,
-                expected.hidden,
-                expected.classes
-            )));
+            return Err(MaskerError::Config {
+                message: format!(
+                    "built for {} features, {} hidden units and {} classes, this build has {}, {} and {}",
+                    config.features,
+                    config.hidden,
+                    config.classes,
+                    expected.features,
+                    expected.hidden,
+                    expected.classes
+                ),
+                path,
+            });
         }
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
@@ -651,9 +753,9 @@ pub(crate) fn log_sigmoid(a: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 fn tensor(e: candle_core::Error) -> MaskerError {
-    MaskerError::Tensor(e.to_string())
+    MaskerError::Tensor(e)
 }
 
 fn checkpoint(e: NnError) -> MaskerError {
-    MaskerError::Checkpoint(e.to_string())
+    MaskerError::Checkpoint(e)
 }

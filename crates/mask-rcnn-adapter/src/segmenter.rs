@@ -11,13 +11,18 @@
 //! One output cell covers 4x4 frame pixels. Sizes were chosen so a training step of 16 frames
 //! stays well under a second on 2 cores.
 
+use std::collections::BTreeMap;
+
 use candle_core::{DType, Device, Result, Tensor};
 use candle_nn::VarBuilder;
 
 use hacr_nn::conv::{cell_cross_entropy, upsample2, Conv};
 use serde::{Deserialize, Serialize};
 
-use hacr_types::{Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, N_OBJECT_CLASSES};
+use hacr_types::{
+    InstanceFrame, Mask, ObjectClass, RgbFrame, ScoredMask, FRAME_SIZE, NO_INSTANCE,
+    N_OBJECT_CLASSES,
+};
 
 use crate::regions::log_sigmoid;
 
@@ -157,12 +162,12 @@ pub fn input_pixels(frame: &RgbFrame, side: usize) -> Vec<f32> {
     out
 }
 
-/// The training target of a 300x300 instance frame: each output cell's class, read at the
-/// centre of its 4x4 block (`class_of(instance)` maps an instance id to its class index).
-pub fn cell_labels(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32) -> Vec<u32> {
-    cell_instances(instance, size)
+/// The training target of a 300x300 instance frame: each output cell's class index, read at the
+/// centre of its 4x4 block.
+pub fn cell_labels(truth: &InstanceFrame) -> Vec<u32> {
+    cell_instances(&truth.ids, truth.size)
         .into_iter()
-        .map(class_of)
+        .map(|id| truth.class_of(id).map_or(0, |c| c.index() as u32))
         .collect()
 }
 
@@ -180,17 +185,37 @@ pub fn cell_instances(instance: &[u32], size: usize) -> Vec<u32> {
 
 /// The boundary targets of a 300x300 instance frame: whether each output cell's instance (read
 /// at the centre of its block, as [`cell_labels`] reads classes) differs from that of a
-/// 4-neighbour cell of the same class other than background (`class_of` as for
-/// [`cell_labels`]). Both sides of a border between two instances of a class are marked.
-pub fn cell_boundaries(instance: &[u32], size: usize, class_of: impl Fn(u32) -> u32) -> Vec<bool> {
-    let ids = cell_instances(instance, size);
-    let classes: Vec<u32> = ids.iter().map(|&id| class_of(id)).collect();
+/// 4-neighbour cell of the same class other than background. Both sides of a border between two
+/// instances of a class are marked.
+pub fn cell_boundaries(truth: &InstanceFrame) -> Vec<bool> {
+    let ids = cell_instances(&truth.ids, truth.size);
+    let classes: Vec<u32> = ids
+        .iter()
+        .map(|&id| truth.class_of(id).map_or(0, |c| c.index() as u32))
+        .collect();
     (0..ids.len())
         .map(|i| {
             classes[i] != 0
                 && neighbours(i, OUTPUT_SIZE).any(|j| classes[j] == classes[i] && ids[j] != ids[i])
         })
         .collect()
+}
+
+/// The true instances of an instance frame as region proposals: the output cells of each
+/// instance `keep` accepts, a cell going to the instance at the centre of its block (as
+/// [`cell_labels`] reads classes), in the order of the instance ids. Given to the masker in place
+/// of the segmenter's regions, they separate its outlining errors from its naming and choosing.
+pub fn instance_regions(truth: &InstanceFrame, keep: impl Fn(u32) -> bool) -> Vec<Vec<usize>> {
+    let mut regions: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for (i, id) in cell_instances(&truth.ids, truth.size)
+        .into_iter()
+        .enumerate()
+    {
+        if id != NO_INSTANCE && keep(id) {
+            regions.entry(id).or_default().push(i);
+        }
+    }
+    regions.into_values().collect()
 }
 
 /// The 4-neighbours of cell `i` of a `side` x `side` grid.
@@ -419,7 +444,7 @@ pub fn ranked_candidates(
     let score = |j: usize| row(j)[k] * aim.map_or(1.0, |a| a[j]);
     let mut order: Vec<usize> = (0..rows).collect();
     order.sort_by(|&a, &b| score(b).total_cmp(&score(a)));
-    let labelled = |j: usize| row(j).iter().all(|&p| p <= row(j)[k]);
+    let labelled = |j: usize| labelled_with(row(j), k);
     let mut kept: Vec<usize> = order
         .iter()
         .enumerate()
@@ -434,6 +459,12 @@ pub fn ranked_candidates(
             score: score(j),
         })
         .collect()
+}
+
+/// Whether a proposal whose class probabilities are `row` is labelled with class index `k`: no
+/// class is more probable (a tie labels it with every class tied).
+pub fn labelled_with(row: &[f32], k: usize) -> bool {
+    row.iter().all(|&p| p <= row[k])
 }
 
 /// The `size` x `size` pixel mask of a region of output cells.

@@ -22,6 +22,11 @@ impl InstanceChoice {
         }
     }
 
+    /// A rule with the same minimum score and no memory.
+    pub fn fresh(&self) -> InstanceChoice {
+        InstanceChoice::new(self.min_score)
+    }
+
     /// Forgets the previous choice: a new invocation starts at background.
     pub fn reset(&mut self) {
         self.previous = None;

@@ -54,4 +54,20 @@ impl StepBench {
         let batch: Vec<&LabeledText> = self.batch.iter().collect();
         Ok(train_step(&self.model, &mut self.adam, &batch, &Device::Cpu)?.0)
     }
+
+    /// Runs `warmup` untimed steps, then times `steps` (at least one), returning each step's
+    /// milliseconds, fastest first.
+    pub fn time(&mut self, warmup: usize, steps: usize) -> candle_core::Result<Vec<f64>> {
+        for _ in 0..warmup {
+            self.step()?;
+        }
+        let mut times = Vec::with_capacity(steps.max(1));
+        for _ in 0..steps.max(1) {
+            let start = std::time::Instant::now();
+            self.step()?;
+            times.push(start.elapsed().as_secs_f64() * 1000.0);
+        }
+        times.sort_by(f64::total_cmp);
+        Ok(times)
+    }
 }

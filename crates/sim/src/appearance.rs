@@ -13,7 +13,7 @@ use hacr_types::{Pose, SeededRng};
 
 use crate::procedural::{generate_room, RoomType};
 use crate::render::render;
-use crate::world::{Cell, World, HORIZON_RANGE};
+use crate::world::{Cell, ObjectHandle, World, HORIZON_RANGE};
 
 /// The result of a colour-lookup test.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,9 +72,8 @@ pub fn colour_lookup_score(
                     let frame = render(&world, pose, size, &world.palette());
                     rendered += 1;
                     for (rgb, &id) in frame.rgb.iter().zip(&frame.instance) {
-                        if id != 0 {
-                            let class = world.objects[id as usize - 1].class.index() as u16;
-                            visit(bin(*rgb), class);
+                        if let Some(h) = ObjectHandle::from_instance_id(id) {
+                            visit(bin(*rgb), world.object(h).class.index() as u16);
                         }
                     }
                 }

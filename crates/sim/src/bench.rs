@@ -1,7 +1,7 @@
 //! The simulator's step benchmark, shared by `cargo bench -p hacr-sim` and `cargo xtask bench
 //! sim`: random actions in a procedural room, each followed by a rendered ego view.
 
-use hacr_types::{Action, LowAction, SeededRng};
+use hacr_types::{Action, LowAction, Panorama, SeededRng};
 
 use crate::procedural::{generate_room, RoomType};
 use crate::render::{panorama, render, Frame};
@@ -59,7 +59,57 @@ impl SimBench {
     }
 
     /// The five panoramic views of the current pose.
-    pub fn panorama(&self) -> [Frame; 5] {
+    pub fn panorama(&self) -> Panorama<Frame> {
         panorama(&self.world, self.size)
     }
+}
+
+/// Steps per second and the median panorama time in one room type.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoomTiming {
+    /// The room type.
+    pub room: RoomType,
+    /// Steps (a random action and a render each) per second.
+    pub steps_per_s: f64,
+    /// The median of 20 five-view panoramas, milliseconds.
+    pub panorama_ms: f64,
+    /// Steps timed.
+    pub steps: usize,
+    /// Seconds they took.
+    pub seconds: f64,
+}
+
+/// Times `steps` steps of [`SimBench`] (after `warmup` untimed ones) in a room of each type
+/// (seed 1), and 20 panoramas after them, at `size` pixels, on the calling thread.
+pub fn time_rooms(steps: usize, warmup: usize, size: usize) -> Vec<RoomTiming> {
+    RoomType::ALL
+        .into_iter()
+        .map(|room| {
+            let mut bench = SimBench::new(room, 1, size);
+            for _ in 0..warmup {
+                bench.step();
+            }
+            let steps = steps.max(1);
+            let start = std::time::Instant::now();
+            for _ in 0..steps {
+                std::hint::black_box(bench.step());
+            }
+            let seconds = start.elapsed().as_secs_f64();
+            let mut views: Vec<f64> = (0..20)
+                .map(|_| {
+                    let t = std::time::Instant::now();
+                    std::hint::black_box(bench.panorama());
+                    t.elapsed().as_secs_f64() * 1000.0
+                })
+                .collect();
+            views.sort_by(f64::total_cmp);
+            RoomTiming {
+                room,
+                steps_per_s: steps as f64 / seconds,
+                panorama_ms: views[views.len() / 2],
+                steps,
+                seconds,
+            }
+        })
+        .collect()
 }

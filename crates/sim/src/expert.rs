@@ -14,9 +14,9 @@ use hacr_types::{
 
 use crate::goals::goal_progress;
 use crate::procedural::{generate_room, RoomType};
-use crate::rules::Failure;
 use crate::visibility::{in_sight, is_visible};
 use crate::world::{ObjectHandle, World, HORIZON_RANGE};
+use hacr_types::ActionFailure;
 
 /// An object a subgoal is about: a handle, or "a slice of" an object sliced earlier.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -107,7 +107,7 @@ pub enum ExpertError {
         /// The refused action.
         action: LowAction,
         /// Why.
-        failure: Failure,
+        failure: ActionFailure,
     },
     /// A slice was asked for before anything was sliced.
     #[error("subgoal {subgoal}: no slice of {object}")]

@@ -15,7 +15,7 @@ use hacr_alfred::templates::{
     fill, goal_templates, goto_text, phrase, pick, pickup_text, put_text, special_text, CLEAN,
     COOL, HEAT, SLICE, TOGGLE,
 };
-use hacr_types::{InteractionTarget, LowAction, SeededRng, SubgoalKind, TaskType};
+use hacr_types::{InteractionTarget, LowAction, SeededRng, SubgoalKind, TaskDescription, TaskType};
 use serde_json::{json, Value};
 
 use crate::expert::{ExpertTrajectory, ProceduralEpisode, Subgoal};
@@ -31,6 +31,10 @@ pub struct ExportedEpisode {
     pub key: String,
     /// The `traj_data.json` content.
     pub json: Value,
+    /// Its `task_id`.
+    pub task_id: String,
+    /// Its annotations' goals and instructions, as the JSON holds them.
+    pub annotations: Vec<TaskDescription>,
 }
 
 /// A class name for the language: slices are spoken of by their whole (`AppleSliced` -> apple).
@@ -49,7 +53,7 @@ fn place_of(world: &World, h: ObjectHandle) -> String {
 /// The pixel box and centre of `h` in the 300 x 300 instance frame of the current pose.
 fn bbox_and_point(world: &World, h: ObjectHandle) -> Option<([i32; 4], [i32; 2])> {
     let frame = render(world, world.agent.pose, 300, &world.palette());
-    let want = h.index() as u32 + 1;
+    let want = h.instance_id();
     let (mut x0, mut y0, mut x1, mut y1) = (i32::MAX, i32::MAX, i32::MIN, i32::MIN);
     let (mut sx, mut sy, mut n) = (0i64, 0i64, 0i64);
     for (i, &id) in frame.instance.iter().enumerate() {
@@ -211,7 +215,7 @@ pub fn export_episode(
     high.push(json!({"high_idx": n, "discrete_action": {"action": "NoOp", "args": []}, "planner_action": {"action": "End", "value": 1}}));
     let p = &task.params;
     let name = |c: &Option<String>| c.clone().unwrap_or_default();
-    let anns: Vec<Value> = (0..annotations)
+    let descriptions: Vec<TaskDescription> = (0..annotations)
         .map(|a| {
             let goal = fill(
                 pick(&mut rng, goal_templates(task.task_type)),
@@ -221,9 +225,17 @@ pub fn export_episode(
                     ("{m}", &phrase(&name(&p.mrecep_target), &mut rng)),
                 ],
             );
-            let descs: Vec<String> = sentences.iter().map(|s| s[(a + rng.below(2)) % s.len()].clone()).collect();
-            json!({"task_desc": goal, "high_descs": descs, "votes": [1, 1], "assignment_id": format!("procedural_{a}")})
+            let instructions: Vec<String> = sentences
+                .iter()
+                .map(|s| s[(a + rng.below(2)) % s.len()].clone())
+                .collect();
+            TaskDescription { goal, instructions }
         })
+        .collect();
+    let anns: Vec<Value> = descriptions
+        .iter()
+        .enumerate()
+        .map(|(a, d)| json!({"task_desc": d.goal, "high_descs": d.instructions, "votes": [1, 1], "assignment_id": format!("procedural_{a}")}))
         .collect();
     let scene_num = 100_000 + index as i64;
     let folder = format!(
@@ -281,6 +293,8 @@ pub fn export_episode(
         .to_string(),
         key: format!("{folder}/{trial}"),
         json: value,
+        task_id: trial,
+        annotations: descriptions,
     }
 }
 

@@ -9,26 +9,10 @@
 //! objects directly in or on it, and an object's parent receptacles are every receptacle holding
 //! it, innermost first.
 
-use hacr_types::{PddlParams, TaskType};
+use hacr_types::{GoalProgress, PddlParams, TaskType};
 
 use crate::visibility::is_visible;
 use crate::world::{ObjectHandle, World};
-
-/// Satisfied and total goal conditions of one episode's final state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct GoalProgress {
-    /// Conditions met (`s`).
-    pub satisfied: usize,
-    /// Conditions in the task (`ts`).
-    pub total: usize,
-}
-
-impl GoalProgress {
-    /// Whether every condition is met.
-    pub fn success(self) -> bool {
-        self.satisfied == self.total
-    }
-}
 
 /// Which property a role's class match requires.
 #[derive(Clone, Copy)]

@@ -2,7 +2,8 @@
 //! can be trained and scored without AI2-THOR.
 //!
 //! Built so far: the world state on ALFRED's 0.25 m grid ([`World`]), the 12 actions with
-//! ALFRED's rules and a typed [`Failure`] for every refusal ([`World::step`]), targets given by
+//! ALFRED's rules and a typed
+//! [`ActionFailure`](hacr_types::ActionFailure) for every refusal ([`World::step`]), targets given by
 //! objectId or by a 300x300 mask resolved with ALFRED's IoU rule ([`resolve_mask`]) over the
 //! rendered instances, ALFRED's `visible` flag computed geometrically ([`is_visible`]), a
 //! software renderer giving RGB, depth and instance ids ([`render`]), the goal conditions of the
@@ -35,6 +36,7 @@
 
 mod appearance;
 mod bench;
+mod diagnose;
 mod env;
 mod expert;
 mod export;
@@ -50,29 +52,27 @@ mod visibility;
 mod world;
 
 pub use appearance::{colour_lookup_score, LookupScore};
-pub use bench::SimBench;
-pub use env::{EnvError, SimEnvironment, SimEpisode};
+pub use bench::{time_rooms, RoomTiming, SimBench};
+pub use diagnose::{classes_in_view, step_view, StepView};
+pub use env::{EnvError, ExpertPlan, ProceduralError, SimEnvironment, SimEpisode};
 pub use expert::{
     procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,
     Subgoal, Target, Task,
 };
 pub use export::{export_episode, write_episodes, ExportedEpisode};
-pub use goals::{goal_progress, GoalProgress};
+pub use goals::goal_progress;
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
-pub use render::{
-    panorama, panorama_poses, render, render_instances, render_sight, Frame, Palette, NO_INSTANCE,
-};
+pub use render::{panorama, render, render_instances, render_sight, Frame, Palette};
 pub use replay::{
-    object_at_point, replay, replay_observing, replay_prefix, replay_visiting, Replay,
-    ReplayFailure, ReplicaError, Replicas, POINT_TOLERANCE_PX,
+    object_at_point, replay, replay_prefix, replay_with, Replay, ReplayFailure, ReplayStep,
+    ReplicaError, Replicas, POINT_TOLERANCE_PX,
 };
 pub use replica::{
     camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,
     CameraCheck, FixedBox, FloorPlan,
 };
-pub use rules::Failure;
 pub use visibility::{camera_axes, in_sight, is_visible, project, why_hidden, Hidden};
 pub use world::{
     Agent, Cell, Grid, ObjectHandle, ObjectState, SimObject, World, CAMERA_HEIGHT, FIELD_OF_VIEW,

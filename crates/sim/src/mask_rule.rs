@@ -4,9 +4,9 @@
 
 use std::collections::BTreeMap;
 
-use hacr_types::Mask;
+use hacr_types::{Mask, NO_INSTANCE};
 
-use crate::render::{Frame, NO_INSTANCE};
+use crate::render::Frame;
 use crate::world::{ObjectHandle, World};
 
 /// The object a mask selects in `frame`, or `None` when no instance survives.
@@ -30,7 +30,9 @@ pub fn resolve_mask(world: &World, mask: &Mask, frame: &Frame) -> Option<ObjectH
     let mask_area = mask.area();
     let mut best: Option<(f64, ObjectHandle)> = None;
     for (&id, &both) in &inside {
-        let handle = ObjectHandle(id - 1);
+        let Some(handle) = ObjectHandle::from_instance_id(id) else {
+            continue;
+        };
         let o = world.object(handle);
         if world.agent.held == Some(handle) || !o.class.props().interactable() {
             continue;

@@ -11,13 +11,12 @@
 //! of base hues, each instance shifts its colour, a per-class pattern (stripes, checks, dots or
 //! plain) at a per-class scale modulates it, and walls, floor and light colour vary per floor plan.
 
-use hacr_types::{fnv1a_64, Pose, SeededRng};
+use std::collections::BTreeMap;
+
+use hacr_types::{fnv1a_64, InstanceFrame, Panorama, Pose, RgbFrame, SeededRng, NO_INSTANCE};
 
 use crate::visibility::camera_axes;
 use crate::world::{Cell, ObjectHandle, World, FIELD_OF_VIEW, WALL_HEIGHT};
-
-/// Instance id of pixels showing no object (floor, walls, obstacles, nothing).
-pub const NO_INSTANCE: u32 = 0;
 
 /// One rendered view.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,17 +27,45 @@ pub struct Frame {
     pub rgb: Vec<[u8; 3]>,
     /// Distance along the camera axis, metres; infinite where nothing was drawn.
     pub depth: Vec<f32>,
-    /// `handle.index() + 1` of the object seen, or [`NO_INSTANCE`].
+    /// [`ObjectHandle::instance_id`] of the object seen, or [`NO_INSTANCE`].
     pub instance: Vec<u32>,
 }
 
 impl Frame {
+    /// The RGB frame a policy sees.
+    pub fn rgb_frame(&self) -> RgbFrame {
+        RgbFrame {
+            size: self.size,
+            pixels: self.rgb.clone(),
+        }
+    }
+
+    /// The RGB frame a policy sees, taking the pixels.
+    pub fn into_rgb_frame(self) -> RgbFrame {
+        RgbFrame {
+            size: self.size,
+            pixels: self.rgb,
+        }
+    }
+
+    /// The ground-truth instances of the frame, with the class `world` gives each instance seen.
+    pub fn instance_frame(&self, world: &World) -> InstanceFrame {
+        let mut classes = BTreeMap::new();
+        for &id in &self.instance {
+            if let Some(h) = ObjectHandle::from_instance_id(id) {
+                classes.entry(id).or_insert_with(|| world.object(h).class);
+            }
+        }
+        InstanceFrame {
+            size: self.size,
+            ids: self.instance.clone(),
+            classes,
+        }
+    }
+
     /// The object seen at a pixel.
     pub fn object_at(&self, row: usize, col: usize) -> Option<ObjectHandle> {
-        match self.instance[row * self.size + col] {
-            NO_INSTANCE => None,
-            id => Some(ObjectHandle(id - 1)),
-        }
+        ObjectHandle::from_instance_id(self.instance[row * self.size + col])
     }
 }
 
@@ -335,7 +362,7 @@ fn scene_faces(
                 corners,
                 material,
                 light: face_light(axis, sign),
-                instance: handle.0 + 1,
+                instance: handle.instance_id(),
             });
         }
     }
@@ -554,20 +581,8 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
 
 /// The poses of HACR's panoramic input: the agent's own view, then RotateLeft, RotateRight,
 /// LookUp and LookDown of it. Pitches past the action limits are rendered all the same.
-pub fn panorama_poses(pose: Pose) -> [Pose; 5] {
-    let turn = |d: i32| Pose {
-        rotation: (pose.rotation + d).rem_euclid(360),
-        ..pose
-    };
-    let look = |d: i32| Pose {
-        horizon: pose.horizon + d,
-        ..pose
-    };
-    [pose, turn(-90), turn(90), look(-15), look(15)]
-}
-
 /// The five panoramic views from the agent's pose, rendered without moving it.
-pub fn panorama(world: &World, size: usize) -> [Frame; 5] {
+pub fn panorama(world: &World, size: usize) -> Panorama<Frame> {
     let palette = world.palette();
-    panorama_poses(world.agent.pose).map(|p| render(world, p, size, &palette))
+    Panorama::from_fn(|view| render(world, view.pose(world.agent.pose), size, &palette))
 }

@@ -8,15 +8,17 @@
 //! steps too. At the end the task's goal conditions are judged.
 
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 
 use hacr_alfred::Trajectory;
-use hacr_types::{Action, LowAction, ObjectClass, FRAME_SIZE};
+use hacr_types::{
+    Action, ActionFailure, GoalProgress, LowAction, ObjectClass, SubgoalKind, FRAME_SIZE,
+};
 
-use crate::env::SimEpisode;
-use crate::goals::{goal_progress, GoalProgress};
+use crate::env::{ExpertPlan, SimEpisode};
+use crate::goals::goal_progress;
 use crate::render::render_sight;
 use crate::replica::{replica_world, FloorPlan};
-use crate::rules::Failure;
 use crate::visibility::why_hidden;
 use crate::world::{ObjectHandle, World};
 
@@ -123,38 +125,71 @@ pub fn replay(plan: &FloorPlan, t: &Trajectory) -> (Replay, World) {
 /// Replays the first `steps` low actions of `t` (all of them if there are fewer); the goal
 /// conditions are judged on the world after them.
 pub fn replay_prefix(plan: &FloorPlan, t: &Trajectory, steps: usize) -> (Replay, World) {
-    replay_visiting(plan, t, steps, |_, _, _| {})
+    replay_with(plan, t, steps, |_, _| ControlFlow::Continue(()))
 }
 
-/// Like [`replay_prefix`], calling `visit(world, step, target)` before each recorded
-/// interaction runs: the world as the expert saw it, the step's index, and the object the
-/// replay aims at (`None` when no instance of the recorded class shows).
-pub fn replay_visiting(
+/// What a replay is about to do, as its visitor sees it before each recorded step and once at
+/// the end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReplayStep {
+    /// Recorded step `step` is a navigation action.
+    Navigate {
+        /// Index into the trajectory's low actions.
+        step: usize,
+        /// The recorded action.
+        action: LowAction,
+    },
+    /// Recorded step `step` is an interaction with an object of `class`, which the replay aims
+    /// at `aimed` ([`object_at_point`]; `None` when no instance of the class shows).
+    Interact {
+        /// Index into the trajectory's low actions.
+        step: usize,
+        /// The recorded action.
+        action: LowAction,
+        /// The recorded target's class.
+        class: ObjectClass,
+        /// The object the replay aims at.
+        aimed: Option<ObjectHandle>,
+    },
+    /// Recorded step `step` is an interaction whose record names no usable target (no object,
+    /// an unknown class, no point): the replay counts it failed.
+    Unaimable {
+        /// Index into the trajectory's low actions.
+        step: usize,
+        /// The recorded action.
+        action: LowAction,
+    },
+    /// The state after the `steps` replayed steps.
+    End {
+        /// How many steps were replayed.
+        steps: usize,
+    },
+}
+
+/// The interaction target a recorded step names: its class and the point to aim through (the
+/// recorded point, else the centre of the recorded box), or why there is none.
+fn recorded_target(step: &hacr_alfred::LowStep) -> Result<(ObjectClass, [i32; 2]), String> {
+    let id = step
+        .target_id()
+        .ok_or_else(|| "the recorded step names no object".to_string())?;
+    let class = ObjectClass::from_object_id(id).map_err(|e| e.to_string())?;
+    let point = step.point.or_else(|| {
+        step.bbox
+            .map(|[x1, y1, x2, y2]| [(x1 + x2) / 2, (y1 + y2) / 2])
+    });
+    let point = point.ok_or_else(|| "the recorded step has no point or bbox".to_string())?;
+    Ok((class, point))
+}
+
+/// Replays the first `steps` low actions of `t` like [`replay_prefix`], calling
+/// `visit(world, step)` before each of them runs (the world as the expert saw it) and once at
+/// the end (unless a visit broke off). A visit that returns `Break` ends the replay there; the
+/// outcome then covers the steps done, without goal conditions.
+pub fn replay_with(
     plan: &FloorPlan,
     t: &Trajectory,
     steps: usize,
-    visit: impl FnMut(&World, usize, Option<ObjectHandle>),
-) -> (Replay, World) {
-    replay_core(plan, t, steps, |_, _| {}, visit)
-}
-
-/// Replays all of `t`, calling `observe(world, step)` before every recorded step and once more
-/// after the last (with `step` = the number of steps): the states whose views a policy sees,
-/// one per action and the final one.
-pub fn replay_observing(
-    plan: &FloorPlan,
-    t: &Trajectory,
-    observe: impl FnMut(&World, usize),
-) -> (Replay, World) {
-    replay_core(plan, t, t.low_actions.len(), observe, |_, _, _| {})
-}
-
-fn replay_core(
-    plan: &FloorPlan,
-    t: &Trajectory,
-    steps: usize,
-    mut observe: impl FnMut(&World, usize),
-    mut visit: impl FnMut(&World, usize, Option<ObjectHandle>),
+    mut visit: impl FnMut(&World, ReplayStep) -> ControlFlow<()>,
 ) -> (Replay, World) {
     let mut world = replica_world(plan, t);
     let mut out = Replay {
@@ -165,42 +200,49 @@ fn replay_core(
     };
     let steps = steps.min(t.low_actions.len());
     for (i, step) in t.low_actions.iter().take(steps).enumerate() {
-        observe(&world, i);
         let fail = |reason: String| ReplayFailure {
             step: i,
             action: step.action,
             reason,
         };
         if step.action.is_navigation() {
+            let next = ReplayStep::Navigate {
+                step: i,
+                action: step.action,
+            };
+            if visit(&world, next).is_break() {
+                return (out, world);
+            }
             if let Err(e) = world.step(&Action::plain(step.action)) {
                 out.failures.push(fail(e.to_string()));
             }
             continue;
         }
         out.interactions += 1;
-        let Some(id) = step.target_id() else {
-            out.failures
-                .push(fail("the recorded step names no object".into()));
-            continue;
-        };
-        let class = match ObjectClass::from_object_id(id) {
-            Ok(c) => c,
-            Err(e) => {
-                out.failures.push(fail(e.to_string()));
+        let (class, point) = match recorded_target(step) {
+            Ok(target) => target,
+            Err(reason) => {
+                let next = ReplayStep::Unaimable {
+                    step: i,
+                    action: step.action,
+                };
+                if visit(&world, next).is_break() {
+                    return (out, world);
+                }
+                out.failures.push(fail(reason));
                 continue;
             }
         };
-        let point = step.point.or_else(|| {
-            step.bbox
-                .map(|[x1, y1, x2, y2]| [(x1 + x2) / 2, (y1 + y2) / 2])
-        });
-        let Some(point) = point else {
-            out.failures
-                .push(fail("the recorded step has no point or bbox".into()));
-            continue;
-        };
         let aimed = object_at_point(&world, class, step.action, point);
-        visit(&world, i, aimed);
+        let next = ReplayStep::Interact {
+            step: i,
+            action: step.action,
+            class,
+            aimed,
+        };
+        if visit(&world, next).is_break() {
+            return (out, world);
+        }
         let Some(target) = aimed else {
             out.failures
                 .push(fail(format!("no {} in view", class.name())));
@@ -209,14 +251,16 @@ fn replay_core(
         let target_id = world.object(target).id.clone();
         match world.step(&Action::on_object(step.action, target_id)) {
             Ok(()) => out.hits += 1,
-            Err(e @ Failure::NotVisible(_)) => {
+            Err(e @ ActionFailure::NotVisible(_)) => {
                 let why = why_hidden(&world, target).map_or(String::new(), |h| format!(": {h}"));
                 out.failures.push(fail(format!("{e}{why}")));
             }
             Err(e) => out.failures.push(fail(e.to_string())),
         }
     }
-    observe(&world, steps);
+    if visit(&world, ReplayStep::End { steps }).is_break() {
+        return (out, world);
+    }
     out.goal = t
         .task_type
         .map(|task_type| goal_progress(&world, task_type, &t.pddl));
@@ -312,10 +356,25 @@ impl Replicas {
     pub fn episode(&self, split: &str, task: &str) -> Result<SimEpisode, ReplicaError> {
         let t = self.trajectory(split, task)?;
         let plan = &self.plans[&t.scene.scene_num];
+        let expert = (!t.subgoals.is_empty()).then(|| ExpertPlan {
+            subgoals: t
+                .subgoals
+                .iter()
+                .map(|s| s.kind)
+                .filter(|&k| k != SubgoalKind::NoOp)
+                .collect(),
+            actions: t
+                .low_actions
+                .iter()
+                .map(|s| (s.high_idx, s.action))
+                .collect(),
+        });
         Ok(SimEpisode {
+            task_id: t.task_id.clone(),
             world: replica_world(plan, t),
             task: t.task_type.map(|k| (k, t.pddl.clone())),
             annotations: t.annotations.iter().map(|a| a.text.clone()).collect(),
+            expert,
         })
     }
 }

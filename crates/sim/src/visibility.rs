@@ -107,7 +107,7 @@ pub fn why_hidden(world: &World, handle: ObjectHandle) -> Option<Hidden> {
         return Some(h);
     }
     let frame = render_sight(world, world.agent.pose, FRAME_SIZE);
-    let want = handle.index() as u32 + 1;
+    let want = handle.instance_id();
     (!frame.instance.contains(&want)).then_some(Hidden::Covered)
 }
 

@@ -26,6 +26,18 @@ impl ObjectHandle {
     pub fn index(self) -> usize {
         self.0 as usize
     }
+
+    /// The id this object has in rendered instance frames ([`crate::Frame::instance`]): never
+    /// [`hacr_types::NO_INSTANCE`], and the same for the world's lifetime.
+    pub fn instance_id(self) -> u32 {
+        self.0 + 1
+    }
+
+    /// The object an instance id of a rendered frame shows; `None` for
+    /// [`hacr_types::NO_INSTANCE`].
+    pub fn from_instance_id(id: u32) -> Option<ObjectHandle> {
+        id.checked_sub(1).map(ObjectHandle)
+    }
 }
 
 /// The changeable state of an object.

@@ -6,7 +6,10 @@
 //! - [`ObjectClass`] and [`ObjectVocab`]: the one 119-class object vocabulary shared by the OEM,
 //!   the interaction policies and the detector, with each class's ALFRED properties.
 //! - [`Manifest`]: the metadata written beside every checkpoint.
-//! - [`Environment`] and [`ObjectMasker`]: the traits a world and a detector implement.
+//! - [`Environment`] and [`ObjectMasker`]: the traits a world and a detector implement, with the
+//!   [`Observation`] a policy receives (an RGB frame, a typed [`ActionFailure`], and the
+//!   ground-truth [`InstanceFrame`] only when asked for), the five-view [`Panorama`] in one
+//!   [`View`] order, and the episode [`Budget`] an environment counts.
 //!
 //! ```
 //! use hacr_types::{LowAction, ObjectClass, SubgoalKind};
@@ -24,17 +27,23 @@
 mod action;
 mod env;
 mod error;
+mod failure;
 mod manifest;
 mod mask;
 mod masker;
 mod object;
 mod rng;
 mod subgoal;
+mod table;
 mod task;
 
 pub use action::{Action, InteractionTarget, LowAction, Pose};
-pub use env::{Environment, Observation, RgbFrame};
+pub use env::{
+    false_colour, Budget, Environment, EpisodeBudget, EpisodeStatus, GoalProgress, InstanceFrame,
+    Observation, Panorama, RgbFrame, Step, View, NO_INSTANCE,
+};
 pub use error::TypesError;
+pub use failure::ActionFailure;
 pub use manifest::{fnv1a_64, Manifest, MANIFEST_FORMAT_VERSION};
 pub use mask::{Mask, FRAME_SIZE};
 pub use masker::{ObjectMasker, ScoredMask};
@@ -43,4 +52,5 @@ pub use object::{
 };
 pub use rng::SeededRng;
 pub use subgoal::SubgoalKind;
+pub use table::{percent, Table};
 pub use task::{PddlParams, TaskDescription, TaskType};

@@ -93,6 +93,21 @@ impl Mask {
         runs
     }
 
+    /// Intersection over union of the set pixels of two masks of one size (0 when both are
+    /// empty).
+    pub fn iou(&self, other: &Mask) -> f64 {
+        let (mut inter, mut union) = (0usize, 0usize);
+        for (x, y) in self.pixels.iter().zip(&other.pixels) {
+            inter += usize::from(*x != 0 && *y != 0);
+            union += usize::from(*x != 0 || *y != 0);
+        }
+        if union == 0 {
+            0.0
+        } else {
+            inter as f64 / union as f64
+        }
+    }
+
     /// The mean (row, column) of the set pixels, `None` for an empty mask.
     pub fn centroid(&self) -> Option<(f64, f64)> {
         let (mut n, mut r, mut c) = (0usize, 0.0, 0.0);

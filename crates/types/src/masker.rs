@@ -1,6 +1,7 @@
-//! The interface to an object detector: frame and class in, instance masks with scores out.
+//! The interface to an object detector: an observation and a class in, instance masks with scores
+//! out.
 
-use crate::{Mask, ObjectClass, RgbFrame};
+use crate::{Mask, ObjectClass, Observation};
 
 /// One instance a masker found: its class, its mask over the frame, and its confidence.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,8 +14,11 @@ pub struct ScoredMask {
     pub score: f32,
 }
 
-/// Something that finds the instances of an object class in an RGB frame: the simulator's own
-/// instance ids, a segmenter trained on rendered frames, or an external Mask R-CNN.
+/// Something that finds the instances of an object class in an observation: a segmenter trained
+/// on rendered frames or an external Mask R-CNN reads its RGB frame; the oracle reads the
+/// ground-truth instances an environment adds when asked to. Every masker is driven through this
+/// one method, so one episode loop serves them all; a caller that runs episodes in parallel gives
+/// each worker its own masker.
 ///
 /// Which instance an interaction then uses is a separate rule (highest score for a new class,
 /// nearest centroid to the previous mask for the same class), applied by the caller.
@@ -22,10 +26,24 @@ pub trait ObjectMasker {
     /// Why the masker could not answer (a crashed detector process, a malformed reply).
     type Error: std::error::Error + Send + Sync + 'static;
 
-    /// Every instance of `class` in `frame`, highest score first; empty when there is none.
+    /// Every instance of `class` in the observation's view, highest score first; empty when
+    /// there is none.
     fn instances(
         &mut self,
-        frame: &RgbFrame,
+        observation: &Observation,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, Self::Error>;
+
+    /// [`ObjectMasker::instances`], and every region the masker chose them from whatever its
+    /// class, for diagnostics (how often some region outlines a target that the scoring then
+    /// misses). A masker without such regions offers its instances' own masks, the default.
+    fn instances_and_regions(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<(Vec<ScoredMask>, Vec<Mask>), Self::Error> {
+        let instances = self.instances(observation, class)?;
+        let regions = instances.iter().map(|i| i.mask.clone()).collect();
+        Ok((instances, regions))
+    }
 }

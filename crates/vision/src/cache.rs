@@ -1,10 +1,10 @@
-//! Panoramic stacks and the feature cache of expert trajectories.
+//! The feature cache of expert trajectories' panoramas.
 //!
 //! A cache folder holds `config.json` (what was encoded, how), shards `shard-00000.safetensors`,
 //! ... each with the feature stacks of a fixed run of trajectories, and `index.json` (which
 //! trajectory is in which shard). A trajectory's stack is one f16 tensor (states, 5, C, 7, 7):
-//! one row per state the expert acted from plus the final one, views in the stored order of
-//! [`VIEW_ORDER`], named `<trajectory key>#<copy>` (copy 0 the original frames, copies from 1
+//! one row per state the expert acted from plus the final one, views in hacr-types' one order
+//! (`View::ALL`: ego, left, right, up, down; recorded in [`CacheConfig::views`]), named `<trajectory key>#<copy>` (copy 0 the original frames, copies from 1
 //! channel-shuffled as [`crate::ChannelShuffle::for_trajectory`] draws).
 //!
 //! Shards are written to a temporary name and renamed, and the index is rewritten (atomically)
@@ -17,19 +17,10 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
 use hacr_nn::checkpoint::{read_json, write_json};
+use hacr_types::View;
 use serde::{Deserialize, Serialize};
 
 use crate::VisionError;
-
-/// The stored order of the five views (hacr-model.md §2.2: left, up, ego, down, right).
-pub const VIEW_ORDER: [&str; 5] = ["left", "up", "front", "down", "right"];
-
-/// Reorders a panorama as hacr-types' `Environment::panorama` gives it (ego, RotateLeft,
-/// RotateRight, LookUp, LookDown) into [`VIEW_ORDER`].
-pub fn stack_views<T>(panorama: [T; 5]) -> [T; 5] {
-    let [ego, left, right, up, down] = panorama;
-    [left, up, ego, down, right]
-}
 
 /// Config file of a cache.
 pub const CACHE_CONFIG_FILE: &str = "config.json";
@@ -55,6 +46,16 @@ pub struct CacheConfig {
     pub shuffled_copies: usize,
     /// Seed of the channel shuffles.
     pub shuffle_seed: u64,
+    /// The stored order of the five views: the names of hacr-types' `View::ALL` (a cache
+    /// written before the order was recorded has another order and is refused).
+    pub views: Vec<String>,
+}
+
+impl CacheConfig {
+    /// The view order every cache is written in: hacr-types' `View::ALL`.
+    pub fn view_order() -> Vec<String> {
+        View::ALL.iter().map(|v| v.name().to_string()).collect()
+    }
 }
 
 /// The tensor name of copy `copy` of trajectory `key`.

@@ -5,12 +5,13 @@
 //!   per-cell class occupancy of rendered frames ([`occupancy`]) and frozen.
 //! - [`ChannelShuffle`]: the paper's RGB channel-order augmentation, one permutation per
 //!   trajectory.
-//! - [`stack_views`], [`CacheWriter`], [`FeatureCache`]: panoramic stacks in the stored view
-//!   order and the resumable f16 safetensors cache of expert trajectories.
+//! - [`CacheWriter`], [`FeatureCache`]: the resumable f16 safetensors cache of expert
+//!   trajectories' panoramas, views in hacr-types' one `View` order.
 //! - [`ResNet18Trunk`]: torchvision's ResNet-18 up to layer4 (512x7x7 from 224x224) for real
 //!   ALFRED frames, loaded from a user-supplied safetensors file, with [`imagenet_input`].
 //! - [`Backbone`]: either encoder behind one `encode`.
-//! - [`PresenceProbe`]: a linear probe on frozen features ("is a class in view?").
+//! - [`PresenceProbe`] and [`probe_report`]: a linear probe on frozen features ("is a class in
+//!   view?") and its held-out figures (accuracy, balanced accuracy, [`auc`]).
 //!
 //! This crate knows nothing of language or the simulator: frames and instance classes come in
 //! as plain pixels.
@@ -38,11 +39,13 @@ pub mod resnet;
 pub use augment::{ChannelShuffle, CHANNEL_ORDERS};
 pub use backbone::Backbone;
 pub use cache::{
-    entry_name, stack_views, CacheConfig, CacheWriter, FeatureCache, IndexEntry, CACHE_CONFIG_FILE,
-    INDEX_FILE, VIEW_ORDER,
+    entry_name, CacheConfig, CacheWriter, FeatureCache, IndexEntry, CACHE_CONFIG_FILE, INDEX_FILE,
 };
 pub use encoder::{encoder_pixels, occupancy, CompactEncoder, EncoderConfig, CELLS, GRID};
 pub use error::VisionError;
 pub use pretrain::{AuxReport, AuxSample, PretrainConfig, PretrainEpoch, VisualEncoder, COMPONENT};
-pub use probe::{flatten_features, PresenceProbe, ProbeConfig};
+pub use probe::{
+    auc, aux_table, flatten_features, probe_report, probe_table, threshold_figures, PresenceProbe,
+    ProbeConfig, ProbeFrame, ProbeReport,
+};
 pub use resnet::{imagenet_input, ResNet18Trunk};

@@ -1,7 +1,7 @@
 //! The external adapter against the bundled colour-key detector and against broken peers.
 
 use hacr_mask_rcnn_adapter::{ExternalMasker, MaskerError};
-use hacr_types::{ObjectClass, ObjectMasker, RgbFrame};
+use hacr_types::{ObjectClass, ObjectMasker, Observation, RgbFrame};
 
 const DETECTOR: &str = env!("CARGO_BIN_EXE_hacr-colour-key-detector");
 
@@ -18,6 +18,15 @@ fn frame() -> RgbFrame {
     RgbFrame { size: 20, pixels }
 }
 
+/// The frame as an observation, as an agent's loop hands it to a masker.
+fn seen(frame: &RgbFrame) -> Observation {
+    Observation {
+        rgb: frame.clone(),
+        failure: None,
+        instances: None,
+    }
+}
+
 fn class(name: &str) -> ObjectClass {
     ObjectClass::from_name(name).unwrap()
 }
@@ -28,7 +37,7 @@ fn the_detector_process_answers_each_frame_with_scored_instance_masks() {
     let mut masker = ExternalMasker::spawn(DETECTOR, &args).unwrap();
     let f = frame();
     for _ in 0..2 {
-        let found = masker.instances(&f, class("Apple")).unwrap();
+        let found = masker.instances(&seen(&f), class("Apple")).unwrap();
         assert_eq!(found.len(), 2);
         // The larger square scores higher and comes first.
         assert_eq!(found[0].mask.area(), 9);
@@ -37,7 +46,10 @@ fn the_detector_process_answers_each_frame_with_scored_instance_masks() {
         assert!(found[0].mask.get(2, 2) && found[0].mask.get(4, 4) && !found[0].mask.get(5, 5));
         assert!(found[1].mask.get(11, 13));
     }
-    assert!(masker.instances(&f, class("Mug")).unwrap().is_empty());
+    assert!(masker
+        .instances(&seen(&f), class("Mug"))
+        .unwrap()
+        .is_empty());
 }
 
 #[test]
@@ -49,8 +61,16 @@ fn a_detector_that_dies_is_reported_with_the_unanswered_request() {
         "1".to_string(),
     ];
     let mut masker = ExternalMasker::spawn(DETECTOR, &args).unwrap();
-    assert_eq!(masker.instances(&frame(), class("Apple")).unwrap().len(), 2);
-    let err = masker.instances(&frame(), class("Apple")).unwrap_err();
+    assert_eq!(
+        masker
+            .instances(&seen(&frame()), class("Apple"))
+            .unwrap()
+            .len(),
+        2
+    );
+    let err = masker
+        .instances(&seen(&frame()), class("Apple"))
+        .unwrap_err();
     assert!(matches!(err, MaskerError::Exited { id: 1, .. }), "{err}");
     assert!(
         err.to_string().contains("before answering request 1"),
@@ -63,7 +83,9 @@ fn malformed_replies_name_the_field_and_missing_programs_the_command() {
     // A peer that answers every request with an instance lacking its runs.
     let script = r#"while read l; do echo '{"id": 0, "instances": [{"class": "Apple", "score": 0.5}]}'; done"#;
     let mut masker = ExternalMasker::spawn("sh", &["-c".into(), script.into()]).unwrap();
-    let err = masker.instances(&frame(), class("Apple")).unwrap_err();
+    let err = masker
+        .instances(&seen(&frame()), class("Apple"))
+        .unwrap_err();
     let text = err.to_string();
     assert!(
         text.contains("instances[0]") && text.contains("runs"),
@@ -71,7 +93,7 @@ fn malformed_replies_name_the_field_and_missing_programs_the_command() {
     );
     // A peer that echoes the request back answers with neither instances nor an error.
     let mut echo = ExternalMasker::spawn("cat", &[]).unwrap();
-    let err = echo.instances(&frame(), class("Apple")).unwrap_err();
+    let err = echo.instances(&seen(&frame()), class("Apple")).unwrap_err();
     assert!(
         err.to_string()
             .contains("neither field instances nor field error"),
@@ -80,9 +102,9 @@ fn malformed_replies_name_the_field_and_missing_programs_the_command() {
     // A reply for a class outside the vocabulary, and runs outside the frame.
     let script = r#"read l; echo '{"id": 0, "instances": [{"class": "Unicorn", "score": 0.5, "runs": []}]}'; read l; echo '{"id": 1, "instances": [{"class": "Apple", "score": 0.5, "runs": [[399, 5]]}]}'"#;
     let mut odd = ExternalMasker::spawn("sh", &["-c".into(), script.into()]).unwrap();
-    let err = odd.instances(&frame(), class("Apple")).unwrap_err();
+    let err = odd.instances(&seen(&frame()), class("Apple")).unwrap_err();
     assert!(err.to_string().contains("instances[0].class"), "{err}");
-    let err = odd.instances(&frame(), class("Apple")).unwrap_err();
+    let err = odd.instances(&seen(&frame()), class("Apple")).unwrap_err();
     assert!(err.to_string().contains("instances[0].runs"), "{err}");
     let err = ExternalMasker::spawn("/nonexistent/detector", &[]).unwrap_err();
     assert!(

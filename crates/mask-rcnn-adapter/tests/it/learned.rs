@@ -1,16 +1,25 @@
 //! The learned masker: it learns a toy segmentation, and a saved checkpoint loads back exactly.
 
 use hacr_mask_rcnn_adapter::regions::RegionHead;
-use hacr_mask_rcnn_adapter::segmenter::{
-    cell_boundaries, cell_labels, proposals, region_mask, SegmenterConfig,
-};
+use std::collections::BTreeMap;
+
+use hacr_mask_rcnn_adapter::segmenter::{cell_labels, proposals, region_mask, SegmenterConfig};
 use hacr_mask_rcnn_adapter::{LearnedMasker, MaskerError, MaskerTrainConfig, SegSample};
-use hacr_types::{ObjectClass, ObjectMasker, RgbFrame, FRAME_SIZE};
+use hacr_types::{InstanceFrame, ObjectClass, ObjectMasker, Observation, RgbFrame, FRAME_SIZE};
+
+/// A frame as an observation, as an agent's loop hands it to a masker.
+fn seen(frame: &RgbFrame) -> Observation {
+    Observation {
+        rgb: frame.clone(),
+        failure: None,
+        instances: None,
+    }
+}
 
 /// A grey 300x300 frame with a red square of side 120 at (`row`, `col`), and its labels (the
 /// square is an apple, the rest background).
 fn toy(row: usize, col: usize) -> (RgbFrame, SegSample) {
-    let apple = ObjectClass::from_name("Apple").unwrap().index() as u32;
+    let apple = ObjectClass::from_name("Apple").unwrap();
     let mut pixels = vec![[120u8, 120, 120]; FRAME_SIZE * FRAME_SIZE];
     let mut instance = vec![0u32; FRAME_SIZE * FRAME_SIZE];
     for r in row..row + 120 {
@@ -23,7 +32,12 @@ fn toy(row: usize, col: usize) -> (RgbFrame, SegSample) {
         size: FRAME_SIZE,
         pixels,
     };
-    let labels = cell_labels(&instance, FRAME_SIZE, |id| if id == 1 { apple } else { 0 });
+    let truth = InstanceFrame {
+        size: FRAME_SIZE,
+        ids: instance,
+        classes: BTreeMap::from([(1, apple)]),
+    };
+    let labels = cell_labels(&truth);
     let sample = SegSample {
         frame: frame.clone(),
         labels,
@@ -65,7 +79,7 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
     // A square where none was seen in training is found as one apple over it.
     let (frame, _) = toy(120, 60);
     let apple = ObjectClass::from_name("Apple").unwrap();
-    let found = masker.instances(&frame, apple).unwrap();
+    let found = masker.instances(&seen(&frame), apple).unwrap();
     assert!(!found.is_empty());
     let m = &found[0].mask;
     assert!(m.get(150, 90) && !m.get(10, 280));
@@ -262,16 +276,16 @@ fn a_segmenter_with_boundaries_learns_to_part_two_apples_side_by_side() {
                 instance[r * FRAME_SIZE + c] = id;
             }
         }
-        let of = |id: u32| if id == 0 { 0 } else { apple.index() as u32 };
+        let truth = InstanceFrame {
+            size: FRAME_SIZE,
+            ids: instance,
+            classes: BTreeMap::from([(1, apple), (2, apple)]),
+        };
         let frame = RgbFrame {
             size: FRAME_SIZE,
             pixels,
         };
-        SegSample {
-            frame,
-            labels: cell_labels(&instance, FRAME_SIZE, of),
-            boundaries: cell_boundaries(&instance, FRAME_SIZE, of),
-        }
+        SegSample::new(frame, &truth, true)
     };
     let samples: Vec<SegSample> = [(20, 20), (100, 140), (200, 40), (140, 100)]
         .iter()
@@ -326,6 +340,6 @@ fn a_segmenter_with_boundaries_learns_to_part_two_apples_side_by_side() {
     // Without the cut they are one region.
     let merged = proposals(&probs, None);
     assert!(merged.iter().filter(|r| r.len() >= 100).count() < 2);
-    let found = masker.instances(&test.frame, apple).unwrap();
+    let found = masker.instances(&seen(&test.frame), apple).unwrap();
     assert!(found.len() >= 2);
 }

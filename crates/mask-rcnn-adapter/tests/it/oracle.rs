@@ -1,9 +1,11 @@
-//! The simulator oracle: its masks are the rendered instances, and ALFRED's rule maps them back.
+//! The oracle: its masks are the observation's ground-truth instances, and ALFRED's rule maps
+//! them back to the objects.
 
 use hacr_mask_rcnn_adapter::{MaskerError, OracleMasker};
-use hacr_sim::{render, render_instances, Grid, World};
+use hacr_sim::{render, render_instances, Grid, SimEnvironment, SimEpisode, World};
 use hacr_types::{
-    Action, InteractionTarget, LowAction, ObjectClass, ObjectMasker, Pose, RgbFrame, FRAME_SIZE,
+    Action, Environment, InteractionTarget, LowAction, ObjectClass, ObjectMasker, Observation,
+    Pose, RgbFrame, FRAME_SIZE,
 };
 
 fn world_with_two_apples() -> World {
@@ -31,23 +33,31 @@ fn world_with_two_apples() -> World {
     world
 }
 
-fn rgb(world: &World) -> RgbFrame {
+/// What an environment asked for instances shows of `world`.
+fn observe(world: &World) -> Observation {
     let f = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
-    RgbFrame {
-        size: FRAME_SIZE,
-        pixels: f.rgb,
+    Observation {
+        rgb: f.rgb_frame(),
+        failure: None,
+        instances: Some(f.instance_frame(world)),
     }
 }
 
 #[test]
 fn the_oracle_returns_each_visible_instance_and_its_mask_picks_that_object() {
     let mut world = world_with_two_apples();
-    let mut oracle = OracleMasker::new(FRAME_SIZE);
+    let mut oracle = OracleMasker::new();
     let apple = ObjectClass::from_name("Apple").unwrap();
-    let frame = rgb(&world);
-    // Before observing, it sees nothing.
-    assert!(oracle.instances(&frame, apple).unwrap().is_empty());
-    oracle.observe(&world);
+    let frame = observe(&world);
+    // Without the ground-truth instances it cannot answer, and says why.
+    let bare = Observation {
+        instances: None,
+        ..frame.clone()
+    };
+    assert!(matches!(
+        oracle.instances(&bare, apple).unwrap_err(),
+        MaskerError::NoInstances
+    ));
     let found = oracle.instances(&frame, apple).unwrap();
     assert_eq!(found.len(), 2);
     let truth = render_instances(&world, world.agent.pose, FRAME_SIZE);
@@ -79,11 +89,13 @@ fn the_oracle_returns_each_visible_instance_and_its_mask_picks_that_object() {
 #[test]
 fn the_oracle_refuses_a_frame_of_another_size() {
     let world = world_with_two_apples();
-    let mut oracle = OracleMasker::new(FRAME_SIZE);
-    oracle.observe(&world);
-    let small = RgbFrame {
-        size: 64,
-        pixels: vec![[0; 3]; 64 * 64],
+    let mut oracle = OracleMasker::new();
+    let small = Observation {
+        rgb: RgbFrame {
+            size: 64,
+            pixels: vec![[0; 3]; 64 * 64],
+        },
+        ..observe(&world)
     };
     let err = oracle
         .instances(&small, ObjectClass::from_name("Apple").unwrap())
@@ -91,13 +103,13 @@ fn the_oracle_refuses_a_frame_of_another_size() {
     assert!(matches!(
         err,
         MaskerError::FrameSize {
-            expected: 300,
-            got: 64
+            expected: 64,
+            got: 300
         }
     ));
     assert_eq!(
         err.to_string(),
-        "frame is 64x64 pixels, the masker works on 300x300"
+        "frame is 300x300 pixels, the masker works on 64x64"
     );
 }
 
@@ -128,9 +140,8 @@ fn the_oracle_still_names_every_object_after_one_before_it_is_sliced() {
         })
         .unwrap();
     assert!(world.find(first).is_none());
-    let mut oracle = OracleMasker::new(FRAME_SIZE);
-    oracle.observe(&world);
-    let frame = rgb(&world);
+    let mut oracle = OracleMasker::new();
+    let frame = observe(&world);
     let apples = oracle.instances(&frame, class("Apple")).unwrap();
     assert_eq!(apples.len(), 1, "the apple not sliced");
     let truth = render_instances(&world, world.agent.pose, FRAME_SIZE);
@@ -143,4 +154,30 @@ fn the_oracle_still_names_every_object_after_one_before_it_is_sliced() {
         .instances(&frame, class("AppleSliced"))
         .unwrap()
         .is_empty());
+}
+
+#[test]
+fn the_oracle_answers_from_an_environment_that_adds_instances() {
+    let world = world_with_two_apples();
+    let episode = SimEpisode {
+        task_id: String::new(),
+        world: world.clone(),
+        task: None,
+        annotations: Vec::new(),
+        expert: None,
+    };
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let mut env = SimEnvironment::new(FRAME_SIZE).with_instances();
+    let first = env.reset(&episode).unwrap();
+    let found = OracleMasker::new().instances(&first, apple).unwrap();
+    assert_eq!(
+        found,
+        OracleMasker::new()
+            .instances(&observe(&world), apple)
+            .unwrap()
+    );
+    assert_eq!(found.len(), 2);
+    // An environment not asked for them gives the oracle nothing to read.
+    let first = SimEnvironment::new(FRAME_SIZE).reset(&episode).unwrap();
+    assert!(OracleMasker::new().instances(&first, apple).is_err());
 }

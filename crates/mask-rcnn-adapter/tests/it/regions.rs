@@ -175,7 +175,7 @@ fn the_head_learns_what_the_segmenter_confuses_and_reloads_to_the_same_answers()
     let config = run.join("config.json");
     std::fs::write(&config, r#"{"features": 3, "hidden": 256, "classes": 119}"#).unwrap();
     let err = RegionHead::load(&run).unwrap_err();
-    assert!(matches!(err, MaskerError::Checkpoint(_)));
+    assert!(matches!(err, MaskerError::Config { .. }));
     assert!(
         err.to_string().contains("config.json") && err.to_string().contains("3 features"),
         "{err}"

@@ -1,12 +1,13 @@
 //! The segmenter's decoding: region proposals from per-cell probabilities, scored per class.
 
+use std::collections::BTreeMap;
 use std::ops::Range;
 
 use hacr_mask_rcnn_adapter::segmenter::{
     boundary_loss, cell_boundaries, instances_of, proposals, ranked_candidates, region_mask,
     MAX_CANDIDATES, OUTPUT_SIZE,
 };
-use hacr_types::{ObjectClass, FRAME_SIZE, N_OBJECT_CLASSES};
+use hacr_types::{InstanceFrame, ObjectClass, FRAME_SIZE, N_OBJECT_CLASSES};
 
 fn class(name: &str) -> ObjectClass {
     ObjectClass::from_name(name).unwrap()
@@ -142,10 +143,7 @@ fn an_aim_reorders_the_candidates_of_a_class_but_labels_stay_the_classes() {
 fn boundary_targets_mark_both_sides_of_a_border_between_instances_of_one_class() {
     // Two apples side by side (ids 1 and 2) and a tomato (id 3) against the second; 4x4 pixels a
     // cell.
-    let (apple, tomato) = (
-        class("Apple").index() as u32,
-        class("Tomato").index() as u32,
-    );
+    let (apple, tomato) = (class("Apple"), class("Tomato"));
     let mut instance = vec![0u32; FRAME_SIZE * FRAME_SIZE];
     for r in 40..80 {
         for c in 40..160 {
@@ -158,12 +156,12 @@ fn boundary_targets_mark_both_sides_of_a_border_between_instances_of_one_class()
             };
         }
     }
-    let of = |id: u32| match id {
-        1 | 2 => apple,
-        3 => tomato,
-        _ => 0,
+    let truth = InstanceFrame {
+        size: FRAME_SIZE,
+        ids: instance,
+        classes: BTreeMap::from([(1, apple), (2, apple), (3, tomato)]),
     };
-    let marked = cell_boundaries(&instance, FRAME_SIZE, of);
+    let marked = cell_boundaries(&truth);
     let marked_columns: Vec<usize> = (0..OUTPUT_SIZE)
         .filter(|&c| marked[12 * OUTPUT_SIZE + c])
         .collect();

@@ -1,6 +1,7 @@
 //! Goal conditions of each task type on hand-built final states (alfred-facts.md §5).
 
-use hacr_sim::{goal_progress, GoalProgress, World};
+use hacr_sim::{goal_progress, World};
+use hacr_types::GoalProgress;
 use hacr_types::{PddlParams, TaskType};
 
 use crate::fixtures::{add, add_on, room};

@@ -1,7 +1,8 @@
 //! The renderer's geometry and the mask rule on rendered instances.
 
-use hacr_sim::{project, render, resolve_mask, Frame, World, NO_INSTANCE};
+use hacr_sim::{project, render, resolve_mask, Frame, World};
 use hacr_types::{Action, InteractionTarget, LowAction, Mask};
+use hacr_types::{View, NO_INSTANCE};
 
 use crate::fixtures::{add, add_on, face, kitchen, room};
 
@@ -25,7 +26,7 @@ fn centre_pixel(world: &World, h: hacr_sim::ObjectHandle) -> (usize, usize) {
 fn mask_of(frame: &Frame, h: hacr_sim::ObjectHandle) -> Mask {
     let mut mask = Mask::empty(frame.size);
     for (i, &id) in frame.instance.iter().enumerate() {
-        if id == h.index() as u32 + 1 {
+        if id == h.instance_id() {
             mask.set(i / frame.size, i % frame.size, true);
         }
     }
@@ -51,7 +52,7 @@ fn an_object_in_front_shows_at_its_projected_centre_at_its_depth() {
         "depth {depth} vs {along}"
     );
     // The table is under it, the floor and walls carry no instance.
-    assert!(f.instance.iter().any(|&i| i == table.index() as u32 + 1));
+    assert!(f.instance.iter().any(|&i| i == table.instance_id()));
     assert!(f.instance.contains(&NO_INSTANCE));
     assert_eq!(f, frame(&world), "rendering is deterministic");
 }
@@ -77,7 +78,7 @@ fn a_closed_fridge_hides_its_contents_and_an_open_one_shows_them() {
     face(&mut world, 270);
     world.objects[k.fridge.index()].state.open = true;
     world.place(k.apple, k.fridge);
-    let shows = |w: &World| frame(w).instance.contains(&(k.apple.index() as u32 + 1));
+    let shows = |w: &World| frame(w).instance.contains(&k.apple.instance_id());
     assert!(shows(&world));
     world.objects[k.fridge.index()].state.open = false;
     assert!(!shows(&world));
@@ -93,14 +94,12 @@ fn an_open_cabinet_above_the_camera_shows_its_contents_from_below() {
     let cup = add(&mut world, "Cup", [0.0, 1.72, 0.35], [0.04, 0.05, 0.04]);
     world.objects[cup.index()].parent = Some(cabinet);
     world.objects[cabinet.index()].contents.push(cup);
-    let shows = |w: &World| frame(w).instance.contains(&(cup.index() as u32 + 1));
+    let shows = |w: &World| frame(w).instance.contains(&cup.instance_id());
     // Closed, its bottom face hides the cup; open, the near faces (door and bottom) go.
     assert!(!shows(&world));
     world.objects[cabinet.index()].state.open = true;
     assert!(shows(&world));
-    assert!(frame(&world)
-        .instance
-        .contains(&(cabinet.index() as u32 + 1)));
+    assert!(frame(&world).instance.contains(&cabinet.instance_id()));
 }
 
 #[test]
@@ -119,7 +118,7 @@ fn the_mask_rule_picks_the_highest_iou_and_skips_the_held_object() {
     let counter_pixel = f
         .instance
         .iter()
-        .position(|&i| i == k.counter.index() as u32 + 1)
+        .position(|&i| i == k.counter.instance_id())
         .unwrap();
     wider.set(counter_pixel / 300, counter_pixel % 300, true);
     assert_eq!(resolve_mask(&world, &wider, &f), Some(k.apple));
@@ -146,7 +145,7 @@ fn the_mask_rule_picks_the_highest_iou_and_skips_the_held_object() {
     };
     assert_eq!(
         world.step(&wrong_size),
-        Err(hacr_sim::Failure::MaskSize(100))
+        Err(hacr_types::ActionFailure::MaskSize(100))
     );
 }
 
@@ -156,15 +155,23 @@ fn panoramic_views_turn_and_tilt_without_moving_the_agent() {
     let before = world.clone();
     let views = hacr_sim::panorama(&world, 64);
     assert_eq!(world, before);
-    let poses = hacr_sim::panorama_poses(world.agent.pose);
-    assert_eq!((poses[1].rotation, poses[2].rotation), (270, 90));
-    assert_eq!((poses[3].horizon, poses[4].horizon), (15, 45));
+    let pose = |view: View| view.pose(world.agent.pose);
     assert_eq!(
-        views[0],
-        render(&world, world.agent.pose, 64, &world.palette())
+        (pose(View::Left).rotation, pose(View::Right).rotation),
+        (270, 90)
     );
-    assert_ne!(views[1], views[2]);
-    assert!(views.iter().all(|v| v.size == 64 && v.rgb.len() == 64 * 64));
+    assert_eq!((pose(View::Up).horizon, pose(View::Down).horizon), (15, 45));
+    assert_eq!(pose(View::Ego), world.agent.pose);
+    // Each view is the render from its pose, in the one stored order.
+    for (view, frame) in View::ALL.into_iter().zip(views.as_array()) {
+        assert_eq!(
+            frame,
+            &render(&world, pose(view), 64, &world.palette()),
+            "{view:?}"
+        );
+    }
+    assert_ne!(views.left, views.right);
+    assert_ne!(views.up, views.down);
 }
 
 #[test]
@@ -173,7 +180,9 @@ fn the_bench_scene_renders_every_step() {
     for _ in 0..50 {
         assert_eq!(bench.step().size, 32);
     }
-    assert_eq!(bench.panorama().len(), 5);
+    // The panorama's ego view is the frame the last step rendered.
+    let last = bench.step();
+    assert_eq!(bench.panorama().ego, last);
 }
 
 #[test]

@@ -169,30 +169,38 @@ fn exported_procedural_experts_replay_in_scenes_rebuilt_from_their_files() {
 #[test]
 fn replica_episodes_run_through_the_environment_by_split_and_task_id() {
     use hacr_sim::{ReplicaError, Replicas, SimEnvironment};
-    use hacr_types::{Action, Environment, LowAction};
+    use hacr_types::{Action, ActionFailure, Environment, LowAction};
     let (_, k) = kitchen();
     let episode = kitchen_episode(0, |w| place_task(w, k.apple, k.basin));
     let (_dir, trajectories) = load(&[episode]);
     let task_id = trajectories[0].task_id.clone();
     let goal = trajectories[0].annotations[0].text.goal.clone();
+    let trajectories_low_actions = trajectories[0].low_actions.len();
     let replicas = Replicas::new([("train".to_string(), trajectories)]);
     let e = replicas.episode("train", &task_id).unwrap();
     assert_eq!(e.annotations.len(), 1);
     assert_eq!(e.annotations[0].goal, goal);
+    assert_eq!(e.task_id, task_id);
+    let expert = e.expert.as_ref().unwrap();
+    assert_eq!(expert.path_length(), trajectories_low_actions);
     let mut env = SimEnvironment::new(32);
     let first = env.reset(&e).unwrap();
     assert_eq!((first.rgb.size, first.failure), (32, None));
-    let (satisfied, total) = env.goal_progress();
-    assert!(total > 0 && satisfied < total);
-    // A refused action comes back as a failure in the observation.
+    let progress = env.goal_progress().unwrap();
+    assert!(progress.total > 0 && progress.satisfied < progress.total);
+    // A refused action comes back as a typed failure in the observation.
     let mut refused = None;
     for _ in 0..8 {
-        refused = env.step(&Action::plain(LowAction::MoveAhead)).failure;
+        refused = env
+            .step(&Action::plain(LowAction::MoveAhead))
+            .unwrap()
+            .observation
+            .failure;
         if refused.is_some() {
             break;
         }
     }
-    assert_eq!(refused.as_deref(), Some("blocked"));
+    assert_eq!(refused, Some(ActionFailure::Blocked));
     assert_eq!(
         replicas.episode("valid_seen", &task_id).unwrap_err(),
         ReplicaError::UnknownSplit {
@@ -251,34 +259,66 @@ fn replica_movables_take_their_quarter_turns_and_shrink_where_they_would_overlap
 }
 
 #[test]
-fn observing_a_replay_sees_every_state_once_in_order() {
-    use hacr_sim::replay_observing;
+fn a_replay_visitor_sees_every_state_once_in_order_and_can_stop_it() {
+    use hacr_sim::{replay_with, ReplayStep};
+    use std::ops::ControlFlow;
     let (_, k) = kitchen();
     let episode = kitchen_episode(0, |w| place_task(w, k.apple, k.basin));
     let (_dir, trajectories) = load(&[episode]);
     let t = &trajectories[0];
     let plans = floor_plans(&trajectories);
+    let plan = &plans[&t.scene.scene_num];
+    let n = t.low_actions.len();
     let mut seen = Vec::new();
     let mut poses = Vec::new();
-    let (observed, last) = replay_observing(&plans[&t.scene.scene_num], t, |world, step| {
+    let (observed, last) = replay_with(plan, t, n, |world, step| {
         seen.push(step);
         poses.push(world.agent.pose);
+        ControlFlow::Continue(())
     });
-    let n = t.low_actions.len();
-    assert_eq!(seen, (0..=n).collect::<Vec<_>>());
-    assert_eq!(poses[n], last.agent.pose);
-    // The same replay without an observer ends in the same state with the same outcome.
-    let (plain, world) = replay(&plans[&t.scene.scene_num], t);
+    let index = |s: &ReplayStep| match *s {
+        ReplayStep::Navigate { step, .. }
+        | ReplayStep::Interact { step, .. }
+        | ReplayStep::Unaimable { step, .. } => step,
+        ReplayStep::End { steps } => steps,
+    };
     assert_eq!(
-        (observed.hits, observed.interactions),
-        (plain.hits, plain.interactions)
+        seen.iter().map(index).collect::<Vec<_>>(),
+        (0..=n).collect::<Vec<_>>()
     );
-    assert_eq!(world.agent.pose, last.agent.pose);
-    // A navigation step moves or turns the agent between two observations.
+    assert_eq!(seen[n], ReplayStep::End { steps: n });
+    // Every recorded interaction is aimed at an object of its class.
+    for (s, recorded) in seen.iter().zip(&t.low_actions) {
+        match *s {
+            ReplayStep::Navigate { action, .. } => assert!(action.is_navigation()),
+            ReplayStep::Interact { action, aimed, .. } => {
+                assert_eq!(action, recorded.action);
+                assert!(aimed.is_some(), "{action:?} aimed at nothing");
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(poses[n], last.agent.pose);
+    // The same replay without a visitor ends in the same state with the same outcome.
+    let (plain, world) = replay(plan, t);
+    assert_eq!(observed, plain);
+    assert_eq!(world, last);
+    // A navigation step moves or turns the agent between two visits.
     let first_nav = t
         .low_actions
         .iter()
         .position(|s| s.action.is_navigation())
         .unwrap();
     assert_ne!(poses[first_nav], poses[first_nav + 1]);
+    // A visitor that breaks off ends the replay there, without judging the goal.
+    let mut visits = 0;
+    let (cut, _) = replay_with(plan, t, n, |_, _| {
+        visits += 1;
+        if visits == 3 {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    });
+    assert_eq!((visits, cut.goal), (3, None));
 }

@@ -1,12 +1,12 @@
 //! ALFRED's action rules: what succeeds, what fails with which reason, and that a failure
 //! changes nothing.
 
-use hacr_sim::{is_visible, Cell, Failure, World};
-use hacr_types::{Action, LowAction, Mask};
+use hacr_sim::{is_visible, Cell, World};
+use hacr_types::{Action, ActionFailure, LowAction, Mask};
 
 use crate::fixtures::{add, add_on, face, kitchen, room};
 
-fn act(world: &mut World, kind: LowAction, id: &str) -> Result<(), Failure> {
+fn act(world: &mut World, kind: LowAction, id: &str) -> Result<(), ActionFailure> {
     world.step(&Action::on_object(kind, id))
 }
 
@@ -15,7 +15,7 @@ fn id(world: &World, h: hacr_sim::ObjectHandle) -> String {
 }
 
 /// Runs an action that must fail and checks that the world did not change.
-fn fails(world: &mut World, action: Action) -> Failure {
+fn fails(world: &mut World, action: Action) -> ActionFailure {
     let before = world.clone();
     let failure = world.step(&action).expect_err("the action should fail");
     assert_eq!(
@@ -34,7 +34,7 @@ fn navigation_moves_turns_and_looks_within_limits() {
     assert_eq!((world.agent.pose.gx, world.agent.pose.gz), (0, 1));
     assert_eq!(
         fails(&mut world, Action::plain(LowAction::MoveAhead)),
-        Failure::Blocked
+        ActionFailure::Blocked
     );
     world.step(&Action::plain(LowAction::RotateRight)).unwrap();
     assert_eq!(world.agent.pose.rotation, 90);
@@ -46,7 +46,7 @@ fn navigation_moves_turns_and_looks_within_limits() {
     world.step(&Action::plain(LowAction::LookDown)).unwrap();
     assert_eq!(
         fails(&mut world, Action::plain(LowAction::LookDown)),
-        Failure::HorizonLimit
+        ActionFailure::HorizonLimit
     );
     for _ in 0..6 {
         world.step(&Action::plain(LowAction::LookUp)).unwrap();
@@ -54,7 +54,7 @@ fn navigation_moves_turns_and_looks_within_limits() {
     assert_eq!(world.agent.pose.horizon, -30);
     assert_eq!(
         fails(&mut world, Action::plain(LowAction::LookUp)),
-        Failure::HorizonLimit
+        ActionFailure::HorizonLimit
     );
     // The edge of the grid is a wall.
     world.agent.pose = hacr_types::Pose {
@@ -65,11 +65,11 @@ fn navigation_moves_turns_and_looks_within_limits() {
     };
     assert_eq!(
         fails(&mut world, Action::plain(LowAction::MoveAhead)),
-        Failure::Blocked
+        ActionFailure::Blocked
     );
     assert_eq!(
         fails(&mut world, Action::plain(LowAction::Stop)),
-        Failure::Stop
+        ActionFailure::Stop
     );
 }
 
@@ -86,7 +86,7 @@ fn pickup_and_put_follow_the_receptacle_table() {
     assert!(!world.object(k.counter).contents.contains(&k.apple));
     assert_eq!(
         fails(&mut world, Action::on_object(LowAction::Pickup, &mug)),
-        Failure::HandFull
+        ActionFailure::HandFull
     );
     // ALFRED puts with forceAction, which skips AI2-THOR's placement table: an apple goes in a
     // mug although VAL_RECEPTACLE_OBJECTS does not list it.
@@ -98,18 +98,18 @@ fn pickup_and_put_follow_the_receptacle_table() {
     assert_eq!(world.object(k.apple).parent, Some(k.counter));
     assert_eq!(
         fails(&mut world, Action::on_object(LowAction::Put, &counter)),
-        Failure::HandEmpty
+        ActionFailure::HandEmpty
     );
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Pickup, &counter)),
-        Failure::NotPickupable(_)
+        ActionFailure::NotPickupable(_)
     ));
     assert!(matches!(
         fails(
             &mut world,
             Action::on_object(LowAction::Pickup, "Nothing|+0|+0|+0")
         ),
-        Failure::UnknownObject(_)
+        ActionFailure::UnknownObject(_)
     ));
     world.check_invariants().unwrap();
 }
@@ -122,16 +122,16 @@ fn closed_openables_hide_their_contents_and_refuse_puts() {
     face(&mut world, 270);
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Put, &fridge)),
-        Failure::ReceptacleClosed(_)
+        ActionFailure::ReceptacleClosed(_)
     ));
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Close, &fridge)),
-        Failure::AlreadyClosed(_)
+        ActionFailure::AlreadyClosed(_)
     ));
     act(&mut world, LowAction::Open, &fridge).unwrap();
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Open, &fridge)),
-        Failure::AlreadyOpen(_)
+        ActionFailure::AlreadyOpen(_)
     ));
     act(&mut world, LowAction::Put, &fridge).unwrap();
     assert!(is_visible(&world, k.apple));
@@ -143,12 +143,12 @@ fn closed_openables_hide_their_contents_and_refuse_puts() {
     );
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Pickup, &apple)),
-        Failure::NotVisible(_)
+        ActionFailure::NotVisible(_)
     ));
     let knife = id(&world, k.knife);
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Open, &knife)),
-        Failure::NotVisible(_) | Failure::NotOpenable(_)
+        ActionFailure::NotVisible(_) | ActionFailure::NotOpenable(_)
     ));
 }
 
@@ -168,7 +168,7 @@ fn the_microwave_heats_only_when_switched_on() {
             &mut world,
             Action::on_object(LowAction::ToggleOn, &microwave)
         ),
-        Failure::AlreadyOn(_)
+        ActionFailure::AlreadyOn(_)
     ));
     act(&mut world, LowAction::ToggleOff, &microwave).unwrap();
     assert!(matches!(
@@ -176,7 +176,7 @@ fn the_microwave_heats_only_when_switched_on() {
             &mut world,
             Action::on_object(LowAction::ToggleOff, &microwave)
         ),
-        Failure::AlreadyOff(_)
+        ActionFailure::AlreadyOff(_)
     ));
 }
 
@@ -200,7 +200,10 @@ fn the_faucet_cleans_what_lies_in_the_visible_basin() {
         &mut world,
         Action::on_object(LowAction::ToggleOn, &faucet_id),
     );
-    assert!(matches!(failure, Failure::NoBasinInView(_)), "{failure:?}");
+    assert!(
+        matches!(failure, ActionFailure::NoBasinInView(_)),
+        "{failure:?}"
+    );
 }
 
 #[test]
@@ -209,12 +212,12 @@ fn slicing_needs_a_knife_and_replaces_the_object_by_slices() {
     let (apple, knife, mug) = (id(&world, k.apple), id(&world, k.knife), id(&world, k.mug));
     assert_eq!(
         fails(&mut world, Action::on_object(LowAction::Slice, &apple)),
-        Failure::NeedsKnife
+        ActionFailure::NeedsKnife
     );
     act(&mut world, LowAction::Pickup, &knife).unwrap();
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Slice, &mug)),
-        Failure::NotSliceable(_)
+        ActionFailure::NotSliceable(_)
     ));
     act(&mut world, LowAction::Slice, &apple).unwrap();
     assert!(world.find(&apple).is_none(), "the whole apple is gone");
@@ -253,7 +256,7 @@ fn interactions_need_visibility_within_reach() {
     assert!(!is_visible(&world, near));
     let near_id = world.object(near).id.clone();
     let failure = fails(&mut world, Action::on_object(LowAction::Pickup, near_id));
-    assert!(matches!(failure, Failure::NotVisible(_)));
+    assert!(matches!(failure, ActionFailure::NotVisible(_)));
 }
 
 #[test]
@@ -262,17 +265,17 @@ fn targets_are_checked_before_anything_happens() {
     let apple = id(&world, k.apple);
     assert_eq!(
         fails(&mut world, Action::plain(LowAction::Pickup)),
-        Failure::NoTarget(LowAction::Pickup)
+        ActionFailure::NoTarget(LowAction::Pickup)
     );
     let masked = Action {
         kind: LowAction::Pickup,
         target: Some(hacr_types::InteractionTarget::Mask(Mask::empty(300))),
     };
-    assert_eq!(fails(&mut world, masked), Failure::MaskSelectsNothing);
+    assert_eq!(fails(&mut world, masked), ActionFailure::MaskSelectsNothing);
     act(&mut world, LowAction::Pickup, &apple).unwrap();
     assert!(matches!(
         fails(&mut world, Action::on_object(LowAction::Put, &apple)),
-        Failure::TargetHeld(_)
+        ActionFailure::TargetHeld(_)
     ));
     let _ = add_on;
 }

@@ -2,7 +2,7 @@
 //! panoramic view order.
 
 use candle_core::{DType, Device, Tensor};
-use hacr_vision::{entry_name, stack_views, CacheConfig, CacheWriter, FeatureCache, VIEW_ORDER};
+use hacr_vision::{entry_name, CacheConfig, CacheWriter, FeatureCache};
 
 fn config() -> CacheConfig {
     CacheConfig {
@@ -13,6 +13,7 @@ fn config() -> CacheConfig {
         grid: 7,
         shuffled_copies: 1,
         shuffle_seed: 5,
+        views: CacheConfig::view_order(),
     }
 }
 
@@ -116,13 +117,24 @@ fn a_stack_of_the_wrong_shape_names_the_entry() {
 }
 
 #[test]
-fn panoramas_are_stored_left_up_front_down_right() {
-    assert_eq!(VIEW_ORDER, ["left", "up", "front", "down", "right"]);
-    // hacr-types' order: ego, RotateLeft, RotateRight, LookUp, LookDown.
+fn panoramas_are_stored_in_the_one_view_order_and_a_cache_of_another_is_refused() {
     assert_eq!(
-        stack_views(["ego", "left", "right", "up", "down"]),
-        ["left", "up", "ego", "down", "right"]
+        CacheConfig::view_order(),
+        ["ego", "left", "right", "up", "down"]
     );
+    let dir = tempfile::tempdir().unwrap();
+    CacheWriter::open(dir.path(), config()).unwrap();
+    // A cache written in the order of the first caches (left, up, front, down, right).
+    let older = CacheConfig {
+        views: ["left", "up", "front", "down", "right"]
+            .map(String::from)
+            .to_vec(),
+        ..config()
+    };
+    let err = CacheWriter::open(dir.path(), older)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("views"), "{err}");
 }
 
 #[test]

@@ -1,0 +1,424 @@
+//! Where expert episodes come from, and the walk through one episode state by state.
+
+use std::ops::ControlFlow;
+use std::sync::Arc;
+
+use hacr_sim::{
+    procedural_episode, render, replay_with, run_expert, Frame, ObjectHandle, ReplayStep, Replicas,
+    World,
+};
+use hacr_types::{
+    InteractionTarget, LowAction, ObjectClass, Observation, Panorama, Pose, SubgoalKind, TaskType,
+    View, FRAME_SIZE,
+};
+
+use crate::EpisodeError;
+
+/// The expert episodes of one source: ALFRED's recorded experts of a split replayed in their
+/// rebuilt floor plans, or the expert planner in a series of procedural episodes.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// The trajectories of a split of the replicas.
+    Replicas {
+        /// The replicas (floor plans rebuilt from every split under the root).
+        replicas: Arc<Replicas>,
+        /// The split walked.
+        split: String,
+    },
+    /// Episodes `0, 1, ...` of a procedural series, solved by the expert planner.
+    Procedural {
+        /// The series.
+        seed: u64,
+    },
+}
+
+/// An episode's identity and language.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeInfo {
+    /// The episode's index in its source.
+    pub index: usize,
+    /// A name for it: the trajectory key, or `procedural-<series>-<index>`.
+    pub key: String,
+    /// The task type, when known.
+    pub task_type: Option<TaskType>,
+}
+
+/// What an interaction state's action is aimed at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Interaction {
+    /// The class of the target the expert names.
+    pub class: ObjectClass,
+    /// The object the expert aims at: for a replay, the object of the class under (or
+    /// nearest) the recorded point; `None` when no instance of the class shows.
+    pub target: Option<ObjectHandle>,
+}
+
+/// One state of an expert episode: the world as the expert saw it before its action (or after
+/// its last one), and what the expert did from it. Frames are rendered on request.
+#[derive(Debug, Clone, Copy)]
+pub struct State<'a> {
+    /// The episode.
+    pub episode: &'a EpisodeInfo,
+    /// The index of the action taken from this state (the number of actions at the final
+    /// state).
+    pub step: usize,
+    /// The index of the subgoal the action belongs to (one invocation of a policy); at the
+    /// final state, the plan's length.
+    pub subgoal: usize,
+    /// The subgoal's type (`NoOp` at the final state).
+    pub subgoal_kind: SubgoalKind,
+    /// The action taken from this state; `None` at the final state.
+    pub action: Option<LowAction>,
+    /// For an interaction with a usable record, its target.
+    pub interaction: Option<Interaction>,
+    /// The class of the next interaction's target at or after this state (for a navigation
+    /// state, the object the OEM is asked for); `None` after the last interaction.
+    pub next_target: Option<ObjectClass>,
+    /// The world.
+    pub world: &'a World,
+}
+
+impl State<'_> {
+    /// The agent's pose.
+    pub fn pose(&self) -> Pose {
+        self.world.agent.pose
+    }
+
+    /// Whether the action taken from this state is a navigation action.
+    pub fn navigating(&self) -> bool {
+        self.action.is_some_and(LowAction::is_navigation)
+    }
+
+    /// The 300x300 ego view: RGB, depth and instance ids, rendered now.
+    pub fn frame(&self) -> Frame {
+        self.view(View::Ego)
+    }
+
+    /// The 300x300 frame of one panoramic view, rendered now.
+    pub fn view(&self, view: View) -> Frame {
+        let world = self.world;
+        render(
+            world,
+            view.pose(world.agent.pose),
+            FRAME_SIZE,
+            &world.palette(),
+        )
+    }
+
+    /// The five 300x300 panoramic views, rendered now.
+    pub fn panorama(&self) -> Panorama<Frame> {
+        hacr_sim::panorama(self.world, FRAME_SIZE)
+    }
+
+    /// The ego view as an observation with its ground-truth instances (what an environment
+    /// asked for instances gives), from one render.
+    pub fn observation(&self) -> Observation {
+        let frame = self.frame();
+        Observation {
+            instances: Some(frame.instance_frame(self.world)),
+            rgb: frame.into_rgb_frame(),
+            failure: None,
+        }
+    }
+}
+
+/// Why a walk stopped: the episode could not be walked, or the visitor gave up.
+#[derive(Debug, thiserror::Error)]
+pub enum WalkError<E> {
+    /// The episode cannot be walked (no room for a procedural task, the expert failed, ...).
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
+    /// The visitor returned an error; the walk stopped there.
+    #[error("{0}")]
+    Visit(E),
+}
+
+/// An episode that could not be walked, and why: listed and counted by every command, never
+/// dropped in silence.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Skipped {
+    /// The episode's key.
+    pub key: String,
+    /// Why.
+    pub reason: String,
+}
+
+/// For each action and the final state: the class of the next interaction's target at or
+/// after it.
+fn next_targets(targets: &[Option<ObjectClass>]) -> Vec<Option<ObjectClass>> {
+    let mut out = vec![None; targets.len() + 1];
+    for i in (0..targets.len()).rev() {
+        out[i] = targets[i].or(out[i + 1]);
+    }
+    out
+}
+
+impl Source {
+    /// The trajectories of `split` of `replicas`; an unknown split is refused, naming those
+    /// there are.
+    pub fn replicas(replicas: Arc<Replicas>, split: &str) -> Result<Source, EpisodeError> {
+        replicas.trajectories(split)?;
+        Ok(Source::Replicas {
+            replicas,
+            split: split.to_string(),
+        })
+    }
+
+    /// The procedural series `seed`.
+    pub fn procedural(seed: u64) -> Source {
+        Source::Procedural { seed }
+    }
+
+    /// The same kind of source for another split (for a procedural source, the series `seed`).
+    pub fn other_split(&self, split: &str, seed: u64) -> Result<Source, EpisodeError> {
+        match self {
+            Source::Replicas { replicas, .. } => Source::replicas(Arc::clone(replicas), split),
+            Source::Procedural { .. } => Ok(Source::procedural(seed)),
+        }
+    }
+
+    /// Whether the episodes are ALFRED's.
+    pub fn is_alfred(&self) -> bool {
+        matches!(self, Source::Replicas { .. })
+    }
+
+    /// The split walked (`None` for a procedural series).
+    pub fn split(&self) -> Option<&str> {
+        match self {
+            Source::Replicas { split, .. } => Some(split),
+            Source::Procedural { .. } => None,
+        }
+    }
+
+    /// Episodes available; `None` for a procedural series, which is as long as asked.
+    pub fn len(&self) -> Option<usize> {
+        match self {
+            Source::Replicas { replicas, split } => {
+                Some(replicas.trajectories(split).map_or(0, <[_]>::len))
+            }
+            Source::Procedural { .. } => None,
+        }
+    }
+
+    /// The name of episode `k`: the trajectory key, or `procedural-<series>-<k>`.
+    pub fn key(&self, k: usize) -> String {
+        match self {
+            Source::Replicas { replicas, split } => replicas
+                .trajectories(split)
+                .ok()
+                .and_then(|all| all.get(k))
+                .map_or_else(|| format!("{split}#{k}"), |t| t.key.clone()),
+            Source::Procedural { seed } => format!("procedural-{seed}-{k}"),
+        }
+    }
+
+    /// A description for reports and manifests (`trajectories of train`, `procedural
+    /// episodes of series 1`).
+    pub fn describe(&self) -> String {
+        match self {
+            Source::Replicas { split, .. } => format!("trajectories of {split}"),
+            Source::Procedural { seed } => format!("procedural episodes of series {seed}"),
+        }
+    }
+
+    /// `n` episodes spread evenly over the source (all of them for 0, which a procedural
+    /// series refuses), so every floor plan and task type is represented.
+    pub fn spread(&self, n: usize) -> Result<Vec<usize>, EpisodeError> {
+        match (n, self.len()) {
+            (0, None) => Err(EpisodeError::AllOfProcedural),
+            (n, None) => Ok((0..n).collect()),
+            (n, Some(all)) => Ok(spread_over(&(0..all).collect::<Vec<_>>(), n)),
+        }
+    }
+
+    /// The first `limit` episodes (all of a split without one; `default` of a procedural series
+    /// without one).
+    pub fn first(&self, limit: Option<usize>, default: usize) -> Vec<usize> {
+        let count = match (limit, self.len()) {
+            (Some(n), Some(all)) => n.min(all),
+            (Some(n), None) => n,
+            (None, Some(all)) => all,
+            (None, None) => default,
+        };
+        (0..count).collect()
+    }
+
+    /// Walks episode `k`, calling `visit` at every state the expert acts from and at the final
+    /// one. A visit that fails stops the walk with its error. Returns the number of states
+    /// visited.
+    pub fn walk<E>(
+        &self,
+        k: usize,
+        mut visit: impl FnMut(&State<'_>) -> Result<(), E>,
+    ) -> Result<usize, WalkError<E>> {
+        match self {
+            Source::Replicas { replicas, split } => {
+                walk_replica(replicas, split, k, &self.key(k), &mut visit)
+            }
+            Source::Procedural { seed } => walk_procedural(*seed, k, &mut visit),
+        }
+    }
+}
+
+/// Replays trajectory `k` of `split`, visiting each state.
+fn walk_replica<E>(
+    replicas: &Replicas,
+    split: &str,
+    k: usize,
+    key: &str,
+    visit: &mut impl FnMut(&State<'_>) -> Result<(), E>,
+) -> Result<usize, WalkError<E>> {
+    let all = replicas.trajectories(split).map_err(EpisodeError::from)?;
+    let t = all.get(k).ok_or_else(|| EpisodeError::NoEpisode {
+        key: key.to_string(),
+        reason: format!("the split has {} trajectories", all.len()),
+    })?;
+    let plan = replicas
+        .plan(t.scene.scene_num)
+        .ok_or_else(|| EpisodeError::NoEpisode {
+            key: key.to_string(),
+            reason: format!("no floor plan {} was rebuilt", t.scene.scene_num),
+        })?;
+    let info = EpisodeInfo {
+        index: k,
+        key: t.key.clone(),
+        task_type: t.task_type,
+    };
+    let targets: Vec<Option<ObjectClass>> = t
+        .low_actions
+        .iter()
+        .map(|s| {
+            s.target_id()
+                .filter(|_| !s.action.is_navigation())
+                .and_then(|id| ObjectClass::from_object_id(id).ok())
+        })
+        .collect();
+    let next = next_targets(&targets);
+    let mut failed = None;
+    let mut visited = 0;
+    let final_subgoal = t.subgoals.len().saturating_sub(1);
+    replay_with(plan, t, t.low_actions.len(), |world, replayed| {
+        let (step, interaction) = match replayed {
+            ReplayStep::Navigate { step, .. } | ReplayStep::Unaimable { step, .. } => (step, None),
+            ReplayStep::Interact {
+                step, class, aimed, ..
+            } => (
+                step,
+                Some(Interaction {
+                    class,
+                    target: aimed,
+                }),
+            ),
+            ReplayStep::End { steps } => (steps, None),
+        };
+        let recorded = t.low_actions.get(step);
+        let subgoal = recorded.map_or(final_subgoal, |s| s.high_idx);
+        let state = State {
+            episode: &info,
+            step,
+            subgoal,
+            subgoal_kind: t
+                .subgoals
+                .get(subgoal)
+                .map_or(SubgoalKind::NoOp, |s| s.kind),
+            action: recorded.map(|s| s.action),
+            interaction,
+            next_target: next[step],
+            world,
+        };
+        visited += 1;
+        match visit(&state) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                failed = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    });
+    match failed {
+        Some(e) => Err(WalkError::Visit(e)),
+        None => Ok(visited),
+    }
+}
+
+/// Runs the expert planner on procedural episode `k` of series `seed`, visiting each state.
+fn walk_procedural<E>(
+    seed: u64,
+    k: usize,
+    visit: &mut impl FnMut(&State<'_>) -> Result<(), E>,
+) -> Result<usize, WalkError<E>> {
+    let key = format!("procedural-{seed}-{k}");
+    let episode = procedural_episode(seed, k).ok_or_else(|| EpisodeError::NoEpisode {
+        key: key.clone(),
+        reason: "no room of the series could host the task".into(),
+    })?;
+    let mut planned = episode.world.clone();
+    let expert = run_expert(&mut planned, &episode.task).map_err(|e| EpisodeError::NoEpisode {
+        key: key.clone(),
+        reason: format!("the expert failed: {e}"),
+    })?;
+    let info = EpisodeInfo {
+        index: k,
+        key,
+        task_type: Some(episode.task.task_type),
+    };
+    let mut world = episode.world;
+    let aims: Vec<Option<Interaction>> = expert
+        .actions
+        .iter()
+        .map(|(_, a)| match &a.target {
+            Some(InteractionTarget::ObjectId(id)) => {
+                let target = world.find(id);
+                let class = target
+                    .map(|h| world.object(h).class)
+                    .or_else(|| ObjectClass::from_object_id(id).ok())?;
+                Some(Interaction { class, target })
+            }
+            _ => None,
+        })
+        .collect();
+    let targets: Vec<Option<ObjectClass>> = aims
+        .iter()
+        .map(|a| a.and_then(|a| a.target.map(|_| a.class)))
+        .collect();
+    let next = next_targets(&targets);
+    let plan = &episode.task.plan;
+    for (step, (subgoal, action)) in expert.actions.iter().enumerate() {
+        let state = State {
+            episode: &info,
+            step,
+            subgoal: *subgoal,
+            subgoal_kind: plan.get(*subgoal).map_or(SubgoalKind::NoOp, |s| s.kind()),
+            action: Some(action.kind),
+            interaction: aims[step],
+            next_target: next[step],
+            world: &world,
+        };
+        visit(&state).map_err(WalkError::Visit)?;
+        // The expert's actions succeed on the world they were planned on.
+        let _ = world.step(action);
+    }
+    let steps = expert.actions.len();
+    let state = State {
+        episode: &info,
+        step: steps,
+        subgoal: plan.len(),
+        subgoal_kind: SubgoalKind::NoOp,
+        action: None,
+        interaction: None,
+        next_target: None,
+        world: &world,
+    };
+    visit(&state).map_err(WalkError::Visit)?;
+    Ok(steps + 1)
+}
+
+/// `n` of `pool` spread evenly (all of it for 0).
+pub fn spread_over(pool: &[usize], n: usize) -> Vec<usize> {
+    let take = if n == 0 {
+        pool.len()
+    } else {
+        n.min(pool.len())
+    };
+    (0..take).map(|j| pool[j * pool.len() / take]).collect()
+}

@@ -1,0 +1,1 @@
+//! Integration tests of hacr-episodes, one binary.
