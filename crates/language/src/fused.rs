@@ -5,9 +5,9 @@
 //! mask (B, T).
 //! Output (B, T, 2H), forward direction first. Gate order i, f, g, o (PyTorch's).
 //!
-//! Per direction, one product ([`crate::sgemm`]) adds `x W_ih^T` for all time steps to the
+//! Per direction, one product ([`hacr_nn::sgemm`]) adds `x W_ih^T` for all time steps to the
 //! bias; then, step by step, a second adds `h_{t-1} W_hh^T` and one pass activates the gates and
-//! updates the state ([`crate::act`]). Everything a step produces is written where the backward
+//! updates the state ([`crate::cell`]). Everything a step produces is written where the backward
 //! pass will read it (step-major buffers), so nothing is copied. The backward pass walks the steps
 //! in reverse with one product per step, `dG [W_ih | W_hh]`, giving `dx_t` and the gradient
 //! reaching `h_{t-1}` together, then forms `dW_hh` and `dW_ih` with one product each over all
@@ -17,11 +17,16 @@
 
 use std::sync::Mutex;
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Storage, Tensor};
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
-use crate::act::{lstm_row, lstm_row_backward};
-use crate::pool::Buf;
-use crate::sgemm::{sgemm_both, sgemm_range, PackedA, PackedB, View};
+use hacr_nn::pool::Buf;
+use hacr_nn::sgemm::{sgemm_both, sgemm_range, PackedA, PackedB, View};
+use hacr_nn::storage::{slice_f32, with_f32};
+
+use crate::cell::{lstm_row, lstm_row_backward};
+
+/// The op's name in the errors of its operand checks.
+const OP: &str = "fused bilstm";
 
 /// Sizes of a fused BiLSTM, and the layout of its flat parameter vector:
 /// `[W_ih fwd, W_ih bwd, W_hh fwd, W_hh bwd, b fwd, b bwd]`.
@@ -126,27 +131,6 @@ struct Shape3 {
     b: usize,
     t: usize,
     dims: FusedDims,
-}
-
-fn slice_f32<'a>(storage: &'a CpuStorage, layout: &Layout, name: &str) -> Result<&'a [f32]> {
-    let data = match storage {
-        CpuStorage::F32(data) => data.as_slice(),
-        _ => candle_core::bail!("fused bilstm: {name} must be f32"),
-    };
-    match layout.contiguous_offsets() {
-        Some((start, end)) => Ok(&data[start..end]),
-        None => candle_core::bail!("fused bilstm: {name} must be contiguous"),
-    }
-}
-
-/// Runs `f` on the contiguous `f32` contents of a CPU tensor without copying them.
-fn with_f32<R>(tensor: &Tensor, name: &str, f: impl FnOnce(&[f32]) -> Result<R>) -> Result<R> {
-    let tensor = tensor.contiguous()?;
-    let (storage, layout) = tensor.storage_and_layout();
-    match &*storage {
-        Storage::Cpu(cpu) => f(slice_f32(cpu, layout, name)?),
-        _ => candle_core::bail!("fused bilstm: {name} must be on the CPU"),
-    }
 }
 
 fn lengths_of(mask: &[f32], b: usize, t: usize) -> Result<Vec<usize>> {
@@ -372,9 +356,9 @@ impl CustomOp3 for FusedBiLstm {
             t,
             dims: self.dims,
         };
-        let x = slice_f32(s_x, l_x, "x")?;
-        let params = slice_f32(s_p, l_p, "params")?;
-        let mask = slice_f32(s_mask, l_mask, "mask")?;
+        let x = slice_f32(s_x, l_x, OP, "x")?;
+        let params = slice_f32(s_p, l_p, OP, "params")?;
+        let mask = slice_f32(s_mask, l_mask, OP, "mask")?;
         if l_mask.shape().dims2()? != (b, t) {
             candle_core::bail!(
                 "fused bilstm: mask {:?} does not match x {:?}",
@@ -431,8 +415,8 @@ impl CustomOp3 for FusedBiLstm {
         };
         let dims = self.dims;
         let mut dparams = vec![0f32; dims.n_params()];
-        let dx = with_f32(grad, "grad", |dout| {
-            with_f32(params, "params", |p| {
+        let dx = with_f32(grad, OP, "grad", |dout| {
+            with_f32(params, OP, "params", |p| {
                 // Split the flat gradient into each direction's disjoint parts.
                 let (w_ih, rest) = dparams.split_at_mut(dims.w_ih(1).end);
                 let (w_hh, bias) = rest.split_at_mut(dims.w_hh(1).end - dims.w_ih(1).end);

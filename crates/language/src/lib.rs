@@ -7,7 +7,9 @@
 //! - [`BiLstm`] with two kernels computing the same function: the fused custom op with its own
 //!   backward pass (default on CPU) and the composed reference.
 //! - [`TextClassifier`], [`train_epoch`], [`predict`]: the classifier the PCC and OEM are made of.
-//! - [`Adam`] and [`seeded_var_builder`] from hacr-nn, which also holds the checkpoint functions.
+//! - [`Adam`] and [`seeded_var_builder`] from hacr-nn, which also holds the checkpoint functions
+//!   and the numeric pieces the fused BiLSTM is built on (its matrix kernel, activations and
+//!   scratch buffers: `hacr_nn::sgemm`, `act` and `pool`); the BiLSTM's own loops stay here.
 //!
 //! ```
 //! use candle_core::Device;
@@ -27,16 +29,14 @@
 //!
 //! This crate knows nothing of vision or the simulator.
 
-mod act;
 mod bilstm;
+mod cell;
 mod classifier;
 mod encoder;
 mod error;
 mod fused;
 mod metrics;
-mod pool;
 mod run;
-mod sgemm;
 mod tokenize;
 mod vocab;
 

@@ -10,6 +10,8 @@ use candle_core::{backprop::GradStore, CpuStorage, InplaceOp2, Layout, Result, T
 use candle_nn::VarMap;
 use rayon::prelude::*;
 
+use crate::storage::slice_f32;
+
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AdamConfig {
@@ -181,16 +183,6 @@ struct AdamUpdate<'a> {
     eps_hat: f32,
 }
 
-fn contiguous<'a>(storage: &'a CpuStorage, layout: &Layout, name: &str) -> Result<&'a [f32]> {
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| candle_core::Error::Msg(format!("adam: {name} is not contiguous")))?;
-    match storage {
-        CpuStorage::F32(data) => Ok(&data[start..end]),
-        _ => candle_core::bail!("adam: {name} must be f32"),
-    }
-}
-
 impl InplaceOp2 for AdamUpdate<'_> {
     fn name(&self) -> &'static str {
         "adam-update"
@@ -203,7 +195,7 @@ impl InplaceOp2 for AdamUpdate<'_> {
         g_storage: &CpuStorage,
         g_layout: &Layout,
     ) -> Result<()> {
-        let g = contiguous(g_storage, g_layout, "gradient")?;
+        let g = slice_f32(g_storage, g_layout, "adam", "gradient")?;
         let (start, end) = dst_l
             .contiguous_offsets()
             .ok_or_else(|| candle_core::Error::Msg("adam: variable is not contiguous".into()))?;

@@ -8,6 +8,8 @@ use candle_nn::VarBuilder;
 use gemm::Parallelism;
 use rayon::prelude::*;
 
+use crate::storage::slice_f32;
+
 /// Kernel size, stride, dilation and zero padding of a convolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ConvGeometry {
@@ -129,17 +131,6 @@ fn matmul(
     }
 }
 
-fn slice_f32<'a>(storage: &'a CpuStorage, layout: &Layout, name: &str) -> Result<&'a [f32]> {
-    let data = match storage {
-        CpuStorage::F32(data) => data.as_slice(),
-        _ => candle_core::bail!("conv: {name} must be f32"),
-    };
-    match layout.contiguous_offsets() {
-        Some((start, end)) => Ok(&data[start..end]),
-        None => candle_core::bail!("conv: {name} must be contiguous"),
-    }
-}
-
 fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
     t.flatten_all()?.to_vec1::<f32>()
 }
@@ -184,9 +175,9 @@ impl CustomOp3 for ConvOp {
                 l_x.shape()
             );
         }
-        let x = slice_f32(s_x, l_x, "input")?;
-        let wt = slice_f32(s_w, l_w, "weight")?;
-        let bias = slice_f32(s_b, l_b, "bias")?;
+        let x = slice_f32(s_x, l_x, "conv", "input")?;
+        let wt = slice_f32(s_w, l_w, "conv", "weight")?;
+        let bias = slice_f32(s_b, l_b, "conv", "bias")?;
         let (ho, wo) = (g.out_side(h), g.out_side(w));
         let n = ho * wo;
         let mut out = vec![0f32; b * o * n];
@@ -310,7 +301,7 @@ impl candle_core::CustomOp1 for Upsample2 {
         if h > 2 * h0 || w > 2 * w0 {
             candle_core::bail!("upsample: {h0}x{w0} doubled cannot cover {h}x{w}");
         }
-        let x = slice_f32(s, l, "input")?;
+        let x = slice_f32(s, l, "upsample", "input")?;
         let mut out = vec![0f32; b * c * h * w];
         out.par_chunks_mut(h * w)
             .enumerate()
@@ -395,7 +386,7 @@ impl candle_core::CustomOp2 for CellCrossEntropy {
     ) -> Result<(CpuStorage, Shape)> {
         let (b, k, h, w) = l_x.shape().dims4()?;
         let n = h * w;
-        let x = slice_f32(s_x, l_x, "logits")?;
+        let x = slice_f32(s_x, l_x, "cross-entropy", "logits")?;
         let labels = match s_y {
             CpuStorage::U32(v) => match l_y.contiguous_offsets() {
                 Some((s, e)) => &v[s..e],

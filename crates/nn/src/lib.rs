@@ -10,13 +10,23 @@
 //!   custom ops with their own backward passes (candle's conv2d backward is several times
 //!   slower on the CPU).
 //! - [`EpochSchedule`]: each epoch's learning rate and seeded sample order.
+//!
+//! And the numeric pieces hand-written kernels are made of (the fused BiLSTM of hacr-language
+//! is one): [`sgemm`], packed single-precision matrix products (an AVX-512 kernel, the `gemm`
+//! crate elsewhere); [`act`], vectorisable `exp`, sigmoid and tanh with
+//! [`avx512_dispatch!`], which compiles a loop a second time for AVX-512; [`pool`], scratch
+//! buffers reused across calls; and [`storage`], `f32` slices of candle's CPU storage.
 
+pub mod act;
 mod adam;
 pub mod checkpoint;
 pub mod conv;
 mod error;
+pub mod pool;
 mod schedule;
 mod seeded;
+pub mod sgemm;
+pub mod storage;
 
 pub use adam::{adam_for, Adam, AdamConfig};
 pub use error::NnError;

@@ -1,9 +1,10 @@
-//! Reusable `f32` buffers for the fused BiLSTM.
+//! Reusable `f32` buffers for kernels that need large scratch space on every call.
 //!
-//! Each training step needs tens of megabytes of scratch (saved gates, packed panels, gradients).
-//! Fresh allocations of that size are served by `mmap`, so every step would pay for page faults
-//! and for the kernel zeroing new pages. Buffers taken from this pool go back to it when dropped
-//! and are reused by the next step.
+//! A fused BiLSTM training step, for one, needs tens of megabytes of scratch (saved gates, packed
+//! panels, gradients). Fresh allocations of that size are served by `mmap`, so every step would
+//! pay for page faults and for the kernel zeroing new pages. Buffers taken from this pool go back
+//! to it when dropped and are reused by the next step. The pool is one per process, shared by
+//! every caller.
 
 use std::ops::{Deref, DerefMut};
 use std::sync::Mutex;
@@ -14,7 +15,13 @@ const MAX_POOLED: usize = 64;
 static POOL: Mutex<Vec<Vec<f32>>> = Mutex::new(Vec::new());
 
 /// A zero-initialised `f32` buffer that returns to the pool when dropped.
-pub(crate) struct Buf(Vec<f32>);
+pub struct Buf(Vec<f32>);
+
+impl std::fmt::Debug for Buf {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Buf").field("len", &self.0.len()).finish()
+    }
+}
 
 impl Buf {
     /// A buffer of `len` zeros, reusing a pooled allocation when one is large enough.

@@ -1,5 +1,6 @@
-//! Single-precision matrix products for the fused BiLSTM: `C (m x n) [+]= A (m x k) B (k x n)`
-//! with `A` and `B` given by any row and column strides and `C` row-major.
+//! Single-precision matrix products for hand-written kernels (the fused BiLSTM's):
+//! `C (m x n) [+]= A (m x k) B (k x n)` with `A` and `B` given by any row and column strides and
+//! `C` row-major.
 //!
 //! On x86-64 with AVX-512 both operands are packed into panels (8 rows of `A`, 48 columns of `B`,
 //! contiguous along `k`, zero-padded at the edges) and an 8 x 48 register-blocked kernel does
@@ -16,10 +17,23 @@ use crate::pool::Buf;
 
 /// A strided read-only matrix view: element (r, c) is `data[r * rs + c * cs]`.
 #[derive(Clone, Copy)]
-pub(crate) struct View<'a> {
+pub struct View<'a> {
+    /// The elements.
     pub data: &'a [f32],
+    /// Row stride.
     pub rs: usize,
+    /// Column stride.
     pub cs: usize,
+}
+
+impl std::fmt::Debug for View<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("View")
+            .field("len", &self.data.len())
+            .field("rs", &self.rs)
+            .field("cs", &self.cs)
+            .finish()
+    }
 }
 
 impl<'a> View<'a> {
@@ -74,7 +88,7 @@ fn copy_padded(dst: &mut [f32], src: &[f32]) {
 
 /// A matrix given by its lines: line `l` is the concatenation over `parts` of
 /// `data[l * ld..l * ld + len]` for each `(data, ld, len)`. Rows of `A` or columns of `B`.
-pub(crate) type Parts<'a> = [(&'a [f32], usize, usize)];
+pub type Parts<'a> = [(&'a [f32], usize, usize)];
 
 fn parts_len(parts: &Parts<'_>) -> usize {
     parts.iter().map(|&(_, _, len)| len).sum()
@@ -110,7 +124,8 @@ fn column_at(parts: &Parts<'_>, l: usize, mut q: usize) -> f32 {
 }
 
 /// A right-hand operand prepared once and reused by many products.
-pub(crate) struct PackedB {
+#[derive(Debug)]
+pub struct PackedB {
     k: usize,
     n: usize,
     /// AVX-512: panels of 32 columns, `data[(strip * k + kk) * 32 + j]`. Otherwise row-major (k x n).
@@ -119,7 +134,7 @@ pub(crate) struct PackedB {
 }
 
 impl PackedB {
-    /// Packs `b` (k x n).
+    /// Packs `b` (k x n). Panics when `b` does not cover k x n elements.
     pub fn new(b: View<'_>, k: usize, n: usize) -> PackedB {
         assert!(b.covers(k, n), "sgemm: b too small");
         if b.cs == 1 && avx512() {
@@ -214,7 +229,8 @@ impl PackedB {
 }
 
 /// A left-hand operand prepared once and reused by several products.
-pub(crate) struct PackedA {
+#[derive(Debug)]
+pub struct PackedA {
     m: usize,
     k: usize,
     /// AVX-512: panels of 8 rows, `data[(tile * k + kk) * 8 + r]`. Otherwise row-major (m x k).
@@ -223,7 +239,7 @@ pub(crate) struct PackedA {
 }
 
 impl PackedA {
-    /// Packs `a` (m x k).
+    /// Packs `a` (m x k). Panics when `a` does not cover m x k elements.
     pub fn new(a: View<'_>, m: usize, k: usize) -> PackedA {
         assert!(a.covers(m, k), "sgemm: a too small");
         if a.rs == 1 && avx512() {
@@ -313,14 +329,22 @@ impl PackedA {
 }
 
 /// `c (m x n) = [c +] a * b`, both packed beforehand.
-pub(crate) fn sgemm_both(a: &PackedA, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
+///
+/// # Panics
+/// When the inner dimensions of `a` and `b` differ or `c` holds fewer than
+/// `(m - 1) * ldc + n` elements.
+pub fn sgemm_both(a: &PackedA, b: &PackedB, c: &mut [f32], ldc: usize, accumulate: bool) {
     sgemm_range(a, b, 0..b.k, b.n, c, ldc, accumulate);
 }
 
 /// `c (m x n) = [c +] a[.., ks] * b[ks, ..n]`: the product over the inner indices `ks` and the
 /// first `n` columns of `b` only (the rest of the inner indices are known to contribute nothing,
 /// e.g. a zero initial state; the rest of the columns are not needed).
-pub(crate) fn sgemm_range(
+///
+/// # Panics
+/// When the inner dimensions of `a` and `b` differ, `ks` is not inside them, `n` exceeds the
+/// columns of `b`, or `c` holds fewer than `(m - 1) * ldc + n` elements.
+pub fn sgemm_range(
     a: &PackedA,
     b: &PackedB,
     ks: std::ops::Range<usize>,
