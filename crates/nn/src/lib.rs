@@ -10,6 +10,7 @@
 //!   custom ops with their own backward passes (candle's conv2d backward is several times
 //!   slower on the CPU).
 //! - [`EpochSchedule`]: each epoch's learning rate and seeded sample order.
+//! - [`log_sigmoid`]: `log(sigmoid(a))` without overflow, for logistic losses.
 //!
 //! And the numeric pieces hand-written kernels are made of (the fused BiLSTM of hacr-language
 //! is one): [`sgemm`], packed single-precision matrix products (an AVX-512 kernel, the `gemm`
@@ -22,6 +23,7 @@ mod adam;
 pub mod checkpoint;
 pub mod conv;
 mod error;
+mod ops;
 pub mod pool;
 mod schedule;
 mod seeded;
@@ -30,5 +32,6 @@ pub mod storage;
 
 pub use adam::{adam_for, Adam, AdamConfig};
 pub use error::NnError;
+pub use ops::log_sigmoid;
 pub use schedule::EpochSchedule;
 pub use seeded::seeded_var_builder;

@@ -2,4 +2,5 @@
 
 mod adam;
 mod conv;
+mod ops;
 mod schedule;
