@@ -1,8 +1,24 @@
 //! The im2col convolution, upsampling and cross-entropy ops against candle's own, values and
 //! gradients.
 
-use candle_core::{DType, Device, Tensor, Var};
+use candle_core::{DType, Device, Shape, Tensor, Var};
 use hacr_nn::conv::{cell_cross_entropy, conv2d, upsample2, ConvGeometry};
+use hacr_types::SeededRng;
+
+/// A tensor of normal values with mean 0 and deviation `std` from `rng`, so that every run
+/// checks the same numbers.
+fn randn(shape: impl Into<Shape>, std: f64, rng: &mut SeededRng) -> Tensor {
+    let shape = shape.into();
+    let values: Vec<f32> = (0..shape.elem_count())
+        .map(|_| (std * rng.normal()) as f32)
+        .collect();
+    Tensor::from_vec(values, shape, &Device::Cpu).unwrap()
+}
+
+/// A variable of [`randn`] values.
+fn var_randn(shape: impl Into<Shape>, std: f64, rng: &mut SeededRng) -> Var {
+    Var::from_tensor(&randn(shape, std, rng)).unwrap()
+}
 
 fn close(a: &Tensor, b: &Tensor, tol: f32) {
     let (a, b): (Vec<f32>, Vec<f32>) = (
@@ -42,16 +58,16 @@ fn weighted_grads(y: &Tensor, weights: &Tensor) -> candle_core::backprop::GradSt
 
 #[test]
 fn the_convolution_matches_candles_in_value_and_gradient() {
-    let dev = Device::Cpu;
+    let mut rng = SeededRng::new(1);
     for (cin, cout, side, k, stride, dilation, relu) in [
         (3, 4, 9, 3, 2, 1, true),
         (2, 3, 7, 3, 1, 2, false),
         (4, 2, 5, 1, 1, 1, true),
         (2, 2, 8, 3, 2, 1, false),
     ] {
-        let x = Var::randn(0f32, 1.0, (2, cin, side, side), &dev).unwrap();
-        let w = Var::randn(0f32, 1.0, (cout, cin * k * k), &dev).unwrap();
-        let b = Var::randn(0f32, 1.0, cout, &dev).unwrap();
+        let x = var_randn((2, cin, side, side), 1.0, &mut rng);
+        let w = var_randn((cout, cin * k * k), 1.0, &mut rng);
+        let b = var_randn(cout, 1.0, &mut rng);
         let pad = dilation * (k / 2);
         let g = ConvGeometry {
             k,
@@ -71,7 +87,7 @@ fn the_convolution_matches_candles_in_value_and_gradient() {
             theirs = theirs.relu().unwrap();
         }
         close(&ours, &theirs, 1e-4);
-        let weights = Tensor::randn(0f32, 1.0, ours.shape(), &dev).unwrap();
+        let weights = randn(ours.shape(), 1.0, &mut rng);
         let (g1, g2) = (
             weighted_grads(&ours, &weights),
             weighted_grads(&theirs, &weights),
@@ -89,7 +105,8 @@ fn the_convolution_matches_candles_in_value_and_gradient() {
 #[test]
 fn upsampling_and_cross_entropy_match_candles() {
     let dev = Device::Cpu;
-    let x = Var::randn(0f32, 1.0, (2, 3, 4, 4), &dev).unwrap();
+    let mut rng = SeededRng::new(2);
+    let x = var_randn((2, 3, 4, 4), 1.0, &mut rng);
     let ours = upsample2(x.as_tensor(), 7, 7).unwrap();
     let theirs = x
         .as_tensor()
@@ -100,7 +117,7 @@ fn upsampling_and_cross_entropy_match_candles() {
         .narrow(3, 0, 7)
         .unwrap();
     close(&ours, &theirs, 1e-6);
-    let weights = Tensor::randn(0f32, 1.0, (2, 3, 7, 7), &dev).unwrap();
+    let weights = randn((2, 3, 7, 7), 1.0, &mut rng);
     let (g1, g2) = (
         weighted_grads(&ours, &weights),
         weighted_grads(&theirs, &weights),
@@ -111,7 +128,7 @@ fn upsampling_and_cross_entropy_match_candles() {
         1e-5,
     );
 
-    let logits = Var::randn(0f32, 2.0, (2, 5, 3, 3), &dev).unwrap();
+    let logits = var_randn((2, 5, 3, 3), 2.0, &mut rng);
     let labels: Vec<u32> = (0..18).map(|i| (i * 7 % 5) as u32).collect();
     let labels = Tensor::new(labels.as_slice(), &dev).unwrap();
     let ours = cell_cross_entropy(logits.as_tensor(), &labels, None).unwrap();
