@@ -14,11 +14,11 @@ use hacr_types::Manifest;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    init_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport, LabeledText,
-    LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
+    init_classifier, text_classifier, train_epoch, ClassifierConfig, EncoderConfig, EpochReport,
+    LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
 };
 use hacr_nn::adam_for;
-use hacr_nn::checkpoint::{self, read_json, write_json};
+use hacr_nn::checkpoint::{self, read_json, write_json, OpenCheckpoint};
 
 /// Sizes of a text classifier, before the vocabulary is known.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -300,20 +300,23 @@ impl LoadedClassifier {
             });
         }
         let vocab = Vocab::load(&vocab_path)?;
-        let manifest = checkpoint::read_manifest(dir, component, Some(&vocab.hash()))?;
-        let config: ClassifierCheckpointConfig = read_json(&dir.join(checkpoint::CONFIG_FILE))?;
-        if config.classifier.encoder.vocab_size != vocab.len() {
+        let opened: OpenCheckpoint<ClassifierCheckpointConfig> =
+            checkpoint::open_checkpoint(dir, component, Some(&vocab.hash()))?;
+        let vocab_size = opened.config.classifier.encoder.vocab_size;
+        if vocab_size != vocab.len() {
             return Err(LanguageError::Checkpoint {
                 path: dir.join(checkpoint::CONFIG_FILE),
                 message: format!(
-                    "vocab_size {} but vocab.json has {} entries",
-                    config.classifier.encoder.vocab_size,
+                    "vocab_size {vocab_size} but vocab.json has {} entries",
                     vocab.len()
                 ),
             });
         }
-        let (varmap, model) = init_classifier(&config.classifier, component, 0)?;
-        checkpoint::load_weights(dir, &varmap)?;
+        let (model, _) =
+            opened.load(|config, vb| text_classifier(&config.classifier, vb.pp(component)))?;
+        let OpenCheckpoint {
+            config, manifest, ..
+        } = opened;
         Ok(LoadedClassifier {
             model,
             vocab,

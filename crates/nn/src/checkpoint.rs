@@ -1,19 +1,21 @@
 //! Checkpoints: `<run>/<component>/{model.safetensors, config.json, manifest.json}`.
 //!
 //! Every file is written to a temporary name and renamed, so a crash never leaves a partial
-//! checkpoint. Loading checks the manifest (component, format version, vocabulary hash) before
-//! any tensor, then every tensor's presence and shape, and names the tensor and file that differ.
+//! checkpoint. Loading ([`open_checkpoint`], then [`OpenCheckpoint::load`]) checks the manifest
+//! (component, format version, vocabulary hash) before any tensor, reads the config, builds the
+//! model, then checks every tensor's presence and shape, and names the tensor and file that
+//! differ.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
-use candle_nn::VarMap;
+use candle_nn::{VarBuilder, VarMap};
 use hacr_types::{Manifest, MANIFEST_FORMAT_VERSION};
 use serde::{de::DeserializeOwned, Serialize};
 
-use crate::{Adam, NnError};
+use crate::{seeded_var_builder, Adam, NnError};
 
 /// Weights file name.
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -149,6 +151,75 @@ pub fn read_manifest(
         }
     }
     Ok(manifest)
+}
+
+/// A component folder opened for loading, as [`open_checkpoint`] returns it: the manifest read
+/// and checked, `config.json` read. [`OpenCheckpoint::load`] then builds the model and loads its
+/// weights. Every checkpointed component loads this way:
+///
+/// ```no_run
+/// # fn main() -> Result<(), hacr_nn::NnError> {
+/// use hacr_nn::checkpoint::open_checkpoint;
+///
+/// #[derive(serde::Deserialize)]
+/// struct Config {
+///     inputs: usize,
+///     outputs: usize,
+/// }
+///
+/// let dir = std::path::Path::new("run/probe");
+/// let checkpoint = open_checkpoint::<Config>(dir, "probe", None)?;
+/// let (layer, _varmap) = checkpoint.load(|config, vb| {
+///     candle_nn::linear(config.inputs, config.outputs, vb.pp("probe"))
+/// })?;
+/// # Ok(()) }
+/// ```
+#[derive(Debug, Clone)]
+pub struct OpenCheckpoint<C> {
+    /// The component folder.
+    pub dir: PathBuf,
+    /// Its manifest.
+    pub manifest: Manifest,
+    /// Its `config.json`.
+    pub config: C,
+}
+
+/// Opens the checkpoint of `component` in `dir`: reads and checks the manifest as
+/// [`read_manifest`] does (the vocabulary hash when one is given), then reads `config.json`.
+/// Errors name the file, and the field that does not fit.
+pub fn open_checkpoint<C: DeserializeOwned>(
+    dir: &Path,
+    component: &str,
+    vocab_hash: Option<&str>,
+) -> Result<OpenCheckpoint<C>, NnError> {
+    let manifest = read_manifest(dir, component, vocab_hash)?;
+    let config = read_json(&dir.join(CONFIG_FILE))?;
+    Ok(OpenCheckpoint {
+        dir: dir.to_path_buf(),
+        manifest,
+        config,
+    })
+}
+
+impl<C> OpenCheckpoint<C> {
+    /// Builds the model with `build` from the config and a `VarBuilder` over a fresh `VarMap`
+    /// (f32, on the CPU; the seeded initial values are all overwritten), then loads
+    /// `model.safetensors` into it as [`load_weights`] does: every variable present with its
+    /// shape, and no other tensor. Returns the model and its variables. A config the model
+    /// cannot be built from is refused naming `config.json`.
+    pub fn load<M>(
+        &self,
+        build: impl FnOnce(&C, VarBuilder<'static>) -> candle_core::Result<M>,
+    ) -> Result<(M, VarMap), NnError> {
+        let varmap = VarMap::new();
+        let vb = seeded_var_builder(&varmap, 0, &Device::Cpu);
+        let model = build(&self.config, vb).map_err(|e| NnError::Checkpoint {
+            path: self.dir.join(CONFIG_FILE),
+            message: format!("the model it describes cannot be built: {e}"),
+        })?;
+        load_weights(&self.dir, &varmap)?;
+        Ok((model, varmap))
+    }
 }
 
 /// Loads `model.safetensors` under `dir` into the variables of a built model. Every variable

@@ -14,7 +14,7 @@
 //! a 1x1 head over the features with a per-(cell, class) logistic loss. The head is discarded
 //! after pre-training; the encoder is frozen.
 
-use candle_core::{DType, Device, Result, Tensor};
+use candle_core::{Device, Result, Tensor};
 use candle_nn::VarBuilder;
 use hacr_nn::conv::Conv;
 use hacr_types::{RgbFrame, N_OBJECT_CLASSES};
@@ -203,6 +203,3 @@ pub fn logistic_loss(logits: &Tensor, targets: &Tensor, positive_weight: f64) ->
     let coefficient = ((targets * (positive_weight - 1.0))? + 1.0)?;
     ((softplus * coefficient)? - ((logits * targets)? * positive_weight)?)?.mean_all()
 }
-
-/// The f32 dtype every tensor of the encoder has.
-pub(crate) const DTYPE: DType = DType::F32;

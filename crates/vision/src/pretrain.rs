@@ -5,17 +5,15 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use candle_core::{Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
-use hacr_nn::checkpoint::{
-    load_weights, read_json, read_manifest, save_checkpoint, EpochSaver, CONFIG_FILE,
-};
+use candle_nn::VarMap;
+use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint, EpochSaver};
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
 use hacr_types::{Manifest, RgbFrame, N_OBJECT_CLASSES};
 use serde::{Deserialize, Serialize};
 
 use crate::encoder::{
     encoder_pixels, logistic_loss, occupancy_batch, pixels_batch, CompactEncoder, EncoderConfig,
-    CELLS, DTYPE,
+    CELLS,
 };
 use crate::{ChannelShuffle, VisionError};
 
@@ -320,12 +318,8 @@ impl VisualEncoder {
     /// Loads a checkpoint written by [`VisualEncoder::save`], checking its manifest and every
     /// tensor's name and shape.
     pub fn load(dir: &Path) -> Result<VisualEncoder, VisionError> {
-        read_manifest(dir, COMPONENT, None)?;
-        let config: EncoderConfig = read_json(&dir.join(CONFIG_FILE))?;
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DTYPE, &Device::Cpu);
-        let model = CompactEncoder::new(config, vb.pp(COMPONENT))?;
-        load_weights(dir, &varmap)?;
+        let (model, varmap) = open_checkpoint::<EncoderConfig>(dir, COMPONENT, None)?
+            .load(|&config, vb| CompactEncoder::new(config, vb.pp(COMPONENT)))?;
         Ok(VisualEncoder { model, varmap })
     }
 }

@@ -1,6 +1,7 @@
 //! Integration tests of hacr-nn, one binary.
 
 mod adam;
+mod checkpoint;
 mod conv;
 mod ops;
 mod schedule;
