@@ -2,8 +2,10 @@
 //!
 //! A component folder (`<run>/<component>/`) holds `model.safetensors`, `config.json`,
 //! `vocab.json`, `optimizer.safetensors`, `train_state.json` and, written last,
-//! `manifest.json`. After every epoch the folder is a complete checkpoint; `resume` continues
-//! from the last finished epoch and replays exactly what an uninterrupted run would have done.
+//! `manifest.json`: hacr-nn's resumable checkpoint (the same files and `train_state.json`
+//! format as every other trainer's) with the vocabulary beside it. After every epoch the folder
+//! is a complete checkpoint; `resume` continues from the last finished epoch and replays exactly
+//! what an uninterrupted run would have done.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -18,7 +20,10 @@ use crate::{
     LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
 };
 use hacr_nn::adam_for;
-use hacr_nn::checkpoint::{self, read_json, write_json, OpenCheckpoint};
+use hacr_nn::checkpoint::{self, read_json, OpenCheckpoint, TrainState};
+
+/// The vocabulary file of a component folder.
+const VOCAB_FILE: &str = "vocab.json";
 
 /// Sizes of a text classifier, before the vocabulary is known.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -64,13 +69,6 @@ pub struct ClassifierCheckpointConfig {
     pub train: TrainConfig,
     /// Name of each class index.
     pub class_names: Vec<String>,
-}
-
-/// `train_state.json`: finished epochs.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct TrainState {
-    /// Reports of the finished epochs.
-    pub epochs: Vec<EpochReport>,
 }
 
 /// A training job.
@@ -139,58 +137,51 @@ pub fn encode_all(vocab: &Vocab, texts: &[String], max_tokens: usize) -> Vec<Vec
 }
 
 /// Trains (or resumes) a component and leaves a complete checkpoint in `job.dir`.
+///
+/// With `job.resume` and a run in the folder, training goes on after the run's last finished
+/// epoch, as hacr-nn's [`checkpoint::resume`] allows: refused unless the model, the vocabulary
+/// threshold, the classes, the training settings and the number of texts are the run's. A run
+/// may be extended with more epochs: the settings are compared at the run's own epoch count.
 pub fn train_text_classifier(
     job: &TrainJob<'_>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<TrainOutcome, LanguageError> {
     let start = Instant::now();
     let dir = job.dir;
-    let state_path = dir.join("train_state.json");
-    let resuming = job.resume && state_path.is_file();
-    let vocab = if resuming {
-        Vocab::load(&dir.join("vocab.json"))?
+    let run_epochs = if job.resume {
+        saved_epoch_count(dir)?
+    } else {
+        None
+    };
+    let vocab = if run_epochs.is_some() {
+        Vocab::load(&dir.join(VOCAB_FILE))?
     } else {
         Vocab::build(job.texts.iter().map(String::as_str), job.sizes.min_count)
     };
-    let config = ClassifierCheckpointConfig {
-        classifier: ClassifierConfig {
-            encoder: EncoderConfig {
-                vocab_size: vocab.len(),
-                embedding: job.sizes.embedding,
-                hidden: job.sizes.hidden,
-                kernel: job.sizes.kernel,
-            },
-            head_hidden: job.sizes.head_hidden.clone(),
-            n_classes: job.class_names.len(),
-        },
-        min_count: job.sizes.min_count,
-        train: job.train.clone(),
-        class_names: job.class_names.clone(),
-    };
+    let config = checkpoint_config(job, &vocab, job.train.clone());
     let (varmap, model) = init_classifier(&config.classifier, job.component, job.train.seed)?;
     let mut adam = adam_for(&varmap, job.train.adam)?;
-    let mut state = TrainState::default();
-    if resuming {
-        if !dir.join(checkpoint::MANIFEST_FILE).is_file() {
-            return Err(LanguageError::Checkpoint {
-                path: dir.to_path_buf(),
-                message: "cannot resume: the last save was interrupted (no manifest.json); train again without --resume".into(),
-            });
-        }
-        let mut saved: ClassifierCheckpointConfig = read_json(&dir.join(checkpoint::CONFIG_FILE))?;
-        // A run may be extended with more epochs; everything else must match.
-        saved.train.epochs = config.train.epochs;
-        if saved != config {
-            return Err(LanguageError::Checkpoint {
-                path: dir.join(checkpoint::CONFIG_FILE),
-                message: "cannot resume: the run was started with another configuration".into(),
-            });
-        }
-        checkpoint::load_weights(dir, &varmap)?;
-        adam.load_state(&dir.join(checkpoint::OPTIMIZER_FILE))?;
-        state = read_json(&state_path)?;
+    let mut epochs: Vec<EpochReport> = Vec::new();
+    if let Some(run_epochs) = run_epochs {
+        // A run may be extended with more epochs; everything else must match. The shared resume
+        // compares the settings whole, so it is given them at the run's own epoch count.
+        let train = TrainConfig {
+            epochs: run_epochs,
+            ..job.train.clone()
+        };
+        let run_config = checkpoint_config(job, &vocab, train.clone());
+        epochs = checkpoint::resume(
+            dir,
+            job.component,
+            &run_config,
+            &train,
+            job.texts.len(),
+            &varmap,
+            &mut adam,
+        )?
+        .unwrap_or_default();
     }
-    let resumed_epochs = state.epochs.len();
+    let resumed_epochs = epochs.len();
     let ids = encode_all(&vocab, job.texts, job.train.max_tokens);
     let examples: Vec<LabeledText> = ids
         .into_iter()
@@ -216,15 +207,15 @@ pub fn train_text_classifier(
             },
         )?;
         trained += examples.len();
-        state.epochs.push(report);
-        save_all(job, dir, &varmap, &adam, &config, &vocab, &state)?;
+        epochs.push(report);
+        save_all(job, &varmap, &adam, &config, &vocab, &epochs)?;
     }
     if resumed_epochs >= job.train.epochs && !dir.join(checkpoint::MANIFEST_FILE).is_file() {
-        save_all(job, dir, &varmap, &adam, &config, &vocab, &state)?;
+        save_all(job, &varmap, &adam, &config, &vocab, &epochs)?;
     }
     let wall_seconds = start.elapsed().as_secs_f64();
     Ok(TrainOutcome {
-        epochs: state.epochs,
+        epochs,
         wall_seconds,
         texts_per_second: trained as f64 / wall_seconds.max(1e-9),
         examples: examples.len(),
@@ -233,26 +224,67 @@ pub fn train_text_classifier(
     })
 }
 
+/// The `config.json` of `job` with the vocabulary `vocab` and the training settings `train`.
+fn checkpoint_config(
+    job: &TrainJob<'_>,
+    vocab: &Vocab,
+    train: TrainConfig,
+) -> ClassifierCheckpointConfig {
+    ClassifierCheckpointConfig {
+        classifier: ClassifierConfig {
+            encoder: EncoderConfig {
+                vocab_size: vocab.len(),
+                embedding: job.sizes.embedding,
+                hidden: job.sizes.hidden,
+                kernel: job.sizes.kernel,
+            },
+            head_hidden: job.sizes.head_hidden.clone(),
+            n_classes: job.class_names.len(),
+        },
+        min_count: job.sizes.min_count,
+        train,
+        class_names: job.class_names.clone(),
+    }
+}
+
+/// The epoch count the run in `dir` was started with, from its `train_state.json`; `None` when
+/// there is no run to resume. A train state of the format before hacr-nn's (`{"epochs": [...]}`
+/// alone, without the settings) is refused: such a run can only be trained again.
+fn saved_epoch_count(dir: &Path) -> Result<Option<usize>, LanguageError> {
+    let path = dir.join(checkpoint::TRAIN_STATE_FILE);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let state: serde_json::Value = read_json(&path)?;
+    if state.get("train").is_none() {
+        return Err(LanguageError::Checkpoint {
+            path,
+            message: "cannot resume: written by an older hacr, it records no training settings; train again without resuming".into(),
+        });
+    }
+    let state: TrainState<TrainConfig, serde::de::IgnoredAny> = serde_json::from_value(state)
+        .map_err(|source| LanguageError::Json {
+            path: path.clone(),
+            source,
+        })?;
+    Ok(Some(state.train.epochs))
+}
+
+/// Saves the run after its last finished epoch in hacr-nn's resumable format, with the
+/// vocabulary beside it. The manifest is removed before `vocab.json` is written and written
+/// last, so a folder with a manifest always holds one matching set.
 fn save_all(
     job: &TrainJob<'_>,
-    dir: &Path,
     varmap: &VarMap,
     adam: &crate::Adam,
     config: &ClassifierCheckpointConfig,
     vocab: &Vocab,
-    state: &TrainState,
+    epochs: &[EpochReport],
 ) -> Result<(), LanguageError> {
-    // The manifest is removed first and written last, so an interrupted save never leaves a
-    // folder that looks complete.
-    let manifest_path = dir.join(checkpoint::MANIFEST_FILE);
-    if manifest_path.exists() {
-        std::fs::remove_file(&manifest_path).map_err(|source| LanguageError::Io {
-            path: manifest_path.clone(),
-            source,
-        })?;
-    }
+    checkpoint::remove_manifest(job.dir)?;
+    vocab.save(&job.dir.join(VOCAB_FILE))?;
     let mut metrics = BTreeMap::new();
-    if let Some(last) = state.epochs.last() {
+    if let Some(last) = epochs.last() {
         metrics.insert("train_loss".to_string(), last.loss);
         metrics.insert("train_accuracy".to_string(), last.train_accuracy);
     }
@@ -262,12 +294,14 @@ fn save_all(
         job.training_data.clone(),
         metrics,
     );
-    vocab.save(&dir.join("vocab.json"))?;
-    checkpoint::save_tensors(&dir.join(checkpoint::OPTIMIZER_FILE), &adam.state()?)?;
-    checkpoint::save_weights(dir, varmap)?;
-    write_json(&dir.join(checkpoint::CONFIG_FILE), config)?;
-    write_json(&dir.join("train_state.json"), state)?;
-    Ok(write_json(&manifest_path, &manifest)?)
+    let state = TrainState {
+        train: job.train.clone(),
+        samples: job.texts.len(),
+        epochs: epochs.to_vec(),
+    };
+    Ok(checkpoint::save_resumable(
+        job.dir, varmap, adam, config, &state, &manifest,
+    )?)
 }
 
 /// A trained classifier read back from its folder.
@@ -292,7 +326,7 @@ impl LoadedClassifier {
                 message: format!("no {component} checkpoint folder here"),
             });
         }
-        let vocab_path = dir.join("vocab.json");
+        let vocab_path = dir.join(VOCAB_FILE);
         if !vocab_path.is_file() {
             return Err(LanguageError::Checkpoint {
                 path: vocab_path,

@@ -276,6 +276,17 @@ pub struct TrainState<T, E> {
     pub epochs: Vec<E>,
 }
 
+/// Removes `<dir>/manifest.json` if there is one, marking the folder unfinished until the next
+/// save writes it again. A save that writes files of its own beside [`save_resumable`]'s (the
+/// language classifiers' `vocab.json`) calls this before writing them.
+pub fn remove_manifest(dir: &Path) -> Result<(), NnError> {
+    let path = dir.join(MANIFEST_FILE);
+    if path.exists() {
+        fs::remove_file(&path).map_err(io(&path))?;
+    }
+    Ok(())
+}
+
 /// Writes a checkpoint a run can resume from: weights, `config`, the optimizer's state, `state`
 /// and the manifest. The old manifest is removed first and the new one written last, so a
 /// folder with a manifest always holds one matching set.
@@ -287,10 +298,7 @@ pub fn save_resumable<T: Serialize, E: Serialize>(
     state: &TrainState<T, E>,
     manifest: &Manifest,
 ) -> Result<(), NnError> {
-    let manifest_path = dir.join(MANIFEST_FILE);
-    if manifest_path.exists() {
-        fs::remove_file(&manifest_path).map_err(io(&manifest_path))?;
-    }
+    remove_manifest(dir)?;
     save_tensors(&dir.join(OPTIMIZER_FILE), &adam.state()?)?;
     write_json(&dir.join(TRAIN_STATE_FILE), state)?;
     save_checkpoint(dir, varmap, config, manifest)

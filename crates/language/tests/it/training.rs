@@ -84,6 +84,16 @@ fn weights(dir: &std::path::Path) -> Vec<u8> {
     std::fs::read(dir.join("model.safetensors")).unwrap()
 }
 
+/// Training `job` fails with a message that contains every one of `expected`.
+fn check_refused(job: &TrainJob<'_>, expected: &[&str]) {
+    let err = train_text_classifier(job, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    for part in expected {
+        assert!(err.contains(part), "{part:?} is not in: {err}");
+    }
+}
+
 #[test]
 fn learns_a_keyword_task() {
     let (texts, labels) = toy_data(300, 1);
@@ -137,25 +147,63 @@ fn resuming_replays_an_uninterrupted_run() {
 }
 
 #[test]
-fn resuming_with_another_configuration_is_refused() {
+fn resuming_with_anything_changed_but_the_epoch_count_is_refused() {
     let (texts, labels) = toy_data(40, 5);
     let dir = tempfile::tempdir().unwrap();
     train_text_classifier(&job(&texts, &labels, dir.path(), 1, false), &mut |_| {}).unwrap();
+    // Another model.
     let mut other = job(&texts, &labels, dir.path(), 1, true);
     other.sizes.hidden = 12;
-    let err = train_text_classifier(&other, &mut |_| {})
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("another configuration"), "{err}");
+    check_refused(&other, &["cannot resume", "config.json", "hidden: 12"]);
+    // Another batch size, with more epochs: only the epoch count may change.
+    let mut other = job(&texts, &labels, dir.path(), 2, true);
+    other.train.batch_size = 8;
+    check_refused(&other, &["cannot resume", "batch_size: 8"]);
+    // Fewer texts.
+    check_refused(
+        &job(&texts[..30], &labels[..30], dir.path(), 2, true),
+        &["cannot resume", "train_state.json", "40 samples, now 30"],
+    );
+}
+
+#[test]
+fn a_run_of_the_older_train_state_cannot_resume_but_still_loads() {
+    let (texts, labels) = toy_data(40, 9);
+    let dir = tempfile::tempdir().unwrap();
+    train_text_classifier(&job(&texts, &labels, dir.path(), 1, false), &mut |_| {}).unwrap();
+    // The language trainer's own format before hacr-nn's: the finished epochs alone.
+    let path = dir.path().join("train_state.json");
+    let state: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let old = serde_json::json!({ "epochs": state["epochs"] });
+    std::fs::write(&path, serde_json::to_vec(&old).unwrap()).unwrap();
+    check_refused(
+        &job(&texts, &labels, dir.path(), 2, true),
+        &["train_state.json", "older hacr"],
+    );
+    let loaded = LoadedClassifier::load(dir.path(), "toy").unwrap();
+    assert_eq!(loaded.predict(&texts[..3]).unwrap().len(), 3);
+}
+
+#[test]
+fn the_train_state_is_hacr_nns() {
+    let (texts, labels) = toy_data(40, 10);
+    let dir = tempfile::tempdir().unwrap();
+    train_text_classifier(&job(&texts, &labels, dir.path(), 2, false), &mut |_| {}).unwrap();
+    let state: hacr_nn::checkpoint::TrainState<TrainConfig, hacr_language::EpochReport> =
+        hacr_nn::checkpoint::read_json(&dir.path().join("train_state.json")).unwrap();
+    assert_eq!(state.train, train_config(2));
+    assert_eq!(state.samples, 40);
+    let numbers: Vec<usize> = state.epochs.iter().map(|e| e.epoch).collect();
+    assert_eq!(numbers, [1, 2]);
 }
 
 #[test]
 fn no_examples_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
-    let err = train_text_classifier(&job(&[], &[], dir.path(), 1, false), &mut |_| {})
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("no training examples"), "{err}");
+    check_refused(
+        &job(&[], &[], dir.path(), 1, false),
+        &["no training examples"],
+    );
 }
 
 #[test]
@@ -165,10 +213,10 @@ fn resuming_after_an_interrupted_save_is_refused() {
     train_text_classifier(&job(&texts, &labels, dir.path(), 1, false), &mut |_| {}).unwrap();
     // A save that died before its last write leaves no manifest behind.
     std::fs::remove_file(dir.path().join("manifest.json")).unwrap();
-    let err = train_text_classifier(&job(&texts, &labels, dir.path(), 2, true), &mut |_| {})
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("interrupted"), "{err}");
+    check_refused(
+        &job(&texts, &labels, dir.path(), 2, true),
+        &["cannot resume", "interrupted"],
+    );
     let err = LoadedClassifier::load(dir.path(), "toy")
         .unwrap_err()
         .to_string();
