@@ -98,21 +98,14 @@ fn the_textbook_composition_agrees_where_it_is_finite_and_fails_where_this_does_
         .to_vec1()
         .unwrap();
     let textbook: Vec<f32> = textbook.to_vec1().unwrap();
-    for i in 0..inputs.len() {
-        assert!(
-            (values[i] - textbook[i]).abs() < 1e-5,
-            "value at {}: {} vs {}",
-            inputs[i],
-            values[i],
-            textbook[i]
-        );
-        assert!(
-            (gradients[i] - textbook_gradients[i]).abs() < 1e-5,
-            "gradient at {}: {} vs {}",
-            inputs[i],
-            gradients[i],
-            textbook_gradients[i]
-        );
+    let pairs = [
+        ("value", &values, &textbook),
+        ("gradient", &gradients, &textbook_gradients),
+    ];
+    for (what, ours, theirs) in pairs {
+        for ((a, x), y) in inputs.iter().zip(ours).zip(theirs) {
+            assert!((x - y).abs() < 1e-5, "{what} at {a}: {x} vs {y}");
+        }
     }
     // At -200 the textbook form is minus infinity (exp(200) overflows); log_sigmoid is -200.
     let far = Tensor::new(&[-200f32], &Device::Cpu).unwrap();
