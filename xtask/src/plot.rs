@@ -1,22 +1,12 @@
-//! `cargo xtask plot`: training curves of a run's components as SVG charts, drawn from the
-//! epochs each resumable training records in its `train_state.json` (the region classifier,
-//! which does not resume, records them in `epochs.json`).
+//! `cargo xtask plot`: training curves of a run's components as SVG charts
+//! (`hacr_nn::curves` draws them from the epochs each component records).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Parser;
-use plotters::prelude::*;
-use serde_json::Value;
-
-use hacr_episodes::masker::EPOCHS_FILE;
 use hacr_nn::checkpoint::TRAIN_STATE_FILE;
-
-/// The chart file written beside a component's epochs.
-pub const CURVES_FILE: &str = "curves.svg";
-
-/// The files a component's epochs are read from, the first found.
-const EPOCH_SOURCES: [&str; 2] = [TRAIN_STATE_FILE, EPOCHS_FILE];
+use hacr_nn::curves::{write_curves, EPOCHS_FILE};
 
 #[derive(Debug, Parser)]
 pub struct Args {
@@ -24,13 +14,6 @@ pub struct Args {
     /// or epochs.json, is drawn) or one component folder.
     #[arg(long)]
     run: PathBuf,
-}
-
-/// One recorded figure over the epochs: its field name and its value at each epoch, in order.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Series {
-    pub name: String,
-    pub values: Vec<f64>,
 }
 
 /// Runs `plot`: writes `curves.svg` in every component folder of `--run` (or in `--run`
@@ -49,7 +32,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     dirs.sort();
     let mut written = 0;
-    for dir in dirs.iter().filter(|d| epoch_source(d).is_some()) {
+    let records = |d: &Path| {
+        [TRAIN_STATE_FILE, EPOCHS_FILE]
+            .iter()
+            .any(|f| d.join(f).is_file())
+    };
+    for dir in dirs.iter().filter(|d| records(d)) {
         if let Some(path) = write_curves(dir)? {
             println!("{}", path.display());
             written += 1;
@@ -70,219 +58,5 @@ pub fn report(dir: &Path) {
         Ok(Some(path)) => eprintln!("training curves: {}", path.display()),
         Ok(None) => {}
         Err(e) => eprintln!("warning: no training curves for {}: {e:#}", dir.display()),
-    }
-}
-
-/// The file `dir`'s epochs are recorded in, if any.
-fn epoch_source(dir: &Path) -> Option<PathBuf> {
-    EPOCH_SOURCES
-        .iter()
-        .map(|f| dir.join(f))
-        .find(|p| p.is_file())
-}
-
-/// Draws the epochs recorded in `dir` (its `train_state.json`, else its `epochs.json`) into
-/// `dir/curves.svg` (written to a temporary name, then renamed) and returns its path; `None`
-/// when no epoch is recorded yet.
-pub fn write_curves(dir: &Path) -> anyhow::Result<Option<PathBuf>> {
-    let state_path = epoch_source(dir).with_context(|| {
-        format!(
-            "{} records no epochs (no {TRAIN_STATE_FILE} or {EPOCHS_FILE})",
-            dir.display()
-        )
-    })?;
-    let text = std::fs::read_to_string(&state_path)
-        .with_context(|| format!("reading {}", state_path.display()))?;
-    let state: Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", state_path.display()))?;
-    let series = epoch_series(&state).with_context(|| format!("in {}", state_path.display()))?;
-    if series.is_empty() {
-        return Ok(None);
-    }
-    let title = dir.file_name().map_or_else(
-        || dir.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
-    let svg = curves_svg(&title, &series)?;
-    let path = dir.join(CURVES_FILE);
-    let temporary = dir.join(format!("{CURVES_FILE}.tmp"));
-    std::fs::write(&temporary, svg).with_context(|| format!("writing {}", temporary.display()))?;
-    std::fs::rename(&temporary, &path)
-        .with_context(|| format!("renaming {} to {}", temporary.display(), path.display()))?;
-    Ok(Some(path))
-}
-
-/// The numeric fields of a train state's `epochs` records, by name (the first record's
-/// fields), the epoch number left out (epochs are counted from 1 in the charts whatever the
-/// component counts from). Every record must carry the same fields, each a number.
-pub fn epoch_series(state: &Value) -> anyhow::Result<Vec<Series>> {
-    let epochs = state
-        .get("epochs")
-        .and_then(Value::as_array)
-        .context("field epochs: missing or not an array")?;
-    let Some(first) = epochs.first() else {
-        return Ok(Vec::new());
-    };
-    let names: Vec<String> = first
-        .as_object()
-        .context("field epochs[0]: not an object")?
-        .keys()
-        .filter(|k| k.as_str() != "epoch")
-        .cloned()
-        .collect();
-    names
-        .into_iter()
-        .map(|name| {
-            let values = epochs
-                .iter()
-                .enumerate()
-                .map(|(i, e)| {
-                    e.get(&name).and_then(Value::as_f64).with_context(|| {
-                        format!("field epochs[{i}].{name}: missing or not a number")
-                    })
-                })
-                .collect::<anyhow::Result<Vec<f64>>>()?;
-            Ok(Series { name, values })
-        })
-        .collect()
-}
-
-/// An SVG document with one line chart per series, three to a row.
-pub fn curves_svg(title: &str, series: &[Series]) -> anyhow::Result<String> {
-    const PANEL: (u32, u32) = (360, 240);
-    let columns = series.len().clamp(1, 3);
-    let rows = series.len().div_ceil(columns).max(1);
-    let size = (PANEL.0 * columns as u32, PANEL.1 * rows as u32 + 40);
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        root.fill(&WHITE).map_err(plotting)?;
-        let root = root
-            .titled(&format!("{title}: training curves"), ("sans-serif", 22))
-            .map_err(plotting)?;
-        for (panel, s) in root.split_evenly((rows, columns)).iter().zip(series) {
-            draw_series(panel, s)?;
-        }
-        root.present().map_err(plotting)?;
-    }
-    Ok(svg)
-}
-
-fn draw_series<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    s: &Series,
-) -> anyhow::Result<()>
-where
-    DB::ErrorType: 'static,
-{
-    let n = s.values.len();
-    let finite = s.values.iter().copied().filter(|v| v.is_finite());
-    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-        (lo.min(v), hi.max(v))
-    });
-    // A flat or empty series still gets a range to draw in.
-    let (lo, hi) = if lo > hi {
-        (0.0, 1.0)
-    } else if lo == hi {
-        (lo - 0.5 * lo.abs().max(1e-9), hi + 0.5 * hi.abs().max(1e-9))
-    } else {
-        let pad = 0.05 * (hi - lo);
-        (lo - pad, hi + pad)
-    };
-    let mut chart = ChartBuilder::on(area)
-        .caption(&s.name, ("sans-serif", 16))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(60)
-        .build_cartesian_2d(1f64..(n.max(2)) as f64, lo..hi)
-        .map_err(plotting)?;
-    chart
-        .configure_mesh()
-        .x_desc("epoch")
-        .x_labels(n.clamp(2, 10))
-        .x_label_formatter(&|x| format!("{x:.0}"))
-        .draw()
-        .map_err(plotting)?;
-    let points = s
-        .values
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.is_finite())
-        .map(|(i, &v)| ((i + 1) as f64, v));
-    chart
-        .draw_series(LineSeries::new(points.clone(), &BLUE))
-        .map_err(plotting)?;
-    chart
-        .draw_series(points.map(|p| Circle::new(p, 3, BLUE.filled())))
-        .map_err(plotting)?;
-    Ok(())
-}
-
-fn plotting<E: std::error::Error + Send + Sync + 'static>(e: E) -> anyhow::Error {
-    anyhow::Error::new(e).context("drawing the training curves")
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use serde_json::json;
-
-    /// How plotters' SVG backend writes a blue line series.
-    const SERIES_LINE: &str = r##"<polyline fill="none" opacity="1" stroke="#0000FF""##;
-
-    #[test]
-    fn series_follow_the_first_records_fields_without_the_epoch() {
-        let state = json!({"epochs": [
-            {"epoch": 0, "loss": 2.0, "cell_accuracy": 0.5},
-            {"epoch": 1, "loss": 1.5, "cell_accuracy": 0.625},
-        ]});
-        let series = epoch_series(&state).unwrap();
-        let names: Vec<&str> = series.iter().map(|s| s.name.as_str()).collect();
-        assert_eq!(names, ["cell_accuracy", "loss"]);
-        assert_eq!(series[1].values, [2.0, 1.5]);
-    }
-
-    #[test]
-    fn a_record_without_a_number_is_named() {
-        let state = json!({"epochs": [{"epoch": 0, "loss": 2.0}, {"epoch": 1, "loss": "x"}]});
-        let err = format!("{:#}", epoch_series(&state).unwrap_err());
-        assert!(err.contains("epochs[1].loss"), "{err}");
-        let err = format!("{:#}", epoch_series(&json!({"train": {}})).unwrap_err());
-        assert!(err.contains("field epochs"), "{err}");
-    }
-
-    #[test]
-    fn the_chart_has_a_panel_per_series_and_is_written_in_place() {
-        let dir = tempfile::tempdir().unwrap();
-        let state = json!({"epochs": [
-            {"epoch": 1, "loss": 0.9, "train_accuracy": 0.6, "lr": 0.001},
-            {"epoch": 2, "loss": 0.7, "train_accuracy": 0.7, "lr": 0.001},
-            {"epoch": 3, "loss": 0.6, "train_accuracy": 0.75, "lr": 0.001},
-        ]});
-        std::fs::write(dir.path().join(TRAIN_STATE_FILE), state.to_string()).unwrap();
-        let path = write_curves(dir.path()).unwrap().unwrap();
-        let svg = std::fs::read_to_string(&path).unwrap();
-        assert!(svg.starts_with("<svg"), "{}", &svg[..svg.len().min(80)]);
-        for name in ["loss", "train_accuracy", "lr", "training curves"] {
-            assert!(svg.contains(name), "no {name} in the chart");
-        }
-        // One blue line per series, through a point per epoch.
-        assert_eq!(svg.matches(SERIES_LINE).count(), 3);
-        assert_eq!(svg.matches("<circle").count(), 9);
-        assert!(!dir.path().join(format!("{CURVES_FILE}.tmp")).exists());
-        // A state with no finished epoch draws nothing.
-        std::fs::write(dir.path().join(TRAIN_STATE_FILE), r#"{"epochs": []}"#).unwrap();
-        assert_eq!(write_curves(dir.path()).unwrap(), None);
-    }
-
-    #[test]
-    fn a_component_that_does_not_resume_is_drawn_from_its_epochs_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let err = format!("{:#}", write_curves(dir.path()).unwrap_err());
-        assert!(err.contains("records no epochs"), "{err}");
-        let epochs = json!({"epochs": [{"epoch": 0, "loss": 1.0}, {"epoch": 1, "loss": 0.5}]});
-        std::fs::write(dir.path().join(EPOCHS_FILE), epochs.to_string()).unwrap();
-        let svg = std::fs::read_to_string(write_curves(dir.path()).unwrap().unwrap()).unwrap();
-        assert_eq!(svg.matches(SERIES_LINE).count(), 1);
     }
 }

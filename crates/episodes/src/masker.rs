@@ -22,12 +22,11 @@ use hacr_mask_rcnn_adapter::{
 use hacr_sim::resolve_mask;
 use hacr_types::{ObjectMasker, Observation};
 
+use hacr_nn::curves::EPOCHS_FILE;
+
 use crate::provenance::{held_out_pool, region_trajectories, InitialisedFrom, TrainedOn};
 use crate::samples::{region_set, segmenter_samples};
 use crate::{spread_over, EpisodeError, Progress, Skipped, Source, WalkError};
-
-/// The file a component that does not resume records its epochs in, for its charts.
-pub const EPOCHS_FILE: &str = "epochs.json";
 
 /// How to train the segmenter.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,9 +5,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use candle_core::{Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_nn::VarMap;
 
-use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint, EpochSaver};
+use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint, EpochSaver};
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{
     InstanceFrame, Manifest, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask,
@@ -325,13 +325,9 @@ impl LearnedMasker {
     /// Loads a checkpoint written by [`LearnedMasker::save`], checking its manifest and every
     /// tensor's name and shape.
     pub fn load(dir: &Path) -> Result<LearnedMasker, MaskerError> {
-        read_manifest(dir, COMPONENT, None).map_err(to_checkpoint)?;
-        let config: SegmenterConfig =
-            read_json(&dir.join(hacr_nn::checkpoint::CONFIG_FILE)).map_err(to_checkpoint)?;
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &Device::Cpu);
-        let model = Segmenter::new(config, vb.pp(COMPONENT)).map_err(tensor)?;
-        load_weights(dir, &varmap).map_err(to_checkpoint)?;
+        let checkpoint = open_checkpoint::<SegmenterConfig>(dir, COMPONENT, None)?;
+        let config = checkpoint.config;
+        let (model, varmap) = checkpoint.load(|c, vb| Segmenter::new(*c, vb.pp(COMPONENT)))?;
         Ok(LearnedMasker {
             model,
             config,

@@ -20,8 +20,8 @@ use candle_core::{DType, Device, Tensor, D};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
-use hacr_nn::checkpoint::{load_weights, read_json, read_manifest, save_checkpoint};
-use hacr_nn::{adam_for, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
+use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint};
+use hacr_nn::{adam_for, log_sigmoid, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{InstanceFrame, Manifest, Mask, ObjectClass, RgbFrame, N_OBJECT_CLASSES};
 
 use crate::segmenter::{labelled_with, region_mask, region_means, OUTPUT_SIZE};
@@ -445,21 +445,24 @@ impl RegionHead {
     }
 
     fn build(varmap: VarMap, vb: VarBuilder, aim: bool) -> Result<RegionHead, MaskerError> {
-        let vb = vb.pp(REGION_COMPONENT);
-        let hidden =
-            candle_nn::linear(REGION_FEATURES, REGION_HIDDEN, vb.pp("hidden")).map_err(tensor)?;
-        let out =
-            candle_nn::linear(REGION_HIDDEN, N_OBJECT_CLASSES, vb.pp("out")).map_err(tensor)?;
-        let aim = aim
-            .then(|| candle_nn::linear(REGION_HIDDEN, 1, vb.pp("aim")))
-            .transpose()
-            .map_err(tensor)?;
+        let (hidden, out, aim) = Self::layers(vb, aim).map_err(tensor)?;
         Ok(RegionHead {
             hidden,
             out,
             aim,
             varmap,
         })
+    }
+
+    /// The hidden layer, the class output and (with `aim`) the aim output, from `vb`.
+    fn layers(vb: VarBuilder, aim: bool) -> candle_core::Result<(Linear, Linear, Option<Linear>)> {
+        let vb = vb.pp(REGION_COMPONENT);
+        let hidden = candle_nn::linear(REGION_FEATURES, REGION_HIDDEN, vb.pp("hidden"))?;
+        let out = candle_nn::linear(REGION_HIDDEN, N_OBJECT_CLASSES, vb.pp("out"))?;
+        let aim = aim
+            .then(|| candle_nn::linear(REGION_HIDDEN, 1, vb.pp("aim")))
+            .transpose()?;
+        Ok((hidden, out, aim))
     }
 
     /// Class logits (N, classes) and aim logits (N, 1) of a batch of features
@@ -698,9 +701,8 @@ impl RegionHead {
     /// Loads a head written by [`RegionHead::save`], checking its manifest, its feature and
     /// class counts, and every tensor's name and shape.
     pub fn load(dir: &Path) -> Result<RegionHead, MaskerError> {
-        read_manifest(dir, REGION_COMPONENT, None).map_err(checkpoint)?;
-        let path = dir.join(hacr_nn::checkpoint::CONFIG_FILE);
-        let config: RegionHeadConfig = read_json(&path).map_err(checkpoint)?;
+        let checkpoint = open_checkpoint::<RegionHeadConfig>(dir, REGION_COMPONENT, None)?;
+        let config = checkpoint.config;
         let expected = RegionHeadConfig {
             aim: config.aim,
             ..RegionHeadConfig::BUILT
@@ -716,14 +718,17 @@ impl RegionHead {
                     expected.hidden,
                     expected.classes
                 ),
-                path,
+                path: dir.join(hacr_nn::checkpoint::CONFIG_FILE),
             });
         }
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        let head = Self::build(varmap, vb, config.aim)?;
-        load_weights(dir, &head.varmap).map_err(checkpoint)?;
-        Ok(head)
+        let (layers, varmap) = checkpoint.load(|c, vb| Self::layers(vb, c.aim))?;
+        let (hidden, out, aim) = layers;
+        Ok(RegionHead {
+            hidden,
+            out,
+            aim,
+            varmap,
+        })
     }
 }
 
@@ -744,12 +749,6 @@ fn weighted_cross_entropy(
     (picked * w)?
         .sum_all()?
         .affine(-1.0 / f64::from(total.max(1e-12)), 0.0)
-}
-
-/// log(sigmoid(a)), without overflow for large |a|: min(a, 0) - ln(1 + exp(-|a|)).
-pub(crate) fn log_sigmoid(a: &Tensor) -> candle_core::Result<Tensor> {
-    let tail = (a.abs()?.neg()?.exp()? + 1.0)?.log()?;
-    a.minimum(0f32)? - tail
 }
 
 fn tensor(e: candle_core::Error) -> MaskerError {

@@ -24,7 +24,7 @@ use hacr_types::{
     N_OBJECT_CLASSES,
 };
 
-use crate::regions::log_sigmoid;
+use hacr_nn::log_sigmoid;
 
 /// Side of the averaged-down input of a segmenter without a full-resolution layer, pixels.
 pub const INPUT_SIZE: usize = 150;

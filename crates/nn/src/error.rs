@@ -32,4 +32,12 @@ pub enum NnError {
         /// What is wrong, naming the tensor or field.
         message: String,
     },
+    /// Training curves that cannot be read or drawn.
+    #[error("training curves {path}: {message}")]
+    Curves {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong, naming the field.
+        message: String,
+    },
 }

@@ -22,6 +22,7 @@ pub mod act;
 mod adam;
 pub mod checkpoint;
 pub mod conv;
+pub mod curves;
 mod error;
 mod ops;
 pub mod pool;
