@@ -27,9 +27,9 @@ pub struct TrainArgs {
     /// Run folder; the checkpoint goes to RUN/masker.
     #[arg(long)]
     out: PathBuf,
-    /// Trajectories to take frames from, spread evenly over the split (0: all); without
-    /// ALFRED, procedural episodes. The default is the README's headline run (19,277 frames of
-    /// ALFRED's train split, 5.2 GB in memory, about 85 minutes on 2 cores at 5 epochs).
+    /// Trajectories to take frames from, spread evenly over the split (0: all); without ALFRED,
+    /// procedural episodes. The default is the headline run of docs/results/masker.md (19,277
+    /// frames of ALFRED's train split, 5.2 GB in memory, about 85 minutes on 2 cores at 5 epochs).
     #[arg(long, default_value_t = 3000)]
     trajectories: usize,
     /// Series of procedural episodes used without ALFRED.
@@ -171,8 +171,9 @@ pub struct RegionArgs {
     #[arg(long)]
     run: PathBuf,
     /// Trajectories to take frames from, spread evenly over those the segmenter did not see;
-    /// without ALFRED, procedural episodes. The default is the README's headline run (about
-    /// 2.3 million proposals of ALFRED's train split, 20 to 35 minutes on 2 cores).
+    /// without ALFRED, procedural episodes. The default is the headline run of
+    /// docs/results/masker.md (about 2.3 million proposals of ALFRED's train split, 20 to 35
+    /// minutes on 2 cores).
     #[arg(long, default_value_t = 3000)]
     trajectories: usize,
     /// Series of procedural episodes used without ALFRED (another than the segmenter's 1 and

@@ -200,7 +200,7 @@ pub fn train_regions(
     let segmenter_dir = run.join(COMPONENT);
     let masker = LearnedMasker::load(&segmenter_dir)?;
     let seen = TrainedOn::read(&segmenter_dir, COMPONENT)?.episodes_of(source)?;
-    let chosen = match source.len() {
+    let chosen = match source.count() {
         Some(all) if seen.len() >= all => {
             return Err(EpisodeError::Invalid(format!(
                 "the segmenter saw every trajectory of {}",
@@ -406,7 +406,7 @@ fn held_out_trajectories(
     run: &Path,
     with_regions: bool,
 ) -> Result<Vec<usize>, EpisodeError> {
-    let all = source.len().ok_or_else(|| {
+    let all = source.count().ok_or_else(|| {
         EpisodeError::Invalid("--held-out needs ALFRED trajectories (--alfred)".into())
     })?;
     let seen = TrainedOn::read(&run.join(COMPONENT), COMPONENT)?.episodes_of(source)?;

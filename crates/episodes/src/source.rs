@@ -191,7 +191,7 @@ impl Source {
     }
 
     /// Episodes available; `None` for a procedural series, which is as long as asked.
-    pub fn len(&self) -> Option<usize> {
+    pub fn count(&self) -> Option<usize> {
         match self {
             Source::Replicas { replicas, split } => {
                 Some(replicas.trajectories(split).map_or(0, <[_]>::len))
@@ -224,7 +224,7 @@ impl Source {
     /// `n` episodes spread evenly over the source (all of them for 0, which a procedural
     /// series refuses), so every floor plan and task type is represented.
     pub fn spread(&self, n: usize) -> Result<Vec<usize>, EpisodeError> {
-        match (n, self.len()) {
+        match (n, self.count()) {
             (0, None) => Err(EpisodeError::AllOfProcedural),
             (n, None) => Ok((0..n).collect()),
             (n, Some(all)) => Ok(spread_over(&(0..all).collect::<Vec<_>>(), n)),
@@ -234,7 +234,7 @@ impl Source {
     /// The first `limit` episodes (all of a split without one; `default` of a procedural series
     /// without one).
     pub fn first(&self, limit: Option<usize>, default: usize) -> Vec<usize> {
-        let count = match (limit, self.len()) {
+        let count = match (limit, self.count()) {
             (Some(n), Some(all)) => n.min(all),
             (Some(n), None) => n,
             (None, Some(all)) => all,

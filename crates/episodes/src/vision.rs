@@ -246,7 +246,7 @@ pub fn eval_encoder(
     let started = Instant::now();
     let probe_source = source.other_split(&evaluation.probe_split, 1)?;
     let held = source.other_split(&evaluation.split, HELD_OUT_SERIES)?;
-    let held_episodes = match (evaluation.limit, held.len()) {
+    let held_episodes = match (evaluation.limit, held.count()) {
         (0, None) => (0..100).collect(),
         (n, _) => held.spread(n)?,
     };

@@ -181,12 +181,11 @@ pub fn competes(probability: f32, labelled: bool) -> bool {
     probability >= COMPETING_PROBABILITY || labelled
 }
 
-/// The power the masker raises aims to. The choice loss fixes only the differences of the log
-/// aims of competing proposals (its softmax ignores a shift shared by all), and on its training
-/// frames it drives them far apart: aims of 1e-11 beside 1. A power under 1 scales those
-/// differences down, as a temperature does, so on new frames the class probability keeps a say
-/// beside an overconfident aim. Chosen on held-out train trajectories (the README's masker
-/// results).
+/// The power the masker raises aims to. The choice loss fixes only the differences of the log aims
+/// of competing proposals (its softmax ignores a shift shared by all), and on its training frames
+/// it drives them far apart: aims of 1e-11 beside 1. A power under 1 scales those differences down,
+/// as a temperature does, so on new frames the class probability keeps a say beside an
+/// overconfident aim. Chosen on held-out train trajectories (docs/results/masker.md's results).
 pub const AIM_POWER: f32 = 0.4;
 
 /// The aims the masker scores proposals with for `class`: each of the head's `aim`s (one per

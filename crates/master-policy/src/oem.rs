@@ -58,12 +58,11 @@ impl OemConfig {
     }
 
     /// The default with real data: the paper's embedding and head, a BiLSTM of 128 per direction
-    /// (the size of the reference in the issue tracker's acceptance notes), 4 epochs with the
-    /// last at a tenth of the rate, and word dropout 0.25. It trains in minutes on 2 cores.
-    ///
-    /// Word dropout was chosen on train floor plans held out of training (never on valid_seen):
-    /// on the eight held-out plans of the README it raised accuracy from 87.3% to 88.4% (seed 1)
-    /// and 87.5% (seed 2).
+    /// (the size of the reference in the issue tracker's acceptance notes), 4 epochs with the last
+    /// at a tenth of the rate, and word dropout 0.25. It trains in minutes on 2 cores. Word
+    /// dropout was chosen on train floor plans held out of training (never on valid_seen): on the
+    /// eight held-out plans of docs/results/language.md it raised accuracy from 87.3% to 88.4%
+    /// (seed 1) and 87.5% (seed 2).
     pub fn standard() -> OemConfig {
         let mut config = OemConfig::paper();
         standard_preset(&mut config.sizes, &mut config.train);

@@ -2,17 +2,17 @@
 //! can be trained and scored without AI2-THOR.
 //!
 //! Built so far: the world state on ALFRED's 0.25 m grid ([`World`]), the 12 actions with
-//! ALFRED's rules and a typed
-//! [`ActionFailure`](hacr_types::ActionFailure) for every refusal ([`World::step`]), targets given by
-//! objectId or by a 300x300 mask resolved with ALFRED's IoU rule ([`resolve_mask`]) over the
-//! rendered instances, ALFRED's `visible` flag computed geometrically ([`is_visible`]), a
-//! software renderer giving RGB, depth and instance ids ([`render`]), the goal conditions of the
-//! seven task types ([`goal_progress`]), the episode metrics ([`Metrics`]), panoramic views
-//! ([`panorama`]), seeded rooms of ALFRED's four room types ([`generate_room`]), tasks and the
-//! expert planner ([`procedural_episode`], [`run_expert`]), traj_data export
-//! ([`export_episode`]), the `Environment` trait of hacr-types ([`SimEnvironment`]), and ALFRED
-//! replica scenes rebuilt from trajectory files ([`floor_plans`], [`replica_world`]) with the
-//! recorded experts replayed in them ([`replay`]).
+//! ALFRED's rules and a typed [`ActionFailure`](hacr_types::ActionFailure) for every refusal
+//! ([`World::step`]), targets given by objectId or by a 300x300 mask resolved with ALFRED's IoU
+//! rule ([`resolve_mask`]) over the rendered instances, ALFRED's `visible` flag computed
+//! geometrically ([`is_visible`]), a software renderer giving RGB, depth and instance ids
+//! ([`render`]), the goal conditions of the seven task types ([`goal_progress`]), the episode
+//! metrics ([`Metrics`]), panoramic views ([`panorama`]), seeded rooms of ALFRED's four room
+//! types ([`generate_room`]), tasks and the expert planner ([`procedural_episode`],
+//! [`run_expert`]), traj_data export ([`export_episode`]), the `Environment` trait of hacr-types
+//! with ALFRED's episode budget ([`SimEnvironment`], [`SimEpisode`]), and ALFRED replica scenes
+//! rebuilt from trajectory files ([`floor_plans`], [`replica_world`]) with the recorded experts
+//! replayed in them ([`replay`], [`replay_with`], [`step_view`]).
 //!
 //! ```
 //! use hacr_sim::{Grid, World};

@@ -3,6 +3,7 @@
 mod examples;
 mod fixtures;
 mod malformed;
+mod subtasks;
 mod synthetic;
 
 use std::path::{Path, PathBuf};

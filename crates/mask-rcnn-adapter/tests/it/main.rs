@@ -1,5 +1,6 @@
 //! Integration tests of hacr-mask-rcnn-adapter, one binary.
 
+mod evaluation;
 mod external;
 mod learned;
 mod oracle;

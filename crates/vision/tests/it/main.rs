@@ -4,6 +4,7 @@ mod augment;
 mod cache;
 mod encoder;
 mod probe;
+mod probe_figures;
 mod resnet;
 
 use hacr_types::RgbFrame;
