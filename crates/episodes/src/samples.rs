@@ -59,11 +59,30 @@ pub(crate) fn each_episode<T: Send, E: Send>(
     Ok((items, skipped))
 }
 
-/// Items of each episode, flattened in order.
-fn flattened<T>(built: (Vec<Vec<T>>, Vec<Skipped>)) -> Built<T> {
-    Built {
-        items: built.0.into_iter().flatten().collect(),
-        skipped: built.1,
+/// What `pick` makes of each state of `episodes` (in a phase named `phase`), flattened in
+/// order; `pick` is given the episode's index and the state.
+fn per_state<T: Send>(
+    source: &Source,
+    episodes: &[usize],
+    phase: &str,
+    progress: &dyn Progress,
+    pick: impl Fn(usize, &State<'_>) -> Option<T> + Sync,
+) -> Built<T> {
+    progress.phase(phase, episodes.len() as u64);
+    let built = each_episode(source, episodes, progress, |k| {
+        let mut out = Vec::new();
+        source.walk(k, |state| {
+            out.extend(pick(k, state));
+            Ok::<(), std::convert::Infallible>(())
+        })?;
+        Ok(out)
+    });
+    match built {
+        Ok((items, skipped)) => Built {
+            items: items.into_iter().flatten().collect(),
+            skipped,
+        },
+        Err(never) => match never {},
     }
 }
 
@@ -75,23 +94,18 @@ pub fn segmenter_samples(
     boundaries: bool,
     progress: &dyn Progress,
 ) -> Built<SegSample> {
-    progress.phase("rendering frames", episodes.len() as u64);
-    let built = each_episode(source, episodes, progress, |k| {
-        let mut out = Vec::new();
-        source.walk(k, |state| {
-            if state.interaction.is_some() {
-                let frame = state.frame();
-                let truth = frame.instance_frame(state.world);
-                out.push(SegSample::new(frame.into_rgb_frame(), &truth, boundaries));
-            }
-            Ok::<(), std::convert::Infallible>(())
-        })?;
-        Ok(out)
-    });
-    match built {
-        Ok(built) => flattened(built),
-        Err(never) => match never {},
-    }
+    per_state(
+        source,
+        episodes,
+        "rendering frames",
+        progress,
+        |_, state| {
+            state.interaction?;
+            let frame = state.frame();
+            let truth = frame.instance_frame(state.world);
+            Some(SegSample::new(frame.into_rgb_frame(), &truth, boundaries))
+        },
+    )
 }
 
 /// The region classifier's training set: every proposal the segmenter of `masker` makes at the
@@ -193,29 +207,18 @@ pub fn aux_samples(
     seed: u64,
     progress: &dyn Progress,
 ) -> Built<AuxSample> {
-    progress.phase(
-        &format!("rendering {}", source.describe()),
-        episodes.len() as u64,
-    );
-    let built = each_episode(source, episodes, progress, |k| {
-        let mut out = Vec::new();
-        source.walk(k, |state| {
-            if state.step.is_multiple_of(every.max(1)) {
-                let frame = state.view(drawn_view(seed, k, state.step));
-                out.push(AuxSample {
-                    pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY)
-                        .expect("rendered frames are 300x300"),
-                    occupied: occupancy(&pixel_classes(state.world, &frame), frame.size),
-                });
-            }
-            Ok::<(), std::convert::Infallible>(())
-        })?;
-        Ok(out)
-    });
-    match built {
-        Ok(built) => flattened(built),
-        Err(never) => match never {},
-    }
+    let phase = format!("rendering {}", source.describe());
+    per_state(source, episodes, &phase, progress, |k, state| {
+        if !state.step.is_multiple_of(every.max(1)) {
+            return None;
+        }
+        let frame = state.view(drawn_view(seed, k, state.step));
+        Some(AuxSample {
+            pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY)
+                .expect("rendered frames are 300x300"),
+            occupied: occupancy(&pixel_classes(state.world, &frame), frame.size),
+        })
+    })
 }
 
 /// The presence probe's frames: the ego view at every `every`-th navigation state of each
@@ -226,30 +229,19 @@ pub fn probe_frames(
     every: usize,
     progress: &dyn Progress,
 ) -> Built<ProbeFrame> {
-    progress.phase(
-        &format!("probe frames of {}", source.describe()),
-        episodes.len() as u64,
-    );
-    let built = each_episode(source, episodes, progress, |k| {
-        let mut out = Vec::new();
-        source.walk(k, |state| {
-            if state.navigating() && state.step.is_multiple_of(every.max(1)) {
-                let frame = state.frame();
-                let occupied = occupancy(&pixel_classes(state.world, &frame), frame.size);
-                let present: BTreeSet<u16> = occupied.iter().map(|&i| i / CELLS as u16).collect();
-                out.push(ProbeFrame {
-                    pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY)
-                        .expect("rendered frames are 300x300"),
-                    present: present.into_iter().collect(),
-                    target: state.next_target.map(|c| c.index() as u16),
-                });
-            }
-            Ok::<(), std::convert::Infallible>(())
-        })?;
-        Ok(out)
-    });
-    match built {
-        Ok(built) => flattened(built),
-        Err(never) => match never {},
-    }
+    let phase = format!("probe frames of {}", source.describe());
+    per_state(source, episodes, &phase, progress, |_, state| {
+        if !state.navigating() || !state.step.is_multiple_of(every.max(1)) {
+            return None;
+        }
+        let frame = state.frame();
+        let occupied = occupancy(&pixel_classes(state.world, &frame), frame.size);
+        let present: BTreeSet<u16> = occupied.iter().map(|&i| i / CELLS as u16).collect();
+        Some(ProbeFrame {
+            pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY)
+                .expect("rendered frames are 300x300"),
+            present: present.into_iter().collect(),
+            target: state.next_target.map(|c| c.index() as u16),
+        })
+    })
 }

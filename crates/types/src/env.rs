@@ -167,8 +167,12 @@ pub struct Panorama<T> {
 
 impl<T> Panorama<T> {
     /// A panorama whose view `v` is `f(v)`, computed in [`View::ALL`]'s order.
-    pub fn from_fn(mut f: impl FnMut(View) -> T) -> Panorama<T> {
-        let [ego, left, right, up, down] = View::ALL.map(&mut f);
+    pub fn from_fn(f: impl FnMut(View) -> T) -> Panorama<T> {
+        Panorama::from_array(View::ALL.map(f))
+    }
+
+    /// The panorama of views given in [`View::ALL`]'s order.
+    pub fn from_array([ego, left, right, up, down]: [T; 5]) -> Panorama<T> {
         Panorama {
             ego,
             left,
@@ -190,15 +194,8 @@ impl<T> Panorama<T> {
     }
 
     /// Each view through `f`.
-    pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> Panorama<U> {
-        let [ego, left, right, up, down] = self.into_array().map(&mut f);
-        Panorama {
-            ego,
-            left,
-            right,
-            up,
-            down,
-        }
+    pub fn map<U>(self, f: impl FnMut(T) -> U) -> Panorama<U> {
+        Panorama::from_array(self.into_array().map(f))
     }
 
     /// The views in [`View::ALL`]'s order.
