@@ -91,7 +91,8 @@ pub struct EvalArgs {
     /// Held-out trajectories (0: all; without ALFRED, procedural episodes of series 2).
     #[arg(long, default_value_t = 0)]
     limit: usize,
-    /// Split whose navigation frames fit the linear probe.
+    /// Split whose navigation frames fit the linear probe (another than --split: the probe must
+    /// not be fitted on the frames it is scored on).
     #[arg(long, default_value = "train")]
     probe_split: String,
     /// Trajectories of --probe-split (spread evenly) whose frames fit the probe.

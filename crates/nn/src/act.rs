@@ -75,6 +75,11 @@ macro_rules! avx512_dispatch {
             $body($($arg),*)
         }
 
+        // Never inlined: the loop of `$body` vectorises on the slices this function receives,
+        // which Rust's references promise do not overlap; inlined into a caller that cuts them
+        // from one buffer, that promise is lost and LLVM leaves a loop over ten slices scalar
+        // (measured: the fused BiLSTM's forward rows took 3.6 times the instructions).
+        #[inline(never)]
         $vis fn $name($($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
             {
