@@ -192,6 +192,10 @@ pub struct RegionArgs {
     /// Seeds the weights and the proposal order.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Continue RUN/masker-regions after its last finished epoch (the same settings and
+    /// proposals are required); the weights come out as an uninterrupted run's.
+    #[arg(long)]
+    resume: bool,
     /// Weight of the choice loss that fits the aim: at each interaction frame, a softmax over
     /// the proposals competing for the target's class, of their log scores (class probability
     /// times aim), should pick the proposal that selects the target (0: no aim, the
@@ -275,6 +279,7 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
             seed: args.seed,
             query_weight: args.query_weight,
         },
+        resume: args.resume,
         threads,
     };
     let bars = Bars::default();
@@ -286,6 +291,9 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
         "{} proposals ({} of no object) and {} interactions whose target some proposal selects ({:.1} competing proposals each), from {} {} ({} of the segmenter's left out) in {:.1} s",
         t.proposals, t.background, t.queries, t.competing, t.episodes, source.describe(), t.left_out, t.propose_s
     );
+    if t.resumed > 0 {
+        eprintln!("resumed after epoch {} of {}", t.resumed - 1, args.epochs);
+    }
     print!("{}", RegionEpoch::table(&t.epochs));
     eprintln!("trained in {:.1} s; wrote {}", t.train_s, t.dir.display());
     crate::plot::report(&t.dir);

@@ -22,8 +22,6 @@ use hacr_mask_rcnn_adapter::{
 use hacr_sim::resolve_mask;
 use hacr_types::{ObjectMasker, Observation};
 
-use hacr_nn::curves::EPOCHS_FILE;
-
 use crate::provenance::{held_out_pool, region_trajectories, InitialisedFrom, TrainedOn};
 use crate::samples::{region_set, segmenter_samples};
 use crate::{spread_over, EpisodeError, Progress, Skipped, Source, WalkError};
@@ -156,6 +154,8 @@ pub struct RegionTraining {
     pub trajectories: usize,
     /// The optimisation.
     pub train: RegionTrainConfig,
+    /// Continue the run in the folder after its last finished epoch.
+    pub resume: bool,
     /// Threads, recorded in the manifest.
     pub threads: usize,
 }
@@ -179,9 +179,11 @@ pub struct RegionsTrained {
     pub competing: f64,
     /// Seconds spent making the proposals.
     pub propose_s: f64,
-    /// Every epoch.
+    /// Every epoch, resumed ones included.
     pub epochs: Vec<RegionEpoch>,
-    /// Seconds spent training.
+    /// Epochs a previous run had finished.
+    pub resumed: usize,
+    /// Seconds this invocation trained.
     pub train_s: f64,
     /// Episodes that could not be walked.
     pub skipped: Vec<Skipped>,
@@ -189,8 +191,8 @@ pub struct RegionsTrained {
 
 /// Fits the region classifier of the segmenter in `run/masker` on `options.trajectories`
 /// trajectories of `source` it did not see (its own and those of the run it started from are
-/// left out, read from the manifests) into `run/masker-regions`, with its epochs in
-/// [`EPOCHS_FILE`].
+/// left out, read from the manifests) into `run/masker-regions`, a complete checkpoint after
+/// every epoch (`options.resume` continues it).
 pub fn train_regions(
     source: &Source,
     run: &Path,
@@ -221,21 +223,6 @@ pub fn train_regions(
     let train = options.train;
     let aim = train.query_weight > 0.0 && !set.queries.is_empty();
     let mut head = RegionHead::untrained(train.seed, aim)?;
-    let steps = set.samples.len().div_ceil(train.batch.max(1)) * train.epochs;
-    progress.phase("training region classifier", steps as u64);
-    let started = Instant::now();
-    let epochs = head.train(&set.samples, &set.queries, train, |epoch, step, _, loss| {
-        if step.is_multiple_of(20) {
-            progress.message(&format!(
-                "training region classifier: epoch {epoch} loss {loss:.4}"
-            ));
-        }
-        progress.advance(1);
-    })?;
-    let train_s = started.elapsed().as_secs_f64();
-    let last = epochs
-        .last()
-        .ok_or_else(|| EpisodeError::Invalid("no epochs (--epochs 0)".into()))?;
     let record = TrainedOn {
         source: source.describe(),
         episodes: chosen.len(),
@@ -248,20 +235,34 @@ pub fn train_regions(
         ("train", json!(train)),
         ("threads", json!(options.threads)),
     ]);
-    let metrics = [
-        ("loss", last.loss),
-        ("accuracy", last.accuracy),
-        ("query_loss", last.query_loss),
-        ("query_accuracy", last.query_accuracy),
-        ("train_wall_s", train_s),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
     let dir = run.join(REGION_COMPONENT);
+    let steps = set.samples.len().div_ceil(train.batch.max(1)) * train.epochs;
+    progress.phase("training region classifier", steps as u64);
+    let started = Instant::now();
+    let (epochs, resumed) = head.train_into(
+        &dir,
+        &set.samples,
+        &set.queries,
+        train,
+        options.resume,
+        &training_data,
+        |epoch, step, _, loss| {
+            if step.is_multiple_of(20) {
+                progress.message(&format!(
+                    "training region classifier: epoch {epoch} loss {loss:.4}"
+                ));
+            }
+            progress.advance(1);
+        },
+    )?;
+    let train_s = started.elapsed().as_secs_f64();
+    let last = epochs
+        .last()
+        .ok_or_else(|| EpisodeError::Invalid("no epochs (--epochs 0)".into()))?;
+    let mut metrics = last.metrics();
+    // The wall time of this invocation (a resumed run counts only its own part).
+    metrics.insert("train_wall_s".to_string(), train_s);
     head.save(&dir, training_data, metrics)?;
-    // The classifier does not resume, so its epochs go to a file of their own for the chart.
-    hacr_nn::checkpoint::write_json(&dir.join(EPOCHS_FILE), &json!({ "epochs": epochs }))?;
     let competing = set.queries.iter().map(|q| q.proposals.len()).sum::<usize>() as f64
         / set.queries.len().max(1) as f64;
     Ok(RegionsTrained {
@@ -274,6 +275,7 @@ pub fn train_regions(
         competing,
         propose_s,
         epochs,
+        resumed,
         train_s,
         skipped: set.skipped,
     })

@@ -20,7 +20,7 @@ use candle_core::{DType, Device, Tensor, D};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
-use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint};
+use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint, EpochSaver};
 use hacr_nn::{adam_for, log_sigmoid, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
 use hacr_types::{InstanceFrame, Manifest, Mask, ObjectClass, RgbFrame, N_OBJECT_CLASSES};
 
@@ -355,7 +355,7 @@ pub struct RegionQuery {
 }
 
 /// One epoch of the region classifier.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RegionEpoch {
     /// Epoch index from 0.
     pub epoch: usize,
@@ -370,6 +370,19 @@ pub struct RegionEpoch {
 }
 
 impl RegionEpoch {
+    /// The epoch's figures as manifest metrics.
+    pub fn metrics(&self) -> BTreeMap<String, f64> {
+        [
+            ("loss", self.loss),
+            ("accuracy", self.accuracy),
+            ("query_loss", self.query_loss),
+            ("query_accuracy", self.query_accuracy),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
+
     /// Epochs as a table.
     pub fn table(epochs: &[RegionEpoch]) -> hacr_types::Table {
         let mut table = hacr_types::Table::new(&[
@@ -481,8 +494,88 @@ impl RegionHead {
         samples: &[RegionSample],
         queries: &[RegionQuery],
         train: RegionTrainConfig,
-        mut progress: impl FnMut(usize, usize, usize, f64),
+        progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<RegionEpoch>, MaskerError> {
+        let queries = self.check(samples, queries, train)?;
+        let adam = self.adam(train)?;
+        self.train_from(
+            samples,
+            queries,
+            train,
+            Vec::new(),
+            adam,
+            progress,
+            |_, _, _| Ok(()),
+        )
+    }
+
+    /// Trains as [`RegionHead::train`] does, leaving `dir` a complete checkpoint after every
+    /// epoch (weights, config, optimizer state, `train_state.json`, and the manifest last, with
+    /// `training_data` and the epoch's figures). With `resume` and a finished epoch in `dir`, it
+    /// goes on after the last one and gives the weights an uninterrupted run gives; a run of
+    /// another shape, other settings or another number of proposals is refused, naming what
+    /// differs. Returns every epoch's figures (resumed ones included) and how many were resumed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_into(
+        &mut self,
+        dir: &Path,
+        samples: &[RegionSample],
+        queries: &[RegionQuery],
+        train: RegionTrainConfig,
+        resume: bool,
+        training_data: &BTreeMap<String, serde_json::Value>,
+        progress: impl FnMut(usize, usize, usize, f64),
+    ) -> Result<(Vec<RegionEpoch>, usize), MaskerError> {
+        let queries = self.check(samples, queries, train)?;
+        let mut adam = self.adam(train)?;
+        let config = self.config();
+        let saver = EpochSaver {
+            dir,
+            component: REGION_COMPONENT,
+            config: &config,
+            train,
+            samples: samples.len(),
+            training_data,
+        };
+        let done: Vec<RegionEpoch> = saver.start(resume, &self.varmap, &mut adam)?;
+        let resumed = done.len();
+        let epochs = self.train_from(
+            samples,
+            queries,
+            train,
+            done,
+            adam,
+            progress,
+            |varmap, adam, epochs| {
+                let metrics = epochs.last().map_or_else(BTreeMap::new, |e| e.metrics());
+                Ok(saver.save(varmap, adam, epochs, metrics)?)
+            },
+        )?;
+        Ok((epochs, resumed))
+    }
+
+    /// The head's shape as its config file records it.
+    fn config(&self) -> RegionHeadConfig {
+        RegionHeadConfig {
+            aim: self.aim.is_some(),
+            ..RegionHeadConfig::BUILT
+        }
+    }
+
+    fn adam(&self, train: RegionTrainConfig) -> Result<hacr_nn::Adam, MaskerError> {
+        let config = AdamConfig {
+            lr: train.lr,
+            ..AdamConfig::default()
+        };
+        adam_for(&self.varmap, config).map_err(tensor)
+    }
+
+    fn check<'q>(
+        &self,
+        samples: &[RegionSample],
+        queries: &'q [RegionQuery],
+        train: RegionTrainConfig,
+    ) -> Result<&'q [RegionQuery], MaskerError> {
         if let Some((i, s)) = samples
             .iter()
             .enumerate()
@@ -515,18 +608,25 @@ impl RegionHead {
                 train.query_weight
             )));
         }
-        let queries: &[RegionQuery] = if choosing { queries } else { &[] };
-        let mut adam = adam_for(
-            &self.varmap,
-            AdamConfig {
-                lr: train.lr,
-                ..AdamConfig::default()
-            },
-        )
-        .map_err(tensor)?;
+        Ok(if choosing { queries } else { &[] })
+    }
+
+    /// The epoch loop: epochs already in `epochs` are skipped (their orders are still drawn, so
+    /// later epochs see the orders an uninterrupted run gives them), and `after_epoch` sees
+    /// every finished epoch.
+    #[allow(clippy::too_many_arguments)]
+    fn train_from(
+        &mut self,
+        samples: &[RegionSample],
+        queries: &[RegionQuery],
+        train: RegionTrainConfig,
+        mut epochs: Vec<RegionEpoch>,
+        mut adam: hacr_nn::Adam,
+        mut progress: impl FnMut(usize, usize, usize, f64),
+        mut after_epoch: impl FnMut(&VarMap, &hacr_nn::Adam, &[RegionEpoch]) -> Result<(), MaskerError>,
+    ) -> Result<Vec<RegionEpoch>, MaskerError> {
         let batch = train.batch.max(1);
         let steps = samples.len().div_ceil(batch);
-        let mut epochs = Vec::new();
         let mut schedule =
             EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 23);
         let mut query_schedule =
@@ -536,6 +636,9 @@ impl RegionHead {
             let query_order = query_schedule
                 .next_epoch()
                 .map_or(&[][..], |(_, _, order)| order);
+            if epoch < epochs.len() {
+                continue;
+            }
             adam.config.lr = lr;
             let (mut total, mut right) = (0.0, 0usize);
             let (mut query_total, mut query_right) = (0.0, 0usize);
@@ -600,6 +703,7 @@ impl RegionHead {
                 query_loss: query_total / asked,
                 query_accuracy: query_right as f64 / asked,
             });
+            after_epoch(&self.varmap, &adam, &epochs)?;
         }
         Ok(epochs)
     }
@@ -690,11 +794,7 @@ impl RegionHead {
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), MaskerError> {
         let manifest = Manifest::new(REGION_COMPONENT, String::new(), training_data, metrics);
-        let config = RegionHeadConfig {
-            aim: self.aim.is_some(),
-            ..RegionHeadConfig::BUILT
-        };
-        save_checkpoint(dir, &self.varmap, &config, &manifest).map_err(checkpoint)
+        save_checkpoint(dir, &self.varmap, &self.config(), &manifest).map_err(checkpoint)
     }
 
     /// Loads a head written by [`RegionHead::save`], checking its manifest, its feature and

@@ -1,6 +1,7 @@
 //! Training curves of a component as an SVG chart: one line chart per figure its epochs record
 //! (loss, accuracies, learning rate, speed), drawn from its `train_state.json` (a resumable
-//! run) or [`EPOCHS_FILE`] (a component that does not resume), with plotters' SVG backend.
+//! run) or [`EPOCHS_FILE`] (region classifiers trained before they resumed), with plotters' SVG
+//! backend.
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +14,7 @@ use crate::NnError;
 /// The chart file written beside a component's epochs.
 pub const CURVES_FILE: &str = "curves.svg";
 
-/// The epochs of a component that does not resume (`{"epochs": [...]}`).
+/// The epochs of a region classifier trained before its training resumed (`{"epochs": [...]}`).
 pub const EPOCHS_FILE: &str = "epochs.json";
 
 /// The files a component's epochs are read from, the first found.

@@ -316,3 +316,120 @@ fn query_aims_temper_the_aims_and_leave_out_proposals_that_do_not_compete() {
     let cup = ObjectClass::from_name("Cup").unwrap();
     assert_eq!(query_aims(&features, &class_probs, &aim, cup, 1.0), aim);
 }
+
+/// Proposals of two classes told apart by colour, and one choice per frame of three.
+fn coloured_set() -> (Vec<RegionSample>, Vec<RegionQuery>) {
+    let (tomato, apple) = (index("Tomato"), index("Apple"));
+    let red = features(&[("Tomato", 0.6), ("Apple", 0.3)], [204, 51, 26]);
+    let green = features(&[("Tomato", 0.6), ("Apple", 0.3)], [60, 160, 40]);
+    let (mut samples, mut queries) = (Vec::new(), Vec::new());
+    for k in 0..30 {
+        let first = samples.len();
+        for (f, label) in [(&red, tomato), (&green, apple), (&red, tomato)] {
+            samples.push(RegionSample {
+                features: f.clone(),
+                label: label as u32,
+                cells: 6,
+            });
+        }
+        queries.push(RegionQuery {
+            proposals: (first..first + 3).collect(),
+            class: tomato as u32,
+            target: 2 * (k % 2),
+        });
+    }
+    (samples, queries)
+}
+
+#[test]
+fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
+    let (samples, queries) = coloured_set();
+    let train = RegionTrainConfig {
+        epochs: 4,
+        batch: 8,
+        lr: 1e-2,
+        seed: 5,
+        query_weight: 1.0,
+    };
+    let data = Default::default();
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, cut) = (tmp.path().join("whole"), tmp.path().join("cut"));
+    // The uninterrupted run; the folder as it stood after epoch 1 is copied aside, as if the
+    // run had stopped there.
+    let mut uninterrupted = RegionHead::untrained(5, true).unwrap();
+    let (all, resumed) = uninterrupted
+        .train_into(
+            &whole,
+            &samples,
+            &queries,
+            train,
+            false,
+            &data,
+            |epoch, step, _, _| {
+                if epoch == 2 && step == 0 {
+                    std::fs::create_dir_all(&cut).unwrap();
+                    for entry in std::fs::read_dir(&whole).unwrap() {
+                        let path = entry.unwrap().path();
+                        std::fs::copy(&path, cut.join(path.file_name().unwrap())).unwrap();
+                    }
+                }
+            },
+        )
+        .unwrap();
+    assert_eq!((all.len(), resumed), (4, 0));
+    // A fresh head (of another seed: its weights come from the folder) resumes the copy; only
+    // the two epochs left are trained.
+    let mut again = RegionHead::untrained(99, true).unwrap();
+    let (epochs, resumed) = again
+        .train_into(
+            &cut,
+            &samples,
+            &queries,
+            train,
+            true,
+            &data,
+            |epoch, _, _, _| assert!(epoch >= 2, "epoch {epoch} trained again"),
+        )
+        .unwrap();
+    assert_eq!(resumed, 2);
+    // The resumed epochs' figures come back through JSON, exact to the last digit or so.
+    assert_eq!(epochs.len(), all.len());
+    for (a, b) in epochs.iter().zip(&all) {
+        assert_eq!(a.epoch, b.epoch);
+        for (x, y) in [
+            (a.loss, b.loss),
+            (a.accuracy, b.accuracy),
+            (a.query_loss, b.query_loss),
+        ] {
+            assert!((x - y).abs() < 1e-12, "{a:?} against {b:?}");
+        }
+    }
+    let probe: Vec<f32> = samples[..2]
+        .iter()
+        .flat_map(|s| s.features.clone())
+        .collect();
+    assert_eq!(
+        again.predict(&probe, 2).unwrap(),
+        uninterrupted.predict(&probe, 2).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(cut.join("model.safetensors")).unwrap(),
+        std::fs::read(whole.join("model.safetensors")).unwrap()
+    );
+    // Other settings, or other proposals, are refused, naming the file.
+    let refused = |train: RegionTrainConfig, samples: &[RegionSample]| {
+        let mut fresh = RegionHead::untrained(5, true).unwrap();
+        fresh
+            .train_into(&cut, samples, &queries, train, true, &data, |_, _, _, _| {})
+            .unwrap_err()
+            .to_string()
+    };
+    let err = refused(RegionTrainConfig { lr: 1e-3, ..train }, &samples);
+    assert!(
+        err.contains("cannot resume") && err.contains("train_state.json"),
+        "{err}"
+    );
+    let more: Vec<RegionSample> = samples.iter().chain(&samples[..1]).cloned().collect();
+    let err = refused(train, &more);
+    assert!(err.contains("90 samples, now 91"), "{err}");
+}
