@@ -9,6 +9,7 @@ mod plot;
 mod quickstart;
 mod replay;
 mod sim;
+mod subgoal;
 mod vision;
 
 use clap::{Parser, Subcommand};
@@ -62,6 +63,12 @@ enum Command {
     /// Replay each recorded expert of a split in its rebuilt ALFRED scene and report how many
     /// episodes end with every goal condition met and how many interactions found their target.
     Replay(replay::Args),
+    /// Train interaction policies (pickup, put, cool, heat, clean, slice, toggle or all) on the
+    /// experts' runs of their subgoals into RUN/subgoal-<type>.
+    TrainSubgoal(subgoal::TrainArgs),
+    /// Score interaction policies by ALFRED's subgoal protocol: the expert's prefix replayed,
+    /// then the policy until the subgoal's condition holds, STOP, its cap or 10 failures.
+    EvalSubgoal(subgoal::EvalArgs),
     /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
     /// experts' interactions into RUN/masker.
     TrainMasker(masker::TrainArgs),
@@ -103,6 +110,8 @@ fn main() -> anyhow::Result<()> {
         Command::RenderStats(args) => sim::render_stats(args),
         Command::CameraCheck(args) => sim::camera_check(args),
         Command::Replay(args) => replay::run(args),
+        Command::TrainSubgoal(args) => subgoal::train(args),
+        Command::EvalSubgoal(args) => subgoal::eval(args),
         Command::TrainMasker(args) => masker::train(args),
         Command::TrainRegions(args) => masker::train_regions(args),
         Command::EvalMasker(args) => masker::eval(args),

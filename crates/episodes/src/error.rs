@@ -37,6 +37,9 @@ pub enum EpisodeError {
     /// A masker could not be loaded, trained or saved.
     #[error(transparent)]
     MaskerSetup(#[from] MaskerError),
+    /// An interaction policy could not be trained, loaded or run.
+    #[error(transparent)]
+    Policy(#[from] hacr_interaction_policies::PolicyError),
     /// The visual encoder failed.
     #[error(transparent)]
     Vision(#[from] VisionError),

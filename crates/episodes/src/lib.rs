@@ -35,6 +35,8 @@
 mod error;
 pub mod expert;
 pub mod masker;
+pub mod policies;
+pub mod policy_jobs;
 mod provenance;
 pub mod samples;
 mod source;
@@ -42,7 +44,10 @@ pub mod vision;
 
 pub use error::EpisodeError;
 pub use provenance::{held_out_pool, region_trajectories, unseen_of, InitialisedFrom, TrainedOn};
-pub use source::{spread_over, EpisodeInfo, Interaction, Skipped, Source, State, WalkError};
+pub use source::{
+    spread_over, EpisodeInfo, Interaction, Skipped, Source, State, WalkError,
+    PROCEDURAL_ANNOTATIONS,
+};
 
 /// How a long job reports its progress: phases of known length, advanced as work is done.
 /// Called from worker threads.

@@ -5,11 +5,11 @@ use std::sync::Arc;
 
 use hacr_sim::{
     procedural_episode, render, replay_with, run_expert, Frame, ObjectHandle, ReplayStep, Replicas,
-    World,
+    SimEpisode, World,
 };
 use hacr_types::{
-    InteractionTarget, LowAction, ObjectClass, Observation, Panorama, Pose, SubgoalKind, TaskType,
-    View, FRAME_SIZE,
+    Action, InteractionTarget, LowAction, ObjectClass, Observation, Panorama, Pose, SubgoalKind,
+    TaskType, View, FRAME_SIZE,
 };
 
 use crate::EpisodeError;
@@ -31,6 +31,9 @@ pub enum Source {
         seed: u64,
     },
 }
+
+/// Annotations of template language per procedural episode (as many as ALFRED's typical three).
+pub const PROCEDURAL_ANNOTATIONS: usize = 3;
 
 /// An episode's identity and language.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,6 +111,28 @@ impl State<'_> {
     /// The five 300x300 panoramic views, rendered now.
     pub fn panorama(&self) -> Panorama<Frame> {
         hacr_sim::panorama(self.world, FRAME_SIZE)
+    }
+
+    /// Whether the expert's action from this state succeeds, tried on a copy of the world (a
+    /// replay keeps a failed step and goes on; sample builders leave such steps out), and why
+    /// not. The final state has no action and succeeds.
+    pub fn try_action(&self) -> Result<(), String> {
+        let Some(action) = self.action else {
+            return Ok(());
+        };
+        let mut world = self.world.clone();
+        let attempt = if action.is_navigation() {
+            Action::plain(action)
+        } else {
+            let aim = self
+                .interaction
+                .ok_or("the record names no usable target".to_string())?;
+            let target = aim
+                .target
+                .ok_or_else(|| format!("no {} in view", aim.class.name()))?;
+            Action::on_object(action, world.object(target).id.clone())
+        };
+        world.step(&attempt).map_err(|e| e.to_string())
     }
 
     /// The ego view as an observation with its ground-truth instances (what an environment
@@ -241,6 +266,50 @@ impl Source {
             (None, None) => default,
         };
         (0..count).collect()
+    }
+
+    /// The step-by-step instruction each annotation of episode `k` gives each subgoal, indexed
+    /// `[annotation][subgoal]`; `None` where an annotation has no instruction of its own for a
+    /// subgoal (ALFRED's last subgoal merged into the one before). A procedural episode has
+    /// [`PROCEDURAL_ANNOTATIONS`] annotations of template language.
+    pub fn instructions(&self, k: usize) -> Result<Vec<Vec<Option<String>>>, EpisodeError> {
+        match self {
+            Source::Replicas { replicas, split } => {
+                let all = replicas.trajectories(split)?;
+                let t = all.get(k).ok_or_else(|| EpisodeError::NoEpisode {
+                    key: self.key(k),
+                    reason: format!("the split has {} trajectories", all.len()),
+                })?;
+                Ok(t.annotations
+                    .iter()
+                    .map(|a| {
+                        let mut out = vec![None; t.subgoals.len()];
+                        for (i, &subgoal) in a.subgoal_of.iter().enumerate() {
+                            if let (Some(slot), Some(text)) =
+                                (out.get_mut(subgoal), a.text.instructions.get(i))
+                            {
+                                *slot = Some(text.clone());
+                            }
+                        }
+                        out
+                    })
+                    .collect())
+            }
+            Source::Procedural { seed } => {
+                let episode =
+                    SimEpisode::procedural(*seed, k, PROCEDURAL_ANNOTATIONS).map_err(|e| {
+                        EpisodeError::NoEpisode {
+                            key: self.key(k),
+                            reason: e.to_string(),
+                        }
+                    })?;
+                Ok(episode
+                    .annotations
+                    .iter()
+                    .map(|a| a.instructions.iter().cloned().map(Some).collect())
+                    .collect())
+            }
+        }
     }
 
     /// Walks episode `k`, calling `visit` at every state the expert acts from and at the final

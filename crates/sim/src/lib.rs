@@ -48,6 +48,7 @@ mod render;
 mod replay;
 mod replica;
 mod rules;
+mod subgoal;
 mod visibility;
 mod world;
 
@@ -73,6 +74,7 @@ pub use replica::{
     camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,
     CameraCheck, FixedBox, FloorPlan,
 };
+pub use subgoal::SubgoalCondition;
 pub use visibility::{camera_axes, in_sight, is_visible, project, why_hidden, Hidden};
 pub use world::{
     Agent, Cell, Grid, ObjectHandle, ObjectState, SimObject, World, CAMERA_HEIGHT, FIELD_OF_VIEW,

@@ -68,6 +68,21 @@ impl SubgoalKind {
         }
     }
 
+    /// The short name hacr's tables and command lines use: `Goto`, `Pickup`, ..., `NoOp`.
+    pub fn short_name(self) -> &'static str {
+        match self {
+            SubgoalKind::Goto => "Goto",
+            SubgoalKind::Pickup => "Pickup",
+            SubgoalKind::Put => "Put",
+            SubgoalKind::Cool => "Cool",
+            SubgoalKind::Heat => "Heat",
+            SubgoalKind::Clean => "Clean",
+            SubgoalKind::Slice => "Slice",
+            SubgoalKind::Toggle => "Toggle",
+            SubgoalKind::NoOp => "NoOp",
+        }
+    }
+
     /// Parses a high-level action name.
     pub fn from_alfred(name: &str) -> Result<SubgoalKind, TypesError> {
         SubgoalKind::PREDICTED

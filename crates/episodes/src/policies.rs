@@ -1,0 +1,1003 @@
+//! The interaction policies' data and their evaluation: training samples from the experts'
+//! runs of each interaction subgoal, and ALFRED's subgoal protocol (the ALFRED repository's
+//! `models/eval/eval_subgoals.py`, as `alfred-facts.md` §4.1 restates it) run through the
+//! environment and masker seams.
+//!
+//! A sample is one maximal run of a subgoal's low actions: the ego frame before each action
+//! and the frame after the run (labelled STOP), each action's target class (the receptacle for
+//! Put) and one annotation's instruction for the subgoal. An evaluation replays the expert up to
+//! the subgoal, then lets the policy act until the subgoal's condition holds in the world
+//! (checked after every action), STOP, its step cap or 10 failed actions.
+
+use std::collections::BTreeMap;
+use std::convert::Infallible;
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use hacr_interaction_policies::{
+    ExpertReplay, InteractionPolicy, PolicyError, PolicySample, PolicyStep, RunFrames,
+};
+use hacr_mask_rcnn_adapter::InstanceChoice;
+use hacr_sim::{
+    render, resolve_mask, ObjectHandle, SimEnvironment, SimEpisode, SubgoalCondition, World,
+};
+use hacr_types::{
+    percent, Action, ActionFailure, Budget, Environment, EpisodeStatus, InteractionTarget,
+    LowAction, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask, SubgoalKind,
+    Table, TaskType, FRAME_SIZE,
+};
+use hacr_vision::{Backbone, ChannelShuffle};
+
+use crate::samples::each_episode;
+use crate::{EpisodeError, Progress, Skipped, Source, State, WalkError};
+
+/// A run, or one annotation's sample of it, that was left out of training, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LeftOut {
+    /// The episode.
+    pub key: String,
+    /// The subgoal's index in the plan.
+    pub subgoal: usize,
+    /// Its type.
+    pub kind: String,
+    /// Why.
+    pub reason: String,
+}
+
+/// The samples of the requested subgoal types, and everything left out.
+#[derive(Debug, Clone, Default)]
+pub struct PolicySamples {
+    /// Per subgoal type, one sample per run and annotation.
+    pub samples: BTreeMap<SubgoalKind, Vec<PolicySample>>,
+    /// Runs kept.
+    pub runs: usize,
+    /// Frames encoded (per copy).
+    pub frames: usize,
+    /// Runs and samples left out, with their reasons.
+    pub left_out: Vec<LeftOut>,
+    /// Episodes that could not be walked.
+    pub skipped: Vec<Skipped>,
+}
+
+/// A run being collected during a walk.
+struct OpenRun {
+    subgoal: usize,
+    kind: SubgoalKind,
+    frames: Vec<RgbFrame>,
+    actions: Vec<LowAction>,
+    classes: Vec<ObjectClass>,
+    problem: Option<String>,
+}
+
+impl OpenRun {
+    fn new(state: &State<'_>) -> OpenRun {
+        OpenRun {
+            subgoal: state.subgoal,
+            kind: state.subgoal_kind,
+            frames: Vec::new(),
+            actions: Vec::new(),
+            classes: Vec::new(),
+            problem: None,
+        }
+    }
+
+    /// Adds the state's action, or notes why the run cannot be used.
+    fn push(&mut self, state: &State<'_>, action: LowAction) {
+        if self.problem.is_some() {
+            return;
+        }
+        let class = state.interaction.map(|i| i.class);
+        let problem = match (action.is_navigation(), class, state.try_action()) {
+            (true, _, _) => Some(format!(
+                "step {}: a navigation action in the run",
+                state.step
+            )),
+            (false, None, _) => Some(format!(
+                "step {}: the record names no usable target",
+                state.step
+            )),
+            (false, Some(_), Err(why)) => Some(format!(
+                "step {}: the expert's {action:?} fails: {why}",
+                state.step
+            )),
+            (false, Some(class), Ok(())) => {
+                self.frames.push(state.frame().into_rgb_frame());
+                self.actions.push(action);
+                self.classes.push(class);
+                None
+            }
+        };
+        self.problem = problem;
+    }
+}
+
+/// The runs of one episode, still as frames, and what was left out.
+struct EpisodeRuns {
+    key: String,
+    runs: Vec<OpenRun>,
+    instructions: Vec<Vec<Option<String>>>,
+}
+
+/// Walks episode `k`, collecting the runs of the subgoals of `kinds` with their STOP frames.
+fn collect_runs(
+    source: &Source,
+    k: usize,
+    kinds: &[SubgoalKind],
+) -> Result<EpisodeRuns, WalkError<Infallible>> {
+    let mut runs: Vec<OpenRun> = Vec::new();
+    let mut open: Option<OpenRun> = None;
+    source.walk(k, |state| {
+        if open.as_ref().is_some_and(|r| r.subgoal != state.subgoal) {
+            let mut run = open.take().expect("checked");
+            // The first frame after the run is where STOP is the label.
+            run.frames.push(state.frame().into_rgb_frame());
+            runs.push(run);
+        }
+        if let Some(action) = state.action.filter(|_| kinds.contains(&state.subgoal_kind)) {
+            open.get_or_insert_with(|| OpenRun::new(state))
+                .push(state, action);
+        }
+        Ok(())
+    })?;
+    if let Some(mut run) = open {
+        run.problem
+            .get_or_insert("the episode ends inside the run".into());
+        run.frames.clear();
+        runs.push(run);
+    }
+    Ok(EpisodeRuns {
+        key: source.key(k),
+        runs,
+        instructions: source.instructions(k)?,
+    })
+}
+
+/// The training samples of the subgoal types `kinds` from `episodes` of `source`: each run's
+/// frames encoded by `encoder` once per copy (copy 0 the original frames, the others with the
+/// trajectory's channel shuffles under `seed`), one sample per annotation with an instruction
+/// of its own for the subgoal. Every run and sample left out is listed with its reason.
+pub fn policy_samples(
+    source: &Source,
+    episodes: &[usize],
+    kinds: &[SubgoalKind],
+    encoder: &Backbone,
+    copies: usize,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<PolicySamples, EpisodeError> {
+    progress.phase(
+        "rendering and encoding the experts' runs",
+        episodes.len() as u64,
+    );
+    let walked = each_episode(source, episodes, progress, |k| {
+        let runs = collect_runs(source, k, kinds).map_err(|e| match e {
+            WalkError::Episode(e) => WalkError::Episode(e),
+            WalkError::Visit(never) => match never {},
+        })?;
+        encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
+    });
+    let (per_episode, skipped) = walked?;
+    let mut out = PolicySamples {
+        skipped,
+        ..PolicySamples::default()
+    };
+    for (runs, left_out) in per_episode {
+        out.left_out.extend(left_out);
+        for (run, instructions) in runs {
+            out.runs += 1;
+            out.frames += run.actions.len() + 1;
+            let run = Arc::new(run);
+            let samples = out.samples.entry(run.kind).or_default();
+            for (a, instruction) in instructions.into_iter().enumerate() {
+                match instruction {
+                    Some(instruction) => samples.push(PolicySample {
+                        run: Arc::clone(&run),
+                        instruction,
+                    }),
+                    None => out.left_out.push(LeftOut {
+                        key: run.key.clone(),
+                        subgoal: run.subgoal,
+                        kind: run.kind.short_name().into(),
+                        reason: format!(
+                            "annotation {a} has no instruction of its own for the subgoal"
+                        ),
+                    }),
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+type EncodedRuns = (Vec<(RunFrames, Vec<Option<String>>)>, Vec<LeftOut>);
+
+/// Encodes the usable runs of an episode; the others become [`LeftOut`]s.
+fn encode_runs(
+    episode: EpisodeRuns,
+    encoder: &Backbone,
+    copies: usize,
+    seed: u64,
+) -> Result<EncodedRuns, EpisodeError> {
+    let mut kept = Vec::new();
+    let mut left_out = Vec::new();
+    for run in episode.runs {
+        if let Some(reason) = run.problem {
+            left_out.push(LeftOut {
+                key: episode.key.clone(),
+                subgoal: run.subgoal,
+                kind: run.kind.short_name().into(),
+                reason,
+            });
+            continue;
+        }
+        let frames: Vec<&RgbFrame> = run.frames.iter().collect();
+        let features = (0..copies)
+            .map(|copy| {
+                let shuffle = ChannelShuffle::for_trajectory(seed, &episode.key, copy);
+                let maps = encoder.encode(&frames, shuffle)?;
+                Ok(maps
+                    .flatten_all()
+                    .and_then(|m| m.to_vec1::<f32>())
+                    .map_err(PolicyError::from)?)
+            })
+            .collect::<Result<Vec<_>, EpisodeError>>()?;
+        let instructions = episode
+            .instructions
+            .iter()
+            .map(|a| a.get(run.subgoal).cloned().flatten())
+            .collect();
+        kept.push((
+            RunFrames {
+                key: episode.key.clone(),
+                subgoal: run.subgoal,
+                kind: run.kind,
+                actions: run.actions,
+                classes: run.classes,
+                features,
+            },
+            instructions,
+        ));
+    }
+    Ok((kept, left_out))
+}
+
+/// One interaction subgoal to evaluate: the world the expert's prefix leaves, the expert's own
+/// run of it and the condition that judges it.
+#[derive(Debug, Clone)]
+pub struct SubgoalCase {
+    /// The episode.
+    pub key: String,
+    /// The episode's task type.
+    pub task_type: Option<TaskType>,
+    /// The subgoal's index in the plan.
+    pub subgoal: usize,
+    /// Its type.
+    pub kind: SubgoalKind,
+    /// The world when the subgoal starts.
+    pub start: World,
+    /// The expert's steps of the subgoal, with the objects they aim at.
+    pub expert: Vec<(PolicyStep, Option<ObjectHandle>)>,
+    /// The first failed step of the expert's prefix, when one failed.
+    pub prefix_failure: Option<String>,
+    /// The subgoal's condition, or why it cannot be had from the expert's run.
+    pub condition: Result<SubgoalCondition, String>,
+    /// Each annotation's instruction for the subgoal.
+    pub instructions: Vec<Option<String>>,
+}
+
+/// Walks episode `k` and returns its subgoals of `kinds`, each with the world it starts in.
+pub fn subgoal_cases(
+    source: &Source,
+    k: usize,
+    kinds: &[SubgoalKind],
+) -> Result<Vec<SubgoalCase>, WalkError<Infallible>> {
+    let mut cases: Vec<SubgoalCase> = Vec::new();
+    let mut first_failure: Option<String> = None;
+    let key = source.key(k);
+    source.walk(k, |state| {
+        let opens = cases.last().is_none_or(|c| c.subgoal != state.subgoal);
+        if opens && kinds.contains(&state.subgoal_kind) && state.action.is_some() {
+            cases.push(SubgoalCase {
+                key: key.clone(),
+                task_type: state.episode.task_type,
+                subgoal: state.subgoal,
+                kind: state.subgoal_kind,
+                start: state.world.clone(),
+                expert: Vec::new(),
+                prefix_failure: first_failure.clone(),
+                condition: Err(String::new()),
+                instructions: Vec::new(),
+            });
+        }
+        if let (Some(case), Some(action)) = (cases.last_mut(), state.action) {
+            if case.subgoal == state.subgoal {
+                let class = state
+                    .interaction
+                    .map_or(ObjectClass::BACKGROUND, |i| i.class);
+                let target = state.interaction.and_then(|i| i.target);
+                case.expert.push((PolicyStep { action, class }, target));
+            }
+        }
+        if let Err(why) = state.try_action() {
+            first_failure.get_or_insert(format!("step {} ({:?}): {why}", state.step, state.action));
+        }
+        Ok(())
+    })?;
+    let instructions = source.instructions(k)?;
+    for case in &mut cases {
+        let run: Vec<(LowAction, Option<ObjectHandle>)> =
+            case.expert.iter().map(|(s, t)| (s.action, *t)).collect();
+        case.condition = SubgoalCondition::from_expert(case.kind, &case.start, &run);
+        case.instructions = instructions
+            .iter()
+            .map(|a| a.get(case.subgoal).cloned().flatten())
+            .collect();
+    }
+    Ok(cases)
+}
+
+/// How the masks of an evaluation are had.
+#[derive(Debug, Clone)]
+pub enum Masking<M> {
+    /// Perfect perception and choice: for the predicted class, the instance the subgoal acts
+    /// on; else the largest visible instance of the class. Isolates the policy.
+    Target,
+    /// A masker (the oracle, a learned or an external one), one clone per worker, with
+    /// ALFRED's instance rule.
+    Masker(M),
+}
+
+/// The target masker of one subgoal: the ground-truth instances of the observation, the
+/// subgoal's own objects preferred.
+#[derive(Debug, Clone)]
+pub struct TargetMasker {
+    preferred: Vec<u32>,
+}
+
+impl TargetMasker {
+    /// A masker preferring `objects`.
+    pub fn new(objects: &[ObjectHandle]) -> TargetMasker {
+        TargetMasker {
+            preferred: objects.iter().map(|h| h.instance_id()).collect(),
+        }
+    }
+}
+
+impl ObjectMasker for TargetMasker {
+    type Error = EpisodeError;
+
+    fn instances(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<Vec<ScoredMask>, EpisodeError> {
+        let truth = observation.instances.as_ref().ok_or_else(|| {
+            EpisodeError::Invalid("the target masker needs observations with instances".into())
+        })?;
+        let mut masks: BTreeMap<u32, Mask> = BTreeMap::new();
+        for (i, &id) in truth.ids.iter().enumerate() {
+            if truth.class_of(id) == Some(class) {
+                masks
+                    .entry(id)
+                    .or_insert_with(|| Mask::empty(truth.size))
+                    .set(i / truth.size, i % truth.size, true);
+            }
+        }
+        if let Some(id) = self.preferred.iter().find(|id| masks.contains_key(id)) {
+            let mask = masks.remove(id).expect("checked");
+            return Ok(vec![ScoredMask {
+                class,
+                mask,
+                score: 1.0,
+            }]);
+        }
+        let mut masks: Vec<(u32, Mask)> = masks.into_iter().collect();
+        masks.sort_by_key(|(id, m)| (std::cmp::Reverse(m.area()), *id));
+        Ok(masks
+            .into_iter()
+            .map(|(_, mask)| ScoredMask {
+                class,
+                mask,
+                score: 1.0,
+            })
+            .collect())
+    }
+}
+
+/// How an evaluated invocation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub enum SubgoalEnd {
+    /// The subgoal's condition held after an action: a success.
+    ConditionMet,
+    /// The policy said STOP with the condition unmet.
+    Stopped,
+    /// The invocation's step cap.
+    StepCap,
+    /// 10 failed actions.
+    FailedActions,
+    /// 10 failed actions, every one for want of an instance of the predicted class.
+    NoInstance,
+}
+
+/// Who failed, at a miss: the first place the policy left the expert's run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub enum Miss {
+    /// STOP before the expert's run was over.
+    EarlyStop,
+    /// Another action than the expert's at that step.
+    WrongAction,
+    /// The expert's action, another class.
+    WrongClass,
+    /// The right action and class, but no instance of the class was found.
+    NoInstance,
+    /// The right action and class, but the mask selects another object than the expert's.
+    OtherObject,
+    /// The policy followed the expert's run and still missed (an action failed, say).
+    Other,
+}
+
+/// The outcome of one evaluated invocation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubgoalOutcome {
+    /// The episode.
+    pub key: String,
+    /// The subgoal's index in the plan.
+    pub subgoal: usize,
+    /// The annotation whose instruction the policy read.
+    pub annotation: usize,
+    /// The subgoal type.
+    pub kind: String,
+    /// The episode's task type.
+    pub task_type: Option<String>,
+    /// How it ended.
+    pub end: SubgoalEnd,
+    /// Who failed, for a miss.
+    pub miss: Option<Miss>,
+    /// Actions the policy took (failed ones included, STOP not).
+    pub steps: usize,
+    /// Failed actions among them.
+    pub failures: usize,
+    /// The expert's actions of the subgoal.
+    pub expert_steps: usize,
+    /// The policy's actions, with their classes.
+    pub actions: Vec<String>,
+}
+
+impl SubgoalOutcome {
+    /// Whether the subgoal was done.
+    pub fn success(&self) -> bool {
+        self.end == SubgoalEnd::ConditionMet
+    }
+
+    /// ALFRED's path weight: min(1, expert length / policy length).
+    pub fn path_weight(&self) -> f64 {
+        (self.expert_steps as f64 / self.steps.max(1) as f64).min(1.0)
+    }
+}
+
+/// A case that was not evaluated, and why (the expert's prefix failed, no condition could be
+/// had): counted apart.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NotEvaluated {
+    /// The episode.
+    pub key: String,
+    /// The subgoal.
+    pub subgoal: usize,
+    /// Its type.
+    pub kind: String,
+    /// Why.
+    pub reason: String,
+}
+
+/// Runs one invocation of `policy` on `case` with `instruction`, masks from `masker`.
+pub fn run_case<M: ObjectMasker>(
+    case: &SubgoalCase,
+    condition: &SubgoalCondition,
+    annotation: usize,
+    instruction: &str,
+    policy: &mut dyn InteractionPolicy,
+    masker: &mut M,
+    max_failures: usize,
+) -> Result<SubgoalOutcome, EpisodeError> {
+    let internal = |what: &str, e: &dyn std::fmt::Display| {
+        EpisodeError::Invalid(format!(
+            "{} subgoal {}: {what}: {e}",
+            case.key, case.subgoal
+        ))
+    };
+    let budget = Budget {
+        max_steps: policy.max_steps(),
+        max_failures,
+    };
+    let mut env = SimEnvironment::new(FRAME_SIZE)
+        .with_budget(budget)
+        .with_instances();
+    let episode = SimEpisode {
+        task_id: case.key.clone(),
+        world: case.start.clone(),
+        task: None,
+        annotations: Vec::new(),
+        expert: None,
+    };
+    let mut observation = env.reset(&episode).map_err(|e| internal("reset", &e))?;
+    policy
+        .reset(instruction)
+        .map_err(|e| internal("policy reset", &e))?;
+    let mut choice = InstanceChoice::new(0.0);
+    let (mut steps, mut failures, mut no_instance) = (0, 0, 0);
+    let mut miss = None;
+    let mut actions = Vec::new();
+    let end = loop {
+        let step = policy
+            .act(&observation)
+            .map_err(|e| internal("policy", &e))?;
+        let expert = case.expert.get(steps);
+        if step.action == LowAction::Stop {
+            if expert.is_some() {
+                miss.get_or_insert(Miss::EarlyStop);
+            }
+            break SubgoalEnd::Stopped;
+        }
+        match expert {
+            Some((e, _)) if e.action != step.action => {
+                miss.get_or_insert(Miss::WrongAction);
+            }
+            Some((e, _)) if e.class != step.class => {
+                miss.get_or_insert(Miss::WrongClass);
+            }
+            None => {
+                miss.get_or_insert(Miss::WrongAction);
+            }
+            _ => {}
+        }
+        let masks = masker
+            .instances(&observation, step.class)
+            .map_err(|e| internal("masker", &e))?;
+        let mask = choice.choose(step.class, &masks);
+        let world = env.oracle().map_err(|e| internal("world", &e))?;
+        match (&mask, expert) {
+            (None, _) => {
+                miss.get_or_insert(Miss::NoInstance);
+            }
+            (Some(m), Some((_, target))) => {
+                let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+                if resolve_mask(world, m, &frame) != *target {
+                    miss.get_or_insert(Miss::OtherObject);
+                }
+            }
+            _ => {}
+        }
+        actions.push(format!("{:?} {}", step.action, step.class.name()));
+        let sent = Action {
+            kind: step.action,
+            target: Some(InteractionTarget::Mask(
+                mask.clone().unwrap_or_else(|| Mask::empty(FRAME_SIZE)),
+            )),
+        };
+        let result = env.step(&sent).map_err(|e| internal("step", &e))?;
+        steps += 1;
+        if let Some(failure) = &result.observation.failure {
+            failures += 1;
+            if mask.is_none() && *failure == ActionFailure::MaskSelectsNothing {
+                no_instance += 1;
+            }
+        }
+        if condition.holds(env.oracle().map_err(|e| internal("world", &e))?) {
+            break SubgoalEnd::ConditionMet;
+        }
+        match result.status {
+            EpisodeStatus::Running => observation = result.observation,
+            EpisodeStatus::OutOfSteps => break SubgoalEnd::StepCap,
+            _ if no_instance == failures => break SubgoalEnd::NoInstance,
+            _ => break SubgoalEnd::FailedActions,
+        }
+    };
+    let success = end == SubgoalEnd::ConditionMet;
+    Ok(SubgoalOutcome {
+        key: case.key.clone(),
+        subgoal: case.subgoal,
+        annotation,
+        kind: case.kind.short_name().into(),
+        task_type: case.task_type.map(|t| t.alfred_name().to_string()),
+        end,
+        miss: (!success).then(|| miss.unwrap_or(Miss::Other)),
+        steps,
+        failures,
+        expert_steps: case.expert.len(),
+        actions,
+    })
+}
+
+/// The paper's Table 6: subgoal success rates (%) of its interaction policies in seen rooms, in
+/// the order of [`SubgoalKind::INTERACTIONS`]; the mean is 86 seen and 75 unseen.
+pub const PAPER_TABLE6_SEEN: [(SubgoalKind, f64); 7] = [
+    (SubgoalKind::Pickup, 82.0),
+    (SubgoalKind::Put, 90.0),
+    (SubgoalKind::Cool, 95.0),
+    (SubgoalKind::Heat, 85.0),
+    (SubgoalKind::Clean, 81.0),
+    (SubgoalKind::Slice, 73.0),
+    (SubgoalKind::Toggle, 97.0),
+];
+
+/// The paper's Table 6 means: seen, unseen.
+pub const PAPER_TABLE6_MEANS: (f64, f64) = (86.0, 75.0);
+
+/// What an evaluation runs.
+#[derive(Debug, Clone)]
+pub struct SubgoalEvalOptions {
+    /// The subgoal types evaluated.
+    pub kinds: Vec<SubgoalKind>,
+    /// Failed actions that end an invocation (ALFRED: 10).
+    pub max_failures: usize,
+    /// Annotations evaluated per subgoal (`None`: all, as ALFRED does).
+    pub annotations: Option<usize>,
+}
+
+/// The figures of one group of invocations.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SubgoalFigures {
+    /// Invocations evaluated.
+    pub evals: usize,
+    /// Invocations whose condition held.
+    pub successes: usize,
+    /// Successes over evaluations.
+    pub sr: f64,
+    /// Path-length-weighted SR: sum of success x weight x expert length over the sum of expert
+    /// lengths.
+    pub plw_sr: f64,
+    /// How they ended.
+    pub ends: BTreeMap<SubgoalEnd, usize>,
+    /// Who failed at the misses.
+    pub misses: BTreeMap<Miss, usize>,
+    /// Cases not evaluated (the expert's prefix failed, ...).
+    pub not_evaluated: usize,
+}
+
+impl SubgoalFigures {
+    fn of<'a>(
+        outcomes: impl Iterator<Item = &'a SubgoalOutcome>,
+        not_evaluated: usize,
+    ) -> SubgoalFigures {
+        let mut f = SubgoalFigures {
+            not_evaluated,
+            ..SubgoalFigures::default()
+        };
+        let (mut weighted, mut lengths) = (0.0, 0.0);
+        for o in outcomes {
+            f.evals += 1;
+            *f.ends.entry(o.end).or_default() += 1;
+            if let Some(m) = o.miss {
+                *f.misses.entry(m).or_default() += 1;
+            }
+            let length = o.expert_steps as f64;
+            lengths += length;
+            if o.success() {
+                f.successes += 1;
+                weighted += o.path_weight() * length;
+            }
+        }
+        f.sr = f.successes as f64 / f.evals.max(1) as f64;
+        f.plw_sr = weighted / lengths.max(1.0);
+        f
+    }
+}
+
+/// An evaluation's report: per subgoal type and per task type, every outcome, and every case
+/// counted apart.
+#[derive(Debug, Clone, Serialize)]
+pub struct SubgoalReport {
+    /// The split (`None` for procedural episodes).
+    pub split: Option<String>,
+    /// The masker mode.
+    pub masker: String,
+    /// Per subgoal type.
+    pub per_type: BTreeMap<String, SubgoalFigures>,
+    /// Per task type, then subgoal type.
+    pub per_task_type: BTreeMap<String, BTreeMap<String, SubgoalFigures>>,
+    /// Mean of the types' SR (types with evaluations).
+    pub mean_sr: f64,
+    /// Every evaluated invocation.
+    pub outcomes: Vec<SubgoalOutcome>,
+    /// Cases counted apart, with reasons.
+    pub not_evaluated: Vec<NotEvaluated>,
+    /// Episodes that could not be walked.
+    pub skipped: Vec<Skipped>,
+}
+
+impl SubgoalReport {
+    /// Gathers outcomes into per-type figures.
+    pub fn new(
+        split: Option<String>,
+        masker: String,
+        outcomes: Vec<SubgoalOutcome>,
+        not_evaluated: Vec<NotEvaluated>,
+        skipped: Vec<Skipped>,
+    ) -> SubgoalReport {
+        let apart = |kind: &str| not_evaluated.iter().filter(|n| n.kind == kind).count();
+        let mut per_type = BTreeMap::new();
+        let mut per_task_type: BTreeMap<String, BTreeMap<String, SubgoalFigures>> = BTreeMap::new();
+        for kind in SubgoalKind::INTERACTIONS {
+            let name = kind.short_name();
+            let of_kind = || outcomes.iter().filter(move |o| o.kind == name);
+            if of_kind().next().is_none() && apart(name) == 0 {
+                continue;
+            }
+            per_type.insert(name.to_string(), SubgoalFigures::of(of_kind(), apart(name)));
+            let tasks: std::collections::BTreeSet<String> =
+                of_kind().filter_map(|o| o.task_type.clone()).collect();
+            for task in tasks {
+                let figures = SubgoalFigures::of(
+                    of_kind().filter(|o| o.task_type.as_ref() == Some(&task)),
+                    0,
+                );
+                per_task_type
+                    .entry(task)
+                    .or_default()
+                    .insert(name.to_string(), figures);
+            }
+        }
+        let evaluated: Vec<f64> = per_type
+            .values()
+            .filter(|f| f.evals > 0)
+            .map(|f| f.sr)
+            .collect();
+        SubgoalReport {
+            split,
+            masker,
+            mean_sr: evaluated.iter().sum::<f64>() / evaluated.len().max(1) as f64,
+            per_type,
+            per_task_type,
+            outcomes,
+            not_evaluated,
+            skipped,
+        }
+    }
+
+    /// Per subgoal type: evaluations, SR, PLW-SR, the paper's Table 6 (seen), the end reasons
+    /// and the misses' attribution.
+    pub fn table(&self) -> Table {
+        let mut table = Table::new(&[
+            "subgoal",
+            "evals",
+            "SR",
+            "PLW SR",
+            "paper (seen)",
+            "condition met",
+            "STOP unmet",
+            "cap",
+            "failed actions",
+            "no instance",
+            "misses: early STOP / action / class / no instance / other object / other",
+            "not evaluated",
+        ]);
+        let paper: BTreeMap<&str, f64> = PAPER_TABLE6_SEEN
+            .iter()
+            .map(|(k, v)| (k.short_name(), *v))
+            .collect();
+        for (name, f) in &self.per_type {
+            let end = |e: SubgoalEnd| f.ends.get(&e).copied().unwrap_or(0).to_string();
+            let miss = |m: Miss| f.misses.get(&m).copied().unwrap_or(0).to_string();
+            table.row([
+                name.clone(),
+                f.evals.to_string(),
+                percent(f.sr),
+                percent(f.plw_sr),
+                paper
+                    .get(name.as_str())
+                    .map_or("-".into(), |v| format!("{v:.0}")),
+                end(SubgoalEnd::ConditionMet),
+                end(SubgoalEnd::Stopped),
+                end(SubgoalEnd::StepCap),
+                end(SubgoalEnd::FailedActions),
+                end(SubgoalEnd::NoInstance),
+                [
+                    Miss::EarlyStop,
+                    Miss::WrongAction,
+                    Miss::WrongClass,
+                    Miss::NoInstance,
+                    Miss::OtherObject,
+                    Miss::Other,
+                ]
+                .map(miss)
+                .join(" / "),
+                f.not_evaluated.to_string(),
+            ]);
+        }
+        table.row([
+            "mean".to_string(),
+            self.per_type
+                .values()
+                .map(|f| f.evals)
+                .sum::<usize>()
+                .to_string(),
+            percent(self.mean_sr),
+            String::new(),
+            format!("{:.0}", PAPER_TABLE6_MEANS.0),
+            String::new(),
+            String::new(),
+            String::new(),
+            String::new(),
+            String::new(),
+            String::new(),
+            self.not_evaluated.len().to_string(),
+        ]);
+        table
+    }
+
+    /// SR per task type and subgoal type.
+    pub fn task_table(&self) -> Table {
+        let kinds: Vec<&str> = self.per_type.keys().map(String::as_str).collect();
+        let mut header = vec!["task type"];
+        header.extend(kinds.iter().copied());
+        let mut table = Table::new(&header);
+        for (task, per) in &self.per_task_type {
+            let mut row = vec![task.clone()];
+            row.extend(kinds.iter().map(|k| {
+                per.get(*k)
+                    .map_or("-".into(), |f| format!("{} of {}", percent(f.sr), f.evals))
+            }));
+            table.row(row);
+        }
+        table
+    }
+
+    /// The JSON report: `{"split", "masker", "per_type": {"Pickup": {"evals", "successes",
+    /// "sr", "plw_sr", ...}}, "mean_sr", "per_task_type", "paper_table6_seen", "not_evaluated",
+    /// "skipped", "outcomes"}`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let paper: BTreeMap<&str, f64> = PAPER_TABLE6_SEEN
+            .iter()
+            .map(|(k, v)| (k.short_name(), *v / 100.0))
+            .collect();
+        serde_json::json!({
+            "split": self.split,
+            "masker": self.masker,
+            "per_type": self.per_type,
+            "mean_sr": self.mean_sr,
+            "per_task_type": self.per_task_type,
+            "paper_table6_seen": paper,
+            "paper_table6_means": {"seen": PAPER_TABLE6_MEANS.0 / 100.0, "unseen": PAPER_TABLE6_MEANS.1 / 100.0},
+            "not_evaluated": self.not_evaluated,
+            "skipped": self.skipped,
+            "outcomes": self.outcomes,
+        })
+    }
+}
+
+/// A fresh policy for a case, one call per invocation (clones of a trained policy share its
+/// weights; [`expert_policy`] replays the case's own expert run).
+pub type PolicyFactory<'a> =
+    dyn Fn(&SubgoalCase) -> Result<Box<dyn InteractionPolicy + Send>, EpisodeError> + Sync + 'a;
+
+/// The expert's own run of a case as a policy: the ceiling the replicas allow.
+pub fn expert_policy(
+    case: &SubgoalCase,
+) -> Result<Box<dyn InteractionPolicy + Send>, EpisodeError> {
+    let steps = case.expert.iter().map(|(s, _)| *s).collect();
+    Ok(Box::new(ExpertReplay::new(steps)))
+}
+
+/// ALFRED's subgoal evaluation of the subgoals of `options.kinds` in `episodes` of `source`:
+/// for each subgoal and annotation, the expert's prefix replayed, then a fresh invocation of the
+/// type's policy from `policy_for`, its masks from `masking`. Cases whose prefix failed are
+/// counted apart with their reasons; every other one is an outcome.
+pub fn eval_subgoals<M>(
+    source: &Source,
+    episodes: &[usize],
+    options: &SubgoalEvalOptions,
+    policy_for: &PolicyFactory<'_>,
+    masking: &Masking<M>,
+    masker_name: &str,
+    progress: &dyn Progress,
+) -> Result<SubgoalReport, EpisodeError>
+where
+    M: ObjectMasker + Clone + Send + Sync,
+{
+    progress.phase("evaluating subgoals", episodes.len() as u64);
+    let per_episode = each_episode(source, episodes, progress, |k| {
+        let cases = subgoal_cases(source, k, &options.kinds).map_err(|e| match e {
+            WalkError::Episode(e) => WalkError::Episode(e),
+            WalkError::Visit(never) => match never {},
+        })?;
+        let mut outcomes = Vec::new();
+        let mut apart = Vec::new();
+        for case in &cases {
+            evaluate_case(
+                case,
+                options,
+                policy_for,
+                masking,
+                &mut outcomes,
+                &mut apart,
+            )
+            .map_err(WalkError::Visit)?;
+        }
+        Ok((outcomes, apart))
+    });
+    let (per_episode, skipped) = per_episode?;
+    let (mut outcomes, mut apart) = (Vec::new(), Vec::new());
+    for (o, a) in per_episode {
+        outcomes.extend(o);
+        apart.extend(a);
+    }
+    Ok(SubgoalReport::new(
+        source.split().map(str::to_string),
+        masker_name.to_string(),
+        outcomes,
+        apart,
+        skipped,
+    ))
+}
+
+/// Evaluates every annotation of one case, or counts it apart.
+fn evaluate_case<M>(
+    case: &SubgoalCase,
+    options: &SubgoalEvalOptions,
+    policy_for: &PolicyFactory<'_>,
+    masking: &Masking<M>,
+    outcomes: &mut Vec<SubgoalOutcome>,
+    apart: &mut Vec<NotEvaluated>,
+) -> Result<(), EpisodeError>
+where
+    M: ObjectMasker + Clone,
+{
+    let not = |reason: String| NotEvaluated {
+        key: case.key.clone(),
+        subgoal: case.subgoal,
+        kind: case.kind.short_name().into(),
+        reason,
+    };
+    if let Some(failure) = &case.prefix_failure {
+        apart.push(not(format!("the expert's prefix failed at {failure}")));
+        return Ok(());
+    }
+    let condition = match &case.condition {
+        Ok(c) => *c,
+        Err(why) => {
+            apart.push(not(format!("no condition: {why}")));
+            return Ok(());
+        }
+    };
+    let limit = options.annotations.unwrap_or(usize::MAX);
+    for (a, instruction) in case.instructions.iter().enumerate().take(limit) {
+        let Some(instruction) = instruction else {
+            apart.push(not(format!(
+                "annotation {a} has no instruction of its own for the subgoal"
+            )));
+            continue;
+        };
+        let mut policy = policy_for(case)?;
+        let outcome = match masking {
+            Masking::Target => {
+                let targets: Vec<ObjectHandle> =
+                    case.expert.iter().filter_map(|(_, t)| *t).collect();
+                let mut masker = TargetMasker::new(&targets);
+                run_case(
+                    case,
+                    &condition,
+                    a,
+                    instruction,
+                    policy.as_mut(),
+                    &mut masker,
+                    options.max_failures,
+                )?
+            }
+            Masking::Masker(m) => {
+                let mut masker = m.clone();
+                run_case(
+                    case,
+                    &condition,
+                    a,
+                    instruction,
+                    policy.as_mut(),
+                    &mut masker,
+                    options.max_failures,
+                )?
+            }
+        };
+        outcomes.push(outcome);
+    }
+    Ok(())
+}

@@ -1,0 +1,429 @@
+//! The interaction policies' jobs: training the requested policies into a run folder (samples
+//! built once for all of them), and loading a run's policies, checked against the encoder they
+//! were trained on, for an evaluation.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use hacr_interaction_policies::{
+    LearnedPolicy, PolicyConfig, PolicyEpoch, PolicyKind, PolicyModel, PolicySample,
+    PolicyTrainConfig, Preset, Sizes,
+};
+use hacr_language::Vocab;
+use hacr_types::{fnv1a_64, SubgoalKind};
+use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
+
+use crate::policies::{policy_samples, LeftOut, SubgoalCase};
+use crate::{EpisodeError, Progress, Skipped, Source};
+
+/// Which frozen encoder the policies read, as their manifests record it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum EncoderRecord {
+    /// A pre-trained compact encoder (`RUN/encoder`), with the hash of its weights.
+    Compact {
+        /// The component folder.
+        dir: PathBuf,
+        /// FNV-1a of `model.safetensors`.
+        hash: String,
+    },
+    /// ResNet-18's trunk from a user's weights file, with the hash of its bytes.
+    ResNet18 {
+        /// The weights file.
+        file: PathBuf,
+        /// FNV-1a of the file.
+        hash: String,
+    },
+    /// A compact encoder of seeded, untrained weights: random convolutional features, for runs
+    /// without a pre-trained encoder (a fresh clone).
+    Untrained {
+        /// The weights' seed.
+        seed: u64,
+    },
+}
+
+fn file_hash(path: &Path) -> Result<String, EpisodeError> {
+    let bytes = std::fs::read(path).map_err(|e| EpisodeError::Write {
+        path: path.to_path_buf(),
+        message: format!("reading: {e}"),
+    })?;
+    Ok(format!("{:016x}", fnv1a_64(&bytes)))
+}
+
+impl EncoderRecord {
+    /// The record of the compact encoder in `run/encoder`.
+    pub fn compact(run: &Path) -> Result<EncoderRecord, EpisodeError> {
+        let dir = run.join(hacr_vision::COMPONENT);
+        let hash = file_hash(&dir.join(hacr_nn::checkpoint::MODEL_FILE))?;
+        Ok(EncoderRecord::Compact { dir, hash })
+    }
+
+    /// The record of ResNet-18 weights in `file`.
+    pub fn resnet18(file: &Path) -> Result<EncoderRecord, EpisodeError> {
+        Ok(EncoderRecord::ResNet18 {
+            file: file.to_path_buf(),
+            hash: file_hash(file)?,
+        })
+    }
+
+    /// Opens the encoder, refusing weights whose hash is no longer the recorded one.
+    pub fn open(&self) -> Result<Backbone, EpisodeError> {
+        let changed = |path: &Path, was: &str, now: String| EpisodeError::Provenance {
+            path: path.to_path_buf(),
+            message: format!(
+                "encoder weights changed: recorded hash {was}, the file now has {now}"
+            ),
+        };
+        Ok(match self {
+            EncoderRecord::Compact { dir, hash } => {
+                let now = file_hash(&dir.join(hacr_nn::checkpoint::MODEL_FILE))?;
+                if &now != hash {
+                    return Err(changed(dir, hash, now));
+                }
+                Backbone::Compact(VisualEncoder::load(dir)?)
+            }
+            EncoderRecord::ResNet18 { file, hash } => {
+                let now = file_hash(file)?;
+                if &now != hash {
+                    return Err(changed(file, hash, now));
+                }
+                Backbone::resnet18(file)?
+            }
+            EncoderRecord::Untrained { seed } => {
+                Backbone::Compact(VisualEncoder::untrained(EncoderConfig::default(), *seed)?)
+            }
+        })
+    }
+
+    /// In words, for reports.
+    pub fn describe(&self) -> String {
+        match self {
+            EncoderRecord::Compact { dir, hash } => {
+                format!("compact encoder {} ({hash})", dir.display())
+            }
+            EncoderRecord::ResNet18 { file, hash } => {
+                format!("ResNet-18 {} ({hash})", file.display())
+            }
+            EncoderRecord::Untrained { seed } => {
+                format!("untrained compact encoder of seed {seed} (random features)")
+            }
+        }
+    }
+}
+
+/// What `train-subgoal` trains.
+#[derive(Debug, Clone)]
+pub struct SubgoalTraining {
+    /// The policies, in order.
+    pub kinds: Vec<PolicyKind>,
+    /// Factorised or one stream.
+    pub preset: Preset,
+    /// Layer sizes.
+    pub sizes: Sizes,
+    /// The optimisation.
+    pub train: PolicyTrainConfig,
+    /// The episodes of the source the samples come from.
+    pub episodes: Vec<usize>,
+    /// Augmentation copies per frame (1: the original frames only).
+    pub copies: usize,
+    /// The frozen encoder.
+    pub encoder: EncoderRecord,
+    /// Continue each policy's folder after its last finished epoch.
+    pub resume: bool,
+}
+
+/// One policy trained.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyTrained {
+    /// The policy.
+    pub kind: PolicyKind,
+    /// Its folder.
+    pub dir: PathBuf,
+    /// Samples (runs times annotations).
+    pub samples: usize,
+    /// Every epoch, resumed ones included.
+    pub epochs: Vec<PolicyEpoch>,
+    /// Epochs a previous run had finished.
+    pub resumed: usize,
+    /// Seconds this invocation trained it.
+    pub train_s: f64,
+}
+
+/// What `train-subgoal` did.
+#[derive(Debug, Clone, Serialize)]
+pub struct SubgoalTrainReport {
+    /// The source in words.
+    pub source: String,
+    /// The encoder in words.
+    pub encoder: String,
+    /// Each policy.
+    pub trained: Vec<PolicyTrained>,
+    /// Runs kept.
+    pub runs: usize,
+    /// Frames encoded (per copy).
+    pub frames: usize,
+    /// Seconds spent walking, rendering and encoding.
+    pub build_s: f64,
+    /// Runs and samples left out, with reasons (also written to `RUN/subgoal-left-out.json`).
+    pub left_out: Vec<LeftOut>,
+    /// Episodes that could not be walked.
+    pub skipped: Vec<Skipped>,
+}
+
+/// The file listing every run and sample the training left out.
+pub const LEFT_OUT_FILE: &str = "subgoal-left-out.json";
+
+/// The selection protocol every policy manifest records.
+pub const SELECTION: &str = "the last epoch; scored by `cargo xtask eval-subgoal` with ALFRED's subgoal protocol (expert prefix replayed, then the policy)";
+
+/// The samples a policy of `kind` trains on.
+fn samples_of(
+    all: &BTreeMap<SubgoalKind, Vec<PolicySample>>,
+    kind: PolicyKind,
+) -> Vec<PolicySample> {
+    all.iter()
+        .filter(|(k, _)| kind.covers(**k))
+        .flat_map(|(_, s)| s.iter().cloned())
+        .collect()
+}
+
+/// Builds the samples of every requested policy from `source` in one walk, then trains each
+/// policy into `run/subgoal-<type>/` in turn.
+pub fn train_subgoals(
+    source: &Source,
+    run: &Path,
+    options: &SubgoalTraining,
+    progress: &dyn Progress,
+) -> Result<SubgoalTrainReport, EpisodeError> {
+    let encoder = options.encoder.open()?;
+    let kinds: Vec<SubgoalKind> = SubgoalKind::INTERACTIONS
+        .into_iter()
+        .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
+        .collect();
+    let started = Instant::now();
+    let built = policy_samples(
+        source,
+        &options.episodes,
+        &kinds,
+        &encoder,
+        options.copies,
+        options.train.seed,
+        progress,
+    )?;
+    let build_s = started.elapsed().as_secs_f64();
+    std::fs::create_dir_all(run).map_err(|e| EpisodeError::Write {
+        path: run.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    hacr_nn::checkpoint::write_json(
+        &run.join(LEFT_OUT_FILE),
+        &json!({ "left_out": built.left_out, "skipped": built.skipped }),
+    )?;
+    let mut trained = Vec::new();
+    for &kind in &options.kinds {
+        let samples = samples_of(&built.samples, kind);
+        if samples.is_empty() {
+            return Err(EpisodeError::Invalid(format!(
+                "no {kind} runs in {} of {}: nothing to train the {kind} policy on",
+                options.episodes.len(),
+                source.describe()
+            )));
+        }
+        trained.push(train_one(
+            source,
+            run,
+            options,
+            &encoder,
+            kind,
+            &samples,
+            built.left_out.len(),
+            progress,
+        )?);
+    }
+    Ok(SubgoalTrainReport {
+        source: source.describe(),
+        encoder: options.encoder.describe(),
+        trained,
+        runs: built.runs,
+        frames: built.frames,
+        build_s,
+        left_out: built.left_out,
+        skipped: built.skipped,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train_one(
+    source: &Source,
+    run: &Path,
+    options: &SubgoalTraining,
+    encoder: &Backbone,
+    kind: PolicyKind,
+    samples: &[PolicySample],
+    left_out: usize,
+    progress: &dyn Progress,
+) -> Result<PolicyTrained, EpisodeError> {
+    let vocab = Vocab::build(samples.iter().map(|s| s.instruction.as_str()), 1);
+    let config = PolicyConfig::new(
+        kind,
+        options.preset,
+        options.sizes,
+        vocab.len(),
+        encoder.channels(),
+    );
+    let mut model = PolicyModel::untrained(&config, vocab, options.train.seed)?;
+    let training_data: BTreeMap<String, serde_json::Value> = [
+        ("source", json!(source.describe())),
+        ("episodes", json!(options.episodes.len())),
+        ("samples", json!(samples.len())),
+        ("left_out", json!(left_out)),
+        ("encoder", json!(options.encoder)),
+        ("preset", json!(options.preset.name())),
+        ("copies", json!(options.copies)),
+        ("train", json!(options.train)),
+        ("selection", json!(SELECTION)),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let dir = run.join(kind.component());
+    let steps = samples.len().div_ceil(options.train.batch.max(1)) * options.train.epochs;
+    progress.phase(&format!("training the {kind} policy"), steps as u64);
+    let started = Instant::now();
+    let (epochs, resumed) = model.train_into(
+        &dir,
+        samples,
+        options.train,
+        options.resume,
+        &training_data,
+        |epoch, step, _, loss| {
+            if step.is_multiple_of(20) {
+                progress.message(&format!("{kind}: epoch {epoch} loss {loss:.4}"));
+            }
+            progress.advance(1);
+        },
+    )?;
+    Ok(PolicyTrained {
+        kind,
+        dir,
+        samples: samples.len(),
+        epochs,
+        resumed,
+        train_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The trained policies of a run, with the one encoder they all read.
+#[derive(Debug, Clone)]
+pub struct RunPolicies {
+    /// Per subgoal type, the policy answering for it.
+    pub models: BTreeMap<SubgoalKind, Arc<PolicyModel>>,
+    /// The encoder.
+    pub encoder: Arc<Backbone>,
+    /// Its record.
+    pub record: EncoderRecord,
+}
+
+impl RunPolicies {
+    /// Loads the policies of `kinds` from `run` (the shared one for all of them with
+    /// `shared`), each checked (component, vocabulary, tensors), and the encoder their
+    /// manifests record, which must be one and the same (and `expected`'s, when given).
+    pub fn load(
+        run: &Path,
+        kinds: &[SubgoalKind],
+        shared: bool,
+        expected: Option<&EncoderRecord>,
+    ) -> Result<RunPolicies, EpisodeError> {
+        let mut models = BTreeMap::new();
+        let mut record: Option<(PathBuf, EncoderRecord)> = None;
+        let mut loaded: BTreeMap<PolicyKind, Arc<PolicyModel>> = BTreeMap::new();
+        for &kind in kinds {
+            let policy = if shared {
+                PolicyKind::Shared
+            } else {
+                PolicyKind::One(kind)
+            };
+            let dir = run.join(policy.component());
+            if !dir.join(hacr_nn::checkpoint::MANIFEST_FILE).is_file() {
+                return Err(EpisodeError::Invalid(format!(
+                    "{} holds no trained {policy} policy (no manifest.json): train it with `cargo xtask train-subgoal {}{}`",
+                    dir.display(),
+                    if shared { "all --shared" } else { "" },
+                    if shared { String::new() } else { policy.name() }
+                )));
+            }
+            let model = match loaded.get(&policy) {
+                Some(m) => Arc::clone(m),
+                None => {
+                    let m = Arc::new(PolicyModel::load(&dir, policy)?);
+                    loaded.insert(policy, Arc::clone(&m));
+                    m
+                }
+            };
+            let manifest = PolicyModel::manifest(&dir, policy)?;
+            let path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
+            let theirs: EncoderRecord = manifest
+                .training_data
+                .get("encoder")
+                .cloned()
+                .ok_or_else(|| EpisodeError::Provenance {
+                    path: path.clone(),
+                    message: "no encoder recorded".into(),
+                })
+                .and_then(|v| {
+                    serde_json::from_value(v).map_err(|e| EpisodeError::Provenance {
+                        path: path.clone(),
+                        message: format!("encoder: {e}"),
+                    })
+                })?;
+            if let Some(want) = expected.or(record.as_ref().map(|(_, r)| r)) {
+                if *want != theirs {
+                    return Err(EpisodeError::Provenance {
+                        path,
+                        message: format!(
+                            "trained on features of {}, but this evaluation reads {}",
+                            theirs.describe(),
+                            want.describe()
+                        ),
+                    });
+                }
+            }
+            record.get_or_insert((path, theirs));
+            models.insert(kind, model);
+        }
+        let (_, record) =
+            record.ok_or_else(|| EpisodeError::Invalid("no subgoal types asked for".into()))?;
+        let encoder = Arc::new(record.open()?);
+        Ok(RunPolicies {
+            models,
+            encoder,
+            record,
+        })
+    }
+
+    /// A fresh learned policy per invocation, for [`crate::policies::eval_subgoals`].
+    pub fn factory(
+        &self,
+    ) -> impl Fn(
+        &SubgoalCase,
+    )
+        -> Result<Box<dyn hacr_interaction_policies::InteractionPolicy + Send>, EpisodeError>
+           + Sync
+           + '_ {
+        move |case| {
+            let model = self.models.get(&case.kind).ok_or_else(|| {
+                EpisodeError::Invalid(format!("no {:?} policy loaded", case.kind))
+            })?;
+            let policy = LearnedPolicy::new(Arc::clone(model), Arc::clone(&self.encoder))?;
+            Ok(Box::new(policy)
+                as Box<
+                    dyn hacr_interaction_policies::InteractionPolicy + Send,
+                >)
+        }
+    }
+}

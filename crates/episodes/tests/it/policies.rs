@@ -1,0 +1,253 @@
+//! The interaction policies' samples, the subgoal evaluation and the run's loading checks.
+
+use std::sync::Arc;
+
+use hacr_episodes::policies::{
+    eval_subgoals, expert_policy, policy_samples, subgoal_cases, Masking, Miss, SubgoalEnd,
+    SubgoalEvalOptions,
+};
+use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, SubgoalTraining};
+use hacr_episodes::{Silent, Source};
+use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes, STOP_INDEX};
+use hacr_mask_rcnn_adapter::OracleMasker;
+use hacr_types::SubgoalKind;
+use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
+
+use crate::replica_source;
+
+fn encoder() -> Backbone {
+    Backbone::Compact(VisualEncoder::untrained(EncoderConfig::default(), 1).unwrap())
+}
+
+#[test]
+fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_annotation() {
+    let source = Source::procedural(1);
+    let episodes: Vec<usize> = (0..12).collect();
+    let kinds = SubgoalKind::INTERACTIONS.to_vec();
+    let built = policy_samples(&source, &episodes, &kinds, &encoder(), 2, 1, &Silent).unwrap();
+    assert!(built.runs > 12, "{} runs", built.runs);
+    let frame = 64 * 49;
+    let mut samples = 0;
+    for (kind, list) in &built.samples {
+        for s in list {
+            assert_eq!(s.run.kind, *kind);
+            assert_eq!(s.run.features.len(), 2);
+            assert_eq!(s.run.features[0].len(), (s.run.actions.len() + 1) * frame);
+            // Copy 1 is the same frames with the channels shuffled: other values.
+            assert_ne!(s.run.features[0], s.run.features[1]);
+            assert!(s.run.actions.iter().all(|a| !a.is_navigation()));
+            assert!(!s.instruction.is_empty());
+        }
+        samples += list.len();
+    }
+    // Every kept run has one sample per annotation of template language.
+    assert_eq!(samples, built.runs * hacr_episodes::PROCEDURAL_ANNOTATIONS);
+    assert_eq!(
+        built.frames,
+        built
+            .samples
+            .values()
+            .flatten()
+            .map(|s| s.run.actions.len() + 1)
+            .sum::<usize>()
+            / hacr_episodes::PROCEDURAL_ANNOTATIONS
+    );
+    // Heat runs are the longest (open, put, close, on, off, open, pick up, close).
+    if let Some(heat) = built.samples.get(&SubgoalKind::Heat) {
+        assert!(
+            heat.iter().all(|s| s.run.actions.len() >= 5),
+            "{:?}",
+            heat[0].run.actions
+        );
+    }
+    // Only the asked types are built.
+    let pickups = policy_samples(
+        &source,
+        &episodes,
+        &[SubgoalKind::Pickup],
+        &encoder(),
+        1,
+        1,
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(
+        pickups.samples.keys().copied().collect::<Vec<_>>(),
+        [SubgoalKind::Pickup]
+    );
+    assert_eq!(
+        pickups.samples[&SubgoalKind::Pickup].len(),
+        built.samples[&SubgoalKind::Pickup].len()
+    );
+    let _ = STOP_INDEX;
+}
+
+#[test]
+fn the_experts_own_runs_meet_every_condition_and_the_conditions_do_not_hold_at_the_start() {
+    let source = replica_source("train");
+    let kinds = SubgoalKind::INTERACTIONS.to_vec();
+    let mut cases = 0;
+    for k in 0..source.count().unwrap() {
+        for case in subgoal_cases(&source, k, &kinds).unwrap() {
+            let condition = case.condition.clone().unwrap();
+            assert!(
+                !condition.holds(&case.start),
+                "{} subgoal {} holds before it starts",
+                case.key,
+                case.subgoal
+            );
+            cases += 1;
+        }
+    }
+    assert!(cases > 10);
+    let episodes: Vec<usize> = (0..source.count().unwrap()).collect();
+    let options = SubgoalEvalOptions {
+        kinds: kinds.clone(),
+        max_failures: 10,
+        annotations: None,
+    };
+    // With the subgoal's own instances the expert meets every condition at its own length.
+    let report = eval_subgoals(
+        &source,
+        &episodes,
+        &options,
+        &expert_policy,
+        &Masking::<OracleMasker>::Target,
+        "test",
+        &Silent,
+    )
+    .unwrap();
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    let misses: Vec<_> = report.outcomes.iter().filter(|o| !o.success()).collect();
+    assert!(misses.is_empty(), "{misses:?}");
+    assert!(report
+        .outcomes
+        .iter()
+        .all(|o| o.path_weight() == 1.0 && o.end == SubgoalEnd::ConditionMet));
+    assert_eq!(report.mean_sr, 1.0);
+    let json = report.to_json();
+    assert_eq!(json["per_type"]["Pickup"]["sr"], 1.0);
+    assert!(json["per_type"]["Pickup"]["evals"].as_u64().unwrap() > 0);
+    // With the oracle's largest instance, a second object of the class is sometimes taken
+    // (the second SoapBar of a pick-two task): such misses are named as another object.
+    let oracle = eval_subgoals(
+        &source,
+        &episodes,
+        &options,
+        &expert_policy,
+        &Masking::Masker(OracleMasker),
+        "oracle",
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(oracle.outcomes.len(), report.outcomes.len());
+    for miss in oracle.outcomes.iter().filter(|o| !o.success()) {
+        assert_eq!(miss.miss, Some(Miss::OtherObject), "{miss:?}");
+    }
+    assert!(oracle.mean_sr >= 0.8, "{}", oracle.mean_sr);
+}
+
+fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
+    SubgoalTraining {
+        kinds,
+        preset: Preset::McrParity,
+        sizes: Sizes::TINY,
+        train: PolicyTrainConfig {
+            epochs: 1,
+            batch: 8,
+            lr: 1e-3,
+            seed: 1,
+        },
+        episodes: (0..6).collect(),
+        copies: 1,
+        encoder: EncoderRecord::Untrained { seed },
+        resume: false,
+    }
+}
+
+#[test]
+fn a_run_trains_its_policies_and_an_evaluation_refuses_missing_ones_and_other_encoders() {
+    let source = Source::procedural(1);
+    let run = tempfile::tempdir().unwrap();
+    let report = train_subgoals(
+        &source,
+        run.path(),
+        &tiny_training(vec![PolicyKind::One(SubgoalKind::Pickup)], 1),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(report.trained.len(), 1);
+    assert!(run.path().join("subgoal-pickup/manifest.json").is_file());
+    let loaded = RunPolicies::load(run.path(), &[SubgoalKind::Pickup], false, None).unwrap();
+    assert_eq!(loaded.record, EncoderRecord::Untrained { seed: 1 });
+    // A learned policy runs through the evaluation (whatever its score after one epoch).
+    let options = SubgoalEvalOptions {
+        kinds: vec![SubgoalKind::Pickup],
+        max_failures: 10,
+        annotations: Some(1),
+    };
+    let factory = loaded.factory();
+    let scored = eval_subgoals(
+        &source,
+        &[0, 1, 2],
+        &options,
+        &factory,
+        &Masking::<OracleMasker>::Target,
+        "target",
+        &Silent,
+    )
+    .unwrap();
+    assert!(scored.per_type["Pickup"].evals > 0);
+    assert!(scored.outcomes.iter().all(|o| o.steps <= 20));
+    // A policy that was never trained.
+    let err = RunPolicies::load(run.path(), &[SubgoalKind::Heat], false, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("subgoal-heat") && err.contains("train-subgoal heat"),
+        "{err}"
+    );
+    // Policies of one run trained on different encoders.
+    train_subgoals(
+        &source,
+        run.path(),
+        &tiny_training(vec![PolicyKind::One(SubgoalKind::Put)], 2),
+        &Silent,
+    )
+    .unwrap();
+    let err = RunPolicies::load(
+        run.path(),
+        &[SubgoalKind::Pickup, SubgoalKind::Put],
+        false,
+        None,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("subgoal-put") && err.contains("seed 2") && err.contains("seed 1"),
+        "{err}"
+    );
+    let err = RunPolicies::load(
+        run.path(),
+        &[SubgoalKind::Pickup],
+        false,
+        Some(&EncoderRecord::Untrained { seed: 5 }),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("seed 5"), "{err}");
+    // A type the episodes do not have.
+    let err = train_subgoals(
+        &source,
+        run.path(),
+        &SubgoalTraining {
+            episodes: vec![0],
+            ..tiny_training(vec![PolicyKind::One(SubgoalKind::Slice)], 1)
+        },
+        &Silent,
+    );
+    if let Err(e) = err {
+        assert!(e.to_string().contains("no Slice runs"), "{e}");
+    }
+    let _ = Arc::new(());
+}

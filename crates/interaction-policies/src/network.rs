@@ -1,0 +1,254 @@
+//! The network of one interaction policy (hacr-model.md §9): the word encoder over the
+//! subgoal's own instruction, and one stream (`mcr_parity`) or two (`paper`: the action module
+//! and the interactive perception module) of language attention with the decoder state, dynamic
+//! filters grounding the language in the ego view's features (VL-Ground), and an LSTM cell;
+//! then an action head over [`POLICY_ACTIONS`](crate::POLICY_ACTIONS) and a class head over the
+//! 119 object classes.
+//!
+//! Tensor names follow the fields: `language.*` (hacr-language's encoder), `previous.weight`,
+//! `action.{init,key,query,filters,cell}.*` and `class.*` for the two streams (`stream.*` for
+//! the single one), `action_head.*`, `class_head.{hidden,out}.*`.
+
+use candle_core::{DType, Device, Tensor, D};
+use candle_nn::rnn::{LSTMConfig, LSTMState, LSTM, RNN};
+use candle_nn::{Embedding, Linear, Module, VarBuilder};
+
+use hacr_language::{
+    instruction_encoder, EncoderConfig, InstructionEncoder, LstmKernel, TokenBatch,
+};
+use hacr_types::{SeededRng, N_OBJECT_CLASSES};
+
+use crate::action::{POLICY_ACTIONS, PREVIOUS_ROWS};
+use crate::PolicyConfig;
+
+/// One stream: attention over the tokens with the stream's hidden state, filters from the
+/// attended language, and the LSTM cell.
+#[derive(Debug, Clone)]
+struct Stream {
+    init: Linear,
+    key: Linear,
+    query: Linear,
+    filters: Linear,
+    cell: LSTM,
+}
+
+impl Stream {
+    fn new(config: &PolicyConfig, vb: VarBuilder) -> candle_core::Result<Stream> {
+        let s = config.sizes;
+        let language = config.language();
+        Ok(Stream {
+            init: candle_nn::linear(language, s.hidden, vb.pp("init"))?,
+            key: candle_nn::linear(language, s.attention, vb.pp("key"))?,
+            query: candle_nn::linear(s.hidden, s.attention, vb.pp("query"))?,
+            filters: candle_nn::linear(language, s.filters * config.channels, vb.pp("filters"))?,
+            cell: candle_nn::rnn::lstm(
+                config.lstm_input(),
+                s.hidden,
+                LSTMConfig::default(),
+                vb.pp("cell"),
+            )?,
+        })
+    }
+}
+
+/// The recurrent state of one invocation (or a batch of them): the instruction's token
+/// encodings and each stream's keys and LSTM state.
+#[derive(Debug, Clone)]
+pub struct DecoderState {
+    tokens: Tensor,
+    /// (B, L) additive attention mask: 0 on tokens, -1e30 on padding.
+    pad: Tensor,
+    keys: Vec<Tensor>,
+    lstm: Vec<LSTMState>,
+}
+
+/// The outputs of one step.
+#[derive(Debug, Clone)]
+pub struct StepOutput {
+    /// (B, 8) action logits.
+    pub action: Tensor,
+    /// (B, 119) class logits.
+    pub class: Tensor,
+}
+
+/// Dropout masks drawn from a seeded stream (candle's own dropout draws from an unseeded
+/// generator); `None` at inference.
+#[derive(Debug)]
+pub struct Dropout<'a> {
+    /// The drop probability.
+    pub p: f32,
+    /// The stream the masks are drawn from.
+    pub rng: &'a mut SeededRng,
+}
+
+impl Dropout<'_> {
+    fn apply(&mut self, x: &Tensor) -> candle_core::Result<Tensor> {
+        if self.p <= 0.0 {
+            return Ok(x.clone());
+        }
+        let keep = 1.0 / (1.0 - self.p);
+        let values: Vec<f32> = (0..x.elem_count())
+            .map(|_| {
+                if self.rng.unit_f64() < f64::from(self.p) {
+                    0.0
+                } else {
+                    keep
+                }
+            })
+            .collect();
+        x.mul(&Tensor::from_vec(values, x.shape(), x.device())?)
+    }
+}
+
+/// An interaction policy's network.
+#[derive(Debug, Clone)]
+pub struct PolicyNet {
+    language: InstructionEncoder,
+    previous: Embedding,
+    streams: Vec<Stream>,
+    action_head: Linear,
+    class_hidden: Linear,
+    class_out: Linear,
+    config: PolicyConfig,
+}
+
+impl PolicyNet {
+    /// Builds the layers under `vb` (fresh or loaded weights).
+    pub fn new(config: &PolicyConfig, vb: VarBuilder) -> candle_core::Result<PolicyNet> {
+        let s = config.sizes;
+        let encoder = EncoderConfig {
+            vocab_size: config.vocab_size,
+            embedding: s.embedding,
+            hidden: s.language_hidden,
+            kernel: LstmKernel::Fused,
+        };
+        let streams = if config.preset.factorised() {
+            vec![
+                Stream::new(config, vb.pp("action"))?,
+                Stream::new(config, vb.pp("class"))?,
+            ]
+        } else {
+            vec![Stream::new(config, vb.pp("stream"))?]
+        };
+        let head = config.head_input();
+        Ok(PolicyNet {
+            language: instruction_encoder(&encoder, vb.pp("language"))?,
+            previous: candle_nn::embedding(PREVIOUS_ROWS, s.action_embedding, vb.pp("previous"))?,
+            streams,
+            action_head: candle_nn::linear(head, POLICY_ACTIONS.len(), vb.pp("action_head"))?,
+            class_hidden: candle_nn::linear(head, s.class_hidden, vb.pp("class_head.hidden"))?,
+            class_out: candle_nn::linear(
+                s.class_hidden,
+                N_OBJECT_CLASSES,
+                vb.pp("class_head.out"),
+            )?,
+            config: config.clone(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PolicyConfig {
+        &self.config
+    }
+
+    /// Encodes the instructions and starts every stream from its pooled encoding (`h_0 =
+    /// tanh(W x̂)`, `c_0 = 0`): the state of a fresh invocation.
+    pub fn start(&self, tokens: &TokenBatch) -> candle_core::Result<DecoderState> {
+        let encoded = self.language.forward(tokens)?;
+        let pad = ((tokens.mask.to_dtype(DType::F32)? - 1.0)? * 1e30)?;
+        let (b, _) = tokens.ids.dims2()?;
+        let mut keys = Vec::new();
+        let mut lstm = Vec::new();
+        for stream in &self.streams {
+            keys.push(stream.key.forward(&encoded.tokens)?.relu()?);
+            let h = stream.init.forward(&encoded.pooled)?.tanh()?;
+            let c = Tensor::zeros((b, self.config.sizes.hidden), DType::F32, h.device())?;
+            lstm.push(LSTMState::new(h, c));
+        }
+        Ok(DecoderState {
+            tokens: encoded.tokens,
+            pad,
+            keys,
+            lstm,
+        })
+    }
+
+    /// One step: `features` (B, channels, cells) of the current ego view and the previous
+    /// action's index (`START_INDEX` at the first step) in, the logits out and `state`
+    /// advanced. `dropout` is given in training only.
+    pub fn step(
+        &self,
+        state: &mut DecoderState,
+        features: &Tensor,
+        previous: &Tensor,
+        mut dropout: Option<&mut Dropout<'_>>,
+    ) -> candle_core::Result<StepOutput> {
+        let features = match dropout.as_deref_mut() {
+            Some(d) => d.apply(features)?,
+            None => features.clone(),
+        };
+        let previous = self.previous.forward(previous)?;
+        let mut heads = Vec::with_capacity(self.streams.len());
+        for (i, stream) in self.streams.iter().enumerate() {
+            let input = self.stream_input(stream, state, i, &features, &previous)?;
+            let next = stream.cell.step(&input, &state.lstm[i])?;
+            let next = match dropout.as_deref_mut() {
+                Some(d) => LSTMState::new(d.apply(next.h())?, d.apply(next.c())?),
+                None => next,
+            };
+            heads.push(Tensor::cat(&[next.h(), &input], 1)?);
+            state.lstm[i] = next;
+        }
+        let class_input = heads.last().expect("at least one stream");
+        let class = self
+            .class_out
+            .forward(&self.class_hidden.forward(class_input)?.relu()?)?;
+        Ok(StepOutput {
+            action: self.action_head.forward(&heads[0])?,
+            class,
+        })
+    }
+
+    /// A stream's LSTM input: the view grounded in the attended language, the attended
+    /// language and the previous action.
+    fn stream_input(
+        &self,
+        stream: &Stream,
+        state: &DecoderState,
+        i: usize,
+        features: &Tensor,
+        previous: &Tensor,
+    ) -> candle_core::Result<Tensor> {
+        let c = &self.config;
+        let (b, _, _) = features.dims3()?;
+        // Attention over the tokens, queried with the stream's hidden state.
+        let query = stream.query.forward(state.lstm[i].h())?.relu()?;
+        let scores = state.keys[i]
+            .matmul(&query.unsqueeze(2)?)?
+            .squeeze(2)?
+            .affine(1.0 / (c.sizes.attention as f64).sqrt(), 0.0)?;
+        let weights = candle_nn::ops::softmax(&(scores + &state.pad)?, D::Minus1)?;
+        let attended = weights.unsqueeze(1)?.matmul(&state.tokens)?.squeeze(1)?;
+        // VL-Ground: unit filters from the language, their responses at every cell.
+        let filters =
+            stream
+                .filters
+                .forward(&attended)?
+                .tanh()?
+                .reshape((b, c.sizes.filters, c.channels))?;
+        let norm = filters.sqr()?.sum_keepdim(2)?.affine(1.0, 1e-12)?.sqrt()?;
+        let filters = filters.broadcast_div(&norm)?;
+        let grounded = filters
+            .matmul(features)?
+            .affine(1.0 / (c.channels as f64).sqrt(), 0.0)?
+            .reshape((b, c.grounded()))?;
+        Tensor::cat(&[&grounded, &attended, previous], 1)
+    }
+}
+
+/// A (B, T) index tensor from rows of equal length.
+pub(crate) fn index_tensor(rows: &[Vec<u32>], device: &Device) -> candle_core::Result<Tensor> {
+    let t = rows.first().map_or(0, Vec::len);
+    let flat: Vec<u32> = rows.iter().flatten().copied().collect();
+    Tensor::from_vec(flat, (rows.len(), t), device)
+}

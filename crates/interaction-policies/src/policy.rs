@@ -1,0 +1,154 @@
+//! What the orchestrator calls: a policy gets an observation and answers an action and an
+//! object class, from a fresh state at every invocation. A trained network and an expert replay
+//! both implement it.
+
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor, D};
+
+use hacr_language::TokenBatch;
+use hacr_types::{LowAction, ObjectClass, Observation};
+use hacr_vision::{Backbone, ChannelShuffle};
+
+use crate::action::{POLICY_ACTIONS, START_INDEX};
+use crate::network::DecoderState;
+use crate::{PolicyError, PolicyModel};
+
+/// One step of a policy: an interaction action (or `Stop`) and the class of its target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PolicyStep {
+    /// The action; `Stop` hands control back.
+    pub action: LowAction,
+    /// The class the masker is asked for (ignored with `Stop`).
+    pub class: ObjectClass,
+}
+
+/// An interaction policy as the orchestrator and the subgoal evaluation drive it.
+pub trait InteractionPolicy {
+    /// Starts an invocation on the subgoal's own instruction; nothing of an earlier invocation
+    /// is kept.
+    fn reset(&mut self, instruction: &str) -> Result<(), PolicyError>;
+
+    /// The next step given the current ego observation (the first call sees the frame the
+    /// invocation starts on).
+    fn act(&mut self, observation: &Observation) -> Result<PolicyStep, PolicyError>;
+
+    /// Actions one invocation may take before the caller cuts it off.
+    fn max_steps(&self) -> usize {
+        20
+    }
+}
+
+/// A trained policy with the frozen encoder its features come from. Clones share the weights,
+/// so one per worker is cheap.
+#[derive(Debug, Clone)]
+pub struct LearnedPolicy {
+    model: Arc<PolicyModel>,
+    encoder: Arc<Backbone>,
+    state: Option<DecoderState>,
+    previous: usize,
+}
+
+impl LearnedPolicy {
+    /// A policy over `model` reading features from `encoder`, whose channels must be the ones
+    /// it was trained on.
+    pub fn new(
+        model: Arc<PolicyModel>,
+        encoder: Arc<Backbone>,
+    ) -> Result<LearnedPolicy, PolicyError> {
+        let want = model.config().channels;
+        if encoder.channels() != want {
+            return Err(PolicyError::Invalid(format!(
+                "the {} policy reads {want}-channel features, the encoder gives {}",
+                model.config().kind,
+                encoder.channels()
+            )));
+        }
+        Ok(LearnedPolicy {
+            model,
+            encoder,
+            state: None,
+            previous: START_INDEX,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &PolicyModel {
+        &self.model
+    }
+}
+
+impl InteractionPolicy for LearnedPolicy {
+    fn reset(&mut self, instruction: &str) -> Result<(), PolicyError> {
+        let ids = self.model.vocab.encode(instruction);
+        let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu)?;
+        self.state = Some(self.model.net.start(&tokens)?);
+        self.previous = START_INDEX;
+        Ok(())
+    }
+
+    fn act(&mut self, observation: &Observation) -> Result<PolicyStep, PolicyError> {
+        let state = self
+            .state
+            .as_mut()
+            .ok_or_else(|| PolicyError::Invalid("act before reset".into()))?;
+        let config = self.model.config();
+        let features = self
+            .encoder
+            .encode(&[&observation.rgb], ChannelShuffle::IDENTITY)?
+            .reshape((1, config.channels, config.cells))?;
+        let previous = Tensor::new(&[self.previous as u32], &Device::Cpu)?;
+        let out = self.model.net.step(state, &features, &previous, None)?;
+        let action = out
+            .action
+            .argmax(D::Minus1)?
+            .squeeze(0)?
+            .to_scalar::<u32>()? as usize;
+        // Background is never a target: the class is the best of the others.
+        let class = out
+            .class
+            .squeeze(0)?
+            .narrow(0, 1, hacr_types::N_OBJECT_CLASSES - 1)?;
+        let class = class.argmax(D::Minus1)?.to_scalar::<u32>()? as usize + 1;
+        self.previous = action;
+        Ok(PolicyStep {
+            action: POLICY_ACTIONS[action],
+            class: ObjectClass::from_index(class).expect("an index of the 119 classes"),
+        })
+    }
+
+    fn max_steps(&self) -> usize {
+        self.model.config().max_steps
+    }
+}
+
+/// The expert's own steps of a subgoal, replayed whatever is observed, then STOP: the
+/// stand-in that measures everything but the policy.
+#[derive(Debug, Clone)]
+pub struct ExpertReplay {
+    steps: Vec<PolicyStep>,
+    at: usize,
+}
+
+impl ExpertReplay {
+    /// A replay of `steps`.
+    pub fn new(steps: Vec<PolicyStep>) -> ExpertReplay {
+        ExpertReplay { steps, at: 0 }
+    }
+}
+
+impl InteractionPolicy for ExpertReplay {
+    fn reset(&mut self, _instruction: &str) -> Result<(), PolicyError> {
+        self.at = 0;
+        Ok(())
+    }
+
+    fn act(&mut self, _observation: &Observation) -> Result<PolicyStep, PolicyError> {
+        let step = self.steps.get(self.at).copied().unwrap_or(PolicyStep {
+            action: LowAction::Stop,
+            class: ObjectClass::BACKGROUND,
+        });
+        self.at += 1;
+        Ok(step)
+    }
+}

@@ -1,0 +1,388 @@
+//! Tests of the interaction policies: learning, acting through the trait, resuming, loading
+//! checks, the loss and the presets' tensors.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor};
+use hacr_interaction_policies::{
+    masked_cross_entropy, ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyConfig,
+    PolicyError, PolicyKind, PolicyModel, PolicySample, PolicyStep, PolicyTrainConfig, Preset,
+    RunFrames, Sizes,
+};
+use hacr_language::Vocab;
+use hacr_types::{LowAction, ObjectClass, Observation, RgbFrame, SubgoalKind};
+use hacr_vision::{Backbone, ChannelShuffle, EncoderConfig, VisualEncoder};
+
+const TINY_ENCODER: EncoderConfig = EncoderConfig {
+    widths: [4, 4, 4, 4],
+    channels: 8,
+};
+
+fn class(name: &str) -> ObjectClass {
+    ObjectClass::from_name(name).unwrap()
+}
+
+fn frame(shade: u8) -> RgbFrame {
+    RgbFrame {
+        size: 300,
+        pixels: (0..300 * 300)
+            .map(|i| [shade, (i % 251) as u8, 255 - shade])
+            .collect(),
+    }
+}
+
+fn encoder() -> Backbone {
+    Backbone::Compact(VisualEncoder::untrained(TINY_ENCODER, 3).unwrap())
+}
+
+/// Two runs told apart by their instructions: take the apple (one step), or take the egg out
+/// of the fridge (open, pick up, close).
+fn samples(encoder: &Backbone) -> Vec<PolicySample> {
+    let runs = [
+        (
+            "pick up the apple on the table",
+            vec![(LowAction::Pickup, "Apple")],
+        ),
+        (
+            "open the fridge take out the egg and close it",
+            vec![
+                (LowAction::Open, "Fridge"),
+                (LowAction::Pickup, "Egg"),
+                (LowAction::Close, "Fridge"),
+            ],
+        ),
+    ];
+    let mut out = Vec::new();
+    for (i, (text, steps)) in runs.into_iter().enumerate() {
+        let frames: Vec<RgbFrame> = (0..=steps.len())
+            .map(|s| frame((40 * s + 10 * i) as u8))
+            .collect();
+        let refs: Vec<&RgbFrame> = frames.iter().collect();
+        let features = encoder
+            .encode(&refs, ChannelShuffle::IDENTITY)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let run = Arc::new(RunFrames {
+            key: format!("traj-{i}"),
+            subgoal: 1,
+            kind: SubgoalKind::Pickup,
+            actions: steps.iter().map(|(a, _)| *a).collect(),
+            classes: steps.iter().map(|(_, c)| class(c)).collect(),
+            features: vec![features],
+        });
+        for _ in 0..4 {
+            out.push(PolicySample {
+                run: Arc::clone(&run),
+                instruction: text.to_string(),
+            });
+        }
+    }
+    out
+}
+
+fn model(preset: Preset, samples: &[PolicySample], seed: u64) -> PolicyModel {
+    let vocab = Vocab::build(samples.iter().map(|s| s.instruction.as_str()), 1);
+    let config = PolicyConfig::new(
+        PolicyKind::One(SubgoalKind::Pickup),
+        preset,
+        Sizes::TINY,
+        vocab.len(),
+        8,
+    );
+    PolicyModel::untrained(&config, vocab, seed).unwrap()
+}
+
+const TRAIN: PolicyTrainConfig = PolicyTrainConfig {
+    epochs: 60,
+    batch: 4,
+    lr: 1e-2,
+    seed: 7,
+};
+
+/// Runs `policy` from a fresh invocation on `frames` (one per step) until STOP.
+fn act_out(
+    policy: &mut dyn InteractionPolicy,
+    instruction: &str,
+    frames: &[RgbFrame],
+) -> Vec<PolicyStep> {
+    policy.reset(instruction).unwrap();
+    let mut steps = Vec::new();
+    for f in frames {
+        let observation = Observation {
+            rgb: f.clone(),
+            failure: None,
+            instances: None,
+        };
+        let step = policy.act(&observation).unwrap();
+        steps.push(step);
+        if step.action == LowAction::Stop {
+            break;
+        }
+    }
+    steps
+}
+
+#[test]
+fn a_trained_policy_tells_instructions_apart_and_acts_through_the_trait() {
+    let encoder = encoder();
+    let data = samples(&encoder);
+    for preset in [Preset::Paper, Preset::McrParity] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut m = model(preset, &data, 1);
+        let (epochs, resumed) = m
+            .train_into(
+                dir.path(),
+                &data,
+                TRAIN,
+                false,
+                &BTreeMap::new(),
+                |_, _, _, _| {},
+            )
+            .unwrap();
+        assert_eq!((epochs.len(), resumed), (60, 0));
+        assert!(
+            epochs[59].loss < epochs[0].loss / 4.0,
+            "{preset:?}: {:?} -> {:?}",
+            epochs[0],
+            epochs[59]
+        );
+        let mut policy = LearnedPolicy::new(Arc::new(m), Arc::new(self::encoder())).unwrap();
+        let stop = |c| PolicyStep {
+            action: LowAction::Stop,
+            class: c,
+        };
+        let apple = act_out(
+            &mut policy,
+            "pick up the apple on the table",
+            &[frame(0), frame(40), frame(80)],
+        );
+        assert_eq!(
+            apple[0],
+            PolicyStep {
+                action: LowAction::Pickup,
+                class: class("Apple")
+            },
+            "{preset:?}"
+        );
+        assert_eq!(apple[1].action, stop(class("Apple")).action, "{preset:?}");
+        let egg = act_out(
+            &mut policy,
+            "open the fridge take out the egg and close it",
+            &[frame(10), frame(50), frame(90), frame(130)],
+        );
+        let actions: Vec<(LowAction, ObjectClass)> =
+            egg.iter().map(|s| (s.action, s.class)).collect();
+        assert_eq!(
+            actions[..3],
+            [
+                (LowAction::Open, class("Fridge")),
+                (LowAction::Pickup, class("Egg")),
+                (LowAction::Close, class("Fridge"))
+            ],
+            "{preset:?}"
+        );
+        assert_eq!(egg[3].action, LowAction::Stop);
+    }
+}
+
+fn copy_folder(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        std::fs::copy(&path, to.join(path.file_name().unwrap())).unwrap();
+    }
+}
+
+#[test]
+fn an_interrupted_run_resumes_to_the_weights_of_an_uninterrupted_one() {
+    let data = samples(&encoder());
+    let train = PolicyTrainConfig { epochs: 4, ..TRAIN };
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, cut) = (tmp.path().join("whole"), tmp.path().join("cut"));
+    let mut uninterrupted = model(Preset::Paper, &data, 1);
+    uninterrupted
+        .train_into(
+            &whole,
+            &data,
+            train,
+            false,
+            &BTreeMap::new(),
+            |epoch, step, _, _| {
+                if epoch == 2 && step == 0 {
+                    copy_folder(&whole, &cut);
+                }
+            },
+        )
+        .unwrap();
+    let mut again = model(Preset::Paper, &data, 99);
+    let (epochs, resumed) = again
+        .train_into(
+            &cut,
+            &data,
+            train,
+            true,
+            &BTreeMap::new(),
+            |epoch, _, _, _| assert!(epoch >= 2, "epoch {epoch} trained again"),
+        )
+        .unwrap();
+    assert_eq!((epochs.len(), resumed), (4, 2));
+    assert_eq!(
+        std::fs::read(cut.join("model.safetensors")).unwrap(),
+        std::fs::read(whole.join("model.safetensors")).unwrap()
+    );
+    // Other settings are refused, naming the file.
+    let mut other = model(Preset::Paper, &data, 1);
+    let err = other
+        .train_into(
+            &cut,
+            &data,
+            PolicyTrainConfig { lr: 5e-3, ..train },
+            true,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("train_state.json"), "{err}");
+}
+
+#[test]
+fn loading_checks_the_policy_type_the_vocabulary_and_the_folder() {
+    let data = samples(&encoder());
+    let dir = tempfile::tempdir().unwrap();
+    let mut m = model(Preset::McrParity, &data, 1);
+    m.train_into(
+        dir.path(),
+        &data,
+        PolicyTrainConfig { epochs: 1, ..TRAIN },
+        false,
+        &BTreeMap::new(),
+        |_, _, _, _| {},
+    )
+    .unwrap();
+    let loaded = PolicyModel::load(dir.path(), PolicyKind::One(SubgoalKind::Pickup)).unwrap();
+    assert_eq!(loaded.config(), m.config());
+    // Another type's folder name is looked for in the manifest.
+    let err = PolicyModel::load(dir.path(), PolicyKind::One(SubgoalKind::Heat))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("subgoal-heat") && err.contains("subgoal-pickup"),
+        "{err}"
+    );
+    // A vocabulary that is not the one trained with.
+    Vocab::build(["another text entirely"], 1)
+        .save(&dir.path().join("vocab.json"))
+        .unwrap();
+    let err = PolicyModel::load(dir.path(), PolicyKind::One(SubgoalKind::Pickup))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("vocabulary"), "{err}");
+    // A folder with no policy.
+    let empty = tempfile::tempdir().unwrap();
+    let err = PolicyModel::load(empty.path(), PolicyKind::One(SubgoalKind::Pickup)).unwrap_err();
+    assert!(
+        matches!(err, PolicyError::Mismatch { .. }) && err.to_string().contains("vocab.json"),
+        "{err}"
+    );
+}
+
+#[test]
+fn runs_of_the_wrong_shape_are_refused_naming_the_run() {
+    let data = samples(&encoder());
+    let mut bad = (*data[0].run).clone();
+    bad.features[0].pop();
+    let sample = PolicySample {
+        run: Arc::new(bad),
+        instruction: data[0].instruction.clone(),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let err = model(Preset::Paper, &data, 1)
+        .train_into(
+            dir.path(),
+            &[sample],
+            TRAIN,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("traj-0") && err.contains("features"), "{err}");
+    let err = model(Preset::Paper, &data, 1)
+        .train_into(
+            dir.path(),
+            &[],
+            TRAIN,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no training samples"), "{err}");
+}
+
+#[test]
+fn the_presets_build_the_streams_they_name() {
+    let data = samples(&encoder());
+    let names = |preset| {
+        let m = model(preset, &data, 1);
+        let mut names: Vec<String> = m.varmap.data().lock().unwrap().keys().cloned().collect();
+        names.sort();
+        names
+    };
+    let paper = names(Preset::Paper);
+    let parity = names(Preset::McrParity);
+    assert!(
+        paper.iter().any(|n| n.starts_with("action.cell"))
+            && paper.iter().any(|n| n.starts_with("class.cell"))
+    );
+    assert!(!paper.iter().any(|n| n.starts_with("stream.")));
+    assert!(
+        parity.iter().any(|n| n.starts_with("stream.cell"))
+            && !parity.iter().any(|n| n.starts_with("class."))
+    );
+    assert!(paper.len() > parity.len());
+}
+
+#[test]
+fn the_loss_averages_over_valid_positions_only() {
+    let device = Device::Cpu;
+    // Two positions; the second is padding whose logits are wild.
+    let logits = Tensor::new(&[[[2.0f32, 0.0], [100.0, -100.0]]], &device).unwrap();
+    let labels = Tensor::new(&[[0u32, 1]], &device).unwrap();
+    let mask = Tensor::new(&[[1.0f32, 0.0]], &device).unwrap();
+    let (loss, right) = masked_cross_entropy(&logits, &labels, &mask).unwrap();
+    let want = (1.0 + (-2.0f32).exp()).ln();
+    assert!((loss.to_scalar::<f32>().unwrap() - want).abs() < 1e-6);
+    assert_eq!(right, 1.0);
+    let none = Tensor::zeros((1, 2), candle_core::DType::F32, &device).unwrap();
+    let (loss, right) = masked_cross_entropy(&logits, &labels, &none).unwrap();
+    assert_eq!((loss.to_scalar::<f32>().unwrap(), right), (0.0, 0.0));
+}
+
+#[test]
+fn the_expert_replay_plays_its_steps_then_stops_and_starts_over_on_reset() {
+    let steps = vec![
+        PolicyStep {
+            action: LowAction::Open,
+            class: class("Microwave"),
+        },
+        PolicyStep {
+            action: LowAction::Put,
+            class: class("Microwave"),
+        },
+    ];
+    let mut replay = ExpertReplay::new(steps.clone());
+    let frames = vec![frame(0); 4];
+    let played = act_out(&mut replay, "", &frames);
+    assert_eq!(played[..2], steps[..]);
+    assert_eq!(played[2].action, LowAction::Stop);
+    assert_eq!(act_out(&mut replay, "", &frames)[..2], steps[..]);
+}
