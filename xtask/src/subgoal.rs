@@ -312,7 +312,7 @@ fn masking(mode: &str) -> anyhow::Result<(Masking<MaskerChoice>, String)> {
                     masker.set_regions(Some(RegionHead::load(&regions)?));
                 }
                 (
-                    Masking::Masker(MaskerChoice::Learned(masker)),
+                    Masking::Masker(MaskerChoice::Learned(Box::new(masker))),
                     format!("learned ({})", run.display()),
                 )
             }
