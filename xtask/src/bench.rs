@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use hacr_interaction_policies::{bench_policies, Preset, Sizes};
 use hacr_language::LstmKernel;
 use hacr_pcc::StepBench;
 use serde_json::json;
@@ -18,6 +19,9 @@ pub enum Target {
     /// Simulator steps, each a random action and a rendered ego view, on one thread; and the
     /// five-view panorama.
     Sim,
+    /// Resident memory with 1..7 interaction policies loaded (paper sizes and preset unless
+    /// --small), and the time of one policy step (the ego frame encoded, one network step).
+    Policies,
 }
 
 /// Arguments of `bench`.
@@ -47,6 +51,9 @@ pub struct Args {
     /// Simulator steps to time (`sim`).
     #[arg(long, default_value_t = 2000)]
     sim_steps: usize,
+    /// `policies`: the small default sizes instead of the paper's.
+    #[arg(long)]
+    small: bool,
     /// Frame size of the simulator benchmark (`sim`).
     #[arg(long, default_value_t = 300)]
     size: usize,
@@ -58,8 +65,10 @@ pub struct Args {
 
 /// Runs `bench`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.target == Target::Sim {
-        return run_sim(&args);
+    match args.target {
+        Target::Sim => return run_sim(&args),
+        Target::Policies => return run_policies(&args),
+        Target::PccStep => {}
     }
     let threads = set_threads(args.threads)?;
     let kernels = if args.kernel.is_empty() {
@@ -149,6 +158,50 @@ fn run_sim(args: &Args) -> anyhow::Result<()> {
         write_json(
             path,
             &json!({"bench": "sim", "steps_per_s": rate, "panorama_ms": pano, "size": args.size, "per_room": per_room}),
+        )?;
+    }
+    Ok(())
+}
+
+/// `bench policies`: resident memory with 1..7 policies and the policy step time.
+fn run_policies(args: &Args) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let sizes = if args.small {
+        Sizes::SMALL
+    } else {
+        Sizes::PAPER
+    };
+    let b = bench_policies(Preset::Paper, sizes, 2000, 7, args.steps.max(10))?;
+    let gb = |bytes: f64| format!("{:.3}", bytes / 1e9);
+    let rows: Vec<Vec<String>> = b
+        .resident
+        .iter()
+        .enumerate()
+        .map(|(n, &r)| {
+            vec![
+                n.to_string(),
+                gb(r as f64),
+                gb(r as f64 - b.resident[0] as f64),
+            ]
+        })
+        .collect();
+    println!(
+        "{}: {} parameters per policy ({} GB of f32 weights), a 2,000-word vocabulary; {threads} threads",
+        b.preset,
+        b.parameters,
+        gb(b.weight_bytes as f64)
+    );
+    print_table(&["policies loaded", "resident GB", "added GB"], &rows);
+    println!(
+        "{} GB more per policy; one policy step {:.2} ms (median of {})",
+        gb(b.resident_per_policy()),
+        b.median_step_ms(),
+        b.step_ms.len()
+    );
+    if let Some(path) = &args.json {
+        write_json(
+            path,
+            &json!({"bench": "policies", "preset": b.preset, "parameters": b.parameters, "resident_bytes": b.resident, "resident_per_policy_bytes": b.resident_per_policy(), "median_step_ms": b.median_step_ms(), "step_ms": b.step_ms, "threads": threads}),
         )?;
     }
     Ok(())

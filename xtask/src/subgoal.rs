@@ -14,7 +14,7 @@ use hacr_episodes::policy_jobs::{
 use hacr_episodes::Source;
 use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
 use hacr_mask_rcnn_adapter::regions::RegionHead;
-use hacr_mask_rcnn_adapter::{LearnedMasker, OracleMasker};
+use hacr_mask_rcnn_adapter::{ExternalMasker, LearnedMasker, OracleMasker};
 use hacr_types::{percent, SubgoalKind};
 
 use crate::common::{episodes, print_skipped, set_threads, write_json, Bars};
@@ -104,7 +104,8 @@ pub struct EvalArgs {
     run: PathBuf,
     /// target (the subgoal's own instance of the predicted class: isolates the policy),
     /// oracle (the simulator's instances, ALFRED's choice rule) or learned:RUN (the masker
-    /// trained in RUN/masker, with RUN/masker-regions when there is one).
+    /// trained in RUN/masker, with RUN/masker-regions when there is one) or external:CMD (a
+    /// detector process per worker speaking hacr-mask-rcnn-adapter's JSON-lines protocol).
     #[arg(long, default_value = "target")]
     masker: String,
     /// Score RUN/subgoal-shared, the one policy for all types.
@@ -213,29 +214,35 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         write_json(path, &report)?;
     }
     if !source.is_alfred() {
-        let eval_source = Source::procedural(args.procedural_seed + 1000);
-        let scored: Vec<SubgoalKind> = SubgoalKind::INTERACTIONS
-            .into_iter()
-            .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
-            .collect();
-        println!(
-            "\nsubgoal evaluation on 60 procedural episodes of series {} (target masks):",
-            args.procedural_seed + 1000
-        );
-        let policies = Policies::Run {
-            run: &args.out,
-            shared: args.shared,
-        };
-        let report = evaluate(
-            &eval_source,
-            policies,
-            &scored,
-            "target",
-            eval_source.spread(60)?,
-            None,
-        )?;
-        print_evaluation(&report);
+        score_procedural(&args, &options)?;
     }
+    Ok(())
+}
+
+/// After training on procedural episodes: the subgoal SR on 60 episodes of another series.
+fn score_procedural(args: &TrainArgs, options: &SubgoalTraining) -> anyhow::Result<()> {
+    let eval_source = Source::procedural(args.procedural_seed + 1000);
+    let scored: Vec<SubgoalKind> = SubgoalKind::INTERACTIONS
+        .into_iter()
+        .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
+        .collect();
+    println!(
+        "\nsubgoal evaluation on 60 procedural episodes of series {} (target masks):",
+        args.procedural_seed + 1000
+    );
+    let policies = Policies::Run {
+        run: &args.out,
+        shared: args.shared,
+    };
+    let report = evaluate(
+        &eval_source,
+        policies,
+        &scored,
+        "target",
+        eval_source.spread(60)?,
+        None,
+    )?;
+    print_evaluation(&report);
     Ok(())
 }
 
@@ -316,7 +323,23 @@ fn masking(mode: &str) -> anyhow::Result<(Masking<MaskerChoice>, String)> {
                     format!("learned ({})", run.display()),
                 )
             }
-            None => anyhow::bail!("unknown --masker {mode:?}: give target, oracle or learned:RUN"),
+            None => match mode.strip_prefix("external:") {
+                Some(command) if !command.trim().is_empty() => {
+                    let command: Vec<String> =
+                        command.split_whitespace().map(str::to_string).collect();
+                    let name = format!("external ({})", command.join(" "));
+                    (
+                        Masking::Masker(MaskerChoice::External(ExternalCommand {
+                            command,
+                            running: None,
+                        })),
+                        name,
+                    )
+                }
+                _ => anyhow::bail!(
+                    "unknown --masker {mode:?}: give target, oracle, learned:RUN or external:CMD"
+                ),
+            },
         },
     })
 }
@@ -326,6 +349,23 @@ fn masking(mode: &str) -> anyhow::Result<(Masking<MaskerChoice>, String)> {
 enum MaskerChoice {
     Oracle(OracleMasker),
     Learned(Box<LearnedMasker>),
+    External(ExternalCommand),
+}
+
+/// A detector process started by each worker on its first request (a clone starts its own).
+#[derive(Debug)]
+struct ExternalCommand {
+    command: Vec<String>,
+    running: Option<ExternalMasker>,
+}
+
+impl Clone for ExternalCommand {
+    fn clone(&self) -> ExternalCommand {
+        ExternalCommand {
+            command: self.command.clone(),
+            running: None,
+        }
+    }
 }
 
 impl hacr_types::ObjectMasker for MaskerChoice {
@@ -339,6 +379,15 @@ impl hacr_types::ObjectMasker for MaskerChoice {
         match self {
             MaskerChoice::Oracle(m) => m.instances(observation, class),
             MaskerChoice::Learned(m) => m.instances(observation, class),
+            MaskerChoice::External(e) => {
+                if e.running.is_none() {
+                    e.running = Some(ExternalMasker::spawn(&e.command[0], &e.command[1..])?);
+                }
+                e.running
+                    .as_mut()
+                    .expect("started")
+                    .instances(observation, class)
+            }
         }
     }
 }

@@ -776,7 +776,10 @@ impl SubgoalReport {
             .iter()
             .map(|(k, v)| (k.short_name(), *v))
             .collect();
-        for (name, f) in &self.per_type {
+        let ordered = SubgoalKind::INTERACTIONS
+            .iter()
+            .filter_map(|k| self.per_type.get_key_value(k.short_name()));
+        for (name, f) in ordered {
             let end = |e: SubgoalEnd| f.ends.get(&e).copied().unwrap_or(0).to_string();
             let miss = |m: Miss| f.misses.get(&m).copied().unwrap_or(0).to_string();
             table.row([
@@ -828,7 +831,11 @@ impl SubgoalReport {
 
     /// SR per task type and subgoal type.
     pub fn task_table(&self) -> Table {
-        let kinds: Vec<&str> = self.per_type.keys().map(String::as_str).collect();
+        let kinds: Vec<&str> = SubgoalKind::INTERACTIONS
+            .iter()
+            .map(|k| k.short_name())
+            .filter(|k| self.per_type.contains_key(*k))
+            .collect();
         let mut header = vec!["task type"];
         header.extend(kinds.iter().copied());
         let mut table = Table::new(&header);

@@ -30,6 +30,7 @@
 //! are built by hacr-episodes.
 
 mod action;
+mod bench;
 mod config;
 mod error;
 mod network;
@@ -39,6 +40,7 @@ mod train;
 pub use action::{
     action_index, PolicyKind, POLICY_ACTIONS, PREVIOUS_ROWS, START_INDEX, STOP_INDEX,
 };
+pub use bench::{bench_policies, resident_bytes, PolicyBench};
 pub use config::{PolicyConfig, Preset, Sizes};
 pub use error::PolicyError;
 pub use network::{DecoderState, Dropout, PolicyNet, StepOutput};
