@@ -19,6 +19,9 @@ use hacr_types::{percent, SubgoalKind};
 
 use crate::common::{episodes, print_skipped, set_threads, write_json, Bars};
 
+/// Procedural episodes `train-subgoal` takes runs from without ALFRED.
+const PROCEDURAL_EPISODES: usize = 600;
+
 /// Arguments of `train-subgoal`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
@@ -70,8 +73,8 @@ pub struct TrainArgs {
     /// shuffled; each epoch draws one per trajectory.
     #[arg(long, default_value_t = 2)]
     copies: usize,
-    /// Trajectories to take runs from, spread evenly over the split (0: all); without ALFRED,
-    /// procedural episodes.
+    /// Trajectories to take runs from, spread evenly over the split (default 0: all); without
+    /// ALFRED, procedural episodes (default 600).
     #[arg(long)]
     trajectories: Option<usize>,
     /// Series of procedural episodes used without ALFRED.
