@@ -320,7 +320,8 @@ pub fn subgoal_cases(
             }
         }
         if let Err(why) = state.try_action() {
-            first_failure.get_or_insert(format!("step {} ({:?}): {why}", state.step, state.action));
+            let action = state.action.map_or("end".to_string(), |a| format!("{a:?}"));
+            first_failure.get_or_insert(format!("step {} ({action}): {why}", state.step));
         }
         Ok(())
     })?;
