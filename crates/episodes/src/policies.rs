@@ -930,6 +930,21 @@ where
         outcomes.extend(o);
         apart.extend(a);
     }
+    let absent: Vec<&str> = options
+        .kinds
+        .iter()
+        .map(|k| k.short_name())
+        .filter(|k| !outcomes.iter().any(|o| o.kind == *k) && !apart.iter().any(|n| n.kind == *k))
+        .collect();
+    // Asked for types none of which the episodes hold (a split without the type, say).
+    if absent.len() == options.kinds.len() {
+        return Err(EpisodeError::Invalid(format!(
+            "{} of {} hold no {} subgoal to evaluate",
+            episodes.len(),
+            source.describe(),
+            absent.join(", ")
+        )));
+    }
     Ok(SubgoalReport::new(
         source.split().map(str::to_string),
         masker_name.to_string(),

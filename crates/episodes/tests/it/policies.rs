@@ -1,14 +1,12 @@
 //! The interaction policies' samples, the subgoal evaluation and the run's loading checks.
 
-use std::sync::Arc;
-
 use hacr_episodes::policies::{
     eval_subgoals, expert_policy, policy_samples, subgoal_cases, Masking, Miss, SubgoalEnd,
     SubgoalEvalOptions,
 };
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, SubgoalTraining};
 use hacr_episodes::{Silent, Source};
-use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes, STOP_INDEX};
+use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
 use hacr_mask_rcnn_adapter::OracleMasker;
 use hacr_types::SubgoalKind;
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
@@ -79,7 +77,6 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
         pickups.samples[&SubgoalKind::Pickup].len(),
         built.samples[&SubgoalKind::Pickup].len()
     );
-    let _ = STOP_INDEX;
 }
 
 #[test]
@@ -199,6 +196,19 @@ fn a_run_trains_its_policies_and_an_evaluation_refuses_missing_ones_and_other_en
     .unwrap();
     assert!(scored.per_type["Pickup"].evals > 0);
     assert!(scored.outcomes.iter().all(|o| o.steps <= 20));
+    // Episodes without the type asked for.
+    let err = eval_subgoals(
+        &source,
+        &[],
+        &options,
+        &factory,
+        &Masking::<OracleMasker>::Target,
+        "target",
+        &Silent,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("hold no Pickup subgoal"), "{err}");
     // A policy that was never trained.
     let err = RunPolicies::load(run.path(), &[SubgoalKind::Heat], false, None)
         .unwrap_err()
@@ -236,18 +246,13 @@ fn a_run_trains_its_policies_and_an_evaluation_refuses_missing_ones_and_other_en
     .unwrap_err()
     .to_string();
     assert!(err.contains("seed 5"), "{err}");
-    // A type the episodes do not have.
-    let err = train_subgoals(
-        &source,
-        run.path(),
-        &SubgoalTraining {
-            episodes: vec![0],
-            ..tiny_training(vec![PolicyKind::One(SubgoalKind::Slice)], 1)
-        },
-        &Silent,
-    );
-    if let Err(e) = err {
-        assert!(e.to_string().contains("no Slice runs"), "{e}");
-    }
-    let _ = Arc::new(());
+    // No episodes, so no runs of the type: a clear error, not an empty policy.
+    let options = SubgoalTraining {
+        episodes: Vec::new(),
+        ..tiny_training(vec![PolicyKind::One(SubgoalKind::Slice)], 1)
+    };
+    let err = train_subgoals(&source, run.path(), &options, &Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no Slice runs"), "{err}");
 }
