@@ -184,9 +184,11 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let policies = kinds(&args.kind, args.shared)?;
     let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let trajectories = args
-        .trajectories
-        .unwrap_or(if source.is_alfred() { 0 } else { 200 });
+    let trajectories = args.trajectories.unwrap_or(if source.is_alfred() {
+        0
+    } else {
+        PROCEDURAL_EPISODES
+    });
     let options = SubgoalTraining {
         kinds: policies,
         preset: Preset::parse(&args.preset).with_context(|| {

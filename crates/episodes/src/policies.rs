@@ -18,14 +18,13 @@ use serde::Serialize;
 use hacr_interaction_policies::{
     ExpertReplay, InteractionPolicy, PolicyError, PolicySample, PolicyStep, RunFrames,
 };
-use hacr_mask_rcnn_adapter::InstanceChoice;
+use hacr_mask_rcnn_adapter::{InstanceChoice, TargetMasker};
 use hacr_sim::{
     render, resolve_mask, ObjectHandle, SimEnvironment, SimEpisode, SubgoalCondition, World,
 };
 use hacr_types::{
     percent, Action, ActionFailure, Budget, Environment, EpisodeStatus, InteractionTarget,
-    LowAction, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask, SubgoalKind,
-    Table, TaskType, FRAME_SIZE,
+    LowAction, Mask, ObjectClass, ObjectMasker, RgbFrame, SubgoalKind, Table, TaskType, FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
@@ -347,63 +346,6 @@ pub enum Masking<M> {
     /// A masker (the oracle, a learned or an external one), one clone per worker, with
     /// ALFRED's instance rule.
     Masker(M),
-}
-
-/// The target masker of one subgoal: the ground-truth instances of the observation, the
-/// subgoal's own objects preferred.
-#[derive(Debug, Clone)]
-pub struct TargetMasker {
-    preferred: Vec<u32>,
-}
-
-impl TargetMasker {
-    /// A masker preferring `objects`.
-    pub fn new(objects: &[ObjectHandle]) -> TargetMasker {
-        TargetMasker {
-            preferred: objects.iter().map(|h| h.instance_id()).collect(),
-        }
-    }
-}
-
-impl ObjectMasker for TargetMasker {
-    type Error = EpisodeError;
-
-    fn instances(
-        &mut self,
-        observation: &Observation,
-        class: ObjectClass,
-    ) -> Result<Vec<ScoredMask>, EpisodeError> {
-        let truth = observation.instances.as_ref().ok_or_else(|| {
-            EpisodeError::Invalid("the target masker needs observations with instances".into())
-        })?;
-        let mut masks: BTreeMap<u32, Mask> = BTreeMap::new();
-        for (i, &id) in truth.ids.iter().enumerate() {
-            if truth.class_of(id) == Some(class) {
-                masks
-                    .entry(id)
-                    .or_insert_with(|| Mask::empty(truth.size))
-                    .set(i / truth.size, i % truth.size, true);
-            }
-        }
-        if let Some(id) = self.preferred.iter().find(|id| masks.contains_key(id)) {
-            let mask = masks.remove(id).expect("checked");
-            return Ok(vec![ScoredMask {
-                class,
-                mask,
-                score: 1.0,
-            }]);
-        }
-        let mut masks: Vec<(u32, Mask)> = masks.into_iter().collect();
-        masks.sort_by_key(|(id, m)| (std::cmp::Reverse(m.area()), *id));
-        Ok(masks
-            .into_iter()
-            .map(|(_, mask)| ScoredMask {
-                class,
-                mask,
-                score: 1.0,
-            })
-            .collect())
-    }
 }
 
 /// How an evaluated invocation ended.
@@ -994,9 +936,11 @@ where
         let mut policy = policy_for(case)?;
         let outcome = match masking {
             Masking::Target => {
-                let targets: Vec<ObjectHandle> =
-                    case.expert.iter().filter_map(|(_, t)| *t).collect();
-                let mut masker = TargetMasker::new(&targets);
+                let targets = case
+                    .expert
+                    .iter()
+                    .filter_map(|(_, t)| t.map(|h| h.instance_id()));
+                let mut masker = TargetMasker::new(targets.collect());
                 run_case(
                     case,
                     &condition,

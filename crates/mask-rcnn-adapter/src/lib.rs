@@ -55,6 +55,6 @@ pub use learned::{
     epoch_metrics, LearnedMasker, MaskerEpoch, MaskerTrainConfig, SegSample, TrueProposals,
     COMPONENT, DEFAULT_THRESHOLD,
 };
-pub use oracle::OracleMasker;
+pub use oracle::{OracleMasker, TargetMasker};
 pub use protocol::{Reply, ReplyInstance, Request};
 pub use select::InstanceChoice;

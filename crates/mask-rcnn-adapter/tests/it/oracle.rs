@@ -1,7 +1,7 @@
 //! The oracle: its masks are the observation's ground-truth instances, and ALFRED's rule maps
 //! them back to the objects.
 
-use hacr_mask_rcnn_adapter::{MaskerError, OracleMasker};
+use hacr_mask_rcnn_adapter::{MaskerError, OracleMasker, TargetMasker};
 use hacr_sim::{render, render_instances, Grid, SimEnvironment, SimEpisode, World};
 use hacr_types::{
     Action, Environment, InteractionTarget, LowAction, ObjectClass, ObjectMasker, Observation,
@@ -180,4 +180,46 @@ fn the_oracle_answers_from_an_environment_that_adds_instances() {
     // An environment not asked for them gives the oracle nothing to read.
     let first = SimEnvironment::new(FRAME_SIZE).reset(&episode).unwrap();
     assert!(OracleMasker::new().instances(&first, apple).is_err());
+}
+
+#[test]
+fn the_target_masker_gives_the_subgoals_own_instance_of_a_class_and_the_oracles_otherwise() {
+    let world = world_with_two_apples();
+    let frame = observe(&world);
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let all = OracleMasker::new().instances(&frame, apple).unwrap();
+    let truth = frame.instances.as_ref().unwrap();
+    let id_of = |m: &hacr_types::Mask| {
+        let i = (0..FRAME_SIZE * FRAME_SIZE)
+            .find(|&i| m.pixels()[i] != 0)
+            .unwrap();
+        truth.ids[i]
+    };
+    // Prefer the smaller apple: only its mask comes back.
+    let smaller = id_of(&all[1].mask);
+    let mut target = TargetMasker::new(vec![smaller]);
+    let got = target.instances(&frame, apple).unwrap();
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].mask, all[1].mask);
+    // A preferred instance that is not of the class asked for changes nothing.
+    let table = ObjectClass::from_name("SideTable").unwrap();
+    assert_eq!(
+        target.instances(&frame, table).unwrap(),
+        OracleMasker::new().instances(&frame, table).unwrap()
+    );
+    // With no preferred instance in view it is the oracle.
+    assert_eq!(
+        TargetMasker::new(vec![9999])
+            .instances(&frame, apple)
+            .unwrap(),
+        all
+    );
+    let bare = Observation {
+        instances: None,
+        ..frame.clone()
+    };
+    assert!(matches!(
+        target.instances(&bare, apple).unwrap_err(),
+        MaskerError::NoInstances
+    ));
 }
