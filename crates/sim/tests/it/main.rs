@@ -10,3 +10,4 @@ mod procedural;
 mod render;
 mod replay;
 mod rules;
+mod subgoal;
