@@ -13,9 +13,8 @@ use hacr_episodes::policy_jobs::{
 };
 use hacr_episodes::Source;
 use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
-use hacr_mask_rcnn_adapter::regions::RegionHead;
-use hacr_mask_rcnn_adapter::{ExternalMasker, LearnedMasker, OracleMasker};
-use hacr_types::{percent, SubgoalKind};
+use hacr_mask_rcnn_adapter::AnyMasker;
+use hacr_types::SubgoalKind;
 
 use crate::common::{episodes, print_skipped, set_threads, write_json, Bars};
 
@@ -263,38 +262,7 @@ fn print_training(report: &SubgoalTrainReport, out: &Path) {
         report.left_out.len(),
         out.join(LEFT_OUT_FILE).display()
     );
-    let mut table = hacr_types::Table::new(&[
-        "policy",
-        "samples",
-        "epochs",
-        "loss",
-        "action acc.",
-        "class acc.",
-        "samples/s",
-        "train s",
-    ]);
-    for t in &report.trained {
-        let last = t.epochs.last();
-        table.row([
-            t.kind.to_string(),
-            t.samples.to_string(),
-            format!(
-                "{}{}",
-                t.epochs.len(),
-                if t.resumed > 0 {
-                    format!(" ({} resumed)", t.resumed)
-                } else {
-                    String::new()
-                }
-            ),
-            last.map_or("-".into(), |e| format!("{:.4}", e.loss)),
-            last.map_or("-".into(), |e| percent(e.action_accuracy)),
-            last.map_or("-".into(), |e| percent(e.class_accuracy)),
-            last.map_or("-".into(), |e| format!("{:.0}", e.samples_per_s)),
-            format!("{:.1}", t.train_s),
-        ]);
-    }
-    print!("{table}");
+    print!("{}", report.table());
     let total: f64 = report.build_s + report.trained.iter().map(|t| t.train_s).sum::<f64>();
     eprintln!(
         "wall time {total:.1} s (samples {:.1} s); wrote {}",
@@ -304,96 +272,16 @@ fn print_training(report: &SubgoalTrainReport, out: &Path) {
 }
 
 /// Loads the masker a `--masker` argument names, with the mode's name.
-fn masking(mode: &str) -> anyhow::Result<(Masking<MaskerChoice>, String)> {
-    Ok(match mode {
-        "target" => (
-            Masking::Target,
-            "target (the subgoal's own instance of the predicted class)".into(),
-        ),
-        "oracle" => (
-            Masking::Masker(MaskerChoice::Oracle(OracleMasker)),
-            "oracle (simulator instances, ALFRED's choice rule)".into(),
-        ),
-        _ => match mode.strip_prefix("learned:") {
-            Some(run) => {
-                let run = Path::new(run);
-                let mut masker = LearnedMasker::load(&run.join(hacr_mask_rcnn_adapter::COMPONENT))
-                    .with_context(|| format!("loading the masker of {}", run.display()))?;
-                let regions = run.join(hacr_mask_rcnn_adapter::regions::REGION_COMPONENT);
-                if regions.join(hacr_nn::checkpoint::MANIFEST_FILE).is_file() {
-                    masker.set_regions(Some(RegionHead::load(&regions)?));
-                }
-                (
-                    Masking::Masker(MaskerChoice::Learned(Box::new(masker))),
-                    format!("learned ({})", run.display()),
-                )
-            }
-            None => match mode.strip_prefix("external:") {
-                Some(command) if !command.trim().is_empty() => {
-                    let command: Vec<String> =
-                        command.split_whitespace().map(str::to_string).collect();
-                    let name = format!("external ({})", command.join(" "));
-                    (
-                        Masking::Masker(MaskerChoice::External(ExternalCommand {
-                            command,
-                            running: None,
-                        })),
-                        name,
-                    )
-                }
-                _ => anyhow::bail!(
-                    "unknown --masker {mode:?}: give target, oracle, learned:RUN or external:CMD"
-                ),
-            },
-        },
-    })
-}
-
-/// The maskers `eval-subgoal` can use beside the target one.
-#[derive(Debug, Clone)]
-enum MaskerChoice {
-    Oracle(OracleMasker),
-    Learned(Box<LearnedMasker>),
-    External(ExternalCommand),
-}
-
-/// A detector process started by each worker on its first request (a clone starts its own).
-#[derive(Debug)]
-struct ExternalCommand {
-    command: Vec<String>,
-    running: Option<ExternalMasker>,
-}
-
-impl Clone for ExternalCommand {
-    fn clone(&self) -> ExternalCommand {
-        ExternalCommand {
-            command: self.command.clone(),
-            running: None,
-        }
+fn masking(mode: &str) -> anyhow::Result<(Masking<AnyMasker>, String)> {
+    if mode == "target" {
+        let name = "target (the subgoal's own instance of the predicted class)";
+        return Ok((Masking::Target, name.into()));
     }
-}
-
-impl hacr_types::ObjectMasker for MaskerChoice {
-    type Error = hacr_mask_rcnn_adapter::MaskerError;
-
-    fn instances(
-        &mut self,
-        observation: &hacr_types::Observation,
-        class: hacr_types::ObjectClass,
-    ) -> Result<Vec<hacr_types::ScoredMask>, Self::Error> {
-        match self {
-            MaskerChoice::Oracle(m) => m.instances(observation, class),
-            MaskerChoice::Learned(m) => m.instances(observation, class),
-            MaskerChoice::External(e) => {
-                if e.running.is_none() {
-                    e.running = Some(ExternalMasker::spawn(&e.command[0], &e.command[1..])?);
-                }
-                e.running
-                    .as_mut()
-                    .expect("started")
-                    .instances(observation, class)
-            }
-        }
+    match AnyMasker::parse(mode).with_context(|| format!("loading the masker {mode:?}"))? {
+        Some((masker, name)) => Ok((Masking::Masker(masker), name)),
+        None => anyhow::bail!(
+            "unknown --masker {mode:?}: give target, oracle, learned:RUN or external:CMD"
+        ),
     }
 }
 

@@ -15,7 +15,7 @@ use hacr_interaction_policies::{
     PolicyTrainConfig, Preset, Sizes,
 };
 use hacr_language::Vocab;
-use hacr_types::{fnv1a_64, SubgoalKind};
+use hacr_types::{fnv1a_64, percent, SubgoalKind, Table};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
 use crate::policies::{policy_samples, LeftOut, SubgoalCase};
@@ -173,6 +173,42 @@ pub struct SubgoalTrainReport {
     pub left_out: Vec<LeftOut>,
     /// Episodes that could not be walked.
     pub skipped: Vec<Skipped>,
+}
+
+impl SubgoalTrainReport {
+    /// Per policy: samples, epochs (resumed ones said), the last epoch's loss, accuracies and
+    /// speed, and the seconds this invocation trained it.
+    pub fn table(&self) -> Table {
+        let mut table = Table::new(&[
+            "policy",
+            "samples",
+            "epochs",
+            "loss",
+            "action acc.",
+            "class acc.",
+            "samples/s",
+            "train s",
+        ]);
+        for t in &self.trained {
+            let last = t.epochs.last();
+            let resumed = if t.resumed > 0 {
+                format!(" ({} resumed)", t.resumed)
+            } else {
+                String::new()
+            };
+            table.row([
+                t.kind.to_string(),
+                t.samples.to_string(),
+                format!("{}{resumed}", t.epochs.len()),
+                last.map_or("-".into(), |e| format!("{:.4}", e.loss)),
+                last.map_or("-".into(), |e| percent(e.action_accuracy)),
+                last.map_or("-".into(), |e| percent(e.class_accuracy)),
+                last.map_or("-".into(), |e| format!("{:.0}", e.samples_per_s)),
+                format!("{:.1}", t.train_s),
+            ]);
+        }
+        table
+    }
 }
 
 /// The file listing every run and sample the training left out.

@@ -39,6 +39,7 @@
 //! A detector may return instances of other classes too; the adapter keeps the requested class.
 //! The bundled `hacr-colour-key-detector` is a minimal peer of this protocol.
 
+mod any;
 mod error;
 pub mod evaluation;
 mod external;
@@ -49,6 +50,7 @@ pub mod regions;
 pub mod segmenter;
 mod select;
 
+pub use any::{AnyMasker, ExternalCommand};
 pub use error::MaskerError;
 pub use external::ExternalMasker;
 pub use learned::{
