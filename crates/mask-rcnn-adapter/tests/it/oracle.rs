@@ -1,7 +1,7 @@
 //! The oracle: its masks are the observation's ground-truth instances, and ALFRED's rule maps
 //! them back to the objects.
 
-use hacr_mask_rcnn_adapter::{MaskerError, OracleMasker, TargetMasker};
+use hacr_mask_rcnn_adapter::{AnyMasker, MaskerError, OracleMasker, TargetMasker};
 use hacr_sim::{render, render_instances, Grid, SimEnvironment, SimEpisode, World};
 use hacr_types::{
     Action, Environment, InteractionTarget, LowAction, ObjectClass, ObjectMasker, Observation,
@@ -222,4 +222,34 @@ fn the_target_masker_gives_the_subgoals_own_instance_of_a_class_and_the_oracles_
         target.instances(&bare, apple).unwrap_err(),
         MaskerError::NoInstances
     ));
+}
+
+#[test]
+fn a_masker_named_on_a_command_line_is_the_oracle_a_missing_run_or_left_to_the_caller() {
+    let (oracle, name) = AnyMasker::parse("oracle").unwrap().unwrap();
+    assert!(matches!(oracle, AnyMasker::Oracle(_)) && name.contains("oracle"));
+    // The same answers as the oracle itself.
+    let world = world_with_two_apples();
+    let frame = observe(&world);
+    let apple = ObjectClass::from_name("Apple").unwrap();
+    let mut any = oracle.clone();
+    assert_eq!(
+        any.instances(&frame, apple).unwrap(),
+        OracleMasker::new().instances(&frame, apple).unwrap()
+    );
+    // A run without a masker names the file it looked for.
+    let empty = tempfile::tempdir().unwrap();
+    let err = AnyMasker::parse(&format!("learned:{}", empty.path().display()))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("masker"), "{err}");
+    // Modes it does not know are the caller's ("target"), and an empty command is one of them.
+    assert!(AnyMasker::parse("target").unwrap().is_none());
+    assert!(AnyMasker::parse("external:  ").unwrap().is_none());
+    let (external, name) = AnyMasker::parse("external:some-detector --fast")
+        .unwrap()
+        .unwrap();
+    assert!(
+        matches!(external, AnyMasker::External(_)) && name == "external (some-detector --fast)"
+    );
 }
