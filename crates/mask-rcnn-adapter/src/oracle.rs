@@ -27,21 +27,28 @@ impl ObjectMasker for OracleMasker {
         observation: &Observation,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
-        let truth = observation
-            .instances
-            .as_ref()
-            .ok_or(MaskerError::NoInstances)?;
-        if truth.size != observation.rgb.size {
-            return Err(MaskerError::FrameSize {
-                expected: observation.rgb.size,
-                got: truth.size,
-            });
-        }
+        let truth = ground_truth(observation)?;
         Ok(largest_first(
             class,
             class_masks(truth, class).into_iter().collect(),
         ))
     }
+}
+
+/// The ground-truth instances an observation carries, refused when absent or of another size
+/// than its frame.
+fn ground_truth(observation: &Observation) -> Result<&InstanceFrame, MaskerError> {
+    let truth = observation
+        .instances
+        .as_ref()
+        .ok_or(MaskerError::NoInstances)?;
+    if truth.size != observation.rgb.size {
+        return Err(MaskerError::FrameSize {
+            expected: observation.rgb.size,
+            got: truth.size,
+        });
+    }
+    Ok(truth)
 }
 
 /// The mask of every instance of `class` in `truth`, by instance id.
@@ -95,11 +102,7 @@ impl ObjectMasker for TargetMasker {
         observation: &Observation,
         class: ObjectClass,
     ) -> Result<Vec<ScoredMask>, MaskerError> {
-        let truth = observation
-            .instances
-            .as_ref()
-            .ok_or(MaskerError::NoInstances)?;
-        let mut masks = class_masks(truth, class);
+        let mut masks = class_masks(ground_truth(observation)?, class);
         if let Some(id) = self.preferred.iter().find(|id| masks.contains_key(id)) {
             let mask = masks.remove(id).expect("checked");
             return Ok(vec![ScoredMask {
