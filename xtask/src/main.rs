@@ -5,6 +5,7 @@ mod common;
 mod data_stats;
 mod language;
 mod masker;
+mod master;
 mod plot;
 mod quickstart;
 mod replay;
@@ -69,6 +70,13 @@ enum Command {
     /// Score interaction policies by ALFRED's subgoal protocol: the expert's prefix replayed,
     /// then the policy until the subgoal's condition holds, STOP, its cap or 10 failures.
     EvalSubgoal(subgoal::EvalArgs),
+    /// Train the navigation policy (the master) by behaviour cloning on the experts'
+    /// navigation, MANIPULATE after each GotoLocation, into RUN/master.
+    TrainMaster(master::TrainArgs),
+    /// Score the master by ALFRED's GotoLocation subgoal protocol: the expert's prefix
+    /// replayed, then the master (with loop escape and obstruction evasion) until MANIPULATE,
+    /// 100 steps or 10 failures; done when within 3 actions of the expert's end pose.
+    EvalNav(master::EvalArgs),
     /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
     /// experts' interactions into RUN/masker.
     TrainMasker(masker::TrainArgs),
@@ -112,6 +120,8 @@ fn main() -> anyhow::Result<()> {
         Command::Replay(args) => replay::run(args),
         Command::TrainSubgoal(args) => subgoal::train(args),
         Command::EvalSubgoal(args) => subgoal::eval(args),
+        Command::TrainMaster(args) => master::train(args),
+        Command::EvalNav(args) => master::eval(args),
         Command::TrainMasker(args) => masker::train(args),
         Command::TrainRegions(args) => masker::train_regions(args),
         Command::EvalMasker(args) => masker::eval(args),

@@ -40,6 +40,9 @@ pub enum EpisodeError {
     /// An interaction policy could not be trained, loaded or run.
     #[error(transparent)]
     Policy(#[from] hacr_interaction_policies::PolicyError),
+    /// The navigation policy could not be trained, loaded or run.
+    #[error(transparent)]
+    Nav(#[from] hacr_master_policy::NavError),
     /// The visual encoder failed.
     #[error(transparent)]
     Vision(#[from] VisionError),

@@ -11,6 +11,9 @@
 //! - [`masker`]: training the segmenter and the region classifier, and scoring any
 //!   [`ObjectMasker`](hacr_types::ObjectMasker) at the experts' interactions.
 //! - [`vision`]: pre-training the encoder, its held-out and probe figures, the feature cache.
+//! - [`navigation`]: the navigation policy's labelled episodes; [`nav_eval`]: ALFRED's
+//!   GotoLocation subgoal evaluation of a navigator; [`nav_jobs`]: training a run's master
+//!   and loading it back.
 //! - [`expert`]: replay fidelity of ALFRED's experts and the planner's own scores.
 //! - [`TrainedOn`]: what a component was trained on, read back typed from its manifest.
 //!
@@ -35,6 +38,9 @@
 mod error;
 pub mod expert;
 pub mod masker;
+pub mod nav_eval;
+pub mod nav_jobs;
+pub mod navigation;
 pub mod policies;
 pub mod policy_jobs;
 mod provenance;

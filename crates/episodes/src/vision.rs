@@ -336,7 +336,7 @@ impl CacheReport {
 
 /// The stacks (states, 5, C, 7, 7) of episode `k`, views in `View::ALL`'s order: the original
 /// and each shuffled copy.
-fn episode_stacks(
+pub(crate) fn episode_stacks(
     source: &Source,
     k: usize,
     encoder: &Backbone,

@@ -45,7 +45,4 @@ pub use config::{PolicyConfig, Preset, Sizes};
 pub use error::PolicyError;
 pub use network::{DecoderState, Dropout, PolicyNet, StepOutput};
 pub use policy::{ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyStep};
-pub use train::{
-    copy_for, masked_cross_entropy, PolicyEpoch, PolicyModel, PolicySample, PolicyTrainConfig,
-    RunFrames, VOCAB_FILE,
-};
+pub use train::{PolicyEpoch, PolicyModel, PolicySample, PolicyTrainConfig, RunFrames, VOCAB_FILE};

@@ -9,14 +9,15 @@
 //! `action.{init,key,query,filters,cell}.*` and `class.*` for the two streams (`stream.*` for
 //! the single one), `action_head.*`, `class_head.{hidden,out}.*`.
 
-use candle_core::{DType, Device, Tensor, D};
+use candle_core::{DType, Tensor};
 use candle_nn::rnn::{LSTMConfig, LSTMState, LSTM, RNN};
 use candle_nn::{Embedding, Linear, Module, VarBuilder};
 
 use hacr_language::{
     instruction_encoder, EncoderConfig, InstructionEncoder, LstmKernel, TokenBatch,
 };
-use hacr_types::{SeededRng, N_OBJECT_CLASSES};
+use hacr_nn::decoder::{attend, pad_mask, vl_ground};
+use hacr_types::N_OBJECT_CLASSES;
 
 use crate::action::{POLICY_ACTIONS, PREVIOUS_ROWS};
 use crate::PolicyConfig;
@@ -71,34 +72,7 @@ pub struct StepOutput {
     pub class: Tensor,
 }
 
-/// Dropout masks drawn from a seeded stream (candle's own dropout draws from an unseeded
-/// generator); `None` at inference.
-#[derive(Debug)]
-pub struct Dropout<'a> {
-    /// The drop probability.
-    pub p: f32,
-    /// The stream the masks are drawn from.
-    pub rng: &'a mut SeededRng,
-}
-
-impl Dropout<'_> {
-    fn apply(&mut self, x: &Tensor) -> candle_core::Result<Tensor> {
-        if self.p <= 0.0 {
-            return Ok(x.clone());
-        }
-        let keep = 1.0 / (1.0 - self.p);
-        let values: Vec<f32> = (0..x.elem_count())
-            .map(|_| {
-                if self.rng.unit_f64() < f64::from(self.p) {
-                    0.0
-                } else {
-                    keep
-                }
-            })
-            .collect();
-        x.mul(&Tensor::from_vec(values, x.shape(), x.device())?)
-    }
-}
+pub use hacr_nn::decoder::Dropout;
 
 /// An interaction policy's network.
 #[derive(Debug, Clone)]
@@ -155,7 +129,7 @@ impl PolicyNet {
     /// tanh(W x̂)`, `c_0 = 0`): the state of a fresh invocation.
     pub fn start(&self, tokens: &TokenBatch) -> candle_core::Result<DecoderState> {
         let encoded = self.language.forward(tokens)?;
-        let pad = ((tokens.mask.to_dtype(DType::F32)? - 1.0)? * 1e30)?;
+        let pad = pad_mask(&tokens.mask)?;
         let (b, _) = tokens.ids.dims2()?;
         let mut keys = Vec::new();
         let mut lstm = Vec::new();
@@ -220,35 +194,15 @@ impl PolicyNet {
         previous: &Tensor,
     ) -> candle_core::Result<Tensor> {
         let c = &self.config;
-        let (b, _, _) = features.dims3()?;
         // Attention over the tokens, queried with the stream's hidden state.
         let query = stream.query.forward(state.lstm[i].h())?.relu()?;
-        let scores = state.keys[i]
-            .matmul(&query.unsqueeze(2)?)?
-            .squeeze(2)?
-            .affine(1.0 / (c.sizes.attention as f64).sqrt(), 0.0)?;
-        let weights = candle_nn::ops::softmax(&(scores + &state.pad)?, D::Minus1)?;
-        let attended = weights.unsqueeze(1)?.matmul(&state.tokens)?.squeeze(1)?;
+        let attended = attend(&state.keys[i], &query, &state.tokens, &state.pad)?;
         // VL-Ground: unit filters from the language, their responses at every cell.
-        let filters =
-            stream
-                .filters
-                .forward(&attended)?
-                .tanh()?
-                .reshape((b, c.sizes.filters, c.channels))?;
-        let norm = filters.sqr()?.sum_keepdim(2)?.affine(1.0, 1e-12)?.sqrt()?;
-        let filters = filters.broadcast_div(&norm)?;
-        let grounded = filters
-            .matmul(features)?
-            .affine(1.0 / (c.channels as f64).sqrt(), 0.0)?
-            .reshape((b, c.grounded()))?;
+        let grounded = vl_ground(
+            &stream.filters.forward(&attended)?,
+            features,
+            c.sizes.filters,
+        )?;
         Tensor::cat(&[&grounded, &attended, previous], 1)
     }
-}
-
-/// A (B, T) index tensor from rows of equal length.
-pub(crate) fn index_tensor(rows: &[Vec<u32>], device: &Device) -> candle_core::Result<Tensor> {
-    let t = rows.first().map_or(0, Vec::len);
-    let flat: Vec<u32> = rows.iter().flatten().copied().collect();
-    Tensor::from_vec(flat, (rows.len(), t), device)
 }

@@ -7,18 +7,20 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
-use candle_core::{DType, Device, Tensor, D};
+use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
 use hacr_language::{TokenBatch, Vocab};
 use hacr_nn::checkpoint::{self, open_checkpoint, TrainState};
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
-use hacr_types::{fnv1a_64, LowAction, Manifest, ObjectClass, SeededRng, SubgoalKind};
+use hacr_types::{LowAction, Manifest, ObjectClass, SeededRng, SubgoalKind};
 
 use crate::action::{action_index, START_INDEX, STOP_INDEX};
 use crate::error::invalid;
-use crate::network::{index_tensor, Dropout, PolicyNet};
+use hacr_nn::decoder::{copy_for, index_tensor, masked_cross_entropy};
+
+use crate::network::{Dropout, PolicyNet};
 use crate::{PolicyConfig, PolicyError, PolicyKind};
 
 /// The vocabulary file beside a policy's weights.
@@ -492,34 +494,4 @@ struct LossFigures {
     actions: f64,
     classes_right: f64,
     classes: f64,
-}
-
-/// Cross-entropy of (B, T, K) logits against (B, T) labels, averaged over the positions where
-/// `mask` is 1 (0 when there are none), and how many of those the arg-max gets right.
-pub fn masked_cross_entropy(
-    logits: &Tensor,
-    labels: &Tensor,
-    mask: &Tensor,
-) -> candle_core::Result<(Tensor, f64)> {
-    let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
-    let picked = log_p.gather(&labels.unsqueeze(2)?, 2)?.squeeze(2)?;
-    let count = mask.sum_all()?.to_scalar::<f32>()?;
-    let loss = (picked.mul(mask)?.sum_all()?.neg()? / f64::from(count.max(1.0)))?;
-    let right = logits
-        .argmax(D::Minus1)?
-        .eq(labels)?
-        .to_dtype(DType::F32)?
-        .mul(mask)?
-        .sum_all()?
-        .to_scalar::<f32>()?;
-    Ok((loss, f64::from(right)))
-}
-
-/// The augmentation copy trajectory `key` uses in `epoch`: one draw per trajectory and epoch,
-/// so every frame of a trajectory shares its channel order.
-pub fn copy_for(seed: u64, epoch: usize, key: &str, copies: usize) -> usize {
-    if copies <= 1 {
-        return 0;
-    }
-    SeededRng::derive(seed ^ fnv1a_64(key.as_bytes()), 0x636f_7079 + epoch as u64).below(copies)
 }

@@ -6,6 +6,7 @@
 //! - [`InstructionEncoder`]: (B, T) ids to (B, T, 2H) token encodings and a (B, 2H) pooled one.
 //! - [`BiLstm`] with two kernels computing the same function: the fused custom op with its own
 //!   backward pass (default on CPU) and the composed reference.
+//! - [`FusedLstmCell`]: one LSTM step as a fused custom op, for decoders fed by their own state.
 //! - [`TextClassifier`], [`train_epoch`], [`predict`]: the classifier the PCC and OEM are made of.
 //! - [`Adam`] and [`seeded_var_builder`] from hacr-nn, which also holds the checkpoint functions
 //!   and the numeric pieces the fused BiLSTM is built on (its matrix kernel, activations and
@@ -35,6 +36,7 @@ mod classifier;
 mod encoder;
 mod error;
 mod fused;
+mod fused_cell;
 mod metrics;
 mod run;
 mod tokenize;
@@ -48,6 +50,7 @@ pub use classifier::{
 pub use encoder::{instruction_encoder, Encoded, EncoderConfig, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;
 pub use fused::{fused_bilstm, FusedDims};
+pub use fused_cell::{lstm_cell_composed, FusedLstmCell};
 pub use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{

@@ -121,11 +121,13 @@
 mod config;
 mod detector;
 mod distance;
+mod obstruction;
 mod rng;
 
 pub use crate::{
     config::{ConfigError, LoopEscapeConfig, Similarity},
     detector::{Deadlock, Decision, LoopDetector, Stats},
     distance::ObservationDistance,
+    obstruction::evade_obstruction,
     rng::episode_seed,
 };

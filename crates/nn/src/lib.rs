@@ -11,6 +11,8 @@
 //!   slower on the CPU).
 //! - [`EpochSchedule`]: each epoch's learning rate and seeded sample order.
 //! - [`log_sigmoid`]: `log(sigmoid(a))` without overflow, for logistic losses.
+//! - [`decoder`]: what the language-conditioned decoders share: seeded dropout, attention
+//!   queried by a decoder state, VL-Ground.
 //!
 //! And the numeric pieces hand-written kernels are made of (the fused BiLSTM of hacr-language
 //! is one): [`sgemm`], packed single-precision matrix products (an AVX-512 kernel, the `gemm`
@@ -23,6 +25,7 @@ mod adam;
 pub mod checkpoint;
 pub mod conv;
 pub mod curves;
+pub mod decoder;
 mod error;
 mod ops;
 pub mod pool;

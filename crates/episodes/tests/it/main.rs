@@ -1,6 +1,7 @@
 //! Integration tests of hacr-episodes, one binary.
 
 mod masker;
+mod navigation;
 mod policies;
 mod provenance;
 mod samples;

@@ -5,11 +5,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use candle_core::{Device, Tensor};
 use hacr_interaction_policies::{
-    masked_cross_entropy, ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyConfig,
-    PolicyError, PolicyKind, PolicyModel, PolicySample, PolicyStep, PolicyTrainConfig, Preset,
-    RunFrames, Sizes,
+    ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyConfig, PolicyError, PolicyKind,
+    PolicyModel, PolicySample, PolicyStep, PolicyTrainConfig, Preset, RunFrames, Sizes,
 };
 use hacr_language::Vocab;
 use hacr_types::{LowAction, ObjectClass, Observation, RgbFrame, SubgoalKind};
@@ -349,22 +347,6 @@ fn the_presets_build_the_streams_they_name() {
             && !parity.iter().any(|n| n.starts_with("class."))
     );
     assert!(paper.len() > parity.len());
-}
-
-#[test]
-fn the_loss_averages_over_valid_positions_only() {
-    let device = Device::Cpu;
-    // Two positions; the second is padding whose logits are wild.
-    let logits = Tensor::new(&[[[2.0f32, 0.0], [100.0, -100.0]]], &device).unwrap();
-    let labels = Tensor::new(&[[0u32, 1]], &device).unwrap();
-    let mask = Tensor::new(&[[1.0f32, 0.0]], &device).unwrap();
-    let (loss, right) = masked_cross_entropy(&logits, &labels, &mask).unwrap();
-    let want = (1.0 + (-2.0f32).exp()).ln();
-    assert!((loss.to_scalar::<f32>().unwrap() - want).abs() < 1e-6);
-    assert_eq!(right, 1.0);
-    let none = Tensor::zeros((1, 2), candle_core::DType::F32, &device).unwrap();
-    let (loss, right) = masked_cross_entropy(&logits, &labels, &none).unwrap();
-    assert_eq!((loss.to_scalar::<f32>().unwrap(), right), (0.0, 0.0));
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Integration tests of hacr-language, one binary.
 
 mod bilstm;
+mod cell_op;
 mod checkpoint;
 mod text;
 mod training;

@@ -1,4 +1,7 @@
-//! Integration tests of the OEM in hacr-master-policy, one binary.
+//! Integration tests of hacr-master-policy (the OEM here, the navigation policy in `nav`), one
+//! binary.
+
+mod nav;
 
 use std::path::Path;
 

@@ -3,5 +3,6 @@
 mod adam;
 mod checkpoint;
 mod conv;
+mod decoder;
 mod ops;
 mod schedule;

@@ -1,0 +1,377 @@
+//! The navigation policy's jobs: training the master into a run folder (episodes labelled,
+//! features from a feature cache made by the same encoder or encoded on the spot), and loading
+//! a run's master, with the encoder its manifest records, for an evaluation.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+use serde_json::json;
+
+use hacr_language::Vocab;
+use hacr_master_policy::{
+    LearnedNavigator, NavConfig, NavEpoch, NavModel, NavPreset, NavSizes, NavTrainConfig,
+    Navigator, StateFeatures, Views, NAV_COMPONENT,
+};
+use hacr_types::{percent, Table};
+use hacr_vision::{Backbone, FeatureCache};
+
+use crate::nav_eval::NavigatorFactory;
+use crate::navigation::{encode_episodes, nav_episodes};
+use crate::policies::LeftOut;
+use crate::policy_jobs::EncoderRecord;
+use crate::{EpisodeError, Progress, Skipped, Source};
+
+/// The file listing every episode and annotation a master's training left out.
+pub const NAV_LEFT_OUT_FILE: &str = "master-left-out.json";
+
+/// What `train-master` trains.
+#[derive(Debug, Clone)]
+pub struct MasterTraining {
+    /// The paper's head and monitors or the public code's.
+    pub preset: NavPreset,
+    /// Panoramic or ego-only.
+    pub views: Views,
+    /// Layer sizes.
+    pub sizes: NavSizes,
+    /// The optimisation.
+    pub train: NavTrainConfig,
+    /// The source's episodes to train on.
+    pub episodes: Vec<usize>,
+    /// The frozen encoder.
+    pub encoder: EncoderRecord,
+    /// A feature cache of the source's split by that encoder; without one, the episodes' views
+    /// are rendered and encoded first (`copies` channel-shuffled copies beside the originals).
+    pub features: Option<PathBuf>,
+    /// Shuffled copies encoded when there is no cache.
+    pub copies: usize,
+    /// Continue `run/master` after its last finished epoch.
+    pub resume: bool,
+}
+
+/// What `train-master` did.
+#[derive(Debug, Clone, Serialize)]
+pub struct MasterTrainReport {
+    /// The checkpoint folder.
+    pub dir: PathBuf,
+    /// The source in words.
+    pub source: String,
+    /// The encoder in words.
+    pub encoder: String,
+    /// Where the features came from.
+    pub features: String,
+    /// Episodes trained on.
+    pub episodes: usize,
+    /// Their annotations.
+    pub annotations: usize,
+    /// Labelled steps (one annotation's).
+    pub steps: usize,
+    /// Seconds labelling (and encoding, without a cache).
+    pub build_s: f64,
+    /// Seconds training in this invocation.
+    pub train_s: f64,
+    /// Every epoch.
+    pub epochs: Vec<NavEpoch>,
+    /// Epochs a previous run had finished.
+    pub resumed: usize,
+    /// Annotations and episodes left out, with reasons.
+    pub left_out: Vec<LeftOut>,
+    /// Episodes that could not be walked.
+    pub skipped: Vec<Skipped>,
+}
+
+impl MasterTrainReport {
+    /// One row per epoch.
+    pub fn table(&self) -> Table {
+        let mut table = Table::new(&[
+            "epoch",
+            "lr",
+            "loss",
+            "action acc",
+            "MANIPULATE recall",
+            "subgoal MSE",
+            "progress MSE",
+            "episodes/s",
+        ]);
+        for e in &self.epochs {
+            table.row([
+                e.epoch.to_string(),
+                format!("{:.0e}", e.lr),
+                format!("{:.4}", e.loss),
+                percent(e.action_accuracy),
+                percent(e.manipulate_recall),
+                format!("{:.4}", e.subgoal_mse),
+                format!("{:.4}", e.progress_mse),
+                format!("{:.1}", e.samples_per_s),
+            ]);
+        }
+        table
+    }
+}
+
+/// The hash part of a cache's encoder identity (`<weights file> <hash>`).
+fn identity_hash(identity: &str) -> &str {
+    identity.rsplit(' ').next().unwrap_or(identity)
+}
+
+/// Opens a feature cache for `record`'s encoder and `split`, refusing one made by another
+/// encoder, of another split or channel count.
+pub fn open_cache(
+    dir: &Path,
+    record: &EncoderRecord,
+    split: Option<&str>,
+    channels: usize,
+) -> Result<FeatureCache, EpisodeError> {
+    let cache = FeatureCache::open(dir)?;
+    let config_path = dir.join(hacr_vision::CACHE_CONFIG_FILE);
+    let bad = |message: String| EpisodeError::Provenance {
+        path: config_path.clone(),
+        message,
+    };
+    let want = match record {
+        EncoderRecord::Compact { hash, .. } | EncoderRecord::ResNet18 { hash, .. } => hash.clone(),
+        EncoderRecord::Untrained { seed } => {
+            return Err(bad(format!(
+                "a cache cannot stand for the untrained encoder of seed {seed}: give --encoder RUN"
+            )))
+        }
+    };
+    let config = cache.config();
+    if identity_hash(&config.encoder) != want {
+        return Err(bad(format!(
+            "encoder: the cache was made by {}, but this run reads {}",
+            config.encoder,
+            record.describe()
+        )));
+    }
+    if let Some(split) = split {
+        if config.split != split {
+            return Err(bad(format!(
+                "split: the cache holds {}, this run reads {split}",
+                config.split
+            )));
+        }
+    }
+    if config.channels != channels {
+        return Err(bad(format!(
+            "channels: the cache holds {}, the encoder gives {channels}",
+            config.channels
+        )));
+    }
+    Ok(cache)
+}
+
+/// Labels the episodes, gets their features and trains the master into `run/master/`.
+pub fn train_master(
+    source: &Source,
+    run: &Path,
+    options: &MasterTraining,
+    progress: &dyn Progress,
+) -> Result<MasterTrainReport, EpisodeError> {
+    let encoder = options.encoder.open()?;
+    let started = Instant::now();
+    // With a cache, only the episodes it holds are labelled; the others are listed.
+    let cache = match &options.features {
+        Some(dir) => Some((
+            open_cache(dir, &options.encoder, source.split(), encoder.channels())?,
+            dir,
+        )),
+        None => None,
+    };
+    let mut uncached = Vec::new();
+    let wanted: Vec<usize> = match &cache {
+        Some((c, dir)) => options
+            .episodes
+            .iter()
+            .copied()
+            .filter(|&k| {
+                let held = c.states(&source.key(k)).is_some();
+                if !held {
+                    uncached.push(LeftOut {
+                        key: source.key(k),
+                        subgoal: 0,
+                        kind: "Goto".into(),
+                        reason: format!("not in the feature cache {}", dir.display()),
+                    });
+                }
+                held
+            })
+            .collect(),
+        None => options.episodes.clone(),
+    };
+    let mut labelled = nav_episodes(source, &wanted, options.preset, progress)?;
+    labelled.left_out.extend(uncached);
+    let memory;
+    let (features, features_name): (&dyn StateFeatures, String) = match &cache {
+        Some((c, dir)) => (c, format!("feature cache {}", dir.display())),
+        None => {
+            let (m, skipped) = encode_episodes(
+                source,
+                &wanted,
+                &encoder,
+                options.copies,
+                options.train.seed,
+                progress,
+            )?;
+            labelled.skipped.extend(skipped);
+            memory = m;
+            (
+                &memory,
+                format!("encoded now ({} shuffled copies)", options.copies),
+            )
+        }
+    };
+    let build_s = started.elapsed().as_secs_f64();
+    if labelled.episodes.is_empty() {
+        return Err(EpisodeError::Invalid(format!(
+            "no navigation in {} episodes of {}: nothing to train the master on",
+            options.episodes.len(),
+            source.describe()
+        )));
+    }
+    std::fs::create_dir_all(run).map_err(|e| EpisodeError::Write {
+        path: run.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    hacr_nn::checkpoint::write_json(
+        &run.join(NAV_LEFT_OUT_FILE),
+        &json!({ "left_out": labelled.left_out, "skipped": labelled.skipped }),
+    )?;
+    let vocab = Vocab::build(
+        labelled
+            .episodes
+            .iter()
+            .flat_map(|e| e.annotations.iter().flatten().map(String::as_str)),
+        1,
+    );
+    let mut config = NavConfig::new(
+        options.preset,
+        options.sizes,
+        vocab.len(),
+        encoder.channels(),
+    );
+    config.views = options.views;
+    let mut model = NavModel::untrained(&config, vocab, options.train.seed)?;
+    let training_data: BTreeMap<String, serde_json::Value> = [
+        ("source", json!(source.describe())),
+        ("episodes", json!(labelled.episodes.len())),
+        ("annotations", json!(labelled.annotations())),
+        ("left_out", json!(labelled.left_out.len())),
+        ("encoder", json!(options.encoder)),
+        ("features", json!(features_name)),
+        ("preset", json!(options.preset.name())),
+        ("views", json!(options.views.name())),
+        ("object_source", json!("gt")),
+        ("train", json!(options.train)),
+        (
+            "selection",
+            json!("the last epoch; scored by `cargo xtask eval-nav` with ALFRED's GotoLocation subgoal protocol"),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let dir = run.join(NAV_COMPONENT);
+    let per_epoch = if options.train.annotations_per_epoch == 0 {
+        labelled.annotations()
+    } else {
+        labelled.episodes.len()
+    };
+    let steps = per_epoch.div_ceil(options.train.batch.max(1)) * options.train.epochs;
+    progress.phase("training the master", steps as u64);
+    let trained_at = Instant::now();
+    let (epochs, resumed) = model.train_into(
+        &dir,
+        &labelled.episodes,
+        features,
+        options.train,
+        options.resume,
+        &training_data,
+        |epoch, step, _, loss| {
+            if step.is_multiple_of(20) {
+                progress.message(&format!("master: epoch {epoch} loss {loss:.4}"));
+            }
+            progress.advance(1);
+        },
+    )?;
+    Ok(MasterTrainReport {
+        dir,
+        source: source.describe(),
+        encoder: options.encoder.describe(),
+        features: features_name,
+        episodes: labelled.episodes.len(),
+        annotations: labelled.annotations(),
+        steps: labelled.steps(),
+        build_s,
+        train_s: trained_at.elapsed().as_secs_f64(),
+        epochs,
+        resumed,
+        left_out: labelled.left_out,
+        skipped: labelled.skipped,
+    })
+}
+
+/// A run's trained master with the encoder its manifest records.
+#[derive(Debug, Clone)]
+pub struct RunMaster {
+    /// The master.
+    pub model: NavModel,
+    /// The encoder.
+    pub encoder: std::sync::Arc<Backbone>,
+    /// Its record.
+    pub record: EncoderRecord,
+}
+
+impl RunMaster {
+    /// Loads `run/master` (checked: component, vocabulary, tensors) and its encoder.
+    pub fn load(run: &Path) -> Result<RunMaster, EpisodeError> {
+        let dir = run.join(NAV_COMPONENT);
+        let manifest_path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
+        if !manifest_path.is_file() {
+            return Err(EpisodeError::Invalid(format!(
+                "{} holds no trained master (no manifest.json): train it with `cargo xtask train-master`",
+                dir.display()
+            )));
+        }
+        let model = NavModel::load(run)?;
+        let manifest = NavModel::manifest(run)?;
+        let record: EncoderRecord = manifest
+            .training_data
+            .get("encoder")
+            .cloned()
+            .ok_or_else(|| EpisodeError::Provenance {
+                path: manifest_path.clone(),
+                message: "training_data: no encoder recorded".into(),
+            })
+            .and_then(|v| {
+                serde_json::from_value(v).map_err(|e| EpisodeError::Provenance {
+                    path: manifest_path.clone(),
+                    message: format!("training_data.encoder: {e}"),
+                })
+            })?;
+        let encoder = std::sync::Arc::new(record.open()?);
+        if encoder.channels() != model.config().channels {
+            return Err(EpisodeError::Provenance {
+                path: manifest_path,
+                message: format!(
+                    "the recorded encoder gives {} channels, the master reads {}",
+                    encoder.channels(),
+                    model.config().channels
+                ),
+            });
+        }
+        Ok(RunMaster {
+            model,
+            encoder,
+            record,
+        })
+    }
+
+    /// A fresh learned navigator per worker, for [`crate::nav_eval::eval_nav`].
+    pub fn factory(&self) -> Box<NavigatorFactory<'_>> {
+        Box::new(move || {
+            Ok(Box::new(LearnedNavigator::new(self.model.clone())) as Box<dyn Navigator>)
+        })
+    }
+}

@@ -1,0 +1,256 @@
+//! The navigation policy's data: every expert episode's navigation steps, one MANIPULATE on
+//! the frame of the first interaction after each GotoLocation (hacr-model.md §6; the other
+//! interaction steps are dropped), the stop label on the final frame for `mcr_parity`, each
+//! subtask's object class and each annotation's subtask texts (hacr-alfred's §4 builder under
+//! the ground-truth plan). Features come from the feature cache (ALFRED) or are encoded on the
+//! spot (procedural episodes).
+
+use std::collections::BTreeMap;
+
+use hacr_alfred::subtasks;
+use hacr_master_policy::{trains_stop, MemoryFeatures, NavAction, NavEpisode, NavPreset, NavStep};
+use hacr_types::{ObjectClass, SubgoalKind};
+use hacr_vision::{Backbone, ChannelShuffle};
+
+use crate::policies::LeftOut;
+use crate::samples::each_episode;
+use crate::vision::episode_stacks;
+use crate::{EpisodeError, Progress, Skipped, Source, State, WalkError};
+
+/// The master's episodes, and everything left out.
+#[derive(Debug, Clone, Default)]
+pub struct NavEpisodes {
+    /// One per walked episode with at least one usable annotation.
+    pub episodes: Vec<NavEpisode>,
+    /// Annotations (and episodes) left out, with their reasons.
+    pub left_out: Vec<LeftOut>,
+    /// Episodes that could not be walked.
+    pub skipped: Vec<Skipped>,
+}
+
+impl NavEpisodes {
+    /// Labelled steps over all episodes.
+    pub fn steps(&self) -> usize {
+        self.episodes.iter().map(|e| e.steps.len()).sum()
+    }
+
+    /// Annotations over all episodes.
+    pub fn annotations(&self) -> usize {
+        self.episodes.iter().map(|e| e.annotations.len()).sum()
+    }
+}
+
+/// What one state of a walk tells the master's labels.
+pub(crate) struct Seen {
+    step: usize,
+    subgoal: usize,
+    kind: SubgoalKind,
+    navigating: bool,
+    acts: bool,
+    action: Option<hacr_types::LowAction>,
+    next_target: Option<ObjectClass>,
+}
+
+impl Seen {
+    pub(crate) fn of(state: &State<'_>) -> Seen {
+        Seen {
+            step: state.step,
+            subgoal: state.subgoal,
+            kind: state.subgoal_kind,
+            navigating: state.navigating(),
+            acts: state.action.is_some(),
+            action: state.action,
+            next_target: state.next_target,
+        }
+    }
+}
+
+/// Walks `episodes` of `source` and labels them for a master of `preset`.
+pub fn nav_episodes(
+    source: &Source,
+    episodes: &[usize],
+    preset: NavPreset,
+    progress: &dyn Progress,
+) -> Result<NavEpisodes, EpisodeError> {
+    progress.phase("labelling the experts' navigation", episodes.len() as u64);
+    let (per_episode, skipped) = each_episode(source, episodes, progress, |k| {
+        let mut seen = Vec::new();
+        source
+            .walk(k, |state| {
+                seen.push(Seen::of(state));
+                Ok::<(), std::convert::Infallible>(())
+            })
+            .map_err(|e| match e {
+                WalkError::Episode(e) => WalkError::Episode(e),
+                WalkError::Visit(never) => match never {},
+            })?;
+        let instructions = source.instructions(k)?;
+        Ok::<_, WalkError<EpisodeError>>(label_walk(source.key(k), &seen, &instructions, preset))
+    })?;
+    let mut out = NavEpisodes {
+        skipped,
+        ..NavEpisodes::default()
+    };
+    for (episode, left_out) in per_episode {
+        out.left_out.extend(left_out);
+        out.episodes.extend(episode);
+    }
+    Ok(out)
+}
+
+/// Turns one walked episode into a [`NavEpisode`], or says why it cannot be one.
+pub(crate) fn label_walk(
+    key: String,
+    seen: &[Seen],
+    instructions: &[Vec<Option<String>>],
+    preset: NavPreset,
+) -> (Option<NavEpisode>, Vec<LeftOut>) {
+    let leave = |subgoal: usize, reason: String| LeftOut {
+        key: key.clone(),
+        subgoal,
+        kind: SubgoalKind::Goto.short_name().into(),
+        reason,
+    };
+    // The plan: each subgoal's type, from the states that belong to it.
+    let mut kinds: BTreeMap<usize, SubgoalKind> = BTreeMap::new();
+    for s in seen.iter().filter(|s| s.acts) {
+        kinds.entry(s.subgoal).or_insert(s.kind);
+    }
+    let plan: Vec<SubgoalKind> = kinds.values().copied().collect();
+    if kinds.keys().copied().ne(0..plan.len()) {
+        return (
+            None,
+            vec![leave(0, "a subgoal of the plan has no state".into())],
+        );
+    }
+    let gotos: Vec<usize> = (0..plan.len())
+        .filter(|&i| plan[i] == SubgoalKind::Goto)
+        .collect();
+    if gotos.is_empty() {
+        return (None, vec![leave(0, "the plan has no GotoLocation".into())]);
+    }
+    // The subtask a state reads: the last GotoLocation at or before its subgoal.
+    let subtask_of = |subgoal: usize| gotos.iter().filter(|&&g| g <= subgoal).count().max(1) - 1;
+    let mut objects = vec![None; gotos.len()];
+    let mut steps = Vec::new();
+    let mut previous_kind = None;
+    for s in seen {
+        let j = subtask_of(s.subgoal);
+        if s.kind == SubgoalKind::Goto && objects[j].is_none() {
+            objects[j] = s.next_target;
+        }
+        if s.navigating && s.kind == SubgoalKind::Goto {
+            let action = s.action.expect("a navigating state acts");
+            steps.push(NavStep {
+                state: s.step,
+                action: NavAction::Move(action),
+                subtask: j,
+                subgoal: s.subgoal,
+            });
+        } else if s.acts && !s.navigating && previous_kind == Some(SubgoalKind::Goto) {
+            steps.push(NavStep {
+                state: s.step,
+                action: NavAction::Manipulate,
+                subtask: j,
+                subgoal: s.subgoal,
+            });
+        } else if !s.acts && trains_stop(preset) {
+            steps.push(NavStep {
+                state: s.step,
+                action: NavAction::Stop,
+                subtask: gotos.len() - 1,
+                subgoal: s.subgoal.min(plan.len().saturating_sub(1)),
+            });
+        }
+        previous_kind = Some(s.kind);
+    }
+    let mut left_out = Vec::new();
+    let objects: Vec<ObjectClass> = objects
+        .iter()
+        .enumerate()
+        .map(|(j, o)| {
+            o.unwrap_or_else(|| {
+                left_out.push(leave(
+                    gotos[j],
+                    "no interaction follows the GotoLocation: its object is background".into(),
+                ));
+                ObjectClass::BACKGROUND
+            })
+        })
+        .collect();
+    let mut annotations = Vec::new();
+    for (a, per_subgoal) in instructions.iter().enumerate() {
+        let (texts, text_kinds): (Vec<String>, Vec<SubgoalKind>) = per_subgoal
+            .iter()
+            .zip(&plan)
+            .filter_map(|(t, &k)| t.clone().map(|t| (t, k)))
+            .unzip();
+        let cuts: Vec<String> = subtasks(&texts, &text_kinds)
+            .into_iter()
+            .filter(|s| s.navigates)
+            .map(|s| s.text)
+            .collect();
+        if cuts.len() == gotos.len() && cuts.iter().all(|t| !t.trim().is_empty()) {
+            annotations.push(cuts);
+        } else {
+            left_out.push(leave(
+                gotos[0],
+                format!(
+                    "annotation {a} gives {} GotoLocation instructions for {} GotoLocations",
+                    cuts.len(),
+                    gotos.len()
+                ),
+            ));
+        }
+    }
+    if annotations.is_empty() {
+        left_out.push(leave(gotos[0], "no usable annotation".into()));
+        return (None, left_out);
+    }
+    let episode = NavEpisode {
+        key,
+        states: seen.len(),
+        subgoals: plan.len(),
+        steps,
+        objects,
+        annotations,
+    };
+    (Some(episode), left_out)
+}
+
+/// The five views of every state of `episodes` encoded by `encoder`, the original and `copies`
+/// channel-shuffled copies (drawn per trajectory from `seed`): the features of procedural
+/// episodes, which no cache holds.
+pub fn encode_episodes(
+    source: &Source,
+    episodes: &[usize],
+    encoder: &Backbone,
+    copies: usize,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<(MemoryFeatures, Vec<Skipped>), EpisodeError> {
+    progress.phase("rendering and encoding five views", episodes.len() as u64);
+    let (stacks, skipped) = each_episode(source, episodes, progress, |k| {
+        let key = source.key(k);
+        let shuffles: Vec<ChannelShuffle> = (0..=copies)
+            .map(|copy| ChannelShuffle::for_trajectory(seed, &key, copy))
+            .collect();
+        let stacks = episode_stacks(source, k, encoder, &shuffles).map_err(WalkError::Visit)?;
+        let stacks = stacks
+            .into_iter()
+            .map(|t| {
+                let (s, v, c, h, w) = t.dims5()?;
+                t.reshape((s, v, c, h * w))
+            })
+            .collect::<candle_core::Result<Vec<_>>>()
+            .map_err(|e| WalkError::Visit(hacr_vision::VisionError::from(e).into()))?;
+        Ok((key, stacks))
+    })?;
+    Ok((
+        MemoryFeatures {
+            channels: encoder.channels(),
+            stacks: stacks.into_iter().collect(),
+        },
+        skipped,
+    ))
+}

@@ -1,0 +1,197 @@
+//! The master's labelled episodes, its training job and the GotoLocation evaluation, on
+//! procedural episodes.
+
+use hacr_episodes::nav_eval::{eval_nav, GotoEnd, NavEvalConfig};
+use hacr_episodes::nav_jobs::{open_cache, train_master, MasterTraining, RunMaster};
+use hacr_episodes::navigation::nav_episodes;
+use hacr_episodes::policy_jobs::EncoderRecord;
+use hacr_episodes::{Silent, Source, PROCEDURAL_ANNOTATIONS};
+use hacr_master_policy::{NavAction, NavPreset, NavSizes, NavTrainConfig, Views};
+use hacr_vision::{CacheConfig, CacheWriter};
+
+fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
+    MasterTraining {
+        preset,
+        views: Views::Panoramic,
+        sizes: NavSizes::TINY,
+        train: NavTrainConfig {
+            epochs: 1,
+            batch: 4,
+            lr: 1e-3,
+            seed: 1,
+            annotations_per_epoch: 1,
+        },
+        episodes,
+        encoder: EncoderRecord::Untrained { seed: 1 },
+        features: None,
+        copies: 0,
+        resume: false,
+    }
+}
+
+#[test]
+fn every_goto_gives_its_moves_then_one_manipulate_and_the_next_subtask_follows() {
+    let source = Source::procedural(3);
+    let labelled = nav_episodes(&source, &[0, 1, 2, 3], NavPreset::Paper, &Silent).unwrap();
+    assert_eq!(labelled.episodes.len() + labelled.skipped.len(), 4);
+    assert!(!labelled.episodes.is_empty());
+    for e in &labelled.episodes {
+        assert_eq!(e.annotations.len(), PROCEDURAL_ANNOTATIONS, "{}", e.key);
+        let manipulates: Vec<usize> = e
+            .steps
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.action == NavAction::Manipulate)
+            .map(|(i, _)| i)
+            .collect();
+        // One MANIPULATE per GotoLocation, and the episode's last step is one.
+        assert_eq!(manipulates.len(), e.objects.len(), "{}", e.key);
+        assert_eq!(*manipulates.last().unwrap(), e.steps.len() - 1);
+        for w in e.steps.windows(2) {
+            let step = if w[0].action == NavAction::Manipulate {
+                1
+            } else {
+                0
+            };
+            assert_eq!(w[1].subtask, w[0].subtask + step, "{}: {w:?}", e.key);
+            assert!(w[1].state > w[0].state);
+        }
+        assert!(e
+            .steps
+            .iter()
+            .all(|s| matches!(s.action, NavAction::Move(_) | NavAction::Manipulate)));
+        assert!(e
+            .objects
+            .iter()
+            .all(|o| *o != hacr_types::ObjectClass::BACKGROUND));
+    }
+    // The public code's preset adds the stop label on the final frame.
+    let parity = nav_episodes(&source, &[0], NavPreset::McrParity, &Silent).unwrap();
+    let last = parity.episodes[0].steps.last().unwrap();
+    assert_eq!(last.action, NavAction::Stop);
+    assert_eq!(last.state, parity.episodes[0].states - 1);
+}
+
+#[test]
+fn the_expert_reaches_every_goto_and_a_trained_master_is_scored_on_every_one() {
+    let source = Source::procedural(1);
+    let run = tempfile::tempdir().unwrap();
+    let report = train_master(
+        &source,
+        run.path(),
+        &training((0..4).collect(), NavPreset::Paper),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(report.epochs.len(), 1);
+    let master = RunMaster::load(run.path()).unwrap();
+    assert_eq!(master.record, EncoderRecord::Untrained { seed: 1 });
+    let episodes = [5, 6];
+    let config = NavEvalConfig {
+        annotations: 1,
+        max_steps: 30,
+        ..NavEvalConfig::default()
+    };
+    let expert = eval_nav(
+        &source,
+        &episodes,
+        &*master.factory(),
+        &master.encoder,
+        &NavEvalConfig {
+            expert: true,
+            ..config.clone()
+        },
+        &Silent,
+    )
+    .unwrap();
+    assert!(expert.overall.evals >= 2);
+    assert_eq!(expert.overall.sr, 1.0, "{:?}", expert.outcomes);
+    let learned = eval_nav(
+        &source,
+        &episodes,
+        &*master.factory(),
+        &master.encoder,
+        &config,
+        &Silent,
+    )
+    .unwrap();
+    // The same GotoLocations, each counted once, each ended by one reason.
+    assert_eq!(learned.overall.evals, expert.overall.evals);
+    assert_eq!(
+        learned.overall.ends.values().sum::<usize>(),
+        learned.overall.evals
+    );
+    assert!(learned
+        .outcomes
+        .iter()
+        .all(|o| o.steps <= 30 && (o.end != GotoEnd::StepCap || o.steps == 30)));
+    // The same inputs give the same outcomes.
+    let again = eval_nav(
+        &source,
+        &episodes,
+        &*master.factory(),
+        &master.encoder,
+        &config,
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(again.outcomes, learned.outcomes);
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_file_and_field() {
+    let source = Source::procedural(1);
+    // No run.
+    let empty = tempfile::tempdir().unwrap();
+    let err = RunMaster::load(empty.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("no trained master") && err.contains("train-master"),
+        "{err}"
+    );
+    // No episodes to learn from.
+    let err = train_master(
+        &source,
+        empty.path(),
+        &training(Vec::new(), NavPreset::Paper),
+        &Silent,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("no navigation"), "{err}");
+    // A feature cache made by another encoder, or another split.
+    let dir = tempfile::tempdir().unwrap();
+    let config = CacheConfig {
+        split: "train".into(),
+        shard_trajectories: 4,
+        encoder: "runs/other/encoder/model.safetensors 00000000000000aa".into(),
+        channels: 64,
+        grid: 7,
+        shuffled_copies: 0,
+        shuffle_seed: 1,
+        views: CacheConfig::view_order(),
+    };
+    CacheWriter::open(dir.path(), config).unwrap();
+    let ours = EncoderRecord::Compact {
+        dir: "runs/v/encoder".into(),
+        hash: "00000000000000bb".into(),
+    };
+    let err = open_cache(dir.path(), &ours, Some("train"), 64)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("config.json") && err.contains("encoder"),
+        "{err}"
+    );
+    let theirs = EncoderRecord::Compact {
+        dir: "runs/other/encoder".into(),
+        hash: "00000000000000aa".into(),
+    };
+    assert!(open_cache(dir.path(), &theirs, Some("train"), 64).is_ok());
+    let err = open_cache(dir.path(), &theirs, Some("valid_seen"), 64)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("config.json") && err.contains("split"),
+        "{err}"
+    );
+}

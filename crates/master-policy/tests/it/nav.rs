@@ -1,0 +1,491 @@
+//! The navigation policy: teacher forcing, subtask switching, the monitors' targets, padding,
+//! both cell kernels, gradients, resume and bad input, on small synthetic episodes.
+
+use std::collections::BTreeMap;
+
+use candle_core::{DType, Device, Tensor};
+use hacr_language::{TokenBatch, Vocab};
+use hacr_master_policy::{
+    step_inputs, CellKernel, LearnedNavigator, MemoryFeatures, NavAction, NavConfig, NavEpisode,
+    NavModel, NavPreset, NavSizes, NavStep, NavTrainConfig, Navigator, SubgoalTarget,
+    MANIPULATE_INDEX, NAV_START_INDEX,
+};
+use hacr_types::{LowAction, ObjectClass, SeededRng};
+
+const CHANNELS: usize = 4;
+const CELLS: usize = 49;
+
+fn mv(a: LowAction, state: usize, subtask: usize, subgoal: usize) -> NavStep {
+    NavStep {
+        state,
+        action: NavAction::Move(a),
+        subtask,
+        subgoal,
+    }
+}
+
+fn manipulate(state: usize, subtask: usize, subgoal: usize) -> NavStep {
+    NavStep {
+        state,
+        action: NavAction::Manipulate,
+        subtask,
+        subgoal,
+    }
+}
+
+/// Two GotoLocations (plan: Goto, Pickup, Goto, Put): two moves and MANIPULATE, then one move
+/// and MANIPULATE. States 3 and 6 are the interactions' frames.
+fn episode(key: &str, texts: [&str; 2]) -> NavEpisode {
+    NavEpisode {
+        key: key.into(),
+        states: 8,
+        subgoals: 4,
+        steps: vec![
+            mv(LowAction::MoveAhead, 0, 0, 0),
+            mv(LowAction::RotateLeft, 1, 0, 0),
+            manipulate(2, 0, 1),
+            mv(LowAction::MoveAhead, 4, 1, 2),
+            manipulate(5, 1, 3),
+        ],
+        objects: vec![
+            ObjectClass::from_index(5).unwrap(),
+            ObjectClass::from_index(9).unwrap(),
+        ],
+        annotations: vec![texts.iter().map(|t| t.to_string()).collect()],
+    }
+}
+
+fn features(keys: &[&str], states: usize, seed: u64) -> MemoryFeatures {
+    let mut rng = SeededRng::new(seed);
+    let stacks = keys
+        .iter()
+        .map(|k| {
+            let values: Vec<f32> = (0..states * 5 * CHANNELS * CELLS)
+                .map(|_| rng.normal() as f32)
+                .collect();
+            let t = Tensor::from_vec(values, (states, 5, CHANNELS, CELLS), &Device::Cpu).unwrap();
+            (k.to_string(), vec![t])
+        })
+        .collect();
+    MemoryFeatures {
+        channels: CHANNELS,
+        stacks,
+    }
+}
+
+fn vocab() -> Vocab {
+    Vocab::build(
+        [
+            "walk to the counter and pick up the apple",
+            "turn around and go to the fridge then put the apple inside",
+        ],
+        1,
+    )
+}
+
+fn config(preset: NavPreset, kernel: CellKernel) -> NavConfig {
+    let mut c = NavConfig::new(preset, NavSizes::TINY, vocab().len(), CHANNELS);
+    c.kernel = kernel;
+    c
+}
+
+#[test]
+fn teacher_forcing_feeds_the_previous_label_and_subtasks_switch_after_manipulate() {
+    let e = episode("a", ["walk to the counter", "go to the fridge"]);
+    let inputs = step_inputs(&e, &config(NavPreset::Paper, CellKernel::Fused));
+    let previous: Vec<usize> = inputs.iter().map(|i| i.previous).collect();
+    let labels: Vec<usize> = inputs.iter().map(|i| i.label).collect();
+    assert_eq!(labels, vec![0, 1, MANIPULATE_INDEX, 0, MANIPULATE_INDEX]);
+    assert_eq!(previous, vec![NAV_START_INDEX, 0, 1, MANIPULATE_INDEX, 0]);
+    // The step emitting MANIPULATE still reads subtask 0; the next reads subtask 1.
+    let subtasks: Vec<usize> = inputs.iter().map(|i| i.subtask).collect();
+    assert_eq!(subtasks, vec![0, 0, 0, 1, 1]);
+    assert_eq!(
+        inputs.iter().map(|i| i.state).collect::<Vec<_>>(),
+        vec![0, 1, 2, 4, 5]
+    );
+}
+
+#[test]
+fn the_monitors_targets_follow_the_preset() {
+    let e = episode("a", ["walk to the counter", "go to the fridge"]);
+    let paper = step_inputs(&e, &config(NavPreset::Paper, CellKernel::Fused));
+    let progress: Vec<f32> = paper.iter().map(|i| i.progress_target).collect();
+    assert_eq!(progress, vec![0.2, 0.4, 0.6, 0.8, 1.0]);
+    // The paper's subgoal target: the subgoal's index over the plan's 4 subgoals.
+    let sub: Vec<f32> = paper.iter().map(|i| i.subgoal_target).collect();
+    assert_eq!(sub, vec![0.0, 0.0, 0.25, 0.5, 0.75]);
+    // The public code's: ALFRED's index over 25.
+    let parity = step_inputs(&e, &config(NavPreset::McrParity, CellKernel::Fused));
+    assert_eq!(parity[4].subgoal_target, 3.0 / 25.0);
+    assert_eq!(SubgoalTarget::AlfredIndexOver25.value(5, 9), 0.2);
+    let c = config(NavPreset::Paper, CellKernel::Fused);
+    assert_eq!(
+        (c.subgoal_weight, c.progress_weight, c.actions()),
+        (0.2, 0.3, 6)
+    );
+    let c = config(NavPreset::McrParity, CellKernel::Fused);
+    assert_eq!(
+        (c.subgoal_weight, c.progress_weight, c.actions()),
+        (0.2, 0.2, 7)
+    );
+}
+
+/// Runs the navigator over episode `e`'s steps teacher-forced and returns each step's scores
+/// ranking, for comparing runs.
+fn navigate(model: &NavModel, e: &NavEpisode, stack: &Tensor) -> Vec<Vec<NavAction>> {
+    let mut nav = LearnedNavigator::new(model.clone());
+    nav.reset(&e.annotations[0], &e.objects).unwrap();
+    let mut out = Vec::new();
+    for s in &e.steps {
+        let d = nav.act(&stack.get(s.state).unwrap()).unwrap();
+        out.push(d.ranked);
+        nav.executed(s.action);
+        if s.action == NavAction::Manipulate {
+            nav.next_subtask();
+        }
+    }
+    out
+}
+
+#[test]
+fn the_fused_and_composed_cells_give_the_same_master() {
+    let e = episode("a", ["walk to the counter", "go to the fridge"]);
+    let f = features(&["a"], 8, 3);
+    let fused =
+        NavModel::untrained(&config(NavPreset::Paper, CellKernel::Fused), vocab(), 7).unwrap();
+    let composed =
+        NavModel::untrained(&config(NavPreset::Paper, CellKernel::Composed), vocab(), 7).unwrap();
+    let stack = f.stacks["a"][0].clone();
+    assert_eq!(
+        navigate(&fused, &e, &stack),
+        navigate(&composed, &e, &stack)
+    );
+}
+
+/// The (B, 6) action logits of every step of `episodes` in one batch, row `row`'s kept.
+fn batch_logits(
+    model: &NavModel,
+    episodes: &[&NavEpisode],
+    stacks: &[Tensor],
+    row: usize,
+) -> Vec<Vec<f32>> {
+    let texts: Vec<Vec<u32>> = episodes
+        .iter()
+        .flat_map(|e| e.annotations[0].iter().map(|t| model.vocab.encode(t)))
+        .collect();
+    let refs: Vec<&[u32]> = texts.iter().map(Vec::as_slice).collect();
+    let tokens = TokenBatch::new(&refs, 0, &Device::Cpu).unwrap();
+    let objects: Vec<u32> = episodes
+        .iter()
+        .flat_map(|e| e.objects.iter().map(|o| o.index() as u32))
+        .collect();
+    let offsets: Vec<u32> = episodes
+        .iter()
+        .scan(0u32, |acc, e| {
+            let o = *acc;
+            *acc += e.objects.len() as u32;
+            Some(o)
+        })
+        .collect();
+    let u32s = |v: Vec<u32>| Tensor::from_vec(v.clone(), v.len(), &Device::Cpu).unwrap();
+    let mut state = model
+        .net
+        .start(&tokens, &u32s(objects), &u32s(offsets.clone()))
+        .unwrap();
+    let inputs: Vec<_> = episodes
+        .iter()
+        .map(|e| step_inputs(e, model.config()))
+        .collect();
+    let t = inputs.iter().map(Vec::len).max().unwrap();
+    let mut out = Vec::new();
+    for step in 0..t {
+        let subtask = u32s(
+            inputs
+                .iter()
+                .zip(&offsets)
+                .map(|(i, &o)| o + i.get(step).or(i.last()).unwrap().subtask as u32)
+                .collect(),
+        );
+        let previous = u32s(
+            inputs
+                .iter()
+                .map(|i| i.get(step).map_or(NAV_START_INDEX, |x| x.previous) as u32)
+                .collect(),
+        );
+        let views: Vec<Tensor> = inputs
+            .iter()
+            .zip(stacks)
+            .map(|(i, s)| {
+                let state = i.get(step).map_or(0, |x| x.state);
+                s.get(state).unwrap()
+            })
+            .collect();
+        let views = Tensor::stack(&views, 0).unwrap();
+        let o = model
+            .net
+            .step(&mut state, &subtask, &views, &previous, None)
+            .unwrap();
+        if step < inputs[row].len() {
+            out.push(o.action.get(row).unwrap().to_vec1::<f32>().unwrap());
+        }
+    }
+    out
+}
+
+#[test]
+fn padding_in_the_language_and_in_the_sequence_changes_no_output() {
+    let short = episode("a", ["walk to the counter", "go to the fridge"]);
+    let mut long = episode(
+        "b",
+        [
+            "walk to the counter and pick up the apple",
+            "turn around and go to the fridge then put the apple inside",
+        ],
+    );
+    long.steps.insert(0, mv(LowAction::RotateRight, 6, 0, 0));
+    long.steps.insert(0, mv(LowAction::LookDown, 7, 0, 0));
+    let f = features(&["a", "b"], 8, 4);
+    let stacks = [f.stacks["a"][0].clone(), f.stacks["b"][0].clone()];
+    for kernel in [CellKernel::Fused, CellKernel::Composed] {
+        let model = NavModel::untrained(&config(NavPreset::Paper, kernel), vocab(), 2).unwrap();
+        let alone = batch_logits(&model, &[&short], &stacks[..1], 0);
+        let padded = batch_logits(&model, &[&short, &long], &stacks, 0);
+        assert_eq!(alone.len(), 5);
+        for (a, p) in alone.iter().zip(&padded) {
+            for (x, y) in a.iter().zip(p) {
+                assert!((x - y).abs() < 1e-5, "{kernel:?}: {a:?} against {p:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn training_lowers_the_loss_and_every_parameter_moves() {
+    let episodes = vec![
+        episode("a", ["walk to the counter", "go to the fridge"]),
+        episode(
+            "b",
+            [
+                "walk to the counter and pick up the apple",
+                "go to the fridge",
+            ],
+        ),
+    ];
+    let f = features(&["a", "b"], 8, 5);
+    let mut model =
+        NavModel::untrained(&config(NavPreset::Paper, CellKernel::Fused), vocab(), 3).unwrap();
+    let before: BTreeMap<String, Vec<f32>> = weights(&model);
+    let run = tempfile::tempdir().unwrap();
+    let train = NavTrainConfig {
+        epochs: 8,
+        batch: 2,
+        lr: 1e-2,
+        seed: 1,
+        annotations_per_epoch: 0,
+    };
+    let (epochs, _) = model
+        .train_into(
+            run.path(),
+            &episodes,
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+    assert!(
+        epochs.last().unwrap().loss < epochs[0].loss * 0.8,
+        "{epochs:?}"
+    );
+    let after = weights(&model);
+    // The object embedding rows of classes never used keep their values; everything else moves.
+    for (name, b) in &before {
+        if name.contains("embedding") {
+            continue;
+        }
+        assert_ne!(b, &after[name], "{name} did not move");
+    }
+}
+
+fn weights(model: &NavModel) -> BTreeMap<String, Vec<f32>> {
+    model
+        .varmap
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                v.as_tensor()
+                    .flatten_all()
+                    .unwrap()
+                    .to_dtype(DType::F32)
+                    .unwrap()
+                    .to_vec1()
+                    .unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_resumed_run_gives_the_uninterrupted_weights_and_loads_back() {
+    let episodes = vec![
+        episode("a", ["walk to the counter", "go to the fridge"]),
+        episode(
+            "b",
+            [
+                "walk to the counter and pick up the apple",
+                "go to the fridge",
+            ],
+        ),
+    ];
+    let f = features(&["a", "b"], 8, 6);
+    let train = NavTrainConfig {
+        epochs: 3,
+        batch: 1,
+        lr: 1e-2,
+        seed: 4,
+        annotations_per_epoch: 1,
+    };
+    let c = config(NavPreset::McrParity, CellKernel::Fused);
+    let whole = tempfile::tempdir().unwrap();
+    let mut model = NavModel::untrained(&c, vocab(), 9).unwrap();
+    model
+        .train_into(
+            &whole.path().join("master"),
+            &episodes,
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+    // A run killed in its second epoch (after the first was saved), then resumed by a fresh
+    // process.
+    let parts = tempfile::tempdir().unwrap();
+    let dir = parts.path().join("master");
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut first = NavModel::untrained(&c, vocab(), 9).unwrap();
+        let _ = first.train_into(
+            &dir,
+            &episodes,
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |epoch, step, _, _| {
+                assert!(!(epoch == 1 && step == 1), "killed");
+            },
+        );
+    }));
+    assert!(killed.is_err());
+    let mut again = NavModel::untrained(&c, vocab(), 9).unwrap();
+    let (epochs, resumed) = again
+        .train_into(
+            &dir,
+            &episodes,
+            &f,
+            train,
+            true,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+    assert_eq!((epochs.len(), resumed), (3, 1));
+    assert_eq!(weights(&again), weights(&model));
+    let loaded = NavModel::load(parts.path()).unwrap();
+    assert_eq!(weights(&loaded), weights(&model));
+    // Another vocabulary cannot resume the run, and says which file differs.
+    let other = Vocab::build(["something else entirely"], 1);
+    let mut c2 = c.clone();
+    c2.vocab_size = other.len();
+    let mut stranger = NavModel::untrained(&c2, other, 9).unwrap();
+    let err = stranger
+        .train_into(
+            &dir,
+            &episodes,
+            &f,
+            train,
+            true,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("vocab.json") && err.contains("vocabulary"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_input_is_refused_by_name() {
+    let e = episode("a", ["walk to the counter", "go to the fridge"]);
+    let c = config(NavPreset::Paper, CellKernel::Fused);
+    let mut model = NavModel::untrained(&c, vocab(), 1).unwrap();
+    let run = tempfile::tempdir().unwrap();
+    let train = NavTrainConfig::default();
+    // Features of another channel count.
+    let mut f = features(&["a"], 8, 1);
+    f.channels = CHANNELS + 1;
+    let err = model
+        .train_into(
+            run.path(),
+            std::slice::from_ref(&e),
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("channels"), "{err}");
+    // A stack of fewer states than the episode has.
+    let f = features(&["a"], 5, 1);
+    let err = model
+        .train_into(
+            run.path(),
+            std::slice::from_ref(&e),
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("the features of a"), "{err}");
+    // An annotation whose texts do not match the subtasks.
+    let mut bad = e.clone();
+    bad.annotations[0].pop();
+    let f = features(&["a"], 8, 1);
+    let err = model
+        .train_into(
+            run.path(),
+            &[bad],
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("episode a") && err.contains("subtask texts"),
+        "{err}"
+    );
+    // No master in a run folder.
+    let empty = tempfile::tempdir().unwrap();
+    let err = NavModel::load(empty.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("vocab.json") && err.contains("no trained master"),
+        "{err}"
+    );
+}
