@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use hacr_interaction_policies::{bench_policies, Preset, Sizes};
 use hacr_language::LstmKernel;
+use hacr_master_policy::{CellKernel, MasterStepBench, MasterStepShape, NavSizes};
 use hacr_pcc::StepBench;
 use serde_json::json;
 
@@ -22,6 +23,10 @@ pub enum Target {
     /// Resident memory with 1..7 interaction policies loaded (paper sizes and preset unless
     /// --small), and the time of one policy step (the ego frame encoded, one network step).
     Policies,
+    /// One training step of the paper-sized master (batch 16, 40 navigation steps, two
+    /// subtasks of 20 tokens, five views of 64 x 49 features, Adam), both cell kernels unless
+    /// --kernel says.
+    MasterStep,
 }
 
 /// Arguments of `bench`.
@@ -51,7 +56,7 @@ pub struct Args {
     /// Simulator steps to time (`sim`).
     #[arg(long, default_value_t = 2000)]
     sim_steps: usize,
-    /// `policies`: the small default sizes instead of the paper's.
+    /// `policies`, `master-step`: the small default sizes instead of the paper's.
     #[arg(long)]
     small: bool,
     /// Frame size of the simulator benchmark (`sim`).
@@ -68,6 +73,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.target {
         Target::Sim => return run_sim(&args),
         Target::Policies => return run_policies(&args),
+        Target::MasterStep => return run_master(&args),
         Target::PccStep => {}
     }
     let threads = set_threads(args.threads)?;
@@ -202,6 +208,56 @@ fn run_policies(args: &Args) -> anyhow::Result<()> {
         write_json(
             path,
             &json!({"bench": "policies", "preset": b.preset, "parameters": b.parameters, "resident_bytes": b.resident, "resident_per_policy_bytes": b.resident_per_policy(), "median_step_ms": b.median_step_ms(), "step_ms": b.step_ms, "threads": threads}),
+        )?;
+    }
+    Ok(())
+}
+
+/// `bench master-step`: the master's training step, per cell kernel.
+fn run_master(args: &Args) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let kernels = if args.kernel.is_empty() {
+        vec![Kernel::Fused, Kernel::Composed]
+    } else {
+        args.kernel.clone()
+    };
+    let sizes = if args.small {
+        NavSizes::SMALL
+    } else {
+        NavSizes::PAPER
+    };
+    let shape = MasterStepShape::default();
+    let mut rows = Vec::new();
+    let mut results = Vec::new();
+    let mut parameters = 0;
+    for kernel in kernels {
+        let cell = match kernel {
+            Kernel::Fused => CellKernel::Fused,
+            Kernel::Composed => CellKernel::Composed,
+        };
+        let mut bench = MasterStepBench::new(sizes, cell, shape)?;
+        parameters = bench.parameters();
+        let times = bench.time(args.warmup, args.steps)?;
+        let (median, min, max) = (times[times.len() / 2], times[0], times[times.len() - 1]);
+        let name = format!("{kernel:?}").to_lowercase();
+        rows.push(vec![
+            format!("master-step ({name} cell)"),
+            format!("{median:.1}"),
+            format!("{min:.1}"),
+            format!("{max:.1}"),
+        ]);
+        results.push(json!({"kernel": name, "median_ms": median, "min_ms": min, "max_ms": max, "times_ms": times}));
+    }
+    println!(
+        "batch {}, {} navigation steps, {} tokens per subtask, 5 views of {} x 49, {} parameters, {threads} threads, {} timed steps after {} warm-up",
+        shape.batch, shape.steps, shape.tokens, shape.channels, parameters, args.steps, args.warmup
+    );
+    print_table(&["benchmark", "median ms", "min ms", "max ms"], &rows);
+    if let Some(path) = &args.json {
+        let median = results[0]["median_ms"].clone();
+        write_json(
+            path,
+            &json!({"bench": "master-step", "median_ms": median, "batch": shape.batch, "steps": shape.steps, "tokens": shape.tokens, "channels": shape.channels, "parameters": parameters, "threads": threads, "runs": results}),
         )?;
     }
     Ok(())

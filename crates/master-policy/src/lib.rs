@@ -22,6 +22,7 @@
 //! # Ok::<(), hacr_master_policy::OemError>(())
 //! ```
 
+mod nav_bench;
 mod nav_config;
 mod nav_error;
 mod nav_net;
@@ -29,6 +30,7 @@ mod nav_train;
 mod navigator;
 mod oem;
 
+pub use nav_bench::{MasterStepBench, MasterStepShape};
 pub use nav_config::{
     CellKernel, NavAction, NavConfig, NavPreset, NavSizes, SubgoalTarget, Views, MANIPULATE_INDEX,
     NAV_PREVIOUS_ROWS, NAV_START_INDEX, NAV_STOP_INDEX,
