@@ -8,7 +8,7 @@ use anyhow::Context;
 use hacr_episodes::nav_eval::{eval_nav, NavEvalConfig};
 use hacr_episodes::nav_jobs::{train_master, MasterTraining, RunMaster, NAV_LEFT_OUT_FILE};
 use hacr_episodes::policy_jobs::EncoderRecord;
-use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, Views};
+use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, ObjectSource, Oem, Views};
 
 use crate::common::{episodes, print_skipped, set_threads, write_json, Bars};
 
@@ -66,6 +66,14 @@ pub struct TrainArgs {
     /// Seeds the weights, the order, the annotations and copies drawn and the dropout masks.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The object class the master reads in training: gt (the ground truth's), oem (the OEM's
+    /// prediction from the annotation's text; needs --oem) or mixed (either, even odds per
+    /// episode and epoch).
+    #[arg(long, default_value = "gt")]
+    object_source: String,
+    /// Run folder of the OEM (RUN/oem, `cargo xtask train-oem`) for --object-source oem|mixed.
+    #[arg(long)]
+    oem: Option<PathBuf>,
     /// Channel-shuffled copies encoded beside the originals when there is no cache.
     #[arg(long, default_value_t = 1)]
     copies: usize,
@@ -125,6 +133,10 @@ pub struct EvalArgs {
     /// ceiling the replicas allow (RUN/master still gives the encoder).
     #[arg(long)]
     expert: bool,
+    /// Give the master the OEM's class for each subtask (RUN/oem of this run folder) instead
+    /// of the ground truth's.
+    #[arg(long)]
+    oem: Option<PathBuf>,
     /// Series of procedural episodes used without ALFRED.
     #[arg(long, default_value_t = 1001)]
     procedural_seed: u64,
@@ -176,11 +188,18 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             lr: args.lr,
             seed: args.seed,
             annotations_per_epoch: args.annotations_per_epoch,
+            object_source: ObjectSource::parse(&args.object_source).with_context(|| {
+                format!(
+                    "unknown object source {:?}: give gt, oem or mixed",
+                    args.object_source
+                )
+            })?,
         },
         episodes: source.spread(trajectories)?,
         encoder: encoder_record(&args)?,
         features: args.features.clone(),
         copies: args.copies,
+        oem: args.oem.clone(),
         resume: args.resume,
     };
     let bars = Bars::default();
@@ -223,6 +242,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             &eval_source.spread(30)?,
             &*master.factory(),
             &master.encoder,
+            None,
             &NavEvalConfig::default(),
             &bars,
         )?;
@@ -238,6 +258,12 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
     let episodes = source.first(args.limit, 30);
     let master = RunMaster::load(&args.run)?;
+    let oem = match &args.oem {
+        Some(run) => {
+            Some(Oem::load(run).with_context(|| format!("loading the OEM in {}", run.display()))?)
+        }
+        None => None,
+    };
     let mut config = NavEvalConfig {
         max_steps: args.max_steps,
         seed: args.seed,
@@ -255,16 +281,18 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         &episodes,
         &*master.factory(),
         &master.encoder,
+        oem.as_ref(),
         &config,
         &bars,
     )?;
     bars.finish();
     print_skipped(&report.skipped);
     println!(
-        "master {} ({} views, {}); loop escape {}, obstruction evasion {}; {} GotoLocations counted apart (the expert's prefix failed)",
+        "master {} ({} views, {}); objects from {}; loop escape {}, obstruction evasion {}; {} GotoLocations counted apart (the expert's prefix failed)",
         args.run.display(),
         master.model.config().views.name(),
         master.record.describe(),
+        args.oem.as_ref().map_or("the ground truth".to_string(), |r| format!("the OEM in {}", r.display())),
         if args.no_lem { "off" } else { "on" },
         config
             .obstruction_threshold

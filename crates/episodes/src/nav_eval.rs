@@ -14,14 +14,14 @@ use serde::Serialize;
 use hacr_loop_escape::{
     episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig, Similarity,
 };
-use hacr_master_policy::{NavAction, NavEpisode, NavPreset, Navigator};
+use hacr_master_policy::{NavAction, NavEpisode, NavPreset, Navigator, Oem};
 use hacr_sim::{is_visible, panorama, render, within_reach, ObjectHandle, World};
 use hacr_types::{
     fnv1a_64, percent, Action, LowAction, ObjectClass, Pose, SubgoalKind, Table, FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
-use crate::navigation::{label_walk, Seen};
+use crate::navigation::{label_walk, predict_objects, Seen};
 use crate::samples::each_episode;
 use crate::vision::episode_stacks;
 use crate::{EpisodeError, Progress, Skipped, Source, WalkError};
@@ -309,12 +309,14 @@ struct GotoCase {
 }
 
 /// Evaluates every GotoLocation of `episodes` with navigators from `navigator`, features by
-/// `encoder`.
+/// `encoder`, the navigator given each subtask's ground-truth class, or `oem`'s prediction from
+/// the annotation's subtask text.
 pub fn eval_nav(
     source: &Source,
     episodes: &[usize],
     navigator: &NavigatorFactory<'_>,
     encoder: &Backbone,
+    oem: Option<&Oem>,
     config: &NavEvalConfig,
     progress: &dyn Progress,
 ) -> Result<NavReport, EpisodeError> {
@@ -324,9 +326,12 @@ pub fn eval_nav(
             WalkError::Episode(e) => WalkError::Episode(e),
             WalkError::Visit(never) => match never {},
         })?;
-        let Some(episode) = labelled else {
+        let Some(mut episode) = labelled else {
             return Ok((Vec::new(), Vec::new()));
         };
+        if let Some(oem) = oem {
+            predict_objects(std::slice::from_mut(&mut episode), oem).map_err(WalkError::Visit)?;
+        }
         let stacks = episode_stacks(source, k, encoder, &[ChannelShuffle::IDENTITY])
             .map_err(WalkError::Visit)?;
         let stack = &stacks[0];
@@ -458,7 +463,8 @@ fn run_goto(
             episode.key, case.subgoal
         ))
     };
-    nav.reset(&episode.annotations[a], &episode.objects)
+    let objects = episode.predicted.get(a).unwrap_or(&episode.objects);
+    nav.reset(&episode.annotations[a], objects)
         .map_err(|e| internal("navigator reset", &e))?;
     // The prefix, teacher-forced: the master sees each state the expert navigated from.
     for step in episode.steps.iter().filter(|s| s.subgoal < case.subgoal) {
@@ -526,7 +532,7 @@ fn run_goto(
         }
         if decision.action == NavAction::Manipulate {
             seen_at_manipulate = (
-                Some(class_in_view(&world, episode.objects[case.subtask])),
+                Some(class_in_view(&world, objects[case.subtask])),
                 Some(case.target.is_some_and(|t| is_visible(&world, t))),
             );
             nav.executed(NavAction::Manipulate);

@@ -12,13 +12,13 @@ use serde_json::json;
 use hacr_language::Vocab;
 use hacr_master_policy::{
     LearnedNavigator, NavConfig, NavEpoch, NavModel, NavPreset, NavSizes, NavTrainConfig,
-    Navigator, StateFeatures, Views, NAV_COMPONENT,
+    Navigator, ObjectSource, Oem, StateFeatures, Views, NAV_COMPONENT,
 };
 use hacr_types::{percent, Table};
 use hacr_vision::{Backbone, FeatureCache};
 
 use crate::nav_eval::NavigatorFactory;
-use crate::navigation::{encode_episodes, nav_episodes};
+use crate::navigation::{encode_episodes, nav_episodes, predict_objects};
 use crate::policies::LeftOut;
 use crate::policy_jobs::EncoderRecord;
 use crate::{EpisodeError, Progress, Skipped, Source};
@@ -46,6 +46,9 @@ pub struct MasterTraining {
     pub features: Option<PathBuf>,
     /// Shuffled copies encoded when there is no cache.
     pub copies: usize,
+    /// The run folder of the OEM (`RUN/oem`) whose predictions the master reads with object
+    /// source `oem` or `mixed`.
+    pub oem: Option<PathBuf>,
     /// Continue `run/master` after its last finished epoch.
     pub resume: bool,
 }
@@ -110,6 +113,32 @@ impl MasterTrainReport {
     }
 }
 
+/// The OEM a master read in training: its run folder and the hash of its weights.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct OemRecord {
+    /// The run folder holding `oem/`.
+    pub run: PathBuf,
+    /// FNV-1a of `oem/model.safetensors`.
+    pub hash: String,
+}
+
+impl OemRecord {
+    /// The record of the OEM in `run/oem`.
+    pub fn of(run: &Path) -> Result<OemRecord, EpisodeError> {
+        let path = run
+            .join(hacr_master_policy::COMPONENT)
+            .join(hacr_nn::checkpoint::MODEL_FILE);
+        let bytes = std::fs::read(&path).map_err(|e| EpisodeError::Write {
+            path: path.clone(),
+            message: format!("reading: {e}"),
+        })?;
+        Ok(OemRecord {
+            run: run.to_path_buf(),
+            hash: format!("{:016x}", hacr_types::fnv1a_64(&bytes)),
+        })
+    }
+}
+
 /// The hash part of a cache's encoder identity (`<weights file> <hash>`).
 fn identity_hash(identity: &str) -> &str {
     identity.rsplit(' ').next().unwrap_or(identity)
@@ -138,6 +167,13 @@ pub fn open_cache(
         }
     };
     let config = cache.config();
+    if config.views != hacr_vision::CacheConfig::view_order() {
+        return Err(bad(format!(
+            "views: the cache stores the views as {:?}, not in hacr-types' order {:?}: build it again with `cargo xtask features`",
+            config.views,
+            hacr_vision::CacheConfig::view_order()
+        )));
+    }
     if identity_hash(&config.encoder) != want {
         return Err(bad(format!(
             "encoder: the cache was made by {}, but this run reads {}",
@@ -202,6 +238,21 @@ pub fn train_master(
     };
     let mut labelled = nav_episodes(source, &wanted, options.preset, progress)?;
     labelled.left_out.extend(uncached);
+    let oem_record = match (options.train.object_source, &options.oem) {
+        (ObjectSource::Gt, _) => None,
+        (source_kind, None) => {
+            return Err(EpisodeError::Invalid(format!(
+                "object source {} needs an OEM: give its run folder (--oem RUN)",
+                source_kind.name()
+            )))
+        }
+        (_, Some(run)) => {
+            let oem = Oem::load(run)
+                .map_err(|e| EpisodeError::Invalid(format!("the OEM in {}: {e}", run.display())))?;
+            predict_objects(&mut labelled.episodes, &oem)?;
+            Some(OemRecord::of(run)?)
+        }
+    };
     let memory;
     let (features, features_name): (&dyn StateFeatures, String) = match &cache {
         Some((c, dir)) => (c, format!("feature cache {}", dir.display())),
@@ -262,7 +313,8 @@ pub fn train_master(
         ("features", json!(features_name)),
         ("preset", json!(options.preset.name())),
         ("views", json!(options.views.name())),
-        ("object_source", json!("gt")),
+        ("object_source", json!(options.train.object_source.name())),
+        ("oem", json!(oem_record)),
         ("train", json!(options.train)),
         (
             "selection",
@@ -350,6 +402,36 @@ impl RunMaster {
                     message: format!("training_data.encoder: {e}"),
                 })
             })?;
+        if let Some(named) = manifest.training_data.get("oem").filter(|v| !v.is_null()) {
+            let named: OemRecord =
+                serde_json::from_value(named.clone()).map_err(|e| EpisodeError::Provenance {
+                    path: manifest_path.clone(),
+                    message: format!("training_data.oem: {e}"),
+                })?;
+            match OemRecord::of(&named.run) {
+                Ok(now) if now.hash == named.hash => {}
+                Ok(now) => {
+                    return Err(EpisodeError::Provenance {
+                        path: manifest_path,
+                        message: format!(
+                            "training_data.oem: the OEM in {} changed (recorded hash {}, now {})",
+                            named.run.display(),
+                            named.hash,
+                            now.hash
+                        ),
+                    })
+                }
+                Err(_) => {
+                    return Err(EpisodeError::Provenance {
+                        path: manifest_path,
+                        message: format!(
+                            "training_data.oem: the master names the OEM in {}, which holds none",
+                            named.run.display()
+                        ),
+                    })
+                }
+            }
+        }
         let encoder = std::sync::Arc::new(record.open()?);
         if encoder.channels() != model.config().channels {
             return Err(EpisodeError::Provenance {

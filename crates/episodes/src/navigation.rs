@@ -214,8 +214,25 @@ pub(crate) fn label_walk(
         steps,
         objects,
         annotations,
+        predicted: Vec::new(),
     };
     (Some(episode), left_out)
+}
+
+/// Fills every episode's `predicted` with `oem`'s class for each annotation's subtask texts.
+pub fn predict_objects(
+    episodes: &mut [NavEpisode],
+    oem: &hacr_master_policy::Oem,
+) -> Result<(), EpisodeError> {
+    for e in episodes {
+        e.predicted = e
+            .annotations
+            .iter()
+            .map(|texts| oem.predict(texts))
+            .collect::<Result<_, _>>()
+            .map_err(|err| EpisodeError::Invalid(format!("the OEM on {}: {err}", e.key)))?;
+    }
+    Ok(())
 }
 
 /// The five views of every state of `episodes` encoded by `encoder`, the original and `copies`

@@ -32,8 +32,8 @@ mod oem;
 
 pub use nav_bench::{MasterStepBench, MasterStepShape};
 pub use nav_config::{
-    CellKernel, NavAction, NavConfig, NavPreset, NavSizes, SubgoalTarget, Views, MANIPULATE_INDEX,
-    NAV_PREVIOUS_ROWS, NAV_START_INDEX, NAV_STOP_INDEX,
+    CellKernel, NavAction, NavConfig, NavPreset, NavSizes, ObjectSource, SubgoalTarget, Views,
+    MANIPULATE_INDEX, NAV_PREVIOUS_ROWS, NAV_START_INDEX, NAV_STOP_INDEX,
 };
 pub use nav_error::NavError;
 pub use nav_net::{NavNet, NavOutput, NavState};

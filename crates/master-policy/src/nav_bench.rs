@@ -107,6 +107,7 @@ impl MasterStepBench {
                     2
                 ],
                 annotations: vec![texts],
+                predicted: Vec::new(),
             });
             let values: Vec<f32> = (0..shape.steps * 5 * shape.channels * hacr_vision::CELLS)
                 .map(|_| rng.normal() as f32)
@@ -123,7 +124,7 @@ impl MasterStepBench {
             stacks,
         };
         let rows: Vec<(usize, usize)> = (0..shape.batch).map(|e| (e, 0)).collect();
-        let batch = model.batch(&episodes, &features, &rows, 1, 0)?;
+        let batch = model.batch(&episodes, &features, &rows, &[], 1, 0)?;
         let adam = adam_for(&model.varmap, AdamConfig::default())?;
         Ok(MasterStepBench { model, adam, batch })
     }

@@ -144,6 +144,40 @@ impl SubgoalTarget {
     }
 }
 
+/// Where the master's object class comes from in training (hacr-model.md §5:
+/// `master_object_source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ObjectSource {
+    /// The ground truth's class (the code's and the default).
+    Gt,
+    /// The OEM's prediction from the annotation's subtask text, exposing the master to its
+    /// errors.
+    Oem,
+    /// Per episode and epoch, one or the other with even odds.
+    Mixed,
+}
+
+impl ObjectSource {
+    /// `gt`, `oem` or `mixed`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObjectSource::Gt => "gt",
+            ObjectSource::Oem => "oem",
+            ObjectSource::Mixed => "mixed",
+        }
+    }
+
+    /// Parses an [`ObjectSource::name`].
+    pub fn parse(name: &str) -> Option<ObjectSource> {
+        match name {
+            "gt" => Some(ObjectSource::Gt),
+            "oem" => Some(ObjectSource::Oem),
+            "mixed" => Some(ObjectSource::Mixed),
+            _ => None,
+        }
+    }
+}
+
 /// Layer sizes. [`NavSizes::PAPER`] are hacr-model.md §6's; [`NavSizes::SMALL`] train on
 /// ALFRED's train split in the time the issue allows on 2 cores.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

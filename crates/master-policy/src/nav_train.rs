@@ -18,7 +18,7 @@ use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
 use hacr_types::{fnv1a_64, Manifest, ObjectClass, SeededRng};
 use hacr_vision::FeatureCache;
 
-use crate::nav_config::{NavAction, NavConfig, NavPreset, Views, NAV_START_INDEX};
+use crate::nav_config::{NavAction, NavConfig, NavPreset, ObjectSource, Views, NAV_START_INDEX};
 use crate::nav_net::{u32_tensor, NavNet};
 use crate::NavError;
 
@@ -58,6 +58,8 @@ pub struct NavEpisode {
     pub objects: Vec<ObjectClass>,
     /// Per usable annotation, one text per subtask.
     pub annotations: Vec<Vec<String>>,
+    /// Per annotation, the OEM's class for each subtask text (empty when no OEM was run).
+    pub predicted: Vec<Vec<ObjectClass>>,
 }
 
 impl NavEpisode {
@@ -80,6 +82,12 @@ impl NavEpisode {
                 a.len(),
                 self.objects.len()
             ));
+        }
+        if !self.predicted.is_empty()
+            && (self.predicted.len() != self.annotations.len()
+                || self.predicted.iter().any(|p| p.len() != self.objects.len()))
+        {
+            return bad("the OEM's predictions do not match the annotations".into());
         }
         if let Some(s) = self
             .steps
@@ -206,6 +214,8 @@ pub struct NavTrainConfig {
     /// Annotations of each episode seen per epoch (0: all of them; otherwise drawn afresh every
     /// epoch).
     pub annotations_per_epoch: usize,
+    /// Where the object class fed to the master comes from.
+    pub object_source: ObjectSource,
 }
 
 impl Default for NavTrainConfig {
@@ -217,6 +227,7 @@ impl Default for NavTrainConfig {
             lr: 1e-3,
             seed: 1,
             annotations_per_epoch: 1,
+            object_source: ObjectSource::Gt,
         }
     }
 }
@@ -383,6 +394,13 @@ impl NavModel {
         }
         for e in episodes {
             e.check()?;
+            if train.object_source != ObjectSource::Gt && e.predicted.is_empty() {
+                return Err(NavError::Invalid(format!(
+                    "episode {}: object source {} needs the OEM's predictions",
+                    e.key,
+                    train.object_source.name()
+                )));
+            }
         }
         let mut adam = adam_for(
             &self.varmap,
@@ -430,7 +448,7 @@ impl NavModel {
                         (e, a)
                     })
                     .collect();
-                let b = self.batch(episodes, features, &rows, train.seed, epoch)?;
+                let b = self.batch_from(episodes, features, &rows, train, epoch)?;
                 let mut dropout = Dropout {
                     p: config.dropout,
                     rng: &mut dropout_rng,
@@ -516,13 +534,38 @@ impl NavModel {
         )?)
     }
 
+    /// The batch of `rows` under the training settings: the copy and, for `mixed`, the object
+    /// source each episode draws this epoch.
+    fn batch_from(
+        &self,
+        episodes: &[NavEpisode],
+        features: &dyn StateFeatures,
+        rows: &[(usize, usize)],
+        train: NavTrainConfig,
+        epoch: usize,
+    ) -> Result<NavBatch, NavError> {
+        let oem: Vec<bool> = rows
+            .iter()
+            .map(|&(e, _)| match train.object_source {
+                ObjectSource::Gt => false,
+                ObjectSource::Oem => true,
+                ObjectSource::Mixed => {
+                    let key = fnv1a_64(episodes[e].key.as_bytes());
+                    SeededRng::derive(train.seed ^ key, 0x6f62_6a00 + epoch as u64).below(2) == 1
+                }
+            })
+            .collect();
+        self.batch(episodes, features, rows, &oem, train.seed, epoch)
+    }
+
     /// The tensors of `rows` (episode, annotation), each with the copy its episode draws this
-    /// epoch.
+    /// epoch, and the OEM's classes where `oem` says.
     pub(crate) fn batch(
         &self,
         episodes: &[NavEpisode],
         features: &dyn StateFeatures,
         rows: &[(usize, usize)],
+        oem: &[bool],
         seed: u64,
         epoch: usize,
     ) -> Result<NavBatch, NavError> {
@@ -547,7 +590,12 @@ impl NavModel {
             let episode = &episodes[e];
             let offset = texts.len() as u32;
             first.push(offset);
-            for (text, object) in episode.annotations[a].iter().zip(&episode.objects) {
+            let classes = if oem.get(row).copied().unwrap_or(false) {
+                &episode.predicted[a]
+            } else {
+                &episode.objects
+            };
+            for (text, object) in episode.annotations[a].iter().zip(classes) {
                 texts.push(self.vocab.encode(text));
                 objects.push(object.index() as u32);
             }

@@ -6,7 +6,7 @@ use hacr_episodes::nav_jobs::{open_cache, train_master, MasterTraining, RunMaste
 use hacr_episodes::navigation::nav_episodes;
 use hacr_episodes::policy_jobs::EncoderRecord;
 use hacr_episodes::{Silent, Source, PROCEDURAL_ANNOTATIONS};
-use hacr_master_policy::{NavAction, NavPreset, NavSizes, NavTrainConfig, Views};
+use hacr_master_policy::{NavAction, NavPreset, NavSizes, NavTrainConfig, ObjectSource, Views};
 use hacr_vision::{CacheConfig, CacheWriter};
 
 fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
@@ -20,11 +20,13 @@ fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
             lr: 1e-3,
             seed: 1,
             annotations_per_epoch: 1,
+            object_source: ObjectSource::Gt,
         },
         episodes,
         encoder: EncoderRecord::Untrained { seed: 1 },
         features: None,
         copies: 0,
+        oem: None,
         resume: false,
     }
 }
@@ -97,6 +99,7 @@ fn the_expert_reaches_every_goto_and_a_trained_master_is_scored_on_every_one() {
         &episodes,
         &*master.factory(),
         &master.encoder,
+        None,
         &NavEvalConfig {
             expert: true,
             ..config.clone()
@@ -111,6 +114,7 @@ fn the_expert_reaches_every_goto_and_a_trained_master_is_scored_on_every_one() {
         &episodes,
         &*master.factory(),
         &master.encoder,
+        None,
         &config,
         &Silent,
     )
@@ -131,6 +135,7 @@ fn the_expert_reaches_every_goto_and_a_trained_master_is_scored_on_every_one() {
         &episodes,
         &*master.factory(),
         &master.encoder,
+        None,
         &config,
         &Silent,
     )
@@ -146,6 +151,16 @@ fn bad_input_is_refused_naming_the_file_and_field() {
     let err = RunMaster::load(empty.path()).unwrap_err().to_string();
     assert!(
         err.contains("no trained master") && err.contains("train-master"),
+        "{err}"
+    );
+    // An OEM-fed master without an OEM.
+    let mut oem_fed = training(vec![0], NavPreset::Paper);
+    oem_fed.train.object_source = ObjectSource::Oem;
+    let err = train_master(&source, empty.path(), &oem_fed, &Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("needs an OEM") && err.contains("--oem"),
         "{err}"
     );
     // No episodes to learn from.

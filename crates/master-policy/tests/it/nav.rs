@@ -7,7 +7,7 @@ use candle_core::{DType, Device, Tensor};
 use hacr_language::{TokenBatch, Vocab};
 use hacr_master_policy::{
     step_inputs, CellKernel, LearnedNavigator, MemoryFeatures, NavAction, NavConfig, NavEpisode,
-    NavModel, NavPreset, NavSizes, NavStep, NavTrainConfig, Navigator, SubgoalTarget,
+    NavModel, NavPreset, NavSizes, NavStep, NavTrainConfig, Navigator, ObjectSource, SubgoalTarget,
     MANIPULATE_INDEX, NAV_START_INDEX,
 };
 use hacr_types::{LowAction, ObjectClass, SeededRng};
@@ -52,6 +52,7 @@ fn episode(key: &str, texts: [&str; 2]) -> NavEpisode {
             ObjectClass::from_index(9).unwrap(),
         ],
         annotations: vec![texts.iter().map(|t| t.to_string()).collect()],
+        predicted: Vec::new(),
     }
 }
 
@@ -283,6 +284,7 @@ fn training_lowers_the_loss_and_every_parameter_moves() {
         lr: 1e-2,
         seed: 1,
         annotations_per_epoch: 0,
+        object_source: ObjectSource::Gt,
     };
     let (epochs, _) = model
         .train_into(
@@ -350,6 +352,7 @@ fn a_resumed_run_gives_the_uninterrupted_weights_and_loads_back() {
         lr: 1e-2,
         seed: 4,
         annotations_per_epoch: 1,
+        object_source: ObjectSource::Gt,
     };
     let c = config(NavPreset::McrParity, CellKernel::Fused);
     let whole = tempfile::tempdir().unwrap();
@@ -481,6 +484,24 @@ fn bad_input_is_refused_by_name() {
         err.contains("episode a") && err.contains("subtask texts"),
         "{err}"
     );
+    // An OEM-fed master without the OEM's predictions.
+    let oem_fed = NavTrainConfig {
+        object_source: ObjectSource::Oem,
+        ..train
+    };
+    let err = model
+        .train_into(
+            run.path(),
+            std::slice::from_ref(&e),
+            &f,
+            oem_fed,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("episode a") && err.contains("OEM"), "{err}");
     // No master in a run folder.
     let empty = tempfile::tempdir().unwrap();
     let err = NavModel::load(empty.path()).unwrap_err().to_string();
