@@ -84,6 +84,10 @@ pub struct TrainArgs {
     /// Series of procedural episodes used without ALFRED.
     #[arg(long, default_value_t = 1)]
     procedural_seed: u64,
+    /// Leave out the trajectories of these floor plans (scene numbers, comma-separated): a
+    /// held-out stand-in for unseen rooms, scored with `eval-nav --split train --scenes`.
+    #[arg(long, value_delimiter = ',')]
+    exclude_scenes: Vec<i64>,
     /// Continue RUN/master after its last finished epoch.
     #[arg(long)]
     resume: bool,
@@ -140,6 +144,10 @@ pub struct EvalArgs {
     /// Series of procedural episodes used without ALFRED.
     #[arg(long, default_value_t = 1001)]
     procedural_seed: u64,
+    /// Score only the trajectories of these floor plans (scene numbers, comma-separated), e.g.
+    /// the ones train-master left out with --exclude-scenes.
+    #[arg(long, value_delimiter = ',')]
+    scenes: Vec<i64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -195,7 +203,16 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
                 )
             })?,
         },
-        episodes: source.spread(trajectories)?,
+        episodes: source
+            .spread(trajectories)?
+            .into_iter()
+            .filter(|&k| {
+                source
+                    .scene(k)
+                    .is_none_or(|s| !args.exclude_scenes.contains(&s))
+            })
+            .collect(),
+        excluded_scenes: args.exclude_scenes.clone(),
         encoder: encoder_record(&args)?,
         features: args.features.clone(),
         copies: args.copies,
@@ -256,7 +273,18 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let episodes = source.first(args.limit, 30);
+    let episodes = if args.scenes.is_empty() {
+        source.first(args.limit, 30)
+    } else {
+        let all = source.count().unwrap_or(0);
+        let chosen: Vec<usize> = (0..all)
+            .filter(|&k| source.scene(k).is_some_and(|s| args.scenes.contains(&s)))
+            .collect();
+        chosen
+            .into_iter()
+            .take(args.limit.unwrap_or(usize::MAX))
+            .collect()
+    };
     let master = RunMaster::load(&args.run)?;
     let oem = match &args.oem {
         Some(run) => {

@@ -39,6 +39,8 @@ pub struct MasterTraining {
     pub train: NavTrainConfig,
     /// The source's episodes to train on.
     pub episodes: Vec<usize>,
+    /// Floor plans whose episodes were left out of `episodes` (recorded in the manifest).
+    pub excluded_scenes: Vec<i64>,
     /// The frozen encoder.
     pub encoder: EncoderRecord,
     /// A feature cache of the source's split by that encoder; without one, the episodes' views
@@ -313,6 +315,7 @@ pub fn train_master(
         ("features", json!(features_name)),
         ("preset", json!(options.preset.name())),
         ("views", json!(options.views.name())),
+        ("excluded_scenes", json!(options.excluded_scenes)),
         ("object_source", json!(options.train.object_source.name())),
         ("oem", json!(oem_record)),
         ("train", json!(options.train)),

@@ -237,6 +237,18 @@ impl Source {
         }
     }
 
+    /// The ALFRED floor plan (scene number) of episode `k`; `None` for a procedural episode.
+    pub fn scene(&self, k: usize) -> Option<i64> {
+        match self {
+            Source::Replicas { replicas, split } => replicas
+                .trajectories(split)
+                .ok()
+                .and_then(|all| all.get(k))
+                .map(|t| t.scene.scene_num),
+            Source::Procedural { .. } => None,
+        }
+    }
+
     /// A description for reports and manifests (`trajectories of train`, `procedural
     /// episodes of series 1`).
     pub fn describe(&self) -> String {

@@ -23,6 +23,7 @@ fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
             object_source: ObjectSource::Gt,
         },
         episodes,
+        excluded_scenes: Vec::new(),
         encoder: EncoderRecord::Untrained { seed: 1 },
         features: None,
         copies: 0,
