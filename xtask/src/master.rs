@@ -137,6 +137,11 @@ pub struct EvalArgs {
     /// ceiling the replicas allow (RUN/master still gives the encoder).
     #[arg(long)]
     expert: bool,
+    /// The subgoal monitor's gate with a perfect detector: a MANIPULATE with no object of the
+    /// subtask's class in view costs a step and navigation goes on (default: every MANIPULATE
+    /// ends the GotoLocation).
+    #[arg(long)]
+    gate: bool,
     /// Give the master the OEM's class for each subtask (RUN/oem of this run folder) instead
     /// of the ground truth's.
     #[arg(long)]
@@ -298,6 +303,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         annotations: args.annotations.unwrap_or(0),
         obstruction_threshold: (!args.no_evasion).then_some(args.evasion_threshold),
         expert: args.expert,
+        gate: args.gate,
         ..NavEvalConfig::default()
     };
     if args.no_lem {
@@ -316,7 +322,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     bars.finish();
     print_skipped(&report.skipped);
     println!(
-        "master {} ({} views, {}); objects from {}; loop escape {}, obstruction evasion {}; {} GotoLocations counted apart (the expert's prefix failed)",
+        "master {} ({} views, {}); objects from {}; loop escape {}, obstruction evasion {}, gate {}; {} GotoLocations counted apart (the expert's prefix failed)",
         args.run.display(),
         master.model.config().views.name(),
         master.record.describe(),
@@ -325,6 +331,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         config
             .obstruction_threshold
             .map_or("off".to_string(), |t| format!("below {t}")),
+        if args.gate { "on (a perfect detector)" } else { "off" },
         report.apart.len()
     );
     print!("{}", report.table());

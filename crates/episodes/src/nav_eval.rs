@@ -45,6 +45,10 @@ pub struct NavEvalConfig {
     /// Replay the expert's own actions of each GotoLocation instead of the navigator's (then
     /// MANIPULATE): the ceiling the replicas allow.
     pub expert: bool,
+    /// The subgoal monitor's gate with a perfect detector: a MANIPULATE while no object of the
+    /// subtask's class is in the ego view costs a step and navigation goes on (off: every
+    /// MANIPULATE ends the invocation, ALFRED's strict protocol).
+    pub gate: bool,
 }
 
 impl Default for NavEvalConfig {
@@ -60,6 +64,7 @@ impl Default for NavEvalConfig {
             seed: 1,
             annotations: 0,
             expert: false,
+            gate: false,
         }
     }
 }
@@ -107,6 +112,8 @@ pub struct GotoOutcome {
     pub loops: usize,
     /// Steps obstruction evasion changed.
     pub evasions: usize,
+    /// MANIPULATEs the gate turned back (with `gate`).
+    pub gate_misses: usize,
 }
 
 impl GotoOutcome {
@@ -153,6 +160,8 @@ pub struct GotoFigures {
     pub loops_per_eval: f64,
     /// Mean obstruction evasions per evaluation.
     pub evasions_per_eval: f64,
+    /// Mean MANIPULATEs the gate turned back per evaluation.
+    pub gate_misses_per_eval: f64,
 }
 
 impl GotoFigures {
@@ -160,7 +169,7 @@ impl GotoFigures {
         let mut f = GotoFigures::default();
         let (mut weighted, mut lengths) = (0.0, 0.0);
         let (mut obj, mut tgt, mut asked) = (0usize, 0usize, 0usize);
-        let (mut loops, mut evasions) = (0usize, 0usize);
+        let (mut loops, mut evasions, mut gate_misses) = (0usize, 0usize, 0usize);
         for o in outcomes {
             f.evals += 1;
             *f.ends.entry(o.end).or_default() += 1;
@@ -176,6 +185,7 @@ impl GotoFigures {
             }
             loops += o.loops;
             evasions += o.evasions;
+            gate_misses += o.gate_misses;
         }
         let n = f.evals.max(1) as f64;
         f.sr = f.successes as f64 / n;
@@ -186,6 +196,7 @@ impl GotoFigures {
         }
         f.loops_per_eval = loops as f64 / n;
         f.evasions_per_eval = evasions as f64 / n;
+        f.gate_misses_per_eval = gate_misses as f64 / n;
         f
     }
 }
@@ -248,6 +259,7 @@ impl NavReport {
             "target visible at MANIPULATE",
             "loops per eval",
             "evasions per eval",
+            "gate misses per eval",
         ]);
         let row = |name: &str, f: &GotoFigures| {
             let end = |e: GotoEnd| f.ends.get(&e).copied().unwrap_or(0).to_string();
@@ -268,6 +280,7 @@ impl NavReport {
                 f.target_visible.map_or("-".into(), percent),
                 format!("{:.2}", f.loops_per_eval),
                 format!("{:.2}", f.evasions_per_eval),
+                format!("{:.2}", f.gate_misses_per_eval),
             ]
         };
         for (task, f) in &self.per_task_type {
@@ -497,7 +510,7 @@ fn run_goto(
         .iter()
         .map(|&a| NavAction::Move(a))
         .collect();
-    let (mut steps, mut failures, mut evasions) = (0, 0, 0);
+    let (mut steps, mut failures, mut evasions, mut gate_misses) = (0, 0, 0, 0);
     let mut previous_ego: Option<Vec<f32>> = None;
     let mut previous_action: Option<NavAction> = None;
     let mut seen_at_manipulate = (None, None);
@@ -531,12 +544,23 @@ fn run_goto(
                 .map_or(NavAction::Manipulate, |&a| NavAction::Move(a));
         }
         if decision.action == NavAction::Manipulate {
+            let in_view = class_in_view(&world, objects[case.subtask]);
             seen_at_manipulate = (
-                Some(class_in_view(&world, objects[case.subtask])),
+                Some(in_view),
                 Some(case.target.is_some_and(|t| is_visible(&world, t))),
             );
             nav.executed(NavAction::Manipulate);
-            break GotoEnd::Manipulated;
+            if !config.gate || in_view {
+                break GotoEnd::Manipulated;
+            }
+            // The subgoal monitor's gate (paper §3.2.2) with a perfect detector: the class is
+            // not in view, so navigation goes on; the attempt costs a step, as in the
+            // orchestrator's budget (hacr-model.md §11).
+            gate_misses += 1;
+            steps += 1;
+            previous_ego = Some(ego);
+            previous_action = Some(NavAction::Manipulate);
+            continue;
         }
         let mut action = decision.action;
         if let Some(lem) = lem.as_mut() {
@@ -590,6 +614,7 @@ fn run_goto(
         target_visible: seen_at_manipulate.1,
         loops: lem.map_or(0, |l| l.stats().detections as usize),
         evasions,
+        gate_misses,
     })
 }
 
