@@ -163,19 +163,17 @@ fn subgoal_kinds(kind: &str) -> anyhow::Result<Vec<SubgoalKind>> {
 }
 
 fn encoder_record(args: &TrainArgs) -> anyhow::Result<EncoderRecord> {
-    Ok(match (&args.encoder, &args.resnet18) {
-        (_, Some(file)) => EncoderRecord::resnet18(file)?,
-        (Some(run), None) => EncoderRecord::compact(run)?,
-        (None, None) => {
-            eprintln!(
-                "note: no --encoder: the policies read an untrained compact encoder of seed {} (random features)",
-                args.encoder_seed
-            );
-            EncoderRecord::Untrained {
-                seed: args.encoder_seed,
-            }
-        }
-    })
+    let record = EncoderRecord::choose(
+        args.encoder.as_deref(),
+        args.resnet18.as_deref(),
+        args.encoder_seed,
+    )?;
+    if let EncoderRecord::Untrained { seed } = record {
+        eprintln!(
+            "note: no --encoder: the policies read an untrained compact encoder of seed {seed} (random features)"
+        );
+    }
+    Ok(record)
 }
 
 /// Runs `train-subgoal`.

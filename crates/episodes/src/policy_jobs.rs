@@ -63,6 +63,20 @@ impl EncoderRecord {
         Ok(EncoderRecord::Compact { dir, hash })
     }
 
+    /// The encoder a command line names: ResNet-18 weights when given, else the compact
+    /// encoder of a run folder, else an untrained compact encoder of `seed`.
+    pub fn choose(
+        run: Option<&Path>,
+        resnet18: Option<&Path>,
+        seed: u64,
+    ) -> Result<EncoderRecord, EpisodeError> {
+        match (run, resnet18) {
+            (_, Some(file)) => EncoderRecord::resnet18(file),
+            (Some(run), None) => EncoderRecord::compact(run),
+            (None, None) => Ok(EncoderRecord::Untrained { seed }),
+        }
+    }
+
     /// The record of ResNet-18 weights in `file`.
     pub fn resnet18(file: &Path) -> Result<EncoderRecord, EpisodeError> {
         Ok(EncoderRecord::ResNet18 {
