@@ -206,15 +206,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
                 )
             })?,
         },
-        episodes: source
-            .spread(trajectories)?
-            .into_iter()
-            .filter(|&k| {
-                source
-                    .scene(k)
-                    .is_none_or(|s| !args.exclude_scenes.contains(&s))
-            })
-            .collect(),
+        episodes: source.excluding_scenes(source.spread(trajectories)?, &args.exclude_scenes),
         excluded_scenes: args.exclude_scenes.clone(),
         encoder: encoder_record(&args)?,
         features: args.features.clone(),
@@ -279,14 +271,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let episodes = if args.scenes.is_empty() {
         source.first(args.limit, 30)
     } else {
-        let all = source.count().unwrap_or(0);
-        let chosen: Vec<usize> = (0..all)
-            .filter(|&k| source.scene(k).is_some_and(|s| args.scenes.contains(&s)))
-            .collect();
-        chosen
-            .into_iter()
-            .take(args.limit.unwrap_or(usize::MAX))
-            .collect()
+        source.of_scenes(&args.scenes, args.limit)
     };
     let master = RunMaster::load(&args.run)?;
     let oem = match &args.oem {

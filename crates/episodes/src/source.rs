@@ -249,6 +249,22 @@ impl Source {
         }
     }
 
+    /// `episodes` without those of the floor plans `scenes` (a procedural episode has none).
+    pub fn excluding_scenes(&self, episodes: Vec<usize>, scenes: &[i64]) -> Vec<usize> {
+        episodes
+            .into_iter()
+            .filter(|&k| self.scene(k).is_none_or(|s| !scenes.contains(&s)))
+            .collect()
+    }
+
+    /// The first `limit` (all for `None`) episodes of the floor plans `scenes`, in order.
+    pub fn of_scenes(&self, scenes: &[i64], limit: Option<usize>) -> Vec<usize> {
+        (0..self.count().unwrap_or(0))
+            .filter(|&k| self.scene(k).is_some_and(|s| scenes.contains(&s)))
+            .take(limit.unwrap_or(usize::MAX))
+            .collect()
+    }
+
     /// A description for reports and manifests (`trajectories of train`, `procedural
     /// episodes of series 1`).
     pub fn describe(&self) -> String {
