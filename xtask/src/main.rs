@@ -1,5 +1,6 @@
 //! The hacr command line: `cargo xtask <command> --help` explains each command.
 
+mod agent;
 mod bench;
 mod common;
 mod data_stats;
@@ -77,6 +78,12 @@ enum Command {
     /// replayed, then the master (with loop escape and obstruction evasion) until MANIPULATE,
     /// 100 steps or 10 failures; done when within 3 actions of the expert's end pose.
     EvalNav(master::EvalArgs),
+    /// Run the whole agent closed-loop on every annotation of a split (PCC, OEM, master with
+    /// loop escape, interaction policies, masker; any level replaceable by its oracle) and
+    /// score it as ALFRED does: SR, GC, PLW per task type, end reasons; resumable, shardable.
+    Eval(agent::EvalArgs),
+    /// Join the episodes files of an evaluation's shards into the report of one run.
+    EvalMerge(agent::MergeArgs),
     /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
     /// experts' interactions into RUN/masker.
     TrainMasker(masker::TrainArgs),
@@ -122,6 +129,8 @@ fn main() -> anyhow::Result<()> {
         Command::EvalSubgoal(args) => subgoal::eval(args),
         Command::TrainMaster(args) => master::train(args),
         Command::EvalNav(args) => master::eval(args),
+        Command::Eval(args) => agent::eval(args),
+        Command::EvalMerge(args) => agent::merge(args),
         Command::TrainMasker(args) => masker::train(args),
         Command::TrainRegions(args) => masker::train_regions(args),
         Command::EvalMasker(args) => masker::eval(args),

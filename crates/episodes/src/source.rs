@@ -474,10 +474,9 @@ fn walk_procedural<E>(
             _ => None,
         })
         .collect();
-    let targets: Vec<Option<ObjectClass>> = aims
-        .iter()
-        .map(|a| a.and_then(|a| a.target.map(|_| a.class)))
-        .collect();
+    // The class of every aimed object, found in the start world or not (a slice exists only
+    // once its object is cut, so the start world cannot find it).
+    let targets: Vec<Option<ObjectClass>> = aims.iter().map(|a| a.map(|a| a.class)).collect();
     let next = next_targets(&targets);
     let plan = &episode.task.plan;
     for (step, (subgoal, action)) in expert.actions.iter().enumerate() {
@@ -487,7 +486,14 @@ fn walk_procedural<E>(
             subgoal: *subgoal,
             subgoal_kind: plan.get(*subgoal).map_or(SubgoalKind::NoOp, |s| s.kind()),
             action: Some(action.kind),
-            interaction: aims[step],
+            // An object made during the episode (a slice) is found in the world it exists in.
+            interaction: aims[step].map(|aim| Interaction {
+                target: aim.target.or_else(|| match &action.target {
+                    Some(InteractionTarget::ObjectId(id)) => world.find(id),
+                    _ => None,
+                }),
+                ..aim
+            }),
             next_target: next[step],
             world: &world,
         };

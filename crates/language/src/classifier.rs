@@ -269,6 +269,28 @@ pub fn predict(
     Ok(out)
 }
 
+/// Every class's probability for each of `texts`, in batches of `batch_size` (sorted by length,
+/// so padding stays small; padding changes no output).
+pub fn probabilities(
+    model: &TextClassifier,
+    texts: &[Vec<u32>],
+    batch_size: usize,
+) -> Result<Vec<Vec<f32>>> {
+    let device = Device::Cpu;
+    let mut order: Vec<usize> = (0..texts.len()).collect();
+    order.sort_by_key(|&i| texts[i].len());
+    let mut out = vec![Vec::new(); texts.len()];
+    for chunk in order.chunks(batch_size.max(1)) {
+        let ids: Vec<&[u32]> = chunk.iter().map(|&i| texts[i].as_slice()).collect();
+        let logits = model.logits(&TokenBatch::new(&ids, 0, &device)?)?;
+        let probs = candle_nn::ops::softmax(&logits, D::Minus1)?.to_vec2::<f32>()?;
+        for (row, &i) in probs.into_iter().zip(chunk) {
+            out[i] = row;
+        }
+    }
+    Ok(out)
+}
+
 /// Builds a classifier with fresh weights seeded from `seed`, its tensors named
 /// `<component>.encoder.*` and `<component>.head.*`.
 pub fn init_classifier(

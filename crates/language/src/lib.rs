@@ -44,8 +44,8 @@ mod vocab;
 
 pub use bilstm::{bilstm, BiLstm, LstmKernel};
 pub use classifier::{
-    epoch_batches, init_classifier, predict, text_classifier, train_epoch, train_step,
-    ClassifierConfig, EpochReport, LabeledText, TextClassifier, TrainConfig,
+    epoch_batches, init_classifier, predict, probabilities, text_classifier, train_epoch,
+    train_step, ClassifierConfig, EpochReport, LabeledText, TextClassifier, TrainConfig,
 };
 pub use encoder::{instruction_encoder, Encoded, EncoderConfig, InstructionEncoder, TokenBatch};
 pub use error::LanguageError;

@@ -381,6 +381,12 @@ impl LoadedClassifier {
         Ok(loaded)
     }
 
+    /// Every class's probability for each text.
+    pub fn probabilities(&self, texts: &[String]) -> Result<Vec<Vec<f32>>, LanguageError> {
+        let ids = encode_all(&self.vocab, texts, self.config.train.max_tokens);
+        Ok(crate::probabilities(&self.model, &ids, 256)?)
+    }
+
     /// Predicted class index and its probability for each text.
     pub fn predict(&self, texts: &[String]) -> Result<Vec<(u32, f32)>, LanguageError> {
         let ids = encode_all(&self.vocab, texts, self.config.train.max_tokens);

@@ -138,6 +138,12 @@ impl Pcc {
             .collect())
     }
 
+    /// Each instruction's probability of every subgoal type, in [`SubgoalKind::PREDICTED`]'s
+    /// order: what grammar-constrained decoding of a plan reads.
+    pub fn probabilities(&self, instructions: &[String]) -> Result<Vec<Vec<f32>>, PccError> {
+        Ok(self.classifier.probabilities(instructions)?)
+    }
+
     /// The loaded classifier (vocabulary, config, manifest).
     pub fn classifier(&self) -> &LoadedClassifier {
         &self.classifier

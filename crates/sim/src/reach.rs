@@ -15,11 +15,35 @@ pub const MIN_REACH_DISTANCE: usize = 3;
 /// range) from `from` to `to` in `world`'s grid, searching at most `limit` actions deep;
 /// `None` when `to` is farther (or unreachable).
 pub fn navigation_distance(world: &World, from: Pose, to: Pose, limit: usize) -> Option<usize> {
+    shortest_path(world, from, to, limit).map(|path| path.len())
+}
+
+/// Whether `pose` is within ALFRED's reach of `goal` (fewer than [`MIN_REACH_DISTANCE`]
+/// actions).
+pub fn within_reach(world: &World, pose: Pose, goal: Pose) -> bool {
+    navigation_distance(world, pose, goal, MIN_REACH_DISTANCE - 1).is_some()
+}
+
+/// The navigation actions of one shortest path from `from` to `to` in `world`'s grid (the same
+/// moves as [`navigation_distance`]), searching at most `limit` actions deep; empty when the
+/// poses are equal, `None` when `to` is farther (or unreachable). Ties go to the first action of
+/// [`LowAction::NAVIGATION`], so the path is the same on every run: the planner behind the
+/// oracle navigator.
+pub fn shortest_path(world: &World, from: Pose, to: Pose, limit: usize) -> Option<Vec<LowAction>> {
+    let mut parent: std::collections::HashMap<Pose, (Pose, LowAction)> =
+        std::collections::HashMap::new();
     let mut seen = HashSet::from([from]);
     let mut queue = VecDeque::from([(from, 0usize)]);
     while let Some((pose, d)) = queue.pop_front() {
         if pose == to {
-            return Some(d);
+            let mut path = Vec::with_capacity(d);
+            let mut at = pose;
+            while let Some(&(before, action)) = parent.get(&at) {
+                path.push(action);
+                at = before;
+            }
+            path.reverse();
+            return Some(path);
         }
         if d == limit {
             continue;
@@ -34,15 +58,10 @@ pub fn navigation_distance(world: &World, from: Pose, to: Pose, limit: usize) ->
                 _ => true,
             };
             if ok && seen.insert(next) {
+                parent.insert(next, (pose, kind));
                 queue.push_back((next, d + 1));
             }
         }
     }
     None
-}
-
-/// Whether `pose` is within ALFRED's reach of `goal` (fewer than [`MIN_REACH_DISTANCE`]
-/// actions).
-pub fn within_reach(world: &World, pose: Pose, goal: Pose) -> bool {
-    navigation_distance(world, pose, goal, MIN_REACH_DISTANCE - 1).is_some()
 }

@@ -1,0 +1,885 @@
+//! The hierarchical agent's episode loop (hacr-model.md §11), in one place:
+//!
+//! 1. **Plan**: the PCC labels each instruction (or the ground truth does, `--oracle pcc`); the
+//!    plan is decoded under `pcc_grammar` and checked, and a plan that breaks the grammar ends
+//!    the episode as `InvalidPlan`.
+//! 2. **Subtasks**: the instructions are cut at the plan's GotoLocations (the shared §4 builder,
+//!    [`hacr_alfred::subtasks`]); the OEM gives each subtask's object (or the ground truth).
+//! 3. **Navigation**: each step the master reads the five views' features and the subtask, the
+//!    §14 masks apply (cooldown, history rules), then the loop escape module and obstruction
+//!    evasion, and the executed action is fed back. With `--oracle nav` the planner's shortest
+//!    path to the expert's end pose of the subtask's GotoLocation stands in.
+//! 4. **MANIPULATE**: the gate asks the masker for the subtask's object in the ego view (best
+//!    score above `gate_min_score`); a miss costs 2 steps and navigation goes on. Otherwise the
+//!    policy of the plan's next item runs from a fresh state on its own instruction, chaining to
+//!    the next GotoLocation (up to `max_chain` links), each link recorded with the simulator's
+//!    verdict. When every link said STOP the subtask is done and the master reads the next one,
+//!    its LSTM state kept; a failed link leaves the subtask open and the next MANIPULATE starts
+//!    that link again from scratch.
+//! 5. **Limits**: the budget counts every action (+1 per MANIPULATE, +2 per gate miss, the side
+//!    views when counted) and every failed action; the episode ends when the plan is done, at
+//!    a cap, or at an error, and the goal is evaluated on the final state.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+
+use candle_core::Tensor;
+
+use hacr_interaction_policies::{InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep};
+use hacr_loop_escape::{episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig};
+use hacr_mask_rcnn_adapter::{AnyMasker, InstanceChoice, TargetMasker};
+use hacr_master_policy::{LearnedNavigator, NavAction, NavModel, Navigator, Oem};
+use hacr_pcc::Pcc;
+use hacr_sim::{render, resolve_mask, shortest_path, SimEnvironment};
+use hacr_types::{
+    fnv1a_64, Action, ActionFailure, Budget, Environment, InteractionTarget, LowAction, Mask,
+    ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask, SubgoalKind, FRAME_SIZE,
+};
+use hacr_vision::{Backbone, ChannelShuffle};
+
+use crate::plan::{check_plan, constrained_plan};
+use crate::record::{
+    ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord,
+};
+use crate::truth::EpisodeTruth;
+use crate::{AgentConfig, PccGrammar};
+
+/// The trained levels an agent is assembled from. A level left `None` must be replaced by its
+/// oracle in the [`AgentConfig`]; [`Levels::check`] says which is missing.
+#[derive(Debug, Clone)]
+pub struct Levels {
+    /// The policy composition controller.
+    pub pcc: Option<Arc<Pcc>>,
+    /// The object encoding module.
+    pub oem: Option<Arc<Oem>>,
+    /// The master (navigation policy).
+    pub master: Option<NavModel>,
+    /// The interaction policies, by subgoal type.
+    pub policies: BTreeMap<SubgoalKind, Arc<PolicyModel>>,
+    /// The frozen encoder the master and the policies read (`None` when both are oracles).
+    pub encoder: Option<Arc<Backbone>>,
+    /// The masker (`None`: `target` masks, the oracle of `--oracle masks`).
+    pub masker: Option<AnyMasker>,
+}
+
+impl Levels {
+    /// The first level `config` needs that is not here, named.
+    pub fn check(&self, config: &AgentConfig) -> Result<(), String> {
+        let o = &config.oracles;
+        if !o.pcc && self.pcc.is_none() {
+            return Err("no PCC (train one with `cargo xtask train-pcc`, or --oracle pcc)".into());
+        }
+        if !o.oem && self.oem.is_none() {
+            return Err("no OEM (train one with `cargo xtask train-oem`, or --oracle oem)".into());
+        }
+        if !o.nav && self.master.is_none() {
+            return Err(
+                "no master (train one with `cargo xtask train-master`, or --oracle nav)".into(),
+            );
+        }
+        if !o.interactions {
+            if let Some(k) = SubgoalKind::INTERACTIONS
+                .iter()
+                .find(|k| !self.policies.contains_key(k))
+            {
+                return Err(format!(
+                    "no {} policy (train it with `cargo xtask train-subgoal {}`, or --oracle interactions)",
+                    k.alfred_name(),
+                    k.short_name().to_lowercase()
+                ));
+            }
+        }
+        let reads_features = !o.nav || !o.interactions || config.nochange_fail.is_some();
+        if reads_features && self.encoder.is_none() {
+            return Err(
+                "no encoder: the master, the policies and nochange_fail read its features".into(),
+            );
+        }
+        if !o.masks && self.masker.is_none() {
+            return Err("no masker (give --masker, or --oracle masks)".into());
+        }
+        Ok(())
+    }
+}
+
+/// One item of the plan: an instruction and its label.
+#[derive(Debug, Clone)]
+struct Item {
+    index: usize,
+    kind: SubgoalKind,
+    text: String,
+    subtask: usize,
+}
+
+/// Why the loop stopped, before the goal is looked at.
+enum Stop {
+    PlanDone,
+    StepCap,
+    FailCap,
+    Internal(String),
+}
+
+/// A failure of a level inside an episode: it ends the episode as `Internal`.
+type Fallible<T> = Result<T, String>;
+
+/// Turns a level's error into the message of an `Internal` end.
+fn internal<E: std::fmt::Display>(what: &str) -> impl Fn(E) -> String + '_ {
+    move |e| format!("{what}: {e}")
+}
+
+/// Runs annotation `a` of `truth`'s episode with `levels` under `config`. Never fails: an error
+/// of a level ends the episode as [`EndReason::Internal`] with its message.
+pub fn run_episode(
+    levels: &Levels,
+    config: &AgentConfig,
+    truth: &EpisodeTruth,
+    a: usize,
+) -> EpisodeRecord {
+    let id = format!("{}#{a}", truth.key);
+    let seed = episode_seed(config.seed, fnv1a_64(id.as_bytes()));
+    let mut run = Run::new(levels, config, truth, a, id, seed);
+    let stop = match run.plan() {
+        Ok(Ok(())) => run.act(),
+        Ok(Err(reason)) => {
+            return run.finish(EndReason::InvalidPlan, Some(reason));
+        }
+        Err(e) => Stop::Internal(e),
+    };
+    let goal = run.env.goal_progress();
+    match (stop, goal) {
+        (Stop::Internal(e), _) => run.finish(EndReason::Internal, Some(e)),
+        (_, Err(e)) => run.finish(EndReason::Internal, Some(format!("goal: {e}"))),
+        (stop, Ok(goal)) => {
+            run.satisfied = goal.satisfied;
+            run.total = goal.total;
+            let reason = if goal.total > 0 && goal.success() {
+                EndReason::Success
+            } else {
+                match stop {
+                    Stop::PlanDone => EndReason::PlanExhausted,
+                    Stop::StepCap if run.last_manipulate_missed => EndReason::GateMiss,
+                    Stop::StepCap => EndReason::StepCap,
+                    Stop::FailCap if run.last_failure_no_instance => EndReason::NoInstance,
+                    Stop::FailCap => EndReason::FailCap,
+                    Stop::Internal(_) => unreachable!("handled above"),
+                }
+            };
+            run.finish(reason, None)
+        }
+    }
+}
+
+/// One episode being run.
+struct Run<'a> {
+    levels: &'a Levels,
+    config: &'a AgentConfig,
+    truth: &'a EpisodeTruth,
+    a: usize,
+    id: String,
+    seed: u64,
+    env: SimEnvironment,
+    observation: Observation,
+    items: Vec<Item>,
+    plan: Vec<SubgoalKind>,
+    subtask_texts: Vec<String>,
+    objects: Vec<ObjectClass>,
+    /// The next plan item to run.
+    pointer: usize,
+    subtask: usize,
+    steps: usize,
+    actions: usize,
+    failures: usize,
+    satisfied: usize,
+    total: usize,
+    invocations: Vec<InvocationRecord>,
+    manipulates: usize,
+    gate_misses: usize,
+    loops: usize,
+    evasions: usize,
+    first_failure: Option<FirstFailure>,
+    api_actions: Vec<ApiAction>,
+    last_manipulate_missed: bool,
+    last_failure_no_instance: bool,
+    masker: Option<AnyMasker>,
+    reset_error: Option<String>,
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        levels: &'a Levels,
+        config: &'a AgentConfig,
+        truth: &'a EpisodeTruth,
+        a: usize,
+        id: String,
+        seed: u64,
+    ) -> Run<'a> {
+        let budget = Budget {
+            max_steps: usize::MAX,
+            max_failures: usize::MAX,
+        };
+        let mut env = SimEnvironment::new(FRAME_SIZE)
+            .with_budget(budget)
+            .with_instances();
+        let (observation, reset_error) = match env.reset(&truth.episode) {
+            Ok(o) => (o, None),
+            Err(e) => (
+                Observation {
+                    rgb: RgbFrame {
+                        size: 0,
+                        pixels: Vec::new(),
+                    },
+                    failure: None,
+                    instances: None,
+                },
+                Some(format!("reset: {e}")),
+            ),
+        };
+        Run {
+            levels,
+            config,
+            truth,
+            a,
+            id,
+            seed,
+            env,
+            observation,
+            items: Vec::new(),
+            plan: Vec::new(),
+            subtask_texts: Vec::new(),
+            objects: Vec::new(),
+            pointer: 0,
+            subtask: 0,
+            steps: 0,
+            actions: 0,
+            failures: 0,
+            satisfied: 0,
+            total: 0,
+            invocations: Vec::new(),
+            manipulates: 0,
+            gate_misses: 0,
+            loops: 0,
+            evasions: 0,
+            first_failure: None,
+            api_actions: Vec::new(),
+            last_manipulate_missed: false,
+            last_failure_no_instance: false,
+            masker: levels.masker.clone(),
+            reset_error,
+        }
+    }
+
+    /// Steps 1 and 2: the plan, its subtasks and their objects. `Ok(Err(reason))` for a plan
+    /// that cannot be run.
+    fn plan(&mut self) -> Fallible<Result<(), String>> {
+        if let Some(e) = &self.reset_error {
+            return Err(e.clone());
+        }
+        let instructions = self
+            .truth
+            .episode
+            .annotations
+            .get(self.a)
+            .map(|d| d.instructions.clone())
+            .ok_or_else(|| format!("the episode has no annotation {}", self.a))?;
+        let plan = if self.config.oracles.pcc {
+            self.truth.plan(self.a)
+        } else {
+            let pcc = self.levels.pcc.as_ref().ok_or("no PCC loaded")?;
+            match self.config.pcc_grammar {
+                PccGrammar::Off => pcc.classify(&instructions).map_err(internal("PCC"))?,
+                PccGrammar::Constrained => {
+                    let probabilities =
+                        pcc.probabilities(&instructions).map_err(internal("PCC"))?;
+                    match constrained_plan(&probabilities) {
+                        Some(plan) => plan,
+                        None => {
+                            self.plan = pcc.classify(&instructions).map_err(internal("PCC"))?;
+                            return Ok(Err(format!(
+                                "no plan of {} instructions keeps the grammar",
+                                instructions.len()
+                            )));
+                        }
+                    }
+                }
+            }
+        };
+        self.plan = plan.clone();
+        if let Err(reason) = check_plan(&plan) {
+            return Ok(Err(reason));
+        }
+        let cuts = hacr_alfred::subtasks(&instructions, &plan);
+        for (j, cut) in cuts.iter().enumerate() {
+            for i in cut.instructions.clone() {
+                if plan[i] != SubgoalKind::Goto {
+                    self.items.push(Item {
+                        index: i,
+                        kind: plan[i],
+                        text: instructions[i].clone(),
+                        subtask: j,
+                    });
+                }
+            }
+        }
+        self.subtask_texts = cuts.into_iter().map(|c| c.text).collect();
+        self.objects = if self.config.oracles.oem {
+            (0..self.subtask_texts.len())
+                .map(|j| {
+                    self.goto_truth(j)
+                        .and_then(|g| g.object)
+                        .unwrap_or(ObjectClass::BACKGROUND)
+                })
+                .collect()
+        } else {
+            let oem = self.levels.oem.as_ref().ok_or("no OEM loaded")?;
+            oem.predict(&self.subtask_texts).map_err(internal("OEM"))?
+        };
+        Ok(Ok(()))
+    }
+
+    /// The expert's GotoLocation for subtask `j` (the last one past the end).
+    fn goto_truth(&self, j: usize) -> Option<&crate::truth::GotoTruth> {
+        let gotos = &self.truth.gotos;
+        gotos.get(j).or(gotos.last())
+    }
+
+    /// Steps 3 to 6: navigation and interaction until the plan is done or a limit.
+    fn act(&mut self) -> Stop {
+        match self.act_inner() {
+            Ok(stop) => stop,
+            Err(e) => Stop::Internal(e),
+        }
+    }
+
+    fn act_inner(&mut self) -> Fallible<Stop> {
+        let config = self.config;
+        let mut navigator: Option<LearnedNavigator> =
+            match (&self.levels.master, config.oracles.nav) {
+                (Some(model), false) => {
+                    let mut nav = LearnedNavigator::new(model.clone());
+                    nav.reset(&self.subtask_texts, &self.objects)
+                        .map_err(internal("master"))?;
+                    Some(nav)
+                }
+                (None, false) => return Err("no master loaded".into()),
+                (_, true) => None,
+            };
+        let mut lem = match config.lem_window {
+            Some(w) => Some(
+                LoopDetector::<Vec<f32>, NavAction>::new(LoopEscapeConfig {
+                    rng_seed: self.seed,
+                    ..LoopEscapeConfig::with_window(w)
+                })
+                .map_err(internal("loop escape"))?,
+            ),
+            None => None,
+        };
+        let escapes: Vec<NavAction> = LowAction::NAVIGATION
+            .iter()
+            .map(|&a| NavAction::Move(a))
+            .collect();
+        let mut history: VecDeque<NavAction> = VecDeque::new();
+        let mut since_manipulate = 0usize;
+        let mut previous_ego: Option<Vec<f32>> = None;
+        let mut previous_action: Option<NavAction> = None;
+        loop {
+            if self.pointer >= self.items.len() {
+                return Ok(Stop::PlanDone);
+            }
+            if self.steps >= config.budget.max_steps {
+                return Ok(Stop::StepCap);
+            }
+            if self.failures >= config.budget.max_failures {
+                return Ok(Stop::FailCap);
+            }
+            let (views, ego) = match navigator {
+                Some(_) => self.views()?,
+                None => (None, Vec::new()),
+            };
+            let decision = match (navigator.as_mut(), views) {
+                (Some(nav), Some(views)) => {
+                    let d = nav.act(&views).map_err(internal("master"))?;
+                    let masked = self.masked(&history, since_manipulate);
+                    let choice = d
+                        .ranked
+                        .iter()
+                        .copied()
+                        .find(|a| !masked.contains(a))
+                        .unwrap_or(d.action);
+                    (choice, d.ranked)
+                }
+                _ => (self.oracle_nav(), Vec::new()),
+            };
+            let (mut action, ranked) = decision;
+            if action == NavAction::Manipulate {
+                if let Some(nav) = navigator.as_mut() {
+                    nav.executed(NavAction::Manipulate);
+                }
+                history.push_back(NavAction::Manipulate);
+                since_manipulate = 0;
+                previous_ego = Some(ego);
+                previous_action = Some(NavAction::Manipulate);
+                self.manipulates += 1;
+                if !self.gate()? {
+                    self.gate_misses += 1;
+                    self.steps += 2;
+                    self.last_manipulate_missed = true;
+                    self.first_failure.get_or_insert(FirstFailure::GateMiss);
+                    continue;
+                }
+                self.steps += 1;
+                self.last_manipulate_missed = false;
+                if let Some(stop) = self.manipulate()? {
+                    return Ok(stop);
+                }
+                if self.pointer < self.items.len()
+                    && self.items[self.pointer].subtask > self.subtask
+                {
+                    self.subtask = self.items[self.pointer].subtask;
+                    if let Some(nav) = navigator.as_mut() {
+                        while nav.subtask() < self.subtask {
+                            nav.next_subtask();
+                        }
+                    }
+                }
+                continue;
+            }
+            if navigator.is_some() {
+                if let Some(lem) = lem.as_mut() {
+                    let decided = lem.step(ego.clone(), action, &escapes);
+                    if decided.action != action {
+                        self.loops += 1;
+                    }
+                    action = decided.action;
+                }
+                if let (Some(threshold), Some(prev)) = (config.obstruction_threshold, &previous_ego)
+                {
+                    let moves: Vec<NavAction> = ranked
+                        .iter()
+                        .copied()
+                        .filter(|a| matches!(a, NavAction::Move(_)))
+                        .collect();
+                    if let Some(other) =
+                        evade_obstruction(l2(&ego, prev), threshold, previous_action, &moves)
+                    {
+                        if other != action {
+                            self.evasions += 1;
+                        }
+                        action = other;
+                    }
+                }
+            }
+            let NavAction::Move(low) = action else {
+                return Err(format!(
+                    "the master chose {action:?}, which cannot be executed"
+                ));
+            };
+            self.steps += config.look_around.cost();
+            self.actions += config.look_around.cost();
+            let failed = self.send(&Action::plain(low), None)?;
+            if failed {
+                self.first_failure
+                    .get_or_insert(FirstFailure::NavigationFailed);
+                self.last_failure_no_instance = false;
+            }
+            if let Some(nav) = navigator.as_mut() {
+                nav.executed(action);
+            }
+            history.push_back(action);
+            let window = config.history_rules.map_or(0, |h| h.window);
+            while history.len() > window.max(1) {
+                history.pop_front();
+            }
+            since_manipulate += 1;
+            previous_ego = Some(ego);
+            previous_action = Some(action);
+        }
+    }
+
+    /// The actions the §14 rules forbid at this step.
+    fn masked(&self, history: &VecDeque<NavAction>, since_manipulate: usize) -> Vec<NavAction> {
+        let mut masked = Vec::new();
+        let cooldown = self.config.manipulate_cooldown;
+        if cooldown > 0 && since_manipulate < cooldown {
+            masked.push(NavAction::Manipulate);
+        }
+        if let Some(rules) = self.config.history_rules {
+            if history.len() >= rules.window {
+                let recent: Vec<NavAction> =
+                    history.iter().rev().take(rules.window).copied().collect();
+                let look = |a: &NavAction| {
+                    matches!(
+                        a,
+                        NavAction::Manipulate
+                            | NavAction::Move(LowAction::LookUp)
+                            | NavAction::Move(LowAction::LookDown)
+                    )
+                };
+                let turn = |a: &NavAction| {
+                    matches!(
+                        a,
+                        NavAction::Move(LowAction::RotateLeft)
+                            | NavAction::Move(LowAction::RotateRight)
+                    )
+                };
+                if recent.iter().all(look) {
+                    masked.extend([
+                        NavAction::Manipulate,
+                        NavAction::Move(LowAction::LookUp),
+                        NavAction::Move(LowAction::LookDown),
+                    ]);
+                }
+                if recent.iter().all(turn) {
+                    masked.extend([
+                        NavAction::Move(LowAction::RotateLeft),
+                        NavAction::Move(LowAction::RotateRight),
+                    ]);
+                }
+                let manipulates = recent
+                    .iter()
+                    .filter(|a| **a == NavAction::Manipulate)
+                    .count();
+                if manipulates > rules.max_manipulate {
+                    masked.push(NavAction::Manipulate);
+                }
+            }
+        }
+        masked
+    }
+
+    /// The planner's next action towards the end pose of the subtask's GotoLocation;
+    /// MANIPULATE there (or when no path is found).
+    fn oracle_nav(&self) -> NavAction {
+        let Ok(world) = self.env.oracle() else {
+            return NavAction::Manipulate;
+        };
+        let Some(goal) = self.goto_truth(self.subtask) else {
+            return NavAction::Manipulate;
+        };
+        match shortest_path(world, world.agent.pose, goal.end, 400) {
+            Some(path) if !path.is_empty() => NavAction::Move(path[0]),
+            _ => NavAction::Manipulate,
+        }
+    }
+
+    /// The five views' features (views, channels, cells) and the ego view's as a vector.
+    fn views(&mut self) -> Fallible<(Option<Tensor>, Vec<f32>)> {
+        let panorama = self.env.panorama().map_err(internal("panorama"))?;
+        let frames = panorama.into_array();
+        let refs: Vec<&RgbFrame> = frames.iter().collect();
+        let views = self
+            .encoder()?
+            .encode(&refs, ChannelShuffle::IDENTITY)
+            .and_then(|t| {
+                let (v, c, h, w) = t.dims4()?;
+                Ok(t.reshape((v, c, h * w))?)
+            })
+            .map_err(internal("encoder"))?;
+        let ego: Vec<f32> = views
+            .get(0)
+            .and_then(|t| t.flatten_all())
+            .and_then(|t| t.to_vec1())
+            .map_err(internal("features"))?;
+        Ok((Some(views), ego))
+    }
+
+    /// The masker's instances of `class` in the current view.
+    fn instances(&mut self, class: ObjectClass, preferred: Vec<u32>) -> Fallible<Vec<ScoredMask>> {
+        match (&mut self.masker, self.config.oracles.masks) {
+            (Some(m), false) => m
+                .instances(&self.observation, class)
+                .map_err(internal("masker")),
+            _ => TargetMasker::new(preferred)
+                .instances(&self.observation, class)
+                .map_err(internal("masker")),
+        }
+    }
+
+    /// The gate: does the masker find the subtask's object in view?
+    fn gate(&mut self) -> Fallible<bool> {
+        let object = self
+            .objects
+            .get(self.subtask)
+            .copied()
+            .unwrap_or(ObjectClass::BACKGROUND);
+        let preferred = self.preferred(self.pointer);
+        let found = self.instances(object, preferred)?;
+        let min = self.config.gate_min_score;
+        Ok(found
+            .iter()
+            .any(|m| m.class == object && (m.score > min || min <= 0.0)))
+    }
+
+    /// The instance ids of the expert's targets for plan item `p` first, then of every
+    /// interaction of the episode: whom `target` masks prefer.
+    fn preferred(&self, p: usize) -> Vec<u32> {
+        let mut ids = Vec::new();
+        let aligned = self
+            .items
+            .get(p)
+            .and_then(|item| self.truth.aligned(self.a, item.index, item.kind));
+        let cases = aligned
+            .and_then(|s| self.truth.interactions.get(&s))
+            .into_iter()
+            .chain(self.truth.interactions.values());
+        for case in cases {
+            ids.extend(
+                case.expert
+                    .iter()
+                    .filter_map(|(_, t)| t.map(|h| h.instance_id())),
+            );
+        }
+        ids
+    }
+
+    /// Sends `action`; counts it. Returns whether it failed.
+    fn send(&mut self, action: &Action, object_id: Option<String>) -> Fallible<bool> {
+        let step = self.env.step(action).map_err(internal("step"))?;
+        self.steps += 1;
+        self.actions += 1;
+        let failed = step.observation.failure.is_some();
+        self.failures += usize::from(failed);
+        self.api_actions.push(ApiAction {
+            action: api_name(action.kind).to_string(),
+            object_id,
+            failure: step.observation.failure.as_ref().map(|f| format!("{f:?}")),
+        });
+        self.observation = step.observation;
+        Ok(failed)
+    }
+
+    /// Runs the plan's items from the pointer, chaining to the next GotoLocation. `Some` when a
+    /// limit ended the episode during it.
+    fn manipulate(&mut self) -> Fallible<Option<Stop>> {
+        let subtask = self.items[self.pointer].subtask;
+        let mut link = 0;
+        while self.pointer < self.items.len() && self.items[self.pointer].subtask == subtask {
+            if self.config.max_chain.is_some_and(|m| link >= m) {
+                // The public code's depth limit: the rest of the chain is skipped.
+                while self.pointer < self.items.len() && self.items[self.pointer].subtask == subtask
+                {
+                    self.pointer += 1;
+                }
+                break;
+            }
+            let end = self.invoke(self.pointer, link)?;
+            match end {
+                InvocationEnd::Stopped => {
+                    self.pointer += 1;
+                    link += 1;
+                }
+                InvocationEnd::Budget => {
+                    return Ok(Some(if self.failures >= self.config.budget.max_failures {
+                        Stop::FailCap
+                    } else {
+                        Stop::StepCap
+                    }))
+                }
+                _ => return Ok(None),
+            }
+        }
+        Ok(None)
+    }
+
+    /// One invocation of the policy of plan item `p`, from a fresh state.
+    fn invoke(&mut self, p: usize, link: usize) -> Fallible<InvocationEnd> {
+        let item = self.items[p].clone();
+        let aligned = self.truth.aligned(self.a, item.index, item.kind);
+        let case = aligned.and_then(|s| self.truth.interactions.get(&s));
+        let preferred = self.preferred(p);
+        let mut policy: Box<dyn InteractionPolicy> = if self.config.oracles.interactions {
+            Box::new(hacr_interaction_policies::ExpertReplay::new(
+                case.map(|c| c.expert.iter().map(|(s, _)| *s).collect())
+                    .unwrap_or_default(),
+            ))
+        } else {
+            let model = self
+                .levels
+                .policies
+                .get(&item.kind)
+                .ok_or_else(|| format!("no {} policy loaded", item.kind.alfred_name()))?;
+            Box::new(
+                LearnedPolicy::new(
+                    Arc::clone(model),
+                    self.levels
+                        .encoder
+                        .clone()
+                        .ok_or_else(|| "no encoder loaded".to_string())?,
+                )
+                .map_err(internal("policy"))?,
+            )
+        };
+        policy.reset(&item.text).map_err(internal("policy"))?;
+        let mut choice = InstanceChoice::new(0.0);
+        let cap = policy.max_steps();
+        let mut steps = 0usize;
+        let end = loop {
+            if self.steps >= self.config.budget.max_steps
+                || self.failures >= self.config.budget.max_failures
+            {
+                break InvocationEnd::Budget;
+            }
+            if steps >= cap {
+                break InvocationEnd::Cap;
+            }
+            let step: PolicyStep = policy.act(&self.observation).map_err(internal("policy"))?;
+            if step.action == LowAction::Stop {
+                break InvocationEnd::Stopped;
+            }
+            let expert_target = case.and_then(|c| c.expert.get(steps)).and_then(|(_, t)| *t);
+            let oracle_id = expert_target
+                .zip(case)
+                .map(|(h, c)| c.start.object(h).id.clone())
+                .filter(|_| self.config.oracles.interactions);
+            let (sent, object_id, no_instance) = if let Some(id) = oracle_id {
+                // The expert's own target, by objectId, from wherever the agent stands.
+                (Action::on_object(step.action, id.clone()), Some(id), false)
+            } else {
+                let masks = self.instances(step.class, preferred.clone())?;
+                let mask = choice.choose(step.class, &masks);
+                let world = self.env.oracle().map_err(internal("world"))?;
+                let resolved = mask.as_ref().and_then(|m| {
+                    let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+                    resolve_mask(world, m, &frame)
+                });
+                if let (Some(got), Some(want)) = (resolved, expert_target) {
+                    if got != want {
+                        self.first_failure.get_or_insert(FirstFailure::OtherObject);
+                    }
+                }
+                let object_id = resolved.map(|h| world.object(h).id.clone());
+                let no_instance = mask.is_none();
+                (
+                    Action {
+                        kind: step.action,
+                        target: Some(InteractionTarget::Mask(
+                            mask.unwrap_or_else(|| Mask::empty(FRAME_SIZE)),
+                        )),
+                    },
+                    object_id,
+                    no_instance,
+                )
+            };
+            let before = match self.config.nochange_fail {
+                Some(_) => Some(self.ego_features()?),
+                None => None,
+            };
+            let failed = self.send(&sent, object_id)?;
+            steps += 1;
+            if failed {
+                let why = if no_instance {
+                    FirstFailure::NoInstance
+                } else {
+                    FirstFailure::InteractionFailed
+                };
+                self.first_failure.get_or_insert(why);
+                self.last_failure_no_instance = no_instance
+                    && self.observation.failure == Some(ActionFailure::MaskSelectsNothing);
+                break if no_instance {
+                    InvocationEnd::NoInstance
+                } else {
+                    InvocationEnd::ActionFailed
+                };
+            }
+            if let (Some(threshold), Some(before)) = (self.config.nochange_fail, before) {
+                let after = self.ego_features()?;
+                if l2(&before, &after) < threshold {
+                    break InvocationEnd::NoChange;
+                }
+            }
+        };
+        let condition_met = match case.map(|c| &c.condition) {
+            Some(Ok(condition)) => {
+                Some(condition.holds(self.env.oracle().map_err(internal("world"))?))
+            }
+            _ => None,
+        };
+        self.invocations.push(InvocationRecord {
+            item: item.index,
+            kind: item.kind.alfred_name().to_string(),
+            subtask: item.subtask,
+            link,
+            steps,
+            end,
+            condition_met,
+        });
+        Ok(end)
+    }
+
+    /// The encoder, which the learned master and policies need.
+    fn encoder(&self) -> Fallible<&'a Backbone> {
+        self.levels
+            .encoder
+            .as_deref()
+            .ok_or_else(|| "no encoder loaded".to_string())
+    }
+
+    /// The ego view's features now.
+    fn ego_features(&self) -> Fallible<Vec<f32>> {
+        self.encoder()?
+            .encode(&[&self.observation.rgb], ChannelShuffle::IDENTITY)
+            .and_then(|t| Ok(t.flatten_all()?.to_vec1::<f32>()?))
+            .map_err(internal("encoder"))
+    }
+
+    fn finish(self, end: EndReason, message: Option<String>) -> EpisodeRecord {
+        let names = |ks: &[SubgoalKind]| ks.iter().map(|k| k.alfred_name().to_string()).collect();
+        EpisodeRecord {
+            id: self.id,
+            key: self.truth.key.clone(),
+            index: self.truth.index,
+            annotation: self.a,
+            task_type: self.truth.task_type.map(|t| t.alfred_name().to_string()),
+            seed: self.seed,
+            end,
+            message,
+            satisfied: self.satisfied,
+            total: self.total,
+            expert_steps: self.truth.expert_steps,
+            actions: self.actions,
+            steps: self.steps,
+            failures: self.failures,
+            plan: names(&self.plan),
+            plan_truth: names(&self.truth.plan(self.a)),
+            objects: self.objects.iter().map(|o| o.name().to_string()).collect(),
+            objects_truth: self
+                .truth
+                .gotos
+                .iter()
+                .map(|g| g.object.map_or("-".into(), |o| o.name().to_string()))
+                .collect(),
+            subtasks_done: self
+                .items
+                .get(self.pointer)
+                .map_or(self.subtask_texts.len(), |i| i.subtask),
+            invocations: self.invocations,
+            manipulates: self.manipulates,
+            gate_misses: self.gate_misses,
+            loops: self.loops,
+            evasions: self.evasions,
+            first_failure: self.first_failure,
+            look_around: self.config.look_around,
+            api_actions: self.api_actions,
+        }
+    }
+}
+
+/// ALFRED's API name of an action (`MoveAhead`, `RotateLeft`, `PickupObject`, ...): what its
+/// leaderboard files hold.
+pub fn api_name(action: LowAction) -> &'static str {
+    match action {
+        LowAction::MoveAhead => "MoveAhead",
+        LowAction::RotateLeft => "RotateLeft",
+        LowAction::RotateRight => "RotateRight",
+        LowAction::LookUp => "LookUp",
+        LowAction::LookDown => "LookDown",
+        other => other.alfred_name(),
+    }
+}
+
+fn l2(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}

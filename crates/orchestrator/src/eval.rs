@@ -1,0 +1,703 @@
+//! Closed-loop evaluation: every annotation of every episode of a split run by the agent, each
+//! finished episode appended to `episodes.jsonl` (so a killed evaluation resumes where it
+//! stopped, and shards merge into exactly the result of one run), and ALFRED's figures over
+//! all of them (P5: SR is successes over every episode, crashes included).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use hacr_episodes::{Progress, Source, PROCEDURAL_ANNOTATIONS};
+use hacr_sim::Metrics;
+use hacr_types::{percent, Table, TaskType};
+
+use crate::agent::{run_episode, Levels};
+use crate::record::{EndReason, EpisodeRecord, FirstFailure};
+use crate::truth::EpisodeTruth;
+use crate::{AgentConfig, OrchestratorError};
+
+/// The episodes file of an evaluation folder (of shard `k` of `n` when sharded).
+pub fn episodes_file(dir: &Path, shard: Option<(usize, usize)>) -> PathBuf {
+    match shard {
+        None => dir.join("episodes.jsonl"),
+        Some((k, n)) => dir.join(format!("episodes.shard-{k}-of-{n}.jsonl")),
+    }
+}
+
+/// What an episodes file was run with, kept beside it (`<file stem>.meta.json`): a resumed
+/// run and every merged shard must match it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalMeta {
+    /// The split (`None` for procedural episodes).
+    pub split: Option<String>,
+    /// Episodes the whole evaluation asks for (all shards together).
+    pub expected: usize,
+    /// How the agent ran.
+    pub config: AgentConfig,
+}
+
+/// The metadata file beside an episodes file.
+pub fn meta_file(episodes: &Path) -> PathBuf {
+    episodes.with_extension("meta.json")
+}
+
+fn read_meta(path: &Path) -> Result<Option<EvalMeta>, OrchestratorError> {
+    let meta = meta_file(path);
+    match std::fs::read_to_string(&meta) {
+        Ok(text) => {
+            serde_json::from_str(&text)
+                .map(Some)
+                .map_err(|e| OrchestratorError::Episodes {
+                    path: meta,
+                    message: e.to_string(),
+                })
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(OrchestratorError::Episodes {
+            path: meta,
+            message: e.to_string(),
+        }),
+    }
+}
+
+fn write_meta(path: &Path, meta: &EvalMeta) -> Result<(), OrchestratorError> {
+    let target = meta_file(path);
+    let tmp = target.with_extension("json.tmp");
+    let failed = |e: std::io::Error| OrchestratorError::Episodes {
+        path: target.clone(),
+        message: e.to_string(),
+    };
+    let text = serde_json::to_string_pretty(meta).expect("the metadata serialises");
+    std::fs::write(&tmp, text).map_err(failed)?;
+    std::fs::rename(&tmp, &target).map_err(failed)
+}
+
+/// The episodes of an evaluation and their report.
+#[derive(Debug, Clone)]
+pub struct EvalOutcome {
+    /// Every episode, in item order.
+    pub records: Vec<EpisodeRecord>,
+    /// The figures.
+    pub report: EvalReport,
+}
+
+/// One episode to run: trajectory `index` of the source, annotation `annotation`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct EvalItem {
+    /// The trajectory.
+    pub index: usize,
+    /// The annotation.
+    pub annotation: usize,
+}
+
+/// Every annotation of `episodes` of `source` (ALFRED evaluates each annotation as an episode),
+/// then only shard `k` of `n` (every `n`-th item from the `k`-th) when given.
+pub fn eval_items(
+    source: &Source,
+    episodes: &[usize],
+    shard: Option<(usize, usize)>,
+) -> Result<Vec<EvalItem>, OrchestratorError> {
+    if let Some((k, n)) = shard {
+        if n == 0 || k >= n {
+            return Err(OrchestratorError::Config(format!(
+                "shard {k}/{n}: give K/N with 0 <= K < N"
+            )));
+        }
+    }
+    let mut items = Vec::new();
+    for &index in episodes {
+        let annotations = match source {
+            Source::Replicas { replicas, split } => replicas
+                .trajectories(split)
+                .map_err(hacr_episodes::EpisodeError::from)?
+                .get(index)
+                .map_or(0, |t| t.annotations.len()),
+            Source::Procedural { .. } => PROCEDURAL_ANNOTATIONS,
+        };
+        items.extend((0..annotations).map(|annotation| EvalItem { index, annotation }));
+    }
+    Ok(match shard {
+        None => items,
+        Some((k, n)) => items.into_iter().skip(k).step_by(n).collect(),
+    })
+}
+
+/// An evaluation to run.
+#[derive(Debug)]
+pub struct EvalJob<'a> {
+    /// The episodes' source.
+    pub source: &'a Source,
+    /// What to run.
+    pub items: Vec<EvalItem>,
+    /// Episodes of the whole evaluation (more than `items` for a shard).
+    pub expected: usize,
+    /// The agent's levels.
+    pub levels: &'a Levels,
+    /// How it runs.
+    pub config: &'a AgentConfig,
+    /// Where finished episodes are appended.
+    pub episodes_file: PathBuf,
+    /// Continue a file that already holds episodes (refused otherwise).
+    pub resume: bool,
+    /// Episodes run at once.
+    pub workers: usize,
+}
+
+/// The episodes a file already holds; a torn last line (a kill in the middle of a write) is
+/// cut off the file.
+pub fn read_episodes(path: &Path, repair: bool) -> Result<Vec<EpisodeRecord>, OrchestratorError> {
+    let bad = |message: String| OrchestratorError::Episodes {
+        path: path.to_path_buf(),
+        message,
+    };
+    let file = match File::open(path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(bad(e.to_string())),
+    };
+    let mut records = Vec::new();
+    let mut good_bytes = 0u64;
+    let mut reader = BufReader::new(file);
+    let mut line = String::new();
+    let mut number = 0;
+    loop {
+        line.clear();
+        let n = reader
+            .read_line(&mut line)
+            .map_err(|e| bad(e.to_string()))?;
+        if n == 0 {
+            break;
+        }
+        number += 1;
+        let complete = line.ends_with('\n');
+        match serde_json::from_str::<EpisodeRecord>(line.trim_end()) {
+            Ok(r) if complete => {
+                records.push(r);
+                good_bytes += n as u64;
+            }
+            // Only the last line may be torn.
+            Ok(_) | Err(_) if !complete => {
+                if repair {
+                    OpenOptions::new()
+                        .write(true)
+                        .open(path)
+                        .and_then(|f| f.set_len(good_bytes))
+                        .map_err(|e| bad(format!("cutting the torn last line: {e}")))?;
+                }
+                break;
+            }
+            Err(e) => return Err(bad(format!("line {number}: {e}"))),
+            Ok(_) => unreachable!("complete lines are handled above"),
+        }
+    }
+    Ok(records)
+}
+
+/// Runs `job`: the items not yet in its episodes file, `workers` at a time, each appended as it
+/// finishes; returns every record of the job's items, in item order, and their report.
+pub fn run_eval(
+    job: &EvalJob<'_>,
+    progress: &dyn Progress,
+) -> Result<EvalOutcome, OrchestratorError> {
+    job.levels
+        .check(job.config)
+        .map_err(OrchestratorError::Config)?;
+    let path = &job.episodes_file;
+    let done = read_episodes(path, true)?;
+    if !done.is_empty() && !job.resume {
+        return Err(OrchestratorError::Episodes {
+            path: path.clone(),
+            message: format!(
+                "already holds {} episodes: pass --resume to continue it, or remove it",
+                done.len()
+            ),
+        });
+    }
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| OrchestratorError::Episodes {
+            path: parent.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    }
+    let meta = EvalMeta {
+        split: job.source.split().map(str::to_string),
+        expected: job.expected,
+        config: job.config.clone(),
+    };
+    match read_meta(path)? {
+        Some(before) if !done.is_empty() && before != meta => {
+            return Err(OrchestratorError::Episodes {
+                path: meta_file(path),
+                message: "the episodes so far were run with other settings (split, episode count or agent configuration): resume with the same ones, or remove the file".into(),
+            })
+        }
+        None if !done.is_empty() => {
+            return Err(OrchestratorError::Episodes {
+                path: meta_file(path),
+                message: "missing: the episodes file's settings are unknown, so it cannot be resumed".into(),
+            })
+        }
+        _ => write_meta(path, &meta)?,
+    }
+    let ids: BTreeSet<(usize, usize)> = done.iter().map(|r| (r.index, r.annotation)).collect();
+    // The episodes left, grouped by trajectory so each is walked by the expert once.
+    let mut todo: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for item in &job.items {
+        if !ids.contains(&(item.index, item.annotation)) {
+            todo.entry(item.index).or_default().push(item.annotation);
+        }
+    }
+    progress.phase(
+        "running episodes",
+        todo.values().map(Vec::len).sum::<usize>() as u64,
+    );
+    let file = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| OrchestratorError::Episodes {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+    let file = Mutex::new(file);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(job.workers.max(1))
+        .build()
+        .map_err(|e| OrchestratorError::Config(format!("worker pool: {e}")))?;
+    let todo: Vec<(usize, Vec<usize>)> = todo.into_iter().collect();
+    let written: Result<Vec<Vec<EpisodeRecord>>, OrchestratorError> = pool.install(|| {
+        todo.par_iter()
+            .map(|(index, annotations)| {
+                let records = run_trajectory(job, *index, annotations);
+                for r in &records {
+                    let mut line =
+                        serde_json::to_string(r).map_err(|e| OrchestratorError::Episodes {
+                            path: path.clone(),
+                            message: e.to_string(),
+                        })?;
+                    line.push('\n');
+                    let mut f = file.lock().expect("no writer panics holding the file");
+                    f.write_all(line.as_bytes())
+                        .and_then(|()| f.flush())
+                        .map_err(|e| OrchestratorError::Episodes {
+                            path: path.clone(),
+                            message: e.to_string(),
+                        })?;
+                    progress.advance(1);
+                }
+                Ok(records)
+            })
+            .collect()
+    });
+    let mut all = done;
+    all.extend(written?.into_iter().flatten());
+    let wanted: BTreeSet<(usize, usize)> =
+        job.items.iter().map(|i| (i.index, i.annotation)).collect();
+    all.retain(|r| wanted.contains(&(r.index, r.annotation)));
+    all.sort_by_key(|r| (r.index, r.annotation));
+    let report = EvalReport::new(&meta, &all);
+    Ok(EvalOutcome {
+        records: all,
+        report,
+    })
+}
+
+/// Every asked annotation of one trajectory; an expert walk that fails makes each of them an
+/// `Internal` episode with the reason.
+fn run_trajectory(job: &EvalJob<'_>, index: usize, annotations: &[usize]) -> Vec<EpisodeRecord> {
+    match EpisodeTruth::of(job.source, index) {
+        Ok(truth) => annotations
+            .iter()
+            .map(|&a| run_episode(job.levels, job.config, &truth, a))
+            .collect(),
+        Err(e) => annotations
+            .iter()
+            .map(|&a| crashed(job.source, index, a, job.config, &e.to_string()))
+            .collect(),
+    }
+}
+
+/// The record of an episode that could not be started.
+fn crashed(
+    source: &Source,
+    index: usize,
+    a: usize,
+    config: &AgentConfig,
+    message: &str,
+) -> EpisodeRecord {
+    let key = source.key(index);
+    let id = format!("{key}#{a}");
+    EpisodeRecord {
+        seed: hacr_loop_escape::episode_seed(config.seed, hacr_types::fnv1a_64(id.as_bytes())),
+        id,
+        key,
+        index,
+        annotation: a,
+        task_type: None,
+        end: EndReason::Internal,
+        message: Some(message.to_string()),
+        satisfied: 0,
+        total: 0,
+        expert_steps: 0,
+        actions: 0,
+        steps: 0,
+        failures: 0,
+        plan: Vec::new(),
+        plan_truth: Vec::new(),
+        objects: Vec::new(),
+        objects_truth: Vec::new(),
+        subtasks_done: 0,
+        invocations: Vec::new(),
+        manipulates: 0,
+        gate_misses: 0,
+        loops: 0,
+        evasions: 0,
+        first_failure: None,
+        look_around: config.look_around,
+        api_actions: Vec::new(),
+    }
+}
+
+/// Reads and joins the episodes of several files (shards), each episode once: the files must
+/// have been run with the same settings, and the same episode in two files must be recorded
+/// identically.
+pub fn merge_episodes(files: &[PathBuf]) -> Result<EvalOutcome, OrchestratorError> {
+    let mut by_id: BTreeMap<(usize, usize), (EpisodeRecord, PathBuf)> = BTreeMap::new();
+    let mut meta: Option<(EvalMeta, PathBuf)> = None;
+    for path in files {
+        if !path.is_file() {
+            return Err(OrchestratorError::Episodes {
+                path: path.clone(),
+                message: "no such episodes file".into(),
+            });
+        }
+        let theirs = read_meta(path)?.ok_or_else(|| OrchestratorError::Episodes {
+            path: meta_file(path),
+            message: "missing: the shard's settings are unknown".into(),
+        })?;
+        match &meta {
+            Some((m, first)) if *m != theirs => {
+                return Err(OrchestratorError::Episodes {
+                    path: meta_file(path),
+                    message: format!(
+                        "run with other settings than {}",
+                        meta_file(first).display()
+                    ),
+                })
+            }
+            Some(_) => {}
+            None => meta = Some((theirs, path.clone())),
+        }
+        for r in read_episodes(path, false)? {
+            let key = (r.index, r.annotation);
+            match by_id.get(&key) {
+                Some((seen, first)) if *seen != r => {
+                    return Err(OrchestratorError::Episodes {
+                        path: path.clone(),
+                        message: format!(
+                            "episode {} differs from its record in {}: the shards were run with different settings",
+                            r.id,
+                            first.display()
+                        ),
+                    })
+                }
+                Some(_) => {}
+                None => {
+                    by_id.insert(key, (r, path.clone()));
+                }
+            }
+        }
+    }
+    let (meta, _) =
+        meta.ok_or_else(|| OrchestratorError::Config("no episodes file to merge".into()))?;
+    let records: Vec<EpisodeRecord> = by_id.into_values().map(|(r, _)| r).collect();
+    let report = EvalReport::new(&meta, &records);
+    Ok(EvalOutcome { records, report })
+}
+
+/// The paper's Table 1 (validation, seen / unseen): SR and GC (%).
+pub const PAPER_TABLE1_VALID: [(f64, f64); 2] = [(45.96, 54.55), (19.96, 38.19)];
+
+/// The paper's Table 5: SR (%) per task type, seen and unseen.
+pub const PAPER_TABLE5: [(TaskType, f64, f64); 7] = [
+    (TaskType::PickAndPlaceSimple, 62.7, 8.0),
+    (TaskType::PickCoolThenPlace, 46.0, 31.2),
+    (TaskType::PickAndPlaceWithMovableRecep, 24.3, 13.8),
+    (TaskType::PickHeatThenPlace, 52.3, 16.9),
+    (TaskType::PickCleanThenPlace, 43.7, 38.1),
+    (TaskType::LookAtObjInLight, 52.1, 13.9),
+    (TaskType::PickTwoObjAndPlace, 39.5, 22.2),
+];
+
+/// The figures of one group of episodes.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalFigures {
+    /// Episodes.
+    pub episodes: usize,
+    /// Successes.
+    pub successes: usize,
+    /// Success rate.
+    pub sr: f64,
+    /// Goal-condition rate (micro-averaged).
+    pub gc: f64,
+    /// Path-length-weighted SR.
+    pub plw_sr: f64,
+    /// Path-length-weighted GC.
+    pub plw_gc: f64,
+}
+
+impl EvalFigures {
+    fn of<'a>(records: impl Iterator<Item = &'a EpisodeRecord> + Clone) -> EvalFigures {
+        let results: Vec<hacr_sim::EpisodeResult> =
+            records.clone().filter_map(EpisodeRecord::result).collect();
+        let m = Metrics::of(&results);
+        let episodes = records.clone().count();
+        let successes = records.filter(|r| r.success()).count();
+        EvalFigures {
+            episodes,
+            successes,
+            sr: successes as f64 / episodes.max(1) as f64,
+            gc: m.goal_condition_rate,
+            // An episode without a task type crashed before its expert was known: it weighs
+            // nothing in the path-weighted sums (its L* is 0) and fails in SR.
+            plw_sr: m.plw_success_rate,
+            plw_gc: m.plw_goal_condition_rate,
+        }
+    }
+}
+
+/// Invocations of one subgoal type.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct InvocationFigures {
+    /// Invocations.
+    pub invocations: usize,
+    /// Those that ended with STOP.
+    pub stopped: usize,
+    /// Those the expert's condition can judge.
+    pub judged: usize,
+    /// Those whose condition held afterwards.
+    pub condition_met: usize,
+}
+
+/// An evaluation's report.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// The split (`None` for procedural episodes).
+    pub split: Option<String>,
+    /// Episodes asked for.
+    pub expected: usize,
+    /// All episodes' figures.
+    pub overall: EvalFigures,
+    /// Per task type.
+    pub per_task_type: BTreeMap<String, EvalFigures>,
+    /// End reasons.
+    pub end_reasons: BTreeMap<EndReason, usize>,
+    /// Interaction invocations per subgoal type.
+    pub subgoals: BTreeMap<String, InvocationFigures>,
+    /// Failed episodes by their first failure.
+    pub first_failures: BTreeMap<String, usize>,
+    /// Share of failed episodes whose first failure is the masker's.
+    pub mask_first_share: f64,
+    /// Mean episode length (actions) of successes and of failures.
+    pub mean_length: (f64, f64),
+    /// Plans equal to the ground truth.
+    pub exact_plans: usize,
+    /// Mean loop detections, evasions and gate misses per episode.
+    pub per_episode: (f64, f64, f64),
+    /// The configuration.
+    pub config: AgentConfig,
+}
+
+impl EvalReport {
+    /// The report of `records` of the evaluation `meta` describes.
+    pub fn new(meta: &EvalMeta, records: &[EpisodeRecord]) -> EvalReport {
+        let (split, expected, config) = (meta.split.clone(), meta.expected, &meta.config);
+        let tasks: BTreeSet<String> = records.iter().filter_map(|r| r.task_type.clone()).collect();
+        let per_task_type = tasks
+            .into_iter()
+            .map(|t| {
+                let f = EvalFigures::of(
+                    records
+                        .iter()
+                        .filter(|r| r.task_type.as_deref() == Some(t.as_str())),
+                );
+                (t, f)
+            })
+            .collect();
+        let mut end_reasons = BTreeMap::new();
+        let mut subgoals: BTreeMap<String, InvocationFigures> = BTreeMap::new();
+        let mut first_failures: BTreeMap<String, usize> = BTreeMap::new();
+        let (mut mask_first, mut failed) = (0usize, 0usize);
+        let (mut len_ok, mut n_ok, mut len_bad, mut n_bad) = (0usize, 0usize, 0usize, 0usize);
+        let (mut loops, mut evasions, mut misses) = (0usize, 0usize, 0usize);
+        let mut exact_plans = 0;
+        for r in records {
+            *end_reasons.entry(r.end).or_default() += 1;
+            for inv in &r.invocations {
+                let f = subgoals.entry(inv.kind.clone()).or_default();
+                f.invocations += 1;
+                f.stopped += usize::from(inv.end == crate::InvocationEnd::Stopped);
+                if let Some(met) = inv.condition_met {
+                    f.judged += 1;
+                    f.condition_met += usize::from(met);
+                }
+            }
+            if r.success() {
+                len_ok += r.actions;
+                n_ok += 1;
+            } else {
+                len_bad += r.actions;
+                n_bad += 1;
+                failed += 1;
+                let name = r
+                    .first_failure
+                    .as_ref()
+                    .map_or("none".to_string(), |f| format!("{f:?}"));
+                *first_failures.entry(name).or_default() += 1;
+                mask_first +=
+                    usize::from(r.first_failure.as_ref().is_some_and(FirstFailure::is_mask));
+            }
+            loops += r.loops;
+            evasions += r.evasions;
+            misses += r.gate_misses;
+            exact_plans += usize::from(!r.plan.is_empty() && r.plan == r.plan_truth);
+        }
+        let n = records.len().max(1) as f64;
+        let mean = |s: usize, k: usize| s as f64 / k.max(1) as f64;
+        EvalReport {
+            split,
+            expected,
+            overall: EvalFigures::of(records.iter()),
+            per_task_type,
+            end_reasons,
+            subgoals,
+            first_failures,
+            mask_first_share: mask_first as f64 / failed.max(1) as f64,
+            mean_length: (mean(len_ok, n_ok), mean(len_bad, n_bad)),
+            exact_plans,
+            per_episode: (loops as f64 / n, evasions as f64 / n, misses as f64 / n),
+            config: config.clone(),
+        }
+    }
+
+    /// SR, GC and their path-weighted forms per task type, with the paper's Table 5 (seen)
+    /// beside, and overall with Table 1.
+    pub fn table(&self) -> Table {
+        let mut table = Table::new(&[
+            "task type",
+            "episodes",
+            "SR",
+            "GC",
+            "PLW SR",
+            "PLW GC",
+            "paper SR (seen)",
+        ]);
+        let paper: BTreeMap<&str, f64> = PAPER_TABLE5
+            .iter()
+            .map(|(t, seen, _)| (t.alfred_name(), *seen))
+            .collect();
+        let row = |name: &str, f: &EvalFigures, paper: String| {
+            vec![
+                name.to_string(),
+                f.episodes.to_string(),
+                percent(f.sr),
+                percent(f.gc),
+                percent(f.plw_sr),
+                percent(f.plw_gc),
+                paper,
+            ]
+        };
+        for (t, f) in &self.per_task_type {
+            let p = paper
+                .get(t.as_str())
+                .map_or("-".into(), |v| format!("{v:.1}"));
+            table.row(row(t, f, p));
+        }
+        table.row(row(
+            "all",
+            &self.overall,
+            format!(
+                "{:.2} (GC {:.2})",
+                PAPER_TABLE1_VALID[0].0, PAPER_TABLE1_VALID[0].1
+            ),
+        ));
+        table
+    }
+
+    /// End reasons, with their shares.
+    pub fn end_table(&self) -> Table {
+        let mut table = Table::new(&["end reason", "episodes", "share"]);
+        let n = self.overall.episodes.max(1) as f64;
+        for reason in EndReason::ALL {
+            let k = self.end_reasons.get(&reason).copied().unwrap_or(0);
+            table.row([format!("{reason:?}"), k.to_string(), percent(k as f64 / n)]);
+        }
+        table
+    }
+
+    /// Interaction invocations per subgoal type: STOP rate and the simulator's verdict.
+    pub fn subgoal_table(&self) -> Table {
+        let mut table = Table::new(&[
+            "subgoal",
+            "invocations",
+            "said STOP",
+            "condition met (judged)",
+        ]);
+        for (kind, f) in &self.subgoals {
+            table.row([
+                kind.clone(),
+                f.invocations.to_string(),
+                percent(f.stopped as f64 / f.invocations.max(1) as f64),
+                format!(
+                    "{} of {}",
+                    percent(f.condition_met as f64 / f.judged.max(1) as f64),
+                    f.judged
+                ),
+            ]);
+        }
+        table
+    }
+
+    /// `{"split", "episodes", "expected", "sr", "gc", "plw_sr", "plw_gc", "end_reasons",
+    /// "per_task_type", "subgoals", "first_failures", "mask_first_share", "mean_length",
+    /// "paper", "config"}`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let ends: BTreeMap<String, usize> = self
+            .end_reasons
+            .iter()
+            .map(|(k, v)| (format!("{k:?}"), *v))
+            .collect();
+        let paper5: BTreeMap<&str, (f64, f64)> = PAPER_TABLE5
+            .iter()
+            .map(|(t, s, u)| (t.alfred_name(), (s / 100.0, u / 100.0)))
+            .collect();
+        serde_json::json!({
+            "split": self.split,
+            "episodes": self.overall.episodes,
+            "expected": self.expected,
+            "sr": self.overall.sr,
+            "gc": self.overall.gc,
+            "plw_sr": self.overall.plw_sr,
+            "plw_gc": self.overall.plw_gc,
+            "end_reasons": ends,
+            "per_task_type": self.per_task_type,
+            "subgoals": self.subgoals,
+            "first_failures": self.first_failures,
+            "mask_first_share": self.mask_first_share,
+            "mean_length": {"successes": self.mean_length.0, "failures": self.mean_length.1},
+            "exact_plans": self.exact_plans,
+            "per_episode": {"loops": self.per_episode.0, "evasions": self.per_episode.1, "gate_misses": self.per_episode.2},
+            "paper": {
+                "table1_valid": {"seen": {"sr": PAPER_TABLE1_VALID[0].0 / 100.0, "gc": PAPER_TABLE1_VALID[0].1 / 100.0},
+                                  "unseen": {"sr": PAPER_TABLE1_VALID[1].0 / 100.0, "gc": PAPER_TABLE1_VALID[1].1 / 100.0}},
+                "table5": paper5,
+            },
+            "config": self.config,
+        })
+    }
+}

@@ -1,0 +1,121 @@
+//! Assembling an agent from trained runs: each level loaded and checked (component,
+//! vocabulary, tensors), and the master and the policies checked to read one and the same
+//! encoder.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use hacr_episodes::nav_jobs::RunMaster;
+use hacr_episodes::policy_jobs::RunPolicies;
+use hacr_mask_rcnn_adapter::AnyMasker;
+use hacr_master_policy::Oem;
+use hacr_pcc::Pcc;
+use hacr_types::SubgoalKind;
+
+use crate::{AgentConfig, Levels, OrchestratorError};
+
+/// Where each level's checkpoint is: a run folder holding `pcc/`, `oem/`, `master/` and the
+/// seven `subgoal-*` folders, or one run per level.
+#[derive(Debug, Clone, Default)]
+pub struct LevelRuns {
+    /// The PCC's run.
+    pub pcc: Option<PathBuf>,
+    /// The OEM's run.
+    pub oem: Option<PathBuf>,
+    /// The master's run.
+    pub master: Option<PathBuf>,
+    /// The interaction policies' run.
+    pub policies: Option<PathBuf>,
+}
+
+impl LevelRuns {
+    /// Every level from `run`, unless another run is named for it.
+    pub fn all_in(run: &Path) -> LevelRuns {
+        LevelRuns {
+            pcc: Some(run.to_path_buf()),
+            oem: Some(run.to_path_buf()),
+            master: Some(run.to_path_buf()),
+            policies: Some(run.to_path_buf()),
+        }
+    }
+}
+
+fn level(path: &Path, what: &str) -> impl Fn(String) -> OrchestratorError {
+    let path = path.to_path_buf();
+    let what = what.to_string();
+    move |message| OrchestratorError::Level {
+        path: path.clone(),
+        message: format!("{what}: {message}"),
+    }
+}
+
+/// Loads the levels `config` does not replace by oracles from `runs`, with `masker` (unless
+/// masks are an oracle). A level missing from its run, or a master and policies trained on
+/// different encoders, is an error naming the folder or manifest.
+pub fn load_levels(
+    runs: &LevelRuns,
+    masker: Option<AnyMasker>,
+    config: &AgentConfig,
+) -> Result<Levels, OrchestratorError> {
+    let o = &config.oracles;
+    let need = |run: &Option<PathBuf>, name: &str| -> Result<PathBuf, OrchestratorError> {
+        run.clone().ok_or_else(|| {
+            OrchestratorError::Config(format!(
+                "no run given for the {name}: give --run (or --{name}), or --oracle {name}"
+            ))
+        })
+    };
+    let pcc = if o.pcc {
+        None
+    } else {
+        let run = need(&runs.pcc, "pcc")?;
+        Some(Arc::new(Pcc::load(&run).map_err(|e| {
+            level(&run.join("pcc"), "PCC")(e.to_string())
+        })?))
+    };
+    let oem = if o.oem {
+        None
+    } else {
+        let run = need(&runs.oem, "oem")?;
+        Some(Arc::new(Oem::load(&run).map_err(|e| {
+            level(&run.join("oem"), "OEM")(e.to_string())
+        })?))
+    };
+    let master = if o.nav {
+        None
+    } else {
+        let run = need(&runs.master, "master")?;
+        Some(
+            RunMaster::load(&run)
+                .map_err(|e| level(&run.join("master"), "master")(e.to_string()))?,
+        )
+    };
+    let policies = if o.interactions {
+        None
+    } else {
+        let run = need(&runs.policies, "policies")?;
+        Some(
+            RunPolicies::load(
+                &run,
+                &SubgoalKind::INTERACTIONS,
+                false,
+                master.as_ref().map(|m| &m.record),
+            )
+            .map_err(|e| level(&run, "interaction policies")(e.to_string()))?,
+        )
+    };
+    let encoder = master
+        .as_ref()
+        .map(|m| Arc::clone(&m.encoder))
+        .or(policies.as_ref().map(|p| Arc::clone(&p.encoder)));
+    let levels = Levels {
+        pcc,
+        oem,
+        master: master.map(|m| m.model),
+        policies: policies.map(|p| p.models).unwrap_or_default(),
+        encoder,
+        masker: if o.masks { None } else { masker },
+    };
+    levels.check(config).map_err(OrchestratorError::Config)?;
+    Ok(levels)
+}

@@ -1,0 +1,48 @@
+//! The hierarchical agent of hacr, run closed-loop in the simulator and scored the way ALFRED
+//! scores it.
+//!
+//! - [`run_episode`]: one episode of the agent (hacr-model.md §11), readable in one file
+//!   (`agent.rs`): the PCC's plan, the OEM's objects, the master with loop escape and
+//!   obstruction evasion, the MANIPULATE gate, the interaction policies with the masker,
+//!   chaining, the limits. It never fails: every episode ends with one [`EndReason`].
+//! - [`AgentConfig`]: the limits, every §14 rule as a named option ([`Preset::Paper`],
+//!   [`Preset::McrParity`]), the look-around accounting ([`LookAround`]) and the [`Oracles`]
+//!   that replace any level by its ground truth.
+//! - [`EpisodeTruth`]: what the expert knows of an episode (the oracles' answers and the
+//!   simulator's subgoal verdicts).
+//! - [`run_eval`]: every annotation of a split, appended episode by episode to
+//!   `episodes.jsonl` (resumable, shardable, [`merge_episodes`]), and [`EvalReport`]: SR, GC,
+//!   PLW SR and GC per task type beside the paper's tables, end reasons, subgoal outcomes.
+//!
+//! ```
+//! use hacr_orchestrator::{AgentConfig, Oracles, Preset};
+//!
+//! let mut config = AgentConfig::preset(Preset::Paper);
+//! config.oracles = Oracles::parse("pcc,oem").unwrap();
+//! assert_eq!(config.budget.max_steps, 1000);
+//! assert_eq!(config.oracles.describe(), "pcc,oem");
+//! ```
+
+mod agent;
+mod config;
+mod error;
+mod eval;
+mod levels;
+mod plan;
+mod record;
+mod truth;
+
+pub use agent::{api_name, run_episode, Levels};
+pub use config::{AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset};
+pub use error::OrchestratorError;
+pub use eval::{
+    episodes_file, eval_items, merge_episodes, meta_file, read_episodes, run_eval, EvalFigures,
+    EvalItem, EvalJob, EvalMeta, EvalOutcome, EvalReport, InvocationFigures, PAPER_TABLE1_VALID,
+    PAPER_TABLE5,
+};
+pub use levels::{load_levels, LevelRuns};
+pub use plan::{check_plan, constrained_plan};
+pub use record::{
+    ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord,
+};
+pub use truth::{EpisodeTruth, GotoTruth};

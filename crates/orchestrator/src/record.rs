@@ -1,0 +1,201 @@
+//! What one episode leaves behind: one line of `episodes.jsonl`, enough to score it, to see
+//! where it failed and to replay its actions.
+
+use serde::{Deserialize, Serialize};
+
+use hacr_sim::EpisodeResult;
+use hacr_types::TaskType;
+
+use crate::LookAround;
+
+/// Why an episode ended: exactly one reason each (P5), and every episode counts in SR.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum EndReason {
+    /// Every goal condition holds at the end.
+    Success,
+    /// The PCC's plan breaks the grammar (with `pcc_grammar = off`), or no plan keeps it.
+    InvalidPlan,
+    /// The step cap came while the master's last MANIPULATE had been turned back by the gate.
+    GateMiss,
+    /// The failure cap came with a last failure for want of an instance of the asked class.
+    NoInstance,
+    /// The step cap (ALFRED: 1,000).
+    StepCap,
+    /// The failure cap (ALFRED: 10 failed actions).
+    FailCap,
+    /// Every subtask was done and the goal is not met.
+    PlanExhausted,
+    /// An error of a level or of the harness, recorded with its message.
+    Internal,
+}
+
+impl EndReason {
+    /// Every reason, in report order.
+    pub const ALL: [EndReason; 8] = [
+        EndReason::Success,
+        EndReason::InvalidPlan,
+        EndReason::GateMiss,
+        EndReason::NoInstance,
+        EndReason::StepCap,
+        EndReason::FailCap,
+        EndReason::PlanExhausted,
+        EndReason::Internal,
+    ];
+}
+
+/// How one invocation of an interaction policy ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum InvocationEnd {
+    /// The policy said STOP: control returns to the plan as a success (A.1; the simulator's
+    /// verdict is recorded beside it).
+    Stopped,
+    /// An action failed in the simulator.
+    ActionFailed,
+    /// No instance of the asked class was found.
+    NoInstance,
+    /// The ego features did not change (`nochange_fail`).
+    NoChange,
+    /// The invocation's own step cap.
+    Cap,
+    /// The episode's budget ran out during the invocation.
+    Budget,
+}
+
+/// One invocation of an interaction policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InvocationRecord {
+    /// The plan item (instruction index) it ran for.
+    pub item: usize,
+    /// The subgoal type.
+    pub kind: String,
+    /// The subtask it belongs to.
+    pub subtask: usize,
+    /// Its position in the MANIPULATE's chain (0 first).
+    pub link: usize,
+    /// Actions it sent.
+    pub steps: usize,
+    /// How it ended.
+    pub end: InvocationEnd,
+    /// Whether the expert's subgoal of this item holds in the world afterwards (the
+    /// simulator's outcome, P9); `None` when the item matches no subgoal of the expert's plan.
+    pub condition_met: Option<bool>,
+}
+
+/// The first thing that went wrong in an episode.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum FirstFailure {
+    /// A MANIPULATE turned back by the gate.
+    GateMiss,
+    /// An interaction found no instance of its class (a mask failure).
+    NoInstance,
+    /// An interaction's mask chose another object than the expert's (a mask failure).
+    OtherObject,
+    /// A navigation action failed.
+    NavigationFailed,
+    /// An interaction action failed in the simulator.
+    InteractionFailed,
+}
+
+impl FirstFailure {
+    /// Whether the failure is the masker's (another object chosen, no instance).
+    pub fn is_mask(&self) -> bool {
+        matches!(self, FirstFailure::NoInstance | FirstFailure::OtherObject)
+    }
+}
+
+/// One action as the simulator received it, with the object it acted on: what ALFRED's
+/// leaderboard files hold.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ApiAction {
+    /// ALFRED's name of the action (`MoveAhead`, `PickupObject`, ...).
+    pub action: String,
+    /// The objectId an interaction resolved to, when it resolved to one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_id: Option<String>,
+    /// Why the simulator refused it, if it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
+}
+
+/// Everything recorded of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// `<key>#<annotation>`: unique in a split.
+    pub id: String,
+    /// The trajectory key.
+    pub key: String,
+    /// Its index in the split (or procedural series).
+    pub index: usize,
+    /// The annotation read.
+    pub annotation: usize,
+    /// The task type (ALFRED's name).
+    pub task_type: Option<String>,
+    /// The episode's own seed, from the global one (P7).
+    pub seed: u64,
+    /// Why it ended.
+    pub end: EndReason,
+    /// The error of an `Internal` end, or the broken rule of an `InvalidPlan`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+    /// Goal conditions met at the end (`s`).
+    pub satisfied: usize,
+    /// Goal conditions of the task (`ts`).
+    pub total: usize,
+    /// The expert's actions (`L*`).
+    pub expert_steps: usize,
+    /// Actions the agent sent, side views included when they are counted (`T`).
+    pub actions: usize,
+    /// The budget's step count (actions, +1 per MANIPULATE, +2 per gate miss, side views when
+    /// counted).
+    pub steps: usize,
+    /// Failed actions.
+    pub failures: usize,
+    /// The plan the agent ran (one label per instruction).
+    pub plan: Vec<String>,
+    /// The ground-truth plan.
+    pub plan_truth: Vec<String>,
+    /// The object class of each subtask the master read.
+    pub objects: Vec<String>,
+    /// The ground-truth object class of each GotoLocation.
+    pub objects_truth: Vec<String>,
+    /// Subtasks completed.
+    pub subtasks_done: usize,
+    /// Every interaction invocation.
+    pub invocations: Vec<InvocationRecord>,
+    /// The master's MANIPULATE requests.
+    pub manipulates: usize,
+    /// MANIPULATEs the gate turned back.
+    pub gate_misses: usize,
+    /// Loop detections of the loop escape module.
+    pub loops: usize,
+    /// Steps obstruction evasion changed.
+    pub evasions: usize,
+    /// The first thing that went wrong, if anything did.
+    pub first_failure: Option<FirstFailure>,
+    /// How the side views were paid for (reported with every result, P15).
+    pub look_around: LookAround,
+    /// Every action sent, in order.
+    pub api_actions: Vec<ApiAction>,
+}
+
+impl EpisodeRecord {
+    /// Whether the episode succeeded.
+    pub fn success(&self) -> bool {
+        self.end == EndReason::Success
+    }
+
+    /// The episode as ALFRED's metrics read it (`None` without a task type).
+    pub fn result(&self) -> Option<EpisodeResult> {
+        let task_type = self
+            .task_type
+            .as_deref()
+            .and_then(|n| TaskType::from_alfred(n).ok())?;
+        Some(EpisodeResult {
+            task_type,
+            satisfied: self.satisfied,
+            total: self.total,
+            expert_steps: self.expert_steps,
+            steps: self.actions,
+        })
+    }
+}

@@ -1,0 +1,327 @@
+//! The orchestrator's integration tests, on procedural episodes (no data needed): oracles solve
+//! episodes, every episode is counted with one end reason, runs replay exactly, a killed
+//! evaluation resumes to the records of an uninterrupted one, shards merge into one run's, and
+//! bad runs and plans give clear errors or counted reasons.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use hacr_episodes::{Silent, Source};
+use hacr_interaction_policies::{PolicyConfig, PolicyKind, PolicyModel, Sizes};
+use hacr_language::Vocab;
+use hacr_master_policy::{NavConfig, NavModel, NavPreset, NavSizes};
+use hacr_orchestrator::{
+    check_plan, constrained_plan, eval_items, load_levels, merge_episodes, run_episode, run_eval,
+    AgentConfig, EndReason, EpisodeTruth, EvalJob, EvalOutcome, LevelRuns, Levels, Oracles,
+    OrchestratorError, Preset,
+};
+use hacr_types::SubgoalKind;
+use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
+
+const SERIES: u64 = 31;
+
+fn oracle_levels() -> Levels {
+    Levels {
+        pcc: None,
+        oem: None,
+        master: None,
+        policies: BTreeMap::new(),
+        encoder: None,
+        masker: None,
+    }
+}
+
+fn config(oracles: &str) -> AgentConfig {
+    let mut c = AgentConfig::preset(Preset::Paper);
+    c.oracles = Oracles::parse(oracles).unwrap();
+    c.budget.max_steps = 300;
+    c
+}
+
+fn job<'a>(
+    source: &'a Source,
+    levels: &'a Levels,
+    config: &'a AgentConfig,
+    file: &Path,
+    episodes: usize,
+    shard: Option<(usize, usize)>,
+) -> EvalJob<'a> {
+    let all: Vec<usize> = (0..episodes).collect();
+    EvalJob {
+        source,
+        items: eval_items(source, &all, shard).unwrap(),
+        expected: eval_items(source, &all, None).unwrap().len(),
+        levels,
+        config,
+        episodes_file: file.to_path_buf(),
+        resume: false,
+        workers: 2,
+    }
+}
+
+fn json(outcome: &EvalOutcome) -> String {
+    serde_json::to_string(&outcome.report.to_json()).unwrap()
+}
+
+#[test]
+fn every_oracle_solves_most_procedural_episodes_and_every_episode_counts() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let dir = tempfile::tempdir().unwrap();
+    let outcome = run_eval(
+        &job(
+            &source,
+            &levels,
+            &config,
+            &dir.path().join("e.jsonl"),
+            6,
+            None,
+        ),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(
+        outcome.records.len(),
+        18,
+        "three annotations of six episodes"
+    );
+    assert_eq!(outcome.report.overall.episodes, 18);
+    let ends: usize = outcome.report.end_reasons.values().sum();
+    assert_eq!(ends, 18, "one end reason per episode");
+    assert!(
+        outcome.report.overall.sr >= 0.8,
+        "the oracles' SR is {}",
+        outcome.report.overall.sr
+    );
+    for r in outcome.records.iter().filter(|r| r.success()) {
+        assert_eq!(r.plan, r.plan_truth);
+        assert!(r.invocations.iter().all(|i| i.condition_met == Some(true)));
+        assert_eq!(r.satisfied, r.total);
+    }
+}
+
+#[test]
+fn an_episode_replays_exactly_and_a_missing_annotation_is_an_internal_end() {
+    let source = Source::procedural(SERIES);
+    let truth = EpisodeTruth::of(&source, 2).unwrap();
+    let (levels, config) = (oracle_levels(), config("all"));
+    let first = run_episode(&levels, &config, &truth, 1);
+    let again = run_episode(&levels, &config, &truth, 1);
+    assert_eq!(first, again);
+    let missing = run_episode(&levels, &config, &truth, 99);
+    assert_eq!(missing.end, EndReason::Internal);
+    assert!(
+        missing
+            .message
+            .as_deref()
+            .unwrap()
+            .contains("annotation 99"),
+        "{:?}",
+        missing.message
+    );
+}
+
+#[test]
+fn a_plan_that_breaks_the_grammar_ends_as_invalid_plan() {
+    let source = Source::procedural(SERIES);
+    let mut truth = EpisodeTruth::of(&source, 0).unwrap();
+    // Every instruction labelled as the first subgoal (a GotoLocation): Goto, Goto, ...
+    for of in &mut truth.subgoal_of {
+        for s in of.iter_mut() {
+            *s = 0;
+        }
+    }
+    let record = run_episode(&oracle_levels(), &config("all"), &truth, 0);
+    assert_eq!(record.end, EndReason::InvalidPlan);
+    assert!(record.message.unwrap().contains("followed by another"));
+    assert_eq!(record.actions, 0);
+}
+
+#[test]
+fn the_grammar_and_its_constrained_decoding() {
+    use SubgoalKind::{Goto, Pickup, Put};
+    assert!(check_plan(&[Goto, Pickup, Goto, Put]).is_ok());
+    assert!(check_plan(&[Goto, Pickup, Put]).is_ok(), "a chain");
+    assert!(check_plan(&[Pickup, Goto, Put]).is_err());
+    assert!(check_plan(&[Goto, Goto, Put]).is_err());
+    assert!(check_plan(&[Goto, Pickup, Goto]).is_err());
+    assert!(check_plan(&[]).is_err());
+    // Per instruction: [Goto, Pickup, Put, Cool, Heat, Clean, Slice, Toggle].
+    let p = |goto: f32, pickup: f32, put: f32| vec![goto, pickup, put, 0.0, 0.0, 0.0, 0.0, 0.0];
+    // The best labels (Goto, Goto, Put) break the grammar; the best grammatical plan
+    // relabels the second instruction.
+    let probabilities = vec![p(0.9, 0.1, 0.0), p(0.6, 0.4, 0.0), p(0.1, 0.0, 0.9)];
+    assert_eq!(
+        constrained_plan(&probabilities),
+        Some(vec![Goto, Pickup, Put])
+    );
+    // A plan ending with GotoLocation is relabelled at its end.
+    let probabilities = vec![p(0.9, 0.1, 0.0), p(0.1, 0.9, 0.0), p(0.7, 0.0, 0.3)];
+    assert_eq!(
+        constrained_plan(&probabilities),
+        Some(vec![Goto, Pickup, Put])
+    );
+    assert_eq!(constrained_plan(&[p(1.0, 0.0, 0.0)]), None);
+}
+
+#[test]
+fn a_killed_evaluation_resumes_to_the_records_of_an_uninterrupted_one() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole.jsonl");
+    let uninterrupted =
+        run_eval(&job(&source, &levels, &config, &whole, 4, None), &Silent).unwrap();
+    // What a kill leaves: some finished lines and a torn one.
+    let killed = dir.path().join("killed.jsonl");
+    let text = std::fs::read_to_string(&whole).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let mut partial: String = lines[..5].iter().map(|l| format!("{l}\n")).collect();
+    partial.push_str(&lines[5][..lines[5].len() / 2]);
+    std::fs::write(&killed, partial).unwrap();
+    std::fs::copy(
+        hacr_orchestrator::meta_file(&whole),
+        hacr_orchestrator::meta_file(&killed),
+    )
+    .unwrap();
+    let mut again = job(&source, &levels, &config, &killed, 4, None);
+    let refused = run_eval(&again, &Silent).unwrap_err();
+    assert!(refused.to_string().contains("--resume"), "{refused}");
+    again.resume = true;
+    let resumed = run_eval(&again, &Silent).unwrap();
+    assert_eq!(resumed.records, uninterrupted.records);
+    assert_eq!(json(&resumed), json(&uninterrupted));
+    let lines = std::fs::read_to_string(&killed).unwrap().lines().count();
+    assert_eq!(lines, 12, "every episode once in the file");
+    // Resuming with other settings is refused, naming the metadata file.
+    let mut other = config.clone();
+    other.seed += 1;
+    let mut differing = job(&source, &levels, &other, &killed, 4, None);
+    differing.resume = true;
+    let refused = run_eval(&differing, &Silent).unwrap_err();
+    assert!(refused.to_string().contains("meta.json"), "{refused}");
+}
+
+#[test]
+fn two_shards_merge_into_the_result_of_one_run() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let dir = tempfile::tempdir().unwrap();
+    let one = run_eval(
+        &job(
+            &source,
+            &levels,
+            &config,
+            &dir.path().join("one.jsonl"),
+            3,
+            None,
+        ),
+        &Silent,
+    )
+    .unwrap();
+    let files: Vec<_> = (0..2)
+        .map(|k| {
+            let f = dir.path().join(format!("shard-{k}.jsonl"));
+            let shard = run_eval(
+                &job(&source, &levels, &config, &f, 3, Some((k, 2))),
+                &Silent,
+            )
+            .unwrap();
+            assert!(shard.records.len() < one.records.len());
+            f
+        })
+        .collect();
+    let merged = merge_episodes(&files).unwrap();
+    assert_eq!(merged.records, one.records);
+    assert_eq!(json(&merged), json(&one));
+    let missing = merge_episodes(&[dir.path().join("nothing.jsonl")]).unwrap_err();
+    assert!(missing.to_string().contains("nothing.jsonl"), "{missing}");
+}
+
+fn vocab() -> Vocab {
+    Vocab::build(
+        [
+            "go to the counter and pick up the apple",
+            "turn around and walk to the fridge then put the apple in it",
+        ],
+        1,
+    )
+}
+
+/// Untrained tiny levels: the learned path of every level but the language ones runs.
+fn untrained_levels() -> Levels {
+    let encoder = VisualEncoder::untrained(EncoderConfig::default(), 3).unwrap();
+    let channels = EncoderConfig::default().channels;
+    let nav = NavConfig::new(NavPreset::Paper, NavSizes::TINY, vocab().len(), channels);
+    let master = NavModel::untrained(&nav, vocab(), 5).unwrap();
+    let policies = SubgoalKind::INTERACTIONS
+        .iter()
+        .map(|&kind| {
+            let c = PolicyConfig::new(
+                PolicyKind::One(kind),
+                hacr_interaction_policies::Preset::Paper,
+                Sizes::TINY,
+                vocab().len(),
+                channels,
+            );
+            (
+                kind,
+                Arc::new(PolicyModel::untrained(&c, vocab(), 7).unwrap()),
+            )
+        })
+        .collect();
+    Levels {
+        pcc: None,
+        oem: None,
+        master: Some(master),
+        policies,
+        encoder: Some(Arc::new(Backbone::Compact(encoder))),
+        masker: None,
+    }
+}
+
+#[test]
+fn untrained_learned_levels_run_every_episode_to_a_counted_end_and_replay_exactly() {
+    let source = Source::procedural(SERIES);
+    let levels = untrained_levels();
+    let mut config = config("pcc,oem,masks");
+    config.budget.max_steps = 60;
+    let dir = tempfile::tempdir().unwrap();
+    let outcome = run_eval(
+        &job(
+            &source,
+            &levels,
+            &config,
+            &dir.path().join("u.jsonl"),
+            2,
+            None,
+        ),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(outcome.records.len(), 6);
+    for r in &outcome.records {
+        assert_ne!(r.end, EndReason::Internal, "{:?}", r.message);
+        assert!(r.steps > 0 && r.steps <= 60 + 2, "{} steps", r.steps);
+    }
+    let truth = EpisodeTruth::of(&source, 1).unwrap();
+    let again = run_episode(&levels, &config, &truth, 0);
+    assert_eq!(&again, &outcome.records[3]);
+}
+
+#[test]
+fn a_run_missing_a_level_is_refused_naming_the_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = LevelRuns::all_in(dir.path());
+    let error = load_levels(&runs, None, &config("oem,nav,interactions,masks")).unwrap_err();
+    assert!(matches!(error, OrchestratorError::Level { .. }), "{error}");
+    assert!(error.to_string().contains("pcc"), "{error}");
+    let error = load_levels(&LevelRuns::default(), None, &config("")).unwrap_err();
+    assert!(error.to_string().contains("--oracle pcc"), "{error}");
+    // Levels a configuration needs but that are absent.
+    let missing = oracle_levels()
+        .check(&config("pcc,oem,nav,masks"))
+        .unwrap_err();
+    assert!(missing.contains("policy"), "{missing}");
+}
