@@ -238,13 +238,18 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     bars.finish();
     let wall = started.elapsed().as_secs_f64();
     print_report(&outcome.report);
+    println!("\ntime per level (summed over the episodes of this run and earlier ones resumed):");
+    print!("{}", outcome.report.timing_table());
     eprintln!(
         "wall time {wall:.1} s ({:.3} episodes/s over the {} episodes of this shard)",
         outcome.records.len() as f64 / wall.max(1e-9),
         outcome.records.len()
     );
     if let Some(path) = &args.json {
-        write_json(path, &outcome.report.to_json())?;
+        let mut value = outcome.report.to_json();
+        value["timing_s"] = serde_json::to_value(outcome.report.timing)?;
+        value["wall_s"] = serde_json::json!(wall);
+        write_json(path, &value)?;
     }
     Ok(())
 }

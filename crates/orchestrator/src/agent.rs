@@ -20,10 +20,10 @@
 //!    views when counted) and every failed action; the episode ends when the plan is done, at
 //!    a cap, or at an error, and the goal is evaluated on the final state.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::Arc;
 
-use candle_core::Tensor;
+use candle_core::{Device, Tensor};
 
 use hacr_interaction_policies::{InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep};
 use hacr_loop_escape::{episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig};
@@ -33,13 +33,15 @@ use hacr_pcc::Pcc;
 use hacr_sim::{render, resolve_mask, shortest_path, SimEnvironment};
 use hacr_types::{
     fnv1a_64, Action, ActionFailure, Budget, Environment, InteractionTarget, LowAction, Mask,
-    ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask, SubgoalKind, FRAME_SIZE,
+    ObjectClass, ObjectMasker, Observation, Pose, RgbFrame, ScoredMask, SubgoalKind, View,
+    FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
 use crate::plan::{check_plan, constrained_plan};
 use crate::record::{
     ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord,
+    LevelTimes,
 };
 use crate::truth::EpisodeTruth;
 use crate::{AgentConfig, PccGrammar};
@@ -202,6 +204,18 @@ struct Run<'a> {
     last_failure_no_instance: bool,
     masker: Option<AnyMasker>,
     reset_error: Option<String>,
+    timing: LevelTimes,
+    /// Each camera pose's encoded view in the current world, keyed by the agent's pose too
+    /// while it holds an object (cleared when an interaction changes the world).
+    view_cache: HashMap<(Option<Pose>, Pose), Arc<Vec<f32>>>,
+}
+
+/// Views kept before the cache starts afresh (about 12 KB each with the compact encoder).
+const VIEW_CACHE_LIMIT: usize = 4096;
+
+/// Seconds since `start`.
+fn since(start: std::time::Instant) -> f64 {
+    start.elapsed().as_secs_f64()
 }
 
 impl<'a> Run<'a> {
@@ -265,6 +279,8 @@ impl<'a> Run<'a> {
             last_failure_no_instance: false,
             masker: levels.masker.clone(),
             reset_error,
+            timing: LevelTimes::default(),
+            view_cache: HashMap::new(),
         }
     }
 
@@ -281,6 +297,7 @@ impl<'a> Run<'a> {
             .get(self.a)
             .map(|d| d.instructions.clone())
             .ok_or_else(|| format!("the episode has no annotation {}", self.a))?;
+        let started = std::time::Instant::now();
         let plan = if self.config.oracles.pcc {
             self.truth.plan(self.a)
         } else {
@@ -333,6 +350,7 @@ impl<'a> Run<'a> {
             let oem = self.levels.oem.as_ref().ok_or("no OEM loaded")?;
             oem.predict(&self.subtask_texts).map_err(internal("OEM"))?
         };
+        self.timing.language += since(started);
         Ok(Ok(()))
     }
 
@@ -397,7 +415,9 @@ impl<'a> Run<'a> {
             };
             let decision = match (navigator.as_mut(), views) {
                 (Some(nav), Some(views)) => {
+                    let started = std::time::Instant::now();
                     let d = nav.act(&views).map_err(internal("master"))?;
+                    self.timing.master += since(started);
                     let masked = self.masked(&history, since_manipulate);
                     let choice = d
                         .ranked
@@ -561,37 +581,76 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The five views' features (views, channels, cells) and the ego view's as a vector.
+    /// The five views' features (views, channels, cells) and the ego view's as a vector. A
+    /// view's features depend only on the world and the camera's pose, so they are kept per
+    /// pose until an interaction changes the world: a turn re-renders three views, a revisited
+    /// pose none.
     fn views(&mut self) -> Fallible<(Option<Tensor>, Vec<f32>)> {
-        let panorama = self.env.panorama().map_err(internal("panorama"))?;
-        let frames = panorama.into_array();
-        let refs: Vec<&RgbFrame> = frames.iter().collect();
-        let views = self
-            .encoder()?
-            .encode(&refs, ChannelShuffle::IDENTITY)
-            .and_then(|t| {
-                let (v, c, h, w) = t.dims4()?;
-                Ok(t.reshape((v, c, h * w))?)
-            })
-            .map_err(internal("encoder"))?;
-        let ego: Vec<f32> = views
-            .get(0)
-            .and_then(|t| t.flatten_all())
-            .and_then(|t| t.to_vec1())
+        let encoder = self.encoder()?;
+        let agent = self.env.oracle().map_err(internal("world"))?.agent;
+        // A held object moves with the agent (it is drawn in the hand), so while one is held a
+        // view belongs to the agent's pose as well as the camera's.
+        let holder = agent.held.map(|_| agent.pose);
+        let cameras = View::ALL.map(|v| (holder, v.pose(agent.pose)));
+        let missing: Vec<usize> = (0..cameras.len())
+            .filter(|&i| !self.view_cache.contains_key(&cameras[i]))
+            .collect();
+        if !missing.is_empty() {
+            let started = std::time::Instant::now();
+            let world = self.env.oracle().map_err(internal("world"))?;
+            let palette = world.palette();
+            let frames: Vec<RgbFrame> = missing
+                .iter()
+                .map(|&i| match View::ALL[i] {
+                    // The environment rendered the ego view with its last step.
+                    View::Ego => self.observation.rgb.clone(),
+                    _ => render(world, cameras[i].1, FRAME_SIZE, &palette).into_rgb_frame(),
+                })
+                .collect();
+            self.timing.render += since(started);
+            let started = std::time::Instant::now();
+            let refs: Vec<&RgbFrame> = frames.iter().collect();
+            let encoded: Vec<f32> = encoder
+                .encode(&refs, ChannelShuffle::IDENTITY)
+                .and_then(|t| Ok(t.flatten_all()?.to_vec1::<f32>()?))
+                .map_err(internal("encoder"))?;
+            let per_view = encoded.len() / missing.len();
+            if self.view_cache.len() + missing.len() > VIEW_CACHE_LIMIT {
+                self.view_cache.clear();
+            }
+            for (j, &i) in missing.iter().enumerate() {
+                let features = encoded[j * per_view..(j + 1) * per_view].to_vec();
+                self.view_cache.insert(cameras[i], Arc::new(features));
+            }
+            self.timing.encode += since(started);
+        }
+        let started = std::time::Instant::now();
+        let rows: Vec<Arc<Vec<f32>>> = cameras
+            .iter()
+            .map(|c| Arc::clone(&self.view_cache[c]))
+            .collect();
+        let per_view = rows[0].len();
+        let flat: Vec<f32> = rows.iter().flat_map(|r| r.iter().copied()).collect();
+        let cells = hacr_vision::CELLS;
+        let views = Tensor::from_vec(flat, (rows.len(), per_view / cells, cells), &Device::Cpu)
             .map_err(internal("features"))?;
-        Ok((Some(views), ego))
+        self.timing.encode += since(started);
+        Ok((Some(views), rows[0].to_vec()))
     }
 
     /// The masker's instances of `class` in the current view.
     fn instances(&mut self, class: ObjectClass, preferred: Vec<u32>) -> Fallible<Vec<ScoredMask>> {
-        match (&mut self.masker, self.config.oracles.masks) {
+        let started = std::time::Instant::now();
+        let found = match (&mut self.masker, self.config.oracles.masks) {
             (Some(m), false) => m
                 .instances(&self.observation, class)
                 .map_err(internal("masker")),
             _ => TargetMasker::new(preferred)
                 .instances(&self.observation, class)
                 .map_err(internal("masker")),
-        }
+        };
+        self.timing.masker += since(started);
+        found
     }
 
     /// The gate: does the masker find the subtask's object in view?
@@ -633,11 +692,17 @@ impl<'a> Run<'a> {
 
     /// Sends `action`; counts it. Returns whether it failed.
     fn send(&mut self, action: &Action, object_id: Option<String>) -> Fallible<bool> {
+        let started = std::time::Instant::now();
         let step = self.env.step(action).map_err(internal("step"))?;
+        self.timing.simulator += since(started);
         self.steps += 1;
         self.actions += 1;
         let failed = step.observation.failure.is_some();
         self.failures += usize::from(failed);
+        if !failed && !action.kind.is_navigation() {
+            // The world changed: every kept view may be stale.
+            self.view_cache.clear();
+        }
         self.api_actions.push(ApiAction {
             action: api_name(action.kind).to_string(),
             object_id,
@@ -721,7 +786,9 @@ impl<'a> Run<'a> {
             if steps >= cap {
                 break InvocationEnd::Cap;
             }
+            let started = std::time::Instant::now();
             let step: PolicyStep = policy.act(&self.observation).map_err(internal("policy"))?;
+            self.timing.policies += since(started);
             if step.action == LowAction::Stop {
                 break InvocationEnd::Stopped;
             }
@@ -736,6 +803,7 @@ impl<'a> Run<'a> {
             } else {
                 let masks = self.instances(step.class, preferred.clone())?;
                 let mask = choice.choose(step.class, &masks);
+                let started = std::time::Instant::now();
                 let world = self.env.oracle().map_err(internal("world"))?;
                 let resolved = mask.as_ref().and_then(|m| {
                     let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
@@ -747,6 +815,7 @@ impl<'a> Run<'a> {
                     }
                 }
                 let object_id = resolved.map(|h| world.object(h).id.clone());
+                self.timing.masker += since(started);
                 let no_instance = mask.is_none();
                 (
                     Action {
@@ -859,6 +928,7 @@ impl<'a> Run<'a> {
             first_failure: self.first_failure,
             look_around: self.config.look_around,
             api_actions: self.api_actions,
+            timing: self.timing,
         }
     }
 }

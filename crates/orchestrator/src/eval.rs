@@ -310,11 +310,19 @@ pub fn run_eval(
 /// Every asked annotation of one trajectory; an expert walk that fails makes each of them an
 /// `Internal` episode with the reason.
 fn run_trajectory(job: &EvalJob<'_>, index: usize, annotations: &[usize]) -> Vec<EpisodeRecord> {
+    let started = std::time::Instant::now();
     match EpisodeTruth::of(job.source, index) {
-        Ok(truth) => annotations
-            .iter()
-            .map(|&a| run_episode(job.levels, job.config, &truth, a))
-            .collect(),
+        Ok(truth) => {
+            let walked = started.elapsed().as_secs_f64();
+            let mut records: Vec<EpisodeRecord> = annotations
+                .iter()
+                .map(|&a| run_episode(job.levels, job.config, &truth, a))
+                .collect();
+            if let Some(first) = records.first_mut() {
+                first.timing.expert += walked;
+            }
+            records
+        }
         Err(e) => annotations
             .iter()
             .map(|&a| crashed(job.source, index, a, job.config, &e.to_string()))
@@ -360,6 +368,7 @@ fn crashed(
         first_failure: None,
         look_around: config.look_around,
         api_actions: Vec::new(),
+        timing: crate::LevelTimes::default(),
     }
 }
 
@@ -511,6 +520,9 @@ pub struct EvalReport {
     pub per_episode: (f64, f64, f64),
     /// The configuration.
     pub config: AgentConfig,
+    /// Seconds per level over every episode (a measurement, left out of [`EvalReport::to_json`]
+    /// so that a resumed or merged evaluation reports exactly what one run does).
+    pub timing: crate::LevelTimes,
 }
 
 impl EvalReport {
@@ -536,7 +548,9 @@ impl EvalReport {
         let (mut len_ok, mut n_ok, mut len_bad, mut n_bad) = (0usize, 0usize, 0usize, 0usize);
         let (mut loops, mut evasions, mut misses) = (0usize, 0usize, 0usize);
         let mut exact_plans = 0;
+        let mut timing = crate::LevelTimes::default();
         for r in records {
+            timing = timing.add(&r.timing);
             *end_reasons.entry(r.end).or_default() += 1;
             for inv in &r.invocations {
                 let f = subgoals.entry(inv.kind.clone()).or_default();
@@ -582,7 +596,23 @@ impl EvalReport {
             exact_plans,
             per_episode: (loops as f64 / n, evasions as f64 / n, misses as f64 / n),
             config: config.clone(),
+            timing,
         }
+    }
+
+    /// Seconds per level over every episode, with each level's share.
+    pub fn timing_table(&self) -> Table {
+        let mut table = Table::new(&["level", "seconds", "share"]);
+        let named = self.timing.named();
+        let total: f64 = named.iter().map(|(_, s)| s).sum();
+        for (name, seconds) in named {
+            table.row([
+                name.to_string(),
+                format!("{seconds:.1}"),
+                percent(seconds / total.max(1e-9)),
+            ]);
+        }
+        table
     }
 
     /// SR, GC and their path-weighted forms per task type, with the paper's Table 5 (seen)

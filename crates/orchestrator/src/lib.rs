@@ -44,5 +44,6 @@ pub use levels::{load_levels, LevelRuns};
 pub use plan::{check_plan, constrained_plan};
 pub use record::{
     ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord,
+    LevelTimes,
 };
 pub use truth::{EpisodeTruth, GotoTruth};

@@ -117,6 +117,64 @@ pub struct ApiAction {
     pub failure: Option<String>,
 }
 
+/// Seconds an episode spent in each level: a measurement of the machine, not a result, so
+/// records that differ only here are equal (a resumed run equals an uninterrupted one).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct LevelTimes {
+    /// Walking the expert (once per trajectory, charged to its first episode run).
+    pub expert: f64,
+    /// Rendering the four side views of the panorama.
+    pub render: f64,
+    /// Encoding the five views for the master.
+    pub encode: f64,
+    /// The master's steps.
+    pub master: f64,
+    /// The PCC and the OEM.
+    pub language: f64,
+    /// The interaction policies' steps (their own ego encoding included).
+    pub policies: f64,
+    /// The masker (and resolving its masks to objects for the record).
+    pub masker: f64,
+    /// The simulator's steps (each renders the new ego view).
+    pub simulator: f64,
+}
+
+impl PartialEq for LevelTimes {
+    fn eq(&self, _: &LevelTimes) -> bool {
+        true
+    }
+}
+
+impl LevelTimes {
+    /// The sum of two.
+    pub fn add(&self, o: &LevelTimes) -> LevelTimes {
+        LevelTimes {
+            expert: self.expert + o.expert,
+            render: self.render + o.render,
+            encode: self.encode + o.encode,
+            master: self.master + o.master,
+            language: self.language + o.language,
+            policies: self.policies + o.policies,
+            masker: self.masker + o.masker,
+            simulator: self.simulator + o.simulator,
+        }
+    }
+
+    /// Each level's name and seconds.
+    pub fn named(&self) -> [(&'static str, f64); 8] {
+        [
+            ("expert walk", self.expert),
+            ("rendering (side views)", self.render),
+            ("encoding (master's views)", self.encode),
+            ("master", self.master),
+            ("PCC + OEM", self.language),
+            ("interaction policies", self.policies),
+            ("masker", self.masker),
+            ("simulator steps", self.simulator),
+        ]
+    }
+}
+
 /// Everything recorded of one episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
@@ -176,6 +234,9 @@ pub struct EpisodeRecord {
     pub look_around: LookAround,
     /// Every action sent, in order.
     pub api_actions: Vec<ApiAction>,
+    /// Seconds spent per level (ignored by equality).
+    #[serde(default)]
+    pub timing: LevelTimes,
 }
 
 impl EpisodeRecord {

@@ -325,3 +325,4 @@ fn a_run_missing_a_level_is_refused_naming_the_folder() {
         .unwrap_err();
     assert!(missing.contains("policy"), "{missing}");
 }
+
