@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_orchestrator::{
-    episodes_file, eval_items, load_levels, merge_episodes, run_eval, AgentConfig, EvalJob,
-    EvalReport, LevelRuns, LookAround, Oracles, PccGrammar, Preset,
+    actseqs, episodes_file, eval_items, load_levels, merge_episodes, replay_actseqs, run_eval,
+    write_plots, AgentConfig, EvalJob, EvalReport, LevelRuns, LookAround, Oracles, PccGrammar,
+    Preset,
 };
 
 use crate::common::{episodes, set_threads, write_json, Bars};
@@ -54,6 +55,32 @@ pub struct EvalArgs {
     /// breaks the grammar ends as InvalidPlan) or constrained (the best plan that keeps it).
     #[arg(long)]
     pcc_grammar: Option<String>,
+    /// MANIPULATE masked in the first N steps and for N steps after each attempt (overrides
+    /// the preset: paper 0, mcr_parity 3).
+    #[arg(long)]
+    manipulate_cooldown: Option<usize>,
+    /// The 20-action history rules, `off` or `WINDOW,MAX_MANIPULATE` (overrides the preset:
+    /// paper off, mcr_parity 20,3).
+    #[arg(long)]
+    history_rules: Option<String>,
+    /// The gate's threshold on the masker's best score for the subtask's object (overrides the
+    /// preset: paper 0, mcr_parity 0.3).
+    #[arg(long)]
+    gate_min_score: Option<f32>,
+    /// An interaction step whose ego features change by less than this counts as failed, or
+    /// `off` (overrides the preset: paper off, mcr_parity 1.0).
+    #[arg(long)]
+    nochange_fail: Option<String>,
+    /// Interactions per MANIPULATE before the rest of the chain is skipped, or `none` for no
+    /// limit (overrides the preset: paper none, mcr_parity 3).
+    #[arg(long)]
+    max_chain: Option<String>,
+    /// Turn obstruction evasion off.
+    #[arg(long)]
+    no_evasion: bool,
+    /// Obstruction evasion's threshold on the ego features' L2 change between steps.
+    #[arg(long, default_value_t = 1.0)]
+    evasion_threshold: f64,
     /// Step cap of an episode (ALFRED's leaderboard: 1000; the public code's validation: 400).
     #[arg(long, default_value_t = 1000)]
     max_steps: usize,
@@ -99,6 +126,29 @@ pub struct EvalArgs {
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write every episode's actions in ALFRED's leaderboard format here (the ALFRED
+    /// repository's models/eval/leaderboard.py): replayable in AI2-THOR 2.1.0, or in the
+    /// replicas with `replay-actseqs`.
+    #[arg(long)]
+    export_actseqs: Option<PathBuf>,
+}
+
+/// Arguments of `replay-actseqs`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// The leaderboard file (`{"tests_seen": [{task_id: [api_action, ...]}], "tests_unseen":
+    /// [...]}`).
+    file: PathBuf,
+    /// ALFRED root; falls back to ALFRED_ROOT, else procedural episodes (task ids
+    /// trial_P<series>_<index>).
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// The split whose episodes the task ids name.
+    #[arg(long, default_value = "valid_seen")]
+    split: String,
+    /// Write every entry's outcome as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 /// Arguments of `eval-merge`.
@@ -138,6 +188,45 @@ fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
             other => anyhow::bail!("--pcc-grammar {other:?}: give off or constrained"),
         };
     }
+    if let Some(c) = args.manipulate_cooldown {
+        config.manipulate_cooldown = c;
+    }
+    if let Some(h) = &args.history_rules {
+        config.history_rules = match h.as_str() {
+            "off" => None,
+            pair => {
+                let (w, m) = pair
+                    .split_once(',')
+                    .with_context(|| format!("--history-rules {pair:?}: give off or WINDOW,MAX"))?;
+                Some(HistoryRules {
+                    window: w.trim().parse().context("--history-rules WINDOW")?,
+                    max_manipulate: m.trim().parse().context("--history-rules MAX")?,
+                })
+            }
+        };
+    }
+    if let Some(g) = args.gate_min_score {
+        config.gate_min_score = g;
+    }
+    if let Some(n) = &args.nochange_fail {
+        config.nochange_fail = match n.as_str() {
+            "off" => None,
+            x => Some(
+                x.parse()
+                    .with_context(|| format!("--nochange-fail {x:?}: give off or a number"))?,
+            ),
+        };
+    }
+    if let Some(m) = &args.max_chain {
+        config.max_chain = match m.as_str() {
+            "none" => None,
+            x => Some(
+                x.parse()
+                    .with_context(|| format!("--max-chain {x:?}: give none or a number"))?,
+            ),
+        };
+    }
+    config.obstruction_threshold = (!args.no_evasion).then_some(args.evasion_threshold);
     if args.count_look_around {
         config.look_around = LookAround::Counted;
     }
@@ -250,6 +339,46 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         value["timing_s"] = serde_json::to_value(outcome.report.timing)?;
         value["wall_s"] = serde_json::json!(wall);
         write_json(path, &value)?;
+    }
+    if let Some(dir) = job.episodes_file.parent() {
+        let charts = write_plots(dir, &outcome.report, &outcome.records)?;
+        let names: Vec<String> = charts.iter().map(|p| p.display().to_string()).collect();
+        eprintln!("charts: {}", names.join(", "));
+    }
+    if let Some(path) = &args.export_actseqs {
+        write_json(path, &actseqs(&outcome.records, source.split()))?;
+        eprintln!(
+            "leaderboard actions of {} episodes in {}",
+            outcome.records.len(),
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Runs `replay-actseqs`.
+pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.file)
+        .with_context(|| format!("reading {}", args.file.display()))?;
+    let file: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", args.file.display()))?;
+    let source = episodes(args.alfred.as_deref(), &args.split, 0)?;
+    let entries = replay_actseqs(&source, &file)
+        .with_context(|| format!("replaying {}", args.file.display()))?;
+    let successes = entries.iter().filter(|e| e.success()).count();
+    let (s, ts): (usize, usize) = entries
+        .iter()
+        .fold((0, 0), |(a, b), e| (a + e.satisfied, b + e.total));
+    println!(
+        "{} entries replayed in {}: SR {:.2}% ({successes}), GC {:.2}%, {} refused calls",
+        entries.len(),
+        source.describe(),
+        100.0 * successes as f64 / entries.len().max(1) as f64,
+        100.0 * s as f64 / ts.max(1) as f64,
+        entries.iter().map(|e| e.failed).sum::<usize>()
+    );
+    if let Some(path) = &args.json {
+        write_json(path, &entries)?;
     }
     Ok(())
 }

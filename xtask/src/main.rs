@@ -84,6 +84,9 @@ enum Command {
     Eval(agent::EvalArgs),
     /// Join the episodes files of an evaluation's shards into the report of one run.
     EvalMerge(agent::MergeArgs),
+    /// Replay a leaderboard file of actions (ALFRED's format, as `eval --export-actseqs`
+    /// writes it) in the replicas and score it by the goal conditions.
+    ReplayActseqs(agent::ReplayArgs),
     /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
     /// experts' interactions into RUN/masker.
     TrainMasker(masker::TrainArgs),
@@ -131,6 +134,7 @@ fn main() -> anyhow::Result<()> {
         Command::EvalNav(args) => master::eval(args),
         Command::Eval(args) => agent::eval(args),
         Command::EvalMerge(args) => agent::merge(args),
+        Command::ReplayActseqs(args) => agent::replay(args),
         Command::TrainMasker(args) => masker::train(args),
         Command::TrainRegions(args) => masker::train_regions(args),
         Command::EvalMasker(args) => masker::eval(args),

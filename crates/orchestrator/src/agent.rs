@@ -40,8 +40,7 @@ use hacr_vision::{Backbone, ChannelShuffle};
 
 use crate::plan::{check_plan, constrained_plan};
 use crate::record::{
-    ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord,
-    LevelTimes,
+    ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord, LevelTimes,
 };
 use crate::truth::EpisodeTruth;
 use crate::{AgentConfig, PccGrammar};
@@ -692,6 +691,13 @@ impl<'a> Run<'a> {
 
     /// Sends `action`; counts it. Returns whether it failed.
     fn send(&mut self, action: &Action, object_id: Option<String>) -> Fallible<bool> {
+        let held = match action.kind {
+            LowAction::Put => {
+                let world = self.env.oracle().map_err(internal("world"))?;
+                world.agent.held.map(|h| world.object(h).id.clone())
+            }
+            _ => None,
+        };
         let started = std::time::Instant::now();
         let step = self.env.step(action).map_err(internal("step"))?;
         self.timing.simulator += since(started);
@@ -706,6 +712,7 @@ impl<'a> Run<'a> {
         self.api_actions.push(ApiAction {
             action: api_name(action.kind).to_string(),
             object_id,
+            held,
             failure: step.observation.failure.as_ref().map(|f| format!("{f:?}")),
         });
         self.observation = step.observation;
@@ -895,6 +902,7 @@ impl<'a> Run<'a> {
         EpisodeRecord {
             id: self.id,
             key: self.truth.key.clone(),
+            task_id: self.truth.episode.task_id.clone(),
             index: self.truth.index,
             annotation: self.a,
             task_type: self.truth.task_type.map(|t| t.alfred_name().to_string()),

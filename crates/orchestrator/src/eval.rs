@@ -343,6 +343,7 @@ fn crashed(
     EpisodeRecord {
         seed: hacr_loop_escape::episode_seed(config.seed, hacr_types::fnv1a_64(id.as_bytes())),
         id,
+        task_id: key.rsplit('/').next().unwrap_or(&key).to_string(),
         key,
         index,
         annotation: a,

@@ -27,8 +27,10 @@ mod agent;
 mod config;
 mod error;
 mod eval;
+mod export;
 mod levels;
 mod plan;
+mod plots;
 mod record;
 mod truth;
 
@@ -40,10 +42,11 @@ pub use eval::{
     EvalItem, EvalJob, EvalMeta, EvalOutcome, EvalReport, InvocationFigures, PAPER_TABLE1_VALID,
     PAPER_TABLE5,
 };
+pub use export::{actseqs, replay_actseqs, ReplayedEntry};
 pub use levels::{load_levels, LevelRuns};
 pub use plan::{check_plan, constrained_plan};
+pub use plots::{length_svg, task_type_svg, write_plots, LENGTH_PLOT, TASK_TYPE_PLOT};
 pub use record::{
-    ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord,
-    LevelTimes,
+    ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord, LevelTimes,
 };
 pub use truth::{EpisodeTruth, GotoTruth};

@@ -109,9 +109,13 @@ impl FirstFailure {
 pub struct ApiAction {
     /// ALFRED's name of the action (`MoveAhead`, `PickupObject`, ...).
     pub action: String,
-    /// The objectId an interaction resolved to, when it resolved to one.
+    /// The objectId an interaction resolved to, when it resolved to one (the receptacle of a
+    /// PutObject).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub object_id: Option<String>,
+    /// The held object's objectId, for a PutObject.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held: Option<String>,
     /// Why the simulator refused it, if it did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<String>,
@@ -182,6 +186,8 @@ pub struct EpisodeRecord {
     pub id: String,
     /// The trajectory key.
     pub key: String,
+    /// ALFRED's task id (`trial_...`), what leaderboard files name.
+    pub task_id: String,
     /// Its index in the split (or procedural series).
     pub index: usize,
     /// The annotation read.

@@ -326,3 +326,83 @@ fn a_run_missing_a_level_is_refused_naming_the_folder() {
     assert!(missing.contains("policy"), "{missing}");
 }
 
+#[test]
+fn exported_actions_replay_to_the_same_successes() {
+    let source = Source::procedural(SERIES);
+    let dir = tempfile::tempdir().unwrap();
+    // Oracle interactions act by objectId; `target` masks with the learned path's mask rule.
+    for (name, levels, oracles) in [
+        ("oracles", oracle_levels(), "all"),
+        ("masks", oracle_levels(), "pcc,oem,nav,masks"),
+    ] {
+        let levels = if name == "masks" {
+            Levels {
+                policies: untrained_levels().policies,
+                encoder: untrained_levels().encoder,
+                ..levels
+            }
+        } else {
+            levels
+        };
+        let config = config(oracles);
+        let file = dir.path().join(format!("{name}.jsonl"));
+        let outcome = run_eval(&job(&source, &levels, &config, &file, 4, None), &Silent).unwrap();
+        let exported = hacr_orchestrator::actseqs(&outcome.records, None);
+        assert_eq!(exported["tests_seen"].as_array().unwrap().len(), 12);
+        let replayed = hacr_orchestrator::replay_actseqs(&source, &exported).unwrap();
+        assert_eq!(replayed.len(), outcome.records.len());
+        for (r, e) in outcome.records.iter().zip(&replayed) {
+            assert_eq!(e.task_id, r.task_id);
+            assert_eq!(e.success(), r.success(), "{name}: {}", r.id);
+            assert_eq!(
+                (e.satisfied, e.total),
+                (r.satisfied, r.total),
+                "{name}: {}",
+                r.id
+            );
+        }
+        if name == "oracles" {
+            assert!(replayed.iter().filter(|e| e.success()).count() >= 9);
+        }
+    }
+    let broken = serde_json::json!({"tests_seen": [{"trial_P000031_000000": [{"action": "Fly"}]}], "tests_unseen": []});
+    let error = hacr_orchestrator::replay_actseqs(&source, &broken).unwrap_err();
+    assert!(error.to_string().contains("Fly"), "{error}");
+}
+
+#[test]
+fn the_charts_draw_a_bar_per_task_type_and_a_point_per_length_bin() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let dir = tempfile::tempdir().unwrap();
+    let outcome = run_eval(
+        &job(
+            &source,
+            &levels,
+            &config,
+            &dir.path().join("e.jsonl"),
+            5,
+            None,
+        ),
+        &Silent,
+    )
+    .unwrap();
+    let paths =
+        hacr_orchestrator::write_plots(dir.path(), &outcome.report, &outcome.records).unwrap();
+    let bars = std::fs::read_to_string(&paths[0]).unwrap();
+    assert!(bars.starts_with("<svg"));
+    let types = outcome.report.per_task_type.len();
+    // A blue bar per task type (the paper's grey bars beside them).
+    assert_eq!(
+        bars.matches(r##"fill="#0000FF""##).count(),
+        types,
+        "{types} task types"
+    );
+    let line = std::fs::read_to_string(&paths[1]).unwrap();
+    let bins: std::collections::BTreeSet<usize> = outcome
+        .records
+        .iter()
+        .map(|r| r.expert_steps / 20)
+        .collect();
+    assert_eq!(line.matches("<circle").count(), bins.len());
+}
