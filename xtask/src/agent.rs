@@ -7,7 +7,7 @@ use anyhow::Context;
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_orchestrator::{
     actseqs, episodes_file, eval_items, load_levels, merge_episodes, replay_actseqs, run_eval,
-    write_plots, AgentConfig, EvalJob, EvalReport, LevelRuns, LookAround, Oracles, PccGrammar,
+    write_plots, AgentConfig, EvalJob, EvalReport, HistoryRules, LevelRuns, LookAround, Oracles, PccGrammar,
     Preset,
 };
 

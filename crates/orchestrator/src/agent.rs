@@ -138,6 +138,30 @@ pub fn run_episode(
 ) -> EpisodeRecord {
     let id = format!("{}#{a}", truth.key);
     let seed = episode_seed(config.seed, fnv1a_64(id.as_bytes()));
+    // A panic inside a level is a crash of this episode, counted, not of the evaluation.
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_caught(levels, config, truth, a, id.clone(), seed)
+    }));
+    run.unwrap_or_else(|panic| {
+        let message = panic
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "a panic without a message".into());
+        Run::new(levels, config, truth, a, id, seed)
+            .finish(EndReason::Internal, Some(format!("panic: {message}")))
+    })
+}
+
+/// [`run_episode`] without its guard against panics.
+fn run_caught(
+    levels: &Levels,
+    config: &AgentConfig,
+    truth: &EpisodeTruth,
+    a: usize,
+    id: String,
+    seed: u64,
+) -> EpisodeRecord {
     let mut run = Run::new(levels, config, truth, a, id, seed);
     let stop = match run.plan() {
         Ok(Ok(())) => run.act(),
@@ -863,11 +887,15 @@ impl<'a> Run<'a> {
                 }
             }
         };
-        let condition_met = match case.map(|c| &c.condition) {
-            Some(Ok(condition)) => {
-                Some(condition.holds(self.env.oracle().map_err(internal("world"))?))
-            }
-            _ => None,
+        let condition_met = match case {
+            Some(c) => match &c.condition {
+                Ok(condition) => {
+                    let world = self.env.oracle().map_err(internal("world"))?;
+                    Some(holds_here(condition, &c.start, world))
+                }
+                Err(_) => None,
+            },
+            None => None,
         };
         self.invocations.push(InvocationRecord {
             item: item.index,
@@ -939,6 +967,39 @@ impl<'a> Run<'a> {
             timing: self.timing,
         }
     }
+}
+
+/// Whether the expert's `condition` (its objects named by the handles of the expert's world
+/// `expert`) holds in the agent's `world`: the objects are found again by objectId, since an
+/// object made during the episode (a slice) has another handle, or none yet, in the agent's
+/// world. A missing object fails the condition.
+fn holds_here(
+    condition: &hacr_sim::SubgoalCondition,
+    expert: &hacr_sim::World,
+    world: &hacr_sim::World,
+) -> bool {
+    let find = |h: hacr_sim::ObjectHandle| {
+        expert
+            .objects
+            .get(h.index())
+            .and_then(|o| world.find(&o.id))
+    };
+    let Some(object) = find(condition.object) else {
+        return false;
+    };
+    let receptacle = match condition.receptacle {
+        Some(r) => match find(r) {
+            Some(r) => Some(r),
+            None => return false,
+        },
+        None => None,
+    };
+    hacr_sim::SubgoalCondition {
+        object,
+        receptacle,
+        ..*condition
+    }
+    .holds(world)
 }
 
 /// ALFRED's API name of an action (`MoveAhead`, `RotateLeft`, `PickupObject`, ...): what its
