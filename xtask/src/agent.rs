@@ -7,8 +7,8 @@ use anyhow::Context;
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_orchestrator::{
     actseqs, episodes_file, eval_items, load_levels, merge_episodes, replay_actseqs, run_eval,
-    write_plots, AgentConfig, EvalJob, EvalReport, HistoryRules, LevelRuns, LookAround, Oracles, PccGrammar,
-    Preset,
+    write_plots, AgentConfig, EvalJob, EvalReport, HistoryRules, LevelRuns, LookAround, Oracles,
+    PccGrammar, Preset,
 };
 
 use crate::common::{episodes, set_threads, write_json, Bars};

@@ -406,3 +406,79 @@ fn the_charts_draw_a_bar_per_task_type_and_a_point_per_length_bin() {
         .collect();
     assert_eq!(line.matches("<circle").count(), bins.len());
 }
+
+/// The evaluation the SIGKILL test runs in a child process: the file the parent watches.
+const KILL_FILE: &str = "HACR_ORCHESTRATOR_KILL_FILE";
+const KILL_EPISODES: usize = 10;
+
+#[test]
+#[ignore = "run by sigkill_midway_then_resume_gives_the_uninterrupted_json in a child process"]
+fn child_evaluation_to_be_killed() {
+    let Ok(file) = std::env::var(KILL_FILE) else {
+        return;
+    };
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let mut j = job(
+        &source,
+        &levels,
+        &config,
+        Path::new(&file),
+        KILL_EPISODES,
+        None,
+    );
+    j.workers = 1;
+    run_eval(&j, &Silent).unwrap();
+}
+
+#[test]
+fn sigkill_midway_then_resume_gives_the_uninterrupted_json() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let dir = tempfile::tempdir().unwrap();
+    let killed = dir.path().join("killed.jsonl");
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ignored",
+            "--exact",
+            "child_evaluation_to_be_killed",
+            "--nocapture",
+        ])
+        .env(KILL_FILE, &killed)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it (SIGKILL) once a few episodes are written.
+    let started = std::time::Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&killed).map_or(0, |t| t.lines().count());
+        if lines >= 3 {
+            break;
+        }
+        assert!(
+            started.elapsed().as_secs() < 300,
+            "the child wrote no episodes"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the child was killed before it finished");
+    let written = std::fs::read_to_string(&killed).unwrap().lines().count();
+    assert!(
+        written < 3 * KILL_EPISODES,
+        "killed midway: {written} episodes written"
+    );
+    let mut again = job(&source, &levels, &config, &killed, KILL_EPISODES, None);
+    again.resume = true;
+    let resumed = run_eval(&again, &Silent).unwrap();
+    let whole = dir.path().join("whole.jsonl");
+    let uninterrupted = run_eval(
+        &job(&source, &levels, &config, &whole, KILL_EPISODES, None),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(resumed.records, uninterrupted.records);
+    assert_eq!(json(&resumed), json(&uninterrupted));
+}
