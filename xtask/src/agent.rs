@@ -7,8 +7,8 @@ use anyhow::Context;
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_orchestrator::{
     actseqs, episodes_file, eval_items, load_levels, merge_episodes, replay_actseqs, run_eval,
-    write_plots, AgentConfig, EvalJob, EvalReport, HistoryRules, LevelRuns, LookAround, Oracles,
-    PccGrammar, Preset,
+    write_episode_gif, write_plots, AgentConfig, EvalJob, EvalReport, HistoryRules, LevelRuns,
+    LookAround, Oracles, PccGrammar, Preset,
 };
 
 use crate::common::{episodes, set_threads, write_json, Bars};
@@ -122,7 +122,7 @@ pub struct EvalArgs {
     threads: Option<usize>,
     /// Episodes file, instead of RUN/eval-<split>/episodes.jsonl.
     #[arg(long)]
-    episodes: Option<PathBuf>,
+    episodes_file: Option<PathBuf>,
     /// Write the report as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -131,6 +131,18 @@ pub struct EvalArgs {
     /// replicas with `replay-actseqs`.
     #[arg(long)]
     export_actseqs: Option<PathBuf>,
+    /// Write the episodes named by --episodes as animated GIFs into this folder (the action,
+    /// the subtask or plan item it served, and the object its mask chose, tinted).
+    #[arg(long)]
+    video: Option<PathBuf>,
+    /// Episodes to draw with --video, comma-separated: a record id (`<key>#<annotation>`), its
+    /// end (`trial_T...#0`) or `<index>#<annotation>` (default: the first success and the first
+    /// failure).
+    #[arg(long, value_delimiter = ',')]
+    episodes: Vec<String>,
+    /// Milliseconds per GIF frame.
+    #[arg(long, default_value_t = 250)]
+    frame_ms: u32,
 }
 
 /// Arguments of `replay-actseqs`.
@@ -297,7 +309,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let levels = load_levels(&runs, masker, &config)?;
     let split_name = source.split().unwrap_or("procedural").to_string();
     let file = args
-        .episodes
+        .episodes_file
         .clone()
         .unwrap_or_else(|| episodes_file(&args.run.join(format!("eval-{split_name}")), shard));
     eprintln!(
@@ -344,6 +356,40 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         let charts = write_plots(dir, &outcome.report, &outcome.records)?;
         let names: Vec<String> = charts.iter().map(|p| p.display().to_string()).collect();
         eprintln!("charts: {}", names.join(", "));
+    }
+    if let Some(dir) = &args.video {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let chosen: Vec<&hacr_orchestrator::EpisodeRecord> = if args.episodes.is_empty() {
+            let first = |win: bool| outcome.records.iter().find(|r| r.success() == win);
+            [first(true), first(false)].into_iter().flatten().collect()
+        } else {
+            args.episodes
+                .iter()
+                .map(|want| {
+                    outcome
+                        .records
+                        .iter()
+                        .find(|r| {
+                            r.id == *want
+                                || r.id.ends_with(want.as_str())
+                                || format!("{}#{}", r.index, r.annotation) == *want
+                        })
+                        .with_context(|| {
+                            format!("--episodes: no episode {want:?} in this evaluation")
+                        })
+                })
+                .collect::<anyhow::Result<_>>()?
+        };
+        for r in chosen {
+            let path = dir.join(format!("{}-{}.gif", r.task_id, r.annotation));
+            let frames = write_episode_gif(&source, r, &path, args.frame_ms)?;
+            eprintln!(
+                "{} ({:?}): {frames} frames in {}",
+                r.id,
+                r.end,
+                path.display()
+            );
+        }
     }
     if let Some(path) = &args.export_actseqs {
         write_json(path, &actseqs(&outcome.records, source.split()))?;

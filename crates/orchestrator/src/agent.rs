@@ -518,7 +518,7 @@ impl<'a> Run<'a> {
             };
             self.steps += config.look_around.cost();
             self.actions += config.look_around.cost();
-            let failed = self.send(&Action::plain(low), None)?;
+            let failed = self.send(&Action::plain(low), None, None)?;
             if failed {
                 self.first_failure
                     .get_or_insert(FirstFailure::NavigationFailed);
@@ -714,7 +714,12 @@ impl<'a> Run<'a> {
     }
 
     /// Sends `action`; counts it. Returns whether it failed.
-    fn send(&mut self, action: &Action, object_id: Option<String>) -> Fallible<bool> {
+    fn send(
+        &mut self,
+        action: &Action,
+        object_id: Option<String>,
+        item: Option<usize>,
+    ) -> Fallible<bool> {
         let held = match action.kind {
             LowAction::Put => {
                 let world = self.env.oracle().map_err(internal("world"))?;
@@ -736,6 +741,8 @@ impl<'a> Run<'a> {
         self.api_actions.push(ApiAction {
             action: api_name(action.kind).to_string(),
             object_id,
+            subtask: self.subtask,
+            item: item.map(|p| self.items[p].index),
             held,
             failure: step.observation.failure.as_ref().map(|f| format!("{f:?}")),
         });
@@ -863,7 +870,7 @@ impl<'a> Run<'a> {
                 Some(_) => Some(self.ego_features()?),
                 None => None,
             };
-            let failed = self.send(&sent, object_id)?;
+            let failed = self.send(&sent, object_id, Some(p))?;
             steps += 1;
             if failed {
                 let why = if no_instance {

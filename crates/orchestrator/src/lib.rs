@@ -33,6 +33,7 @@ mod plan;
 mod plots;
 mod record;
 mod truth;
+mod video;
 
 pub use agent::{api_name, run_episode, Levels};
 pub use config::{AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset};
@@ -50,3 +51,4 @@ pub use record::{
     ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord, LevelTimes,
 };
 pub use truth::{EpisodeTruth, GotoTruth};
+pub use video::{draw_text, episode_frames, write_episode_gif};

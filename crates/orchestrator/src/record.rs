@@ -113,6 +113,12 @@ pub struct ApiAction {
     /// PutObject).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub object_id: Option<String>,
+    /// The subtask being worked on.
+    #[serde(default)]
+    pub subtask: usize,
+    /// The plan item (instruction index) an interaction served; `None` for navigation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub item: Option<usize>,
     /// The held object's objectId, for a PutObject.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub held: Option<String>,

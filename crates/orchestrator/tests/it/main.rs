@@ -482,3 +482,32 @@ fn sigkill_midway_then_resume_gives_the_uninterrupted_json() {
     assert_eq!(resumed.records, uninterrupted.records);
     assert_eq!(json(&resumed), json(&uninterrupted));
 }
+
+#[test]
+fn an_episode_becomes_a_gif_with_a_caption_per_frame() {
+    let source = Source::procedural(SERIES);
+    let truth = EpisodeTruth::of(&source, 0).unwrap();
+    let record = run_episode(&oracle_levels(), &config("all"), &truth, 0);
+    let frames = hacr_orchestrator::episode_frames(&source, &record).unwrap();
+    assert_eq!(
+        frames.len(),
+        record.api_actions.len() + 1,
+        "the start and one per action"
+    );
+    let (w, h) = frames[0].dimensions();
+    assert_eq!((w, h), (300, 336));
+    // Every caption band holds text (white pixels under the 300 rows of the frame).
+    for f in &frames {
+        let white = (300..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| f.get_pixel(x, y).0 == [255, 255, 255, 255])
+            .count();
+        assert!(white > 50, "a caption of {white} pixels");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("e.gif");
+    let n = hacr_orchestrator::write_episode_gif(&source, &record, &path, 200).unwrap();
+    assert_eq!(n, frames.len());
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(&bytes[..6], b"GIF89a");
+}
