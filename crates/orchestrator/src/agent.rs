@@ -989,7 +989,7 @@ fn holds_here(
         expert
             .objects
             .get(h.index())
-            .and_then(|o| world.find(&o.id))
+            .and_then(|o| world.find_any(&o.id))
     };
     let Some(object) = find(condition.object) else {
         return false;

@@ -258,6 +258,17 @@ impl World {
             .map(|i| ObjectHandle(i as u32))
     }
 
+    /// The object named `id`, existing or gone (a sliced object is gone; its slices exist):
+    /// what a subgoal condition judged in another world of the same episode looks up.
+    pub fn find_any(&self, id: &str) -> Option<ObjectHandle> {
+        self.find(id).or_else(|| {
+            self.objects
+                .iter()
+                .position(|o| o.id == id)
+                .map(|i| ObjectHandle(i as u32))
+        })
+    }
+
     /// Handles of every existing object.
     pub fn handles(&self) -> impl Iterator<Item = ObjectHandle> + '_ {
         self.objects

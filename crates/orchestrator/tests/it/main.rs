@@ -511,3 +511,21 @@ fn an_episode_becomes_a_gif_with_a_caption_per_frame() {
     let bytes = std::fs::read(&path).unwrap();
     assert_eq!(&bytes[..6], b"GIF89a");
 }
+
+#[test]
+fn the_expert_verdict_of_a_slice_holds_after_the_oracle_slices() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let sliced = (0..40)
+        .map(|k| EpisodeTruth::of(&source, k).unwrap())
+        .find(|t| t.subgoals.contains(&SubgoalKind::Slice))
+        .expect("a procedural episode with a SliceObject subgoal");
+    let record = run_episode(&levels, &config, &sliced, 0);
+    let slice = record
+        .invocations
+        .iter()
+        .find(|i| i.kind == "SliceObject")
+        .expect("the oracle slices");
+    // The sliced object is gone from the world; its verdict still finds it.
+    assert_eq!(slice.condition_met, Some(true), "{record:?}");
+}
