@@ -359,27 +359,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     }
     if let Some(dir) = &args.video {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let chosen: Vec<&hacr_orchestrator::EpisodeRecord> = if args.episodes.is_empty() {
-            let first = |win: bool| outcome.records.iter().find(|r| r.success() == win);
-            [first(true), first(false)].into_iter().flatten().collect()
-        } else {
-            args.episodes
-                .iter()
-                .map(|want| {
-                    outcome
-                        .records
-                        .iter()
-                        .find(|r| {
-                            r.id == *want
-                                || r.id.ends_with(want.as_str())
-                                || format!("{}#{}", r.index, r.annotation) == *want
-                        })
-                        .with_context(|| {
-                            format!("--episodes: no episode {want:?} in this evaluation")
-                        })
-                })
-                .collect::<anyhow::Result<_>>()?
-        };
+        let chosen = outcome.chosen(&args.episodes).context("--episodes")?;
         for r in chosen {
             let path = dir.join(format!("{}-{}.gif", r.task_id, r.annotation));
             let frames = write_episode_gif(&source, r, &path, args.frame_ms)?;

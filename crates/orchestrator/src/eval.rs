@@ -86,6 +86,33 @@ pub struct EvalOutcome {
     pub report: EvalReport,
 }
 
+impl EvalOutcome {
+    /// The episodes `wanted` names, each by its record id (`<key>#<annotation>`), the id's end
+    /// (`trial_T...#0`) or `<index>#<annotation>`; for none named, the first success and the
+    /// first failure. An unknown name is an error.
+    pub fn chosen(&self, wanted: &[String]) -> Result<Vec<&EpisodeRecord>, OrchestratorError> {
+        if wanted.is_empty() {
+            let first = |win: bool| self.records.iter().find(|r| r.success() == win);
+            return Ok([first(true), first(false)].into_iter().flatten().collect());
+        }
+        wanted
+            .iter()
+            .map(|want| {
+                self.records
+                    .iter()
+                    .find(|r| {
+                        r.id == *want
+                            || r.id.ends_with(want.as_str())
+                            || format!("{}#{}", r.index, r.annotation) == *want
+                    })
+                    .ok_or_else(|| {
+                        OrchestratorError::Config(format!("no episode {want:?} in this evaluation"))
+                    })
+            })
+            .collect()
+    }
+}
+
 /// One episode to run: trajectory `index` of the source, annotation `annotation`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub struct EvalItem {

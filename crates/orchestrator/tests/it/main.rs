@@ -529,3 +529,30 @@ fn the_expert_verdict_of_a_slice_holds_after_the_oracle_slices() {
     // The sliced object is gone from the world; its verdict still finds it.
     assert_eq!(slice.condition_met, Some(true), "{record:?}");
 }
+
+#[test]
+fn episodes_are_chosen_by_id_end_or_index_and_an_unknown_one_is_refused() {
+    let source = Source::procedural(SERIES);
+    let (levels, config) = (oracle_levels(), config("all"));
+    let dir = tempfile::tempdir().unwrap();
+    let outcome = run_eval(
+        &job(
+            &source,
+            &levels,
+            &config,
+            &dir.path().join("c.jsonl"),
+            2,
+            None,
+        ),
+        &Silent,
+    )
+    .unwrap();
+    let by_id = outcome.chosen(&[outcome.records[4].id.clone()]).unwrap();
+    assert_eq!(by_id[0].id, outcome.records[4].id);
+    let by_index = outcome.chosen(&["1#2".to_string()]).unwrap();
+    assert_eq!((by_index[0].index, by_index[0].annotation), (1, 2));
+    let default = outcome.chosen(&[]).unwrap();
+    assert!(default[0].success());
+    let error = outcome.chosen(&["9#9".to_string()]).unwrap_err();
+    assert!(error.to_string().contains("9#9"), "{error}");
+}
