@@ -39,6 +39,10 @@ pub struct EvalArgs {
     /// Run folder of the seven interaction policies, when not --run.
     #[arg(long)]
     policies: Option<PathBuf>,
+    /// The policies' run holds one shared policy for all seven types (RUN/subgoal-shared,
+    /// `train-subgoal --shared`) instead of seven.
+    #[arg(long)]
+    shared_policy: bool,
     /// The masker: oracle (the simulator's instances, ALFRED's choice rule), learned:RUN or
     /// external:CMD.
     #[arg(long, default_value = "oracle")]
@@ -305,6 +309,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         oem: pick(&args.oem),
         master: pick(&args.master),
         policies: pick(&args.policies),
+        shared_policy: args.shared_policy,
     };
     let levels = load_levels(&runs, masker, &config)?;
     let split_name = source.split().unwrap_or("procedural").to_string();

@@ -1,5 +1,6 @@
 //! The hacr command line: `cargo xtask <command> --help` explains each command.
 
+mod ablations;
 mod agent;
 mod bench;
 mod common;
@@ -44,8 +45,12 @@ enum Command {
     /// Time one training step of the paper-sized PCC (`pcc-step`) or simulator steps with a
     /// render each (`sim`).
     Bench(bench::Args),
-    /// No download needed: train and score a small PCC and OEM on the embedded synthetic data.
+    /// No download needed: train every level small on procedural episodes, then run the whole
+    /// agent closed-loop on another series and print its SR / GC per task type and a GIF.
     Quickstart(quickstart::Args),
+    /// The paper's ablations on procedural episodes: each variant from the full agent per
+    /// seed, mean and std of SR and GC beside the paper's figure and direction.
+    Ablations(ablations::Args),
     /// Write the embedded synthetic data set as an ALFRED root (json_2.1.0/ and splits/).
     GenFixtures(quickstart::GenArgs),
     /// Render what the agent sees in a procedural room as a PNG (and its panoramic views).
@@ -121,6 +126,7 @@ fn main() -> anyhow::Result<()> {
         Command::EvalOem(args) => language::eval(language::Component::Oem, args),
         Command::Bench(args) => bench::run(args),
         Command::Quickstart(args) => quickstart::run(args),
+        Command::Ablations(args) => ablations::run(args),
         Command::GenFixtures(args) => quickstart::generate(args),
         Command::Render(args) => sim::render_command(args),
         Command::Expert(args) => sim::expert_command(args),

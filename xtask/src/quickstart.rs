@@ -1,33 +1,44 @@
-//! `quickstart` and `gen-fixtures`: the no-download path through what is built so far.
+//! `quickstart` and `gen-fixtures`: the whole agent without a download (hacr-orchestrator's
+//! `quickstart` does the work), and the embedded synthetic set written as an ALFRED root.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hacr_alfred::{AlfredRoot, LoadOptions, SyntheticConfig};
-use hacr_language::TrainOutcome;
-use hacr_master_policy::{evaluate_oem, train_oem, Oem, OemConfig};
-use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
-use serde_json::json;
+use hacr_alfred::SyntheticConfig;
+use hacr_orchestrator::{quickstart, QuickstartConfig};
 
-use crate::common::{pct, print_table, set_threads, write_json};
+use crate::common::{set_threads, write_json, Bars};
 
 /// Arguments of `quickstart`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Run folder for the checkpoints.
+    /// Run folder for every level's checkpoint and the evaluation (RUN/eval-procedural/).
     #[arg(long, default_value = "runs/quickstart")]
     out: PathBuf,
-    /// Training epochs of each component.
-    #[arg(long, default_value_t = 3)]
-    epochs: usize,
-    /// Seed of data generation and training.
-    #[arg(long, default_value_t = 7)]
+    /// The smallest sizes (a few episodes, one epoch each): the same path in under a minute.
+    #[arg(long)]
+    tiny: bool,
+    /// The procedural series the levels learn from (the agent is scored on SERIES + 1000).
+    #[arg(long, default_value_t = 1)]
+    series: u64,
+    /// Seeds every level's training and the agent's random streams.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Procedural episodes the agent is scored on, three annotations each (default: 40, or 3
+    /// with --tiny).
+    #[arg(long)]
+    eval_episodes: Option<usize>,
+    /// Episodes run at once in the evaluation.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Continue each level's training and the evaluation where an earlier quickstart into the
+    /// same folder stopped.
+    #[arg(long)]
+    resume: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Also write the results as JSON to this file.
+    /// Also write the levels' figures and the evaluation's report as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -72,60 +83,71 @@ pub fn generate(args: GenArgs) -> anyhow::Result<()> {
 
 /// Runs `quickstart`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
-    println!("hacr quickstart: embedded synthetic data (template language written for hacr), no download.");
-    println!("Built so far: data reader, PCC, OEM, loop escape, simulator with ALFRED replicas, vision, masker, expert episodes. The interaction policies and the orchestrator come later.\n");
-    let tmp = tempfile::tempdir()?;
-    let config = SyntheticConfig {
-        seed: args.seed,
-        ..SyntheticConfig::default()
+    let threads = set_threads(args.threads)?;
+    let mut config = if args.tiny {
+        QuickstartConfig::tiny()
+    } else {
+        QuickstartConfig::standard()
     };
-    hacr_alfred::write_synthetic_root(tmp.path(), &hacr_alfred::generate_synthetic(&config))?;
-    let root = AlfredRoot::open(tmp.path())?;
-    let strict = LoadOptions { strict: true };
-    let train = root.load_split("train", strict)?.trajectories;
-    let valid = root.load_split("valid_seen", strict)?.trajectories;
-    let (out, epochs) = (&args.out, args.epochs);
-    let data = || BTreeMap::from([("root".to_string(), json!("embedded synthetic set"))]);
-    let mut pcc_config = PccConfig::fast();
-    (pcc_config.train.epochs, pcc_config.train.seed) = (epochs, args.seed);
-    let mut oem_config = OemConfig::fast();
-    (oem_config.train.epochs, oem_config.train.seed) = (epochs, args.seed);
-    eprintln!("training the PCC ({epochs} epochs)...");
-    let pcc_train = train_pcc(&train, &pcc_config, out, false, data(), &mut |_| {})?;
-    eprintln!("training the OEM ({epochs} epochs)...");
-    let oem_train = train_oem(&train, &oem_config, out, false, data(), &mut |_| {})?;
-    let pcc = evaluate_pcc(&Pcc::load(out)?, "valid_seen", &valid)?;
-    let oem = evaluate_oem(&Oem::load(out)?, "valid_seen", &valid)?;
-    let seconds = |o: &TrainOutcome| format!("{:.1}", o.wall_seconds);
-    let pcc_cells = [
-        pcc.count.to_string(),
-        pct(pcc.accuracy),
-        pct(pcc.exact_plan_accuracy),
-    ];
-    let oem_cells = [oem.count.to_string(), pct(oem.accuracy), "-".into()];
-    let rows = [
-        [vec!["pcc".into(), seconds(&pcc_train)], pcc_cells.to_vec()].concat(),
-        [vec!["oem".into(), seconds(&oem_train)], oem_cells.to_vec()].concat(),
-    ];
-    let header = [
-        "component",
-        "train s",
-        "valid_seen count",
-        "accuracy",
-        "exact plans",
-    ];
-    print_table(&header, &rows);
-    crate::plot::report(&out.join(hacr_pcc::COMPONENT));
-    crate::plot::report(&out.join(hacr_master_policy::COMPONENT));
-    let shown = out.display();
+    config.series = args.series;
+    config.seed = args.seed;
+    config.workers = args.workers;
+    config.threads = threads;
+    config.resume = args.resume;
+    if let Some(n) = args.eval_episodes {
+        config.eval_episodes = n;
+    }
     println!(
-        "\ncheckpoints in {shown} (try: cargo xtask eval-pcc --split valid_seen --run {shown})"
+        "hacr quickstart: every level trained small on procedural episodes of series {} (the expert planner, template language written for hacr; no download), then the whole agent closed-loop on {} episodes of series {}.",
+        config.series,
+        config.eval_episodes,
+        config.eval_series()
+    );
+    let started = std::time::Instant::now();
+    let bars = Bars::default();
+    let report = quickstart(&args.out, &config, &bars)
+        .with_context(|| format!("quickstart into {}", args.out.display()))?;
+    bars.finish();
+    print!("\n{}", report.levels_table());
+    println!(
+        "\nThe whole agent closed-loop, every level learned (PCC, OEM, master with loop escape, seven policies), masks from the simulator's instances (ALFRED's choice rule), {} episodes:",
+        report.outcome.records.len()
+    );
+    print!("{}", report.outcome.report.table());
+    println!();
+    print!("{}", report.outcome.report.end_table());
+    let (o, l) = (
+        &report.outcome.report.overall,
+        &report.learned_masker.report.overall,
+    );
+    println!(
+        "\nwith the learned masker instead: SR {:.2}%, GC {:.2}% (simulator's instances: SR {:.2}%, GC {:.2}%); failed episodes whose first failure is a mask: {:.2}%; both evaluations {:.1} s",
+        100.0 * l.sr,
+        100.0 * l.gc,
+        100.0 * o.sr,
+        100.0 * o.gc,
+        100.0 * report.learned_masker.report.mask_first_share,
+        report.eval_s
+    );
+    println!("\nProcedural rooms are small and their language is templated: this shows the levels learn and compose, not how ALFRED's rooms go (docs/results/agent.md).");
+    let names: Vec<String> = report
+        .charts
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    println!("charts: {}", names.join(", "));
+    match &report.gif {
+        Some(path) => println!("one episode as a GIF: {}", path.display()),
+        None => println!("no episode to draw"),
+    }
+    println!(
+        "checkpoints in {} (try: cargo xtask eval --run {} --limit 10); {:.1} s in all",
+        args.out.display(),
+        args.out.display(),
+        started.elapsed().as_secs_f64()
     );
     if let Some(path) = &args.json {
-        let report =
-            json!({"pcc": pcc, "oem": oem, "pcc_train": pcc_train, "oem_train": oem_train});
-        write_json(path, &report)?;
+        write_json(path, &report.to_json())?;
     }
     Ok(())
 }

@@ -252,7 +252,11 @@ pub fn encode_episodes(
         let shuffles: Vec<ChannelShuffle> = (0..=copies)
             .map(|copy| ChannelShuffle::for_trajectory(seed, &key, copy))
             .collect();
-        let stacks = episode_stacks(source, k, encoder, &shuffles).map_err(WalkError::Visit)?;
+        // An episode that cannot be walked is skipped, as the labelling skips it.
+        let stacks = episode_stacks(source, k, encoder, &shuffles).map_err(|e| match e {
+            e @ EpisodeError::NoEpisode { .. } => WalkError::Episode(e),
+            e => WalkError::Visit(e),
+        })?;
         let stacks = stacks
             .into_iter()
             .map(|t| {

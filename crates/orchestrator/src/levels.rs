@@ -26,6 +26,9 @@ pub struct LevelRuns {
     pub master: Option<PathBuf>,
     /// The interaction policies' run.
     pub policies: Option<PathBuf>,
+    /// Whether the policies' run holds one shared policy for all seven types
+    /// (`subgoal-shared`, the paper's Table 2c) instead of seven.
+    pub shared_policy: bool,
 }
 
 impl LevelRuns {
@@ -36,6 +39,7 @@ impl LevelRuns {
             oem: Some(run.to_path_buf()),
             master: Some(run.to_path_buf()),
             policies: Some(run.to_path_buf()),
+            shared_policy: false,
         }
     }
 }
@@ -98,7 +102,7 @@ pub fn load_levels(
             RunPolicies::load(
                 &run,
                 &SubgoalKind::INTERACTIONS,
-                false,
+                runs.shared_policy,
                 master.as_ref().map(|m| &m.record),
             )
             .map_err(|e| level(&run, "interaction policies")(e.to_string()))?,

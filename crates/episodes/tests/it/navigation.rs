@@ -211,3 +211,24 @@ fn bad_input_is_refused_naming_the_file_and_field() {
         "{err}"
     );
 }
+
+#[test]
+fn an_episode_the_expert_cannot_solve_is_skipped_by_the_encoding_as_by_the_labelling() {
+    // Episode 484 of series 1 has a subgoal no reachable pose serves: the expert fails there.
+    let source = Source::procedural(1);
+    let labelled = nav_episodes(&source, &[484], NavPreset::Paper, &Silent).unwrap();
+    assert_eq!(labelled.skipped.len(), 1);
+    let encoder = EncoderRecord::Untrained { seed: 1 }.open().unwrap();
+    let (features, skipped) =
+        hacr_episodes::navigation::encode_episodes(&source, &[0, 484], &encoder, 0, 1, &Silent)
+            .unwrap();
+    assert_eq!(skipped.len(), 1);
+    assert_eq!(skipped[0].key, "procedural-1-484");
+    assert!(
+        skipped[0].reason.contains("the expert failed"),
+        "{}",
+        skipped[0].reason
+    );
+    assert!(hacr_master_policy::StateFeatures::load(&features, "procedural-1-0", 0).is_ok());
+    assert!(hacr_master_policy::StateFeatures::load(&features, "procedural-1-484", 0).is_err());
+}

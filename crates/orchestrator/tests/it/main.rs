@@ -12,9 +12,10 @@ use hacr_interaction_policies::{PolicyConfig, PolicyKind, PolicyModel, Sizes};
 use hacr_language::Vocab;
 use hacr_master_policy::{NavConfig, NavModel, NavPreset, NavSizes};
 use hacr_orchestrator::{
-    check_plan, constrained_plan, eval_items, load_levels, merge_episodes, run_episode, run_eval,
-    AgentConfig, EndReason, EpisodeTruth, EvalJob, EvalOutcome, LevelRuns, Levels, Oracles,
-    OrchestratorError, Preset,
+    agrees, check_plan, choose_variants, constrained_plan, eval_items, load_levels, merge_episodes,
+    quickstart, run_ablations, run_episode, run_eval, variant_dir, AblationJob, AgentConfig,
+    EndReason, EpisodeTruth, EvalJob, EvalOutcome, Expect, LevelRuns, Levels, Oracles,
+    OrchestratorError, Preset, QuickstartConfig,
 };
 use hacr_types::SubgoalKind;
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
@@ -555,4 +556,106 @@ fn episodes_are_chosen_by_id_end_or_index_and_an_unknown_one_is_refused() {
     assert!(default[0].success());
     let error = outcome.chosen(&["9#9".to_string()]).unwrap_err();
     assert!(error.to_string().contains("9#9"), "{error}");
+}
+
+#[test]
+fn the_tiny_quickstart_trains_every_level_and_scores_every_episode_of_another_series() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = QuickstartConfig::tiny();
+    config.eval_episodes = 2;
+    let report = quickstart(dir.path(), &config, &Silent).unwrap();
+    let levels: Vec<&str> = report.levels.iter().map(|l| l.level.as_str()).collect();
+    assert_eq!(
+        levels,
+        ["pcc", "oem", "encoder", "masker", "master", "policies"]
+    );
+    for folder in [
+        "pcc",
+        "oem",
+        "encoder",
+        "masker",
+        "masker-regions",
+        "master",
+    ] {
+        assert!(
+            dir.path().join(folder).join("manifest.json").is_file(),
+            "{folder} has no checkpoint"
+        );
+    }
+    for kind in SubgoalKind::INTERACTIONS {
+        let folder = format!("subgoal-{}", kind.short_name().to_ascii_lowercase());
+        assert!(
+            dir.path().join(&folder).join("manifest.json").is_file(),
+            "{folder}"
+        );
+    }
+    // Every annotation of every episode of the evaluation series is one counted episode.
+    let eval = Source::procedural(config.eval_series());
+    let expected = eval_items(&eval, &[0, 1], None).unwrap().len();
+    assert_eq!(report.outcome.records.len(), expected);
+    assert_eq!(report.outcome.report.overall.episodes, expected);
+    assert_eq!(report.learned_masker.records.len(), expected);
+    assert!(report.outcome.records.iter().all(|r| r
+        .key
+        .starts_with(&format!("procedural-{}-", config.eval_series()))));
+    let gif = std::fs::read(report.gif.as_ref().expect("an episode is drawn")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
+    // Resumed in the same folder, nothing is retrained and the evaluation replays exactly.
+    let again = quickstart(
+        dir.path(),
+        &QuickstartConfig {
+            resume: true,
+            ..config
+        },
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(json(&again.outcome), json(&report.outcome));
+    assert_eq!(json(&again.learned_masker), json(&report.learned_masker));
+}
+
+#[test]
+fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut base = QuickstartConfig::tiny();
+    base.eval_episodes = 1;
+    let names = ["no-lem".to_string(), "shared-policy".to_string()];
+    let job = AblationJob {
+        run: dir.path().to_path_buf(),
+        base,
+        seeds: vec![1, 2],
+        variants: choose_variants(&names).unwrap(),
+    };
+    let report = run_ablations(&job, &Silent).unwrap();
+    let rows: Vec<&str> = report.rows.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(rows, ["full", "no-lem", "shared-policy"]);
+    for row in &report.rows {
+        assert_eq!(row.seeds.len(), 2, "{}", row.name);
+        assert!(row.seeds.iter().all(|s| s.episodes == 3), "{}", row.name);
+        assert_eq!(row.agrees.is_none(), row.name == "full");
+    }
+    // The shared variant retrained one policy in its own folder and the full agent is untouched.
+    assert!(variant_dir(dir.path(), 1, "shared-policy")
+        .join("subgoal-shared")
+        .join("manifest.json")
+        .is_file());
+    assert!(!variant_dir(dir.path(), 1, "no-lem").join("master").exists());
+    let again = run_ablations(&job, &Silent).unwrap();
+    assert_eq!(again.to_json(), report.to_json());
+    assert!(choose_variants(&["no-such".to_string()])
+        .unwrap_err()
+        .to_string()
+        .contains("lem-w4"));
+}
+
+#[test]
+fn a_variant_agrees_only_beyond_one_standard_deviation() {
+    let full = (0.40, 0.02);
+    assert_eq!(agrees(Expect::Lower, (0.30, 0.01), full), Some(true));
+    assert_eq!(agrees(Expect::Lower, (0.39, 0.01), full), Some(false));
+    assert_eq!(agrees(Expect::NotHigher, (0.41, 0.01), full), Some(true));
+    assert_eq!(agrees(Expect::NotHigher, (0.45, 0.01), full), Some(false));
+    assert_eq!(agrees(Expect::Level, (0.41, 0.03), full), Some(true));
+    assert_eq!(agrees(Expect::Level, (0.30, 0.03), full), Some(false));
+    assert_eq!(agrees(Expect::Reference, (0.1, 0.0), full), None);
 }

@@ -1,0 +1,479 @@
+//! The paper's ablations (hacr-model.md §15) on procedural episodes: per seed, the full agent
+//! is trained as the quickstart trains it; each variant is made from it, either by another
+//! inference configuration on the same levels or by one level retrained with other options
+//! (kept in its own folder, so a rerun reuses it); every agent is scored closed-loop, and each
+//! row gives the mean and standard deviation over the seeds beside the paper's figure and the
+//! direction the paper expects. Masks are the simulator's instances under ALFRED's choice rule
+//! (`--masker oracle`), so no masker is trained and the rows compare the levels above it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use serde_json::json;
+
+use hacr_episodes::nav_jobs::MasterTraining;
+use hacr_episodes::policy_jobs::{EncoderRecord, SubgoalTraining};
+use hacr_episodes::Progress;
+use hacr_interaction_policies::PolicyKind;
+use hacr_master_policy::Views;
+use hacr_types::Table;
+
+use crate::quickstart::{
+    evaluate_agent, master_training, policy_training, quickstart_agent, train_agent,
+    train_master_level, train_policy_level,
+};
+use crate::{AgentConfig, EvalOutcome, LevelRuns, OrchestratorError, Preset, QuickstartConfig};
+
+/// What the paper expects of a variant against the full agent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Expect {
+    /// Below the full agent beyond one standard deviation.
+    Lower,
+    /// Not above the full agent beyond one standard deviation (an effect within noise).
+    NotHigher,
+    /// Within one standard deviation of the full agent (a flat curve).
+    Level,
+    /// No claim: shown for reference.
+    Reference,
+}
+
+/// How a variant differs from the full agent.
+#[derive(Debug, Clone, Copy)]
+pub enum Change {
+    /// The full agent itself.
+    Full,
+    /// The same levels, another inference configuration.
+    Inference(fn(&mut AgentConfig)),
+    /// The master retrained with other options.
+    Master(fn(&mut MasterTraining)),
+    /// The interaction policies retrained with other options (`shared`: one policy for all
+    /// seven types).
+    Policies {
+        /// Whether the retrained run holds one shared policy.
+        shared: bool,
+        /// The change to the full agent's policy training.
+        edit: fn(&mut SubgoalTraining),
+    },
+}
+
+/// One row of the ablation table.
+#[derive(Debug, Clone, Copy)]
+pub struct Variant {
+    /// Its name (also its folder under each seed's run).
+    pub name: &'static str,
+    /// What it changes, in words.
+    pub what: &'static str,
+    /// The paper's figure (seen / unseen SR) and where it is.
+    pub paper: &'static str,
+    /// The direction the paper expects.
+    pub expect: Expect,
+    /// How it is made.
+    pub change: Change,
+}
+
+/// The paper's ablations that the project can build, in the order of its tables.
+pub fn variants() -> Vec<Variant> {
+    let mut rows = vec![
+        Variant {
+            name: "full",
+            what: "the full agent (paper preset, LEM W = 10)",
+            paper: "45.96 / 19.96 (Table 1)",
+            expect: Expect::Reference,
+            change: Change::Full,
+        },
+        Variant {
+            name: "shared-policy",
+            what: "one interaction policy for all seven types",
+            paper: "44.93 / 18.64 (Table 2c)",
+            expect: Expect::Lower,
+            change: Change::Policies {
+                shared: true,
+                edit: |t| t.kinds = vec![PolicyKind::Shared],
+            },
+        },
+        Variant {
+            name: "unified-stream",
+            what: "the policies' action and mask from one stream (no factorisation)",
+            paper: "27.15 / 11.11 (Table 3b)",
+            expect: Expect::Lower,
+            change: Change::Policies {
+                shared: false,
+                edit: |t| t.preset = hacr_interaction_policies::Preset::McrParity,
+            },
+        },
+        Variant {
+            name: "no-augmentation",
+            what: "the policies trained without channel-shuffled copies",
+            paper: "40.18 / 14.91 (Table 3a)",
+            expect: Expect::Lower,
+            // The policies' copies count the original frames.
+            change: Change::Policies {
+                shared: false,
+                edit: |t| t.copies = 1,
+            },
+        },
+        Variant {
+            name: "ego-only",
+            what: "the master sees the ego view only",
+            paper: "30.48 / 12.42 (Table 4)",
+            expect: Expect::Lower,
+            change: Change::Master(|m| m.views = Views::EgoOnly),
+        },
+        Variant {
+            name: "no-lem",
+            what: "no loop escape module",
+            paper: "45.43 / 19.88 (Table 4)",
+            expect: Expect::NotHigher,
+            change: Change::Inference(|c| c.lem_window = None),
+        },
+    ];
+    let windows: [(&'static str, fn(&mut AgentConfig)); 5] = [
+        ("lem-w4", |c| c.lem_window = Some(4)),
+        ("lem-w6", |c| c.lem_window = Some(6)),
+        ("lem-w8", |c| c.lem_window = Some(8)),
+        ("lem-w12", |c| c.lem_window = Some(12)),
+        ("lem-w14", |c| c.lem_window = Some(14)),
+    ];
+    for (name, edit) in windows {
+        rows.push(Variant {
+            name,
+            what: "loop escape window W (the full agent has 10)",
+            paper: "flat curve, W = 10 best (Fig. 5)",
+            expect: Expect::Level,
+            change: Change::Inference(edit),
+        });
+    }
+    rows.push(Variant {
+        name: "mcr-parity",
+        what: "the public code's inference rules (mcr_parity preset)",
+        paper: "- (hacr-model.md §14)",
+        expect: Expect::Reference,
+        change: Change::Inference(|c| {
+            let seed = c.seed;
+            *c = AgentConfig::preset(Preset::McrParity);
+            c.seed = seed;
+        }),
+    });
+    rows
+}
+
+/// The paper's ablations the project cannot build yet, with the reason, listed in every report.
+pub const NOT_BUILT: [(&str, &str); 8] = [
+    (
+        "no-oem (Table 2a)",
+        "the master has no input without the OEM's object",
+    ),
+    (
+        "flat (Table 2b)",
+        "no flat policy over navigation and interaction is built",
+    ),
+    (
+        "oem-only, hierarchy-only (Table 2d, e)",
+        "needs the flat policy",
+    ),
+    (
+        "no-vision (Table 4)",
+        "the networks have no blank-vision option",
+    ),
+    (
+        "no-language (Table 4)",
+        "the networks have no blank-language option",
+    ),
+    (
+        "goal-only (Table 8)",
+        "the master's labelling has no goal-only text option",
+    ),
+    (
+        "single-nav-instruction (Table 8)",
+        "the master's labelling has no single-instruction option",
+    ),
+    (
+        "strict-pair subtask text (§4)",
+        "the subtask builder has no strict-pair option",
+    ),
+];
+
+/// What an ablation run evaluates.
+#[derive(Debug, Clone)]
+pub struct AblationJob {
+    /// The run folder: `RUN/seed-<s>/full` holds each seed's full agent and
+    /// `RUN/seed-<s>/<variant>` each retrained level and each variant's episodes.
+    pub run: PathBuf,
+    /// The full agent's sizes (its seed is replaced by each of `seeds`).
+    pub base: QuickstartConfig,
+    /// The training seeds.
+    pub seeds: Vec<u64>,
+    /// The variants (the full agent among them).
+    pub variants: Vec<Variant>,
+}
+
+/// One variant under one seed.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedFigures {
+    /// The seed.
+    pub seed: u64,
+    /// Success rate.
+    pub sr: f64,
+    /// Goal-condition rate.
+    pub gc: f64,
+    /// Loop detections per episode.
+    pub loops_per_episode: f64,
+    /// Episodes scored.
+    pub episodes: usize,
+}
+
+/// One row: a variant's figures per seed and over them.
+#[derive(Debug, Clone, Serialize)]
+pub struct AblationRow {
+    /// The variant's name.
+    pub name: String,
+    /// What it changes.
+    pub what: String,
+    /// The paper's figure.
+    pub paper: String,
+    /// The direction expected.
+    pub expect: Expect,
+    /// Per seed.
+    pub seeds: Vec<SeedFigures>,
+    /// Mean and standard deviation of SR over the seeds.
+    pub sr: (f64, f64),
+    /// Mean and standard deviation of GC.
+    pub gc: (f64, f64),
+    /// Mean loop detections per episode.
+    pub loops_per_episode: f64,
+    /// Whether the row keeps the paper's direction against the full agent (`None` for
+    /// reference rows).
+    pub agrees: Option<bool>,
+}
+
+/// What an ablation run found.
+#[derive(Debug, Clone, Serialize)]
+pub struct AblationReport {
+    /// The full agent's sizes.
+    pub base: QuickstartConfig,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// The rows, the full agent first.
+    pub rows: Vec<AblationRow>,
+    /// The rows not built, with the reason.
+    pub not_built: Vec<(String, String)>,
+}
+
+fn mean_std(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len().max(1) as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let var = if xs.len() > 1 {
+        xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (xs.len() - 1) as f64
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+/// Whether a variant of mean `v` keeps `expect` against the full agent's mean and standard
+/// deviation `full`: "beyond one std" uses the larger of the two rows' deviations.
+pub fn agrees(expect: Expect, v: (f64, f64), full: (f64, f64)) -> Option<bool> {
+    let spread = v.1.max(full.1);
+    match expect {
+        Expect::Lower => Some(v.0 < full.0 - spread),
+        Expect::NotHigher => Some(v.0 <= full.0 + spread),
+        Expect::Level => Some((v.0 - full.0).abs() <= spread),
+        Expect::Reference => None,
+    }
+}
+
+impl AblationReport {
+    /// The human table: one row per variant, the paper's figure and direction beside, a mark
+    /// on every row that disagrees.
+    pub fn table(&self) -> Table {
+        let mut table = Table::new(&[
+            "variant",
+            "SR mean",
+            "SR std",
+            "GC mean",
+            "loops/episode",
+            "paper (seen / unseen)",
+            "expected",
+            "agrees",
+        ]);
+        for r in &self.rows {
+            table.row(vec![
+                r.name.clone(),
+                format!("{:.2}", 100.0 * r.sr.0),
+                format!("{:.2}", 100.0 * r.sr.1),
+                format!("{:.2}", 100.0 * r.gc.0),
+                format!("{:.2}", r.loops_per_episode),
+                r.paper.clone(),
+                format!("{:?}", r.expect),
+                match r.agrees {
+                    Some(true) => "yes".into(),
+                    Some(false) => "NO".into(),
+                    None => "-".into(),
+                },
+            ]);
+        }
+        table
+    }
+
+    /// The rows whose direction disagrees with the paper's.
+    pub fn disagreeing(&self) -> Vec<&AblationRow> {
+        self.rows
+            .iter()
+            .filter(|r| r.agrees == Some(false))
+            .collect()
+    }
+
+    /// Everything as JSON.
+    pub fn to_json(&self) -> serde_json::Value {
+        json!({
+            "base": self.base,
+            "seeds": self.seeds,
+            "rows": self.rows,
+            "not_built": self.not_built,
+        })
+    }
+}
+
+fn figures(seed: u64, outcome: &EvalOutcome) -> SeedFigures {
+    let r = &outcome.report;
+    SeedFigures {
+        seed,
+        sr: r.overall.sr,
+        gc: r.overall.gc,
+        loops_per_episode: r.per_episode.0,
+        episodes: r.overall.episodes,
+    }
+}
+
+/// Runs every variant of `job` under every seed: trains what is missing (a finished level is
+/// reused), scores each agent (a finished evaluation is reused, a partial one resumed) and
+/// gathers the rows.
+pub fn run_ablations(
+    job: &AblationJob,
+    progress: &dyn Progress,
+) -> Result<AblationReport, OrchestratorError> {
+    let mut per_variant: BTreeMap<&str, Vec<SeedFigures>> = BTreeMap::new();
+    for &seed in &job.seeds {
+        let config = QuickstartConfig {
+            seed,
+            resume: true,
+            masker_epochs: 0,
+            ..job.base.clone()
+        };
+        let seed_dir = job.run.join(format!("seed-{seed}"));
+        let full = seed_dir.join("full");
+        train_agent(&full, &config, progress)?;
+        let encoder = EncoderRecord::compact(&full)?;
+        for v in &job.variants {
+            let dir = seed_dir.join(v.name);
+            let mut agent = quickstart_agent(&config);
+            let mut runs = LevelRuns::all_in(&full);
+            match v.change {
+                Change::Full => {}
+                Change::Inference(edit) => edit(&mut agent),
+                Change::Master(edit) => {
+                    let mut options = master_training(&config, encoder.clone());
+                    edit(&mut options);
+                    train_master_level(&dir, &config, &options, progress)?;
+                    runs.master = Some(dir.clone());
+                }
+                Change::Policies { shared, edit } => {
+                    let mut options = policy_training(&config, encoder.clone());
+                    edit(&mut options);
+                    train_policy_level(&dir, &config, &options, progress)?;
+                    runs.policies = Some(dir.clone());
+                    runs.shared_policy = shared;
+                }
+            }
+            let (outcome, _) = evaluate_agent(
+                &runs,
+                None,
+                &agent,
+                &config,
+                &dir.join("eval-procedural"),
+                progress,
+            )?;
+            per_variant
+                .entry(v.name)
+                .or_default()
+                .push(figures(seed, &outcome));
+        }
+    }
+    let summary = |name: &str| {
+        let seeds = per_variant.get(name).cloned().unwrap_or_default();
+        let sr = mean_std(&seeds.iter().map(|s| s.sr).collect::<Vec<_>>());
+        let gc = mean_std(&seeds.iter().map(|s| s.gc).collect::<Vec<_>>());
+        let loops = mean_std(
+            &seeds
+                .iter()
+                .map(|s| s.loops_per_episode)
+                .collect::<Vec<_>>(),
+        )
+        .0;
+        (seeds, sr, gc, loops)
+    };
+    let full_sr = summary("full").1;
+    let rows = job
+        .variants
+        .iter()
+        .map(|v| {
+            let (seeds, sr, gc, loops) = summary(v.name);
+            AblationRow {
+                name: v.name.to_string(),
+                what: v.what.to_string(),
+                paper: v.paper.to_string(),
+                expect: v.expect,
+                seeds,
+                sr,
+                gc,
+                loops_per_episode: loops,
+                agrees: if matches!(v.change, Change::Full) {
+                    None
+                } else {
+                    agrees(v.expect, sr, full_sr)
+                },
+            }
+        })
+        .collect();
+    Ok(AblationReport {
+        base: QuickstartConfig {
+            masker_epochs: 0,
+            ..job.base.clone()
+        },
+        seeds: job.seeds.clone(),
+        rows,
+        not_built: NOT_BUILT
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect(),
+    })
+}
+
+/// The variants named in `names` (all of them when empty), the full agent always first; an
+/// unknown name is an error listing the known ones.
+pub fn choose_variants(names: &[String]) -> Result<Vec<Variant>, OrchestratorError> {
+    let all = variants();
+    if names.is_empty() {
+        return Ok(all);
+    }
+    let mut chosen = vec![all[0]];
+    for name in names {
+        let v = all.iter().find(|v| v.name == name).ok_or_else(|| {
+            let known: Vec<&str> = all.iter().map(|v| v.name).collect();
+            OrchestratorError::Config(format!(
+                "unknown variant {name:?}: give some of {}",
+                known.join(", ")
+            ))
+        })?;
+        if v.name != "full" {
+            chosen.push(*v);
+        }
+    }
+    Ok(chosen)
+}
+
+/// The folder of one variant under one seed.
+pub fn variant_dir(run: &Path, seed: u64, name: &str) -> PathBuf {
+    run.join(format!("seed-{seed}")).join(name)
+}

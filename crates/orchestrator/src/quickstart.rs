@@ -1,0 +1,586 @@
+//! The whole agent without a download: every level trained small on procedural episodes of one
+//! series (the PCC and OEM on their template language, the encoder, the masker, the master and
+//! the seven interaction policies on the expert planner's runs), then the agent run closed-loop
+//! on the episodes of another series and scored as [`run_eval`] scores a split.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+use serde_json::json;
+
+use hacr_alfred::{AlfredRoot, LoadOptions};
+use hacr_episodes::expert::write_procedural_root;
+use hacr_episodes::masker::{train_regions, train_segmenter, RegionTraining, SegmenterTraining};
+use hacr_episodes::nav_jobs::{train_master, MasterTraining};
+use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, SubgoalTraining};
+use hacr_episodes::vision::{train_encoder, EncoderTraining};
+use hacr_episodes::{Progress, Source};
+use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Sizes};
+use hacr_mask_rcnn_adapter::regions::RegionTrainConfig;
+use hacr_mask_rcnn_adapter::segmenter::SegmenterConfig;
+use hacr_mask_rcnn_adapter::{AnyMasker, MaskerTrainConfig, OracleMasker};
+use hacr_master_policy::{
+    evaluate_oem, train_oem, NavPreset, NavSizes, NavTrainConfig, ObjectSource, Oem, OemConfig,
+    Views,
+};
+use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
+use hacr_types::{percent, Table};
+use hacr_vision::PretrainConfig;
+
+use crate::{
+    episodes_file, eval_items, load_levels, run_eval, write_episode_gif, write_plots, AgentConfig,
+    EvalJob, EvalOutcome, LevelRuns, OrchestratorError, Preset,
+};
+
+/// How big the quickstart is: episodes and epochs per level.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QuickstartConfig {
+    /// The procedural series every level learns from; the agent is scored on series
+    /// `series + 1000`.
+    pub series: u64,
+    /// Seeds every level's training (weights, order, augmentation) and the agent's random
+    /// streams.
+    pub seed: u64,
+    /// Procedural episodes whose template language the PCC and OEM learn from.
+    pub language_episodes: usize,
+    /// Epochs of the PCC and the OEM.
+    pub language_epochs: usize,
+    /// Procedural episodes whose frames pre-train the encoder, and its epochs.
+    pub encoder_episodes: usize,
+    /// Epochs of the encoder.
+    pub encoder_epochs: usize,
+    /// Procedural episodes whose interaction frames train the segmenter (another as many fit
+    /// its region classifier), and its epochs.
+    pub masker_episodes: usize,
+    /// Epochs of the segmenter (the region classifier gets four times as many: it is cheap);
+    /// 0 trains no masker (an agent scored with the simulator's instances only).
+    pub masker_epochs: usize,
+    /// Procedural episodes the master imitates.
+    pub master_episodes: usize,
+    /// Epochs of the master.
+    pub master_epochs: usize,
+    /// The master's layer sizes.
+    pub master_sizes: NavSizes,
+    /// Procedural episodes whose interaction runs train the seven policies.
+    pub policy_episodes: usize,
+    /// Epochs of the policies.
+    pub policy_epochs: usize,
+    /// The policies' layer sizes.
+    pub policy_sizes: Sizes,
+    /// Procedural episodes of series `series + 1000` the agent is scored on (each with its three
+    /// annotations).
+    pub eval_episodes: usize,
+    /// Episodes run at once.
+    pub workers: usize,
+    /// Threads recorded in the manifests.
+    pub threads: usize,
+    /// Continue each level's training where an earlier quickstart in the same folder stopped,
+    /// and the evaluation from its episodes file.
+    pub resume: bool,
+}
+
+impl QuickstartConfig {
+    /// The README's first command: about ten minutes of training and evaluation on 2 cores.
+    pub fn standard() -> QuickstartConfig {
+        QuickstartConfig {
+            series: 1,
+            seed: 1,
+            language_episodes: 400,
+            language_epochs: 3,
+            encoder_episodes: 300,
+            encoder_epochs: 4,
+            masker_episodes: 200,
+            masker_epochs: 5,
+            master_episodes: 400,
+            master_epochs: 8,
+            master_sizes: NavSizes::SMALL,
+            policy_episodes: 500,
+            policy_epochs: 3,
+            policy_sizes: Sizes::SMALL,
+            eval_episodes: 40,
+            workers: 2,
+            threads: 2,
+            resume: false,
+        }
+    }
+
+    /// The same path at a size a test runs in well under a minute.
+    pub fn tiny() -> QuickstartConfig {
+        QuickstartConfig {
+            language_episodes: 30,
+            language_epochs: 1,
+            encoder_episodes: 6,
+            encoder_epochs: 1,
+            masker_episodes: 6,
+            masker_epochs: 1,
+            master_episodes: 8,
+            master_epochs: 1,
+            master_sizes: NavSizes::TINY,
+            policy_episodes: 40,
+            policy_epochs: 1,
+            policy_sizes: Sizes::TINY,
+            eval_episodes: 3,
+            ..QuickstartConfig::standard()
+        }
+    }
+
+    /// The procedural series the agent is scored on.
+    pub fn eval_series(&self) -> u64 {
+        self.series + 1000
+    }
+}
+
+/// One level trained: how long it took and its last figure on what it learned from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LevelTrained {
+    /// The level (`pcc`, `oem`, `encoder`, `masker`, `master`, `policies`).
+    pub level: String,
+    /// What it learned from.
+    pub data: String,
+    /// Seconds of wall time, walking and rendering included.
+    pub seconds: f64,
+    /// Its figure, in words (a held-out accuracy, or the last epoch's training accuracy).
+    pub figure: String,
+}
+
+/// What the quickstart did.
+#[derive(Debug)]
+pub struct QuickstartReport {
+    /// The run folder holding every level and `eval-procedural/`.
+    pub run: PathBuf,
+    /// The levels, in training order.
+    pub levels: Vec<LevelTrained>,
+    /// The closed-loop evaluation with the simulator's instances as masks (ALFRED's choice
+    /// rule, `--masker oracle`: issue 27's headline setting), in `RUN/eval-procedural`.
+    pub outcome: EvalOutcome,
+    /// The same with the learned masker, in `RUN/eval-procedural-learned-masker`.
+    pub learned_masker: EvalOutcome,
+    /// Seconds the two evaluations took.
+    pub eval_s: f64,
+    /// The charts of the first evaluation.
+    pub charts: Vec<PathBuf>,
+    /// One episode drawn as an animated GIF (the first success, else the first failure).
+    pub gif: Option<PathBuf>,
+}
+
+impl QuickstartReport {
+    /// The levels' table: level, data, seconds, figure.
+    pub fn levels_table(&self) -> Table {
+        let mut table = Table::new(&["level", "trained on", "seconds", "figure"]);
+        for l in &self.levels {
+            table.row(vec![
+                l.level.clone(),
+                l.data.clone(),
+                format!("{:.1}", l.seconds),
+                l.figure.clone(),
+            ]);
+        }
+        table
+    }
+
+    /// Everything as JSON: the levels, the evaluation's report and where the files are.
+    pub fn to_json(&self) -> serde_json::Value {
+        json!({
+            "run": self.run,
+            "levels": self.levels,
+            "eval": self.outcome.report.to_json(),
+            "eval_learned_masker": self.learned_masker.report.to_json(),
+            "eval_s": self.eval_s,
+            "charts": self.charts,
+            "gif": self.gif,
+        })
+    }
+}
+
+fn level_error(path: &Path, what: &str, e: impl std::fmt::Display) -> OrchestratorError {
+    OrchestratorError::Level {
+        path: path.to_path_buf(),
+        message: format!("{what}: {e}"),
+    }
+}
+
+/// What the master of a quickstart agent is trained with, reading `encoder`.
+pub fn master_training(config: &QuickstartConfig, encoder: EncoderRecord) -> MasterTraining {
+    let source = Source::procedural(config.series);
+    MasterTraining {
+        preset: NavPreset::Paper,
+        views: Views::Panoramic,
+        sizes: config.master_sizes,
+        train: NavTrainConfig {
+            epochs: config.master_epochs,
+            seed: config.seed,
+            object_source: ObjectSource::Gt,
+            ..NavTrainConfig::default()
+        },
+        episodes: source.first(Some(config.master_episodes), 0),
+        excluded_scenes: Vec::new(),
+        encoder,
+        features: None,
+        copies: 1,
+        oem: None,
+        resume: config.resume,
+    }
+}
+
+/// What the seven interaction policies of a quickstart agent are trained with.
+pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> SubgoalTraining {
+    let source = Source::procedural(config.series);
+    SubgoalTraining {
+        kinds: PolicyKind::seven(),
+        preset: hacr_interaction_policies::Preset::Paper,
+        sizes: config.policy_sizes,
+        train: PolicyTrainConfig {
+            epochs: config.policy_epochs,
+            seed: config.seed,
+            ..PolicyTrainConfig::default()
+        },
+        episodes: source.first(Some(config.policy_episodes), 0),
+        copies: 2,
+        encoder,
+        resume: config.resume,
+    }
+}
+
+/// The master trained into `run/master` as `options` say, and its figure.
+pub fn train_master_level(
+    run: &Path,
+    config: &QuickstartConfig,
+    options: &MasterTraining,
+    progress: &dyn Progress,
+) -> Result<LevelTrained, OrchestratorError> {
+    let started = Instant::now();
+    let master = train_master(&Source::procedural(config.series), run, options, progress)?;
+    Ok(LevelTrained {
+        level: "master".into(),
+        data: format!(
+            "{} navigation steps of {} episodes",
+            master.steps, master.episodes
+        ),
+        seconds: started.elapsed().as_secs_f64(),
+        figure: master.epochs.last().map_or(String::new(), |e| {
+            format!(
+                "training action accuracy {}, MANIPULATE recall {}",
+                percent(e.action_accuracy),
+                percent(e.manipulate_recall)
+            )
+        }),
+    })
+}
+
+/// The interaction policies trained into `run/subgoal-*` as `options` say, and their figure.
+pub fn train_policy_level(
+    run: &Path,
+    config: &QuickstartConfig,
+    options: &SubgoalTraining,
+    progress: &dyn Progress,
+) -> Result<LevelTrained, OrchestratorError> {
+    let started = Instant::now();
+    let policies = train_subgoals(&Source::procedural(config.series), run, options, progress)?;
+    let accuracy: Vec<f64> = policies
+        .trained
+        .iter()
+        .filter_map(|t| t.epochs.last().map(|e| e.action_accuracy))
+        .collect();
+    Ok(LevelTrained {
+        level: "policies".into(),
+        data: format!(
+            "{} runs of {} episodes, {} policies",
+            policies.trained.iter().map(|t| t.samples).sum::<usize>(),
+            options.episodes.len(),
+            policies.trained.len()
+        ),
+        seconds: started.elapsed().as_secs_f64(),
+        figure: format!(
+            "mean training action accuracy {}",
+            percent(accuracy.iter().sum::<f64>() / accuracy.len().max(1) as f64)
+        ),
+    })
+}
+
+/// Trains every level of the agent into `run` as `config` says: the PCC and OEM on the
+/// template language of the series, the encoder, the masker (segmenter and region
+/// classifier), the master and the seven policies on its expert runs.
+pub fn train_agent(
+    run: &Path,
+    config: &QuickstartConfig,
+    progress: &dyn Progress,
+) -> Result<Vec<LevelTrained>, OrchestratorError> {
+    let mut levels = Vec::new();
+    let source = Source::procedural(config.series);
+    let series = format!("procedural series {}", config.series);
+
+    // The language levels read the template language of an ALFRED root written from the series.
+    let started = Instant::now();
+    let data = run.join("language-data");
+    let made = write_procedural_root(&data, config.series, config.language_episodes, 3, progress)?;
+    let root = AlfredRoot::open(&data).map_err(|e| level_error(&data, "procedural root", e))?;
+    let strict = LoadOptions { strict: true };
+    let load = |split: &str| {
+        root.load_split(split, strict)
+            .map(|s| s.trajectories)
+            .map_err(|e| level_error(&data, split, e))
+    };
+    let (train, valid) = (load("train")?, load("valid_seen")?);
+    let manifest = || BTreeMap::from([("root".to_string(), json!(series))]);
+    let language = format!(
+        "{} episodes of {series} ({} held out)",
+        made.train, made.valid_seen
+    );
+    let mut pcc_config = PccConfig::fast();
+    (pcc_config.train.epochs, pcc_config.train.seed) = (config.language_epochs, config.seed);
+    progress.phase("training the PCC", 1);
+    train_pcc(
+        &train,
+        &pcc_config,
+        run,
+        config.resume,
+        manifest(),
+        &mut |_| {},
+    )
+    .map_err(|e| level_error(run, "training the PCC", e))?;
+    let pcc = Pcc::load(run).map_err(|e| level_error(run, "the PCC", e))?;
+    let scored = evaluate_pcc(&pcc, "valid_seen", &valid)
+        .map_err(|e| level_error(run, "scoring the PCC", e))?;
+    progress.advance(1);
+    levels.push(LevelTrained {
+        level: "pcc".into(),
+        data: language.clone(),
+        seconds: started.elapsed().as_secs_f64(),
+        figure: format!(
+            "held-out instruction accuracy {}, exact plans {}",
+            percent(scored.accuracy),
+            percent(scored.exact_plan_accuracy)
+        ),
+    });
+    let started = Instant::now();
+    let mut oem_config = OemConfig::fast();
+    (oem_config.train.epochs, oem_config.train.seed) = (config.language_epochs, config.seed);
+    progress.phase("training the OEM", 1);
+    train_oem(
+        &train,
+        &oem_config,
+        run,
+        config.resume,
+        manifest(),
+        &mut |_| {},
+    )
+    .map_err(|e| level_error(run, "training the OEM", e))?;
+    let oem = Oem::load(run).map_err(|e| level_error(run, "the OEM", e))?;
+    let scored = evaluate_oem(&oem, "valid_seen", &valid)
+        .map_err(|e| level_error(run, "scoring the OEM", e))?;
+    progress.advance(1);
+    levels.push(LevelTrained {
+        level: "oem".into(),
+        data: language,
+        seconds: started.elapsed().as_secs_f64(),
+        figure: format!("held-out object accuracy {}", percent(scored.accuracy)),
+    });
+
+    let started = Instant::now();
+    let trained = train_encoder(
+        &source,
+        run,
+        &EncoderTraining {
+            trajectories: config.encoder_episodes,
+            procedural: 0,
+            procedural_seed: config.seed,
+            every: 2,
+            held_out_split: "valid_seen".into(),
+            held_out: (config.encoder_episodes / 4).max(2),
+            train: PretrainConfig {
+                epochs: config.encoder_epochs,
+                seed: config.seed,
+                ..PretrainConfig::default()
+            },
+            resume: config.resume,
+            threads: config.threads,
+        },
+        progress,
+    )?;
+    levels.push(LevelTrained {
+        level: "encoder".into(),
+        data: format!(
+            "{} frames of {} episodes of {series}",
+            trained.frames, config.encoder_episodes
+        ),
+        seconds: started.elapsed().as_secs_f64(),
+        figure: format!(
+            "held-out presence F1 {} ({} frames of {})",
+            percent(trained.held_out.f1),
+            trained.held_out.frames,
+            trained.held_out_source
+        ),
+    });
+    if config.masker_epochs > 0 {
+        let started = Instant::now();
+        let segmenter = train_segmenter(
+            &source,
+            run,
+            &SegmenterTraining {
+                trajectories: config.masker_episodes,
+                layers: SegmenterConfig::default(),
+                init: None,
+                train: MaskerTrainConfig {
+                    epochs: config.masker_epochs,
+                    seed: config.seed,
+                    ..MaskerTrainConfig::default()
+                },
+                resume: config.resume,
+                threads: config.threads,
+            },
+            progress,
+        )?;
+        // The region classifier learns from episodes the segmenter did not see.
+        let regions = train_regions(
+            &source,
+            run,
+            &RegionTraining {
+                trajectories: config.masker_episodes,
+                train: RegionTrainConfig {
+                    epochs: 4 * config.masker_epochs,
+                    seed: config.seed,
+                    ..RegionTrainConfig::default()
+                },
+                resume: config.resume,
+                threads: config.threads,
+            },
+            progress,
+        )?;
+        let last_cells = segmenter
+            .epochs
+            .last()
+            .map_or(0.0, |e| e.object_cell_accuracy);
+        let last_query = regions.epochs.last().map_or(0.0, |e| e.query_accuracy);
+        levels.push(LevelTrained {
+            level: "masker".into(),
+            data: format!(
+                "{} frames of {} episodes, then {} proposals",
+                segmenter.frames, segmenter.episodes, regions.proposals
+            ),
+            seconds: started.elapsed().as_secs_f64(),
+            figure: format!(
+                "training object-cell accuracy {}, region query accuracy {}",
+                percent(last_cells),
+                percent(last_query)
+            ),
+        });
+    }
+
+    let encoder = EncoderRecord::compact(run)?;
+    levels.push(train_master_level(
+        run,
+        config,
+        &master_training(config, encoder.clone()),
+        progress,
+    )?);
+    levels.push(train_policy_level(
+        run,
+        config,
+        &policy_training(config, encoder),
+        progress,
+    )?);
+    Ok(levels)
+}
+
+/// The agent of `runs` (with the learned masker of `masker_run`, else the simulator's instances
+/// under ALFRED's choice rule) scored closed-loop as
+/// `agent` says on the evaluation series of `config`, into `dir/episodes.jsonl` (resumed with
+/// `config.resume`, else replaced); returns the outcome and its seconds.
+pub fn evaluate_agent(
+    runs: &LevelRuns,
+    masker_run: Option<&Path>,
+    agent: &AgentConfig,
+    config: &QuickstartConfig,
+    dir: &Path,
+    progress: &dyn Progress,
+) -> Result<(EvalOutcome, f64), OrchestratorError> {
+    let started = Instant::now();
+    let eval_source = Source::procedural(config.eval_series());
+    let masker = match masker_run {
+        Some(run) => AnyMasker::learned(run).map_err(|e| level_error(run, "the masker", e))?,
+        None => AnyMasker::Oracle(OracleMasker),
+    };
+    let levels = load_levels(runs, Some(masker), agent)?;
+    let items = eval_items(
+        &eval_source,
+        &eval_source.first(Some(config.eval_episodes), 0),
+        None,
+    )?;
+    let file = episodes_file(&dir, None);
+    if !config.resume {
+        // A fresh quickstart replaces the episodes of an earlier one in the same folder.
+        for old in [file.clone(), crate::meta_file(&file)] {
+            if old.exists() {
+                std::fs::remove_file(&old).map_err(|e| OrchestratorError::Episodes {
+                    path: old.clone(),
+                    message: format!("removing an earlier quickstart's episodes: {e}"),
+                })?;
+            }
+        }
+    }
+    let job = EvalJob {
+        source: &eval_source,
+        expected: items.len(),
+        items,
+        levels: &levels,
+        config: agent,
+        episodes_file: file,
+        resume: config.resume,
+        workers: config.workers,
+    };
+    let outcome = run_eval(&job, progress)?;
+    Ok((outcome, started.elapsed().as_secs_f64()))
+}
+
+/// The agent the quickstart scores: the `paper` preset with the configuration's seed.
+pub fn quickstart_agent(config: &QuickstartConfig) -> AgentConfig {
+    AgentConfig {
+        seed: config.seed,
+        ..AgentConfig::preset(Preset::Paper)
+    }
+}
+
+/// Trains every level into `run` as `config` says ([`train_agent`]) and evaluates the whole
+/// agent closed-loop on procedural episodes of another series, once with the simulator's
+/// instances as masks (ALFRED's choice rule) and once with the learned masker.
+pub fn quickstart(
+    run: &Path,
+    config: &QuickstartConfig,
+    progress: &dyn Progress,
+) -> Result<QuickstartReport, OrchestratorError> {
+    let levels = train_agent(run, config, progress)?;
+    let dir = run.join("eval-procedural");
+    let eval_source = Source::procedural(config.eval_series());
+    let agent = quickstart_agent(config);
+    let runs = LevelRuns::all_in(run);
+    let (outcome, oracle_s) = evaluate_agent(&runs, None, &agent, config, &dir, progress)?;
+    let (learned_masker, learned_s) = evaluate_agent(
+        &runs,
+        Some(run),
+        &agent,
+        config,
+        &run.join("eval-procedural-learned-masker"),
+        progress,
+    )?;
+    let eval_s = oracle_s + learned_s;
+    let charts = write_plots(&dir, &outcome.report, &outcome.records)?;
+    let gif = match outcome.chosen(&[])?.first() {
+        Some(record) => {
+            let path = dir.join(format!("{}-{}.gif", record.task_id, record.annotation));
+            write_episode_gif(&eval_source, record, &path, 250)?;
+            Some(path)
+        }
+        None => None,
+    };
+    Ok(QuickstartReport {
+        run: run.to_path_buf(),
+        levels,
+        outcome,
+        learned_masker,
+        eval_s,
+        charts,
+        gif,
+    })
+}

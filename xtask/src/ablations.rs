@@ -1,0 +1,101 @@
+//! `ablations`: the paper's ablations, each variant built from the full agent per seed and
+//! scored closed-loop (hacr-orchestrator's `run_ablations` does the work).
+
+use std::path::PathBuf;
+
+use hacr_orchestrator::{choose_variants, run_ablations, AblationJob, QuickstartConfig};
+
+use crate::common::{set_threads, write_json, Bars};
+
+/// Arguments of `ablations`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// ALFRED root. Not supported yet: the variants are trained and scored on procedural
+    /// episodes (the quickstart's sizes); with a root the command stops and says so.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// Run folder: RUN/seed-<s>/full holds each seed's full agent, RUN/seed-<s>/<variant> each
+    /// retrained level and each variant's episodes; a rerun reuses what is finished.
+    #[arg(long, default_value = "runs/ablations")]
+    run: PathBuf,
+    /// Training seeds: 1, 2, ... up to this many.
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Variants to run beside the full agent, comma-separated (default: all built ones):
+    /// shared-policy, unified-stream, no-augmentation, ego-only, no-lem, lem-w4, lem-w6,
+    /// lem-w8, lem-w12, lem-w14, mcr-parity.
+    #[arg(long, value_delimiter = ',')]
+    variants: Vec<String>,
+    /// The quickstart's smallest sizes (a test's setting).
+    #[arg(long)]
+    tiny: bool,
+    /// Procedural episodes each agent is scored on, three annotations each (default: the
+    /// quickstart's 40, or 3 with --tiny).
+    #[arg(long)]
+    eval_episodes: Option<usize>,
+    /// Episodes run at once in each evaluation.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write the rows (per seed, mean, std, the paper's figure, agreement) as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs `ablations`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.alfred.is_none(),
+        "ablations on ALFRED are not built yet: each seed needs every level retrained on the \
+         replicas (hours per seed on 2 cores); run without --alfred for the procedural ablations"
+    );
+    anyhow::ensure!(args.seeds >= 1, "--seeds must be at least 1");
+    let threads = set_threads(args.threads)?;
+    let mut base = if args.tiny {
+        QuickstartConfig::tiny()
+    } else {
+        QuickstartConfig::standard()
+    };
+    base.workers = args.workers;
+    base.threads = threads;
+    if let Some(n) = args.eval_episodes {
+        base.eval_episodes = n;
+    }
+    let job = AblationJob {
+        run: args.run.clone(),
+        base,
+        seeds: (1..=args.seeds).collect(),
+        variants: choose_variants(&args.variants)?,
+    };
+    eprintln!(
+        "{} variants x {} seeds on procedural episodes (series {}, scored on {}); into {}",
+        job.variants.len(),
+        job.seeds.len(),
+        job.base.series,
+        job.base.eval_series(),
+        job.run.display()
+    );
+    let bars = Bars::default();
+    let report = run_ablations(&job, &bars)?;
+    bars.finish();
+    print!("{}", report.table());
+    let disagree = report.disagreeing();
+    if !disagree.is_empty() {
+        let names: Vec<&str> = disagree.iter().map(|r| r.name.as_str()).collect();
+        println!(
+            "\nrows whose direction disagrees with the paper's: {}",
+            names.join(", ")
+        );
+    }
+    println!("\nnot built:");
+    for (row, why) in &report.not_built {
+        println!("  {row}: {why}");
+    }
+    println!("The simulator is not AI2-THOR and the rooms are procedural: compare directions, not values.");
+    if let Some(path) = &args.json {
+        write_json(path, &report.to_json())?;
+    }
+    Ok(())
+}
