@@ -16,29 +16,35 @@ pub struct Args {
     run: PathBuf,
 }
 
-/// Runs `plot`: writes `curves.svg` in every component folder of `--run` (or in `--run`
-/// itself) that records epochs.
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut dirs = vec![args.run.clone()];
-    let entries = std::fs::read_dir(&args.run)
-        .with_context(|| format!("reading the run folder {}", args.run.display()))?;
+/// The component folders of `run` (and `run` itself) that record training epochs.
+pub fn component_dirs(run: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut dirs = vec![run.to_path_buf()];
+    let entries = std::fs::read_dir(run)
+        .with_context(|| format!("reading the run folder {}", run.display()))?;
     for entry in entries {
         let path = entry
-            .with_context(|| format!("reading the run folder {}", args.run.display()))?
+            .with_context(|| format!("reading the run folder {}", run.display()))?
             .path();
         if path.is_dir() {
             dirs.push(path);
         }
     }
     dirs.sort();
-    let mut written = 0;
     let records = |d: &Path| {
         [TRAIN_STATE_FILE, EPOCHS_FILE]
             .iter()
             .any(|f| d.join(f).is_file())
     };
-    for dir in dirs.iter().filter(|d| records(d)) {
-        if let Some(path) = write_curves(dir)? {
+    dirs.retain(|d| records(d));
+    Ok(dirs)
+}
+
+/// Runs `plot`: writes `curves.svg` in every component folder of `--run` (or in `--run`
+/// itself) that records epochs.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut written = 0;
+    for dir in component_dirs(&args.run)? {
+        if let Some(path) = write_curves(&dir)? {
             println!("{}", path.display());
             written += 1;
         }

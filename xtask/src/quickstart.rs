@@ -108,6 +108,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = quickstart(&args.out, &config, &bars)
         .with_context(|| format!("quickstart into {}", args.out.display()))?;
     bars.finish();
+    for dir in crate::plot::component_dirs(&args.out)? {
+        crate::plot::report(&dir);
+    }
     print!("\n{}", report.levels_table());
     println!(
         "\nThe whole agent closed-loop, every level learned (PCC, OEM, master with loop escape, seven policies), masks from the simulator's instances (ALFRED's choice rule), {} episodes:",

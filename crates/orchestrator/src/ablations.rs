@@ -128,7 +128,8 @@ pub fn variants() -> Vec<Variant> {
             change: Change::Inference(|c| c.lem_window = None),
         },
     ];
-    let windows: [(&'static str, fn(&mut AgentConfig)); 5] = [
+    type Edit = fn(&mut AgentConfig);
+    let windows: [(&'static str, Edit); 5] = [
         ("lem-w4", |c| c.lem_window = Some(4)),
         ("lem-w6", |c| c.lem_window = Some(6)),
         ("lem-w8", |c| c.lem_window = Some(8)),

@@ -508,7 +508,7 @@ pub fn evaluate_agent(
         &eval_source.first(Some(config.eval_episodes), 0),
         None,
     )?;
-    let file = episodes_file(&dir, None);
+    let file = episodes_file(dir, None);
     if !config.resume {
         // A fresh quickstart replaces the episodes of an earlier one in the same folder.
         for old in [file.clone(), crate::meta_file(&file)] {
