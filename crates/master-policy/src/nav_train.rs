@@ -630,7 +630,8 @@ impl NavModel {
             }
             let stack = match c.views {
                 Views::Panoramic => stack,
-                Views::EgoOnly => stack.narrow(1, 0, 1)?,
+                // The narrowed view is a strided slice; index_select needs it contiguous.
+                Views::EgoOnly => stack.narrow(1, 0, 1)?.contiguous()?,
             };
             let picked: Vec<u32> = episode.steps.iter().map(|s| s.state as u32).collect();
             let mut rows_of = stack.index_select(&u32_tensor(&picked)?, 0)?;

@@ -347,6 +347,46 @@ fn figures(seed: u64, outcome: &EvalOutcome) -> SeedFigures {
     }
 }
 
+/// The file under an ablation run that records the full agent's sizes.
+pub const ABLATION_META_FILE: &str = "ablations.meta.json";
+
+/// Records `base` in `run` on the first call and refuses another one later: the levels and
+/// episodes a run reuses were made with it. The seed and the evaluation's workers, threads and
+/// resume flag are not part of it.
+fn check_base(run: &Path, base: &QuickstartConfig) -> Result<(), OrchestratorError> {
+    let key = |c: &QuickstartConfig| {
+        json!(QuickstartConfig {
+            seed: 0,
+            workers: 0,
+            threads: 0,
+            resume: false,
+            ..c.clone()
+        })
+    };
+    let path = run.join(ABLATION_META_FILE);
+    let wanted = key(base);
+    let error = |message: String| OrchestratorError::Episodes {
+        path: path.clone(),
+        message,
+    };
+    if path.is_file() {
+        let text = std::fs::read_to_string(&path).map_err(|e| error(e.to_string()))?;
+        let held: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| error(e.to_string()))?;
+        if held != wanted {
+            return Err(error(format!(
+                "the run was made with other sizes ({held}); give another --run, or the same sizes"
+            )));
+        }
+        return Ok(());
+    }
+    std::fs::create_dir_all(run).map_err(|e| error(e.to_string()))?;
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, wanted.to_string())
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .map_err(|e| error(e.to_string()))
+}
+
 /// Runs every variant of `job` under every seed: trains what is missing (a finished level is
 /// reused), scores each agent (a finished evaluation is reused, a partial one resumed) and
 /// gathers the rows.
@@ -354,6 +394,7 @@ pub fn run_ablations(
     job: &AblationJob,
     progress: &dyn Progress,
 ) -> Result<AblationReport, OrchestratorError> {
+    check_base(&job.run, &job.base)?;
     let mut per_variant: BTreeMap<&str, Vec<SeedFigures>> = BTreeMap::new();
     for &seed in &job.seeds {
         let config = QuickstartConfig {

@@ -385,7 +385,7 @@ pub fn train_agent(
         &EncoderTraining {
             trajectories: config.encoder_episodes,
             procedural: 0,
-            procedural_seed: config.seed,
+            procedural_seed: config.series,
             every: 2,
             held_out_split: "valid_seen".into(),
             held_out: (config.encoder_episodes / 4).max(2),

@@ -232,3 +232,31 @@ fn an_episode_the_expert_cannot_solve_is_skipped_by_the_encoding_as_by_the_label
     assert!(hacr_master_policy::StateFeatures::load(&features, "procedural-1-0", 0).is_ok());
     assert!(hacr_master_policy::StateFeatures::load(&features, "procedural-1-484", 0).is_err());
 }
+
+#[test]
+fn an_ego_only_master_trains_on_encoded_views_and_navigates() {
+    let source = Source::procedural(3);
+    let run = tempfile::tempdir().unwrap();
+    let mut options = training((0..3).collect(), NavPreset::Paper);
+    options.views = Views::EgoOnly;
+    let report = train_master(&source, run.path(), &options, &Silent).unwrap();
+    assert_eq!(report.epochs.len(), 1);
+    let master = RunMaster::load(run.path()).unwrap();
+    assert_eq!(master.model.config().views, Views::EgoOnly);
+    let config = NavEvalConfig {
+        annotations: 1,
+        max_steps: 10,
+        ..NavEvalConfig::default()
+    };
+    let learned = eval_nav(
+        &source,
+        &[5],
+        &*master.factory(),
+        &master.encoder,
+        None,
+        &config,
+        &Silent,
+    )
+    .unwrap();
+    assert!(learned.overall.evals >= 1);
+}

@@ -642,6 +642,19 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     assert!(!variant_dir(dir.path(), 1, "no-lem").join("master").exists());
     let again = run_ablations(&job, &Silent).unwrap();
     assert_eq!(again.to_json(), report.to_json());
+    // The run refuses other sizes: what it would reuse was made with these.
+    let other = AblationJob {
+        base: QuickstartConfig {
+            master_epochs: 2,
+            ..job.base.clone()
+        },
+        ..job.clone()
+    };
+    let err = run_ablations(&other, &Silent).unwrap_err().to_string();
+    assert!(
+        err.contains("ablations.meta.json") && err.contains("other sizes"),
+        "{err}"
+    );
     assert!(choose_variants(&["no-such".to_string()])
         .unwrap_err()
         .to_string()
