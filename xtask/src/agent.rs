@@ -43,6 +43,15 @@ pub struct EvalArgs {
     /// `train-subgoal --shared`) instead of seven.
     #[arg(long)]
     shared_policy: bool,
+    /// Run the flat baseline instead of the hierarchy (the paper's Table 2b): the one policy
+    /// in FLAT/subgoal-flat (`cargo xtask train-subgoal flat --out FLAT`) acts whole episodes
+    /// from the goal and all instructions concatenated; only the masks oracle applies.
+    #[arg(long, value_name = "FLAT")]
+    flat: Option<PathBuf>,
+    /// No OEM (the paper's Table 2a): the master, trained with `train-master --object-source
+    /// none`, reads no object, and the MANIPULATE gate lets every MANIPULATE through.
+    #[arg(long)]
+    no_oem: bool,
     /// The masker: oracle (the simulator's instances, ALFRED's choice rule), learned:RUN or
     /// external:CMD.
     #[arg(long, default_value = "oracle")]
@@ -249,6 +258,8 @@ fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
     config.lem_window = (!args.no_lem).then_some(args.lem_window);
     config.oracles = Oracles::parse(&args.oracle)?;
     config.seed = args.seed;
+    config.flat = args.flat.is_some();
+    config.no_oem = args.no_oem;
     Ok(config)
 }
 
@@ -310,6 +321,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         master: pick(&args.master),
         policies: pick(&args.policies),
         shared_policy: args.shared_policy,
+        flat: args.flat.clone(),
     };
     let levels = load_levels(&runs, masker, &config)?;
     let split_name = source.split().unwrap_or("procedural").to_string();

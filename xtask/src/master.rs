@@ -67,8 +67,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// The object class the master reads in training: gt (the ground truth's), oem (the OEM's
-    /// prediction from the annotation's text; needs --oem) or mixed (either, even odds per
-    /// episode and epoch).
+    /// prediction from the annotation's text; needs --oem), mixed (either, even odds per
+    /// episode and epoch) or none (the background class always: the paper's no-OEM ablation,
+    /// scored with `cargo xtask eval --no-oem`).
     #[arg(long, default_value = "gt")]
     object_source: String,
     /// Run folder of the OEM (RUN/oem, `cargo xtask train-oem`) for --object-source oem|mixed.

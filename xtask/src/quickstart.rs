@@ -124,7 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &report.learned_masker.report.overall,
     );
     println!(
-        "\nwith the learned masker instead: SR {:.2}%, GC {:.2}% (simulator's instances: SR {:.2}%, GC {:.2}%); failed episodes whose first failure is a mask: {:.2}%; both evaluations {:.1} s",
+        "\nwith the learned masker instead: SR {:.2}%, GC {:.2}% (simulator's instances: SR {:.2}%, GC {:.2}%); failed episodes whose first failure is a mask: {:.2}%; the evaluations {:.1} s",
         100.0 * l.sr,
         100.0 * l.gc,
         100.0 * o.sr,
@@ -132,6 +132,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         100.0 * report.learned_masker.report.mask_first_share,
         report.eval_s
     );
+    if let Some(flat) = &report.flat {
+        let f = &flat.report.overall;
+        println!(
+            "the flat baseline (one network over every action, all instructions concatenated; the paper's Table 2b), simulator's instances: SR {:.2}%, GC {:.2}% against the whole agent's {:.2}%, {:.2}%",
+            100.0 * f.sr,
+            100.0 * f.gc,
+            100.0 * o.sr,
+            100.0 * o.gc
+        );
+    }
     println!("\nProcedural rooms are small and their language is templated: this shows the levels learn and compose, not how ALFRED's rooms go (docs/results/agent.md).");
     let names: Vec<String> = report
         .charts

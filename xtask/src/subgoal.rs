@@ -24,7 +24,10 @@ const PROCEDURAL_EPISODES: usize = 600;
 /// Arguments of `train-subgoal`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// The policy to train: pickup, put, cool, heat, clean, slice, toggle, or all seven.
+    /// The policy to train: pickup, put, cool, heat, clean, slice, toggle, all seven, or flat
+    /// (the flat baseline of the paper's Table 2b: one network over every action of the whole
+    /// episode, from the goal and all instructions concatenated; RUN/subgoal-flat, scored by
+    /// `cargo xtask eval --flat RUN`).
     kind: String,
     /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes
     /// (said on stderr), evaluated afterwards on procedural episodes of another series.
@@ -144,22 +147,28 @@ fn kinds(kind: &str, shared: bool) -> anyhow::Result<Vec<PolicyKind>> {
         return Ok(PolicyKind::seven());
     }
     match PolicyKind::parse(kind) {
-        Some(k @ PolicyKind::One(_)) => Ok(vec![k]),
+        Some(k @ (PolicyKind::One(_) | PolicyKind::Flat)) => Ok(vec![k]),
         _ => anyhow::bail!(
-            "unknown subgoal type {kind:?}: give pickup, put, cool, heat, clean, slice, toggle or all"
+            "unknown subgoal type {kind:?}: give pickup, put, cool, heat, clean, slice, toggle, all or flat"
         ),
     }
 }
 
 /// The subgoal types an evaluation scores.
 fn subgoal_kinds(kind: &str) -> anyhow::Result<Vec<SubgoalKind>> {
-    Ok(kinds(kind, false)?
+    let kinds: Vec<SubgoalKind> = kinds(kind, false)?
         .into_iter()
         .filter_map(|k| match k {
             PolicyKind::One(k) => Some(k),
-            PolicyKind::Shared => None,
+            PolicyKind::Shared | PolicyKind::Flat => None,
         })
-        .collect())
+        .collect();
+    if kinds.is_empty() {
+        anyhow::bail!(
+            "the flat policy acts whole episodes, not subgoals: score it with `cargo xtask eval --flat RUN`"
+        );
+    }
+    Ok(kinds)
 }
 
 fn encoder_record(args: &TrainArgs) -> anyhow::Result<EncoderRecord> {
@@ -215,7 +224,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         write_json(path, &report)?;
     }
-    if !source.is_alfred() {
+    if !source.is_alfred() && options.kinds != [PolicyKind::Flat] {
         score_procedural(&args, &options)?;
     }
     Ok(())

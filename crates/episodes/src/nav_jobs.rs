@@ -241,7 +241,7 @@ pub fn train_master(
     let mut labelled = nav_episodes(source, &wanted, options.preset, progress)?;
     labelled.left_out.extend(uncached);
     let oem_record = match (options.train.object_source, &options.oem) {
-        (ObjectSource::Gt, _) => None,
+        (ObjectSource::Gt | ObjectSource::Blank, _) => None,
         (source_kind, None) => {
             return Err(EpisodeError::Invalid(format!(
                 "object source {} needs an OEM: give its run folder (--oem RUN)",
@@ -376,6 +376,9 @@ pub struct RunMaster {
     pub encoder: std::sync::Arc<Backbone>,
     /// Its record.
     pub record: EncoderRecord,
+    /// Where its object input came from in training (`Blank`: a master of the no-OEM
+    /// ablation, which reads no object).
+    pub object_source: ObjectSource,
 }
 
 impl RunMaster {
@@ -446,10 +449,20 @@ impl RunMaster {
                 ),
             });
         }
+        let object_source = match manifest.training_data.get("object_source") {
+            None => ObjectSource::Gt,
+            Some(v) => v.as_str().and_then(ObjectSource::parse).ok_or_else(|| {
+                EpisodeError::Provenance {
+                    path: manifest_path.clone(),
+                    message: format!("training_data.object_source: {v} is no object source"),
+                }
+            })?,
+        };
         Ok(RunMaster {
             model,
             encoder,
             record,
+            object_source,
         })
     }
 

@@ -16,7 +16,7 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use hacr_interaction_policies::{
-    ExpertReplay, InteractionPolicy, PolicyError, PolicySample, PolicyStep, RunFrames,
+    flat_text, ExpertReplay, InteractionPolicy, PolicyError, PolicySample, PolicyStep, RunFrames,
 };
 use hacr_mask_rcnn_adapter::{InstanceChoice, TargetMasker};
 use hacr_sim::{
@@ -177,6 +177,12 @@ pub fn policy_samples(
         encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
     });
     let (per_episode, skipped) = walked?;
+    Ok(gather(per_episode, skipped))
+}
+
+/// The samples of every episode's encoded runs, one per annotation with an instruction; an
+/// annotation without one is left out with the reason.
+fn gather(per_episode: Vec<EncodedRuns>, skipped: Vec<Skipped>) -> PolicySamples {
     let mut out = PolicySamples {
         skipped,
         ..PolicySamples::default()
@@ -206,7 +212,7 @@ pub fn policy_samples(
             }
         }
     }
-    Ok(out)
+    out
 }
 
 type EncodedRuns = (Vec<(RunFrames, Vec<Option<String>>)>, Vec<LeftOut>);
@@ -259,6 +265,76 @@ fn encode_runs(
         ));
     }
     Ok((kept, left_out))
+}
+
+/// The flat baseline's training samples (the paper's Table 2b): one run per episode holding
+/// every expert action, navigation included, with the ego frame before each action and after
+/// the last (labelled STOP), and one sample per annotation whose instruction is the goal and
+/// every step-by-step instruction concatenated ([`flat_text`]); all are filed under
+/// `GotoLocation` in [`PolicySamples::samples`]. An episode with an interaction whose record
+/// names no usable target, or whose expert action fails, is left out with the reason.
+pub fn flat_samples(
+    source: &Source,
+    episodes: &[usize],
+    encoder: &Backbone,
+    copies: usize,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<PolicySamples, EpisodeError> {
+    progress.phase(
+        "rendering and encoding the experts' whole episodes",
+        episodes.len() as u64,
+    );
+    let walked = each_episode(source, episodes, progress, |k| {
+        let mut run = OpenRun {
+            subgoal: 0,
+            kind: SubgoalKind::Goto,
+            frames: Vec::new(),
+            actions: Vec::new(),
+            classes: Vec::new(),
+            problem: None,
+        };
+        source
+            .walk(k, |state| {
+                if run.problem.is_some() {
+                    return Ok::<(), Infallible>(());
+                }
+                let Some(action) = state.action else {
+                    // The final state: where STOP is the label.
+                    run.frames.push(state.frame().into_rgb_frame());
+                    return Ok(());
+                };
+                if action.is_navigation() {
+                    run.frames.push(state.frame().into_rgb_frame());
+                    run.actions.push(action);
+                    run.classes.push(ObjectClass::BACKGROUND);
+                } else {
+                    run.push(state, action);
+                }
+                Ok(())
+            })
+            .map_err(|e| match e {
+                WalkError::Episode(e) => WalkError::Episode(e),
+                WalkError::Visit(never) => match never {},
+            })?;
+        if run.problem.is_none() && run.frames.len() != run.actions.len() + 1 {
+            run.problem = Some("the walk gave no final state".into());
+        }
+        let texts: Vec<Option<String>> = source
+            .descriptions(k)
+            .map_err(WalkError::Visit)?
+            .iter()
+            .map(|d| Some(flat_text(d)))
+            .collect();
+        let episode = EpisodeRuns {
+            key: source.key(k),
+            runs: vec![run],
+            instructions: texts.into_iter().map(|t| vec![t]).collect(),
+        };
+        encode_runs(episode, encoder, copies.max(1), seed).map_err(WalkError::Visit)
+    });
+    let (per_episode, skipped) = walked?;
+    Ok(gather(per_episode, skipped))
 }
 
 /// One interaction subgoal to evaluate: the world the expert's prefix leaves, the expert's own

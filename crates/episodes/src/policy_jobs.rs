@@ -18,7 +18,7 @@ use hacr_language::Vocab;
 use hacr_types::{fnv1a_64, percent, SubgoalKind, Table};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
-use crate::policies::{policy_samples, LeftOut, SubgoalCase};
+use crate::policies::{flat_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase};
 use crate::{EpisodeError, Progress, Skipped, Source};
 
 /// Which frozen encoder the policies read, as their manifests record it.
@@ -256,15 +256,36 @@ pub fn train_subgoals(
         .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
         .collect();
     let started = Instant::now();
-    let built = policy_samples(
-        source,
-        &options.episodes,
-        &kinds,
-        &encoder,
-        options.copies,
-        options.train.seed,
-        progress,
-    )?;
+    let mut built = if kinds.is_empty() {
+        PolicySamples::default()
+    } else {
+        policy_samples(
+            source,
+            &options.episodes,
+            &kinds,
+            &encoder,
+            options.copies,
+            options.train.seed,
+            progress,
+        )?
+    };
+    let flat = if options.kinds.contains(&PolicyKind::Flat) {
+        let flat = flat_samples(
+            source,
+            &options.episodes,
+            &encoder,
+            options.copies,
+            options.train.seed,
+            progress,
+        )?;
+        built.runs += flat.runs;
+        built.frames += flat.frames;
+        built.left_out.extend(flat.left_out);
+        built.skipped.extend(flat.skipped);
+        flat.samples.into_values().flatten().collect()
+    } else {
+        Vec::new()
+    };
     let build_s = started.elapsed().as_secs_f64();
     std::fs::create_dir_all(run).map_err(|e| EpisodeError::Write {
         path: run.to_path_buf(),
@@ -276,7 +297,10 @@ pub fn train_subgoals(
     )?;
     let mut trained = Vec::new();
     for &kind in &options.kinds {
-        let samples = samples_of(&built.samples, kind);
+        let samples = match kind {
+            PolicyKind::Flat => flat.clone(),
+            _ => samples_of(&built.samples, kind),
+        };
         if samples.is_empty() {
             return Err(EpisodeError::Invalid(format!(
                 "no {kind} runs in {} of {}: nothing to train the {kind} policy on",
@@ -390,7 +414,7 @@ impl RunPolicies {
         expected: Option<&EncoderRecord>,
     ) -> Result<RunPolicies, EpisodeError> {
         let mut models = BTreeMap::new();
-        let mut record: Option<(PathBuf, EncoderRecord)> = None;
+        let mut record: Option<EncoderRecord> = None;
         let mut loaded: BTreeMap<PolicyKind, Arc<PolicyModel>> = BTreeMap::new();
         for &kind in kinds {
             let policy = if shared {
@@ -398,55 +422,18 @@ impl RunPolicies {
             } else {
                 PolicyKind::One(kind)
             };
-            let dir = run.join(policy.component());
-            if !dir.join(hacr_nn::checkpoint::MANIFEST_FILE).is_file() {
-                return Err(EpisodeError::Invalid(format!(
-                    "{} holds no trained {policy} policy (no manifest.json): train it with `cargo xtask train-subgoal {}{}`",
-                    dir.display(),
-                    if shared { "all --shared" } else { "" },
-                    if shared { String::new() } else { policy.name() }
-                )));
-            }
-            let model = match loaded.get(&policy) {
-                Some(m) => Arc::clone(m),
+            let (model, theirs) = match loaded.get(&policy) {
+                Some(m) => (Arc::clone(m), record.clone().expect("recorded with it")),
                 None => {
-                    let m = Arc::new(PolicyModel::load(&dir, policy)?);
+                    let (m, theirs) = load_policy(run, policy, expected.or(record.as_ref()))?;
                     loaded.insert(policy, Arc::clone(&m));
-                    m
+                    (m, theirs)
                 }
             };
-            let manifest = PolicyModel::manifest(&dir, policy)?;
-            let path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
-            let theirs: EncoderRecord = manifest
-                .training_data
-                .get("encoder")
-                .cloned()
-                .ok_or_else(|| EpisodeError::Provenance {
-                    path: path.clone(),
-                    message: "no encoder recorded".into(),
-                })
-                .and_then(|v| {
-                    serde_json::from_value(v).map_err(|e| EpisodeError::Provenance {
-                        path: path.clone(),
-                        message: format!("encoder: {e}"),
-                    })
-                })?;
-            if let Some(want) = expected.or(record.as_ref().map(|(_, r)| r)) {
-                if *want != theirs {
-                    return Err(EpisodeError::Provenance {
-                        path,
-                        message: format!(
-                            "trained on features of {}, but this evaluation reads {}",
-                            theirs.describe(),
-                            want.describe()
-                        ),
-                    });
-                }
-            }
-            record.get_or_insert((path, theirs));
+            record.get_or_insert(theirs);
             models.insert(kind, model);
         }
-        let (_, record) =
+        let record =
             record.ok_or_else(|| EpisodeError::Invalid("no subgoal types asked for".into()))?;
         let encoder = Arc::new(record.open()?);
         Ok(RunPolicies {
@@ -454,6 +441,17 @@ impl RunPolicies {
             encoder,
             record,
         })
+    }
+
+    /// Loads the flat baseline's policy from `run` (`subgoal-flat`), checked as
+    /// [`RunPolicies::load`] checks, with the encoder its manifest records.
+    pub fn load_flat(
+        run: &Path,
+        expected: Option<&EncoderRecord>,
+    ) -> Result<(Arc<PolicyModel>, Arc<Backbone>, EncoderRecord), EpisodeError> {
+        let (model, record) = load_policy(run, PolicyKind::Flat, expected)?;
+        let encoder = Arc::new(record.open()?);
+        Ok((model, encoder, record))
     }
 
     /// A fresh learned policy per invocation, for [`crate::policies::eval_subgoals`].
@@ -476,4 +474,54 @@ impl RunPolicies {
                 >)
         }
     }
+}
+
+/// Loads the policy `policy` from `run`, checked (component, vocabulary, tensors), with the
+/// encoder its manifest records, which must be `expected` when given.
+fn load_policy(
+    run: &Path,
+    policy: PolicyKind,
+    expected: Option<&EncoderRecord>,
+) -> Result<(Arc<PolicyModel>, EncoderRecord), EpisodeError> {
+    let dir = run.join(policy.component());
+    if !dir.join(hacr_nn::checkpoint::MANIFEST_FILE).is_file() {
+        let how = match policy {
+            PolicyKind::Shared => "all --shared".to_string(),
+            other => other.name(),
+        };
+        return Err(EpisodeError::Invalid(format!(
+            "{} holds no trained {policy} policy (no manifest.json): train it with `cargo xtask train-subgoal {how}`",
+            dir.display(),
+        )));
+    }
+    let model = Arc::new(PolicyModel::load(&dir, policy)?);
+    let manifest = PolicyModel::manifest(&dir, policy)?;
+    let path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
+    let theirs: EncoderRecord = manifest
+        .training_data
+        .get("encoder")
+        .cloned()
+        .ok_or_else(|| EpisodeError::Provenance {
+            path: path.clone(),
+            message: "no encoder recorded".into(),
+        })
+        .and_then(|v| {
+            serde_json::from_value(v).map_err(|e| EpisodeError::Provenance {
+                path: path.clone(),
+                message: format!("encoder: {e}"),
+            })
+        })?;
+    if let Some(want) = expected {
+        if *want != theirs {
+            return Err(EpisodeError::Provenance {
+                path,
+                message: format!(
+                    "trained on features of {}, but this evaluation reads {}",
+                    theirs.describe(),
+                    want.describe()
+                ),
+            });
+        }
+    }
+    Ok((model, theirs))
 }

@@ -9,7 +9,7 @@ use hacr_sim::{
 };
 use hacr_types::{
     Action, InteractionTarget, LowAction, ObjectClass, Observation, Panorama, Pose, SubgoalKind,
-    TaskType, View, FRAME_SIZE,
+    TaskDescription, TaskType, View, FRAME_SIZE,
 };
 
 use crate::EpisodeError;
@@ -324,18 +324,41 @@ impl Source {
                     .collect())
             }
             Source::Procedural { seed } => {
-                let episode =
-                    SimEpisode::procedural(*seed, k, PROCEDURAL_ANNOTATIONS).map_err(|e| {
-                        EpisodeError::NoEpisode {
-                            key: self.key(k),
-                            reason: e.to_string(),
-                        }
-                    })?;
+                let episode = self.procedural_episode(*seed, k)?;
                 Ok(episode
                     .annotations
                     .iter()
                     .map(|a| a.instructions.iter().cloned().map(Some).collect())
                     .collect())
+            }
+        }
+    }
+
+    /// Procedural episode `k` of series `seed`, with its annotations.
+    fn procedural_episode(&self, seed: u64, k: usize) -> Result<SimEpisode, EpisodeError> {
+        SimEpisode::procedural(seed, k, PROCEDURAL_ANNOTATIONS).map_err(|e| {
+            EpisodeError::NoEpisode {
+                key: self.key(k),
+                reason: e.to_string(),
+            }
+        })
+    }
+
+    /// Each annotation's goal sentence and step-by-step instructions for episode `k`, in
+    /// annotation order (what the flat baseline reads, concatenated).
+    pub fn descriptions(&self, k: usize) -> Result<Vec<TaskDescription>, EpisodeError> {
+        match self {
+            Source::Replicas { replicas, split } => {
+                let all = replicas.trajectories(split)?;
+                let t = all.get(k).ok_or_else(|| EpisodeError::NoEpisode {
+                    key: self.key(k),
+                    reason: format!("the split has {} trajectories", all.len()),
+                })?;
+                Ok(t.annotations.iter().map(|a| a.text.clone()).collect())
+            }
+            Source::Procedural { seed } => {
+                let episode = self.procedural_episode(*seed, k)?;
+                Ok(episode.annotations)
             }
         }
     }

@@ -124,7 +124,8 @@ pub struct PolicyConfig {
     pub cells: usize,
     /// Dropout on the raw features and on the LSTM's h and c in training (the code's 0.3).
     pub dropout: f32,
-    /// Actions one invocation may take before it is cut off (counted in the episode budget).
+    /// Actions one invocation may take before it is cut off (counted in the episode budget;
+    /// the flat baseline's invocation is the episode, cut by the episode's limits).
     pub max_steps: usize,
 }
 
@@ -146,7 +147,7 @@ impl PolicyConfig {
             channels,
             cells: hacr_vision::CELLS,
             dropout: 0.3,
-            max_steps: 20,
+            max_steps: if kind == PolicyKind::Flat { 1000 } else { 20 },
         }
     }
 

@@ -24,6 +24,10 @@
 //! assert_eq!(action_index(LowAction::MoveAhead), None);
 //! assert_eq!(PolicyKind::parse("heat"), Some(PolicyKind::One(SubgoalKind::Heat)));
 //! assert_eq!(PolicyKind::One(SubgoalKind::Heat).component(), "subgoal-heat");
+//! // The flat baseline answers over every low action, STOP last.
+//! assert_eq!(PolicyKind::Flat.actions().len(), 13);
+//! assert_eq!(PolicyKind::Flat.action_index(LowAction::MoveAhead), Some(7));
+//! assert_eq!(PolicyKind::Flat.stop_index(), 12);
 //! ```
 //!
 //! This crate knows nothing of the simulator: frames come in as observations, and the samples
@@ -38,7 +42,8 @@ mod policy;
 mod train;
 
 pub use action::{
-    action_index, PolicyKind, POLICY_ACTIONS, PREVIOUS_ROWS, START_INDEX, STOP_INDEX,
+    action_index, flat_text, PolicyKind, FLAT_ACTIONS, POLICY_ACTIONS, PREVIOUS_ROWS, START_INDEX,
+    STOP_INDEX,
 };
 pub use bench::{bench_policies, resident_bytes, PolicyBench};
 pub use config::{PolicyConfig, Preset, Sizes};

@@ -2,8 +2,8 @@
 //! subgoal's own instruction, and one stream (`mcr_parity`) or two (`paper`: the action module
 //! and the interactive perception module) of language attention with the decoder state, dynamic
 //! filters grounding the language in the ego view's features (VL-Ground), and an LSTM cell;
-//! then an action head over [`POLICY_ACTIONS`](crate::POLICY_ACTIONS) and a class head over the
-//! 119 object classes.
+//! then an action head over [`POLICY_ACTIONS`](crate::POLICY_ACTIONS) (the flat baseline's over
+//! [`FLAT_ACTIONS`](crate::FLAT_ACTIONS)) and a class head over the 119 object classes.
 //!
 //! Tensor names follow the fields: `language.*` (hacr-language's encoder), `previous.weight`,
 //! `action.{init,key,query,filters,cell}.*` and `class.*` for the two streams (`stream.*` for
@@ -19,7 +19,6 @@ use hacr_language::{
 use hacr_nn::decoder::{attend, pad_mask, vl_ground};
 use hacr_types::N_OBJECT_CLASSES;
 
-use crate::action::{POLICY_ACTIONS, PREVIOUS_ROWS};
 use crate::PolicyConfig;
 
 /// One stream: attention over the tokens with the stream's hidden state, filters from the
@@ -66,7 +65,7 @@ pub struct DecoderState {
 /// The outputs of one step.
 #[derive(Debug, Clone)]
 pub struct StepOutput {
-    /// (B, 8) action logits.
+    /// (B, actions) action logits: 8, or 13 for the flat baseline.
     pub action: Tensor,
     /// (B, 119) class logits.
     pub class: Tensor,
@@ -105,11 +104,12 @@ impl PolicyNet {
             vec![Stream::new(config, vb.pp("stream"))?]
         };
         let head = config.head_input();
+        let actions = config.kind.actions().len();
         Ok(PolicyNet {
             language: instruction_encoder(&encoder, vb.pp("language"))?,
-            previous: candle_nn::embedding(PREVIOUS_ROWS, s.action_embedding, vb.pp("previous"))?,
+            previous: candle_nn::embedding(actions + 1, s.action_embedding, vb.pp("previous"))?,
             streams,
-            action_head: candle_nn::linear(head, POLICY_ACTIONS.len(), vb.pp("action_head"))?,
+            action_head: candle_nn::linear(head, actions, vb.pp("action_head"))?,
             class_hidden: candle_nn::linear(head, s.class_hidden, vb.pp("class_head.hidden"))?,
             class_out: candle_nn::linear(
                 s.class_hidden,
@@ -148,7 +148,7 @@ impl PolicyNet {
     }
 
     /// One step: `features` (B, channels, cells) of the current ego view and the previous
-    /// action's index (`START_INDEX` at the first step) in, the logits out and `state`
+    /// action's index (the kind's `start_index` at the first step) in, the logits out and `state`
     /// advanced. `dropout` is given in training only.
     pub fn step(
         &self,

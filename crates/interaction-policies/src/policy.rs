@@ -10,11 +10,11 @@ use hacr_language::TokenBatch;
 use hacr_types::{LowAction, ObjectClass, Observation};
 use hacr_vision::{Backbone, ChannelShuffle};
 
-use crate::action::{POLICY_ACTIONS, START_INDEX};
 use crate::network::DecoderState;
 use crate::{PolicyError, PolicyModel};
 
-/// One step of a policy: an interaction action (or `Stop`) and the class of its target.
+/// One step of a policy: an interaction action (any action for the flat baseline), or `Stop`,
+/// and the class of its target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PolicyStep {
     /// The action; `Stop` hands control back.
@@ -64,11 +64,12 @@ impl LearnedPolicy {
                 encoder.channels()
             )));
         }
+        let previous = model.config().kind.start_index();
         Ok(LearnedPolicy {
             model,
             encoder,
             state: None,
-            previous: START_INDEX,
+            previous,
         })
     }
 
@@ -83,7 +84,7 @@ impl InteractionPolicy for LearnedPolicy {
         let ids = self.model.vocab.encode(instruction);
         let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu)?;
         self.state = Some(self.model.net.start(&tokens)?);
-        self.previous = START_INDEX;
+        self.previous = self.model.config().kind.start_index();
         Ok(())
     }
 
@@ -112,7 +113,7 @@ impl InteractionPolicy for LearnedPolicy {
         let class = class.argmax(D::Minus1)?.to_scalar::<u32>()? as usize + 1;
         self.previous = action;
         Ok(PolicyStep {
-            action: POLICY_ACTIONS[action],
+            action: config.kind.actions()[action],
             class: ObjectClass::from_index(class).expect("an index of the 119 classes"),
         })
     }

@@ -16,7 +16,6 @@ use hacr_nn::checkpoint::{self, open_checkpoint, TrainState};
 use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
 use hacr_types::{LowAction, Manifest, ObjectClass, SeededRng, SubgoalKind};
 
-use crate::action::{action_index, START_INDEX, STOP_INDEX};
 use crate::error::invalid;
 use hacr_nn::decoder::{copy_for, index_tensor, masked_cross_entropy};
 
@@ -34,21 +33,29 @@ pub struct RunFrames {
     /// The trajectory (or procedural episode) the run comes from; the channel shuffle is
     /// drawn per trajectory.
     pub key: String,
-    /// The subgoal's index in the plan.
+    /// The subgoal's index in the plan (0 for a flat run, which spans the whole episode).
     pub subgoal: usize,
-    /// Its type.
+    /// Its type (the first subgoal's for a flat run).
     pub kind: SubgoalKind,
-    /// The expert's actions (interaction actions only).
+    /// The expert's actions: interaction actions only, or every action of the episode for a
+    /// flat run.
     pub actions: Vec<LowAction>,
-    /// The class of each action's target (the receptacle for Put).
+    /// The class of each action's target (the receptacle for Put; background for a navigation
+    /// action, which is then not labelled).
     pub classes: Vec<ObjectClass>,
     /// Per copy (copy 0 the original frames), `(actions + 1) x channels x cells` values.
     pub features: Vec<Vec<f32>>,
 }
 
 impl RunFrames {
-    /// Checks the run's shape against `channels x cells` features.
-    pub fn check(&self, channels: usize, cells: usize) -> Result<(), PolicyError> {
+    /// Checks the run's shape against `channels x cells` features and its actions against the
+    /// action head of `policy`.
+    pub fn check(
+        &self,
+        channels: usize,
+        cells: usize,
+        policy: PolicyKind,
+    ) -> Result<(), PolicyError> {
         let name = || format!("run {} subgoal {}", self.key, self.subgoal);
         if self.actions.is_empty() || self.actions.len() != self.classes.len() {
             return Err(invalid(format!(
@@ -58,9 +65,13 @@ impl RunFrames {
                 self.classes.len()
             )));
         }
-        if let Some(a) = self.actions.iter().find(|&&a| action_index(a).is_none()) {
+        if let Some(a) = self
+            .actions
+            .iter()
+            .find(|&&a| policy.action_index(a).is_none())
+        {
             return Err(invalid(format!(
-                "{}: {a:?} is not an interaction action",
+                "{}: {a:?} is not an action of the {policy} policy",
                 name()
             )));
         }
@@ -82,7 +93,8 @@ impl RunFrames {
 pub struct PolicySample {
     /// The run (shared by the annotations of one trajectory).
     pub run: Arc<RunFrames>,
-    /// The subgoal's own step-by-step instruction.
+    /// The subgoal's own step-by-step instruction (the flat baseline's: the goal and every
+    /// instruction, concatenated).
     pub instruction: String,
 }
 
@@ -262,7 +274,7 @@ impl PolicyModel {
             )));
         }
         for s in samples {
-            s.run.check(config.channels, config.cells)?;
+            s.run.check(config.channels, config.cells, config.kind)?;
         }
         let component = config.kind.component();
         let mut adam = self.adam(train)?;
@@ -413,7 +425,8 @@ impl PolicyModel {
             .unwrap_or(1);
         let b = chunk.len();
         let mut features = vec![0f32; b * t * frame];
-        let mut previous = vec![vec![START_INDEX as u32; t]; b];
+        let kind = c.kind;
+        let mut previous = vec![vec![kind.start_index() as u32; t]; b];
         let mut actions = vec![vec![0u32; t]; b];
         let mut classes = vec![vec![0u32; t]; b];
         let mut valid = vec![0f32; b * t];
@@ -426,9 +439,9 @@ impl PolicyModel {
             let n = run.actions.len();
             for step in 0..=n {
                 let label = if step < n {
-                    action_index(run.actions[step]).expect("checked")
+                    kind.action_index(run.actions[step]).expect("checked")
                 } else {
-                    STOP_INDEX
+                    kind.stop_index()
                 };
                 actions[row][step] = label as u32;
                 if step + 1 < t {

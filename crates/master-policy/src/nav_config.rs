@@ -155,15 +155,19 @@ pub enum ObjectSource {
     Oem,
     /// Per episode and epoch, one or the other with even odds.
     Mixed,
+    /// No object at all: the background class in every subtask (the paper's no-OEM
+    /// ablation, Table 2a), so the master learns from language and vision alone.
+    Blank,
 }
 
 impl ObjectSource {
-    /// `gt`, `oem` or `mixed`.
+    /// `gt`, `oem`, `mixed` or `none`.
     pub fn name(self) -> &'static str {
         match self {
             ObjectSource::Gt => "gt",
             ObjectSource::Oem => "oem",
             ObjectSource::Mixed => "mixed",
+            ObjectSource::Blank => "none",
         }
     }
 
@@ -173,6 +177,7 @@ impl ObjectSource {
             "gt" => Some(ObjectSource::Gt),
             "oem" => Some(ObjectSource::Oem),
             "mixed" => Some(ObjectSource::Mixed),
+            "none" => Some(ObjectSource::Blank),
             _ => None,
         }
     }

@@ -394,7 +394,8 @@ impl NavModel {
         }
         for e in episodes {
             e.check()?;
-            if train.object_source != ObjectSource::Gt && e.predicted.is_empty() {
+            let needs_oem = matches!(train.object_source, ObjectSource::Oem | ObjectSource::Mixed);
+            if needs_oem && e.predicted.is_empty() {
                 return Err(NavError::Invalid(format!(
                     "episode {}: object source {} needs the OEM's predictions",
                     e.key,
@@ -547,7 +548,7 @@ impl NavModel {
         let oem: Vec<bool> = rows
             .iter()
             .map(|&(e, _)| match train.object_source {
-                ObjectSource::Gt => false,
+                ObjectSource::Gt | ObjectSource::Blank => false,
                 ObjectSource::Oem => true,
                 ObjectSource::Mixed => {
                     let key = fnv1a_64(episodes[e].key.as_bytes());
@@ -555,7 +556,12 @@ impl NavModel {
                 }
             })
             .collect();
-        self.batch(episodes, features, rows, &oem, train.seed, epoch)
+        let mut batch = self.batch(episodes, features, rows, &oem, train.seed, epoch)?;
+        if train.object_source == ObjectSource::Blank {
+            // No OEM: the background class stands for every subtask's object.
+            batch.objects = batch.objects.zeros_like()?;
+        }
+        Ok(batch)
     }
 
     /// The tensors of `rows` (episode, annotation), each with the copy its episode draws this

@@ -16,12 +16,12 @@ use hacr_episodes::nav_jobs::MasterTraining;
 use hacr_episodes::policy_jobs::{EncoderRecord, SubgoalTraining};
 use hacr_episodes::Progress;
 use hacr_interaction_policies::PolicyKind;
-use hacr_master_policy::Views;
+use hacr_master_policy::{ObjectSource, Views};
 use hacr_types::Table;
 
 use crate::quickstart::{
     evaluate_agent, master_training, policy_training, quickstart_agent, train_agent,
-    train_master_level, train_policy_level,
+    train_flat_level, train_master_level, train_policy_level,
 };
 use crate::{AgentConfig, EvalOutcome, LevelRuns, OrchestratorError, Preset, QuickstartConfig};
 
@@ -45,8 +45,14 @@ pub enum Change {
     Full,
     /// The same levels, another inference configuration.
     Inference(fn(&mut AgentConfig)),
-    /// The master retrained with other options.
-    Master(fn(&mut MasterTraining)),
+    /// The master retrained with other options, and the agent's configuration edited to
+    /// match it.
+    Master {
+        /// The change to the full agent's master training.
+        edit: fn(&mut MasterTraining),
+        /// The change to the agent's configuration.
+        agent: fn(&mut AgentConfig),
+    },
     /// The interaction policies retrained with other options (`shared`: one policy for all
     /// seven types).
     Policies {
@@ -55,6 +61,9 @@ pub enum Change {
         /// The change to the full agent's policy training.
         edit: fn(&mut SubgoalTraining),
     },
+    /// The flat baseline: one policy over every low action, trained on whole expert episodes
+    /// ([`train_flat_level`]), instead of the hierarchy.
+    Flat,
 }
 
 /// One row of the ablation table.
@@ -81,6 +90,23 @@ pub fn variants() -> Vec<Variant> {
             paper: "45.96 / 19.96 (Table 1)",
             expect: Expect::Reference,
             change: Change::Full,
+        },
+        Variant {
+            name: "no-oem",
+            what: "no object encoding: the master reads no object, the gate lets every MANIPULATE through",
+            paper: "36.93 / 12.14 (Table 2a)",
+            expect: Expect::Lower,
+            change: Change::Master {
+                edit: |m| m.train.object_source = ObjectSource::Blank,
+                agent: |c| c.no_oem = true,
+            },
+        },
+        Variant {
+            name: "flat",
+            what: "one policy over navigation and interaction, all instructions concatenated",
+            paper: "41.96 / 13.35 (Table 2b)",
+            expect: Expect::Lower,
+            change: Change::Flat,
         },
         Variant {
             name: "shared-policy",
@@ -118,7 +144,10 @@ pub fn variants() -> Vec<Variant> {
             what: "the master sees the ego view only",
             paper: "30.48 / 12.42 (Table 4)",
             expect: Expect::Lower,
-            change: Change::Master(|m| m.views = Views::EgoOnly),
+            change: Change::Master {
+                edit: |m| m.views = Views::EgoOnly,
+                agent: |_| {},
+            },
         },
         Variant {
             name: "no-lem",
@@ -160,18 +189,10 @@ pub fn variants() -> Vec<Variant> {
 }
 
 /// The paper's ablations the project cannot build yet, with the reason, listed in every report.
-pub const NOT_BUILT: [(&str, &str); 8] = [
-    (
-        "no-oem (Table 2a)",
-        "the master has no input without the OEM's object",
-    ),
-    (
-        "flat (Table 2b)",
-        "no flat policy over navigation and interaction is built",
-    ),
+pub const NOT_BUILT: [(&str, &str); 6] = [
     (
         "oem-only, hierarchy-only (Table 2d, e)",
-        "needs the flat policy",
+        "the flat policy reads no object (OEM only), and hacr-model.md does not say how hierarchy-only differs from the no-oem row",
     ),
     (
         "no-vision (Table 4)",
@@ -414,9 +435,13 @@ pub fn run_ablations(
             match v.change {
                 Change::Full => {}
                 Change::Inference(edit) => edit(&mut agent),
-                Change::Master(edit) => {
+                Change::Master {
+                    edit,
+                    agent: edit_agent,
+                } => {
                     let mut options = master_training(&config, encoder.clone());
                     edit(&mut options);
+                    edit_agent(&mut agent);
                     train_master_level(&dir, &config, &options, progress)?;
                     runs.master = Some(dir.clone());
                 }
@@ -426,6 +451,14 @@ pub fn run_ablations(
                     train_policy_level(&dir, &config, &options, progress)?;
                     runs.policies = Some(dir.clone());
                     runs.shared_policy = shared;
+                }
+                Change::Flat => {
+                    train_flat_level(&dir, &config, encoder.clone(), progress)?;
+                    runs = LevelRuns {
+                        flat: Some(dir.clone()),
+                        ..LevelRuns::default()
+                    };
+                    agent.flat = true;
                 }
             }
             let (outcome, _) = evaluate_agent(

@@ -19,13 +19,20 @@
 //! 5. **Limits**: the budget counts every action (+1 per MANIPULATE, +2 per gate miss, the side
 //!    views when counted) and every failed action; the episode ends when the plan is done, at
 //!    a cap, or at an error, and the goal is evaluated on the final state.
+//!
+//! The flat baseline (`AgentConfig::flat`, the paper's Table 2b) replaces steps 1 to 4 by one
+//! policy that reads the goal and every instruction concatenated and answers every low action
+//! itself, an interaction going through the masker as a policy's does; the limits and the goal
+//! check are the same.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
 
-use hacr_interaction_policies::{InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep};
+use hacr_interaction_policies::{
+    flat_text, InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep,
+};
 use hacr_loop_escape::{episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig};
 use hacr_mask_rcnn_adapter::{AnyMasker, InstanceChoice, TargetMasker};
 use hacr_master_policy::{LearnedNavigator, NavAction, NavModel, Navigator, Oem};
@@ -33,8 +40,8 @@ use hacr_pcc::Pcc;
 use hacr_sim::{render, resolve_mask, shortest_path, SimEnvironment};
 use hacr_types::{
     fnv1a_64, Action, ActionFailure, Budget, Environment, InteractionTarget, LowAction, Mask,
-    ObjectClass, ObjectMasker, Observation, Pose, RgbFrame, ScoredMask, SubgoalKind, View,
-    FRAME_SIZE,
+    ObjectClass, ObjectMasker, Observation, Pose, RgbFrame, ScoredMask, SubgoalKind,
+    TaskDescription, View, FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
@@ -61,16 +68,29 @@ pub struct Levels {
     pub encoder: Option<Arc<Backbone>>,
     /// The masker (`None`: `target` masks, the oracle of `--oracle masks`).
     pub masker: Option<AnyMasker>,
+    /// The flat baseline's policy, which acts whole episodes when the config says `flat`.
+    pub flat: Option<Arc<PolicyModel>>,
 }
 
 impl Levels {
     /// The first level `config` needs that is not here, named.
     pub fn check(&self, config: &AgentConfig) -> Result<(), String> {
         let o = &config.oracles;
+        if config.flat {
+            if self.flat.is_none() || self.encoder.is_none() {
+                return Err(
+                    "no flat policy (train it with `cargo xtask train-subgoal flat`)".into(),
+                );
+            }
+            if !o.masks && self.masker.is_none() {
+                return Err("no masker (give --masker, or --oracle masks)".into());
+            }
+            return Ok(());
+        }
         if !o.pcc && self.pcc.is_none() {
             return Err("no PCC (train one with `cargo xtask train-pcc`, or --oracle pcc)".into());
         }
-        if !o.oem && self.oem.is_none() {
+        if !o.oem && !config.no_oem && self.oem.is_none() {
             return Err("no OEM (train one with `cargo xtask train-oem`, or --oracle oem)".into());
         }
         if !o.nav && self.master.is_none() {
@@ -163,12 +183,16 @@ fn run_caught(
     seed: u64,
 ) -> EpisodeRecord {
     let mut run = Run::new(levels, config, truth, a, id, seed);
-    let stop = match run.plan() {
-        Ok(Ok(())) => run.act(),
-        Ok(Err(reason)) => {
-            return run.finish(EndReason::InvalidPlan, Some(reason));
+    let stop = if config.flat {
+        run.act_flat().unwrap_or_else(Stop::Internal)
+    } else {
+        match run.plan() {
+            Ok(Ok(())) => run.act(),
+            Ok(Err(reason)) => {
+                return run.finish(EndReason::InvalidPlan, Some(reason));
+            }
+            Err(e) => Stop::Internal(e),
         }
-        Err(e) => Stop::Internal(e),
     };
     let goal = run.env.goal_progress();
     match (stop, goal) {
@@ -307,19 +331,22 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// Steps 1 and 2: the plan, its subtasks and their objects. `Ok(Err(reason))` for a plan
-    /// that cannot be run.
-    fn plan(&mut self) -> Fallible<Result<(), String>> {
+    /// The annotation the episode reads, once the world was reset.
+    fn description(&self) -> Fallible<&'a TaskDescription> {
         if let Some(e) = &self.reset_error {
             return Err(e.clone());
         }
-        let instructions = self
-            .truth
+        self.truth
             .episode
             .annotations
             .get(self.a)
-            .map(|d| d.instructions.clone())
-            .ok_or_else(|| format!("the episode has no annotation {}", self.a))?;
+            .ok_or_else(|| format!("the episode has no annotation {}", self.a))
+    }
+
+    /// Steps 1 and 2: the plan, its subtasks and their objects. `Ok(Err(reason))` for a plan
+    /// that cannot be run.
+    fn plan(&mut self) -> Fallible<Result<(), String>> {
+        let instructions = self.description()?.instructions.clone();
         let started = std::time::Instant::now();
         let plan = if self.config.oracles.pcc {
             self.truth.plan(self.a)
@@ -361,7 +388,9 @@ impl<'a> Run<'a> {
             }
         }
         self.subtask_texts = cuts.into_iter().map(|c| c.text).collect();
-        self.objects = if self.config.oracles.oem {
+        self.objects = if self.config.no_oem {
+            vec![ObjectClass::BACKGROUND; self.subtask_texts.len()]
+        } else if self.config.oracles.oem {
             (0..self.subtask_texts.len())
                 .map(|j| {
                     self.goto_truth(j)
@@ -678,6 +707,10 @@ impl<'a> Run<'a> {
 
     /// The gate: does the masker find the subtask's object in view?
     fn gate(&mut self) -> Fallible<bool> {
+        if self.config.no_oem {
+            // No object to look for: every MANIPULATE goes through.
+            return Ok(true);
+        }
         let object = self
             .objects
             .get(self.subtask)
@@ -839,32 +872,7 @@ impl<'a> Run<'a> {
                 // The expert's own target, by objectId, from wherever the agent stands.
                 (Action::on_object(step.action, id.clone()), Some(id), false)
             } else {
-                let masks = self.instances(step.class, preferred.clone())?;
-                let mask = choice.choose(step.class, &masks);
-                let started = std::time::Instant::now();
-                let world = self.env.oracle().map_err(internal("world"))?;
-                let resolved = mask.as_ref().and_then(|m| {
-                    let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
-                    resolve_mask(world, m, &frame)
-                });
-                if let (Some(got), Some(want)) = (resolved, expert_target) {
-                    if got != want {
-                        self.first_failure.get_or_insert(FirstFailure::OtherObject);
-                    }
-                }
-                let object_id = resolved.map(|h| world.object(h).id.clone());
-                self.timing.masker += since(started);
-                let no_instance = mask.is_none();
-                (
-                    Action {
-                        kind: step.action,
-                        target: Some(InteractionTarget::Mask(
-                            mask.unwrap_or_else(|| Mask::empty(FRAME_SIZE)),
-                        )),
-                    },
-                    object_id,
-                    no_instance,
-                )
+                self.on_mask(step, &mut choice, &preferred, expert_target)?
             };
             let before = match self.config.nochange_fail {
                 Some(_) => Some(self.ego_features()?),
@@ -914,6 +922,100 @@ impl<'a> Run<'a> {
             condition_met,
         });
         Ok(end)
+    }
+
+    /// `step`'s interaction aimed through the masker: its instances of the step's class, the
+    /// one ALFRED's choice rule picks, and the object that mask resolves to (a first failure
+    /// of `OtherObject` when it is not `expert_target`). Returns the action, the objectId and
+    /// whether no instance was found.
+    fn on_mask(
+        &mut self,
+        step: PolicyStep,
+        choice: &mut InstanceChoice,
+        preferred: &[u32],
+        expert_target: Option<hacr_sim::ObjectHandle>,
+    ) -> Fallible<(Action, Option<String>, bool)> {
+        let masks = self.instances(step.class, preferred.to_vec())?;
+        let mask = choice.choose(step.class, &masks);
+        let started = std::time::Instant::now();
+        let world = self.env.oracle().map_err(internal("world"))?;
+        let resolved = mask.as_ref().and_then(|m| {
+            let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+            resolve_mask(world, m, &frame)
+        });
+        if let (Some(got), Some(want)) = (resolved, expert_target) {
+            if got != want {
+                self.first_failure.get_or_insert(FirstFailure::OtherObject);
+            }
+        }
+        let object_id = resolved.map(|h| world.object(h).id.clone());
+        self.timing.masker += since(started);
+        let no_instance = mask.is_none();
+        let action = Action {
+            kind: step.action,
+            target: Some(InteractionTarget::Mask(
+                mask.unwrap_or_else(|| Mask::empty(FRAME_SIZE)),
+            )),
+        };
+        Ok((action, object_id, no_instance))
+    }
+
+    /// The flat baseline's episode: one policy reads the goal and every instruction
+    /// concatenated and acts until it says STOP or a limit ends the episode; a navigation
+    /// action goes to the simulator as it is, an interaction through the masker's instance of
+    /// the class it names (ALFRED's choice rule).
+    fn act_flat(&mut self) -> Fallible<Stop> {
+        let description = self.description()?;
+        let model = self.levels.flat.as_ref().ok_or("no flat policy loaded")?;
+        let encoder = self
+            .levels
+            .encoder
+            .clone()
+            .ok_or_else(|| "no encoder loaded".to_string())?;
+        let mut policy =
+            LearnedPolicy::new(Arc::clone(model), encoder).map_err(internal("flat policy"))?;
+        policy
+            .reset(&flat_text(description))
+            .map_err(internal("flat policy"))?;
+        // With no plan, `target` masks prefer the targets of every expert interaction.
+        let preferred = self.preferred(usize::MAX);
+        let mut choice = InstanceChoice::new(0.0);
+        loop {
+            if self.steps >= self.config.budget.max_steps {
+                return Ok(Stop::StepCap);
+            }
+            if self.failures >= self.config.budget.max_failures {
+                return Ok(Stop::FailCap);
+            }
+            let started = std::time::Instant::now();
+            let step = policy
+                .act(&self.observation)
+                .map_err(internal("flat policy"))?;
+            self.timing.policies += since(started);
+            if step.action == LowAction::Stop {
+                return Ok(Stop::PlanDone);
+            }
+            if step.action.is_navigation() {
+                if self.send(&Action::plain(step.action), None, None)? {
+                    self.first_failure
+                        .get_or_insert(FirstFailure::NavigationFailed);
+                    self.last_failure_no_instance = false;
+                }
+                continue;
+            }
+            let (sent, object_id, no_instance) =
+                self.on_mask(step, &mut choice, &preferred, None)?;
+            if self.send(&sent, object_id, None)? {
+                let why = if no_instance {
+                    FirstFailure::NoInstance
+                } else {
+                    FirstFailure::InteractionFailed
+                };
+                self.first_failure.get_or_insert(why);
+                self.last_failure_no_instance = no_instance
+                    && self.observation.failure == Some(ActionFailure::MaskSelectsNothing);
+            }
+        }
     }
 
     /// The encoder, which the learned master and policies need.

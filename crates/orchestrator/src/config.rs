@@ -174,6 +174,17 @@ pub struct AgentConfig {
     pub oracles: Oracles,
     /// The global seed every episode's random stream is drawn from.
     pub seed: u64,
+    /// The flat baseline instead of the hierarchy (hacr-model.md §15, the paper's Table 2b):
+    /// one policy acts the whole episode from the goal and every instruction concatenated,
+    /// over all low actions; no PCC, OEM, master, gate or loop escape, and the oracles other
+    /// than `masks` do not apply.
+    #[serde(default)]
+    pub flat: bool,
+    /// No OEM (the paper's Table 2a): the master reads the background class for every subtask
+    /// (a master trained with `ObjectSource::Blank`), and with no object to look for the
+    /// MANIPULATE gate lets every MANIPULATE through.
+    #[serde(default)]
+    pub no_oem: bool,
 }
 
 impl AgentConfig {
@@ -194,6 +205,8 @@ impl AgentConfig {
             look_around: LookAround::Peek,
             oracles: Oracles::default(),
             seed: 1,
+            flat: false,
+            no_oem: false,
         };
         match preset {
             Preset::Paper => common,

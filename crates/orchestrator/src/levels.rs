@@ -8,7 +8,7 @@ use std::sync::Arc;
 use hacr_episodes::nav_jobs::RunMaster;
 use hacr_episodes::policy_jobs::RunPolicies;
 use hacr_mask_rcnn_adapter::AnyMasker;
-use hacr_master_policy::Oem;
+use hacr_master_policy::{ObjectSource, Oem};
 use hacr_pcc::Pcc;
 use hacr_types::SubgoalKind;
 
@@ -29,6 +29,8 @@ pub struct LevelRuns {
     /// Whether the policies' run holds one shared policy for all seven types
     /// (`subgoal-shared`, the paper's Table 2c) instead of seven.
     pub shared_policy: bool,
+    /// The flat baseline's run (`subgoal-flat`), read when the agent is the flat baseline.
+    pub flat: Option<PathBuf>,
 }
 
 impl LevelRuns {
@@ -40,6 +42,7 @@ impl LevelRuns {
             master: Some(run.to_path_buf()),
             policies: Some(run.to_path_buf()),
             shared_policy: false,
+            flat: None,
         }
     }
 }
@@ -61,6 +64,9 @@ pub fn load_levels(
     masker: Option<AnyMasker>,
     config: &AgentConfig,
 ) -> Result<Levels, OrchestratorError> {
+    if config.flat {
+        return load_flat(runs, masker, config);
+    }
     let o = &config.oracles;
     let need = |run: &Option<PathBuf>, name: &str| -> Result<PathBuf, OrchestratorError> {
         run.clone().ok_or_else(|| {
@@ -77,7 +83,7 @@ pub fn load_levels(
             level(&run.join("pcc"), "PCC")(e.to_string())
         })?))
     };
-    let oem = if o.oem {
+    let oem = if o.oem || config.no_oem {
         None
     } else {
         let run = need(&runs.oem, "oem")?;
@@ -94,6 +100,19 @@ pub fn load_levels(
                 .map_err(|e| level(&run.join("master"), "master")(e.to_string()))?,
         )
     };
+    if let Some(m) = &master {
+        let blank = m.object_source == ObjectSource::Blank;
+        if blank != config.no_oem {
+            let dir = runs.master.clone().unwrap_or_default().join("master");
+            return Err(level(&dir, "master")(if blank {
+                "it was trained with no object (the no-OEM ablation): evaluate it with --no-oem"
+                    .into()
+            } else {
+                "--no-oem needs a master trained with no object (train-master --object-source none)"
+                    .into()
+            }));
+        }
+    }
     let policies = if o.interactions {
         None
     } else {
@@ -119,6 +138,34 @@ pub fn load_levels(
         policies: policies.map(|p| p.models).unwrap_or_default(),
         encoder,
         masker: if o.masks { None } else { masker },
+        flat: None,
+    };
+    levels.check(config).map_err(OrchestratorError::Config)?;
+    Ok(levels)
+}
+
+/// The flat baseline's levels: its one policy, the encoder it read in training, the masker.
+fn load_flat(
+    runs: &LevelRuns,
+    masker: Option<AnyMasker>,
+    config: &AgentConfig,
+) -> Result<Levels, OrchestratorError> {
+    let run = runs.flat.clone().ok_or_else(|| {
+        OrchestratorError::Config(
+            "the flat baseline needs its run: give --flat RUN (`cargo xtask train-subgoal flat`)"
+                .into(),
+        )
+    })?;
+    let (model, encoder, _) = RunPolicies::load_flat(&run, None)
+        .map_err(|e| level(&run, "flat policy")(e.to_string()))?;
+    let levels = Levels {
+        pcc: None,
+        oem: None,
+        master: None,
+        policies: Default::default(),
+        encoder: Some(encoder),
+        masker: if config.oracles.masks { None } else { masker },
+        flat: Some(model),
     };
     levels.check(config).map_err(OrchestratorError::Config)?;
     Ok(levels)

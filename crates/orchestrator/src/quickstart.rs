@@ -69,6 +69,11 @@ pub struct QuickstartConfig {
     pub policy_epochs: usize,
     /// The policies' layer sizes.
     pub policy_sizes: Sizes,
+    /// Procedural episodes whose whole expert runs train the flat baseline (the paper's Table
+    /// 2b; the policies' sizes), and its epochs; 0 epochs trains no flat baseline.
+    pub flat_episodes: usize,
+    /// Epochs of the flat baseline.
+    pub flat_epochs: usize,
     /// Procedural episodes of series `series + 1000` the agent is scored on (each with its three
     /// annotations).
     pub eval_episodes: usize,
@@ -92,13 +97,15 @@ impl QuickstartConfig {
             encoder_episodes: 300,
             encoder_epochs: 4,
             masker_episodes: 200,
-            masker_epochs: 5,
+            masker_epochs: 4,
             master_episodes: 400,
             master_epochs: 8,
             master_sizes: NavSizes::SMALL,
             policy_episodes: 500,
             policy_epochs: 3,
             policy_sizes: Sizes::SMALL,
+            flat_episodes: 400,
+            flat_epochs: 3,
             eval_episodes: 40,
             workers: 2,
             threads: 2,
@@ -121,6 +128,8 @@ impl QuickstartConfig {
             policy_episodes: 40,
             policy_epochs: 1,
             policy_sizes: Sizes::TINY,
+            flat_episodes: 8,
+            flat_epochs: 1,
             eval_episodes: 3,
             ..QuickstartConfig::standard()
         }
@@ -157,6 +166,9 @@ pub struct QuickstartReport {
     pub outcome: EvalOutcome,
     /// The same with the learned masker, in `RUN/eval-procedural-learned-masker`.
     pub learned_masker: EvalOutcome,
+    /// The flat baseline on the same episodes with the simulator's instances, in
+    /// `RUN/eval-procedural-flat` (`None` when none was trained).
+    pub flat: Option<EvalOutcome>,
     /// Seconds the two evaluations took.
     pub eval_s: f64,
     /// The charts of the first evaluation.
@@ -187,6 +199,7 @@ impl QuickstartReport {
             "levels": self.levels,
             "eval": self.outcome.report.to_json(),
             "eval_learned_masker": self.learned_masker.report.to_json(),
+            "eval_flat": self.flat.as_ref().map(|f| f.report.to_json()),
             "eval_s": self.eval_s,
             "charts": self.charts,
             "gif": self.gif,
@@ -241,6 +254,51 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         encoder,
         resume: config.resume,
     }
+}
+
+/// What the flat baseline of a quickstart agent is trained with: the policies' preset, sizes
+/// and augmentation on whole expert episodes.
+pub fn flat_training(config: &QuickstartConfig, encoder: EncoderRecord) -> SubgoalTraining {
+    let source = Source::procedural(config.series);
+    SubgoalTraining {
+        kinds: vec![PolicyKind::Flat],
+        train: PolicyTrainConfig {
+            epochs: config.flat_epochs,
+            seed: config.seed,
+            ..PolicyTrainConfig::default()
+        },
+        episodes: source.first(Some(config.flat_episodes), 0),
+        ..policy_training(config, encoder)
+    }
+}
+
+/// The flat baseline, reading `encoder`, trained into `run/subgoal-flat`, and its figure.
+pub fn train_flat_level(
+    run: &Path,
+    config: &QuickstartConfig,
+    encoder: EncoderRecord,
+    progress: &dyn Progress,
+) -> Result<LevelTrained, OrchestratorError> {
+    let started = Instant::now();
+    let options = flat_training(config, encoder);
+    let trained = train_subgoals(&Source::procedural(config.series), run, &options, progress)?;
+    let last = trained.trained.first().and_then(|t| t.epochs.last());
+    Ok(LevelTrained {
+        level: "flat baseline".into(),
+        data: format!(
+            "{} whole expert runs of {} episodes",
+            trained.runs,
+            options.episodes.len()
+        ),
+        seconds: started.elapsed().as_secs_f64(),
+        figure: last.map_or(String::new(), |e| {
+            format!(
+                "training action accuracy {}, class accuracy {}",
+                percent(e.action_accuracy),
+                percent(e.class_accuracy)
+            )
+        }),
+    })
 }
 
 /// The master trained into `run/master` as `options` say, and its figure.
@@ -542,15 +600,21 @@ pub fn quickstart_agent(config: &QuickstartConfig) -> AgentConfig {
     }
 }
 
-/// Trains every level into `run` as `config` says ([`train_agent`]) and evaluates the whole
-/// agent closed-loop on procedural episodes of another series, once with the simulator's
-/// instances as masks (ALFRED's choice rule) and once with the learned masker.
+/// Trains every level into `run` as `config` says ([`train_agent`]) and the flat baseline into
+/// `run/flat`, and evaluates the whole agent closed-loop on procedural episodes of another
+/// series, once with the simulator's instances as masks (ALFRED's choice rule) and once with
+/// the learned masker, and the flat baseline with the simulator's instances.
 pub fn quickstart(
     run: &Path,
     config: &QuickstartConfig,
     progress: &dyn Progress,
 ) -> Result<QuickstartReport, OrchestratorError> {
-    let levels = train_agent(run, config, progress)?;
+    let mut levels = train_agent(run, config, progress)?;
+    let flat_run = run.join("flat");
+    if config.flat_epochs > 0 {
+        let encoder = EncoderRecord::compact(run)?;
+        levels.push(train_flat_level(&flat_run, config, encoder, progress)?);
+    }
     let dir = run.join("eval-procedural");
     let eval_source = Source::procedural(config.eval_series());
     let agent = quickstart_agent(config);
@@ -564,7 +628,23 @@ pub fn quickstart(
         &run.join("eval-procedural-learned-masker"),
         progress,
     )?;
-    let eval_s = oracle_s + learned_s;
+    let mut eval_s = oracle_s + learned_s;
+    let flat = if config.flat_epochs > 0 {
+        let runs = LevelRuns {
+            flat: Some(flat_run),
+            ..LevelRuns::default()
+        };
+        let agent = AgentConfig {
+            flat: true,
+            ..agent.clone()
+        };
+        let dir = run.join("eval-procedural-flat");
+        let (outcome, flat_s) = evaluate_agent(&runs, None, &agent, config, &dir, progress)?;
+        eval_s += flat_s;
+        Some(outcome)
+    } else {
+        None
+    };
     let charts = write_plots(&dir, &outcome.report, &outcome.records)?;
     let gif = match outcome.chosen(&[])?.first() {
         Some(record) => {
@@ -579,6 +659,7 @@ pub fn quickstart(
         levels,
         outcome,
         learned_masker,
+        flat,
         eval_s,
         charts,
         gif,

@@ -23,7 +23,8 @@ pub enum EndReason {
     StepCap,
     /// The failure cap (ALFRED: 10 failed actions).
     FailCap,
-    /// Every subtask was done and the goal is not met.
+    /// Every subtask was done (for the flat baseline: its policy said STOP) and the goal is
+    /// not met.
     PlanExhausted,
     /// An error of a level or of the harness, recorded with its message.
     Internal,

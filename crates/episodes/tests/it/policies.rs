@@ -1,8 +1,8 @@
 //! The interaction policies' samples, the subgoal evaluation and the run's loading checks.
 
 use hacr_episodes::policies::{
-    eval_subgoals, expert_policy, policy_samples, subgoal_cases, Masking, Miss, SubgoalEnd,
-    SubgoalEvalOptions,
+    eval_subgoals, expert_policy, flat_samples, policy_samples, subgoal_cases, Masking, Miss,
+    SubgoalEnd, SubgoalEvalOptions,
 };
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, SubgoalTraining};
 use hacr_episodes::{Silent, Source};
@@ -255,4 +255,54 @@ fn a_run_trains_its_policies_and_an_evaluation_refuses_missing_ones_and_other_en
         .unwrap_err()
         .to_string();
     assert!(err.contains("no Slice runs"), "{err}");
+}
+
+#[test]
+fn the_flat_baseline_trains_on_whole_episodes_with_every_instruction_and_loads_checked() {
+    let source = Source::procedural(1);
+    let episodes: Vec<usize> = (0..4).collect();
+    let built = flat_samples(&source, &episodes, &encoder(), 1, 1, &Silent).unwrap();
+    // One run per episode the expert solves, every annotation a sample of it.
+    assert_eq!(built.runs + built.left_out.len(), 4);
+    let samples = &built.samples[&SubgoalKind::Goto];
+    let per_run = source.descriptions(0).unwrap().len();
+    assert_eq!(samples.len(), built.runs * per_run);
+    let first = &samples[0];
+    assert!(first.run.actions.iter().any(|a| a.is_navigation()));
+    assert!(first.run.actions.iter().any(|a| !a.is_navigation()));
+    assert_eq!(
+        first.run.features[0].len(),
+        (first.run.actions.len() + 1) * 64 * 49
+    );
+    // The text holds the goal and every step's instruction.
+    let description = &source.descriptions(0).unwrap()[0];
+    assert!(first.instruction.contains(description.goal.trim()));
+    for step in &description.instructions {
+        assert!(first.instruction.contains(step.trim()), "{step}");
+    }
+    let run = tempfile::tempdir().unwrap();
+    let report = train_subgoals(
+        &source,
+        run.path(),
+        &tiny_training(vec![PolicyKind::Flat], 1),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(report.trained.len(), 1);
+    assert!(run.path().join("subgoal-flat/manifest.json").is_file());
+    let (model, _, record) = RunPolicies::load_flat(run.path(), None).unwrap();
+    assert_eq!(record, EncoderRecord::Untrained { seed: 1 });
+    assert_eq!(model.config().kind, PolicyKind::Flat);
+    let err = RunPolicies::load_flat(run.path(), Some(&EncoderRecord::Untrained { seed: 3 }))
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("seed 3"), "{err}");
+    // A run without one names the command that trains it.
+    let empty = tempfile::tempdir().unwrap();
+    let err = RunPolicies::load_flat(empty.path(), None)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("train-subgoal flat"), "{err}");
 }

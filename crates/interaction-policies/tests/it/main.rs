@@ -368,3 +368,75 @@ fn the_expert_replay_plays_its_steps_then_stops_and_starts_over_on_reset() {
     assert_eq!(played[2].action, LowAction::Stop);
     assert_eq!(act_out(&mut replay, "", &frames)[..2], steps[..]);
 }
+
+#[test]
+fn the_flat_policy_learns_navigation_with_interaction_and_other_kinds_refuse_navigation() {
+    let data = samples(&encoder());
+    // The egg run walks to the fridge first: two navigation actions, then its interactions.
+    let mut walked = (*data[4].run).clone();
+    let per_frame = walked.features[0].len() / (walked.actions.len() + 1);
+    let first = walked.features[0][..per_frame].to_vec();
+    for _ in 0..2 {
+        walked.features[0].splice(0..0, first.iter().copied());
+    }
+    walked
+        .actions
+        .splice(0..0, [LowAction::MoveAhead, LowAction::RotateLeft]);
+    walked.classes.splice(0..0, [ObjectClass::BACKGROUND; 2]);
+    let sample = PolicySample {
+        run: Arc::new(walked),
+        instruction: data[4].instruction.clone(),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // A subgoal policy has no navigation action to learn.
+    let err = model(Preset::Paper, &data, 1)
+        .train_into(
+            dir.path(),
+            std::slice::from_ref(&sample),
+            TRAIN,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("MoveAhead") && err.contains("Pickup"), "{err}");
+    let vocab = Vocab::build([sample.instruction.as_str()], 1);
+    let config = PolicyConfig::new(PolicyKind::Flat, Preset::Paper, Sizes::TINY, vocab.len(), 8);
+    let mut flat = PolicyModel::untrained(&config, vocab, 1).unwrap();
+    let samples = vec![sample.clone(); 4];
+    flat.train_into(
+        dir.path(),
+        &samples,
+        TRAIN,
+        false,
+        &BTreeMap::new(),
+        |_, _, _, _| {},
+    )
+    .unwrap();
+    let mut policy = LearnedPolicy::new(Arc::new(flat), Arc::new(encoder())).unwrap();
+    let frames: Vec<RgbFrame> = [10u8, 10, 10, 50, 90, 130]
+        .iter()
+        .map(|&s| frame(s))
+        .collect();
+    let acted: Vec<LowAction> = act_out(&mut policy, &sample.instruction, &frames)
+        .iter()
+        .map(|s| s.action)
+        .collect();
+    assert_eq!(
+        acted,
+        [
+            LowAction::MoveAhead,
+            LowAction::RotateLeft,
+            LowAction::Open,
+            LowAction::Pickup,
+            LowAction::Close,
+            LowAction::Stop
+        ]
+    );
+    // Its checkpoint is not a subgoal policy's.
+    let err = PolicyModel::load(dir.path(), PolicyKind::One(SubgoalKind::Pickup))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("subgoal-flat"), "{err}");
+}

@@ -311,6 +311,56 @@ fn training_lowers_the_loss_and_every_parameter_moves() {
     }
 }
 
+#[test]
+fn a_master_trained_with_no_object_reads_the_background_class_only() {
+    assert_eq!(ObjectSource::parse("none"), Some(ObjectSource::Blank));
+    assert_eq!(ObjectSource::Blank.name(), "none");
+    let episodes = vec![episode("a", ["walk to the counter", "go to the fridge"])];
+    let f = features(&["a"], 8, 5);
+    let mut model =
+        NavModel::untrained(&config(NavPreset::Paper, CellKernel::Fused), vocab(), 3).unwrap();
+    let before = weights(&model);
+    let run = tempfile::tempdir().unwrap();
+    let train = NavTrainConfig {
+        epochs: 2,
+        batch: 2,
+        lr: 1e-2,
+        seed: 1,
+        annotations_per_epoch: 0,
+        object_source: ObjectSource::Blank,
+    };
+    model
+        .train_into(
+            run.path(),
+            &episodes,
+            &f,
+            train,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+    let after = weights(&model);
+    let name = before
+        .keys()
+        .find(|k| k.contains("object.embedding"))
+        .expect("an object embedding")
+        .clone();
+    let width = before[&name].len() / hacr_types::N_OBJECT_CLASSES;
+    let row = |w: &[f32], class: ObjectClass| {
+        w[class.index() * width..(class.index() + 1) * width].to_vec()
+    };
+    // Only the background row is ever read, so only it moves.
+    for class in &episodes[0].objects {
+        assert_ne!(*class, ObjectClass::BACKGROUND);
+        assert_eq!(row(&before[&name], *class), row(&after[&name], *class));
+    }
+    assert_ne!(
+        row(&before[&name], ObjectClass::BACKGROUND),
+        row(&after[&name], ObjectClass::BACKGROUND)
+    );
+}
+
 fn weights(model: &NavModel) -> BTreeMap<String, Vec<f32>> {
     model
         .varmap

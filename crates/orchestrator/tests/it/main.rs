@@ -17,7 +17,7 @@ use hacr_orchestrator::{
     EndReason, EpisodeTruth, EvalJob, EvalOutcome, Expect, LevelRuns, Levels, Oracles,
     OrchestratorError, Preset, QuickstartConfig,
 };
-use hacr_types::SubgoalKind;
+use hacr_types::{ObjectClass, SubgoalKind};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
 const SERIES: u64 = 31;
@@ -30,6 +30,7 @@ fn oracle_levels() -> Levels {
         policies: BTreeMap::new(),
         encoder: None,
         masker: None,
+        flat: None,
     }
 }
 
@@ -279,6 +280,7 @@ fn untrained_levels() -> Levels {
         policies,
         encoder: Some(Arc::new(Backbone::Compact(encoder))),
         masker: None,
+        flat: None,
     }
 }
 
@@ -306,6 +308,56 @@ fn untrained_learned_levels_run_every_episode_to_a_counted_end_and_replay_exactl
         assert_ne!(r.end, EndReason::Internal, "{:?}", r.message);
         assert!(r.steps > 0 && r.steps <= 60 + 2, "{} steps", r.steps);
     }
+    let truth = EpisodeTruth::of(&source, 1).unwrap();
+    let again = run_episode(&levels, &config, &truth, 0);
+    assert_eq!(&again, &outcome.records[3]);
+}
+
+#[test]
+fn the_flat_baseline_acts_every_episode_to_a_counted_end_and_replays_exactly() {
+    let source = Source::procedural(SERIES);
+    let encoder = untrained_levels().encoder;
+    let c = PolicyConfig::new(
+        PolicyKind::Flat,
+        hacr_interaction_policies::Preset::Paper,
+        Sizes::TINY,
+        vocab().len(),
+        EncoderConfig::default().channels,
+    );
+    let flat = Arc::new(PolicyModel::untrained(&c, vocab(), 9).unwrap());
+    let mut config = config("masks");
+    config.flat = true;
+    config.budget.max_steps = 40;
+    // Without its policy the flat agent is refused, naming the command that trains one.
+    let refused = untrained_levels().check(&config).unwrap_err();
+    assert!(refused.contains("train-subgoal flat"), "{refused}");
+    let levels = Levels {
+        flat: Some(flat),
+        encoder,
+        ..oracle_levels()
+    };
+    levels.check(&config).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let outcome = run_eval(
+        &job(
+            &source,
+            &levels,
+            &config,
+            &dir.path().join("f.jsonl"),
+            2,
+            None,
+        ),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(outcome.records.len(), 6);
+    for r in &outcome.records {
+        assert_ne!(r.end, EndReason::Internal, "{:?}", r.message);
+        assert!(r.steps <= 40 + 2, "{} steps", r.steps);
+        // The flat agent has no plan: no PCC invocation is ever recorded.
+        assert!(r.invocations.is_empty(), "{:?}", r.invocations);
+    }
+    assert!(outcome.records.iter().any(|r| r.steps > 0));
     let truth = EpisodeTruth::of(&source, 1).unwrap();
     let again = run_episode(&levels, &config, &truth, 0);
     assert_eq!(&again, &outcome.records[3]);
@@ -567,7 +619,15 @@ fn the_tiny_quickstart_trains_every_level_and_scores_every_episode_of_another_se
     let levels: Vec<&str> = report.levels.iter().map(|l| l.level.as_str()).collect();
     assert_eq!(
         levels,
-        ["pcc", "oem", "encoder", "masker", "master", "policies"]
+        [
+            "pcc",
+            "oem",
+            "encoder",
+            "masker",
+            "master",
+            "policies",
+            "flat baseline"
+        ]
     );
     for folder in [
         "pcc",
@@ -576,6 +636,7 @@ fn the_tiny_quickstart_trains_every_level_and_scores_every_episode_of_another_se
         "masker",
         "masker-regions",
         "master",
+        "flat/subgoal-flat",
     ] {
         assert!(
             dir.path().join(folder).join("manifest.json").is_file(),
@@ -595,6 +656,10 @@ fn the_tiny_quickstart_trains_every_level_and_scores_every_episode_of_another_se
     assert_eq!(report.outcome.records.len(), expected);
     assert_eq!(report.outcome.report.overall.episodes, expected);
     assert_eq!(report.learned_masker.records.len(), expected);
+    let flat = report.flat.as_ref().expect("the flat baseline is scored");
+    assert_eq!(flat.records.len(), expected);
+    assert!(flat.records.iter().all(|r| r.plan.is_empty()));
+    assert!(report.to_json()["eval_flat"]["episodes"].is_number());
     assert!(report.outcome.records.iter().all(|r| r
         .key
         .starts_with(&format!("procedural-{}-", config.eval_series()))));
@@ -612,6 +677,10 @@ fn the_tiny_quickstart_trains_every_level_and_scores_every_episode_of_another_se
     .unwrap();
     assert_eq!(json(&again.outcome), json(&report.outcome));
     assert_eq!(json(&again.learned_masker), json(&report.learned_masker));
+    assert_eq!(
+        json(again.flat.as_ref().unwrap()),
+        json(report.flat.as_ref().unwrap())
+    );
 }
 
 #[test]
@@ -619,7 +688,7 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     let dir = tempfile::tempdir().unwrap();
     let mut base = QuickstartConfig::tiny();
     base.eval_episodes = 1;
-    let names = ["no-lem".to_string(), "shared-policy".to_string()];
+    let names = ["no-lem", "shared-policy", "no-oem", "flat"].map(String::from);
     let job = AblationJob {
         run: dir.path().to_path_buf(),
         base,
@@ -628,7 +697,7 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     };
     let report = run_ablations(&job, &Silent).unwrap();
     let rows: Vec<&str> = report.rows.iter().map(|r| r.name.as_str()).collect();
-    assert_eq!(rows, ["full", "no-lem", "shared-policy"]);
+    assert_eq!(rows, ["full", "no-lem", "shared-policy", "no-oem", "flat"]);
     for row in &report.rows {
         assert_eq!(row.seeds.len(), 2, "{}", row.name);
         assert!(row.seeds.iter().all(|s| s.episodes == 3), "{}", row.name);
@@ -640,6 +709,40 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
         .join("manifest.json")
         .is_file());
     assert!(!variant_dir(dir.path(), 1, "no-lem").join("master").exists());
+    // The flat row trained its policy; the no-OEM row its master, which read no object, and
+    // its gate turned nothing back.
+    assert!(variant_dir(dir.path(), 2, "flat")
+        .join("subgoal-flat")
+        .join("manifest.json")
+        .is_file());
+    let episodes = |variant: &str| -> Vec<serde_json::Value> {
+        let file = variant_dir(dir.path(), 1, variant).join("eval-procedural/episodes.jsonl");
+        std::fs::read_to_string(file)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let no_oem = episodes("no-oem");
+    assert_eq!(no_oem.len(), 3);
+    for r in &no_oem {
+        assert_eq!(r["gate_misses"], 0, "{r}");
+        let objects = r["objects"].as_array().unwrap();
+        let background = ObjectClass::BACKGROUND.name();
+        assert!(objects.iter().all(|o| o == background), "{objects:?}");
+    }
+    assert!(episodes("flat")
+        .iter()
+        .all(|r| r["plan"] == serde_json::json!([])));
+    // A master trained without objects is refused by an agent that feeds it the OEM's.
+    let runs = LevelRuns {
+        master: Some(variant_dir(dir.path(), 1, "no-oem")),
+        ..LevelRuns::all_in(&variant_dir(dir.path(), 1, "full"))
+    };
+    let err = load_levels(&runs, None, &config("masks"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("--no-oem"), "{err}");
     let again = run_ablations(&job, &Silent).unwrap();
     assert_eq!(again.to_json(), report.to_json());
     // The run refuses other sizes: what it would reuse was made with these.
