@@ -22,8 +22,8 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     seeds: u64,
     /// Variants to run beside the full agent, comma-separated (default: all built ones):
-    /// flat, shared-policy, unified-stream, no-augmentation, ego-only, no-lem, lem-w4,
-    /// lem-w6, lem-w8, lem-w12, lem-w14, mcr-parity.
+    /// no-oem, flat, shared-policy, unified-stream, no-augmentation, ego-only, no-vision,
+    /// no-lem, lem-w4, lem-w6, lem-w8, lem-w12, lem-w14, mcr-parity.
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
     /// The quickstart's smallest sizes (a test's setting).

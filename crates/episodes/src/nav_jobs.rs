@@ -162,9 +162,10 @@ pub fn open_cache(
     };
     let want = match record {
         EncoderRecord::Compact { hash, .. } | EncoderRecord::ResNet18 { hash, .. } => hash.clone(),
-        EncoderRecord::Untrained { seed } => {
+        EncoderRecord::Untrained { .. } | EncoderRecord::Blank { .. } => {
             return Err(bad(format!(
-                "a cache cannot stand for the untrained encoder of seed {seed}: give --encoder RUN"
+                "a cache cannot stand for the {}: give --encoder RUN",
+                record.describe()
             )))
         }
     };

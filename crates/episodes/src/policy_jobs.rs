@@ -45,6 +45,11 @@ pub enum EncoderRecord {
         /// The weights' seed.
         seed: u64,
     },
+    /// No vision: all-zero features of `channels` channels (the no-vision ablation).
+    Blank {
+        /// Channels of the feature map.
+        channels: usize,
+    },
 }
 
 fn file_hash(path: &Path) -> Result<String, EpisodeError> {
@@ -111,6 +116,9 @@ impl EncoderRecord {
             EncoderRecord::Untrained { seed } => {
                 Backbone::Compact(VisualEncoder::untrained(EncoderConfig::default(), *seed)?)
             }
+            EncoderRecord::Blank { channels } => Backbone::Blank {
+                channels: *channels,
+            },
         })
     }
 
@@ -125,6 +133,9 @@ impl EncoderRecord {
             }
             EncoderRecord::Untrained { seed } => {
                 format!("untrained compact encoder of seed {seed} (random features)")
+            }
+            EncoderRecord::Blank { channels } => {
+                format!("no vision (all-zero features, {channels} channels)")
             }
         }
     }

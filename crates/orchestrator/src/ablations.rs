@@ -64,6 +64,10 @@ pub enum Change {
     /// The flat baseline: one policy over every low action, trained on whole expert episodes
     /// ([`train_flat_level`]), instead of the hierarchy.
     Flat,
+    /// No vision: the master and the policies retrained and run on all-zero features
+    /// (`EncoderRecord::Blank`), obstruction evasion (which reads the features) off; the
+    /// masker still sees, as the gate and the masks need it.
+    NoVision,
 }
 
 /// One row of the ablation table.
@@ -150,6 +154,13 @@ pub fn variants() -> Vec<Variant> {
             },
         },
         Variant {
+            name: "no-vision",
+            what: "the master and the policies see nothing (all-zero features); the masker sees",
+            paper: "0.61 / 0.24 (Table 4)",
+            expect: Expect::Lower,
+            change: Change::NoVision,
+        },
+        Variant {
             name: "no-lem",
             what: "no loop escape module",
             paper: "45.43 / 19.88 (Table 4)",
@@ -189,14 +200,10 @@ pub fn variants() -> Vec<Variant> {
 }
 
 /// The paper's ablations the project cannot build yet, with the reason, listed in every report.
-pub const NOT_BUILT: [(&str, &str); 6] = [
+pub const NOT_BUILT: [(&str, &str); 5] = [
     (
         "oem-only, hierarchy-only (Table 2d, e)",
         "the flat policy reads no object (OEM only), and hacr-model.md does not say how hierarchy-only differs from the no-oem row",
-    ),
-    (
-        "no-vision (Table 4)",
-        "the networks have no blank-vision option",
     ),
     (
         "no-language (Table 4)",
@@ -451,6 +458,18 @@ pub fn run_ablations(
                     train_policy_level(&dir, &config, &options, progress)?;
                     runs.policies = Some(dir.clone());
                     runs.shared_policy = shared;
+                }
+                Change::NoVision => {
+                    let blank = EncoderRecord::Blank {
+                        channels: encoder.open()?.channels(),
+                    };
+                    let master = master_training(&config, blank.clone());
+                    train_master_level(&dir, &config, &master, progress)?;
+                    let policies = policy_training(&config, blank);
+                    train_policy_level(&dir, &config, &policies, progress)?;
+                    runs.master = Some(dir.clone());
+                    runs.policies = Some(dir.clone());
+                    agent.obstruction_threshold = None;
                 }
                 Change::Flat => {
                     train_flat_level(&dir, &config, encoder.clone(), progress)?;

@@ -14,6 +14,12 @@ pub enum Backbone {
     Compact(VisualEncoder),
     /// ResNet-18 with user-supplied weights (512x7x7 from 224x224 ImageNet-normalised input).
     ResNet18(ResNet18Trunk),
+    /// No vision: zeros of `channels x 7 x 7` whatever the frame (the paper's no-vision
+    /// ablation, Table 4), so a network trained and run on it learns from language alone.
+    Blank {
+        /// Channels of the (all-zero) feature map.
+        channels: usize,
+    },
 }
 
 impl Backbone {
@@ -27,6 +33,7 @@ impl Backbone {
         match self {
             Backbone::Compact(e) => e.config().channels,
             Backbone::ResNet18(_) => 512,
+            Backbone::Blank { channels } => *channels,
         }
     }
 
@@ -49,6 +56,11 @@ impl Backbone {
                 let x = imagenet_input(&frames, &Device::Cpu)?;
                 Ok(trunk.forward(&x)?.detach())
             }
+            Backbone::Blank { channels } => Ok(Tensor::zeros(
+                (frames.len(), *channels, 7, 7),
+                candle_core::DType::F32,
+                &Device::Cpu,
+            )?),
         }
     }
 }

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use hacr_episodes::policy_jobs::EncoderRecord;
 use hacr_episodes::{Silent, Source};
 use hacr_interaction_policies::{PolicyConfig, PolicyKind, PolicyModel, Sizes};
 use hacr_language::Vocab;
@@ -688,7 +689,7 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     let dir = tempfile::tempdir().unwrap();
     let mut base = QuickstartConfig::tiny();
     base.eval_episodes = 1;
-    let names = ["no-lem", "shared-policy", "no-oem", "flat"].map(String::from);
+    let names = ["no-lem", "shared-policy", "no-oem", "flat", "no-vision"].map(String::from);
     let job = AblationJob {
         run: dir.path().to_path_buf(),
         base,
@@ -697,7 +698,17 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     };
     let report = run_ablations(&job, &Silent).unwrap();
     let rows: Vec<&str> = report.rows.iter().map(|r| r.name.as_str()).collect();
-    assert_eq!(rows, ["full", "no-lem", "shared-policy", "no-oem", "flat"]);
+    assert_eq!(
+        rows,
+        [
+            "full",
+            "no-lem",
+            "shared-policy",
+            "no-oem",
+            "flat",
+            "no-vision"
+        ]
+    );
     for row in &report.rows {
         assert_eq!(row.seeds.len(), 2, "{}", row.name);
         assert!(row.seeds.iter().all(|s| s.episodes == 3), "{}", row.name);
@@ -734,6 +745,22 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     assert!(episodes("flat")
         .iter()
         .all(|r| r["plan"] == serde_json::json!([])));
+    // The blind row's master and policies were trained on all-zero features.
+    let blind = variant_dir(dir.path(), 1, "no-vision");
+    let master = hacr_episodes::nav_jobs::RunMaster::load(&blind).unwrap();
+    assert!(
+        matches!(master.record, EncoderRecord::Blank { .. }),
+        "{:?}",
+        master.record
+    );
+    let policies = hacr_episodes::policy_jobs::RunPolicies::load(
+        &blind,
+        &SubgoalKind::INTERACTIONS,
+        false,
+        None,
+    )
+    .unwrap();
+    assert_eq!(policies.record, master.record);
     // A master trained without objects is refused by an agent that feeds it the OEM's.
     let runs = LevelRuns {
         master: Some(variant_dir(dir.path(), 1, "no-oem")),

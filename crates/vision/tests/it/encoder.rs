@@ -259,3 +259,15 @@ fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
     let err = refused(config, PretrainConfig { seed: 7, ..train });
     assert!(err.contains("train_state.json"), "{err}");
 }
+
+#[test]
+fn the_blank_backbone_gives_zeros_of_its_channels_whatever_the_frame() {
+    let blank = hacr_vision::Backbone::Blank { channels: 12 };
+    assert_eq!(blank.channels(), 12);
+    let a = square_frame([0, 0, 0], [200, 10, 10], (3, 3), 40);
+    let b = square_frame([90, 90, 90], [10, 200, 90], (100, 50), 80);
+    let features = blank.encode(&[&a, &b], ChannelShuffle::IDENTITY).unwrap();
+    assert_eq!(features.dims(), &[2, 12, 7, 7]);
+    let values: Vec<f32> = features.flatten_all().unwrap().to_vec1().unwrap();
+    assert!(values.iter().all(|&v| v == 0.0));
+}
