@@ -881,14 +881,7 @@ impl<'a> Run<'a> {
             let failed = self.send(&sent, object_id, Some(p))?;
             steps += 1;
             if failed {
-                let why = if no_instance {
-                    FirstFailure::NoInstance
-                } else {
-                    FirstFailure::InteractionFailed
-                };
-                self.first_failure.get_or_insert(why);
-                self.last_failure_no_instance = no_instance
-                    && self.observation.failure == Some(ActionFailure::MaskSelectsNothing);
+                self.interaction_failed(no_instance);
                 break if no_instance {
                     InvocationEnd::NoInstance
                 } else {
@@ -960,6 +953,19 @@ impl<'a> Run<'a> {
         Ok((action, object_id, no_instance))
     }
 
+    /// Records a refused interaction: the first failure (no instance, or the simulator's
+    /// refusal) and whether the failure cap, should it come now, came on an empty mask.
+    fn interaction_failed(&mut self, no_instance: bool) {
+        let why = if no_instance {
+            FirstFailure::NoInstance
+        } else {
+            FirstFailure::InteractionFailed
+        };
+        self.first_failure.get_or_insert(why);
+        self.last_failure_no_instance =
+            no_instance && self.observation.failure == Some(ActionFailure::MaskSelectsNothing);
+    }
+
     /// The flat baseline's episode: one policy reads the goal and every instruction
     /// concatenated and acts until it says STOP or a limit ends the episode; a navigation
     /// action goes to the simulator as it is, an interaction through the masker's instance of
@@ -1006,14 +1012,7 @@ impl<'a> Run<'a> {
             let (sent, object_id, no_instance) =
                 self.on_mask(step, &mut choice, &preferred, None)?;
             if self.send(&sent, object_id, None)? {
-                let why = if no_instance {
-                    FirstFailure::NoInstance
-                } else {
-                    FirstFailure::InteractionFailed
-                };
-                self.first_failure.get_or_insert(why);
-                self.last_failure_no_instance = no_instance
-                    && self.observation.failure == Some(ActionFailure::MaskSelectsNothing);
+                self.interaction_failed(no_instance);
             }
         }
     }
