@@ -335,10 +335,7 @@ pub fn eval_nav(
 ) -> Result<NavReport, EpisodeError> {
     progress.phase("evaluating GotoLocation subgoals", episodes.len() as u64);
     let per_episode = each_episode(source, episodes, progress, |k| {
-        let (cases, labelled, task_type) = goto_cases(source, k).map_err(|e| match e {
-            WalkError::Episode(e) => WalkError::Episode(e),
-            WalkError::Visit(never) => match never {},
-        })?;
+        let (cases, labelled, task_type) = goto_cases(source, k).map_err(WalkError::widen)?;
         let Some(mut episode) = labelled else {
             return Ok((Vec::new(), Vec::new()));
         };

@@ -80,10 +80,7 @@ pub fn nav_episodes(
                 seen.push(Seen::of(state));
                 Ok::<(), std::convert::Infallible>(())
             })
-            .map_err(|e| match e {
-                WalkError::Episode(e) => WalkError::Episode(e),
-                WalkError::Visit(never) => match never {},
-            })?;
+            .map_err(WalkError::widen)?;
         let instructions = source.instructions(k)?;
         Ok::<_, WalkError<EpisodeError>>(label_walk(source.key(k), &seen, &instructions, preset))
     })?;

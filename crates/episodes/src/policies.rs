@@ -170,10 +170,7 @@ pub fn policy_samples(
         episodes.len() as u64,
     );
     let walked = each_episode(source, episodes, progress, |k| {
-        let runs = collect_runs(source, k, kinds).map_err(|e| match e {
-            WalkError::Episode(e) => WalkError::Episode(e),
-            WalkError::Visit(never) => match never {},
-        })?;
+        let runs = collect_runs(source, k, kinds).map_err(WalkError::widen)?;
         encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
     });
     let (per_episode, skipped) = walked?;
@@ -313,10 +310,7 @@ pub fn flat_samples(
                 }
                 Ok(())
             })
-            .map_err(|e| match e {
-                WalkError::Episode(e) => WalkError::Episode(e),
-                WalkError::Visit(never) => match never {},
-            })?;
+            .map_err(WalkError::widen)?;
         if run.problem.is_none() && run.frames.len() != run.actions.len() + 1 {
             run.problem = Some("the walk gave no final state".into());
         }
@@ -923,10 +917,7 @@ where
 {
     progress.phase("evaluating subgoals", episodes.len() as u64);
     let per_episode = each_episode(source, episodes, progress, |k| {
-        let cases = subgoal_cases(source, k, &options.kinds).map_err(|e| match e {
-            WalkError::Episode(e) => WalkError::Episode(e),
-            WalkError::Visit(never) => match never {},
-        })?;
+        let cases = subgoal_cases(source, k, &options.kinds).map_err(WalkError::widen)?;
         let mut outcomes = Vec::new();
         let mut apart = Vec::new();
         for case in &cases {

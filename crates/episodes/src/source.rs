@@ -3,6 +3,7 @@
 use std::ops::ControlFlow;
 use std::sync::Arc;
 
+use hacr_alfred::Trajectory;
 use hacr_sim::{
     procedural_episode, render, replay_with, run_expert, Frame, ObjectHandle, ReplayStep, Replicas,
     SimEpisode, World,
@@ -158,6 +159,16 @@ pub enum WalkError<E> {
     Visit(E),
 }
 
+impl WalkError<std::convert::Infallible> {
+    /// The walk error of a visitor that cannot fail, as a walk error of any visitor's type.
+    pub fn widen<E>(self) -> WalkError<E> {
+        match self {
+            WalkError::Episode(e) => WalkError::Episode(e),
+            WalkError::Visit(never) => match never {},
+        }
+    }
+}
+
 /// An episode that could not be walked, and why: listed and counted by every command, never
 /// dropped in silence.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -303,11 +314,7 @@ impl Source {
     pub fn instructions(&self, k: usize) -> Result<Vec<Vec<Option<String>>>, EpisodeError> {
         match self {
             Source::Replicas { replicas, split } => {
-                let all = replicas.trajectories(split)?;
-                let t = all.get(k).ok_or_else(|| EpisodeError::NoEpisode {
-                    key: self.key(k),
-                    reason: format!("the split has {} trajectories", all.len()),
-                })?;
+                let t = self.trajectory(replicas, split, k)?;
                 Ok(t.annotations
                     .iter()
                     .map(|a| {
@@ -334,6 +341,20 @@ impl Source {
         }
     }
 
+    /// Trajectory `k` of `split` of `replicas`.
+    fn trajectory<'r>(
+        &self,
+        replicas: &'r Replicas,
+        split: &str,
+        k: usize,
+    ) -> Result<&'r Trajectory, EpisodeError> {
+        let all = replicas.trajectories(split)?;
+        all.get(k).ok_or_else(|| EpisodeError::NoEpisode {
+            key: self.key(k),
+            reason: format!("the split has {} trajectories", all.len()),
+        })
+    }
+
     /// Procedural episode `k` of series `seed`, with its annotations.
     fn procedural_episode(&self, seed: u64, k: usize) -> Result<SimEpisode, EpisodeError> {
         SimEpisode::procedural(seed, k, PROCEDURAL_ANNOTATIONS).map_err(|e| {
@@ -349,11 +370,7 @@ impl Source {
     pub fn descriptions(&self, k: usize) -> Result<Vec<TaskDescription>, EpisodeError> {
         match self {
             Source::Replicas { replicas, split } => {
-                let all = replicas.trajectories(split)?;
-                let t = all.get(k).ok_or_else(|| EpisodeError::NoEpisode {
-                    key: self.key(k),
-                    reason: format!("the split has {} trajectories", all.len()),
-                })?;
+                let t = self.trajectory(replicas, split, k)?;
                 Ok(t.annotations.iter().map(|a| a.text.clone()).collect())
             }
             Source::Procedural { seed } => {
