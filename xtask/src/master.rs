@@ -72,6 +72,13 @@ pub struct TrainArgs {
     /// scored with `cargo xtask eval --no-oem`).
     #[arg(long, default_value = "gt")]
     object_source: String,
+    /// What the master reads of each annotation: subtasks (every instruction from a
+    /// GotoLocation to the next, the public code's rule), strict-pair (the GotoLocation's
+    /// instruction and the next one, the paper's), navigation-only (the GotoLocation's
+    /// instruction alone), goal-only (the goal sentence) or blank (one constant word: no
+    /// language). Recorded in the manifest; `eval-nav` and `eval` read it from there.
+    #[arg(long, default_value = "subtasks")]
+    reading: String,
     /// Run folder of the OEM (RUN/oem, `cargo xtask train-oem`) for --object-source oem|mixed.
     #[arg(long)]
     oem: Option<PathBuf>,
@@ -192,6 +199,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         views: Views::parse(&args.views).with_context(|| {
             format!("unknown views {:?}: give panoramic or ego_only", args.views)
         })?,
+        reading: crate::common::reading(&args.reading)?,
         sizes: NavSizes::parse(&args.sizes)
             .with_context(|| format!("unknown sizes {:?}: give small or paper", args.sizes))?,
         train: NavTrainConfig {
@@ -202,7 +210,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             annotations_per_epoch: args.annotations_per_epoch,
             object_source: ObjectSource::parse(&args.object_source).with_context(|| {
                 format!(
-                    "unknown object source {:?}: give gt, oem or mixed",
+                    "unknown object source {:?}: give gt, oem, mixed or none",
                     args.object_source
                 )
             })?,
@@ -288,6 +296,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         obstruction_threshold: (!args.no_evasion).then_some(args.evasion_threshold),
         expert: args.expert,
         gate: args.gate,
+        reading: master.reading,
         ..NavEvalConfig::default()
     };
     if args.no_lem {

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use hacr_alfred::Reading;
 use hacr_episodes::policies::{
     eval_subgoals, expert_policy, Masking, SubgoalEvalOptions, SubgoalReport,
 };
@@ -75,6 +76,12 @@ pub struct TrainArgs {
     /// shuffled; each epoch draws one per trajectory.
     #[arg(long, default_value_t = 2)]
     copies: usize,
+    /// What the policies read for their instruction: their own instruction (subtasks, the
+    /// default; strict-pair and navigation-only read it too), goal-only (the goal sentence) or
+    /// blank (one constant word: no language). Recorded in the manifests; `eval-subgoal` and
+    /// `eval` read it from there.
+    #[arg(long, default_value = "subtasks")]
+    reading: String,
     /// Trajectories to take runs from, spread evenly over the split (default 0: all); without
     /// ALFRED, procedural episodes (default 600).
     #[arg(long)]
@@ -211,6 +218,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         episodes: source.spread(trajectories)?,
         copies: args.copies,
         encoder: encoder_record(&args)?,
+        reading: crate::common::reading(&args.reading)?,
         resume: args.resume,
     };
     let bars = Bars::default();
@@ -309,15 +317,17 @@ fn evaluate(
     annotations: Option<usize>,
 ) -> anyhow::Result<SubgoalReport> {
     let (masking, name) = masking(masker)?;
-    let options = SubgoalEvalOptions {
+    let mut options = SubgoalEvalOptions {
         kinds: kinds.to_vec(),
         max_failures: 10,
         annotations,
+        reading: Reading::Subtasks,
     };
     let bars = Bars::default();
     let report = match policies {
         Policies::Run { run, shared } => {
             let loaded = RunPolicies::load(run, kinds, shared, None)?;
+            options.reading = loaded.reading;
             let factory = loaded.factory();
             eval_subgoals(
                 source, &episodes, &options, &factory, &masking, &name, &bars,

@@ -7,7 +7,8 @@
 //! - [`Problem`]: one problem in one file, naming the field; broken files are reported and skipped
 //!   unless [`LoadOptions::strict`] is set.
 //! - [`pcc_examples`], [`oem_examples`], [`segments`]: examples for each level; [`subtasks`]: the
-//!   one rule that cuts a plan's instructions into subtasks, for training and inference.
+//!   one rule that cuts a plan's instructions into subtasks, for training and inference;
+//!   [`Reading`]: what the master and the policies read of them (the language ablations).
 //! - [`scores_by_scene`]: a score per floor plan, the stand-in for unseen rooms.
 //!
 //! ```no_run
@@ -29,6 +30,7 @@ mod examples;
 mod load;
 mod problem;
 mod raw;
+mod reading;
 mod scenes;
 mod stats;
 mod synthetic;
@@ -41,6 +43,7 @@ pub use examples::{
 };
 pub use load::{read_trajectory, AlfredRoot, LoadOptions, SplitData, SplitEntry};
 pub use problem::{AlfredError, Problem};
+pub use reading::{Reading, BLANK_TEXT};
 pub use scenes::{off_scenes, on_scenes, scores_by_scene, SceneScore};
 pub use stats::{RootReport, SplitFileReport, SplitStats};
 pub use synthetic::{

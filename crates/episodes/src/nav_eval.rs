@@ -9,6 +9,7 @@
 use std::collections::BTreeMap;
 
 use candle_core::Tensor;
+use hacr_alfred::Reading;
 use serde::Serialize;
 
 use hacr_loop_escape::{
@@ -49,6 +50,9 @@ pub struct NavEvalConfig {
     /// subtask's class is in the ego view costs a step and navigation goes on (off: every
     /// MANIPULATE ends the invocation, ALFRED's strict protocol).
     pub gate: bool,
+    /// What the master reads of each annotation: the reading it was trained with
+    /// ([`crate::nav_jobs::RunMaster::reading`]); the OEM reads the code's subtask texts.
+    pub reading: Reading,
 }
 
 impl Default for NavEvalConfig {
@@ -65,6 +69,7 @@ impl Default for NavEvalConfig {
             annotations: 0,
             expert: false,
             gate: false,
+            reading: Reading::Subtasks,
         }
     }
 }
@@ -335,12 +340,14 @@ pub fn eval_nav(
 ) -> Result<NavReport, EpisodeError> {
     progress.phase("evaluating GotoLocation subgoals", episodes.len() as u64);
     let per_episode = each_episode(source, episodes, progress, |k| {
-        let (cases, labelled, task_type) = goto_cases(source, k).map_err(WalkError::widen)?;
-        let Some(mut episode) = labelled else {
+        let (cases, labelled, task_type) =
+            goto_cases(source, k, config.reading).map_err(WalkError::widen)?;
+        let Some((mut episode, oem_texts)) = labelled else {
             return Ok((Vec::new(), Vec::new()));
         };
         if let Some(oem) = oem {
-            predict_objects(std::slice::from_mut(&mut episode), oem).map_err(WalkError::Visit)?;
+            predict_objects(std::slice::from_mut(&mut episode), &[oem_texts], oem)
+                .map_err(WalkError::Visit)?;
         }
         let stacks = episode_stacks(source, k, encoder, &[ChannelShuffle::IDENTITY])
             .map_err(WalkError::Visit)?;
@@ -399,12 +406,21 @@ pub fn eval_nav(
     ))
 }
 
-/// An episode's GotoLocations, the episode labelled for the master, and its task type.
-type GotoCases = (Vec<GotoCase>, Option<NavEpisode>, Option<String>);
+/// An episode's GotoLocations, the episode labelled for the master with the OEM's texts, and
+/// its task type.
+type GotoCases = (
+    Vec<GotoCase>,
+    Option<(NavEpisode, Vec<Vec<String>>)>,
+    Option<String>,
+);
 
 /// Walks episode `k`: its GotoLocations with the worlds they start in and their end poses, and
-/// the episode labelled for the master (`None` when it cannot be).
-fn goto_cases(source: &Source, k: usize) -> Result<GotoCases, WalkError<std::convert::Infallible>> {
+/// the episode labelled for a master reading `reading` (`None` when it cannot be).
+fn goto_cases(
+    source: &Source,
+    k: usize,
+    reading: Reading,
+) -> Result<GotoCases, WalkError<std::convert::Infallible>> {
     let mut cases: Vec<GotoCase> = Vec::new();
     let mut first_failure: Option<String> = None;
     let mut gotos = 0usize;
@@ -451,7 +467,15 @@ fn goto_cases(source: &Source, k: usize) -> Result<GotoCases, WalkError<std::con
         Ok(())
     })?;
     let instructions = source.instructions(k)?;
-    let (episode, _) = label_walk(source.key(k), &seen, &instructions, NavPreset::Paper);
+    let goals = source.goals(k)?;
+    let (episode, _) = label_walk(
+        source.key(k),
+        &seen,
+        &instructions,
+        &goals,
+        NavPreset::Paper,
+        reading,
+    );
     Ok((cases, episode, task_type))
 }
 

@@ -9,6 +9,7 @@ use std::time::Instant;
 use serde::Serialize;
 use serde_json::json;
 
+use hacr_alfred::Reading;
 use hacr_language::Vocab;
 use hacr_master_policy::{
     LearnedNavigator, NavConfig, NavEpoch, NavModel, NavPreset, NavSizes, NavTrainConfig,
@@ -33,6 +34,9 @@ pub struct MasterTraining {
     pub preset: NavPreset,
     /// Panoramic or ego-only.
     pub views: Views,
+    /// What the master reads of each annotation (the language ablations; the OEM always
+    /// reads the code's subtask texts).
+    pub reading: Reading,
     /// Layer sizes.
     pub sizes: NavSizes,
     /// The optimisation.
@@ -239,7 +243,7 @@ pub fn train_master(
             .collect(),
         None => options.episodes.clone(),
     };
-    let mut labelled = nav_episodes(source, &wanted, options.preset, progress)?;
+    let mut labelled = nav_episodes(source, &wanted, options.preset, options.reading, progress)?;
     labelled.left_out.extend(uncached);
     let oem_record = match (options.train.object_source, &options.oem) {
         (ObjectSource::Gt | ObjectSource::Blank, _) => None,
@@ -252,7 +256,7 @@ pub fn train_master(
         (_, Some(run)) => {
             let oem = Oem::load(run)
                 .map_err(|e| EpisodeError::Invalid(format!("the OEM in {}: {e}", run.display())))?;
-            predict_objects(&mut labelled.episodes, &oem)?;
+            predict_objects(&mut labelled.episodes, &labelled.oem_texts, &oem)?;
             Some(OemRecord::of(run)?)
         }
     };
@@ -316,6 +320,7 @@ pub fn train_master(
         ("features", json!(features_name)),
         ("preset", json!(options.preset.name())),
         ("views", json!(options.views.name())),
+        ("reading", json!(options.reading)),
         ("excluded_scenes", json!(options.excluded_scenes)),
         ("object_source", json!(options.train.object_source.name())),
         ("oem", json!(oem_record)),
@@ -380,6 +385,8 @@ pub struct RunMaster {
     /// Where its object input came from in training (`Blank`: a master of the no-OEM
     /// ablation, which reads no object).
     pub object_source: ObjectSource,
+    /// What it read of each annotation in training, and so reads at inference.
+    pub reading: Reading,
 }
 
 impl RunMaster {
@@ -459,11 +466,19 @@ impl RunMaster {
                 }
             })?,
         };
+        let reading = match manifest.training_data.get("reading") {
+            None => Reading::Subtasks,
+            Some(v) => serde_json::from_value(v.clone()).map_err(|e| EpisodeError::Provenance {
+                path: manifest_path.clone(),
+                message: format!("training_data.reading: {e}"),
+            })?,
+        };
         Ok(RunMaster {
             model,
             encoder,
             record,
             object_source,
+            reading,
         })
     }
 

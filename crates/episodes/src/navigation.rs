@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use hacr_alfred::subtasks;
+use hacr_alfred::{subtasks, Reading};
 use hacr_master_policy::{trains_stop, MemoryFeatures, NavAction, NavEpisode, NavPreset, NavStep};
 use hacr_types::{ObjectClass, SubgoalKind};
 use hacr_vision::{Backbone, ChannelShuffle};
@@ -26,6 +26,9 @@ pub struct NavEpisodes {
     pub left_out: Vec<LeftOut>,
     /// Episodes that could not be walked.
     pub skipped: Vec<Skipped>,
+    /// Per episode, each annotation's subtask texts by the code's rule: what the OEM reads,
+    /// whatever [`Reading`] the master reads.
+    pub oem_texts: Vec<Vec<Vec<String>>>,
 }
 
 impl NavEpisodes {
@@ -65,11 +68,12 @@ impl Seen {
     }
 }
 
-/// Walks `episodes` of `source` and labels them for a master of `preset`.
+/// Walks `episodes` of `source` and labels them for a master of `preset` reading `reading`.
 pub fn nav_episodes(
     source: &Source,
     episodes: &[usize],
     preset: NavPreset,
+    reading: Reading,
     progress: &dyn Progress,
 ) -> Result<NavEpisodes, EpisodeError> {
     progress.phase("labelling the experts' navigation", episodes.len() as u64);
@@ -82,7 +86,15 @@ pub fn nav_episodes(
             })
             .map_err(WalkError::widen)?;
         let instructions = source.instructions(k)?;
-        Ok::<_, WalkError<EpisodeError>>(label_walk(source.key(k), &seen, &instructions, preset))
+        let goals = source.goals(k)?;
+        Ok::<_, WalkError<EpisodeError>>(label_walk(
+            source.key(k),
+            &seen,
+            &instructions,
+            &goals,
+            preset,
+            reading,
+        ))
     })?;
     let mut out = NavEpisodes {
         skipped,
@@ -90,18 +102,26 @@ pub fn nav_episodes(
     };
     for (episode, left_out) in per_episode {
         out.left_out.extend(left_out);
-        out.episodes.extend(episode);
+        if let Some((episode, texts)) = episode {
+            out.episodes.push(episode);
+            out.oem_texts.push(texts);
+        }
     }
     Ok(out)
 }
 
-/// Turns one walked episode into a [`NavEpisode`], or says why it cannot be one.
+/// Turns one walked episode into a [`NavEpisode`], or says why it cannot be one: each
+/// annotation's subtask texts are cut by the code's rule, checked, then read as `reading` says
+/// (with the annotation's goal sentence from `goals`). Beside the episode, each kept
+/// annotation's texts by the code's rule (what the OEM reads).
 pub(crate) fn label_walk(
     key: String,
     seen: &[Seen],
     instructions: &[Vec<Option<String>>],
+    goals: &[String],
     preset: NavPreset,
-) -> (Option<NavEpisode>, Vec<LeftOut>) {
+    reading: Reading,
+) -> (Option<(NavEpisode, Vec<Vec<String>>)>, Vec<LeftOut>) {
     let leave = |subgoal: usize, reason: String| LeftOut {
         key: key.clone(),
         subgoal,
@@ -176,19 +196,25 @@ pub(crate) fn label_walk(
         })
         .collect();
     let mut annotations = Vec::new();
+    let mut oem_texts = Vec::new();
     for (a, per_subgoal) in instructions.iter().enumerate() {
         let (texts, text_kinds): (Vec<String>, Vec<SubgoalKind>) = per_subgoal
             .iter()
             .zip(&plan)
             .filter_map(|(t, &k)| t.clone().map(|t| (t, k)))
             .unzip();
-        let cuts: Vec<String> = subtasks(&texts, &text_kinds)
+        let cuts: Vec<hacr_alfred::Subtask> = subtasks(&texts, &text_kinds)
             .into_iter()
             .filter(|s| s.navigates)
-            .map(|s| s.text)
             .collect();
-        if cuts.len() == gotos.len() && cuts.iter().all(|t| !t.trim().is_empty()) {
-            annotations.push(cuts);
+        if cuts.len() == gotos.len() && cuts.iter().all(|c| !c.text.trim().is_empty()) {
+            let goal = goals.get(a).map_or("", String::as_str);
+            annotations.push(
+                cuts.iter()
+                    .map(|c| reading.subtask_text(c, &texts, goal))
+                    .collect(),
+            );
+            oem_texts.push(cuts.into_iter().map(|c| c.text).collect());
         } else {
             left_out.push(leave(
                 gotos[0],
@@ -213,17 +239,18 @@ pub(crate) fn label_walk(
         annotations,
         predicted: Vec::new(),
     };
-    (Some(episode), left_out)
+    (Some((episode, oem_texts)), left_out)
 }
 
-/// Fills every episode's `predicted` with `oem`'s class for each annotation's subtask texts.
+/// Fills every episode's `predicted` with `oem`'s class for each annotation's subtask texts
+/// by the code's rule (`texts`, parallel to `episodes`).
 pub fn predict_objects(
     episodes: &mut [NavEpisode],
+    texts: &[Vec<Vec<String>>],
     oem: &hacr_master_policy::Oem,
 ) -> Result<(), EpisodeError> {
-    for e in episodes {
-        e.predicted = e
-            .annotations
+    for (e, texts) in episodes.iter_mut().zip(texts) {
+        e.predicted = texts
             .iter()
             .map(|texts| oem.predict(texts))
             .collect::<Result<_, _>>()

@@ -15,6 +15,7 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
+use hacr_alfred::Reading;
 use hacr_interaction_policies::{
     flat_text, ExpertReplay, InteractionPolicy, PolicyError, PolicySample, PolicyStep, RunFrames,
 };
@@ -118,11 +119,13 @@ struct EpisodeRuns {
     instructions: Vec<Vec<Option<String>>>,
 }
 
-/// Walks episode `k`, collecting the runs of the subgoals of `kinds` with their STOP frames.
+/// Walks episode `k`, collecting the runs of the subgoals of `kinds` with their STOP frames
+/// and each annotation's instructions read as `reading` says.
 fn collect_runs(
     source: &Source,
     k: usize,
     kinds: &[SubgoalKind],
+    reading: Reading,
 ) -> Result<EpisodeRuns, WalkError<Infallible>> {
     let mut runs: Vec<OpenRun> = Vec::new();
     let mut open: Option<OpenRun> = None;
@@ -145,21 +148,36 @@ fn collect_runs(
         run.frames.clear();
         runs.push(run);
     }
+    let goals = source.goals(k)?;
+    let instructions = source
+        .instructions(k)?
+        .into_iter()
+        .enumerate()
+        .map(|(a, per_subgoal)| {
+            let goal = goals.get(a).map_or("", String::as_str);
+            per_subgoal
+                .into_iter()
+                .map(|t| t.map(|t| reading.policy_text(&t, goal)))
+                .collect()
+        })
+        .collect();
     Ok(EpisodeRuns {
         key: source.key(k),
         runs,
-        instructions: source.instructions(k)?,
+        instructions,
     })
 }
 
 /// The training samples of the subgoal types `kinds` from `episodes` of `source`: each run's
 /// frames encoded by `encoder` once per copy (copy 0 the original frames, the others with the
 /// trajectory's channel shuffles under `seed`), one sample per annotation with an instruction
-/// of its own for the subgoal. Every run and sample left out is listed with its reason.
+/// of its own for the subgoal, read as `reading` says. Every run and sample left out is listed
+/// with its reason.
 pub fn policy_samples(
     source: &Source,
     episodes: &[usize],
     kinds: &[SubgoalKind],
+    reading: Reading,
     encoder: &Backbone,
     copies: usize,
     seed: u64,
@@ -170,7 +188,7 @@ pub fn policy_samples(
         episodes.len() as u64,
     );
     let walked = each_episode(source, episodes, progress, |k| {
-        let runs = collect_runs(source, k, kinds).map_err(WalkError::widen)?;
+        let runs = collect_runs(source, k, kinds, reading).map_err(WalkError::widen)?;
         encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
     });
     let (per_episode, skipped) = walked?;
@@ -353,6 +371,8 @@ pub struct SubgoalCase {
     pub condition: Result<SubgoalCondition, String>,
     /// Each annotation's instruction for the subgoal.
     pub instructions: Vec<Option<String>>,
+    /// Each annotation's goal sentence.
+    pub goals: Vec<String>,
 }
 
 /// Walks episode `k` and returns its subgoals of `kinds`, each with the world it starts in.
@@ -377,6 +397,7 @@ pub fn subgoal_cases(
                 prefix_failure: first_failure.clone(),
                 condition: Err(String::new()),
                 instructions: Vec::new(),
+                goals: Vec::new(),
             });
         }
         if let (Some(case), Some(action)) = (cases.last_mut(), state.action) {
@@ -395,7 +416,9 @@ pub fn subgoal_cases(
         Ok(())
     })?;
     let instructions = source.instructions(k)?;
+    let goals = source.goals(k)?;
     for case in &mut cases {
+        case.goals.clone_from(&goals);
         let run: Vec<(LowAction, Option<ObjectHandle>)> =
             case.expert.iter().map(|(s, t)| (s.action, *t)).collect();
         case.condition = SubgoalCondition::from_expert(case.kind, &case.start, &run);
@@ -646,6 +669,9 @@ pub struct SubgoalEvalOptions {
     pub max_failures: usize,
     /// Annotations evaluated per subgoal (`None`: all, as ALFRED does).
     pub annotations: Option<usize>,
+    /// What the policies read for their instruction: the reading they were trained with
+    /// ([`crate::policy_jobs::RunPolicies::reading`]).
+    pub reading: Reading,
 }
 
 /// The figures of one group of invocations.
@@ -1000,6 +1026,8 @@ where
             )));
             continue;
         };
+        let goal = case.goals.get(a).map_or("", String::as_str);
+        let instruction = &options.reading.policy_text(instruction, goal);
         let mut policy = policy_for(case)?;
         let outcome = match masking {
             Masking::Target => {

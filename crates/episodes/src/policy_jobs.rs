@@ -10,6 +10,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use hacr_alfred::Reading;
 use hacr_interaction_policies::{
     LearnedPolicy, PolicyConfig, PolicyEpoch, PolicyKind, PolicyModel, PolicySample,
     PolicyTrainConfig, Preset, Sizes,
@@ -158,6 +159,8 @@ pub struct SubgoalTraining {
     pub copies: usize,
     /// The frozen encoder.
     pub encoder: EncoderRecord,
+    /// What the policies read for their instruction (the language ablations).
+    pub reading: Reading,
     /// Continue each policy's folder after its last finished epoch.
     pub resume: bool,
 }
@@ -274,6 +277,7 @@ pub fn train_subgoals(
             source,
             &options.episodes,
             &kinds,
+            options.reading,
             &encoder,
             options.copies,
             options.train.seed,
@@ -370,6 +374,7 @@ fn train_one(
         ("encoder", json!(options.encoder)),
         ("preset", json!(options.preset.name())),
         ("copies", json!(options.copies)),
+        ("reading", json!(options.reading)),
         ("train", json!(options.train)),
         ("selection", json!(SELECTION)),
     ]
@@ -412,6 +417,8 @@ pub struct RunPolicies {
     pub encoder: Arc<Backbone>,
     /// Its record.
     pub record: EncoderRecord,
+    /// What the policies read for their instruction, one and the same for all.
+    pub reading: Reading,
 }
 
 impl RunPolicies {
@@ -426,6 +433,7 @@ impl RunPolicies {
     ) -> Result<RunPolicies, EpisodeError> {
         let mut models = BTreeMap::new();
         let mut record: Option<EncoderRecord> = None;
+        let mut reading: Option<(Reading, PolicyKind)> = None;
         let mut loaded: BTreeMap<PolicyKind, Arc<PolicyModel>> = BTreeMap::new();
         for &kind in kinds {
             let policy = if shared {
@@ -433,15 +441,31 @@ impl RunPolicies {
             } else {
                 PolicyKind::One(kind)
             };
-            let (model, theirs) = match loaded.get(&policy) {
-                Some(m) => (Arc::clone(m), record.clone().expect("recorded with it")),
+            let model = match loaded.get(&policy) {
+                Some(m) => Arc::clone(m),
                 None => {
-                    let (m, theirs) = load_policy(run, policy, expected.or(record.as_ref()))?;
-                    loaded.insert(policy, Arc::clone(&m));
-                    (m, theirs)
+                    let loaded_one = load_policy(run, policy, expected.or(record.as_ref()))?;
+                    match reading {
+                        Some((first, by)) if first != loaded_one.reading => {
+                            return Err(EpisodeError::Provenance {
+                                path: run
+                                    .join(policy.component())
+                                    .join(hacr_nn::checkpoint::MANIFEST_FILE),
+                                message: format!(
+                                    "the {policy} policy read {} in training, the {by} policy {first}: retrain them with one --reading",
+                                    loaded_one.reading
+                                ),
+                            })
+                        }
+                        _ => {
+                            reading.get_or_insert((loaded_one.reading, policy));
+                        }
+                    }
+                    record.get_or_insert(loaded_one.record);
+                    loaded.insert(policy, Arc::clone(&loaded_one.model));
+                    loaded_one.model
                 }
             };
-            record.get_or_insert(theirs);
             models.insert(kind, model);
         }
         let record =
@@ -451,6 +475,7 @@ impl RunPolicies {
             models,
             encoder,
             record,
+            reading: reading.map_or(Reading::Subtasks, |(r, _)| r),
         })
     }
 
@@ -460,9 +485,9 @@ impl RunPolicies {
         run: &Path,
         expected: Option<&EncoderRecord>,
     ) -> Result<(Arc<PolicyModel>, Arc<Backbone>, EncoderRecord), EpisodeError> {
-        let (model, record) = load_policy(run, PolicyKind::Flat, expected)?;
-        let encoder = Arc::new(record.open()?);
-        Ok((model, encoder, record))
+        let flat = load_policy(run, PolicyKind::Flat, expected)?;
+        let encoder = Arc::new(flat.record.open()?);
+        Ok((flat.model, encoder, flat.record))
     }
 
     /// A fresh learned policy per invocation, for [`crate::policies::eval_subgoals`].
@@ -487,13 +512,20 @@ impl RunPolicies {
     }
 }
 
+/// One policy loaded, with what its manifest records.
+struct LoadedPolicy {
+    model: Arc<PolicyModel>,
+    record: EncoderRecord,
+    reading: Reading,
+}
+
 /// Loads the policy `policy` from `run`, checked (component, vocabulary, tensors), with the
-/// encoder its manifest records, which must be `expected` when given.
+/// encoder its manifest records, which must be `expected` when given, and its reading.
 fn load_policy(
     run: &Path,
     policy: PolicyKind,
     expected: Option<&EncoderRecord>,
-) -> Result<(Arc<PolicyModel>, EncoderRecord), EpisodeError> {
+) -> Result<LoadedPolicy, EpisodeError> {
     let dir = run.join(policy.component());
     if !dir.join(hacr_nn::checkpoint::MANIFEST_FILE).is_file() {
         let how = match policy {
@@ -534,5 +566,16 @@ fn load_policy(
             });
         }
     }
-    Ok((model, theirs))
+    let reading = match manifest.training_data.get("reading") {
+        None => Reading::Subtasks,
+        Some(v) => serde_json::from_value(v.clone()).map_err(|e| EpisodeError::Provenance {
+            path: path.clone(),
+            message: format!("reading: {e}"),
+        })?,
+    };
+    Ok(LoadedPolicy {
+        model,
+        record: theirs,
+        reading,
+    })
 }

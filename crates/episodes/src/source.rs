@@ -380,6 +380,11 @@ impl Source {
         }
     }
 
+    /// Each annotation's goal sentence for episode `k`, in annotation order.
+    pub fn goals(&self, k: usize) -> Result<Vec<String>, EpisodeError> {
+        Ok(self.descriptions(k)?.into_iter().map(|d| d.goal).collect())
+    }
+
     /// Walks episode `k`, calling `visit` at every state the expert acts from and at the final
     /// one. A visit that fails stops the walk with its error. Returns the number of states
     /// visited.

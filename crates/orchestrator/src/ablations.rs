@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use serde_json::json;
 
+use hacr_alfred::Reading;
 use hacr_episodes::nav_jobs::MasterTraining;
 use hacr_episodes::policy_jobs::{EncoderRecord, SubgoalTraining};
 use hacr_episodes::Progress;
@@ -64,6 +65,16 @@ pub enum Change {
     /// The flat baseline: one policy over every low action, trained on whole expert episodes
     /// ([`train_flat_level`]), instead of the hierarchy.
     Flat,
+    /// Another language input (hacr-model.md §4, Tables 4 and 8): the master retrained
+    /// reading `reading` (and no object with `no_object`, evaluated with the gate open), and
+    /// the policies retrained with it when it changes what they read. The PCC and the OEM
+    /// keep reading the instructions.
+    Language {
+        /// What the master and the policies read.
+        reading: Reading,
+        /// Whether the master also reads no object (the OEM's object comes from language).
+        no_object: bool,
+    },
     /// No vision: the master and the policies retrained and run on all-zero features
     /// (`EncoderRecord::Blank`), obstruction evasion (which reads the features) off; the
     /// masker still sees, as the gate and the masks need it.
@@ -161,6 +172,46 @@ pub fn variants() -> Vec<Variant> {
             change: Change::NoVision,
         },
         Variant {
+            name: "no-language",
+            what: "the master and the policies read one constant word, the master no object (the PCC still plans from the instructions)",
+            paper: "3.65 / 1.21 (Table 4)",
+            expect: Expect::Lower,
+            change: Change::Language {
+                reading: Reading::Blank,
+                no_object: true,
+            },
+        },
+        Variant {
+            name: "goal-only",
+            what: "the master and the policies read the goal sentence instead of the instructions (PCC and OEM read the instructions)",
+            paper: "8.53 / 2.07 (Table 8)",
+            expect: Expect::Lower,
+            change: Change::Language {
+                reading: Reading::GoalOnly,
+                no_object: false,
+            },
+        },
+        Variant {
+            name: "single-nav-instruction",
+            what: "the master reads each GotoLocation's instruction alone",
+            paper: "12.19 / 3.04 (Table 4)",
+            expect: Expect::Lower,
+            change: Change::Language {
+                reading: Reading::NavigationOnly,
+                no_object: false,
+            },
+        },
+        Variant {
+            name: "strict-pair",
+            what: "the master reads the paper's pair: the GotoLocation's instruction and the next one",
+            paper: "- (§4: the code's rule equals it where navigation and interaction alternate)",
+            expect: Expect::Level,
+            change: Change::Language {
+                reading: Reading::StrictPair,
+                no_object: false,
+            },
+        },
+        Variant {
             name: "no-lem",
             what: "no loop escape module",
             paper: "45.43 / 19.88 (Table 4)",
@@ -200,28 +251,10 @@ pub fn variants() -> Vec<Variant> {
 }
 
 /// The paper's ablations the project cannot build yet, with the reason, listed in every report.
-pub const NOT_BUILT: [(&str, &str); 5] = [
-    (
-        "oem-only, hierarchy-only (Table 2d, e)",
-        "the flat policy reads no object (OEM only), and hacr-model.md does not say how hierarchy-only differs from the no-oem row",
-    ),
-    (
-        "no-language (Table 4)",
-        "the networks have no blank-language option",
-    ),
-    (
-        "goal-only (Table 8)",
-        "the master's labelling has no goal-only text option",
-    ),
-    (
-        "single-nav-instruction (Table 8)",
-        "the master's labelling has no single-instruction option",
-    ),
-    (
-        "strict-pair subtask text (§4)",
-        "the subtask builder has no strict-pair option",
-    ),
-];
+pub const NOT_BUILT: [(&str, &str); 1] = [(
+    "oem-only, hierarchy-only (Table 2d, e)",
+    "the flat policy reads no object (OEM only), and hacr-model.md does not say how hierarchy-only differs from the no-oem row",
+)];
 
 /// What an ablation run evaluates.
 #[derive(Debug, Clone)]
@@ -458,6 +491,22 @@ pub fn run_ablations(
                     train_policy_level(&dir, &config, &options, progress)?;
                     runs.policies = Some(dir.clone());
                     runs.shared_policy = shared;
+                }
+                Change::Language { reading, no_object } => {
+                    let mut master = master_training(&config, encoder.clone());
+                    master.reading = reading;
+                    if no_object {
+                        master.train.object_source = ObjectSource::Blank;
+                        agent.no_oem = true;
+                    }
+                    train_master_level(&dir, &config, &master, progress)?;
+                    runs.master = Some(dir.clone());
+                    if reading.changes_policies() {
+                        let mut policies = policy_training(&config, encoder.clone());
+                        policies.reading = reading;
+                        train_policy_level(&dir, &config, &policies, progress)?;
+                        runs.policies = Some(dir.clone());
+                    }
                 }
                 Change::NoVision => {
                     let blank = EncoderRecord::Blank {

@@ -30,6 +30,7 @@ use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
 
+use hacr_alfred::Reading;
 use hacr_interaction_policies::{
     flat_text, InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep,
 };
@@ -70,6 +71,11 @@ pub struct Levels {
     pub masker: Option<AnyMasker>,
     /// The flat baseline's policy, which acts whole episodes when the config says `flat`.
     pub flat: Option<Arc<PolicyModel>>,
+    /// What the master reads of the plan's subtasks: what it read in training (the language
+    /// ablations); the OEM reads the code's subtask texts whatever this says.
+    pub master_reading: Reading,
+    /// What the interaction policies read for their instruction, likewise.
+    pub policy_reading: Reading,
 }
 
 impl Levels {
@@ -346,7 +352,9 @@ impl<'a> Run<'a> {
     /// Steps 1 and 2: the plan, its subtasks and their objects. `Ok(Err(reason))` for a plan
     /// that cannot be run.
     fn plan(&mut self) -> Fallible<Result<(), String>> {
-        let instructions = self.description()?.instructions.clone();
+        let description = self.description()?;
+        let instructions = description.instructions.clone();
+        let goal = description.goal.clone();
         let started = std::time::Instant::now();
         let plan = if self.config.oracles.pcc {
             self.truth.plan(self.a)
@@ -381,13 +389,24 @@ impl<'a> Run<'a> {
                     self.items.push(Item {
                         index: i,
                         kind: plan[i],
-                        text: instructions[i].clone(),
+                        text: self
+                            .levels
+                            .policy_reading
+                            .policy_text(&instructions[i], &goal),
                         subtask: j,
                     });
                 }
             }
         }
-        self.subtask_texts = cuts.into_iter().map(|c| c.text).collect();
+        self.subtask_texts = cuts
+            .iter()
+            .map(|c| {
+                self.levels
+                    .master_reading
+                    .subtask_text(c, &instructions, &goal)
+            })
+            .collect();
+        let oem_texts: Vec<String> = cuts.into_iter().map(|c| c.text).collect();
         self.objects = if self.config.no_oem {
             vec![ObjectClass::BACKGROUND; self.subtask_texts.len()]
         } else if self.config.oracles.oem {
@@ -400,7 +419,7 @@ impl<'a> Run<'a> {
                 .collect()
         } else {
             let oem = self.levels.oem.as_ref().ok_or("no OEM loaded")?;
-            oem.predict(&self.subtask_texts).map_err(internal("OEM"))?
+            oem.predict(&oem_texts).map_err(internal("OEM"))?
         };
         self.timing.language += since(started);
         Ok(Ok(()))

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use hacr_alfred::Reading;
 use hacr_episodes::nav_jobs::RunMaster;
 use hacr_episodes::policy_jobs::RunPolicies;
 use hacr_mask_rcnn_adapter::AnyMasker;
@@ -131,6 +132,8 @@ pub fn load_levels(
         .as_ref()
         .map(|m| Arc::clone(&m.encoder))
         .or(policies.as_ref().map(|p| Arc::clone(&p.encoder)));
+    let master_reading = master.as_ref().map_or(Reading::Subtasks, |m| m.reading);
+    let policy_reading = policies.as_ref().map_or(Reading::Subtasks, |p| p.reading);
     let levels = Levels {
         pcc,
         oem,
@@ -139,6 +142,8 @@ pub fn load_levels(
         encoder,
         masker: if o.masks { None } else { masker },
         flat: None,
+        master_reading,
+        policy_reading,
     };
     levels.check(config).map_err(OrchestratorError::Config)?;
     Ok(levels)
@@ -166,6 +171,8 @@ fn load_flat(
         encoder: Some(encoder),
         masker: if config.oracles.masks { None } else { masker },
         flat: Some(model),
+        master_reading: Reading::Subtasks,
+        policy_reading: Reading::Subtasks,
     };
     levels.check(config).map_err(OrchestratorError::Config)?;
     Ok(levels)

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use hacr_alfred::Reading;
 use serde::Serialize;
 use serde_json::json;
 
@@ -220,6 +221,7 @@ pub fn master_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Mas
     MasterTraining {
         preset: NavPreset::Paper,
         views: Views::Panoramic,
+        reading: Reading::Subtasks,
         sizes: config.master_sizes,
         train: NavTrainConfig {
             epochs: config.master_epochs,
@@ -252,6 +254,7 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         episodes: source.first(Some(config.policy_episodes), 0),
         copies: 2,
         encoder,
+        reading: Reading::Subtasks,
         resume: config.resume,
     }
 }

@@ -337,3 +337,74 @@ fn an_error_of_the_score_comes_back() {
     // Scene 2 was scored before scene 5 failed, and scene 9 was not.
     assert_eq!(calls.into_inner(), 2);
 }
+
+#[test]
+fn each_reading_gives_the_master_and_the_policies_their_text() {
+    use hacr_alfred::{Reading, BLANK_TEXT};
+    let instructions: Vec<String> = [
+        "Go to the sink.",
+        "Pick up the cup.",
+        "Rinse the cup.",
+        " Go to the table. ",
+        "Put the cup down.",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let cuts = subtasks(&instructions, &[Goto, Pickup, Clean, Goto, Put]);
+    let goal = " Put a clean cup on the table. ";
+    let read = |r: Reading| -> Vec<String> {
+        cuts.iter()
+            .map(|c| r.subtask_text(c, &instructions, goal))
+            .collect()
+    };
+    assert_eq!(
+        read(Reading::Subtasks),
+        [
+            "Go to the sink. Pick up the cup. Rinse the cup.",
+            "Go to the table. Put the cup down."
+        ]
+    );
+    // The paper's pair drops the chained third instruction.
+    assert_eq!(
+        read(Reading::StrictPair),
+        [
+            "Go to the sink. Pick up the cup.",
+            "Go to the table. Put the cup down."
+        ]
+    );
+    assert_eq!(
+        read(Reading::NavigationOnly),
+        ["Go to the sink.", "Go to the table."]
+    );
+    assert_eq!(
+        read(Reading::GoalOnly),
+        [
+            "Put a clean cup on the table.",
+            "Put a clean cup on the table."
+        ]
+    );
+    assert_eq!(read(Reading::Blank), [BLANK_TEXT, BLANK_TEXT]);
+    // A subtask of one instruction stays that instruction as a pair.
+    let single = subtasks(&instructions[..1], &[Goto]);
+    assert_eq!(
+        Reading::StrictPair.subtask_text(&single[0], &instructions[..1], goal),
+        "Go to the sink."
+    );
+    // The policies keep their own instruction except under goal-only and blank.
+    for r in Reading::ALL {
+        let text = r.policy_text("Rinse the cup.", goal);
+        assert_eq!(
+            text,
+            match r {
+                Reading::GoalOnly => "Put a clean cup on the table.",
+                Reading::Blank => BLANK_TEXT,
+                _ => "Rinse the cup.",
+            },
+            "{r}"
+        );
+        assert_eq!(r.changes_policies(), text != "Rinse the cup.");
+        assert_eq!(Reading::parse(r.name()), Some(r));
+    }
+    assert_eq!(Reading::parse("none"), None);
+}

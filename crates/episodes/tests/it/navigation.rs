@@ -1,6 +1,7 @@
 //! The master's labelled episodes, its training job and the GotoLocation evaluation, on
 //! procedural episodes.
 
+use hacr_alfred::Reading;
 use hacr_episodes::nav_eval::{eval_nav, GotoEnd, NavEvalConfig};
 use hacr_episodes::nav_jobs::{open_cache, train_master, MasterTraining, RunMaster};
 use hacr_episodes::navigation::nav_episodes;
@@ -13,6 +14,7 @@ fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
     MasterTraining {
         preset,
         views: Views::Panoramic,
+        reading: Reading::Subtasks,
         sizes: NavSizes::TINY,
         train: NavTrainConfig {
             epochs: 1,
@@ -35,7 +37,14 @@ fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
 #[test]
 fn every_goto_gives_its_moves_then_one_manipulate_and_the_next_subtask_follows() {
     let source = Source::procedural(3);
-    let labelled = nav_episodes(&source, &[0, 1, 2, 3], NavPreset::Paper, &Silent).unwrap();
+    let labelled = nav_episodes(
+        &source,
+        &[0, 1, 2, 3],
+        NavPreset::Paper,
+        Reading::Subtasks,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(labelled.episodes.len() + labelled.skipped.len(), 4);
     assert!(!labelled.episodes.is_empty());
     for e in &labelled.episodes {
@@ -69,7 +78,14 @@ fn every_goto_gives_its_moves_then_one_manipulate_and_the_next_subtask_follows()
             .all(|o| *o != hacr_types::ObjectClass::BACKGROUND));
     }
     // The public code's preset adds the stop label on the final frame.
-    let parity = nav_episodes(&source, &[0], NavPreset::McrParity, &Silent).unwrap();
+    let parity = nav_episodes(
+        &source,
+        &[0],
+        NavPreset::McrParity,
+        Reading::Subtasks,
+        &Silent,
+    )
+    .unwrap();
     let last = parity.episodes[0].steps.last().unwrap();
     assert_eq!(last.action, NavAction::Stop);
     assert_eq!(last.state, parity.episodes[0].states - 1);
@@ -216,7 +232,14 @@ fn bad_input_is_refused_naming_the_file_and_field() {
 fn an_episode_the_expert_cannot_solve_is_skipped_by_the_encoding_as_by_the_labelling() {
     // Episode 484 of series 1 has a subgoal no reachable pose serves: the expert fails there.
     let source = Source::procedural(1);
-    let labelled = nav_episodes(&source, &[484], NavPreset::Paper, &Silent).unwrap();
+    let labelled = nav_episodes(
+        &source,
+        &[484],
+        NavPreset::Paper,
+        Reading::Subtasks,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(labelled.skipped.len(), 1);
     let encoder = EncoderRecord::Untrained { seed: 1 }.open().unwrap();
     let (features, skipped) =
@@ -259,4 +282,51 @@ fn an_ego_only_master_trains_on_encoded_views_and_navigates() {
     )
     .unwrap();
     assert!(learned.overall.evals >= 1);
+}
+
+#[test]
+fn a_master_reads_its_reading_and_the_oem_the_code_s_subtask_texts() {
+    let source = Source::procedural(3);
+    let episodes = [0, 1, 2, 3];
+    let label = |reading| nav_episodes(&source, &episodes, NavPreset::Paper, reading, &Silent);
+    let code = label(Reading::Subtasks).unwrap();
+    let goal_only = label(Reading::GoalOnly).unwrap();
+    assert_eq!(goal_only.episodes.len(), code.episodes.len());
+    for (i, e) in goal_only.episodes.iter().enumerate() {
+        let k: usize = e.key.rsplit('-').next().unwrap().parse().unwrap();
+        let goals = source.goals(k).unwrap();
+        for (a, texts) in e.annotations.iter().enumerate() {
+            assert!(texts.iter().all(|t| *t == goals[a].trim()), "{texts:?}");
+        }
+        // The OEM's texts are the code's, whatever the master reads; the labels do not move.
+        assert_eq!(goal_only.oem_texts[i], code.episodes[i].annotations);
+        assert_eq!(code.oem_texts[i], code.episodes[i].annotations);
+        assert_eq!(e.steps, code.episodes[i].steps);
+    }
+    // A master trained on blank language records it, and its vocabulary holds nothing else.
+    let run = tempfile::tempdir().unwrap();
+    let mut options = training((0..3).collect(), NavPreset::Paper);
+    options.reading = Reading::Blank;
+    train_master(&source, run.path(), &options, &Silent).unwrap();
+    let master = RunMaster::load(run.path()).unwrap();
+    assert_eq!(master.reading, Reading::Blank);
+    let words = hacr_language::tokenize(hacr_alfred::BLANK_TEXT);
+    assert_eq!(
+        master.model.vocab.len(),
+        2 + words.len(),
+        "<pad>, <unk> and {words:?}"
+    );
+    // A master of the default reading records it too.
+    let other = tempfile::tempdir().unwrap();
+    train_master(
+        &source,
+        other.path(),
+        &training((0..3).collect(), NavPreset::Paper),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(
+        RunMaster::load(other.path()).unwrap().reading,
+        Reading::Subtasks
+    );
 }

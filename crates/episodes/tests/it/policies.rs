@@ -1,5 +1,6 @@
 //! The interaction policies' samples, the subgoal evaluation and the run's loading checks.
 
+use hacr_alfred::Reading;
 use hacr_episodes::policies::{
     eval_subgoals, expert_policy, flat_samples, policy_samples, subgoal_cases, Masking, Miss,
     SubgoalEnd, SubgoalEvalOptions,
@@ -22,7 +23,17 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
     let source = Source::procedural(1);
     let episodes: Vec<usize> = (0..12).collect();
     let kinds = SubgoalKind::INTERACTIONS.to_vec();
-    let built = policy_samples(&source, &episodes, &kinds, &encoder(), 2, 1, &Silent).unwrap();
+    let built = policy_samples(
+        &source,
+        &episodes,
+        &kinds,
+        Reading::Subtasks,
+        &encoder(),
+        2,
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert!(built.runs > 12, "{} runs", built.runs);
     let frame = 64 * 49;
     let mut samples = 0;
@@ -63,6 +74,7 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
         &source,
         &episodes,
         &[SubgoalKind::Pickup],
+        Reading::Subtasks,
         &encoder(),
         1,
         1,
@@ -102,6 +114,7 @@ fn the_experts_own_runs_meet_every_condition_and_the_conditions_do_not_hold_at_t
         kinds: kinds.clone(),
         max_failures: 10,
         annotations: None,
+        reading: Reading::Subtasks,
     };
     // With the subgoal's own instances the expert meets every condition at its own length.
     let report = eval_subgoals(
@@ -158,6 +171,7 @@ fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
         episodes: (0..6).collect(),
         copies: 1,
         encoder: EncoderRecord::Untrained { seed },
+        reading: Reading::Subtasks,
         resume: false,
     }
 }
@@ -182,6 +196,7 @@ fn a_run_trains_its_policies_and_an_evaluation_refuses_missing_ones_and_other_en
         kinds: vec![SubgoalKind::Pickup],
         max_failures: 10,
         annotations: Some(1),
+        reading: Reading::Subtasks,
     };
     let factory = loaded.factory();
     let scored = eval_subgoals(
@@ -305,4 +320,68 @@ fn the_flat_baseline_trains_on_whole_episodes_with_every_instruction_and_loads_c
         .unwrap_err()
         .to_string();
     assert!(err.contains("train-subgoal flat"), "{err}");
+}
+
+#[test]
+fn policies_read_their_reading_and_a_run_of_mixed_readings_is_refused() {
+    let source = Source::procedural(1);
+    let episodes: Vec<usize> = (0..4).collect();
+    let kinds = [SubgoalKind::Pickup];
+    let blank = policy_samples(
+        &source,
+        &episodes,
+        &kinds,
+        Reading::Blank,
+        &encoder(),
+        1,
+        1,
+        &Silent,
+    )
+    .unwrap();
+    let samples = &blank.samples[&SubgoalKind::Pickup];
+    assert!(!samples.is_empty());
+    assert!(samples
+        .iter()
+        .all(|s| s.instruction == hacr_alfred::BLANK_TEXT));
+    // The master-only readings leave the policies their own instruction.
+    let own = |reading| {
+        policy_samples(
+            &source,
+            &episodes,
+            &kinds,
+            reading,
+            &encoder(),
+            1,
+            1,
+            &Silent,
+        )
+        .unwrap()
+        .samples[&SubgoalKind::Pickup]
+            .iter()
+            .map(|s| s.instruction.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(own(Reading::NavigationOnly), own(Reading::Subtasks));
+    assert_ne!(own(Reading::GoalOnly), own(Reading::Subtasks));
+    // Each policy records its reading; one run of two readings is refused, naming the flag.
+    let run = tempfile::tempdir().unwrap();
+    let mut goal_only = tiny_training(vec![PolicyKind::One(SubgoalKind::Pickup)], 1);
+    goal_only.reading = Reading::GoalOnly;
+    train_subgoals(&source, run.path(), &goal_only, &Silent).unwrap();
+    let put = tiny_training(vec![PolicyKind::One(SubgoalKind::Put)], 1);
+    train_subgoals(&source, run.path(), &put, &Silent).unwrap();
+    let pickup = RunPolicies::load(run.path(), &[SubgoalKind::Pickup], false, None).unwrap();
+    assert_eq!(pickup.reading, Reading::GoalOnly);
+    let err = RunPolicies::load(
+        run.path(),
+        &[SubgoalKind::Pickup, SubgoalKind::Put],
+        false,
+        None,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("goal-only") && err.contains("subtasks") && err.contains("--reading"),
+        "{err}"
+    );
 }

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use hacr_alfred::Reading;
 use hacr_episodes::policy_jobs::EncoderRecord;
 use hacr_episodes::{Silent, Source};
 use hacr_interaction_policies::{PolicyConfig, PolicyKind, PolicyModel, Sizes};
@@ -32,6 +33,8 @@ fn oracle_levels() -> Levels {
         encoder: None,
         masker: None,
         flat: None,
+        master_reading: Reading::Subtasks,
+        policy_reading: Reading::Subtasks,
     }
 }
 
@@ -282,6 +285,8 @@ fn untrained_levels() -> Levels {
         encoder: Some(Arc::new(Backbone::Compact(encoder))),
         masker: None,
         flat: None,
+        master_reading: Reading::Subtasks,
+        policy_reading: Reading::Subtasks,
     }
 }
 
@@ -689,7 +694,17 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     let dir = tempfile::tempdir().unwrap();
     let mut base = QuickstartConfig::tiny();
     base.eval_episodes = 1;
-    let names = ["no-lem", "shared-policy", "no-oem", "flat", "no-vision"].map(String::from);
+    let names = [
+        "no-lem",
+        "shared-policy",
+        "no-oem",
+        "flat",
+        "no-vision",
+        "no-language",
+        "goal-only",
+        "single-nav-instruction",
+    ]
+    .map(String::from);
     let job = AblationJob {
         run: dir.path().to_path_buf(),
         base,
@@ -706,7 +721,10 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
             "shared-policy",
             "no-oem",
             "flat",
-            "no-vision"
+            "no-vision",
+            "no-language",
+            "goal-only",
+            "single-nav-instruction"
         ]
     );
     for row in &report.rows {
@@ -761,6 +779,43 @@ fn ablations_give_every_variant_a_row_per_seed_and_a_rerun_reuses_them() {
     )
     .unwrap();
     assert_eq!(policies.record, master.record);
+    // The language rows retrained what reads language: the master always, the policies when
+    // their text changes; the no-language master also reads no object.
+    let no_language = variant_dir(dir.path(), 1, "no-language");
+    let master = hacr_episodes::nav_jobs::RunMaster::load(&no_language).unwrap();
+    assert_eq!(master.reading, Reading::Blank);
+    assert_eq!(
+        master.object_source,
+        hacr_master_policy::ObjectSource::Blank
+    );
+    let policies = hacr_episodes::policy_jobs::RunPolicies::load(
+        &no_language,
+        &SubgoalKind::INTERACTIONS,
+        false,
+        None,
+    )
+    .unwrap();
+    assert_eq!(policies.reading, Reading::Blank);
+    assert!(episodes("no-language")
+        .iter()
+        .all(|r| r["gate_misses"] == 0));
+    let single = variant_dir(dir.path(), 1, "single-nav-instruction");
+    assert_eq!(
+        hacr_episodes::nav_jobs::RunMaster::load(&single)
+            .unwrap()
+            .reading,
+        Reading::NavigationOnly
+    );
+    assert!(!single.join("subgoal-pickup").exists());
+    // The PCC and the OEM read the instructions whatever the master reads: the goal-only
+    // agent has the full agent's plans and objects, episode by episode.
+    let fields = |variant: &str| -> Vec<(serde_json::Value, serde_json::Value)> {
+        episodes(variant)
+            .into_iter()
+            .map(|r| (r["plan"].clone(), r["objects"].clone()))
+            .collect()
+    };
+    assert_eq!(fields("goal-only"), fields("full"));
     // A master trained without objects is refused by an agent that feeds it the OEM's.
     let runs = LevelRuns {
         master: Some(variant_dir(dir.path(), 1, "no-oem")),
