@@ -23,7 +23,8 @@ pub struct Args {
     seeds: u64,
     /// Variants to run beside the full agent, comma-separated (default: all built ones):
     /// no-oem, flat, shared-policy, unified-stream, no-augmentation, ego-only, no-vision,
-    /// no-lem, lem-w4, lem-w6, lem-w8, lem-w12, lem-w14, mcr-parity.
+    /// no-language, goal-only, single-nav-instruction, strict-pair, no-lem, lem-w4, lem-w6,
+    /// lem-w8, lem-w12, lem-w14, mcr-parity.
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
     /// The quickstart's smallest sizes (a test's setting).

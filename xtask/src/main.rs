@@ -4,6 +4,7 @@ mod ablations;
 mod agent;
 mod bench;
 mod common;
+mod curves;
 mod data_stats;
 mod language;
 mod masker;
@@ -51,6 +52,9 @@ enum Command {
     /// The paper's ablations on procedural episodes: each variant from the full agent per
     /// seed, mean and std of SR and GC beside the paper's figure and direction.
     Ablations(ablations::Args),
+    /// Subgoal SR of the seven policies against their epoch (Fig. 6) and task SR of the whole
+    /// agent against the master's epoch (Fig. 4a), on procedural episodes, as tables and SVG.
+    Curves(curves::Args),
     /// Write the embedded synthetic data set as an ALFRED root (json_2.1.0/ and splits/).
     GenFixtures(quickstart::GenArgs),
     /// Render what the agent sees in a procedural room as a PNG (and its panoramic views).
@@ -127,6 +131,7 @@ fn main() -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Quickstart(args) => quickstart::run(args),
         Command::Ablations(args) => ablations::run(args),
+        Command::Curves(args) => curves::run(args),
         Command::GenFixtures(args) => quickstart::generate(args),
         Command::Render(args) => sim::render_command(args),
         Command::Expert(args) => sim::expert_command(args),

@@ -79,6 +79,11 @@ pub struct TrainArgs {
     /// language). Recorded in the manifest; `eval-nav` and `eval` read it from there.
     #[arg(long, default_value = "subtasks")]
     reading: String,
+    /// Copy each finished epoch's checkpoint (without the optimizer state) to
+    /// DIR/epoch-<n>/master/, so each epoch can be evaluated as a run folder of its own (the
+    /// curves against epoch of `cargo xtask curves`).
+    #[arg(long, value_name = "DIR")]
+    epoch_snapshots: Option<PathBuf>,
     /// Run folder of the OEM (RUN/oem, `cargo xtask train-oem`) for --object-source oem|mixed.
     #[arg(long)]
     oem: Option<PathBuf>,
@@ -222,6 +227,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         copies: args.copies,
         oem: args.oem.clone(),
         resume: args.resume,
+        snapshots: args.epoch_snapshots.clone(),
     };
     let bars = Bars::default();
     let report = train_master(&source, &args.out, &options, &bars)?;

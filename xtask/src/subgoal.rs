@@ -82,6 +82,11 @@ pub struct TrainArgs {
     /// `eval` read it from there.
     #[arg(long, default_value = "subtasks")]
     reading: String,
+    /// Copy each finished epoch's checkpoint (without the optimizer state) to
+    /// DIR/epoch-<n>/subgoal-<type>/, so each epoch can be evaluated as a run folder of its own (the
+    /// curves against epoch of `cargo xtask curves`).
+    #[arg(long, value_name = "DIR")]
+    epoch_snapshots: Option<PathBuf>,
     /// Trajectories to take runs from, spread evenly over the split (default 0: all); without
     /// ALFRED, procedural episodes (default 600).
     #[arg(long)]
@@ -220,6 +225,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         encoder: encoder_record(&args)?,
         reading: crate::common::reading(&args.reading)?,
         resume: args.resume,
+        snapshots: args.epoch_snapshots.clone(),
     };
     let bars = Bars::default();
     let report = train_subgoals(&source, &args.out, &options, &bars)?;

@@ -45,6 +45,7 @@ pub mod policies;
 pub mod policy_jobs;
 mod provenance;
 pub mod samples;
+pub mod snapshots;
 mod source;
 pub mod vision;
 

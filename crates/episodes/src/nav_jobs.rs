@@ -22,6 +22,7 @@ use crate::nav_eval::NavigatorFactory;
 use crate::navigation::{encode_episodes, nav_episodes, predict_objects};
 use crate::policies::LeftOut;
 use crate::policy_jobs::EncoderRecord;
+use crate::snapshots::EpochSnapshots;
 use crate::{EpisodeError, Progress, Skipped, Source};
 
 /// The file listing every episode and annotation a master's training left out.
@@ -57,6 +58,9 @@ pub struct MasterTraining {
     pub oem: Option<PathBuf>,
     /// Continue `run/master` after its last finished epoch.
     pub resume: bool,
+    /// A folder each finished epoch's checkpoint is copied to, as `epoch-<n>/master/`
+    /// ([`crate::snapshots`]), for curves against epoch.
+    pub snapshots: Option<PathBuf>,
 }
 
 /// What `train-master` did.
@@ -342,6 +346,7 @@ pub fn train_master(
     let steps = per_epoch.div_ceil(options.train.batch.max(1)) * options.train.epochs;
     progress.phase("training the master", steps as u64);
     let trained_at = Instant::now();
+    let mut snapshots = EpochSnapshots::new(options.snapshots.as_deref(), &dir);
     let (epochs, resumed) = model.train_into(
         &dir,
         &labelled.episodes,
@@ -350,12 +355,14 @@ pub fn train_master(
         options.resume,
         &training_data,
         |epoch, step, _, loss| {
+            snapshots.step(epoch, step);
             if step.is_multiple_of(20) {
                 progress.message(&format!("master: epoch {epoch} loss {loss:.4}"));
             }
             progress.advance(1);
         },
     )?;
+    snapshots.finish(epochs.len())?;
     Ok(MasterTrainReport {
         dir,
         source: source.describe(),

@@ -20,6 +20,7 @@ use hacr_types::{fnv1a_64, percent, SubgoalKind, Table};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
 use crate::policies::{flat_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase};
+use crate::snapshots::EpochSnapshots;
 use crate::{EpisodeError, Progress, Skipped, Source};
 
 /// Which frozen encoder the policies read, as their manifests record it.
@@ -163,6 +164,9 @@ pub struct SubgoalTraining {
     pub reading: Reading,
     /// Continue each policy's folder after its last finished epoch.
     pub resume: bool,
+    /// A folder each policy's finished epochs are copied to, as `epoch-<n>/subgoal-<type>/`
+    /// ([`crate::snapshots`]), for curves against epoch.
+    pub snapshots: Option<PathBuf>,
 }
 
 /// One policy trained.
@@ -385,6 +389,7 @@ fn train_one(
     let steps = samples.len().div_ceil(options.train.batch.max(1)) * options.train.epochs;
     progress.phase(&format!("training the {kind} policy"), steps as u64);
     let started = Instant::now();
+    let mut snapshots = EpochSnapshots::new(options.snapshots.as_deref(), &dir);
     let (epochs, resumed) = model.train_into(
         &dir,
         samples,
@@ -392,12 +397,14 @@ fn train_one(
         options.resume,
         &training_data,
         |epoch, step, _, loss| {
+            snapshots.step(epoch, step);
             if step.is_multiple_of(20) {
                 progress.message(&format!("{kind}: epoch {epoch} loss {loss:.4}"));
             }
             progress.advance(1);
         },
     )?;
+    snapshots.finish(epochs.len())?;
     Ok(PolicyTrained {
         kind,
         dir,

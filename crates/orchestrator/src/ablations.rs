@@ -411,10 +411,14 @@ fn figures(seed: u64, outcome: &EvalOutcome) -> SeedFigures {
 /// The file under an ablation run that records the full agent's sizes.
 pub const ABLATION_META_FILE: &str = "ablations.meta.json";
 
-/// Records `base` in `run` on the first call and refuses another one later: the levels and
-/// episodes a run reuses were made with it. The seed and the evaluation's workers, threads and
-/// resume flag are not part of it.
-fn check_base(run: &Path, base: &QuickstartConfig) -> Result<(), OrchestratorError> {
+/// Records `base` in `run/file` on the first call and refuses another one later: the levels
+/// and episodes a run reuses were made with it. The seed and the evaluation's workers, threads
+/// and resume flag are not part of it.
+pub(crate) fn check_base(
+    run: &Path,
+    base: &QuickstartConfig,
+    file: &str,
+) -> Result<(), OrchestratorError> {
     let key = |c: &QuickstartConfig| {
         json!(QuickstartConfig {
             seed: 0,
@@ -424,7 +428,7 @@ fn check_base(run: &Path, base: &QuickstartConfig) -> Result<(), OrchestratorErr
             ..c.clone()
         })
     };
-    let path = run.join(ABLATION_META_FILE);
+    let path = run.join(file);
     let wanted = key(base);
     let error = |message: String| OrchestratorError::Episodes {
         path: path.clone(),
@@ -455,7 +459,7 @@ pub fn run_ablations(
     job: &AblationJob,
     progress: &dyn Progress,
 ) -> Result<AblationReport, OrchestratorError> {
-    check_base(&job.run, &job.base)?;
+    check_base(&job.run, &job.base, ABLATION_META_FILE)?;
     let mut per_variant: BTreeMap<&str, Vec<SeedFigures>> = BTreeMap::new();
     for &seed in &job.seeds {
         let config = QuickstartConfig {

@@ -15,7 +15,8 @@
 //!   PLW SR and GC per task type beside the paper's tables, end reasons, subgoal outcomes.
 //! - [`quickstart`]: every level trained small on procedural episodes, then the whole agent
 //!   scored closed-loop on another series (no download); [`run_ablations`]: the paper's
-//!   ablations built on it, per seed, with mean and spread.
+//!   ablations built on it, per seed, with mean and spread; [`epoch_curves`]: subgoal SR and
+//!   task SR against epoch.
 //!
 //! ```
 //! use hacr_orchestrator::{AgentConfig, Oracles, Preset};
@@ -29,6 +30,7 @@
 mod ablations;
 mod agent;
 mod config;
+mod curves;
 mod error;
 mod eval;
 mod export;
@@ -46,6 +48,9 @@ pub use ablations::{
 };
 pub use agent::{api_name, run_episode, Levels};
 pub use config::{AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset};
+pub use curves::{
+    epoch_curves, plateau, CurveJob, CurveReport, SubgoalPoint, TaskPoint, CURVES_META_FILE,
+};
 pub use error::OrchestratorError;
 pub use eval::{
     episodes_file, eval_items, merge_episodes, meta_file, read_episodes, run_eval, EvalFigures,

@@ -236,6 +236,7 @@ pub fn master_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Mas
         copies: 1,
         oem: None,
         resume: config.resume,
+        snapshots: None,
     }
 }
 
@@ -256,6 +257,7 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         encoder,
         reading: Reading::Subtasks,
         resume: config.resume,
+        snapshots: None,
     }
 }
 

@@ -31,6 +31,7 @@ fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
         copies: 0,
         oem: None,
         resume: false,
+        snapshots: None,
     }
 }
 

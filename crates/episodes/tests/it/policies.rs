@@ -173,6 +173,7 @@ fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
         encoder: EncoderRecord::Untrained { seed },
         reading: Reading::Subtasks,
         resume: false,
+        snapshots: None,
     }
 }
 

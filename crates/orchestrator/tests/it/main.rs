@@ -857,3 +857,75 @@ fn a_variant_agrees_only_beyond_one_standard_deviation() {
     assert_eq!(agrees(Expect::Level, (0.30, 0.03), full), Some(false));
     assert_eq!(agrees(Expect::Reference, (0.1, 0.0), full), None);
 }
+
+#[test]
+fn epoch_curves_score_every_kept_epoch_whose_last_is_the_full_agent_s_level() {
+    use hacr_orchestrator::{epoch_curves, plateau, CurveJob};
+    let dir = tempfile::tempdir().unwrap();
+    let mut base = QuickstartConfig::tiny();
+    base.eval_episodes = 1;
+    base.master_epochs = 2;
+    base.policy_epochs = 2;
+    let job = CurveJob {
+        run: dir.path().to_path_buf(),
+        base,
+    };
+    let report = epoch_curves(&job, &Silent).unwrap();
+    let epochs = |e: Vec<usize>| e;
+    assert_eq!(
+        epochs(report.task.iter().map(|p| p.epoch).collect()),
+        [1, 2]
+    );
+    assert_eq!(
+        epochs(report.subgoal.iter().map(|p| p.epoch).collect()),
+        [1, 2]
+    );
+    assert!(report.task.iter().all(|p| p.episodes == 3));
+    let first = &report.subgoal[0];
+    assert!(!first.per_type.is_empty());
+    assert!(first.per_type.keys().eq(first.evals.keys()), "{first:?}");
+    assert!(first.evals.values().all(|&n| n > 0), "{first:?}");
+    // Each epoch was kept without its optimizer state; the last is the full agent's level
+    // (training is deterministic), the first another.
+    let bytes = |p: std::path::PathBuf| std::fs::read(p).unwrap();
+    let kept = |what: &str, n: usize, component: &str| {
+        dir.path()
+            .join(what)
+            .join(format!("epoch-{n}"))
+            .join(component)
+    };
+    for component in ["master", "subgoal-pickup"] {
+        let what = if component == "master" {
+            "master-epochs"
+        } else {
+            "policy-epochs"
+        };
+        assert!(!kept(what, 1, component)
+            .join("optimizer.safetensors")
+            .exists());
+        let last = bytes(kept(what, 2, component).join("model.safetensors"));
+        let full = bytes(
+            dir.path()
+                .join("full")
+                .join(component)
+                .join("model.safetensors"),
+        );
+        assert!(
+            last == full,
+            "{component}: the last kept epoch is not the full agent's"
+        );
+        let first = bytes(kept(what, 1, component).join("model.safetensors"));
+        assert!(first != last, "{component}: epoch 1 was not kept apart");
+    }
+    assert_eq!(report.charts.len(), 2);
+    let svg = std::fs::read_to_string(&report.charts[0]).unwrap();
+    assert!(svg.contains("task SR"), "{}", report.charts[0].display());
+    // A rerun reuses every kept score.
+    std::fs::remove_dir_all(dir.path().join("eval-master-epoch-1")).unwrap();
+    let again = epoch_curves(&job, &Silent).unwrap();
+    assert_eq!(again.task, report.task);
+    assert_eq!(again.subgoal, report.subgoal);
+    assert!(!dir.path().join("eval-master-epoch-1").exists());
+    assert_eq!(plateau(&[0.1, 0.5, 0.505]), Some(2));
+    assert_eq!(plateau(&[]), None);
+}
