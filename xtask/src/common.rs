@@ -317,6 +317,14 @@ pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
     print!("{table}");
 }
 
+/// The reading named on the command line (`--reading`).
+pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
+    hacr_alfred::Reading::parse(name).with_context(|| {
+        let known: Vec<&str> = hacr_alfred::Reading::ALL.iter().map(|r| r.name()).collect();
+        format!("unknown --reading {name:?}: give {}", known.join(", "))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -334,12 +342,4 @@ mod tests {
         assert_eq!(tenth_passed(100, 140, 100), None);
         assert_eq!(tenth_passed(0, 5, 0), None);
     }
-}
-
-/// The reading named on the command line (`--reading`).
-pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
-    hacr_alfred::Reading::parse(name).with_context(|| {
-        let known: Vec<&str> = hacr_alfred::Reading::ALL.iter().map(|r| r.name()).collect();
-        format!("unknown --reading {name:?}: give {}", known.join(", "))
-    })
 }

@@ -22,7 +22,7 @@ use hacr_types::{
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
-use crate::navigation::{label_walk, predict_objects, Seen};
+use crate::navigation::{label_walk, predict_objects, Labelled, Seen};
 use crate::samples::each_episode;
 use crate::vision::episode_stacks;
 use crate::{EpisodeError, Progress, Skipped, Source, WalkError};
@@ -408,11 +408,7 @@ pub fn eval_nav(
 
 /// An episode's GotoLocations, the episode labelled for the master with the OEM's texts, and
 /// its task type.
-type GotoCases = (
-    Vec<GotoCase>,
-    Option<(NavEpisode, Vec<Vec<String>>)>,
-    Option<String>,
-);
+type GotoCases = (Vec<GotoCase>, Option<Labelled>, Option<String>);
 
 /// Walks episode `k`: its GotoLocations with the worlds they start in and their end poses, and
 /// the episode labelled for a master reading `reading` (`None` when it cannot be).

@@ -110,6 +110,10 @@ pub fn nav_episodes(
     Ok(out)
 }
 
+/// An episode labelled for the master, with each annotation's subtask texts by the code's rule
+/// (what the OEM reads).
+pub(crate) type Labelled = (NavEpisode, Vec<Vec<String>>);
+
 /// Turns one walked episode into a [`NavEpisode`], or says why it cannot be one: each
 /// annotation's subtask texts are cut by the code's rule, checked, then read as `reading` says
 /// (with the annotation's goal sentence from `goals`). Beside the episode, each kept
@@ -121,7 +125,7 @@ pub(crate) fn label_walk(
     goals: &[String],
     preset: NavPreset,
     reading: Reading,
-) -> (Option<(NavEpisode, Vec<Vec<String>>)>, Vec<LeftOut>) {
+) -> (Option<Labelled>, Vec<LeftOut>) {
     let leave = |subgoal: usize, reason: String| LeftOut {
         key: key.clone(),
         subgoal,

@@ -173,6 +173,7 @@ fn collect_runs(
 /// trajectory's channel shuffles under `seed`), one sample per annotation with an instruction
 /// of its own for the subgoal, read as `reading` says. Every run and sample left out is listed
 /// with its reason.
+#[allow(clippy::too_many_arguments)]
 pub fn policy_samples(
     source: &Source,
     episodes: &[usize],
