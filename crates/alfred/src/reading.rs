@@ -81,7 +81,7 @@ impl Reading {
             Reading::Subtasks => cut.text.clone(),
             Reading::StrictPair => joined(cut.instructions.start + 2),
             Reading::NavigationOnly => joined(cut.instructions.start + 1),
-            Reading::GoalOnly => goal.trim().to_string(),
+            Reading::GoalOnly => goal_text(goal),
             Reading::Blank => BLANK_TEXT.to_string(),
         }
     }
@@ -93,9 +93,18 @@ impl Reading {
             Reading::Subtasks | Reading::StrictPair | Reading::NavigationOnly => {
                 instruction.to_string()
             }
-            Reading::GoalOnly => goal.trim().to_string(),
+            Reading::GoalOnly => goal_text(goal),
             Reading::Blank => BLANK_TEXT.to_string(),
         }
+    }
+}
+
+/// The goal sentence as read, [`BLANK_TEXT`] for an empty one (an encoder reads at least one
+/// token).
+fn goal_text(goal: &str) -> String {
+    match goal.trim() {
+        "" => BLANK_TEXT.to_string(),
+        g => g.to_string(),
     }
 }
 

@@ -407,4 +407,13 @@ fn each_reading_gives_the_master_and_the_policies_their_text() {
         assert_eq!(Reading::parse(r.name()), Some(r));
     }
     assert_eq!(Reading::parse("none"), None);
+    // An empty goal reads as the blank word: an encoder reads at least one token.
+    assert_eq!(
+        Reading::GoalOnly.policy_text("Rinse the cup.", " "),
+        BLANK_TEXT
+    );
+    assert_eq!(
+        Reading::GoalOnly.subtask_text(&cuts[0], &instructions, ""),
+        BLANK_TEXT
+    );
 }
