@@ -92,6 +92,20 @@ impl EncoderRecord {
         })
     }
 
+    /// Whether `other` names the same weights: the same hash for weights read from a file
+    /// (wherever the folder now is: a copied run names its encoder by its old path), the same
+    /// seed or channels otherwise.
+    pub fn same_weights(&self, other: &EncoderRecord) -> bool {
+        use EncoderRecord::*;
+        match (self, other) {
+            (Compact { hash: a, .. }, Compact { hash: b, .. }) => a == b,
+            (ResNet18 { hash: a, .. }, ResNet18 { hash: b, .. }) => a == b,
+            (Untrained { seed: a }, Untrained { seed: b }) => a == b,
+            (Blank { channels: a }, Blank { channels: b }) => a == b,
+            _ => false,
+        }
+    }
+
     /// Opens the encoder, refusing weights whose hash is no longer the recorded one.
     pub fn open(&self) -> Result<Backbone, EpisodeError> {
         let changed = |path: &Path, was: &str, now: String| EpisodeError::Provenance {
@@ -562,7 +576,7 @@ fn load_policy(
             })
         })?;
     if let Some(want) = expected {
-        if *want != theirs {
+        if !want.same_weights(&theirs) {
             return Err(EpisodeError::Provenance {
                 path,
                 message: format!(

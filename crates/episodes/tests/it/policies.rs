@@ -386,3 +386,21 @@ fn policies_read_their_reading_and_a_run_of_mixed_readings_is_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn encoder_records_match_on_their_weights_not_their_path() {
+    let at = |dir: &str, hash: &str| EncoderRecord::Compact {
+        dir: dir.into(),
+        hash: hash.into(),
+    };
+    // A copied run names its encoder by the old path: the same weights all the same.
+    assert!(at("runs/a/encoder", "00ff").same_weights(&at("runs/b/encoder", "00ff")));
+    assert!(!at("runs/a/encoder", "00ff").same_weights(&at("runs/a/encoder", "0100")));
+    assert!(
+        !EncoderRecord::Untrained { seed: 1 }.same_weights(&EncoderRecord::Untrained { seed: 2 })
+    );
+    assert!(!EncoderRecord::Blank { channels: 8 }.same_weights(&at("runs/a/encoder", "00ff")));
+    assert!(
+        EncoderRecord::Blank { channels: 8 }.same_weights(&EncoderRecord::Blank { channels: 8 })
+    );
+}
