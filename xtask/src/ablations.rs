@@ -7,6 +7,43 @@ use hacr_orchestrator::{choose_variants, run_ablations, AblationJob, QuickstartC
 
 use crate::common::{set_threads, write_json, Bars};
 
+/// The full agent's sizes and the evaluations' parallelism, shared by `ablations` and
+/// `curves`.
+#[derive(Debug, clap::Args)]
+pub struct AgentSizes {
+    /// The quickstart's smallest sizes (a test's setting).
+    #[arg(long)]
+    tiny: bool,
+    /// Procedural episodes each agent is scored on, three annotations each (default: the
+    /// quickstart's 40, or 3 with --tiny).
+    #[arg(long)]
+    eval_episodes: Option<usize>,
+    /// Episodes run at once in each evaluation.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+impl AgentSizes {
+    /// The quickstart's sizes these flags ask for, the worker threads set.
+    pub fn base(&self) -> anyhow::Result<QuickstartConfig> {
+        let threads = set_threads(self.threads)?;
+        let mut base = if self.tiny {
+            QuickstartConfig::tiny()
+        } else {
+            QuickstartConfig::standard()
+        };
+        base.workers = self.workers;
+        base.threads = threads;
+        if let Some(n) = self.eval_episodes {
+            base.eval_episodes = n;
+        }
+        Ok(base)
+    }
+}
+
 /// Arguments of `ablations`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -27,19 +64,8 @@ pub struct Args {
     /// lem-w8, lem-w12, lem-w14, mcr-parity.
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
-    /// The quickstart's smallest sizes (a test's setting).
-    #[arg(long)]
-    tiny: bool,
-    /// Procedural episodes each agent is scored on, three annotations each (default: the
-    /// quickstart's 40, or 3 with --tiny).
-    #[arg(long)]
-    eval_episodes: Option<usize>,
-    /// Episodes run at once in each evaluation.
-    #[arg(long, default_value_t = 2)]
-    workers: usize,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    sizes: AgentSizes,
     /// Write the rows (per seed, mean, std, the paper's figure, agreement) as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -53,17 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
          replicas (hours per seed on 2 cores); run without --alfred for the procedural ablations"
     );
     anyhow::ensure!(args.seeds >= 1, "--seeds must be at least 1");
-    let threads = set_threads(args.threads)?;
-    let mut base = if args.tiny {
-        QuickstartConfig::tiny()
-    } else {
-        QuickstartConfig::standard()
-    };
-    base.workers = args.workers;
-    base.threads = threads;
-    if let Some(n) = args.eval_episodes {
-        base.eval_episodes = n;
-    }
+    let base = args.sizes.base()?;
     let job = AblationJob {
         run: args.run.clone(),
         base,

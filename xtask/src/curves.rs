@@ -4,9 +4,10 @@
 
 use std::path::PathBuf;
 
-use hacr_orchestrator::{epoch_curves, CurveJob, QuickstartConfig};
+use hacr_orchestrator::{epoch_curves, CurveJob};
 
-use crate::common::{set_threads, write_json, Bars};
+use crate::ablations::AgentSizes;
+use crate::common::{write_json, Bars};
 
 /// Arguments of `curves`.
 #[derive(Debug, clap::Args)]
@@ -26,19 +27,8 @@ pub struct Args {
     /// The policies' epochs: the subgoal curve's length (default: the quickstart's 3).
     #[arg(long)]
     policy_epochs: Option<usize>,
-    /// The quickstart's smallest sizes (a test's setting).
-    #[arg(long)]
-    tiny: bool,
-    /// Procedural episodes each point is scored on, three annotations each (default: the
-    /// quickstart's 40, or 3 with --tiny).
-    #[arg(long)]
-    eval_episodes: Option<usize>,
-    /// Episodes run at once in each closed-loop evaluation.
-    #[arg(long, default_value_t = 2)]
-    workers: usize,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    sizes: AgentSizes,
     /// Write both curves (per epoch, plateau epochs, chart paths) as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -46,18 +36,8 @@ pub struct Args {
 
 /// Runs `curves`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let mut base = if args.tiny {
-        QuickstartConfig::tiny()
-    } else {
-        QuickstartConfig::standard()
-    };
+    let mut base = args.sizes.base()?;
     base.seed = args.seed;
-    base.workers = args.workers;
-    base.threads = threads;
-    if let Some(n) = args.eval_episodes {
-        base.eval_episodes = n;
-    }
     if let Some(n) = args.master_epochs {
         base.master_epochs = n;
     }
