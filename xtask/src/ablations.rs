@@ -3,46 +3,9 @@
 
 use std::path::PathBuf;
 
-use hacr_orchestrator::{choose_variants, run_ablations, AblationJob, QuickstartConfig};
+use hacr_orchestrator::{choose_variants, run_ablations, AblationJob};
 
-use crate::common::{set_threads, write_json, Bars};
-
-/// The full agent's sizes and the evaluations' parallelism, shared by `ablations` and
-/// `curves`.
-#[derive(Debug, clap::Args)]
-pub struct AgentSizes {
-    /// The quickstart's smallest sizes (a test's setting).
-    #[arg(long)]
-    tiny: bool,
-    /// Procedural episodes each agent is scored on, three annotations each (default: the
-    /// quickstart's 40, or 3 with --tiny).
-    #[arg(long)]
-    eval_episodes: Option<usize>,
-    /// Episodes run at once in each evaluation.
-    #[arg(long, default_value_t = 2)]
-    workers: usize,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-}
-
-impl AgentSizes {
-    /// The quickstart's sizes these flags ask for, the worker threads set.
-    pub fn base(&self) -> anyhow::Result<QuickstartConfig> {
-        let threads = set_threads(self.threads)?;
-        let mut base = if self.tiny {
-            QuickstartConfig::tiny()
-        } else {
-            QuickstartConfig::standard()
-        };
-        base.workers = self.workers;
-        base.threads = threads;
-        if let Some(n) = self.eval_episodes {
-            base.eval_episodes = n;
-        }
-        Ok(base)
-    }
-}
+use crate::common::{write_json, AgentSizes, Bars};
 
 /// Arguments of `ablations`.
 #[derive(Debug, clap::Args)]

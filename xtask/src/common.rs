@@ -317,6 +317,44 @@ pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
     print!("{table}");
 }
 
+/// The full agent's sizes and the evaluations' parallelism, shared by `quickstart`,
+/// `ablations` and `curves`.
+#[derive(Debug, clap::Args)]
+pub struct AgentSizes {
+    /// The quickstart's smallest sizes (a few episodes, one epoch each): the same path in about
+    /// a minute (a test's setting).
+    #[arg(long)]
+    tiny: bool,
+    /// Procedural episodes each agent is scored on, three annotations each (default: the
+    /// quickstart's 40, or 3 with --tiny).
+    #[arg(long)]
+    eval_episodes: Option<usize>,
+    /// Episodes run at once in each evaluation.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+impl AgentSizes {
+    /// The quickstart's sizes these flags ask for, the worker threads set.
+    pub fn base(&self) -> anyhow::Result<hacr_orchestrator::QuickstartConfig> {
+        let threads = set_threads(self.threads)?;
+        let mut base = if self.tiny {
+            hacr_orchestrator::QuickstartConfig::tiny()
+        } else {
+            hacr_orchestrator::QuickstartConfig::standard()
+        };
+        base.workers = self.workers;
+        base.threads = threads;
+        if let Some(n) = self.eval_episodes {
+            base.eval_episodes = n;
+        }
+        Ok(base)
+    }
+}
+
 /// The reading named on the command line (`--reading`).
 pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
     hacr_alfred::Reading::parse(name).with_context(|| {

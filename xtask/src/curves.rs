@@ -6,8 +6,7 @@ use std::path::PathBuf;
 
 use hacr_orchestrator::{epoch_curves, CurveJob};
 
-use crate::ablations::AgentSizes;
-use crate::common::{write_json, Bars};
+use crate::common::{write_json, AgentSizes, Bars};
 
 /// Arguments of `curves`.
 #[derive(Debug, clap::Args)]

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_alfred::SyntheticConfig;
-use hacr_orchestrator::{quickstart, QuickstartConfig};
+use hacr_orchestrator::quickstart;
 
-use crate::common::{set_threads, write_json, Bars};
+use crate::common::{write_json, AgentSizes, Bars};
 
 /// Arguments of `quickstart`.
 #[derive(Debug, clap::Args)]
@@ -15,29 +15,18 @@ pub struct Args {
     /// Run folder for every level's checkpoint and the evaluation (RUN/eval-procedural/).
     #[arg(long, default_value = "runs/quickstart")]
     out: PathBuf,
-    /// The smallest sizes (a few episodes, one epoch each): the same path in under a minute.
-    #[arg(long)]
-    tiny: bool,
     /// The procedural series the levels learn from (the agent is scored on SERIES + 1000).
     #[arg(long, default_value_t = 1)]
     series: u64,
     /// Seeds every level's training and the agent's random streams.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Procedural episodes the agent is scored on, three annotations each (default: 40, or 3
-    /// with --tiny).
-    #[arg(long)]
-    eval_episodes: Option<usize>,
-    /// Episodes run at once in the evaluation.
-    #[arg(long, default_value_t = 2)]
-    workers: usize,
     /// Continue each level's training and the evaluation where an earlier quickstart into the
     /// same folder stopped.
     #[arg(long)]
     resume: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    sizes: AgentSizes,
     /// Also write the levels' figures and the evaluation's report as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -83,20 +72,10 @@ pub fn generate(args: GenArgs) -> anyhow::Result<()> {
 
 /// Runs `quickstart`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let mut config = if args.tiny {
-        QuickstartConfig::tiny()
-    } else {
-        QuickstartConfig::standard()
-    };
+    let mut config = args.sizes.base()?;
     config.series = args.series;
     config.seed = args.seed;
-    config.workers = args.workers;
-    config.threads = threads;
     config.resume = args.resume;
-    if let Some(n) = args.eval_episodes {
-        config.eval_episodes = n;
-    }
     println!(
         "hacr quickstart: every level trained small on procedural episodes of series {} (the expert planner, template language written for hacr; no download), then the whole agent closed-loop on {} episodes of series {}.",
         config.series,

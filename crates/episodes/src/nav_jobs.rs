@@ -21,7 +21,7 @@ use hacr_vision::{Backbone, FeatureCache};
 use crate::nav_eval::NavigatorFactory;
 use crate::navigation::{encode_episodes, nav_episodes, predict_objects};
 use crate::policies::LeftOut;
-use crate::policy_jobs::EncoderRecord;
+use crate::policy_jobs::{recorded_reading, EncoderRecord};
 use crate::snapshots::EpochSnapshots;
 use crate::{EpisodeError, Progress, Skipped, Source};
 
@@ -473,13 +473,7 @@ impl RunMaster {
                 }
             })?,
         };
-        let reading = match manifest.training_data.get("reading") {
-            None => Reading::Subtasks,
-            Some(v) => serde_json::from_value(v.clone()).map_err(|e| EpisodeError::Provenance {
-                path: manifest_path.clone(),
-                message: format!("training_data.reading: {e}"),
-            })?,
-        };
+        let reading = recorded_reading(&manifest.training_data, &manifest_path)?;
         Ok(RunMaster {
             model,
             encoder,

@@ -533,6 +533,21 @@ impl RunPolicies {
     }
 }
 
+/// The reading a manifest's training data records (`Subtasks` for a run trained before
+/// readings were recorded); `path` names the manifest in the error.
+pub(crate) fn recorded_reading(
+    training_data: &BTreeMap<String, serde_json::Value>,
+    path: &Path,
+) -> Result<Reading, EpisodeError> {
+    match training_data.get("reading") {
+        None => Ok(Reading::Subtasks),
+        Some(v) => serde_json::from_value(v.clone()).map_err(|e| EpisodeError::Provenance {
+            path: path.to_path_buf(),
+            message: format!("training_data.reading: {e}"),
+        }),
+    }
+}
+
 /// One policy loaded, with what its manifest records.
 struct LoadedPolicy {
     model: Arc<PolicyModel>,
@@ -587,13 +602,7 @@ fn load_policy(
             });
         }
     }
-    let reading = match manifest.training_data.get("reading") {
-        None => Reading::Subtasks,
-        Some(v) => serde_json::from_value(v.clone()).map_err(|e| EpisodeError::Provenance {
-            path: path.clone(),
-            message: format!("reading: {e}"),
-        })?,
-    };
+    let reading = recorded_reading(&manifest.training_data, &path)?;
     Ok(LoadedPolicy {
         model,
         record: theirs,
