@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use hacr_orchestrator::{choose_variants, run_ablations, AblationJob};
+use hacr_experiments::{choose_variants, run_ablations, AblationJob};
 
 use crate::common::{write_json, AgentSizes, Bars};
 

@@ -52,8 +52,10 @@ pub struct EvalArgs {
     /// none`, reads no object, and the MANIPULATE gate lets every MANIPULATE through.
     #[arg(long)]
     no_oem: bool,
-    /// The masker: oracle (the simulator's instances, ALFRED's choice rule), learned:RUN or
-    /// external:CMD.
+    /// The masker: oracle (the simulator's instances, ALFRED's choice rule), learned (the
+    /// run's own, RUN/masker and RUN/masker-regions), learned:RUN (another run's) or
+    /// external:CMD. The episodes go to RUN/eval-<split> with the oracle, else to
+    /// RUN/eval-<split>-learned-masker (or -masker-<name>).
     #[arg(long, default_value = "oracle")]
     masker: String,
     /// Levels replaced by their oracles, comma-separated: pcc (ground-truth plan), oem
@@ -187,6 +189,30 @@ pub struct MergeArgs {
     json: Option<PathBuf>,
 }
 
+/// The masker `--masker` names: `learned` is the learned masker of the run itself.
+fn masker_spec(args: &EvalArgs) -> String {
+    match args.masker.as_str() {
+        "learned" => format!("learned:{}", args.run.display()),
+        other => other.to_string(),
+    }
+}
+
+/// The folder of an evaluation inside the run: `eval-<split>` with the simulator's instances,
+/// `eval-<split>-<masker>` with another masker, so both rows of one run are kept side by side.
+fn eval_folder(args: &EvalArgs, split: &str) -> String {
+    match args.masker.as_str() {
+        "oracle" => format!("eval-{split}"),
+        "learned" => format!("eval-{split}-learned-masker"),
+        other => {
+            let name: String = other
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+                .collect();
+            format!("eval-{split}-masker-{name}")
+        }
+    }
+}
+
 fn parse_shard(text: &str) -> anyhow::Result<(usize, usize)> {
     let (k, n) = text
         .split_once('/')
@@ -304,11 +330,11 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let masker = if config.oracles.masks {
         None
     } else {
-        let (masker, _) = AnyMasker::parse(&args.masker)
+        let (masker, _) = AnyMasker::parse(&masker_spec(&args))
             .with_context(|| format!("loading the masker {:?}", args.masker))?
             .with_context(|| {
                 format!(
-                    "unknown --masker {:?}: give oracle, learned:RUN or external:CMD",
+                    "unknown --masker {:?}: give oracle, learned, learned:RUN or external:CMD",
                     args.masker
                 )
             })?;
@@ -328,7 +354,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let file = args
         .episodes_file
         .clone()
-        .unwrap_or_else(|| episodes_file(&args.run.join(format!("eval-{split_name}")), shard));
+        .unwrap_or_else(|| episodes_file(&args.run.join(eval_folder(&args, &split_name)), shard));
     eprintln!(
         "{} episodes of {} ({}); preset {:?}, oracles {}, masker {}, look-around {:?}; episodes in {}",
         items.len(),

@@ -8,7 +8,9 @@ use hacr_master_policy::{CellKernel, MasterStepBench, MasterStepShape, NavSizes}
 use hacr_pcc::StepBench;
 use serde_json::json;
 
-use crate::common::{print_table, set_threads, write_json};
+use hacr_episodes::frames::{bench_frames, FramesBenchConfig};
+
+use crate::common::{episodes, print_table, set_threads, write_json, Bars};
 use crate::language::Kernel;
 
 /// What to time.
@@ -27,6 +29,10 @@ pub enum Target {
     /// subtasks of 20 tokens, five views of 64 x 49 features, Adam), both cell kernels unless
     /// --kernel says.
     MasterStep,
+    /// The frames path: the five views of replayed expert states (procedural ones without
+    /// --alfred) rendered and encoded by today's path (RGB at the encoder's input side, point
+    /// sampling) and by the first one (300x300 with depth and ids, box average), in one run.
+    Frames,
 }
 
 /// Arguments of `bench`.
@@ -62,6 +68,13 @@ pub struct Args {
     /// Frame size of the simulator benchmark (`sim`).
     #[arg(long, default_value_t = 300)]
     size: usize,
+    /// `frames`: an ALFRED root whose valid_seen experts give the states (else `ALFRED_ROOT`,
+    /// else procedural episodes of series 1).
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// `frames`: states timed (five views each), every third state of the episodes.
+    #[arg(long, default_value_t = 400)]
+    states: usize,
     /// Write the results as JSON (`pcc-step`: `median_ms` is the first kernel's median; `sim`:
     /// `steps_per_s` and `panorama_ms`).
     #[arg(long)]
@@ -74,6 +87,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Target::Sim => return run_sim(&args),
         Target::Policies => return run_policies(&args),
         Target::MasterStep => return run_master(&args),
+        Target::Frames => return run_frames(&args),
         Target::PccStep => {}
     }
     let threads = set_threads(args.threads)?;
@@ -165,6 +179,40 @@ fn run_sim(args: &Args) -> anyhow::Result<()> {
             path,
             &json!({"bench": "sim", "steps_per_s": rate, "panorama_ms": pano, "size": args.size, "per_room": per_room}),
         )?;
+    }
+    Ok(())
+}
+
+/// `bench frames`: render, encode and both, today's path against the first, in one run.
+fn run_frames(args: &Args) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let source = episodes(args.alfred.as_deref(), "valid_seen", 1)?;
+    let config = FramesBenchConfig {
+        states: args.states,
+        repeats: args.steps.clamp(1, 5),
+        ..FramesBenchConfig::default()
+    };
+    let spread = source.spread(args.states.div_ceil(10).max(1))?;
+    let bars = Bars::default();
+    let bench = bench_frames(&source, &spread, config, &bars)?;
+    bars.finish();
+    println!(
+        "{} states of {} ({} frames per pass, {} episodes skipped), {threads} threads, best of {} passes",
+        bench.states,
+        bench.source,
+        bench.frames,
+        bench.skipped,
+        config.repeats
+    );
+    println!("{}", bench.table());
+    println!(
+        "today's path renders and encodes {:.0} frames/s, {:.2}x the first path's {:.0}",
+        bench.path.frames_fps,
+        bench.ratio(),
+        bench.baseline.frames_fps
+    );
+    if let Some(path) = &args.json {
+        write_json(path, &bench.to_json())?;
     }
     Ok(())
 }

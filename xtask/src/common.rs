@@ -339,12 +339,12 @@ pub struct AgentSizes {
 
 impl AgentSizes {
     /// The quickstart's sizes these flags ask for, the worker threads set.
-    pub fn base(&self) -> anyhow::Result<hacr_orchestrator::QuickstartConfig> {
+    pub fn base(&self) -> anyhow::Result<hacr_experiments::QuickstartConfig> {
         let threads = set_threads(self.threads)?;
         let mut base = if self.tiny {
-            hacr_orchestrator::QuickstartConfig::tiny()
+            hacr_experiments::QuickstartConfig::tiny()
         } else {
-            hacr_orchestrator::QuickstartConfig::standard()
+            hacr_experiments::QuickstartConfig::standard()
         };
         base.workers = self.workers;
         base.threads = threads;

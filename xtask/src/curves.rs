@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use hacr_orchestrator::{epoch_curves, CurveJob};
+use hacr_experiments::{epoch_curves, CurveJob};
 
 use crate::common::{write_json, AgentSizes, Bars};
 

@@ -14,6 +14,7 @@ mod quickstart;
 mod replay;
 mod sim;
 mod subgoal;
+mod train_agent;
 mod vision;
 
 use clap::{Parser, Subcommand};
@@ -46,6 +47,10 @@ enum Command {
     /// Time one training step of the paper-sized PCC (`pcc-step`) or simulator steps with a
     /// render each (`sim`).
     Bench(bench::Args),
+    /// Train every level of the agent from ALFRED's files into one run folder, stage by stage
+    /// (PCC, OEM, encoder, masker, master, the seven policies; --flat adds the flat baseline),
+    /// resumable after a kill, ending with the time each stage took.
+    TrainAgent(train_agent::Args),
     /// No download needed: train every level small on procedural episodes, then run the whole
     /// agent closed-loop on another series and print its SR / GC per task type and a GIF.
     Quickstart(quickstart::Args),
@@ -129,6 +134,7 @@ fn main() -> anyhow::Result<()> {
         Command::TrainOem(args) => language::train(language::Component::Oem, args),
         Command::EvalOem(args) => language::eval(language::Component::Oem, args),
         Command::Bench(args) => bench::run(args),
+        Command::TrainAgent(args) => train_agent::run(args),
         Command::Quickstart(args) => quickstart::run(args),
         Command::Ablations(args) => ablations::run(args),
         Command::Curves(args) => curves::run(args),

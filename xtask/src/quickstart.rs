@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_alfred::SyntheticConfig;
-use hacr_orchestrator::quickstart;
+use hacr_experiments::quickstart;
 
 use crate::common::{write_json, AgentSizes, Bars};
 

@@ -10,7 +10,8 @@ use hacr_episodes::vision::{
 };
 use hacr_types::{fnv1a_64, View};
 use hacr_vision::{
-    aux_table, probe_table, Backbone, CacheWriter, PretrainConfig, VisualEncoder, COMPONENT, GRID,
+    aux_table, probe_table, Backbone, CacheDtype, CacheWriter, PretrainConfig, VisualEncoder,
+    COMPONENT, GRID,
 };
 
 use crate::common::{episodes, print_skipped, print_table, set_threads, write_json, Bars};
@@ -142,6 +143,10 @@ pub struct FeaturesArgs {
     /// permutation per trajectory and copy).
     #[arg(long, default_value_t = 0)]
     copies: usize,
+    /// How the features are stored: u8 (one byte a value, each stack over its maximum in 255
+    /// steps) or f16 (the first caches' two bytes).
+    #[arg(long, default_value = "u8")]
+    dtype: String,
     /// Seed of the channel shuffles.
     #[arg(long, default_value_t = 1)]
     shuffle_seed: u64,
@@ -278,19 +283,23 @@ pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let (encoder, identity) = backbone(&args)?;
     let source = episodes(args.alfred.as_deref(), &args.split, 2)?;
-    let count = source.first(args.limit, 50).len();
+    let episodes = source.first(args.limit, 50);
     let channels = encoder.channels();
     let config = cache_config(
         &args.split,
         args.shard,
         identity,
         channels,
-        args.copies,
-        args.shuffle_seed,
+        (args.copies, args.shuffle_seed),
+        match args.dtype.as_str() {
+            "f16" => CacheDtype::F16,
+            "u8" => CacheDtype::U8,
+            other => anyhow::bail!("unknown --dtype {other:?}: give u8 or f16"),
+        },
     );
     let mut writer = CacheWriter::open(&args.out, config)?;
     let bars = Bars::default();
-    let r = build_cache(&source, count, &mut writer, &encoder, &bars)?;
+    let r = build_cache(&source, &episodes, &mut writer, &encoder, &bars)?;
     bars.finish();
     if r.resumed_shards > 0 {
         let out = args.out.display();
@@ -302,9 +311,10 @@ pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
     print!("{}", r.table());
     let views: Vec<&str> = View::ALL.iter().map(|v| v.name()).collect();
     println!(
-        "{} views per state ({}), {channels} x {GRID} x {GRID} f16 features each; {} bytes per frame",
+        "{} views per state ({}), {channels} x {GRID} x {GRID} {} features each; {} bytes per frame",
         views.len(),
         views.join(", "),
+        args.dtype,
         r.bytes / r.frames.max(1) as u64
     );
     if let Some(path) = &args.json {

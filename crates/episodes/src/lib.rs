@@ -14,6 +14,8 @@
 //! - [`navigation`]: the navigation policy's labelled episodes; [`nav_eval`]: ALFRED's
 //!   GotoLocation subgoal evaluation of a navigator; [`nav_jobs`]: training a run's master
 //!   and loading it back.
+//! - [`frames`]: the five views of a state rendered at the side the encoder reads, and the
+//!   benchmark of that path against the first one.
 //! - [`expert`]: replay fidelity of ALFRED's experts and the planner's own scores.
 //! - [`TrainedOn`]: what a component was trained on, read back typed from its manifest.
 //!
@@ -37,6 +39,7 @@
 
 mod error;
 pub mod expert;
+pub mod frames;
 pub mod masker;
 pub mod nav_eval;
 pub mod nav_jobs;

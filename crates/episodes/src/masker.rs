@@ -22,7 +22,7 @@ use hacr_mask_rcnn_adapter::{
 use hacr_sim::resolve_mask;
 use hacr_types::{ObjectMasker, Observation};
 
-use crate::provenance::{held_out_pool, region_trajectories, InitialisedFrom, TrainedOn};
+use crate::provenance::{held_out_pool, unseen_of, InitialisedFrom, TrainedOn};
 use crate::samples::{region_set, segmenter_samples};
 use crate::{spread_over, EpisodeError, Progress, Skipped, Source, WalkError};
 
@@ -209,7 +209,7 @@ pub fn train_regions(
                 source.describe()
             )))
         }
-        Some(all) => region_trajectories(all, &seen, options.trajectories),
+        Some(all) => spread_over(&source.kept(unseen_of(all, &seen)), options.trajectories),
         None => source.spread(options.trajectories)?,
     };
     let started = Instant::now();

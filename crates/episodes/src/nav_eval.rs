@@ -16,12 +16,13 @@ use hacr_loop_escape::{
     episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig, Similarity,
 };
 use hacr_master_policy::{NavAction, NavEpisode, NavPreset, Navigator, Oem};
-use hacr_sim::{is_visible, panorama, render, within_reach, ObjectHandle, World};
+use hacr_sim::{is_visible, render, within_reach, ObjectHandle, World};
 use hacr_types::{
     fnv1a_64, percent, Action, LowAction, ObjectClass, Pose, SubgoalKind, Table, FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
+use crate::frames::encoder_views;
 use crate::navigation::{label_walk, predict_objects, Labelled, Seen};
 use crate::samples::each_episode;
 use crate::vision::episode_stacks;
@@ -535,11 +536,7 @@ fn run_goto(
         if steps >= config.max_steps {
             break GotoEnd::StepCap;
         }
-        let frames: Vec<hacr_types::RgbFrame> = panorama(&world, FRAME_SIZE)
-            .into_array()
-            .into_iter()
-            .map(|f| f.into_rgb_frame())
-            .collect();
+        let frames = encoder_views(&world, encoder).into_array();
         let refs: Vec<&hacr_types::RgbFrame> = frames.iter().collect();
         let views = encoder
             .encode(&refs, ChannelShuffle::IDENTITY)

@@ -453,7 +453,7 @@ impl RunMaster {
                 }
             }
         }
-        let encoder = std::sync::Arc::new(record.open()?);
+        let encoder = std::sync::Arc::new(record.open_for(run, "master")?);
         if encoder.channels() != model.config().channels {
             return Err(EpisodeError::Provenance {
                 path: manifest_path,

@@ -25,7 +25,8 @@ use hacr_sim::{
 };
 use hacr_types::{
     percent, Action, ActionFailure, Budget, Environment, EpisodeStatus, InteractionTarget,
-    LowAction, Mask, ObjectClass, ObjectMasker, RgbFrame, SubgoalKind, Table, TaskType, FRAME_SIZE,
+    LowAction, Mask, ObjectClass, ObjectMasker, RgbFrame, SubgoalKind, Table, TaskType, View,
+    FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
@@ -60,8 +61,10 @@ pub struct PolicySamples {
     pub skipped: Vec<Skipped>,
 }
 
-/// A run being collected during a walk.
+/// A run being collected during a walk; its frames are rendered at `side`, the side the
+/// encoder reads.
 struct OpenRun {
+    side: usize,
     subgoal: usize,
     kind: SubgoalKind,
     frames: Vec<RgbFrame>,
@@ -71,8 +74,9 @@ struct OpenRun {
 }
 
 impl OpenRun {
-    fn new(state: &State<'_>) -> OpenRun {
+    fn new(state: &State<'_>, side: usize) -> OpenRun {
         OpenRun {
+            side,
             subgoal: state.subgoal,
             kind: state.subgoal_kind,
             frames: Vec::new(),
@@ -102,7 +106,7 @@ impl OpenRun {
                 state.step
             )),
             (false, Some(class), Ok(())) => {
-                self.frames.push(state.frame().into_rgb_frame());
+                self.frames.push(state.rgb_view(View::Ego, self.side));
                 self.actions.push(action);
                 self.classes.push(class);
                 None
@@ -126,6 +130,7 @@ fn collect_runs(
     k: usize,
     kinds: &[SubgoalKind],
     reading: Reading,
+    side: usize,
 ) -> Result<EpisodeRuns, WalkError<Infallible>> {
     let mut runs: Vec<OpenRun> = Vec::new();
     let mut open: Option<OpenRun> = None;
@@ -133,11 +138,11 @@ fn collect_runs(
         if open.as_ref().is_some_and(|r| r.subgoal != state.subgoal) {
             let mut run = open.take().expect("checked");
             // The first frame after the run is where STOP is the label.
-            run.frames.push(state.frame().into_rgb_frame());
+            run.frames.push(state.rgb_view(View::Ego, side));
             runs.push(run);
         }
         if let Some(action) = state.action.filter(|_| kinds.contains(&state.subgoal_kind)) {
-            open.get_or_insert_with(|| OpenRun::new(state))
+            open.get_or_insert_with(|| OpenRun::new(state, side))
                 .push(state, action);
         }
         Ok(())
@@ -189,7 +194,8 @@ pub fn policy_samples(
         episodes.len() as u64,
     );
     let walked = each_episode(source, episodes, progress, |k| {
-        let runs = collect_runs(source, k, kinds, reading).map_err(WalkError::widen)?;
+        let side = encoder.view_side();
+        let runs = collect_runs(source, k, kinds, reading, side).map_err(WalkError::widen)?;
         encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
     });
     let (per_episode, skipped) = walked?;
@@ -302,7 +308,9 @@ pub fn flat_samples(
         episodes.len() as u64,
     );
     let walked = each_episode(source, episodes, progress, |k| {
+        let side = encoder.view_side();
         let mut run = OpenRun {
+            side,
             subgoal: 0,
             kind: SubgoalKind::Goto,
             frames: Vec::new(),
@@ -317,11 +325,11 @@ pub fn flat_samples(
                 }
                 let Some(action) = state.action else {
                     // The final state: where STOP is the label.
-                    run.frames.push(state.frame().into_rgb_frame());
+                    run.frames.push(state.rgb_view(View::Ego, side));
                     return Ok(());
                 };
                 if action.is_navigation() {
-                    run.frames.push(state.frame().into_rgb_frame());
+                    run.frames.push(state.rgb_view(View::Ego, side));
                     run.actions.push(action);
                     run.classes.push(ObjectClass::BACKGROUND);
                 } else {

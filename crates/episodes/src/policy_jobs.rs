@@ -138,6 +138,43 @@ impl EncoderRecord {
         })
     }
 
+    /// Opens the encoder a level of `run` recorded, looking for a compact encoder's weights
+    /// inside the run first (`run/encoder`, then the folder above it, for a level in a
+    /// subfolder such as `RUN/flat`) and at the recorded folder last, each checked by the
+    /// weights' hash: a copied or moved run, or a command started from another folder, finds
+    /// its own encoder. `level` names the level in the error when none holds the weights.
+    pub fn open_for(&self, run: &Path, level: &str) -> Result<Backbone, EpisodeError> {
+        let EncoderRecord::Compact { dir, hash } = self else {
+            return self.open();
+        };
+        let mut candidates = vec![run.join(hacr_vision::COMPONENT)];
+        if let Some(parent) = run.parent() {
+            candidates.push(parent.join(hacr_vision::COMPONENT));
+        }
+        candidates.push(dir.clone());
+        for candidate in &candidates {
+            let weights = candidate.join(hacr_nn::checkpoint::MODEL_FILE);
+            if weights.is_file() && file_hash(&weights).ok().as_ref() == Some(hash) {
+                return Ok(Backbone::Compact(VisualEncoder::load(candidate)?));
+            }
+        }
+        let looked: Vec<String> = candidates
+            .iter()
+            .map(|c| {
+                c.join(hacr_nn::checkpoint::MODEL_FILE)
+                    .display()
+                    .to_string()
+            })
+            .collect();
+        Err(EpisodeError::Provenance {
+            path: run.to_path_buf(),
+            message: format!(
+                "the {level} reads the compact encoder whose weights hash {hash}, and none of {} holds it: copy the run with its encoder/ folder",
+                looked.join(", ")
+            ),
+        })
+    }
+
     /// In words, for reports.
     pub fn describe(&self) -> String {
         match self {
@@ -491,7 +528,7 @@ impl RunPolicies {
         }
         let record =
             record.ok_or_else(|| EpisodeError::Invalid("no subgoal types asked for".into()))?;
-        let encoder = Arc::new(record.open()?);
+        let encoder = Arc::new(record.open_for(run, "interaction policies")?);
         Ok(RunPolicies {
             models,
             encoder,
@@ -507,7 +544,7 @@ impl RunPolicies {
         expected: Option<&EncoderRecord>,
     ) -> Result<(Arc<PolicyModel>, Arc<Backbone>, EncoderRecord), EpisodeError> {
         let flat = load_policy(run, PolicyKind::Flat, expected)?;
-        let encoder = Arc::new(flat.record.open()?);
+        let encoder = Arc::new(flat.record.open_for(run, "flat policy")?);
         Ok((flat.model, encoder, flat.record))
     }
 

@@ -11,7 +11,9 @@ use hacr_mask_rcnn_adapter::segmenter::cell_labels;
 use hacr_mask_rcnn_adapter::{LearnedMasker, SegSample};
 use hacr_sim::{resolve_mask, Frame, World};
 use hacr_types::{SeededRng, View};
-use hacr_vision::{encoder_pixels, occupancy, AuxSample, ChannelShuffle, ProbeFrame, CELLS};
+use hacr_vision::{
+    encoder_pixels, occupancy, AuxSample, ChannelShuffle, ProbeFrame, Sampling, CELLS,
+};
 
 use crate::{EpisodeError, Progress, Skipped, Source, State, WalkError};
 
@@ -199,12 +201,14 @@ fn drawn_view(seed: u64, k: usize, step: usize) -> View {
 }
 
 /// The encoder's pre-training frames: at every `every`-th state of each episode, one of the
-/// five views (drawn from `seed`) with the per-cell class occupancy of its instances.
+/// five views (drawn from `seed`), brought to the encoder's input by `sampling`, with the
+/// per-cell class occupancy of its instances.
 pub fn aux_samples(
     source: &Source,
     episodes: &[usize],
     every: usize,
     seed: u64,
+    sampling: Sampling,
     progress: &dyn Progress,
 ) -> Built<AuxSample> {
     let phase = format!("rendering {}", source.describe());
@@ -214,7 +218,7 @@ pub fn aux_samples(
         }
         let frame = state.view(drawn_view(seed, k, state.step));
         Some(AuxSample {
-            pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY)
+            pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY, sampling)
                 .expect("rendered frames are 300x300"),
             occupied: occupancy(&pixel_classes(state.world, &frame), frame.size),
         })
@@ -222,11 +226,13 @@ pub fn aux_samples(
 }
 
 /// The presence probe's frames: the ego view at every `every`-th navigation state of each
-/// episode, the classes present in it and the class of the next interaction's target.
+/// episode (brought to the encoder's input by `sampling`), the classes present in it and the
+/// class of the next interaction's target.
 pub fn probe_frames(
     source: &Source,
     episodes: &[usize],
     every: usize,
+    sampling: Sampling,
     progress: &dyn Progress,
 ) -> Built<ProbeFrame> {
     let phase = format!("probe frames of {}", source.describe());
@@ -238,7 +244,7 @@ pub fn probe_frames(
         let occupied = occupancy(&pixel_classes(state.world, &frame), frame.size);
         let present: BTreeSet<u16> = occupied.iter().map(|&i| i / CELLS as u16).collect();
         Some(ProbeFrame {
-            pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY)
+            pixels: encoder_pixels(&frame.rgb_frame(), ChannelShuffle::IDENTITY, sampling)
                 .expect("rendered frames are 300x300"),
             present: present.into_iter().collect(),
             target: state.next_target.map(|c| c.index() as u16),

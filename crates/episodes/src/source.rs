@@ -9,8 +9,8 @@ use hacr_sim::{
     SimEpisode, World,
 };
 use hacr_types::{
-    Action, InteractionTarget, LowAction, ObjectClass, Observation, Panorama, Pose, SubgoalKind,
-    TaskDescription, TaskType, View, FRAME_SIZE,
+    Action, InteractionTarget, LowAction, ObjectClass, Observation, Panorama, Pose, RgbFrame,
+    SubgoalKind, TaskDescription, TaskType, View, FRAME_SIZE,
 };
 
 use crate::EpisodeError;
@@ -25,6 +25,9 @@ pub enum Source {
         replicas: Arc<Replicas>,
         /// The split walked.
         split: String,
+        /// Floor plans whose trajectories are left out of [`Source::spread`] and
+        /// [`Source::first`] (a held-out stand-in for unseen rooms), sorted.
+        excluded_scenes: Vec<i64>,
     },
     /// Episodes `0, 1, ...` of a procedural series, solved by the expert planner.
     Procedural {
@@ -114,6 +117,18 @@ impl State<'_> {
         hacr_sim::panorama(self.world, FRAME_SIZE)
     }
 
+    /// The RGB of one view at `side` pixels square (the side an encoder reads,
+    /// `Backbone::view_side`), rendered now.
+    pub fn rgb_view(&self, view: View, side: usize) -> RgbFrame {
+        let world = self.world;
+        hacr_sim::render_rgb(world, view.pose(world.agent.pose), side, &world.palette())
+    }
+
+    /// The RGB of the five panoramic views at `side` pixels square, rendered now.
+    pub fn rgb_panorama(&self, side: usize) -> Panorama<RgbFrame> {
+        hacr_sim::panorama_rgb(self.world, side)
+    }
+
     /// Whether the expert's action from this state succeeds, tried on a copy of the world (a
     /// replay keeps a failed step and goes on; sample builders leave such steps out), and why
     /// not. The final state has no action and succeeds.
@@ -197,6 +212,7 @@ impl Source {
         Ok(Source::Replicas {
             replicas,
             split: split.to_string(),
+            excluded_scenes: Vec::new(),
         })
     }
 
@@ -229,9 +245,9 @@ impl Source {
     /// Episodes available; `None` for a procedural series, which is as long as asked.
     pub fn count(&self) -> Option<usize> {
         match self {
-            Source::Replicas { replicas, split } => {
-                Some(replicas.trajectories(split).map_or(0, <[_]>::len))
-            }
+            Source::Replicas {
+                replicas, split, ..
+            } => Some(replicas.trajectories(split).map_or(0, <[_]>::len)),
             Source::Procedural { .. } => None,
         }
     }
@@ -239,7 +255,9 @@ impl Source {
     /// The name of episode `k`: the trajectory key, or `procedural-<series>-<k>`.
     pub fn key(&self, k: usize) -> String {
         match self {
-            Source::Replicas { replicas, split } => replicas
+            Source::Replicas {
+                replicas, split, ..
+            } => replicas
                 .trajectories(split)
                 .ok()
                 .and_then(|all| all.get(k))
@@ -251,7 +269,9 @@ impl Source {
     /// The ALFRED floor plan (scene number) of episode `k`; `None` for a procedural episode.
     pub fn scene(&self, k: usize) -> Option<i64> {
         match self {
-            Source::Replicas { replicas, split } => replicas
+            Source::Replicas {
+                replicas, split, ..
+            } => replicas
                 .trajectories(split)
                 .ok()
                 .and_then(|all| all.get(k))
@@ -280,6 +300,17 @@ impl Source {
     /// episodes of series 1`).
     pub fn describe(&self) -> String {
         match self {
+            Source::Replicas {
+                split,
+                excluded_scenes,
+                ..
+            } if !excluded_scenes.is_empty() => {
+                let scenes: Vec<String> = excluded_scenes.iter().map(i64::to_string).collect();
+                format!(
+                    "trajectories of {split} without floor plans {}",
+                    scenes.join(", ")
+                )
+            }
             Source::Replicas { split, .. } => format!("trajectories of {split}"),
             Source::Procedural { seed } => format!("procedural episodes of series {seed}"),
         }
@@ -291,20 +322,55 @@ impl Source {
         match (n, self.count()) {
             (0, None) => Err(EpisodeError::AllOfProcedural),
             (n, None) => Ok((0..n).collect()),
-            (n, Some(all)) => Ok(spread_over(&(0..all).collect::<Vec<_>>(), n)),
+            (n, Some(all)) => Ok(spread_over(&self.kept((0..all).collect()), n)),
+        }
+    }
+
+    /// The same source with the trajectories of the floor plans `scenes` left out of
+    /// [`Source::spread`] and [`Source::first`] (and named by [`Source::describe`]); a
+    /// procedural source has no floor plans and is unchanged.
+    pub fn without_scenes(self, scenes: &[i64]) -> Source {
+        match self {
+            Source::Replicas {
+                replicas,
+                split,
+                mut excluded_scenes,
+            } => {
+                excluded_scenes.extend_from_slice(scenes);
+                excluded_scenes.sort_unstable();
+                excluded_scenes.dedup();
+                Source::Replicas {
+                    replicas,
+                    split,
+                    excluded_scenes,
+                }
+            }
+            procedural => procedural,
+        }
+    }
+
+    /// `episodes` without those of the floor plans the source leaves out.
+    pub fn kept(&self, episodes: Vec<usize>) -> Vec<usize> {
+        match self {
+            Source::Replicas {
+                excluded_scenes, ..
+            } if !excluded_scenes.is_empty() => self.excluding_scenes(episodes, excluded_scenes),
+            _ => episodes,
         }
     }
 
     /// The first `limit` episodes (all of a split without one; `default` of a procedural series
     /// without one).
     pub fn first(&self, limit: Option<usize>, default: usize) -> Vec<usize> {
-        let count = match (limit, self.count()) {
-            (Some(n), Some(all)) => n.min(all),
-            (Some(n), None) => n,
-            (None, Some(all)) => all,
-            (None, None) => default,
-        };
-        (0..count).collect()
+        match (limit, self.count()) {
+            (limit, Some(all)) => {
+                let mut kept = self.kept((0..all).collect());
+                kept.truncate(limit.unwrap_or(usize::MAX));
+                kept
+            }
+            (Some(n), None) => (0..n).collect(),
+            (None, None) => (0..default).collect(),
+        }
     }
 
     /// The step-by-step instruction each annotation of episode `k` gives each subgoal, indexed
@@ -313,7 +379,9 @@ impl Source {
     /// [`PROCEDURAL_ANNOTATIONS`] annotations of template language.
     pub fn instructions(&self, k: usize) -> Result<Vec<Vec<Option<String>>>, EpisodeError> {
         match self {
-            Source::Replicas { replicas, split } => {
+            Source::Replicas {
+                replicas, split, ..
+            } => {
                 let t = self.trajectory(replicas, split, k)?;
                 Ok(t.annotations
                     .iter()
@@ -369,7 +437,9 @@ impl Source {
     /// annotation order (what the flat baseline reads, concatenated).
     pub fn descriptions(&self, k: usize) -> Result<Vec<TaskDescription>, EpisodeError> {
         match self {
-            Source::Replicas { replicas, split } => {
+            Source::Replicas {
+                replicas, split, ..
+            } => {
                 let t = self.trajectory(replicas, split, k)?;
                 Ok(t.annotations.iter().map(|a| a.text.clone()).collect())
             }
@@ -394,9 +464,9 @@ impl Source {
         mut visit: impl FnMut(&State<'_>) -> Result<(), E>,
     ) -> Result<usize, WalkError<E>> {
         match self {
-            Source::Replicas { replicas, split } => {
-                walk_replica(replicas, split, k, &self.key(k), &mut visit)
-            }
+            Source::Replicas {
+                replicas, split, ..
+            } => walk_replica(replicas, split, k, &self.key(k), &mut visit),
             Source::Procedural { seed } => walk_procedural(*seed, k, &mut visit),
         }
     }

@@ -12,7 +12,7 @@ use serde_json::json;
 
 use hacr_types::{RgbFrame, View};
 use hacr_vision::{
-    entry_name, probe_report, AuxReport, AuxSample, Backbone, CacheConfig, CacheWriter,
+    entry_name, probe_report, AuxReport, AuxSample, Backbone, CacheConfig, CacheDtype, CacheWriter,
     ChannelShuffle, EncoderConfig, PretrainConfig, PretrainEpoch, ProbeReport, VisualEncoder,
     COMPONENT, GRID,
 };
@@ -82,13 +82,14 @@ pub fn train_encoder(
     progress: &dyn Progress,
 ) -> Result<EncoderTrained, EpisodeError> {
     let seed = options.train.seed;
+    let sampling = EncoderConfig::default().sampling;
     let started = Instant::now();
     let mut samples: Vec<AuxSample> = Vec::new();
     let mut sources = Vec::new();
     let mut skipped = Vec::new();
     if source.is_alfred() {
         let episodes = source.spread(options.trajectories)?;
-        let built = aux_samples(source, &episodes, options.every, seed, progress);
+        let built = aux_samples(source, &episodes, options.every, seed, sampling, progress);
         sources.push(format!(
             "{} {}: {} frames",
             episodes.len(),
@@ -106,7 +107,14 @@ pub fn train_encoder(
             options.trajectories.max(1)
         };
         let episodes: Vec<usize> = (0..n).collect();
-        let built = aux_samples(&procedural, &episodes, options.every, seed, progress);
+        let built = aux_samples(
+            &procedural,
+            &episodes,
+            options.every,
+            seed,
+            sampling,
+            progress,
+        );
         sources.push(format!(
             "{n} {}: {} frames",
             procedural.describe(),
@@ -122,6 +130,7 @@ pub fn train_encoder(
         &held_episodes,
         options.every,
         seed ^ 0x5eed,
+        sampling,
         progress,
     );
     skipped.extend(held_out.skipped);
@@ -251,17 +260,25 @@ pub fn eval_encoder(
         (n, _) => held.spread(n)?,
     };
     let seed = evaluation.seed;
+    let sampling = encoder.config().sampling;
     let aux = aux_samples(
         &held,
         &held_episodes,
         evaluation.every,
         seed ^ 0x5eed,
+        sampling,
         progress,
     );
     let report = encoder.evaluate(&aux.items)?;
     let fit_episodes = probe_source.spread(evaluation.probe_trajectories)?;
-    let fit = probe_frames(&probe_source, &fit_episodes, evaluation.every, progress);
-    let test = probe_frames(&held, &held_episodes, evaluation.every, progress);
+    let fit = probe_frames(
+        &probe_source,
+        &fit_episodes,
+        evaluation.every,
+        sampling,
+        progress,
+    );
+    let test = probe_frames(&held, &held_episodes, evaluation.every, sampling, progress);
     let control = VisualEncoder::untrained(encoder.config(), seed)?;
     let probe = vec![
         probe_report("pre-trained", &encoder, &fit.items, &test.items, seed)?,
@@ -343,11 +360,10 @@ pub(crate) fn episode_stacks(
     shuffles: &[ChannelShuffle],
 ) -> Result<Vec<Tensor>, EpisodeError> {
     let mut views: Vec<RgbFrame> = Vec::new();
+    let side = encoder.view_side();
     source
         .walk(k, |state| {
-            for frame in state.panorama().into_array() {
-                views.push(frame.into_rgb_frame());
-            }
+            views.extend(state.rgb_panorama(side).into_array());
             Ok::<(), std::convert::Infallible>(())
         })
         .map_err(|e| EpisodeError::NoEpisode {
@@ -373,17 +389,20 @@ pub(crate) fn episode_stacks(
         .collect()
 }
 
-/// Encodes the five views of every state of the first `count` episodes of `source` into the
-/// cache `writer`, shard by shard, skipping the shards it already holds; `copies`
-/// channel-shuffled copies (seed `shuffle_seed`) beside each original. An episode that cannot
-/// be walked stops the build (a cache holds every trajectory of its range or none).
+/// Encodes the five views of every state of `episodes` of `source` into the cache `writer`,
+/// shard by shard (shard `s` holds `episodes[s * shard..]`), skipping the shards it already
+/// holds; `copies` channel-shuffled copies (seed `shuffle_seed`) beside each original. An
+/// episode that cannot be walked stops the build (a cache holds every trajectory of its list
+/// or none). The cache's configuration should name the list (its `split`), so that another
+/// list is not resumed into it.
 pub fn build_cache(
     source: &Source,
-    count: usize,
+    episodes: &[usize],
     writer: &mut CacheWriter,
     encoder: &Backbone,
     progress: &dyn Progress,
 ) -> Result<CacheReport, EpisodeError> {
+    let count = episodes.len();
     let config = writer.config().clone();
     let shard = config.shard_trajectories.max(1);
     let copies = config.shuffled_copies;
@@ -397,8 +416,7 @@ pub fn build_cache(
         if writer.shard_done(s) {
             continue;
         }
-        let episodes: Vec<usize> = (s * shard..((s + 1) * shard).min(count)).collect();
-        let entries = episodes
+        let entries = episodes[s * shard..((s + 1) * shard).min(count)]
             .par_iter()
             .map(|&k| {
                 let key = source.key(k);
@@ -439,8 +457,8 @@ pub fn cache_config(
     shard: usize,
     encoder: String,
     channels: usize,
-    copies: usize,
-    shuffle_seed: u64,
+    (copies, shuffle_seed): (usize, u64),
+    dtype: CacheDtype,
 ) -> CacheConfig {
     CacheConfig {
         split: split.to_string(),
@@ -451,5 +469,6 @@ pub fn cache_config(
         shuffled_copies: copies,
         shuffle_seed,
         views: CacheConfig::view_order(),
+        dtype,
     }
 }

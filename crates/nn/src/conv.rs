@@ -24,36 +24,92 @@ pub struct ConvGeometry {
 }
 
 impl ConvGeometry {
-    fn out_side(&self, n: usize) -> usize {
+    /// The output side of an input side `n`.
+    pub fn out_side(&self, n: usize) -> usize {
         (n + 2 * self.pad - self.dilation * (self.k - 1) - 1) / self.stride + 1
     }
 
-    /// Fills `cols` (C*k*k rows, Ho*Wo columns) from one frame `x` (C, H, W).
-    fn im2col(&self, x: &[f32], (c, h, w): (usize, usize, usize), cols: &mut [f32]) {
+    /// The output columns `lo..hi` whose input column for kernel column `kx` lies inside a
+    /// frame `w` wide, and that input column's offset (`ix = ox * stride + offset`).
+    fn valid_columns(&self, kx: usize, w: usize, wo: usize) -> (usize, usize, isize) {
+        let offset = (kx * self.dilation) as isize - self.pad as isize;
+        let lo = if offset < 0 {
+            (offset.unsigned_abs()).div_ceil(self.stride).min(wo)
+        } else {
+            0
+        };
+        let last = w as isize - 1 - offset;
+        let hi = if last < 0 {
+            lo
+        } else {
+            (last as usize / self.stride + 1).min(wo).max(lo)
+        };
+        (lo, hi, offset)
+    }
+
+    /// Fills `cols` (C*k*k rows, Ho*Wo columns) from one frame `x` (C, H, W). With a stride
+    /// above 1, each row of the frame is first split into its `stride` phases (columns
+    /// `p, p + stride, ...`) in `phases`, so that every kernel tap copies contiguous runs.
+    fn im2col(
+        &self,
+        x: &[f32],
+        (c, h, w): (usize, usize, usize),
+        cols: &mut [f32],
+        phases: &mut Vec<f32>,
+    ) {
         let (ho, wo) = (self.out_side(h), self.out_side(w));
-        let kk = self.k * self.k;
+        let (kk, s) = (self.k * self.k, self.stride);
+        // Phase p of row r starts at (r * s + p) * pw: `pw` columns per phase.
+        let pw = w.div_ceil(s);
+        let src_of: &[f32] = if s == 1 {
+            x
+        } else {
+            phases.clear();
+            phases.resize(c * h * s * pw, 0.0);
+            for (r, row) in x.chunks_exact(w).enumerate() {
+                if s == 2 {
+                    // The common stride, in pairs the compiler can vectorise.
+                    let (even, odd) = phases[r * 2 * pw..(r + 1) * 2 * pw].split_at_mut(pw);
+                    for ((e, o), pair) in
+                        even.iter_mut().zip(odd.iter_mut()).zip(row.chunks_exact(2))
+                    {
+                        *e = pair[0];
+                        *o = pair[1];
+                    }
+                    if w % 2 == 1 {
+                        even[pw - 1] = row[w - 1];
+                    }
+                    continue;
+                }
+                for p in 0..s {
+                    let out = &mut phases[(r * s + p) * pw..(r * s + p + 1) * pw];
+                    for (o, &v) in out.iter_mut().zip(row[p..].iter().step_by(s)) {
+                        *o = v;
+                    }
+                }
+            }
+            phases
+        };
         for ch in 0..c {
             for ky in 0..self.k {
                 for kx in 0..self.k {
                     let row = (ch * kk + ky * self.k + kx) * ho * wo;
+                    let (lo, hi, offset) = self.valid_columns(kx, w, wo);
+                    // Input column of output column ox: ox * s + offset, in phase p at j.
+                    let first = lo as isize * s as isize + offset;
+                    let (p, j) = (first as usize % s, first as usize / s);
                     for oy in 0..ho {
-                        let iy =
-                            (oy * self.stride + ky * self.dilation) as isize - self.pad as isize;
+                        let iy = (oy * s + ky * self.dilation) as isize - self.pad as isize;
                         let dst = &mut cols[row + oy * wo..row + (oy + 1) * wo];
-                        if iy < 0 || iy >= h as isize {
+                        if iy < 0 || iy >= h as isize || lo == hi {
                             dst.fill(0.0);
                             continue;
                         }
-                        let src = &x[ch * h * w + iy as usize * w..][..w];
-                        for (ox, d) in dst.iter_mut().enumerate() {
-                            let ix = (ox * self.stride + kx * self.dilation) as isize
-                                - self.pad as isize;
-                            *d = if ix < 0 || ix >= w as isize {
-                                0.0
-                            } else {
-                                src[ix as usize]
-                            };
-                        }
+                        let r = ch * h + iy as usize;
+                        let src = &src_of[(r * s + p) * pw + j..];
+                        dst[..lo].fill(0.0);
+                        dst[hi..].fill(0.0);
+                        dst[lo..hi].copy_from_slice(&src[..hi - lo]);
                     }
                 }
             }
@@ -68,6 +124,7 @@ impl ConvGeometry {
             for ky in 0..self.k {
                 for kx in 0..self.k {
                     let row = (ch * kk + ky * self.k + kx) * ho * wo;
+                    let (lo, hi, offset) = self.valid_columns(kx, w, wo);
                     for oy in 0..ho {
                         let iy =
                             (oy * self.stride + ky * self.dilation) as isize - self.pad as isize;
@@ -75,13 +132,10 @@ impl ConvGeometry {
                             continue;
                         }
                         let dst = &mut dx[ch * h * w + iy as usize * w..][..w];
-                        for (ox, &v) in cols[row + oy * wo..row + (oy + 1) * wo].iter().enumerate()
-                        {
-                            let ix = (ox * self.stride + kx * self.dilation) as isize
-                                - self.pad as isize;
-                            if ix >= 0 && ix < w as isize {
-                                dst[ix as usize] += v;
-                            }
+                        let first = (lo as isize * self.stride as isize + offset) as usize;
+                        let src = &cols[row + oy * wo + lo..row + oy * wo + hi];
+                        for (d, &v) in dst[first..].iter_mut().step_by(self.stride).zip(src) {
+                            *d += v;
                         }
                     }
                 }
@@ -181,23 +235,19 @@ impl CustomOp3 for ConvOp {
         let (ho, wo) = (g.out_side(h), g.out_side(w));
         let n = ho * wo;
         let mut out = vec![0f32; b * o * n];
+        let relu = self.relu;
         out.par_chunks_mut(o * n).enumerate().for_each(|(i, y)| {
-            for (row, &bo) in y.chunks_mut(n).zip(bias) {
-                row.fill(bo);
-            }
             let xi = &x[i * c * h * w..(i + 1) * c * h * w];
-            if self.plain() {
-                matmul((o, n, ckk), wt, false, xi, false, y, true);
-            } else {
-                let mut cols = vec![0f32; ckk * n];
-                g.im2col(xi, (c, h, w), &mut cols);
-                matmul((o, n, ckk), wt, false, &cols, false, y, true);
-            }
-            if self.relu {
-                for v in y.iter_mut() {
-                    *v = v.max(0.0);
-                }
-            }
+            conv_frame(
+                xi,
+                (c, h, w),
+                wt,
+                bias,
+                g,
+                relu,
+                y,
+                &mut ConvScratch::default(),
+            );
         });
         Ok((CpuStorage::F32(out), Shape::from((b, o, ho, wo))))
     }
@@ -240,7 +290,7 @@ impl CustomOp3 for ConvOp {
                 } else {
                     // The same through the columns, which then go back into the frame.
                     let mut cols = vec![0f32; ckk * n];
-                    g.im2col(xi, (c, h, w), &mut cols);
+                    g.im2col(xi, (c, h, w), &mut cols, &mut Vec::new());
                     matmul((o, ckk, n), dyi, false, &cols, true, &mut dw, false);
                     matmul((ckk, n, o), &ws, true, dyi, false, &mut cols, false);
                     g.col2im(&cols, (c, h, w), dxi);
@@ -260,6 +310,49 @@ impl CustomOp3 for ConvOp {
             Some(Tensor::from_vec(dw, (o, ckk), device)?),
             Some(Tensor::from_vec(db, o, device)?),
         ))
+    }
+}
+
+/// Scratch space of [`conv_frame`]: the columns and the phases of a strided frame, grown as
+/// needed, so a caller looping over frames allocates them once.
+#[derive(Debug, Default)]
+pub struct ConvScratch {
+    cols: Vec<f32>,
+    phases: Vec<f32>,
+}
+
+/// One frame of [`conv2d`]'s forward pass: `y` (O, Ho*Wo) = `weight` (O, C*k*k) times the
+/// columns of `x` (C, H, W), plus `bias` (O), through a ReLU when `relu`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_frame(
+    x: &[f32],
+    (c, h, w): (usize, usize, usize),
+    weight: &[f32],
+    bias: &[f32],
+    geometry: ConvGeometry,
+    relu: bool,
+    y: &mut [f32],
+    scratch: &mut ConvScratch,
+) {
+    let g = geometry;
+    let (o, ckk) = (bias.len(), c * g.k * g.k);
+    let n = g.out_side(h) * g.out_side(w);
+    for (row, &bo) in y[..o * n].chunks_mut(n).zip(bias) {
+        row.fill(bo);
+    }
+    if g.k == 1 && g.stride == 1 && g.pad == 0 {
+        matmul((o, n, ckk), weight, false, x, false, y, true);
+    } else {
+        // im2col writes every element it is given.
+        let ConvScratch { cols, phases } = scratch;
+        cols.resize(ckk * n, 0.0);
+        g.im2col(x, (c, h, w), &mut cols[..ckk * n], phases);
+        matmul((o, n, ckk), weight, false, &cols[..ckk * n], false, y, true);
+    }
+    if relu {
+        for v in y[..o * n].iter_mut() {
+            *v = v.max(0.0);
+        }
     }
 }
 
@@ -510,14 +603,70 @@ impl Conv {
         })
     }
 
-    /// (B, in, H, W) -> (B, out, H / stride, W / stride) (rounded up), zero padding.
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let geometry = ConvGeometry {
+    fn geometry(&self) -> ConvGeometry {
+        ConvGeometry {
             k: self.k,
             stride: self.stride,
             dilation: self.dilation,
             pad: self.dilation * (self.k / 2),
-        };
-        conv2d(x, &self.weight, &self.bias, geometry, self.relu)
+        }
+    }
+
+    /// (B, in, H, W) -> (B, out, H / stride, W / stride) (rounded up), zero padding.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        conv2d(x, &self.weight, &self.bias, self.geometry(), self.relu)
+    }
+
+    /// The layer's current weights copied out of the graph, for inference frame by frame.
+    pub fn freeze(&self) -> Result<FrozenConv> {
+        Ok(FrozenConv {
+            weight: self.weight.flatten_all()?.to_vec1()?,
+            bias: self.bias.to_vec1()?,
+            geometry: self.geometry(),
+            relu: self.relu,
+        })
+    }
+}
+
+/// A convolution layer's weights as plain numbers: the same function as [`Conv::forward`] on
+/// one frame at a time, with no graph and no allocation once its buffers have grown.
+#[derive(Debug, Clone)]
+pub struct FrozenConv {
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    geometry: ConvGeometry,
+    relu: bool,
+}
+
+impl FrozenConv {
+    /// Output channels.
+    pub fn out_channels(&self) -> usize {
+        self.bias.len()
+    }
+
+    /// One frame `x` (C, H, W) into `y` (resized to O x Ho x Wo); returns (O, Ho, Wo). The
+    /// values are [`Conv::forward`]'s for that frame, bit for bit: the same columns and the
+    /// same product.
+    pub fn forward_frame(
+        &self,
+        x: &[f32],
+        (c, h, w): (usize, usize, usize),
+        y: &mut Vec<f32>,
+        scratch: &mut ConvScratch,
+    ) -> (usize, usize, usize) {
+        let g = self.geometry;
+        let (o, ho, wo) = (self.out_channels(), g.out_side(h), g.out_side(w));
+        y.resize(o * ho * wo, 0.0);
+        conv_frame(
+            x,
+            (c, h, w),
+            &self.weight,
+            &self.bias,
+            g,
+            self.relu,
+            y,
+            scratch,
+        );
+        (o, ho, wo)
     }
 }

@@ -38,7 +38,7 @@ use hacr_loop_escape::{episode_seed, evade_obstruction, LoopDetector, LoopEscape
 use hacr_mask_rcnn_adapter::{AnyMasker, InstanceChoice, TargetMasker};
 use hacr_master_policy::{LearnedNavigator, NavAction, NavModel, Navigator, Oem};
 use hacr_pcc::Pcc;
-use hacr_sim::{render, resolve_mask, shortest_path, SimEnvironment};
+use hacr_sim::{render, render_rgb, resolve_mask, shortest_path, SimEnvironment};
 use hacr_types::{
     fnv1a_64, Action, ActionFailure, Budget, Environment, InteractionTarget, LowAction, Mask,
     ObjectClass, ObjectMasker, Observation, Pose, RgbFrame, ScoredMask, SubgoalKind,
@@ -670,12 +670,13 @@ impl<'a> Run<'a> {
             let started = std::time::Instant::now();
             let world = self.env.oracle().map_err(internal("world"))?;
             let palette = world.palette();
+            let side = encoder.view_side();
             let frames: Vec<RgbFrame> = missing
                 .iter()
                 .map(|&i| match View::ALL[i] {
                     // The environment rendered the ego view with its last step.
                     View::Ego => self.observation.rgb.clone(),
-                    _ => render(world, cameras[i].1, FRAME_SIZE, &palette).into_rgb_frame(),
+                    _ => render_rgb(world, cameras[i].1, side, &palette),
                 })
                 .collect();
             self.timing.render += since(started);

@@ -139,7 +139,9 @@ pub fn eval_items(
     let mut items = Vec::new();
     for &index in episodes {
         let annotations = match source {
-            Source::Replicas { replicas, split } => replicas
+            Source::Replicas {
+                replicas, split, ..
+            } => replicas
                 .trajectories(split)
                 .map_err(hacr_episodes::EpisodeError::from)?
                 .get(index)

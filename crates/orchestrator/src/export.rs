@@ -86,7 +86,9 @@ impl ReplayedEntry {
 /// of a procedural series.
 fn episode_of(source: &Source, task_id: &str) -> Result<SimEpisode, OrchestratorError> {
     match source {
-        Source::Replicas { replicas, split } => Ok(replicas
+        Source::Replicas {
+            replicas, split, ..
+        } => Ok(replicas
             .episode(split, task_id)
             .map_err(hacr_episodes::EpisodeError::from)?),
         Source::Procedural { .. } => {

@@ -13,10 +13,9 @@
 //! - [`run_eval`]: every annotation of a split, appended episode by episode to
 //!   `episodes.jsonl` (resumable, shardable, [`merge_episodes`]), and [`EvalReport`]: SR, GC,
 //!   PLW SR and GC per task type beside the paper's tables, end reasons, subgoal outcomes.
-//! - [`quickstart`]: every level trained small on procedural episodes, then the whole agent
-//!   scored closed-loop on another series (no download); [`run_ablations`]: the paper's
-//!   ablations built on it, per seed, with mean and spread; [`epoch_curves`]: subgoal SR and
-//!   task SR against epoch.
+//!
+//! The experiments built on the agent (the quickstart, the ablations, the curves against epoch
+//! and `train-agent`) are in hacr-experiments: this crate is the agent and its evaluation.
 //!
 //! ```
 //! use hacr_orchestrator::{AgentConfig, Oracles, Preset};
@@ -27,30 +26,20 @@
 //! assert_eq!(config.oracles.describe(), "pcc,oem");
 //! ```
 
-mod ablations;
 mod agent;
 mod config;
-mod curves;
 mod error;
 mod eval;
 mod export;
 mod levels;
 mod plan;
 mod plots;
-mod quickstart;
 mod record;
 mod truth;
 mod video;
 
-pub use ablations::{
-    agrees, choose_variants, run_ablations, variant_dir, variants, AblationJob, AblationReport,
-    AblationRow, Change, Expect, SeedFigures, Variant, NOT_BUILT,
-};
 pub use agent::{api_name, run_episode, Levels};
 pub use config::{AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset};
-pub use curves::{
-    epoch_curves, plateau, CurveJob, CurveReport, SubgoalPoint, TaskPoint, CURVES_META_FILE,
-};
 pub use error::OrchestratorError;
 pub use eval::{
     episodes_file, eval_items, merge_episodes, meta_file, read_episodes, run_eval, EvalFigures,
@@ -61,10 +50,6 @@ pub use export::{actseqs, replay_actseqs, ReplayedEntry};
 pub use levels::{load_levels, LevelRuns};
 pub use plan::{check_plan, constrained_plan};
 pub use plots::{length_svg, task_type_svg, write_plots, LENGTH_PLOT, TASK_TYPE_PLOT};
-pub use quickstart::{
-    evaluate_agent, master_training, policy_training, quickstart, quickstart_agent, train_agent,
-    train_master_level, train_policy_level, LevelTrained, QuickstartConfig, QuickstartReport,
-};
 pub use record::{
     ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord, LevelTimes,
 };

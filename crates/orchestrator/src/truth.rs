@@ -52,7 +52,9 @@ impl EpisodeTruth {
         let key = source.key(k);
         let (episode, subgoal_of) =
             match source {
-                Source::Replicas { replicas, split } => {
+                Source::Replicas {
+                    replicas, split, ..
+                } => {
                     let episode = replicas
                         .episode(split, &key)
                         .map_err(hacr_episodes::EpisodeError::from)?;

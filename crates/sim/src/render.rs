@@ -190,8 +190,8 @@ fn shade(material: Material, u: f32, v: f32, normal_light: f32, light: [f32; 3])
 
 /// A convex planar polygon to draw: world-space corners, texture coordinates, appearance.
 struct Face {
-    corners: Vec<[f64; 3]>,
-    uv: Vec<[f32; 2]>,
+    corners: [[f64; 3]; 4],
+    uv: [[f32; 2]; 4],
     material: Material,
     /// Diffuse factor of the face's orientation.
     light: f32,
@@ -199,19 +199,18 @@ struct Face {
 }
 
 /// The six faces of an axis-aligned box, each with its outward normal axis and sign.
-fn box_faces(centre: [f64; 3], half: [f64; 3]) -> Vec<(usize, f64, Vec<[f64; 3]>)> {
+fn box_faces(centre: [f64; 3], half: [f64; 3]) -> Vec<(usize, f64, [[f64; 3]; 4])> {
     let mut faces = Vec::with_capacity(6);
     for axis in 0..3 {
         for sign in [-1.0, 1.0] {
             let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
-            let mut corners = Vec::with_capacity(4);
-            for (sa, sb) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(sa, sb)| {
                 let mut p = centre;
                 p[axis] += sign * half[axis];
                 p[a] += sa * half[a];
                 p[b] += sb * half[b];
-                corners.push(p);
-            }
+                p
+            });
             faces.push((axis, sign, corners));
         }
     }
@@ -229,9 +228,9 @@ fn face_light(axis: usize, sign: f64) -> f32 {
 }
 
 /// Texture coordinates of a face's corners: the two in-plane world axes, in metres.
-fn face_uv(axis: usize, corners: &[[f64; 3]]) -> Vec<[f32; 2]> {
+fn face_uv(axis: usize, corners: &[[f64; 3]; 4]) -> [[f32; 2]; 4] {
     let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
-    corners.iter().map(|p| [p[a] as f32, p[b] as f32]).collect()
+    corners.map(|p| [p[a] as f32, p[b] as f32])
 }
 
 /// Every face the camera could see, for a world and a floor plan palette.
@@ -255,7 +254,7 @@ fn scene_faces(
         scale: 4.0,
     };
     // Floor and the four walls around the grid.
-    let floor = vec![[x0, 0.0, z0], [x1, 0.0, z0], [x1, 0.0, z1], [x0, 0.0, z1]];
+    let floor = [[x0, 0.0, z0], [x1, 0.0, z0], [x1, 0.0, z1], [x0, 0.0, z1]];
     faces.push(Face {
         uv: face_uv(1, &floor),
         corners: floor,
@@ -265,22 +264,10 @@ fn scene_faces(
     });
     let h = WALL_HEIGHT;
     for (axis, corners) in [
-        (
-            2,
-            vec![[x0, 0.0, z0], [x1, 0.0, z0], [x1, h, z0], [x0, h, z0]],
-        ),
-        (
-            2,
-            vec![[x0, 0.0, z1], [x1, 0.0, z1], [x1, h, z1], [x0, h, z1]],
-        ),
-        (
-            0,
-            vec![[x0, 0.0, z0], [x0, 0.0, z1], [x0, h, z1], [x0, h, z0]],
-        ),
-        (
-            0,
-            vec![[x1, 0.0, z0], [x1, 0.0, z1], [x1, h, z1], [x1, h, z0]],
-        ),
+        (2, [[x0, 0.0, z0], [x1, 0.0, z0], [x1, h, z0], [x0, h, z0]]),
+        (2, [[x0, 0.0, z1], [x1, 0.0, z1], [x1, h, z1], [x0, h, z1]]),
+        (0, [[x0, 0.0, z0], [x0, 0.0, z1], [x0, h, z1], [x0, h, z0]]),
+        (0, [[x1, 0.0, z0], [x1, 0.0, z1], [x1, h, z1], [x1, h, z0]]),
     ] {
         faces.push(Face {
             uv: face_uv(axis, &corners),
@@ -296,15 +283,9 @@ fn scene_faces(
     }
     // Obstacle cells not taken by furniture (a receptacle or appliance box over the cell's
     // centre draws itself): only the faces towards a free cell or up.
-    let furnished = |gx: i32, gz: i32| {
-        let (x, z) = (f64::from(gx) * 0.25, f64::from(gz) * 0.25);
-        world.handles().any(|h| {
-            let o = world.object(h);
-            !o.class.props().pickupable
-                && (x - o.position[0]).abs() <= o.half_size[0]
-                && (z - o.position[2]).abs() <= o.half_size[2]
-        })
-    };
+    let furnished = furnished_cells(world);
+    let furnished =
+        |gx: i32, gz: i32| furnished[(gz - g.min_gz) as usize * g.width + (gx - g.min_gx) as usize];
     for gz in g.min_gz..g.min_gz + g.depth as i32 {
         for gx in g.min_gx..g.min_gx + g.width as i32 {
             let Cell::Obstacle { height } = g.cell(gx, gz) else {
@@ -369,6 +350,36 @@ fn scene_faces(
     faces
 }
 
+/// For each cell of the grid (row-major as `Grid::cells`), whether a receptacle or appliance
+/// box lies over its centre. Each object marks the cells its box can reach, each tested with
+/// the same comparison a cell-by-object search would make.
+fn furnished_cells(world: &World) -> Vec<bool> {
+    let g = &world.grid;
+    let mut out = vec![false; g.width * g.depth];
+    for h in world.handles() {
+        let o = world.object(h);
+        if o.class.props().pickupable {
+            continue;
+        }
+        let range = |centre: f64, half: f64, min: i32, len: usize| {
+            let lo = (((centre - half) / 0.25).floor() as i32 - 1).max(min);
+            let hi = (((centre + half) / 0.25).ceil() as i32 + 1).min(min + len as i32 - 1);
+            lo..=hi
+        };
+        for gz in range(o.position[2], o.half_size[2], g.min_gz, g.depth) {
+            for gx in range(o.position[0], o.half_size[0], g.min_gx, g.width) {
+                let (x, z) = (f64::from(gx) * 0.25, f64::from(gz) * 0.25);
+                if (x - o.position[0]).abs() <= o.half_size[0]
+                    && (z - o.position[2]).abs() <= o.half_size[2]
+                {
+                    out[(gz - g.min_gz) as usize * g.width + (gx - g.min_gx) as usize] = true;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Containers drawn without a top face, so what they hold shows from above. (Basins keep theirs:
 /// a replica basin sits in its counter's box, whose top would show through.)
 pub(crate) fn open_top(class: hacr_types::ObjectClass) -> bool {
@@ -378,63 +389,100 @@ pub(crate) fn open_top(class: hacr_types::ObjectClass) -> bool {
 /// Renders the view from `pose` (the agent's body height and the world's objects) at `size`
 /// pixels square, with the floor plan's `palette`.
 pub fn render(world: &World, pose: Pose, size: usize, palette: &Palette) -> Frame {
-    rasterize(world, pose, size, palette, true, None)
+    let faces = scene_faces(world, palette, camera_of(world, pose), None);
+    let mut frame = Frame::blank(size);
+    rasterize(&faces, world, pose, palette, &mut frame, Target::All);
+    frame
+}
+
+/// The RGB of [`render`]'s frame alone: what an encoder reads, without the instance ids.
+pub fn render_rgb(world: &World, pose: Pose, size: usize, palette: &Palette) -> RgbFrame {
+    let faces = scene_faces(world, palette, camera_of(world, pose), None);
+    let mut frame = Frame::blank(size);
+    rasterize(&faces, world, pose, palette, &mut frame, Target::Rgb);
+    frame.into_rgb_frame()
 }
 
 /// Like [`render`] but only depth and instance ids (the RGB stays black): what the mask rule and
 /// the visibility check need, at a fraction of the cost.
 pub fn render_instances(world: &World, pose: Pose, size: usize) -> Frame {
-    rasterize(world, pose, size, &Palette::for_scene(0), false, None)
+    let palette = Palette::for_scene(0);
+    let faces = scene_faces(world, &palette, camera_of(world, pose), None);
+    let mut frame = Frame::blank(size);
+    rasterize(&faces, world, pose, &palette, &mut frame, Target::Instances);
+    frame
 }
 
 /// Like [`render_instances`] but without the held object: what visibility sees. AI2-THOR's
 /// visibility rays pass through the object in hand, so it hides nothing it covers on screen.
 pub fn render_sight(world: &World, pose: Pose, size: usize) -> Frame {
-    rasterize(
-        world,
-        pose,
-        size,
-        &Palette::for_scene(0),
-        false,
-        world.agent.held,
-    )
+    let palette = Palette::for_scene(0);
+    let faces = scene_faces(world, &palette, camera_of(world, pose), world.agent.held);
+    let mut frame = Frame::blank(size);
+    rasterize(&faces, world, pose, &palette, &mut frame, Target::Instances);
+    frame
 }
 
-fn rasterize(
-    world: &World,
-    pose: Pose,
-    size: usize,
-    palette: &Palette,
-    shading: bool,
-    skip: Option<ObjectHandle>,
-) -> Frame {
+/// What a rasterisation writes besides depth.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Target {
+    /// RGB and instance ids.
+    All,
+    /// Instance ids only.
+    Instances,
+    /// RGB only (the instance buffer is left as it is).
+    Rgb,
+}
+
+/// The camera's position when the agent stands at `pose`.
+fn camera_of(world: &World, pose: Pose) -> [f64; 3] {
     let mut agent = world.agent;
     agent.pose = pose;
-    let camera = agent.camera();
+    agent.camera()
+}
+
+impl Frame {
+    /// A frame with nothing drawn: black, infinitely far, no instance.
+    fn blank(size: usize) -> Frame {
+        Frame {
+            size,
+            rgb: vec![[0, 0, 0]; size * size],
+            depth: vec![f32::INFINITY; size * size],
+            instance: vec![NO_INSTANCE; size * size],
+        }
+    }
+}
+
+/// Draws `faces` seen from `pose` into `frame` (depth-tested against what it holds).
+fn rasterize(
+    faces: &[Face],
+    world: &World,
+    pose: Pose,
+    palette: &Palette,
+    frame: &mut Frame,
+    target: Target,
+) {
+    let size = frame.size;
+    let camera = camera_of(world, pose);
     let [forward, right, up] = camera_axes(pose);
     let focal = size as f64 / 2.0 / (FIELD_OF_VIEW.to_radians() / 2.0).tan();
-    let mut frame = Frame {
-        size,
-        rgb: vec![[0, 0, 0]; size * size],
-        depth: vec![f32::INFINITY; size * size],
-        instance: vec![NO_INSTANCE; size * size],
-    };
     let near = 0.02;
     // Objects were listed last: drawing them first lets the depth test skip the walls and
     // floor behind them before any shading.
-    for face in scene_faces(world, palette, camera, skip).into_iter().rev() {
+    for face in faces.iter().rev() {
         // Camera space (right, up, forward) with texture coordinates, clipped at the near plane.
-        let verts: Vec<([f64; 3], [f32; 2])> = face
-            .corners
-            .iter()
-            .zip(&face.uv)
-            .map(|(p, uv)| {
-                let d = [p[0] - camera[0], p[1] - camera[1], p[2] - camera[2]];
-                let dot = |a: [f64; 3]| a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
-                ([dot(right), dot(up), dot(forward)], *uv)
-            })
-            .collect();
-        let clipped = clip_near(&verts, near);
+        let verts: [([f64; 3], [f32; 2]); 4] = std::array::from_fn(|i| {
+            let p = face.corners[i];
+            let d = [p[0] - camera[0], p[1] - camera[1], p[2] - camera[2]];
+            let dot = |a: [f64; 3]| a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
+            ([dot(right), dot(up), dot(forward)], face.uv[i])
+        });
+        let verts = &verts[..];
+        // A face wholly behind the camera or outside one side of the view draws nothing.
+        if verts.iter().all(|(c, _)| c[2] < near) || outside_frustum(verts, focal, size) {
+            continue;
+        }
+        let clipped = clip_near(verts, near);
         if clipped.len() < 3 {
             continue;
         }
@@ -453,15 +501,28 @@ fn rasterize(
             .collect();
         for i in 1..screen.len() - 1 {
             fill_triangle(
-                &mut frame,
+                frame,
                 [screen[0], screen[i], screen[i + 1]],
-                &face,
+                face,
                 palette.light,
-                shading,
+                target,
             );
         }
     }
-    frame
+}
+
+/// Whether every corner of a face (camera space) lies beyond one of the four side planes of
+/// the view frustum, so that no pixel of it can show. The test is in camera space, so corners
+/// behind the camera count correctly; it is conservative (a face it keeps may still draw
+/// nothing).
+fn outside_frustum(verts: &[([f64; 3], [f32; 2])], focal: f64, size: usize) -> bool {
+    // A point shows in column x when |x_cam| <= z * (size / 2) / focal; the same for rows.
+    let slope = size as f64 / 2.0 / focal;
+    let beyond = |f: &dyn Fn(&[f64; 3]) -> bool| verts.iter().all(|(c, _)| f(c));
+    beyond(&|c| c[0] > c[2] * slope)
+        || beyond(&|c| c[0] < -c[2] * slope)
+        || beyond(&|c| c[1] > c[2] * slope)
+        || beyond(&|c| c[1] < -c[2] * slope)
 }
 
 /// Sutherland-Hodgman clipping of a polygon to `z >= near` in camera space.
@@ -491,7 +552,13 @@ fn clip_near(verts: &[([f64; 3], [f32; 2])], near: f64) -> Vec<([f64; 3], [f32; 
 ///
 /// The barycentric weights are affine in the pixel position, so each row solves for the span
 /// where all three are non-negative and walks only that span.
-fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 3], shading: bool) {
+fn fill_triangle(
+    frame: &mut Frame,
+    v: [[f64; 5]; 3],
+    face: &Face,
+    light: [f32; 3],
+    target: Target,
+) {
     let size = frame.size as f64;
     let area =
         (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[2][0] - v[0][0]) * (v[1][1] - v[0][1]);
@@ -569,8 +636,10 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
                 continue;
             }
             frame.depth[i] = depth;
-            frame.instance[i] = face.instance;
-            if shading {
+            if target != Target::Rgb {
+                frame.instance[i] = face.instance;
+            }
+            if target != Target::Instances {
                 let u = ((ua * x + ub * y + uc) / inv_z) as f32;
                 let t = ((ta * x + tb * y + tc) / inv_z) as f32;
                 frame.rgb[i] = shade(face.material, u, t, face.light, light);
@@ -584,5 +653,39 @@ fn fill_triangle(frame: &mut Frame, v: [[f64; 5]; 3], face: &Face, light: [f32; 
 /// The five panoramic views from the agent's pose, rendered without moving it.
 pub fn panorama(world: &World, size: usize) -> Panorama<Frame> {
     let palette = world.palette();
-    Panorama::from_fn(|view| render(world, view.pose(world.agent.pose), size, &palette))
+    // The five views share the camera's position, so they share the faces it can see.
+    let faces = scene_faces(world, &palette, world.agent.camera(), None);
+    Panorama::from_fn(|view| {
+        let mut frame = Frame::blank(size);
+        rasterize(
+            &faces,
+            world,
+            view.pose(world.agent.pose),
+            &palette,
+            &mut frame,
+            Target::All,
+        );
+        frame
+    })
+}
+
+/// The RGB of the five panoramic views at `size` pixels square: what an encoder reads, the
+/// same pixels as [`panorama`]'s frames without their instance ids.
+pub fn panorama_rgb(world: &World, size: usize) -> Panorama<RgbFrame> {
+    let palette = world.palette();
+    let faces = scene_faces(world, &palette, world.agent.camera(), None);
+    let mut frame = Frame::blank(size);
+    Panorama::from_fn(|view| {
+        frame.rgb.fill([0, 0, 0]);
+        frame.depth.fill(f32::INFINITY);
+        rasterize(
+            &faces,
+            world,
+            view.pose(world.agent.pose),
+            &palette,
+            &mut frame,
+            Target::Rgb,
+        );
+        frame.rgb_frame()
+    })
 }

@@ -6,7 +6,8 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use hacr_types::{RgbFrame, SeededRng, FRAME_SIZE};
 use hacr_vision::{
-    encoder_pixels, AuxSample, ChannelShuffle, EncoderConfig, PretrainConfig, VisualEncoder,
+    encoder_pixels, AuxSample, ChannelShuffle, EncoderConfig, PretrainConfig, Sampling,
+    VisualEncoder,
 };
 
 fn encoder(c: &mut Criterion) {
@@ -36,7 +37,7 @@ fn encoder(c: &mut Criterion) {
     let samples: Vec<AuxSample> = frames
         .iter()
         .map(|f| AuxSample {
-            pixels: encoder_pixels(f, ChannelShuffle::IDENTITY).unwrap(),
+            pixels: encoder_pixels(f, ChannelShuffle::IDENTITY, Sampling::Point).unwrap(),
             occupied: (0..40)
                 .map(|_| rng.below(119 * 49) as u16)
                 .collect::<std::collections::BTreeSet<_>>()

@@ -8,6 +8,9 @@ use hacr_types::RgbFrame;
 use crate::{imagenet_input, ChannelShuffle, ResNet18Trunk, VisionError, VisualEncoder};
 
 /// The encoder a feature cache is built with.
+// One backbone is shared by a whole run (behind an `Arc`), never kept in bulk: the size of its
+// largest variant costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Backbone {
     /// The compact encoder pre-trained on rendered frames (64x7x7).
@@ -34,6 +37,17 @@ impl Backbone {
             Backbone::Compact(e) => e.config().channels,
             Backbone::ResNet18(_) => 512,
             Backbone::Blank { channels } => *channels,
+        }
+    }
+
+    /// The side at which a view should be rendered for this backbone (the compact encoder's
+    /// [`EncoderConfig::view_side`](crate::EncoderConfig::view_side); the camera's 300 for
+    /// ResNet-18, which resizes it; the encoder's input size for the blank one).
+    pub fn view_side(&self) -> usize {
+        match self {
+            Backbone::Compact(e) => e.config().view_side(),
+            Backbone::ResNet18(_) => hacr_types::FRAME_SIZE,
+            Backbone::Blank { .. } => crate::encoder::ENCODER_INPUT,
         }
     }
 

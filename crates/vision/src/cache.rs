@@ -49,6 +49,32 @@ pub struct CacheConfig {
     /// The stored order of the five views: the names of hacr-types' `View::ALL` (a cache
     /// written before the order was recorded has another order and is refused).
     pub views: Vec<String>,
+    /// How the features are stored; a cache written before the field existed is f16.
+    #[serde(default = "CacheDtype::legacy")]
+    pub dtype: CacheDtype,
+}
+
+/// How a cache stores its features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CacheDtype {
+    /// Half precision: 2 bytes a value.
+    F16,
+    /// One byte a value: each stack's values (non-negative, the encoder ends in a ReLU) over
+    /// its maximum, in 255 steps, with the step stored beside it (`<entry>#scale`). The error
+    /// is at most half a step, a 510th of the stack's largest value.
+    U8,
+}
+
+impl CacheDtype {
+    fn legacy() -> CacheDtype {
+        CacheDtype::F16
+    }
+}
+
+/// The name of the step of a u8 entry.
+fn scale_name(entry: &str) -> String {
+    format!("{entry}#scale")
 }
 
 impl CacheConfig {
@@ -136,8 +162,8 @@ impl CacheWriter {
     }
 
     /// Writes shard `shard` with `entries` (trajectory key, stack (states, 5, C, 7, 7) of any
-    /// float dtype; copies as extra entries named by [`entry_name`]), stored as f16; returns the
-    /// shard's size in bytes.
+    /// float dtype; copies as extra entries named by [`entry_name`]), stored as the
+    /// configuration's [`CacheDtype`] says; returns the shard's size in bytes.
     pub fn write_shard(
         &mut self,
         shard: usize,
@@ -161,7 +187,19 @@ impl CacheWriter {
             if let Some((key, _)) = entry.rsplit_once('#') {
                 keys.push((key.to_string(), dims[0]));
             }
-            tensors.insert(entry, t.to_dtype(DType::F16)?);
+            match self.config.dtype {
+                CacheDtype::F16 => {
+                    tensors.insert(entry, t.to_dtype(DType::F16)?);
+                }
+                CacheDtype::U8 => {
+                    let t = t.to_dtype(DType::F32)?;
+                    let max = t.flatten_all()?.max(0)?.to_scalar::<f32>()?;
+                    let step = if max > 0.0 { max / 255.0 } else { 1.0 };
+                    let q = (t / f64::from(step))?.round()?.clamp(0f32, 255f32)?;
+                    tensors.insert(scale_name(&entry), Tensor::new(&[step], &Device::Cpu)?);
+                    tensors.insert(entry, q.to_dtype(DType::U8)?);
+                }
+            }
         }
         hacr_nn::checkpoint::save_tensors(&path, &tensors)?;
         for (key, states) in keys {
@@ -270,6 +308,15 @@ impl FeatureCache {
         let t = mapped
             .load(&name, &Device::Cpu)
             .map_err(|e| bad(format!("tensor {name}: {e}")))?;
-        Ok(t.to_dtype(DType::F32)?)
+        let t = t.to_dtype(DType::F32)?;
+        if self.config.dtype == CacheDtype::U8 {
+            let step_name = scale_name(&name);
+            let step = mapped
+                .load(&step_name, &Device::Cpu)
+                .and_then(|s| s.to_vec1::<f32>())
+                .map_err(|e| bad(format!("tensor {step_name}: {e}")))?;
+            return Ok((t * f64::from(step[0]))?);
+        }
+        Ok(t)
     }
 }

@@ -39,9 +39,13 @@ pub mod resnet;
 pub use augment::{ChannelShuffle, CHANNEL_ORDERS};
 pub use backbone::Backbone;
 pub use cache::{
-    entry_name, CacheConfig, CacheWriter, FeatureCache, IndexEntry, CACHE_CONFIG_FILE, INDEX_FILE,
+    entry_name, CacheConfig, CacheDtype, CacheWriter, FeatureCache, IndexEntry, CACHE_CONFIG_FILE,
+    INDEX_FILE,
 };
-pub use encoder::{encoder_pixels, occupancy, CompactEncoder, EncoderConfig, CELLS, GRID};
+pub use encoder::{
+    encoder_pixels, occupancy, CompactEncoder, EncoderConfig, FrozenEncoder, Sampling, CELLS,
+    ENCODER_INPUT, GRID,
+};
 pub use error::VisionError;
 pub use pretrain::{AuxReport, AuxSample, PretrainConfig, PretrainEpoch, VisualEncoder, COMPONENT};
 pub use probe::{

@@ -13,9 +13,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::encoder::{
     encoder_pixels, logistic_loss, occupancy_batch, pixels_batch, CompactEncoder, EncoderConfig,
-    CELLS,
+    FrozenEncoder, CELLS, GRID,
 };
 use crate::{ChannelShuffle, VisionError};
+use rayon::prelude::*;
 
 /// The checkpoint component name, and the prefix of its tensor names.
 pub const COMPONENT: &str = "encoder";
@@ -90,6 +91,9 @@ pub struct AuxReport {
 pub struct VisualEncoder {
     model: CompactEncoder,
     varmap: VarMap,
+    /// The weights as plain numbers for encoding, copied at the first encode after the
+    /// weights last changed.
+    frozen: std::sync::OnceLock<FrozenEncoder>,
 }
 
 impl std::fmt::Debug for VisualEncoder {
@@ -106,7 +110,11 @@ impl VisualEncoder {
         let varmap = VarMap::new();
         let vb = seeded_var_builder(&varmap, seed, &Device::Cpu);
         let model = CompactEncoder::new(config, vb.pp(COMPONENT))?;
-        Ok(VisualEncoder { model, varmap })
+        Ok(VisualEncoder {
+            model,
+            varmap,
+            frozen: std::sync::OnceLock::new(),
+        })
     }
 
     /// The configuration.
@@ -189,6 +197,8 @@ impl VisualEncoder {
         mut progress: impl FnMut(usize, usize, usize, f64),
         mut after_epoch: impl FnMut(&VarMap, &Adam, &[PretrainEpoch]) -> Result<(), VisionError>,
     ) -> Result<Vec<PretrainEpoch>, VisionError> {
+        // The weights change: a frozen copy made before would be stale.
+        self.frozen = std::sync::OnceLock::new();
         if samples.is_empty() {
             return Err(VisionError::Training(format!(
                 "{COMPONENT}: no training frames"
@@ -281,6 +291,25 @@ impl VisualEncoder {
     /// Feature maps (B, channels, 7, 7) of prepared inputs, cut from the graph (the encoder is
     /// frozen once pre-trained).
     pub fn encode_pixels(&self, pixels: &[&[u8]]) -> Result<Tensor, VisionError> {
+        let frozen = match self.frozen.get() {
+            Some(frozen) => frozen,
+            None => {
+                let made = self.model.freeze()?;
+                self.frozen.get_or_init(|| made)
+            }
+        };
+        let per: Vec<Vec<f32>> = pixels.par_iter().map(|p| frozen.features(p)).collect();
+        let (b, c) = (pixels.len(), frozen.channels());
+        Ok(Tensor::from_vec(
+            per.concat(),
+            (b, c, GRID, GRID),
+            &Device::Cpu,
+        )?)
+    }
+
+    /// [`VisualEncoder::encode_pixels`] through candle's graph (the layers' `forward`), the
+    /// reference the frozen path is tested against.
+    pub fn encode_pixels_graph(&self, pixels: &[&[u8]]) -> Result<Tensor, VisionError> {
         let x = pixels_batch(pixels, &Device::Cpu)?;
         Ok(self.model.features(&x)?.detach())
     }
@@ -293,7 +322,7 @@ impl VisualEncoder {
     ) -> Result<Tensor, VisionError> {
         let pixels = frames
             .iter()
-            .map(|f| encoder_pixels(f, shuffle))
+            .map(|f| encoder_pixels(f, shuffle, self.config().sampling))
             .collect::<Result<Vec<_>, _>>()?;
         let refs: Vec<&[u8]> = pixels.iter().map(Vec::as_slice).collect();
         self.encode_pixels(&refs)
@@ -320,7 +349,11 @@ impl VisualEncoder {
     pub fn load(dir: &Path) -> Result<VisualEncoder, VisionError> {
         let (model, varmap) = open_checkpoint::<EncoderConfig>(dir, COMPONENT, None)?
             .load(|&config, vb| CompactEncoder::new(config, vb.pp(COMPONENT)))?;
-        Ok(VisualEncoder { model, varmap })
+        Ok(VisualEncoder {
+            model,
+            varmap,
+            frozen: std::sync::OnceLock::new(),
+        })
     }
 }
 

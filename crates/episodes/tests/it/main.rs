@@ -1,5 +1,6 @@
 //! Integration tests of hacr-episodes, one binary.
 
+mod frames;
 mod masker;
 mod navigation;
 mod policies;

@@ -8,7 +8,7 @@ use hacr_episodes::navigation::nav_episodes;
 use hacr_episodes::policy_jobs::EncoderRecord;
 use hacr_episodes::{Silent, Source, PROCEDURAL_ANNOTATIONS};
 use hacr_master_policy::{NavAction, NavPreset, NavSizes, NavTrainConfig, ObjectSource, Views};
-use hacr_vision::{CacheConfig, CacheWriter};
+use hacr_vision::{CacheConfig, CacheDtype, CacheWriter};
 
 fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
     MasterTraining {
@@ -202,6 +202,7 @@ fn bad_input_is_refused_naming_the_file_and_field() {
         shuffled_copies: 0,
         shuffle_seed: 1,
         views: CacheConfig::view_order(),
+        dtype: CacheDtype::F16,
     };
     CacheWriter::open(dir.path(), config).unwrap();
     let ours = EncoderRecord::Compact {

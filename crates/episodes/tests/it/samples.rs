@@ -4,6 +4,7 @@ use hacr_episodes::samples::{aux_samples, probe_frames, segmenter_samples};
 use hacr_episodes::{Silent, Source};
 use hacr_mask_rcnn_adapter::segmenter::OUTPUT_SIZE;
 use hacr_types::FRAME_SIZE;
+use hacr_vision::Sampling;
 
 /// What the samples of one state kind are checked against.
 #[derive(Debug, Default, PartialEq)]
@@ -62,11 +63,11 @@ fn the_segmenter_gets_one_frame_per_interaction_state() {
 fn aux_samples_take_every_third_state() {
     let source = Source::procedural(3);
     let counted = count(&source, &EPISODES);
-    let built = aux_samples(&source, &EPISODES, 3, 11, &Silent);
+    let built = aux_samples(&source, &EPISODES, 3, 11, Sampling::Point, &Silent);
     assert!(built.skipped.is_empty(), "{:?}", built.skipped);
     assert_eq!(built.items.len(), counted.steps_of_three);
     // The same seed draws the same views.
-    let again = aux_samples(&source, &EPISODES, 3, 11, &Silent);
+    let again = aux_samples(&source, &EPISODES, 3, 11, Sampling::Point, &Silent);
     assert_eq!(again.items.len(), built.items.len());
     assert!(built
         .items
@@ -79,7 +80,7 @@ fn aux_samples_take_every_third_state() {
 fn probe_frames_come_only_from_navigation_states() {
     let source = Source::procedural(3);
     let counted = count(&source, &EPISODES);
-    let built = probe_frames(&source, &EPISODES, 1, &Silent);
+    let built = probe_frames(&source, &EPISODES, 1, Sampling::Point, &Silent);
     assert!(built.skipped.is_empty(), "{:?}", built.skipped);
     assert!(!counted.navigation_targets.is_empty());
     let targets: Vec<Option<u16>> = built.items.iter().map(|f| f.target).collect();

@@ -11,11 +11,12 @@ use hacr_interaction_policies::{
 };
 use hacr_language::Vocab;
 use hacr_types::{LowAction, ObjectClass, Observation, RgbFrame, SubgoalKind};
-use hacr_vision::{Backbone, ChannelShuffle, EncoderConfig, VisualEncoder};
+use hacr_vision::{Backbone, ChannelShuffle, EncoderConfig, Sampling, VisualEncoder};
 
 const TINY_ENCODER: EncoderConfig = EncoderConfig {
     widths: [4, 4, 4, 4],
     channels: 8,
+    sampling: Sampling::Point,
 };
 
 fn class(name: &str) -> ObjectClass {

@@ -2,7 +2,7 @@
 //! panoramic view order.
 
 use candle_core::{DType, Device, Tensor};
-use hacr_vision::{entry_name, CacheConfig, CacheWriter, FeatureCache};
+use hacr_vision::{entry_name, CacheConfig, CacheDtype, CacheWriter, FeatureCache};
 
 fn config() -> CacheConfig {
     CacheConfig {
@@ -14,6 +14,7 @@ fn config() -> CacheConfig {
         shuffled_copies: 1,
         shuffle_seed: 5,
         views: CacheConfig::view_order(),
+        dtype: CacheDtype::F16,
     }
 }
 
@@ -142,4 +143,28 @@ fn a_folder_without_config_is_not_a_cache() {
     let dir = tempfile::tempdir().unwrap();
     let err = FeatureCache::open(dir.path()).unwrap_err().to_string();
     assert!(err.contains("not a feature cache"), "{err}");
+}
+
+#[test]
+fn a_u8_cache_reads_back_within_half_a_step_at_a_quarter_of_the_f32_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = CacheConfig {
+        dtype: CacheDtype::U8,
+        shuffled_copies: 0,
+        ..config()
+    };
+    let mut writer = CacheWriter::open(dir.path(), config).unwrap();
+    let original = stack(3, 0.5);
+    let bytes = writer
+        .write_shard(0, vec![(entry_name("t0", 0), original.clone())])
+        .unwrap();
+    // One byte a value and a small header (the names, the shapes, the step).
+    assert!(bytes < 3 * 5 * 4 * 49 + 1024, "{bytes}");
+    let cache = FeatureCache::open(dir.path()).unwrap();
+    let back = values(&cache.load("t0", 0).unwrap());
+    let values = values(&original);
+    let max = values.iter().cloned().fold(0f32, f32::max);
+    for (a, b) in values.iter().zip(&back) {
+        assert!((a - b).abs() <= max / 510.0 + 1e-6, "{a} read back as {b}");
+    }
 }

@@ -2,7 +2,7 @@
 
 use hacr_types::{RgbFrame, SeededRng};
 use hacr_vision::{
-    encoder_pixels, occupancy, AuxSample, ChannelShuffle, EncoderConfig, PretrainConfig,
+    encoder_pixels, occupancy, AuxSample, ChannelShuffle, EncoderConfig, PretrainConfig, Sampling,
     VisionError, VisualEncoder, CELLS,
 };
 
@@ -19,15 +19,73 @@ fn frames_are_box_averaged_to_100_and_channel_first() {
         }
     }
     let frame = RgbFrame { size: 300, pixels };
-    let x = encoder_pixels(&frame, ChannelShuffle::IDENTITY).unwrap();
+    let x = encoder_pixels(&frame, ChannelShuffle::IDENTITY, Sampling::Box).unwrap();
     assert_eq!(x.len(), 3 * 100 * 100);
     assert!(x[..10_000].iter().all(|&v| v == 85));
     assert!(x[10_000..20_000].iter().all(|&v| v == 40));
     assert_eq!(x[20_000 + 37 * 100 + 5], 37);
     // A shuffle moves whole planes.
-    let y = encoder_pixels(&frame, ChannelShuffle { order: [2, 0, 1] }).unwrap();
+    let y = encoder_pixels(&frame, ChannelShuffle { order: [2, 0, 1] }, Sampling::Box).unwrap();
     assert_eq!(&y[10_000..20_000], &x[..10_000]);
     assert_eq!(&y[..10_000], &x[20_000..]);
+}
+
+#[test]
+fn point_sampling_takes_each_block_s_centre_and_passes_a_100_frame_through() {
+    // Red marks the column within each 3-pixel block, blue the row block: the centre pixel of
+    // block (r, c) is at (3r + 1, 3c + 1), red 1 there.
+    let mut pixels = Vec::new();
+    for r in 0..300 {
+        for c in 0..300 {
+            pixels.push([(c % 3) as u8, (r % 3) as u8 * 10, (r / 3) as u8]);
+        }
+    }
+    let frame = RgbFrame { size: 300, pixels };
+    let x = encoder_pixels(&frame, ChannelShuffle::IDENTITY, Sampling::Point).unwrap();
+    assert!(x[..10_000].iter().all(|&v| v == 1));
+    assert!(x[10_000..20_000].iter().all(|&v| v == 10));
+    assert_eq!(x[20_000 + 37 * 100 + 5], 37);
+    // A frame at the input size is its own input under either rule.
+    let small = RgbFrame {
+        size: 100,
+        pixels: (0..10_000)
+            .map(|i| [(i % 251) as u8, (i / 100) as u8, 7])
+            .collect(),
+    };
+    for sampling in [Sampling::Point, Sampling::Box] {
+        let x = encoder_pixels(&small, ChannelShuffle::IDENTITY, sampling).unwrap();
+        assert_eq!(x[123], small.pixels[123][0]);
+        assert_eq!(x[10_000 + 4_321], small.pixels[4_321][1]);
+    }
+}
+
+#[test]
+fn a_configuration_without_sampling_reads_as_the_box_average_it_was_trained_with() {
+    let old: EncoderConfig =
+        serde_json::from_str(r#"{"widths": [24, 48, 64, 64], "channels": 64}"#).unwrap();
+    assert_eq!(old.sampling, Sampling::Box);
+    assert_eq!(old.view_side(), 300);
+    assert_eq!(EncoderConfig::default().sampling, Sampling::Point);
+    assert_eq!(EncoderConfig::default().view_side(), 100);
+}
+
+#[test]
+fn the_frozen_encoder_gives_the_graph_s_features_bit_for_bit() {
+    let encoder = VisualEncoder::untrained(EncoderConfig::default(), 9).unwrap();
+    let mut rng = SeededRng::new(4);
+    let pixels: Vec<Vec<u8>> = (0..5)
+        .map(|_| (0..30_000).map(|_| rng.below(256) as u8).collect())
+        .collect();
+    let refs: Vec<&[u8]> = pixels.iter().map(Vec::as_slice).collect();
+    let frozen = encoder.encode_pixels(&refs).unwrap();
+    let graph = encoder.encode_pixels_graph(&refs).unwrap();
+    assert_eq!(frozen.dims(), &[5, 64, 7, 7]);
+    let (a, b) = (
+        frozen.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        graph.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+    );
+    assert!(a.iter().any(|&v| v > 0.0));
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
 }
 
 #[test]
@@ -36,7 +94,7 @@ fn small_frames_are_refused_by_size() {
         size: 64,
         pixels: vec![[0; 3]; 64 * 64],
     };
-    let err = encoder_pixels(&frame, ChannelShuffle::IDENTITY).unwrap_err();
+    let err = encoder_pixels(&frame, ChannelShuffle::IDENTITY, Sampling::Point).unwrap_err();
     assert!(
         matches!(err, VisionError::FrameSize { min: 100, got: 64 }),
         "{err}"
@@ -88,7 +146,7 @@ fn toy_samples(n: usize, seed: u64) -> Vec<AuxSample> {
                 }
             }
             AuxSample {
-                pixels: encoder_pixels(&frame, ChannelShuffle::IDENTITY).unwrap(),
+                pixels: encoder_pixels(&frame, ChannelShuffle::IDENTITY, Sampling::Box).unwrap(),
                 occupied: occupancy(&classes, 300),
             }
         })
@@ -100,6 +158,7 @@ fn pretraining_learns_where_each_class_is_and_reloads_exactly() {
     let config = EncoderConfig {
         widths: [8, 16, 16, 16],
         channels: 16,
+        sampling: Sampling::Box,
     };
     let train = toy_samples(192, 1);
     let held_out = toy_samples(48, 2);
@@ -193,6 +252,7 @@ fn an_interrupted_pretraining_resumes_to_the_uninterrupted_weights() {
     let config = EncoderConfig {
         widths: [4, 4, 4, 4],
         channels: 4,
+        sampling: Sampling::Box,
     };
     let samples = toy_samples(24, 5);
     let train = PretrainConfig {

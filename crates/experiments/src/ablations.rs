@@ -24,7 +24,8 @@ use crate::quickstart::{
     evaluate_agent, master_training, policy_training, quickstart_agent, train_agent,
     train_flat_level, train_master_level, train_policy_level,
 };
-use crate::{AgentConfig, EvalOutcome, LevelRuns, OrchestratorError, Preset, QuickstartConfig};
+use crate::QuickstartConfig;
+use hacr_orchestrator::{AgentConfig, EvalOutcome, LevelRuns, OrchestratorError, Preset};
 
 /// What the paper expects of a variant against the full agent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -470,7 +471,7 @@ pub fn run_ablations(
         };
         let seed_dir = job.run.join(format!("seed-{seed}"));
         let full = seed_dir.join("full");
-        train_agent(&full, &config, progress)?;
+        train_agent(&full, &config, false, progress)?;
         let encoder = EncoderRecord::compact(&full)?;
         for v in &job.variants {
             let dir = seed_dir.join(v.name);

@@ -3,7 +3,6 @@
 //! the seven interaction policies on the expert planner's runs), then the agent run closed-loop
 //! on the episodes of another series and scored as [`run_eval`] scores a split.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -11,28 +10,18 @@ use hacr_alfred::Reading;
 use serde::Serialize;
 use serde_json::json;
 
-use hacr_alfred::{AlfredRoot, LoadOptions};
-use hacr_episodes::expert::write_procedural_root;
-use hacr_episodes::masker::{train_regions, train_segmenter, RegionTraining, SegmenterTraining};
 use hacr_episodes::nav_jobs::{train_master, MasterTraining};
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, SubgoalTraining};
-use hacr_episodes::vision::{train_encoder, EncoderTraining};
 use hacr_episodes::{Progress, Source};
 use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Sizes};
-use hacr_mask_rcnn_adapter::regions::RegionTrainConfig;
-use hacr_mask_rcnn_adapter::segmenter::SegmenterConfig;
-use hacr_mask_rcnn_adapter::{AnyMasker, MaskerTrainConfig, OracleMasker};
-use hacr_master_policy::{
-    evaluate_oem, train_oem, NavPreset, NavSizes, NavTrainConfig, ObjectSource, Oem, OemConfig,
-    Views,
-};
-use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
+use hacr_mask_rcnn_adapter::{AnyMasker, OracleMasker};
+use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, ObjectSource, Views};
 use hacr_types::{percent, Table};
-use hacr_vision::PretrainConfig;
 
-use crate::{
-    episodes_file, eval_items, load_levels, run_eval, write_episode_gif, write_plots, AgentConfig,
-    EvalJob, EvalOutcome, LevelRuns, OrchestratorError, Preset,
+use crate::{AgentData, AgentRecipe, EncoderStage, LanguagePreset, LevelStage, MaskerStage};
+use hacr_orchestrator::{
+    episodes_file, eval_items, load_levels, meta_file, run_eval, write_episode_gif, write_plots,
+    AgentConfig, EvalJob, EvalOutcome, LevelRuns, OrchestratorError, Preset,
 };
 
 /// How big the quickstart is: episodes and epochs per level.
@@ -362,189 +351,86 @@ pub fn train_policy_level(
     })
 }
 
-/// Trains every level of the agent into `run` as `config` says: the PCC and OEM on the
-/// template language of the series, the encoder, the masker (segmenter and region
-/// classifier), the master and the seven policies on its expert runs.
+impl QuickstartConfig {
+    /// The stages of [`train_agent`](crate::train_agent) this configuration asks for, the
+    /// flat baseline among them when `flat` and it has epochs.
+    pub fn recipe(&self, flat: bool) -> AgentRecipe {
+        let recipe = AgentRecipe {
+            seed: self.seed,
+            threads: self.threads,
+            excluded_scenes: Vec::new(),
+            language_preset: LanguagePreset::Fast,
+            language_epochs: self.language_epochs,
+            encoder: EncoderStage {
+                trajectories: self.encoder_episodes,
+                procedural: 0,
+                every: 2,
+                held_out: (self.encoder_episodes / 4).max(2),
+                epochs: self.encoder_epochs,
+            },
+            masker: MaskerStage {
+                trajectories: self.masker_episodes,
+                epochs: self.masker_epochs,
+                region_trajectories: self.masker_episodes,
+                region_epochs: 4 * self.masker_epochs,
+            },
+            master: LevelStage {
+                trajectories: self.master_episodes,
+                epochs: self.master_epochs,
+                sizes: self.master_sizes,
+                copies: 1,
+            },
+            policies: LevelStage {
+                trajectories: self.policy_episodes,
+                epochs: self.policy_epochs,
+                sizes: self.policy_sizes,
+                copies: 2,
+            },
+            flat: None,
+            resume: self.resume,
+        };
+        if flat && self.flat_epochs > 0 {
+            recipe.with_flat(self.flat_episodes, self.flat_epochs)
+        } else {
+            recipe
+        }
+    }
+
+    /// The data every level learns from: the procedural series and its language.
+    pub fn data(&self) -> AgentData {
+        AgentData::Procedural {
+            series: self.series,
+            language_episodes: self.language_episodes,
+        }
+    }
+}
+
+/// Trains every level of the agent into `run` as `config` says, through the stages of
+/// [`train_levels`](crate::train_levels) on the procedural series (the PCC and OEM on its
+/// template language, then the encoder, the masker, the master and the seven policies), and
+/// the flat baseline into `run/flat` when `flat`.
 pub fn train_agent(
     run: &Path,
     config: &QuickstartConfig,
+    flat: bool,
     progress: &dyn Progress,
 ) -> Result<Vec<LevelTrained>, OrchestratorError> {
-    let mut levels = Vec::new();
-    let source = Source::procedural(config.series);
-    let series = format!("procedural series {}", config.series);
-
-    // The language levels read the template language of an ALFRED root written from the series.
-    let started = Instant::now();
-    let data = run.join("language-data");
-    let made = write_procedural_root(&data, config.series, config.language_episodes, 3, progress)?;
-    let root = AlfredRoot::open(&data).map_err(|e| level_error(&data, "procedural root", e))?;
-    let strict = LoadOptions { strict: true };
-    let load = |split: &str| {
-        root.load_split(split, strict)
-            .map(|s| s.trajectories)
-            .map_err(|e| level_error(&data, split, e))
-    };
-    let (train, valid) = (load("train")?, load("valid_seen")?);
-    let manifest = || BTreeMap::from([("root".to_string(), json!(series))]);
-    let language = format!(
-        "{} episodes of {series} ({} held out)",
-        made.train, made.valid_seen
-    );
-    let mut pcc_config = PccConfig::fast();
-    (pcc_config.train.epochs, pcc_config.train.seed) = (config.language_epochs, config.seed);
-    progress.phase("training the PCC", 1);
-    train_pcc(
-        &train,
-        &pcc_config,
-        run,
-        config.resume,
-        manifest(),
-        &mut |_| {},
-    )
-    .map_err(|e| level_error(run, "training the PCC", e))?;
-    let pcc = Pcc::load(run).map_err(|e| level_error(run, "the PCC", e))?;
-    let scored = evaluate_pcc(&pcc, "valid_seen", &valid)
-        .map_err(|e| level_error(run, "scoring the PCC", e))?;
-    progress.advance(1);
-    levels.push(LevelTrained {
-        level: "pcc".into(),
-        data: language.clone(),
-        seconds: started.elapsed().as_secs_f64(),
-        figure: format!(
-            "held-out instruction accuracy {}, exact plans {}",
-            percent(scored.accuracy),
-            percent(scored.exact_plan_accuracy)
-        ),
-    });
-    let started = Instant::now();
-    let mut oem_config = OemConfig::fast();
-    (oem_config.train.epochs, oem_config.train.seed) = (config.language_epochs, config.seed);
-    progress.phase("training the OEM", 1);
-    train_oem(
-        &train,
-        &oem_config,
-        run,
-        config.resume,
-        manifest(),
-        &mut |_| {},
-    )
-    .map_err(|e| level_error(run, "training the OEM", e))?;
-    let oem = Oem::load(run).map_err(|e| level_error(run, "the OEM", e))?;
-    let scored = evaluate_oem(&oem, "valid_seen", &valid)
-        .map_err(|e| level_error(run, "scoring the OEM", e))?;
-    progress.advance(1);
-    levels.push(LevelTrained {
-        level: "oem".into(),
-        data: language,
-        seconds: started.elapsed().as_secs_f64(),
-        figure: format!("held-out object accuracy {}", percent(scored.accuracy)),
-    });
-
-    let started = Instant::now();
-    let trained = train_encoder(
-        &source,
-        run,
-        &EncoderTraining {
-            trajectories: config.encoder_episodes,
-            procedural: 0,
-            procedural_seed: config.series,
-            every: 2,
-            held_out_split: "valid_seen".into(),
-            held_out: (config.encoder_episodes / 4).max(2),
-            train: PretrainConfig {
-                epochs: config.encoder_epochs,
-                seed: config.seed,
-                ..PretrainConfig::default()
+    let report =
+        crate::train_agent::train_agent(run, &config.data(), &config.recipe(flat), progress)?;
+    Ok(report
+        .stages
+        .into_iter()
+        .map(|s| LevelTrained {
+            level: if s.stage == "flat" {
+                "flat baseline".into()
+            } else {
+                s.stage
             },
-            resume: config.resume,
-            threads: config.threads,
-        },
-        progress,
-    )?;
-    levels.push(LevelTrained {
-        level: "encoder".into(),
-        data: format!(
-            "{} frames of {} episodes of {series}",
-            trained.frames, config.encoder_episodes
-        ),
-        seconds: started.elapsed().as_secs_f64(),
-        figure: format!(
-            "held-out presence F1 {} ({} frames of {})",
-            percent(trained.held_out.f1),
-            trained.held_out.frames,
-            trained.held_out_source
-        ),
-    });
-    if config.masker_epochs > 0 {
-        let started = Instant::now();
-        let segmenter = train_segmenter(
-            &source,
-            run,
-            &SegmenterTraining {
-                trajectories: config.masker_episodes,
-                layers: SegmenterConfig::default(),
-                init: None,
-                train: MaskerTrainConfig {
-                    epochs: config.masker_epochs,
-                    seed: config.seed,
-                    ..MaskerTrainConfig::default()
-                },
-                resume: config.resume,
-                threads: config.threads,
-            },
-            progress,
-        )?;
-        // The region classifier learns from episodes the segmenter did not see.
-        let regions = train_regions(
-            &source,
-            run,
-            &RegionTraining {
-                trajectories: config.masker_episodes,
-                train: RegionTrainConfig {
-                    epochs: 4 * config.masker_epochs,
-                    seed: config.seed,
-                    ..RegionTrainConfig::default()
-                },
-                resume: config.resume,
-                threads: config.threads,
-            },
-            progress,
-        )?;
-        let last_cells = segmenter
-            .epochs
-            .last()
-            .map_or(0.0, |e| e.object_cell_accuracy);
-        let last_query = regions.epochs.last().map_or(0.0, |e| e.query_accuracy);
-        levels.push(LevelTrained {
-            level: "masker".into(),
-            data: format!(
-                "{} frames of {} episodes, then {} proposals",
-                segmenter.frames, segmenter.episodes, regions.proposals
-            ),
-            seconds: started.elapsed().as_secs_f64(),
-            figure: format!(
-                "training object-cell accuracy {}, region query accuracy {}",
-                percent(last_cells),
-                percent(last_query)
-            ),
-        });
-    }
-
-    let encoder = EncoderRecord::compact(run)?;
-    levels.push(train_master_level(
-        run,
-        config,
-        &master_training(config, encoder.clone()),
-        progress,
-    )?);
-    levels.push(train_policy_level(
-        run,
-        config,
-        &policy_training(config, encoder),
-        progress,
-    )?);
-    Ok(levels)
+            data: s.data,
+            seconds: s.seconds,
+            figure: s.figure,
+        })
+        .collect())
 }
 
 /// The agent of `runs` (with the learned masker of `masker_run`, else the simulator's instances
@@ -574,7 +460,7 @@ pub fn evaluate_agent(
     let file = episodes_file(dir, None);
     if !config.resume {
         // A fresh quickstart replaces the episodes of an earlier one in the same folder.
-        for old in [file.clone(), crate::meta_file(&file)] {
+        for old in [file.clone(), meta_file(&file)] {
             if old.exists() {
                 std::fs::remove_file(&old).map_err(|e| OrchestratorError::Episodes {
                     path: old.clone(),
@@ -614,12 +500,8 @@ pub fn quickstart(
     config: &QuickstartConfig,
     progress: &dyn Progress,
 ) -> Result<QuickstartReport, OrchestratorError> {
-    let mut levels = train_agent(run, config, progress)?;
+    let levels = train_agent(run, config, true, progress)?;
     let flat_run = run.join("flat");
-    if config.flat_epochs > 0 {
-        let encoder = EncoderRecord::compact(run)?;
-        levels.push(train_flat_level(&flat_run, config, encoder, progress)?);
-    }
     let dir = run.join("eval-procedural");
     let eval_source = Source::procedural(config.eval_series());
     let agent = quickstart_agent(config);

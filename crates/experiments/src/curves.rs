@@ -26,7 +26,8 @@ use crate::quickstart::{
     evaluate_agent, master_training, policy_training, quickstart_agent, train_agent,
     train_master_level, train_policy_level,
 };
-use crate::{LevelRuns, OrchestratorError, QuickstartConfig};
+use crate::QuickstartConfig;
+use hacr_orchestrator::{LevelRuns, OrchestratorError};
 
 /// What a curve run trains and scores.
 #[derive(Debug, Clone)]
@@ -183,7 +184,7 @@ pub fn epoch_curves(
         ..job.base.clone()
     };
     let full = job.run.join("full");
-    train_agent(&full, &config, progress)?;
+    train_agent(&full, &config, false, progress)?;
     let encoder = EncoderRecord::compact(&full)?;
 
     // The master once more, each epoch kept, and the whole agent on each.

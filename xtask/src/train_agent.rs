@@ -1,0 +1,119 @@
+//! `train-agent`: every level of the agent trained into one run folder, stage by stage
+//! (hacr-experiments' `train_levels` does the work), ending with the timing table.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use hacr_experiments::{train_levels, AgentData, AgentRecipe};
+
+use crate::common::{resolve_data, set_threads, write_json, Bars};
+
+/// Arguments of `train-agent`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT. Not read with --tiny.
+    #[arg(long)]
+    alfred: Option<PathBuf>,
+    /// Run folder: every level's checkpoint, and RUN/train-agent.json (each stage's settings,
+    /// time and folders). A rerun continues it: finished stages are kept, an unfinished one
+    /// resumes at its last finished epoch, other settings for a started stage are refused.
+    #[arg(long, default_value = "runs/agent")]
+    out: PathBuf,
+    /// The same stages at test size on procedural episodes of series 1 (seconds, no data).
+    #[arg(long)]
+    tiny: bool,
+    /// Also train the flat baseline (the paper's Table 2b) into RUN/flat, over the policies'
+    /// trajectories, 3 epochs.
+    #[arg(long)]
+    flat: bool,
+    /// Leave the trajectories of these train floor plans (scene numbers, comma-separated) out
+    /// of every stage: an unseen stand-in, scored with `eval --split train --scenes ...`.
+    #[arg(long, value_delimiter = ',')]
+    exclude_scenes: Vec<i64>,
+    /// Seeds every level's weights, order and augmentation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Change one stage setting, `STAGE.FIELD=VALUE` (repeatable), e.g. `master.epochs=6`,
+    /// `master.trajectories=500`, `encoder.epochs=4`, `masker.epochs=0` (no masker),
+    /// `policies.sizes.hidden=512`; `--show-recipe` prints every field with its default.
+    #[arg(long = "set", value_name = "STAGE.FIELD=VALUE")]
+    sets: Vec<String>,
+    /// Print the recipe (every stage's settings) as JSON and stop.
+    #[arg(long)]
+    show_recipe: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write the timing table and each stage's figure as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// The recipe with `sets` applied, each `path=value` setting the JSON field at `path` (the
+/// value read as JSON, else as a string).
+fn apply_sets(recipe: AgentRecipe, sets: &[String]) -> anyhow::Result<AgentRecipe> {
+    let mut value = serde_json::to_value(&recipe)?;
+    for set in sets {
+        let (path, raw) = set
+            .split_once('=')
+            .with_context(|| format!("--set {set:?}: give STAGE.FIELD=VALUE"))?;
+        let mut at = &mut value;
+        for key in path.split('.') {
+            at = at.get_mut(key).with_context(|| {
+                format!(
+                    "--set {set:?}: the recipe has no field {path:?} (--show-recipe lists them)"
+                )
+            })?;
+        }
+        *at = serde_json::from_str(raw).unwrap_or_else(|_| serde_json::Value::String(raw.into()));
+    }
+    serde_json::from_value(value).context("--set: a value of the wrong type")
+}
+
+/// Runs `train-agent`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let threads = set_threads(args.threads)?;
+    let base = if args.tiny {
+        AgentRecipe::tiny()
+    } else {
+        AgentRecipe::alfred()
+    };
+    let mut recipe = AgentRecipe {
+        seed: args.seed,
+        threads,
+        excluded_scenes: args.exclude_scenes.clone(),
+        ..base
+    };
+    if args.flat {
+        let trajectories = recipe.policies.trajectories;
+        recipe = recipe.with_flat(trajectories, 3);
+    }
+    let recipe = apply_sets(recipe, &args.sets)?;
+    if args.show_recipe {
+        println!("{}", serde_json::to_string_pretty(&recipe)?);
+        return Ok(());
+    }
+    let data = if args.tiny {
+        AgentData::Procedural {
+            series: 1,
+            language_episodes: 30,
+        }
+    } else {
+        let root = resolve_data(args.alfred.as_deref(), false)?;
+        eprintln!("reading {} and rebuilding its floor plans", root.source);
+        AgentData::alfred(root.root.path())?
+    };
+    let bars = Bars::default();
+    let report = train_levels(&args.out, &data, &recipe, &bars)?;
+    bars.finish();
+    println!("{}", report.table());
+    println!(
+        "every level is in {}; score it with `cargo xtask eval --run {}` (add --masker learned for its own masker)",
+        args.out.display(),
+        args.out.display()
+    );
+    if let Some(path) = &args.json {
+        write_json(path, &report)?;
+    }
+    Ok(())
+}
