@@ -189,6 +189,176 @@ impl Builder {
             "discrete_action": {"action": action, "args": {"bbox": [100, 100, 140, 150], "point": [120, 125], "mask": null}},
         }));
     }
+
+    /// Walks to `from` and picks `obj` up, opening and closing `from` about half the times it
+    /// opens.
+    fn pickup(&mut self, rng: &mut SeededRng, obj: &str, obj_id: &str, from: &str, from_id: &str) {
+        self.nav(rng, from);
+        let text = pickup_text(rng, obj, from);
+        let i = self.subgoal("PickupObject", &[obj], text);
+        if openable(from) && rng.below(2) == 0 {
+            self.act(i, "OpenObject", from_id, None);
+            self.act(i, "PickupObject", obj_id, None);
+            self.act(i, "CloseObject", from_id, None);
+        } else {
+            self.act(i, "PickupObject", obj_id, None);
+        }
+    }
+
+    /// Puts the held `obj` in or on `into` where the agent stands, opening and closing `into`
+    /// if it opens.
+    fn put(&mut self, rng: &mut SeededRng, obj: &str, obj_id: &str, into: &str, into_id: &str) {
+        let text = put_text(rng, obj, into);
+        let i = self.subgoal("PutObject", &[obj, into], text);
+        if openable(into) {
+            self.act(i, "OpenObject", into_id, None);
+            self.act(i, "PutObject", obj_id, Some(into_id));
+            self.act(i, "CloseObject", into_id, None);
+        } else {
+            self.act(i, "PutObject", obj_id, Some(into_id));
+        }
+    }
+
+    /// Walks to `into` and puts the held `obj` there.
+    fn carry(&mut self, rng: &mut SeededRng, obj: &str, obj_id: &str, into: &str, into_id: &str) {
+        self.nav(rng, into);
+        self.put(rng, obj, obj_id, into, into_id);
+    }
+
+    /// The opening of a sliced task: fetch a knife from a counter, slice `object` at `start`,
+    /// put the knife back. Returns the objectId of the slice the task goes on with.
+    fn slice_first(
+        &mut self,
+        rng: &mut SeededRng,
+        object: &str,
+        object_id: &str,
+        start: &str,
+    ) -> String {
+        let knife = pick(rng, &["Knife", "ButterKnife"]);
+        let knife_id = new_object_id(knife, rng);
+        let counter_id = object_id_for("CounterTop", rng);
+        self.nav(rng, "CounterTop");
+        let text = pickup_text(rng, knife, "CounterTop");
+        let i = self.subgoal("PickupObject", &[knife], text);
+        self.act(i, "PickupObject", &knife_id, None);
+        self.nav(rng, start);
+        let text = special_text(rng, SLICE, object);
+        let i = self.subgoal("SliceObject", &[object], text);
+        self.act(i, "SliceObject", object_id, None);
+        self.nav(rng, "CounterTop");
+        let text = put_text(rng, knife, "CounterTop");
+        let i = self.subgoal("PutObject", &[knife, "CounterTop"], text);
+        self.act(i, "PutObject", &knife_id, Some(&counter_id));
+        format!("{object_id}|{object}Sliced_1")
+    }
+
+    /// Heats, cools or cleans the held `object` in the appliance of `task_type`; returns the
+    /// appliance's class.
+    fn change_state(
+        &mut self,
+        rng: &mut SeededRng,
+        task_type: TaskType,
+        object: &str,
+        object_id: &str,
+    ) -> &'static str {
+        let (appliance, subgoal, templates): (&str, &str, &[&str]) = match task_type {
+            TaskType::PickHeatThenPlace => ("Microwave", "HeatObject", HEAT),
+            TaskType::PickCoolThenPlace => ("Fridge", "CoolObject", COOL),
+            _ => ("SinkBasin", "CleanObject", CLEAN),
+        };
+        let appliance_id = object_id_for(appliance, rng);
+        self.nav(rng, appliance);
+        let text = special_text(rng, templates, object);
+        let i = self.subgoal(subgoal, &[object], text);
+        match subgoal {
+            "HeatObject" => self.appliance_cycle(
+                i,
+                object_id,
+                &appliance_id,
+                &[
+                    "OpenObject",
+                    "PutObject",
+                    "CloseObject",
+                    "ToggleObjectOn",
+                    "ToggleObjectOff",
+                    "OpenObject",
+                    "PickupObject",
+                    "CloseObject",
+                ],
+            ),
+            "CoolObject" => self.appliance_cycle(
+                i,
+                object_id,
+                &appliance_id,
+                &[
+                    "OpenObject",
+                    "PutObject",
+                    "CloseObject",
+                    "OpenObject",
+                    "PickupObject",
+                    "CloseObject",
+                ],
+            ),
+            _ => {
+                let faucet = object_id_for("Faucet", rng);
+                self.act(i, "PutObject", object_id, Some(&appliance_id));
+                self.act(i, "ToggleObjectOn", &faucet, None);
+                self.act(i, "ToggleObjectOff", &faucet, None);
+                self.act(i, "PickupObject", object_id, None);
+            }
+        }
+        appliance
+    }
+
+    /// Actions of subgoal `i` on an appliance: a put or pickup acts on the object (a put into
+    /// the appliance), every other action on the appliance.
+    fn appliance_cycle(&mut self, i: usize, object_id: &str, appliance_id: &str, actions: &[&str]) {
+        for &a in actions {
+            let (o, r) = match a {
+                "PutObject" => (object_id, Some(appliance_id)),
+                "PickupObject" => (object_id, None),
+                _ => (appliance_id, None),
+            };
+            self.act(i, a, o, r);
+        }
+    }
+
+    /// Walks to a lamp and switches it on; returns the lamp's class.
+    fn light(&mut self, rng: &mut SeededRng) -> &'static str {
+        let lamp = pick(rng, &["DeskLamp", "FloorLamp"]);
+        let lamp_id = object_id_for(lamp, rng);
+        self.nav(rng, lamp);
+        let text = special_text(rng, TOGGLE, lamp);
+        let i = self.subgoal("ToggleObject", &[lamp], text);
+        self.act(i, "ToggleObjectOn", &lamp_id, None);
+        lamp
+    }
+
+    /// Puts the held `object` into a movable container, picks the container up and carries it
+    /// to a receptacle; returns the container's class and the receptacle's.
+    fn carry_in_container(
+        &mut self,
+        rng: &mut SeededRng,
+        object: &str,
+        object_id: &str,
+    ) -> (&'static str, &'static str) {
+        let container = pick(rng, &["Bowl", "Mug", "Cup", "Plate", "Pan", "Pot"]);
+        let container = if accepts(container, object) {
+            container
+        } else {
+            "Bowl"
+        };
+        let container_id = new_object_id(container, rng);
+        self.nav(rng, container);
+        self.put(rng, object, object_id, container, &container_id);
+        let text = pickup_text(rng, container, "CounterTop");
+        let i = self.subgoal("PickupObject", &[container], text);
+        self.act(i, "PickupObject", &container_id, None);
+        let target = pick(rng, &receptacles_for(container));
+        let target_id = object_id_for(target, rng);
+        self.carry(rng, container, &container_id, target, &target_id);
+        (container, target)
+    }
 }
 
 fn openable(class: &str) -> bool {
@@ -207,241 +377,129 @@ fn accepts(receptacle: &str, object: &str) -> bool {
     }
 }
 
-fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) -> (String, Value) {
-    let mut b = Builder {
-        high: vec![],
-        low: vec![],
-        sentences: vec![],
-    };
-    let heatable = [
-        "Apple", "Potato", "Tomato", "Bread", "Mug", "Cup", "Egg", "Plate",
-    ];
-    let object = match task_type {
-        TaskType::PickHeatThenPlace | TaskType::PickCoolThenPlace => pick(rng, &heatable),
-        TaskType::PickCleanThenPlace => pick(
-            rng,
-            &[
-                "Apple", "Mug", "Cup", "Bowl", "Pan", "Pot", "Knife", "Fork", "Spoon", "Spatula",
-                "Ladle", "Plate", "Cloth", "SoapBar",
-            ],
-        ),
-        TaskType::LookAtObjInLight => pick(
-            rng,
-            &[
-                "Book",
-                "CellPhone",
-                "KeyChain",
-                "Pencil",
-                "Watch",
-                "CD",
-                "Vase",
-                "AlarmClock",
-                "RemoteControl",
-                "Statue",
-            ],
-        ),
-        TaskType::PickAndPlaceWithMovableRecep => pick(
-            rng,
-            &[
-                "Pencil", "Pen", "Spoon", "Fork", "KeyChain", "Watch", "Apple", "Tomato", "Potato",
-            ],
-        ),
+/// Objects of heat and cool tasks.
+const HEATABLE: &[&str] = &[
+    "Apple", "Potato", "Tomato", "Bread", "Mug", "Cup", "Egg", "Plate",
+];
+/// Objects of clean tasks.
+const CLEANABLE: &[&str] = &[
+    "Apple", "Mug", "Cup", "Bowl", "Pan", "Pot", "Knife", "Fork", "Spoon", "Spatula", "Ladle",
+    "Plate", "Cloth", "SoapBar",
+];
+/// Objects of look-at-in-light tasks.
+const LOOKABLE: &[&str] = &[
+    "Book",
+    "CellPhone",
+    "KeyChain",
+    "Pencil",
+    "Watch",
+    "CD",
+    "Vase",
+    "AlarmClock",
+    "RemoteControl",
+    "Statue",
+];
+/// Objects of movable-receptacle tasks.
+const CONTAINABLE: &[&str] = &[
+    "Pencil", "Pen", "Spoon", "Fork", "KeyChain", "Watch", "Apple", "Tomato", "Potato",
+];
+
+/// The object of a task of `task_type`, drawn from the classes that suit it.
+fn task_object(rng: &mut SeededRng, task_type: TaskType) -> &'static str {
+    match task_type {
+        TaskType::PickHeatThenPlace | TaskType::PickCoolThenPlace => pick(rng, HEATABLE),
+        TaskType::PickCleanThenPlace => pick(rng, CLEANABLE),
+        TaskType::LookAtObjInLight => pick(rng, LOOKABLE),
+        TaskType::PickAndPlaceWithMovableRecep => pick(rng, CONTAINABLE),
         _ => pick(rng, PICKABLE),
-    };
-    let candidates: Vec<&str> = RECEPTACLES
-        .iter()
-        .copied()
-        .filter(|r| accepts(r, object))
-        .collect();
-    let start = pick(rng, &candidates);
-    let mut target = pick(rng, &candidates);
-    let mut object_id = new_object_id(object, rng);
-    let start_id = object_id_for(start, rng);
-    // Some tasks on sliceable objects start by slicing it, as ALFRED's sliced variants do.
+    }
+}
+
+/// Whether a task starts by slicing its object, as ALFRED's sliced variants do: about one in
+/// three simple, heat and cool tasks on a sliceable object.
+fn starts_sliced(rng: &mut SeededRng, task_type: TaskType, object: &str) -> bool {
     let sliceable = ObjectClass::from_name(object)
         .map(|c| c.props().sliceable)
         .unwrap_or(false);
-    let sliced = sliceable
+    sliceable
         && matches!(
             task_type,
             TaskType::PickAndPlaceSimple
                 | TaskType::PickHeatThenPlace
                 | TaskType::PickCoolThenPlace
         )
-        && rng.below(3) == 0;
+        && rng.below(3) == 0
+}
+
+/// Receptacles of [`RECEPTACLES`] that accept `object`.
+fn receptacles_for(object: &str) -> Vec<&'static str> {
+    RECEPTACLES
+        .iter()
+        .copied()
+        .filter(|r| accepts(r, object))
+        .collect()
+}
+
+/// What a generated task is about, as its goal and folder name it.
+struct Chosen<'a> {
+    task_type: TaskType,
+    object: &'a str,
+    /// The final receptacle.
+    target: &'a str,
+    sliced: bool,
+    /// The movable receptacle, or empty.
+    mrecep: String,
+    /// The lamp, or empty.
+    toggle: String,
+}
+
+/// One trajectory of `task_type` with `n_annotations` annotations: its key and its JSON.
+fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) -> (String, Value) {
+    let mut b = Builder {
+        high: vec![],
+        low: vec![],
+        sentences: vec![],
+    };
+    let object = task_object(rng, task_type);
+    let candidates = receptacles_for(object);
+    let start = pick(rng, &candidates);
+    let mut target = pick(rng, &candidates);
+    let mut object_id = new_object_id(object, rng);
+    let start_id = object_id_for(start, rng);
+    let sliced = starts_sliced(rng, task_type, object);
     if sliced {
-        let knife = pick(rng, &["Knife", "ButterKnife"]);
-        let knife_id = new_object_id(knife, rng);
-        let counter_id = object_id_for("CounterTop", rng);
-        b.nav(rng, "CounterTop");
-        let text = pickup_text(rng, knife, "CounterTop");
-        let i = b.subgoal("PickupObject", &[knife], text);
-        b.act(i, "PickupObject", &knife_id, None);
-        b.nav(rng, start);
-        let text = special_text(rng, SLICE, object);
-        let i = b.subgoal("SliceObject", &[object], text);
-        b.act(i, "SliceObject", &object_id, None);
-        b.nav(rng, "CounterTop");
-        let text = put_text(rng, knife, "CounterTop");
-        let i = b.subgoal("PutObject", &[knife, "CounterTop"], text);
-        b.act(i, "PutObject", &knife_id, Some(&counter_id));
-        object_id = format!("{object_id}|{object}Sliced_1");
+        object_id = b.slice_first(rng, object, &object_id, start);
     }
-    let pickup = |b: &mut Builder,
-                  rng: &mut SeededRng,
-                  obj: &str,
-                  obj_id: &str,
-                  from: &str,
-                  from_id: &str| {
-        b.nav(rng, from);
-        let text = pickup_text(rng, obj, from);
-        let i = b.subgoal("PickupObject", &[obj], text);
-        if openable(from) && rng.below(2) == 0 {
-            b.act(i, "OpenObject", from_id, None);
-            b.act(i, "PickupObject", obj_id, None);
-            b.act(i, "CloseObject", from_id, None);
-        } else {
-            b.act(i, "PickupObject", obj_id, None);
-        }
-    };
-    let put = |b: &mut Builder,
-               rng: &mut SeededRng,
-               obj: &str,
-               obj_id: &str,
-               into: &str,
-               into_id: &str,
-               walk: bool| {
-        if walk {
-            b.nav(rng, into);
-        }
-        let text = put_text(rng, obj, into);
-        let i = b.subgoal("PutObject", &[obj, into], text);
-        if openable(into) {
-            b.act(i, "OpenObject", into_id, None);
-            b.act(i, "PutObject", obj_id, Some(into_id));
-            b.act(i, "CloseObject", into_id, None);
-        } else {
-            b.act(i, "PutObject", obj_id, Some(into_id));
-        }
-    };
     let mut mrecep = String::new();
     let mut toggle = String::new();
-    pickup(&mut b, rng, object, &object_id, start, &start_id);
+    b.pickup(rng, object, &object_id, start, &start_id);
     match task_type {
         TaskType::PickHeatThenPlace
         | TaskType::PickCoolThenPlace
         | TaskType::PickCleanThenPlace => {
-            let (appliance, subgoal, templates): (&str, &str, &[&str]) = match task_type {
-                TaskType::PickHeatThenPlace => ("Microwave", "HeatObject", HEAT),
-                TaskType::PickCoolThenPlace => ("Fridge", "CoolObject", COOL),
-                _ => ("SinkBasin", "CleanObject", CLEAN),
-            };
-            let appliance_id = object_id_for(appliance, rng);
-            b.nav(rng, appliance);
-            let text = special_text(rng, templates, object);
-            let i = b.subgoal(subgoal, &[object], text);
-            match subgoal {
-                "HeatObject" => {
-                    for (a, r) in [
-                        ("OpenObject", None),
-                        ("PutObject", Some(appliance_id.as_str())),
-                        ("CloseObject", None),
-                        ("ToggleObjectOn", None),
-                        ("ToggleObjectOff", None),
-                        ("OpenObject", None),
-                        ("PickupObject", None),
-                        ("CloseObject", None),
-                    ] {
-                        let o = if matches!(a, "PutObject" | "PickupObject") {
-                            object_id.as_str()
-                        } else {
-                            appliance_id.as_str()
-                        };
-                        b.act(i, a, o, r);
-                    }
-                }
-                "CoolObject" => {
-                    for (a, r) in [
-                        ("OpenObject", None),
-                        ("PutObject", Some(appliance_id.as_str())),
-                        ("CloseObject", None),
-                        ("OpenObject", None),
-                        ("PickupObject", None),
-                        ("CloseObject", None),
-                    ] {
-                        let o = if matches!(a, "PutObject" | "PickupObject") {
-                            object_id.as_str()
-                        } else {
-                            appliance_id.as_str()
-                        };
-                        b.act(i, a, o, r);
-                    }
-                }
-                _ => {
-                    let faucet = object_id_for("Faucet", rng);
-                    b.act(i, "PutObject", &object_id, Some(&appliance_id));
-                    b.act(i, "ToggleObjectOn", &faucet, None);
-                    b.act(i, "ToggleObjectOff", &faucet, None);
-                    b.act(i, "PickupObject", &object_id, None);
-                }
-            }
+            let appliance = b.change_state(rng, task_type, object, &object_id);
             while target == appliance || !accepts(target, object) {
                 target = pick(rng, &candidates);
             }
             let target_id = object_id_for(target, rng);
-            put(&mut b, rng, object, &object_id, target, &target_id, true);
+            b.carry(rng, object, &object_id, target, &target_id);
         }
-        TaskType::LookAtObjInLight => {
-            let lamp = pick(rng, &["DeskLamp", "FloorLamp"]);
-            toggle = lamp.to_string();
-            let lamp_id = object_id_for(lamp, rng);
-            b.nav(rng, lamp);
-            let text = special_text(rng, TOGGLE, lamp);
-            let i = b.subgoal("ToggleObject", &[lamp], text);
-            b.act(i, "ToggleObjectOn", &lamp_id, None);
-        }
+        TaskType::LookAtObjInLight => toggle = b.light(rng).to_string(),
         TaskType::PickAndPlaceWithMovableRecep => {
-            let container = pick(rng, &["Bowl", "Mug", "Cup", "Plate", "Pan", "Pot"]);
-            let container = if accepts(container, object) {
-                container
-            } else {
-                "Bowl"
-            };
+            let (container, t) = b.carry_in_container(rng, object, &object_id);
             mrecep = container.to_string();
-            let container_id = new_object_id(container, rng);
-            b.nav(rng, container);
-            put(
-                &mut b,
-                rng,
-                object,
-                &object_id,
-                container,
-                &container_id,
-                false,
-            );
-            let text = pickup_text(rng, container, "CounterTop");
-            let i = b.subgoal("PickupObject", &[container], text);
-            b.act(i, "PickupObject", &container_id, None);
-            let targets: Vec<&str> = RECEPTACLES
-                .iter()
-                .copied()
-                .filter(|r| accepts(r, container))
-                .collect();
-            let t = pick(rng, &targets);
             target = t;
-            let target_id = object_id_for(t, rng);
-            put(&mut b, rng, container, &container_id, t, &target_id, true);
         }
         TaskType::PickTwoObjAndPlace => {
             let target_id = object_id_for(target, rng);
-            put(&mut b, rng, object, &object_id, target, &target_id, true);
+            b.carry(rng, object, &object_id, target, &target_id);
             let second = new_object_id(object, rng);
-            pickup(&mut b, rng, object, &second, start, &start_id);
-            put(&mut b, rng, object, &second, target, &target_id, true);
+            b.pickup(rng, object, &second, start, &start_id);
+            b.carry(rng, object, &second, target, &target_id);
         }
         TaskType::PickAndPlaceSimple => {
             let target_id = object_id_for(target, rng);
-            put(&mut b, rng, object, &object_id, target, &target_id, true);
+            b.carry(rng, object, &object_id, target, &target_id);
         }
     }
     // About one plan in six lacks the final NoOp, as in ALFRED.
@@ -449,19 +507,38 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         let idx = b.high.len();
         b.high.push(json!({"high_idx": idx, "discrete_action": {"action": "NoOp", "args": []}, "planner_action": {"action": "End", "value": 1}}));
     }
-    let goal_templates = goal_templates(task_type);
+    let chosen = Chosen {
+        task_type,
+        object,
+        target,
+        sliced,
+        mrecep,
+        toggle,
+    };
+    let anns = annotations(rng, &chosen, &b.sentences, n_annotations);
+    trajectory_json(rng, &chosen, b, anns)
+}
+
+/// `n_annotations` annotations: a goal from the task type's templates and, per subgoal, one of
+/// its alternative `sentences` (rarely one instruction fewer than there are subgoals).
+fn annotations(
+    rng: &mut SeededRng,
+    chosen: &Chosen<'_>,
+    sentences: &[Vec<String>],
+    n_annotations: usize,
+) -> Vec<Value> {
+    let goal_templates = goal_templates(chosen.task_type);
     let mut anns = Vec::new();
     for a in 0..n_annotations {
         let goal = fill(
             pick(rng, goal_templates),
             &[
-                ("{o}", &phrase(object, rng)),
-                ("{r}", &phrase(target, rng)),
-                ("{m}", &phrase(&mrecep, rng)),
+                ("{o}", &phrase(chosen.object, rng)),
+                ("{r}", &phrase(chosen.target, rng)),
+                ("{m}", &phrase(&chosen.mrecep, rng)),
             ],
         );
-        let mut descs: Vec<String> = b
-            .sentences
+        let mut descs: Vec<String> = sentences
             .iter()
             .map(|s| s[(a + rng.below(2)) % s.len()].clone())
             .collect();
@@ -471,14 +548,33 @@ fn generate_one(rng: &mut SeededRng, task_type: TaskType, n_annotations: usize) 
         }
         anns.push(json!({"task_desc": goal, "high_descs": descs, "votes": [1, 1], "assignment_id": format!("synthetic_{a}")}));
     }
+    anns
+}
+
+/// The key (`<task folder>/<trial>`) and `traj_data.json` of a generated task with its plan
+/// and annotations; the scene number, trial id and random seed are drawn here.
+fn trajectory_json(
+    rng: &mut SeededRng,
+    chosen: &Chosen<'_>,
+    b: Builder,
+    anns: Vec<Value>,
+) -> (String, Value) {
+    let Chosen {
+        task_type,
+        object,
+        target,
+        sliced,
+        ref mrecep,
+        ref toggle,
+    } = *chosen;
     let scene_num = 1 + rng.below(30) as i64;
     let folder = format!(
         "{}-{}{}-{}-{}-{}",
         task_type.alfred_name(),
         object,
         if sliced { "Sliced" } else { "" },
-        if mrecep.is_empty() { "None" } else { &mrecep },
-        if toggle.is_empty() { target } else { &toggle },
+        if mrecep.is_empty() { "None" } else { mrecep },
+        if toggle.is_empty() { target } else { toggle },
         scene_num
     );
     let trial = format!(

@@ -5,7 +5,7 @@ use std::path::Path;
 use hacr_types::{LowAction, PddlParams, SubgoalKind, TaskDescription, TaskType};
 use serde::Serialize;
 
-use crate::raw::{RawAnn, RawLow, RawTraj};
+use crate::raw::{RawAnn, RawHigh, RawLow, RawPddl, RawPlan, RawScene, RawTraj};
 use crate::Problem;
 
 /// One `traj_data.json`, validated.
@@ -176,99 +176,11 @@ pub(crate) fn validate(
         ),
         None => None,
     };
-    let pddl = raw
-        .pddl_params
-        .map(|p| {
-            let opt = |s: String| (!s.is_empty()).then_some(s);
-            PddlParams {
-                object_target: opt(p.object_target),
-                object_sliced: p.object_sliced,
-                parent_target: opt(p.parent_target),
-                mrecep_target: opt(p.mrecep_target),
-                toggle_target: opt(p.toggle_target),
-            }
-        })
-        .unwrap_or_default();
-
-    let mut subgoals = Vec::new();
-    let mut low_actions = Vec::new();
-    let mut noop_appended = false;
-    if let Some(plan) = raw.plan {
-        for (i, high) in plan.high_pddl.iter().enumerate() {
-            if high.high_idx != i {
-                return Err(problem(
-                    format!("plan.high_pddl[{i}].high_idx"),
-                    format!(
-                        "is {}, expected {i}: high_idx must run 0..n-1 without gaps",
-                        high.high_idx
-                    ),
-                ));
-            }
-            let kind = SubgoalKind::from_alfred(&high.discrete_action.action).map_err(|e| {
-                problem(
-                    format!("plan.high_pddl[{i}].discrete_action.action"),
-                    e.to_string(),
-                )
-            })?;
-            subgoals.push(Subgoal {
-                kind,
-                args: high.discrete_action.args.clone(),
-                location: high
-                    .planner_action
-                    .as_ref()
-                    .and_then(|p| p.location.clone()),
-                low: 0..0,
-            });
-        }
-        if subgoals.is_empty() {
-            return Err(problem("plan.high_pddl".into(), "is empty".into()));
-        }
-        let mut previous_high = 0;
-        for (j, low) in plan.low_actions.into_iter().enumerate() {
-            let step = low_step(low, j, subgoals.len(), previous_high, path)?;
-            previous_high = step.high_idx;
-            low_actions.push(step);
-        }
-        for (i, subgoal) in subgoals.iter_mut().enumerate() {
-            let start = low_actions.partition_point(|s| s.high_idx < i);
-            let end = low_actions.partition_point(|s| s.high_idx <= i);
-            subgoal.low = start..end;
-            match subgoal.kind {
-                SubgoalKind::NoOp if start != end => {
-                    return Err(problem(
-                        format!("plan.low_actions[{start}].high_idx"),
-                        format!("is {i}, a NoOp subgoal, which owns no low actions"),
-                    ))
-                }
-                SubgoalKind::NoOp => {}
-                _ if start == end => {
-                    return Err(problem(
-                        format!("plan.high_pddl[{i}]"),
-                        format!("{} subgoal owns no low actions", subgoal.kind.alfred_name()),
-                    ))
-                }
-                _ => {}
-            }
-        }
-        if let Some(pos) = subgoals.iter().position(|s| s.kind == SubgoalKind::NoOp) {
-            if pos + 1 != subgoals.len() {
-                return Err(problem(
-                    format!("plan.high_pddl[{pos}].discrete_action.action"),
-                    "NoOp before the end of the plan".into(),
-                ));
-            }
-        } else {
-            let n = low_actions.len();
-            subgoals.push(Subgoal {
-                kind: SubgoalKind::NoOp,
-                args: vec![],
-                location: None,
-                low: n..n,
-            });
-            noop_appended = true;
-        }
-    }
-
+    let pddl = raw.pddl_params.map(pddl_params).unwrap_or_default();
+    let (subgoals, low_actions, noop_appended) = match raw.plan {
+        Some(plan) => validate_plan(plan, path)?,
+        None => (Vec::new(), Vec::new(), false),
+    };
     let n_steps = subgoals
         .iter()
         .filter(|s| s.kind != SubgoalKind::NoOp)
@@ -284,39 +196,12 @@ pub(crate) fn validate(
             }),
         }
     }
-    let scene = raw.scene;
     Ok(Trajectory {
         key,
         task_id: raw.task_id,
         task_type,
         pddl,
-        scene: Scene {
-            floor_plan: scene.floor_plan,
-            scene_num: scene.scene_num,
-            random_seed: scene.random_seed,
-            init: InitPose {
-                x: scene.init_action.x,
-                y: scene.init_action.y,
-                z: scene.init_action.z,
-                rotation: scene.init_action.rotation,
-                horizon: scene.init_action.horizon,
-            },
-            object_poses: scene
-                .object_poses
-                .into_iter()
-                .map(|p| ObjectPose {
-                    object_name: p.object_name,
-                    position: [p.position.x, p.position.y, p.position.z],
-                    rotation: [p.rotation.x, p.rotation.y, p.rotation.z],
-                })
-                .collect(),
-            object_toggles: scene
-                .object_toggles
-                .into_iter()
-                .map(|t| (t.object_type, t.is_on))
-                .collect(),
-            dirty_and_empty: scene.dirty_and_empty.unwrap_or(false),
-        },
+        scene: scene(raw.scene),
         subgoals,
         noop_appended,
         low_actions,
@@ -324,6 +209,158 @@ pub(crate) fn validate(
         n_annotations_in_file,
         n_images: raw.num_images.or(raw.images.map(|v| v.len())),
     })
+}
+
+/// `pddl_params` with empty names as `None`.
+fn pddl_params(p: RawPddl) -> PddlParams {
+    let opt = |s: String| (!s.is_empty()).then_some(s);
+    PddlParams {
+        object_target: opt(p.object_target),
+        object_sliced: p.object_sliced,
+        parent_target: opt(p.parent_target),
+        mrecep_target: opt(p.mrecep_target),
+        toggle_target: opt(p.toggle_target),
+    }
+}
+
+/// The plan's subgoals, each with its range of low actions and a final `NoOp` (appended when
+/// the file lacks it, which the third value says), and its low actions; or the first problem.
+fn validate_plan(
+    plan: RawPlan,
+    path: &Path,
+) -> Result<(Vec<Subgoal>, Vec<LowStep>, bool), Problem> {
+    let mut subgoals = high_subgoals(&plan.high_pddl, path)?;
+    let mut low_actions = Vec::new();
+    let mut previous_high = 0;
+    for (j, low) in plan.low_actions.into_iter().enumerate() {
+        let step = low_step(low, j, subgoals.len(), previous_high, path)?;
+        previous_high = step.high_idx;
+        low_actions.push(step);
+    }
+    assign_low_actions(&mut subgoals, &low_actions, path)?;
+    let noop_appended = end_with_noop(&mut subgoals, low_actions.len(), path)?;
+    Ok((subgoals, low_actions, noop_appended))
+}
+
+/// The subgoals of `high_pddl`, their low actions not assigned yet.
+fn high_subgoals(high_pddl: &[RawHigh], path: &Path) -> Result<Vec<Subgoal>, Problem> {
+    let problem = |field: String, message: String| Problem::new(path, field, message);
+    let mut subgoals = Vec::new();
+    for (i, high) in high_pddl.iter().enumerate() {
+        if high.high_idx != i {
+            return Err(problem(
+                format!("plan.high_pddl[{i}].high_idx"),
+                format!(
+                    "is {}, expected {i}: high_idx must run 0..n-1 without gaps",
+                    high.high_idx
+                ),
+            ));
+        }
+        let kind = SubgoalKind::from_alfred(&high.discrete_action.action).map_err(|e| {
+            problem(
+                format!("plan.high_pddl[{i}].discrete_action.action"),
+                e.to_string(),
+            )
+        })?;
+        subgoals.push(Subgoal {
+            kind,
+            args: high.discrete_action.args.clone(),
+            location: high
+                .planner_action
+                .as_ref()
+                .and_then(|p| p.location.clone()),
+            low: 0..0,
+        });
+    }
+    if subgoals.is_empty() {
+        return Err(problem("plan.high_pddl".into(), "is empty".into()));
+    }
+    Ok(subgoals)
+}
+
+/// Gives each subgoal its range of `low_actions` (which follow subgoal order); a NoOp must own
+/// none and every other subgoal some.
+fn assign_low_actions(
+    subgoals: &mut [Subgoal],
+    low_actions: &[LowStep],
+    path: &Path,
+) -> Result<(), Problem> {
+    let problem = |field: String, message: String| Problem::new(path, field, message);
+    for (i, subgoal) in subgoals.iter_mut().enumerate() {
+        let start = low_actions.partition_point(|s| s.high_idx < i);
+        let end = low_actions.partition_point(|s| s.high_idx <= i);
+        subgoal.low = start..end;
+        match subgoal.kind {
+            SubgoalKind::NoOp if start != end => {
+                return Err(problem(
+                    format!("plan.low_actions[{start}].high_idx"),
+                    format!("is {i}, a NoOp subgoal, which owns no low actions"),
+                ))
+            }
+            SubgoalKind::NoOp => {}
+            _ if start == end => {
+                return Err(problem(
+                    format!("plan.high_pddl[{i}]"),
+                    format!("{} subgoal owns no low actions", subgoal.kind.alfred_name()),
+                ))
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Checks that a NoOp can only end the plan, and appends one (owning no low action, after the
+/// `n_low` there are) when the plan has none; returns whether it appended one.
+fn end_with_noop(subgoals: &mut Vec<Subgoal>, n_low: usize, path: &Path) -> Result<bool, Problem> {
+    if let Some(pos) = subgoals.iter().position(|s| s.kind == SubgoalKind::NoOp) {
+        if pos + 1 != subgoals.len() {
+            return Err(Problem::new(
+                path,
+                format!("plan.high_pddl[{pos}].discrete_action.action"),
+                "NoOp before the end of the plan".into(),
+            ));
+        }
+        return Ok(false);
+    }
+    subgoals.push(Subgoal {
+        kind: SubgoalKind::NoOp,
+        args: vec![],
+        location: None,
+        low: n_low..n_low,
+    });
+    Ok(true)
+}
+
+/// The scene set-up of the raw file.
+fn scene(scene: RawScene) -> Scene {
+    Scene {
+        floor_plan: scene.floor_plan,
+        scene_num: scene.scene_num,
+        random_seed: scene.random_seed,
+        init: InitPose {
+            x: scene.init_action.x,
+            y: scene.init_action.y,
+            z: scene.init_action.z,
+            rotation: scene.init_action.rotation,
+            horizon: scene.init_action.horizon,
+        },
+        object_poses: scene
+            .object_poses
+            .into_iter()
+            .map(|p| ObjectPose {
+                object_name: p.object_name,
+                position: [p.position.x, p.position.y, p.position.z],
+                rotation: [p.rotation.x, p.rotation.y, p.rotation.z],
+            })
+            .collect(),
+        object_toggles: scene
+            .object_toggles
+            .into_iter()
+            .map(|t| (t.object_type, t.is_on))
+            .collect(),
+        dirty_and_empty: scene.dirty_and_empty.unwrap_or(false),
+    }
 }
 
 fn low_step(

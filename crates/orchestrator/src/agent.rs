@@ -31,6 +31,7 @@ use std::sync::Arc;
 use candle_core::{Device, Tensor};
 
 use hacr_alfred::Reading;
+use hacr_episodes::policies::SubgoalCase;
 use hacr_interaction_policies::{
     flat_text, InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep,
 };
@@ -263,6 +264,24 @@ struct Run<'a> {
     view_cache: HashMap<(Option<Pose>, Pose), Arc<Vec<f32>>>,
 }
 
+/// What the navigation loop carries from one step to the next.
+struct NavState {
+    /// The learned master; `None` with the oracle navigator.
+    navigator: Option<LearnedNavigator>,
+    /// The loop escape module, when enabled.
+    lem: Option<LoopDetector<Vec<f32>, NavAction>>,
+    /// The actions the loop escape module may choose from.
+    escapes: Vec<NavAction>,
+    /// The recent executed actions the §14 rules read.
+    history: VecDeque<NavAction>,
+    /// Navigation actions since the last MANIPULATE.
+    since_manipulate: usize,
+    /// The ego view's features before the last action.
+    previous_ego: Option<Vec<f32>>,
+    /// The last action executed.
+    previous_action: Option<NavAction>,
+}
+
 /// Views kept before the cache starts afresh (about 12 KB each with the compact encoder).
 const VIEW_CACHE_LIMIT: usize = 4096;
 
@@ -440,19 +459,42 @@ impl<'a> Run<'a> {
     }
 
     fn act_inner(&mut self) -> Fallible<Stop> {
-        let config = self.config;
-        let mut navigator: Option<LearnedNavigator> =
-            match (&self.levels.master, config.oracles.nav) {
-                (Some(model), false) => {
-                    let mut nav = LearnedNavigator::new(model.clone());
-                    nav.reset(&self.subtask_texts, &self.objects)
-                        .map_err(internal("master"))?;
-                    Some(nav)
-                }
-                (None, false) => return Err("no master loaded".into()),
-                (_, true) => None,
+        let mut nav = self.nav_state()?;
+        loop {
+            if let Some(stop) = self.limit_reached() {
+                return Ok(stop);
+            }
+            let (views, ego) = match nav.navigator {
+                Some(_) => self.views()?,
+                None => (None, Vec::new()),
             };
-        let mut lem = match config.lem_window {
+            let (action, ranked) = self.decide(&mut nav, views)?;
+            if action == NavAction::Manipulate {
+                if let Some(stop) = self.manipulate_step(&mut nav, ego)? {
+                    return Ok(stop);
+                }
+                continue;
+            }
+            let action = self.escape_or_evade(&mut nav, action, &ranked, &ego);
+            self.move_step(&mut nav, action, ego)?;
+        }
+    }
+
+    /// The navigation state at the start of the loop: the learned master (none with the
+    /// oracle), the loop escape module, and an empty history.
+    fn nav_state(&self) -> Fallible<NavState> {
+        let config = self.config;
+        let navigator: Option<LearnedNavigator> = match (&self.levels.master, config.oracles.nav) {
+            (Some(model), false) => {
+                let mut nav = LearnedNavigator::new(model.clone());
+                nav.reset(&self.subtask_texts, &self.objects)
+                    .map_err(internal("master"))?;
+                Some(nav)
+            }
+            (None, false) => return Err("no master loaded".into()),
+            (_, true) => None,
+        };
+        let lem = match config.lem_window {
             Some(w) => Some(
                 LoopDetector::<Vec<f32>, NavAction>::new(LoopEscapeConfig {
                     rng_seed: self.seed,
@@ -466,124 +508,158 @@ impl<'a> Run<'a> {
             .iter()
             .map(|&a| NavAction::Move(a))
             .collect();
-        let mut history: VecDeque<NavAction> = VecDeque::new();
-        let mut since_manipulate = 0usize;
-        let mut previous_ego: Option<Vec<f32>> = None;
-        let mut previous_action: Option<NavAction> = None;
-        loop {
-            if self.pointer >= self.items.len() {
-                return Ok(Stop::PlanDone);
-            }
-            if self.steps >= config.budget.max_steps {
-                return Ok(Stop::StepCap);
-            }
-            if self.failures >= config.budget.max_failures {
-                return Ok(Stop::FailCap);
-            }
-            let (views, ego) = match navigator {
-                Some(_) => self.views()?,
-                None => (None, Vec::new()),
-            };
-            let decision = match (navigator.as_mut(), views) {
-                (Some(nav), Some(views)) => {
-                    let started = std::time::Instant::now();
-                    let d = nav.act(&views).map_err(internal("master"))?;
-                    self.timing.master += since(started);
-                    let masked = self.masked(&history, since_manipulate);
-                    let choice = d
-                        .ranked
-                        .iter()
-                        .copied()
-                        .find(|a| !masked.contains(a))
-                        .unwrap_or(d.action);
-                    (choice, d.ranked)
-                }
-                _ => (self.oracle_nav(), Vec::new()),
-            };
-            let (mut action, ranked) = decision;
-            if action == NavAction::Manipulate {
-                if let Some(nav) = navigator.as_mut() {
-                    nav.executed(NavAction::Manipulate);
-                }
-                history.push_back(NavAction::Manipulate);
-                since_manipulate = 0;
-                previous_ego = Some(ego);
-                previous_action = Some(NavAction::Manipulate);
-                self.manipulates += 1;
-                if !self.gate()? {
-                    self.gate_misses += 1;
-                    self.steps += 2;
-                    self.last_manipulate_missed = true;
-                    self.first_failure.get_or_insert(FirstFailure::GateMiss);
-                    continue;
-                }
-                self.steps += 1;
-                self.last_manipulate_missed = false;
-                if let Some(stop) = self.manipulate()? {
-                    return Ok(stop);
-                }
-                if self.pointer < self.items.len()
-                    && self.items[self.pointer].subtask > self.subtask
-                {
-                    self.subtask = self.items[self.pointer].subtask;
-                    if let Some(nav) = navigator.as_mut() {
-                        while nav.subtask() < self.subtask {
-                            nav.next_subtask();
-                        }
-                    }
-                }
-                continue;
-            }
-            if navigator.is_some() {
-                if let Some(lem) = lem.as_mut() {
-                    let decided = lem.step(ego.clone(), action, &escapes);
-                    if decided.action != action {
-                        self.loops += 1;
-                    }
-                    action = decided.action;
-                }
-                if let (Some(threshold), Some(prev)) = (config.obstruction_threshold, &previous_ego)
-                {
-                    let moves: Vec<NavAction> = ranked
-                        .iter()
-                        .copied()
-                        .filter(|a| matches!(a, NavAction::Move(_)))
-                        .collect();
-                    if let Some(other) =
-                        evade_obstruction(l2(&ego, prev), threshold, previous_action, &moves)
-                    {
-                        if other != action {
-                            self.evasions += 1;
-                        }
-                        action = other;
-                    }
-                }
-            }
-            let NavAction::Move(low) = action else {
-                return Err(format!(
-                    "the master chose {action:?}, which cannot be executed"
-                ));
-            };
-            self.steps += config.look_around.cost();
-            self.actions += config.look_around.cost();
-            let failed = self.send(&Action::plain(low), None, None)?;
-            if failed {
-                self.first_failure
-                    .get_or_insert(FirstFailure::NavigationFailed);
-                self.last_failure_no_instance = false;
-            }
-            if let Some(nav) = navigator.as_mut() {
-                nav.executed(action);
-            }
-            history.push_back(action);
-            let window = config.history_rules.map_or(0, |h| h.window);
-            while history.len() > window.max(1) {
-                history.pop_front();
-            }
-            since_manipulate += 1;
-            previous_ego = Some(ego);
-            previous_action = Some(action);
+        Ok(NavState {
+            navigator,
+            lem,
+            escapes,
+            history: VecDeque::new(),
+            since_manipulate: 0,
+            previous_ego: None,
+            previous_action: None,
+        })
+    }
+
+    /// The stop of a plan done or a budget spent, if one applies now.
+    fn limit_reached(&self) -> Option<Stop> {
+        if self.pointer >= self.items.len() {
+            return Some(Stop::PlanDone);
         }
+        if self.steps >= self.config.budget.max_steps {
+            return Some(Stop::StepCap);
+        }
+        if self.failures >= self.config.budget.max_failures {
+            return Some(Stop::FailCap);
+        }
+        None
+    }
+
+    /// The navigation decision and the master's ranking of every action: the master's best
+    /// action the §14 rules allow on `views`, or the oracle's action (and no ranking).
+    fn decide(
+        &mut self,
+        nav: &mut NavState,
+        views: Option<Tensor>,
+    ) -> Fallible<(NavAction, Vec<NavAction>)> {
+        Ok(match (nav.navigator.as_mut(), views) {
+            (Some(navigator), Some(views)) => {
+                let started = std::time::Instant::now();
+                let d = navigator.act(&views).map_err(internal("master"))?;
+                self.timing.master += since(started);
+                let masked = self.masked(&nav.history, nav.since_manipulate);
+                let choice = d
+                    .ranked
+                    .iter()
+                    .copied()
+                    .find(|a| !masked.contains(a))
+                    .unwrap_or(d.action);
+                (choice, d.ranked)
+            }
+            _ => (self.oracle_nav(), Vec::new()),
+        })
+    }
+
+    /// A MANIPULATE: the gate, then the plan's items of the subtask, and the master moved on
+    /// to the subtask they reached. `Some` when a limit ended the episode during it.
+    fn manipulate_step(&mut self, nav: &mut NavState, ego: Vec<f32>) -> Fallible<Option<Stop>> {
+        if let Some(navigator) = nav.navigator.as_mut() {
+            navigator.executed(NavAction::Manipulate);
+        }
+        nav.history.push_back(NavAction::Manipulate);
+        nav.since_manipulate = 0;
+        nav.previous_ego = Some(ego);
+        nav.previous_action = Some(NavAction::Manipulate);
+        self.manipulates += 1;
+        if !self.gate()? {
+            self.gate_misses += 1;
+            self.steps += 2;
+            self.last_manipulate_missed = true;
+            self.first_failure.get_or_insert(FirstFailure::GateMiss);
+            return Ok(None);
+        }
+        self.steps += 1;
+        self.last_manipulate_missed = false;
+        if let Some(stop) = self.manipulate()? {
+            return Ok(Some(stop));
+        }
+        if self.pointer < self.items.len() && self.items[self.pointer].subtask > self.subtask {
+            self.subtask = self.items[self.pointer].subtask;
+            if let Some(navigator) = nav.navigator.as_mut() {
+                while navigator.subtask() < self.subtask {
+                    navigator.next_subtask();
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// The master's move `action` after the loop escape module and obstruction evasion (both
+    /// only for the learned master), counting the loops and evasions that changed it.
+    fn escape_or_evade(
+        &mut self,
+        nav: &mut NavState,
+        mut action: NavAction,
+        ranked: &[NavAction],
+        ego: &[f32],
+    ) -> NavAction {
+        if nav.navigator.is_none() {
+            return action;
+        }
+        if let Some(lem) = nav.lem.as_mut() {
+            let decided = lem.step(ego.to_vec(), action, &nav.escapes);
+            if decided.action != action {
+                self.loops += 1;
+            }
+            action = decided.action;
+        }
+        if let (Some(threshold), Some(prev)) =
+            (self.config.obstruction_threshold, &nav.previous_ego)
+        {
+            let moves: Vec<NavAction> = ranked
+                .iter()
+                .copied()
+                .filter(|a| matches!(a, NavAction::Move(_)))
+                .collect();
+            if let Some(other) =
+                evade_obstruction(l2(ego, prev), threshold, nav.previous_action, &moves)
+            {
+                if other != action {
+                    self.evasions += 1;
+                }
+                action = other;
+            }
+        }
+        action
+    }
+
+    /// Executes the navigation `action` (counted as the look-around costs it) and feeds it back
+    /// to the master and the history.
+    fn move_step(&mut self, nav: &mut NavState, action: NavAction, ego: Vec<f32>) -> Fallible<()> {
+        let config = self.config;
+        let NavAction::Move(low) = action else {
+            return Err(format!(
+                "the master chose {action:?}, which cannot be executed"
+            ));
+        };
+        self.steps += config.look_around.cost();
+        self.actions += config.look_around.cost();
+        let failed = self.send(&Action::plain(low), None, None)?;
+        if failed {
+            self.first_failure
+                .get_or_insert(FirstFailure::NavigationFailed);
+            self.last_failure_no_instance = false;
+        }
+        if let Some(navigator) = nav.navigator.as_mut() {
+            navigator.executed(action);
+        }
+        nav.history.push_back(action);
+        let window = config.history_rules.map_or(0, |h| h.window);
+        while nav.history.len() > window.max(1) {
+            nav.history.pop_front();
+        }
+        nav.since_manipulate += 1;
+        nav.previous_ego = Some(ego);
+        nav.previous_action = Some(action);
+        Ok(())
     }
 
     /// The actions the §14 rules forbid at this step.
@@ -842,29 +918,70 @@ impl<'a> Run<'a> {
         let aligned = self.truth.aligned(self.a, item.index, item.kind);
         let case = aligned.and_then(|s| self.truth.interactions.get(&s));
         let preferred = self.preferred(p);
-        let mut policy: Box<dyn InteractionPolicy> = if self.config.oracles.interactions {
-            Box::new(hacr_interaction_policies::ExpertReplay::new(
+        let mut policy = self.policy_for(&item, case)?;
+        policy.reset(&item.text).map_err(internal("policy"))?;
+        let (end, steps) = self.run_policy(policy.as_mut(), p, case, &preferred)?;
+        let condition_met = match case {
+            Some(c) => match &c.condition {
+                Ok(condition) => {
+                    let world = self.env.oracle().map_err(internal("world"))?;
+                    Some(holds_here(condition, &c.start, world))
+                }
+                Err(_) => None,
+            },
+            None => None,
+        };
+        self.invocations.push(InvocationRecord {
+            item: item.index,
+            kind: item.kind.alfred_name().to_string(),
+            subtask: item.subtask,
+            link,
+            steps,
+            end,
+            condition_met,
+        });
+        Ok(end)
+    }
+
+    /// The policy of `item`'s type: the expert's replay of `case` with the oracle, else the
+    /// learned policy on the encoder.
+    fn policy_for(
+        &self,
+        item: &Item,
+        case: Option<&SubgoalCase>,
+    ) -> Fallible<Box<dyn InteractionPolicy>> {
+        if self.config.oracles.interactions {
+            return Ok(Box::new(hacr_interaction_policies::ExpertReplay::new(
                 case.map(|c| c.expert.iter().map(|(s, _)| *s).collect())
                     .unwrap_or_default(),
-            ))
-        } else {
-            let model = self
-                .levels
-                .policies
-                .get(&item.kind)
-                .ok_or_else(|| format!("no {} policy loaded", item.kind.alfred_name()))?;
-            Box::new(
-                LearnedPolicy::new(
-                    Arc::clone(model),
-                    self.levels
-                        .encoder
-                        .clone()
-                        .ok_or_else(|| "no encoder loaded".to_string())?,
-                )
-                .map_err(internal("policy"))?,
+            )));
+        }
+        let model = self
+            .levels
+            .policies
+            .get(&item.kind)
+            .ok_or_else(|| format!("no {} policy loaded", item.kind.alfred_name()))?;
+        Ok(Box::new(
+            LearnedPolicy::new(
+                Arc::clone(model),
+                self.levels
+                    .encoder
+                    .clone()
+                    .ok_or_else(|| "no encoder loaded".to_string())?,
             )
-        };
-        policy.reset(&item.text).map_err(internal("policy"))?;
+            .map_err(internal("policy"))?,
+        ))
+    }
+
+    /// Runs `policy` for plan item `p` until it says STOP, an action fails or changes nothing,
+    /// its step cap or a budget; returns how it ended and the steps it took.
+    fn run_policy(
+        &mut self,
+        policy: &mut dyn InteractionPolicy,
+        p: usize,
+        case: Option<&SubgoalCase>,
+        preferred: &[u32],
+    ) -> Fallible<(InvocationEnd, usize)> {
         let mut choice = InstanceChoice::new(0.0);
         let cap = policy.max_steps();
         let mut steps = 0usize;
@@ -892,7 +1009,7 @@ impl<'a> Run<'a> {
                 // The expert's own target, by objectId, from wherever the agent stands.
                 (Action::on_object(step.action, id.clone()), Some(id), false)
             } else {
-                self.on_mask(step, &mut choice, &preferred, expert_target)?
+                self.on_mask(step, &mut choice, preferred, expert_target)?
             };
             let before = match self.config.nochange_fail {
                 Some(_) => Some(self.ego_features()?),
@@ -915,26 +1032,7 @@ impl<'a> Run<'a> {
                 }
             }
         };
-        let condition_met = match case {
-            Some(c) => match &c.condition {
-                Ok(condition) => {
-                    let world = self.env.oracle().map_err(internal("world"))?;
-                    Some(holds_here(condition, &c.start, world))
-                }
-                Err(_) => None,
-            },
-            None => None,
-        };
-        self.invocations.push(InvocationRecord {
-            item: item.index,
-            kind: item.kind.alfred_name().to_string(),
-            subtask: item.subtask,
-            link,
-            steps,
-            end,
-            condition_met,
-        });
-        Ok(end)
+        Ok((end, steps))
     }
 
     /// `step`'s interaction aimed through the masker: its instances of the step's class, the

@@ -237,6 +237,53 @@ pub fn run_eval(
         .check(job.config)
         .map_err(OrchestratorError::Config)?;
     let path = &job.episodes_file;
+    let (done, meta) = open_episodes(job)?;
+    let todo = episodes_left(job, &done);
+    progress.phase(
+        "running episodes",
+        todo.values().map(Vec::len).sum::<usize>() as u64,
+    );
+    let file = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| OrchestratorError::Episodes {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+    let file = Mutex::new(file);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(job.workers.max(1))
+        .build()
+        .map_err(|e| OrchestratorError::Config(format!("worker pool: {e}")))?;
+    let todo: Vec<(usize, Vec<usize>)> = todo.into_iter().collect();
+    let written: Result<Vec<Vec<EpisodeRecord>>, OrchestratorError> = pool.install(|| {
+        todo.par_iter()
+            .map(|(index, annotations)| {
+                let records = run_trajectory(job, *index, annotations);
+                append_records(path, &file, &records, progress)?;
+                Ok(records)
+            })
+            .collect()
+    });
+    let mut all = done;
+    all.extend(written?.into_iter().flatten());
+    let wanted: BTreeSet<(usize, usize)> =
+        job.items.iter().map(|i| (i.index, i.annotation)).collect();
+    all.retain(|r| wanted.contains(&(r.index, r.annotation)));
+    all.sort_by_key(|r| (r.index, r.annotation));
+    let report = EvalReport::new(&meta, &all);
+    Ok(EvalOutcome {
+        records: all,
+        report,
+    })
+}
+
+/// The episodes `job`'s file already holds and the settings it is run with: a file that holds
+/// episodes is continued only with `resume` and the same settings; the settings are written
+/// beside the file.
+fn open_episodes(job: &EvalJob<'_>) -> Result<(Vec<EpisodeRecord>, EvalMeta), OrchestratorError> {
+    let path = &job.episodes_file;
     let done = read_episodes(path, true)?;
     if !done.is_empty() && !job.resume {
         return Err(OrchestratorError::Episodes {
@@ -273,67 +320,46 @@ pub fn run_eval(
         }
         _ => write_meta(path, &meta)?,
     }
+    Ok((done, meta))
+}
+
+/// The items of `job` not in `done`, grouped by trajectory so each is walked by the expert
+/// once: the annotations left of each trajectory.
+fn episodes_left(job: &EvalJob<'_>, done: &[EpisodeRecord]) -> BTreeMap<usize, Vec<usize>> {
     let ids: BTreeSet<(usize, usize)> = done.iter().map(|r| (r.index, r.annotation)).collect();
-    // The episodes left, grouped by trajectory so each is walked by the expert once.
     let mut todo: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for item in &job.items {
         if !ids.contains(&(item.index, item.annotation)) {
             todo.entry(item.index).or_default().push(item.annotation);
         }
     }
-    progress.phase(
-        "running episodes",
-        todo.values().map(Vec::len).sum::<usize>() as u64,
-    );
-    let file = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| OrchestratorError::Episodes {
-            path: path.clone(),
+    todo
+}
+
+/// Appends `records` to the episodes file at `path`, one JSON line each, flushed, advancing
+/// `progress` by one per record.
+fn append_records(
+    path: &Path,
+    file: &Mutex<File>,
+    records: &[EpisodeRecord],
+    progress: &dyn Progress,
+) -> Result<(), OrchestratorError> {
+    for r in records {
+        let mut line = serde_json::to_string(r).map_err(|e| OrchestratorError::Episodes {
+            path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-    let file = Mutex::new(file);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(job.workers.max(1))
-        .build()
-        .map_err(|e| OrchestratorError::Config(format!("worker pool: {e}")))?;
-    let todo: Vec<(usize, Vec<usize>)> = todo.into_iter().collect();
-    let written: Result<Vec<Vec<EpisodeRecord>>, OrchestratorError> = pool.install(|| {
-        todo.par_iter()
-            .map(|(index, annotations)| {
-                let records = run_trajectory(job, *index, annotations);
-                for r in &records {
-                    let mut line =
-                        serde_json::to_string(r).map_err(|e| OrchestratorError::Episodes {
-                            path: path.clone(),
-                            message: e.to_string(),
-                        })?;
-                    line.push('\n');
-                    let mut f = file.lock().expect("no writer panics holding the file");
-                    f.write_all(line.as_bytes())
-                        .and_then(|()| f.flush())
-                        .map_err(|e| OrchestratorError::Episodes {
-                            path: path.clone(),
-                            message: e.to_string(),
-                        })?;
-                    progress.advance(1);
-                }
-                Ok(records)
-            })
-            .collect()
-    });
-    let mut all = done;
-    all.extend(written?.into_iter().flatten());
-    let wanted: BTreeSet<(usize, usize)> =
-        job.items.iter().map(|i| (i.index, i.annotation)).collect();
-    all.retain(|r| wanted.contains(&(r.index, r.annotation)));
-    all.sort_by_key(|r| (r.index, r.annotation));
-    let report = EvalReport::new(&meta, &all);
-    Ok(EvalOutcome {
-        records: all,
-        report,
-    })
+        line.push('\n');
+        let mut f = file.lock().expect("no writer panics holding the file");
+        f.write_all(line.as_bytes())
+            .and_then(|()| f.flush())
+            .map_err(|e| OrchestratorError::Episodes {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
+        progress.advance(1);
+    }
+    Ok(())
 }
 
 /// Every asked annotation of one trajectory; an expert walk that fails makes each of them an

@@ -69,13 +69,6 @@ pub fn load_levels(
         return load_flat(runs, masker, config);
     }
     let o = &config.oracles;
-    let need = |run: &Option<PathBuf>, name: &str| -> Result<PathBuf, OrchestratorError> {
-        run.clone().ok_or_else(|| {
-            OrchestratorError::Config(format!(
-                "no run given for the {name}: give --run (or --{name}), or --oracle {name}"
-            ))
-        })
-    };
     let pcc = if o.pcc {
         None
     } else {
@@ -95,25 +88,8 @@ pub fn load_levels(
     let master = if o.nav {
         None
     } else {
-        let run = need(&runs.master, "master")?;
-        Some(
-            RunMaster::load(&run)
-                .map_err(|e| level(&run.join("master"), "master")(e.to_string()))?,
-        )
+        Some(load_master(runs, config)?)
     };
-    if let Some(m) = &master {
-        let blank = m.object_source == ObjectSource::Blank;
-        if blank != config.no_oem {
-            let dir = runs.master.clone().unwrap_or_default().join("master");
-            return Err(level(&dir, "master")(if blank {
-                "it was trained with no object (the no-OEM ablation): evaluate it with --no-oem"
-                    .into()
-            } else {
-                "--no-oem needs a master trained with no object (train-master --object-source none)"
-                    .into()
-            }));
-        }
-    }
     let policies = if o.interactions {
         None
     } else {
@@ -147,6 +123,34 @@ pub fn load_levels(
     };
     levels.check(config).map_err(OrchestratorError::Config)?;
     Ok(levels)
+}
+
+/// The run given for the level `name`, or an error saying how to give one.
+fn need(run: &Option<PathBuf>, name: &str) -> Result<PathBuf, OrchestratorError> {
+    run.clone().ok_or_else(|| {
+        OrchestratorError::Config(format!(
+            "no run given for the {name}: give --run (or --{name}), or --oracle {name}"
+        ))
+    })
+}
+
+/// The master of `runs`, checked to have been trained with an object exactly when `config`
+/// gives it one (`--no-oem` needs a master trained with none).
+fn load_master(runs: &LevelRuns, config: &AgentConfig) -> Result<RunMaster, OrchestratorError> {
+    let run = need(&runs.master, "master")?;
+    let master =
+        RunMaster::load(&run).map_err(|e| level(&run.join("master"), "master")(e.to_string()))?;
+    let blank = master.object_source == ObjectSource::Blank;
+    if blank != config.no_oem {
+        let dir = runs.master.clone().unwrap_or_default().join("master");
+        return Err(level(&dir, "master")(if blank {
+            "it was trained with no object (the no-OEM ablation): evaluate it with --no-oem".into()
+        } else {
+            "--no-oem needs a master trained with no object (train-master --object-source none)"
+                .into()
+        }));
+    }
+    Ok(master)
 }
 
 /// The flat baseline's levels: its one policy, the encoder it read in training, the masker.

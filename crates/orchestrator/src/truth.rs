@@ -50,70 +50,13 @@ impl EpisodeTruth {
     /// Walks episode `k` of `source` with the expert.
     pub fn of(source: &Source, k: usize) -> Result<EpisodeTruth, OrchestratorError> {
         let key = source.key(k);
-        let (episode, subgoal_of) =
-            match source {
-                Source::Replicas {
-                    replicas, split, ..
-                } => {
-                    let episode = replicas
-                        .episode(split, &key)
-                        .map_err(hacr_episodes::EpisodeError::from)?;
-                    let t = replicas
-                        .trajectory(split, &key)
-                        .map_err(hacr_episodes::EpisodeError::from)?;
-                    let of = t.annotations.iter().map(|a| a.subgoal_of.clone()).collect();
-                    (episode, of)
-                }
-                Source::Procedural { seed } => {
-                    let episode = SimEpisode::procedural(*seed, k, PROCEDURAL_ANNOTATIONS)
-                        .map_err(|e| hacr_episodes::EpisodeError::NoEpisode {
-                            key: key.clone(),
-                            reason: e.to_string(),
-                        })?;
-                    let of = episode
-                        .annotations
-                        .iter()
-                        .map(|a| (0..a.instructions.len()).collect())
-                        .collect();
-                    (episode, of)
-                }
-            };
+        let (episode, subgoal_of) = episode_of(source, k, &key)?;
         let expert = episode.expert.as_ref().ok_or_else(|| {
             OrchestratorError::Config(format!("episode {key} has no expert plan to score it by"))
         })?;
         let subgoals = expert.subgoals.clone();
         let expert_steps = expert.path_length();
-        let mut gotos: Vec<GotoTruth> = Vec::new();
-        let mut task_type = None;
-        let flat = |e: WalkError<std::convert::Infallible>| match e {
-            WalkError::Episode(e) => OrchestratorError::Source(e),
-            WalkError::Visit(never) => match never {},
-        };
-        let mut open = false;
-        source
-            .walk(k, |state| {
-                task_type = state.episode.task_type;
-                // A GotoLocation ends where the next subgoal's first state stands.
-                if let Some(last) = gotos.last_mut().filter(|_| open) {
-                    if state.subgoal != last.subgoal {
-                        last.end = state.pose();
-                        open = false;
-                    }
-                }
-                if state.subgoal_kind == SubgoalKind::Goto
-                    && state.action.is_some()
-                    && gotos.last().is_none_or(|g| g.subgoal != state.subgoal)
-                {
-                    gotos.push(GotoTruth {
-                        subgoal: state.subgoal,
-                        end: state.pose(),
-                        object: state.next_target,
-                    });
-                    open = true;
-                }
-                Ok(())
-            })
-            .map_err(flat)?;
+        let (gotos, task_type) = expert_gotos(source, k)?;
         let interactions = subgoal_cases(source, k, &SubgoalKind::INTERACTIONS)
             .map_err(flat)?
             .into_iter()
@@ -155,4 +98,86 @@ impl EpisodeTruth {
         let s = *self.subgoal_of.get(a)?.get(i)?;
         (self.subgoals.get(s) == Some(&kind)).then_some(s)
     }
+}
+
+/// Episode `k` (key `key`) of `source` as the simulator runs it, with the subgoal each
+/// instruction of each annotation describes.
+fn episode_of(
+    source: &Source,
+    k: usize,
+    key: &str,
+) -> Result<(SimEpisode, Vec<Vec<usize>>), OrchestratorError> {
+    Ok(match source {
+        Source::Replicas {
+            replicas, split, ..
+        } => {
+            let episode = replicas
+                .episode(split, key)
+                .map_err(hacr_episodes::EpisodeError::from)?;
+            let t = replicas
+                .trajectory(split, key)
+                .map_err(hacr_episodes::EpisodeError::from)?;
+            let of = t.annotations.iter().map(|a| a.subgoal_of.clone()).collect();
+            (episode, of)
+        }
+        Source::Procedural { seed } => {
+            let episode =
+                SimEpisode::procedural(*seed, k, PROCEDURAL_ANNOTATIONS).map_err(|e| {
+                    hacr_episodes::EpisodeError::NoEpisode {
+                        key: key.to_string(),
+                        reason: e.to_string(),
+                    }
+                })?;
+            let of = episode
+                .annotations
+                .iter()
+                .map(|a| (0..a.instructions.len()).collect())
+                .collect();
+            (episode, of)
+        }
+    })
+}
+
+/// The error of an expert walk whose visitor cannot fail.
+fn flat(e: WalkError<std::convert::Infallible>) -> OrchestratorError {
+    match e {
+        WalkError::Episode(e) => OrchestratorError::Source(e),
+        WalkError::Visit(never) => match never {},
+    }
+}
+
+/// The GotoLocations of the expert's walk of episode `k`, each with the pose it ends at, and
+/// the task type the walk reports.
+fn expert_gotos(
+    source: &Source,
+    k: usize,
+) -> Result<(Vec<GotoTruth>, Option<TaskType>), OrchestratorError> {
+    let mut gotos: Vec<GotoTruth> = Vec::new();
+    let mut task_type = None;
+    let mut open = false;
+    source
+        .walk(k, |state| {
+            task_type = state.episode.task_type;
+            // A GotoLocation ends where the next subgoal's first state stands.
+            if let Some(last) = gotos.last_mut().filter(|_| open) {
+                if state.subgoal != last.subgoal {
+                    last.end = state.pose();
+                    open = false;
+                }
+            }
+            if state.subgoal_kind == SubgoalKind::Goto
+                && state.action.is_some()
+                && gotos.last().is_none_or(|g| g.subgoal != state.subgoal)
+            {
+                gotos.push(GotoTruth {
+                    subgoal: state.subgoal,
+                    end: state.pose(),
+                    object: state.next_target,
+                });
+                open = true;
+            }
+            Ok(())
+        })
+        .map_err(flat)?;
+    Ok((gotos, task_type))
 }

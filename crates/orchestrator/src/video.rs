@@ -128,59 +128,17 @@ pub fn episode_frames(
     });
     let bad = |e: hacr_sim::EnvError| OrchestratorError::Config(format!("{}: {e}", record.id));
     env.reset(&truth.episode).map_err(bad)?;
-    let mut frames = Vec::new();
-    let size = FRAME_SIZE as u32;
-    let picture = |env: &SimEnvironment, caption: [String; 2], object: Option<&str>| {
-        let world = env.oracle().expect("the episode runs");
-        let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
-        let chosen = object
-            .and_then(|id| world.find(id))
-            .map(|h| h.instance_id());
-        let mut image = RgbaImage::from_pixel(size, size + BAND, Rgba([0, 0, 0, 255]));
-        let instances = frame.instance_frame(world);
-        for (i, p) in frame.rgb_frame().pixels.iter().enumerate() {
-            let mut c = [p[0], p[1], p[2]];
-            // The object the mask chose, tinted yellow.
-            if chosen.is_some_and(|id| instances.ids[i] == id) {
-                c = [c[0] / 2 + 127, c[1] / 2 + 127, c[2] / 2];
-            }
-            image.put_pixel(
-                (i % FRAME_SIZE) as u32,
-                (i / FRAME_SIZE) as u32,
-                Rgba([c[0], c[1], c[2], 255]),
-            );
-        }
-        draw_text(&mut image, 4, size + 6, &caption[0]);
-        draw_text(&mut image, 4, size + 20, &caption[1]);
-        image
-    };
-    frames.push(picture(
+    let mut frames = vec![picture(
         &env,
         [
             format!("{} start", record.id),
             record.task_type.clone().unwrap_or_default(),
         ],
         None,
-    ));
+    )];
     let total = record.api_actions.len();
     for (t, a) in record.api_actions.iter().enumerate() {
-        let kind = LowAction::ALL
-            .iter()
-            .copied()
-            .find(|k| crate::api_name(*k) == a.action)
-            .ok_or_else(|| {
-                OrchestratorError::Config(format!("{}: unknown action {}", record.id, a.action))
-            })?;
-        let action = match (&a.object_id, kind.is_navigation()) {
-            (_, true) => Action::plain(kind),
-            (Some(id), false) => Action::on_object(kind, id.clone()),
-            // A mask that matched nothing: the action fails and changes nothing.
-            (None, false) => Action {
-                kind,
-                target: Some(InteractionTarget::Mask(Mask::empty(FRAME_SIZE))),
-            },
-        };
-        env.step(&action).map_err(bad)?;
+        env.step(&replayed_action(record, a)?).map_err(bad)?;
         let object = a
             .object_id
             .as_deref()
@@ -199,6 +157,54 @@ pub fn episode_frames(
         ));
     }
     Ok(frames)
+}
+
+/// The action `a` of `record` as the simulator takes it: by the objectId its mask resolved to.
+fn replayed_action(record: &EpisodeRecord, a: &ApiAction) -> Result<Action, OrchestratorError> {
+    let kind = LowAction::ALL
+        .iter()
+        .copied()
+        .find(|k| crate::api_name(*k) == a.action)
+        .ok_or_else(|| {
+            OrchestratorError::Config(format!("{}: unknown action {}", record.id, a.action))
+        })?;
+    Ok(match (&a.object_id, kind.is_navigation()) {
+        (_, true) => Action::plain(kind),
+        (Some(id), false) => Action::on_object(kind, id.clone()),
+        // A mask that matched nothing: the action fails and changes nothing.
+        (None, false) => Action {
+            kind,
+            target: Some(InteractionTarget::Mask(Mask::empty(FRAME_SIZE))),
+        },
+    })
+}
+
+/// The agent's view in `env` over the two lines of `caption`, the object with id `object`
+/// tinted.
+fn picture(env: &SimEnvironment, caption: [String; 2], object: Option<&str>) -> RgbaImage {
+    let size = FRAME_SIZE as u32;
+    let world = env.oracle().expect("the episode runs");
+    let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+    let chosen = object
+        .and_then(|id| world.find(id))
+        .map(|h| h.instance_id());
+    let mut image = RgbaImage::from_pixel(size, size + BAND, Rgba([0, 0, 0, 255]));
+    let instances = frame.instance_frame(world);
+    for (i, p) in frame.rgb_frame().pixels.iter().enumerate() {
+        let mut c = [p[0], p[1], p[2]];
+        // The object the mask chose, tinted yellow.
+        if chosen.is_some_and(|id| instances.ids[i] == id) {
+            c = [c[0] / 2 + 127, c[1] / 2 + 127, c[2] / 2];
+        }
+        image.put_pixel(
+            (i % FRAME_SIZE) as u32,
+            (i / FRAME_SIZE) as u32,
+            Rgba([c[0], c[1], c[2], 255]),
+        );
+    }
+    draw_text(&mut image, 4, size + 6, &caption[0]);
+    draw_text(&mut image, 4, size + 20, &caption[1]);
+    image
 }
 
 /// Writes `record`'s episode as an animated GIF at `path` (to a temporary name, then renamed),

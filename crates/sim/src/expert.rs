@@ -171,21 +171,7 @@ pub fn sample_task(
     } else {
         None
     };
-    let wants = |h: ObjectHandle| {
-        let c = class_of(world, h);
-        let p = c.props();
-        let state_ok = match task_type {
-            TaskType::PickCleanThenPlace => p.cleanable,
-            TaskType::PickHeatThenPlace => p.heatable,
-            TaskType::PickCoolThenPlace => p.coolable,
-            _ => true,
-        };
-        let slice_ok = !sliced || p.sliceable && c.name() != "Egg";
-        let not_container = task_type != TaskType::PickAndPlaceWithMovableRecep
-            || !MOVABLE_RECEPTACLES.contains(&c.name());
-        state_ok && slice_ok && not_container && Some(h) != knife
-    };
-    let objects: Vec<ObjectHandle> = pickupables.iter().copied().filter(|&h| wants(h)).collect();
+    let objects = task_objects(world, &pickupables, task_type, sliced, knife);
     let object = choose(rng, &objects)?;
     let o_class = class_of(world, object);
     // After slicing, what moves is a slice, of the slice class.
@@ -206,118 +192,19 @@ pub fn sample_task(
     };
     let mut plan = Vec::new();
     if let Some(k) = knife {
-        // Fetch the knife, slice, put the knife down somewhere, come back for a slice.
-        let rest = choose(rng, &places_for(world, class_of(world, k), None))?;
-        plan.extend([
-            Subgoal::Goto(Target::Object(k)),
-            Subgoal::Pickup(Target::Object(k)),
-            Subgoal::Goto(Target::Object(object)),
-            Subgoal::Slice(Target::Object(object)),
-            Subgoal::Goto(Target::Object(rest)),
-            Subgoal::Put(Target::Object(rest)),
-        ]);
+        plan.extend(slicing_steps(world, k, object, rng)?);
     }
     plan.extend([Subgoal::Goto(moved), Subgoal::Pickup(moved)]);
-    let parent = world.object(object).parent;
-    let receptacle =
-        |class: ObjectClass, rng: &mut SeededRng| choose(rng, &places_for(world, class, parent));
-    match task_type {
-        TaskType::PickAndPlaceSimple => {
-            let r = receptacle(moved_class, rng)?;
-            params.parent_target = Some(class_of(world, r).name().to_string());
-            plan.extend([
-                Subgoal::Goto(Target::Object(r)),
-                Subgoal::Put(Target::Object(r)),
-            ]);
-        }
-        TaskType::PickTwoObjAndPlace => {
-            if sliced {
-                return None;
-            }
-            let twins: Vec<ObjectHandle> = pickupables
-                .iter()
-                .copied()
-                .filter(|&h| h != object && class_of(world, h) == o_class)
-                .collect();
-            let second = choose(rng, &twins)?;
-            let r = receptacle(o_class, rng)?;
-            params.parent_target = Some(class_of(world, r).name().to_string());
-            plan.extend([
-                Subgoal::Goto(Target::Object(r)),
-                Subgoal::Put(Target::Object(r)),
-                Subgoal::Goto(Target::Object(second)),
-                Subgoal::Pickup(Target::Object(second)),
-                Subgoal::Goto(Target::Object(r)),
-                Subgoal::Put(Target::Object(r)),
-            ]);
-        }
-        TaskType::LookAtObjInLight => {
-            if sliced {
-                return None;
-            }
-            let lamps: Vec<ObjectHandle> = world
-                .handles()
-                .filter(|&h| {
-                    let n = class_of(world, h).name();
-                    (n == "DeskLamp" || n == "FloorLamp") && !world.object(h).state.on
-                })
-                .collect();
-            let lamp = choose(rng, &lamps)?;
-            params.toggle_target = Some(class_of(world, lamp).name().to_string());
-            plan.extend([
-                Subgoal::Goto(Target::Object(lamp)),
-                Subgoal::Toggle(Target::Object(lamp)),
-            ]);
-        }
-        TaskType::PickCleanThenPlace
-        | TaskType::PickHeatThenPlace
-        | TaskType::PickCoolThenPlace => {
-            let (appliance, step): (&str, fn(Target) -> Subgoal) = match task_type {
-                TaskType::PickCleanThenPlace => ("SinkBasin", Subgoal::Clean),
-                TaskType::PickHeatThenPlace => ("Microwave", Subgoal::Heat),
-                _ => ("Fridge", Subgoal::Cool),
-            };
-            let a = choose(rng, &named(world, appliance))?;
-            if appliance == "SinkBasin" && named(world, "Faucet").is_empty() {
-                return None;
-            }
-            let r = receptacle(moved_class, rng)?;
-            params.parent_target = Some(class_of(world, r).name().to_string());
-            plan.extend([
-                Subgoal::Goto(Target::Object(a)),
-                step(Target::Object(a)),
-                Subgoal::Goto(Target::Object(r)),
-                Subgoal::Put(Target::Object(r)),
-            ]);
-        }
-        TaskType::PickAndPlaceWithMovableRecep => {
-            let containers: Vec<ObjectHandle> = pickupables
-                .iter()
-                .copied()
-                .filter(|&m| {
-                    let c = class_of(world, m);
-                    MOVABLE_RECEPTACLES.contains(&c.name())
-                        && c.accepts(moved_class)
-                        && world.object(m).contents.is_empty()
-                        && Some(m) != knife
-                })
-                .collect();
-            let m = choose(rng, &containers)?;
-            let r = receptacle(class_of(world, m), rng)?;
-            if world.object(m).parent == Some(r) {
-                return None;
-            }
-            params.mrecep_target = Some(class_of(world, m).name().to_string());
-            params.parent_target = Some(class_of(world, r).name().to_string());
-            plan.extend([
-                Subgoal::Goto(Target::Object(m)),
-                Subgoal::Put(Target::Object(m)),
-                Subgoal::Pickup(Target::Object(m)),
-                Subgoal::Goto(Target::Object(r)),
-                Subgoal::Put(Target::Object(r)),
-            ]);
-        }
-    }
+    let chosen = Chosen {
+        world,
+        pickupables: &pickupables,
+        object,
+        o_class,
+        moved_class,
+        knife,
+        sliced,
+    };
+    plan.extend(chosen.task_steps(task_type, &mut params, rng)?);
     // A task already met at the start teaches nothing.
     if goal_progress(world, task_type, &params).success() {
         return None;
@@ -327,6 +214,208 @@ pub fn sample_task(
         params,
         plan,
     })
+}
+
+/// The pickupables a task of `task_type` may be about: they take the task's state change, can
+/// be sliced when `sliced`, are no container in a movable-receptacle task, and are not `knife`.
+fn task_objects(
+    world: &World,
+    pickupables: &[ObjectHandle],
+    task_type: TaskType,
+    sliced: bool,
+    knife: Option<ObjectHandle>,
+) -> Vec<ObjectHandle> {
+    let wants = |h: ObjectHandle| {
+        let c = class_of(world, h);
+        let p = c.props();
+        let state_ok = match task_type {
+            TaskType::PickCleanThenPlace => p.cleanable,
+            TaskType::PickHeatThenPlace => p.heatable,
+            TaskType::PickCoolThenPlace => p.coolable,
+            _ => true,
+        };
+        let slice_ok = !sliced || p.sliceable && c.name() != "Egg";
+        let not_container = task_type != TaskType::PickAndPlaceWithMovableRecep
+            || !MOVABLE_RECEPTACLES.contains(&c.name());
+        state_ok && slice_ok && not_container && Some(h) != knife
+    };
+    pickupables.iter().copied().filter(|&h| wants(h)).collect()
+}
+
+/// The plan's opening for a sliced task: fetch the knife, slice `object` and put the knife
+/// down somewhere, before coming back for a slice; `None` when no place takes the knife.
+fn slicing_steps(
+    world: &World,
+    knife: ObjectHandle,
+    object: ObjectHandle,
+    rng: &mut SeededRng,
+) -> Option<[Subgoal; 6]> {
+    let rest = choose(rng, &places_for(world, class_of(world, knife), None))?;
+    Some([
+        Subgoal::Goto(Target::Object(knife)),
+        Subgoal::Pickup(Target::Object(knife)),
+        Subgoal::Goto(Target::Object(object)),
+        Subgoal::Slice(Target::Object(object)),
+        Subgoal::Goto(Target::Object(rest)),
+        Subgoal::Put(Target::Object(rest)),
+    ])
+}
+
+/// What [`sample_task`] has chosen before the steps that depend on the task type.
+struct Chosen<'a> {
+    world: &'a World,
+    pickupables: &'a [ObjectHandle],
+    /// The task's object (the whole one, for a sliced task).
+    object: ObjectHandle,
+    o_class: ObjectClass,
+    /// The class of what is carried: a slice's for a sliced task.
+    moved_class: ObjectClass,
+    knife: Option<ObjectHandle>,
+    sliced: bool,
+}
+
+impl Chosen<'_> {
+    /// The plan's steps after the object is picked up, with the goal parameters they name set
+    /// in `params`; `None` when the room cannot host them.
+    fn task_steps(
+        &self,
+        task_type: TaskType,
+        params: &mut PddlParams,
+        rng: &mut SeededRng,
+    ) -> Option<Vec<Subgoal>> {
+        match task_type {
+            TaskType::PickAndPlaceSimple => {
+                let r = self.receptacle(self.moved_class, rng)?;
+                params.parent_target = Some(class_of(self.world, r).name().to_string());
+                Some(vec![
+                    Subgoal::Goto(Target::Object(r)),
+                    Subgoal::Put(Target::Object(r)),
+                ])
+            }
+            TaskType::PickTwoObjAndPlace => self.two_objects_steps(params, rng),
+            TaskType::LookAtObjInLight => self.light_steps(params, rng),
+            TaskType::PickCleanThenPlace
+            | TaskType::PickHeatThenPlace
+            | TaskType::PickCoolThenPlace => self.state_change_steps(task_type, params, rng),
+            TaskType::PickAndPlaceWithMovableRecep => self.movable_receptacle_steps(params, rng),
+        }
+    }
+
+    /// A receptacle that takes `class`, other than where the object starts.
+    fn receptacle(&self, class: ObjectClass, rng: &mut SeededRng) -> Option<ObjectHandle> {
+        let parent = self.world.object(self.object).parent;
+        choose(rng, &places_for(self.world, class, parent))
+    }
+
+    /// Put the object down, then fetch a second one of its class and put it beside the first.
+    fn two_objects_steps(
+        &self,
+        params: &mut PddlParams,
+        rng: &mut SeededRng,
+    ) -> Option<Vec<Subgoal>> {
+        if self.sliced {
+            return None;
+        }
+        let twins: Vec<ObjectHandle> = self
+            .pickupables
+            .iter()
+            .copied()
+            .filter(|&h| h != self.object && class_of(self.world, h) == self.o_class)
+            .collect();
+        let second = choose(rng, &twins)?;
+        let r = self.receptacle(self.o_class, rng)?;
+        params.parent_target = Some(class_of(self.world, r).name().to_string());
+        Some(vec![
+            Subgoal::Goto(Target::Object(r)),
+            Subgoal::Put(Target::Object(r)),
+            Subgoal::Goto(Target::Object(second)),
+            Subgoal::Pickup(Target::Object(second)),
+            Subgoal::Goto(Target::Object(r)),
+            Subgoal::Put(Target::Object(r)),
+        ])
+    }
+
+    /// Walk to a lamp that is off and switch it on.
+    fn light_steps(&self, params: &mut PddlParams, rng: &mut SeededRng) -> Option<Vec<Subgoal>> {
+        if self.sliced {
+            return None;
+        }
+        let world = self.world;
+        let lamps: Vec<ObjectHandle> = world
+            .handles()
+            .filter(|&h| {
+                let n = class_of(world, h).name();
+                (n == "DeskLamp" || n == "FloorLamp") && !world.object(h).state.on
+            })
+            .collect();
+        let lamp = choose(rng, &lamps)?;
+        params.toggle_target = Some(class_of(world, lamp).name().to_string());
+        Some(vec![
+            Subgoal::Goto(Target::Object(lamp)),
+            Subgoal::Toggle(Target::Object(lamp)),
+        ])
+    }
+
+    /// Clean, heat or cool the object in its appliance, then put it down.
+    fn state_change_steps(
+        &self,
+        task_type: TaskType,
+        params: &mut PddlParams,
+        rng: &mut SeededRng,
+    ) -> Option<Vec<Subgoal>> {
+        let (appliance, step): (&str, fn(Target) -> Subgoal) = match task_type {
+            TaskType::PickCleanThenPlace => ("SinkBasin", Subgoal::Clean),
+            TaskType::PickHeatThenPlace => ("Microwave", Subgoal::Heat),
+            _ => ("Fridge", Subgoal::Cool),
+        };
+        let a = choose(rng, &named(self.world, appliance))?;
+        if appliance == "SinkBasin" && named(self.world, "Faucet").is_empty() {
+            return None;
+        }
+        let r = self.receptacle(self.moved_class, rng)?;
+        params.parent_target = Some(class_of(self.world, r).name().to_string());
+        Some(vec![
+            Subgoal::Goto(Target::Object(a)),
+            step(Target::Object(a)),
+            Subgoal::Goto(Target::Object(r)),
+            Subgoal::Put(Target::Object(r)),
+        ])
+    }
+
+    /// Put the object in an empty movable container, then carry the container to a receptacle.
+    fn movable_receptacle_steps(
+        &self,
+        params: &mut PddlParams,
+        rng: &mut SeededRng,
+    ) -> Option<Vec<Subgoal>> {
+        let world = self.world;
+        let containers: Vec<ObjectHandle> = self
+            .pickupables
+            .iter()
+            .copied()
+            .filter(|&m| {
+                let c = class_of(world, m);
+                MOVABLE_RECEPTACLES.contains(&c.name())
+                    && c.accepts(self.moved_class)
+                    && world.object(m).contents.is_empty()
+                    && Some(m) != self.knife
+            })
+            .collect();
+        let m = choose(rng, &containers)?;
+        let r = self.receptacle(class_of(world, m), rng)?;
+        if world.object(m).parent == Some(r) {
+            return None;
+        }
+        params.mrecep_target = Some(class_of(world, m).name().to_string());
+        params.parent_target = Some(class_of(world, r).name().to_string());
+        Some(vec![
+            Subgoal::Goto(Target::Object(m)),
+            Subgoal::Put(Target::Object(m)),
+            Subgoal::Pickup(Target::Object(m)),
+            Subgoal::Goto(Target::Object(r)),
+            Subgoal::Put(Target::Object(r)),
+        ])
+    }
 }
 
 /// Runs the expert on `world` (changing it) and returns its trajectory.
@@ -467,6 +556,7 @@ fn closed_container(world: &World, h: ObjectHandle) -> Option<ObjectHandle> {
     })
 }
 
+/// Expands subgoal `i` into low-level actions, performing and recording each.
 fn expand(
     world: &mut World,
     i: usize,
@@ -475,45 +565,10 @@ fn expand(
 ) -> Result<(), ExpertError> {
     use LowAction::*;
     match subgoal {
-        Subgoal::Goto(Target::SliceOf(whole)) => {
-            // Walk to whichever slice some pose shows, trying them in turn.
-            let slices = slices_of(world, whole);
-            let path = slices
-                .iter()
-                .find_map(|&s| {
-                    let container = closed_container(world, s);
-                    let mut needed = vec![s];
-                    needed.extend(container);
-                    navigate(world, &needed, container, true)
-                })
-                .ok_or_else(|| ExpertError::Unreachable {
-                    subgoal: i,
-                    target: format!("a slice of {}", world.object(whole).id),
-                })?;
-            for kind in path {
-                act(world, i, Action::plain(kind), out)?;
-            }
-        }
+        Subgoal::Goto(Target::SliceOf(whole)) => goto_slice(world, i, whole, out)?,
         Subgoal::Goto(target) => {
             let h = resolve(world, i, target)?;
-            let mut needed = vec![h];
-            // Inside a closed receptacle: look for a pose that shows the receptacle and would
-            // show the object once it is opened.
-            let container = closed_container(world, h);
-            needed.extend(container);
-            if world.object(h).class.name() == "SinkBasin" {
-                let at = world.object(h).position;
-                needed.extend(world.nearest(at, named(world, "Faucet")));
-            }
-            let path = navigate(world, &needed, container, true).ok_or_else(|| {
-                ExpertError::Unreachable {
-                    subgoal: i,
-                    target: world.object(h).id.clone(),
-                }
-            })?;
-            for kind in path {
-                act(world, i, Action::plain(kind), out)?;
-            }
+            goto_object(world, i, h, out)?;
         }
         Subgoal::Pickup(target) => {
             let h = resolve(world, i, target)?;
@@ -521,15 +576,7 @@ fn expand(
         }
         Subgoal::Put(target) => {
             let r = resolve(world, i, target)?;
-            let o = world.object(r);
-            if o.class.props().openable && !o.state.open {
-                act(world, i, on(world, Open, r), out)?;
-                interact(world, i, Put, r, out)?;
-                see(world, i, &[r], out)?;
-                act(world, i, on(world, Close, r), out)?;
-            } else {
-                interact(world, i, Put, r, out)?;
-            }
+            put_into(world, i, r, out)?;
         }
         Subgoal::Slice(target) => {
             let h = resolve(world, i, target)?;
@@ -537,21 +584,7 @@ fn expand(
         }
         Subgoal::Clean(target) => {
             let basin = resolve(world, i, target)?;
-            let held = world.agent.held;
-            act(world, i, on(world, Put, basin), out)?;
-            let at = world.object(basin).position;
-            let faucet = world.nearest(at, named(world, "Faucet")).ok_or_else(|| {
-                ExpertError::Unreachable {
-                    subgoal: i,
-                    target: "Faucet".into(),
-                }
-            })?;
-            see(world, i, &[faucet, basin], out)?;
-            act(world, i, on(world, ToggleOn, faucet), out)?;
-            act(world, i, on(world, ToggleOff, faucet), out)?;
-            if let Some(h) = held {
-                interact(world, i, Pickup, h, out)?;
-            }
+            clean_in(world, i, basin, out)?;
         }
         Subgoal::Heat(target) => {
             let microwave = resolve(world, i, target)?;
@@ -566,6 +599,111 @@ fn expand(
             let h = resolve(world, i, target)?;
             act(world, i, on(world, ToggleOn, h), out)?;
         }
+    }
+    Ok(())
+}
+
+/// Performs the navigation actions of `path` for subgoal `i`, recording each.
+fn walk(
+    world: &mut World,
+    i: usize,
+    path: Vec<LowAction>,
+    out: &mut Vec<(usize, Action)>,
+) -> Result<(), ExpertError> {
+    for kind in path {
+        act(world, i, Action::plain(kind), out)?;
+    }
+    Ok(())
+}
+
+/// Walks to whichever slice of `whole` some pose shows, trying them in turn.
+fn goto_slice(
+    world: &mut World,
+    i: usize,
+    whole: ObjectHandle,
+    out: &mut Vec<(usize, Action)>,
+) -> Result<(), ExpertError> {
+    let slices = slices_of(world, whole);
+    let path = slices
+        .iter()
+        .find_map(|&s| {
+            let container = closed_container(world, s);
+            let mut needed = vec![s];
+            needed.extend(container);
+            navigate(world, &needed, container, true)
+        })
+        .ok_or_else(|| ExpertError::Unreachable {
+            subgoal: i,
+            target: format!("a slice of {}", world.object(whole).id),
+        })?;
+    walk(world, i, path, out)
+}
+
+/// Walks to a pose that shows `h` (and, for a sink basin, its faucet).
+fn goto_object(
+    world: &mut World,
+    i: usize,
+    h: ObjectHandle,
+    out: &mut Vec<(usize, Action)>,
+) -> Result<(), ExpertError> {
+    let mut needed = vec![h];
+    // Inside a closed receptacle: look for a pose that shows the receptacle and would
+    // show the object once it is opened.
+    let container = closed_container(world, h);
+    needed.extend(container);
+    if world.object(h).class.name() == "SinkBasin" {
+        let at = world.object(h).position;
+        needed.extend(world.nearest(at, named(world, "Faucet")));
+    }
+    let path =
+        navigate(world, &needed, container, true).ok_or_else(|| ExpertError::Unreachable {
+            subgoal: i,
+            target: world.object(h).id.clone(),
+        })?;
+    walk(world, i, path, out)
+}
+
+/// Puts the held object in or on `r`, opening and afterwards closing `r` if it is closed.
+fn put_into(
+    world: &mut World,
+    i: usize,
+    r: ObjectHandle,
+    out: &mut Vec<(usize, Action)>,
+) -> Result<(), ExpertError> {
+    let o = world.object(r);
+    if o.class.props().openable && !o.state.open {
+        act(world, i, on(world, LowAction::Open, r), out)?;
+        interact(world, i, LowAction::Put, r, out)?;
+        see(world, i, &[r], out)?;
+        act(world, i, on(world, LowAction::Close, r), out)?;
+    } else {
+        interact(world, i, LowAction::Put, r, out)?;
+    }
+    Ok(())
+}
+
+/// Rinses the held object in `basin`: put it in, run the nearest faucet, take it back.
+fn clean_in(
+    world: &mut World,
+    i: usize,
+    basin: ObjectHandle,
+    out: &mut Vec<(usize, Action)>,
+) -> Result<(), ExpertError> {
+    let held = world.agent.held;
+    act(world, i, on(world, LowAction::Put, basin), out)?;
+    let at = world.object(basin).position;
+    let faucet =
+        world
+            .nearest(at, named(world, "Faucet"))
+            .ok_or_else(|| ExpertError::Unreachable {
+                subgoal: i,
+                target: "Faucet".into(),
+            })?;
+    see(world, i, &[faucet, basin], out)?;
+    act(world, i, on(world, LowAction::ToggleOn, faucet), out)?;
+    act(world, i, on(world, LowAction::ToggleOff, faucet), out)?;
+    if let Some(h) = held {
+        interact(world, i, LowAction::Pickup, h, out)?;
     }
     Ok(())
 }

@@ -43,100 +43,10 @@ impl RoomType {
     /// Movable classes ALFRED places in this room type.
     pub fn movables(self) -> &'static [&'static str] {
         match self {
-            RoomType::Kitchen => &[
-                "Apple",
-                "Book",
-                "Bowl",
-                "Bread",
-                "ButterKnife",
-                "CellPhone",
-                "CreditCard",
-                "Cup",
-                "DishSponge",
-                "Egg",
-                "Fork",
-                "Kettle",
-                "Knife",
-                "Ladle",
-                "Lettuce",
-                "Mug",
-                "Pan",
-                "PaperTowelRoll",
-                "Pen",
-                "Pencil",
-                "PepperShaker",
-                "Plate",
-                "Pot",
-                "Potato",
-                "SaltShaker",
-                "SoapBottle",
-                "Spatula",
-                "Spoon",
-                "SprayBottle",
-                "Statue",
-                "Tomato",
-                "Vase",
-                "WineBottle",
-            ],
-            RoomType::LivingRoom => &[
-                "Book",
-                "Bowl",
-                "Box",
-                "Candle",
-                "CellPhone",
-                "CreditCard",
-                "KeyChain",
-                "Laptop",
-                "Newspaper",
-                "Pen",
-                "Pencil",
-                "Pillow",
-                "Plate",
-                "RemoteControl",
-                "Statue",
-                "TissueBox",
-                "Vase",
-                "Watch",
-                "WateringCan",
-            ],
-            RoomType::Bedroom => &[
-                "AlarmClock",
-                "BaseballBat",
-                "BasketBall",
-                "Book",
-                "Bowl",
-                "Box",
-                "CD",
-                "CellPhone",
-                "Cloth",
-                "CreditCard",
-                "KeyChain",
-                "Laptop",
-                "Mug",
-                "Pen",
-                "Pencil",
-                "Pillow",
-                "RemoteControl",
-                "Statue",
-                "TennisRacket",
-                "TissueBox",
-                "Vase",
-                "Watch",
-            ],
-            RoomType::Bathroom => &[
-                "Candle",
-                "Cloth",
-                "DishSponge",
-                "HandTowel",
-                "Plunger",
-                "ScrubBrush",
-                "SoapBar",
-                "SoapBottle",
-                "SprayBottle",
-                "TissueBox",
-                "ToiletPaper",
-                "Towel",
-            ],
+            RoomType::Kitchen => KITCHEN_MOVABLES,
+            RoomType::LivingRoom => LIVING_ROOM_MOVABLES,
+            RoomType::Bedroom => BEDROOM_MOVABLES,
+            RoomType::Bathroom => BATHROOM_MOVABLES,
         }
     }
 
@@ -196,6 +106,108 @@ impl RoomType {
         }
     }
 }
+
+/// Movable classes of ALFRED's kitchens.
+const KITCHEN_MOVABLES: &[&str] = &[
+    "Apple",
+    "Book",
+    "Bowl",
+    "Bread",
+    "ButterKnife",
+    "CellPhone",
+    "CreditCard",
+    "Cup",
+    "DishSponge",
+    "Egg",
+    "Fork",
+    "Kettle",
+    "Knife",
+    "Ladle",
+    "Lettuce",
+    "Mug",
+    "Pan",
+    "PaperTowelRoll",
+    "Pen",
+    "Pencil",
+    "PepperShaker",
+    "Plate",
+    "Pot",
+    "Potato",
+    "SaltShaker",
+    "SoapBottle",
+    "Spatula",
+    "Spoon",
+    "SprayBottle",
+    "Statue",
+    "Tomato",
+    "Vase",
+    "WineBottle",
+];
+
+/// Movable classes of ALFRED's living rooms.
+const LIVING_ROOM_MOVABLES: &[&str] = &[
+    "Book",
+    "Bowl",
+    "Box",
+    "Candle",
+    "CellPhone",
+    "CreditCard",
+    "KeyChain",
+    "Laptop",
+    "Newspaper",
+    "Pen",
+    "Pencil",
+    "Pillow",
+    "Plate",
+    "RemoteControl",
+    "Statue",
+    "TissueBox",
+    "Vase",
+    "Watch",
+    "WateringCan",
+];
+
+/// Movable classes of ALFRED's bedrooms.
+const BEDROOM_MOVABLES: &[&str] = &[
+    "AlarmClock",
+    "BaseballBat",
+    "BasketBall",
+    "Book",
+    "Bowl",
+    "Box",
+    "CD",
+    "CellPhone",
+    "Cloth",
+    "CreditCard",
+    "KeyChain",
+    "Laptop",
+    "Mug",
+    "Pen",
+    "Pencil",
+    "Pillow",
+    "RemoteControl",
+    "Statue",
+    "TennisRacket",
+    "TissueBox",
+    "Vase",
+    "Watch",
+];
+
+/// Movable classes of ALFRED's bathrooms.
+const BATHROOM_MOVABLES: &[&str] = &[
+    "Candle",
+    "Cloth",
+    "DishSponge",
+    "HandTowel",
+    "Plunger",
+    "ScrubBrush",
+    "SoapBar",
+    "SoapBottle",
+    "SprayBottle",
+    "TissueBox",
+    "ToiletPaper",
+    "Towel",
+];
 
 /// Where a piece of furniture stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -303,58 +315,24 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
     };
     let mut world = World::new(grid, start, 0.9);
     world.scene_seed = seed ^ (room as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    furnish(&mut world, room, start, &mut rng);
+    add_movables(&mut world, room, start, &mut rng);
+    ProceduralRoom { room, world }
+}
+
+/// Stands the furniture of `room` in `world`, in the order of its furniture list: floor pieces
+/// where they fit without cutting the room, appliances and lamps on counters and tables,
+/// cabinets and drawers under counters.
+fn furnish(world: &mut World, room: RoomType, start: Pose, rng: &mut SeededRng) {
+    let mut layout = Layout::new(world.grid.width, world.grid.depth, start);
     let mut counters = Vec::new();
     let mut tables = Vec::new();
-    let idx = |gx: i32, gz: i32| gz as usize * width + gx as usize;
-    // Cells with furniture, and cells that must stay walkable (the start, its neighbours and
-    // the cell in front of each wall piece).
-    let mut furniture = vec![false; width * depth];
-    let mut keep_free = vec![false; width * depth];
-    for (dx, dz) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
-        keep_free[idx(start.gx + dx, start.gz + dz)] = true;
-    }
     for &(class, stand) in room.furniture() {
         match stand {
             Stand::Wall(_) | Stand::Middle => {
-                let blocked: Vec<bool> = furniture
-                    .iter()
-                    .zip(&keep_free)
-                    .map(|(a, b)| *a || *b)
-                    .collect();
-                let cells = match stand {
-                    Stand::Wall(len) => wall_run(&world.grid, &blocked, len, &mut rng),
-                    _ => middle_block(&world.grid, &blocked, &mut rng),
-                };
-                let Some(run) = cells else { continue };
-                // Keep every free cell reachable: skip the piece if it cuts the room.
-                let mut trial = furniture.clone();
-                for &(x, z) in &run.cells {
-                    trial[idx(x, z)] = true;
-                }
-                let front: Vec<(i32, i32)> = run
-                    .cells
-                    .iter()
-                    .map(|&(x, z)| (x + run.inward.0, z + run.inward.1))
-                    .filter(|&(x, z)| {
-                        x >= 0 && z >= 0 && (x as usize) < width && (z as usize) < depth
-                    })
-                    .collect();
-                if front.iter().any(|&(x, z)| trial[idx(x, z)])
-                    || !connected(width, depth, &trial, start)
-                {
+                let Some(handle) = layout.stand_on_floor(world, class, stand, rng) else {
                     continue;
-                }
-                furniture = trial;
-                if stand != Stand::Middle {
-                    for &(x, z) in &front {
-                        keep_free[idx(x, z)] = true;
-                    }
-                }
-                let height = furniture_height(class);
-                for &(x, z) in &run.cells {
-                    world.grid.set(x, z, Cell::Obstacle { height });
-                }
-                let handle = add_furniture(&mut world, class, &run.cells, height);
+                };
                 match class {
                     "CounterTop" => counters.push(handle),
                     "Desk" | "SideTable" | "Dresser" | "DiningTable" | "CoffeeTable" => {
@@ -363,33 +341,114 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
                     _ => {}
                 }
             }
-            Stand::OnCounter => {
-                // Counters in a random order, until one has room.
-                let mut order = counters.clone();
-                rng.shuffle(&mut order);
-                for counter in order {
-                    if add_on_top(&mut world, class, counter, &mut rng) {
-                        break;
-                    }
-                }
-            }
-            Stand::OnTable => {
-                let mut order = tables.clone();
-                rng.shuffle(&mut order);
-                for table in order {
-                    if add_on_top(&mut world, class, table, &mut rng) {
-                        break;
-                    }
-                }
-            }
+            Stand::OnCounter => add_on_one_of(world, class, &counters, rng),
+            Stand::OnTable => add_on_one_of(world, class, &tables, rng),
             Stand::UnderCounter => {
                 if let Some(&counter) = counters.get(rng.below(counters.len().max(1))) {
-                    add_under(&mut world, class, counter, &mut rng);
+                    add_under(world, class, counter, rng);
                 }
             }
         }
     }
-    // Movables: 8-15 objects of the room's classes, each on or in furniture that accepts it.
+}
+
+/// Puts an appliance or lamp on one of `surfaces`, tried in a random order until one has room.
+fn add_on_one_of(world: &mut World, class: &str, surfaces: &[ObjectHandle], rng: &mut SeededRng) {
+    let mut order = surfaces.to_vec();
+    rng.shuffle(&mut order);
+    for surface in order {
+        if add_on_top(world, class, surface, rng) {
+            break;
+        }
+    }
+}
+
+/// The floor of a room being furnished, row-major: cells with furniture, and cells that must
+/// stay walkable (the start, its neighbours and the cell in front of each wall piece).
+struct Layout {
+    width: usize,
+    depth: usize,
+    start: Pose,
+    furniture: Vec<bool>,
+    keep_free: Vec<bool>,
+}
+
+impl Layout {
+    /// A bare floor of `width` x `depth` cells with the agent's start at `start`.
+    fn new(width: usize, depth: usize, start: Pose) -> Layout {
+        let mut layout = Layout {
+            width,
+            depth,
+            start,
+            furniture: vec![false; width * depth],
+            keep_free: vec![false; width * depth],
+        };
+        for (dx, dz) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let i = layout.idx(start.gx + dx, start.gz + dz);
+            layout.keep_free[i] = true;
+        }
+        layout
+    }
+
+    /// The index of cell (`gx`, `gz`).
+    fn idx(&self, gx: i32, gz: i32) -> usize {
+        gz as usize * self.width + gx as usize
+    }
+
+    /// Stands a piece of furniture of `class` against a wall or in the middle, on obstacle
+    /// cells; `None` when no place was found or the piece would cut the room.
+    fn stand_on_floor(
+        &mut self,
+        world: &mut World,
+        class: &str,
+        stand: Stand,
+        rng: &mut SeededRng,
+    ) -> Option<ObjectHandle> {
+        let blocked: Vec<bool> = self
+            .furniture
+            .iter()
+            .zip(&self.keep_free)
+            .map(|(a, b)| *a || *b)
+            .collect();
+        let run = match stand {
+            Stand::Wall(len) => wall_run(&world.grid, &blocked, len, rng),
+            _ => middle_block(&world.grid, &blocked, rng),
+        }?;
+        // Keep every free cell reachable: skip the piece if it cuts the room.
+        let mut trial = self.furniture.clone();
+        for &(x, z) in &run.cells {
+            trial[self.idx(x, z)] = true;
+        }
+        let (width, depth) = (self.width, self.depth);
+        let front: Vec<(i32, i32)> = run
+            .cells
+            .iter()
+            .map(|&(x, z)| (x + run.inward.0, z + run.inward.1))
+            .filter(|&(x, z)| x >= 0 && z >= 0 && (x as usize) < width && (z as usize) < depth)
+            .collect();
+        if front.iter().any(|&(x, z)| trial[self.idx(x, z)])
+            || !connected(width, depth, &trial, self.start)
+        {
+            return None;
+        }
+        self.furniture = trial;
+        if stand != Stand::Middle {
+            for &(x, z) in &front {
+                let i = self.idx(x, z);
+                self.keep_free[i] = true;
+            }
+        }
+        let height = furniture_height(class);
+        for &(x, z) in &run.cells {
+            world.grid.set(x, z, Cell::Obstacle { height });
+        }
+        Some(add_furniture(world, class, &run.cells, height))
+    }
+}
+
+/// Movables: 8-15 objects of the room's classes, each on or in furniture that accepts it, and
+/// each seen from some reachable pose (else taken away again).
+fn add_movables(world: &mut World, room: RoomType, start: Pose, rng: &mut SeededRng) {
     let receptacles: Vec<ObjectHandle> = world
         .handles()
         .filter(|&h| {
@@ -412,24 +471,15 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
             continue;
         }
         let r = fits[rng.below(fits.len())];
-        let (rp, rh) = (world.object(r).position, world.object(r).half_size);
         let half = movable_half_size(class_name);
-        // A free spot on the receptacle, or none: objects never interpenetrate.
-        let spot = (0..12).find_map(|_| {
-            let near = [
-                rp[0] + (rng.unit_f64() * 2.0 - 1.0) * rh[0],
-                rp[1],
-                rp[2] + (rng.unit_f64() * 2.0 - 1.0) * rh[2],
-            ];
-            let at = world.resting_position(near, half, r);
-            (!world.box_collides(at, half, Some(r))).then_some(at)
-        });
-        let Some(p) = spot else { continue };
-        let id = unique_id(&world, class_name, p);
+        let Some(p) = free_spot_on(world, r, half, rng) else {
+            continue;
+        };
+        let id = unique_id(world, class_name, p);
         let h = world.add_object(id, class, p, half);
         world.place(h, r);
         // An object no reachable pose shows (behind others, under a counter top) is taken away.
-        if !seen_from_somewhere(&mut world, &reachable, h) {
+        if !seen_from_somewhere(world, &reachable, h) {
             world.take_out(h);
             world.object_mut(h).exists = false;
             continue;
@@ -438,7 +488,26 @@ pub fn generate_room(room: RoomType, seed: u64) -> ProceduralRoom {
             world.object_mut(h).state.dirty = true;
         }
     }
-    ProceduralRoom { room, world }
+}
+
+/// A free spot on receptacle `r` for a box of half extents `half`, or none after 12 tries:
+/// objects never interpenetrate.
+fn free_spot_on(
+    world: &World,
+    r: ObjectHandle,
+    half: [f64; 3],
+    rng: &mut SeededRng,
+) -> Option<[f64; 3]> {
+    let (rp, rh) = (world.object(r).position, world.object(r).half_size);
+    (0..12).find_map(|_| {
+        let near = [
+            rp[0] + (rng.unit_f64() * 2.0 - 1.0) * rh[0],
+            rp[1],
+            rp[2] + (rng.unit_f64() * 2.0 - 1.0) * rh[2],
+        ];
+        let at = world.resting_position(near, half, r);
+        (!world.box_collides(at, half, Some(r))).then_some(at)
+    })
 }
 
 /// Every free cell reachable from the start.

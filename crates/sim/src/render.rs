@@ -241,24 +241,37 @@ fn scene_faces(
     skip: Option<ObjectHandle>,
 ) -> Vec<Face> {
     let mut faces = Vec::new();
-    let g = &world.grid;
-    let half = 0.125;
-    let (x0, z0) = (
-        f64::from(g.min_gx) * 0.25 - half,
-        f64::from(g.min_gz) * 0.25 - half,
-    );
-    let (x1, z1) = (x0 + g.width as f64 * 0.25, z0 + g.depth as f64 * 0.25);
-    let plain = |colour| Material {
+    room_faces(world, palette, &mut faces);
+    obstacle_faces(world, palette, &mut faces);
+    object_faces(world, camera, skip, &mut faces);
+    faces
+}
+
+/// Half the side of a grid cell, metres.
+const HALF_CELL: f64 = 0.125;
+
+/// The material of the floor and of obstacle cells: checks of `colour`.
+fn checked(colour: [f32; 3]) -> Material {
+    Material {
         colour,
         pattern: 2,
         scale: 4.0,
-    };
-    // Floor and the four walls around the grid.
+    }
+}
+
+/// Pushes the floor and the four walls around the grid.
+fn room_faces(world: &World, palette: &Palette, faces: &mut Vec<Face>) {
+    let g = &world.grid;
+    let (x0, z0) = (
+        f64::from(g.min_gx) * 0.25 - HALF_CELL,
+        f64::from(g.min_gz) * 0.25 - HALF_CELL,
+    );
+    let (x1, z1) = (x0 + g.width as f64 * 0.25, z0 + g.depth as f64 * 0.25);
     let floor = [[x0, 0.0, z0], [x1, 0.0, z0], [x1, 0.0, z1], [x0, 0.0, z1]];
     faces.push(Face {
         uv: face_uv(1, &floor),
         corners: floor,
-        material: plain(palette.floor),
+        material: checked(palette.floor),
         light: 1.0,
         instance: 0,
     });
@@ -281,8 +294,12 @@ fn scene_faces(
             instance: 0,
         });
     }
-    // Obstacle cells not taken by furniture (a receptacle or appliance box over the cell's
-    // centre draws itself): only the faces towards a free cell or up.
+}
+
+/// Pushes the faces of obstacle cells not taken by furniture (a receptacle or appliance box
+/// over the cell's centre draws itself): only the faces towards a free cell or up.
+fn obstacle_faces(world: &World, palette: &Palette, faces: &mut Vec<Face>) {
+    let g = &world.grid;
     let furnished = furnished_cells(world);
     let furnished =
         |gx: i32, gz: i32| furnished[(gz - g.min_gz) as usize * g.width + (gx - g.min_gx) as usize];
@@ -295,7 +312,7 @@ fn scene_faces(
                 continue;
             }
             let centre = [f64::from(gx) * 0.25, height / 2.0, f64::from(gz) * 0.25];
-            for (axis, sign, corners) in box_faces(centre, [half, height / 2.0, half]) {
+            for (axis, sign, corners) in box_faces(centre, [HALF_CELL, height / 2.0, HALF_CELL]) {
                 let neighbour = match (axis, sign > 0.0) {
                     (0, true) => Some((gx + 1, gz)),
                     (0, false) => Some((gx - 1, gz)),
@@ -312,13 +329,22 @@ fn scene_faces(
                 faces.push(Face {
                     uv: face_uv(axis, &corners),
                     corners,
-                    material: plain(palette.obstacle),
+                    material: checked(palette.obstacle),
                     light: face_light(axis, sign),
                     instance: 0,
                 });
             }
         }
     }
+}
+
+/// Pushes the faces of every existing object but `skip` that the camera can see.
+fn object_faces(
+    world: &World,
+    camera: [f64; 3],
+    skip: Option<ObjectHandle>,
+    faces: &mut Vec<Face>,
+) {
     for handle in world.handles() {
         if Some(handle) == skip {
             continue;
@@ -347,7 +373,6 @@ fn scene_faces(
             });
         }
     }
-    faces
 }
 
 /// For each cell of the grid (row-major as `Grid::cells`), whether a receptacle or appliance
@@ -548,6 +573,9 @@ fn clip_near(verts: &[([f64; 3], [f32; 2])], near: f64) -> Vec<([f64; 3], [f32; 
     out
 }
 
+/// An affine function of the pixel position, `a x + b y + c`, as its three coefficients.
+type Affine = (f64, f64, f64);
+
 /// Fills one screen-space triangle of (x, y, 1/z, u/z, v/z) vertices with a depth test.
 ///
 /// The barycentric weights are affine in the pixel position, so each row solves for the span
@@ -565,64 +593,23 @@ fn fill_triangle(
     if area.abs() < 1e-12 {
         return;
     }
-    let min_y = v
-        .iter()
-        .map(|p| p[1])
-        .fold(f64::INFINITY, f64::min)
-        .floor()
-        .max(0.0);
-    let max_y = v
-        .iter()
-        .map(|p| p[1])
-        .fold(f64::NEG_INFINITY, f64::max)
-        .ceil()
-        .min(size);
-    if min_y >= max_y {
+    let Some((min_y, max_y)) = triangle_rows(&v, size) else {
         return;
-    }
-    // w_i(x, y) = a_i x + b_i y + c_i, the weight of vertex i.
-    let weight = |j: usize, k: usize| {
-        let (xj, yj, xk, yk) = (v[j][0], v[j][1], v[k][0], v[k][1]);
-        let a = (yj - yk) / area;
-        let b = (xk - xj) / area;
-        let c = (xj * yk - xk * yj) / area;
-        (a, b, c)
     };
-    let w = [weight(1, 2), weight(2, 0), weight(0, 1)];
-    // Each interpolated attribute q is affine too: q = qa x + qb y + qc.
-    let attr = |k: usize| {
-        let (mut qa, mut qb, mut qc) = (0.0, 0.0, 0.0);
-        for (i, &(a, b, c)) in w.iter().enumerate() {
-            qa += a * v[i][k];
-            qb += b * v[i][k];
-            qc += c * v[i][k];
-        }
-        (qa, qb, qc)
-    };
-    let (za, zb, zc) = attr(2);
-    let (ua, ub, uc) = attr(3);
-    let (ta, tb, tc) = attr(4);
+    let w = [
+        vertex_weight(&v, area, 1, 2),
+        vertex_weight(&v, area, 2, 0),
+        vertex_weight(&v, area, 0, 1),
+    ];
+    let (za, zb, zc) = interpolated(&w, &v, 2);
+    let (ua, ub, uc) = interpolated(&w, &v, 3);
+    let (ta, tb, tc) = interpolated(&w, &v, 4);
     let n = frame.size;
-    for py in min_y as usize..max_y as usize {
+    for py in min_y..max_y {
         let y = py as f64 + 0.5;
-        let (mut lo, mut hi) = (0.0f64, size);
-        for &(a, b, c) in &w {
-            let rest = b * y + c;
-            if a.abs() < 1e-15 {
-                if rest < 0.0 {
-                    lo = hi;
-                }
-            } else if a > 0.0 {
-                lo = lo.max(-rest / a);
-            } else {
-                hi = hi.min(-rest / a);
-            }
-        }
-        if lo >= hi {
+        let Some((start, end)) = row_span(&w, y, size) else {
             continue;
-        }
-        let start = (lo - 0.5).ceil().max(0.0) as usize;
-        let end = ((hi - 0.5).floor() + 1.0).min(size) as usize;
+        };
         let row = py * n;
         for px in start..end {
             let x = px as f64 + 0.5;
@@ -646,6 +633,77 @@ fn fill_triangle(
             }
         }
     }
+}
+
+/// The rows a triangle covers in a frame `size` pixels high, as a half-open range of row
+/// indices; `None` when it covers none.
+#[inline]
+fn triangle_rows(v: &[[f64; 5]; 3], size: f64) -> Option<(usize, usize)> {
+    let min_y = v
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::INFINITY, f64::min)
+        .floor()
+        .max(0.0);
+    let max_y = v
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil()
+        .min(size);
+    if min_y >= max_y {
+        return None;
+    }
+    Some((min_y as usize, max_y as usize))
+}
+
+/// The barycentric weight of the vertex opposite the edge from vertex `j` to vertex `k`, as an
+/// affine function of the pixel position: w(x, y) = a x + b y + c.
+#[inline]
+fn vertex_weight(v: &[[f64; 5]; 3], area: f64, j: usize, k: usize) -> Affine {
+    let (xj, yj, xk, yk) = (v[j][0], v[j][1], v[k][0], v[k][1]);
+    let a = (yj - yk) / area;
+    let b = (xk - xj) / area;
+    let c = (xj * yk - xk * yj) / area;
+    (a, b, c)
+}
+
+/// Attribute `k` of the vertices interpolated with the weights `w`: affine too,
+/// q = qa x + qb y + qc.
+#[inline]
+fn interpolated(w: &[Affine; 3], v: &[[f64; 5]; 3], k: usize) -> Affine {
+    let (mut qa, mut qb, mut qc) = (0.0, 0.0, 0.0);
+    for (i, &(a, b, c)) in w.iter().enumerate() {
+        qa += a * v[i][k];
+        qb += b * v[i][k];
+        qc += c * v[i][k];
+    }
+    (qa, qb, qc)
+}
+
+/// The pixel columns of row centre `y` where every weight of `w` is non-negative, as a
+/// half-open range clipped to a frame `size` pixels wide; `None` when there are none.
+#[inline]
+fn row_span(w: &[Affine; 3], y: f64, size: f64) -> Option<(usize, usize)> {
+    let (mut lo, mut hi) = (0.0f64, size);
+    for &(a, b, c) in w {
+        let rest = b * y + c;
+        if a.abs() < 1e-15 {
+            if rest < 0.0 {
+                lo = hi;
+            }
+        } else if a > 0.0 {
+            lo = lo.max(-rest / a);
+        } else {
+            hi = hi.min(-rest / a);
+        }
+    }
+    if lo >= hi {
+        return None;
+    }
+    let start = (lo - 0.5).ceil().max(0.0) as usize;
+    let end = ((hi - 0.5).floor() + 1.0).min(size) as usize;
+    Some((start, end))
 }
 
 /// The poses of HACR's panoramic input: the agent's own view, then RotateLeft, RotateRight,

@@ -27,7 +27,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use hacr_alfred::{InitPose, Trajectory};
+use hacr_alfred::{InitPose, LowStep, Trajectory};
 use hacr_types::{LowAction, ObjectClass, Pose, FRAME_SIZE};
 
 use crate::procedural::movable_half_size;
@@ -352,67 +352,126 @@ fn fixed_id(id: &str) -> bool {
     })
 }
 
+/// A recorded line of sight: camera, target point, target id, and the openable or open-topped
+/// receptacle the target was put into, which the line looks into.
+type Line = ([f64; 3], [f64; 3], String, Option<String>);
+
 /// The floor plans of `trajectories` (any splits), from their recorded experts only.
 pub fn floor_plans<'a>(
     trajectories: impl IntoIterator<Item = &'a Trajectory>,
 ) -> BTreeMap<i64, FloorPlan> {
-    let mut plans: BTreeMap<i64, FloorPlan> = BTreeMap::new();
-    let mut records: BTreeMap<(i64, String), Vec<Record>> = BTreeMap::new();
-    let mut positions: BTreeMap<(i64, String), [f64; 3]> = BTreeMap::new();
-    // Recorded lines of sight per floor plan: camera, target point, target id, and the
-    // openable or open-topped receptacle the target was put into, which the line looks into.
-    type Line = ([f64; 3], [f64; 3], String, Option<String>);
-    let mut lines: BTreeMap<i64, Vec<Line>> = BTreeMap::new();
+    let mut survey = Survey::default();
     for t in trajectories {
+        survey.follow(t);
+    }
+    survey.estimate_fixed_boxes();
+    survey.clear_lines_of_sight();
+    survey.plans
+}
+
+/// What the recorded experts show of every floor plan, gathered trajectory by trajectory
+/// before the fixed boxes are estimated.
+#[derive(Default)]
+struct Survey {
+    plans: BTreeMap<i64, FloorPlan>,
+    /// The recorded interactions with each fixed object, by floor plan and objectId.
+    records: BTreeMap<(i64, String), Vec<Record>>,
+    /// The position each fixed objectId acted on encodes, by floor plan and objectId.
+    positions: BTreeMap<(i64, String), [f64; 3]>,
+    /// The recorded lines of sight of each floor plan.
+    lines: BTreeMap<i64, Vec<Line>>,
+}
+
+/// What a trajectory's expert has done so far to the objects it handles.
+#[derive(Default)]
+struct Handled<'t> {
+    /// Objects picked up.
+    moved: Vec<&'t str>,
+    /// The receptacle each object was last put into.
+    put_into: BTreeMap<&'t str, &'t str>,
+    /// Openables open now.
+    open: Vec<&'t str>,
+}
+
+impl<'t> Handled<'t> {
+    /// The line of sight of `step`'s interaction with a movable object (lowering the ceilings
+    /// it crosses), or `None` for another step. A moved object is where it was last put, as
+    /// near as the files tell; the line may cut into that receptacle's estimated box, so that
+    /// what it holds shows.
+    fn movable_line(
+        &self,
+        t: &Trajectory,
+        step: &LowStep,
+        ceilings: &mut BTreeMap<(i32, i32), f64>,
+        pose: Pose,
+        body_y: f64,
+    ) -> Option<Line> {
+        let (Some(id), Some(point)) = (step.target_id(), step.point) else {
+            return None;
+        };
+        let at = if self.moved.contains(&id) {
+            self.put_into.get(id).and_then(|r| id_position(r))
+        } else {
+            object_position(t, id)
+        };
+        if !movable_id(id) {
+            return None;
+        }
+        let (from, to) = clear_sight(ceilings, pose, body_y, at?, point)?;
+        let within = self
+            .put_into
+            .get(id)
+            .filter(|_| self.moved.contains(&id))
+            .filter(|r| {
+                ObjectClass::from_object_id(r).is_ok_and(|c| c.props().openable || open_top(c))
+            })
+            .map(|r| r.to_string());
+        Some((from, to, id.to_string(), within))
+    }
+
+    /// Notes what `step` did: a pickup, a put, an open or a close.
+    fn note(&mut self, step: &'t LowStep) {
+        if let (LowAction::Pickup, Some(id)) = (step.action, step.object_id.as_deref()) {
+            self.moved.push(id);
+        }
+        if let (LowAction::Put, Some(id), Some(r)) = (
+            step.action,
+            step.object_id.as_deref(),
+            step.receptacle_id.as_deref(),
+        ) {
+            self.put_into.insert(id, r);
+        }
+        match (step.action, step.object_id.as_deref()) {
+            (LowAction::Open, Some(id)) => self.open.push(id),
+            (LowAction::Close, Some(id)) => self.open.retain(|&o| o != id),
+            _ => {}
+        }
+    }
+}
+
+impl Survey {
+    /// Follows the recorded expert of `t`: the cells it stands on, its lines of sight to
+    /// movable objects, its interactions with fixed ones and the positions their ids encode.
+    fn follow(&mut self, t: &Trajectory) {
         let scene = t.scene.scene_num;
-        let plan = plans.entry(scene).or_insert_with(|| FloorPlan {
+        let plan = self.plans.entry(scene).or_insert_with(|| FloorPlan {
             scene_num: scene,
             ..FloorPlan::default()
         });
         let (mut pose, body_y) = start_pose(&t.scene.init);
         plan.free.insert((pose.gx, pose.gz));
-        let mut moved: Vec<&str> = Vec::new();
-        let mut put_into: BTreeMap<&str, &str> = BTreeMap::new();
-        let mut open: Vec<&str> = Vec::new();
+        let mut handled = Handled::default();
         for step in &t.low_actions {
             if step.action.is_navigation() {
                 pose = pose.after(step.action);
                 plan.free.insert((pose.gx, pose.gz));
             }
-            if let (Some(id), Some(point)) = (step.target_id(), step.point) {
-                // A moved object is where it was last put, as near as the files tell; the line
-                // may cut into that receptacle's estimated box, so that what it holds shows.
-                let at = if moved.contains(&id) {
-                    put_into.get(id).and_then(|r| id_position(r))
-                } else {
-                    object_position(t, id)
-                };
-                if movable_id(id) {
-                    if let Some(at) = at {
-                        if let Some((from, to)) =
-                            clear_sight(&mut plan.ceilings, pose, body_y, at, point)
-                        {
-                            let within = put_into
-                                .get(id)
-                                .filter(|_| moved.contains(&id))
-                                .filter(|r| {
-                                    ObjectClass::from_object_id(r)
-                                        .is_ok_and(|c| c.props().openable || open_top(c))
-                                })
-                                .map(|r| r.to_string());
-                            lines.entry(scene).or_default().push((
-                                from,
-                                to,
-                                id.to_string(),
-                                within,
-                            ));
-                        }
-                    }
-                }
+            if let Some(line) = handled.movable_line(t, step, &mut plan.ceilings, pose, body_y) {
+                self.lines.entry(scene).or_default().push(line);
             }
             if let Some(id) = step.target_id() {
                 if fixed_id(id) {
-                    records
+                    self.records
                         .entry((scene, id.to_string()))
                         .or_default()
                         .push(Record {
@@ -420,83 +479,77 @@ pub fn floor_plans<'a>(
                             body_y,
                             point: step.point,
                             bbox: step.bbox,
-                            closed: !open.contains(&id),
+                            closed: !handled.open.contains(&id),
                         });
                 }
             }
-            if let (LowAction::Pickup, Some(id)) = (step.action, step.object_id.as_deref()) {
-                moved.push(id);
-            }
-            if let (LowAction::Put, Some(id), Some(r)) = (
-                step.action,
-                step.object_id.as_deref(),
-                step.receptacle_id.as_deref(),
-            ) {
-                put_into.insert(id, r);
-            }
-            match (step.action, step.object_id.as_deref()) {
-                (LowAction::Open, Some(id)) => open.push(id),
-                (LowAction::Close, Some(id)) => open.retain(|&o| o != id),
-                _ => {}
-            }
+            handled.note(step);
             for id in [&step.object_id, &step.receptacle_id].into_iter().flatten() {
                 if !fixed_id(id) {
                     continue;
                 }
                 if let Some(at) = id_position(id) {
-                    positions.insert((scene, id.clone()), at);
+                    self.positions.insert((scene, id.clone()), at);
                 }
             }
         }
     }
-    for ((scene, id), at) in positions {
-        let class = id.split('|').next().unwrap_or("");
-        let seen = records
-            .get(&(scene, id.clone()))
-            .map_or(&[][..], Vec::as_slice);
-        let plan = plans.get_mut(&scene).expect("plan exists");
-        let mut sightings = Vec::new();
-        for r in seen {
-            if let Some(point) = r.point {
-                if let Some((from, to)) =
-                    clear_sight(&mut plan.ceilings, r.pose, r.body_y, at, point)
-                {
-                    lines
-                        .entry(scene)
-                        .or_default()
-                        .push((from, to, id.clone(), None));
+
+    /// Each fixed object's box from its closed sightings, each recorded interaction with it
+    /// also a line of sight (lowering the ceilings it crosses).
+    fn estimate_fixed_boxes(&mut self) {
+        for ((scene, id), at) in std::mem::take(&mut self.positions) {
+            let class = id.split('|').next().unwrap_or("");
+            let seen = self
+                .records
+                .get(&(scene, id.clone()))
+                .map_or(&[][..], Vec::as_slice);
+            let plan = self.plans.get_mut(&scene).expect("plan exists");
+            let mut sightings = Vec::new();
+            for r in seen {
+                if let Some(point) = r.point {
+                    if let Some((from, to)) =
+                        clear_sight(&mut plan.ceilings, r.pose, r.body_y, at, point)
+                    {
+                        self.lines
+                            .entry(scene)
+                            .or_default()
+                            .push((from, to, id.clone(), None));
+                    }
+                }
+                if r.closed {
+                    sightings.extend(r.bbox.and_then(|b| sighting(r.pose, r.body_y, at, b)));
                 }
             }
-            if r.closed {
-                sightings.extend(r.bbox.and_then(|b| sighting(r.pose, r.body_y, at, b)));
-            }
+            let fixed = estimate_box(class, at, &sightings);
+            plan.fixed.insert(id, fixed);
         }
-        let fixed = estimate_box(class, at, &sightings);
-        plan.fixed.insert(id, fixed);
     }
-    // No estimated box may block a line of sight the recorded experts had (other than the
-    // openable or bin the line looks into); each line stops 10 cm short of its target, whose
-    // depth is only known to the id's position.
-    for (scene, lines) in &lines {
-        let plan = plans.get_mut(scene).expect("plan exists");
-        for (from, to, target, within) in lines {
-            let length = (0..3)
-                .map(|i| (to[i] - from[i]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if length < 0.2 {
-                continue;
-            }
-            let f = (length - 0.1) / length;
-            let end: [f64; 3] = std::array::from_fn(|i| from[i] + f * (to[i] - from[i]));
-            for (id, b) in plan.fixed.iter_mut() {
-                if id != target && within.as_ref() != Some(id) {
-                    clear_box(b, *from, end);
+
+    /// No estimated box may block a line of sight the recorded experts had (other than the
+    /// openable or bin the line looks into); each line stops 10 cm short of its target, whose
+    /// depth is only known to the id's position.
+    fn clear_lines_of_sight(&mut self) {
+        for (scene, lines) in &self.lines {
+            let plan = self.plans.get_mut(scene).expect("plan exists");
+            for (from, to, target, within) in lines {
+                let length = (0..3)
+                    .map(|i| (to[i] - from[i]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if length < 0.2 {
+                    continue;
+                }
+                let f = (length - 0.1) / length;
+                let end: [f64; 3] = std::array::from_fn(|i| from[i] + f * (to[i] - from[i]));
+                for (id, b) in plan.fixed.iter_mut() {
+                    if id != target && within.as_ref() != Some(id) {
+                        clear_box(b, *from, end);
+                    }
                 }
             }
         }
     }
-    plans
 }
 
 /// A fixed object's box from its sightings: along each axis some sighting measures, the union
@@ -585,77 +638,7 @@ pub fn fixed_half_size(class: &str) -> [f64; 3] {
 /// cells bordering them, the fixed objects, the episode's movable objects each placed in the
 /// receptacle below it, lamp states, and the agent at `init_action`.
 pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
-    // Non-free cells: a cell under an object is furniture whose top is just below the lowest
-    // object over it; a cell beside such a cell takes the lowest neighbouring top (furniture is
-    // larger than the objects on it); the rest are walls.
-    let mut tops: BTreeMap<(i32, i32), f64> = BTreeMap::new();
-    // Every cell whose centre a box covers, and the cell of the box's centre.
-    let mut note = |at: [f64; 3], half: [f64; 3]| {
-        let top = (at[1] - half[1]).max(0.0);
-        let (lo, hi) = (
-            Grid::cell_of(at[0] - half[0], at[2] - half[2]),
-            Grid::cell_of(at[0] + half[0], at[2] + half[2]),
-        );
-        let centre = Grid::cell_of(at[0], at[2]);
-        let cells = (lo.0..=hi.0)
-            .flat_map(|x| (lo.1..=hi.1).map(move |z| (x, z)))
-            .filter(|&(x, z)| {
-                (f64::from(x) * Pose::GRID - at[0]).abs() <= half[0]
-                    && (f64::from(z) * Pose::GRID - at[2]).abs() <= half[2]
-            })
-            .chain([centre]);
-        for cell in cells {
-            if !plan.free.contains(&cell) {
-                let e = tops.entry(cell).or_insert(top);
-                *e = e.min(top);
-            }
-        }
-    };
-    for b in plan.fixed.values() {
-        note(b.centre, b.half);
-    }
-    for p in &t.scene.object_poses {
-        let class = p.object_name.split('_').next().unwrap_or("");
-        note(p.position, posed_half_size(class, p.rotation[1]));
-    }
-    let mut grown = tops.clone();
-    for (&(x, z), &top) in &tops {
-        for dz in -1..=1 {
-            for dx in -1..=1 {
-                let cell = (x + dx, z + dz);
-                if plan.free.contains(&cell) || tops.contains_key(&cell) {
-                    continue;
-                }
-                let e = grown.entry(cell).or_insert(top);
-                *e = e.min(top);
-            }
-        }
-    }
-    // The grid covers every cell the data says anything about, and a ring of wall around.
-    let known = || {
-        plan.free
-            .iter()
-            .chain(grown.keys())
-            .chain(plan.ceilings.keys())
-    };
-    let min_x = known().map(|c| c.0).min().unwrap_or(0) - 1;
-    let max_x = known().map(|c| c.0).max().unwrap_or(0) + 1;
-    let min_z = known().map(|c| c.1).min().unwrap_or(0) - 1;
-    let max_z = known().map(|c| c.1).max().unwrap_or(0) + 1;
-    let (width, depth) = ((max_x - min_x + 1) as usize, (max_z - min_z + 1) as usize);
-    let mut grid = Grid::open(min_x, min_z, width, depth);
-    for z in min_z..min_z + depth as i32 {
-        for x in min_x..min_x + width as i32 {
-            if !plan.free.contains(&(x, z)) {
-                let height = grown
-                    .get(&(x, z))
-                    .copied()
-                    .unwrap_or(WALL_HEIGHT)
-                    .min(plan.ceilings.get(&(x, z)).copied().unwrap_or(WALL_HEIGHT));
-                grid.set(x, z, Cell::Obstacle { height });
-            }
-        }
-    }
+    let grid = replica_grid(plan, &furniture_tops(plan, t));
     let (pose, body_y) = start_pose(&t.scene.init);
     let mut world = World::new(grid, pose, body_y);
     world.scene_seed = t.scene.scene_num as u64;
@@ -672,6 +655,110 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
             }
         }
     }
+    let movables = add_episode_movables(&mut world, t);
+    place_in_holders(&mut world, t, movables);
+    separate_movables(&mut world);
+    fit_fixed_to_movables(&mut world);
+    world
+}
+
+/// The tops of the non-free cells that are furniture: a cell under an object is furniture
+/// whose top is just below the lowest object over it; a cell beside such a cell takes the
+/// lowest neighbouring top (furniture is larger than the objects on it). The other non-free
+/// cells are walls.
+fn furniture_tops(plan: &FloorPlan, t: &Trajectory) -> BTreeMap<(i32, i32), f64> {
+    let mut tops: BTreeMap<(i32, i32), f64> = BTreeMap::new();
+    for b in plan.fixed.values() {
+        note_box_top(&mut tops, &plan.free, b.centre, b.half);
+    }
+    for p in &t.scene.object_poses {
+        let class = p.object_name.split('_').next().unwrap_or("");
+        note_box_top(
+            &mut tops,
+            &plan.free,
+            p.position,
+            posed_half_size(class, p.rotation[1]),
+        );
+    }
+    let mut grown = tops.clone();
+    for (&(x, z), &top) in &tops {
+        for dz in -1..=1 {
+            for dx in -1..=1 {
+                let cell = (x + dx, z + dz);
+                if plan.free.contains(&cell) || tops.contains_key(&cell) {
+                    continue;
+                }
+                let e = grown.entry(cell).or_insert(top);
+                *e = e.min(top);
+            }
+        }
+    }
+    grown
+}
+
+/// Lowers to the bottom of the box at `at` with half extents `half` the top of every non-free
+/// cell whose centre the box covers, and of the cell of the box's centre.
+fn note_box_top(
+    tops: &mut BTreeMap<(i32, i32), f64>,
+    free: &BTreeSet<(i32, i32)>,
+    at: [f64; 3],
+    half: [f64; 3],
+) {
+    let top = (at[1] - half[1]).max(0.0);
+    let (lo, hi) = (
+        Grid::cell_of(at[0] - half[0], at[2] - half[2]),
+        Grid::cell_of(at[0] + half[0], at[2] + half[2]),
+    );
+    let centre = Grid::cell_of(at[0], at[2]);
+    let cells = (lo.0..=hi.0)
+        .flat_map(|x| (lo.1..=hi.1).map(move |z| (x, z)))
+        .filter(|&(x, z)| {
+            (f64::from(x) * Pose::GRID - at[0]).abs() <= half[0]
+                && (f64::from(z) * Pose::GRID - at[2]).abs() <= half[2]
+        })
+        .chain([centre]);
+    for cell in cells {
+        if !free.contains(&cell) {
+            let e = tops.entry(cell).or_insert(top);
+            *e = e.min(top);
+        }
+    }
+}
+
+/// The grid of a replica: it covers every cell the data says anything about, and a ring of wall
+/// around; a non-free cell is an obstacle of its furniture top (`tops`) or a wall, under its
+/// ceiling.
+fn replica_grid(plan: &FloorPlan, tops: &BTreeMap<(i32, i32), f64>) -> Grid {
+    let known = || {
+        plan.free
+            .iter()
+            .chain(tops.keys())
+            .chain(plan.ceilings.keys())
+    };
+    let min_x = known().map(|c| c.0).min().unwrap_or(0) - 1;
+    let max_x = known().map(|c| c.0).max().unwrap_or(0) + 1;
+    let min_z = known().map(|c| c.1).min().unwrap_or(0) - 1;
+    let max_z = known().map(|c| c.1).max().unwrap_or(0) + 1;
+    let (width, depth) = ((max_x - min_x + 1) as usize, (max_z - min_z + 1) as usize);
+    let mut grid = Grid::open(min_x, min_z, width, depth);
+    for z in min_z..min_z + depth as i32 {
+        for x in min_x..min_x + width as i32 {
+            if !plan.free.contains(&(x, z)) {
+                let height = tops
+                    .get(&(x, z))
+                    .copied()
+                    .unwrap_or(WALL_HEIGHT)
+                    .min(plan.ceilings.get(&(x, z)).copied().unwrap_or(WALL_HEIGHT));
+                grid.set(x, z, Cell::Obstacle { height });
+            }
+        }
+    }
+    grid
+}
+
+/// Adds the episode's movable objects from `scene.object_poses`; returns each one's handle
+/// with its recorded position.
+fn add_episode_movables(world: &mut World, t: &Trajectory) -> Vec<(ObjectHandle, [f64; 3])> {
     let mut movables = Vec::new();
     for pose in &t.scene.object_poses {
         let class_name = pose.object_name.split('_').next().unwrap_or("");
@@ -693,7 +780,12 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
         }
         movables.push((h, p));
     }
-    // Holders once every object stands: a fork may be in a cup as well as on a counter.
+    movables
+}
+
+/// Puts each of `movables` (handle and recorded position) in the receptacle holding it, once
+/// every object stands: a fork may be in a cup as well as on a counter.
+fn place_in_holders(world: &mut World, t: &Trajectory, movables: Vec<(ObjectHandle, [f64; 3])>) {
     let receptacles: Vec<ObjectHandle> = world
         .handles()
         .filter(|&h| world.object(h).class.props().receptacle)
@@ -705,7 +797,7 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
             .copied()
             .filter(|&r| r != h && !world.ancestors(r).contains(&h))
             .collect();
-        let mut held_by = holder(&world, &candidates, class, at, true);
+        let mut held_by = holder(world, &candidates, class, at, true);
         // The expert picks it up without opening what seems to hold it: it is not inside.
         if let Some(r) = held_by.filter(|&r| world.object(r).class.props().openable) {
             let opened_before = |step: usize| {
@@ -715,7 +807,7 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
                 })
             };
             if first_pickup(t, class.name(), recorded).is_some_and(|k| !opened_before(k)) {
-                held_by = holder(&world, &candidates, class, at, false);
+                held_by = holder(world, &candidates, class, at, false);
             }
         }
         if let Some(r) = held_by {
@@ -723,9 +815,6 @@ pub fn replica_world(plan: &FloorPlan, t: &Trajectory) -> World {
             world.object_mut(h).parent = Some(r);
         }
     }
-    separate_movables(&mut world);
-    fit_fixed_to_movables(&mut world);
-    world
 }
 
 /// Movable positions are recorded and their sizes come from a class table, so two movables

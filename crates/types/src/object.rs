@@ -249,6 +249,40 @@ fn words(list: &'static str) -> impl Iterator<Item = &'static str> {
     list.split_whitespace()
 }
 
+/// ALFRED's receptacle table row by row: receptacles and the classes they accept (one list
+/// shared by the receptacles of a row). The dresser and the four tables are derived in
+/// [`accepts_table`].
+const ACCEPTS: [(&[&str], &str); 28] = [
+    (&["Shelf"], SHELF),
+    (&["Desk"], DESK),
+    (&["Plate"], PLATE),
+    (&["Cabinet"], CABINET),
+    (&["Drawer"], DRAWER),
+    (&["Bowl"], BOWL),
+    (&["SinkBasin"], SINK_BASIN),
+    (&["GarbageCan"], GARBAGE_CAN),
+    (&["Fridge"], FRIDGE),
+    (&["Box"], BOX),
+    (&["Pan", "Pot"], PAN_POT),
+    (&["Cart"], CART),
+    (&["Microwave"], MICROWAVE),
+    (&["Toilet"], TOILET),
+    (&["ArmChair", "Ottoman", "Sofa"], SEATS),
+    (&["Bed"], BED),
+    (&["Mug"], MUG),
+    (&["Safe"], SAFE),
+    (&["BathtubBasin"], BATHTUB_BASIN),
+    (&["StoveBurner"], STOVE_BURNER),
+    (&["Cup"], CUP),
+    (&["ToiletPaperHanger"], TOILET_PAPER_HANGER),
+    (&["CoffeeMachine"], "Mug"),
+    (&["LaundryHamper"], "Cloth"),
+    (&["TowelHolder"], "Towel"),
+    (&["HandTowelHolder"], "HandTowel"),
+    (&["TVStand"], "TissueBox"),
+    (&["Toaster"], "BreadSliced"),
+];
+
 fn tables() -> &'static Tables {
     static TABLES: OnceLock<Tables> = OnceLock::new();
     TABLES.get_or_init(|| {
@@ -257,101 +291,109 @@ fn tables() -> &'static Tables {
             .enumerate()
             .map(|(i, &n)| (n, ObjectClass(i as u16)))
             .collect();
-        let idx = |name: &str| {
-            by_name.get(name).map(|c| c.0 as usize).unwrap_or_else(|| {
-                panic!("object table names {name:?}, which is not in the vocabulary")
-            })
-        };
-        let mut accepts = vec![vec![false; N_OBJECT_CLASSES]; N_OBJECT_CLASSES];
-        let mut allow = |receptacles: &[&str], accepted: Vec<usize>| {
-            for r in receptacles {
-                for &a in &accepted {
-                    accepts[idx(r)][a] = true;
-                }
-            }
-        };
-        let list = |s: &'static str| words(s).map(idx).collect::<Vec<_>>();
-        allow(&["Shelf"], list(SHELF));
-        allow(&["Desk"], list(DESK));
-        allow(
-            &["Dresser"],
-            words(DESK)
-                .filter(|&w| w != "SoapBottle")
-                .map(idx)
-                .collect(),
-        );
-        allow(&["Plate"], list(PLATE));
-        allow(&["Cabinet"], list(CABINET));
-        allow(&["Drawer"], list(DRAWER));
-        allow(&["Bowl"], list(BOWL));
-        allow(&["SinkBasin"], list(SINK_BASIN));
-        allow(&["GarbageCan"], list(GARBAGE_CAN));
-        allow(&["Fridge"], list(FRIDGE));
-        allow(&["Box"], list(BOX));
-        allow(&["Pan", "Pot"], list(PAN_POT));
-        allow(&["Cart"], list(CART));
-        allow(&["Microwave"], list(MICROWAVE));
-        allow(&["Toilet"], list(TOILET));
-        allow(&["ArmChair", "Ottoman", "Sofa"], list(SEATS));
-        allow(&["Bed"], list(BED));
-        allow(&["Mug"], list(MUG));
-        allow(&["Safe"], list(SAFE));
-        allow(&["BathtubBasin"], list(BATHTUB_BASIN));
-        allow(&["StoveBurner"], list(STOVE_BURNER));
-        allow(&["Cup"], list(CUP));
-        allow(&["ToiletPaperHanger"], list(TOILET_PAPER_HANGER));
-        allow(&["CoffeeMachine"], vec![idx("Mug")]);
-        allow(&["LaundryHamper"], vec![idx("Cloth")]);
-        allow(&["TowelHolder"], vec![idx("Towel")]);
-        allow(&["HandTowelHolder"], vec![idx("HandTowel")]);
-        allow(&["TVStand"], vec![idx("TissueBox")]);
-        allow(&["Toaster"], vec![idx("BreadSliced")]);
-        // The four tables take every placeable class but three (filled below, once the
-        // placeable set is known from the other rows).
-        let mut placeable = [false; N_OBJECT_CLASSES];
-        for row in &accepts {
-            for (a, &ok) in row.iter().enumerate() {
-                placeable[a] |= ok;
-            }
-        }
-        let except: Vec<usize> = list(TABLE_EXCEPT);
-        for table in ["CounterTop", "DiningTable", "CoffeeTable", "SideTable"] {
-            for a in 0..N_OBJECT_CLASSES {
-                accepts[idx(table)][a] = placeable[a] && !except.contains(&a);
-            }
-        }
-        let mut props = vec![ObjectProps::default(); N_OBJECT_CLASSES];
-        for (a, p) in props.iter_mut().enumerate() {
-            p.pickupable = placeable[a];
-        }
-        for i in list(RECEPTACLES) {
-            props[i].receptacle = true;
-        }
-        for i in list(OPENABLE) {
-            props[i].openable = true;
-        }
-        for i in list(TOGGLEABLE) {
-            props[i].toggleable = true;
-        }
-        for i in list(SLICEABLE) {
-            props[i].sliceable = true;
-        }
-        for i in list(HEATABLE) {
-            props[i].heatable = true;
-            props[i].coolable = true;
-        }
-        for i in list(COOLABLE_EXTRA) {
-            props[i].coolable = true;
-        }
-        for i in list(CLEANABLE) {
-            props[i].cleanable = true;
-        }
+        let accepts = accepts_table(&by_name);
+        let props = class_props(&by_name, &accepts);
         Tables {
             by_name,
             props,
             accepts,
         }
     })
+}
+
+/// The vocabulary index of a class the tables name; a name outside the vocabulary is a bug of
+/// the tables.
+fn table_index(by_name: &HashMap<&'static str, ObjectClass>, name: &str) -> usize {
+    by_name
+        .get(name)
+        .map(|c| c.0 as usize)
+        .unwrap_or_else(|| panic!("object table names {name:?}, which is not in the vocabulary"))
+}
+
+/// The vocabulary indices of the classes of a space-separated list.
+fn table_list(by_name: &HashMap<&'static str, ObjectClass>, list: &'static str) -> Vec<usize> {
+    words(list).map(|w| table_index(by_name, w)).collect()
+}
+
+/// `accepts[r][a]`: whether receptacle `r` accepts class `a`.
+fn accepts_table(by_name: &HashMap<&'static str, ObjectClass>) -> Vec<Vec<bool>> {
+    let idx = |name: &str| table_index(by_name, name);
+    let mut accepts = vec![vec![false; N_OBJECT_CLASSES]; N_OBJECT_CLASSES];
+    let mut allow = |receptacles: &[&str], accepted: Vec<usize>| {
+        for r in receptacles {
+            for &a in &accepted {
+                accepts[idx(r)][a] = true;
+            }
+        }
+    };
+    for (receptacles, accepted) in ACCEPTS {
+        allow(receptacles, table_list(by_name, accepted));
+    }
+    allow(
+        &["Dresser"],
+        words(DESK)
+            .filter(|&w| w != "SoapBottle")
+            .map(idx)
+            .collect(),
+    );
+    // The four tables take every placeable class but three (filled here, once the placeable
+    // set is known from the other rows).
+    let placeable = placeable_classes(&accepts);
+    let except: Vec<usize> = table_list(by_name, TABLE_EXCEPT);
+    for table in ["CounterTop", "DiningTable", "CoffeeTable", "SideTable"] {
+        for a in 0..N_OBJECT_CLASSES {
+            accepts[idx(table)][a] = placeable[a] && !except.contains(&a);
+        }
+    }
+    accepts
+}
+
+/// Whether each class is accepted by some receptacle of `accepts`.
+fn placeable_classes(accepts: &[Vec<bool>]) -> [bool; N_OBJECT_CLASSES] {
+    let mut placeable = [false; N_OBJECT_CLASSES];
+    for row in accepts {
+        for (a, &ok) in row.iter().enumerate() {
+            placeable[a] |= ok;
+        }
+    }
+    placeable
+}
+
+/// The properties of every class: pickupable when some receptacle takes it, the rest from the
+/// property lists.
+fn class_props(
+    by_name: &HashMap<&'static str, ObjectClass>,
+    accepts: &[Vec<bool>],
+) -> Vec<ObjectProps> {
+    let list = |s: &'static str| table_list(by_name, s);
+    let placeable = placeable_classes(accepts);
+    let mut props = vec![ObjectProps::default(); N_OBJECT_CLASSES];
+    for (a, p) in props.iter_mut().enumerate() {
+        p.pickupable = placeable[a];
+    }
+    for i in list(RECEPTACLES) {
+        props[i].receptacle = true;
+    }
+    for i in list(OPENABLE) {
+        props[i].openable = true;
+    }
+    for i in list(TOGGLEABLE) {
+        props[i].toggleable = true;
+    }
+    for i in list(SLICEABLE) {
+        props[i].sliceable = true;
+    }
+    for i in list(HEATABLE) {
+        props[i].heatable = true;
+        props[i].coolable = true;
+    }
+    for i in list(COOLABLE_EXTRA) {
+        props[i].coolable = true;
+    }
+    for i in list(CLEANABLE) {
+        props[i].cleanable = true;
+    }
+    props
 }
 
 impl ObjectClass {
