@@ -40,6 +40,7 @@
 mod error;
 pub mod expert;
 pub mod frames;
+mod jobs;
 pub mod masker;
 pub mod nav_eval;
 pub mod nav_jobs;

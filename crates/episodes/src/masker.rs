@@ -2,6 +2,7 @@
 //! fitting the region classifier on trajectories the segmenter did not see, and scoring any
 //! masker at the experts' interactions.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -22,8 +23,9 @@ use hacr_mask_rcnn_adapter::{
 use hacr_sim::resolve_mask;
 use hacr_types::{ObjectMasker, Observation};
 
+use crate::jobs::training_progress;
 use crate::provenance::{held_out_pool, unseen_of, InitialisedFrom, TrainedOn};
-use crate::samples::{region_set, segmenter_samples};
+use crate::samples::{region_set, segmenter_samples, RegionSet};
 use crate::{spread_over, EpisodeError, Progress, Skipped, Source, WalkError};
 
 /// How to train the segmenter.
@@ -110,8 +112,6 @@ pub fn train_segmenter(
     ]);
     let dir = run.join(COMPONENT);
     let train = options.train;
-    let steps = samples.items.len().div_ceil(train.batch.max(1)) * train.epochs;
-    progress.phase("training masker", steps as u64);
     let started = Instant::now();
     let (epochs, resumed) = masker.train_into(
         &dir,
@@ -119,12 +119,13 @@ pub fn train_segmenter(
         train,
         options.resume,
         &training_data,
-        |epoch, step, _, loss| {
-            if step.is_multiple_of(20) {
-                progress.message(&format!("training masker: epoch {epoch} loss {loss:.4}"));
-            }
-            progress.advance(1);
-        },
+        training_progress(
+            progress,
+            "training masker",
+            samples.items.len(),
+            train.batch,
+            train.epochs,
+        ),
     )?;
     let train_s = started.elapsed().as_secs_f64();
     let last = epochs
@@ -202,16 +203,7 @@ pub fn train_regions(
     let segmenter_dir = run.join(COMPONENT);
     let masker = LearnedMasker::load(&segmenter_dir)?;
     let seen = TrainedOn::read(&segmenter_dir, COMPONENT)?.episodes_of(source)?;
-    let chosen = match source.count() {
-        Some(all) if seen.len() >= all => {
-            return Err(EpisodeError::Invalid(format!(
-                "the segmenter saw every trajectory of {}",
-                source.describe()
-            )))
-        }
-        Some(all) => spread_over(&source.kept(unseen_of(all, &seen)), options.trajectories),
-        None => source.spread(options.trajectories)?,
-    };
+    let chosen = unseen_trajectories(source, &seen, options.trajectories)?;
     let started = Instant::now();
     let set = region_set(source, &chosen, &masker, progress)?;
     let propose_s = started.elapsed().as_secs_f64();
@@ -221,8 +213,6 @@ pub fn train_regions(
         ));
     }
     let train = options.train;
-    let aim = train.query_weight > 0.0 && !set.queries.is_empty();
-    let mut head = RegionHead::untrained(train.seed, aim)?;
     let record = TrainedOn {
         source: source.describe(),
         episodes: chosen.len(),
@@ -236,33 +226,7 @@ pub fn train_regions(
         ("threads", json!(options.threads)),
     ]);
     let dir = run.join(REGION_COMPONENT);
-    let steps = set.samples.len().div_ceil(train.batch.max(1)) * train.epochs;
-    progress.phase("training region classifier", steps as u64);
-    let started = Instant::now();
-    let (epochs, resumed) = head.train_into(
-        &dir,
-        &set.samples,
-        &set.queries,
-        train,
-        options.resume,
-        &training_data,
-        |epoch, step, _, loss| {
-            if step.is_multiple_of(20) {
-                progress.message(&format!(
-                    "training region classifier: epoch {epoch} loss {loss:.4}"
-                ));
-            }
-            progress.advance(1);
-        },
-    )?;
-    let train_s = started.elapsed().as_secs_f64();
-    let last = epochs
-        .last()
-        .ok_or_else(|| EpisodeError::Invalid("no epochs (--epochs 0)".into()))?;
-    let mut metrics = last.metrics();
-    // The wall time of this invocation (a resumed run counts only its own part).
-    metrics.insert("train_wall_s".to_string(), train_s);
-    head.save(&dir, training_data, metrics)?;
+    let (epochs, resumed, train_s) = fit_regions(&dir, &set, options, &training_data, progress)?;
     let competing = set.queries.iter().map(|q| q.proposals.len()).sum::<usize>() as f64
         / set.queries.len().max(1) as f64;
     Ok(RegionsTrained {
@@ -279,6 +243,63 @@ pub fn train_regions(
         train_s,
         skipped: set.skipped,
     })
+}
+
+/// The trajectories of `source` the region classifier takes for a segmenter that saw the
+/// sorted `seen`: `n` (0: all) spread evenly over the others.
+fn unseen_trajectories(
+    source: &Source,
+    seen: &[usize],
+    n: usize,
+) -> Result<Vec<usize>, EpisodeError> {
+    match source.count() {
+        Some(all) if seen.len() >= all => Err(EpisodeError::Invalid(format!(
+            "the segmenter saw every trajectory of {}",
+            source.describe()
+        ))),
+        Some(all) => Ok(spread_over(&source.kept(unseen_of(all, seen)), n)),
+        None => source.spread(n),
+    }
+}
+
+/// Fits a fresh region classifier (with an aim output when the training has queries to fit
+/// it to) on `set` into `dir`, and saves it with the last epoch's figures and this
+/// invocation's wall time; returns every epoch, how many were resumed and the seconds trained.
+fn fit_regions(
+    dir: &Path,
+    set: &RegionSet,
+    options: &RegionTraining,
+    training_data: &BTreeMap<String, Value>,
+    progress: &dyn Progress,
+) -> Result<(Vec<RegionEpoch>, usize, f64), EpisodeError> {
+    let train = options.train;
+    let aim = train.query_weight > 0.0 && !set.queries.is_empty();
+    let mut head = RegionHead::untrained(train.seed, aim)?;
+    let started = Instant::now();
+    let (epochs, resumed) = head.train_into(
+        dir,
+        &set.samples,
+        &set.queries,
+        train,
+        options.resume,
+        training_data,
+        training_progress(
+            progress,
+            "training region classifier",
+            set.samples.len(),
+            train.batch,
+            train.epochs,
+        ),
+    )?;
+    let train_s = started.elapsed().as_secs_f64();
+    let last = epochs
+        .last()
+        .ok_or_else(|| EpisodeError::Invalid("no epochs (--epochs 0)".into()))?;
+    let mut metrics = last.metrics();
+    // The wall time of this invocation (a resumed run counts only its own part).
+    metrics.insert("train_wall_s".to_string(), train_s);
+    head.save(dir, training_data.clone(), metrics)?;
+    Ok((epochs, resumed, train_s))
 }
 
 /// Which masker to score.

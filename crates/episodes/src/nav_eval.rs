@@ -15,7 +15,7 @@ use serde::Serialize;
 use hacr_loop_escape::{
     episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig, Similarity,
 };
-use hacr_master_policy::{NavAction, NavEpisode, NavPreset, Navigator, Oem};
+use hacr_master_policy::{NavAction, NavDecision, NavEpisode, NavPreset, Navigator, Oem};
 use hacr_sim::{is_visible, render, within_reach, ObjectHandle, World};
 use hacr_types::{
     fnv1a_64, percent, Action, LowAction, ObjectClass, Pose, SubgoalKind, Table, FRAME_SIZE,
@@ -497,121 +497,39 @@ fn run_goto(
     let objects = episode.predicted.get(a).unwrap_or(&episode.objects);
     nav.reset(&episode.annotations[a], objects)
         .map_err(|e| internal("navigator reset", &e))?;
-    // The prefix, teacher-forced: the master sees each state the expert navigated from.
-    for step in episode.steps.iter().filter(|s| s.subgoal < case.subgoal) {
-        if step.action == NavAction::Stop {
-            continue;
-        }
-        let views = stack_views(stack, step.state).map_err(|e| internal("features", &e))?;
-        nav.act(&views).map_err(|e| internal("navigator", &e))?;
-        nav.executed(step.action);
-        if step.action == NavAction::Manipulate {
-            nav.next_subtask();
-        }
-    }
-    let mut world = case.start.clone();
-    let seed = episode_seed(
-        config.seed,
-        fnv1a_64(format!("{}#{}#{a}", episode.key, case.subgoal).as_bytes()),
-    );
+    teacher_force_prefix(episode, case.subgoal, stack, nav)
+        .map_err(|(what, e)| internal(what, &e))?;
     let mut lem = match config.lem.filter(|_| !config.expert) {
-        Some(c) => Some(
-            LoopDetector::<Vec<f32>, NavAction>::new(LoopEscapeConfig {
-                rng_seed: seed,
-                ..c
-            })
-            .map_err(|e| internal("loop escape", &e))?,
-        ),
+        Some(c) => {
+            let key = format!("{}#{}#{a}", episode.key, case.subgoal);
+            let rng_seed = episode_seed(config.seed, fnv1a_64(key.as_bytes()));
+            let detector =
+                LoopDetector::<Vec<f32>, NavAction>::new(LoopEscapeConfig { rng_seed, ..c });
+            Some(detector.map_err(|e| internal("loop escape", &e))?)
+        }
         None => None,
     };
-    let escapes: Vec<NavAction> = LowAction::NAVIGATION
-        .iter()
-        .map(|&a| NavAction::Move(a))
-        .collect();
-    let (mut steps, mut failures, mut evasions, mut gate_misses) = (0, 0, 0, 0);
-    let mut previous_ego: Option<Vec<f32>> = None;
-    let mut previous_action: Option<NavAction> = None;
-    let mut seen_at_manipulate = (None, None);
+    let mut walk = GotoWalk::new(case, config);
     let end = loop {
-        if steps >= config.max_steps {
+        if walk.steps >= config.max_steps {
             break GotoEnd::StepCap;
         }
-        let frames = encoder_views(&world, encoder).into_array();
-        let refs: Vec<&hacr_types::RgbFrame> = frames.iter().collect();
-        let views = encoder
-            .encode(&refs, ChannelShuffle::IDENTITY)
-            .and_then(|t| {
-                let (v, c, h, w) = t.dims4()?;
-                Ok(t.reshape((v, c, h * w))?)
-            })
-            .map_err(|e| internal("encoder", &e))?;
-        let ego: Vec<f32> = views
-            .get(0)
-            .and_then(|t| t.flatten_all())
-            .and_then(|t| t.to_vec1())
-            .map_err(|e| internal("features", &e))?;
+        let (views, ego) = observe(&walk.world, encoder).map_err(|(what, e)| internal(what, &e))?;
         let mut decision = nav.act(&views).map_err(|e| internal("navigator", &e))?;
         if config.expert {
             decision.action = case
                 .expert
-                .get(steps)
+                .get(walk.steps)
                 .map_or(NavAction::Manipulate, |&a| NavAction::Move(a));
         }
-        if decision.action == NavAction::Manipulate {
-            let in_view = class_in_view(&world, objects[case.subtask]);
-            seen_at_manipulate = (
-                Some(in_view),
-                Some(case.target.is_some_and(|t| is_visible(&world, t))),
-            );
-            nav.executed(NavAction::Manipulate);
-            if !config.gate || in_view {
-                break GotoEnd::Manipulated;
-            }
-            // The subgoal monitor's gate (paper §3.2.2) with a perfect detector: the class is
-            // not in view, so navigation goes on; the attempt costs a step, as in the
-            // orchestrator's budget (hacr-model.md §11).
-            gate_misses += 1;
-            steps += 1;
-            previous_ego = Some(ego);
-            previous_action = Some(NavAction::Manipulate);
-            continue;
-        }
-        let mut action = decision.action;
-        if let Some(lem) = lem.as_mut() {
-            action = lem.step(ego.clone(), action, &escapes).action;
-        }
-        let evasion = config.obstruction_threshold.filter(|_| !config.expert);
-        if let (Some(threshold), Some(prev)) = (evasion, &previous_ego) {
-            let moves: Vec<NavAction> = decision
-                .ranked
-                .iter()
-                .copied()
-                .filter(|a| matches!(a, NavAction::Move(_)))
-                .collect();
-            if let Some(other) =
-                evade_obstruction(l2(&ego, prev), threshold, previous_action, &moves)
-            {
-                if other != action {
-                    evasions += 1;
-                }
-                action = other;
-            }
-        }
-        let NavAction::Move(low) = action else {
-            unreachable!("only navigation actions reach the simulator here")
+        let ended = if decision.action == NavAction::Manipulate {
+            walk.manipulate(objects[case.subtask], nav, ego)
+        } else {
+            let action = walk.choose(&decision, &ego, lem.as_mut());
+            walk.step(action, nav, ego)
         };
-        steps += 1;
-        if world.step(&Action::plain(low)).is_err() {
-            failures += 1;
-        }
-        nav.executed(action);
-        previous_ego = Some(ego);
-        previous_action = Some(action);
-        if within_reach(&world, world.agent.pose, case.goal) {
-            break GotoEnd::Reached;
-        }
-        if failures >= config.max_failures {
-            break GotoEnd::FailedActions;
+        if let Some(end) = ended {
+            break end;
         }
     };
     Ok(GotoOutcome {
@@ -621,15 +539,190 @@ fn run_goto(
         annotation: a,
         task_type,
         end,
-        steps,
-        failures,
+        steps: walk.steps,
+        failures: walk.failures,
         expert_steps: case.expert.len(),
-        object_visible: seen_at_manipulate.0,
-        target_visible: seen_at_manipulate.1,
+        object_visible: walk.seen_at_manipulate.0,
+        target_visible: walk.seen_at_manipulate.1,
         loops: lem.map_or(0, |l| l.stats().detections as usize),
-        evasions,
-        gate_misses,
+        evasions: walk.evasions,
+        gate_misses: walk.gate_misses,
     })
+}
+
+/// What failed in a step of a walk (the navigator, the encoder, the features), and why.
+type Failed = (&'static str, Box<dyn std::error::Error>);
+
+/// Feeds `nav` the expert's prefix before subgoal `subgoal`, teacher-forced: each state the
+/// expert navigated from, with the action it took (the subtask advanced after MANIPULATE). An
+/// error names what failed.
+fn teacher_force_prefix(
+    episode: &NavEpisode,
+    subgoal: usize,
+    stack: &Tensor,
+    nav: &mut dyn Navigator,
+) -> Result<(), Failed> {
+    for step in episode.steps.iter().filter(|s| s.subgoal < subgoal) {
+        if step.action == NavAction::Stop {
+            continue;
+        }
+        let views = stack_views(stack, step.state).map_err(|e| ("features", e.into()))?;
+        nav.act(&views).map_err(|e| ("navigator", e.into()))?;
+        nav.executed(step.action);
+        if step.action == NavAction::Manipulate {
+            nav.next_subtask();
+        }
+    }
+    Ok(())
+}
+
+/// The five views of `world` encoded by `encoder`, (5, C, K), and the ego view's features as
+/// plain numbers; an error names what failed.
+fn observe(world: &World, encoder: &Backbone) -> Result<(Tensor, Vec<f32>), Failed> {
+    let frames = encoder_views(world, encoder).into_array();
+    let refs: Vec<&hacr_types::RgbFrame> = frames.iter().collect();
+    let views = encoder
+        .encode(&refs, ChannelShuffle::IDENTITY)
+        .and_then(|t| {
+            let (v, c, h, w) = t.dims4()?;
+            Ok(t.reshape((v, c, h * w))?)
+        })
+        .map_err(|e| ("encoder", e.into()))?;
+    let ego: Vec<f32> = views
+        .get(0)
+        .and_then(|t| t.flatten_all())
+        .and_then(|t| t.to_vec1())
+        .map_err(|e| ("features", e.into()))?;
+    Ok((views, ego))
+}
+
+/// One GotoLocation walk under way after the prefix: the world, what the outcome counts, and
+/// the previous step, which obstruction evasion compares with.
+struct GotoWalk<'a> {
+    case: &'a GotoCase,
+    config: &'a NavEvalConfig,
+    /// The actions the loop escape module may take instead.
+    escapes: Vec<NavAction>,
+    world: World,
+    steps: usize,
+    failures: usize,
+    evasions: usize,
+    gate_misses: usize,
+    previous_ego: Option<Vec<f32>>,
+    previous_action: Option<NavAction>,
+    /// Whether the subtask's class and the target were in view at MANIPULATE.
+    seen_at_manipulate: (Option<bool>, Option<bool>),
+}
+
+impl<'a> GotoWalk<'a> {
+    fn new(case: &'a GotoCase, config: &'a NavEvalConfig) -> GotoWalk<'a> {
+        GotoWalk {
+            case,
+            config,
+            escapes: LowAction::NAVIGATION
+                .iter()
+                .map(|&a| NavAction::Move(a))
+                .collect(),
+            world: case.start.clone(),
+            steps: 0,
+            failures: 0,
+            evasions: 0,
+            gate_misses: 0,
+            previous_ego: None,
+            previous_action: None,
+            seen_at_manipulate: (None, None),
+        }
+    }
+
+    /// The navigator asks for MANIPULATE, seeing `ego`: the walk ends, unless the subgoal
+    /// monitor's gate finds `class` out of view.
+    fn manipulate(
+        &mut self,
+        class: ObjectClass,
+        nav: &mut dyn Navigator,
+        ego: Vec<f32>,
+    ) -> Option<GotoEnd> {
+        let in_view = class_in_view(&self.world, class);
+        let target = self.case.target;
+        self.seen_at_manipulate = (
+            Some(in_view),
+            Some(target.is_some_and(|t| is_visible(&self.world, t))),
+        );
+        nav.executed(NavAction::Manipulate);
+        if !self.config.gate || in_view {
+            return Some(GotoEnd::Manipulated);
+        }
+        // The subgoal monitor's gate (paper §3.2.2) with a perfect detector: the class is not
+        // in view, so navigation goes on; the attempt costs a step, as in the orchestrator's
+        // budget (hacr-model.md §11).
+        self.gate_misses += 1;
+        self.steps += 1;
+        self.previous_ego = Some(ego);
+        self.previous_action = Some(NavAction::Manipulate);
+        None
+    }
+
+    /// The action taken for `decision` seeing `ego`: the loop escape module's, then obstruction
+    /// evasion's substitute when the view barely changed.
+    fn choose(
+        &mut self,
+        decision: &NavDecision,
+        ego: &[f32],
+        lem: Option<&mut LoopDetector<Vec<f32>, NavAction>>,
+    ) -> NavAction {
+        let mut action = decision.action;
+        if let Some(lem) = lem {
+            action = lem.step(ego.to_vec(), action, &self.escapes).action;
+        }
+        let evasion = self
+            .config
+            .obstruction_threshold
+            .filter(|_| !self.config.expert);
+        if let (Some(threshold), Some(prev)) = (evasion, &self.previous_ego) {
+            let moves: Vec<NavAction> = decision
+                .ranked
+                .iter()
+                .copied()
+                .filter(|a| matches!(a, NavAction::Move(_)))
+                .collect();
+            if let Some(other) =
+                evade_obstruction(l2(ego, prev), threshold, self.previous_action, &moves)
+            {
+                if other != action {
+                    self.evasions += 1;
+                }
+                action = other;
+            }
+        }
+        action
+    }
+
+    /// Takes the navigation action `action` (chosen seeing `ego`) in the world; the walk ends
+    /// when the goal is within reach or too many actions failed.
+    fn step(
+        &mut self,
+        action: NavAction,
+        nav: &mut dyn Navigator,
+        ego: Vec<f32>,
+    ) -> Option<GotoEnd> {
+        let NavAction::Move(low) = action else {
+            unreachable!("only navigation actions reach the simulator here")
+        };
+        self.steps += 1;
+        if self.world.step(&Action::plain(low)).is_err() {
+            self.failures += 1;
+        }
+        nav.executed(action);
+        self.previous_ego = Some(ego);
+        self.previous_action = Some(action);
+        if within_reach(&self.world, self.world.agent.pose, self.case.goal) {
+            return Some(GotoEnd::Reached);
+        }
+        if self.failures >= self.config.max_failures {
+            return Some(GotoEnd::FailedActions);
+        }
+        None
+    }
 }
 
 /// The (5, C, K) views of feature row `state` of an episode's stack (states, 5, C, 7, 7).

@@ -12,16 +12,17 @@ use serde_json::json;
 use hacr_alfred::Reading;
 use hacr_language::Vocab;
 use hacr_master_policy::{
-    LearnedNavigator, NavConfig, NavEpoch, NavModel, NavPreset, NavSizes, NavTrainConfig,
-    Navigator, ObjectSource, Oem, StateFeatures, Views, NAV_COMPONENT,
+    LearnedNavigator, MemoryFeatures, NavConfig, NavEpoch, NavModel, NavPreset, NavSizes,
+    NavTrainConfig, Navigator, ObjectSource, Oem, StateFeatures, Views, NAV_COMPONENT,
 };
 use hacr_types::{percent, Table};
 use hacr_vision::{Backbone, FeatureCache};
 
+use crate::jobs::{require_trained, training_data, training_progress, write_left_out};
 use crate::nav_eval::NavigatorFactory;
-use crate::navigation::{encode_episodes, nav_episodes, predict_objects};
+use crate::navigation::{encode_episodes, nav_episodes, predict_objects, NavEpisodes};
 use crate::policies::LeftOut;
-use crate::policy_jobs::{recorded_reading, EncoderRecord};
+use crate::policy_jobs::{recorded_encoder, recorded_reading, EncoderRecord};
 use crate::snapshots::EpochSnapshots;
 use crate::{EpisodeError, Progress, Skipped, Source};
 
@@ -209,6 +210,32 @@ pub fn open_cache(
     Ok(cache)
 }
 
+/// Where the master's features come from: a feature cache (its folder), or the episodes'
+/// views encoded on the spot with `copies` shuffled copies.
+enum MasterFeatures {
+    Cache(FeatureCache, PathBuf),
+    Encoded(MemoryFeatures, usize),
+}
+
+impl MasterFeatures {
+    fn features(&self) -> &dyn StateFeatures {
+        match self {
+            MasterFeatures::Cache(cache, _) => cache,
+            MasterFeatures::Encoded(memory, _) => memory,
+        }
+    }
+
+    /// In words, for the report and the manifest.
+    fn describe(&self) -> String {
+        match self {
+            MasterFeatures::Cache(_, dir) => format!("feature cache {}", dir.display()),
+            MasterFeatures::Encoded(_, copies) => {
+                format!("encoded now ({copies} shuffled copies)")
+            }
+        }
+    }
+}
+
 /// Labels the episodes, gets their features and trains the master into `run/master/`.
 pub fn train_master(
     source: &Source,
@@ -218,72 +245,7 @@ pub fn train_master(
 ) -> Result<MasterTrainReport, EpisodeError> {
     let encoder = options.encoder.open()?;
     let started = Instant::now();
-    // With a cache, only the episodes it holds are labelled; the others are listed.
-    let cache = match &options.features {
-        Some(dir) => Some((
-            open_cache(dir, &options.encoder, source.split(), encoder.channels())?,
-            dir,
-        )),
-        None => None,
-    };
-    let mut uncached = Vec::new();
-    let wanted: Vec<usize> = match &cache {
-        Some((c, dir)) => options
-            .episodes
-            .iter()
-            .copied()
-            .filter(|&k| {
-                let held = c.states(&source.key(k)).is_some();
-                if !held {
-                    uncached.push(LeftOut {
-                        key: source.key(k),
-                        subgoal: 0,
-                        kind: "Goto".into(),
-                        reason: format!("not in the feature cache {}", dir.display()),
-                    });
-                }
-                held
-            })
-            .collect(),
-        None => options.episodes.clone(),
-    };
-    let mut labelled = nav_episodes(source, &wanted, options.preset, options.reading, progress)?;
-    labelled.left_out.extend(uncached);
-    let oem_record = match (options.train.object_source, &options.oem) {
-        (ObjectSource::Gt | ObjectSource::Blank, _) => None,
-        (source_kind, None) => {
-            return Err(EpisodeError::Invalid(format!(
-                "object source {} needs an OEM: give its run folder (--oem RUN)",
-                source_kind.name()
-            )))
-        }
-        (_, Some(run)) => {
-            let oem = Oem::load(run)
-                .map_err(|e| EpisodeError::Invalid(format!("the OEM in {}: {e}", run.display())))?;
-            predict_objects(&mut labelled.episodes, &labelled.oem_texts, &oem)?;
-            Some(OemRecord::of(run)?)
-        }
-    };
-    let memory;
-    let (features, features_name): (&dyn StateFeatures, String) = match &cache {
-        Some((c, dir)) => (c, format!("feature cache {}", dir.display())),
-        None => {
-            let (m, skipped) = encode_episodes(
-                source,
-                &wanted,
-                &encoder,
-                options.copies,
-                options.train.seed,
-                progress,
-            )?;
-            labelled.skipped.extend(skipped);
-            memory = m;
-            (
-                &memory,
-                format!("encoded now ({} shuffled copies)", options.copies),
-            )
-        }
-    };
+    let (labelled, features, oem_record) = master_samples(source, options, &encoder, progress)?;
     let build_s = started.elapsed().as_secs_f64();
     if labelled.episodes.is_empty() {
         return Err(EpisodeError::Invalid(format!(
@@ -292,14 +254,148 @@ pub fn train_master(
             source.describe()
         )));
     }
-    std::fs::create_dir_all(run).map_err(|e| EpisodeError::Write {
-        path: run.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    hacr_nn::checkpoint::write_json(
-        &run.join(NAV_LEFT_OUT_FILE),
-        &json!({ "left_out": labelled.left_out, "skipped": labelled.skipped }),
+    write_left_out(
+        run,
+        NAV_LEFT_OUT_FILE,
+        &labelled.left_out,
+        &labelled.skipped,
     )?;
+    let training_data = master_training_data(source, options, &labelled, &features, &oem_record);
+    let mut model = untrained_master(options, &labelled, encoder.channels())?;
+    let dir = run.join(NAV_COMPONENT);
+    let per_epoch = if options.train.annotations_per_epoch == 0 {
+        labelled.annotations()
+    } else {
+        labelled.episodes.len()
+    };
+    let (train, trained_at) = (options.train, Instant::now());
+    let mut snapshots = EpochSnapshots::new(options.snapshots.as_deref(), &dir);
+    let name = "training the master";
+    let (epochs, resumed) = model.train_into(
+        &dir,
+        &labelled.episodes,
+        features.features(),
+        train,
+        options.resume,
+        &training_data,
+        snapshots.around(training_progress(
+            progress,
+            name,
+            per_epoch,
+            train.batch,
+            train.epochs,
+        )),
+    )?;
+    snapshots.finish(epochs.len())?;
+    Ok(MasterTrainReport {
+        dir,
+        source: source.describe(),
+        encoder: options.encoder.describe(),
+        features: features.describe(),
+        episodes: labelled.episodes.len(),
+        annotations: labelled.annotations(),
+        steps: labelled.steps(),
+        build_s,
+        train_s: trained_at.elapsed().as_secs_f64(),
+        epochs,
+        resumed,
+        left_out: labelled.left_out,
+        skipped: labelled.skipped,
+    })
+}
+
+/// The master's labelled episodes (with the OEM's predictions when its object source reads
+/// them), their features, and the OEM's record. With a feature cache only the episodes it holds
+/// are labelled, the others listed as left out; without one their views are encoded now.
+fn master_samples(
+    source: &Source,
+    options: &MasterTraining,
+    encoder: &Backbone,
+    progress: &dyn Progress,
+) -> Result<(NavEpisodes, MasterFeatures, Option<OemRecord>), EpisodeError> {
+    let cache = match &options.features {
+        Some(dir) => Some((
+            open_cache(dir, &options.encoder, source.split(), encoder.channels())?,
+            dir,
+        )),
+        None => None,
+    };
+    let (wanted, uncached) = match &cache {
+        Some((cache, dir)) => cached_episodes(source, &options.episodes, cache, dir),
+        None => (options.episodes.clone(), Vec::new()),
+    };
+    let mut labelled = nav_episodes(source, &wanted, options.preset, options.reading, progress)?;
+    labelled.left_out.extend(uncached);
+    let oem_record = read_oem(options, &mut labelled)?;
+    let features = match cache {
+        Some((cache, dir)) => MasterFeatures::Cache(cache, dir.clone()),
+        None => {
+            let (memory, skipped) = encode_episodes(
+                source,
+                &wanted,
+                encoder,
+                options.copies,
+                options.train.seed,
+                progress,
+            )?;
+            labelled.skipped.extend(skipped);
+            MasterFeatures::Encoded(memory, options.copies)
+        }
+    };
+    Ok((labelled, features, oem_record))
+}
+
+/// The episodes of `episodes` the feature cache `cache` (in `dir`) holds, and the others left
+/// out.
+fn cached_episodes(
+    source: &Source,
+    episodes: &[usize],
+    cache: &FeatureCache,
+    dir: &Path,
+) -> (Vec<usize>, Vec<LeftOut>) {
+    let (held, missing): (Vec<usize>, Vec<usize>) = episodes
+        .iter()
+        .partition(|&&k| cache.states(&source.key(k)).is_some());
+    let uncached = missing
+        .into_iter()
+        .map(|k| LeftOut {
+            key: source.key(k),
+            subgoal: 0,
+            kind: "Goto".into(),
+            reason: format!("not in the feature cache {}", dir.display()),
+        })
+        .collect();
+    (held, uncached)
+}
+
+/// With an object source that reads the OEM, fills the episodes' predictions from the OEM of
+/// `options.oem` and returns its record; `None` for the ground truth or no object.
+fn read_oem(
+    options: &MasterTraining,
+    labelled: &mut NavEpisodes,
+) -> Result<Option<OemRecord>, EpisodeError> {
+    match (options.train.object_source, &options.oem) {
+        (ObjectSource::Gt | ObjectSource::Blank, _) => Ok(None),
+        (source_kind, None) => Err(EpisodeError::Invalid(format!(
+            "object source {} needs an OEM: give its run folder (--oem RUN)",
+            source_kind.name()
+        ))),
+        (_, Some(run)) => {
+            let oem = Oem::load(run)
+                .map_err(|e| EpisodeError::Invalid(format!("the OEM in {}: {e}", run.display())))?;
+            predict_objects(&mut labelled.episodes, &labelled.oem_texts, &oem)?;
+            Ok(Some(OemRecord::of(run)?))
+        }
+    }
+}
+
+/// A fresh master for `options` over the vocabulary of the labelled episodes' texts, reading
+/// `channels` channels.
+fn untrained_master(
+    options: &MasterTraining,
+    labelled: &NavEpisodes,
+    channels: usize,
+) -> Result<NavModel, EpisodeError> {
     let vocab = Vocab::build(
         labelled
             .episodes
@@ -307,21 +403,26 @@ pub fn train_master(
             .flat_map(|e| e.annotations.iter().flatten().map(String::as_str)),
         1,
     );
-    let mut config = NavConfig::new(
-        options.preset,
-        options.sizes,
-        vocab.len(),
-        encoder.channels(),
-    );
+    let mut config = NavConfig::new(options.preset, options.sizes, vocab.len(), channels);
     config.views = options.views;
-    let mut model = NavModel::untrained(&config, vocab, options.train.seed)?;
-    let training_data: BTreeMap<String, serde_json::Value> = [
+    Ok(NavModel::untrained(&config, vocab, options.train.seed)?)
+}
+
+/// The master's manifest `training_data`.
+fn master_training_data(
+    source: &Source,
+    options: &MasterTraining,
+    labelled: &NavEpisodes,
+    features: &MasterFeatures,
+    oem_record: &Option<OemRecord>,
+) -> BTreeMap<String, serde_json::Value> {
+    training_data([
         ("source", json!(source.describe())),
         ("episodes", json!(labelled.episodes.len())),
         ("annotations", json!(labelled.annotations())),
         ("left_out", json!(labelled.left_out.len())),
         ("encoder", json!(options.encoder)),
-        ("features", json!(features_name)),
+        ("features", json!(features.describe())),
         ("preset", json!(options.preset.name())),
         ("views", json!(options.views.name())),
         ("reading", json!(options.reading)),
@@ -333,51 +434,7 @@ pub fn train_master(
             "selection",
             json!("the last epoch; scored by `cargo xtask eval-nav` with ALFRED's GotoLocation subgoal protocol"),
         ),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
-    let dir = run.join(NAV_COMPONENT);
-    let per_epoch = if options.train.annotations_per_epoch == 0 {
-        labelled.annotations()
-    } else {
-        labelled.episodes.len()
-    };
-    let steps = per_epoch.div_ceil(options.train.batch.max(1)) * options.train.epochs;
-    progress.phase("training the master", steps as u64);
-    let trained_at = Instant::now();
-    let mut snapshots = EpochSnapshots::new(options.snapshots.as_deref(), &dir);
-    let (epochs, resumed) = model.train_into(
-        &dir,
-        &labelled.episodes,
-        features,
-        options.train,
-        options.resume,
-        &training_data,
-        |epoch, step, _, loss| {
-            snapshots.step(epoch, step);
-            if step.is_multiple_of(20) {
-                progress.message(&format!("master: epoch {epoch} loss {loss:.4}"));
-            }
-            progress.advance(1);
-        },
-    )?;
-    snapshots.finish(epochs.len())?;
-    Ok(MasterTrainReport {
-        dir,
-        source: source.describe(),
-        encoder: options.encoder.describe(),
-        features: features_name,
-        episodes: labelled.episodes.len(),
-        annotations: labelled.annotations(),
-        steps: labelled.steps(),
-        build_s,
-        train_s: trained_at.elapsed().as_secs_f64(),
-        epochs,
-        resumed,
-        left_out: labelled.left_out,
-        skipped: labelled.skipped,
-    })
+    ])
 }
 
 /// A run's trained master with the encoder its manifest records.
@@ -400,59 +457,12 @@ impl RunMaster {
     /// Loads `run/master` (checked: component, vocabulary, tensors) and its encoder.
     pub fn load(run: &Path) -> Result<RunMaster, EpisodeError> {
         let dir = run.join(NAV_COMPONENT);
+        require_trained(&dir, "master", "cargo xtask train-master")?;
         let manifest_path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
-        if !manifest_path.is_file() {
-            return Err(EpisodeError::Invalid(format!(
-                "{} holds no trained master (no manifest.json): train it with `cargo xtask train-master`",
-                dir.display()
-            )));
-        }
         let model = NavModel::load(run)?;
         let manifest = NavModel::manifest(run)?;
-        let record: EncoderRecord = manifest
-            .training_data
-            .get("encoder")
-            .cloned()
-            .ok_or_else(|| EpisodeError::Provenance {
-                path: manifest_path.clone(),
-                message: "training_data: no encoder recorded".into(),
-            })
-            .and_then(|v| {
-                serde_json::from_value(v).map_err(|e| EpisodeError::Provenance {
-                    path: manifest_path.clone(),
-                    message: format!("training_data.encoder: {e}"),
-                })
-            })?;
-        if let Some(named) = manifest.training_data.get("oem").filter(|v| !v.is_null()) {
-            let named: OemRecord =
-                serde_json::from_value(named.clone()).map_err(|e| EpisodeError::Provenance {
-                    path: manifest_path.clone(),
-                    message: format!("training_data.oem: {e}"),
-                })?;
-            match OemRecord::of(&named.run) {
-                Ok(now) if now.hash == named.hash => {}
-                Ok(now) => {
-                    return Err(EpisodeError::Provenance {
-                        path: manifest_path,
-                        message: format!(
-                            "training_data.oem: the OEM in {} changed (recorded hash {}, now {})",
-                            named.run.display(),
-                            named.hash,
-                            now.hash
-                        ),
-                    })
-                }
-                Err(_) => {
-                    return Err(EpisodeError::Provenance {
-                        path: manifest_path,
-                        message: format!(
-                            "training_data.oem: the master names the OEM in {}, which holds none",
-                            named.run.display()
-                        ),
-                    })
-                }
-            }
-        }
+        let record = recorded_encoder(&manifest.training_data, &manifest_path)?;
+        check_recorded_oem(&manifest.training_data, &manifest_path)?;
         let encoder = std::sync::Arc::new(record.open_for(run, "master")?);
         if encoder.channels() != model.config().channels {
             return Err(EpisodeError::Provenance {
@@ -469,7 +479,7 @@ impl RunMaster {
             Some(v) => v.as_str().and_then(ObjectSource::parse).ok_or_else(|| {
                 EpisodeError::Provenance {
                     path: manifest_path.clone(),
-                    message: format!("training_data.object_source: {v} is no object source"),
+                    message: format!("object_source: {v} is no object source"),
                 }
             })?,
         };
@@ -488,5 +498,35 @@ impl RunMaster {
         Box::new(move || {
             Ok(Box::new(LearnedNavigator::new(self.model.clone())) as Box<dyn Navigator>)
         })
+    }
+}
+
+/// Refuses a master whose manifest (at `path`) names an OEM that has changed since it was
+/// trained, or that is gone; a master trained without one passes.
+fn check_recorded_oem(
+    training_data: &BTreeMap<String, serde_json::Value>,
+    path: &Path,
+) -> Result<(), EpisodeError> {
+    let Some(named) = training_data.get("oem").filter(|v| !v.is_null()) else {
+        return Ok(());
+    };
+    let refuse = |message: String| EpisodeError::Provenance {
+        path: path.to_path_buf(),
+        message,
+    };
+    let named: OemRecord =
+        serde_json::from_value(named.clone()).map_err(|e| refuse(format!("oem: {e}")))?;
+    match OemRecord::of(&named.run) {
+        Ok(now) if now.hash == named.hash => Ok(()),
+        Ok(now) => Err(refuse(format!(
+            "oem: the OEM in {} changed (recorded hash {}, now {})",
+            named.run.display(),
+            named.hash,
+            now.hash
+        ))),
+        Err(_) => Err(refuse(format!(
+            "oem: the master names the OEM in {}, which holds none",
+            named.run.display()
+        ))),
     }
 }

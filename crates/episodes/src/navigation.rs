@@ -132,59 +132,11 @@ pub(crate) fn label_walk(
         kind: SubgoalKind::Goto.short_name().into(),
         reason,
     };
-    // The plan: each subgoal's type, from the states that belong to it.
-    let mut kinds: BTreeMap<usize, SubgoalKind> = BTreeMap::new();
-    for s in seen.iter().filter(|s| s.acts) {
-        kinds.entry(s.subgoal).or_insert(s.kind);
-    }
-    let plan: Vec<SubgoalKind> = kinds.values().copied().collect();
-    if kinds.keys().copied().ne(0..plan.len()) {
-        return (
-            None,
-            vec![leave(0, "a subgoal of the plan has no state".into())],
-        );
-    }
-    let gotos: Vec<usize> = (0..plan.len())
-        .filter(|&i| plan[i] == SubgoalKind::Goto)
-        .collect();
-    if gotos.is_empty() {
-        return (None, vec![leave(0, "the plan has no GotoLocation".into())]);
-    }
-    // The subtask a state reads: the last GotoLocation at or before its subgoal.
-    let subtask_of = |subgoal: usize| gotos.iter().filter(|&&g| g <= subgoal).count().max(1) - 1;
-    let mut objects = vec![None; gotos.len()];
-    let mut steps = Vec::new();
-    let mut previous_kind = None;
-    for s in seen {
-        let j = subtask_of(s.subgoal);
-        if s.kind == SubgoalKind::Goto && objects[j].is_none() {
-            objects[j] = s.next_target;
-        }
-        if s.navigating && s.kind == SubgoalKind::Goto {
-            let action = s.action.expect("a navigating state acts");
-            steps.push(NavStep {
-                state: s.step,
-                action: NavAction::Move(action),
-                subtask: j,
-                subgoal: s.subgoal,
-            });
-        } else if s.acts && !s.navigating && previous_kind == Some(SubgoalKind::Goto) {
-            steps.push(NavStep {
-                state: s.step,
-                action: NavAction::Manipulate,
-                subtask: j,
-                subgoal: s.subgoal,
-            });
-        } else if !s.acts && trains_stop(preset) {
-            steps.push(NavStep {
-                state: s.step,
-                action: NavAction::Stop,
-                subtask: gotos.len() - 1,
-                subgoal: s.subgoal.min(plan.len().saturating_sub(1)),
-            });
-        }
-        previous_kind = Some(s.kind);
-    }
+    let (plan, gotos) = match plan_of(seen) {
+        Ok(plan) => plan,
+        Err(reason) => return (None, vec![leave(0, reason.into())]),
+    };
+    let (objects, steps) = label_steps(seen, &plan, &gotos, preset);
     let mut left_out = Vec::new();
     let objects: Vec<ObjectClass> = objects
         .iter()
@@ -199,38 +151,13 @@ pub(crate) fn label_walk(
             })
         })
         .collect();
-    let mut annotations = Vec::new();
-    let mut oem_texts = Vec::new();
-    for (a, per_subgoal) in instructions.iter().enumerate() {
-        let (texts, text_kinds): (Vec<String>, Vec<SubgoalKind>) = per_subgoal
-            .iter()
-            .zip(&plan)
-            .filter_map(|(t, &k)| t.clone().map(|t| (t, k)))
-            .unzip();
-        let cuts: Vec<hacr_alfred::Subtask> = subtasks(&texts, &text_kinds)
+    let read = read_annotations(instructions, &plan, gotos.len(), goals, reading);
+    left_out.extend(
+        read.refused
             .into_iter()
-            .filter(|s| s.navigates)
-            .collect();
-        if cuts.len() == gotos.len() && cuts.iter().all(|c| !c.text.trim().is_empty()) {
-            let goal = goals.get(a).map_or("", String::as_str);
-            annotations.push(
-                cuts.iter()
-                    .map(|c| reading.subtask_text(c, &texts, goal))
-                    .collect(),
-            );
-            oem_texts.push(cuts.into_iter().map(|c| c.text).collect());
-        } else {
-            left_out.push(leave(
-                gotos[0],
-                format!(
-                    "annotation {a} gives {} GotoLocation instructions for {} GotoLocations",
-                    cuts.len(),
-                    gotos.len()
-                ),
-            ));
-        }
-    }
-    if annotations.is_empty() {
+            .map(|reason| leave(gotos[0], reason)),
+    );
+    if read.annotations.is_empty() {
         left_out.push(leave(gotos[0], "no usable annotation".into()));
         return (None, left_out);
     }
@@ -240,10 +167,127 @@ pub(crate) fn label_walk(
         subgoals: plan.len(),
         steps,
         objects,
-        annotations,
+        annotations: read.annotations,
         predicted: Vec::new(),
     };
-    (Some((episode, oem_texts)), left_out)
+    (Some((episode, read.oem_texts)), left_out)
+}
+
+/// The plan of a walk (each subgoal's type, from the states that belong to it) and the indices
+/// of its GotoLocations; or why the walk has none to learn from.
+fn plan_of(seen: &[Seen]) -> Result<(Vec<SubgoalKind>, Vec<usize>), &'static str> {
+    let mut kinds: BTreeMap<usize, SubgoalKind> = BTreeMap::new();
+    for s in seen.iter().filter(|s| s.acts) {
+        kinds.entry(s.subgoal).or_insert(s.kind);
+    }
+    let plan: Vec<SubgoalKind> = kinds.values().copied().collect();
+    if kinds.keys().copied().ne(0..plan.len()) {
+        return Err("a subgoal of the plan has no state");
+    }
+    let gotos: Vec<usize> = (0..plan.len())
+        .filter(|&i| plan[i] == SubgoalKind::Goto)
+        .collect();
+    if gotos.is_empty() {
+        return Err("the plan has no GotoLocation");
+    }
+    Ok((plan, gotos))
+}
+
+/// The master's labelled steps of a walk of `plan` (whose GotoLocations are `gotos`), and each
+/// subtask's object class: the next interaction's target as its GotoLocation begins (`None`
+/// when no interaction follows).
+fn label_steps(
+    seen: &[Seen],
+    plan: &[SubgoalKind],
+    gotos: &[usize],
+    preset: NavPreset,
+) -> (Vec<Option<ObjectClass>>, Vec<NavStep>) {
+    // The subtask a state reads: the last GotoLocation at or before its subgoal.
+    let subtask_of = |subgoal: usize| gotos.iter().filter(|&&g| g <= subgoal).count().max(1) - 1;
+    let mut objects = vec![None; gotos.len()];
+    let mut steps = Vec::new();
+    let mut previous_kind = None;
+    for s in seen {
+        let j = subtask_of(s.subgoal);
+        if s.kind == SubgoalKind::Goto && objects[j].is_none() {
+            objects[j] = s.next_target;
+        }
+        let step = |action: NavAction| NavStep {
+            state: s.step,
+            action,
+            subtask: j,
+            subgoal: s.subgoal,
+        };
+        if s.navigating && s.kind == SubgoalKind::Goto {
+            let action = s.action.expect("a navigating state acts");
+            steps.push(step(NavAction::Move(action)));
+        } else if s.acts && !s.navigating && previous_kind == Some(SubgoalKind::Goto) {
+            steps.push(step(NavAction::Manipulate));
+        } else if !s.acts && trains_stop(preset) {
+            steps.push(NavStep {
+                state: s.step,
+                action: NavAction::Stop,
+                subtask: gotos.len() - 1,
+                subgoal: s.subgoal.min(plan.len().saturating_sub(1)),
+            });
+        }
+        previous_kind = Some(s.kind);
+    }
+    (objects, steps)
+}
+
+/// The annotations of a walk as the master reads them.
+struct ReadAnnotations {
+    /// Per kept annotation, its subtask texts as `reading` says.
+    annotations: Vec<Vec<String>>,
+    /// Per kept annotation, its subtask texts by the code's rule (what the OEM reads).
+    oem_texts: Vec<Vec<String>>,
+    /// Why each of the others was left out.
+    refused: Vec<String>,
+}
+
+/// Cuts each annotation's instructions (per subgoal of `plan`) into subtasks by the code's
+/// rule and keeps those with one non-empty text per GotoLocation (`gotos` of them), read as
+/// `reading` says with the annotation's goal sentence from `goals`.
+fn read_annotations(
+    instructions: &[Vec<Option<String>>],
+    plan: &[SubgoalKind],
+    gotos: usize,
+    goals: &[String],
+    reading: Reading,
+) -> ReadAnnotations {
+    let mut read = ReadAnnotations {
+        annotations: Vec::new(),
+        oem_texts: Vec::new(),
+        refused: Vec::new(),
+    };
+    for (a, per_subgoal) in instructions.iter().enumerate() {
+        let (texts, text_kinds): (Vec<String>, Vec<SubgoalKind>) = per_subgoal
+            .iter()
+            .zip(plan)
+            .filter_map(|(t, &k)| t.clone().map(|t| (t, k)))
+            .unzip();
+        let cuts: Vec<hacr_alfred::Subtask> = subtasks(&texts, &text_kinds)
+            .into_iter()
+            .filter(|s| s.navigates)
+            .collect();
+        if cuts.len() == gotos && cuts.iter().all(|c| !c.text.trim().is_empty()) {
+            let goal = goals.get(a).map_or("", String::as_str);
+            read.annotations.push(
+                cuts.iter()
+                    .map(|c| reading.subtask_text(c, &texts, goal))
+                    .collect(),
+            );
+            read.oem_texts
+                .push(cuts.into_iter().map(|c| c.text).collect());
+        } else {
+            read.refused.push(format!(
+                "annotation {a} gives {} GotoLocation instructions for {gotos} GotoLocations",
+                cuts.len(),
+            ));
+        }
+    }
+    read
 }
 
 /// Fills every episode's `predicted` with `oem`'s class for each annotation's subtask texts

@@ -25,8 +25,8 @@ use hacr_sim::{
 };
 use hacr_types::{
     percent, Action, ActionFailure, Budget, Environment, EpisodeStatus, InteractionTarget,
-    LowAction, Mask, ObjectClass, ObjectMasker, RgbFrame, SubgoalKind, Table, TaskType, View,
-    FRAME_SIZE,
+    LowAction, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, SubgoalKind, Table,
+    TaskType, View, FRAME_SIZE,
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
@@ -551,21 +551,8 @@ pub fn run_case<M: ObjectMasker>(
             case.key, case.subgoal
         ))
     };
-    let budget = Budget {
-        max_steps: policy.max_steps(),
-        max_failures,
-    };
-    let mut env = SimEnvironment::new(FRAME_SIZE)
-        .with_budget(budget)
-        .with_instances();
-    let episode = SimEpisode {
-        task_id: case.key.clone(),
-        world: case.start.clone(),
-        task: None,
-        annotations: Vec::new(),
-        expert: None,
-    };
-    let mut observation = env.reset(&episode).map_err(|e| internal("reset", &e))?;
+    let (mut env, mut observation) = case_environment(case, policy.max_steps(), max_failures)
+        .map_err(|e| internal("reset", &e))?;
     policy
         .reset(instruction)
         .map_err(|e| internal("policy reset", &e))?;
@@ -584,43 +571,18 @@ pub fn run_case<M: ObjectMasker>(
             }
             break SubgoalEnd::Stopped;
         }
-        match expert {
-            Some((e, _)) if e.action != step.action => {
-                miss.get_or_insert(Miss::WrongAction);
-            }
-            Some((e, _)) if e.class != step.class => {
-                miss.get_or_insert(Miss::WrongClass);
-            }
-            None => {
-                miss.get_or_insert(Miss::WrongAction);
-            }
-            _ => {}
-        }
         let masks = masker
             .instances(&observation, step.class)
             .map_err(|e| internal("masker", &e))?;
         let mask = choice.choose(step.class, &masks);
         let world = env.oracle().map_err(|e| internal("world", &e))?;
-        match (&mask, expert) {
-            (None, _) => {
-                miss.get_or_insert(Miss::NoInstance);
-            }
-            (Some(m), Some((_, target))) => {
-                let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
-                if resolve_mask(world, m, &frame) != *target {
-                    miss.get_or_insert(Miss::OtherObject);
-                }
-            }
-            _ => {}
+        if let Some(first) = step_miss(&step, expert).or_else(|| mask_miss(world, &mask, expert)) {
+            miss.get_or_insert(first);
         }
         actions.push(format!("{:?} {}", step.action, step.class.name()));
-        let sent = Action {
-            kind: step.action,
-            target: Some(InteractionTarget::Mask(
-                mask.clone().unwrap_or_else(|| Mask::empty(FRAME_SIZE)),
-            )),
-        };
-        let result = env.step(&sent).map_err(|e| internal("step", &e))?;
+        let result = env
+            .step(&masked_action(step.action, &mask))
+            .map_err(|e| internal("step", &e))?;
         steps += 1;
         if let Some(failure) = &result.observation.failure {
             failures += 1;
@@ -652,6 +614,74 @@ pub fn run_case<M: ObjectMasker>(
         expert_steps: case.expert.len(),
         actions,
     })
+}
+
+/// An environment in the world the expert's prefix leaves for `case`, with the ground-truth
+/// instances in its observations and a budget of `max_steps` steps and `max_failures` failed
+/// actions, and its first observation.
+fn case_environment(
+    case: &SubgoalCase,
+    max_steps: usize,
+    max_failures: usize,
+) -> Result<(SimEnvironment, Observation), hacr_sim::EnvError> {
+    let budget = Budget {
+        max_steps,
+        max_failures,
+    };
+    let mut env = SimEnvironment::new(FRAME_SIZE)
+        .with_budget(budget)
+        .with_instances();
+    let episode = SimEpisode {
+        task_id: case.key.clone(),
+        world: case.start.clone(),
+        task: None,
+        annotations: Vec::new(),
+        expert: None,
+    };
+    let observation = env.reset(&episode)?;
+    Ok((env, observation))
+}
+
+/// The interaction `kind` aimed at `mask` (an empty mask when no instance was chosen, which
+/// the environment refuses as selecting nothing).
+fn masked_action(kind: LowAction, mask: &Option<Mask>) -> Action {
+    Action {
+        kind,
+        target: Some(InteractionTarget::Mask(
+            mask.clone().unwrap_or_else(|| Mask::empty(FRAME_SIZE)),
+        )),
+    }
+}
+
+/// How a policy's step departs from the expert's at the same point, if it does: another
+/// action (or any action past the expert's last), or another class.
+fn step_miss(
+    step: &PolicyStep,
+    expert: Option<&(PolicyStep, Option<ObjectHandle>)>,
+) -> Option<Miss> {
+    match expert {
+        Some((e, _)) if e.action != step.action => Some(Miss::WrongAction),
+        Some((e, _)) if e.class != step.class => Some(Miss::WrongClass),
+        None => Some(Miss::WrongAction),
+        _ => None,
+    }
+}
+
+/// How the mask chosen for a step misses the expert's target in `world`, if it does: no
+/// instance chosen, or one that selects another object.
+fn mask_miss(
+    world: &World,
+    mask: &Option<Mask>,
+    expert: Option<&(PolicyStep, Option<ObjectHandle>)>,
+) -> Option<Miss> {
+    match (mask, expert) {
+        (None, _) => Some(Miss::NoInstance),
+        (Some(m), Some((_, target))) => {
+            let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
+            (resolve_mask(world, m, &frame) != *target).then_some(Miss::OtherObject)
+        }
+        _ => None,
+    }
 }
 
 /// The paper's Table 6: subgoal success rates (%) of its interaction policies in seen rooms, in

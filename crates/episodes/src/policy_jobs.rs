@@ -19,6 +19,7 @@ use hacr_language::Vocab;
 use hacr_types::{fnv1a_64, percent, SubgoalKind, Table};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
+use crate::jobs::{require_trained, training_data, training_progress, write_left_out};
 use crate::policies::{flat_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase};
 use crate::snapshots::EpochSnapshots;
 use crate::{EpisodeError, Progress, Skipped, Source};
@@ -320,51 +321,10 @@ pub fn train_subgoals(
     progress: &dyn Progress,
 ) -> Result<SubgoalTrainReport, EpisodeError> {
     let encoder = options.encoder.open()?;
-    let kinds: Vec<SubgoalKind> = SubgoalKind::INTERACTIONS
-        .into_iter()
-        .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
-        .collect();
     let started = Instant::now();
-    let mut built = if kinds.is_empty() {
-        PolicySamples::default()
-    } else {
-        policy_samples(
-            source,
-            &options.episodes,
-            &kinds,
-            options.reading,
-            &encoder,
-            options.copies,
-            options.train.seed,
-            progress,
-        )?
-    };
-    let flat = if options.kinds.contains(&PolicyKind::Flat) {
-        let flat = flat_samples(
-            source,
-            &options.episodes,
-            &encoder,
-            options.copies,
-            options.train.seed,
-            progress,
-        )?;
-        built.runs += flat.runs;
-        built.frames += flat.frames;
-        built.left_out.extend(flat.left_out);
-        built.skipped.extend(flat.skipped);
-        flat.samples.into_values().flatten().collect()
-    } else {
-        Vec::new()
-    };
+    let (built, flat) = build_samples(source, options, &encoder, progress)?;
     let build_s = started.elapsed().as_secs_f64();
-    std::fs::create_dir_all(run).map_err(|e| EpisodeError::Write {
-        path: run.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    hacr_nn::checkpoint::write_json(
-        &run.join(LEFT_OUT_FILE),
-        &json!({ "left_out": built.left_out, "skipped": built.skipped }),
-    )?;
+    write_left_out(run, LEFT_OUT_FILE, &built.left_out, &built.skipped)?;
     let mut trained = Vec::new();
     for &kind in &options.kinds {
         let samples = match kind {
@@ -401,6 +361,50 @@ pub fn train_subgoals(
     })
 }
 
+/// The samples of every requested interaction type from one walk of `source`, and the flat
+/// baseline's when it is requested (its runs, frames and left-out counted in with the others).
+fn build_samples(
+    source: &Source,
+    options: &SubgoalTraining,
+    encoder: &Backbone,
+    progress: &dyn Progress,
+) -> Result<(PolicySamples, Vec<PolicySample>), EpisodeError> {
+    let kinds: Vec<SubgoalKind> = SubgoalKind::INTERACTIONS
+        .into_iter()
+        .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
+        .collect();
+    let mut built = if kinds.is_empty() {
+        PolicySamples::default()
+    } else {
+        policy_samples(
+            source,
+            &options.episodes,
+            &kinds,
+            options.reading,
+            encoder,
+            options.copies,
+            options.train.seed,
+            progress,
+        )?
+    };
+    if !options.kinds.contains(&PolicyKind::Flat) {
+        return Ok((built, Vec::new()));
+    }
+    let flat = flat_samples(
+        source,
+        &options.episodes,
+        encoder,
+        options.copies,
+        options.train.seed,
+        progress,
+    )?;
+    built.runs += flat.runs;
+    built.frames += flat.frames;
+    built.left_out.extend(flat.left_out);
+    built.skipped.extend(flat.skipped);
+    Ok((built, flat.samples.into_values().flatten().collect()))
+}
+
 #[allow(clippy::too_many_arguments)]
 fn train_one(
     source: &Source,
@@ -421,7 +425,7 @@ fn train_one(
         encoder.channels(),
     );
     let mut model = PolicyModel::untrained(&config, vocab, options.train.seed)?;
-    let training_data: BTreeMap<String, serde_json::Value> = [
+    let training_data = training_data([
         ("source", json!(source.describe())),
         ("episodes", json!(options.episodes.len())),
         ("samples", json!(samples.len())),
@@ -432,28 +436,24 @@ fn train_one(
         ("reading", json!(options.reading)),
         ("train", json!(options.train)),
         ("selection", json!(SELECTION)),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
+    ]);
     let dir = run.join(kind.component());
-    let steps = samples.len().div_ceil(options.train.batch.max(1)) * options.train.epochs;
-    progress.phase(&format!("training the {kind} policy"), steps as u64);
-    let started = Instant::now();
+    let (train, started) = (options.train, Instant::now());
     let mut snapshots = EpochSnapshots::new(options.snapshots.as_deref(), &dir);
+    let name = format!("training the {kind} policy");
     let (epochs, resumed) = model.train_into(
         &dir,
         samples,
-        options.train,
+        train,
         options.resume,
         &training_data,
-        |epoch, step, _, loss| {
-            snapshots.step(epoch, step);
-            if step.is_multiple_of(20) {
-                progress.message(&format!("{kind}: epoch {epoch} loss {loss:.4}"));
-            }
-            progress.advance(1);
-        },
+        snapshots.around(training_progress(
+            progress,
+            &name,
+            samples.len(),
+            train.batch,
+            train.epochs,
+        )),
     )?;
     snapshots.finish(epochs.len())?;
     Ok(PolicyTrained {
@@ -580,7 +580,7 @@ pub(crate) fn recorded_reading(
         None => Ok(Reading::Subtasks),
         Some(v) => serde_json::from_value(v.clone()).map_err(|e| EpisodeError::Provenance {
             path: path.to_path_buf(),
-            message: format!("training_data.reading: {e}"),
+            message: format!("reading: {e}"),
         }),
     }
 }
@@ -592,6 +592,23 @@ struct LoadedPolicy {
     reading: Reading,
 }
 
+/// The encoder a manifest's training data records; `path` names the manifest in the error.
+pub(crate) fn recorded_encoder(
+    training_data: &BTreeMap<String, serde_json::Value>,
+    path: &Path,
+) -> Result<EncoderRecord, EpisodeError> {
+    let recorded = training_data
+        .get("encoder")
+        .ok_or_else(|| EpisodeError::Provenance {
+            path: path.to_path_buf(),
+            message: "no encoder recorded".into(),
+        })?;
+    serde_json::from_value(recorded.clone()).map_err(|e| EpisodeError::Provenance {
+        path: path.to_path_buf(),
+        message: format!("encoder: {e}"),
+    })
+}
+
 /// Loads the policy `policy` from `run`, checked (component, vocabulary, tensors), with the
 /// encoder its manifest records, which must be `expected` when given, and its reading.
 fn load_policy(
@@ -600,33 +617,19 @@ fn load_policy(
     expected: Option<&EncoderRecord>,
 ) -> Result<LoadedPolicy, EpisodeError> {
     let dir = run.join(policy.component());
-    if !dir.join(hacr_nn::checkpoint::MANIFEST_FILE).is_file() {
-        let how = match policy {
-            PolicyKind::Shared => "all --shared".to_string(),
-            other => other.name(),
-        };
-        return Err(EpisodeError::Invalid(format!(
-            "{} holds no trained {policy} policy (no manifest.json): train it with `cargo xtask train-subgoal {how}`",
-            dir.display(),
-        )));
-    }
+    let how = match policy {
+        PolicyKind::Shared => "all --shared".to_string(),
+        other => other.name(),
+    };
+    require_trained(
+        &dir,
+        &format!("{policy} policy"),
+        &format!("cargo xtask train-subgoal {how}"),
+    )?;
     let model = Arc::new(PolicyModel::load(&dir, policy)?);
     let manifest = PolicyModel::manifest(&dir, policy)?;
     let path = dir.join(hacr_nn::checkpoint::MANIFEST_FILE);
-    let theirs: EncoderRecord = manifest
-        .training_data
-        .get("encoder")
-        .cloned()
-        .ok_or_else(|| EpisodeError::Provenance {
-            path: path.clone(),
-            message: "no encoder recorded".into(),
-        })
-        .and_then(|v| {
-            serde_json::from_value(v).map_err(|e| EpisodeError::Provenance {
-                path: path.clone(),
-                message: format!("encoder: {e}"),
-            })
-        })?;
+    let theirs = recorded_encoder(&manifest.training_data, &path)?;
     if let Some(want) = expected {
         if !want.same_weights(&theirs) {
             return Err(EpisodeError::Provenance {

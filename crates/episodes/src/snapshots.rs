@@ -48,6 +48,18 @@ impl EpochSnapshots {
         }
     }
 
+    /// `progress(epoch, step, steps, loss)` of a trainer with the snapshots taken at every step
+    /// before it.
+    pub(crate) fn around<'a>(
+        &'a mut self,
+        mut progress: impl FnMut(usize, usize, usize, f64) + 'a,
+    ) -> impl FnMut(usize, usize, usize, f64) + 'a {
+        move |epoch, step, steps, loss| {
+            self.step(epoch, step);
+            progress(epoch, step, steps, loss);
+        }
+    }
+
     /// Keeps the last of `epochs` finished epochs and returns the first copy that failed.
     pub(crate) fn finish(mut self, epochs: usize) -> Result<(), EpisodeError> {
         if epochs > 0 {

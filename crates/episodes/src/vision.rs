@@ -17,6 +17,7 @@ use hacr_vision::{
     COMPONENT, GRID,
 };
 
+use crate::jobs::{training_data, training_progress};
 use crate::samples::{aux_samples, probe_frames};
 use crate::{EpisodeError, Progress, Skipped, Source};
 
@@ -84,45 +85,11 @@ pub fn train_encoder(
     let seed = options.train.seed;
     let sampling = EncoderConfig::default().sampling;
     let started = Instant::now();
-    let mut samples: Vec<AuxSample> = Vec::new();
-    let mut sources = Vec::new();
-    let mut skipped = Vec::new();
-    if source.is_alfred() {
-        let episodes = source.spread(options.trajectories)?;
-        let built = aux_samples(source, &episodes, options.every, seed, sampling, progress);
-        sources.push(format!(
-            "{} {}: {} frames",
-            episodes.len(),
-            source.describe(),
-            built.items.len()
-        ));
-        samples = built.items;
-        skipped.extend(built.skipped);
-    }
-    if options.procedural > 0 || !source.is_alfred() {
-        let procedural = Source::procedural(options.procedural_seed);
-        let n = if source.is_alfred() {
-            options.procedural
-        } else {
-            options.trajectories.max(1)
-        };
-        let episodes: Vec<usize> = (0..n).collect();
-        let built = aux_samples(
-            &procedural,
-            &episodes,
-            options.every,
-            seed,
-            sampling,
-            progress,
-        );
-        sources.push(format!(
-            "{n} {}: {} frames",
-            procedural.describe(),
-            built.items.len()
-        ));
-        samples.extend(built.items);
-        skipped.extend(built.skipped);
-    }
+    let EncoderSamples {
+        samples,
+        sources,
+        mut skipped,
+    } = encoder_samples(source, options, progress)?;
     let held = source.other_split(&options.held_out_split, HELD_OUT_SERIES)?;
     let held_episodes = held.spread(options.held_out)?;
     let held_out = aux_samples(
@@ -138,20 +105,17 @@ pub fn train_encoder(
     if samples.is_empty() {
         return Err(EpisodeError::Invalid("no training frames".into()));
     }
-    let training_data = [
-        ("sources".to_string(), json!(sources)),
-        ("frames".to_string(), json!(samples.len())),
-        ("every".to_string(), json!(options.every)),
-        ("train".to_string(), json!(options.train)),
-        ("threads".to_string(), json!(options.threads)),
-    ]
-    .into_iter()
-    .collect();
+    let training_data = training_data([
+        ("sources", json!(sources)),
+        ("frames", json!(samples.len())),
+        ("every", json!(options.every)),
+        ("train", json!(options.train)),
+        ("threads", json!(options.threads)),
+    ]);
     let dir = run.join(COMPONENT);
     let mut encoder = VisualEncoder::untrained(EncoderConfig::default(), seed)?;
     let train = options.train;
-    let steps = samples.len().div_ceil(train.batch.max(1)) * train.epochs;
-    progress.phase("pre-training encoder", steps as u64);
+    let name = "pre-training encoder";
     let started = Instant::now();
     let (epochs, resumed) = encoder.pretrain_into(
         &dir,
@@ -159,14 +123,7 @@ pub fn train_encoder(
         train,
         options.resume,
         &training_data,
-        |epoch, step, _, loss| {
-            if step.is_multiple_of(20) {
-                progress.message(&format!(
-                    "pre-training encoder: epoch {epoch} loss {loss:.4}"
-                ));
-            }
-            progress.advance(1);
-        },
+        training_progress(progress, name, samples.len(), train.batch, train.epochs),
     )?;
     let train_s = started.elapsed().as_secs_f64();
     let report = encoder.evaluate(&held_out.items)?;
@@ -191,6 +148,61 @@ pub fn train_encoder(
         held_out_episodes: held_episodes.len(),
         held_out: report,
         train_s,
+        skipped,
+    })
+}
+
+/// The encoder's training frames, each part of them described, and the episodes that could
+/// not be walked.
+struct EncoderSamples {
+    samples: Vec<AuxSample>,
+    /// `<n> <source>: <frames> frames` per part.
+    sources: Vec<String>,
+    skipped: Vec<Skipped>,
+}
+
+/// The encoder's training frames: those of `options.trajectories` episodes of an ALFRED
+/// source, and of procedural episodes (`options.procedural` of them beside ALFRED's, or
+/// `options.trajectories` for a procedural source).
+fn encoder_samples(
+    source: &Source,
+    options: &EncoderTraining,
+    progress: &dyn Progress,
+) -> Result<EncoderSamples, EpisodeError> {
+    let (seed, every) = (options.train.seed, options.every);
+    let sampling = EncoderConfig::default().sampling;
+    let mut samples: Vec<AuxSample> = Vec::new();
+    let mut sources = Vec::new();
+    let mut skipped = Vec::new();
+    if source.is_alfred() {
+        let episodes = source.spread(options.trajectories)?;
+        let built = aux_samples(source, &episodes, every, seed, sampling, progress);
+        let frames = built.items.len();
+        sources.push(format!(
+            "{} {}: {frames} frames",
+            episodes.len(),
+            source.describe()
+        ));
+        samples = built.items;
+        skipped.extend(built.skipped);
+    }
+    if options.procedural > 0 || !source.is_alfred() {
+        let procedural = Source::procedural(options.procedural_seed);
+        let n = if source.is_alfred() {
+            options.procedural
+        } else {
+            options.trajectories.max(1)
+        };
+        let episodes: Vec<usize> = (0..n).collect();
+        let built = aux_samples(&procedural, &episodes, every, seed, sampling, progress);
+        let frames = built.items.len();
+        sources.push(format!("{n} {}: {frames} frames", procedural.describe()));
+        samples.extend(built.items);
+        skipped.extend(built.skipped);
+    }
+    Ok(EncoderSamples {
+        samples,
+        sources,
         skipped,
     })
 }

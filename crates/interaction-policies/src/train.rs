@@ -5,25 +5,23 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
-use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
 use hacr_language::{TokenBatch, Vocab};
-use hacr_nn::checkpoint::{self, open_checkpoint, TrainState};
-use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
+use hacr_nn::checkpoint::{self, open_with_vocabulary, EpochSaver};
+use hacr_nn::decoder::{copy_for, index_tensor, masked_cross_entropy};
+use hacr_nn::{seeded_var_builder, EpochEnd, EpochLoop, StepAt, TrainSteps};
 use hacr_types::{LowAction, Manifest, ObjectClass, SeededRng, SubgoalKind};
 
 use crate::error::invalid;
-use hacr_nn::decoder::{copy_for, index_tensor, masked_cross_entropy};
-
 use crate::network::{Dropout, PolicyNet};
 use crate::{PolicyConfig, PolicyError, PolicyKind};
 
 /// The vocabulary file beside a policy's weights.
-pub const VOCAB_FILE: &str = "vocab.json";
+pub const VOCAB_FILE: &str = checkpoint::VOCAB_FILE;
 
 /// One expert run of an interaction subgoal as the frozen encoder saw it: the run's actions
 /// and their targets' classes, and the features of the ego view before each action and after
@@ -141,6 +139,20 @@ pub struct PolicyEpoch {
     pub samples_per_s: f64,
 }
 
+impl PolicyEpoch {
+    /// The figures the manifest records of the last epoch.
+    fn metrics(&self) -> BTreeMap<String, f64> {
+        [
+            ("train_loss", self.loss),
+            ("train_action_accuracy", self.action_accuracy),
+            ("train_class_accuracy", self.class_accuracy),
+        ]
+        .into_iter()
+        .map(|(name, value)| (name.to_string(), value))
+        .collect()
+    }
+}
+
 /// A policy with its weights and vocabulary.
 #[derive(Clone)]
 pub struct PolicyModel {
@@ -205,32 +217,15 @@ impl PolicyModel {
     /// Loads the policy of `kind` from its folder, checking the manifest (component and the
     /// vocabulary's hash), the config's kind, and every tensor's name and shape.
     pub fn load(dir: &Path, kind: PolicyKind) -> Result<PolicyModel, PolicyError> {
-        let vocab_path = dir.join(VOCAB_FILE);
-        if !vocab_path.is_file() {
-            return Err(PolicyError::Mismatch {
-                path: vocab_path,
-                message: format!(
-                    "is missing: {} holds no trained {kind} policy",
-                    dir.display()
-                ),
-            });
-        }
-        let vocab = Vocab::load(&vocab_path)?;
-        let open = open_checkpoint::<PolicyConfig>(dir, &kind.component(), Some(&vocab.hash()))?;
+        let what = format!("{kind} policy");
+        let (open, vocab) =
+            open_with_vocabulary::<PolicyConfig, Vocab>(dir, &kind.component(), &what, |config| {
+                config.vocab_size
+            })?;
         if open.config.kind != kind {
             return Err(PolicyError::Mismatch {
                 path: dir.join(checkpoint::CONFIG_FILE),
                 message: format!("is a {} policy, not {kind}", open.config.kind),
-            });
-        }
-        if open.config.vocab_size != vocab.len() {
-            return Err(PolicyError::Mismatch {
-                path: dir.join(checkpoint::CONFIG_FILE),
-                message: format!(
-                    "vocab_size {} but vocab.json has {} entries",
-                    open.config.vocab_size,
-                    vocab.len()
-                ),
             });
         }
         let (net, varmap) = open.load(|config, vb| PolicyNet::new(config, vb))?;
@@ -240,14 +235,6 @@ impl PolicyModel {
     /// The manifest of the policy in `dir`, unchecked beyond its component.
     pub fn manifest(dir: &Path, kind: PolicyKind) -> Result<Manifest, PolicyError> {
         Ok(checkpoint::read_manifest(dir, &kind.component(), None)?)
-    }
-
-    fn adam(&self, train: PolicyTrainConfig) -> Result<Adam, PolicyError> {
-        let config = AdamConfig {
-            lr: train.lr,
-            ..AdamConfig::default()
-        };
-        Ok(adam_for(&self.varmap, config)?)
     }
 
     /// Trains on `samples`, leaving `dir` a complete checkpoint after every epoch (weights,
@@ -264,9 +251,52 @@ impl PolicyModel {
         train: PolicyTrainConfig,
         resume: bool,
         training_data: &BTreeMap<String, serde_json::Value>,
-        mut progress: impl FnMut(usize, usize, usize, f64),
+        progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<(Vec<PolicyEpoch>, usize), PolicyError> {
-        let config = self.config().clone();
+        self.check(samples)?;
+        let model: &PolicyModel = self;
+        let config = model.config();
+        let epoch_loop = EpochLoop {
+            samples: samples.len(),
+            epochs: train.epochs,
+            batch: train.batch,
+            lr: train.lr,
+            seed: train.seed,
+            order_stream: 31,
+        };
+        let mut adam = epoch_loop.adam(&model.varmap)?;
+        let component = config.kind.component();
+        let saver = EpochSaver {
+            dir,
+            component: &component,
+            config,
+            train,
+            samples: samples.len(),
+            training_data,
+        };
+        let done = saver.start_with_vocabulary(resume, &model.varmap, &mut adam, &model.vocab)?;
+        let resumed = done.len();
+        let mut steps = PolicySteps {
+            model,
+            samples,
+            tokens: samples
+                .iter()
+                .map(|s| model.vocab.encode(&s.instruction))
+                .collect(),
+            seed: train.seed,
+        };
+        let epochs = epoch_loop.run(&mut steps, &mut adam, done, progress, |adam, epochs| {
+            let metrics = epochs
+                .last()
+                .map_or_else(BTreeMap::new, PolicyEpoch::metrics);
+            Ok(saver.save_with_vocabulary(&model.varmap, adam, epochs, metrics, &model.vocab)?)
+        })?;
+        Ok((epochs, resumed))
+    }
+
+    /// Refuses an empty training set and runs that do not fit the network.
+    fn check(&self, samples: &[PolicySample]) -> Result<(), PolicyError> {
+        let config = self.config();
         if samples.is_empty() {
             return Err(invalid(format!(
                 "no training samples for the {} policy",
@@ -276,135 +306,7 @@ impl PolicyModel {
         for s in samples {
             s.run.check(config.channels, config.cells, config.kind)?;
         }
-        let component = config.kind.component();
-        let mut adam = self.adam(train)?;
-        let mut epochs: Vec<PolicyEpoch> = Vec::new();
-        if resume {
-            self.check_vocab(dir)?;
-            if let Some(done) = checkpoint::resume(
-                dir,
-                &component,
-                &config,
-                &train,
-                samples.len(),
-                &self.varmap,
-                &mut adam,
-            )? {
-                epochs = done;
-            }
-        }
-        let resumed = epochs.len();
-        let tokens: Vec<Vec<u32>> = samples
-            .iter()
-            .map(|s| self.vocab.encode(&s.instruction))
-            .collect();
-        let batch = train.batch.max(1);
-        let steps = samples.len().div_ceil(batch);
-        let mut schedule =
-            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 31);
-        while let Some((epoch, lr, order)) = schedule.next_epoch() {
-            if epoch < epochs.len() {
-                continue;
-            }
-            adam.config.lr = lr;
-            let started = Instant::now();
-            let mut dropout_rng = SeededRng::derive(train.seed, 0x6472_6f70 + epoch as u64);
-            let (mut total, mut actions_right, mut actions, mut classes_right, mut classes) =
-                (0.0, 0.0, 0.0, 0.0, 0.0);
-            for (step, chunk) in order.chunks(batch).enumerate() {
-                let b = self.batch(samples, &tokens, chunk, train.seed, epoch)?;
-                let mut dropout = Dropout {
-                    p: config.dropout,
-                    rng: &mut dropout_rng,
-                };
-                let figures = self.loss(&b, Some(&mut dropout))?;
-                let grads = figures.loss.backward()?;
-                adam.step(&grads)?;
-                let loss = f64::from(figures.loss.to_scalar::<f32>()?);
-                if !loss.is_finite() {
-                    return Err(invalid(format!(
-                        "the {} policy's loss is {loss} at epoch {epoch} step {step}",
-                        config.kind
-                    )));
-                }
-                total += loss;
-                actions_right += figures.actions_right;
-                actions += figures.actions;
-                classes_right += figures.classes_right;
-                classes += figures.classes;
-                progress(epoch, step, steps, loss);
-            }
-            epochs.push(PolicyEpoch {
-                epoch,
-                lr,
-                loss: total / steps.max(1) as f64,
-                action_accuracy: actions_right / actions.max(1.0),
-                class_accuracy: classes_right / classes.max(1.0),
-                samples_per_s: samples.len() as f64 / started.elapsed().as_secs_f64().max(1e-9),
-            });
-            self.save(dir, train, samples.len(), &epochs, &adam, training_data)?;
-        }
-        Ok((epochs, resumed))
-    }
-
-    /// Refuses to resume a run trained with another vocabulary.
-    fn check_vocab(&self, dir: &Path) -> Result<(), PolicyError> {
-        let path = dir.join(VOCAB_FILE);
-        if !path.is_file() {
-            return Ok(());
-        }
-        let theirs = Vocab::load(&path)?;
-        if theirs.hash() != self.vocab.hash() {
-            return Err(PolicyError::Mismatch {
-                path,
-                message: format!(
-                    "cannot resume: the run's vocabulary (hash {}) is not the one these samples give ({})",
-                    theirs.hash(),
-                    self.vocab.hash()
-                ),
-            });
-        }
         Ok(())
-    }
-
-    /// Writes the checkpoint after an epoch; the manifest goes last.
-    fn save(
-        &self,
-        dir: &Path,
-        train: PolicyTrainConfig,
-        samples: usize,
-        epochs: &[PolicyEpoch],
-        adam: &Adam,
-        training_data: &BTreeMap<String, serde_json::Value>,
-    ) -> Result<(), PolicyError> {
-        std::fs::create_dir_all(dir).map_err(|e| invalid(format!("{}: {e}", dir.display())))?;
-        checkpoint::remove_manifest(dir)?;
-        self.vocab.save(&dir.join(VOCAB_FILE))?;
-        let mut metrics = BTreeMap::new();
-        if let Some(last) = epochs.last() {
-            metrics.insert("train_loss".to_string(), last.loss);
-            metrics.insert("train_action_accuracy".to_string(), last.action_accuracy);
-            metrics.insert("train_class_accuracy".to_string(), last.class_accuracy);
-        }
-        let manifest = Manifest::new(
-            &self.config().kind.component(),
-            self.vocab.hash(),
-            training_data.clone(),
-            metrics,
-        );
-        let state = TrainState {
-            train,
-            samples,
-            epochs: epochs.to_vec(),
-        };
-        Ok(checkpoint::save_resumable(
-            dir,
-            &self.varmap,
-            adam,
-            self.config(),
-            &state,
-            &manifest,
-        )?)
     }
 
     /// The tensors of the samples `chunk`, each with the copy its trajectory draws this epoch.
@@ -501,10 +403,86 @@ impl PolicyModel {
     }
 }
 
+/// One batch's loss and the positions it scores.
 struct LossFigures {
     loss: Tensor,
     actions_right: f64,
     actions: f64,
     classes_right: f64,
     classes: f64,
+}
+
+/// The policy's side of the shared epoch loop: the teacher-forced batches of its samples.
+struct PolicySteps<'a> {
+    model: &'a PolicyModel,
+    samples: &'a [PolicySample],
+    /// Each sample's instruction, encoded.
+    tokens: Vec<Vec<u32>>,
+    seed: u64,
+}
+
+/// What an epoch of a policy carries from step to step: the stream of its dropout masks and
+/// the sums of its batches' positions.
+struct PolicyRunning {
+    dropout: SeededRng,
+    actions_right: f64,
+    actions: f64,
+    classes_right: f64,
+    classes: f64,
+}
+
+impl TrainSteps for PolicySteps<'_> {
+    type Error = PolicyError;
+    type Running = PolicyRunning;
+    type Epoch = PolicyEpoch;
+
+    fn start_epoch(&mut self, epoch: usize) -> PolicyRunning {
+        PolicyRunning {
+            dropout: SeededRng::derive(self.seed, 0x6472_6f70 + epoch as u64),
+            actions_right: 0.0,
+            actions: 0.0,
+            classes_right: 0.0,
+            classes: 0.0,
+        }
+    }
+
+    fn loss(
+        &mut self,
+        at: StepAt,
+        batch: &[usize],
+        running: &mut PolicyRunning,
+    ) -> Result<Tensor, PolicyError> {
+        let model = self.model;
+        let b = model.batch(self.samples, &self.tokens, batch, self.seed, at.epoch)?;
+        let mut dropout = Dropout {
+            p: model.config().dropout,
+            rng: &mut running.dropout,
+        };
+        let figures = model.loss(&b, Some(&mut dropout))?;
+        running.actions_right += figures.actions_right;
+        running.actions += figures.actions;
+        running.classes_right += figures.classes_right;
+        running.classes += figures.classes;
+        Ok(figures.loss)
+    }
+
+    fn non_finite(&self, at: StepAt, loss: f64) -> PolicyError {
+        invalid(format!(
+            "the {} policy's loss is {loss} at epoch {} step {}",
+            self.model.config().kind,
+            at.epoch,
+            at.step
+        ))
+    }
+
+    fn finish_epoch(&mut self, running: PolicyRunning, end: EpochEnd) -> PolicyEpoch {
+        PolicyEpoch {
+            epoch: end.epoch,
+            lr: end.lr,
+            loss: end.mean_loss,
+            action_accuracy: running.actions_right / running.actions.max(1.0),
+            class_accuracy: running.classes_right / running.classes.max(1.0),
+            samples_per_s: end.samples_per_s(),
+        }
+    }
 }

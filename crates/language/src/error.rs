@@ -66,7 +66,11 @@ impl From<hacr_nn::NnError> for LanguageError {
             hacr_nn::NnError::Candle(e) => LanguageError::Candle(e),
             hacr_nn::NnError::Io { path, source } => LanguageError::Io { path, source },
             hacr_nn::NnError::Json { path, source } => LanguageError::Json { path, source },
+            hacr_nn::NnError::BadVocabulary { path, message } => {
+                LanguageError::BadVocab { path, message }
+            }
             hacr_nn::NnError::Checkpoint { path, message }
+            | hacr_nn::NnError::Mismatch { path, message }
             | hacr_nn::NnError::Curves { path, message } => {
                 LanguageError::Checkpoint { path, message }
             }

@@ -245,14 +245,7 @@ fn backward_direction(
     let (bt, hi) = (b * t, h + i_size);
     // [W_ih | W_hh] (4H x (I + H)): one product per step gives dx_t and dh_{t-1} together; the
     // first step (h_0 = 0, no gradient wanted) takes the dx_t columns only.
-    let (w_hh, w_ih) = (&params[dims.w_hh(d)], &params[dims.w_ih(d)]);
-    let mut w_rows = Buf::scratch(g4 * hi);
-    for (j, row) in w_rows.chunks_mut(hi).enumerate() {
-        row[..i_size].copy_from_slice(&w_ih[j * i_size..(j + 1) * i_size]);
-        row[i_size..].copy_from_slice(&w_hh[j * h..(j + 1) * h]);
-    }
-    let w_cat = PackedB::new(View::rows(&w_rows, hi), g4, hi);
-    drop(w_rows);
+    let w_cat = packed_w_cat(d, params, dims);
     let mut dgates = Buf::scratch(bt * g4);
     let mut dx = Buf::scratch(bt * i_size);
     let mut prod = Buf::scratch(b * hi);
@@ -292,10 +285,34 @@ fn backward_direction(
             }
         }
     }
-    // dW = dG^T [h_prev | x] over all positions; dG^T is packed once for both products.
+    weight_grads(&dgates, sh, saved, grads);
+    dx
+}
+
+/// Direction `d`'s `[W_ih | W_hh]` (4H x (I + H)), packed as the right operand of the backward
+/// pass's per-step product.
+fn packed_w_cat(d: usize, params: &[f32], dims: FusedDims) -> PackedB {
+    let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
+    let hi = h + i_size;
+    let (w_hh, w_ih) = (&params[dims.w_hh(d)], &params[dims.w_ih(d)]);
+    let mut w_rows = Buf::scratch(g4 * hi);
+    for (j, row) in w_rows.chunks_mut(hi).enumerate() {
+        row[..i_size].copy_from_slice(&w_ih[j * i_size..(j + 1) * i_size]);
+        row[i_size..].copy_from_slice(&w_hh[j * h..(j + 1) * h]);
+    }
+    PackedB::new(View::rows(&w_rows, hi), g4, hi)
+}
+
+/// One direction's parameter gradients from its gate gradients `dgates` ((T B, 4H), step-major):
+/// `dW = dG^T [h_prev | x]` over all positions, `dG^T` packed once for both products, and the
+/// bias gradient, the sum of the rows of `dG`.
+fn weight_grads(dgates: &[f32], sh: Shape3, saved: &DirSaved, grads: DirGrads<'_>) {
+    let Shape3 { b, t, dims } = sh;
+    let (h, i_size, g4) = (dims.hidden, dims.input, 4 * dims.hidden);
+    let bt = b * t;
     let dg_t = PackedA::new(
         View {
-            data: &dgates,
+            data: dgates,
             rs: 1,
             cs: g4,
         },
@@ -313,7 +330,6 @@ fn backward_direction(
             *acc += v;
         }
     }
-    dx
 }
 
 /// Runs `a` on this thread and `b` on a second one, returning both results.

@@ -55,7 +55,7 @@ pub use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig};
 pub use metrics::{ClassReport, ClassificationReport, Confusion};
 pub use run::{
     encode_all, fast_preset, standard_preset, train_text_classifier, ClassifierCheckpointConfig,
-    LoadedClassifier, ModelSizes, Progress, TrainJob, TrainOutcome,
+    ClassifierTraining, LoadedClassifier, ModelSizes, Progress, TrainJob, TrainOutcome,
 };
 pub use tokenize::tokenize;
 pub use vocab::{Vocab, PAD, UNK};

@@ -20,10 +20,9 @@ use crate::{
     LabeledText, LanguageError, LstmKernel, TextClassifier, TrainConfig, Vocab,
 };
 use hacr_nn::adam_for;
-use hacr_nn::checkpoint::{self, read_json, OpenCheckpoint, TrainState};
-
-/// The vocabulary file of a component folder.
-const VOCAB_FILE: &str = "vocab.json";
+use hacr_nn::checkpoint::{
+    self, open_with_vocabulary, read_json, EpochSaver, OpenCheckpoint, TrainState, VOCAB_FILE,
+};
 
 /// Sizes of a text classifier, before the vocabulary is known.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -38,6 +37,39 @@ pub struct ModelSizes {
     pub kernel: LstmKernel,
     /// Words seen fewer times in training map to `<unk>`.
     pub min_count: usize,
+}
+
+impl ModelSizes {
+    /// The paper's network for a language classifier (the PCC's and the OEM's): embedding 100,
+    /// a BiLSTM of 512 per direction on the fused kernel, words seen fewer than twice read as
+    /// `<unk>`, and a head with hidden layers of `head_hidden` widths.
+    pub fn paper(head_hidden: Vec<usize>) -> ModelSizes {
+        ModelSizes {
+            embedding: 100,
+            hidden: 512,
+            head_hidden,
+            kernel: LstmKernel::Fused,
+            min_count: 2,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The paper's optimisation of a language classifier: Adam 1e-3, batch 64, seed 1,
+    /// `epochs` epochs with the last at a tenth of the rate, texts cut at `max_tokens` tokens,
+    /// no word dropout.
+    pub fn paper(epochs: usize, max_tokens: usize) -> TrainConfig {
+        TrainConfig {
+            epochs,
+            batch_size: 64,
+            adam: crate::AdamConfig::default(),
+            lr_decay_epochs: vec![epochs],
+            lr_decay: 0.1,
+            seed: 1,
+            max_tokens,
+            word_dropout: 0.0,
+        }
+    }
 }
 
 /// Shrinks a paper-sized setting to the `standard` preset shared by the PCC and the OEM:
@@ -92,6 +124,49 @@ pub struct TrainJob<'a> {
     pub resume: bool,
     /// Recorded in the manifest.
     pub training_data: BTreeMap<String, serde_json::Value>,
+}
+
+/// How one of a run's text classifiers (the PCC, the OEM) is trained: its component, so its
+/// folder `<run>/<component>/`, its classes in index order, its network and its optimisation.
+#[derive(Debug, Clone)]
+pub struct ClassifierTraining<'a> {
+    /// Component name; folder, tensor prefix and manifest `component`.
+    pub component: &'a str,
+    /// Name of each class index.
+    pub class_names: Vec<String>,
+    /// Network sizes.
+    pub sizes: &'a ModelSizes,
+    /// Optimisation.
+    pub train: &'a TrainConfig,
+}
+
+impl ClassifierTraining<'_> {
+    /// Trains the classifier on `texts` labelled `labels` into `<run>/<component>/` as
+    /// [`train_text_classifier`] does, continuing the run there with `resume`, and records
+    /// `training_data` in its manifest.
+    pub fn run_in(
+        &self,
+        run: &Path,
+        texts: &[String],
+        labels: &[u32],
+        resume: bool,
+        training_data: BTreeMap<String, serde_json::Value>,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<TrainOutcome, LanguageError> {
+        let dir = run.join(self.component);
+        let job = TrainJob {
+            component: self.component,
+            texts,
+            labels,
+            class_names: self.class_names.clone(),
+            sizes: self.sizes.clone(),
+            train: self.train.clone(),
+            dir: &dir,
+            resume,
+            training_data,
+        };
+        train_text_classifier(&job, progress)
+    }
 }
 
 /// What training did.
@@ -271,8 +346,7 @@ fn saved_epoch_count(dir: &Path) -> Result<Option<usize>, LanguageError> {
 }
 
 /// Saves the run after its last finished epoch in hacr-nn's resumable format, with the
-/// vocabulary beside it. The manifest is removed before `vocab.json` is written and written
-/// last, so a folder with a manifest always holds one matching set.
+/// vocabulary beside it ([`EpochSaver::save_with_vocabulary`]).
 fn save_all(
     job: &TrainJob<'_>,
     varmap: &VarMap,
@@ -281,27 +355,20 @@ fn save_all(
     vocab: &Vocab,
     epochs: &[EpochReport],
 ) -> Result<(), LanguageError> {
-    checkpoint::remove_manifest(job.dir)?;
-    vocab.save(&job.dir.join(VOCAB_FILE))?;
     let mut metrics = BTreeMap::new();
     if let Some(last) = epochs.last() {
         metrics.insert("train_loss".to_string(), last.loss);
         metrics.insert("train_accuracy".to_string(), last.train_accuracy);
     }
-    let manifest = Manifest::new(
-        job.component,
-        vocab.hash(),
-        job.training_data.clone(),
-        metrics,
-    );
-    let state = TrainState {
+    let saver = EpochSaver {
+        dir: job.dir,
+        component: job.component,
+        config,
         train: job.train.clone(),
         samples: job.texts.len(),
-        epochs: epochs.to_vec(),
+        training_data: &job.training_data,
     };
-    Ok(checkpoint::save_resumable(
-        job.dir, varmap, adam, config, &state, &manifest,
-    )?)
+    Ok(saver.save_with_vocabulary(varmap, adam, epochs, metrics, vocab)?)
 }
 
 /// A trained classifier read back from its folder.
@@ -326,26 +393,12 @@ impl LoadedClassifier {
                 message: format!("no {component} checkpoint folder here"),
             });
         }
-        let vocab_path = dir.join(VOCAB_FILE);
-        if !vocab_path.is_file() {
-            return Err(LanguageError::Checkpoint {
-                path: vocab_path,
-                message: "vocab.json is missing".into(),
-            });
-        }
-        let vocab = Vocab::load(&vocab_path)?;
-        let opened: OpenCheckpoint<ClassifierCheckpointConfig> =
-            checkpoint::open_checkpoint(dir, component, Some(&vocab.hash()))?;
-        let vocab_size = opened.config.classifier.encoder.vocab_size;
-        if vocab_size != vocab.len() {
-            return Err(LanguageError::Checkpoint {
-                path: dir.join(checkpoint::CONFIG_FILE),
-                message: format!(
-                    "vocab_size {vocab_size} but vocab.json has {} entries",
-                    vocab.len()
-                ),
-            });
-        }
+        let (opened, vocab) = open_with_vocabulary::<ClassifierCheckpointConfig, Vocab>(
+            dir,
+            component,
+            component,
+            |config| config.classifier.encoder.vocab_size,
+        )?;
         let (model, _) =
             opened.load(|config, vb| text_classifier(&config.classifier, vb.pp(component)))?;
         let OpenCheckpoint {

@@ -3,6 +3,8 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use hacr_nn::checkpoint::{read_json, write_json, Vocabulary};
+use hacr_nn::NnError;
 use hacr_types::fnv1a_64;
 use serde::{Deserialize, Serialize};
 
@@ -86,27 +88,35 @@ impl Vocab {
 
     /// Writes `vocab.json` (atomically: a temporary file, then a rename).
     pub fn save(&self, path: &Path) -> Result<(), LanguageError> {
-        let json = serde_json::to_vec_pretty(self).map_err(|e| LanguageError::Json {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
-        Ok(hacr_nn::checkpoint::write_atomic(path, &json)?)
+        Ok(Vocabulary::write(self, path)?)
     }
 
     /// Reads `vocab.json`.
     pub fn load(path: &Path) -> Result<Vocab, LanguageError> {
-        let bytes = std::fs::read(path).map_err(|e| LanguageError::Io {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
-        let vocab: Vocab = serde_json::from_slice(&bytes).map_err(|e| LanguageError::Json {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
+        Ok(<Vocab as Vocabulary>::read(path)?)
+    }
+}
+
+/// The vocabulary as hacr-nn's checkpoints keep it beside a model's weights.
+impl Vocabulary for Vocab {
+    fn entries(&self) -> usize {
+        self.len()
+    }
+
+    fn content_hash(&self) -> String {
+        self.hash()
+    }
+
+    fn write(&self, path: &Path) -> Result<(), NnError> {
+        write_json(path, self)
+    }
+
+    fn read(path: &Path) -> Result<Vocab, NnError> {
+        let vocab: Vocab = read_json(path)?;
         if vocab.tokens.first().map(String::as_str) != Some(PAD)
             || vocab.tokens.get(1).map(String::as_str) != Some(UNK)
         {
-            return Err(LanguageError::BadVocab {
+            return Err(NnError::BadVocabulary {
                 path: path.to_path_buf(),
                 message: format!("must start with {PAD:?} and {UNK:?}"),
             });

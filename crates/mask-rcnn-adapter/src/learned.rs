@@ -8,7 +8,7 @@ use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 
 use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint, EpochSaver};
-use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule, NnError};
+use hacr_nn::{seeded_var_builder, EpochEnd, EpochLoop, NnError, StepAt, TrainSteps};
 use hacr_types::{
     InstanceFrame, Manifest, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask,
     FRAME_SIZE,
@@ -155,8 +155,10 @@ impl LearnedMasker {
         train: MaskerTrainConfig,
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<MaskerEpoch>, MaskerError> {
-        let adam = self.adam(train)?;
-        self.train_from(samples, train, Vec::new(), adam, progress, |_, _, _| Ok(()))
+        let epoch_loop = self.epoch_loop(samples, train)?;
+        let mut adam = epoch_loop.adam(&self.varmap)?;
+        let mut steps = self.steps(samples, train);
+        epoch_loop.run(&mut steps, &mut adam, Vec::new(), progress, |_, _| Ok(()))
     }
 
     /// Trains as [`LearnedMasker::train`] does, leaving `dir` a complete checkpoint after every
@@ -174,65 +176,36 @@ impl LearnedMasker {
         training_data: &BTreeMap<String, serde_json::Value>,
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<(Vec<MaskerEpoch>, usize), MaskerError> {
-        let mut adam = self.adam(train)?;
-        let config = self.config;
+        let epoch_loop = self.epoch_loop(samples, train)?;
+        let mut adam = epoch_loop.adam(&self.varmap)?;
         let saver = EpochSaver {
             dir,
             component: COMPONENT,
-            config: &config,
+            config: &self.config,
             train,
             samples: samples.len(),
             training_data,
         };
-        let done = saver
-            .start(resume, &self.varmap, &mut adam)
-            .map_err(to_checkpoint)?;
+        let done = saver.start(resume, &self.varmap, &mut adam)?;
         let resumed = done.len();
-        let epochs = self.train_from(
-            samples,
-            train,
-            done,
-            adam,
-            progress,
-            |varmap, adam, epochs| {
-                let metrics = epochs
-                    .last()
-                    .copied()
-                    .map_or_else(BTreeMap::new, epoch_metrics);
-                saver
-                    .save(varmap, adam, epochs, metrics)
-                    .map_err(to_checkpoint)
-            },
-        )?;
+        let mut steps = self.steps(samples, train);
+        let epochs = epoch_loop.run(&mut steps, &mut adam, done, progress, |adam, epochs| {
+            let metrics = epochs
+                .last()
+                .copied()
+                .map_or_else(BTreeMap::new, epoch_metrics);
+            Ok(saver.save(&self.varmap, adam, epochs, metrics)?)
+        })?;
         Ok((epochs, resumed))
     }
 
-    fn adam(&self, train: MaskerTrainConfig) -> Result<Adam, MaskerError> {
-        let config = AdamConfig {
-            lr: train.lr,
-            ..AdamConfig::default()
-        };
-        adam_for(&self.varmap, config).map_err(tensor)
-    }
-
-    /// The epoch loop: epochs already in `epochs` are skipped (their sample order is still
-    /// drawn, so later epochs see the order an uninterrupted run gives them), and `after_epoch`
-    /// sees every finished epoch.
-    fn train_from(
-        &mut self,
+    /// The epoch loop over `samples` under `train`, after checking that a segmenter with
+    /// boundaries has every sample's boundary targets.
+    fn epoch_loop(
+        &self,
         samples: &[SegSample],
         train: MaskerTrainConfig,
-        mut epochs: Vec<MaskerEpoch>,
-        mut adam: Adam,
-        mut progress: impl FnMut(usize, usize, usize, f64),
-        mut after_epoch: impl FnMut(&VarMap, &Adam, &[MaskerEpoch]) -> Result<(), MaskerError>,
-    ) -> Result<Vec<MaskerEpoch>, MaskerError> {
-        let weights = (train.class_weight_cap > 0.0).then(|| {
-            balanced_weights(
-                samples.iter().flat_map(|s| s.labels.iter().copied()),
-                train.class_weight_cap,
-            )
-        });
+    ) -> Result<EpochLoop, MaskerError> {
         let cells = OUTPUT_SIZE * OUTPUT_SIZE;
         if self.config.boundaries {
             if let Some(i) = samples.iter().position(|s| s.boundaries.len() != cells) {
@@ -242,73 +215,31 @@ impl LearnedMasker {
                 )));
             }
         }
-        let steps = samples.len().div_ceil(train.batch.max(1));
-        let side = self.config.input_side();
-        let mut schedule =
-            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 17);
-        while let Some((epoch, lr, order)) = schedule.next_epoch() {
-            if epoch < epochs.len() {
-                continue;
-            }
-            adam.config.lr = lr;
-            let (mut total, mut right, mut cells, mut obj_right, mut obj_cells) =
-                (0.0, 0usize, 0usize, 0usize, 0usize);
-            for (step, chunk) in order.chunks(train.batch.max(1)).enumerate() {
-                let pixels = chunk
-                    .iter()
-                    .map(|&i| {
-                        check_size(&samples[i].frame)?;
-                        Ok(input_pixels(&samples[i].frame, side))
-                    })
-                    .collect::<Result<Vec<Vec<f32>>, MaskerError>>()?;
-                let pixels: Vec<&[f32]> = pixels.iter().map(Vec::as_slice).collect();
-                let labels: Vec<u32> = chunk
-                    .iter()
-                    .flat_map(|&i| samples[i].labels.iter().copied())
-                    .collect();
-                let x = input_batch(&pixels, side, &Device::Cpu).map_err(tensor)?;
-                let y = Tensor::new(labels.as_slice(), &Device::Cpu).map_err(tensor)?;
-                let (logits, boundary) = self.model.forward(&x).map_err(tensor)?;
-                let mut l = loss(&logits, &y, weights.as_deref()).map_err(tensor)?;
-                if let Some(boundary) = &boundary {
-                    let targets: Vec<bool> = chunk
-                        .iter()
-                        .flat_map(|&i| samples[i].boundaries.iter().copied())
-                        .collect();
-                    l = (l + boundary_loss(boundary, &targets, &labels).map_err(tensor)?)
-                        .map_err(tensor)?;
-                }
-                let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
-                if !value.is_finite() {
-                    return Err(MaskerError::NonFiniteLoss {
-                        component: COMPONENT,
-                        epoch,
-                        step,
-                        loss: value,
-                    });
-                }
-                let grads = l.backward().map_err(tensor)?;
-                adam.step(&grads).map_err(tensor)?;
-                for (p, t) in predictions(&logits).map_err(tensor)?.iter().zip(&labels) {
-                    cells += 1;
-                    right += usize::from(p == t);
-                    if *t != 0 {
-                        obj_cells += 1;
-                        obj_right += usize::from(p == t);
-                    }
-                }
-                total += value;
-                progress(epoch, step, steps, value);
-            }
-            epochs.push(MaskerEpoch {
-                epoch,
-                loss: total / steps.max(1) as f64,
-                cell_accuracy: right as f64 / cells.max(1) as f64,
-                object_cell_accuracy: obj_right as f64 / obj_cells.max(1) as f64,
-            });
-            after_epoch(&self.varmap, &adam, &epochs)?;
+        Ok(EpochLoop {
+            samples: samples.len(),
+            epochs: train.epochs,
+            batch: train.batch,
+            lr: train.lr,
+            seed: train.seed,
+            order_stream: 17,
+        })
+    }
+
+    /// The segmenter's side of the epoch loop over `samples`, with the class weights `train`
+    /// asks for.
+    fn steps<'a>(&'a self, samples: &'a [SegSample], train: MaskerTrainConfig) -> MaskerSteps<'a> {
+        let weights = (train.class_weight_cap > 0.0).then(|| {
+            balanced_weights(
+                samples.iter().flat_map(|s| s.labels.iter().copied()),
+                train.class_weight_cap,
+            )
+        });
+        MaskerSteps {
+            model: &self.model,
+            samples,
+            weights,
+            side: self.config.input_side(),
         }
-        Ok(epochs)
     }
 
     /// Writes `<dir>/{model.safetensors, config.json, manifest.json}` (the manifest last).
@@ -595,6 +526,95 @@ fn check_size(frame: &RgbFrame) -> Result<(), MaskerError> {
 
 fn tensor(e: candle_core::Error) -> MaskerError {
     MaskerError::Tensor(e)
+}
+
+/// The segmenter's side of the shared epoch loop: each batch's frames, their cross-entropy (and
+/// boundary loss) and the cells they get right.
+struct MaskerSteps<'a> {
+    model: &'a Segmenter,
+    samples: &'a [SegSample],
+    /// The class weights of the loss (`None`: every cell alike).
+    weights: Option<Vec<f32>>,
+    /// The side of the network's input.
+    side: usize,
+}
+
+/// The cells an epoch scored and got right, all of them and the object cells alone.
+#[derive(Default)]
+struct CellTally {
+    right: usize,
+    cells: usize,
+    object_right: usize,
+    object_cells: usize,
+}
+
+impl TrainSteps for MaskerSteps<'_> {
+    type Error = MaskerError;
+    type Running = CellTally;
+    type Epoch = MaskerEpoch;
+
+    fn start_epoch(&mut self, _epoch: usize) -> CellTally {
+        CellTally::default()
+    }
+
+    fn loss(
+        &mut self,
+        _at: StepAt,
+        batch: &[usize],
+        tally: &mut CellTally,
+    ) -> Result<Tensor, MaskerError> {
+        let samples = self.samples;
+        let pixels = batch
+            .iter()
+            .map(|&i| {
+                check_size(&samples[i].frame)?;
+                Ok(input_pixels(&samples[i].frame, self.side))
+            })
+            .collect::<Result<Vec<Vec<f32>>, MaskerError>>()?;
+        let pixels: Vec<&[f32]> = pixels.iter().map(Vec::as_slice).collect();
+        let labels: Vec<u32> = batch
+            .iter()
+            .flat_map(|&i| samples[i].labels.iter().copied())
+            .collect();
+        let x = input_batch(&pixels, self.side, &Device::Cpu)?;
+        let y = Tensor::new(labels.as_slice(), &Device::Cpu)?;
+        let (logits, boundary) = self.model.forward(&x)?;
+        let mut l = loss(&logits, &y, self.weights.as_deref())?;
+        if let Some(boundary) = &boundary {
+            let targets: Vec<bool> = batch
+                .iter()
+                .flat_map(|&i| samples[i].boundaries.iter().copied())
+                .collect();
+            l = (l + boundary_loss(boundary, &targets, &labels)?)?;
+        }
+        for (p, t) in predictions(&logits)?.iter().zip(&labels) {
+            tally.cells += 1;
+            tally.right += usize::from(p == t);
+            if *t != 0 {
+                tally.object_cells += 1;
+                tally.object_right += usize::from(p == t);
+            }
+        }
+        Ok(l)
+    }
+
+    fn non_finite(&self, at: StepAt, loss: f64) -> MaskerError {
+        MaskerError::NonFiniteLoss {
+            component: COMPONENT,
+            epoch: at.epoch,
+            step: at.step,
+            loss,
+        }
+    }
+
+    fn finish_epoch(&mut self, tally: CellTally, end: EpochEnd) -> MaskerEpoch {
+        MaskerEpoch {
+            epoch: end.epoch,
+            loss: end.mean_loss,
+            cell_accuracy: tally.right as f64 / tally.cells.max(1) as f64,
+            object_cell_accuracy: tally.object_right as f64 / tally.object_cells.max(1) as f64,
+        }
+    }
 }
 
 fn to_checkpoint(e: NnError) -> MaskerError {

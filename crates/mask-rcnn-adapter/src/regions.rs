@@ -21,7 +21,10 @@ use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
 use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint, EpochSaver};
-use hacr_nn::{adam_for, log_sigmoid, seeded_var_builder, AdamConfig, EpochSchedule, NnError};
+use hacr_nn::{
+    log_sigmoid, seeded_var_builder, EpochEnd, EpochLoop, EpochSchedule, NnError, StepAt,
+    TrainSteps,
+};
 use hacr_types::{InstanceFrame, Manifest, Mask, ObjectClass, RgbFrame, N_OBJECT_CLASSES};
 
 use crate::segmenter::{labelled_with, region_mask, region_means, OUTPUT_SIZE};
@@ -497,16 +500,10 @@ impl RegionHead {
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<Vec<RegionEpoch>, MaskerError> {
         let queries = self.check(samples, queries, train)?;
-        let adam = self.adam(train)?;
-        self.train_from(
-            samples,
-            queries,
-            train,
-            Vec::new(),
-            adam,
-            progress,
-            |_, _, _| Ok(()),
-        )
+        let epoch_loop = epoch_loop(samples, train);
+        let mut adam = epoch_loop.adam(&self.varmap)?;
+        let mut steps = self.steps(&epoch_loop, samples, queries, train);
+        epoch_loop.run(&mut steps, &mut adam, Vec::new(), progress, |_, _| Ok(()))
     }
 
     /// Trains as [`RegionHead::train`] does, leaving `dir` a complete checkpoint after every
@@ -527,7 +524,8 @@ impl RegionHead {
         progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<(Vec<RegionEpoch>, usize), MaskerError> {
         let queries = self.check(samples, queries, train)?;
-        let mut adam = self.adam(train)?;
+        let epoch_loop = epoch_loop(samples, train);
+        let mut adam = epoch_loop.adam(&self.varmap)?;
         let config = self.config();
         let saver = EpochSaver {
             dir,
@@ -539,19 +537,37 @@ impl RegionHead {
         };
         let done: Vec<RegionEpoch> = saver.start(resume, &self.varmap, &mut adam)?;
         let resumed = done.len();
-        let epochs = self.train_from(
+        let mut steps = self.steps(&epoch_loop, samples, queries, train);
+        let epochs = epoch_loop.run(&mut steps, &mut adam, done, progress, |adam, epochs| {
+            let metrics = epochs.last().map_or_else(BTreeMap::new, |e| e.metrics());
+            Ok(saver.save(&self.varmap, adam, epochs, metrics)?)
+        })?;
+        Ok((epochs, resumed))
+    }
+
+    /// The head's side of `epoch_loop` over `samples` and `queries`: the queries' own seeded
+    /// orders, each step taking its share of the epoch's order.
+    fn steps<'a>(
+        &'a self,
+        epoch_loop: &EpochLoop,
+        samples: &'a [RegionSample],
+        queries: &'a [RegionQuery],
+        train: RegionTrainConfig,
+    ) -> RegionSteps<'a> {
+        RegionSteps {
+            head: self,
             samples,
             queries,
-            train,
-            done,
-            adam,
-            progress,
-            |varmap, adam, epochs| {
-                let metrics = epochs.last().map_or_else(BTreeMap::new, |e| e.metrics());
-                Ok(saver.save(varmap, adam, epochs, metrics)?)
-            },
-        )?;
-        Ok((epochs, resumed))
+            query_weight: train.query_weight,
+            query_schedule: EpochSchedule::new(
+                queries.len(),
+                train.epochs,
+                train.lr,
+                train.seed,
+                29,
+            ),
+            per_step: queries.len().div_ceil(epoch_loop.steps().max(1)),
+        }
     }
 
     /// The head's shape as its config file records it.
@@ -560,14 +576,6 @@ impl RegionHead {
             aim: self.aim.is_some(),
             ..RegionHeadConfig::BUILT
         }
-    }
-
-    fn adam(&self, train: RegionTrainConfig) -> Result<hacr_nn::Adam, MaskerError> {
-        let config = AdamConfig {
-            lr: train.lr,
-            ..AdamConfig::default()
-        };
-        adam_for(&self.varmap, config).map_err(tensor)
     }
 
     fn check<'q>(
@@ -609,103 +617,6 @@ impl RegionHead {
             )));
         }
         Ok(if choosing { queries } else { &[] })
-    }
-
-    /// The epoch loop: epochs already in `epochs` are skipped (their orders are still drawn, so
-    /// later epochs see the orders an uninterrupted run gives them), and `after_epoch` sees
-    /// every finished epoch.
-    #[allow(clippy::too_many_arguments)]
-    fn train_from(
-        &mut self,
-        samples: &[RegionSample],
-        queries: &[RegionQuery],
-        train: RegionTrainConfig,
-        mut epochs: Vec<RegionEpoch>,
-        mut adam: hacr_nn::Adam,
-        mut progress: impl FnMut(usize, usize, usize, f64),
-        mut after_epoch: impl FnMut(&VarMap, &hacr_nn::Adam, &[RegionEpoch]) -> Result<(), MaskerError>,
-    ) -> Result<Vec<RegionEpoch>, MaskerError> {
-        let batch = train.batch.max(1);
-        let steps = samples.len().div_ceil(batch);
-        let mut schedule =
-            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 23);
-        let mut query_schedule =
-            EpochSchedule::new(queries.len(), train.epochs, train.lr, train.seed, 29);
-        let per_step = queries.len().div_ceil(steps.max(1));
-        while let Some((epoch, lr, order)) = schedule.next_epoch() {
-            let query_order = query_schedule
-                .next_epoch()
-                .map_or(&[][..], |(_, _, order)| order);
-            if epoch < epochs.len() {
-                continue;
-            }
-            adam.config.lr = lr;
-            let (mut total, mut right) = (0.0, 0usize);
-            let (mut query_total, mut query_right) = (0.0, 0usize);
-            for (step, chunk) in order.chunks(batch).enumerate() {
-                let asked: Vec<&RegionQuery> = query_order
-                    .iter()
-                    .skip(step * per_step)
-                    .take(per_step)
-                    .map(|&i| &queries[i])
-                    .collect();
-                let x: Vec<f32> = chunk
-                    .iter()
-                    .flat_map(|&i| samples[i].features.iter().copied())
-                    .collect();
-                let y: Vec<u32> = chunk.iter().map(|&i| samples[i].label).collect();
-                let w: Vec<f32> = chunk
-                    .iter()
-                    .map(|&i| (samples[i].cells as f32).sqrt())
-                    .collect();
-                let x = Tensor::from_vec(x, (chunk.len(), REGION_FEATURES), &Device::Cpu)
-                    .map_err(tensor)?;
-                let logits = self.forward(&x).map_err(tensor)?.0;
-                let mut l = weighted_cross_entropy(&logits, &y, &w).map_err(tensor)?;
-                let class_loss = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
-                if !asked.is_empty() {
-                    let (choice, ranked_first) =
-                        self.choice_loss(samples, &asked).map_err(tensor)?;
-                    query_total +=
-                        f64::from(choice.to_scalar::<f32>().map_err(tensor)?) * asked.len() as f64;
-                    query_right += ranked_first;
-                    l = (l + choice.affine(train.query_weight, 0.0).map_err(tensor)?)
-                        .map_err(tensor)?;
-                }
-                let value = f64::from(l.to_scalar::<f32>().map_err(tensor)?);
-                if !value.is_finite() {
-                    return Err(MaskerError::NonFiniteLoss {
-                        component: REGION_COMPONENT,
-                        epoch,
-                        step,
-                        loss: value,
-                    });
-                }
-                adam.step(&l.backward().map_err(tensor)?).map_err(tensor)?;
-                let predicted: Vec<u32> = logits
-                    .argmax(D::Minus1)
-                    .and_then(|t| t.to_vec1())
-                    .map_err(tensor)?;
-                right += predicted
-                    .iter()
-                    .zip(chunk)
-                    .filter(|(p, &i)| **p == samples[i].label)
-                    .count();
-                total += class_loss * chunk.len() as f64;
-                progress(epoch, step, steps, value);
-            }
-            let n = samples.len().max(1) as f64;
-            let asked = query_order.len().max(1) as f64;
-            epochs.push(RegionEpoch {
-                epoch,
-                loss: total / n,
-                accuracy: right as f64 / n,
-                query_loss: query_total / asked,
-                query_accuracy: query_right as f64 / asked,
-            });
-            after_epoch(&self.varmap, &adam, &epochs)?;
-        }
-        Ok(epochs)
     }
 
     /// The mean choice loss of `queries` and how many of them score their target strictly
@@ -852,6 +763,120 @@ fn weighted_cross_entropy(
 
 fn tensor(e: candle_core::Error) -> MaskerError {
     MaskerError::Tensor(e)
+}
+
+/// The epoch loop of the region classifier over `samples` under `train`.
+fn epoch_loop(samples: &[RegionSample], train: RegionTrainConfig) -> EpochLoop {
+    EpochLoop {
+        samples: samples.len(),
+        epochs: train.epochs,
+        batch: train.batch,
+        lr: train.lr,
+        seed: train.seed,
+        order_stream: 23,
+    }
+}
+
+/// The region classifier's side of the shared epoch loop: each batch's proposals and class
+/// loss, and the step's share of the queries and their choice loss.
+struct RegionSteps<'a> {
+    head: &'a RegionHead,
+    samples: &'a [RegionSample],
+    queries: &'a [RegionQuery],
+    query_weight: f64,
+    /// The queries' orders, one drawn per epoch beside the proposals'.
+    query_schedule: EpochSchedule,
+    /// Queries per step.
+    per_step: usize,
+}
+
+/// An epoch's sums: the class loss over proposals and the proposals classed right, the choice
+/// loss over queries and the queries whose target ranks first.
+#[derive(Default)]
+struct RegionTally {
+    loss: f64,
+    right: usize,
+    query_loss: f64,
+    query_right: usize,
+}
+
+impl TrainSteps for RegionSteps<'_> {
+    type Error = MaskerError;
+    type Running = RegionTally;
+    type Epoch = RegionEpoch;
+
+    fn draw_epoch(&mut self, _epoch: usize) {
+        self.query_schedule.next_epoch();
+    }
+
+    fn start_epoch(&mut self, _epoch: usize) -> RegionTally {
+        RegionTally::default()
+    }
+
+    fn loss(
+        &mut self,
+        at: StepAt,
+        batch: &[usize],
+        tally: &mut RegionTally,
+    ) -> Result<Tensor, MaskerError> {
+        let (samples, queries) = (self.samples, self.queries);
+        let asked: Vec<&RegionQuery> = self
+            .query_schedule
+            .order()
+            .iter()
+            .skip(at.step * self.per_step)
+            .take(self.per_step)
+            .map(|&i| &queries[i])
+            .collect();
+        let x: Vec<f32> = batch
+            .iter()
+            .flat_map(|&i| samples[i].features.iter().copied())
+            .collect();
+        let y: Vec<u32> = batch.iter().map(|&i| samples[i].label).collect();
+        let w: Vec<f32> = batch
+            .iter()
+            .map(|&i| (samples[i].cells as f32).sqrt())
+            .collect();
+        let x = Tensor::from_vec(x, (batch.len(), REGION_FEATURES), &Device::Cpu)?;
+        let logits = self.head.forward(&x)?.0;
+        let mut l = weighted_cross_entropy(&logits, &y, &w)?;
+        let class_loss = f64::from(l.to_scalar::<f32>()?);
+        if !asked.is_empty() {
+            let (choice, ranked_first) = self.head.choice_loss(samples, &asked)?;
+            tally.query_loss += f64::from(choice.to_scalar::<f32>()?) * asked.len() as f64;
+            tally.query_right += ranked_first;
+            l = (l + choice.affine(self.query_weight, 0.0)?)?;
+        }
+        let predicted: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
+        tally.right += predicted
+            .iter()
+            .zip(batch)
+            .filter(|(p, &i)| **p == samples[i].label)
+            .count();
+        tally.loss += class_loss * batch.len() as f64;
+        Ok(l)
+    }
+
+    fn non_finite(&self, at: StepAt, loss: f64) -> MaskerError {
+        MaskerError::NonFiniteLoss {
+            component: REGION_COMPONENT,
+            epoch: at.epoch,
+            step: at.step,
+            loss,
+        }
+    }
+
+    fn finish_epoch(&mut self, tally: RegionTally, end: EpochEnd) -> RegionEpoch {
+        let n = self.samples.len().max(1) as f64;
+        let asked = self.queries.len().max(1) as f64;
+        RegionEpoch {
+            epoch: end.epoch,
+            loss: tally.loss / n,
+            accuracy: tally.right as f64 / n,
+            query_loss: tally.query_loss / asked,
+            query_accuracy: tally.query_right as f64 / asked,
+        }
+    }
 }
 
 fn checkpoint(e: NnError) -> MaskerError {

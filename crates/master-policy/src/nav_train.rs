@@ -5,16 +5,15 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor, D};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
 use hacr_language::{TokenBatch, Vocab};
-use hacr_nn::checkpoint::{self, open_checkpoint, TrainState};
+use hacr_nn::checkpoint::{self, open_with_vocabulary, EpochSaver};
 use hacr_nn::decoder::{copy_for, index_tensor, masked_cross_entropy, Dropout};
-use hacr_nn::{adam_for, seeded_var_builder, Adam, AdamConfig, EpochSchedule};
+use hacr_nn::{seeded_var_builder, EpochEnd, EpochLoop, StepAt, TrainSteps};
 use hacr_types::{fnv1a_64, Manifest, ObjectClass, SeededRng};
 use hacr_vision::FeatureCache;
 
@@ -25,7 +24,7 @@ use crate::NavError;
 /// The component name of the master's checkpoint folder.
 pub const NAV_COMPONENT: &str = "master";
 /// The vocabulary file beside the master's weights.
-pub const NAV_VOCAB_FILE: &str = "vocab.json";
+pub const NAV_VOCAB_FILE: &str = checkpoint::VOCAB_FILE;
 
 /// One step the master learns: the feature row (state) it sees, the action the expert took
 /// (or MANIPULATE on the frame of the first interaction after a GotoLocation, or the stop
@@ -330,25 +329,10 @@ impl NavModel {
     /// vocabulary's hash) and every tensor's name and shape.
     pub fn load(run: &Path) -> Result<NavModel, NavError> {
         let dir = run.join(NAV_COMPONENT);
-        let vocab_path = dir.join(NAV_VOCAB_FILE);
-        if !vocab_path.is_file() {
-            return Err(NavError::Mismatch {
-                path: vocab_path,
-                message: format!("is missing: {} holds no trained master", run.display()),
-            });
-        }
-        let vocab = Vocab::load(&vocab_path)?;
-        let open = open_checkpoint::<NavConfig>(&dir, NAV_COMPONENT, Some(&vocab.hash()))?;
-        if open.config.vocab_size != vocab.len() {
-            return Err(NavError::Mismatch {
-                path: dir.join(checkpoint::CONFIG_FILE),
-                message: format!(
-                    "vocab_size {} but vocab.json has {} entries",
-                    open.config.vocab_size,
-                    vocab.len()
-                ),
-            });
-        }
+        let (open, vocab) =
+            open_with_vocabulary::<NavConfig, Vocab>(&dir, NAV_COMPONENT, "master", |config| {
+                config.vocab_size
+            })?;
         let (net, varmap) = open.load(|config, vb| NavNet::new(config, vb))?;
         Ok(NavModel { net, varmap, vocab })
     }
@@ -377,24 +361,68 @@ impl NavModel {
         train: NavTrainConfig,
         resume: bool,
         training_data: &BTreeMap<String, serde_json::Value>,
-        mut progress: impl FnMut(usize, usize, usize, f64),
+        progress: impl FnMut(usize, usize, usize, f64),
     ) -> Result<(Vec<NavEpoch>, usize), NavError> {
-        let config = self.config().clone();
+        self.check(episodes, features, train)?;
+        let model: &NavModel = self;
+        let samples = samples_of(episodes, train.annotations_per_epoch);
+        let epoch_loop = EpochLoop {
+            samples: samples.len(),
+            epochs: train.epochs,
+            batch: train.batch,
+            lr: train.lr,
+            seed: train.seed,
+            order_stream: 37,
+        };
+        let mut adam = epoch_loop.adam(&model.varmap)?;
+        // A resume compares the episodes, not the (episode, annotation) pairs drawn from them.
+        let saver = EpochSaver {
+            dir,
+            component: NAV_COMPONENT,
+            config: model.config(),
+            train,
+            samples: episodes.len(),
+            training_data,
+        };
+        let done = saver.start_with_vocabulary(resume, &model.varmap, &mut adam, &model.vocab)?;
+        let resumed = done.len();
+        let mut steps = NavSteps {
+            model,
+            episodes,
+            features,
+            samples,
+            train,
+        };
+        let epochs = epoch_loop.run(&mut steps, &mut adam, done, progress, |adam, epochs| {
+            let metrics = epochs.last().map_or_else(BTreeMap::new, NavEpoch::metrics);
+            Ok(saver.save_with_vocabulary(&model.varmap, adam, epochs, metrics, &model.vocab)?)
+        })?;
+        Ok((epochs, resumed))
+    }
+
+    /// Refuses to train on no episodes, on features of another channel count, on an episode
+    /// whose parts disagree, or without the OEM's predictions when the object source needs them.
+    fn check(
+        &self,
+        episodes: &[NavEpisode],
+        features: &dyn StateFeatures,
+        train: NavTrainConfig,
+    ) -> Result<(), NavError> {
         if episodes.is_empty() {
             return Err(NavError::Invalid(
                 "no navigation episodes to train the master on".into(),
             ));
         }
-        if features.channels() != config.channels {
+        let channels = self.config().channels;
+        if features.channels() != channels {
             return Err(NavError::Invalid(format!(
-                "the features have {} channels, the master was built for {}",
+                "the features have {} channels, the master was built for {channels}",
                 features.channels(),
-                config.channels
             )));
         }
+        let needs_oem = matches!(train.object_source, ObjectSource::Oem | ObjectSource::Mixed);
         for e in episodes {
             e.check()?;
-            let needs_oem = matches!(train.object_source, ObjectSource::Oem | ObjectSource::Mixed);
             if needs_oem && e.predicted.is_empty() {
                 return Err(NavError::Invalid(format!(
                     "episode {}: object source {} needs the OEM's predictions",
@@ -403,136 +431,7 @@ impl NavModel {
                 )));
             }
         }
-        let mut adam = adam_for(
-            &self.varmap,
-            AdamConfig {
-                lr: train.lr,
-                ..AdamConfig::default()
-            },
-        )?;
-        let mut epochs: Vec<NavEpoch> = Vec::new();
-        if resume {
-            self.check_vocab(&dir.join(NAV_VOCAB_FILE))?;
-            if let Some(done) = checkpoint::resume(
-                dir,
-                NAV_COMPONENT,
-                &config,
-                &train,
-                episodes.len(),
-                &self.varmap,
-                &mut adam,
-            )? {
-                epochs = done;
-            }
-        }
-        let resumed = epochs.len();
-        let samples = samples_of(episodes, train.annotations_per_epoch);
-        let batch = train.batch.max(1);
-        let mut schedule =
-            EpochSchedule::new(samples.len(), train.epochs, train.lr, train.seed, 37);
-        while let Some((epoch, lr, order)) = schedule.next_epoch() {
-            if epoch < epochs.len() {
-                continue;
-            }
-            adam.config.lr = lr;
-            let started = Instant::now();
-            let mut dropout_rng = SeededRng::derive(train.seed, 0x6e61_7664 + epoch as u64);
-            let steps = order.len().div_ceil(batch);
-            let mut tally = Tally::default();
-            for (step, chunk) in order.chunks(batch).enumerate() {
-                let rows: Vec<(usize, usize)> = chunk
-                    .iter()
-                    .map(|&i| {
-                        let (e, a) = samples[i];
-                        let a =
-                            a.unwrap_or_else(|| annotation_for(train.seed, epoch, &episodes[e]));
-                        (e, a)
-                    })
-                    .collect();
-                let b = self.batch_from(episodes, features, &rows, train, epoch)?;
-                let mut dropout = Dropout {
-                    p: config.dropout,
-                    rng: &mut dropout_rng,
-                };
-                let figures = self.loss(&b, Some(&mut dropout))?;
-                let grads = figures.loss.backward()?;
-                adam.step(&grads)?;
-                let loss = f64::from(figures.loss.to_scalar::<f32>()?);
-                if !loss.is_finite() {
-                    return Err(NavError::Invalid(format!(
-                        "the master's loss is {loss} at epoch {epoch} step {step}"
-                    )));
-                }
-                tally.add(loss, &figures);
-                progress(epoch, step, steps, loss);
-            }
-            epochs.push(tally.epoch(epoch, lr, steps, order.len(), started));
-            self.save(dir, train, episodes.len(), &epochs, &adam, training_data)?;
-        }
-        Ok((epochs, resumed))
-    }
-
-    /// Refuses to resume a run trained with another vocabulary.
-    fn check_vocab(&self, path: &Path) -> Result<(), NavError> {
-        if !path.is_file() {
-            return Ok(());
-        }
-        let theirs = Vocab::load(path)?;
-        if theirs.hash() != self.vocab.hash() {
-            return Err(NavError::Mismatch {
-                path: path.to_path_buf(),
-                message: format!(
-                    "cannot resume: the run's vocabulary (hash {}) is not the one these episodes give ({})",
-                    theirs.hash(),
-                    self.vocab.hash()
-                ),
-            });
-        }
         Ok(())
-    }
-
-    /// Writes the checkpoint after an epoch; the manifest goes last.
-    fn save(
-        &self,
-        dir: &Path,
-        train: NavTrainConfig,
-        samples: usize,
-        epochs: &[NavEpoch],
-        adam: &Adam,
-        training_data: &BTreeMap<String, serde_json::Value>,
-    ) -> Result<(), NavError> {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| NavError::Invalid(format!("{}: {e}", dir.display())))?;
-        checkpoint::remove_manifest(dir)?;
-        self.vocab.save(&dir.join(NAV_VOCAB_FILE))?;
-        let mut metrics = BTreeMap::new();
-        if let Some(last) = epochs.last() {
-            metrics.insert("train_loss".to_string(), last.loss);
-            metrics.insert("train_action_accuracy".to_string(), last.action_accuracy);
-            metrics.insert(
-                "train_manipulate_recall".to_string(),
-                last.manipulate_recall,
-            );
-        }
-        let manifest = Manifest::new(
-            NAV_COMPONENT,
-            self.vocab.hash(),
-            training_data.clone(),
-            metrics,
-        );
-        let state = TrainState {
-            train,
-            samples,
-            epochs: epochs.to_vec(),
-        };
-        Ok(checkpoint::save_resumable(
-            dir,
-            &self.varmap,
-            adam,
-            self.config(),
-            &state,
-            &manifest,
-        )?)
     }
 
     /// The batch of `rows` under the training settings: the copy and, for `mixed`, the object
@@ -586,11 +485,7 @@ impl NavModel {
         let mut texts: Vec<Vec<u32>> = Vec::new();
         let mut objects: Vec<u32> = Vec::new();
         let mut first = Vec::with_capacity(b);
-        let mut subtask = vec![vec![0u32; t]; b];
-        let mut previous = vec![vec![NAV_START_INDEX as u32; t]; b];
-        let mut actions = vec![vec![0u32; t]; b];
-        let (mut subgoal, mut prog) = (vec![0f32; b * t], vec![0f32; b * t]);
-        let (mut valid, mut manipulate) = (vec![0f32; b * t], vec![0f32; b * t]);
+        let mut targets = Targets::new(b, t);
         let mut stacks = Vec::with_capacity(b);
         for (row, &(e, a)) in rows.iter().enumerate() {
             let episode = &episodes[e];
@@ -605,63 +500,60 @@ impl NavModel {
                 texts.push(self.vocab.encode(text));
                 objects.push(object.index() as u32);
             }
-            let n = episode.steps.len();
-            for (i, input) in step_inputs(episode, c).into_iter().enumerate() {
-                subtask[row][i] = offset + input.subtask as u32;
-                actions[row][i] = input.label as u32;
-                previous[row][i] = input.previous as u32;
-                subgoal[row * t + i] = input.subgoal_target;
-                prog[row * t + i] = input.progress_target;
-                valid[row * t + i] = 1.0;
-                if input.label == NavAction::Manipulate.index() {
-                    manipulate[row * t + i] = 1.0;
-                }
-            }
-            // Padded positions repeat the last subtask; their outputs are masked out.
-            for i in n..t {
-                subtask[row][i] = subtask[row][n - 1];
-            }
+            targets.fill(row, offset, episode, c);
             let copy = copy_for(seed, epoch, &episode.key, features.copies());
-            let stack = features.load(&episode.key, copy)?;
-            let (states, v, channels, cells) = stack.dims4()?;
-            if states != episode.states || v != 5 || channels != c.channels || cells != c.cells {
-                return Err(NavError::Invalid(format!(
-                    "the features of {} are {:?}, expected ({}, 5, {}, {})",
-                    episode.key,
-                    stack.dims(),
-                    episode.states,
-                    c.channels,
-                    c.cells
-                )));
-            }
-            let stack = match c.views {
-                Views::Panoramic => stack,
-                // The narrowed view is a strided slice; index_select needs it contiguous.
-                Views::EgoOnly => stack.narrow(1, 0, 1)?.contiguous()?,
-            };
-            let picked: Vec<u32> = episode.steps.iter().map(|s| s.state as u32).collect();
-            let mut rows_of = stack.index_select(&u32_tensor(&picked)?, 0)?;
-            if n < t {
-                let (_, v, ch, k) = rows_of.dims4()?;
-                let pad = Tensor::zeros((t - n, v, ch, k), DType::F32, &device)?;
-                rows_of = Tensor::cat(&[&rows_of, &pad], 0)?;
-            }
-            stacks.push(rows_of);
+            stacks.push(self.state_rows(episode, features.load(&episode.key, copy)?, t)?);
         }
         let ids: Vec<&[u32]> = texts.iter().map(Vec::as_slice).collect();
         Ok(NavBatch {
             subtasks: TokenBatch::new(&ids, 0, &device)?,
             objects: u32_tensor(&objects)?,
             first: u32_tensor(&first)?,
-            subtask: index_tensor(&subtask, &device)?,
+            subtask: index_tensor(&targets.subtask, &device)?,
             views: Tensor::stack(&stacks, 0)?,
-            previous: index_tensor(&previous, &device)?,
-            actions: index_tensor(&actions, &device)?,
-            subgoal: Tensor::from_vec(subgoal, (b, t), &device)?,
-            progress: Tensor::from_vec(prog, (b, t), &device)?,
-            valid: Tensor::from_vec(valid, (b, t), &device)?,
-            manipulate: Tensor::from_vec(manipulate, (b, t), &device)?,
+            previous: index_tensor(&targets.previous, &device)?,
+            actions: index_tensor(&targets.actions, &device)?,
+            subgoal: Tensor::from_vec(targets.subgoal, (b, t), &device)?,
+            progress: Tensor::from_vec(targets.progress, (b, t), &device)?,
+            valid: Tensor::from_vec(targets.valid, (b, t), &device)?,
+            manipulate: Tensor::from_vec(targets.manipulate, (b, t), &device)?,
         })
+    }
+
+    /// The rows of `stack` (the episode's (states, 5, C, K) features) its steps see, in order,
+    /// the ego view alone for an ego-only master, padded with zeros to `t` rows.
+    fn state_rows(
+        &self,
+        episode: &NavEpisode,
+        stack: Tensor,
+        t: usize,
+    ) -> Result<Tensor, NavError> {
+        let c = self.config();
+        let (states, v, channels, cells) = stack.dims4()?;
+        if states != episode.states || v != 5 || channels != c.channels || cells != c.cells {
+            return Err(NavError::Invalid(format!(
+                "the features of {} are {:?}, expected ({}, 5, {}, {})",
+                episode.key,
+                stack.dims(),
+                episode.states,
+                c.channels,
+                c.cells
+            )));
+        }
+        let stack = match c.views {
+            Views::Panoramic => stack,
+            // The narrowed view is a strided slice; index_select needs it contiguous.
+            Views::EgoOnly => stack.narrow(1, 0, 1)?.contiguous()?,
+        };
+        let picked: Vec<u32> = episode.steps.iter().map(|s| s.state as u32).collect();
+        let rows = stack.index_select(&u32_tensor(&picked)?, 0)?;
+        let n = episode.steps.len();
+        if n >= t {
+            return Ok(rows);
+        }
+        let (_, v, ch, k) = rows.dims4()?;
+        let pad = Tensor::zeros((t - n, v, ch, k), DType::F32, &Device::Cpu)?;
+        Ok(Tensor::cat(&[&rows, &pad], 0)?)
     }
 
     /// Runs the batch teacher-forced and returns the loss with its tallies.
@@ -722,10 +614,141 @@ impl NavModel {
     }
 }
 
+/// The teacher-forced inputs and targets of a batch, (B, T) each, row-major.
+struct Targets {
+    t: usize,
+    /// The subtask row each position reads.
+    subtask: Vec<Vec<u32>>,
+    previous: Vec<Vec<u32>>,
+    actions: Vec<Vec<u32>>,
+    subgoal: Vec<f32>,
+    progress: Vec<f32>,
+    valid: Vec<f32>,
+    manipulate: Vec<f32>,
+}
+
+impl Targets {
+    /// The targets of `b` rows of `t` positions, all padding.
+    fn new(b: usize, t: usize) -> Targets {
+        Targets {
+            t,
+            subtask: vec![vec![0u32; t]; b],
+            previous: vec![vec![NAV_START_INDEX as u32; t]; b],
+            actions: vec![vec![0u32; t]; b],
+            subgoal: vec![0f32; b * t],
+            progress: vec![0f32; b * t],
+            valid: vec![0f32; b * t],
+            manipulate: vec![0f32; b * t],
+        }
+    }
+
+    /// Fills row `row` with `episode`'s steps, its subtasks read from row `offset` of the
+    /// batch's texts on.
+    fn fill(&mut self, row: usize, offset: u32, episode: &NavEpisode, config: &NavConfig) {
+        let t = self.t;
+        let n = episode.steps.len();
+        for (i, input) in step_inputs(episode, config).into_iter().enumerate() {
+            self.subtask[row][i] = offset + input.subtask as u32;
+            self.actions[row][i] = input.label as u32;
+            self.previous[row][i] = input.previous as u32;
+            self.subgoal[row * t + i] = input.subgoal_target;
+            self.progress[row * t + i] = input.progress_target;
+            self.valid[row * t + i] = 1.0;
+            if input.label == NavAction::Manipulate.index() {
+                self.manipulate[row * t + i] = 1.0;
+            }
+        }
+        // Padded positions repeat the last subtask; their outputs are masked out.
+        for i in n..t {
+            self.subtask[row][i] = self.subtask[row][n - 1];
+        }
+    }
+}
+
+impl NavEpoch {
+    /// The figures the manifest records of the last epoch.
+    fn metrics(&self) -> BTreeMap<String, f64> {
+        [
+            ("train_loss", self.loss),
+            ("train_action_accuracy", self.action_accuracy),
+            ("train_manipulate_recall", self.manipulate_recall),
+        ]
+        .into_iter()
+        .map(|(name, value)| (name.to_string(), value))
+        .collect()
+    }
+}
+
+/// The master's side of the shared epoch loop: the teacher-forced batches of its episodes.
+struct NavSteps<'a> {
+    model: &'a NavModel,
+    episodes: &'a [NavEpisode],
+    features: &'a dyn StateFeatures,
+    /// The (episode, annotation) pairs of an epoch, as [`samples_of`] gives them.
+    samples: Vec<(usize, Option<usize>)>,
+    train: NavTrainConfig,
+}
+
+/// What an epoch of the master carries from step to step: the stream of its dropout masks and
+/// the sums of its batches' figures.
+struct NavRunning {
+    dropout: SeededRng,
+    tally: Tally,
+}
+
+impl TrainSteps for NavSteps<'_> {
+    type Error = NavError;
+    type Running = NavRunning;
+    type Epoch = NavEpoch;
+
+    fn start_epoch(&mut self, epoch: usize) -> NavRunning {
+        NavRunning {
+            dropout: SeededRng::derive(self.train.seed, 0x6e61_7664 + epoch as u64),
+            tally: Tally::default(),
+        }
+    }
+
+    fn loss(
+        &mut self,
+        at: StepAt,
+        batch: &[usize],
+        running: &mut NavRunning,
+    ) -> Result<Tensor, NavError> {
+        let (episodes, seed) = (self.episodes, self.train.seed);
+        let rows: Vec<(usize, usize)> = batch
+            .iter()
+            .map(|&i| {
+                let (e, a) = self.samples[i];
+                let a = a.unwrap_or_else(|| annotation_for(seed, at.epoch, &episodes[e]));
+                (e, a)
+            })
+            .collect();
+        let model = self.model;
+        let b = model.batch_from(episodes, self.features, &rows, self.train, at.epoch)?;
+        let mut dropout = Dropout {
+            p: model.config().dropout,
+            rng: &mut running.dropout,
+        };
+        let figures = model.loss(&b, Some(&mut dropout))?;
+        running.tally.add(&figures);
+        Ok(figures.loss)
+    }
+
+    fn non_finite(&self, at: StepAt, loss: f64) -> NavError {
+        NavError::Invalid(format!(
+            "the master's loss is {loss} at epoch {} step {}",
+            at.epoch, at.step
+        ))
+    }
+
+    fn finish_epoch(&mut self, running: NavRunning, end: EpochEnd) -> NavEpoch {
+        running.tally.epoch(end)
+    }
+}
+
 /// Running sums over an epoch's steps.
 #[derive(Default)]
 struct Tally {
-    loss: f64,
     right: f64,
     valid: f64,
     manipulate_right: f64,
@@ -735,8 +758,7 @@ struct Tally {
 }
 
 impl Tally {
-    fn add(&mut self, loss: f64, f: &NavLoss) {
-        self.loss += loss;
+    fn add(&mut self, f: &NavLoss) {
         self.right += f.right;
         self.valid += f.valid;
         self.manipulate_right += f.manipulate_right;
@@ -745,24 +767,18 @@ impl Tally {
         self.progress_se += f.progress_se;
     }
 
-    fn epoch(
-        &self,
-        epoch: usize,
-        lr: f64,
-        steps: usize,
-        samples: usize,
-        started: Instant,
-    ) -> NavEpoch {
+    /// The figures of the epoch `end` describes.
+    fn epoch(&self, end: EpochEnd) -> NavEpoch {
         let valid = self.valid.max(1.0);
         NavEpoch {
-            epoch,
-            lr,
-            loss: self.loss / steps.max(1) as f64,
+            epoch: end.epoch,
+            lr: end.lr,
+            loss: end.mean_loss,
             action_accuracy: self.right / valid,
             manipulate_recall: self.manipulate_right / self.manipulate.max(1.0),
             subgoal_mse: self.subgoal_se / valid,
             progress_mse: self.progress_se / valid,
-            samples_per_s: samples as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            samples_per_s: end.samples_per_s(),
         }
     }
 }

@@ -5,9 +5,8 @@ use std::path::Path;
 
 use hacr_alfred::{oem_examples, Trajectory};
 use hacr_language::{
-    fast_preset, standard_preset, train_text_classifier, AdamConfig, ClassificationReport,
-    LanguageError, LoadedClassifier, LstmKernel, ModelSizes, Progress, TrainConfig, TrainJob,
-    TrainOutcome,
+    fast_preset, standard_preset, ClassificationReport, ClassifierTraining, LanguageError,
+    LoadedClassifier, ModelSizes, Progress, TrainConfig, TrainOutcome,
 };
 use hacr_types::{ObjectClass, ObjectVocab};
 use serde::{Deserialize, Serialize};
@@ -37,23 +36,8 @@ impl OemConfig {
     /// (1024 -> 512 -> 119), Adam 1e-3, batch 64, 4 epochs, the last at a tenth of the rate.
     pub fn paper() -> OemConfig {
         OemConfig {
-            sizes: ModelSizes {
-                embedding: 100,
-                hidden: 512,
-                head_hidden: vec![512],
-                kernel: LstmKernel::Fused,
-                min_count: 2,
-            },
-            train: TrainConfig {
-                epochs: 4,
-                batch_size: 64,
-                adam: AdamConfig::default(),
-                lr_decay_epochs: vec![4],
-                lr_decay: 0.1,
-                seed: 1,
-                max_tokens: 128,
-                word_dropout: 0.0,
-            },
+            sizes: ModelSizes::paper(vec![512]),
+            train: TrainConfig::paper(4, 128),
         }
     }
 
@@ -104,19 +88,13 @@ pub fn train_oem(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<TrainOutcome, OemError> {
     let (texts, labels, _) = oem_training_texts(trajectories);
-    let dir = run.join(COMPONENT);
-    let job = TrainJob {
+    let training = ClassifierTraining {
         component: COMPONENT,
-        texts: &texts,
-        labels: &labels,
         class_names: class_names(),
-        sizes: config.sizes.clone(),
-        train: config.train.clone(),
-        dir: &dir,
-        resume,
-        training_data,
+        sizes: &config.sizes,
+        train: &config.train,
     };
-    Ok(train_text_classifier(&job, progress)?)
+    Ok(training.run_in(run, &texts, &labels, resume, training_data, progress)?)
 }
 
 /// A trained OEM.

@@ -5,6 +5,12 @@
 //! (component, format version, vocabulary hash) before any tensor, reads the config, builds the
 //! model, then checks every tensor's presence and shape, and names the tensor and file that
 //! differ.
+//!
+//! A model that reads words keeps its vocabulary beside its weights as `vocab.json`, with the
+//! vocabulary's hash in the manifest: [`open_with_vocabulary`] loads such a model checked
+//! against it, [`EpochSaver::start_with_vocabulary`] refuses to resume a run of another
+//! vocabulary and [`EpochSaver::save_with_vocabulary`] writes it with every save. hacr-nn knows
+//! a vocabulary only through the [`Vocabulary`] trait (hacr-language's `Vocab` implements it).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
@@ -27,6 +33,21 @@ pub const CONFIG_FILE: &str = "config.json";
 pub const MANIFEST_FILE: &str = "manifest.json";
 /// File of a resumable run recording its settings and finished epochs.
 pub const TRAIN_STATE_FILE: &str = "train_state.json";
+/// The vocabulary file beside the weights of a model that reads words.
+pub const VOCAB_FILE: &str = "vocab.json";
+
+/// A word vocabulary saved as [`VOCAB_FILE`] beside a model's weights, its hash recorded in the
+/// manifest. A checkpoint needs nothing more of it than these four things.
+pub trait Vocabulary: Sized {
+    /// Its entries, special tokens included: the size of the model's embedding.
+    fn entries(&self) -> usize;
+    /// The hash the manifest records.
+    fn content_hash(&self) -> String;
+    /// Writes it to `path` atomically.
+    fn write(&self, path: &Path) -> Result<(), NnError>;
+    /// Reads it from `path`.
+    fn read(path: &Path) -> Result<Self, NnError>;
+}
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
     move |source| NnError::Io {
@@ -222,6 +243,60 @@ impl<C> OpenCheckpoint<C> {
     }
 }
 
+/// Opens the checkpoint of `component` in `dir` for a model that reads words: reads
+/// `vocab.json` first (a folder without one is refused as holding no trained `what`), opens the
+/// checkpoint checked against the vocabulary's hash as [`open_checkpoint`] does, then checks
+/// the vocabulary size the config records, `vocab_size(&config)`, against the file's entries.
+/// Returns the opened checkpoint and the vocabulary.
+pub fn open_with_vocabulary<C: DeserializeOwned, V: Vocabulary>(
+    dir: &Path,
+    component: &str,
+    what: &str,
+    vocab_size: impl FnOnce(&C) -> usize,
+) -> Result<(OpenCheckpoint<C>, V), NnError> {
+    let vocab_path = dir.join(VOCAB_FILE);
+    if !vocab_path.is_file() {
+        return Err(NnError::Mismatch {
+            path: vocab_path,
+            message: format!("is missing: {} holds no trained {what}", dir.display()),
+        });
+    }
+    let vocab = V::read(&vocab_path)?;
+    let open = open_checkpoint::<C>(dir, component, Some(&vocab.content_hash()))?;
+    let size = vocab_size(&open.config);
+    if size != vocab.entries() {
+        return Err(NnError::Mismatch {
+            path: dir.join(CONFIG_FILE),
+            message: format!(
+                "vocab_size {size} but vocab.json has {} entries",
+                vocab.entries()
+            ),
+        });
+    }
+    Ok((open, vocab))
+}
+
+/// Refuses to resume the run in `dir` with `vocab` when the run's `vocab.json` is another
+/// vocabulary, naming the file; a folder without one has nothing to compare.
+pub fn check_vocabulary<V: Vocabulary>(dir: &Path, vocab: &V) -> Result<(), NnError> {
+    let path = dir.join(VOCAB_FILE);
+    if !path.is_file() {
+        return Ok(());
+    }
+    let theirs = V::read(&path)?;
+    if theirs.content_hash() != vocab.content_hash() {
+        return Err(NnError::Mismatch {
+            path,
+            message: format!(
+                "cannot resume: the run's vocabulary (hash {}) is not the one the samples give ({})",
+                theirs.content_hash(),
+                vocab.content_hash()
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Loads `model.safetensors` under `dir` into the variables of a built model. Every variable
 /// must be present with its shape, and the file may hold no other tensor.
 pub fn load_weights(dir: &Path, varmap: &VarMap) -> Result<(), NnError> {
@@ -353,6 +428,21 @@ where
         Ok(done.unwrap_or_default())
     }
 
+    /// As [`EpochSaver::start`] does, after refusing a run to resume whose `vocab.json` is not
+    /// `vocab` (see [`check_vocabulary`]).
+    pub fn start_with_vocabulary<E: DeserializeOwned, V: Vocabulary>(
+        &self,
+        resume_run: bool,
+        varmap: &VarMap,
+        adam: &mut Adam,
+        vocab: &V,
+    ) -> Result<Vec<E>, NnError> {
+        if resume_run {
+            check_vocabulary(self.dir, vocab)?;
+        }
+        self.start(resume_run, varmap, adam)
+    }
+
     /// Saves the run after its last finished epoch (as [`save_resumable`] does), with `metrics`
     /// in the manifest.
     pub fn save<E: Serialize + Clone>(
@@ -362,6 +452,33 @@ where
         epochs: &[E],
         metrics: BTreeMap<String, f64>,
     ) -> Result<(), NnError> {
+        self.save_hashed(varmap, adam, epochs, metrics, String::new())
+    }
+
+    /// Saves as [`EpochSaver::save`] does, with `vocab` beside the weights as `vocab.json` and
+    /// its hash in the manifest. The old manifest is removed before the vocabulary is written.
+    pub fn save_with_vocabulary<E: Serialize + Clone, V: Vocabulary>(
+        &self,
+        varmap: &VarMap,
+        adam: &Adam,
+        epochs: &[E],
+        metrics: BTreeMap<String, f64>,
+        vocab: &V,
+    ) -> Result<(), NnError> {
+        remove_manifest(self.dir)?;
+        vocab.write(&self.dir.join(VOCAB_FILE))?;
+        self.save_hashed(varmap, adam, epochs, metrics, vocab.content_hash())
+    }
+
+    /// Saves with `vocab_hash` in the manifest.
+    fn save_hashed<E: Serialize + Clone>(
+        &self,
+        varmap: &VarMap,
+        adam: &Adam,
+        epochs: &[E],
+        metrics: BTreeMap<String, f64>,
+        vocab_hash: String,
+    ) -> Result<(), NnError> {
         let state = TrainState {
             train: self.train.clone(),
             samples: self.samples,
@@ -369,7 +486,7 @@ where
         };
         let manifest = Manifest::new(
             self.component,
-            String::new(),
+            vocab_hash,
             self.training_data.clone(),
             metrics,
         );

@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-/// Errors of checkpoint files and optimizer state.
+/// Errors of tensors, checkpoint files, optimizer state and the vocabularies saved beside
+/// weights.
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {
     /// A tensor operation failed.
@@ -30,6 +31,23 @@ pub enum NnError {
         /// The file or folder.
         path: PathBuf,
         /// What is wrong, naming the tensor or field.
+        message: String,
+    },
+    /// A file that does not fit what it is used with (a vocabulary other than the one a model
+    /// or a run was given, a model's vocabulary missing), naming the file and what differs.
+    #[error("{path}: {message}")]
+    Mismatch {
+        /// The file.
+        path: PathBuf,
+        /// What differs.
+        message: String,
+    },
+    /// A vocabulary file is malformed.
+    #[error("{path}: bad vocabulary: {message}")]
+    BadVocabulary {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
         message: String,
     },
     /// Training curves that cannot be read or drawn.

@@ -5,11 +5,14 @@
 //! - [`seeded_var_builder`]: candle's `VarBuilder` over a `VarMap` whose initial values come
 //!   from hacr's seeded generator (candle's CPU generator cannot be seeded).
 //! - [`checkpoint`]: `<run>/<component>/{model.safetensors, config.json, manifest.json}`,
-//!   written atomically and checked tensor by tensor on load.
+//!   written atomically and checked tensor by tensor on load, with `vocab.json` beside them for
+//!   a model that reads words (checked against the manifest on load and on resume).
 //! - [`conv`]: an im2col convolution, nearest upsampling and a per-cell cross-entropy as candle
 //!   custom ops with their own backward passes (candle's conv2d backward is several times
 //!   slower on the CPU).
-//! - [`EpochSchedule`]: each epoch's learning rate and seeded sample order.
+//! - [`EpochSchedule`]: each epoch's learning rate and seeded sample order; [`EpochLoop`]: the
+//!   epoch loop of every resumable trainer (batches, Adam steps, progress, a save after every
+//!   epoch), the model's side given by [`TrainSteps`].
 //! - [`log_sigmoid`]: `log(sigmoid(a))` without overflow, for logistic losses.
 //! - [`decoder`]: what the language-conditioned decoders share: seeded dropout, attention
 //!   queried by a decoder state, VL-Ground.
@@ -26,6 +29,7 @@ pub mod checkpoint;
 pub mod conv;
 pub mod curves;
 pub mod decoder;
+mod epoch_loop;
 mod error;
 mod ops;
 pub mod pool;
@@ -35,6 +39,7 @@ pub mod sgemm;
 pub mod storage;
 
 pub use adam::{adam_for, Adam, AdamConfig};
+pub use epoch_loop::{EpochEnd, EpochLoop, StepAt, TrainSteps};
 pub use error::NnError;
 pub use ops::log_sigmoid;
 pub use schedule::EpochSchedule;

@@ -1,4 +1,5 @@
-//! The epoch schedule the perception levels' training loops share.
+//! The epoch schedule of every resumable trainer: [`crate::EpochLoop`]'s orders and rates, and
+//! those of the trainers that run their own loop (the visual encoder's).
 
 use hacr_types::SeededRng;
 
@@ -42,5 +43,11 @@ impl EpochSchedule {
         };
         self.rng.shuffle(&mut self.order);
         Some((epoch, lr, &self.order))
+    }
+
+    /// The order the last [`EpochSchedule::next_epoch`] drew (before the first, the samples in
+    /// their own order).
+    pub fn order(&self) -> &[usize] {
+        &self.order
     }
 }

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use hacr_alfred::{pcc_examples, Trajectory};
 use hacr_language::{
-    fast_preset, standard_preset, train_text_classifier, AdamConfig, LanguageError,
-    LoadedClassifier, LstmKernel, ModelSizes, Progress, TrainConfig, TrainJob, TrainOutcome,
+    fast_preset, standard_preset, ClassifierTraining, LanguageError, LoadedClassifier, ModelSizes,
+    Progress, TrainConfig, TrainOutcome,
 };
 use hacr_types::SubgoalKind;
 use serde::{Deserialize, Serialize};
@@ -36,23 +36,8 @@ impl PccConfig {
     /// trained with Adam 1e-3, batch 64, for 3 epochs, the last at a tenth of the rate.
     pub fn paper() -> PccConfig {
         PccConfig {
-            sizes: ModelSizes {
-                embedding: 100,
-                hidden: 512,
-                head_hidden: vec![],
-                kernel: LstmKernel::Fused,
-                min_count: 2,
-            },
-            train: TrainConfig {
-                epochs: 3,
-                batch_size: 64,
-                adam: AdamConfig::default(),
-                lr_decay_epochs: vec![3],
-                lr_decay: 0.1,
-                seed: 1,
-                max_tokens: 64,
-                word_dropout: 0.0,
-            },
+            sizes: ModelSizes::paper(vec![]),
+            train: TrainConfig::paper(3, 64),
         }
     }
 
@@ -100,19 +85,13 @@ pub fn train_pcc(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<TrainOutcome, PccError> {
     let (texts, labels) = pcc_training_texts(trajectories);
-    let dir = run.join(COMPONENT);
-    let job = TrainJob {
+    let training = ClassifierTraining {
         component: COMPONENT,
-        texts: &texts,
-        labels: &labels,
         class_names: class_names(),
-        sizes: config.sizes.clone(),
-        train: config.train.clone(),
-        dir: &dir,
-        resume,
-        training_data,
+        sizes: &config.sizes,
+        train: &config.train,
     };
-    Ok(train_text_classifier(&job, progress)?)
+    Ok(training.run_in(run, &texts, &labels, resume, training_data, progress)?)
 }
 
 /// A trained PCC.

@@ -4,5 +4,6 @@ mod adam;
 mod checkpoint;
 mod conv;
 mod decoder;
+mod epoch_loop;
 mod ops;
 mod schedule;
