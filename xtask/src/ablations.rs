@@ -1,11 +1,11 @@
 //! `ablations`: the paper's ablations, each variant built from the full agent per seed and
-//! scored closed-loop (hacr-orchestrator's `run_ablations` does the work).
+//! scored closed-loop (hacr-experiments' `run_ablations` does the work).
 
 use std::path::PathBuf;
 
 use hacr_experiments::{choose_variants, run_ablations, AblationJob};
 
-use crate::common::{write_json, AgentSizes, Bars};
+use crate::common::{json_to, watched, AgentSizes};
 
 /// Arguments of `ablations`.
 #[derive(Debug, clap::Args)]
@@ -24,7 +24,7 @@ pub struct Args {
     /// Variants to run beside the full agent, comma-separated (default: all built ones):
     /// no-oem, flat, shared-policy, unified-stream, no-augmentation, ego-only, no-vision,
     /// no-language, goal-only, single-nav-instruction, strict-pair, no-lem, lem-w4, lem-w6,
-    /// lem-w8, lem-w12, lem-w14, mcr-parity.
+    /// lem-w8, lem-w12, lem-w14, mcr-parity (underscores for hyphens too: mcr_parity).
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
     #[command(flatten)]
@@ -43,11 +43,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.seeds >= 1, "--seeds must be at least 1");
     let base = args.sizes.base()?;
+    let variants: Vec<String> = args.variants.iter().map(|v| v.replace('_', "-")).collect();
     let job = AblationJob {
         run: args.run.clone(),
         base,
         seeds: (1..=args.seeds).collect(),
-        variants: choose_variants(&args.variants)?,
+        variants: choose_variants(&variants)?,
     };
     eprintln!(
         "{} variants x {} seeds on procedural episodes (series {}, scored on {}); into {}",
@@ -57,9 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         job.base.eval_series(),
         job.run.display()
     );
-    let bars = Bars::default();
-    let report = run_ablations(&job, &bars)?;
-    bars.finish();
+    let report = watched(|bars| run_ablations(&job, bars))?;
     print!("{}", report.table());
     let disagree = report.disagreeing();
     if !disagree.is_empty() {
@@ -70,12 +69,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     println!("\nnot built:");
-    for (row, why) in &report.not_built {
-        println!("  {row}: {why}");
-    }
+    report
+        .not_built
+        .iter()
+        .for_each(|(row, why)| println!("  {row}: {why}"));
     println!("The simulator is not AI2-THOR and the rooms are procedural: compare directions, not values.");
-    if let Some(path) = &args.json {
-        write_json(path, &report.to_json())?;
-    }
-    Ok(())
+    json_to(args.json.as_deref(), &report.to_json())
 }

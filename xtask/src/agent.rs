@@ -1,28 +1,24 @@
-//! `eval` and `eval-merge`: the whole agent run closed-loop on every annotation of a split
-//! (hacr-orchestrator does the work), and shards joined into the result of one run.
+//! `eval`, `eval-merge` and `replay-actseqs`: the whole agent run closed-loop on every
+//! annotation of a split (hacr-experiments' `prepare_eval` and hacr-orchestrator do the work),
+//! shards joined into the result of one run, and a leaderboard file replayed.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hacr_mask_rcnn_adapter::AnyMasker;
+use hacr_episodes::Source;
+use hacr_experiments::{prepare_eval, write_gifs, AgentEval, AgentEvalOutcome};
 use hacr_orchestrator::{
-    actseqs, episodes_file, eval_items, load_levels, merge_episodes, replay_actseqs, run_eval,
-    write_episode_gif, write_plots, AgentConfig, EvalJob, EvalReport, HistoryRules, LevelRuns,
-    LookAround, Oracles, PccGrammar, Preset,
+    actseqs, merge_episodes, replay_actseqs, AgentConfig, EvalReport, HistoryRules, LevelRuns,
+    LookAround, Oracles, PccGrammar,
 };
 
-use crate::common::{episodes, set_threads, write_json, Bars};
+use crate::common::{episodes, json_to, spread, watched, write_json, Episodes, Output, Preset};
 
 /// Arguments of `eval`.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// ALFRED root; falls back to ALFRED_ROOT, else procedural episodes (series
-    /// --procedural-seed).
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split evaluated: every annotation of every trajectory is one episode.
-    #[arg(long, default_value = "valid_seen")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder holding every level (pcc/, oem/, master/, subgoal-*/); the episodes go to
     /// RUN/eval-<split>/.
     #[arg(long, default_value = "runs/a")]
@@ -63,31 +59,31 @@ pub struct EvalArgs {
     /// (the expert's interactions from the current pose), masks (target masks), or all.
     #[arg(long, default_value = "")]
     oracle: String,
-    /// The group of hand-written inference rules (hacr-model.md §14): paper or mcr_parity.
-    #[arg(long, default_value = "paper")]
-    preset: String,
+    /// The group of hand-written inference rules (hacr-model.md §14).
+    #[arg(long, value_enum, default_value = "paper")]
+    preset: Preset,
     /// Plan decoding, overriding the preset: off (each instruction's best label; a plan that
     /// breaks the grammar ends as InvalidPlan) or constrained (the best plan that keeps it).
     #[arg(long)]
     pcc_grammar: Option<String>,
     /// MANIPULATE masked in the first N steps and for N steps after each attempt (overrides
-    /// the preset: paper 0, mcr_parity 3).
+    /// the preset: paper 0, mcr-parity 3).
     #[arg(long)]
     manipulate_cooldown: Option<usize>,
     /// The 20-action history rules, `off` or `WINDOW,MAX_MANIPULATE` (overrides the preset:
-    /// paper off, mcr_parity 20,3).
+    /// paper off, mcr-parity 20,3).
     #[arg(long)]
     history_rules: Option<String>,
     /// The gate's threshold on the masker's best score for the subtask's object (overrides the
-    /// preset: paper 0, mcr_parity 0.3).
+    /// preset: paper 0, mcr-parity 0.3).
     #[arg(long)]
     gate_min_score: Option<f32>,
     /// An interaction step whose ego features change by less than this counts as failed, or
-    /// `off` (overrides the preset: paper off, mcr_parity 1.0).
+    /// `off` (overrides the preset: paper off, mcr-parity 1.0).
     #[arg(long)]
     nochange_fail: Option<String>,
     /// Interactions per MANIPULATE before the rest of the chain is skipped, or `none` for no
-    /// limit (overrides the preset: paper none, mcr_parity 3).
+    /// limit (overrides the preset: paper none, mcr-parity 3).
     #[arg(long)]
     max_chain: Option<String>,
     /// Turn obstruction evasion off.
@@ -116,7 +112,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Trajectories evaluated, spread evenly over the split so every task type shows (default:
-    /// all); without ALFRED, the first procedural episodes (default 30).
+    /// all); without ALFRED, the first N procedural episodes (default 30).
     #[arg(long)]
     limit: Option<usize>,
     /// Episodes run at once.
@@ -124,23 +120,16 @@ pub struct EvalArgs {
     workers: usize,
     /// Run only shard K of N (every N-th episode from the K-th, K from 0), into
     /// RUN/eval-<split>/episodes.shard-K-of-N.jsonl; `eval-merge` joins the shards.
-    #[arg(long)]
-    shard: Option<String>,
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
     /// Continue an evaluation whose episodes file already holds episodes.
     #[arg(long)]
     resume: bool,
-    /// Series of procedural episodes used without ALFRED.
-    #[arg(long, default_value_t = 1001)]
-    procedural_seed: u64,
-    /// Threads of the numeric kernels (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
     /// Episodes file, instead of RUN/eval-<split>/episodes.jsonl.
     #[arg(long)]
     episodes_file: Option<PathBuf>,
-    /// Write the report as JSON here.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
     /// Write every episode's actions in ALFRED's leaderboard format here (the ALFRED
     /// repository's models/eval/leaderboard.py): replayable in AI2-THOR 2.1.0, or in the
     /// replicas with `replay-actseqs`.
@@ -189,93 +178,59 @@ pub struct MergeArgs {
     json: Option<PathBuf>,
 }
 
-/// The masker `--masker` names: `learned` is the learned masker of the run itself.
-fn masker_spec(args: &EvalArgs) -> String {
-    match args.masker.as_str() {
-        "learned" => format!("learned:{}", args.run.display()),
-        other => other.to_string(),
-    }
-}
-
-/// The folder of an evaluation inside the run: `eval-<split>` with the simulator's instances,
-/// `eval-<split>-<masker>` with another masker, so both rows of one run are kept side by side.
-fn eval_folder(args: &EvalArgs, split: &str) -> String {
-    match args.masker.as_str() {
-        "oracle" => format!("eval-{split}"),
-        "learned" => format!("eval-{split}-learned-masker"),
-        other => {
-            let name: String = other
-                .chars()
-                .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
-                .collect();
-            format!("eval-{split}-masker-{name}")
-        }
-    }
-}
-
+/// `K/N` of `--shard`.
 fn parse_shard(text: &str) -> anyhow::Result<(usize, usize)> {
-    let (k, n) = text
-        .split_once('/')
-        .with_context(|| format!("--shard {text:?}: give K/N, e.g. 0/2"))?;
+    let (k, n) = text.split_once('/').context("give K/N, e.g. 0/2")?;
     Ok((
-        k.trim()
-            .parse()
-            .with_context(|| format!("--shard {text:?}: K"))?,
-        n.trim()
-            .parse()
-            .with_context(|| format!("--shard {text:?}: N"))?,
+        k.trim().parse().context("K")?,
+        n.trim().parse().context("N")?,
     ))
+}
+
+/// `word` (`off`, `none`) as `None`, else the number `text` is.
+fn unless<T: std::str::FromStr>(text: &str, word: &str, flag: &str) -> anyhow::Result<Option<T>> {
+    if text == word {
+        return Ok(None);
+    }
+    let number = text.parse().ok();
+    number
+        .map(Some)
+        .with_context(|| format!("--{flag} {text:?}: give {word} or a number"))
 }
 
 /// The agent's configuration from the arguments.
 fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
-    let mut config = AgentConfig::preset(Preset::parse(&args.preset)?);
+    let mut config = AgentConfig::preset(hacr_orchestrator::Preset::parse(args.preset.name())?);
     config.budget.max_steps = args.max_steps;
     config.budget.max_failures = args.max_failures;
-    if let Some(g) = &args.pcc_grammar {
-        config.pcc_grammar = match g.as_str() {
-            "off" => PccGrammar::Off,
-            "constrained" => PccGrammar::Constrained,
-            other => anyhow::bail!("--pcc-grammar {other:?}: give off or constrained"),
-        };
+    config.pcc_grammar = match args.pcc_grammar.as_deref() {
+        None => config.pcc_grammar,
+        Some("off") => PccGrammar::Off,
+        Some("constrained") => PccGrammar::Constrained,
+        Some(other) => anyhow::bail!("--pcc-grammar {other:?}: give off or constrained"),
+    };
+    config.manipulate_cooldown = args
+        .manipulate_cooldown
+        .unwrap_or(config.manipulate_cooldown);
+    if let Some(h) = args.history_rules.as_deref().filter(|h| *h != "off") {
+        let (w, m) = h
+            .split_once(',')
+            .with_context(|| format!("--history-rules {h:?}: give off or WINDOW,MAX"))?;
+        let window = w.trim().parse().context("--history-rules WINDOW")?;
+        let max_manipulate = m.trim().parse().context("--history-rules MAX")?;
+        config.history_rules = Some(HistoryRules {
+            window,
+            max_manipulate,
+        });
+    } else if args.history_rules.is_some() {
+        config.history_rules = None;
     }
-    if let Some(c) = args.manipulate_cooldown {
-        config.manipulate_cooldown = c;
-    }
-    if let Some(h) = &args.history_rules {
-        config.history_rules = match h.as_str() {
-            "off" => None,
-            pair => {
-                let (w, m) = pair
-                    .split_once(',')
-                    .with_context(|| format!("--history-rules {pair:?}: give off or WINDOW,MAX"))?;
-                Some(HistoryRules {
-                    window: w.trim().parse().context("--history-rules WINDOW")?,
-                    max_manipulate: m.trim().parse().context("--history-rules MAX")?,
-                })
-            }
-        };
-    }
-    if let Some(g) = args.gate_min_score {
-        config.gate_min_score = g;
-    }
+    config.gate_min_score = args.gate_min_score.unwrap_or(config.gate_min_score);
     if let Some(n) = &args.nochange_fail {
-        config.nochange_fail = match n.as_str() {
-            "off" => None,
-            x => Some(
-                x.parse()
-                    .with_context(|| format!("--nochange-fail {x:?}: give off or a number"))?,
-            ),
-        };
+        config.nochange_fail = unless(n, "off", "nochange-fail")?;
     }
     if let Some(m) = &args.max_chain {
-        config.max_chain = match m.as_str() {
-            "none" => None,
-            x => Some(
-                x.parse()
-                    .with_context(|| format!("--max-chain {x:?}: give none or a number"))?,
-            ),
-        };
+        config.max_chain = unless(m, "none", "max-chain")?;
     }
     config.obstruction_threshold = (!args.no_evasion).then_some(args.evasion_threshold);
     if args.count_look_around {
@@ -283,33 +238,32 @@ fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
     }
     config.lem_window = (!args.no_lem).then_some(args.lem_window);
     config.oracles = Oracles::parse(&args.oracle)?;
-    config.seed = args.seed;
-    config.flat = args.flat.is_some();
-    config.no_oem = args.no_oem;
+    (config.seed, config.flat, config.no_oem) = (args.seed, args.flat.is_some(), args.no_oem);
     Ok(config)
 }
 
+/// The tables of an evaluation's report and its one-line figures.
 fn print_report(report: &EvalReport) {
-    print!("{}", report.table());
-    println!();
-    print!("{}", report.end_table());
-    println!();
-    print!("{}", report.subgoal_table());
-    println!(
-        "\nexact plans {} of {}; failed episodes whose first failure is a mask: {:.2}%; mean length {:.1} (successes) / {:.1} (failures) actions; per episode {:.2} loop escapes, {:.2} evasions, {:.2} gate misses",
-        report.exact_plans,
-        report.overall.episodes,
-        100.0 * report.mask_first_share,
-        report.mean_length.0,
-        report.mean_length.1,
-        report.per_episode.0,
-        report.per_episode.1,
-        report.per_episode.2
+    print!(
+        "{}\n{}\n{}",
+        report.table(),
+        report.end_table(),
+        report.subgoal_table()
     );
-    if report.overall.episodes != report.expected {
+    let (n, (wins, fails), (escapes, evasions, gates)) = (
+        report.overall.episodes,
+        report.mean_length,
+        report.per_episode,
+    );
+    println!(
+        "\nexact plans {} of {n}; failed episodes whose first failure is a mask: {:.2}%; mean length {wins:.1} (successes) / {fails:.1} (failures) actions; per episode {escapes:.2} loop escapes, {evasions:.2} evasions, {gates:.2} gate misses",
+        report.exact_plans,
+        100.0 * report.mask_first_share,
+    );
+    if n != report.expected {
         println!(
-            "warning: {} episodes recorded of {} asked for",
-            report.overall.episodes, report.expected
+            "warning: {n} episodes recorded of {} asked for",
+            report.expected
         );
     }
     println!("The replicas are not AI2-THOR: the paper's column compares the level, not identity.");
@@ -317,31 +271,11 @@ fn print_report(report: &EvalReport) {
 
 /// Runs `eval`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
+    args.output.threads()?;
     let config = agent_config(&args)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
-    let episodes_asked = match (args.limit, source.is_alfred()) {
-        (Some(n), true) => source.spread(n)?,
-        (limit, _) => source.first(limit, 30),
-    };
-    let expected = eval_items(&source, &episodes_asked, None)?.len();
-    let items = eval_items(&source, &episodes_asked, shard)?;
-    let masker = if config.oracles.masks {
-        None
-    } else {
-        let (masker, _) = AnyMasker::parse(&masker_spec(&args))
-            .with_context(|| format!("loading the masker {:?}", args.masker))?
-            .with_context(|| {
-                format!(
-                    "unknown --masker {:?}: give oracle, learned, learned:RUN or external:CMD",
-                    args.masker
-                )
-            })?;
-        Some(masker)
-    };
+    let source = args.data.source()?;
     let pick = |own: &Option<PathBuf>| Some(own.clone().unwrap_or_else(|| args.run.clone()));
-    let runs = LevelRuns {
+    let levels = LevelRuns {
         pcc: pick(&args.pcc),
         oem: pick(&args.oem),
         master: pick(&args.master),
@@ -349,63 +283,63 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         shared_policy: args.shared_policy,
         flat: args.flat.clone(),
     };
-    let levels = load_levels(&runs, masker, &config)?;
-    let split_name = source.split().unwrap_or("procedural").to_string();
-    let file = args
-        .episodes_file
-        .clone()
-        .unwrap_or_else(|| episodes_file(&args.run.join(eval_folder(&args, &split_name)), shard));
-    eprintln!(
-        "{} episodes of {} ({}); preset {:?}, oracles {}, masker {}, look-around {:?}; episodes in {}",
-        items.len(),
-        source.describe(),
-        shard.map_or("all".to_string(), |(k, n)| format!("shard {k}/{n}")),
-        config.preset,
-        config.oracles.describe(),
-        if config.oracles.masks { "target (oracle)" } else { args.masker.as_str() },
-        config.look_around,
-        file.display()
-    );
-    let job = EvalJob {
-        source: &source,
-        items: items.clone(),
-        expected,
-        levels: &levels,
-        config: &config,
-        episodes_file: file,
+    let job = AgentEval {
+        run: args.run.clone(),
+        levels,
+        masker: args.masker.clone(),
+        episodes: spread(&source, args.limit, 30)?,
+        shard: args.shard,
+        episodes_file: args.episodes_file.clone(),
         resume: args.resume,
         workers: args.workers,
     };
-    let started = std::time::Instant::now();
-    let bars = Bars::default();
-    let outcome = run_eval(&job, &bars)?;
-    bars.finish();
-    let wall = started.elapsed().as_secs_f64();
+    let prepared = prepare_eval(&source, &job, &config)?;
+    let shard = args
+        .shard
+        .map_or("all".into(), |(k, n)| format!("shard {k}/{n}"));
+    let masker = if config.oracles.masks {
+        "target (oracle)"
+    } else {
+        args.masker.as_str()
+    };
+    eprintln!(
+        "{} episodes of {} ({shard}); preset {:?}, oracles {}, masker {masker}, look-around {:?}; episodes in {}",
+        prepared.items.len(),
+        source.describe(),
+        config.preset,
+        config.oracles.describe(),
+        config.look_around,
+        prepared.episodes_file.display()
+    );
+    let done = watched(|bars| prepared.run(&source, &config, bars))?;
+    let (outcome, wall) = (&done.outcome, done.wall_s);
     print_report(&outcome.report);
     println!("\ntime per level (summed over the episodes of this run and earlier ones resumed):");
     print!("{}", outcome.report.timing_table());
+    let n = outcome.records.len();
     eprintln!(
-        "wall time {wall:.1} s ({:.3} episodes/s over the {} episodes of this shard)",
-        outcome.records.len() as f64 / wall.max(1e-9),
-        outcome.records.len()
+        "wall time {wall:.1} s ({:.3} episodes/s over the {n} episodes of this shard)",
+        n as f64 / wall.max(1e-9)
     );
-    if let Some(path) = &args.json {
-        let mut value = outcome.report.to_json();
-        value["timing_s"] = serde_json::to_value(outcome.report.timing)?;
-        value["wall_s"] = serde_json::json!(wall);
-        write_json(path, &value)?;
-    }
-    if let Some(dir) = job.episodes_file.parent() {
-        let charts = write_plots(dir, &outcome.report, &outcome.records)?;
-        let names: Vec<String> = charts.iter().map(|p| p.display().to_string()).collect();
-        eprintln!("charts: {}", names.join(", "));
-    }
+    write_outputs(&args, &source, &done)
+}
+
+/// What `eval` writes besides its tables: the JSON report, the charts' names, the GIFs and the
+/// leaderboard file.
+fn write_outputs(args: &EvalArgs, source: &Source, done: &AgentEvalOutcome) -> anyhow::Result<()> {
+    let outcome = &done.outcome;
+    let mut value = outcome.report.to_json();
+    value["timing_s"] = serde_json::to_value(outcome.report.timing)?;
+    value["wall_s"] = serde_json::json!(done.wall_s);
+    args.output.write(&value)?;
+    let charts: Vec<String> = done
+        .charts
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    eprintln!("charts: {}", charts.join(", "));
     if let Some(dir) = &args.video {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let chosen = outcome.chosen(&args.episodes).context("--episodes")?;
-        for r in chosen {
-            let path = dir.join(format!("{}-{}.gif", r.task_id, r.annotation));
-            let frames = write_episode_gif(&source, r, &path, args.frame_ms)?;
+        for (r, path, frames) in write_gifs(source, outcome, dir, &args.episodes, args.frame_ms)? {
             eprintln!(
                 "{} ({:?}): {frames} frames in {}",
                 r.id,
@@ -416,48 +350,37 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     }
     if let Some(path) = &args.export_actseqs {
         write_json(path, &actseqs(&outcome.records, source.split()))?;
-        eprintln!(
-            "leaderboard actions of {} episodes in {}",
-            outcome.records.len(),
-            path.display()
-        );
+        let n = outcome.records.len();
+        eprintln!("leaderboard actions of {n} episodes in {}", path.display());
     }
     Ok(())
 }
 
 /// Runs `replay-actseqs`.
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.file)
-        .with_context(|| format!("reading {}", args.file.display()))?;
+    let name = args.file.display();
+    let text = std::fs::read_to_string(&args.file).with_context(|| format!("reading {name}"))?;
     let file: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", args.file.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {name}"))?;
     let source = episodes(args.alfred.as_deref(), &args.split, 0)?;
-    let entries = replay_actseqs(&source, &file)
-        .with_context(|| format!("replaying {}", args.file.display()))?;
+    let entries = replay_actseqs(&source, &file).with_context(|| format!("replaying {name}"))?;
     let successes = entries.iter().filter(|e| e.success()).count();
-    let (s, ts): (usize, usize) = entries
-        .iter()
-        .fold((0, 0), |(a, b), e| (a + e.satisfied, b + e.total));
+    let satisfied: usize = entries.iter().map(|e| e.satisfied).sum();
+    let total: usize = entries.iter().map(|e| e.total).sum();
     println!(
         "{} entries replayed in {}: SR {:.2}% ({successes}), GC {:.2}%, {} refused calls",
         entries.len(),
         source.describe(),
         100.0 * successes as f64 / entries.len().max(1) as f64,
-        100.0 * s as f64 / ts.max(1) as f64,
+        100.0 * satisfied as f64 / total.max(1) as f64,
         entries.iter().map(|e| e.failed).sum::<usize>()
     );
-    if let Some(path) = &args.json {
-        write_json(path, &entries)?;
-    }
-    Ok(())
+    json_to(args.json.as_deref(), &entries)
 }
 
 /// Runs `eval-merge`.
 pub fn merge(args: MergeArgs) -> anyhow::Result<()> {
     let outcome = merge_episodes(&args.files)?;
     print_report(&outcome.report);
-    if let Some(path) = &args.json {
-        write_json(path, &outcome.report.to_json())?;
-    }
-    Ok(())
+    json_to(args.json.as_deref(), &outcome.report.to_json())
 }

@@ -1,16 +1,16 @@
-//! `cargo xtask bench`: timings of training steps, as a table and JSON.
+//! `cargo xtask bench`: timings of training steps, the simulator, the policies and the frames
+//! path, as a table and JSON (hacr-experiments' `bench` reports build them).
 
 use std::path::PathBuf;
 
+use hacr_episodes::frames::{bench_frames, FramesBenchConfig};
+use hacr_experiments::{policies_json, policies_table, KernelTimes, SimTimings, StepTimings};
 use hacr_interaction_policies::{bench_policies, Preset, Sizes};
-use hacr_language::LstmKernel;
 use hacr_master_policy::{CellKernel, MasterStepBench, MasterStepShape, NavSizes};
 use hacr_pcc::StepBench;
 use serde_json::json;
 
-use hacr_episodes::frames::{bench_frames, FramesBenchConfig};
-
-use crate::common::{episodes, print_table, set_threads, write_json, Bars};
+use crate::common::{episodes, json_to, set_threads, watched};
 use crate::language::Kernel;
 
 /// What to time.
@@ -41,19 +41,19 @@ pub struct Args {
     /// What to time.
     #[arg(value_enum, default_value = "pcc-step")]
     target: Target,
-    /// Texts per step.
+    /// Texts per step (`pcc-step`).
     #[arg(long, default_value_t = 64)]
     batch: usize,
-    /// Tokens per text.
+    /// Tokens per text (`pcc-step`).
     #[arg(long, default_value_t = 16)]
     seq_len: usize,
-    /// Timed steps (after the warm-up).
+    /// Timed steps (after the warm-up; `policies`: at least 10; `frames`: passes, at most 5).
     #[arg(long, default_value_t = 10)]
     steps: usize,
     /// Untimed warm-up steps.
     #[arg(long, default_value_t = 2)]
     warmup: usize,
-    /// Kernels to time (default: both, fused first).
+    /// Kernels to time (`pcc-step`, `master-step`; default: both, fused first).
     #[arg(long, value_enum, value_delimiter = ',')]
     kernel: Vec<Kernel>,
     /// Worker threads (default: all cores).
@@ -75,8 +75,8 @@ pub struct Args {
     /// `frames`: states timed (five views each), every third state of the episodes.
     #[arg(long, default_value_t = 400)]
     states: usize,
-    /// Write the results as JSON (`pcc-step`: `median_ms` is the first kernel's median; `sim`:
-    /// `steps_per_s` and `panorama_ms`).
+    /// Write the results as JSON (`pcc-step`, `master-step`: `median_ms` is the first
+    /// kernel's median; `sim`: `steps_per_s` and `panorama_ms`).
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -84,142 +84,26 @@ pub struct Args {
 /// Runs `bench`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.target {
-        Target::Sim => return run_sim(&args),
-        Target::Policies => return run_policies(&args),
-        Target::MasterStep => return run_master(&args),
-        Target::Frames => return run_frames(&args),
-        Target::PccStep => {}
+        // The simulator is timed on the calling thread alone.
+        Target::Sim => sim(&args),
+        Target::PccStep | Target::MasterStep => step_bench(&args, set_threads(args.threads)?),
+        Target::Policies => policies(&args, set_threads(args.threads)?),
+        Target::Frames => frames(&args, set_threads(args.threads)?),
     }
-    let threads = set_threads(args.threads)?;
-    let kernels = if args.kernel.is_empty() {
-        vec![Kernel::Fused, Kernel::Composed]
-    } else {
-        args.kernel.clone()
-    };
-    let mut results = Vec::new();
-    let mut rows = Vec::new();
-    for kernel in kernels {
-        let lstm_kernel = match kernel {
-            Kernel::Fused => LstmKernel::Fused,
-            Kernel::Composed => LstmKernel::Composed,
-        };
-        let mut bench = StepBench::paper(args.batch, args.seq_len, lstm_kernel)?;
-        let times = bench.time(args.warmup, args.steps)?;
-        let (median, min, max) = (times[times.len() / 2], times[0], times[times.len() - 1]);
-        let name = format!("{kernel:?}").to_lowercase();
-        let rate = args.batch as f64 / (median / 1000.0);
-        let ms = [median, min, max].map(|t| format!("{t:.1}"));
-        rows.push(
-            [
-                vec![format!("pcc-step ({name})")],
-                ms.to_vec(),
-                vec![format!("{rate:.0}")],
-            ]
-            .concat(),
-        );
-        results.push(json!({"kernel": name, "median_ms": median, "min_ms": min, "max_ms": max, "times_ms": times}));
-    }
-    println!(
-        "batch {}, {} tokens, {threads} threads, {} timed steps after {} warm-up",
-        args.batch, args.seq_len, args.steps, args.warmup
-    );
-    print_table(
-        &["benchmark", "median ms", "min ms", "max ms", "texts/s"],
-        &rows,
-    );
-    if let Some(path) = &args.json {
-        let median = results[0]["median_ms"].clone();
-        write_json(
-            path,
-            &json!({"bench": "pcc-step", "median_ms": median, "batch": args.batch, "seq_len": args.seq_len, "threads": threads, "runs": results}),
-        )?;
-    }
-    Ok(())
 }
 
 /// `bench sim`: steps per second with a render each step, per room type, and the panorama time.
-fn run_sim(args: &Args) -> anyhow::Result<()> {
-    let timings = hacr_sim::time_rooms(args.sim_steps, args.warmup.max(1) * 10, args.size);
-    let mut rows: Vec<Vec<String>> = timings
-        .iter()
-        .map(|t| {
-            vec![
-                format!("{:?}", t.room),
-                format!("{:.0}", t.steps_per_s),
-                format!("{:.2}", t.panorama_ms),
-            ]
-        })
-        .collect();
-    let rate = timings.iter().map(|t| t.steps).sum::<usize>() as f64
-        / timings.iter().map(|t| t.seconds).sum::<f64>();
-    let mut panoramas: Vec<f64> = timings.iter().map(|t| t.panorama_ms).collect();
-    panoramas.sort_by(f64::total_cmp);
-    let pano = panoramas[panoramas.len() / 2];
-    println!(
-        "{} steps per room type, {}x{} RGB + depth + instance render each step, 1 thread",
-        args.sim_steps, args.size, args.size
-    );
-    rows.push(vec![
-        "all".into(),
-        format!("{rate:.0}"),
-        format!("{pano:.2}"),
-    ]);
-    print_table(&["room", "steps/s", "panorama ms (median)"], &rows);
-    if let Some(path) = &args.json {
-        let per_room: serde_json::Map<String, serde_json::Value> = timings
-            .iter()
-            .map(|t| {
-                (
-                    format!("{:?}", t.room),
-                    json!({"steps_per_s": t.steps_per_s, "panorama_ms": t.panorama_ms}),
-                )
-            })
-            .collect();
-        write_json(
-            path,
-            &json!({"bench": "sim", "steps_per_s": rate, "panorama_ms": pano, "size": args.size, "per_room": per_room}),
-        )?;
-    }
-    Ok(())
-}
-
-/// `bench frames`: render, encode and both, today's path against the first, in one run.
-fn run_frames(args: &Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), "valid_seen", 1)?;
-    let config = FramesBenchConfig {
-        states: args.states,
-        repeats: args.steps.clamp(1, 5),
-        ..FramesBenchConfig::default()
-    };
-    let spread = source.spread(args.states.div_ceil(10).max(1))?;
-    let bars = Bars::default();
-    let bench = bench_frames(&source, &spread, config, &bars)?;
-    bars.finish();
-    println!(
-        "{} states of {} ({} frames per pass, {} episodes skipped), {threads} threads, best of {} passes",
-        bench.states,
-        bench.source,
-        bench.frames,
-        bench.skipped,
-        config.repeats
-    );
-    println!("{}", bench.table());
-    println!(
-        "today's path renders and encodes {:.0} frames/s, {:.2}x the first path's {:.0}",
-        bench.path.frames_fps,
-        bench.ratio(),
-        bench.baseline.frames_fps
-    );
-    if let Some(path) = &args.json {
-        write_json(path, &bench.to_json())?;
-    }
-    Ok(())
+fn sim(args: &Args) -> anyhow::Result<()> {
+    let (steps, size) = (args.sim_steps, args.size);
+    let rooms = hacr_sim::time_rooms(steps, args.warmup.max(1) * 10, size);
+    let timings = SimTimings { size, rooms };
+    println!("{steps} steps per room type, {size}x{size} RGB + depth + instance render each step, 1 thread");
+    print!("{}", timings.table());
+    json_to(args.json.as_deref(), &timings.to_json())
 }
 
 /// `bench policies`: resident memory with 1..7 policies and the policy step time.
-fn run_policies(args: &Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
+fn policies(args: &Args, threads: usize) -> anyhow::Result<()> {
     let sizes = if args.small {
         Sizes::SMALL
     } else {
@@ -227,86 +111,102 @@ fn run_policies(args: &Args) -> anyhow::Result<()> {
     };
     let b = bench_policies(Preset::Paper, sizes, 2000, 7, args.steps.max(10))?;
     let gb = |bytes: f64| format!("{:.3}", bytes / 1e9);
-    let rows: Vec<Vec<String>> = b
-        .resident
-        .iter()
-        .enumerate()
-        .map(|(n, &r)| {
-            vec![
-                n.to_string(),
-                gb(r as f64),
-                gb(r as f64 - b.resident[0] as f64),
-            ]
-        })
-        .collect();
+    let weights = gb(b.weight_bytes as f64);
     println!(
-        "{}: {} parameters per policy ({} GB of f32 weights), a 2,000-word vocabulary; {threads} threads",
-        b.preset,
-        b.parameters,
-        gb(b.weight_bytes as f64)
+        "{}: {} parameters per policy ({weights} GB of f32 weights), a 2,000-word vocabulary; {threads} threads",
+        b.preset, b.parameters
     );
-    print_table(&["policies loaded", "resident GB", "added GB"], &rows);
-    println!(
-        "{} GB more per policy; one policy step {:.2} ms (median of {})",
+    print!("{}", policies_table(&b));
+    let (per, median, n) = (
         gb(b.resident_per_policy()),
         b.median_step_ms(),
-        b.step_ms.len()
+        b.step_ms.len(),
     );
-    if let Some(path) = &args.json {
-        write_json(
-            path,
-            &json!({"bench": "policies", "preset": b.preset, "parameters": b.parameters, "resident_bytes": b.resident, "resident_per_policy_bytes": b.resident_per_policy(), "median_step_ms": b.median_step_ms(), "step_ms": b.step_ms, "threads": threads}),
-        )?;
-    }
-    Ok(())
+    println!("{per} GB more per policy; one policy step {median:.2} ms (median of {n})");
+    json_to(args.json.as_deref(), &policies_json(&b, threads))
 }
 
-/// `bench master-step`: the master's training step, per cell kernel.
-fn run_master(args: &Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let kernels = if args.kernel.is_empty() {
-        vec![Kernel::Fused, Kernel::Composed]
-    } else {
-        args.kernel.clone()
-    };
-    let sizes = if args.small {
-        NavSizes::SMALL
-    } else {
-        NavSizes::PAPER
-    };
+/// `bench pcc-step` and `bench master-step`: the step per kernel.
+fn step_bench(args: &Args, threads: usize) -> anyhow::Result<()> {
     let shape = MasterStepShape::default();
-    let mut rows = Vec::new();
-    let mut results = Vec::new();
-    let mut parameters = 0;
-    for kernel in kernels {
-        let cell = match kernel {
-            Kernel::Fused => CellKernel::Fused,
-            Kernel::Composed => CellKernel::Composed,
+    let mut settings = json!({"threads": threads});
+    let mut runs = Vec::new();
+    for kernel in Kernel::or_both(&args.kernel) {
+        let times_ms = if args.target == Target::PccStep {
+            StepBench::paper(args.batch, args.seq_len, kernel.lstm())?
+                .time(args.warmup, args.steps)?
+        } else {
+            let cell = match kernel {
+                Kernel::Fused => CellKernel::Fused,
+                Kernel::Composed => CellKernel::Composed,
+            };
+            let sizes = if args.small {
+                NavSizes::SMALL
+            } else {
+                NavSizes::PAPER
+            };
+            let mut bench = MasterStepBench::new(sizes, cell, shape)?;
+            settings["parameters"] = json!(bench.parameters());
+            bench.time(args.warmup, args.steps)?
         };
-        let mut bench = MasterStepBench::new(sizes, cell, shape)?;
-        parameters = bench.parameters();
-        let times = bench.time(args.warmup, args.steps)?;
-        let (median, min, max) = (times[times.len() / 2], times[0], times[times.len() - 1]);
-        let name = format!("{kernel:?}").to_lowercase();
-        rows.push(vec![
-            format!("master-step ({name} cell)"),
-            format!("{median:.1}"),
-            format!("{min:.1}"),
-            format!("{max:.1}"),
-        ]);
-        results.push(json!({"kernel": name, "median_ms": median, "min_ms": min, "max_ms": max, "times_ms": times}));
+        runs.push(KernelTimes {
+            kernel: format!("{kernel:?}").to_lowercase(),
+            times_ms,
+        });
     }
+    let (timed, warmup) = (args.steps, args.warmup);
+    let report = if args.target == Target::PccStep {
+        let (batch, seq_len) = (args.batch, args.seq_len);
+        println!("batch {batch}, {seq_len} tokens, {threads} threads, {timed} timed steps after {warmup} warm-up");
+        settings["batch"] = json!(batch);
+        settings["seq_len"] = json!(seq_len);
+        StepTimings {
+            bench: "pcc-step".into(),
+            settings,
+            texts: Some(batch),
+            runs,
+        }
+    } else {
+        let s = shape;
+        println!(
+            "batch {}, {} navigation steps, {} tokens per subtask, 5 views of {} x 49, {} parameters, {threads} threads, {timed} timed steps after {warmup} warm-up",
+            s.batch, s.steps, s.tokens, s.channels, settings["parameters"]
+        );
+        settings["batch"] = json!(s.batch);
+        settings["steps"] = json!(s.steps);
+        settings["tokens"] = json!(s.tokens);
+        settings["channels"] = json!(s.channels);
+        StepTimings {
+            bench: "master-step".into(),
+            settings,
+            texts: None,
+            runs,
+        }
+    };
+    print!("{}", report.table());
+    json_to(args.json.as_deref(), &report.to_json())
+}
+
+/// `bench frames`: render, encode and both, today's path against the first, in one run.
+fn frames(args: &Args, threads: usize) -> anyhow::Result<()> {
+    let source = episodes(args.alfred.as_deref(), "valid_seen", 1)?;
+    let config = FramesBenchConfig {
+        states: args.states,
+        repeats: args.steps.clamp(1, 5),
+        ..FramesBenchConfig::default()
+    };
+    let spread = source.spread(args.states.div_ceil(10).max(1))?;
+    let b = watched(|bars| bench_frames(&source, &spread, config, bars))?;
     println!(
-        "batch {}, {} navigation steps, {} tokens per subtask, 5 views of {} x 49, {} parameters, {threads} threads, {} timed steps after {} warm-up",
-        shape.batch, shape.steps, shape.tokens, shape.channels, parameters, args.steps, args.warmup
+        "{} states of {} ({} frames per pass, {} episodes skipped), {threads} threads, best of {} passes",
+        b.states, b.source, b.frames, b.skipped, config.repeats
     );
-    print_table(&["benchmark", "median ms", "min ms", "max ms"], &rows);
-    if let Some(path) = &args.json {
-        let median = results[0]["median_ms"].clone();
-        write_json(
-            path,
-            &json!({"bench": "master-step", "median_ms": median, "batch": shape.batch, "steps": shape.steps, "tokens": shape.tokens, "channels": shape.channels, "parameters": parameters, "threads": threads, "runs": results}),
-        )?;
-    }
-    Ok(())
+    println!("{}", b.table());
+    println!(
+        "today's path renders and encodes {:.0} frames/s, {:.2}x the first path's {:.0}",
+        b.path.frames_fps,
+        b.ratio(),
+        b.baseline.frames_fps
+    );
+    json_to(args.json.as_deref(), &b.to_json())
 }

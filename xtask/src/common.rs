@@ -1,14 +1,140 @@
-//! Helpers shared by the commands: finding the data, progress bars, thread counts, JSON output.
+//! Helpers shared by the commands: the flags several commands take, finding the data, progress
+//! bars, thread counts, JSON output.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::Context;
 use hacr_alfred::{AlfredRoot, LoadOptions, SplitData, SyntheticConfig};
+use hacr_episodes::policy_jobs::EncoderRecord;
 use hacr_episodes::{Progress, Skipped, Source};
 use indicatif::{ProgressBar, ProgressStyle};
+
+/// Where expert episodes come from. The defaults are an evaluation's; a training command sets
+/// its own with `#[command(mut_arg("split", train_split), mut_arg("procedural_seed", ...))]`.
+#[derive(Debug, clap::Args)]
+pub struct Episodes {
+    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes
+    /// of series --procedural-seed walked by the expert planner (said on stderr).
+    #[arg(long)]
+    pub alfred: Option<PathBuf>,
+    /// Split whose replayed experts are read.
+    #[arg(long, default_value = "valid_seen")]
+    pub split: String,
+    /// Series of procedural episodes used without ALFRED.
+    #[arg(long, default_value_t = 1001)]
+    pub procedural_seed: u64,
+}
+
+impl Episodes {
+    /// The episodes these flags name.
+    pub fn source(&self) -> anyhow::Result<Source> {
+        episodes(self.alfred.as_deref(), &self.split, self.procedural_seed)
+    }
+}
+
+/// `--split` of a training command: the train split by default.
+pub fn train_split(split: clap::Arg) -> clap::Arg {
+    split
+        .default_value("train")
+        .help("Split whose replayed experts are learned from")
+}
+
+/// `--procedural-seed` with the default `series`.
+pub fn series(series: &'static str) -> impl FnOnce(clap::Arg) -> clap::Arg {
+    move |arg| arg.default_value(series)
+}
+
+/// `--threads` and `--json`, which most commands take.
+#[derive(Debug, clap::Args)]
+pub struct Output {
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also write the report as JSON to this file (every figure the tables show, and what
+    /// was left out).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+impl Output {
+    /// Sets the worker threads; returns how many.
+    pub fn threads(&self) -> anyhow::Result<usize> {
+        set_threads(self.threads)
+    }
+
+    /// Writes `value` to `--json` when given.
+    pub fn write(&self, value: &impl serde::Serialize) -> anyhow::Result<()> {
+        json_to(self.json.as_deref(), value)
+    }
+}
+
+/// The encoder a learned level's features come from.
+#[derive(Debug, clap::Args)]
+pub struct EncoderChoice {
+    /// Run folder of a pre-trained compact encoder (RUN/encoder, `cargo xtask train-encoder`);
+    /// without it (and without --resnet18) an untrained compact encoder seeded by
+    /// --encoder-seed gives random features, and the manifests say so.
+    #[arg(long)]
+    pub encoder: Option<PathBuf>,
+    /// ResNet-18 weights (torchvision names, safetensors) for 512x7x7 features instead.
+    #[arg(long)]
+    pub resnet18: Option<PathBuf>,
+    /// Seed of the untrained encoder used without --encoder.
+    #[arg(long, default_value_t = 1)]
+    pub encoder_seed: u64,
+}
+
+impl EncoderChoice {
+    /// The encoder these flags name; an untrained one is said on stderr.
+    pub fn record(&self) -> anyhow::Result<EncoderRecord> {
+        let (run, resnet18) = (self.encoder.as_deref(), self.resnet18.as_deref());
+        let record = EncoderRecord::choose(run, resnet18, self.encoder_seed)?;
+        if let EncoderRecord::Untrained { seed } = record {
+            eprintln!(
+                "note: no --encoder: an untrained compact encoder of seed {seed} (random features)"
+            );
+        }
+        Ok(record)
+    }
+}
+
+/// `--preset`: the paper's rules and network, or the public MCR-Agent code's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// The paper's.
+    Paper,
+    /// The public MCR-Agent code's (`mcr_parity` too).
+    #[value(alias = "mcr_parity")]
+    McrParity,
+}
+
+impl Preset {
+    /// The libraries' name of the preset.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+            Preset::McrParity => "mcr_parity",
+        }
+    }
+}
+
+/// The reading named on the command line (`--reading`; `strict_pair` is `strict-pair`).
+pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
+    hacr_alfred::Reading::parse(&name.replace('_', "-")).with_context(|| {
+        let known: Vec<&str> = hacr_alfred::Reading::ALL.iter().map(|r| r.name()).collect();
+        format!("unknown --reading {name:?}: give {}", known.join(", "))
+    })
+}
+
+/// `--limit` episodes spread evenly over the source (all for `None`); a procedural series gives
+/// its first `limit` (`default` for `None`).
+pub fn spread(source: &Source, limit: Option<usize>, default: usize) -> anyhow::Result<Vec<usize>> {
+    let all = if source.is_alfred() { 0 } else { default };
+    Ok(source.spread(limit.unwrap_or(all))?)
+}
 
 /// Where the data came from.
 pub struct Data {
@@ -20,54 +146,61 @@ pub struct Data {
     _tmp: Option<tempfile::TempDir>,
 }
 
+/// Whether neither `--alfred` nor `ALFRED_ROOT` names a root.
+pub fn no_root(alfred: Option<&Path>) -> bool {
+    alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none()
+}
+
 /// `--alfred`, else `ALFRED_ROOT`, else (when allowed) the embedded synthetic set.
 pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Result<Data> {
     let given = alfred
         .map(Path::to_path_buf)
         .or_else(|| std::env::var_os("ALFRED_ROOT").map(PathBuf::from));
-    match given {
-        Some(path) => {
-            let root = AlfredRoot::open(&path)?;
-            Ok(Data {
-                root,
-                source: path.display().to_string(),
-                _tmp: None,
-            })
-        }
-        None if allow_embedded => {
-            eprintln!(
-                "note: no --alfred and no ALFRED_ROOT: using the embedded synthetic data set \
-                 (template language written for hacr, not ALFRED annotations)"
-            );
-            let tmp = tempfile::tempdir().context("creating a folder for the embedded data set")?;
-            let trajectories = hacr_alfred::generate_synthetic(&SyntheticConfig::default());
-            hacr_alfred::write_synthetic_root(tmp.path(), &trajectories)
-                .context("writing the embedded data set")?;
-            let root = AlfredRoot::open(tmp.path())?;
-            Ok(Data {
-                root,
-                source: "embedded synthetic set".into(),
-                _tmp: Some(tmp),
-            })
-        }
-        None => anyhow::bail!("give --alfred DIR (a folder with json_2.1.0/) or set ALFRED_ROOT"),
+    if let Some(path) = given {
+        let root = AlfredRoot::open(&path)?;
+        let source = path.display().to_string();
+        return Ok(Data {
+            root,
+            source,
+            _tmp: None,
+        });
     }
+    anyhow::ensure!(
+        allow_embedded,
+        "give --alfred DIR (a folder with json_2.1.0/) or set ALFRED_ROOT"
+    );
+    eprintln!(
+        "note: no --alfred and no ALFRED_ROOT: using the embedded synthetic data set (template \
+         language written for hacr, not ALFRED annotations)"
+    );
+    let tmp = tempfile::tempdir().context("creating a folder for the embedded data set")?;
+    let trajectories = hacr_alfred::generate_synthetic(&SyntheticConfig::default());
+    hacr_alfred::write_synthetic_root(tmp.path(), &trajectories)
+        .context("writing the embedded data set")?;
+    let root = AlfredRoot::open(tmp.path())?;
+    let source = "embedded synthetic set".into();
+    Ok(Data {
+        root,
+        source,
+        _tmp: Some(tmp),
+    })
 }
 
 /// Loads a split with a progress bar, printing how many problems were found.
 pub fn load_split(data: &Data, split: &str, strict: bool) -> anyhow::Result<SplitData> {
     let files = data.root.trajectory_files(split)?;
-    let bar = bar(files.len() as u64, &format!("reading {split}"));
+    let bars = Bars::default();
+    bars.phase(&format!("reading {split}"), files.len() as u64);
+    let options = LoadOptions { strict };
     let loaded = data
         .root
-        .load_files(split, &files, LoadOptions { strict }, &|| bar.inc(1))?;
-    bar.finish_and_clear();
+        .load_files(split, &files, options, &|| bars.advance(1))?;
+    bars.finish();
     if !loaded.problems.is_empty() {
+        let (problems, skipped) = (loaded.problems.len(), loaded.skipped_files());
         eprintln!(
-            "{split}: {} problem(s): {} file(s) skipped, {} annotation(s) excluded (data-stats lists them)",
-            loaded.problems.len(),
-            loaded.skipped_files(),
-            loaded.problems.len() - loaded.skipped_files()
+            "{split}: {problems} problem(s): {skipped} file(s) skipped, {} annotation(s) excluded (data-stats lists them)",
+            problems - skipped
         );
     }
     Ok(loaded)
@@ -86,7 +219,7 @@ pub fn load_replicas(data: &Data) -> anyhow::Result<hacr_sim::Replicas> {
 /// Where expert episodes come from: the replayed experts of `split` under `--alfred` (or
 /// `ALFRED_ROOT`), else the expert planner in the procedural series `seed`, which is said.
 pub fn episodes(alfred: Option<&Path>, split: &str, seed: u64) -> anyhow::Result<Source> {
-    if alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none() {
+    if no_root(alfred) {
         eprintln!(
             "note: no --alfred and no ALFRED_ROOT: using procedural episodes (series seed \
              {seed}) and the expert planner instead of ALFRED's replayed experts"
@@ -117,10 +250,37 @@ pub fn print_skipped(skipped: &[Skipped]) {
     }
 }
 
-/// Progress bars for a library job: one bar per phase.
+/// Says which epoch a resumed training continued after.
+pub fn print_resumed(resumed: usize, epochs: usize) {
+    if resumed > 0 {
+        eprintln!("resumed after epoch {} of {epochs}", resumed - 1);
+    }
+}
+
+/// Runs a library job with progress bars, removed when it ends.
+pub fn watched<T>(job: impl FnOnce(&Bars) -> T) -> T {
+    let bars = Bars::default();
+    let done = job(&bars);
+    bars.finish();
+    done
+}
+
+/// Progress bars for a library job, one per phase: a bar on a terminal; without one (a log
+/// file, CI) a line on stderr each time a tenth of the phase is done (after its first 3
+/// seconds), so long runs still show how far they are.
 #[derive(Default)]
 pub struct Bars {
     current: Mutex<Option<Bar>>,
+}
+
+/// The bar of the current phase.
+struct Bar {
+    bar: ProgressBar,
+    message: String,
+    position: u64,
+    length: u64,
+    started: Instant,
+    lines: bool,
 }
 
 impl Bars {
@@ -130,115 +290,67 @@ impl Bars {
 
     /// Removes the last bar.
     pub fn finish(&self) {
-        self.with(|c| {
-            if let Some(b) = c.take() {
-                b.finish_and_clear();
-            }
-        });
+        self.with(|c| c.take().iter().for_each(|b| b.bar.finish_and_clear()));
     }
 }
 
 impl Progress for Bars {
     fn phase(&self, name: &str, length: u64) {
+        let style = ProgressStyle::with_template(
+            "{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> ");
+        let bar = ProgressBar::new(length).with_style(style);
+        bar.set_message(name.to_string());
+        let (message, started) = (name.to_string(), Instant::now());
+        let lines = !std::io::stderr().is_terminal();
         self.with(|c| {
-            if let Some(b) = c.take() {
-                b.finish_and_clear();
-            }
-            *c = Some(bar(length, name));
+            c.take().iter().for_each(|b| b.bar.finish_and_clear());
+            *c = Some(Bar {
+                bar,
+                message,
+                position: 0,
+                length,
+                started,
+                lines,
+            });
         });
     }
 
     fn advance(&self, n: u64) {
-        self.with(|c| c.iter().for_each(|b| b.inc(n)));
+        self.with(|c| {
+            let Some(b) = c else { return };
+            b.bar.inc(n);
+            let before = b.position;
+            b.position += n;
+            // Work done in a few seconds needs no account of its progress.
+            let seconds = b.started.elapsed().as_secs_f64();
+            match tenth_passed(before, b.position, b.length) {
+                Some(percent) if b.lines && seconds >= 3.0 => eprintln!(
+                    "{}: {}/{} ({percent}%), {seconds:.0} s",
+                    b.message,
+                    b.position.min(b.length),
+                    b.length
+                ),
+                _ => {}
+            }
+        });
     }
 
     fn message(&self, message: &str) {
-        self.with(|c| c.iter().for_each(|b| b.set_message(message.to_string())));
+        self.with(|c| {
+            if let Some(b) = c {
+                b.bar.set_message(message.to_string());
+                b.message = message.to_string();
+            }
+        });
     }
 }
 
 impl Drop for Bars {
     fn drop(&mut self) {
         self.finish();
-    }
-}
-
-/// A progress bar on a terminal; without one (a log file, CI) a line on stderr each time a
-/// tenth of the work is done (after its first 3 seconds), so long runs still show how far they
-/// are.
-#[derive(Clone)]
-pub struct Bar {
-    bar: ProgressBar,
-    lines: Option<Arc<Lines>>,
-}
-
-/// What a [`Bar`] without a terminal needs to print its lines.
-struct Lines {
-    position: AtomicU64,
-    length: AtomicU64,
-    message: Mutex<String>,
-    started: Instant,
-}
-
-impl Bar {
-    /// Advances by `n`, printing a line when it passes a tenth of the length (without a
-    /// terminal).
-    pub fn inc(&self, n: u64) {
-        self.bar.inc(n);
-        if let Some(lines) = &self.lines {
-            let before = lines.position.fetch_add(n, Ordering::Relaxed);
-            lines.print_if_passed(before, before + n);
-        }
-    }
-
-    /// Moves to `position` (forward, as a trainer's step count does).
-    pub fn set_position(&self, position: u64) {
-        self.bar.set_position(position);
-        if let Some(lines) = &self.lines {
-            let before = lines.position.swap(position, Ordering::Relaxed);
-            lines.print_if_passed(before, position);
-        }
-    }
-
-    /// Shows `message` beside the bar (and in the lines).
-    pub fn set_message(&self, message: String) {
-        if let Some(lines) = &self.lines {
-            *lines.message.lock().unwrap_or_else(|e| e.into_inner()) = message.clone();
-        }
-        self.bar.set_message(message);
-    }
-
-    /// Starts over at 0 of `length`.
-    pub fn restart(&self, length: u64) {
-        self.bar.reset();
-        self.bar.set_length(length);
-        if let Some(lines) = &self.lines {
-            lines.position.store(0, Ordering::Relaxed);
-            lines.length.store(length, Ordering::Relaxed);
-        }
-    }
-
-    /// Removes the bar (the lines already printed stay).
-    pub fn finish_and_clear(&self) {
-        self.bar.finish_and_clear();
-    }
-}
-
-impl Lines {
-    fn print_if_passed(&self, before: u64, after: u64) {
-        let length = self.length.load(Ordering::Relaxed);
-        // Work done in a few seconds needs no account of its progress.
-        if self.started.elapsed().as_secs_f64() < 3.0 {
-            return;
-        }
-        if let Some(percent) = tenth_passed(before, after, length) {
-            let message = self.message.lock().unwrap_or_else(|e| e.into_inner());
-            eprintln!(
-                "{message}: {}/{length} ({percent}%), {:.0} s",
-                after.min(length),
-                self.started.elapsed().as_secs_f64()
-            );
-        }
     }
 }
 
@@ -252,33 +364,10 @@ fn tenth_passed(before: u64, after: u64, length: u64) -> Option<u64> {
     (tenth(after) > tenth(before)).then(|| tenth(after) * 10)
 }
 
-/// A [`Bar`] over `len` items, labelled `message`.
-pub fn bar(len: u64, message: &str) -> Bar {
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_message(message.to_string());
-    let lines = (!std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
-        Arc::new(Lines {
-            position: AtomicU64::new(0),
-            length: AtomicU64::new(len),
-            message: Mutex::new(message.to_string()),
-            started: Instant::now(),
-        })
-    });
-    Bar { bar, lines }
-}
-
 /// Sets the number of threads of rayon, gemm and candle.
 pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
-    let n = threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let cores = || std::thread::available_parallelism().map_or(1, |n| n.get());
+    let n = threads.unwrap_or_else(cores);
     // candle reads RAYON_NUM_THREADS for its matmuls; set it before any tensor work.
     std::env::set_var("RAYON_NUM_THREADS", n.to_string());
     rayon::ThreadPoolBuilder::new()
@@ -296,6 +385,11 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<
     Ok(())
 }
 
+/// [`write_json`] when a `--json` path is given.
+pub fn json_to(path: Option<&Path>, value: &impl serde::Serialize) -> anyhow::Result<()> {
+    path.map_or(Ok(()), |path| write_json(path, value))
+}
+
 /// Writes a PNG atomically (a temporary file, then a rename).
 pub fn write_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
     let tmp = path.with_extension("png.tmp");
@@ -303,18 +397,6 @@ pub fn write_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
         .save_with_format(&tmp, image::ImageFormat::Png)
         .with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-}
-
-/// Formats a fraction as a percentage with two decimals.
-pub fn pct(x: f64) -> String {
-    hacr_types::percent(x)
-}
-
-/// Prints a table with aligned columns.
-pub fn print_table(header: &[&str], rows: &[Vec<String>]) {
-    let mut table = hacr_types::Table::new(header);
-    table.rows = rows.to_vec();
-    print!("{table}");
 }
 
 /// The full agent's sizes and the evaluations' parallelism, shared by `quickstart`,
@@ -340,27 +422,21 @@ pub struct AgentSizes {
 impl AgentSizes {
     /// The quickstart's sizes these flags ask for, the worker threads set.
     pub fn base(&self) -> anyhow::Result<hacr_experiments::QuickstartConfig> {
+        use hacr_experiments::QuickstartConfig;
         let threads = set_threads(self.threads)?;
-        let mut base = if self.tiny {
-            hacr_experiments::QuickstartConfig::tiny()
+        let base = if self.tiny {
+            QuickstartConfig::tiny()
         } else {
-            hacr_experiments::QuickstartConfig::standard()
+            QuickstartConfig::standard()
         };
-        base.workers = self.workers;
-        base.threads = threads;
-        if let Some(n) = self.eval_episodes {
-            base.eval_episodes = n;
-        }
-        Ok(base)
+        let eval_episodes = self.eval_episodes.unwrap_or(base.eval_episodes);
+        Ok(QuickstartConfig {
+            workers: self.workers,
+            threads,
+            eval_episodes,
+            ..base
+        })
     }
-}
-
-/// The reading named on the command line (`--reading`).
-pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
-    hacr_alfred::Reading::parse(name).with_context(|| {
-        let known: Vec<&str> = hacr_alfred::Reading::ALL.iter().map(|r| r.name()).collect();
-        format!("unknown --reading {name:?}: give {}", known.join(", "))
-    })
 }
 
 #[cfg(test)]

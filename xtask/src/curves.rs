@@ -1,12 +1,12 @@
 //! `curves`: subgoal SR of the seven policies against their epoch (the paper's Fig. 6) and the
 //! whole agent's task SR against the master's epoch (Fig. 4a), on procedural episodes
-//! (hacr-orchestrator's `epoch_curves` does the work).
+//! (hacr-experiments' `epoch_curves` does the work).
 
 use std::path::PathBuf;
 
 use hacr_experiments::{epoch_curves, CurveJob};
 
-use crate::common::{write_json, AgentSizes, Bars};
+use crate::common::{json_to, watched, AgentSizes};
 
 /// Arguments of `curves`.
 #[derive(Debug, clap::Args)]
@@ -37,19 +37,13 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut base = args.sizes.base()?;
     base.seed = args.seed;
-    if let Some(n) = args.master_epochs {
-        base.master_epochs = n;
-    }
-    if let Some(n) = args.policy_epochs {
-        base.policy_epochs = n;
-    }
+    base.master_epochs = args.master_epochs.unwrap_or(base.master_epochs);
+    base.policy_epochs = args.policy_epochs.unwrap_or(base.policy_epochs);
     let job = CurveJob {
         run: args.run.clone(),
         base,
     };
-    let bars = Bars::default();
-    let report = epoch_curves(&job, &bars)?;
-    bars.finish();
+    let report = watched(|bars| epoch_curves(&job, bars))?;
     let (task, subgoal) = report.tables();
     println!("Task SR against the master's epoch (Fig. 4a):");
     print!("{task}");
@@ -61,11 +55,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         epoch(report.task_plateau),
         epoch(report.subgoal_plateau)
     );
-    for chart in &report.charts {
-        println!("chart: {}", chart.display());
-    }
-    if let Some(path) = &args.json {
-        write_json(path, &report)?;
-    }
-    Ok(())
+    report
+        .charts
+        .iter()
+        .for_each(|c| println!("chart: {}", c.display()));
+    json_to(args.json.as_deref(), &report)
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use hacr_alfred::RootReport;
 
-use crate::common::{load_split, resolve_data, write_json};
+use crate::common::{json_to, load_split, resolve_data};
 
 /// Arguments of `data-stats`.
 #[derive(Debug, clap::Args)]
@@ -29,29 +29,22 @@ pub struct Args {
 /// Runs `data-stats`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
-    let splits = if args.split.is_empty() {
-        data.root.splits()?
-    } else {
-        args.split.clone()
+    let splits = match args.split.is_empty() {
+        true => data.root.splits()?,
+        false => args.split.clone(),
     };
     let mut loaded = Vec::new();
     for split in splits {
-        let split_data = load_split(&data, &split, args.strict)?;
-        loaded.push((split, split_data));
+        loaded.push((split.clone(), load_split(&data, &split, args.strict)?));
     }
     let report = RootReport::of(&data.root, &data.source, loaded)?;
     println!("ALFRED root: {}\n\n{}", report.root, report.counts_table());
-    println!(
-        "subgoals (as written in the files)\n{}",
-        report.subgoal_table()
-    );
-    println!("task types (trajectories)\n{}", report.task_type_table());
+    let (subgoals, task_types) = (report.subgoal_table(), report.task_type_table());
+    println!("subgoals (as written in the files)\n{subgoals}");
+    println!("task types (trajectories)\n{task_types}");
     print_problems(&report, args.show);
     print_split_file(&report, args.show);
-    if let Some(path) = &args.json {
-        write_json(path, &report)?;
-    }
-    Ok(())
+    json_to(args.json.as_deref(), &report)
 }
 
 /// The first `show` problems of each split.

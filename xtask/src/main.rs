@@ -18,6 +18,7 @@ mod train_agent;
 mod vision;
 
 use clap::{Parser, Subcommand};
+use hacr_experiments::LanguageKind;
 
 /// hacr: a hierarchical agent for ALFRED-style instruction following.
 ///
@@ -44,8 +45,9 @@ enum Command {
     TrainOem(language::TrainArgs),
     /// Score a trained OEM on a split: accuracy, per-class metrics, confusion pairs.
     EvalOem(language::EvalArgs),
-    /// Time one training step of the paper-sized PCC (`pcc-step`) or simulator steps with a
-    /// render each (`sim`).
+    /// Time one thing: a paper-sized PCC training step (pcc-step), simulator steps with a
+    /// render each (sim), the interaction policies' memory and step (policies), a master
+    /// training step (master-step) or the five views rendered and encoded (frames).
     Bench(bench::Args),
     /// Train every level of the agent from ALFRED's files into one run folder, stage by stage
     /// (PCC, OEM, encoder, masker, master, the seven policies; --flat adds the flat baseline),
@@ -62,7 +64,8 @@ enum Command {
     Curves(curves::Args),
     /// Write the embedded synthetic data set as an ALFRED root (json_2.1.0/ and splits/).
     GenFixtures(quickstart::GenArgs),
-    /// Render what the agent sees in a procedural room as a PNG (and its panoramic views).
+    /// Render what the agent sees as a PNG (and its panoramic views): a procedural kitchen,
+    /// living-room, bedroom or bathroom, or a replayed ALFRED episode's replica.
     Render(sim::RenderArgs),
     /// Run the expert planner on procedural episodes and score its trajectories (SR / GC per
     /// task type, and why the rest failed).
@@ -79,11 +82,12 @@ enum Command {
     /// Replay each recorded expert of a split in its rebuilt ALFRED scene and report how many
     /// episodes end with every goal condition met and how many interactions found their target.
     Replay(replay::Args),
-    /// Train interaction policies (pickup, put, cool, heat, clean, slice, toggle or all) on the
-    /// experts' runs of their subgoals into RUN/subgoal-<type>.
+    /// Train interaction policies (pickup, put, cool, heat, clean, slice, toggle, all seven, or
+    /// flat: the flat baseline) on the experts' runs into RUN/subgoal-<type>.
     TrainSubgoal(subgoal::TrainArgs),
-    /// Score interaction policies by ALFRED's subgoal protocol: the expert's prefix replayed,
-    /// then the policy until the subgoal's condition holds, STOP, its cap or 10 failures.
+    /// Score interaction policies (pickup, put, cool, heat, clean, slice, toggle or all) by
+    /// ALFRED's subgoal protocol: the expert's prefix replayed, then the policy until the
+    /// subgoal's condition holds, STOP, its cap or 10 failures.
     EvalSubgoal(subgoal::EvalArgs),
     /// Train the navigation policy (the master) by behaviour cloning on the experts'
     /// navigation, MANIPULATE after each GotoLocation, into RUN/master.
@@ -93,8 +97,9 @@ enum Command {
     /// 100 steps or 10 failures; done when within 3 actions of the expert's end pose.
     EvalNav(master::EvalArgs),
     /// Run the whole agent closed-loop on every annotation of a split (PCC, OEM, master with
-    /// loop escape, interaction policies, masker; any level replaceable by its oracle) and
-    /// score it as ALFRED does: SR, GC, PLW per task type, end reasons; resumable, shardable.
+    /// loop escape, interaction policies, masker; any of pcc, oem, nav, interactions, masks
+    /// replaceable by its oracle) and score it as ALFRED does: SR, GC, PLW per task type, end
+    /// reasons; resumable, shardable.
     Eval(agent::EvalArgs),
     /// Join the episodes files of an evaluation's shards into the report of one run.
     EvalMerge(agent::MergeArgs),
@@ -117,7 +122,7 @@ enum Command {
     /// its frozen features: is the OEM's target class in view?
     EvalEncoder(vision::EvalArgs),
     /// Encode the five panoramic views of every state of a split's expert trajectories into a
-    /// resumable f16 safetensors cache; prints frames, size and time.
+    /// resumable safetensors cache (u8 or f16); prints frames, size and time.
     Features(vision::FeaturesArgs),
     /// Draw the training curves of a run's components (the epochs each records in its
     /// train_state.json) into COMPONENT/curves.svg; the training commands draw them too.
@@ -129,10 +134,10 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::DataStats(args) => data_stats::run(args),
-        Command::TrainPcc(args) => language::train(language::Component::Pcc, args),
-        Command::EvalPcc(args) => language::eval(language::Component::Pcc, args),
-        Command::TrainOem(args) => language::train(language::Component::Oem, args),
-        Command::EvalOem(args) => language::eval(language::Component::Oem, args),
+        Command::TrainPcc(args) => language::train(LanguageKind::Pcc, args),
+        Command::EvalPcc(args) => language::eval(LanguageKind::Pcc, args),
+        Command::TrainOem(args) => language::train(LanguageKind::Oem, args),
+        Command::EvalOem(args) => language::eval(LanguageKind::Oem, args),
         Command::Bench(args) => bench::run(args),
         Command::TrainAgent(args) => train_agent::run(args),
         Command::Quickstart(args) => quickstart::run(args),

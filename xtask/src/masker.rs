@@ -5,25 +5,23 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_episodes::masker::{
-    eval_masker, train_regions as fit_regions, train_segmenter, MaskerEvaluation, MaskerReport,
-    MaskerUnderTest, RegionTraining, SegmenterTraining,
+    eval_masker, train_regions as fit_regions, train_segmenter, MaskerEvaluation, MaskerUnderTest,
+    MissSink, RegionTraining, SegmenterTraining,
 };
 use hacr_mask_rcnn_adapter::evaluation::{Picture, COLUMNS_EXPLAINED};
 use hacr_mask_rcnn_adapter::regions::{RegionEpoch, RegionTrainConfig, AIM_POWER};
 use hacr_mask_rcnn_adapter::segmenter::SegmenterConfig;
 use hacr_mask_rcnn_adapter::{MaskerEpoch, MaskerTrainConfig, DEFAULT_THRESHOLD};
 
-use crate::common::{episodes, print_skipped, set_threads, write_json, write_png, Bars};
+use crate::common::{print_resumed, print_skipped, series, set_threads, train_split, write_png};
+use crate::common::{watched, Episodes, Output};
 
 /// Arguments of `train-masker`.
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("split", train_split), mut_arg("procedural_seed", series("1")))]
 pub struct TrainArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split whose replayed experts give the training frames.
-    #[arg(long, default_value = "train")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder; the checkpoint goes to RUN/masker.
     #[arg(long)]
     out: PathBuf,
@@ -32,9 +30,6 @@ pub struct TrainArgs {
     /// frames of ALFRED's train split, 5.2 GB in memory, about 85 minutes on 2 cores at 5 epochs).
     #[arg(long, default_value_t = 3000)]
     trajectories: usize,
-    /// Series of procedural episodes used without ALFRED.
-    #[arg(long, default_value_t = 1)]
-    procedural_seed: u64,
     /// Passes over the frames.
     #[arg(long, default_value_t = 5)]
     epochs: usize,
@@ -86,13 +81,10 @@ pub struct TrainArgs {
 
 /// Arguments of `eval-masker`.
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("procedural_seed", eval_series))]
 pub struct EvalArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split to score.
-    #[arg(long, default_value = "valid_seen")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder holding RUN/masker (not needed with --oracle).
     #[arg(long, required_unless_present = "oracle")]
     run: Option<PathBuf>,
@@ -101,13 +93,10 @@ pub struct EvalArgs {
     /// sets when several instances of the target's class are in view.
     #[arg(long, conflicts_with = "no_regions")]
     oracle: bool,
-    /// Score only the first N trajectories (without ALFRED: N procedural episodes, 300 by
-    /// default).
+    /// Score only the first N trajectories of the split (with --held-out: N of them spread
+    /// evenly); without ALFRED, N procedural episodes (300 by default).
     #[arg(long)]
     limit: Option<usize>,
-    /// Series of procedural episodes used without ALFRED (another than training's).
-    #[arg(long, default_value_t = 2)]
-    procedural_seed: u64,
     /// Score proposals by their mean class probability even when RUN/masker-regions holds a
     /// region classifier (an ablation).
     #[arg(long)]
@@ -149,24 +138,19 @@ pub struct EvalArgs {
     /// ignores them; the default was chosen on held-out train trajectories).
     #[arg(long, default_value_t = AIM_POWER)]
     aim_power: f32,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Also write the results as JSON to this file.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Arguments of `train-regions`.
 #[derive(Debug, clap::Args)]
+#[command(
+    mut_arg("split", region_split),
+    mut_arg("procedural_seed", region_series)
+)]
 pub struct RegionArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split whose replayed experts give the frames (the segmenter's own trajectories of it are
-    /// left out).
-    #[arg(long, default_value = "train")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder holding RUN/masker; the classifier goes to RUN/masker-regions.
     #[arg(long)]
     run: PathBuf,
@@ -176,10 +160,6 @@ pub struct RegionArgs {
     /// minutes on 2 cores).
     #[arg(long, default_value_t = 3000)]
     trajectories: usize,
-    /// Series of procedural episodes used without ALFRED (another than the segmenter's 1 and
-    /// evaluation's 2).
-    #[arg(long, default_value_t = 3)]
-    procedural_seed: u64,
     /// Passes over the proposals.
     #[arg(long, default_value_t = 20)]
     epochs: usize,
@@ -207,23 +187,41 @@ pub struct RegionArgs {
     threads: Option<usize>,
 }
 
+/// `--procedural-seed` of `eval-masker`.
+fn eval_series(arg: clap::Arg) -> clap::Arg {
+    let help = "Series of procedural episodes used without ALFRED (another than training's)";
+    arg.default_value("2").help(help)
+}
+
+/// `--split` of `train-regions`.
+fn region_split(arg: clap::Arg) -> clap::Arg {
+    let help = "Split whose replayed experts give the frames (the segmenter's own trajectories \
+                of it are left out)";
+    train_split(arg).help(help)
+}
+
+/// `--procedural-seed` of `train-regions`.
+fn region_series(arg: clap::Arg) -> clap::Arg {
+    let help = "Series of procedural episodes used without ALFRED (another than the \
+                segmenter's 1 and evaluation's 2)";
+    arg.default_value("3").help(help)
+}
+
 /// Runs `train-masker`.
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    let source = args.data.source()?;
+    let (stem, context, decoder) = (args.stem, args.context, args.decoder);
     anyhow::ensure!(
-        args.stem > 0 && args.context > 0 && args.decoder > 0,
-        "--stem, --context and --decoder need at least one channel each (got {}, {}, {})",
-        args.stem,
-        args.context,
-        args.decoder
+        stem > 0 && context > 0 && decoder > 0,
+        "--stem, --context and --decoder need at least one channel each (got {stem}, {context}, {decoder})"
     );
     let options = SegmenterTraining {
         trajectories: args.trajectories,
         layers: SegmenterConfig {
-            stem: args.stem,
-            context: args.context,
-            decoder: args.decoder,
+            stem,
+            context,
+            decoder,
             full_stem: args.full_stem,
             boundaries: args.boundaries,
         },
@@ -238,62 +236,49 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         resume: args.resume,
         threads,
     };
-    let bars = Bars::default();
-    let trained = train_segmenter(&source, &args.out, &options, &bars)?;
-    bars.finish();
-    print_skipped(&trained.skipped);
+    let t = watched(|bars| train_segmenter(&source, &args.out, &options, bars))?;
+    print_skipped(&t.skipped);
     eprintln!(
         "{} frames from {} {} in {:.1} s",
-        trained.frames,
-        trained.episodes,
+        t.frames,
+        t.episodes,
         source.describe(),
-        trained.render_s
+        t.render_s
     );
-    if trained.resumed > 0 {
-        eprintln!(
-            "resumed after epoch {} of {}",
-            trained.resumed - 1,
-            args.epochs
-        );
-    }
-    print!("{}", MaskerEpoch::table(&trained.epochs));
-    eprintln!(
-        "trained in {:.1} s; wrote {}",
-        trained.train_s,
-        trained.dir.display()
-    );
-    crate::plot::report(&trained.dir);
+    print_resumed(t.resumed, args.epochs);
+    print!("{}", MaskerEpoch::table(&t.epochs));
+    eprintln!("trained in {:.1} s; wrote {}", t.train_s, t.dir.display());
+    crate::plot::report(&t.dir);
     Ok(())
 }
 
 /// Runs `train-regions`.
 pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    let source = args.data.source()?;
+    let train = RegionTrainConfig {
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+        query_weight: args.query_weight,
+    };
     let options = RegionTraining {
         trajectories: args.trajectories,
-        train: RegionTrainConfig {
-            epochs: args.epochs,
-            batch: args.batch,
-            lr: args.lr,
-            seed: args.seed,
-            query_weight: args.query_weight,
-        },
+        train,
         resume: args.resume,
         threads,
     };
-    let bars = Bars::default();
-    let t = fit_regions(&source, &args.run, &options, &bars)
-        .with_context(|| format!("fitting the region classifier of {}", args.run.display()))?;
-    bars.finish();
+    let t = watched(|bars| {
+        fit_regions(&source, &args.run, &options, bars)
+            .with_context(|| format!("fitting the region classifier of {}", args.run.display()))
+    })?;
     print_skipped(&t.skipped);
     eprintln!(
         "{} proposals ({} of no object) and {} interactions whose target some proposal selects ({:.1} competing proposals each), from {} {} ({} of the segmenter's left out) in {:.1} s",
         t.proposals, t.background, t.queries, t.competing, t.episodes, source.describe(), t.left_out, t.propose_s
     );
-    if t.resumed > 0 {
-        eprintln!("resumed after epoch {} of {}", t.resumed - 1, args.epochs);
-    }
+    print_resumed(t.resumed, args.epochs);
     print!("{}", RegionEpoch::table(&t.epochs));
     eprintln!("trained in {:.1} s; wrote {}", t.train_s, t.dir.display());
     crate::plot::report(&t.dir);
@@ -302,8 +287,8 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
 
 /// Runs `eval-masker`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    args.output.threads()?;
+    let source = args.data.source()?;
     let masker = match &args.run {
         Some(run) if !args.oracle => MaskerUnderTest::Learned {
             run: run.clone(),
@@ -330,37 +315,9 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             .expect("called only with --miss-images");
         write_png(&dir.join(name), &png(picture)).map_err(|e| format!("{e:#}"))
     };
-    let sink: Option<hacr_episodes::masker::MissSink> =
-        args.miss_images.as_ref().map(|_| &write_miss as _);
-    let bars = Bars::default();
-    let report = eval_masker(&source, &evaluation, sink, &bars)?;
-    bars.finish();
+    let sink: Option<MissSink> = args.miss_images.as_ref().map(|_| &write_miss as _);
+    let report = watched(|bars| eval_masker(&source, &evaluation, sink, bars))?;
     print_skipped(&report.skipped);
-    print_report(&report);
-    if let Some(path) = &args.json {
-        write_json(path, &report.to_json())?;
-    }
-    Ok(())
-}
-
-/// A picture as a PNG image.
-fn png(picture: &Picture) -> image::RgbImage {
-    let mut image = image::RgbImage::new(picture.width as u32, picture.height as u32);
-    for (i, p) in picture.pixels.iter().enumerate() {
-        image.put_pixel(
-            (i % picture.width) as u32,
-            (i / picture.width) as u32,
-            image::Rgb(*p),
-        );
-    }
-    image
-}
-
-/// The kinds of miss `eval-masker` prints (the JSON has them all).
-const MISSES_SHOWN: usize = 12;
-
-/// The tables of `eval-masker`: by class group, by target area, and the most frequent misses.
-fn print_report(report: &MaskerReport) {
     let [groups, sizes] = report.tallies.tables();
     println!(
         "{groups}\n{sizes}{}\n{COLUMNS_EXPLAINED}",
@@ -373,4 +330,16 @@ fn print_report(report: &MaskerReport) {
             misses.rows.len()
         );
     }
+    args.output.write(&report.to_json())
 }
+
+/// A picture as a PNG image.
+fn png(picture: &Picture) -> image::RgbImage {
+    let (width, height) = (picture.width as u32, picture.height as u32);
+    image::RgbImage::from_fn(width, height, |x, y| {
+        image::Rgb(picture.pixels[(y * width + x) as usize])
+    })
+}
+
+/// The kinds of miss `eval-masker` prints (the JSON has them all).
+const MISSES_SHOWN: usize = 12;

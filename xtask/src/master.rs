@@ -1,53 +1,52 @@
 //! `train-master` and `eval-nav`: the navigation policy trained by behaviour cloning on the
 //! experts' navigation and scored by ALFRED's GotoLocation subgoal protocol (hacr-episodes'
-//! `navigation`, `nav_jobs` and `nav_eval` modules do the work).
+//! `nav_jobs` and `nav_eval` modules do the work).
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_episodes::nav_eval::{eval_nav, NavEvalConfig};
 use hacr_episodes::nav_jobs::{train_master, MasterTraining, RunMaster, NAV_LEFT_OUT_FILE};
-use hacr_episodes::policy_jobs::EncoderRecord;
+use hacr_experiments::score_master_procedural;
 use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, ObjectSource, Oem, Views};
 
-use crate::common::{episodes, print_skipped, set_threads, write_json, Bars};
+use crate::common::{
+    series, spread, train_split, watched, EncoderChoice, Episodes, Output, Preset,
+};
 
-/// Procedural episodes `train-master` learns from without ALFRED.
-const PROCEDURAL_EPISODES: usize = 300;
+/// `--views`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ViewsArg {
+    /// Ego, left, right, up and down.
+    Panoramic,
+    /// The ego view alone (`ego_only` too).
+    #[value(alias = "ego_only")]
+    EgoOnly,
+}
 
 /// Arguments of `train-master`.
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("split", train_split), mut_arg("procedural_seed", series("1")))]
 pub struct TrainArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes
-    /// (said on stderr), scored afterwards on procedural episodes of another series.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split whose replayed experts are imitated.
-    #[arg(long, default_value = "train")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Feature cache of the split made by the same encoder (`cargo xtask features`); without
     /// one the five views of every state are rendered and encoded first.
     #[arg(long)]
     features: Option<PathBuf>,
-    /// Run folder; the master goes to RUN/master.
+    /// Run folder; the master goes to RUN/master. Without ALFRED the master is scored
+    /// afterwards on 30 procedural episodes of series --procedural-seed + 1000.
     #[arg(long, default_value = "runs/master")]
     out: PathBuf,
-    /// Run folder of the pre-trained compact encoder (RUN/encoder); without it (and without
-    /// --resnet18) an untrained compact encoder of --encoder-seed, and the manifest says so.
-    #[arg(long)]
-    encoder: Option<PathBuf>,
-    /// ResNet-18 weights (torchvision names, safetensors) for 512x7x7 features instead.
-    #[arg(long)]
-    resnet18: Option<PathBuf>,
-    /// Seed of the untrained encoder used without --encoder.
-    #[arg(long, default_value_t = 1)]
-    encoder_seed: u64,
-    /// paper (6-way head, monitors 0.2 / 0.3) or mcr_parity (7-way head with STOP, 0.2 / 0.2).
-    #[arg(long, default_value = "paper")]
-    preset: String,
-    /// panoramic (ego, left, right, up, down) or ego_only (Table 4's ablation).
-    #[arg(long, default_value = "panoramic")]
-    views: String,
+    #[command(flatten)]
+    encoder: EncoderChoice,
+    /// paper (6-way head, monitors 0.2 / 0.3) or mcr-parity (7-way head with STOP, 0.2 / 0.2).
+    #[arg(long, value_enum, default_value = "paper")]
+    preset: Preset,
+    /// The views the master reads: panoramic (ego, left, right, up, down) or ego-only (Table
+    /// 4's ablation).
+    #[arg(long, value_enum, default_value = "panoramic")]
+    views: ViewsArg,
     /// Layer sizes: small (a quarter of the paper's widths) or paper.
     #[arg(long, default_value = "small")]
     sizes: String,
@@ -94,9 +93,6 @@ pub struct TrainArgs {
     /// ALFRED, procedural episodes (default 300).
     #[arg(long)]
     trajectories: Option<usize>,
-    /// Series of procedural episodes used without ALFRED.
-    #[arg(long, default_value_t = 1)]
-    procedural_seed: u64,
     /// Leave out the trajectories of these floor plans (scene numbers, comma-separated): a
     /// held-out stand-in for unseen rooms, scored with `eval-nav --split train --scenes`.
     #[arg(long, value_delimiter = ',')]
@@ -104,23 +100,15 @@ pub struct TrainArgs {
     /// Continue RUN/master after its last finished epoch.
     #[arg(long)]
     resume: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Write the report (epochs, what was left out) as JSON here.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Arguments of `eval-nav`.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// ALFRED root; falls back to ALFRED_ROOT, else procedural episodes.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split evaluated.
-    #[arg(long, default_value = "valid_seen")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder holding RUN/master.
     #[arg(long, default_value = "runs/master")]
     run: PathBuf,
@@ -136,8 +124,8 @@ pub struct EvalArgs {
     /// Navigation steps per GotoLocation.
     #[arg(long, default_value_t = 100)]
     max_steps: usize,
-    /// Trajectories evaluated, the first ones of the split (default: all); without ALFRED,
-    /// procedural episodes (default 30).
+    /// Trajectories evaluated, spread evenly over the split (or over --scenes' trajectories;
+    /// default: all); without ALFRED, the first N procedural episodes (default 30).
     #[arg(long)]
     limit: Option<usize>,
     /// Annotations per GotoLocation (default: all, as ALFRED).
@@ -159,121 +147,76 @@ pub struct EvalArgs {
     /// of the ground truth's.
     #[arg(long)]
     oem: Option<PathBuf>,
-    /// Series of procedural episodes used without ALFRED.
-    #[arg(long, default_value_t = 1001)]
-    procedural_seed: u64,
     /// Score only the trajectories of these floor plans (scene numbers, comma-separated), e.g.
     /// the ones train-master left out with --exclude-scenes.
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<i64>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Write the report (per task type, every outcome) as JSON here.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
-fn encoder_record(args: &TrainArgs) -> anyhow::Result<EncoderRecord> {
-    let record = EncoderRecord::choose(
-        args.encoder.as_deref(),
-        args.resnet18.as_deref(),
-        args.encoder_seed,
-    )?;
-    if let EncoderRecord::Untrained { seed } = record {
-        eprintln!(
-            "note: no --encoder: the master reads an untrained compact encoder of seed {seed} (random features)"
-        );
-    }
-    Ok(record)
-}
-
-/// Runs `train-master`.
-pub fn train(args: TrainArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let trajectories = args.trajectories.unwrap_or(if source.is_alfred() {
-        0
-    } else {
-        PROCEDURAL_EPISODES
-    });
-    let options = MasterTraining {
-        preset: NavPreset::parse(&args.preset).with_context(|| {
-            format!("unknown preset {:?}: give paper or mcr_parity", args.preset)
+/// The training options the arguments ask for.
+fn training(args: &TrainArgs, source: &hacr_episodes::Source) -> anyhow::Result<MasterTraining> {
+    let object_source = &args.object_source;
+    let train = NavTrainConfig {
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+        annotations_per_epoch: args.annotations_per_epoch,
+        object_source: ObjectSource::parse(object_source).with_context(|| {
+            format!("unknown object source {object_source:?}: give gt, oem, mixed or none")
         })?,
-        views: Views::parse(&args.views).with_context(|| {
-            format!("unknown views {:?}: give panoramic or ego_only", args.views)
-        })?,
+    };
+    let all = if source.is_alfred() { 0 } else { 300 };
+    let episodes = source.spread(args.trajectories.unwrap_or(all))?;
+    let views = match args.views {
+        ViewsArg::Panoramic => Views::Panoramic,
+        ViewsArg::EgoOnly => Views::EgoOnly,
+    };
+    Ok(MasterTraining {
+        preset: NavPreset::parse(args.preset.name()).context("the master's preset")?,
+        views,
         reading: crate::common::reading(&args.reading)?,
         sizes: NavSizes::parse(&args.sizes)
             .with_context(|| format!("unknown sizes {:?}: give small or paper", args.sizes))?,
-        train: NavTrainConfig {
-            epochs: args.epochs,
-            batch: args.batch,
-            lr: args.lr,
-            seed: args.seed,
-            annotations_per_epoch: args.annotations_per_epoch,
-            object_source: ObjectSource::parse(&args.object_source).with_context(|| {
-                format!(
-                    "unknown object source {:?}: give gt, oem, mixed or none",
-                    args.object_source
-                )
-            })?,
-        },
-        episodes: source.excluding_scenes(source.spread(trajectories)?, &args.exclude_scenes),
+        train,
+        episodes: source.excluding_scenes(episodes, &args.exclude_scenes),
         excluded_scenes: args.exclude_scenes.clone(),
-        encoder: encoder_record(&args)?,
+        encoder: args.encoder.record()?,
         features: args.features.clone(),
         copies: args.copies,
         oem: args.oem.clone(),
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),
-    };
-    let bars = Bars::default();
-    let report = train_master(&source, &args.out, &options, &bars)?;
-    bars.finish();
-    print_skipped(&report.skipped);
+    })
+}
+
+/// Runs `train-master`.
+pub fn train(args: TrainArgs) -> anyhow::Result<()> {
+    args.output.threads()?;
+    let source = args.data.source()?;
+    let options = training(&args, &source)?;
+    let r = watched(|bars| train_master(&source, &args.out, &options, bars))?;
+    crate::common::print_skipped(&r.skipped);
+    let left_out = args.out.join(NAV_LEFT_OUT_FILE);
     eprintln!(
         "{} episodes, {} annotations, {} labelled steps from {}; features: {}; {:.1} s labelling; {} left out (listed in {})",
-        report.episodes,
-        report.annotations,
-        report.steps,
-        report.source,
-        report.features,
-        report.build_s,
-        report.left_out.len(),
-        args.out.join(NAV_LEFT_OUT_FILE).display()
+        r.episodes, r.annotations, r.steps, r.source, r.features, r.build_s, r.left_out.len(), left_out.display()
     );
-    print!("{}", report.table());
+    print!("{}", r.table());
+    let (build, train) = (r.build_s, r.train_s);
+    let wall = build + train;
     eprintln!(
-        "wall time {:.1} s (labelling {:.1} s, training {:.1} s); wrote {}",
-        report.build_s + report.train_s,
-        report.build_s,
-        report.train_s,
-        report.dir.display()
+        "wall time {wall:.1} s (labelling {build:.1} s, training {train:.1} s); wrote {}",
+        r.dir.display()
     );
-    crate::plot::report(&report.dir);
-    if let Some(path) = &args.json {
-        write_json(path, &report)?;
-    }
+    crate::plot::report(&r.dir);
+    args.output.write(&r)?;
     if !source.is_alfred() {
-        let eval_source = hacr_episodes::Source::procedural(args.procedural_seed + 1000);
-        println!(
-            "\nGotoLocation evaluation on 30 procedural episodes of series {}:",
-            args.procedural_seed + 1000
-        );
-        let master = RunMaster::load(&args.out)?;
-        let bars = Bars::default();
-        let report = eval_nav(
-            &eval_source,
-            &eval_source.spread(30)?,
-            &*master.factory(),
-            &master.encoder,
-            None,
-            &NavEvalConfig::default(),
-            &bars,
-        )?;
-        bars.finish();
+        let series = args.data.procedural_seed + 1000;
+        println!("\nGotoLocation evaluation on 30 procedural episodes of series {series}:");
+        let report = watched(|bars| score_master_procedural(&args.out, series, 30, bars))?;
         print!("{}", report.table());
     }
     Ok(())
@@ -281,12 +224,14 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
 
 /// Runs `eval-nav`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let episodes = if args.scenes.is_empty() {
-        source.first(args.limit, 30)
-    } else {
-        source.of_scenes(&args.scenes, args.limit)
+    args.output.threads()?;
+    let source = args.data.source()?;
+    let episodes = match args.scenes.is_empty() {
+        true => spread(&source, args.limit, 30)?,
+        false => hacr_episodes::spread_over(
+            &source.of_scenes(&args.scenes, None),
+            args.limit.unwrap_or(0),
+        ),
     };
     let master = RunMaster::load(&args.run)?;
     let oem = match &args.oem {
@@ -308,34 +253,35 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     if args.no_lem {
         config.lem = None;
     }
-    let bars = Bars::default();
-    let report = eval_nav(
-        &source,
-        &episodes,
-        &*master.factory(),
-        &master.encoder,
-        oem.as_ref(),
-        &config,
-        &bars,
-    )?;
-    bars.finish();
-    print_skipped(&report.skipped);
+    let (factory, encoder) = (master.factory(), &master.encoder);
+    let report = watched(|bars| {
+        eval_nav(
+            &source,
+            &episodes,
+            &*factory,
+            encoder,
+            oem.as_ref(),
+            &config,
+            bars,
+        )
+    })?;
+    crate::common::print_skipped(&report.skipped);
+    let on_off = |on: bool| if on { "on" } else { "off" };
+    let objects = args.oem.as_ref().map_or("the ground truth".into(), |r| {
+        format!("the OEM in {}", r.display())
+    });
+    let evasion = config
+        .obstruction_threshold
+        .map_or("off".into(), |t| format!("below {t}"));
     println!(
-        "master {} ({} views, {}); objects from {}; loop escape {}, obstruction evasion {}, gate {}; {} GotoLocations counted apart (the expert's prefix failed)",
+        "master {} ({} views, {}); objects from {objects}; loop escape {}, obstruction evasion {evasion}, gate {}; {} GotoLocations counted apart (the expert's prefix failed)",
         args.run.display(),
         master.model.config().views.name(),
         master.record.describe(),
-        args.oem.as_ref().map_or("the ground truth".to_string(), |r| format!("the OEM in {}", r.display())),
-        if args.no_lem { "off" } else { "on" },
-        config
-            .obstruction_threshold
-            .map_or("off".to_string(), |t| format!("below {t}")),
+        on_off(!args.no_lem),
         if args.gate { "on (a perfect detector)" } else { "off" },
         report.apart.len()
     );
     print!("{}", report.table());
-    if let Some(path) = &args.json {
-        write_json(path, &report.to_json())?;
-    }
-    Ok(())
+    args.output.write(&report.to_json())
 }

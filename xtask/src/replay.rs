@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use hacr_episodes::expert::{replay_split, ReplayReport};
 
-use crate::common::{load_replicas, resolve_data, set_threads, write_json, Bars};
+use crate::common::{load_replicas, resolve_data, watched, Output};
 
 /// Arguments of `replay`.
 #[derive(Debug, clap::Args)]
@@ -19,31 +19,28 @@ pub struct Args {
     /// Split whose trajectories are replayed.
     #[arg(long, default_value = "train")]
     split: String,
-    /// Replay only the first N trajectories (sorted by key).
+    /// Replay only the first N trajectories (sorted by key; not spread over the split as
+    /// `eval --limit` is: hacr-episodes' `replay_split` takes the first N).
     #[arg(long)]
     limit: Option<usize>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
     /// Failures listed on screen (all of them go to the JSON file).
     #[arg(long, default_value_t = 15)]
     show: usize,
-    /// Also write the report as JSON to this file.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Runs `replay`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
+    let threads = args.output.threads()?;
     let started = Instant::now();
     let data = resolve_data(args.alfred.as_deref(), false)?;
     let replicas = load_replicas(&data)?;
     let built_s = started.elapsed().as_secs_f64();
-    let bars = Bars::default();
-    let report = replay_split(&replicas, &args.split, args.limit, &bars)
-        .with_context(|| format!("replaying {}", data.source))?;
-    bars.finish();
+    let report = watched(|bars| {
+        replay_split(&replicas, &args.split, args.limit, bars)
+            .with_context(|| format!("replaying {}", data.source))
+    })?;
     let wall_s = started.elapsed().as_secs_f64();
     println!(
         "replay of {} ({}, {} episodes, {} floor plans from {} split(s), {threads} threads)",
@@ -55,10 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "\n{} interactions, {} hit; floor plans built in {built_s:.1} s (reading included); wall {wall_s:.1} s",
         report.total.interactions, report.total.hits
     );
-    if let Some(path) = &args.json {
-        write_json(path, &report.to_json())?;
-    }
-    Ok(())
+    args.output.write(&report.to_json())
 }
 
 /// The failed steps by reason, and the first `show` of them.

@@ -2,8 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::common::{write_json, Bars};
 use anyhow::Context;
+use hacr_types::{percent, Table};
+
+use crate::common::{json_to, load_replicas, load_split, resolve_data, watched, write_png};
 use hacr_episodes::expert::{expert_series, write_procedural_root};
 use hacr_sim::{
     classes_in_view, generate_room, panorama, render, step_view, Frame, RoomType, World,
@@ -24,13 +26,9 @@ pub enum RoomKind {
 }
 
 impl RoomKind {
+    /// The simulator's room type (the variants are in the order of `RoomType::ALL`).
     fn room_type(self) -> RoomType {
-        match self {
-            RoomKind::Kitchen => RoomType::Kitchen,
-            RoomKind::LivingRoom => RoomType::LivingRoom,
-            RoomKind::Bedroom => RoomType::Bedroom,
-            RoomKind::Bathroom => RoomType::Bathroom,
-        }
+        RoomType::ALL[self as usize]
     }
 }
 
@@ -71,24 +69,23 @@ pub struct RenderArgs {
 
 /// Runs `render`.
 pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
+    let size = args.size;
     anyhow::ensure!(
-        (8..=1024).contains(&args.size),
-        "--size must be 8..=1024, got {}",
-        args.size
+        (8..=1024).contains(&size),
+        "--size must be 8..=1024, got {size}"
     );
     if args.alfred.is_some() {
         return render_replica(&args);
     }
     let room = generate_room(args.room.room_type(), args.seed);
     let world = &room.world;
-    let frame = render(world, world.agent.pose, args.size, &world.palette());
+    let frame = render(world, world.agent.pose, size, &world.palette());
     write_frames_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
-    let pose = world.agent.pose;
+    let (pose, objects) = (world.agent.pose, world.handles().count());
     eprintln!(
-        "{:?} seed {}: {} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
+        "{:?} seed {}: {objects} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
         args.room,
         args.seed,
-        world.handles().count(),
         pose.gx,
         pose.gz,
         pose.rotation,
@@ -117,30 +114,28 @@ fn write_extras(args: &RenderArgs, world: &World, frame: &Frame) -> anyhow::Resu
 
 /// `render --alfred --task --step`: the replayed expert's view before step K.
 fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
-    let data = crate::common::resolve_data(args.alfred.as_deref(), false)?;
+    let data = resolve_data(args.alfred.as_deref(), false)?;
     let task = args.task.as_deref().context("--alfred needs --task")?;
-    let replicas = crate::common::load_replicas(&data)?;
-    let (_, t) = replicas.find(task).with_context(|| {
+    let replicas = load_replicas(&data)?;
+    let (_, t) = (replicas.find(task)).with_context(|| {
         format!(
             "no trajectory with task id or key {task} under {}",
             data.source
         )
     })?;
+    let (step, steps) = (args.step, t.low_actions.len());
     anyhow::ensure!(
-        args.step <= t.low_actions.len(),
-        "--step {} is past the end: {} has {} low actions",
-        args.step,
-        t.key,
-        t.low_actions.len()
+        step <= steps,
+        "--step {step} is past the end: {} has {steps} low actions",
+        t.key
     );
+    let scene = t.scene.scene_num;
     let plan = replicas
-        .plan(t.scene.scene_num)
-        .with_context(|| format!("no floor plan {} was rebuilt", t.scene.scene_num))?;
-    let view = step_view(plan, t, args.step, args.size);
+        .plan(scene)
+        .with_context(|| format!("no floor plan {scene} was rebuilt"))?;
+    let view = step_view(plan, t, step, args.size);
     write_frames_png(&args.out, &[&view.frame], |f, i| f.rgb[i])?;
-    for line in &view.details {
-        eprintln!("  {line}");
-    }
+    view.details.iter().for_each(|line| eprintln!("  {line}"));
     eprintln!("{}", view.summary);
     write_extras(args, &view.world, &view.frame)
 }
@@ -158,14 +153,12 @@ fn write_frames_png(
     pixel: impl Fn(&Frame, usize) -> [u8; 3],
 ) -> anyhow::Result<()> {
     let size = frames[0].size;
-    let mut image = image::RgbImage::new((size * frames.len()) as u32, size as u32);
-    for (k, f) in frames.iter().enumerate() {
-        for i in 0..size * size {
-            let (row, col) = (i / size, i % size);
-            image.put_pixel((k * size + col) as u32, row as u32, image::Rgb(pixel(f, i)));
-        }
-    }
-    crate::common::write_png(path, &image)?;
+    let (width, height) = ((size * frames.len()) as u32, size as u32);
+    let image = image::RgbImage::from_fn(width, height, |x, y| {
+        let (k, col, row) = (x as usize / size, x as usize % size, y as usize);
+        image::Rgb(pixel(frames[k], row * size + col))
+    });
+    write_png(path, &image)?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }
@@ -190,24 +183,20 @@ pub struct ExpertArgs {
 /// Runs `expert`: the planner's own trajectories, scored by the goal conditions.
 pub fn expert_command(args: ExpertArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.procedural, "only --procedural episodes exist so far");
-    let bars = Bars::default();
-    let report = expert_series(args.seed, args.episodes, &bars);
-    bars.finish();
+    let r = watched(|bars| expert_series(args.seed, args.episodes, bars));
+    let (episodes, seed) = (args.episodes, args.seed);
     println!(
-        "expert on {} procedural episodes (seed {}): {} actions, {:.1} s",
-        args.episodes, args.seed, report.actions, report.wall_s
+        "expert on {episodes} procedural episodes (seed {seed}): {} actions, {:.1} s",
+        r.actions, r.wall_s
     );
-    print!("{}", report.table());
-    if !report.failures.is_empty() {
-        println!("\nfailures ({}):", report.failures.len());
-        for f in report.failures.iter().take(30) {
+    print!("{}", r.table());
+    if !r.failures.is_empty() {
+        println!("\nfailures ({}):", r.failures.len());
+        for f in r.failures.iter().take(30) {
             println!("  episode {} ({}): {}", f.episode, f.task_type, f.reason);
         }
     }
-    if let Some(path) = &args.json {
-        write_json(path, &report.to_json())?;
-    }
-    Ok(())
+    json_to(args.json.as_deref(), &r.to_json())
 }
 
 /// Arguments of `gen-procedural`.
@@ -229,20 +218,18 @@ pub struct GenProceduralArgs {
 
 /// Runs `gen-procedural`: expert episodes in procedural rooms, written as traj_data.json files.
 pub fn gen_procedural(args: GenProceduralArgs) -> anyhow::Result<()> {
-    let bars = Bars::default();
-    let root = write_procedural_root(&args.out, args.seed, args.episodes, args.annotations, &bars)?;
-    bars.finish();
+    let r = watched(|bars| {
+        write_procedural_root(&args.out, args.seed, args.episodes, args.annotations, bars)
+    })?;
     println!(
         "wrote {} episodes under {} ({} train, {} valid_seen); {} skipped",
-        root.train + root.valid_seen,
+        r.train + r.valid_seen,
         args.out.display(),
-        root.train,
-        root.valid_seen,
-        root.skipped.len()
+        r.train,
+        r.valid_seen,
+        r.skipped.len()
     );
-    for s in &root.skipped {
-        println!("  skipped {s}");
-    }
+    r.skipped.iter().for_each(|s| println!("  skipped {s}"));
     Ok(())
 }
 
@@ -269,39 +256,20 @@ pub struct RenderStatsArgs {
 /// Runs `render-stats`: how well a per-pixel colour -> class lookup fitted on some rooms does on
 /// the object pixels of other rooms (lower is better: appearance should not give classes away).
 pub fn render_stats(args: RenderStatsArgs) -> anyhow::Result<()> {
-    use serde_json::json;
     let start = std::time::Instant::now();
-    let test_seed = args.seed + 1_000_000;
-    let score =
-        hacr_sim::colour_lookup_score(args.rooms, args.frames, args.size, args.seed, test_seed);
+    let (rooms, seed, size, test_seed) = (args.rooms, args.seed, args.size, args.seed + 1_000_000);
+    let score = hacr_sim::colour_lookup_score(rooms, args.frames, size, seed, test_seed);
     println!(
-        "colour -> class lookup (4 bits per channel) fitted on {} rooms per type (seeds {}..), scored on {} others (seeds {}..): {} frames of {}x{}, {:.1} s",
-        args.rooms,
-        args.seed,
-        args.rooms,
-        test_seed,
+        "colour -> class lookup (4 bits per channel) fitted on {rooms} rooms per type (seeds {seed}..), scored on {rooms} others (seeds {test_seed}..): {} frames of {size}x{size}, {:.1} s",
         score.frames,
-        args.size,
-        args.size,
         start.elapsed().as_secs_f64()
     );
-    crate::common::print_table(
-        &["metric", "value"],
-        &[
-            vec!["object pixels scored".into(), score.pixels.to_string()],
-            vec![
-                "object-pixel accuracy".into(),
-                crate::common::pct(score.accuracy),
-            ],
-        ],
-    );
-    if let Some(path) = &args.json {
-        crate::common::write_json(
-            path,
-            &json!({"object_pixel_accuracy": score.accuracy, "pixels": score.pixels, "frames": score.frames, "size": args.size}),
-        )?;
-    }
-    Ok(())
+    let mut table = Table::new(&["metric", "value"]);
+    table.row(["object pixels scored".into(), score.pixels.to_string()]);
+    table.row(["object-pixel accuracy".into(), percent(score.accuracy)]);
+    print!("{table}");
+    let json = serde_json::json!({"object_pixel_accuracy": score.accuracy, "pixels": score.pixels, "frames": score.frames, "size": size});
+    json_to(args.json.as_deref(), &json)
 }
 
 /// Arguments of `camera-check`.
@@ -320,29 +288,19 @@ pub struct CameraCheckArgs {
 
 /// Runs `camera-check`: projected pickup targets against the recorded points.
 pub fn camera_check(args: CameraCheckArgs) -> anyhow::Result<()> {
-    use serde_json::json;
-    let data = crate::common::resolve_data(args.alfred.as_deref(), false)?;
-    let loaded = crate::common::load_split(&data, &args.split, false)?;
-    let check = hacr_sim::camera_check(&loaded.trajectories);
+    let data = resolve_data(args.alfred.as_deref(), false)?;
+    let check = hacr_sim::camera_check(&load_split(&data, &args.split, false)?.trajectories);
     println!(
         "camera check on {} ({}): pickups of unmoved objects projected with a 60-degree camera at body + {} m",
         args.split,
         data.source,
         hacr_sim::CAMERA_HEIGHT
     );
-    crate::common::print_table(
-        &["metric", "value"],
-        &[
-            vec!["pickups".into(), check.count.to_string()],
-            vec!["median px".into(), format!("{:.2}", check.median_px)],
-            vec!["90th percentile px".into(), format!("{:.2}", check.p90_px)],
-        ],
-    );
-    if let Some(path) = &args.json {
-        crate::common::write_json(
-            path,
-            &json!({"split": args.split, "median_px": check.median_px, "p90_px": check.p90_px, "count": check.count}),
-        )?;
-    }
-    Ok(())
+    let mut table = Table::new(&["metric", "value"]);
+    table.row(["pickups".into(), check.count.to_string()]);
+    table.row(["median px".into(), format!("{:.2}", check.median_px)]);
+    table.row(["90th percentile px".into(), format!("{:.2}", check.p90_px)]);
+    print!("{table}");
+    let json = serde_json::json!({"split": args.split, "median_px": check.median_px, "p90_px": check.p90_px, "count": check.count});
+    json_to(args.json.as_deref(), &json)
 }

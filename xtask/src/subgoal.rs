@@ -1,59 +1,42 @@
 //! `train-subgoal` and `eval-subgoal`: the seven interaction policies trained on the experts'
-//! runs and scored by ALFRED's subgoal protocol (hacr-episodes' `policies` and `policy_jobs`
-//! modules do the work).
+//! runs and scored by ALFRED's subgoal protocol (hacr-episodes' `policy_jobs` and
+//! hacr-experiments' `score_subgoals` do the work).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
-use hacr_alfred::Reading;
-use hacr_episodes::policies::{
-    eval_subgoals, expert_policy, Masking, SubgoalEvalOptions, SubgoalReport,
-};
-use hacr_episodes::policy_jobs::{
-    train_subgoals, EncoderRecord, RunPolicies, SubgoalTrainReport, SubgoalTraining, LEFT_OUT_FILE,
-};
+use hacr_episodes::policies::SubgoalReport;
+use hacr_episodes::policy_jobs::{train_subgoals, SubgoalTraining, LEFT_OUT_FILE};
 use hacr_episodes::Source;
-use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
-use hacr_mask_rcnn_adapter::AnyMasker;
-use hacr_types::SubgoalKind;
+use hacr_experiments::{
+    covered, policy_kinds, score_subgoals, subgoal_kinds, ScoredPolicies, SubgoalScoring,
+};
+use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Sizes};
 
-use crate::common::{episodes, print_skipped, set_threads, write_json, Bars};
-
-/// Procedural episodes `train-subgoal` takes runs from without ALFRED.
-const PROCEDURAL_EPISODES: usize = 600;
+use crate::common::{
+    reading, series, spread, train_split, watched, EncoderChoice, Episodes, Output,
+};
 
 /// Arguments of `train-subgoal`.
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("split", train_split), mut_arg("procedural_seed", series("1")))]
 pub struct TrainArgs {
     /// The policy to train: pickup, put, cool, heat, clean, slice, toggle, all seven, or flat
     /// (the flat baseline of the paper's Table 2b: one network over every action of the whole
     /// episode, from the goal and all instructions concatenated; RUN/subgoal-flat, scored by
-    /// `cargo xtask eval --flat RUN`).
+    /// `cargo xtask eval --flat RUN`). Without ALFRED the policies are scored afterwards on 60
+    /// procedural episodes of series --procedural-seed + 1000.
     kind: String,
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes
-    /// (said on stderr), evaluated afterwards on procedural episodes of another series.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split whose replayed experts give the runs.
-    #[arg(long, default_value = "train")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder; each policy goes to RUN/subgoal-<type>.
     #[arg(long, default_value = "runs/subgoal")]
     out: PathBuf,
-    /// Run folder of a pre-trained compact encoder (RUN/encoder, `cargo xtask train-encoder`);
-    /// without it (and without --resnet18) the features are those of an untrained compact
-    /// encoder seeded by --encoder-seed, and the manifests say so.
-    #[arg(long)]
-    encoder: Option<PathBuf>,
-    /// ResNet-18 weights (torchvision names, safetensors) for 512x7x7 features instead.
-    #[arg(long)]
-    resnet18: Option<PathBuf>,
-    /// Seed of the untrained encoder used without --encoder.
-    #[arg(long, default_value_t = 1)]
-    encoder_seed: u64,
-    /// paper (action and perception modules factorised) or mcr_parity (one stream).
-    #[arg(long, default_value = "paper")]
-    preset: String,
+    #[command(flatten)]
+    encoder: EncoderChoice,
+    /// paper (action and perception modules factorised) or mcr-parity (one stream).
+    #[arg(long, value_enum, default_value = "paper")]
+    preset: crate::common::Preset,
     /// Layer sizes: small (the default, a quarter of the paper's widths) or paper.
     #[arg(long, default_value = "small")]
     sizes: String,
@@ -72,9 +55,10 @@ pub struct TrainArgs {
     /// Seeds the weights, the sample order, the channel shuffles and the dropout masks.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Copies of each frame: the original and copies-1 with the trajectory's channel orders
-    /// shuffled; each epoch draws one per trajectory.
-    #[arg(long, default_value_t = 2)]
+    /// Channel-shuffled copies of each frame added beside the original (with the trajectory's
+    /// channel orders shuffled; each epoch draws one of the original and its copies per
+    /// trajectory).
+    #[arg(long, default_value_t = 1)]
     copies: usize,
     /// What the policies read for their instruction: their own instruction (subtasks, the
     /// default; strict-pair and navigation-only read it too), goal-only (the goal sentence) or
@@ -83,39 +67,28 @@ pub struct TrainArgs {
     #[arg(long, default_value = "subtasks")]
     reading: String,
     /// Copy each finished epoch's checkpoint (without the optimizer state) to
-    /// DIR/epoch-<n>/subgoal-<type>/, so each epoch can be evaluated as a run folder of its own (the
-    /// curves against epoch of `cargo xtask curves`).
+    /// DIR/epoch-<n>/subgoal-<type>/, so each epoch can be evaluated as a run folder of its
+    /// own (the curves against epoch of `cargo xtask curves`).
     #[arg(long, value_name = "DIR")]
     epoch_snapshots: Option<PathBuf>,
     /// Trajectories to take runs from, spread evenly over the split (default 0: all); without
     /// ALFRED, procedural episodes (default 600).
     #[arg(long)]
     trajectories: Option<usize>,
-    /// Series of procedural episodes used without ALFRED.
-    #[arg(long, default_value_t = 1)]
-    procedural_seed: u64,
     /// Continue each policy's folder after its last finished epoch.
     #[arg(long)]
     resume: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Write the report (epochs, samples, everything left out) as JSON here.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Arguments of `eval-subgoal`.
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// The subgoal type to score (pickup, ..., toggle) or all seven.
+    /// The subgoal type to score (pickup, put, cool, heat, clean, slice, toggle) or all seven.
     kind: String,
-    /// ALFRED root; falls back to ALFRED_ROOT, else procedural episodes.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split evaluated.
-    #[arg(long, default_value = "valid_seen")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder holding RUN/subgoal-<type>.
     #[arg(long, default_value = "runs/subgoal")]
     run: PathBuf,
@@ -132,263 +105,109 @@ pub struct EvalArgs {
     /// replicas and the masker allow (no RUN needed).
     #[arg(long)]
     expert: bool,
-    /// Trajectories evaluated, the first ones of the split (default: all); without ALFRED,
-    /// procedural episodes (default 60).
+    /// Trajectories evaluated, spread evenly over the split (default: all); without ALFRED,
+    /// the first N procedural episodes (default 60).
     #[arg(long)]
     limit: Option<usize>,
     /// Annotations per subgoal (default: all, as ALFRED).
     #[arg(long)]
     annotations: Option<usize>,
-    /// Series of procedural episodes used without ALFRED.
-    #[arg(long, default_value_t = 1001)]
-    procedural_seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Write the report (per type, per task type, every outcome) as JSON here.
-    #[arg(long)]
-    json: Option<PathBuf>,
-}
-
-/// The policies a `train-subgoal` or `eval-subgoal` argument names.
-fn kinds(kind: &str, shared: bool) -> anyhow::Result<Vec<PolicyKind>> {
-    if shared {
-        return Ok(vec![PolicyKind::Shared]);
-    }
-    if kind == "all" {
-        return Ok(PolicyKind::seven());
-    }
-    match PolicyKind::parse(kind) {
-        Some(k @ (PolicyKind::One(_) | PolicyKind::Flat)) => Ok(vec![k]),
-        _ => anyhow::bail!(
-            "unknown subgoal type {kind:?}: give pickup, put, cool, heat, clean, slice, toggle, all or flat"
-        ),
-    }
-}
-
-/// The subgoal types an evaluation scores.
-fn subgoal_kinds(kind: &str) -> anyhow::Result<Vec<SubgoalKind>> {
-    let kinds: Vec<SubgoalKind> = kinds(kind, false)?
-        .into_iter()
-        .filter_map(|k| match k {
-            PolicyKind::One(k) => Some(k),
-            PolicyKind::Shared | PolicyKind::Flat => None,
-        })
-        .collect();
-    if kinds.is_empty() {
-        anyhow::bail!(
-            "the flat policy acts whole episodes, not subgoals: score it with `cargo xtask eval --flat RUN`"
-        );
-    }
-    Ok(kinds)
-}
-
-fn encoder_record(args: &TrainArgs) -> anyhow::Result<EncoderRecord> {
-    let record = EncoderRecord::choose(
-        args.encoder.as_deref(),
-        args.resnet18.as_deref(),
-        args.encoder_seed,
-    )?;
-    if let EncoderRecord::Untrained { seed } = record {
-        eprintln!(
-            "note: no --encoder: the policies read an untrained compact encoder of seed {seed} (random features)"
-        );
-    }
-    Ok(record)
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Runs `train-subgoal`.
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
-    let policies = kinds(&args.kind, args.shared)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let trajectories = args.trajectories.unwrap_or(if source.is_alfred() {
-        0
-    } else {
-        PROCEDURAL_EPISODES
-    });
+    args.output.threads()?;
+    let kinds = policy_kinds(&args.kind, args.shared)?;
+    let source = args.data.source()?;
+    let all = if source.is_alfred() { 0 } else { 600 };
+    let sizes = &args.sizes;
     let options = SubgoalTraining {
-        kinds: policies,
-        preset: Preset::parse(&args.preset).with_context(|| {
-            format!("unknown preset {:?}: give paper or mcr_parity", args.preset)
-        })?,
-        sizes: Sizes::parse(&args.sizes)
-            .with_context(|| format!("unknown sizes {:?}: give small or paper", args.sizes))?,
+        kinds,
+        preset: hacr_interaction_policies::Preset::parse(args.preset.name()).context("preset")?,
+        sizes: Sizes::parse(sizes)
+            .with_context(|| format!("unknown sizes {sizes:?}: give small or paper"))?,
         train: PolicyTrainConfig {
             epochs: args.epochs,
             batch: args.batch,
             lr: args.lr,
             seed: args.seed,
         },
-        episodes: source.spread(trajectories)?,
-        copies: args.copies,
-        encoder: encoder_record(&args)?,
-        reading: crate::common::reading(&args.reading)?,
+        episodes: source.spread(args.trajectories.unwrap_or(all))?,
+        // The library counts the original among the copies.
+        copies: args.copies + 1,
+        encoder: args.encoder.record()?,
+        reading: reading(&args.reading)?,
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),
     };
-    let bars = Bars::default();
-    let report = train_subgoals(&source, &args.out, &options, &bars)?;
-    bars.finish();
-    print_skipped(&report.skipped);
-    print_training(&report, &args.out);
-    for t in &report.trained {
-        crate::plot::report(&t.dir);
-    }
-    if let Some(path) = &args.json {
-        write_json(path, &report)?;
-    }
-    if !source.is_alfred() && options.kinds != [PolicyKind::Flat] {
-        score_procedural(&args, &options)?;
-    }
-    Ok(())
-}
-
-/// After training on procedural episodes: the subgoal SR on 60 episodes of another series.
-fn score_procedural(args: &TrainArgs, options: &SubgoalTraining) -> anyhow::Result<()> {
-    let eval_source = Source::procedural(args.procedural_seed + 1000);
-    let scored: Vec<SubgoalKind> = SubgoalKind::INTERACTIONS
-        .into_iter()
-        .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
-        .collect();
-    println!(
-        "\nsubgoal evaluation on 60 procedural episodes of series {} (target masks):",
-        args.procedural_seed + 1000
+    let r = watched(|bars| train_subgoals(&source, &args.out, &options, bars))?;
+    crate::common::print_skipped(&r.skipped);
+    let left_out = args.out.join(LEFT_OUT_FILE);
+    eprintln!(
+        "{} runs, {} frames from {} in {:.1} s ({:.0} frames/s), features of {}; {} runs or samples left out (listed in {})",
+        r.runs, r.frames, r.source, r.build_s, r.frames as f64 / r.build_s.max(1e-9), r.encoder, r.left_out.len(), left_out.display()
     );
-    let policies = Policies::Run {
-        run: &args.out,
-        shared: args.shared,
+    print!("{}", r.table());
+    let total: f64 = r.build_s + r.trained.iter().map(|t| t.train_s).sum::<f64>();
+    eprintln!(
+        "wall time {total:.1} s (samples {:.1} s); wrote {}",
+        r.build_s,
+        args.out.display()
+    );
+    r.trained.iter().for_each(|t| crate::plot::report(&t.dir));
+    args.output.write(&r)?;
+    if source.is_alfred() || options.kinds == [PolicyKind::Flat] {
+        return Ok(());
+    }
+    let series = args.data.procedural_seed + 1000;
+    println!("\nsubgoal evaluation on 60 procedural episodes of series {series} (target masks):");
+    let scoring = SubgoalScoring {
+        policies: ScoredPolicies::Run {
+            run: &args.out,
+            shared: args.shared,
+        },
+        kinds: covered(&options.kinds),
+        masker: "target",
+        episodes: (0..60).collect(),
+        annotations: None,
     };
-    let report = evaluate(
-        &eval_source,
-        policies,
-        &scored,
-        "target",
-        eval_source.spread(60)?,
-        None,
-    )?;
+    let report = watched(|bars| score_subgoals(&Source::procedural(series), &scoring, bars))?;
     print_evaluation(&report);
     Ok(())
 }
 
-fn print_training(report: &SubgoalTrainReport, out: &Path) {
-    eprintln!(
-        "{} runs, {} frames from {} in {:.1} s ({:.0} frames/s), features of {}; {} runs or samples left out (listed in {})",
-        report.runs,
-        report.frames,
-        report.source,
-        report.build_s,
-        report.frames as f64 / report.build_s.max(1e-9),
-        report.encoder,
-        report.left_out.len(),
-        out.join(LEFT_OUT_FILE).display()
-    );
-    print!("{}", report.table());
-    let total: f64 = report.build_s + report.trained.iter().map(|t| t.train_s).sum::<f64>();
-    eprintln!(
-        "wall time {total:.1} s (samples {:.1} s); wrote {}",
-        report.build_s,
-        out.display()
-    );
-}
-
-/// Loads the masker a `--masker` argument names, with the mode's name.
-fn masking(mode: &str) -> anyhow::Result<(Masking<AnyMasker>, String)> {
-    if mode == "target" {
-        let name = "target (the subgoal's own instance of the predicted class)";
-        return Ok((Masking::Target, name.into()));
-    }
-    match AnyMasker::parse(mode).with_context(|| format!("loading the masker {mode:?}"))? {
-        Some((masker, name)) => Ok((Masking::Masker(masker), name)),
-        None => anyhow::bail!(
-            "unknown --masker {mode:?}: give target, oracle, learned:RUN or external:CMD"
-        ),
-    }
-}
-
-/// Which policies an evaluation runs.
-enum Policies<'a> {
-    /// The run's trained policies (the shared one with `shared`).
-    Run { run: &'a Path, shared: bool },
-    /// The expert's own runs.
-    Expert,
-}
-
-fn evaluate(
-    source: &Source,
-    policies: Policies<'_>,
-    kinds: &[SubgoalKind],
-    masker: &str,
-    episodes: Vec<usize>,
-    annotations: Option<usize>,
-) -> anyhow::Result<SubgoalReport> {
-    let (masking, name) = masking(masker)?;
-    let mut options = SubgoalEvalOptions {
-        kinds: kinds.to_vec(),
-        max_failures: 10,
-        annotations,
-        reading: Reading::Subtasks,
-    };
-    let bars = Bars::default();
-    let report = match policies {
-        Policies::Run { run, shared } => {
-            let loaded = RunPolicies::load(run, kinds, shared, None)?;
-            options.reading = loaded.reading;
-            let factory = loaded.factory();
-            eval_subgoals(
-                source, &episodes, &options, &factory, &masking, &name, &bars,
-            )?
-        }
-        Policies::Expert => {
-            let name = format!("{name}; the expert's own runs");
-            eval_subgoals(
-                source,
-                &episodes,
-                &options,
-                &expert_policy,
-                &masking,
-                &name,
-                &bars,
-            )?
-        }
-    };
-    bars.finish();
-    print_skipped(&report.skipped);
-    Ok(report)
-}
-
 fn print_evaluation(report: &SubgoalReport) {
+    crate::common::print_skipped(&report.skipped);
     println!("masks: {}", report.masker);
-    print!("{}", report.table());
-    println!("\nSR per task type:");
-    print!("{}", report.task_table());
+    print!(
+        "{}\nSR per task type:\n{}",
+        report.table(),
+        report.task_table()
+    );
 }
 
 /// Runs `eval-subgoal`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
+    args.output.threads()?;
     let kinds = subgoal_kinds(&args.kind)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
-    let episodes = source.first(args.limit, 60);
-    let policies = if args.expert {
-        Policies::Expert
-    } else {
-        Policies::Run {
+    let source = args.data.source()?;
+    let policies = match args.expert {
+        true => ScoredPolicies::Expert,
+        false => ScoredPolicies::Run {
             run: &args.run,
             shared: args.shared,
-        }
+        },
     };
-    let report = evaluate(
-        &source,
+    let scoring = SubgoalScoring {
         policies,
-        &kinds,
-        &args.masker,
-        episodes,
-        args.annotations,
-    )?;
+        kinds,
+        masker: &args.masker,
+        episodes: spread(&source, args.limit, 60)?,
+        annotations: args.annotations,
+    };
+    let report = watched(|bars| score_subgoals(&source, &scoring, bars))?;
     print_evaluation(&report);
-    if let Some(path) = &args.json {
-        write_json(path, &report.to_json())?;
-    }
-    Ok(())
+    args.output.write(&report.to_json())
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use hacr_experiments::{train_levels, AgentData, AgentRecipe};
 
-use crate::common::{resolve_data, set_threads, write_json, Bars};
+use crate::common::{resolve_data, watched, Output};
 
 /// Arguments of `train-agent`.
 #[derive(Debug, clap::Args)]
@@ -41,12 +41,8 @@ pub struct Args {
     /// Print the recipe (every stage's settings) as JSON and stop.
     #[arg(long)]
     show_recipe: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Write the timing table and each stage's figure as JSON here.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// The recipe with `sets` applied, each `path=value` setting the JSON field at `path` (the
@@ -72,7 +68,7 @@ fn apply_sets(recipe: AgentRecipe, sets: &[String]) -> anyhow::Result<AgentRecip
 
 /// Runs `train-agent`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
+    let threads = args.output.threads()?;
     let base = if args.tiny {
         AgentRecipe::tiny()
     } else {
@@ -103,17 +99,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("reading {} and rebuilding its floor plans", root.source);
         AgentData::alfred(root.root.path())?
     };
-    let bars = Bars::default();
-    let report = train_levels(&args.out, &data, &recipe, &bars)?;
-    bars.finish();
+    let report = watched(|bars| train_levels(&args.out, &data, &recipe, bars))?;
     println!("{}", report.table());
     println!(
         "every level is in {}; score it with `cargo xtask eval --run {}` (add --masker learned for its own masker)",
         args.out.display(),
         args.out.display()
     );
-    if let Some(path) = &args.json {
-        write_json(path, &report)?;
-    }
-    Ok(())
+    args.output.write(&report)
 }

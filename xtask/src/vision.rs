@@ -2,30 +2,27 @@
 //! expert frames, its auxiliary and linear-probe figures on held-out frames, and the feature cache
 //! of expert trajectories (hacr-episodes' `vision` module does the work).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::Context;
 use hacr_episodes::vision::{
     build_cache, cache_config, eval_encoder, train_encoder, EncoderEvaluation, EncoderTraining,
 };
-use hacr_types::{fnv1a_64, View};
-use hacr_vision::{
-    aux_table, probe_table, Backbone, CacheDtype, CacheWriter, PretrainConfig, VisualEncoder,
-    COMPONENT, GRID,
-};
+use hacr_experiments::cache_encoder;
+use hacr_types::View;
+use hacr_vision::{aux_table, probe_table, CacheDtype, CacheWriter, PretrainConfig, GRID};
 
-use crate::common::{episodes, print_skipped, print_table, set_threads, write_json, Bars};
+use crate::common::{episodes, print_resumed, print_skipped, series, train_split};
+use crate::common::{watched, Episodes, Output};
 
 /// Arguments of `train-encoder`.
 #[derive(Debug, clap::Args)]
+#[command(
+    mut_arg("split", train_split),
+    mut_arg("procedural_seed", procedural_series)
+)]
 pub struct TrainArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes
-    /// only.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split whose replayed experts give the training frames.
-    #[arg(long, default_value = "train")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Run folder; the checkpoint goes to RUN/encoder.
     #[arg(long)]
     out: PathBuf,
@@ -36,9 +33,6 @@ pub struct TrainArgs {
     /// training set (without ALFRED they are the whole set).
     #[arg(long, default_value_t = 300)]
     procedural: usize,
-    /// Series of the procedural episodes.
-    #[arg(long, default_value_t = 1)]
-    procedural_seed: u64,
     /// Take every N-th state of an episode; each taken state contributes one of its five
     /// panoramic views, drawn from --seed.
     #[arg(long, default_value_t = 3)]
@@ -69,12 +63,8 @@ pub struct TrainArgs {
     /// required); the weights come out as an uninterrupted run's.
     #[arg(long)]
     resume: bool,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Also write the figures as JSON to this file.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Arguments of `eval-encoder`.
@@ -89,7 +79,8 @@ pub struct EvalArgs {
     /// Held-out split whose frames are scored.
     #[arg(long, default_value = "valid_seen")]
     split: String,
-    /// Held-out trajectories (0: all; without ALFRED, procedural episodes of series 2).
+    /// Held-out trajectories, spread evenly over the split (0: all); without ALFRED, the first
+    /// N procedural episodes of series 2 (100 for 0).
     #[arg(long, default_value_t = 0)]
     limit: usize,
     /// Split whose navigation frames fit the linear probe (another than --split: the probe must
@@ -105,23 +96,16 @@ pub struct EvalArgs {
     /// Seeds the view draws, the probe and the untrained control encoder.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Also write the figures as JSON to this file.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
 }
 
 /// Arguments of `features`.
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("procedural_seed", series("2")))]
 pub struct FeaturesArgs {
-    /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT, else procedural episodes.
-    #[arg(long)]
-    alfred: Option<PathBuf>,
-    /// Split whose expert trajectories are encoded.
-    #[arg(long, default_value = "valid_seen")]
-    split: String,
+    #[command(flatten)]
+    data: Episodes,
     /// Cache folder (created; a folder of the same configuration is resumed).
     #[arg(long)]
     out: PathBuf,
@@ -139,8 +123,8 @@ pub struct FeaturesArgs {
     /// Trajectories per shard.
     #[arg(long, default_value_t = 32)]
     shard: usize,
-    /// Channel-shuffled copies stored beside each trajectory's original features (one
-    /// permutation per trajectory and copy).
+    /// Channel-shuffled copies added beside each trajectory's original features (one
+    /// permutation per trajectory and copy; 0: the originals alone).
     #[arg(long, default_value_t = 0)]
     copies: usize,
     /// How the features are stored: u8 (one byte a value, each stack over its maximum in 255
@@ -150,81 +134,75 @@ pub struct FeaturesArgs {
     /// Seed of the channel shuffles.
     #[arg(long, default_value_t = 1)]
     shuffle_seed: u64,
-    /// Encode only the first N trajectories (without ALFRED: N procedural episodes, 50 by
-    /// default).
+    /// Encode only the first N trajectories of the split (not spread, unlike other commands'
+    /// --limit: shards hold consecutive trajectories, so a later run without --limit continues
+    /// the same cache); without ALFRED, N procedural episodes (50 by default).
     #[arg(long)]
     limit: Option<usize>,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Also write the figures as JSON to this file.
-    #[arg(long)]
-    json: Option<PathBuf>,
+    #[command(flatten)]
+    output: Output,
+}
+
+/// `--procedural-seed` of `train-encoder`: its frames join ALFRED's too.
+fn procedural_series(arg: clap::Arg) -> clap::Arg {
+    arg.default_value("1")
+        .help("Series of the procedural episodes")
 }
 
 /// Runs `train-encoder`.
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let threads = set_threads(args.threads)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, args.procedural_seed)?;
+    let threads = args.output.threads()?;
+    let source = args.data.source()?;
+    let train = PretrainConfig {
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        seed: args.seed,
+        positive_weight: args.positive_weight,
+    };
     let options = EncoderTraining {
         trajectories: args.trajectories,
         procedural: args.procedural,
-        procedural_seed: args.procedural_seed,
+        procedural_seed: args.data.procedural_seed,
         every: args.every,
         held_out_split: args.held_out_split.clone(),
         held_out: args.held_out,
-        train: PretrainConfig {
-            epochs: args.epochs,
-            batch: args.batch,
-            lr: args.lr,
-            seed: args.seed,
-            positive_weight: args.positive_weight,
-        },
+        train,
         resume: args.resume,
         threads,
     };
-    let bars = Bars::default();
-    let t = train_encoder(&source, &args.out, &options, &bars)?;
-    bars.finish();
+    let t = watched(|bars| train_encoder(&source, &args.out, &options, bars))?;
     print_skipped(&t.skipped);
+    let (held, frames) = (&t.held_out_source, t.held_out.frames);
     eprintln!(
-        "{}; held out: {} {}, {} frames; {:.1} s",
+        "{}; held out: {} {held}, {frames} frames; {:.1} s",
         t.sources.join("; "),
         t.held_out_episodes,
-        t.held_out_source,
-        t.held_out.frames,
         t.render_s
     );
-    if t.resumed > 0 {
-        eprintln!("resumed after epoch {} of {}", t.resumed - 1, args.epochs);
-    }
-    let rows: Vec<Vec<String>> = t
-        .epochs
+    print_resumed(t.resumed, args.epochs);
+    let mut losses = hacr_types::Table::new(&["epoch", "training loss"]);
+    t.epochs
         .iter()
-        .map(|e| vec![e.epoch.to_string(), format!("{:.5}", e.loss)])
-        .collect();
-    print_table(&["epoch", "training loss"], &rows);
+        .for_each(|e| losses.row([e.epoch.to_string(), format!("{:.5}", e.loss)]));
     print!(
-        "{}",
-        aux_table(&format!("held-out ({})", t.held_out_source), &t.held_out)
+        "{losses}{}",
+        aux_table(&format!("held-out ({held})"), &t.held_out)
     );
+    let rate = (t.frames * args.epochs) as f64 / t.train_s;
     println!(
-        "pre-trained on {} frames in {:.1} s ({:.1} frames/s); wrote {}",
+        "pre-trained on {} frames in {:.1} s ({rate:.1} frames/s); wrote {}",
         t.frames,
         t.train_s,
-        (t.frames * args.epochs) as f64 / t.train_s,
         t.dir.display()
     );
     crate::plot::report(&t.dir);
-    if let Some(path) = &args.json {
-        write_json(path, &t)?;
-    }
-    Ok(())
+    args.output.write(&t)
 }
 
 /// Runs `eval-encoder`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
+    args.output.threads()?;
     let source = episodes(args.alfred.as_deref(), &args.probe_split, 1)?;
     let evaluation = EncoderEvaluation {
         split: args.split.clone(),
@@ -234,77 +212,44 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         every: args.every,
         seed: args.seed,
     };
-    let bars = Bars::default();
-    let r = eval_encoder(&source, &args.run, &evaluation, &bars)?;
-    bars.finish();
+    let r = watched(|bars| eval_encoder(&source, &args.run, &evaluation, bars))?;
     print_skipped(&r.skipped);
-    print!(
-        "{}",
-        aux_table(&format!("held-out ({})", r.held_out_source), &r.aux)
-    );
-    print!("{}", probe_table(&r.probe));
+    let aux = aux_table(&format!("held-out ({})", r.held_out_source), &r.aux);
+    print!("{aux}{}", probe_table(&r.probe));
     println!(
         "probe: a logistic regression per class on the flattened {}x{GRID}x{GRID} ego-view features of {} navigation frames of {}; scored on the OEM target's class (the next interaction's target) at {} held-out navigation frames; chance is 50% balanced accuracy and 0.5 AUC; wall {:.1} s",
-        r.channels,
-        r.probe_fit_frames,
-        r.probe_source,
-        r.probe[0].test_frames,
-        r.wall_s
+        r.channels, r.probe_fit_frames, r.probe_source, r.probe[0].test_frames, r.wall_s
     );
-    if let Some(path) = &args.json {
-        write_json(path, &r)?;
-    }
-    Ok(())
-}
-
-/// The identity of an encoder's weights: the file and the hash of its bytes.
-fn weights_identity(weights: &Path) -> anyhow::Result<String> {
-    let bytes = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
-    Ok(format!("{} {:016x}", weights.display(), fnv1a_64(&bytes)))
-}
-
-/// The encoder `features` asks for, and the identity of its weights.
-fn backbone(args: &FeaturesArgs) -> anyhow::Result<(Backbone, String)> {
-    Ok(match (&args.encoder, &args.resnet18) {
-        (_, Some(file)) => (Backbone::resnet18(file)?, weights_identity(file)?),
-        (Some(run), None) => {
-            let dir = run.join(COMPONENT);
-            let encoder =
-                VisualEncoder::load(&dir).with_context(|| format!("loading {}", dir.display()))?;
-            let identity = weights_identity(&dir.join(hacr_nn::checkpoint::MODEL_FILE))?;
-            (Backbone::Compact(encoder), identity)
-        }
-        (None, None) => anyhow::bail!("give --encoder RUN or --resnet18 FILE"),
-    })
+    args.output.write(&r)
 }
 
 /// Runs `features`.
 pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
-    let (encoder, identity) = backbone(&args)?;
-    let source = episodes(args.alfred.as_deref(), &args.split, 2)?;
+    args.output.threads()?;
+    let (encoder, identity) = cache_encoder(args.encoder.as_deref(), args.resnet18.as_deref())?;
+    let source = args.data.source()?;
     let episodes = source.first(args.limit, 50);
     let channels = encoder.channels();
+    let dtype = match args.dtype.as_str() {
+        "f16" => CacheDtype::F16,
+        "u8" => CacheDtype::U8,
+        other => anyhow::bail!("unknown --dtype {other:?}: give u8 or f16"),
+    };
+    let shuffles = (args.copies, args.shuffle_seed);
     let config = cache_config(
-        &args.split,
+        &args.data.split,
         args.shard,
         identity,
         channels,
-        (args.copies, args.shuffle_seed),
-        match args.dtype.as_str() {
-            "f16" => CacheDtype::F16,
-            "u8" => CacheDtype::U8,
-            other => anyhow::bail!("unknown --dtype {other:?}: give u8 or f16"),
-        },
+        shuffles,
+        dtype,
     );
     let mut writer = CacheWriter::open(&args.out, config)?;
-    let bars = Bars::default();
-    let r = build_cache(&source, &episodes, &mut writer, &encoder, &bars)?;
-    bars.finish();
+    let r = watched(|bars| build_cache(&source, &episodes, &mut writer, &encoder, bars))?;
     if r.resumed_shards > 0 {
-        let out = args.out.display();
         eprintln!(
-            "resumed {out}: {} shards were already written",
+            "resumed {}: {} shards were already written",
+            args.out.display(),
             r.resumed_shards
         );
     }
@@ -317,8 +262,5 @@ pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
         args.dtype,
         r.bytes / r.frames.max(1) as u64
     );
-    if let Some(path) = &args.json {
-        write_json(path, &r)?;
-    }
-    Ok(())
+    args.output.write(&r)
 }

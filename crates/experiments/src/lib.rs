@@ -19,7 +19,12 @@
 //! ```
 
 mod ablations;
+mod agent_eval;
+mod bench;
 mod curves;
+mod features;
+mod language;
+mod level_eval;
 mod quickstart;
 mod train_agent;
 
@@ -27,8 +32,20 @@ pub use ablations::{
     agrees, choose_variants, run_ablations, variant_dir, variants, AblationJob, AblationReport,
     AblationRow, Change, Expect, SeedFigures, Variant, NOT_BUILT,
 };
+pub use agent_eval::{
+    eval_folder, prepare_eval, write_gifs, AgentEval, AgentEvalOutcome, PreparedEval,
+};
+pub use bench::{policies_json, policies_table, KernelTimes, SimTimings, StepTimings};
 pub use curves::{
     epoch_curves, plateau, CurveJob, CurveReport, SubgoalPoint, TaskPoint, CURVES_META_FILE,
+};
+pub use features::cache_encoder;
+pub use language::{
+    score_language, train_language, LanguageKind, LanguageLevel, LanguageScores, LanguageTrained,
+};
+pub use level_eval::{
+    covered, policy_kinds, score_master_procedural, score_subgoals, subgoal_kinds, ScoredPolicies,
+    SubgoalScoring,
 };
 pub use quickstart::{
     evaluate_agent, master_training, policy_training, quickstart, quickstart_agent, train_agent,

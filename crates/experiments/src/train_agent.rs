@@ -124,6 +124,17 @@ impl AgentData {
             AgentData::Procedural { series, .. } => format!("procedural series {series}"),
         }
     }
+
+    /// What the stages' settings record of the data: where it lies is left out, so a rerun
+    /// from another folder, or with the root given by another path, continues the run.
+    fn identity(&self) -> String {
+        match self {
+            AgentData::Alfred { train, .. } => {
+                format!("ALFRED train split ({} trajectories)", train.len())
+            }
+            AgentData::Procedural { series, .. } => format!("procedural series {series}"),
+        }
+    }
 }
 
 /// The settings of every stage. [`AgentRecipe::alfred`] is `train-agent`'s default, sized for
@@ -520,7 +531,14 @@ impl<'a> Stages<'a> {
         );
         self.save()?;
         let started = Instant::now();
-        let outcome = work()?;
+        // The stage's own error names its file; the stage is named beside it, and the
+        // manifest keeps the stage unfinished, so a rerun resumes it.
+        let outcome = work().map_err(|e| {
+            manifest_error(
+                &self.run.join(name),
+                format!("stage {name} stopped: {e}; fix the cause and rerun the same command to resume it"),
+            )
+        })?;
         let seconds = started.elapsed().as_secs_f64();
         let record = self.manifest.stages.get_mut(name).expect("inserted above");
         record.done = true;
@@ -551,7 +569,7 @@ fn level_error(path: &Path, what: &str, e: impl std::fmt::Display) -> Orchestrat
 /// The settings a stage is recorded with: the recipe's common settings and its own.
 fn settings(recipe: &AgentRecipe, data: &AgentData, stage: Value) -> Value {
     json!({
-        "data": data.describe(),
+        "data": data.identity(),
         "seed": recipe.seed,
         "excluded_scenes": recipe.excluded_scenes,
         "stage": stage,
@@ -661,7 +679,13 @@ fn language_stage(
     let (epochs, seed) = (recipe.language_epochs, recipe.seed);
     let data = BTreeMap::from([("excluded_scenes".to_string(), json!(recipe.excluded_scenes))]);
     let name = format!("{level:?}").to_uppercase();
-    progress.phase(&format!("training the {name}"), 1);
+    progress.phase(&format!("training the {name}"), epochs as u64);
+    let mut shown = |p: hacr_language::Progress| {
+        if p.step == p.steps {
+            progress.advance(1);
+            progress.message(&format!("{name}: epoch {} loss {:.4}", p.epoch, p.loss));
+        }
+    };
     let failed = |what: &str| {
         let what = format!("{what} the {name}");
         move |e: &dyn std::fmt::Display| level_error(run, &what, e)
@@ -674,7 +698,7 @@ fn language_stage(
                 PccConfig::standard()
             };
             (config.train.epochs, config.train.seed) = (epochs, seed);
-            train_pcc(train, &config, run, recipe.resume, data, &mut |_| {})
+            train_pcc(train, &config, run, recipe.resume, data, &mut shown)
                 .map_err(|e| failed("training")(&e))?;
             let pcc = Pcc::load(run).map_err(|e| failed("loading")(&e))?;
             let figure = match valid.is_empty() {
@@ -698,7 +722,7 @@ fn language_stage(
                 OemConfig::standard()
             };
             (config.train.epochs, config.train.seed) = (epochs, seed);
-            train_oem(train, &config, run, recipe.resume, data, &mut |_| {})
+            train_oem(train, &config, run, recipe.resume, data, &mut shown)
                 .map_err(|e| failed("training")(&e))?;
             let oem = Oem::load(run).map_err(|e| failed("loading")(&e))?;
             let figure = match valid.is_empty() {
@@ -712,7 +736,6 @@ fn language_stage(
             (hacr_master_policy::COMPONENT, "subtasks", figure)
         }
     };
-    progress.advance(1);
     Ok(Outcome {
         checkpoints: vec![component.into()],
         encoder_hash: None,

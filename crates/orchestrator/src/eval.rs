@@ -671,9 +671,21 @@ impl EvalReport {
         table
     }
 
-    /// SR, GC and their path-weighted forms per task type, with the paper's Table 5 (seen)
-    /// beside, and overall with Table 1.
+    /// Whether the split is one of unseen rooms (`valid_unseen`, `tests_unseen`): the paper's
+    /// unseen figures are then the ones beside.
+    pub fn unseen(&self) -> bool {
+        self.split.as_deref().is_some_and(|s| s.contains("unseen"))
+    }
+
+    /// SR, GC and their path-weighted forms per task type, with the paper's Table 5 beside
+    /// (its seen or unseen column, as the split is), and overall with Table 1's.
     pub fn table(&self) -> Table {
+        let unseen = self.unseen();
+        let column = if unseen {
+            "paper SR (unseen)"
+        } else {
+            "paper SR (seen)"
+        };
         let mut table = Table::new(&[
             "task type",
             "episodes",
@@ -681,11 +693,11 @@ impl EvalReport {
             "GC",
             "PLW SR",
             "PLW GC",
-            "paper SR (seen)",
+            column,
         ]);
         let paper: BTreeMap<&str, f64> = PAPER_TABLE5
             .iter()
-            .map(|(t, seen, _)| (t.alfred_name(), *seen))
+            .map(|(t, seen, not_seen)| (t.alfred_name(), if unseen { *not_seen } else { *seen }))
             .collect();
         let row = |name: &str, f: &EvalFigures, paper: String| {
             vec![
@@ -704,14 +716,10 @@ impl EvalReport {
                 .map_or("-".into(), |v| format!("{v:.1}"));
             table.row(row(t, f, p));
         }
-        table.row(row(
-            "all",
-            &self.overall,
-            format!(
-                "{:.2} (GC {:.2})",
-                PAPER_TABLE1_VALID[0].0, PAPER_TABLE1_VALID[0].1
-            ),
-        ));
+        table.row(row("all", &self.overall, {
+            let (sr, gc) = PAPER_TABLE1_VALID[usize::from(unseen)];
+            format!("{sr:.2} (GC {gc:.2})")
+        }));
         table
     }
 

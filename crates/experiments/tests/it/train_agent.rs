@@ -117,6 +117,41 @@ fn other_settings_another_format_and_a_missing_stage_are_refused_by_name() {
     );
 }
 
+#[test]
+fn a_stage_that_cannot_write_is_named_with_its_file_and_left_unfinished() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("agent");
+    std::fs::create_dir_all(&run).unwrap();
+    // A file where the encoder's folder must go: every write into it fails, as on a full disk.
+    std::fs::write(run.join("encoder"), b"in the way").unwrap();
+    let mut small = AgentRecipe::tiny();
+    small.masker.epochs = 0;
+    let err = train_levels(&run, &data(), &small, &Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("stage encoder stopped"), "{err}");
+    assert!(err.contains("encoder"), "{err}");
+    let written = manifest(&run);
+    assert!(written.stages["pcc"].done && written.stages["oem"].done);
+    assert!(!written.stages["encoder"].done);
+    assert!(!written.stages.contains_key("master"));
+    // Once the cause is gone, the same command resumes at the encoder.
+    std::fs::remove_file(run.join("encoder")).unwrap();
+    let resumed = train_levels(&run, &data(), &small, &Silent).unwrap();
+    let statuses: Vec<&str> = resumed.stages.iter().map(|s| s.status.as_str()).collect();
+    assert_eq!(
+        statuses,
+        [
+            "done before",
+            "done before",
+            "trained",
+            "trained",
+            "trained",
+            "trained"
+        ]
+    );
+}
+
 const KILL_DIR: &str = "HACR_TRAIN_AGENT_KILL_DIR";
 
 #[test]

@@ -462,6 +462,21 @@ fn the_charts_draw_a_bar_per_task_type_and_a_point_per_length_bin() {
         .map(|r| r.expert_steps / 20)
         .collect();
     assert_eq!(line.matches("<circle").count(), bins.len());
+    // The paper's column follows the split: seen figures beside a seen split, unseen ones
+    // beside an unseen split.
+    let mut report = outcome.report.clone();
+    report.split = Some("valid_seen".into());
+    let seen = report.table().to_string();
+    assert!(
+        seen.contains("paper SR (seen)") && seen.contains("45.96"),
+        "{seen}"
+    );
+    report.split = Some("valid_unseen".into());
+    let unseen = report.table().to_string();
+    assert!(
+        unseen.contains("paper SR (unseen)") && unseen.contains("19.96"),
+        "{unseen}"
+    );
 }
 
 /// The evaluation the SIGKILL test runs in a child process: the file the parent watches.
