@@ -50,29 +50,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seeds: (1..=args.seeds).collect(),
         variants: choose_variants(&variants)?,
     };
-    eprintln!(
-        "{} variants x {} seeds on procedural episodes (series {}, scored on {}); into {}",
-        job.variants.len(),
-        job.seeds.len(),
-        job.base.series,
-        job.base.eval_series(),
-        job.run.display()
-    );
+    eprintln!("{}", job.describe());
     let report = watched(|bars| run_ablations(&job, bars))?;
-    print!("{}", report.table());
-    let disagree = report.disagreeing();
-    if !disagree.is_empty() {
-        let names: Vec<&str> = disagree.iter().map(|r| r.name.as_str()).collect();
-        println!(
-            "\nrows whose direction disagrees with the paper's: {}",
-            names.join(", ")
-        );
-    }
-    println!("\nnot built:");
-    report
-        .not_built
-        .iter()
-        .for_each(|(row, why)| println!("  {row}: {why}"));
-    println!("The simulator is not AI2-THOR and the rooms are procedural: compare directions, not values.");
+    print!("{}", report.summary());
     json_to(args.json.as_deref(), &report.to_json())
 }

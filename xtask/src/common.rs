@@ -4,12 +4,11 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use anyhow::Context;
 use hacr_alfred::{AlfredRoot, LoadOptions, SplitData, SyntheticConfig};
 use hacr_episodes::policy_jobs::EncoderRecord;
-use hacr_episodes::{Progress, Skipped, Source};
+use hacr_episodes::{Progress, Source};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Where expert episodes come from. The defaults are an evaluation's; a training command sets
@@ -71,6 +70,27 @@ impl Output {
     }
 }
 
+/// The navigation modules `eval` and `eval-nav` can turn off.
+#[derive(Debug, clap::Args)]
+pub struct NavRules {
+    /// Turn the loop escape module off.
+    #[arg(long)]
+    pub no_lem: bool,
+    /// Turn obstruction evasion off.
+    #[arg(long)]
+    pub no_evasion: bool,
+    /// Obstruction evasion's threshold on the ego features' L2 change between steps.
+    #[arg(long, default_value_t = 1.0)]
+    pub evasion_threshold: f64,
+}
+
+impl NavRules {
+    /// Obstruction evasion's threshold, `None` when it is off.
+    pub fn evasion(&self) -> Option<f64> {
+        (!self.no_evasion).then_some(self.evasion_threshold)
+    }
+}
+
 /// The encoder a learned level's features come from.
 #[derive(Debug, clap::Args)]
 pub struct EncoderChoice {
@@ -129,13 +149,6 @@ pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
     })
 }
 
-/// `--limit` episodes spread evenly over the source (all for `None`); a procedural series gives
-/// its first `limit` (`default` for `None`).
-pub fn spread(source: &Source, limit: Option<usize>, default: usize) -> anyhow::Result<Vec<usize>> {
-    let all = if source.is_alfred() { 0 } else { default };
-    Ok(source.spread(limit.unwrap_or(all))?)
-}
-
 /// Where the data came from.
 pub struct Data {
     /// The root to read.
@@ -189,15 +202,14 @@ pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Resu
 /// Loads a split with a progress bar, printing how many problems were found.
 pub fn load_split(data: &Data, split: &str, strict: bool) -> anyhow::Result<SplitData> {
     let files = data.root.trajectory_files(split)?;
-    let bars = Bars::default();
-    bars.phase(&format!("reading {split}"), files.len() as u64);
-    let options = LoadOptions { strict };
-    let loaded = data
-        .root
-        .load_files(split, &files, options, &|| bars.advance(1))?;
-    bars.finish();
-    if !loaded.problems.is_empty() {
-        let (problems, skipped) = (loaded.problems.len(), loaded.skipped_files());
+    let loaded = watched(|bars| {
+        bars.phase(&format!("reading {split}"), files.len() as u64);
+        let options = LoadOptions { strict };
+        data.root
+            .load_files(split, &files, options, &|| bars.advance(1))
+    })?;
+    let (problems, skipped) = (loaded.problems.len(), loaded.skipped_files());
+    if problems > 0 {
         eprintln!(
             "{split}: {problems} problem(s): {skipped} file(s) skipped, {} annotation(s) excluded (data-stats lists them)",
             problems - skipped
@@ -230,39 +242,9 @@ pub fn episodes(alfred: Option<&Path>, split: &str, seed: u64) -> anyhow::Result
     Ok(Source::replicas(Arc::new(load_replicas(&data)?), split)?)
 }
 
-/// Prints how many episodes could not be walked, and the first few with their reasons.
-pub fn print_skipped(skipped: &[Skipped]) {
-    if skipped.is_empty() {
-        return;
-    }
-    eprintln!(
-        "{} episode(s) could not be walked and are left out:",
-        skipped.len()
-    );
-    for s in skipped.iter().take(10) {
-        eprintln!("  {}: {}", s.key, s.reason);
-    }
-    if skipped.len() > 10 {
-        eprintln!(
-            "  ... {} more (the JSON lists them all)",
-            skipped.len() - 10
-        );
-    }
-}
-
-/// Says which epoch a resumed training continued after.
-pub fn print_resumed(resumed: usize, epochs: usize) {
-    if resumed > 0 {
-        eprintln!("resumed after epoch {} of {epochs}", resumed - 1);
-    }
-}
-
 /// Runs a library job with progress bars, removed when it ends.
 pub fn watched<T>(job: impl FnOnce(&Bars) -> T) -> T {
-    let bars = Bars::default();
-    let done = job(&bars);
-    bars.finish();
-    done
+    job(&Bars::default())
 }
 
 /// Progress bars for a library job, one per phase: a bar on a terminal; without one (a log
@@ -270,87 +252,56 @@ pub fn watched<T>(job: impl FnOnce(&Bars) -> T) -> T {
 /// seconds), so long runs still show how far they are.
 #[derive(Default)]
 pub struct Bars {
-    current: Mutex<Option<Bar>>,
-}
-
-/// The bar of the current phase.
-struct Bar {
-    bar: ProgressBar,
-    message: String,
-    position: u64,
-    length: u64,
-    started: Instant,
-    lines: bool,
+    current: Mutex<Option<ProgressBar>>,
 }
 
 impl Bars {
-    fn with(&self, f: impl FnOnce(&mut Option<Bar>)) {
-        f(&mut self.current.lock().unwrap_or_else(|e| e.into_inner()));
-    }
-
-    /// Removes the last bar.
-    pub fn finish(&self) {
-        self.with(|c| c.take().iter().for_each(|b| b.bar.finish_and_clear()));
+    fn current(&self) -> std::sync::MutexGuard<'_, Option<ProgressBar>> {
+        self.current.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
 
 impl Progress for Bars {
     fn phase(&self, name: &str, length: u64) {
-        let style = ProgressStyle::with_template(
-            "{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}",
-        )
-        .expect("valid template")
-        .progress_chars("=> ");
-        let bar = ProgressBar::new(length).with_style(style);
-        bar.set_message(name.to_string());
-        let (message, started) = (name.to_string(), Instant::now());
-        let lines = !std::io::stderr().is_terminal();
-        self.with(|c| {
-            c.take().iter().for_each(|b| b.bar.finish_and_clear());
-            *c = Some(Bar {
-                bar,
-                message,
-                position: 0,
-                length,
-                started,
-                lines,
-            });
-        });
+        let template = "{msg:24} [{bar:32}] {pos}/{len} {elapsed_precise} eta {eta}";
+        let style = ProgressStyle::with_template(template).expect("valid template");
+        let bar = ProgressBar::new(length).with_style(style.progress_chars("=> "));
+        let old = self.current().replace(bar.with_message(name.to_string()));
+        old.iter().for_each(ProgressBar::finish_and_clear);
     }
 
     fn advance(&self, n: u64) {
-        self.with(|c| {
-            let Some(b) = c else { return };
-            b.bar.inc(n);
-            let before = b.position;
-            b.position += n;
-            // Work done in a few seconds needs no account of its progress.
-            let seconds = b.started.elapsed().as_secs_f64();
-            match tenth_passed(before, b.position, b.length) {
-                Some(percent) if b.lines && seconds >= 3.0 => eprintln!(
-                    "{}: {}/{} ({percent}%), {seconds:.0} s",
-                    b.message,
-                    b.position.min(b.length),
-                    b.length
-                ),
-                _ => {}
-            }
-        });
+        let current = self.current();
+        let Some(bar) = current.as_ref() else { return };
+        let (before, length) = (bar.position(), bar.length().unwrap_or(0));
+        bar.inc(n);
+        // Work done in a few seconds needs no account of its progress.
+        let seconds = bar.elapsed().as_secs_f64();
+        let Some(percent) = tenth_passed(before, before + n, length) else {
+            return;
+        };
+        if seconds >= 3.0 && !std::io::stderr().is_terminal() {
+            let done = (before + n).min(length);
+            eprintln!(
+                "{}: {done}/{length} ({percent}%), {seconds:.0} s",
+                bar.message()
+            );
+        }
     }
 
     fn message(&self, message: &str) {
-        self.with(|c| {
-            if let Some(b) = c {
-                b.bar.set_message(message.to_string());
-                b.message = message.to_string();
-            }
-        });
+        self.current()
+            .iter()
+            .for_each(|b| b.set_message(message.to_string()));
     }
 }
 
 impl Drop for Bars {
     fn drop(&mut self) {
-        self.finish();
+        self.current()
+            .take()
+            .iter()
+            .for_each(ProgressBar::finish_and_clear);
     }
 }
 

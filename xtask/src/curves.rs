@@ -44,20 +44,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         base,
     };
     let report = watched(|bars| epoch_curves(&job, bars))?;
-    let (task, subgoal) = report.tables();
-    println!("Task SR against the master's epoch (Fig. 4a):");
-    print!("{task}");
-    println!("\nSubgoal SR against the policies' epoch (Fig. 6; expert prefix, then the policy):");
-    print!("{subgoal}");
-    let epoch = |e: Option<usize>| e.map_or("-".to_string(), |e| e.to_string());
-    println!(
-        "\nplateau (first epoch within one point of the best): master {} (paper, full size: about epoch 25), policies {} (paper: about 2)",
-        epoch(report.task_plateau),
-        epoch(report.subgoal_plateau)
-    );
-    report
-        .charts
-        .iter()
-        .for_each(|c| println!("chart: {}", c.display()));
+    print!("{}", report.summary());
     json_to(args.json.as_deref(), &report)
 }

@@ -38,42 +38,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         loaded.push((split.clone(), load_split(&data, &split, args.strict)?));
     }
     let report = RootReport::of(&data.root, &data.source, loaded)?;
-    println!("ALFRED root: {}\n\n{}", report.root, report.counts_table());
-    let (subgoals, task_types) = (report.subgoal_table(), report.task_type_table());
-    println!("subgoals (as written in the files)\n{subgoals}");
-    println!("task types (trajectories)\n{task_types}");
-    print_problems(&report, args.show);
-    print_split_file(&report, args.show);
+    print!("{}", report.summary(args.show));
     json_to(args.json.as_deref(), &report)
-}
-
-/// The first `show` problems of each split.
-fn print_problems(report: &RootReport, show: usize) {
-    for (split, problems) in report.problems.iter().filter(|(_, p)| !p.is_empty()) {
-        println!("\n{split}: {} problem(s)", problems.len());
-        for p in problems.iter().take(show) {
-            println!("  {p}");
-        }
-        if problems.len() > show {
-            println!("  ... {} more (see --json)", problems.len() - show);
-        }
-    }
-}
-
-/// The split file's entries per split, and the first `show` whose file is absent.
-fn print_split_file(report: &RootReport, show: usize) {
-    let (Some(table), Some(entries)) = (report.split_file_table(), &report.split_file) else {
-        println!("\nno splits/oct21.json under this root");
-        return;
-    };
-    print!("\nsplit file splits/oct21.json\n{table}");
-    for (name, e) in entries
-        .iter()
-        .filter(|(_, e)| e.missing > 0 && e.folder_present)
-    {
-        println!("  {name}: entries whose file is absent:");
-        for m in e.missing_examples.iter().take(show) {
-            println!("    {m}");
-        }
-    }
 }

@@ -34,7 +34,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Count trajectories, annotations, instructions, subgoals and task types per split, list
+    /// Count trajectories, annotations, instructions, subgoals and task types per split; list
     /// files with problems and split-file entries whose file is absent.
     DataStats(data_stats::Args),
     /// Train the policy composition controller (instruction -> subgoal type) into RUN/pcc.
@@ -45,87 +45,67 @@ enum Command {
     TrainOem(language::TrainArgs),
     /// Score a trained OEM on a split: accuracy, per-class metrics, confusion pairs.
     EvalOem(language::EvalArgs),
-    /// Time one thing: a paper-sized PCC training step (pcc-step), simulator steps with a
-    /// render each (sim), the interaction policies' memory and step (policies), a master
-    /// training step (master-step) or the five views rendered and encoded (frames).
+    /// Time a PCC or master training step, simulator steps, the policies' memory and step, or
+    /// the five views rendered and encoded.
     Bench(bench::Args),
-    /// Train every level of the agent from ALFRED's files into one run folder, stage by stage
-    /// (PCC, OEM, encoder, masker, master, the seven policies; --flat adds the flat baseline),
+    /// Train every level of the agent from ALFRED's files into one run folder, stage by stage,
     /// resumable after a kill, ending with the time each stage took.
     TrainAgent(train_agent::Args),
     /// No download needed: train every level small on procedural episodes, then run the whole
-    /// agent closed-loop on another series and print its SR / GC per task type and a GIF.
+    /// agent closed-loop on another series (SR / GC per task type, a GIF).
     Quickstart(quickstart::Args),
-    /// The paper's ablations on procedural episodes: each variant from the full agent per
-    /// seed, mean and std of SR and GC beside the paper's figure and direction.
+    /// The paper's ablations on procedural episodes: mean and std of SR and GC over seeds
+    /// beside the paper's figure and direction.
     Ablations(ablations::Args),
-    /// Subgoal SR of the seven policies against their epoch (Fig. 6) and task SR of the whole
-    /// agent against the master's epoch (Fig. 4a), on procedural episodes, as tables and SVG.
+    /// Subgoal SR against the policies' epoch (Fig. 6) and task SR against the master's epoch
+    /// (Fig. 4a), on procedural episodes, as tables and SVG.
     Curves(curves::Args),
     /// Write the embedded synthetic data set as an ALFRED root (json_2.1.0/ and splits/).
     GenFixtures(quickstart::GenArgs),
-    /// Render what the agent sees as a PNG (and its panoramic views): a procedural kitchen,
-    /// living-room, bedroom or bathroom, or a replayed ALFRED episode's replica.
+    /// Render what the agent sees as a PNG: a procedural room, or a replayed ALFRED episode.
     Render(sim::RenderArgs),
-    /// Run the expert planner on procedural episodes and score its trajectories (SR / GC per
-    /// task type, and why the rest failed).
+    /// Score the expert planner on procedural episodes (SR / GC per task type, failures).
     Expert(sim::ExpertArgs),
-    /// Write expert episodes in procedural rooms, with template language, as an ALFRED root
-    /// that every other command reads like ALFRED's own files.
+    /// Write expert episodes in procedural rooms, with template language, as an ALFRED root.
     GenProcedural(sim::GenProceduralArgs),
-    /// Fit a per-pixel colour -> class lookup on frames of some rooms and report its accuracy on
-    /// the object pixels of other rooms (the renderer should keep it below 50%).
+    /// Score a per-pixel colour -> class lookup fitted on other rooms' frames (below 50% is
+    /// the renderer's aim).
     RenderStats(sim::RenderStatsArgs),
-    /// Project each pickup target at the replayed pose and report the pixel distance to the
-    /// recorded point (median and 90th percentile).
+    /// Compare each pickup target projected at the replayed pose with the recorded point.
     CameraCheck(sim::CameraCheckArgs),
-    /// Replay each recorded expert of a split in its rebuilt ALFRED scene and report how many
-    /// episodes end with every goal condition met and how many interactions found their target.
+    /// Replay a split's recorded experts in their rebuilt scenes: goals met, targets found.
     Replay(replay::Args),
-    /// Train interaction policies (pickup, put, cool, heat, clean, slice, toggle, all seven, or
-    /// flat: the flat baseline) on the experts' runs into RUN/subgoal-<type>.
+    /// Train interaction policies (one type, all seven, or the flat baseline) on the experts'
+    /// runs into RUN/subgoal-<type>.
     TrainSubgoal(subgoal::TrainArgs),
-    /// Score interaction policies (pickup, put, cool, heat, clean, slice, toggle or all) by
-    /// ALFRED's subgoal protocol: the expert's prefix replayed, then the policy until the
-    /// subgoal's condition holds, STOP, its cap or 10 failures.
+    /// Score interaction policies by ALFRED's subgoal protocol: the expert's prefix, then the
+    /// policy until the condition holds, STOP, its cap or 10 failures.
     EvalSubgoal(subgoal::EvalArgs),
-    /// Train the navigation policy (the master) by behaviour cloning on the experts'
-    /// navigation, MANIPULATE after each GotoLocation, into RUN/master.
+    /// Train the navigation policy (the master) by behaviour cloning into RUN/master.
     TrainMaster(master::TrainArgs),
-    /// Score the master by ALFRED's GotoLocation subgoal protocol: the expert's prefix
-    /// replayed, then the master (with loop escape and obstruction evasion) until MANIPULATE,
-    /// 100 steps or 10 failures; done when within 3 actions of the expert's end pose.
+    /// Score the master by ALFRED's GotoLocation protocol: done within 3 actions of the
+    /// expert's end pose at MANIPULATE, within 100 steps and 10 failures.
     EvalNav(master::EvalArgs),
-    /// Run the whole agent closed-loop on every annotation of a split (PCC, OEM, master with
-    /// loop escape, interaction policies, masker; any of pcc, oem, nav, interactions, masks
-    /// replaceable by its oracle) and score it as ALFRED does: SR, GC, PLW per task type, end
-    /// reasons; resumable, shardable.
+    /// Run the whole agent closed-loop on every annotation of a split (any level replaceable
+    /// by its oracle) and score it as ALFRED does; resumable, shardable.
     Eval(agent::EvalArgs),
     /// Join the episodes files of an evaluation's shards into the report of one run.
     EvalMerge(agent::MergeArgs),
-    /// Replay a leaderboard file of actions (ALFRED's format, as `eval --export-actseqs`
-    /// writes it) in the replicas and score it by the goal conditions.
+    /// Replay a leaderboard file of actions (`eval --export-actseqs`) in the replicas.
     ReplayActseqs(agent::ReplayArgs),
-    /// Train the learned object masker (a per-cell class segmenter) on frames of the replayed
-    /// experts' interactions into RUN/masker.
+    /// Train the learned object masker (a per-cell class segmenter) into RUN/masker.
     TrainMasker(masker::TrainArgs),
-    /// Fit the masker's second stage, a classifier of the segmenter's region proposals, on
-    /// frames of trajectories the segmenter was not trained on, into RUN/masker-regions.
+    /// Fit the masker's region classifier on trajectories the segmenter did not see.
     TrainRegions(masker::RegionArgs),
-    /// Score the learned masker at the replayed experts' interactions: how often its mask for
-    /// the target's class, chosen and resolved by ALFRED's rules, hits the target; mean IoU.
+    /// Score the learned masker at the replayed experts' interactions: hits and mean IoU.
     EvalMasker(masker::EvalArgs),
-    /// Pre-train the compact visual encoder on the per-cell class occupancy of rendered expert
-    /// frames (replicas and procedural rooms) into RUN/encoder, and score it on held-out frames.
+    /// Pre-train the compact visual encoder on rendered expert frames into RUN/encoder.
     TrainEncoder(vision::TrainArgs),
-    /// Score a pre-trained encoder on held-out frames (auxiliary task) and fit a linear probe on
-    /// its frozen features: is the OEM's target class in view?
+    /// Score a pre-trained encoder: its auxiliary task and a linear probe on its features.
     EvalEncoder(vision::EvalArgs),
-    /// Encode the five panoramic views of every state of a split's expert trajectories into a
-    /// resumable safetensors cache (u8 or f16); prints frames, size and time.
+    /// Encode the five views of every state of a split's experts into a resumable cache.
     Features(vision::FeaturesArgs),
-    /// Draw the training curves of a run's components (the epochs each records in its
-    /// train_state.json) into COMPONENT/curves.svg; the training commands draw them too.
+    /// Draw the training curves of a run's components into COMPONENT/curves.svg.
     Plot(plot::Args),
 }
 

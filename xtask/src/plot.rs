@@ -3,40 +3,16 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
-use clap::Parser;
 use hacr_nn::checkpoint::TRAIN_STATE_FILE;
-use hacr_nn::curves::{write_curves, EPOCHS_FILE};
+use hacr_nn::curves::{component_dirs, write_curves, EPOCHS_FILE};
 
-#[derive(Debug, Parser)]
+/// Arguments of `plot`.
+#[derive(Debug, clap::Args)]
 pub struct Args {
     /// A run folder (each component folder under it that records epochs, in train_state.json
     /// or epochs.json, is drawn) or one component folder.
     #[arg(long)]
     run: PathBuf,
-}
-
-/// The component folders of `run` (and `run` itself) that record training epochs.
-pub fn component_dirs(run: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let mut dirs = vec![run.to_path_buf()];
-    let entries = std::fs::read_dir(run)
-        .with_context(|| format!("reading the run folder {}", run.display()))?;
-    for entry in entries {
-        let path = entry
-            .with_context(|| format!("reading the run folder {}", run.display()))?
-            .path();
-        if path.is_dir() {
-            dirs.push(path);
-        }
-    }
-    dirs.sort();
-    let records = |d: &Path| {
-        [TRAIN_STATE_FILE, EPOCHS_FILE]
-            .iter()
-            .any(|f| d.join(f).is_file())
-    };
-    dirs.retain(|d| records(d));
-    Ok(dirs)
 }
 
 /// Runs `plot`: writes `curves.svg` in every component folder of `--run` (or in `--run`

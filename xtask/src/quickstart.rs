@@ -6,8 +6,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use hacr_alfred::SyntheticConfig;
 use hacr_experiments::quickstart;
+use hacr_nn::curves::component_dirs;
 
 use crate::common::{json_to, watched, AgentSizes};
+use crate::plot::report as report_curves;
 
 /// Arguments of `quickstart`.
 #[derive(Debug, clap::Args)]
@@ -74,49 +76,17 @@ pub fn generate(args: GenArgs) -> anyhow::Result<()> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut config = args.sizes.base()?;
     (config.series, config.seed, config.resume) = (args.series, args.seed, args.resume);
-    println!(
-        "hacr quickstart: every level trained small on procedural episodes of series {} (the expert planner, template language written for hacr; no download), then the whole agent closed-loop on {} episodes of series {}.",
-        config.series,
-        config.eval_episodes,
-        config.eval_series()
-    );
+    println!("{}", config.describe());
     let (started, out) = (std::time::Instant::now(), args.out.display());
     let report = watched(|bars| {
         quickstart(&args.out, &config, bars).with_context(|| format!("quickstart into {out}"))
     })?;
-    crate::plot::component_dirs(&args.out)?
+    component_dirs(&args.out)?
         .iter()
-        .for_each(|d| crate::plot::report(d));
-    let (agent, masker) = (&report.outcome.report, &report.learned_masker.report);
-    print!("\n{}", report.levels_table());
-    println!(
-        "\nThe whole agent closed-loop, every level learned (PCC, OEM, master with loop escape, seven policies), masks from the simulator's instances (ALFRED's choice rule), {} episodes:",
-        report.outcome.records.len()
+        .for_each(|d| report_curves(d));
+    print!(
+        "{}",
+        report.summary(&args.out, started.elapsed().as_secs_f64())
     );
-    print!("{}\n{}", agent.table(), agent.end_table());
-    let sr_gc = |f: &hacr_orchestrator::EvalFigures| (100.0 * f.sr, 100.0 * f.gc);
-    let ((osr, ogc), (lsr, lgc)) = (sr_gc(&agent.overall), sr_gc(&masker.overall));
-    println!(
-        "\nwith the learned masker instead: SR {lsr:.2}%, GC {lgc:.2}% (simulator's instances: SR {osr:.2}%, GC {ogc:.2}%); failed episodes whose first failure is a mask: {:.2}%; the evaluations {:.1} s",
-        100.0 * masker.mask_first_share,
-        report.eval_s
-    );
-    if let Some(flat) = &report.flat {
-        let (fsr, fgc) = sr_gc(&flat.report.overall);
-        println!("the flat baseline (one network over every action, all instructions concatenated; the paper's Table 2b), simulator's instances: SR {fsr:.2}%, GC {fgc:.2}% against the whole agent's {osr:.2}%, {ogc:.2}%");
-    }
-    println!("\nProcedural rooms are small and their language is templated: this shows the levels learn and compose, not how ALFRED's rooms go (docs/results/agent.md).");
-    let charts: Vec<String> = report
-        .charts
-        .iter()
-        .map(|p| p.display().to_string())
-        .collect();
-    println!("charts: {}", charts.join(", "));
-    match &report.gif {
-        Some(path) => println!("one episode as a GIF: {}", path.display()),
-        None => println!("no episode to draw"),
-    }
-    let seconds = started.elapsed().as_secs_f64();
-    println!("checkpoints in {out} (try: cargo xtask eval --run {out} --limit 10); {seconds:.1} s in all");
     json_to(args.json.as_deref(), &report.to_json())
 }

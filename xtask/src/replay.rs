@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use hacr_episodes::expert::{replay_split, ReplayReport};
+use hacr_episodes::expert::replay_split;
 
 use crate::common::{load_replicas, resolve_data, watched, Output};
 
@@ -19,8 +19,8 @@ pub struct Args {
     /// Split whose trajectories are replayed.
     #[arg(long, default_value = "train")]
     split: String,
-    /// Replay only the first N trajectories (sorted by key; not spread over the split as
-    /// `eval --limit` is: hacr-episodes' `replay_split` takes the first N).
+    /// Replay only N trajectories, spread evenly over the split (sorted by key), as every
+    /// `--limit` but `features`'.
     #[arg(long)]
     limit: Option<usize>,
     /// Failures listed on screen (all of them go to the JSON file).
@@ -41,28 +41,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         replay_split(&replicas, &args.split, args.limit, bars)
             .with_context(|| format!("replaying {}", data.source))
     })?;
+    print!("{}", report.summary(args.show));
     let wall_s = started.elapsed().as_secs_f64();
-    println!(
-        "replay of {} ({}, {} episodes, {} floor plans from {} split(s), {threads} threads)",
-        args.split, data.source, report.total.episodes, report.floor_plans, report.splits
-    );
-    print!("{}", report.table());
-    print_failures(&report, args.show);
-    println!(
-        "\n{} interactions, {} hit; floor plans built in {built_s:.1} s (reading included); wall {wall_s:.1} s",
-        report.total.interactions, report.total.hits
-    );
+    println!("{}, {threads} threads; floor plans built in {built_s:.1} s (reading included); wall {wall_s:.1} s", data.source);
     args.output.write(&report.to_json())
-}
-
-/// The failed steps by reason, and the first `show` of them.
-fn print_failures(report: &ReplayReport, show: usize) {
-    if report.reasons.is_empty() {
-        return;
-    }
-    println!("\nfailed steps by reason:\n{}", report.reason_table());
-    println!("first {} failures:", show.min(report.failures.len()));
-    for f in report.failures.iter().take(show) {
-        println!("  {} step {} {}: {}", f.key, f.step, f.action, f.reason);
-    }
 }

@@ -3,14 +3,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use hacr_types::{percent, Table};
+use hacr_episodes::expert::{expert_series, write_procedural_root};
+use hacr_sim::{generate_room, panorama, render, view_line, Frame, RoomType, World};
+use hacr_types::false_colour;
 
 use crate::common::{json_to, load_replicas, load_split, resolve_data, watched, write_png};
-use hacr_episodes::expert::{expert_series, write_procedural_root};
-use hacr_sim::{
-    classes_in_view, generate_room, panorama, render, step_view, Frame, RoomType, World,
-};
-use hacr_types::false_colour;
 
 /// Room types on the command line.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -44,22 +41,20 @@ pub struct RenderArgs {
     /// Frame width and height in pixels (300 is ALFRED's).
     #[arg(long, default_value_t = 300)]
     size: usize,
-    /// Also write the five panoramic views (ego, RotateLeft, RotateRight, LookUp, LookDown) side
-    /// by side to `<out stem>-panorama.png`.
+    /// Also write the five panoramic views side by side to `<out stem>-panorama.png`.
     #[arg(long)]
     panorama: bool,
     /// Also write the instance ids as false colours to `<out stem>-instances.png`.
     #[arg(long)]
     instances: bool,
-    /// Render an ALFRED episode's replica scene instead of a procedural room: the ALFRED root
-    /// (`json_2.1.0/...`) whose trajectories rebuild the floor plans. Needs `--task`.
+    /// Render a replica instead: the ALFRED root whose trajectories rebuild the floor plans.
     #[arg(long)]
     alfred: Option<PathBuf>,
     /// With `--alfred`: the episode, by task id (`trial_...`) or key (`<task folder>/<trial>`).
     #[arg(long, requires = "alfred")]
     task: Option<String>,
-    /// With `--alfred`: show the pose before low action K (0 = the start) of the replayed
-    /// expert; at an interaction the recorded point is marked with a red cross.
+    /// With `--alfred`: the pose before the expert's low action K (0: the start); a red cross
+    /// marks an interaction's recorded point.
     #[arg(long, default_value_t = 0, requires = "task")]
     step: usize,
     /// The PNG to write.
@@ -81,16 +76,11 @@ pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
     let world = &room.world;
     let frame = render(world, world.agent.pose, size, &world.palette());
     write_frames_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
-    let (pose, objects) = (world.agent.pose, world.handles().count());
     eprintln!(
-        "{:?} seed {}: {objects} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
+        "{:?} seed {}: {}",
         args.room,
         args.seed,
-        pose.gx,
-        pose.gz,
-        pose.rotation,
-        pose.horizon,
-        classes_in_view(world, &frame)
+        view_line(world, &frame)
     );
     write_extras(&args, world, &frame)
 }
@@ -116,24 +106,8 @@ fn write_extras(args: &RenderArgs, world: &World, frame: &Frame) -> anyhow::Resu
 fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
     let task = args.task.as_deref().context("--alfred needs --task")?;
-    let replicas = load_replicas(&data)?;
-    let (_, t) = (replicas.find(task)).with_context(|| {
-        format!(
-            "no trajectory with task id or key {task} under {}",
-            data.source
-        )
-    })?;
-    let (step, steps) = (args.step, t.low_actions.len());
-    anyhow::ensure!(
-        step <= steps,
-        "--step {step} is past the end: {} has {steps} low actions",
-        t.key
-    );
-    let scene = t.scene.scene_num;
-    let plan = replicas
-        .plan(scene)
-        .with_context(|| format!("no floor plan {scene} was rebuilt"))?;
-    let view = step_view(plan, t, step, args.size);
+    let view = (load_replicas(&data)?.step_view(task, args.step, args.size))
+        .with_context(|| format!("rendering under {}", data.source))?;
     write_frames_png(&args.out, &[&view.frame], |f, i| f.rgb[i])?;
     view.details.iter().for_each(|line| eprintln!("  {line}"));
     eprintln!("{}", view.summary);
@@ -184,18 +158,7 @@ pub struct ExpertArgs {
 pub fn expert_command(args: ExpertArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.procedural, "only --procedural episodes exist so far");
     let r = watched(|bars| expert_series(args.seed, args.episodes, bars));
-    let (episodes, seed) = (args.episodes, args.seed);
-    println!(
-        "expert on {episodes} procedural episodes (seed {seed}): {} actions, {:.1} s",
-        r.actions, r.wall_s
-    );
-    print!("{}", r.table());
-    if !r.failures.is_empty() {
-        println!("\nfailures ({}):", r.failures.len());
-        for f in r.failures.iter().take(30) {
-            println!("  episode {} ({}): {}", f.episode, f.task_type, f.reason);
-        }
-    }
+    print!("{}", r.summary(args.seed));
     json_to(args.json.as_deref(), &r.to_json())
 }
 
@@ -221,15 +184,7 @@ pub fn gen_procedural(args: GenProceduralArgs) -> anyhow::Result<()> {
     let r = watched(|bars| {
         write_procedural_root(&args.out, args.seed, args.episodes, args.annotations, bars)
     })?;
-    println!(
-        "wrote {} episodes under {} ({} train, {} valid_seen); {} skipped",
-        r.train + r.valid_seen,
-        args.out.display(),
-        r.train,
-        r.valid_seen,
-        r.skipped.len()
-    );
-    r.skipped.iter().for_each(|s| println!("  skipped {s}"));
+    print!("{}", r.summary(&args.out));
     Ok(())
 }
 
@@ -259,17 +214,9 @@ pub fn render_stats(args: RenderStatsArgs) -> anyhow::Result<()> {
     let start = std::time::Instant::now();
     let (rooms, seed, size, test_seed) = (args.rooms, args.seed, args.size, args.seed + 1_000_000);
     let score = hacr_sim::colour_lookup_score(rooms, args.frames, size, seed, test_seed);
-    println!(
-        "colour -> class lookup (4 bits per channel) fitted on {rooms} rooms per type (seeds {seed}..), scored on {rooms} others (seeds {test_seed}..): {} frames of {size}x{size}, {:.1} s",
-        score.frames,
-        start.elapsed().as_secs_f64()
-    );
-    let mut table = Table::new(&["metric", "value"]);
-    table.row(["object pixels scored".into(), score.pixels.to_string()]);
-    table.row(["object-pixel accuracy".into(), percent(score.accuracy)]);
-    print!("{table}");
-    let json = serde_json::json!({"object_pixel_accuracy": score.accuracy, "pixels": score.pixels, "frames": score.frames, "size": size});
-    json_to(args.json.as_deref(), &json)
+    let wall_s = start.elapsed().as_secs_f64();
+    print!("{}", score.summary(rooms, size, (seed, test_seed), wall_s));
+    json_to(args.json.as_deref(), &score.to_json(size))
 }
 
 /// Arguments of `camera-check`.
@@ -290,17 +237,6 @@ pub struct CameraCheckArgs {
 pub fn camera_check(args: CameraCheckArgs) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
     let check = hacr_sim::camera_check(&load_split(&data, &args.split, false)?.trajectories);
-    println!(
-        "camera check on {} ({}): pickups of unmoved objects projected with a 60-degree camera at body + {} m",
-        args.split,
-        data.source,
-        hacr_sim::CAMERA_HEIGHT
-    );
-    let mut table = Table::new(&["metric", "value"]);
-    table.row(["pickups".into(), check.count.to_string()]);
-    table.row(["median px".into(), format!("{:.2}", check.median_px)]);
-    table.row(["90th percentile px".into(), format!("{:.2}", check.p90_px)]);
-    print!("{table}");
-    let json = serde_json::json!({"split": args.split, "median_px": check.median_px, "p90_px": check.p90_px, "count": check.count});
-    json_to(args.json.as_deref(), &json)
+    print!("{}", check.summary(&args.split, &data.source));
+    json_to(args.json.as_deref(), &check.to_json(&args.split))
 }

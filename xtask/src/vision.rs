@@ -4,14 +4,11 @@
 
 use std::path::PathBuf;
 
-use hacr_episodes::vision::{
-    build_cache, cache_config, eval_encoder, train_encoder, EncoderEvaluation, EncoderTraining,
-};
-use hacr_experiments::cache_encoder;
-use hacr_types::View;
-use hacr_vision::{aux_table, probe_table, CacheDtype, CacheWriter, PretrainConfig, GRID};
+use hacr_episodes::vision::{eval_encoder, train_encoder, EncoderEvaluation, EncoderTraining};
+use hacr_experiments::{build_features, FeatureJob};
+use hacr_vision::{CacheDtype, PretrainConfig};
 
-use crate::common::{episodes, print_resumed, print_skipped, series, train_split};
+use crate::common::{episodes, series, train_split};
 use crate::common::{watched, Episodes, Output};
 
 /// Arguments of `train-encoder`.
@@ -29,19 +26,16 @@ pub struct TrainArgs {
     /// Trajectories to take frames from, spread evenly over the split (0: all).
     #[arg(long, default_value_t = 1000)]
     trajectories: usize,
-    /// Procedural episodes (expert planner, series --procedural-seed) whose frames join the
-    /// training set (without ALFRED they are the whole set).
+    /// Procedural episodes of series --procedural-seed whose frames join (procedural: all).
     #[arg(long, default_value_t = 300)]
     procedural: usize,
-    /// Take every N-th state of an episode; each taken state contributes one of its five
-    /// panoramic views, drawn from --seed.
+    /// Take every N-th state of an episode, one of its five views drawn from --seed.
     #[arg(long, default_value_t = 3)]
     every: usize,
-    /// Split whose frames score the auxiliary task after training (held-out episodes).
+    /// Split whose frames score the auxiliary task after training.
     #[arg(long, default_value = "valid_seen")]
     held_out_split: String,
-    /// Held-out trajectories (spread over the split; without ALFRED, procedural episodes of
-    /// series 2).
+    /// Held-out trajectories spread over it (procedural: episodes of series 2).
     #[arg(long, default_value_t = 100)]
     held_out: usize,
     /// Passes over the frames.
@@ -59,8 +53,7 @@ pub struct TrainArgs {
     /// Seeds the weights, the frame order and the view draws.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Continue RUN/encoder after its last finished epoch (the same settings and frames are
-    /// required); the weights come out as an uninterrupted run's.
+    /// Continue RUN/encoder after its last finished epoch, to an uninterrupted run's weights.
     #[arg(long)]
     resume: bool,
     #[command(flatten)]
@@ -79,12 +72,11 @@ pub struct EvalArgs {
     /// Held-out split whose frames are scored.
     #[arg(long, default_value = "valid_seen")]
     split: String,
-    /// Held-out trajectories, spread evenly over the split (0: all); without ALFRED, the first
-    /// N procedural episodes of series 2 (100 for 0).
+    /// Held-out trajectories spread evenly over it (0: all; procedural: the first N of series
+    /// 2, 100 for 0).
     #[arg(long, default_value_t = 0)]
     limit: usize,
-    /// Split whose navigation frames fit the linear probe (another than --split: the probe must
-    /// not be fitted on the frames it is scored on).
+    /// Split whose navigation frames fit the linear probe (not --split, which scores it).
     #[arg(long, default_value = "train")]
     probe_split: String,
     /// Trajectories of --probe-split (spread evenly) whose frames fit the probe.
@@ -116,31 +108,36 @@ pub struct FeaturesArgs {
         conflicts_with = "resnet18"
     )]
     encoder: Option<PathBuf>,
-    /// Encode with ResNet-18 instead, from this safetensors file of torchvision's weights
-    /// (512x7x7 features: about eight times the compact encoder's cache size).
+    /// Encode with ResNet-18 from torchvision's weights in safetensors (512x7x7, 8x the size).
     #[arg(long)]
     resnet18: Option<PathBuf>,
     /// Trajectories per shard.
     #[arg(long, default_value_t = 32)]
     shard: usize,
-    /// Channel-shuffled copies added beside each trajectory's original features (one
-    /// permutation per trajectory and copy; 0: the originals alone).
+    /// Channel-shuffled copies beside each trajectory's features (0: the originals alone).
     #[arg(long, default_value_t = 0)]
     copies: usize,
-    /// How the features are stored: u8 (one byte a value, each stack over its maximum in 255
-    /// steps) or f16 (the first caches' two bytes).
-    #[arg(long, default_value = "u8")]
-    dtype: String,
+    /// u8 (a byte a value, each stack over its maximum) or f16 (the first caches' two bytes).
+    #[arg(long, default_value = "u8", value_parser = dtype)]
+    dtype: CacheDtype,
     /// Seed of the channel shuffles.
     #[arg(long, default_value_t = 1)]
     shuffle_seed: u64,
-    /// Encode only the first N trajectories of the split (not spread, unlike other commands'
-    /// --limit: shards hold consecutive trajectories, so a later run without --limit continues
-    /// the same cache); without ALFRED, N procedural episodes (50 by default).
+    /// The first N trajectories (not spread: shards hold consecutive ones, so a run without
+    /// --limit continues the cache); procedural: N episodes (50).
     #[arg(long)]
     limit: Option<usize>,
     #[command(flatten)]
     output: Output,
+}
+
+/// `--dtype`.
+fn dtype(name: &str) -> Result<CacheDtype, String> {
+    match name {
+        "f16" => Ok(CacheDtype::F16),
+        "u8" => Ok(CacheDtype::U8),
+        other => Err(format!("unknown --dtype {other:?}: give u8 or f16")),
+    }
 }
 
 /// `--procedural-seed` of `train-encoder`: its frames join ALFRED's too.
@@ -172,30 +169,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         threads,
     };
     let t = watched(|bars| train_encoder(&source, &args.out, &options, bars))?;
-    print_skipped(&t.skipped);
-    let (held, frames) = (&t.held_out_source, t.held_out.frames);
-    eprintln!(
-        "{}; held out: {} {held}, {frames} frames; {:.1} s",
-        t.sources.join("; "),
-        t.held_out_episodes,
-        t.render_s
-    );
-    print_resumed(t.resumed, args.epochs);
-    let mut losses = hacr_types::Table::new(&["epoch", "training loss"]);
-    t.epochs
-        .iter()
-        .for_each(|e| losses.row([e.epoch.to_string(), format!("{:.5}", e.loss)]));
-    print!(
-        "{losses}{}",
-        aux_table(&format!("held-out ({held})"), &t.held_out)
-    );
-    let rate = (t.frames * args.epochs) as f64 / t.train_s;
-    println!(
-        "pre-trained on {} frames in {:.1} s ({rate:.1} frames/s); wrote {}",
-        t.frames,
-        t.train_s,
-        t.dir.display()
-    );
+    print!("{}", t.summary());
     crate::plot::report(&t.dir);
     args.output.write(&t)
 }
@@ -213,54 +187,25 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         seed: args.seed,
     };
     let r = watched(|bars| eval_encoder(&source, &args.run, &evaluation, bars))?;
-    print_skipped(&r.skipped);
-    let aux = aux_table(&format!("held-out ({})", r.held_out_source), &r.aux);
-    print!("{aux}{}", probe_table(&r.probe));
-    println!(
-        "probe: a logistic regression per class on the flattened {}x{GRID}x{GRID} ego-view features of {} navigation frames of {}; scored on the OEM target's class (the next interaction's target) at {} held-out navigation frames; chance is 50% balanced accuracy and 0.5 AUC; wall {:.1} s",
-        r.channels, r.probe_fit_frames, r.probe_source, r.probe[0].test_frames, r.wall_s
-    );
+    print!("{}", r.summary());
     args.output.write(&r)
 }
 
 /// Runs `features`.
 pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
     args.output.threads()?;
-    let (encoder, identity) = cache_encoder(args.encoder.as_deref(), args.resnet18.as_deref())?;
     let source = args.data.source()?;
-    let episodes = source.first(args.limit, 50);
-    let channels = encoder.channels();
-    let dtype = match args.dtype.as_str() {
-        "f16" => CacheDtype::F16,
-        "u8" => CacheDtype::U8,
-        other => anyhow::bail!("unknown --dtype {other:?}: give u8 or f16"),
+    let job = FeatureJob {
+        out: &args.out,
+        encoder: args.encoder.as_deref(),
+        resnet18: args.resnet18.as_deref(),
+        split: &args.data.split,
+        shard: args.shard,
+        copies: (args.copies, args.shuffle_seed),
+        dtype: args.dtype,
+        limit: args.limit,
     };
-    let shuffles = (args.copies, args.shuffle_seed);
-    let config = cache_config(
-        &args.data.split,
-        args.shard,
-        identity,
-        channels,
-        shuffles,
-        dtype,
-    );
-    let mut writer = CacheWriter::open(&args.out, config)?;
-    let r = watched(|bars| build_cache(&source, &episodes, &mut writer, &encoder, bars))?;
-    if r.resumed_shards > 0 {
-        eprintln!(
-            "resumed {}: {} shards were already written",
-            args.out.display(),
-            r.resumed_shards
-        );
-    }
-    print!("{}", r.table());
-    let views: Vec<&str> = View::ALL.iter().map(|v| v.name()).collect();
-    println!(
-        "{} views per state ({}), {channels} x {GRID} x {GRID} {} features each; {} bytes per frame",
-        views.len(),
-        views.join(", "),
-        args.dtype,
-        r.bytes / r.frames.max(1) as u64
-    );
-    args.output.write(&r)
+    let built = watched(|bars| build_features(&source, &job, bars))?;
+    print!("{}", built.summary());
+    args.output.write(&built.report)
 }

@@ -225,4 +225,41 @@ impl RootReport {
         }
         Some(table)
     }
+
+    /// What `data-stats` prints: the counts, subgoals and task types, the first `show`
+    /// problems of each split, and the split file's entries with the first `show` absent ones.
+    pub fn summary(&self, show: usize) -> String {
+        let mut out = format!(
+            "ALFRED root: {}\n\n{}\nsubgoals (as written in the files)\n{}\ntask types (trajectories)\n{}\n",
+            self.root,
+            self.counts_table(),
+            self.subgoal_table(),
+            self.task_type_table()
+        );
+        for (split, problems) in self.problems.iter().filter(|(_, p)| !p.is_empty()) {
+            out += &format!("\n{split}: {} problem(s)\n", problems.len());
+            problems
+                .iter()
+                .take(show)
+                .for_each(|p| out += &format!("  {p}\n"));
+            if problems.len() > show {
+                out += &format!("  ... {} more (see --json)\n", problems.len() - show);
+            }
+        }
+        let (Some(table), Some(entries)) = (self.split_file_table(), &self.split_file) else {
+            return out + "\nno splits/oct21.json under this root\n";
+        };
+        out += &format!("\nsplit file splits/oct21.json\n{table}");
+        for (name, e) in entries
+            .iter()
+            .filter(|(_, e)| e.missing > 0 && e.folder_present)
+        {
+            out += &format!("  {name}: entries whose file is absent:\n");
+            e.missing_examples
+                .iter()
+                .take(show)
+                .for_each(|m| out += &format!("    {m}\n"));
+        }
+        out
+    }
 }

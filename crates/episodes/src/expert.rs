@@ -118,6 +118,28 @@ impl ReplayReport {
         table
     }
 
+    /// What `replay` prints: the figures per task type, the failed steps by reason and the
+    /// first `show` of them, and the interactions.
+    pub fn summary(&self, show: usize) -> String {
+        let t = &self.total;
+        let mut out = format!(
+            "replay of {} ({} episodes, {} floor plans from {} split(s))\n{}",
+            self.split,
+            t.episodes,
+            self.floor_plans,
+            self.splits,
+            self.table()
+        );
+        if !self.reasons.is_empty() {
+            out += &format!("\nfailed steps by reason:\n{}", self.reason_table());
+            out += &format!("first {} failures:\n", show.min(self.failures.len()));
+            for f in self.failures.iter().take(show) {
+                out += &format!("  {} step {} {}: {}\n", f.key, f.step, f.action, f.reason);
+            }
+        }
+        out + &format!("\n{} interactions, {} hit\n", t.interactions, t.hits)
+    }
+
     /// The failed steps by reason, the most frequent first.
     pub fn reason_table(&self) -> Table {
         let mut by_count: Vec<_> = self.reasons.iter().collect();
@@ -172,6 +194,25 @@ impl ExpertReport {
         table
     }
 
+    /// What `expert` prints for the series `seed`: the actions and time, SR and GC per task
+    /// type, and the first 30 failures.
+    pub fn summary(&self, seed: u64) -> String {
+        let mut out = format!(
+            "expert on {} procedural episodes (seed {seed}): {} actions, {:.1} s\n{}",
+            self.results.len(),
+            self.actions,
+            self.wall_s,
+            self.table()
+        );
+        if !self.failures.is_empty() {
+            out += &format!("\nfailures ({}):\n", self.failures.len());
+            for f in self.failures.iter().take(30) {
+                out += &format!("  episode {} ({}): {}\n", f.episode, f.task_type, f.reason);
+            }
+        }
+        out
+    }
+
     /// The report as JSON: SR and GC overall and per task type, the failures, the actions.
     pub fn to_json(&self) -> serde_json::Value {
         let figures = |m: &Metrics| json!({"episodes": m.episodes, "success_rate": m.success_rate, "goal_condition_rate": m.goal_condition_rate});
@@ -197,8 +238,8 @@ pub fn reason_kind(reason: &str) -> String {
         .join(" ")
 }
 
-/// Replays the first `limit` trajectories (all without) of `split` in parallel and tallies them
-/// by task type, with every failed step and its reason.
+/// Replays `limit` trajectories (all without) of `split`, spread evenly over it (sorted by key),
+/// in parallel and tallies them by task type, with every failed step and its reason.
 pub fn replay_split(
     replicas: &Replicas,
     split: &str,
@@ -206,10 +247,9 @@ pub fn replay_split(
     progress: &dyn Progress,
 ) -> Result<ReplayReport, EpisodeError> {
     let started = Instant::now();
-    let mut trajectories: Vec<_> = replicas.trajectories(split)?.iter().collect();
-    if let Some(limit) = limit {
-        trajectories.truncate(limit);
-    }
+    let all = replicas.trajectories(split)?;
+    let chosen = crate::spread_over(&(0..all.len()).collect::<Vec<_>>(), limit.unwrap_or(0));
+    let trajectories: Vec<_> = chosen.into_iter().map(|k| &all[k]).collect();
     progress.phase(&format!("replaying {split}"), trajectories.len() as u64);
     let results: Vec<Option<hacr_sim::Replay>> = trajectories
         .par_iter()
@@ -388,6 +428,23 @@ pub struct GeneratedRoot {
     pub valid_seen: usize,
     /// The episodes left out, and why.
     pub skipped: Vec<String>,
+}
+
+impl GeneratedRoot {
+    /// What `gen-procedural` prints: the episodes written under `out` and those left out.
+    pub fn summary(&self, out: &Path) -> String {
+        let (train, valid) = (self.train, self.valid_seen);
+        let mut text = format!(
+            "wrote {} episodes under {} ({train} train, {valid} valid_seen); {} skipped\n",
+            train + valid,
+            out.display(),
+            self.skipped.len()
+        );
+        self.skipped
+            .iter()
+            .for_each(|s| text += &format!("  skipped {s}\n"));
+        text
+    }
 }
 
 /// Writes the expert's solved episodes `0..episodes` of the series `seed`, with `annotations`

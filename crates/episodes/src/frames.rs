@@ -86,6 +86,23 @@ impl FramesBench {
         self.path.frames_fps / self.baseline.frames_fps
     }
 
+    /// What `bench frames` prints: the states, the table of both paths and the ratio, for
+    /// the best of `repeats` passes.
+    pub fn summary(&self, repeats: usize) -> String {
+        format!(
+            "{} states of {} ({} frames per pass, {} episodes skipped), {} threads, best of {repeats} passes\n{}\ntoday's path renders and encodes {:.0} frames/s, {:.2}x the first path's {:.0}\n",
+            self.states,
+            self.source,
+            self.frames,
+            self.skipped,
+            self.threads,
+            self.table(),
+            self.path.frames_fps,
+            self.ratio(),
+            self.baseline.frames_fps
+        )
+    }
+
     /// The JSON of `bench frames`.
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::json!({

@@ -56,8 +56,8 @@ pub mod vision;
 pub use error::EpisodeError;
 pub use provenance::{held_out_pool, region_trajectories, unseen_of, InitialisedFrom, TrainedOn};
 pub use source::{
-    spread_over, EpisodeInfo, Interaction, Skipped, Source, State, WalkError,
-    PROCEDURAL_ANNOTATIONS,
+    resumed_line, skipped_lines, spread_over, EpisodeInfo, Interaction, Skipped, Source, State,
+    WalkError, PROCEDURAL_ANNOTATIONS,
 };
 
 /// How a long job reports its progress: phases of known length, advanced as work is done.

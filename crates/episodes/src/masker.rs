@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use hacr_mask_rcnn_adapter::evaluation::{
-    miss_picture, score_interaction, Picture, Scored, Tallies,
+    miss_picture, score_interaction, Picture, Scored, Tallies, COLUMNS_EXPLAINED,
 };
 use hacr_mask_rcnn_adapter::regions::{
     RegionEpoch, RegionHead, RegionTrainConfig, REGION_COMPONENT,
@@ -26,7 +26,8 @@ use hacr_types::{ObjectMasker, Observation};
 use crate::jobs::training_progress;
 use crate::provenance::{held_out_pool, unseen_of, InitialisedFrom, TrainedOn};
 use crate::samples::{region_set, segmenter_samples, RegionSet};
-use crate::{spread_over, EpisodeError, Progress, Skipped, Source, WalkError};
+use crate::WalkError;
+use crate::{resumed_line, skipped_lines, spread_over, EpisodeError, Progress, Skipped, Source};
 
 /// How to train the segmenter.
 #[derive(Debug, Clone, PartialEq)]
@@ -147,6 +148,22 @@ pub fn train_segmenter(
     })
 }
 
+impl SegmenterTrained {
+    /// What `train-masker` prints: the frames, the epochs' table and the training time;
+    /// `source` is the source's description.
+    pub fn summary(&self, source: &str) -> String {
+        let (frames, episodes, render_s) = (self.frames, self.episodes, self.render_s);
+        format!(
+            "{}{frames} frames from {episodes} {source} in {render_s:.1} s\n{}{}trained in {:.1} s; wrote {}\n",
+            skipped_lines(&self.skipped),
+            resumed_line(self.resumed, self.epochs.len()),
+            MaskerEpoch::table(&self.epochs),
+            self.train_s,
+            self.dir.display()
+        )
+    }
+}
+
 /// How to fit the region classifier.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionTraining {
@@ -188,6 +205,24 @@ pub struct RegionsTrained {
     pub train_s: f64,
     /// Episodes that could not be walked.
     pub skipped: Vec<Skipped>,
+}
+
+impl RegionsTrained {
+    /// What `train-regions` prints: the proposals, the epochs' table and the training time;
+    /// `source` is the source's description.
+    pub fn summary(&self, source: &str) -> String {
+        let (proposals, background, queries) = (self.proposals, self.background, self.queries);
+        let (competing, episodes, left_out) = (self.competing, self.episodes, self.left_out);
+        format!(
+            "{}{proposals} proposals ({background} of no object) and {queries} interactions whose target some proposal selects ({competing:.1} competing proposals each), from {episodes} {source} ({left_out} of the segmenter's left out) in {:.1} s\n{}{}trained in {:.1} s; wrote {}\n",
+            skipped_lines(&self.skipped),
+            self.propose_s,
+            resumed_line(self.resumed, self.epochs.len()),
+            RegionEpoch::table(&self.epochs),
+            self.train_s,
+            self.dir.display()
+        )
+    }
 }
 
 /// Fits the region classifier of the segmenter in `run/masker` on `options.trajectories`
@@ -328,7 +363,8 @@ pub enum MaskerUnderTest {
 pub struct MaskerEvaluation {
     /// The masker.
     pub masker: MaskerUnderTest,
-    /// Score only the first `limit` trajectories (procedural: `limit` episodes, 300 without).
+    /// Score only `limit` trajectories spread evenly over the split (procedural: the first
+    /// `limit` episodes, 300 without).
     pub limit: Option<usize>,
     /// Score only trajectories neither the run's segmenter (and the run it started from) nor
     /// its region classifier trained on (`limit` of them spread evenly).
@@ -471,7 +507,7 @@ pub fn eval_masker(
             &held_out_trajectories(source, run, has_regions)?,
             evaluation.limit.unwrap_or(0),
         ),
-        _ => source.first(evaluation.limit, 300),
+        _ => source.spread_or(evaluation.limit, 300)?,
     };
     let started = Instant::now();
     progress.phase("scoring masker", episodes.len() as u64);
@@ -621,7 +657,29 @@ fn score_episode<M: ObjectMasker>(
     }
 }
 
+/// The kinds of miss a masker report's summary shows (the JSON has them all).
+const MISSES_SHOWN: usize = 12;
+
 impl MaskerReport {
+    /// What `eval-masker` prints: the tables by class group and by target size, the settings,
+    /// what the columns mean and the most frequent kinds of miss.
+    pub fn summary(&self) -> String {
+        let [groups, sizes] = self.tallies.tables();
+        let mut out = format!(
+            "{}{groups}\n{sizes}{}\n{COLUMNS_EXPLAINED}\n",
+            skipped_lines(&self.skipped),
+            self.settings()
+        );
+        let (misses, missed, kinds) = self.tallies.miss_table(MISSES_SHOWN);
+        if missed > 0 {
+            out += &format!(
+                "\n{misses}the {} most frequent of {kinds} kinds of miss, {missed} misses in all (\"no object\": the chosen mask selects nothing; \"no candidate\": the masker offered none)\n",
+                misses.rows.len()
+            );
+        }
+        out
+    }
+
     /// The line under the tables: what was scored, with which settings.
     pub fn settings(&self) -> String {
         let e = &self.evaluation;

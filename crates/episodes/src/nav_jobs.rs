@@ -24,7 +24,7 @@ use crate::navigation::{encode_episodes, nav_episodes, predict_objects, NavEpiso
 use crate::policies::LeftOut;
 use crate::policy_jobs::{recorded_encoder, recorded_reading, EncoderRecord};
 use crate::snapshots::EpochSnapshots;
-use crate::{EpisodeError, Progress, Skipped, Source};
+use crate::{skipped_lines, EpisodeError, Progress, Skipped, Source};
 
 /// The file listing every episode and annotation a master's training left out.
 pub const NAV_LEFT_OUT_FILE: &str = "master-left-out.json";
@@ -121,6 +121,26 @@ impl MasterTrainReport {
             ]);
         }
         table
+    }
+
+    /// What `train-master` prints: what was labelled, the epochs' table and the time, with the
+    /// left-out list in `run`.
+    pub fn summary(&self, run: &Path) -> String {
+        let (build, train) = (self.build_s, self.train_s);
+        format!(
+            "{}{} episodes, {} annotations, {} labelled steps from {}; features: {}; {build:.1} s labelling; {} left out (listed in {})\n{}wall time {:.1} s (labelling {build:.1} s, training {train:.1} s); wrote {}\n",
+            skipped_lines(&self.skipped),
+            self.episodes,
+            self.annotations,
+            self.steps,
+            self.source,
+            self.features,
+            self.left_out.len(),
+            run.join(NAV_LEFT_OUT_FILE).display(),
+            self.table(),
+            build + train,
+            self.dir.display()
+        )
     }
 }
 

@@ -31,7 +31,7 @@ use hacr_types::{
 use hacr_vision::{Backbone, ChannelShuffle};
 
 use crate::samples::each_episode;
-use crate::{EpisodeError, Progress, Skipped, Source, State, WalkError};
+use crate::{skipped_lines, EpisodeError, Progress, Skipped, Source, State, WalkError};
 
 /// A run, or one annotation's sample of it, that was left out of training, and why.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -926,6 +926,17 @@ impl SubgoalReport {
             table.row(row);
         }
         table
+    }
+
+    /// What `eval-subgoal` prints: the masks, SR per subgoal type and per task type.
+    pub fn summary(&self) -> String {
+        format!(
+            "{}masks: {}\n{}\nSR per task type:\n{}",
+            skipped_lines(&self.skipped),
+            self.masker,
+            self.table(),
+            self.task_table()
+        )
     }
 
     /// The JSON report: `{"split", "masker", "per_type": {"Pickup": {"evals", "successes",

@@ -22,7 +22,7 @@ use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 use crate::jobs::{require_trained, training_data, training_progress, write_left_out};
 use crate::policies::{flat_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase};
 use crate::snapshots::EpochSnapshots;
-use crate::{EpisodeError, Progress, Skipped, Source};
+use crate::{skipped_lines, EpisodeError, Progress, Skipped, Source};
 
 /// Which frozen encoder the policies read, as their manifests record it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -292,6 +292,25 @@ impl SubgoalTrainReport {
             ]);
         }
         table
+    }
+
+    /// What `train-subgoal` prints: the samples built, the policies' table and the time, with
+    /// the left-out list in `run`.
+    pub fn summary(&self, run: &Path) -> String {
+        let (build, rate) = (self.build_s, self.frames as f64 / self.build_s.max(1e-9));
+        let total = build + self.trained.iter().map(|t| t.train_s).sum::<f64>();
+        format!(
+            "{}{} runs, {} frames from {} in {build:.1} s ({rate:.0} frames/s), features of {}; {} runs or samples left out (listed in {})\n{}wall time {total:.1} s (samples {build:.1} s); wrote {}\n",
+            skipped_lines(&self.skipped),
+            self.runs,
+            self.frames,
+            self.source,
+            self.encoder,
+            self.left_out.len(),
+            run.join(LEFT_OUT_FILE).display(),
+            self.table(),
+            run.display()
+        )
     }
 }
 

@@ -194,6 +194,37 @@ pub struct Skipped {
     pub reason: String,
 }
 
+/// How many episodes could not be walked and the first ten with their reasons, one line each
+/// (empty when none was skipped): the lines every report's summary starts with.
+pub fn skipped_lines(skipped: &[Skipped]) -> String {
+    if skipped.is_empty() {
+        return String::new();
+    }
+    let mut out = format!(
+        "{} episode(s) could not be walked and are left out:\n",
+        skipped.len()
+    );
+    for s in skipped.iter().take(10) {
+        out += &format!("  {}: {}\n", s.key, s.reason);
+    }
+    if skipped.len() > 10 {
+        out += &format!(
+            "  ... {} more (the JSON lists them all)\n",
+            skipped.len() - 10
+        );
+    }
+    out
+}
+
+/// The line saying which epoch a resumed training continued after (empty when it started
+/// afresh).
+pub fn resumed_line(resumed: usize, epochs: usize) -> String {
+    match resumed {
+        0 => String::new(),
+        n => format!("resumed after epoch {} of {epochs}\n", n - 1),
+    }
+}
+
 /// For each action and the final state: the class of the next interaction's target at or
 /// after it.
 fn next_targets(targets: &[Option<ObjectClass>]) -> Vec<Option<ObjectClass>> {
@@ -324,6 +355,17 @@ impl Source {
             (n, None) => Ok((0..n).collect()),
             (n, Some(all)) => Ok(spread_over(&self.kept((0..all).collect()), n)),
         }
+    }
+
+    /// `limit` episodes spread evenly over the source (all of a split for `None`); a procedural
+    /// series gives its first `limit` (its first `default` for `None`).
+    pub fn spread_or(
+        &self,
+        limit: Option<usize>,
+        default: usize,
+    ) -> Result<Vec<usize>, EpisodeError> {
+        let all = if self.is_alfred() { 0 } else { default };
+        self.spread(limit.unwrap_or(all))
     }
 
     /// The same source with the trajectories of the floor plans `scenes` left out of

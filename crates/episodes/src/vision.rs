@@ -12,14 +12,14 @@ use serde_json::json;
 
 use hacr_types::{RgbFrame, View};
 use hacr_vision::{
-    entry_name, probe_report, AuxReport, AuxSample, Backbone, CacheConfig, CacheDtype, CacheWriter,
-    ChannelShuffle, EncoderConfig, PretrainConfig, PretrainEpoch, ProbeReport, VisualEncoder,
-    COMPONENT, GRID,
+    aux_table, entry_name, probe_report, probe_table, AuxReport, AuxSample, Backbone, CacheConfig,
+    CacheDtype, CacheWriter, ChannelShuffle, EncoderConfig, PretrainConfig, PretrainEpoch,
+    ProbeReport, VisualEncoder, COMPONENT, GRID,
 };
 
 use crate::jobs::{training_data, training_progress};
 use crate::samples::{aux_samples, probe_frames};
-use crate::{EpisodeError, Progress, Skipped, Source};
+use crate::{resumed_line, skipped_lines, EpisodeError, Progress, Skipped, Source};
 
 /// The procedural series whose episodes are held out when no ALFRED split is.
 pub const HELD_OUT_SERIES: u64 = 2;
@@ -72,6 +72,28 @@ pub struct EncoderTrained {
     pub train_s: f64,
     /// Episodes that could not be walked.
     pub skipped: Vec<Skipped>,
+}
+
+impl EncoderTrained {
+    /// What `train-encoder` prints: the training set, the losses, the held-out figures and the
+    /// speed.
+    pub fn summary(&self) -> String {
+        let (held, frames) = (&self.held_out_source, self.frames);
+        let rate = (frames * self.epochs.len()) as f64 / self.train_s;
+        format!(
+            "{}{}; held out: {} {held}, {} frames; {:.1} s\n{}{}{}pre-trained on {frames} frames in {:.1} s ({rate:.1} frames/s); wrote {}\n",
+            skipped_lines(&self.skipped),
+            self.sources.join("; "),
+            self.held_out_episodes,
+            self.held_out.frames,
+            self.render_s,
+            resumed_line(self.resumed, self.epochs.len()),
+            PretrainEpoch::table(&self.epochs),
+            aux_table(&format!("held-out ({held})"), &self.held_out),
+            self.train_s,
+            self.dir.display()
+        )
+    }
 }
 
 /// Pre-trains the compact encoder on rendered views of `source`'s episodes (and procedural
@@ -247,6 +269,24 @@ pub struct EncoderReport {
     pub wall_s: f64,
 }
 
+impl EncoderReport {
+    /// What `eval-encoder` prints: the auxiliary task's and the probe's tables, and what the
+    /// probe is.
+    pub fn summary(&self) -> String {
+        let test_frames = self.probe.first().map_or(0, |p| p.test_frames);
+        format!(
+            "{}{}{}probe: a logistic regression per class on the flattened {}x{GRID}x{GRID} ego-view features of {} navigation frames of {}; scored on the OEM target's class (the next interaction's target) at {test_frames} held-out navigation frames; chance is 50% balanced accuracy and 0.5 AUC; wall {:.1} s\n",
+            skipped_lines(&self.skipped),
+            aux_table(&format!("held-out ({})", self.held_out_source), &self.aux),
+            probe_table(&self.probe),
+            self.channels,
+            self.probe_fit_frames,
+            self.probe_source,
+            self.wall_s
+        )
+    }
+}
+
 /// Scores the encoder in `run/encoder` on held-out frames (its auxiliary task) and fits a
 /// linear probe on its frozen features ("is the OEM's target class in view?") against an
 /// untrained control. The probe is fitted on `probe_split` and scored on `split`: the two must
@@ -360,6 +400,28 @@ impl CacheReport {
             format!("{rate:.1}"),
         ]);
         table
+    }
+
+    /// What `features` prints: the shards a previous run wrote into `out`, the table and what
+    /// a frame of the cache of `config` holds.
+    pub fn summary(&self, out: &Path, config: &CacheConfig) -> String {
+        let resumed = match self.resumed_shards {
+            0 => String::new(),
+            n => format!(
+                "resumed {}: {n} shards were already written\n",
+                out.display()
+            ),
+        };
+        let views: Vec<&str> = View::ALL.iter().map(|v| v.name()).collect();
+        let dtype = format!("{:?}", config.dtype).to_lowercase();
+        format!(
+            "{resumed}{}{} views per state ({}), {} x {GRID} x {GRID} {dtype} features each; {} bytes per frame\n",
+            self.table(),
+            views.len(),
+            views.join(", "),
+            config.channels,
+            self.bytes / self.frames.max(1) as u64
+        )
     }
 }
 

@@ -99,7 +99,15 @@ pub struct Variant {
 
 /// The paper's ablations that the project can build, in the order of its tables.
 pub fn variants() -> Vec<Variant> {
-    let mut rows = vec![
+    let mut rows = structure_variants();
+    rows.extend(input_variants());
+    rows.extend(inference_variants());
+    rows
+}
+
+/// The full agent and the rows that change its structure (Tables 2 and 3).
+fn structure_variants() -> Vec<Variant> {
+    vec![
         Variant {
             name: "full",
             what: "the full agent (paper preset, LEM W = 10)",
@@ -155,6 +163,12 @@ pub fn variants() -> Vec<Variant> {
                 edit: |t| t.copies = 1,
             },
         },
+    ]
+}
+
+/// The rows that change what the agent sees or reads (Tables 4 and 8).
+fn input_variants() -> Vec<Variant> {
+    vec![
         Variant {
             name: "ego-only",
             what: "the master sees the ego view only",
@@ -219,7 +233,13 @@ pub fn variants() -> Vec<Variant> {
             expect: Expect::NotHigher,
             change: Change::Inference(|c| c.lem_window = None),
         },
-    ];
+    ]
+}
+
+/// The rows that change only how the trained agent runs: the loop escape windows (Fig. 5)
+/// and the public code's rules.
+fn inference_variants() -> Vec<Variant> {
+    let mut rows = Vec::new();
     type Edit = fn(&mut AgentConfig);
     let windows: [(&'static str, Edit); 5] = [
         ("lem-w4", |c| c.lem_window = Some(4)),
@@ -269,6 +289,20 @@ pub struct AblationJob {
     pub seeds: Vec<u64>,
     /// The variants (the full agent among them).
     pub variants: Vec<Variant>,
+}
+
+impl AblationJob {
+    /// The line an ablation run opens with: the variants, the seeds, the series and the folder.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} variants x {} seeds on procedural episodes (series {}, scored on {}); into {}",
+            self.variants.len(),
+            self.seeds.len(),
+            self.base.series,
+            self.base.eval_series(),
+            self.run.display()
+        )
+    }
 }
 
 /// One variant under one seed.
@@ -379,6 +413,24 @@ impl AblationReport {
         table
     }
 
+    /// What `ablations` prints: the table, the rows that disagree with the paper, the
+    /// ablations not built, and what the figures compare.
+    pub fn summary(&self) -> String {
+        let mut out = self.table().to_string();
+        let disagree: Vec<&str> = self.disagreeing().iter().map(|r| r.name.as_str()).collect();
+        if !disagree.is_empty() {
+            out += &format!(
+                "\nrows whose direction disagrees with the paper's: {}\n",
+                disagree.join(", ")
+            );
+        }
+        out += "\nnot built:\n";
+        self.not_built
+            .iter()
+            .for_each(|(row, why)| out += &format!("  {row}: {why}\n"));
+        out + "The simulator is not AI2-THOR and the rooms are procedural: compare directions, not values.\n"
+    }
+
     /// The rows whose direction disagrees with the paper's.
     pub fn disagreeing(&self) -> Vec<&AblationRow> {
         self.rows
@@ -453,6 +505,122 @@ pub(crate) fn check_base(
         .map_err(|e| error(e.to_string()))
 }
 
+/// Trains what variant `v` changes into `dir` (the rest comes from the full agent in `full`):
+/// the levels the variant runs and its agent's configuration.
+fn build_variant(
+    v: &Variant,
+    dir: &Path,
+    full: &Path,
+    config: &QuickstartConfig,
+    encoder: &EncoderRecord,
+    progress: &dyn Progress,
+) -> Result<(LevelRuns, AgentConfig), OrchestratorError> {
+    let dir = dir.to_path_buf();
+    let mut agent = quickstart_agent(config);
+    let mut runs = LevelRuns::all_in(full);
+    match v.change {
+        Change::Full => {}
+        Change::Inference(edit) => edit(&mut agent),
+        Change::Master {
+            edit,
+            agent: edit_agent,
+        } => {
+            let mut options = master_training(config, encoder.clone());
+            edit(&mut options);
+            edit_agent(&mut agent);
+            train_master_level(&dir, config, &options, progress)?;
+            runs.master = Some(dir.clone());
+        }
+        Change::Policies { shared, edit } => {
+            let mut options = policy_training(config, encoder.clone());
+            edit(&mut options);
+            train_policy_level(&dir, config, &options, progress)?;
+            runs.policies = Some(dir.clone());
+            runs.shared_policy = shared;
+        }
+        Change::Language { reading, no_object } => {
+            let mut master = master_training(config, encoder.clone());
+            master.reading = reading;
+            if no_object {
+                master.train.object_source = ObjectSource::Blank;
+                agent.no_oem = true;
+            }
+            train_master_level(&dir, config, &master, progress)?;
+            runs.master = Some(dir.clone());
+            if reading.changes_policies() {
+                let mut policies = policy_training(config, encoder.clone());
+                policies.reading = reading;
+                train_policy_level(&dir, config, &policies, progress)?;
+                runs.policies = Some(dir.clone());
+            }
+        }
+        Change::NoVision => {
+            let blank = EncoderRecord::Blank {
+                channels: encoder.open()?.channels(),
+            };
+            let master = master_training(config, blank.clone());
+            train_master_level(&dir, config, &master, progress)?;
+            let policies = policy_training(config, blank);
+            train_policy_level(&dir, config, &policies, progress)?;
+            runs.master = Some(dir.clone());
+            runs.policies = Some(dir.clone());
+            agent.obstruction_threshold = None;
+        }
+        Change::Flat => {
+            train_flat_level(&dir, config, encoder.clone(), progress)?;
+            runs = LevelRuns {
+                flat: Some(dir.clone()),
+                ..LevelRuns::default()
+            };
+            agent.flat = true;
+        }
+    }
+    Ok((runs, agent))
+}
+
+/// The table's rows: each variant's figures per seed, their mean and spread, and whether its
+/// direction against the full agent agrees with the paper's.
+fn ablation_rows(
+    variants: &[Variant],
+    per_variant: &BTreeMap<&str, Vec<SeedFigures>>,
+) -> Vec<AblationRow> {
+    let summary = |name: &str| {
+        let seeds = per_variant.get(name).cloned().unwrap_or_default();
+        let sr = mean_std(&seeds.iter().map(|s| s.sr).collect::<Vec<_>>());
+        let gc = mean_std(&seeds.iter().map(|s| s.gc).collect::<Vec<_>>());
+        let loops = mean_std(
+            &seeds
+                .iter()
+                .map(|s| s.loops_per_episode)
+                .collect::<Vec<_>>(),
+        )
+        .0;
+        (seeds, sr, gc, loops)
+    };
+    let full_sr = summary("full").1;
+    variants
+        .iter()
+        .map(|v| {
+            let (seeds, sr, gc, loops) = summary(v.name);
+            AblationRow {
+                name: v.name.to_string(),
+                what: v.what.to_string(),
+                paper: v.paper.to_string(),
+                expect: v.expect,
+                seeds,
+                sr,
+                gc,
+                loops_per_episode: loops,
+                agrees: if matches!(v.change, Change::Full) {
+                    None
+                } else {
+                    agrees(v.expect, sr, full_sr)
+                },
+            }
+        })
+        .collect()
+}
+
 /// Runs every variant of `job` under every seed: trains what is missing (a finished level is
 /// reused), scores each agent (a finished evaluation is reused, a partial one resumed) and
 /// gathers the rows.
@@ -475,65 +643,7 @@ pub fn run_ablations(
         let encoder = EncoderRecord::compact(&full)?;
         for v in &job.variants {
             let dir = seed_dir.join(v.name);
-            let mut agent = quickstart_agent(&config);
-            let mut runs = LevelRuns::all_in(&full);
-            match v.change {
-                Change::Full => {}
-                Change::Inference(edit) => edit(&mut agent),
-                Change::Master {
-                    edit,
-                    agent: edit_agent,
-                } => {
-                    let mut options = master_training(&config, encoder.clone());
-                    edit(&mut options);
-                    edit_agent(&mut agent);
-                    train_master_level(&dir, &config, &options, progress)?;
-                    runs.master = Some(dir.clone());
-                }
-                Change::Policies { shared, edit } => {
-                    let mut options = policy_training(&config, encoder.clone());
-                    edit(&mut options);
-                    train_policy_level(&dir, &config, &options, progress)?;
-                    runs.policies = Some(dir.clone());
-                    runs.shared_policy = shared;
-                }
-                Change::Language { reading, no_object } => {
-                    let mut master = master_training(&config, encoder.clone());
-                    master.reading = reading;
-                    if no_object {
-                        master.train.object_source = ObjectSource::Blank;
-                        agent.no_oem = true;
-                    }
-                    train_master_level(&dir, &config, &master, progress)?;
-                    runs.master = Some(dir.clone());
-                    if reading.changes_policies() {
-                        let mut policies = policy_training(&config, encoder.clone());
-                        policies.reading = reading;
-                        train_policy_level(&dir, &config, &policies, progress)?;
-                        runs.policies = Some(dir.clone());
-                    }
-                }
-                Change::NoVision => {
-                    let blank = EncoderRecord::Blank {
-                        channels: encoder.open()?.channels(),
-                    };
-                    let master = master_training(&config, blank.clone());
-                    train_master_level(&dir, &config, &master, progress)?;
-                    let policies = policy_training(&config, blank);
-                    train_policy_level(&dir, &config, &policies, progress)?;
-                    runs.master = Some(dir.clone());
-                    runs.policies = Some(dir.clone());
-                    agent.obstruction_threshold = None;
-                }
-                Change::Flat => {
-                    train_flat_level(&dir, &config, encoder.clone(), progress)?;
-                    runs = LevelRuns {
-                        flat: Some(dir.clone()),
-                        ..LevelRuns::default()
-                    };
-                    agent.flat = true;
-                }
-            }
+            let (runs, agent) = build_variant(v, &dir, &full, &config, &encoder, progress)?;
             let (outcome, _) = evaluate_agent(
                 &runs,
                 None,
@@ -548,42 +658,7 @@ pub fn run_ablations(
                 .push(figures(seed, &outcome));
         }
     }
-    let summary = |name: &str| {
-        let seeds = per_variant.get(name).cloned().unwrap_or_default();
-        let sr = mean_std(&seeds.iter().map(|s| s.sr).collect::<Vec<_>>());
-        let gc = mean_std(&seeds.iter().map(|s| s.gc).collect::<Vec<_>>());
-        let loops = mean_std(
-            &seeds
-                .iter()
-                .map(|s| s.loops_per_episode)
-                .collect::<Vec<_>>(),
-        )
-        .0;
-        (seeds, sr, gc, loops)
-    };
-    let full_sr = summary("full").1;
-    let rows = job
-        .variants
-        .iter()
-        .map(|v| {
-            let (seeds, sr, gc, loops) = summary(v.name);
-            AblationRow {
-                name: v.name.to_string(),
-                what: v.what.to_string(),
-                paper: v.paper.to_string(),
-                expect: v.expect,
-                seeds,
-                sr,
-                gc,
-                loops_per_episode: loops,
-                agrees: if matches!(v.change, Change::Full) {
-                    None
-                } else {
-                    agrees(v.expect, sr, full_sr)
-                },
-            }
-        })
-        .collect();
+    let rows = ablation_rows(&job.variants, &per_variant);
     Ok(AblationReport {
         base: QuickstartConfig {
             masker_epochs: 0,

@@ -8,8 +8,9 @@ use std::time::Instant;
 use hacr_episodes::{Progress, Source};
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_orchestrator::{
-    episodes_file, eval_items, load_levels, run_eval, write_episode_gif, write_plots, AgentConfig,
-    EpisodeRecord, EvalItem, EvalJob, EvalOutcome, LevelRuns, Levels, OrchestratorError,
+    episodes_file, eval_items, load_levels, on_file, run_eval, write_episode_gif, write_plots,
+    AgentConfig, EpisodeRecord, EvalItem, EvalJob, EvalMeta, EvalOutcome, LevelRuns, Levels,
+    OnFile, OrchestratorError,
 };
 
 /// An evaluation of the levels in run folders.
@@ -28,7 +29,9 @@ pub struct AgentEval {
     pub shard: Option<(usize, usize)>,
     /// The episodes file, instead of the one in the evaluation's folder.
     pub episodes_file: Option<PathBuf>,
-    /// Continue an episodes file that already holds episodes.
+    /// Continue the evaluation's episodes file and refuse it when it was run with other
+    /// settings; without it a file of the same settings is continued anyway and one of other
+    /// settings is left alone, the evaluation going to a folder beside it.
     pub resume: bool,
     /// Episodes run at once.
     pub workers: usize,
@@ -43,9 +46,13 @@ pub struct PreparedEval {
     pub expected: usize,
     /// The episodes file.
     pub episodes_file: PathBuf,
+    /// What became of episodes already on file: continued, or left alone for a folder beside.
+    pub note: Option<String>,
     levels: Levels,
     resume: bool,
     workers: usize,
+    shard: Option<(usize, usize)>,
+    masker: String,
 }
 
 /// A finished evaluation.
@@ -83,6 +90,55 @@ pub fn eval_folder(masker: &str, split: &str) -> String {
     }
 }
 
+/// The episodes file of an evaluation into `run/folder` with the settings `meta`, the note
+/// saying what became of episodes already there, and whether it continues them. A file of the
+/// same settings is continued; one of other settings is left alone and the evaluation goes to
+/// the first of `folder-2`, `folder-3`, ... that is empty or holds the same settings, unless
+/// `resume` asks to continue the first (which then refuses other settings, naming the file).
+fn choose_episodes_file(
+    run: &Path,
+    folder: &str,
+    shard: Option<(usize, usize)>,
+    meta: &EvalMeta,
+    resume: bool,
+) -> Result<(PathBuf, Option<String>, bool), OrchestratorError> {
+    let first = episodes_file(&run.join(folder), shard);
+    let mut left_alone = None;
+    for n in 1usize.. {
+        let dir = match n {
+            1 => run.join(folder),
+            n => run.join(format!("{folder}-{n}")),
+        };
+        let file = episodes_file(&dir, shard);
+        let beside = |what: String| match left_alone {
+            Some(k) => format!(
+                "{} holds {k} episodes run with other settings and is left alone: {what}",
+                first.display()
+            ),
+            None => what,
+        };
+        match on_file(&file, meta)? {
+            OnFile::Nothing => {
+                let note = left_alone
+                    .map(|_| beside(format!("this evaluation goes to {}", file.display())));
+                return Ok((file, note, resume));
+            }
+            OnFile::Same(k) => {
+                let note = beside(format!(
+                    "continuing the {k} episodes already in {} (same settings)",
+                    file.display()
+                ));
+                return Ok((file, Some(note), true));
+            }
+            OnFile::Other(_) if resume && n == 1 => return Ok((file, None, true)),
+            OnFile::Other(k) => {
+                left_alone.get_or_insert(k);
+            }
+        }
+    }
+    unreachable!("some numbered folder is free")
+}
+
 /// Loads the levels and the masker `job` names and chooses its annotations.
 pub fn prepare_eval(
     source: &Source,
@@ -107,20 +163,57 @@ pub fn prepare_eval(
         Some(masker)
     };
     let levels = load_levels(&job.levels, masker, config)?;
-    let split = source.split().unwrap_or("procedural");
-    let folder = job.run.join(eval_folder(&job.masker, split));
-    let file = job.episodes_file.clone();
+    let meta = EvalMeta::of(source, expected, config);
+    let (file, note, resume) = match &job.episodes_file {
+        Some(file) => {
+            let same = matches!(on_file(file, &meta)?, OnFile::Same(_));
+            (file.clone(), None, job.resume || same)
+        }
+        None => {
+            let split = source.split().unwrap_or("procedural");
+            let folder = eval_folder(&job.masker, split);
+            choose_episodes_file(&job.run, &folder, job.shard, &meta, job.resume)?
+        }
+    };
     Ok(PreparedEval {
         items,
         expected,
-        episodes_file: file.unwrap_or_else(|| episodes_file(&folder, job.shard)),
+        episodes_file: file,
+        note,
         levels,
-        resume: job.resume,
+        resume,
         workers: job.workers,
+        shard: job.shard,
+        masker: job.masker.clone(),
     })
 }
 
 impl PreparedEval {
+    /// The line an evaluation opens with: the episodes, the shard, the rules, the oracles, the
+    /// masker and the episodes file.
+    pub fn describe(&self, source: &Source, config: &AgentConfig) -> String {
+        let shard = self
+            .shard
+            .map_or("all".into(), |(k, n)| format!("shard {k}/{n}"));
+        let masker = match config.oracles.masks {
+            true => "target (oracle)",
+            false => self.masker.as_str(),
+        };
+        let note = self
+            .note
+            .as_ref()
+            .map_or(String::new(), |n| format!("\n{n}"));
+        format!(
+            "{} episodes of {} ({shard}); preset {:?}, oracles {}, masker {masker}, look-around {:?}; episodes in {}{note}",
+            self.items.len(),
+            source.describe(),
+            config.preset,
+            config.oracles.describe(),
+            config.look_around,
+            self.episodes_file.display()
+        )
+    }
+
     /// Runs the episodes not yet in the episodes file and draws the charts beside it.
     pub fn run(
         &self,
@@ -150,6 +243,35 @@ impl PreparedEval {
             charts,
             wall_s,
         })
+    }
+}
+
+impl AgentEvalOutcome {
+    /// What `eval` prints: the report's summary, the time per level, the wall time and the
+    /// charts.
+    pub fn summary(&self) -> String {
+        let n = self.outcome.records.len();
+        let charts: Vec<String> = self
+            .charts
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        format!(
+            "{}\ntime per level (summed over the episodes of this run and earlier ones resumed):\n{}wall time {:.1} s ({:.3} episodes/s over the {n} episodes of this shard)\ncharts: {}\n",
+            self.outcome.report.summary(),
+            self.outcome.report.timing_table(),
+            self.wall_s,
+            n as f64 / self.wall_s.max(1e-9),
+            charts.join(", ")
+        )
+    }
+
+    /// The report as JSON, with the time per level (`timing_s`) and the wall time (`wall_s`).
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut value = self.outcome.report.to_json();
+        value["timing_s"] = serde_json::to_value(self.outcome.report.timing).unwrap_or_default();
+        value["wall_s"] = serde_json::json!(self.wall_s);
+        value
     }
 }
 

@@ -3,6 +3,10 @@
 //! interaction policies' resident memory and step (`policies`), each as a table and as JSON.
 
 use hacr_interaction_policies::PolicyBench;
+use hacr_language::LstmKernel;
+use hacr_master_policy::{CellKernel, MasterStepBench, MasterStepShape, NavSizes};
+use hacr_orchestrator::OrchestratorError;
+use hacr_pcc::StepBench;
 use hacr_sim::RoomTiming;
 use hacr_types::Table;
 use serde_json::{json, Value};
@@ -32,6 +36,8 @@ impl KernelTimes {
 pub struct StepTimings {
     /// `pcc-step` or `master-step`.
     pub bench: String,
+    /// The line above the table: the step's shape, the threads and the steps timed.
+    pub heading: String,
     /// What the step holds (batch, tokens, threads, ...), recorded in the JSON.
     pub settings: Value,
     /// Texts per step, for a texts-per-second column (`pcc-step`).
@@ -40,7 +46,90 @@ pub struct StepTimings {
     pub runs: Vec<KernelTimes>,
 }
 
+/// The training step `bench pcc-step` or `bench master-step` times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepTarget {
+    /// The paper-sized PCC on `batch` texts of `seq_len` tokens.
+    Pcc {
+        /// Texts per step.
+        batch: usize,
+        /// Tokens per text.
+        seq_len: usize,
+    },
+    /// The master of these sizes on [`MasterStepShape::default`]'s batch.
+    Master(NavSizes),
+}
+
+/// Times `steps` training steps of `target` after `warmup` untimed ones, once per kernel of
+/// `kernels` (the master's cell kernel of the same name), recording the `threads` it ran on.
+pub fn time_steps(
+    target: StepTarget,
+    kernels: &[LstmKernel],
+    (warmup, steps): (usize, usize),
+    threads: usize,
+) -> Result<StepTimings, OrchestratorError> {
+    let failed = |e: &dyn std::fmt::Display| OrchestratorError::Config(format!("timing: {e}"));
+    let shape = MasterStepShape::default();
+    let mut settings = json!({"threads": threads});
+    let mut runs = Vec::new();
+    for &kernel in kernels {
+        let times_ms = match target {
+            StepTarget::Pcc { batch, seq_len } => StepBench::paper(batch, seq_len, kernel)
+                .and_then(|mut bench| bench.time(warmup, steps))
+                .map_err(|e| failed(&e))?,
+            StepTarget::Master(sizes) => {
+                let cell = match kernel {
+                    LstmKernel::Fused => CellKernel::Fused,
+                    LstmKernel::Composed => CellKernel::Composed,
+                };
+                let mut bench = MasterStepBench::new(sizes, cell, shape).map_err(|e| failed(&e))?;
+                settings["parameters"] = json!(bench.parameters());
+                bench.time(warmup, steps).map_err(|e| failed(&e))?
+            }
+        };
+        let kernel = format!("{kernel:?}").to_lowercase();
+        runs.push(KernelTimes { kernel, times_ms });
+    }
+    let timed = format!("{threads} threads, {steps} timed steps after {warmup} warm-up");
+    Ok(match target {
+        StepTarget::Pcc { batch, seq_len } => {
+            settings["batch"] = json!(batch);
+            settings["seq_len"] = json!(seq_len);
+            StepTimings {
+                bench: "pcc-step".into(),
+                heading: format!("batch {batch}, {seq_len} tokens, {timed}"),
+                settings,
+                texts: Some(batch),
+                runs,
+            }
+        }
+        StepTarget::Master(_) => {
+            let s = shape;
+            let heading = format!(
+                "batch {}, {} navigation steps, {} tokens per subtask, 5 views of {} x 49, {} parameters, {timed}",
+                s.batch, s.steps, s.tokens, s.channels, settings["parameters"]
+            );
+            settings["batch"] = json!(s.batch);
+            settings["steps"] = json!(s.steps);
+            settings["tokens"] = json!(s.tokens);
+            settings["channels"] = json!(s.channels);
+            StepTimings {
+                bench: "master-step".into(),
+                heading,
+                settings,
+                texts: None,
+                runs,
+            }
+        }
+    })
+}
+
 impl StepTimings {
+    /// What `bench pcc-step` and `bench master-step` print: the heading and the table.
+    pub fn summary(&self) -> String {
+        format!("{}\n{}", self.heading, self.table())
+    }
+
     /// One row per kernel: median, fastest and slowest step (and texts per second).
     pub fn table(&self) -> Table {
         let mut header = vec!["benchmark", "median ms", "min ms", "max ms"];
@@ -85,6 +174,15 @@ pub struct SimTimings {
 }
 
 impl SimTimings {
+    /// What `bench sim` prints: the steps timed and the table.
+    pub fn summary(&self) -> String {
+        let (steps, size) = (self.rooms.first().map_or(0, |t| t.steps), self.size);
+        format!(
+            "{steps} steps per room type, {size}x{size} RGB + depth + instance render each step, 1 thread\n{}",
+            self.table()
+        )
+    }
+
     /// Steps per second over every room type.
     pub fn steps_per_s(&self) -> f64 {
         let steps: usize = self.rooms.iter().map(|t| t.steps).sum();
@@ -139,6 +237,22 @@ pub fn policies_table(b: &PolicyBench) -> Table {
     table
 }
 
+/// What `bench policies` prints, run on `threads` threads: the policy's size, the memory
+/// table, what each policy adds and the step time.
+pub fn policies_summary(b: &PolicyBench, threads: usize) -> String {
+    let gb = |bytes: f64| format!("{:.3}", bytes / 1e9);
+    format!(
+        "{}: {} parameters per policy ({} GB of f32 weights), a 2,000-word vocabulary; {threads} threads\n{}{} GB more per policy; one policy step {:.2} ms (median of {})\n",
+        b.preset,
+        b.parameters,
+        gb(b.weight_bytes as f64),
+        policies_table(b),
+        gb(b.resident_per_policy()),
+        b.median_step_ms(),
+        b.step_ms.len()
+    )
+}
+
 /// The policies' benchmark as JSON, with the threads it ran on.
 pub fn policies_json(b: &PolicyBench, threads: usize) -> Value {
     json!({"bench": "policies", "preset": b.preset, "parameters": b.parameters, "resident_bytes": b.resident, "resident_per_policy_bytes": b.resident_per_policy(), "median_step_ms": b.median_step_ms(), "step_ms": b.step_ms, "threads": threads})
@@ -155,6 +269,7 @@ mod tests {
         }];
         let bench = StepTimings {
             bench: "pcc-step".into(),
+            heading: String::new(),
             settings: json!({"batch": 64}),
             texts,
             runs,

@@ -127,6 +127,23 @@ impl CurveReport {
     }
 }
 
+impl CurveReport {
+    /// What `curves` prints: both tables, the plateaus beside the paper's, and the charts.
+    pub fn summary(&self) -> String {
+        let (task, subgoal) = self.tables();
+        let epoch = |e: Option<usize>| e.map_or("-".to_string(), |e| e.to_string());
+        let mut out = format!(
+            "Task SR against the master's epoch (Fig. 4a):\n{task}\nSubgoal SR against the policies' epoch (Fig. 6; expert prefix, then the policy):\n{subgoal}\nplateau (first epoch within one point of the best): master {} (paper, full size: about epoch 25), policies {} (paper: about 2)\n",
+            epoch(self.task_plateau),
+            epoch(self.subgoal_plateau)
+        );
+        self.charts
+            .iter()
+            .for_each(|c| out += &format!("chart: {}\n", c.display()));
+        out
+    }
+}
+
 /// The file under a curve run that records the full agent's sizes.
 pub const CURVES_META_FILE: &str = "curves.meta.json";
 
@@ -171,28 +188,20 @@ fn chart(
     hacr_nn::curves::write_curves(dir).map_err(|e| write_error(dir)(e.to_string()))
 }
 
-/// Trains what is missing, scores every kept epoch that has no score yet, and draws both
-/// curves.
-pub fn epoch_curves(
+/// The master trained once more with each epoch kept, and the whole agent (the other levels
+/// from `full`) scored with each: a kept point is not scored again.
+fn task_curve(
     job: &CurveJob,
+    config: &QuickstartConfig,
+    full: &Path,
+    encoder: &EncoderRecord,
     progress: &dyn Progress,
-) -> Result<CurveReport, OrchestratorError> {
-    crate::ablations::check_base(&job.run, &job.base, CURVES_META_FILE)?;
-    let config = QuickstartConfig {
-        resume: true,
-        masker_epochs: 0,
-        ..job.base.clone()
-    };
-    let full = job.run.join("full");
-    train_agent(&full, &config, false, progress)?;
-    let encoder = EncoderRecord::compact(&full)?;
-
-    // The master once more, each epoch kept, and the whole agent on each.
+) -> Result<Vec<TaskPoint>, OrchestratorError> {
     let master_epochs = job.run.join("master-epochs");
-    let mut master = master_training(&config, encoder.clone());
+    let mut master = master_training(config, encoder.clone());
     master.snapshots = Some(master_epochs.clone());
-    train_master_level(&job.run.join("master-curve"), &config, &master, progress)?;
-    let agent = quickstart_agent(&config);
+    train_master_level(&job.run.join("master-curve"), config, &master, progress)?;
+    let agent = quickstart_agent(config);
     let mut task = Vec::new();
     for epoch in 1..=config.master_epochs {
         let path = job.run.join(format!("task-epoch-{epoch}.json"));
@@ -201,10 +210,10 @@ pub fn epoch_curves(
             None => {
                 let runs = LevelRuns {
                     master: Some(epoch_run(&master_epochs, epoch)),
-                    ..LevelRuns::all_in(&full)
+                    ..LevelRuns::all_in(full)
                 };
                 let dir = job.run.join(format!("eval-master-epoch-{epoch}"));
-                let (outcome, _) = evaluate_agent(&runs, None, &agent, &config, &dir, progress)?;
+                let (outcome, _) = evaluate_agent(&runs, None, &agent, config, &dir, progress)?;
                 let r = &outcome.report.overall;
                 let p = TaskPoint {
                     epoch,
@@ -219,16 +228,21 @@ pub fn epoch_curves(
         task.push(point);
     }
 
-    // The policies once more, each epoch kept, and ALFRED's subgoal protocol on each.
+    Ok(task)
+}
+
+/// The policies trained once more with each epoch kept, and ALFRED's subgoal protocol on each
+/// (expert prefix, then the policy, target masks): a kept point is not scored again.
+fn subgoal_curve(
+    job: &CurveJob,
+    config: &QuickstartConfig,
+    encoder: EncoderRecord,
+    progress: &dyn Progress,
+) -> Result<Vec<SubgoalPoint>, OrchestratorError> {
     let policy_epochs = job.run.join("policy-epochs");
-    let mut policies = policy_training(&config, encoder);
+    let mut policies = policy_training(config, encoder);
     policies.snapshots = Some(policy_epochs.clone());
-    train_policy_level(
-        &job.run.join("policies-curve"),
-        &config,
-        &policies,
-        progress,
-    )?;
+    train_policy_level(&job.run.join("policies-curve"), config, &policies, progress)?;
     let eval_source = Source::procedural(config.eval_series());
     let episodes: Vec<usize> = (0..config.eval_episodes).collect();
     let options = SubgoalEvalOptions {
@@ -280,6 +294,15 @@ pub fn epoch_curves(
         subgoal.push(point);
     }
 
+    Ok(subgoal)
+}
+
+/// Draws the task curve and the subgoal curve into `run/task-curve` and `run/subgoal-curve`.
+fn curve_charts(
+    run: &Path,
+    task: &[TaskPoint],
+    subgoal: &[SubgoalPoint],
+) -> Result<Vec<PathBuf>, OrchestratorError> {
     let mut charts = Vec::new();
     let task_records = task
         .iter()
@@ -291,7 +314,7 @@ pub fn epoch_curves(
             m
         })
         .collect();
-    charts.extend(chart(&job.run.join("task-curve"), task_records)?);
+    charts.extend(chart(&run.join("task-curve"), task_records)?);
     let subgoal_records = subgoal
         .iter()
         .map(|p| {
@@ -304,7 +327,29 @@ pub fn epoch_curves(
             m
         })
         .collect();
-    charts.extend(chart(&job.run.join("subgoal-curve"), subgoal_records)?);
+    charts.extend(chart(&run.join("subgoal-curve"), subgoal_records)?);
+    Ok(charts)
+}
+
+/// Trains what is missing, scores every kept epoch that has no score yet, and draws both
+/// curves.
+pub fn epoch_curves(
+    job: &CurveJob,
+    progress: &dyn Progress,
+) -> Result<CurveReport, OrchestratorError> {
+    crate::ablations::check_base(&job.run, &job.base, CURVES_META_FILE)?;
+    let config = QuickstartConfig {
+        resume: true,
+        masker_epochs: 0,
+        ..job.base.clone()
+    };
+    let full = job.run.join("full");
+    train_agent(&full, &config, false, progress)?;
+    let encoder = EncoderRecord::compact(&full)?;
+
+    let task = task_curve(job, &config, &full, &encoder, progress)?;
+    let subgoal = subgoal_curve(job, &config, encoder, progress)?;
+    let charts = curve_charts(&job.run, &task, &subgoal)?;
     Ok(CurveReport {
         base: QuickstartConfig {
             masker_epochs: 0,

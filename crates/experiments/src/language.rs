@@ -7,11 +7,12 @@ use std::path::Path;
 
 use hacr_alfred::{scores_by_scene, SceneScore, Trajectory};
 use hacr_episodes::Progress;
+use hacr_language::{LstmKernel, ModelSizes, TrainConfig};
 use hacr_master_policy::{evaluate_oem, train_oem, Oem, OemConfig};
 use hacr_orchestrator::OrchestratorError;
 use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
 use hacr_types::{percent, Table};
-use serde_json::Value;
+use serde_json::{json, Value};
 
 /// A language level to train, with its sizes and training settings.
 #[derive(Debug, Clone)]
@@ -20,6 +21,138 @@ pub enum LanguageLevel {
     Pcc(PccConfig),
     /// The object encoding module, into `RUN/oem`.
     Oem(OemConfig),
+}
+
+/// Changes to a language preset's sizes and training settings (`None` keeps the preset's).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LanguageOverrides {
+    /// Passes over the training set.
+    pub epochs: Option<usize>,
+    /// Texts per optimizer step.
+    pub batch: Option<usize>,
+    /// Adam's starting learning rate.
+    pub lr: Option<f64>,
+    /// LSTM hidden size per direction.
+    pub hidden: Option<usize>,
+    /// Word dropout, in [0, 1).
+    pub word_dropout: Option<f64>,
+    /// The recurrence kernel.
+    pub kernel: LstmKernel,
+    /// Seed of the initialisation and the batch order.
+    pub seed: u64,
+}
+
+impl LanguageOverrides {
+    fn apply(
+        &self,
+        sizes: &mut ModelSizes,
+        train: &mut TrainConfig,
+    ) -> Result<(), OrchestratorError> {
+        train.epochs = self.epochs.unwrap_or(train.epochs);
+        train.batch_size = self.batch.unwrap_or(train.batch_size);
+        train.adam.lr = self.lr.unwrap_or(train.adam.lr);
+        sizes.hidden = self.hidden.unwrap_or(sizes.hidden);
+        if let Some(p) = self.word_dropout {
+            if !(0.0..1.0).contains(&p) {
+                let message = format!("--word-dropout must be in [0, 1), got {p}");
+                return Err(OrchestratorError::Config(message));
+            }
+            train.word_dropout = p;
+        }
+        (sizes.kernel, train.seed) = (self.kernel, self.seed);
+        Ok(())
+    }
+}
+
+impl LanguageLevel {
+    /// The level of `kind` at the sizes and training settings of `preset` (`paper`, `standard`
+    /// or `fast`), with `overrides`.
+    pub fn preset(
+        kind: LanguageKind,
+        preset: &str,
+        overrides: &LanguageOverrides,
+    ) -> Result<LanguageLevel, OrchestratorError> {
+        let (pcc, oem) = match preset {
+            "paper" => (PccConfig::paper(), OemConfig::paper()),
+            "standard" => (PccConfig::standard(), OemConfig::standard()),
+            "fast" => (PccConfig::fast(), OemConfig::fast()),
+            other => {
+                let message = format!("unknown preset {other:?}: give paper, standard or fast");
+                return Err(OrchestratorError::Config(message));
+            }
+        };
+        Ok(match kind {
+            LanguageKind::Pcc => {
+                let PccConfig {
+                    mut sizes,
+                    mut train,
+                } = pcc;
+                overrides.apply(&mut sizes, &mut train)?;
+                LanguageLevel::Pcc(PccConfig { sizes, train })
+            }
+            LanguageKind::Oem => {
+                let OemConfig {
+                    mut sizes,
+                    mut train,
+                } = oem;
+                overrides.apply(&mut sizes, &mut train)?;
+                LanguageLevel::Oem(OemConfig { sizes, train })
+            }
+        })
+    }
+
+    /// The component's name and folder: `pcc` or `oem`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            LanguageLevel::Pcc(_) => "pcc",
+            LanguageLevel::Oem(_) => "oem",
+        }
+    }
+
+    fn parts(&self) -> (&ModelSizes, &TrainConfig) {
+        match self {
+            LanguageLevel::Pcc(c) => (&c.sizes, &c.train),
+            LanguageLevel::Oem(c) => (&c.sizes, &c.train),
+        }
+    }
+
+    /// The line a training opens with: the data, the preset's sizes and the settings.
+    pub fn describe(
+        &self,
+        trajectories: usize,
+        root: &str,
+        preset: &str,
+        threads: usize,
+    ) -> String {
+        let (sizes, train) = self.parts();
+        format!(
+            "training {} on {trajectories} trajectories of {root} ({preset} preset: embedding {}, hidden {}, head {:?}; {} epochs, batch {}, lr {}, seed {}; {threads} threads)",
+            self.name(), sizes.embedding, sizes.hidden, sizes.head_hidden, train.epochs, train.batch_size, train.adam.lr, train.seed
+        )
+    }
+
+    /// `{"component", "sizes", "train"}`.
+    pub fn to_json(&self) -> Value {
+        let (sizes, train) = self.parts();
+        json!({"component": self.name(), "sizes": sizes, "train": train})
+    }
+}
+
+/// What a language level's manifest records of its data: the root, the split, the
+/// trajectories, the floor plans left out and the preset.
+pub fn language_data(
+    root: &str,
+    trajectories: usize,
+    excluded_scenes: &[i64],
+    preset: &str,
+) -> BTreeMap<String, Value> {
+    BTreeMap::from([
+        ("root".to_string(), json!(root)),
+        ("split".to_string(), json!("train")),
+        ("trajectories".to_string(), json!(trajectories)),
+        ("excluded_scenes".to_string(), json!(excluded_scenes)),
+        ("preset".to_string(), json!(preset)),
+    ])
 }
 
 /// What a language level's training did.
@@ -46,6 +179,26 @@ fn failed(what: &str, run: &Path) -> impl Fn(&dyn std::fmt::Display) -> Orchestr
     move |e| OrchestratorError::Level {
         path: path.clone(),
         message: format!("{what}: {e}"),
+    }
+}
+
+impl LanguageTrained {
+    /// What `train-pcc` and `train-oem` print for the level `name` in `run`: the epochs'
+    /// table, the texts, vocabulary, time and throughput, and the checkpoint.
+    pub fn summary(&self, name: &str, run: &Path) -> String {
+        let resumed = match self.resumed_epochs {
+            0 => String::new(),
+            n => format!(" ({n} epoch(s) resumed from disk)"),
+        };
+        format!(
+            "{}\n{name}: {} training texts, vocabulary {}, wall time {:.1} s, throughput {:.0} texts/s{resumed}\ncheckpoint: {}\n",
+            self.table,
+            self.examples,
+            self.vocab_size,
+            self.wall_seconds,
+            self.texts_per_second,
+            run.join(name).display()
+        )
     }
 }
 
@@ -126,6 +279,22 @@ pub struct LanguageScores {
     pub tables: Vec<(String, Table)>,
     /// The evaluation as JSON (with `by_scene` when asked).
     pub json: Value,
+}
+
+impl LanguageScores {
+    /// What `eval-pcc` and `eval-oem` print: `title` (the level, the split, the root) with what
+    /// was counted, then every table under its heading.
+    pub fn summary(&self, title: &str) -> String {
+        let mut out = format!("{title}: {}\n", self.counted);
+        for (i, (heading, table)) in self.tables.iter().enumerate() {
+            out += &match (i, heading.is_empty()) {
+                (0, _) => format!("{table}"),
+                (_, true) => format!("\n{table}"),
+                (_, false) => format!("\n{heading}\n{table}"),
+            };
+        }
+        out
+    }
 }
 
 /// One row per class with at least `min_support` examples: support, predictions, precision and

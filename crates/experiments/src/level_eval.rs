@@ -12,9 +12,10 @@ use hacr_episodes::policies::{
     eval_subgoals, expert_policy, Masking, SubgoalEvalOptions, SubgoalReport,
 };
 use hacr_episodes::policy_jobs::RunPolicies;
-use hacr_episodes::{Progress, Source};
+use hacr_episodes::{skipped_lines, spread_over, Progress, Source};
 use hacr_interaction_policies::PolicyKind;
 use hacr_mask_rcnn_adapter::AnyMasker;
+use hacr_master_policy::Oem;
 use hacr_orchestrator::OrchestratorError;
 use hacr_types::SubgoalKind;
 
@@ -138,6 +139,94 @@ pub fn score_subgoals(
             )?
         }
     })
+}
+
+/// A master scored by ALFRED's GotoLocation protocol (`cargo xtask eval-nav`).
+#[derive(Debug, Clone)]
+pub struct MasterScoring<'a> {
+    /// The run folder holding `master/`.
+    pub run: &'a Path,
+    /// A run folder whose OEM gives the master its classes (the ground truth's without one).
+    pub oem: Option<&'a Path>,
+    /// Trajectories scored, spread over the split (or over `scenes`' trajectories; all for
+    /// `None`); procedural episodes: the first `limit` (30 for `None`).
+    pub limit: Option<usize>,
+    /// Only the trajectories of these floor plans (all for none).
+    pub scenes: Vec<i64>,
+    /// The protocol's settings; the reading is the master's own.
+    pub config: NavEvalConfig,
+}
+
+/// A master's GotoLocation figures with the settings they were scored under.
+#[derive(Debug, Clone)]
+pub struct MasterScores {
+    /// The figures.
+    pub report: NavReport,
+    /// The master, the objects, the modules and the cases counted apart, in one line.
+    pub settings: String,
+}
+
+impl MasterScores {
+    /// What `eval-nav` prints: the settings and the table.
+    pub fn summary(&self) -> String {
+        let skipped = skipped_lines(&self.report.skipped);
+        format!("{skipped}{}\n{}", self.settings, self.report.table())
+    }
+}
+
+/// Scores the master `scoring` names by ALFRED's GotoLocation protocol: the expert's prefix
+/// replayed, then the master until MANIPULATE, its step cap or 10 failures.
+pub fn score_master(
+    source: &Source,
+    scoring: &MasterScoring<'_>,
+    progress: &dyn Progress,
+) -> Result<MasterScores, OrchestratorError> {
+    let episodes = match scoring.scenes.is_empty() {
+        true => source.spread_or(scoring.limit, 30)?,
+        false => spread_over(
+            &source.of_scenes(&scoring.scenes, None),
+            scoring.limit.unwrap_or(0),
+        ),
+    };
+    let master = RunMaster::load(scoring.run)?;
+    let oem = match scoring.oem {
+        Some(run) => Some(Oem::load(run).map_err(|e| OrchestratorError::Level {
+            path: run.to_path_buf(),
+            message: format!("loading the OEM: {e}"),
+        })?),
+        None => None,
+    };
+    let config = NavEvalConfig {
+        reading: master.reading,
+        ..scoring.config.clone()
+    };
+    let (factory, encoder) = (master.factory(), &master.encoder);
+    let report = eval_nav(
+        source,
+        &episodes,
+        &*factory,
+        encoder,
+        oem.as_ref(),
+        &config,
+        progress,
+    )?;
+    let on_off = |on: bool| if on { "on" } else { "off" };
+    let objects = scoring.oem.map_or("the ground truth".into(), |r| {
+        format!("the OEM in {}", r.display())
+    });
+    let evasion = config
+        .obstruction_threshold
+        .map_or("off".into(), |t| format!("below {t}"));
+    let settings = format!(
+        "master {} ({} views, {}); objects from {objects}; loop escape {}, obstruction evasion {evasion}, gate {}; {} GotoLocations counted apart (the expert's prefix failed)",
+        scoring.run.display(),
+        master.model.config().views.name(),
+        master.record.describe(),
+        on_off(config.lem.is_some()),
+        if config.gate { "on (a perfect detector)" } else { "off" },
+        report.apart.len()
+    );
+    Ok(MasterScores { report, settings })
 }
 
 /// The master in `run` scored by ALFRED's GotoLocation protocol, with the default settings, on

@@ -26,6 +26,7 @@ mod features;
 mod language;
 mod level_eval;
 mod quickstart;
+mod summaries;
 mod train_agent;
 
 pub use ablations::{
@@ -35,17 +36,21 @@ pub use ablations::{
 pub use agent_eval::{
     eval_folder, prepare_eval, write_gifs, AgentEval, AgentEvalOutcome, PreparedEval,
 };
-pub use bench::{policies_json, policies_table, KernelTimes, SimTimings, StepTimings};
+pub use bench::{
+    policies_json, policies_summary, policies_table, time_steps, KernelTimes, SimTimings,
+    StepTarget, StepTimings,
+};
 pub use curves::{
     epoch_curves, plateau, CurveJob, CurveReport, SubgoalPoint, TaskPoint, CURVES_META_FILE,
 };
-pub use features::cache_encoder;
+pub use features::{build_features, cache_encoder, FeatureJob, FeaturesBuilt};
 pub use language::{
-    score_language, train_language, LanguageKind, LanguageLevel, LanguageScores, LanguageTrained,
+    language_data, score_language, train_language, LanguageKind, LanguageLevel, LanguageOverrides,
+    LanguageScores, LanguageTrained,
 };
 pub use level_eval::{
-    covered, policy_kinds, score_master_procedural, score_subgoals, subgoal_kinds, ScoredPolicies,
-    SubgoalScoring,
+    covered, policy_kinds, score_master, score_master_procedural, score_subgoals, subgoal_kinds,
+    MasterScores, MasterScoring, ScoredPolicies, SubgoalScoring,
 };
 pub use quickstart::{
     evaluate_agent, master_training, policy_training, quickstart, quickstart_agent, train_agent,

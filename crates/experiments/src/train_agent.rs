@@ -245,9 +245,12 @@ impl AgentRecipe {
                 region_trajectories: 1000,
                 region_epochs: 20,
             },
+            // 4,600 of the 6,574 trajectories: their five views of every state, one byte a
+            // value, take 3.5 GB, inside the 4 GB a stage may keep on disk (all of them: 5.0 GB).
+            // Five epochs give about the updates four epochs of all of them gave.
             master: LevelStage {
-                trajectories: 0,
-                epochs: 4,
+                trajectories: 4600,
+                epochs: 5,
                 sizes: NavSizes::SMALL,
                 copies: 0,
             },
@@ -881,7 +884,9 @@ fn master_stage(
         let encoder = record.open()?;
         let identity = hash_of(&record).unwrap_or_default();
         let config = cache_config(
-            &format!("{} ({} spread)", source.describe(), episodes.len()),
+            // The master checks the cache against its split; which trajectories it holds is the
+            // stage's own setting, recorded in the run's manifest.
+            source.split().unwrap_or("train"),
             32,
             identity,
             encoder.channels(),

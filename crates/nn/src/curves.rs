@@ -37,6 +37,25 @@ fn epoch_source(dir: &Path) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// `run` itself and the folders directly under it that record training epochs, in order: the
+/// components [`write_curves`] can draw.
+pub fn component_dirs(run: &Path) -> Result<Vec<PathBuf>, NnError> {
+    let failed = |e: std::io::Error| NnError::Curves {
+        path: run.to_path_buf(),
+        message: format!("reading the run folder: {e}"),
+    };
+    let mut dirs = vec![run.to_path_buf()];
+    for entry in std::fs::read_dir(run).map_err(failed)? {
+        let path = entry.map_err(failed)?.path();
+        if path.is_dir() {
+            dirs.push(path);
+        }
+    }
+    dirs.sort();
+    dirs.retain(|d| epoch_source(d).is_some());
+    Ok(dirs)
+}
+
 /// Draws the epochs recorded in `dir` (its `train_state.json`, else its `epochs.json`) into
 /// `dir/curves.svg` (written to a temporary name, then renamed) and returns its path; `None`
 /// when no epoch is recorded yet.

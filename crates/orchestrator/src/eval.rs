@@ -41,6 +41,17 @@ pub struct EvalMeta {
     pub config: AgentConfig,
 }
 
+impl EvalMeta {
+    /// The settings of an evaluation of `expected` episodes of `source` run with `config`.
+    pub fn of(source: &Source, expected: usize, config: &AgentConfig) -> EvalMeta {
+        EvalMeta {
+            split: source.split().map(str::to_string),
+            expected,
+            config: config.clone(),
+        }
+    }
+}
+
 /// The metadata file beside an episodes file.
 pub fn meta_file(episodes: &Path) -> PathBuf {
     episodes.with_extension("meta.json")
@@ -75,6 +86,29 @@ fn write_meta(path: &Path, meta: &EvalMeta) -> Result<(), OrchestratorError> {
     let text = serde_json::to_string_pretty(meta).expect("the metadata serialises");
     std::fs::write(&tmp, text).map_err(failed)?;
     std::fs::rename(&tmp, &target).map_err(failed)
+}
+
+/// What an episodes file holds, against the settings of an evaluation about to use it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnFile {
+    /// No episodes (no file, or an empty one).
+    Nothing,
+    /// This many episodes, run with the same settings: the evaluation can continue them.
+    Same(usize),
+    /// This many episodes, run with other settings (or with none recorded).
+    Other(usize),
+}
+
+/// What the episodes file at `path` holds against `meta` (a torn last line is not counted).
+pub fn on_file(path: &Path, meta: &EvalMeta) -> Result<OnFile, OrchestratorError> {
+    let done = read_episodes(path, false)?.len();
+    if done == 0 {
+        return Ok(OnFile::Nothing);
+    }
+    Ok(match read_meta(path)? {
+        Some(before) if &before == meta => OnFile::Same(done),
+        _ => OnFile::Other(done),
+    })
 }
 
 /// The episodes of an evaluation and their report.
@@ -300,11 +334,7 @@ fn open_episodes(job: &EvalJob<'_>) -> Result<(Vec<EpisodeRecord>, EvalMeta), Or
             message: e.to_string(),
         })?;
     }
-    let meta = EvalMeta {
-        split: job.source.split().map(str::to_string),
-        expected: job.expected,
-        config: job.config.clone(),
-    };
+    let meta = EvalMeta::of(job.source, job.expected, job.config);
     match read_meta(path)? {
         Some(before) if !done.is_empty() && before != meta => {
             return Err(OrchestratorError::Episodes {
@@ -755,6 +785,28 @@ impl EvalReport {
             ]);
         }
         table
+    }
+
+    /// What `eval` and `eval-merge` print: SR and GC per task type, the end reasons, the
+    /// subgoals, the one-line figures and a warning when episodes are missing.
+    pub fn summary(&self) -> String {
+        let (n, (wins, fails), (escapes, evasions, gates)) =
+            (self.overall.episodes, self.mean_length, self.per_episode);
+        let mut out = format!(
+            "{}\n{}\n{}\nexact plans {} of {n}; failed episodes whose first failure is a mask: {:.2}%; mean length {wins:.1} (successes) / {fails:.1} (failures) actions; per episode {escapes:.2} loop escapes, {evasions:.2} evasions, {gates:.2} gate misses\n",
+            self.table(),
+            self.end_table(),
+            self.subgoal_table(),
+            self.exact_plans,
+            100.0 * self.mask_first_share,
+        );
+        if n != self.expected {
+            out += &format!(
+                "warning: {n} episodes recorded of {} asked for\n",
+                self.expected
+            );
+        }
+        out + "The replicas are not AI2-THOR: the paper's column compares the level, not identity.\n"
     }
 
     /// `{"split", "episodes", "expected", "sr", "gc", "plw_sr", "plw_gc", "end_reasons",

@@ -80,6 +80,21 @@ impl ReplayedEntry {
     pub fn success(&self) -> bool {
         self.total > 0 && self.satisfied == self.total
     }
+
+    /// What `replay-actseqs` prints for `entries` replayed in `source` (its description): SR,
+    /// GC and the refused calls, in one line.
+    pub fn summary(entries: &[ReplayedEntry], source: &str) -> String {
+        let successes = entries.iter().filter(|e| e.success()).count();
+        let satisfied: usize = entries.iter().map(|e| e.satisfied).sum();
+        let total: usize = entries.iter().map(|e| e.total).sum();
+        format!(
+            "{} entries replayed in {source}: SR {:.2}% ({successes}), GC {:.2}%, {} refused calls\n",
+            entries.len(),
+            100.0 * successes as f64 / entries.len().max(1) as f64,
+            100.0 * satisfied as f64 / total.max(1) as f64,
+            entries.iter().map(|e| e.failed).sum::<usize>()
+        )
+    }
 }
 
 /// The episode `task_id` names in `source`: a task id of the split, or `trial_P<series>_<k>`

@@ -42,9 +42,9 @@ pub use agent::{api_name, run_episode, Levels};
 pub use config::{AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset};
 pub use error::OrchestratorError;
 pub use eval::{
-    episodes_file, eval_items, merge_episodes, meta_file, read_episodes, run_eval, EvalFigures,
-    EvalItem, EvalJob, EvalMeta, EvalOutcome, EvalReport, InvocationFigures, PAPER_TABLE1_VALID,
-    PAPER_TABLE5,
+    episodes_file, eval_items, merge_episodes, meta_file, on_file, read_episodes, run_eval,
+    EvalFigures, EvalItem, EvalJob, EvalMeta, EvalOutcome, EvalReport, InvocationFigures, OnFile,
+    PAPER_TABLE1_VALID, PAPER_TABLE5,
 };
 pub use export::{actseqs, replay_actseqs, ReplayedEntry};
 pub use levels::{load_levels, LevelRuns};

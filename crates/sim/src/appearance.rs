@@ -26,6 +26,29 @@ pub struct LookupScore {
     pub frames: usize,
 }
 
+impl LookupScore {
+    /// What `render-stats` prints for a lookup fitted on `rooms` rooms of each type from seed
+    /// `fit_seed` and scored on as many from `test_seed`, at `size` pixels, in `wall_s` seconds.
+    pub fn summary(&self, rooms: usize, size: usize, seeds: (u64, u64), wall_s: f64) -> String {
+        let (seed, test_seed) = seeds;
+        let mut table = hacr_types::Table::new(&["metric", "value"]);
+        table.row(["object pixels scored".into(), self.pixels.to_string()]);
+        table.row([
+            "object-pixel accuracy".into(),
+            hacr_types::percent(self.accuracy),
+        ]);
+        format!(
+            "colour -> class lookup (4 bits per channel) fitted on {rooms} rooms per type (seeds {seed}..), scored on {rooms} others (seeds {test_seed}..): {} frames of {size}x{size}, {wall_s:.1} s\n{table}",
+            self.frames
+        )
+    }
+
+    /// The score of frames of `size` pixels as JSON.
+    pub fn to_json(&self, size: usize) -> serde_json::Value {
+        serde_json::json!({"object_pixel_accuracy": self.accuracy, "pixels": self.pixels, "frames": self.frames, "size": size})
+    }
+}
+
 /// Random poses on free cells of a room.
 fn poses(world: &World, count: usize, rng: &mut SeededRng) -> Vec<Pose> {
     let g = &world.grid;

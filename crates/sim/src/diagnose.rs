@@ -33,6 +33,19 @@ pub fn classes_in_view(world: &World, frame: &Frame) -> String {
     seen.into_iter().collect::<Vec<_>>().join(", ")
 }
 
+/// The objects of `world`, the agent's pose and the classes in `frame`, in one line.
+pub fn view_line(world: &World, frame: &Frame) -> String {
+    let (pose, objects) = (world.agent.pose, world.handles().count());
+    format!(
+        "{objects} objects, agent at ({}, {}) facing {} looking {}; in view: {}",
+        pose.gx,
+        pose.gz,
+        pose.rotation,
+        pose.horizon,
+        classes_in_view(world, frame)
+    )
+}
+
 /// Replays `t` in `plan` up to step `step` (`step` <= the number of low actions) and describes
 /// the view, rendered at `size` pixels.
 pub fn step_view(plan: &FloorPlan, t: &Trajectory, step: usize, size: usize) -> StepView {

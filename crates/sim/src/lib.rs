@@ -55,7 +55,7 @@ mod world;
 
 pub use appearance::{colour_lookup_score, LookupScore};
 pub use bench::{time_rooms, RoomTiming, SimBench};
-pub use diagnose::{classes_in_view, step_view, StepView};
+pub use diagnose::{classes_in_view, step_view, view_line, StepView};
 pub use env::{EnvError, ExpertPlan, ProceduralError, SimEnvironment, SimEpisode};
 pub use expert::{
     procedural_episode, run_expert, sample_task, ExpertError, ExpertTrajectory, ProceduralEpisode,

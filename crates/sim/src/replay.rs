@@ -286,6 +286,22 @@ pub enum ReplicaError {
         /// The task id or key asked for.
         task: String,
     },
+    /// No split has a trajectory with this task id (or key).
+    #[error("no trajectory with task id or key {0}")]
+    NoTask(String),
+    /// A step past a trajectory's last low action.
+    #[error("step {step} is past the end: {key} has {steps} low actions")]
+    PastTheEnd {
+        /// The trajectory's key.
+        key: String,
+        /// The step asked for.
+        step: usize,
+        /// Its low actions.
+        steps: usize,
+    },
+    /// A trajectory whose floor plan was not rebuilt.
+    #[error("no floor plan {0} was rebuilt")]
+    NoFloorPlan(i64),
 }
 
 /// ALFRED's episodes as simulator episodes: the trajectories of some splits and the floor
@@ -333,6 +349,26 @@ impl Replicas {
                 .find(|t| t.task_id == task || t.key == task)
                 .map(|t| (split.as_str(), t))
         })
+    }
+
+    /// The view of the replayed expert of `task` (task id or key, in any split) before its low
+    /// action `step`, rendered at `size` pixels ([`crate::step_view`]).
+    pub fn step_view(
+        &self,
+        task: &str,
+        step: usize,
+        size: usize,
+    ) -> Result<crate::StepView, ReplicaError> {
+        let (_, t) = self
+            .find(task)
+            .ok_or_else(|| ReplicaError::NoTask(task.to_string()))?;
+        let (key, steps) = (t.key.clone(), t.low_actions.len());
+        if step > steps {
+            return Err(ReplicaError::PastTheEnd { key, step, steps });
+        }
+        let scene = t.scene.scene_num;
+        let plan = self.plan(scene).ok_or(ReplicaError::NoFloorPlan(scene))?;
+        Ok(crate::step_view(plan, t, step, size))
     }
 
     /// The rebuilt floor plan of `scene_num`.

@@ -64,6 +64,26 @@ pub struct CameraCheck {
     pub p90_px: f64,
 }
 
+impl CameraCheck {
+    /// What `camera-check` prints for the trajectories of `split` under `root`: the camera,
+    /// the pickups and the distances.
+    pub fn summary(&self, split: &str, root: &str) -> String {
+        let mut table = hacr_types::Table::new(&["metric", "value"]);
+        table.row(["pickups".into(), self.count.to_string()]);
+        table.row(["median px".into(), format!("{:.2}", self.median_px)]);
+        table.row(["90th percentile px".into(), format!("{:.2}", self.p90_px)]);
+        format!(
+            "camera check on {split} ({root}): pickups of unmoved objects projected with a 60-degree camera at body + {} m\n{table}",
+            crate::CAMERA_HEIGHT
+        )
+    }
+
+    /// The check of `split` as JSON: `{"split", "median_px", "p90_px", "count"}`.
+    pub fn to_json(&self, split: &str) -> serde_json::Value {
+        serde_json::json!({"split": split, "median_px": self.median_px, "p90_px": self.p90_px, "count": self.count})
+    }
+}
+
 /// Compares projected pickup targets with the recorded points over `trajectories`.
 pub fn camera_check(trajectories: &[Trajectory]) -> CameraCheck {
     let mut errors = Vec::new();

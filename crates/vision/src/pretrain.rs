@@ -67,6 +67,17 @@ pub struct PretrainEpoch {
     pub loss: f64,
 }
 
+impl PretrainEpoch {
+    /// Epochs as a table: the training loss of each.
+    pub fn table(epochs: &[PretrainEpoch]) -> hacr_types::Table {
+        let mut table = hacr_types::Table::new(&["epoch", "training loss"]);
+        for e in epochs {
+            table.row([e.epoch.to_string(), format!("{:.5}", e.loss)]);
+        }
+        table
+    }
+}
+
 /// The auxiliary task's figures on a set of frames, over every (cell, object class) pair with
 /// the decision threshold at probability 0.5.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -285,7 +285,7 @@ fn the_procedural_experts_replay_as_alfred_trajectories() {
     assert_eq!(per_type, trajectories.len());
     assert_eq!(report.splits, 2);
     assert!(replay_split(&replicas, "valid_unseen", None, &Silent).is_err());
-    // A limit replays only the first trajectories.
+    // A limit replays that many trajectories, spread over the split.
     let limited = replay_split(&replicas, "train", Some(2), &Silent).unwrap();
     assert_eq!(limited.total.episodes, 2);
 }

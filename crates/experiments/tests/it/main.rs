@@ -7,8 +7,8 @@ use hacr_alfred::Reading;
 use hacr_episodes::policy_jobs::EncoderRecord;
 use hacr_episodes::{Silent, Source};
 use hacr_experiments::{
-    agrees, choose_variants, epoch_curves, plateau, quickstart, run_ablations, variant_dir,
-    AblationJob, CurveJob, Expect, QuickstartConfig,
+    agrees, choose_variants, epoch_curves, plateau, prepare_eval, quickstart, run_ablations,
+    variant_dir, AblationJob, AgentEval, CurveJob, Expect, QuickstartConfig,
 };
 use hacr_orchestrator::{
     eval_items, load_levels, AgentConfig, EvalOutcome, LevelRuns, Oracles, Preset,
@@ -99,6 +99,54 @@ fn the_tiny_quickstart_trains_every_level_and_scores_every_episode_of_another_se
         json(again.flat.as_ref().unwrap()),
         json(report.flat.as_ref().unwrap())
     );
+}
+
+#[test]
+fn an_evaluation_into_a_run_continues_the_same_settings_and_writes_other_ones_beside() {
+    let dir = tempfile::tempdir().unwrap();
+    let source = Source::procedural(3);
+    let config = config("all");
+    let job = |episodes: Vec<usize>, resume: bool| AgentEval {
+        run: dir.path().to_path_buf(),
+        levels: LevelRuns::default(),
+        masker: "oracle".into(),
+        episodes,
+        shard: None,
+        episodes_file: None,
+        resume,
+        workers: 1,
+    };
+    let first = prepare_eval(&source, &job(vec![0], false), &config).unwrap();
+    assert!(first.note.is_none());
+    let done = first.run(&source, &config, &Silent).unwrap();
+    let kept = std::fs::read(&first.episodes_file).unwrap();
+    // The same settings again: the episodes on file are continued, nothing is run twice.
+    let again = prepare_eval(&source, &job(vec![0], false), &config).unwrap();
+    assert_eq!(again.episodes_file, first.episodes_file);
+    assert!(again.note.as_deref().unwrap().contains("continuing"));
+    let redone = again.run(&source, &config, &Silent).unwrap();
+    assert_eq!(json(&redone.outcome), json(&done.outcome));
+    assert_eq!(std::fs::read(&first.episodes_file).unwrap(), kept);
+    // Other settings: the first evaluation is left alone and this one goes beside it.
+    let other = prepare_eval(&source, &job(vec![0, 1], false), &config).unwrap();
+    let beside = dir.path().join("eval-procedural-2").join("episodes.jsonl");
+    assert_eq!(other.episodes_file, beside);
+    assert!(other.note.as_deref().unwrap().contains("left alone"));
+    let wider = other.run(&source, &config, &Silent).unwrap();
+    assert!(wider.outcome.records.len() > done.outcome.records.len());
+    assert_eq!(std::fs::read(&first.episodes_file).unwrap(), kept);
+    // Run once more, the one beside is the one continued.
+    let third = prepare_eval(&source, &job(vec![0, 1], false), &config).unwrap();
+    assert_eq!(third.episodes_file, beside);
+    assert!(third.note.as_deref().unwrap().contains("continuing"));
+    // `resume` asks for the first file and refuses its other settings, naming its file.
+    let refused = prepare_eval(&source, &job(vec![0, 1], true), &config)
+        .unwrap()
+        .run(&source, &config, &Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(refused.contains("other settings"), "{refused}");
+    assert!(refused.contains("eval-procedural"), "{refused}");
 }
 
 #[test]
