@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use hacr_experiments::{choose_variants, run_ablations, AblationJob};
 
-use crate::common::{json_to, watched, AgentSizes};
+use crate::common::{show, watched, AgentSizes};
 
 /// Arguments of `ablations`.
 #[derive(Debug, clap::Args)]
@@ -43,15 +43,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.seeds >= 1, "--seeds must be at least 1");
     let base = args.sizes.base()?;
-    let variants: Vec<String> = args.variants.iter().map(|v| v.replace('_', "-")).collect();
     let job = AblationJob {
         run: args.run.clone(),
         base,
         seeds: (1..=args.seeds).collect(),
-        variants: choose_variants(&variants)?,
+        variants: choose_variants(&args.variants)?,
     };
     eprintln!("{}", job.describe());
     let report = watched(|bars| run_ablations(&job, bars))?;
-    print!("{}", report.summary());
-    json_to(args.json.as_deref(), &report.to_json())
+    show(report.summary(), args.json.as_deref(), &report.to_json())
 }

@@ -4,14 +4,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use hacr_experiments::{prepare_eval, write_gifs, AgentEval};
-use hacr_orchestrator::{
-    actseqs, merge_episodes, replay_actseqs, AgentConfig, HistoryRules, LevelRuns, LookAround,
-    Oracles, PccGrammar, ReplayedEntry,
-};
+use hacr_orchestrator::{actseqs, merge_episodes, parse_shard, replay_actseqs_file, AgentConfig};
+use hacr_orchestrator::{HistoryRules, LevelRuns, LookAround, Oracles, PccGrammar};
+use hacr_orchestrator::{ReplayedEntry, RuleOverrides, Setting};
 
-use crate::common::{episodes, json_to, watched, write_json, Episodes, NavRules, Output, Preset};
+use crate::common::{episodes, show, watched, write_json, Episodes, NavRules, Output, Preset};
 
 /// Arguments of `eval`.
 #[derive(Debug, clap::Args)]
@@ -51,30 +49,30 @@ pub struct EvalArgs {
     /// Levels replaced by their oracles, comma-separated: pcc, oem, nav (the planner's path),
     /// interactions (the expert's), masks (target masks), or all.
     #[arg(long, default_value = "")]
-    oracle: String,
+    oracle: Oracles,
     /// The group of hand-written inference rules (hacr-model.md §14).
     #[arg(long, value_enum, default_value = "paper")]
     preset: Preset,
     /// Plan decoding, overriding the preset: off (a plan breaking the grammar ends as
     /// InvalidPlan) or constrained (the best plan that keeps it).
     #[arg(long)]
-    pcc_grammar: Option<String>,
+    pcc_grammar: Option<PccGrammar>,
     /// MANIPULATE masked for N steps at the start and after each try (paper 0, mcr-parity 3).
     #[arg(long)]
     manipulate_cooldown: Option<usize>,
     /// The history rules, off or WINDOW,MAX_MANIPULATE (paper off, mcr-parity 20,3).
     #[arg(long)]
-    history_rules: Option<String>,
+    history_rules: Option<Setting<HistoryRules>>,
     /// The gate's threshold on the masker's best score for the object (paper 0, mcr-parity 0.3).
     #[arg(long)]
     gate_min_score: Option<f32>,
     /// An interaction step changing the ego features less than this fails, or off (paper off,
     /// mcr-parity 1.0).
     #[arg(long)]
-    nochange_fail: Option<String>,
+    nochange_fail: Option<Setting<f64>>,
     /// Interactions per MANIPULATE before the chain is cut, or none (paper none, mcr-parity 3).
     #[arg(long)]
-    max_chain: Option<String>,
+    max_chain: Option<Setting<usize>>,
     #[command(flatten)]
     nav: NavRules,
     /// Step cap of an episode (ALFRED's leaderboard: 1000; the public code's validation: 400).
@@ -154,67 +152,27 @@ pub struct MergeArgs {
     json: Option<PathBuf>,
 }
 
-/// `K/N` of `--shard`.
-fn parse_shard(text: &str) -> anyhow::Result<(usize, usize)> {
-    let (k, n) = text.split_once('/').context("give K/N, e.g. 0/2")?;
-    Ok((
-        k.trim().parse().context("K")?,
-        n.trim().parse().context("N")?,
-    ))
-}
-
-/// `word` (`off`, `none`) as `None`, else the number `text` is.
-fn unless<T: std::str::FromStr>(text: &str, word: &str, flag: &str) -> anyhow::Result<Option<T>> {
-    if text == word {
-        return Ok(None);
-    }
-    let number = text.parse().ok();
-    number
-        .map(Some)
-        .with_context(|| format!("--{flag} {text:?}: give {word} or a number"))
-}
-
 /// The agent's configuration from the arguments.
 fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
-    let mut config = AgentConfig::preset(hacr_orchestrator::Preset::parse(args.preset.name())?);
+    let rules = RuleOverrides {
+        pcc_grammar: args.pcc_grammar,
+        manipulate_cooldown: args.manipulate_cooldown,
+        history_rules: args.history_rules,
+        gate_min_score: args.gate_min_score,
+        nochange_fail: args.nochange_fail,
+        max_chain: args.max_chain,
+    };
+    let preset = hacr_orchestrator::Preset::parse(args.preset.name())?;
+    let mut config = AgentConfig::preset(preset).with_rules(&rules);
     config.budget.max_steps = args.max_steps;
     config.budget.max_failures = args.max_failures;
-    config.pcc_grammar = match args.pcc_grammar.as_deref() {
-        None => config.pcc_grammar,
-        Some("off") => PccGrammar::Off,
-        Some("constrained") => PccGrammar::Constrained,
-        Some(other) => anyhow::bail!("--pcc-grammar {other:?}: give off or constrained"),
-    };
-    config.manipulate_cooldown = args
-        .manipulate_cooldown
-        .unwrap_or(config.manipulate_cooldown);
-    if let Some(h) = args.history_rules.as_deref().filter(|h| *h != "off") {
-        let (w, m) = h
-            .split_once(',')
-            .with_context(|| format!("--history-rules {h:?}: give off or WINDOW,MAX"))?;
-        let window = w.trim().parse().context("--history-rules WINDOW")?;
-        let max_manipulate = m.trim().parse().context("--history-rules MAX")?;
-        config.history_rules = Some(HistoryRules {
-            window,
-            max_manipulate,
-        });
-    } else if args.history_rules.is_some() {
-        config.history_rules = None;
-    }
-    config.gate_min_score = args.gate_min_score.unwrap_or(config.gate_min_score);
-    if let Some(n) = &args.nochange_fail {
-        config.nochange_fail = unless(n, "off", "nochange-fail")?;
-    }
-    if let Some(m) = &args.max_chain {
-        config.max_chain = unless(m, "none", "max-chain")?;
-    }
     config.obstruction_threshold = args.nav.evasion();
     if args.count_look_around {
         config.look_around = LookAround::Counted;
     }
     config.lem_window = (!args.nav.no_lem).then_some(args.lem_window);
-    config.oracles = Oracles::parse(&args.oracle)?;
-    (config.seed, config.flat, config.no_oem) = (args.seed, args.flat.is_some(), args.no_oem);
+    (config.oracles, config.seed) = (args.oracle, args.seed);
+    (config.flat, config.no_oem) = (args.flat.is_some(), args.no_oem);
     Ok(config)
 }
 
@@ -250,12 +208,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let (outcome, split) = (&done.outcome, source.split());
     if let Some(dir) = &args.video {
         for (r, path, frames) in write_gifs(&source, outcome, dir, &args.episodes, args.frame_ms)? {
-            eprintln!(
-                "{} ({:?}): {frames} frames in {}",
-                r.id,
-                r.end,
-                path.display()
-            );
+            let (id, end, path) = (&r.id, r.end, path.display());
+            eprintln!("{id} ({end:?}): {frames} frames in {path}");
         }
     }
     if let Some(path) = &args.export_actseqs {
@@ -268,19 +222,14 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
 
 /// Runs `replay-actseqs`.
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
-    let name = args.file.display();
-    let text = std::fs::read_to_string(&args.file).with_context(|| format!("reading {name}"))?;
-    let file: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {name}"))?;
     let source = episodes(args.alfred.as_deref(), &args.split, 0)?;
-    let entries = replay_actseqs(&source, &file).with_context(|| format!("replaying {name}"))?;
-    print!("{}", ReplayedEntry::summary(&entries, &source.describe()));
-    json_to(args.json.as_deref(), &entries)
+    let entries = replay_actseqs_file(&source, &args.file)?;
+    let summary = ReplayedEntry::summary(&entries, &source.describe());
+    show(summary, args.json.as_deref(), &entries)
 }
 
 /// Runs `eval-merge`.
 pub fn merge(args: MergeArgs) -> anyhow::Result<()> {
-    let outcome = merge_episodes(&args.files)?;
-    print!("{}", outcome.report.summary());
-    json_to(args.json.as_deref(), &outcome.report.to_json())
+    let report = merge_episodes(&args.files)?.report;
+    show(report.summary(), args.json.as_deref(), &report.to_json())
 }

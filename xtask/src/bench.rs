@@ -9,7 +9,7 @@ use hacr_interaction_policies::{bench_policies, Preset, Sizes};
 use hacr_language::LstmKernel;
 use hacr_master_policy::NavSizes;
 
-use crate::common::{episodes, json_to, set_threads, watched};
+use crate::common::{episodes, set_threads, show, watched};
 use crate::language::Kernel;
 
 /// What to time.
@@ -99,8 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         false => args.kernel.iter().map(|k| k.lstm()).collect(),
     };
     let report = time_steps(target, &kernels, (args.warmup, args.steps), threads)?;
-    print!("{}", report.summary());
-    json_to(args.json.as_deref(), &report.to_json())
+    show(report.summary(), args.json.as_deref(), &report.to_json())
 }
 
 /// `bench sim`: steps per second with a render each step, per room type, and the panorama time.
@@ -110,8 +109,7 @@ fn sim(args: &Args) -> anyhow::Result<()> {
         size: args.size,
         rooms,
     };
-    print!("{}", timings.summary());
-    json_to(args.json.as_deref(), &timings.to_json())
+    show(timings.summary(), args.json.as_deref(), &timings.to_json())
 }
 
 /// `bench policies`: resident memory with 1..7 policies and the policy step time.
@@ -122,8 +120,8 @@ fn policies(args: &Args, threads: usize) -> anyhow::Result<()> {
         Sizes::PAPER
     };
     let b = bench_policies(Preset::Paper, sizes, 2000, 7, args.steps.max(10))?;
-    print!("{}", policies_summary(&b, threads));
-    json_to(args.json.as_deref(), &policies_json(&b, threads))
+    let (summary, json) = (policies_summary(&b, threads), policies_json(&b, threads));
+    show(summary, args.json.as_deref(), &json)
 }
 
 /// `bench frames`: render, encode and both, today's path against the first, in one run.
@@ -136,6 +134,6 @@ fn frames(args: &Args) -> anyhow::Result<()> {
     };
     let spread = source.spread(args.states.div_ceil(10).max(1))?;
     let b = watched(|bars| bench_frames(&source, &spread, config, bars))?;
-    print!("{}", b.summary(config.repeats));
-    json_to(args.json.as_deref(), &b.to_json())
+    let summary = b.summary(config.repeats);
+    show(summary, args.json.as_deref(), &b.to_json())
 }

@@ -1,15 +1,17 @@
 //! Helpers shared by the commands: the flags several commands take, finding the data, progress
 //! bars, thread counts, JSON output.
 
+use std::fmt::Display;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 use anyhow::Context;
-use hacr_alfred::{AlfredRoot, LoadOptions, SplitData, SyntheticConfig};
 use hacr_episodes::policy_jobs::EncoderRecord;
-use hacr_episodes::{Progress, Source};
+use hacr_episodes::{tenth_passed, AlfredData, Progress, Source};
+use hacr_experiments::QuickstartConfig;
 use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
 
 /// Where expert episodes come from. The defaults are an evaluation's; a training command sets
 /// its own with `#[command(mut_arg("split", train_split), mut_arg("procedural_seed", ...))]`.
@@ -65,8 +67,14 @@ impl Output {
     }
 
     /// Writes `value` to `--json` when given.
-    pub fn write(&self, value: &impl serde::Serialize) -> anyhow::Result<()> {
-        json_to(self.json.as_deref(), value)
+    pub fn write(&self, value: &impl Serialize) -> anyhow::Result<()> {
+        let json = self.json.as_deref();
+        json.map_or(Ok(()), |path| write_json(path, value))
+    }
+
+    /// Prints `summary` and writes `value` to `--json` when given.
+    pub fn show(&self, summary: impl Display, value: &impl Serialize) -> anyhow::Result<()> {
+        show(summary, self.json.as_deref(), value)
     }
 }
 
@@ -141,42 +149,21 @@ impl Preset {
     }
 }
 
-/// The reading named on the command line (`--reading`; `strict_pair` is `strict-pair`).
-pub fn reading(name: &str) -> anyhow::Result<hacr_alfred::Reading> {
-    hacr_alfred::Reading::parse(&name.replace('_', "-")).with_context(|| {
-        let known: Vec<&str> = hacr_alfred::Reading::ALL.iter().map(|r| r.name()).collect();
-        format!("unknown --reading {name:?}: give {}", known.join(", "))
-    })
-}
-
-/// Where the data came from.
-pub struct Data {
-    /// The root to read.
-    pub root: AlfredRoot,
-    /// Description for reports (`path` or `embedded synthetic set`).
-    pub source: String,
-    /// Keeps the temporary folder of the embedded set alive.
-    _tmp: Option<tempfile::TempDir>,
+/// `--alfred`, else `ALFRED_ROOT`.
+fn alfred_root(alfred: Option<&Path>) -> Option<PathBuf> {
+    let env = || std::env::var_os("ALFRED_ROOT").map(PathBuf::from);
+    alfred.map(Path::to_path_buf).or_else(env)
 }
 
 /// Whether neither `--alfred` nor `ALFRED_ROOT` names a root.
 pub fn no_root(alfred: Option<&Path>) -> bool {
-    alfred.is_none() && std::env::var_os("ALFRED_ROOT").is_none()
+    alfred_root(alfred).is_none()
 }
 
 /// `--alfred`, else `ALFRED_ROOT`, else (when allowed) the embedded synthetic set.
-pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Result<Data> {
-    let given = alfred
-        .map(Path::to_path_buf)
-        .or_else(|| std::env::var_os("ALFRED_ROOT").map(PathBuf::from));
-    if let Some(path) = given {
-        let root = AlfredRoot::open(&path)?;
-        let source = path.display().to_string();
-        return Ok(Data {
-            root,
-            source,
-            _tmp: None,
-        });
+pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Result<AlfredData> {
+    if let Some(path) = alfred_root(alfred) {
+        return Ok(AlfredData::open(&path)?);
     }
     anyhow::ensure!(
         allow_embedded,
@@ -186,46 +173,7 @@ pub fn resolve_data(alfred: Option<&Path>, allow_embedded: bool) -> anyhow::Resu
         "note: no --alfred and no ALFRED_ROOT: using the embedded synthetic data set (template \
          language written for hacr, not ALFRED annotations)"
     );
-    let tmp = tempfile::tempdir().context("creating a folder for the embedded data set")?;
-    let trajectories = hacr_alfred::generate_synthetic(&SyntheticConfig::default());
-    hacr_alfred::write_synthetic_root(tmp.path(), &trajectories)
-        .context("writing the embedded data set")?;
-    let root = AlfredRoot::open(tmp.path())?;
-    let source = "embedded synthetic set".into();
-    Ok(Data {
-        root,
-        source,
-        _tmp: Some(tmp),
-    })
-}
-
-/// Loads a split with a progress bar, printing how many problems were found.
-pub fn load_split(data: &Data, split: &str, strict: bool) -> anyhow::Result<SplitData> {
-    let files = data.root.trajectory_files(split)?;
-    let loaded = watched(|bars| {
-        bars.phase(&format!("reading {split}"), files.len() as u64);
-        let options = LoadOptions { strict };
-        data.root
-            .load_files(split, &files, options, &|| bars.advance(1))
-    })?;
-    let (problems, skipped) = (loaded.problems.len(), loaded.skipped_files());
-    if problems > 0 {
-        eprintln!(
-            "{split}: {problems} problem(s): {skipped} file(s) skipped, {} annotation(s) excluded (data-stats lists them)",
-            problems - skipped
-        );
-    }
-    Ok(loaded)
-}
-
-/// Every split under the root, with the floor plans rebuilt from all of them.
-pub fn load_replicas(data: &Data) -> anyhow::Result<hacr_sim::Replicas> {
-    let mut splits = Vec::new();
-    for split in data.root.splits()? {
-        let loaded = load_split(data, &split, false)?;
-        splits.push((split, loaded.trajectories));
-    }
-    Ok(hacr_sim::Replicas::new(splits))
+    Ok(AlfredData::embedded()?)
 }
 
 /// Where expert episodes come from: the replayed experts of `split` under `--alfred` (or
@@ -239,7 +187,7 @@ pub fn episodes(alfred: Option<&Path>, split: &str, seed: u64) -> anyhow::Result
         return Ok(Source::procedural(seed));
     }
     let data = resolve_data(alfred, false)?;
-    Ok(Source::replicas(Arc::new(load_replicas(&data)?), split)?)
+    Ok(watched(|bars| data.source(split, bars))?)
 }
 
 /// Runs a library job with progress bars, removed when it ends.
@@ -277,15 +225,10 @@ impl Progress for Bars {
         bar.inc(n);
         // Work done in a few seconds needs no account of its progress.
         let seconds = bar.elapsed().as_secs_f64();
-        let Some(percent) = tenth_passed(before, before + n, length) else {
-            return;
-        };
-        if seconds >= 3.0 && !std::io::stderr().is_terminal() {
-            let done = (before + n).min(length);
-            eprintln!(
-                "{}: {done}/{length} ({percent}%), {seconds:.0} s",
-                bar.message()
-            );
+        let due = seconds >= 3.0 && !std::io::stderr().is_terminal();
+        if let Some(percent) = tenth_passed(before, before + n, length).filter(|_| due) {
+            let (name, done) = (bar.message(), (before + n).min(length));
+            eprintln!("{name}: {done}/{length} ({percent}%), {seconds:.0} s");
         }
     }
 
@@ -293,6 +236,13 @@ impl Progress for Bars {
         self.current()
             .iter()
             .for_each(|b| b.set_message(message.to_string()));
+    }
+
+    fn note(&self, line: &str) {
+        match self.current().as_ref() {
+            Some(bar) => bar.suspend(|| eprintln!("{line}")),
+            None => eprintln!("{line}"),
+        }
     }
 }
 
@@ -303,16 +253,6 @@ impl Drop for Bars {
             .iter()
             .for_each(ProgressBar::finish_and_clear);
     }
-}
-
-/// The percentage (a multiple of 10) reached when a count of `length` moves from `before` to
-/// `after`, if that passes a tenth; `None` for an empty length.
-fn tenth_passed(before: u64, after: u64, length: u64) -> Option<u64> {
-    if length == 0 {
-        return None;
-    }
-    let tenth = |p: u64| (p.min(length) * 10) / length;
-    (tenth(after) > tenth(before)).then(|| tenth(after) * 10)
 }
 
 /// Sets the number of threads of rayon, gemm and candle.
@@ -329,20 +269,25 @@ pub fn set_threads(threads: Option<usize>) -> anyhow::Result<usize> {
 }
 
 /// Writes a JSON report atomically (a temporary file, then a rename).
-pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+pub fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
     hacr_nn::checkpoint::write_json(path, value)
         .with_context(|| format!("writing {}", path.display()))?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }
 
-/// [`write_json`] when a `--json` path is given.
-pub fn json_to(path: Option<&Path>, value: &impl serde::Serialize) -> anyhow::Result<()> {
-    path.map_or(Ok(()), |path| write_json(path, value))
+/// Prints `text` (a report's summary) and writes `value` as JSON to `json` when given.
+pub fn show(text: impl Display, json: Option<&Path>, value: &impl Serialize) -> anyhow::Result<()> {
+    print!("{text}");
+    json.map_or(Ok(()), |path| write_json(path, value))
 }
 
-/// Writes a PNG atomically (a temporary file, then a rename).
-pub fn write_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
+/// Writes a picture as a PNG atomically (a temporary file, then a rename).
+pub fn write_png(path: &Path, picture: &hacr_types::Picture) -> anyhow::Result<()> {
+    let (width, height) = (picture.width as u32, picture.height as u32);
+    let image = image::RgbImage::from_fn(width, height, |x, y| {
+        image::Rgb(picture.pixels[(y * width + x) as usize])
+    });
     let tmp = path.with_extension("png.tmp");
     image
         .save_with_format(&tmp, image::ImageFormat::Png)
@@ -372,39 +317,10 @@ pub struct AgentSizes {
 
 impl AgentSizes {
     /// The quickstart's sizes these flags ask for, the worker threads set.
-    pub fn base(&self) -> anyhow::Result<hacr_experiments::QuickstartConfig> {
-        use hacr_experiments::QuickstartConfig;
+    pub fn base(&self) -> anyhow::Result<QuickstartConfig> {
         let threads = set_threads(self.threads)?;
-        let base = if self.tiny {
-            QuickstartConfig::tiny()
-        } else {
-            QuickstartConfig::standard()
-        };
-        let eval_episodes = self.eval_episodes.unwrap_or(base.eval_episodes);
-        Ok(QuickstartConfig {
-            workers: self.workers,
-            threads,
-            eval_episodes,
-            ..base
-        })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn progress_lines_come_once_per_tenth() {
-        let printed: Vec<u64> = (0..250u64)
-            .filter_map(|p| tenth_passed(p, p + 1, 250))
-            .collect();
-        assert_eq!(printed, (1..=10).map(|t| t * 10).collect::<Vec<_>>());
-        // A jump over several tenths prints once, at the tenth reached; going past the end
-        // counts as the end.
-        assert_eq!(tenth_passed(3, 77, 100), Some(70));
-        assert_eq!(tenth_passed(95, 140, 100), Some(100));
-        assert_eq!(tenth_passed(100, 140, 100), None);
-        assert_eq!(tenth_passed(0, 5, 0), None);
+        let (tiny, eval_episodes) = (self.tiny, self.eval_episodes);
+        let config = QuickstartConfig::sized(tiny, eval_episodes, self.workers, threads);
+        Ok(config)
     }
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use hacr_experiments::{epoch_curves, CurveJob};
 
-use crate::common::{json_to, watched, AgentSizes};
+use crate::common::{show, watched, AgentSizes};
 
 /// Arguments of `curves`.
 #[derive(Debug, clap::Args)]
@@ -44,6 +44,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         base,
     };
     let report = watched(|bars| epoch_curves(&job, bars))?;
-    print!("{}", report.summary());
-    json_to(args.json.as_deref(), &report)
+    show(report.summary(), args.json.as_deref(), &report)
 }

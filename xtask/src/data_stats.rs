@@ -2,9 +2,7 @@
 
 use std::path::PathBuf;
 
-use hacr_alfred::RootReport;
-
-use crate::common::{json_to, load_split, resolve_data};
+use crate::common::{resolve_data, show, watched};
 
 /// Arguments of `data-stats`.
 #[derive(Debug, clap::Args)]
@@ -29,15 +27,6 @@ pub struct Args {
 /// Runs `data-stats`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
-    let splits = match args.split.is_empty() {
-        true => data.root.splits()?,
-        false => args.split.clone(),
-    };
-    let mut loaded = Vec::new();
-    for split in splits {
-        loaded.push((split.clone(), load_split(&data, &split, args.strict)?));
-    }
-    let report = RootReport::of(&data.root, &data.source, loaded)?;
-    print!("{}", report.summary(args.show));
-    json_to(args.json.as_deref(), &report)
+    let report = watched(|bars| data.report(&args.split, args.strict, bars))?;
+    show(report.summary(args.show), args.json.as_deref(), &report)
 }

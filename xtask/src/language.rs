@@ -8,7 +8,7 @@ use hacr_experiments::{language_data, score_language, train_language};
 use hacr_experiments::{LanguageKind, LanguageLevel, LanguageOverrides};
 use hacr_language::LstmKernel;
 
-use crate::common::{load_split, no_root, resolve_data, watched, Output};
+use crate::common::{no_root, resolve_data, watched, Output};
 
 /// Network size presets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -125,7 +125,7 @@ pub fn train(kind: LanguageKind, args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
     };
     let level = LanguageLevel::preset(kind, &preset, &overrides)?;
-    let loaded = load_split(&data, "train", false)?.trajectories;
+    let loaded = watched(|bars| data.load_split("train", false, bars))?.trajectories;
     let trajectories = off_scenes(loaded, &args.exclude_scenes);
     let (n, excluded) = (trajectories.len(), &args.exclude_scenes);
     eprintln!("{}", level.describe(n, &data.source, &preset, threads));
@@ -136,23 +136,18 @@ pub fn train(kind: LanguageKind, args: TrainArgs) -> anyhow::Result<()> {
     })?;
     print!("{}", t.summary(level.name(), &args.out));
     crate::plot::report(&args.out.join(level.name()));
-    let mut json = level.to_json();
-    json["outcome"] = t.outcome;
-    args.output.write(&json)
+    args.output.write(&level.report_json(&t))
 }
 
 /// Runs `eval-pcc` or `eval-oem`.
 pub fn eval(kind: LanguageKind, args: EvalArgs) -> anyhow::Result<()> {
     args.output.threads()?;
     let data = resolve_data(args.alfred.as_deref(), true)?;
-    let loaded = load_split(&data, &args.split, false)?.trajectories;
+    let loaded = watched(|bars| data.load_split(&args.split, false, bars))?.trajectories;
     let trajectories = on_scenes(loaded, &args.scenes);
     let data_split = (args.split.as_str(), trajectories.as_slice());
     let scores = score_language(kind, &args.run, data_split, args.by_scene, args.show)?;
     let name = format!("{kind:?}").to_uppercase();
-    print!(
-        "{}",
-        scores.summary(&format!("{name} on {} ({})", args.split, data.source))
-    );
-    args.output.write(&scores.json)
+    let title = format!("{name} on {} ({})", args.split, data.source);
+    args.output.show(scores.summary(&title), &scores.json)
 }

@@ -111,8 +111,7 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     keep_freed_memory();
-    let cli = Cli::parse();
-    match cli.command {
+    match Cli::parse().command {
         Command::DataStats(args) => data_stats::run(args),
         Command::TrainPcc(args) => language::train(LanguageKind::Pcc, args),
         Command::EvalPcc(args) => language::eval(LanguageKind::Pcc, args),

@@ -186,17 +186,12 @@ fn region_series(arg: clap::Arg) -> clap::Arg {
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let threads = set_threads(args.threads)?;
     let source = args.data.source()?;
-    let (stem, context, decoder) = (args.stem, args.context, args.decoder);
-    anyhow::ensure!(
-        stem > 0 && context > 0 && decoder > 0,
-        "--stem, --context and --decoder need at least one channel each (got {stem}, {context}, {decoder})"
-    );
     let options = SegmenterTraining {
         trajectories: args.trajectories,
         layers: SegmenterConfig {
-            stem,
-            context,
-            decoder,
+            stem: args.stem,
+            context: args.context,
+            decoder: args.decoder,
             full_stem: args.full_stem,
             boundaries: args.boundaries,
         },
@@ -263,26 +258,15 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         held_out: args.held_out,
         min_score: args.min_score,
     };
-    if let Some(dir) = &args.miss_images {
+    let dir = args.miss_images.as_deref();
+    if let Some(dir) = dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let write_miss = |name: &str, picture: &Picture| {
-        let dir = args
-            .miss_images
-            .as_ref()
-            .expect("called only with --miss-images");
-        write_png(&dir.join(name), &png(picture)).map_err(|e| format!("{e:#}"))
+        let dir = dir.expect("called only with --miss-images");
+        write_png(&dir.join(name), picture).map_err(|e| format!("{e:#}"))
     };
-    let sink: Option<MissSink> = args.miss_images.as_ref().map(|_| &write_miss as _);
+    let sink: Option<MissSink> = dir.map(|_| &write_miss as _);
     let report = watched(|bars| eval_masker(&source, &evaluation, sink, bars))?;
-    print!("{}", report.summary());
-    args.output.write(&report.to_json())
-}
-
-/// A picture as a PNG image.
-fn png(picture: &Picture) -> image::RgbImage {
-    let (width, height) = (picture.width as u32, picture.height as u32);
-    image::RgbImage::from_fn(width, height, |x, y| {
-        image::Rgb(picture.pixels[(y * width + x) as usize])
-    })
+    args.output.show(report.summary(), &report.to_json())
 }

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use hacr_alfred::Reading;
 use hacr_episodes::nav_eval::NavEvalConfig;
 use hacr_episodes::nav_jobs::{train_master, MasterTraining};
 use hacr_experiments::{score_master, score_master_procedural, MasterScoring};
@@ -13,7 +14,7 @@ use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, ObjectSource, View
 use crate::common::Preset;
 use crate::common::{series, train_split, watched, EncoderChoice, Episodes, NavRules, Output};
 
-/// `--views`.
+/// `--views`, in the order of the master's `Views`.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum ViewsArg {
     /// Ego, left, right, up and down.
@@ -46,7 +47,7 @@ pub struct TrainArgs {
     views: ViewsArg,
     /// Layer sizes: small (a quarter of the paper's widths) or paper.
     #[arg(long, default_value = "small")]
-    sizes: String,
+    sizes: NavSizes,
     /// Passes over the episodes (the last at a tenth of the rate).
     #[arg(long, default_value_t = NavTrainConfig::default().epochs)]
     epochs: usize,
@@ -65,11 +66,11 @@ pub struct TrainArgs {
     /// The object class read in training: gt, oem (the OEM's, needs --oem), mixed (either, even
     /// odds) or none (the no-OEM ablation, scored with `eval --no-oem`).
     #[arg(long, default_value = "gt")]
-    object_source: String,
+    object_source: ObjectSource,
     /// What it reads: subtasks (from a GotoLocation to the next, the code's rule), strict-pair
     /// (the paper's pair), navigation-only, goal-only or blank; recorded for the evaluations.
     #[arg(long, default_value = "subtasks")]
-    reading: String,
+    reading: Reading,
     /// Copy each finished epoch's checkpoint to DIR/epoch-<n>/master/, a run folder each.
     #[arg(long, value_name = "DIR")]
     epoch_snapshots: Option<PathBuf>,
@@ -134,28 +135,20 @@ pub struct EvalArgs {
 
 /// The training options the arguments ask for.
 fn training(args: &TrainArgs, source: &hacr_episodes::Source) -> anyhow::Result<MasterTraining> {
-    let object_source = &args.object_source;
     let train = NavTrainConfig {
         epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,
         seed: args.seed,
         annotations_per_epoch: args.annotations_per_epoch,
-        object_source: ObjectSource::parse(object_source).with_context(|| {
-            format!("unknown object source {object_source:?}: give gt, oem, mixed or none")
-        })?,
+        object_source: args.object_source,
     };
     let episodes = source.spread_or(args.trajectories, 300)?;
-    let views = match args.views {
-        ViewsArg::Panoramic => Views::Panoramic,
-        ViewsArg::EgoOnly => Views::EgoOnly,
-    };
     Ok(MasterTraining {
         preset: NavPreset::parse(args.preset.name()).context("the master's preset")?,
-        views,
-        reading: crate::common::reading(&args.reading)?,
-        sizes: NavSizes::parse(&args.sizes)
-            .with_context(|| format!("unknown sizes {:?}: give small or paper", args.sizes))?,
+        views: [Views::Panoramic, Views::EgoOnly][args.views as usize],
+        reading: args.reading,
+        sizes: args.sizes,
         train,
         episodes: source.excluding_scenes(episodes, &args.exclude_scenes),
         excluded_scenes: args.exclude_scenes.clone(),
@@ -190,18 +183,17 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     args.output.threads()?;
     let source = args.data.source()?;
-    let mut config = NavEvalConfig {
+    let defaults = NavEvalConfig::default();
+    let config = NavEvalConfig {
         max_steps: args.max_steps,
         seed: args.seed,
         annotations: args.annotations.unwrap_or(0),
+        lem: defaults.lem.filter(|_| !args.nav.no_lem),
         obstruction_threshold: args.nav.evasion(),
         expert: args.expert,
         gate: args.gate,
-        ..NavEvalConfig::default()
+        ..defaults
     };
-    if args.nav.no_lem {
-        config.lem = None;
-    }
     let scoring = MasterScoring {
         run: &args.run,
         oem: args.oem.as_deref(),
@@ -210,6 +202,5 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         config,
     };
     let scores = watched(|bars| score_master(&source, &scoring, bars))?;
-    print!("{}", scores.summary());
-    args.output.write(&scores.report.to_json())
+    args.output.show(scores.summary(), &scores.report.to_json())
 }

@@ -3,8 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use hacr_nn::checkpoint::TRAIN_STATE_FILE;
-use hacr_nn::curves::{component_dirs, write_curves, EPOCHS_FILE};
+use hacr_nn::curves::{write_curves, write_run_curves};
 
 /// Arguments of `plot`.
 #[derive(Debug, clap::Args)]
@@ -18,18 +17,9 @@ pub struct Args {
 /// Runs `plot`: writes `curves.svg` in every component folder of `--run` (or in `--run`
 /// itself) that records epochs.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut written = 0;
-    for dir in component_dirs(&args.run)? {
-        if let Some(path) = write_curves(&dir)? {
-            println!("{}", path.display());
-            written += 1;
-        }
+    for path in write_run_curves(&args.run)? {
+        println!("{}", path.display());
     }
-    anyhow::ensure!(
-        written > 0,
-        "no component under {} records training epochs (no {TRAIN_STATE_FILE} or {EPOCHS_FILE} with epochs)",
-        args.run.display()
-    );
     Ok(())
 }
 

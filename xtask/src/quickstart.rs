@@ -8,7 +8,7 @@ use hacr_alfred::SyntheticConfig;
 use hacr_experiments::quickstart;
 use hacr_nn::curves::component_dirs;
 
-use crate::common::{json_to, watched, AgentSizes};
+use crate::common::{show, watched, AgentSizes};
 use crate::plot::report as report_curves;
 
 /// Arguments of `quickstart`.
@@ -53,22 +53,12 @@ pub struct GenArgs {
 
 /// Runs `gen-fixtures`.
 pub fn generate(args: GenArgs) -> anyhow::Result<()> {
-    let config = SyntheticConfig {
-        splits: vec![
-            ("train".into(), args.train),
-            ("valid_seen".into(), args.valid),
-        ],
-        annotations: 3,
-        seed: args.seed,
-    };
+    let config = SyntheticConfig::train_valid(args.train, args.valid, args.seed);
     let trajectories = hacr_alfred::generate_synthetic(&config);
     hacr_alfred::write_synthetic_root(&args.out, &trajectories)
         .with_context(|| format!("writing {}", args.out.display()))?;
-    println!(
-        "wrote {} synthetic trajectories under {}",
-        trajectories.len(),
-        args.out.display()
-    );
+    let (n, out) = (trajectories.len(), args.out.display());
+    println!("wrote {n} synthetic trajectories under {out}");
     Ok(())
 }
 
@@ -84,9 +74,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     component_dirs(&args.out)?
         .iter()
         .for_each(|d| report_curves(d));
-    print!(
-        "{}",
-        report.summary(&args.out, started.elapsed().as_secs_f64())
-    );
-    json_to(args.json.as_deref(), &report.to_json())
+    let summary = report.summary(&args.out, started.elapsed().as_secs_f64());
+    show(summary, args.json.as_deref(), &report.to_json())
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use hacr_episodes::expert::replay_split;
 
-use crate::common::{load_replicas, resolve_data, watched, Output};
+use crate::common::{resolve_data, watched, Output};
 
 /// Arguments of `replay`.
 #[derive(Debug, clap::Args)]
@@ -35,7 +35,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = args.output.threads()?;
     let started = Instant::now();
     let data = resolve_data(args.alfred.as_deref(), false)?;
-    let replicas = load_replicas(&data)?;
+    let replicas = watched(|bars| data.load_replicas(bars))?;
     let built_s = started.elapsed().as_secs_f64();
     let report = watched(|bars| {
         replay_split(&replicas, &args.split, args.limit, bars)

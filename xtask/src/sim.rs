@@ -4,12 +4,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use hacr_episodes::expert::{expert_series, write_procedural_root};
-use hacr_sim::{generate_room, panorama, render, view_line, Frame, RoomType, World};
+use hacr_sim::{generate_room, panorama, render, side_by_side, view_line};
+use hacr_sim::{Frame, RoomType, World};
 use hacr_types::false_colour;
 
-use crate::common::{json_to, load_replicas, load_split, resolve_data, watched, write_png};
+use crate::common::{resolve_data, show, watched, write_png};
 
-/// Room types on the command line.
+/// Room types on the command line, in the order of `RoomType::ALL`.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum RoomKind {
     /// A kitchen (ALFRED floor plans 1-30).
@@ -20,13 +21,6 @@ pub enum RoomKind {
     Bedroom,
     /// A bathroom (401-430).
     Bathroom,
-}
-
-impl RoomKind {
-    /// The simulator's room type (the variants are in the order of `RoomType::ALL`).
-    fn room_type(self) -> RoomType {
-        RoomType::ALL[self as usize]
-    }
 }
 
 /// Arguments of `render`.
@@ -65,23 +59,17 @@ pub struct RenderArgs {
 /// Runs `render`.
 pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
     let size = args.size;
-    anyhow::ensure!(
-        (8..=1024).contains(&size),
-        "--size must be 8..=1024, got {size}"
-    );
+    let fits = (8..=1024).contains(&size);
+    anyhow::ensure!(fits, "--size must be 8..=1024, got {size}");
     if args.alfred.is_some() {
         return render_replica(&args);
     }
-    let room = generate_room(args.room.room_type(), args.seed);
+    let room = generate_room(RoomType::ALL[args.room as usize], args.seed);
     let world = &room.world;
     let frame = render(world, world.agent.pose, size, &world.palette());
     write_frames_png(&args.out, &[&frame], |f, i| f.rgb[i])?;
-    eprintln!(
-        "{:?} seed {}: {}",
-        args.room,
-        args.seed,
-        view_line(world, &frame)
-    );
+    let line = view_line(world, &frame);
+    eprintln!("{:?} seed {}: {line}", args.room, args.seed);
     write_extras(&args, world, &frame)
 }
 
@@ -92,12 +80,8 @@ fn write_extras(args: &RenderArgs, world: &World, frame: &Frame) -> anyhow::Resu
         write_frames_png(&path, &[frame], |f, i| false_colour(f.instance[i]))?;
     }
     if args.panorama {
-        let views = panorama(world, args.size);
-        write_frames_png(
-            &sibling(&args.out, "panorama"),
-            &views.as_array(),
-            |f, i| f.rgb[i],
-        )?;
+        let (path, views) = (sibling(&args.out, "panorama"), panorama(world, args.size));
+        write_frames_png(&path, &views.as_array(), |f, i| f.rgb[i])?;
     }
     Ok(())
 }
@@ -106,7 +90,8 @@ fn write_extras(args: &RenderArgs, world: &World, frame: &Frame) -> anyhow::Resu
 fn render_replica(args: &RenderArgs) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
     let task = args.task.as_deref().context("--alfred needs --task")?;
-    let view = (load_replicas(&data)?.step_view(task, args.step, args.size))
+    let replicas = watched(|bars| data.load_replicas(bars))?;
+    let view = (replicas.step_view(task, args.step, args.size))
         .with_context(|| format!("rendering under {}", data.source))?;
     write_frames_png(&args.out, &[&view.frame], |f, i| f.rgb[i])?;
     view.details.iter().for_each(|line| eprintln!("  {line}"));
@@ -126,13 +111,7 @@ fn write_frames_png(
     frames: &[&Frame],
     pixel: impl Fn(&Frame, usize) -> [u8; 3],
 ) -> anyhow::Result<()> {
-    let size = frames[0].size;
-    let (width, height) = ((size * frames.len()) as u32, size as u32);
-    let image = image::RgbImage::from_fn(width, height, |x, y| {
-        let (k, col, row) = (x as usize / size, x as usize % size, y as usize);
-        image::Rgb(pixel(frames[k], row * size + col))
-    });
-    write_png(path, &image)?;
+    write_png(path, &side_by_side(frames, pixel))?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }
@@ -158,8 +137,7 @@ pub struct ExpertArgs {
 pub fn expert_command(args: ExpertArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.procedural, "only --procedural episodes exist so far");
     let r = watched(|bars| expert_series(args.seed, args.episodes, bars));
-    print!("{}", r.summary(args.seed));
-    json_to(args.json.as_deref(), &r.to_json())
+    show(r.summary(args.seed), args.json.as_deref(), &r.to_json())
 }
 
 /// Arguments of `gen-procedural`.
@@ -215,8 +193,8 @@ pub fn render_stats(args: RenderStatsArgs) -> anyhow::Result<()> {
     let (rooms, seed, size, test_seed) = (args.rooms, args.seed, args.size, args.seed + 1_000_000);
     let score = hacr_sim::colour_lookup_score(rooms, args.frames, size, seed, test_seed);
     let wall_s = start.elapsed().as_secs_f64();
-    print!("{}", score.summary(rooms, size, (seed, test_seed), wall_s));
-    json_to(args.json.as_deref(), &score.to_json(size))
+    let summary = score.summary(rooms, size, (seed, test_seed), wall_s);
+    show(summary, args.json.as_deref(), &score.to_json(size))
 }
 
 /// Arguments of `camera-check`.
@@ -236,7 +214,8 @@ pub struct CameraCheckArgs {
 /// Runs `camera-check`: projected pickup targets against the recorded points.
 pub fn camera_check(args: CameraCheckArgs) -> anyhow::Result<()> {
     let data = resolve_data(args.alfred.as_deref(), false)?;
-    let check = hacr_sim::camera_check(&load_split(&data, &args.split, false)?.trajectories);
-    print!("{}", check.summary(&args.split, &data.source));
-    json_to(args.json.as_deref(), &check.to_json(&args.split))
+    let loaded = watched(|bars| data.load_split(&args.split, false, bars))?;
+    let check = hacr_sim::camera_check(&loaded.trajectories);
+    let summary = check.summary(&args.split, &data.source);
+    show(summary, args.json.as_deref(), &check.to_json(&args.split))
 }

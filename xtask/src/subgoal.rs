@@ -5,14 +5,15 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use hacr_alfred::Reading;
 use hacr_episodes::policy_jobs::{train_subgoals, SubgoalTraining};
-use hacr_episodes::Source;
 use hacr_experiments::{
-    covered, policy_kinds, score_subgoals, subgoal_kinds, ScoredPolicies, SubgoalScoring,
+    policy_kinds, score_subgoals, score_subgoals_procedural, subgoal_kinds, ScoredPolicies,
+    SubgoalScoring,
 };
 use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Sizes};
 
-use crate::common::{reading, series, train_split, watched, EncoderChoice, Episodes, Output};
+use crate::common::{series, train_split, watched, EncoderChoice, Episodes, Output};
 
 /// Arguments of `train-subgoal`.
 #[derive(Debug, clap::Args)]
@@ -33,7 +34,7 @@ pub struct TrainArgs {
     preset: crate::common::Preset,
     /// Layer sizes: small (a quarter of the paper's widths) or paper.
     #[arg(long, default_value = "small")]
-    sizes: String,
+    sizes: Sizes,
     /// Train one policy for all seven types (RUN/subgoal-shared; the paper's Table 2c).
     #[arg(long)]
     shared: bool,
@@ -55,7 +56,7 @@ pub struct TrainArgs {
     /// What they read: their own instruction (subtasks, strict-pair, navigation-only),
     /// goal-only or blank (no language); recorded for the evaluations.
     #[arg(long, default_value = "subtasks")]
-    reading: String,
+    reading: Reading,
     /// Copy each finished epoch's checkpoints to DIR/epoch-<n>/, a run folder each.
     #[arg(long, value_name = "DIR")]
     epoch_snapshots: Option<PathBuf>,
@@ -104,12 +105,10 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     args.output.threads()?;
     let kinds = policy_kinds(&args.kind, args.shared)?;
     let source = args.data.source()?;
-    let sizes = &args.sizes;
     let options = SubgoalTraining {
         kinds,
         preset: hacr_interaction_policies::Preset::parse(args.preset.name()).context("preset")?,
-        sizes: Sizes::parse(sizes)
-            .with_context(|| format!("unknown sizes {sizes:?}: give small or paper"))?,
+        sizes: args.sizes,
         train: PolicyTrainConfig {
             epochs: args.epochs,
             batch: args.batch,
@@ -120,7 +119,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         // The library counts the original among the copies.
         copies: args.copies + 1,
         encoder: args.encoder.record()?,
-        reading: reading(&args.reading)?,
+        reading: args.reading,
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),
     };
@@ -133,17 +132,8 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     }
     let series = args.data.procedural_seed + 1000;
     println!("\nsubgoal evaluation on 60 procedural episodes of series {series} (target masks):");
-    let scoring = SubgoalScoring {
-        policies: ScoredPolicies::Run {
-            run: &args.out,
-            shared: args.shared,
-        },
-        kinds: covered(&options.kinds),
-        masker: "target",
-        episodes: (0..60).collect(),
-        annotations: None,
-    };
-    let report = watched(|bars| score_subgoals(&Source::procedural(series), &scoring, bars))?;
+    let (run, kinds) = ((args.out.as_path(), args.shared), &options.kinds);
+    let report = watched(|bars| score_subgoals_procedural(run, kinds, series, 60, bars))?;
     print!("{}", report.summary());
     Ok(())
 }
@@ -168,6 +158,5 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         annotations: args.annotations,
     };
     let report = watched(|bars| score_subgoals(&source, &scoring, bars))?;
-    print!("{}", report.summary());
-    args.output.write(&report.to_json())
+    args.output.show(report.summary(), &report.to_json())
 }

@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use hacr_experiments::{train_levels, AgentData, AgentRecipe};
 
 use crate::common::{resolve_data, watched, Output};
@@ -45,66 +44,27 @@ pub struct Args {
     output: Output,
 }
 
-/// The recipe with `sets` applied, each `path=value` setting the JSON field at `path` (the
-/// value read as JSON, else as a string).
-fn apply_sets(recipe: AgentRecipe, sets: &[String]) -> anyhow::Result<AgentRecipe> {
-    let mut value = serde_json::to_value(&recipe)?;
-    for set in sets {
-        let (path, raw) = set
-            .split_once('=')
-            .with_context(|| format!("--set {set:?}: give STAGE.FIELD=VALUE"))?;
-        let mut at = &mut value;
-        for key in path.split('.') {
-            at = at.get_mut(key).with_context(|| {
-                format!(
-                    "--set {set:?}: the recipe has no field {path:?} (--show-recipe lists them)"
-                )
-            })?;
-        }
-        *at = serde_json::from_str(raw).unwrap_or_else(|_| serde_json::Value::String(raw.into()));
-    }
-    serde_json::from_value(value).context("--set: a value of the wrong type")
-}
-
 /// Runs `train-agent`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = args.output.threads()?;
-    let base = if args.tiny {
-        AgentRecipe::tiny()
-    } else {
-        AgentRecipe::alfred()
-    };
-    let mut recipe = AgentRecipe {
+    let recipe = AgentRecipe {
         seed: args.seed,
         threads,
         excluded_scenes: args.exclude_scenes.clone(),
-        ..base
+        ..AgentRecipe::chosen(args.tiny, args.flat)
     };
-    if args.flat {
-        let trajectories = recipe.policies.trajectories;
-        recipe = recipe.with_flat(trajectories, 3);
-    }
-    let recipe = apply_sets(recipe, &args.sets)?;
+    let recipe = recipe.with_sets(&args.sets)?;
     if args.show_recipe {
         println!("{}", serde_json::to_string_pretty(&recipe)?);
         return Ok(());
     }
     let data = if args.tiny {
-        AgentData::Procedural {
-            series: 1,
-            language_episodes: 30,
-        }
+        AgentData::tiny()
     } else {
         let root = resolve_data(args.alfred.as_deref(), false)?;
         eprintln!("reading {} and rebuilding its floor plans", root.source);
         AgentData::alfred(root.root.path())?
     };
     let report = watched(|bars| train_levels(&args.out, &data, &recipe, bars))?;
-    println!("{}", report.table());
-    println!(
-        "every level is in {}; score it with `cargo xtask eval --run {}` (add --masker learned for its own masker)",
-        args.out.display(),
-        args.out.display()
-    );
-    args.output.write(&report)
+    args.output.show(report.summary(), &report)
 }

@@ -118,7 +118,7 @@ pub struct FeaturesArgs {
     #[arg(long, default_value_t = 0)]
     copies: usize,
     /// u8 (a byte a value, each stack over its maximum) or f16 (the first caches' two bytes).
-    #[arg(long, default_value = "u8", value_parser = dtype)]
+    #[arg(long, default_value = "u8")]
     dtype: CacheDtype,
     /// Seed of the channel shuffles.
     #[arg(long, default_value_t = 1)]
@@ -129,15 +129,6 @@ pub struct FeaturesArgs {
     limit: Option<usize>,
     #[command(flatten)]
     output: Output,
-}
-
-/// `--dtype`.
-fn dtype(name: &str) -> Result<CacheDtype, String> {
-    match name {
-        "f16" => Ok(CacheDtype::F16),
-        "u8" => Ok(CacheDtype::U8),
-        other => Err(format!("unknown --dtype {other:?}: give u8 or f16")),
-    }
 }
 
 /// `--procedural-seed` of `train-encoder`: its frames join ALFRED's too.
@@ -187,8 +178,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         seed: args.seed,
     };
     let r = watched(|bars| eval_encoder(&source, &args.run, &evaluation, bars))?;
-    print!("{}", r.summary());
-    args.output.write(&r)
+    args.output.show(r.summary(), &r)
 }
 
 /// Runs `features`.
@@ -206,6 +196,5 @@ pub fn features(args: FeaturesArgs) -> anyhow::Result<()> {
         limit: args.limit,
     };
     let built = watched(|bars| build_features(&source, &job, bars))?;
-    print!("{}", built.summary());
-    args.output.write(&built.report)
+    args.output.show(built.summary(), &built.report)
 }

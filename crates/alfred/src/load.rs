@@ -49,6 +49,19 @@ impl SplitData {
     pub fn skipped_files(&self) -> usize {
         self.problems.iter().filter(|p| p.file_skipped).count()
     }
+
+    /// The line that counts the problems found (files skipped, annotations excluded); `None`
+    /// when there is none.
+    pub fn problems_line(&self) -> Option<String> {
+        let (problems, skipped) = (self.problems.len(), self.skipped_files());
+        (problems > 0).then(|| {
+            format!(
+                "{}: {problems} problem(s): {skipped} file(s) skipped, {} annotation(s) excluded (data-stats lists them)",
+                self.split,
+                problems - skipped
+            )
+        })
+    }
 }
 
 impl AlfredRoot {
@@ -222,4 +235,30 @@ fn read_file(
     let raw: RawTraj =
         serde_path_to_error::deserialize(&mut de).map_err(|e| Problem::from_json(path, e))?;
     validate(raw, key, path, problems, plan_required)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_problems_line_counts_skipped_files_and_excluded_annotations() {
+        let problem = |file_skipped| Problem {
+            file: PathBuf::from("a/traj_data.json"),
+            field: String::new(),
+            message: "broken".into(),
+            file_skipped,
+        };
+        let mut data = SplitData {
+            split: "train".into(),
+            trajectories: Vec::new(),
+            problems: Vec::new(),
+        };
+        assert_eq!(data.problems_line(), None);
+        data.problems = vec![problem(true), problem(false), problem(false)];
+        assert_eq!(
+            data.problems_line().unwrap(),
+            "train: 3 problem(s): 1 file(s) skipped, 2 annotation(s) excluded (data-stats lists them)"
+        );
+    }
 }

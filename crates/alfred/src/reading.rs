@@ -4,6 +4,9 @@
 //! The PCC and the OEM always read the instructions themselves: the plan and the objects are
 //! what the hierarchy runs on, and the ablations change what the levels below them read.
 
+use std::str::FromStr;
+
+use hacr_types::TypesError;
 use serde::{Deserialize, Serialize};
 
 use crate::Subtask;
@@ -60,6 +63,9 @@ impl Reading {
         Reading::ALL.into_iter().find(|r| r.name() == name)
     }
 
+    /// The names [`FromStr`] takes, in words.
+    const NAMES: &'static str = "subtasks, strict-pair, navigation-only, goal-only, blank";
+
     /// Whether the interaction policies read something else than their own instruction.
     pub fn changes_policies(self) -> bool {
         matches!(self, Reading::GoalOnly | Reading::Blank)
@@ -99,6 +105,16 @@ impl Reading {
     }
 }
 
+impl FromStr for Reading {
+    type Err = TypesError;
+
+    /// Parses a [`Reading::name`], underscores read as hyphens (`strict_pair`).
+    fn from_str(name: &str) -> Result<Reading, TypesError> {
+        Reading::parse(&name.replace('_', "-"))
+            .ok_or_else(|| TypesError::unknown_option("reading", name, Reading::NAMES))
+    }
+}
+
 /// The goal sentence as read, [`BLANK_TEXT`] for an empty one (an encoder reads at least one
 /// token).
 fn goal_text(goal: &str) -> String {
@@ -111,5 +127,27 @@ fn goal_text(goal: &str) -> String {
 impl std::fmt::Display for Reading {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn readings_parse_by_name_with_either_separator() {
+        assert_eq!(
+            "strict_pair".parse::<Reading>().unwrap(),
+            Reading::StrictPair
+        );
+        for reading in Reading::ALL {
+            assert_eq!(reading.name().parse::<Reading>().unwrap(), reading);
+        }
+        let names: Vec<&str> = Reading::ALL.iter().map(|r| r.name()).collect();
+        assert_eq!(Reading::NAMES, names.join(", "));
+        assert_eq!(
+            "all".parse::<Reading>().unwrap_err().to_string(),
+            r#"unknown reading "all": give subtasks, strict-pair, navigation-only, goal-only, blank"#
+        );
     }
 }

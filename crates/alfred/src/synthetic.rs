@@ -29,13 +29,22 @@ pub struct SyntheticConfig {
     pub seed: u64,
 }
 
-impl Default for SyntheticConfig {
-    fn default() -> SyntheticConfig {
+impl SyntheticConfig {
+    /// `train` trajectories of the train split and `valid` of valid_seen, three annotations
+    /// each, every random choice drawn from `seed`.
+    pub fn train_valid(train: usize, valid: usize, seed: u64) -> SyntheticConfig {
         SyntheticConfig {
-            splits: vec![("train".into(), 600), ("valid_seen".into(), 80)],
+            splits: vec![("train".into(), train), ("valid_seen".into(), valid)],
             annotations: 3,
-            seed: 7,
+            seed,
         }
+    }
+}
+
+impl Default for SyntheticConfig {
+    /// The embedded set: 600 train and 80 valid_seen trajectories of seed 7.
+    fn default() -> SyntheticConfig {
+        SyntheticConfig::train_valid(600, 80, 7)
     }
 }
 

@@ -10,6 +10,12 @@ use hacr_vision::VisionError;
 /// Why episodes could not be had, walked or turned into samples and figures.
 #[derive(Debug, thiserror::Error)]
 pub enum EpisodeError {
+    /// An ALFRED root or split that cannot be read.
+    #[error(transparent)]
+    Alfred(#[from] hacr_alfred::AlfredError),
+    /// The embedded synthetic data set could not be written to a temporary folder.
+    #[error("writing the embedded data set: {0}")]
+    Embedded(std::io::Error),
     /// A split the replicas do not have.
     #[error(transparent)]
     Replica(#[from] ReplicaError),

@@ -7,6 +7,8 @@
 //!   [`Source::walk`] visiting every [`State`] of one episode (subgoal, action, its target,
 //!   pose, and frames rendered on request). An episode that cannot be walked is a
 //!   [`WalkError::Episode`]; every job lists such episodes as [`Skipped`] and counts them.
+//! - [`AlfredData`]: an ALFRED root (or the embedded synthetic set) read split by split with
+//!   [`Progress`], and its replicas, which a replicas [`Source`] walks.
 //! - [`samples`]: the segmenter's, region classifier's, encoder's and probe's training sets.
 //! - [`masker`]: training the segmenter and the region classifier, and scoring any
 //!   [`ObjectMasker`](hacr_types::ObjectMasker) at the experts' interactions.
@@ -37,6 +39,7 @@
 //! This crate knows nothing of the models' internals: it walks episodes and hands frames to the
 //! level crates' own sample types and evaluations.
 
+mod data;
 mod error;
 pub mod expert;
 pub mod frames;
@@ -53,6 +56,7 @@ pub mod snapshots;
 mod source;
 pub mod vision;
 
+pub use data::AlfredData;
 pub use error::EpisodeError;
 pub use provenance::{held_out_pool, region_trajectories, unseen_of, InitialisedFrom, TrainedOn};
 pub use source::{
@@ -69,6 +73,11 @@ pub trait Progress: Sync {
     fn advance(&self, n: u64);
     /// A line beside the bar (the loss of a training step, say).
     fn message(&self, message: &str);
+    /// A line to keep (the problems a split was read with, say); dropped unless a display
+    /// shows it.
+    fn note(&self, line: &str) {
+        let _ = line;
+    }
 }
 
 /// Progress nobody watches.
@@ -79,4 +88,34 @@ impl Progress for Silent {
     fn phase(&self, _: &str, _: u64) {}
     fn advance(&self, _: u64) {}
     fn message(&self, _: &str) {}
+}
+
+/// The percentage (a multiple of 10) a phase of `length` units reaches when its count moves
+/// from `before` to `after`, if that passes a tenth (past the end counts as the end); `None`
+/// for an empty phase. A display without a terminal prints a line at each.
+pub fn tenth_passed(before: u64, after: u64, length: u64) -> Option<u64> {
+    if length == 0 {
+        return None;
+    }
+    let tenth = |p: u64| (p.min(length) * 10) / length;
+    (tenth(after) > tenth(before)).then(|| tenth(after) * 10)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn progress_lines_come_once_per_tenth() {
+        let printed: Vec<u64> = (0..250u64)
+            .filter_map(|p| tenth_passed(p, p + 1, 250))
+            .collect();
+        assert_eq!(printed, (1..=10).map(|t| t * 10).collect::<Vec<_>>());
+        // A jump over several tenths prints once, at the tenth reached; going past the end
+        // counts as the end.
+        assert_eq!(tenth_passed(3, 77, 100), Some(70));
+        assert_eq!(tenth_passed(95, 140, 100), Some(100));
+        assert_eq!(tenth_passed(100, 140, 100), None);
+        assert_eq!(tenth_passed(0, 5, 0), None);
+    }
 }

@@ -67,14 +67,27 @@ pub struct SegmenterTrained {
     pub skipped: Vec<Skipped>,
 }
 
+/// Refuses segmenter layers without a channel (stem, context or decoder).
+fn check_layers(layers: &SegmenterConfig) -> Result<(), EpisodeError> {
+    let (stem, context, decoder) = (layers.stem, layers.context, layers.decoder);
+    if stem == 0 || context == 0 || decoder == 0 {
+        return Err(EpisodeError::Invalid(format!(
+            "--stem, --context and --decoder need at least one channel each (got {stem}, {context}, {decoder})"
+        )));
+    }
+    Ok(())
+}
+
 /// Trains the segmenter on the interaction frames of `options.trajectories` episodes of
-/// `source` into `run/masker`, a complete checkpoint after every epoch.
+/// `source` into `run/masker`, a complete checkpoint after every epoch. Layers without a
+/// channel (stem, context or decoder) are refused.
 pub fn train_segmenter(
     source: &Source,
     run: &Path,
     options: &SegmenterTraining,
     progress: &dyn Progress,
 ) -> Result<SegmenterTrained, EpisodeError> {
+    check_layers(&options.layers)?;
     let chosen = source.spread(options.trajectories)?;
     // An --init run keeps its layers, so its configuration says whether frames need
     // boundary targets.
@@ -746,5 +759,32 @@ impl MaskerReport {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_segmenter_layer_without_channels_is_refused() {
+        let run = tempfile::tempdir().unwrap();
+        let options = SegmenterTraining {
+            trajectories: 2,
+            layers: SegmenterConfig {
+                context: 0,
+                ..SegmenterConfig::default()
+            },
+            init: None,
+            train: MaskerTrainConfig::default(),
+            resume: false,
+            threads: 1,
+        };
+        let source = Source::procedural(1);
+        let err = train_segmenter(&source, run.path(), &options, &crate::Silent).unwrap_err();
+        assert!(err
+            .to_string()
+            .contains("need at least one channel each (got "));
+        assert!(std::fs::read_dir(run.path()).unwrap().next().is_none());
     }
 }

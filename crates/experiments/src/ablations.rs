@@ -673,8 +673,9 @@ pub fn run_ablations(
     })
 }
 
-/// The variants named in `names` (all of them when empty), the full agent always first; an
-/// unknown name is an error listing the known ones.
+/// The variants named in `names` (all of them when empty; underscores read as hyphens, so
+/// `mcr_parity` is `mcr-parity`), the full agent always first; an unknown name is an error
+/// listing the known ones.
 pub fn choose_variants(names: &[String]) -> Result<Vec<Variant>, OrchestratorError> {
     let all = variants();
     if names.is_empty() {
@@ -682,6 +683,7 @@ pub fn choose_variants(names: &[String]) -> Result<Vec<Variant>, OrchestratorErr
     }
     let mut chosen = vec![all[0]];
     for name in names {
+        let name = name.replace('_', "-");
         let v = all.iter().find(|v| v.name == name).ok_or_else(|| {
             let known: Vec<&str> = all.iter().map(|v| v.name).collect();
             OrchestratorError::Config(format!(
@@ -699,4 +701,27 @@ pub fn choose_variants(names: &[String]) -> Result<Vec<Variant>, OrchestratorErr
 /// The folder of one variant under one seed.
 pub fn variant_dir(run: &Path, seed: u64, name: &str) -> PathBuf {
     run.join(format!("seed-{seed}")).join(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_are_chosen_by_name_after_the_full_agent() {
+        let names = |list: &[&str]| {
+            let list: Vec<String> = list.iter().map(|s| s.to_string()).collect();
+            let chosen = choose_variants(&list).unwrap();
+            chosen.iter().map(|v| v.name).collect::<Vec<_>>()
+        };
+        assert_eq!(
+            names(&["mcr_parity", "no-lem"]),
+            ["full", "mcr-parity", "no-lem"]
+        );
+        assert_eq!(names(&[]).len(), variants().len());
+        let unknown = choose_variants(&["no-master".to_string()]).unwrap_err();
+        assert!(unknown
+            .to_string()
+            .starts_with(r#"unknown variant "no-master": give some of full"#));
+    }
 }

@@ -136,6 +136,14 @@ impl LanguageLevel {
         let (sizes, train) = self.parts();
         json!({"component": self.name(), "sizes": sizes, "train": train})
     }
+
+    /// What `train-pcc` and `train-oem` write as JSON: [`LanguageLevel::to_json`] with the
+    /// training's `outcome`.
+    pub fn report_json(&self, trained: &LanguageTrained) -> Value {
+        let mut json = self.to_json();
+        json["outcome"] = trained.outcome.clone();
+        json
+    }
 }
 
 /// What a language level's manifest records of its data: the root, the split, the

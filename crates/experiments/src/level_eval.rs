@@ -248,6 +248,26 @@ pub fn score_master_procedural(
     )?)
 }
 
+/// The policies of `kinds` in `run` (the shared one with `shared`) scored by ALFRED's subgoal
+/// protocol with target masks on the first `episodes` procedural episodes of `series` (the
+/// score `train-subgoal` prints after training without ALFRED).
+pub fn score_subgoals_procedural(
+    (run, shared): (&Path, bool),
+    kinds: &[PolicyKind],
+    series: u64,
+    episodes: usize,
+    progress: &dyn Progress,
+) -> Result<SubgoalReport, OrchestratorError> {
+    let scoring = SubgoalScoring {
+        policies: ScoredPolicies::Run { run, shared },
+        kinds: covered(kinds),
+        masker: "target",
+        episodes: (0..episodes).collect(),
+        annotations: None,
+    };
+    score_subgoals(&Source::procedural(series), &scoring, progress)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -26,6 +26,7 @@ mod features;
 mod language;
 mod level_eval;
 mod quickstart;
+mod recipe;
 mod summaries;
 mod train_agent;
 
@@ -49,8 +50,9 @@ pub use language::{
     LanguageScores, LanguageTrained,
 };
 pub use level_eval::{
-    covered, policy_kinds, score_master, score_master_procedural, score_subgoals, subgoal_kinds,
-    MasterScores, MasterScoring, ScoredPolicies, SubgoalScoring,
+    covered, policy_kinds, score_master, score_master_procedural, score_subgoals,
+    score_subgoals_procedural, subgoal_kinds, MasterScores, MasterScoring, ScoredPolicies,
+    SubgoalScoring,
 };
 pub use quickstart::{
     evaluate_agent, master_training, policy_training, quickstart, quickstart_agent, train_agent,

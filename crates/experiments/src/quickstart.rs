@@ -125,6 +125,27 @@ impl QuickstartConfig {
         }
     }
 
+    /// The [`tiny`](QuickstartConfig::tiny) sizes with `tiny`, else the
+    /// [`standard`](QuickstartConfig::standard) ones, scoring `eval_episodes` (default: the
+    /// sizes' own) with `workers` episodes at once on `threads` threads.
+    pub fn sized(
+        tiny: bool,
+        eval_episodes: Option<usize>,
+        workers: usize,
+        threads: usize,
+    ) -> QuickstartConfig {
+        let base = match tiny {
+            true => QuickstartConfig::tiny(),
+            false => QuickstartConfig::standard(),
+        };
+        QuickstartConfig {
+            eval_episodes: eval_episodes.unwrap_or(base.eval_episodes),
+            workers,
+            threads,
+            ..base
+        }
+    }
+
     /// The procedural series the agent is scored on.
     pub fn eval_series(&self) -> u64 {
         self.series + 1000
@@ -551,4 +572,23 @@ pub fn quickstart(
         charts,
         gif,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_keep_their_evaluation_unless_told() {
+        let tiny = QuickstartConfig::sized(true, None, 3, 5);
+        assert_eq!(tiny.eval_episodes, QuickstartConfig::tiny().eval_episodes);
+        assert_eq!((tiny.workers, tiny.threads), (3, 5));
+        assert_eq!(tiny.master_sizes, NavSizes::TINY);
+        let standard = QuickstartConfig::sized(false, Some(7), 2, 2);
+        assert_eq!(standard.eval_episodes, 7);
+        assert_eq!(
+            standard.master_epochs,
+            QuickstartConfig::standard().master_epochs
+        );
+    }
 }

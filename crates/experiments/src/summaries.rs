@@ -1,11 +1,12 @@
 //! The human summaries of the quickstart (quickstart.rs builds its configuration and report):
-//! what `cargo xtask quickstart` prints before and after the run.
+//! what `cargo xtask quickstart` prints before and after the run; and what `train-agent`
+//! prints at its end.
 
 use std::path::Path;
 
 use hacr_orchestrator::EvalFigures;
 
-use crate::{QuickstartConfig, QuickstartReport};
+use crate::{AgentReport, QuickstartConfig, QuickstartReport};
 
 impl QuickstartConfig {
     /// The line the quickstart opens with: what is trained on which series, and what is scored.
@@ -54,6 +55,17 @@ impl QuickstartReport {
         let out = out.display();
         text + &format!(
             "checkpoints in {out} (try: cargo xtask eval --run {out} --limit 10); {seconds:.1} s in all\n"
+        )
+    }
+}
+
+impl AgentReport {
+    /// What `train-agent` prints at its end: the timing table, and how to score the run.
+    pub fn summary(&self) -> String {
+        let run = self.run.display();
+        format!(
+            "{}\nevery level is in {run}; score it with `cargo xtask eval --run {run}` (add --masker learned for its own masker)\n",
+            self.table()
         )
     }
 }

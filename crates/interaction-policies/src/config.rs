@@ -1,5 +1,8 @@
 //! A policy's shape: the preset (factorised or one stream) and the layer sizes.
 
+use std::str::FromStr;
+
+use hacr_types::TypesError;
 use serde::{Deserialize, Serialize};
 
 use crate::PolicyKind;
@@ -105,6 +108,16 @@ impl Sizes {
     }
 }
 
+impl FromStr for Sizes {
+    type Err = TypesError;
+
+    /// Parses `paper`, `small` or `tiny`.
+    fn from_str(name: &str) -> Result<Sizes, TypesError> {
+        Sizes::parse(name)
+            .ok_or_else(|| TypesError::unknown_option("sizes", name, "small, paper or tiny"))
+    }
+}
+
 /// Everything that fixes a policy network's tensors; written as the checkpoint's `config.json`
 /// and compared when a run resumes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -169,5 +182,20 @@ impl PolicyConfig {
     /// Width of a head's input: the LSTM's output and its input.
     pub fn head_input(&self) -> usize {
         self.sizes.hidden + self.lstm_input()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_by_name() {
+        assert_eq!("paper".parse::<Sizes>().unwrap(), Sizes::PAPER);
+        assert_eq!("tiny".parse::<Sizes>().unwrap(), Sizes::TINY);
+        assert_eq!(
+            "huge".parse::<Sizes>().unwrap_err().to_string(),
+            r#"unknown sizes "huge": give small, paper or tiny"#
+        );
     }
 }

@@ -362,20 +362,11 @@ pub struct Breakdowns {
     pub misses: Vec<Miss>,
 }
 
-/// A picture of a miss, `width` x `height` pixels row-major: the frame with the target's pixels
-/// tinted and edged green and the chosen mask's red (both: yellow), and beside it the regions
-/// in false colour (region `j` in the colour of instance `j + 1`).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Picture {
-    /// Width in pixels.
-    pub width: usize,
-    /// Height in pixels.
-    pub height: usize,
-    /// Row-major pixels.
-    pub pixels: Vec<[u8; 3]>,
-}
+pub use hacr_types::Picture;
 
-/// The [`Picture`] of a miss.
+/// The [`Picture`] of a miss: the frame with the target's pixels tinted and edged green and the
+/// chosen mask's red (both: yellow), and beside it the regions in false colour (region `j` in
+/// the colour of instance `j + 1`).
 pub fn miss_picture(
     frame: &RgbFrame,
     target: &Mask,

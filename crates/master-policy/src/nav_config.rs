@@ -1,9 +1,11 @@
 //! The navigation policy's shape (hacr-model.md §6, §7, §14): its output set, the preset, the
 //! views it sees, the layer sizes and the progress monitors' targets and weights.
 
+use std::str::FromStr;
+
 use serde::{Deserialize, Serialize};
 
-use hacr_types::LowAction;
+use hacr_types::{LowAction, TypesError};
 
 /// The master's output classes in index order: the five navigation actions, MANIPULATE (hand
 /// control to the interaction policy of the plan's next item) and, in `mcr_parity` only, STOP.
@@ -183,6 +185,17 @@ impl ObjectSource {
     }
 }
 
+impl FromStr for ObjectSource {
+    type Err = TypesError;
+
+    /// Parses an [`ObjectSource::name`].
+    fn from_str(name: &str) -> Result<ObjectSource, TypesError> {
+        ObjectSource::parse(name).ok_or_else(|| {
+            TypesError::unknown_option("object source", name, "gt, oem, mixed or none")
+        })
+    }
+}
+
 /// Layer sizes. [`NavSizes::PAPER`] are hacr-model.md §6's; [`NavSizes::SMALL`] train on
 /// ALFRED's train split in the time the issue allows on 2 cores.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -251,6 +264,16 @@ impl NavSizes {
             "tiny" => Some(NavSizes::TINY),
             _ => None,
         }
+    }
+}
+
+impl FromStr for NavSizes {
+    type Err = TypesError;
+
+    /// Parses `paper`, `small` or `tiny`.
+    fn from_str(name: &str) -> Result<NavSizes, TypesError> {
+        NavSizes::parse(name)
+            .ok_or_else(|| TypesError::unknown_option("sizes", name, "small, paper or tiny"))
     }
 }
 
@@ -344,5 +367,24 @@ impl NavConfig {
     /// Width of the heads' input: the LSTM's output and its input.
     pub fn head_input(&self) -> usize {
         self.sizes.hidden + self.lstm_input()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn object_sources_and_sizes_parse_by_name() {
+        assert_eq!("none".parse::<ObjectSource>().unwrap(), ObjectSource::Blank);
+        assert_eq!("small".parse::<NavSizes>().unwrap(), NavSizes::SMALL);
+        assert_eq!(
+            "truth".parse::<ObjectSource>().unwrap_err().to_string(),
+            r#"unknown object source "truth": give gt, oem, mixed or none"#
+        );
+        assert_eq!(
+            "huge".parse::<NavSizes>().unwrap_err().to_string(),
+            r#"unknown sizes "huge": give small, paper or tiny"#
+        );
     }
 }

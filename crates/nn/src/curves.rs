@@ -85,6 +85,24 @@ pub fn write_curves(dir: &Path) -> Result<Option<PathBuf>, NnError> {
     Ok(Some(path))
 }
 
+/// Draws every component of `run` ([`component_dirs`]) with [`write_curves`] and returns the
+/// charts written; a run none of whose components has finished an epoch is an error.
+pub fn write_run_curves(run: &Path) -> Result<Vec<PathBuf>, NnError> {
+    let mut written = Vec::new();
+    for dir in component_dirs(run)? {
+        written.extend(write_curves(&dir)?);
+    }
+    if written.is_empty() {
+        return Err(NnError::Curves {
+            path: run.to_path_buf(),
+            message: format!(
+                "no component records training epochs (no {TRAIN_STATE_FILE} or {EPOCHS_FILE} with epochs)"
+            ),
+        });
+    }
+    Ok(written)
+}
+
 /// The numeric fields of a train state's `epochs` records, by name (the first record's
 /// fields), the epoch number left out (epochs are counted from 1 in the charts whatever the
 /// component counts from). Every record must carry the same fields, each a number.
@@ -257,5 +275,28 @@ mod tests {
         std::fs::write(dir.path().join(EPOCHS_FILE), epochs.to_string()).unwrap();
         let svg = std::fs::read_to_string(write_curves(dir.path()).unwrap().unwrap()).unwrap();
         assert_eq!(svg.matches(SERIES_LINE).count(), 1);
+    }
+
+    #[test]
+    fn a_run_is_drawn_component_by_component() {
+        let run = tempfile::tempdir().unwrap();
+        let err = format!("{:#}", write_run_curves(run.path()).unwrap_err());
+        assert!(
+            err.contains("no component records training epochs"),
+            "{err}"
+        );
+        let epochs = json!({"epochs": [{"epoch": 0, "loss": 1.0}]});
+        for name in ["master", "pcc"] {
+            std::fs::create_dir(run.path().join(name)).unwrap();
+            let file = run.path().join(name).join(EPOCHS_FILE);
+            std::fs::write(file, epochs.to_string()).unwrap();
+        }
+        std::fs::create_dir(run.path().join("notes")).unwrap();
+        let written = write_run_curves(run.path()).unwrap();
+        let expected: Vec<PathBuf> = ["master", "pcc"]
+            .iter()
+            .map(|name| run.path().join(name).join(CURVES_FILE))
+            .collect();
+        assert_eq!(written, expected);
     }
 }

@@ -2,6 +2,8 @@
 //! hacr-model.md §14 as a named option (grouped in the `paper` and `mcr_parity` presets), the
 //! look-around accounting switch (P15) and which levels are replaced by their oracles.
 
+use std::str::FromStr;
+
 use serde::{Deserialize, Serialize};
 
 use hacr_types::Budget;
@@ -44,6 +46,19 @@ pub enum PccGrammar {
     Constrained,
 }
 
+impl FromStr for PccGrammar {
+    type Err = OrchestratorError;
+
+    /// Parses `off` or `constrained`.
+    fn from_str(text: &str) -> Result<PccGrammar, OrchestratorError> {
+        match text {
+            "off" => Ok(PccGrammar::Off),
+            "constrained" => Ok(PccGrammar::Constrained),
+            other => Err(value_error(other, "off or constrained")),
+        }
+    }
+}
+
 /// The public code's 20-action history rules (§14).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct HistoryRules {
@@ -51,6 +66,98 @@ pub struct HistoryRules {
     pub window: usize,
     /// More MANIPULATEs than this in the window mask MANIPULATE.
     pub max_manipulate: usize,
+}
+
+impl FromStr for HistoryRules {
+    type Err = OrchestratorError;
+
+    /// Parses `WINDOW,MAX_MANIPULATE`, e.g. `20,3`.
+    fn from_str(text: &str) -> Result<HistoryRules, OrchestratorError> {
+        let bad = || value_error(text, "WINDOW,MAX_MANIPULATE (two counts)");
+        let (window, max) = text.split_once(',').ok_or_else(bad)?;
+        Ok(HistoryRules {
+            window: window.trim().parse().map_err(|_| bad())?,
+            max_manipulate: max.trim().parse().map_err(|_| bad())?,
+        })
+    }
+}
+
+/// A rule's option as a command line gives it: the word that turns the rule off, or the
+/// rule's value. `Setting<HistoryRules>` and `Setting<f64>` (`--nochange-fail`) are turned off
+/// by `off`, `Setting<usize>` (`--max-chain`) by `none`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Setting<T> {
+    /// The rule is off.
+    Off,
+    /// The rule with this value.
+    On(T),
+}
+
+impl<T> Setting<T> {
+    /// The value, `None` when the rule is off.
+    pub fn value(self) -> Option<T> {
+        match self {
+            Setting::Off => None,
+            Setting::On(value) => Some(value),
+        }
+    }
+}
+
+/// `off_word` as [`Setting::Off`], else `text` read as a value, the error saying `expected`.
+fn setting<T: FromStr>(
+    text: &str,
+    off_word: &str,
+    expected: &'static str,
+) -> Result<Setting<T>, OrchestratorError> {
+    if text == off_word {
+        return Ok(Setting::Off);
+    }
+    let value = text.parse().map_err(|_| value_error(text, expected))?;
+    Ok(Setting::On(value))
+}
+
+impl FromStr for Setting<HistoryRules> {
+    type Err = OrchestratorError;
+
+    /// Parses `off` or `WINDOW,MAX_MANIPULATE`.
+    fn from_str(text: &str) -> Result<Self, OrchestratorError> {
+        setting(text, "off", "off or WINDOW,MAX_MANIPULATE (two counts)")
+    }
+}
+
+impl FromStr for Setting<f64> {
+    type Err = OrchestratorError;
+
+    /// Parses `off` or a threshold.
+    fn from_str(text: &str) -> Result<Self, OrchestratorError> {
+        setting(text, "off", "off or a number")
+    }
+}
+
+impl FromStr for Setting<usize> {
+    type Err = OrchestratorError;
+
+    /// Parses `none` or a count.
+    fn from_str(text: &str) -> Result<Self, OrchestratorError> {
+        setting(text, "none", "none or a number")
+    }
+}
+
+/// The error of an option's value `text` that is not `expected`.
+fn value_error(text: &str, expected: &'static str) -> OrchestratorError {
+    OrchestratorError::Value {
+        value: text.to_string(),
+        expected,
+    }
+}
+
+/// Parses a shard `K/N` (shard `K` of `N`, `K` from 0); [`eval_items`](crate::eval_items)
+/// checks that `K < N`.
+pub fn parse_shard(text: &str) -> Result<(usize, usize), OrchestratorError> {
+    let bad = || value_error(text, "K/N, e.g. 0/2");
+    let (k, n) = text.split_once('/').ok_or_else(bad)?;
+    let count = |part: &str| part.trim().parse().map_err(|_| bad());
+    Ok((count(k)?, count(n)?))
 }
 
 /// How the side views of the panorama are paid for (P15).
@@ -142,6 +249,33 @@ impl Oracles {
     }
 }
 
+impl FromStr for Oracles {
+    type Err = OrchestratorError;
+
+    /// [`Oracles::parse`].
+    fn from_str(list: &str) -> Result<Oracles, OrchestratorError> {
+        Oracles::parse(list)
+    }
+}
+
+/// Changes to a preset's §14 rules, one by one, as an evaluation's command line gives them;
+/// each `None` keeps the preset's.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RuleOverrides {
+    /// How the plan is decoded.
+    pub pcc_grammar: Option<PccGrammar>,
+    /// Steps MANIPULATE is masked for at the start and after each attempt.
+    pub manipulate_cooldown: Option<usize>,
+    /// The history rules, or off.
+    pub history_rules: Option<Setting<HistoryRules>>,
+    /// The gate's threshold on the masker's best score.
+    pub gate_min_score: Option<f32>,
+    /// The no-change threshold of an interaction step, or off.
+    pub nochange_fail: Option<Setting<f64>>,
+    /// Interactions per MANIPULATE, or no limit.
+    pub max_chain: Option<Setting<usize>>,
+}
+
 /// Everything that decides how an episode runs besides the levels' weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgentConfig {
@@ -223,5 +357,95 @@ impl AgentConfig {
                 ..common
             },
         }
+    }
+
+    /// These options with the rules `rules` changes.
+    pub fn with_rules(self, rules: &RuleOverrides) -> AgentConfig {
+        AgentConfig {
+            pcc_grammar: rules.pcc_grammar.unwrap_or(self.pcc_grammar),
+            manipulate_cooldown: rules
+                .manipulate_cooldown
+                .unwrap_or(self.manipulate_cooldown),
+            history_rules: rules
+                .history_rules
+                .map_or(self.history_rules, Setting::value),
+            gate_min_score: rules.gate_min_score.unwrap_or(self.gate_min_score),
+            nochange_fail: rules
+                .nochange_fail
+                .map_or(self.nochange_fail, Setting::value),
+            max_chain: rules.max_chain.map_or(self.max_chain, Setting::value),
+            ..self
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rule_values_parse_and_name_what_they_take() {
+        assert_eq!(
+            "constrained".parse::<PccGrammar>().unwrap(),
+            PccGrammar::Constrained
+        );
+        let rules = "20, 3".parse::<Setting<HistoryRules>>().unwrap();
+        let expected = HistoryRules {
+            window: 20,
+            max_manipulate: 3,
+        };
+        assert_eq!(rules, Setting::On(expected));
+        assert_eq!(
+            "off".parse::<Setting<HistoryRules>>().unwrap(),
+            Setting::Off
+        );
+        assert_eq!("off".parse::<Setting<f64>>().unwrap(), Setting::Off);
+        assert_eq!("0.5".parse::<Setting<f64>>().unwrap(), Setting::On(0.5));
+        assert_eq!("none".parse::<Setting<usize>>().unwrap(), Setting::Off);
+        assert_eq!("4".parse::<Setting<usize>>().unwrap(), Setting::On(4));
+        assert_eq!(parse_shard("1/3").unwrap(), (1, 3));
+        let alone = "off".parse::<HistoryRules>().unwrap_err().to_string();
+        assert_eq!(
+            alone,
+            r#"give WINDOW,MAX_MANIPULATE (two counts), not "off""#
+        );
+        let errors = [
+            "greedy".parse::<PccGrammar>().unwrap_err(),
+            "20".parse::<Setting<HistoryRules>>().unwrap_err(),
+            "20,x".parse::<Setting<HistoryRules>>().unwrap_err(),
+            "none".parse::<Setting<f64>>().unwrap_err(),
+            "off".parse::<Setting<usize>>().unwrap_err(),
+            parse_shard("1").unwrap_err(),
+        ];
+        let messages: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
+        assert_eq!(
+            messages,
+            [
+                r#"give off or constrained, not "greedy""#,
+                r#"give off or WINDOW,MAX_MANIPULATE (two counts), not "20""#,
+                r#"give off or WINDOW,MAX_MANIPULATE (two counts), not "20,x""#,
+                r#"give off or a number, not "none""#,
+                r#"give none or a number, not "off""#,
+                r#"give K/N, e.g. 0/2, not "1""#,
+            ]
+        );
+    }
+
+    #[test]
+    fn overrides_change_only_the_rules_they_name() {
+        let parity = AgentConfig::preset(Preset::McrParity);
+        assert_eq!(parity.clone().with_rules(&RuleOverrides::default()), parity);
+        let rules = RuleOverrides {
+            history_rules: Some(Setting::Off),
+            max_chain: Some(Setting::On(5)),
+            gate_min_score: Some(0.5),
+            ..RuleOverrides::default()
+        };
+        let changed = parity.clone().with_rules(&rules);
+        assert_eq!(changed.history_rules, None);
+        assert_eq!(changed.max_chain, Some(5));
+        assert_eq!(changed.gate_min_score, 0.5);
+        assert_eq!(changed.nochange_fail, parity.nochange_fail);
+        assert_eq!(changed.pcc_grammar, PccGrammar::Constrained);
     }
 }

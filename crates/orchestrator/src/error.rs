@@ -9,6 +9,14 @@ pub enum OrchestratorError {
     /// A bad option or combination of options.
     #[error("{0}")]
     Config(String),
+    /// An option's value that does not read as one.
+    #[error("give {expected}, not {value:?}")]
+    Value {
+        /// The value given.
+        value: String,
+        /// What the option takes, in words.
+        expected: &'static str,
+    },
     /// A level is missing from the run, or the levels do not fit together.
     #[error("{path}: {message}")]
     Level {

@@ -4,6 +4,8 @@
 //! user with AI2-THOR 2.1.0 can replay hacr's episodes in the real simulator; and a replay of
 //! such a file in the replicas, which scores it.
 
+use std::path::Path;
+
 use serde::Serialize;
 use serde_json::{json, Value};
 
@@ -159,6 +161,21 @@ fn action_of(call: &Value) -> Result<Action, OrchestratorError> {
     Ok(Action::on_object(kind, id))
 }
 
+/// Reads the leaderboard file at `path` and replays it with [`replay_actseqs`]; a file that
+/// cannot be read, parsed or replayed is an error naming it.
+pub fn replay_actseqs_file(
+    source: &Source,
+    path: &Path,
+) -> Result<Vec<ReplayedEntry>, OrchestratorError> {
+    let failed = |message: String| OrchestratorError::Episodes {
+        path: path.to_path_buf(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| failed(format!("cannot read: {e}")))?;
+    let file: Value = serde_json::from_str(&text).map_err(|e| failed(format!("not JSON: {e}")))?;
+    replay_actseqs(source, &file).map_err(|e| failed(format!("replaying: {e}")))
+}
+
 /// Replays every entry of a leaderboard file (`tests_seen` and `tests_unseen`) in the episodes
 /// of `source` and scores each by the goal conditions.
 pub fn replay_actseqs(
@@ -211,4 +228,29 @@ pub fn replay_actseqs(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_leaderboard_file_is_read_and_its_errors_name_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let (source, path) = (Source::procedural(1), dir.path().join("actseqs.json"));
+        std::fs::write(&path, r#"{"tests_seen": [], "tests_unseen": []}"#).unwrap();
+        assert!(replay_actseqs_file(&source, &path).unwrap().is_empty());
+        std::fs::write(&path, "{").unwrap();
+        let err = replay_actseqs_file(&source, &path).unwrap_err().to_string();
+        assert!(
+            err.starts_with(&format!("{}: not JSON", path.display())),
+            "{err}"
+        );
+        std::fs::write(&path, r#"{"tests_seen": []}"#).unwrap();
+        let err = replay_actseqs_file(&source, &path).unwrap_err().to_string();
+        assert!(
+            err.ends_with(r#"replaying: leaderboard file: no "tests_unseen" list"#),
+            "{err}"
+        );
+    }
 }

@@ -39,14 +39,17 @@ mod truth;
 mod video;
 
 pub use agent::{api_name, run_episode, Levels};
-pub use config::{AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset};
+pub use config::{
+    parse_shard, AgentConfig, HistoryRules, LookAround, Oracles, PccGrammar, Preset, RuleOverrides,
+    Setting,
+};
 pub use error::OrchestratorError;
 pub use eval::{
     episodes_file, eval_items, merge_episodes, meta_file, on_file, read_episodes, run_eval,
     EvalFigures, EvalItem, EvalJob, EvalMeta, EvalOutcome, EvalReport, InvocationFigures, OnFile,
     PAPER_TABLE1_VALID, PAPER_TABLE5,
 };
-pub use export::{actseqs, replay_actseqs, ReplayedEntry};
+pub use export::{actseqs, replay_actseqs, replay_actseqs_file, ReplayedEntry};
 pub use levels::{load_levels, LevelRuns};
 pub use plan::{check_plan, constrained_plan};
 pub use plots::{length_svg, task_type_svg, write_plots, LENGTH_PLOT, TASK_TYPE_PLOT};

@@ -68,7 +68,8 @@ pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
 pub use reach::{navigation_distance, shortest_path, within_reach, MIN_REACH_DISTANCE};
 pub use render::{
-    panorama, panorama_rgb, render, render_instances, render_rgb, render_sight, Frame, Palette,
+    panorama, panorama_rgb, render, render_instances, render_rgb, render_sight, side_by_side,
+    Frame, Palette,
 };
 pub use replay::{
     object_at_point, replay, replay_prefix, replay_with, Replay, ReplayFailure, ReplayStep,

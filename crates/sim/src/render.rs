@@ -13,7 +13,9 @@
 
 use std::collections::BTreeMap;
 
-use hacr_types::{fnv1a_64, InstanceFrame, Panorama, Pose, RgbFrame, SeededRng, NO_INSTANCE};
+use hacr_types::{
+    fnv1a_64, InstanceFrame, Panorama, Picture, Pose, RgbFrame, SeededRng, NO_INSTANCE,
+};
 
 use crate::visibility::camera_axes;
 use crate::world::{Cell, ObjectHandle, World, FIELD_OF_VIEW, WALL_HEIGHT};
@@ -746,4 +748,43 @@ pub fn panorama_rgb(world: &World, size: usize) -> Panorama<RgbFrame> {
         );
         frame.rgb_frame()
     })
+}
+
+/// Frames of one size side by side, left to right, as one picture; `pixel` gives the colour of
+/// a frame's pixel by its row-major index (its RGB, or its instance in false colour, say).
+pub fn side_by_side(frames: &[&Frame], pixel: impl Fn(&Frame, usize) -> [u8; 3]) -> Picture {
+    let size = frames.first().map_or(0, |f| f.size);
+    let width = size * frames.len();
+    let pixels = (0..width * size)
+        .map(|i| {
+            let (row, x) = (i / width, i % width);
+            pixel(frames[x / size], row * size + x % size)
+        })
+        .collect();
+    Picture {
+        width,
+        height: size,
+        pixels,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_side_by_side_keep_their_rows() {
+        let frame = |colour: u8| Frame {
+            size: 2,
+            rgb: (0..4).map(|i| [colour, i, 0]).collect(),
+            depth: vec![1.0; 4],
+            instance: vec![NO_INSTANCE; 4],
+        };
+        let (left, right) = (frame(1), frame(2));
+        let picture = side_by_side(&[&left, &right], |f, i| f.rgb[i]);
+        assert_eq!((picture.width, picture.height), (4, 2));
+        let row = |r: usize| picture.pixels[r * 4..(r + 1) * 4].to_vec();
+        assert_eq!(row(0), [[1, 0, 0], [1, 1, 0], [2, 0, 0], [2, 1, 0]]);
+        assert_eq!(row(1), [[1, 2, 0], [1, 3, 0], [2, 2, 0], [2, 3, 0]]);
+    }
 }

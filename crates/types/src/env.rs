@@ -24,6 +24,18 @@ pub struct RgbFrame {
     pub pixels: Vec<[u8; 3]>,
 }
 
+/// An RGB picture to look at (frames side by side, a masker's miss): `width` x `height`
+/// pixels, row-major.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Picture {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Row-major pixels.
+    pub pixels: Vec<[u8; 3]>,
+}
+
 /// Instance id of pixels showing no object (floor, walls, obstacles, nothing).
 pub const NO_INSTANCE: u32 = 0;
 

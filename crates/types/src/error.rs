@@ -1,6 +1,7 @@
 //! The error type of this crate.
 
-/// A value that does not belong to one of ALFRED's vocabularies, or a malformed mask.
+/// A value that does not belong to one of ALFRED's vocabularies or to an option's names, or a
+/// malformed mask.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum TypesError {
     /// A name that is not in the named vocabulary.
@@ -10,6 +11,16 @@ pub enum TypesError {
         vocabulary: &'static str,
         /// The name that was not found.
         name: String,
+    },
+    /// An option's value that is none of the names it takes.
+    #[error("unknown {option} {name:?}: give {expected}")]
+    UnknownOption {
+        /// The option (`reading`, `sizes`, ...).
+        option: &'static str,
+        /// The name given.
+        name: String,
+        /// The names it takes, in words.
+        expected: &'static str,
     },
     /// A run-length mask whose runs leave the 300x300 frame.
     #[error("mask run [{start}, {length}] leaves the {size}x{size} frame")]
@@ -21,4 +32,15 @@ pub enum TypesError {
         /// Frame side.
         size: usize,
     },
+}
+
+impl TypesError {
+    /// The error of `name`, given to `option`, which takes the names `expected`.
+    pub fn unknown_option(option: &'static str, name: &str, expected: &'static str) -> TypesError {
+        TypesError::UnknownOption {
+            option,
+            name: name.to_string(),
+            expected,
+        }
+    }
 }

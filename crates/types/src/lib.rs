@@ -40,7 +40,7 @@ mod task;
 pub use action::{Action, InteractionTarget, LowAction, Pose};
 pub use env::{
     false_colour, Budget, Environment, EpisodeBudget, EpisodeStatus, GoalProgress, InstanceFrame,
-    Observation, Panorama, RgbFrame, Step, View, NO_INSTANCE,
+    Observation, Panorama, Picture, RgbFrame, Step, View, NO_INSTANCE,
 };
 pub use error::TypesError;
 pub use failure::ActionFailure;

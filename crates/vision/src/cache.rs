@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
 use hacr_nn::checkpoint::{read_json, write_json};
-use hacr_types::View;
+use hacr_types::{TypesError, View};
 use serde::{Deserialize, Serialize};
 
 use crate::VisionError;
@@ -69,6 +69,19 @@ pub enum CacheDtype {
 impl CacheDtype {
     fn legacy() -> CacheDtype {
         CacheDtype::F16
+    }
+}
+
+impl std::str::FromStr for CacheDtype {
+    type Err = TypesError;
+
+    /// Parses `u8` or `f16`.
+    fn from_str(name: &str) -> Result<CacheDtype, TypesError> {
+        match name {
+            "f16" => Ok(CacheDtype::F16),
+            "u8" => Ok(CacheDtype::U8),
+            other => Err(TypesError::unknown_option("dtype", other, "u8 or f16")),
+        }
     }
 }
 
@@ -318,5 +331,20 @@ impl FeatureCache {
             return Ok((t * f64::from(step[0]))?);
         }
         Ok(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dtypes_parse_by_name() {
+        assert_eq!("u8".parse::<CacheDtype>().unwrap(), CacheDtype::U8);
+        assert_eq!("f16".parse::<CacheDtype>().unwrap(), CacheDtype::F16);
+        assert_eq!(
+            "f32".parse::<CacheDtype>().unwrap_err().to_string(),
+            r#"unknown dtype "f32": give u8 or f16"#
+        );
     }
 }
