@@ -26,7 +26,8 @@ pub struct TrainArgs {
     #[arg(long)]
     out: PathBuf,
     /// Trajectories spread evenly over the split (0: all; procedural: episodes); the default is
-    /// docs/results/masker.md's headline run (19,277 frames, 5.2 GB, 85 minutes on 2 cores).
+    /// docs/results/masker.md's headline run (19,277 frames, 5.2 GB, 85 minutes on 2 cores; with
+    /// its region classifier the masker takes 105-125 minutes).
     #[arg(long, default_value_t = 3000)]
     trajectories: usize,
     /// Passes over the frames.

@@ -110,6 +110,9 @@ pub struct EvalArgs {
     /// first N (30).
     #[arg(long)]
     limit: Option<usize>,
+    /// The first N trajectories of the split instead (what --limit meant before it spread).
+    #[arg(long, conflicts_with_all = ["limit", "scenes"])]
+    first: Option<usize>,
     /// Annotations per GotoLocation (default: all, as ALFRED).
     #[arg(long)]
     annotations: Option<usize>,
@@ -198,6 +201,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         run: &args.run,
         oem: args.oem.as_deref(),
         limit: args.limit,
+        first: args.first,
         scenes: args.scenes.clone(),
         config,
     };

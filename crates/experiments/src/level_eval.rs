@@ -151,6 +151,9 @@ pub struct MasterScoring<'a> {
     /// Trajectories scored, spread over the split (or over `scenes`' trajectories; all for
     /// `None`); procedural episodes: the first `limit` (30 for `None`).
     pub limit: Option<usize>,
+    /// The first `first` trajectories of the split instead (the episodes `--limit` chose before
+    /// it spread them; the figures measured then are rebuilt with it).
+    pub first: Option<usize>,
     /// Only the trajectories of these floor plans (all for none).
     pub scenes: Vec<i64>,
     /// The protocol's settings; the reading is the master's own.
@@ -181,9 +184,10 @@ pub fn score_master(
     scoring: &MasterScoring<'_>,
     progress: &dyn Progress,
 ) -> Result<MasterScores, OrchestratorError> {
-    let episodes = match scoring.scenes.is_empty() {
-        true => source.spread_or(scoring.limit, 30)?,
-        false => spread_over(
+    let episodes = match (scoring.first, scoring.scenes.is_empty()) {
+        (Some(n), _) => source.first(Some(n), n),
+        (None, true) => source.spread_or(scoring.limit, 30)?,
+        (None, false) => spread_over(
             &source.of_scenes(&scoring.scenes, None),
             scoring.limit.unwrap_or(0),
         ),
