@@ -45,8 +45,8 @@ enum Command {
     TrainOem(language::TrainArgs),
     /// Score a trained OEM on a split: accuracy, per-class metrics, confusion pairs.
     EvalOem(language::EvalArgs),
-    /// Time a PCC or master training step, simulator steps, the policies' memory and step, or
-    /// the five views rendered and encoded.
+    /// Time pcc-step or master-step (a training step), sim (simulator steps), policies (their
+    /// memory and step) or frames (the five views rendered and encoded).
     Bench(bench::Args),
     /// Train every level of the agent from ALFRED's files into one run folder, stage by stage,
     /// resumable after a kill, ending with the time each stage took.
@@ -75,11 +75,11 @@ enum Command {
     CameraCheck(sim::CameraCheckArgs),
     /// Replay a split's recorded experts in their rebuilt scenes: goals met, targets found.
     Replay(replay::Args),
-    /// Train interaction policies (one type, all seven, or the flat baseline) on the experts'
-    /// runs into RUN/subgoal-<type>.
+    /// Train interaction policies (pickup, put, cool, heat, clean, slice, toggle, all, or flat:
+    /// the flat baseline) on the experts' runs into RUN/subgoal-<type>.
     TrainSubgoal(subgoal::TrainArgs),
-    /// Score interaction policies by ALFRED's subgoal protocol: the expert's prefix, then the
-    /// policy until the condition holds, STOP, its cap or 10 failures.
+    /// Score interaction policies (pickup, put, cool, heat, clean, slice, toggle or all) by
+    /// ALFRED's subgoal protocol: the expert's prefix, then the policy until it is done.
     EvalSubgoal(subgoal::EvalArgs),
     /// Train the navigation policy (the master) by behaviour cloning into RUN/master.
     TrainMaster(master::TrainArgs),
