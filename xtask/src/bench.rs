@@ -26,7 +26,8 @@ pub enum Target {
     /// of 64 x 49 features, Adam).
     MasterStep,
     /// The five views of expert states rendered and encoded by today's path (RGB at the
-    /// encoder's side, point sampling) and by the first (300x300 with depth and ids).
+    /// encoder's side, point sampling) and by the first path's settings (300x300 with depth
+    /// and ids) on today's renderer.
     Frames,
 }
 

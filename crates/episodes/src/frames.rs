@@ -1,6 +1,8 @@
 //! The frames path: the five views of a state rendered at the side the encoder reads, then
-//! encoded; and its benchmark against the first path (five 300x300 frames with depth and
-//! instance ids, box-averaged to the encoder's input).
+//! encoded; and its benchmark against the first path's settings (five 300x300 frames with
+//! depth and instance ids, box-averaged to the encoder's input, encoded through candle's graph),
+//! which share today's renderer (one face list per panorama, frustum culling): the ratio leaves
+//! out what the renderer itself gained.
 
 use std::time::Instant;
 
@@ -135,7 +137,7 @@ impl FramesBench {
         for (name, t) in [
             ("today's (RGB at the input side, point sampling)", self.path),
             (
-                "first (300x300 with depth and ids, box average)",
+                "first settings (300x300, depth, ids, box, graph)",
                 self.baseline,
             ),
         ] {
