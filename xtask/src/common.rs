@@ -27,11 +27,20 @@ pub struct Episodes {
     /// Series of procedural episodes used without ALFRED.
     #[arg(long, default_value_t = 1001)]
     pub procedural_seed: u64,
+    /// Replicas whose free cells are only where some expert stood, not also ALFRED's
+    /// reachable positions (`<alfred>/layouts/`, read by default where the folder exists).
+    #[arg(long)]
+    pub no_layouts: bool,
 }
 
 impl Episodes {
     /// The episodes these flags name.
     pub fn source(&self) -> anyhow::Result<Source> {
+        if self.no_layouts && !no_root(self.alfred.as_deref()) {
+            let mut data = resolve_data(self.alfred.as_deref(), false)?;
+            data.layouts = None;
+            return Ok(watched(|bars| data.source(&self.split, bars))?);
+        }
         episodes(self.alfred.as_deref(), &self.split, self.procedural_seed)
     }
 }

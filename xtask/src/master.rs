@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_alfred::Reading;
+use hacr_episodes::dagger::DaggerConfig;
 use hacr_episodes::nav_eval::NavEvalConfig;
 use hacr_episodes::nav_jobs::{train_master, MasterTraining};
 use hacr_experiments::{score_master, score_master_procedural, MasterScoring};
@@ -89,6 +90,14 @@ pub struct TrainArgs {
     /// Continue RUN/master after its last finished epoch.
     #[arg(long)]
     resume: bool,
+    /// DAgger rounds after the teacher-forced epochs, into RUN/dagger (resumed; see
+    /// docs/results/navigation.md).
+    #[arg(long, default_value_t = 0, value_name = "ROUNDS")]
+    dagger: usize,
+    /// A DAgger setting, FIELD=VALUE (repeatable): trajectories, beta, decay, max_steps, cap,
+    /// epochs, lr, slice, seed.
+    #[arg(long, value_name = "FIELD=VALUE")]
+    dagger_set: Vec<String>,
     #[command(flatten)]
     output: Output,
 }
@@ -161,6 +170,11 @@ fn training(args: &TrainArgs, source: &hacr_episodes::Source) -> anyhow::Result<
         oem: args.oem.clone(),
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),
+        dagger: Some(DaggerConfig::asked(
+            args.dagger,
+            args.seed,
+            &args.dagger_set,
+        )?),
     })
 }
 
@@ -206,5 +220,5 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         config,
     };
     let scores = watched(|bars| score_master(&source, &scoring, bars))?;
-    args.output.show(scores.summary(), &scores.report.to_json())
+    args.output.show(scores.summary(), &scores.to_json())
 }

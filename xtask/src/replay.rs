@@ -23,6 +23,10 @@ pub struct Args {
     /// `--limit` but `features`'.
     #[arg(long)]
     limit: Option<usize>,
+    /// Free cells only where some expert stood, not also ALFRED's reachable positions
+    /// (`<alfred>/layouts/FloorPlanN-layout.npy`, read by default where the folder exists).
+    #[arg(long)]
+    no_layouts: bool,
     /// Failures listed on screen (all of them go to the JSON file).
     #[arg(long, default_value_t = 15)]
     show: usize,
@@ -34,7 +38,10 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = args.output.threads()?;
     let started = Instant::now();
-    let data = resolve_data(args.alfred.as_deref(), false)?;
+    let mut data = resolve_data(args.alfred.as_deref(), false)?;
+    if args.no_layouts {
+        data.layouts = None;
+    }
     let replicas = watched(|bars| data.load_replicas(bars))?;
     let built_s = started.elapsed().as_secs_f64();
     let report = watched(|bars| {

@@ -1,7 +1,8 @@
 //! An ALFRED root opened for a job: its splits read with progress, the floor plans of every
-//! split rebuilt into replicas, or the embedded synthetic set written to a temporary folder.
+//! split rebuilt into replicas (with ALFRED's layouts of reachable positions, `<root>/layouts`,
+//! where the root has them), or the embedded synthetic set written to a temporary folder.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use hacr_alfred::{AlfredRoot, LoadOptions, RootReport, SplitData, SyntheticConfig};
@@ -16,6 +17,10 @@ pub struct AlfredData {
     pub root: AlfredRoot,
     /// How reports name it: its path, or `embedded synthetic set`.
     pub source: String,
+    /// The folder of ALFRED's layouts (`FloorPlanN-layout.npy`) whose reachable positions add
+    /// free cells to the replicas: `<root>/layouts` where it exists; `None` keeps the cells
+    /// some expert stood on.
+    pub layouts: Option<PathBuf>,
     /// Keeps the temporary folder of the embedded set alive.
     _embedded: Option<tempfile::TempDir>,
 }
@@ -24,9 +29,11 @@ impl AlfredData {
     /// The ALFRED root at `path`, named by its path; a folder without `json_2.1.0/` is
     /// refused.
     pub fn open(path: &Path) -> Result<AlfredData, EpisodeError> {
+        let layouts = path.join("layouts");
         Ok(AlfredData {
             root: AlfredRoot::open(path)?,
             source: path.display().to_string(),
+            layouts: layouts.is_dir().then_some(layouts),
             _embedded: None,
         })
     }
@@ -41,6 +48,7 @@ impl AlfredData {
         Ok(AlfredData {
             root: AlfredRoot::open(folder.path())?,
             source: "embedded synthetic set".into(),
+            layouts: None,
             _embedded: Some(folder),
         })
     }
@@ -64,14 +72,17 @@ impl AlfredData {
     }
 
     /// Every split under the root (see [`AlfredData::load_split`]), with the floor plans
-    /// rebuilt from all of them.
+    /// rebuilt from all of them (and from [`AlfredData::layouts`] when set).
     pub fn load_replicas(&self, progress: &dyn Progress) -> Result<Replicas, EpisodeError> {
         let mut splits = Vec::new();
         for split in self.root.splits()? {
             let loaded = self.load_split(&split, false, progress)?;
             splits.push((split, loaded.trajectories));
         }
-        Ok(Replicas::new(splits))
+        Ok(match &self.layouts {
+            Some(layouts) => Replicas::with_layouts(splits, layouts),
+            None => Replicas::new(splits),
+        })
     }
 
     /// What the root holds: `splits` (every split when empty), each read with

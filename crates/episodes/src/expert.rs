@@ -89,6 +89,8 @@ pub struct ReplayReport {
     pub reasons: BTreeMap<String, usize>,
     /// Floor plans rebuilt.
     pub floor_plans: usize,
+    /// Where their free cells come from ([`Replicas::free_cells_line`]).
+    pub free_cells: String,
     /// Splits they were rebuilt from.
     pub splits: usize,
     /// Seconds the replays took.
@@ -123,11 +125,12 @@ impl ReplayReport {
     pub fn summary(&self, show: usize) -> String {
         let t = &self.total;
         let mut out = format!(
-            "replay of {} ({} episodes, {} floor plans from {} split(s))\n{}",
+            "replay of {} ({} episodes, {} floor plans from {} split(s))\n{}\n{}",
             self.split,
             t.episodes,
             self.floor_plans,
             self.splits,
+            self.free_cells,
             self.table()
         );
         if !self.reasons.is_empty() {
@@ -169,6 +172,7 @@ impl ReplayReport {
             .map(|(n, t)| (n.clone(), figures(t)))
             .collect();
         out["failures"] = json!(self.failures);
+        out["free_cells"] = json!(self.free_cells);
         out["wall_s"] = json!(self.wall_s);
         out
     }
@@ -268,6 +272,7 @@ pub fn replay_split(
         failures: Vec::new(),
         reasons: BTreeMap::new(),
         floor_plans: replicas.plan_count(),
+        free_cells: replicas.free_cells_line(),
         splits: replicas.splits().count(),
         wall_s: 0.0,
     };

@@ -39,6 +39,7 @@
 //! This crate knows nothing of the models' internals: it walks episodes and hands frames to the
 //! level crates' own sample types and evaluations.
 
+pub mod dagger;
 mod data;
 mod error;
 pub mod expert;

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 
 use candle_core::Tensor;
 use hacr_alfred::Reading;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use hacr_loop_escape::{
     episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig, Similarity,
@@ -76,7 +76,7 @@ impl Default for NavEvalConfig {
 }
 
 /// How an evaluated GotoLocation ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum GotoEnd {
     /// Within reach of the expert's end pose after an action: a success.
     Reached,
@@ -146,7 +146,7 @@ pub struct GotoApart {
 }
 
 /// Figures over a set of outcomes.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct GotoFigures {
     /// Evaluations.
     pub evals: usize,
@@ -317,14 +317,15 @@ impl NavReport {
 pub type NavigatorFactory<'a> = dyn Fn() -> Result<Box<dyn Navigator>, EpisodeError> + Sync + 'a;
 
 /// One GotoLocation to evaluate.
-struct GotoCase {
-    subgoal: usize,
-    subtask: usize,
-    start: World,
-    goal: Pose,
-    expert: Vec<LowAction>,
-    prefix_failure: Option<String>,
-    target: Option<ObjectHandle>,
+pub(crate) struct GotoCase {
+    pub(crate) subgoal: usize,
+    pub(crate) subtask: usize,
+    pub(crate) start: World,
+    pub(crate) goal: Pose,
+    pub(crate) expert: Vec<LowAction>,
+    pub(crate) prefix_failure: Option<String>,
+    /// The next interaction's target.
+    pub(crate) target: Option<ObjectHandle>,
 }
 
 /// Evaluates every GotoLocation of `episodes` with navigators from `navigator`, features by
@@ -409,11 +410,11 @@ pub fn eval_nav(
 
 /// An episode's GotoLocations, the episode labelled for the master with the OEM's texts, and
 /// its task type.
-type GotoCases = (Vec<GotoCase>, Option<Labelled>, Option<String>);
+pub(crate) type GotoCases = (Vec<GotoCase>, Option<Labelled>, Option<String>);
 
 /// Walks episode `k`: its GotoLocations with the worlds they start in and their end poses, and
 /// the episode labelled for a master reading `reading` (`None` when it cannot be).
-fn goto_cases(
+pub(crate) fn goto_cases(
     source: &Source,
     k: usize,
     reading: Reading,
@@ -499,16 +500,8 @@ fn run_goto(
         .map_err(|e| internal("navigator reset", &e))?;
     teacher_force_prefix(episode, case.subgoal, stack, nav)
         .map_err(|(what, e)| internal(what, &e))?;
-    let mut lem = match config.lem.filter(|_| !config.expert) {
-        Some(c) => {
-            let key = format!("{}#{}#{a}", episode.key, case.subgoal);
-            let rng_seed = episode_seed(config.seed, fnv1a_64(key.as_bytes()));
-            let detector =
-                LoopDetector::<Vec<f32>, NavAction>::new(LoopEscapeConfig { rng_seed, ..c });
-            Some(detector.map_err(|e| internal("loop escape", &e))?)
-        }
-        None => None,
-    };
+    let key = format!("{}#{}#{a}", episode.key, case.subgoal);
+    let mut lem = loop_detector(config, &key).map_err(|e| internal("loop escape", &e))?;
     let mut walk = GotoWalk::new(case, config);
     let end = loop {
         if walk.steps >= config.max_steps {
@@ -550,8 +543,23 @@ fn run_goto(
     })
 }
 
+/// The loop escape module of one invocation known as `key` (its draws seeded by the key), or
+/// `None` when `config` runs without it.
+pub(crate) fn loop_detector(
+    config: &NavEvalConfig,
+    key: &str,
+) -> Result<Option<LoopDetector<Vec<f32>, NavAction>>, hacr_loop_escape::ConfigError> {
+    match config.lem.filter(|_| !config.expert) {
+        Some(c) => {
+            let rng_seed = episode_seed(config.seed, fnv1a_64(key.as_bytes()));
+            LoopDetector::new(LoopEscapeConfig { rng_seed, ..c }).map(Some)
+        }
+        None => Ok(None),
+    }
+}
+
 /// What failed in a step of a walk (the navigator, the encoder, the features), and why.
-type Failed = (&'static str, Box<dyn std::error::Error>);
+pub(crate) type Failed = (&'static str, Box<dyn std::error::Error>);
 
 /// Feeds `nav` the expert's prefix before subgoal `subgoal`, teacher-forced: each state the
 /// expert navigated from, with the action it took (the subtask advanced after MANIPULATE). An
@@ -578,7 +586,7 @@ fn teacher_force_prefix(
 
 /// The five views of `world` encoded by `encoder`, (5, C, K), and the ego view's features as
 /// plain numbers; an error names what failed.
-fn observe(world: &World, encoder: &Backbone) -> Result<(Tensor, Vec<f32>), Failed> {
+pub(crate) fn observe(world: &World, encoder: &Backbone) -> Result<(Tensor, Vec<f32>), Failed> {
     let frames = encoder_views(world, encoder).into_array();
     let refs: Vec<&hacr_types::RgbFrame> = frames.iter().collect();
     let views = encoder
@@ -598,24 +606,24 @@ fn observe(world: &World, encoder: &Backbone) -> Result<(Tensor, Vec<f32>), Fail
 
 /// One GotoLocation walk under way after the prefix: the world, what the outcome counts, and
 /// the previous step, which obstruction evasion compares with.
-struct GotoWalk<'a> {
+pub(crate) struct GotoWalk<'a> {
     case: &'a GotoCase,
     config: &'a NavEvalConfig,
     /// The actions the loop escape module may take instead.
     escapes: Vec<NavAction>,
-    world: World,
-    steps: usize,
-    failures: usize,
+    pub(crate) world: World,
+    pub(crate) steps: usize,
+    pub(crate) failures: usize,
     evasions: usize,
     gate_misses: usize,
-    previous_ego: Option<Vec<f32>>,
-    previous_action: Option<NavAction>,
+    pub(crate) previous_ego: Option<Vec<f32>>,
+    pub(crate) previous_action: Option<NavAction>,
     /// Whether the subtask's class and the target were in view at MANIPULATE.
     seen_at_manipulate: (Option<bool>, Option<bool>),
 }
 
 impl<'a> GotoWalk<'a> {
-    fn new(case: &'a GotoCase, config: &'a NavEvalConfig) -> GotoWalk<'a> {
+    pub(crate) fn new(case: &'a GotoCase, config: &'a NavEvalConfig) -> GotoWalk<'a> {
         GotoWalk {
             case,
             config,
@@ -664,7 +672,7 @@ impl<'a> GotoWalk<'a> {
 
     /// The action taken for `decision` seeing `ego`: the loop escape module's, then obstruction
     /// evasion's substitute when the view barely changed.
-    fn choose(
+    pub(crate) fn choose(
         &mut self,
         decision: &NavDecision,
         ego: &[f32],

@@ -18,6 +18,7 @@ use hacr_master_policy::{
 use hacr_types::{percent, Table};
 use hacr_vision::{Backbone, FeatureCache};
 
+use crate::dagger::{dagger_slice, run_dagger, DaggerConfig, DaggerReport, ExpertData, DAGGER_DIR};
 use crate::jobs::{require_trained, training_data, training_progress, write_left_out};
 use crate::nav_eval::NavigatorFactory;
 use crate::navigation::{encode_episodes, nav_episodes, predict_objects, NavEpisodes};
@@ -62,6 +63,9 @@ pub struct MasterTraining {
     /// A folder each finished epoch's checkpoint is copied to, as `epoch-<n>/master/`
     /// ([`crate::snapshots`]), for curves against epoch.
     pub snapshots: Option<PathBuf>,
+    /// DAgger rounds after the teacher-forced training (into `run/dagger/`), driving the
+    /// training episodes and scoring a slice of others.
+    pub dagger: Option<DaggerConfig>,
 }
 
 /// What `train-master` did.
@@ -93,6 +97,8 @@ pub struct MasterTrainReport {
     pub left_out: Vec<LeftOut>,
     /// Episodes that could not be walked.
     pub skipped: Vec<Skipped>,
+    /// The DAgger rounds, when asked for.
+    pub dagger: Option<DaggerReport>,
 }
 
 impl MasterTrainReport {
@@ -140,7 +146,15 @@ impl MasterTrainReport {
             self.table(),
             build + train,
             self.dir.display()
-        )
+        ) + &self.dagger.as_ref().map_or(String::new(), |d| {
+            format!(
+                "DAgger ({} rounds, {} resumed; the final master in {}):\n{}",
+                d.rounds.len(),
+                d.resumed,
+                run.join(DAGGER_DIR).display(),
+                d.table()
+            )
+        })
     }
 }
 
@@ -307,6 +321,24 @@ pub fn train_master(
         )),
     )?;
     snapshots.finish(epochs.len())?;
+    let dagger = match &options.dagger {
+        Some(config) if config.rounds > 0 => {
+            let (pool, slice) = dagger_slice(source, &options.episodes, config.slice);
+            let expert = ExpertData {
+                episodes: &labelled.episodes,
+                features: features.features(),
+            };
+            Some(run_dagger(
+                source,
+                run,
+                expert,
+                (&pool, &slice),
+                config,
+                progress,
+            )?)
+        }
+        _ => None,
+    };
     Ok(MasterTrainReport {
         dir,
         source: source.describe(),
@@ -321,6 +353,7 @@ pub fn train_master(
         resumed,
         left_out: labelled.left_out,
         skipped: labelled.skipped,
+        dagger,
     })
 }
 
@@ -455,6 +488,21 @@ fn master_training_data(
             json!("the last epoch; scored by `cargo xtask eval-nav` with ALFRED's GotoLocation subgoal protocol"),
         ),
     ])
+}
+
+/// The folder whose master a run's evaluations read: `run/dagger` when DAgger rounds left a
+/// master there, else `run` (the teacher-forced master).
+pub fn master_run(run: &Path) -> PathBuf {
+    let dagger = run.join(DAGGER_DIR);
+    if dagger
+        .join(NAV_COMPONENT)
+        .join(hacr_nn::checkpoint::MANIFEST_FILE)
+        .is_file()
+    {
+        dagger
+    } else {
+        run.to_path_buf()
+    }
 }
 
 /// A run's trained master with the encoder its manifest records.

@@ -217,6 +217,7 @@ fn label_steps(
             action,
             subtask: j,
             subgoal: s.subgoal,
+            executed: None,
         };
         if s.navigating && s.kind == SubgoalKind::Goto {
             let action = s.action.expect("a navigating state acts");
@@ -229,6 +230,7 @@ fn label_steps(
                 action: NavAction::Stop,
                 subtask: gotos.len() - 1,
                 subgoal: s.subgoal.min(plan.len().saturating_sub(1)),
+                executed: None,
             });
         }
         previous_kind = Some(s.kind);

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use hacr_alfred::Reading;
 use hacr_episodes::nav_eval::{eval_nav, NavEvalConfig, NavReport};
-use hacr_episodes::nav_jobs::RunMaster;
+use hacr_episodes::nav_jobs::{master_run, RunMaster};
 use hacr_episodes::policies::{
     eval_subgoals, expert_policy, Masking, SubgoalEvalOptions, SubgoalReport,
 };
@@ -167,13 +167,32 @@ pub struct MasterScores {
     pub report: NavReport,
     /// The master, the objects, the modules and the cases counted apart, in one line.
     pub settings: String,
+    /// For a run with DAgger rounds, the teacher-forced master of the same run scored on the
+    /// same GotoLocations (the gain of DAgger).
+    pub teacher_forced: Option<NavReport>,
 }
 
 impl MasterScores {
-    /// What `eval-nav` prints: the settings and the table.
+    /// What `eval-nav` prints: the settings and the table (and the teacher-forced master's).
     pub fn summary(&self) -> String {
         let skipped = skipped_lines(&self.report.skipped);
-        format!("{skipped}{}\n{}", self.settings, self.report.table())
+        let mut out = format!("{skipped}{}\n{}", self.settings, self.report.table());
+        if let Some(tf) = &self.teacher_forced {
+            out += &format!(
+                "\nthe teacher-forced master of the same run, on the same GotoLocations:\n{}",
+                tf.table()
+            );
+        }
+        out
+    }
+
+    /// The report's JSON, with `"teacher_forced"` beside it for a run with DAgger rounds.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut json = self.report.to_json();
+        if let Some(tf) = &self.teacher_forced {
+            json["teacher_forced"] = tf.to_json();
+        }
+        json
     }
 }
 
@@ -192,7 +211,8 @@ pub fn score_master(
             scoring.limit.unwrap_or(0),
         ),
     };
-    let master = RunMaster::load(scoring.run)?;
+    let chosen = master_run(scoring.run);
+    let master = RunMaster::load(&chosen)?;
     let oem = match scoring.oem {
         Some(run) => Some(Oem::load(run).map_err(|e| OrchestratorError::Level {
             path: run.to_path_buf(),
@@ -204,16 +224,27 @@ pub fn score_master(
         reading: master.reading,
         ..scoring.config.clone()
     };
-    let (factory, encoder) = (master.factory(), &master.encoder);
-    let report = eval_nav(
-        source,
-        &episodes,
-        &*factory,
-        encoder,
-        oem.as_ref(),
-        &config,
-        progress,
-    )?;
+    let score = |master: &RunMaster| {
+        let config = NavEvalConfig {
+            reading: master.reading,
+            ..scoring.config.clone()
+        };
+        let factory = master.factory();
+        eval_nav(
+            source,
+            &episodes,
+            &*factory,
+            &master.encoder,
+            oem.as_ref(),
+            &config,
+            progress,
+        )
+    };
+    let report = score(&master)?;
+    let teacher_forced = match chosen.as_path() == scoring.run {
+        true => None,
+        false => Some(score(&RunMaster::load(scoring.run)?)?),
+    };
     let on_off = |on: bool| if on { "on" } else { "off" };
     let objects = scoring.oem.map_or("the ground truth".into(), |r| {
         format!("the OEM in {}", r.display())
@@ -223,14 +254,18 @@ pub fn score_master(
         .map_or("off".into(), |t| format!("below {t}"));
     let settings = format!(
         "master {} ({} views, {}); objects from {objects}; loop escape {}, obstruction evasion {evasion}, gate {}; {} GotoLocations counted apart (the expert's prefix failed)",
-        scoring.run.display(),
+        chosen.display(),
         master.model.config().views.name(),
         master.record.describe(),
         on_off(config.lem.is_some()),
         if config.gate { "on (a perfect detector)" } else { "off" },
         report.apart.len()
     );
-    Ok(MasterScores { report, settings })
+    Ok(MasterScores {
+        report,
+        settings,
+        teacher_forced,
+    })
 }
 
 /// The master in `run` scored by ALFRED's GotoLocation protocol, with the default settings, on

@@ -59,7 +59,7 @@ pub use quickstart::{
     train_master_level, train_policy_level, LevelTrained, QuickstartConfig, QuickstartReport,
 };
 pub use train_agent::{
-    train_agent as train_levels, AgentData, AgentManifest, AgentRecipe, AgentReport, EncoderStage,
-    LanguagePreset, LevelStage, MaskerStage, StageRecord, StageRow, AGENT_FORMAT, AGENT_MANIFEST,
-    MASTER_FEATURES,
+    train_agent as train_levels, AgentData, AgentManifest, AgentRecipe, AgentReport, DaggerStage,
+    EncoderStage, LanguagePreset, LevelStage, MaskerStage, StageRecord, StageRow, AGENT_FORMAT,
+    AGENT_MANIFEST, DAGGER_FEATURES, MASTER_FEATURES,
 };

@@ -18,7 +18,9 @@ use hacr_mask_rcnn_adapter::{AnyMasker, OracleMasker};
 use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, ObjectSource, Views};
 use hacr_types::{percent, Table};
 
-use crate::{AgentData, AgentRecipe, EncoderStage, LanguagePreset, LevelStage, MaskerStage};
+use crate::{
+    AgentData, AgentRecipe, DaggerStage, EncoderStage, LanguagePreset, LevelStage, MaskerStage,
+};
 use hacr_orchestrator::{
     episodes_file, eval_items, load_levels, meta_file, run_eval, write_episode_gif, write_plots,
     AgentConfig, EvalJob, EvalOutcome, LevelRuns, OrchestratorError, Preset,
@@ -247,6 +249,7 @@ pub fn master_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Mas
         oem: None,
         resume: config.resume,
         snapshots: None,
+        dagger: None,
     }
 }
 
@@ -401,6 +404,7 @@ impl QuickstartConfig {
                 sizes: self.master_sizes,
                 copies: 1,
             },
+            dagger: DaggerStage::off(),
             policies: LevelStage {
                 trajectories: self.policy_episodes,
                 epochs: self.policy_epochs,

@@ -3,7 +3,6 @@
 //! recipe's JSON form.
 
 use hacr_orchestrator::OrchestratorError;
-use serde_json::Value;
 
 use crate::{AgentData, AgentRecipe};
 
@@ -33,24 +32,9 @@ impl AgentRecipe {
     /// as JSON, else as a string. A setting without `=`, a path the recipe does not have and a
     /// value of the wrong type are refused, naming the setting.
     pub fn with_sets(self, sets: &[String]) -> Result<AgentRecipe, OrchestratorError> {
-        let config = |message: String| OrchestratorError::Config(message);
-        let mut value = serde_json::to_value(&self).map_err(|e| config(e.to_string()))?;
-        for set in sets {
-            let (path, raw) = set
-                .split_once('=')
-                .ok_or_else(|| config(format!("--set {set:?}: give STAGE.FIELD=VALUE")))?;
-            let mut at = &mut value;
-            for key in path.split('.') {
-                at = at.get_mut(key).ok_or_else(|| {
-                    config(format!(
-                        "--set {set:?}: the recipe has no field {path:?} (--show-recipe lists them)"
-                    ))
-                })?;
-            }
-            *at = serde_json::from_str(raw).unwrap_or_else(|_| Value::String(raw.into()));
-        }
-        serde_json::from_value(value)
-            .map_err(|e| config(format!("--set: a value of the wrong type: {e}")))
+        hacr_types::with_settings(self, sets, "--set").map_err(|e| {
+            OrchestratorError::Config(format!("{e} (--show-recipe lists the recipe's fields)"))
+        })
     }
 }
 
@@ -104,10 +88,7 @@ mod tests {
             let e = AgentRecipe::tiny().with_sets(&sets(&[set])).unwrap_err();
             e.to_string()
         };
-        assert_eq!(
-            refused("master.epochs"),
-            r#"--set "master.epochs": give STAGE.FIELD=VALUE"#
-        );
+        assert!(refused("master.epochs").starts_with(r#"--set "master.epochs": give FIELD=VALUE"#));
         assert!(refused("master.speed=2").contains(r#"no field "master.speed""#));
         assert!(refused("master.epochs=many").starts_with("--set: a value of the wrong type"));
     }

@@ -15,25 +15,27 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use hacr_alfred::{off_scenes, AlfredRoot, LoadOptions, Reading, Trajectory};
+use hacr_episodes::dagger::{dagger_slice, run_dagger, DaggerConfig, ExpertData, DAGGER_DIR};
 use hacr_episodes::expert::write_procedural_root;
 use hacr_episodes::masker::{train_regions, train_segmenter, RegionTraining, SegmenterTraining};
 use hacr_episodes::nav_jobs::{train_master, MasterTraining};
+use hacr_episodes::navigation::{encode_episodes, nav_episodes};
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, SubgoalTraining};
 use hacr_episodes::vision::{build_cache, cache_config, train_encoder, EncoderTraining};
-use hacr_episodes::{Progress, Source};
+use hacr_episodes::{spread_over, Progress, Source};
 use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
 use hacr_mask_rcnn_adapter::regions::RegionTrainConfig;
 use hacr_mask_rcnn_adapter::segmenter::SegmenterConfig;
 use hacr_mask_rcnn_adapter::MaskerTrainConfig;
 use hacr_master_policy::{
     evaluate_oem, train_oem, NavPreset, NavSizes, NavTrainConfig, ObjectSource, Oem, OemConfig,
-    Views,
+    StateFeatures, Views,
 };
 use hacr_orchestrator::OrchestratorError;
 use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
 use hacr_sim::Replicas;
 use hacr_types::{percent, Table};
-use hacr_vision::{CacheDtype, CacheWriter, PretrainConfig};
+use hacr_vision::{CacheDtype, CacheWriter, FeatureCache, PretrainConfig};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -43,6 +45,8 @@ pub const AGENT_MANIFEST: &str = "train-agent.json";
 pub const AGENT_FORMAT: u32 = 1;
 /// The master's feature cache, inside the run folder while the master trains.
 pub const MASTER_FEATURES: &str = "features-train";
+/// The DAgger stage's expert features, inside the run folder while its rounds run.
+pub const DAGGER_FEATURES: &str = "features-dagger";
 
 /// Where the episodes come from.
 #[derive(Debug, Clone)]
@@ -96,7 +100,12 @@ impl AgentData {
             root: root.to_path_buf(),
             train,
             valid,
-            replicas: Arc::new(Replicas::new(splits)),
+            // ALFRED's own reachable positions join the replicas' free cells where the root
+            // has them, as in every other command (hacr-episodes' `AlfredData`).
+            replicas: Arc::new(match root.join("layouts") {
+                layouts if layouts.is_dir() => Replicas::with_layouts(splits, &layouts),
+                _ => Replicas::new(splits),
+            }),
         })
     }
 
@@ -157,6 +166,8 @@ pub struct AgentRecipe {
     pub masker: MaskerStage,
     /// The master.
     pub master: LevelStage<NavSizes>,
+    /// DAgger rounds on the master (none with 0 rounds).
+    pub dagger: DaggerStage,
     /// The seven interaction policies.
     pub policies: LevelStage<Sizes>,
     /// The flat baseline (the policies' sizes), trained only when asked for.
@@ -210,6 +221,27 @@ pub struct MaskerStage {
     pub region_epochs: usize,
 }
 
+/// The DAgger stage: the rounds, and the expert trajectories (of the master's) whose states join
+/// the aggregate, their features cached in the run while the stage runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DaggerStage {
+    /// Expert trajectories in the aggregate.
+    pub expert: usize,
+    /// The rounds' settings.
+    #[serde(flatten)]
+    pub rounds: DaggerConfig,
+}
+
+impl DaggerStage {
+    /// No DAgger stage.
+    pub fn off() -> DaggerStage {
+        DaggerStage {
+            expert: 0,
+            rounds: DaggerConfig::default(),
+        }
+    }
+}
+
 /// A learned level's stage: how many trajectories, epochs, sizes and augmentation copies.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LevelStage<S> {
@@ -254,6 +286,14 @@ impl AgentRecipe {
                 sizes: NavSizes::SMALL,
                 copies: 0,
             },
+            // Three rounds of 1,000 trajectories each, 1,500 expert trajectories beside them.
+            dagger: DaggerStage {
+                expert: 1500,
+                rounds: DaggerConfig {
+                    rounds: 3,
+                    ..DaggerConfig::default()
+                },
+            },
             policies: LevelStage {
                 trajectories: 0,
                 epochs: 4,
@@ -287,6 +327,17 @@ impl AgentRecipe {
                 epochs: 2,
                 sizes: NavSizes::TINY,
                 copies: 1,
+            },
+            dagger: DaggerStage {
+                expert: 8,
+                rounds: DaggerConfig {
+                    rounds: 1,
+                    trajectories: 8,
+                    max_steps: 10,
+                    epochs: 1,
+                    slice: 4,
+                    ..DaggerConfig::default()
+                },
             },
             policies: LevelStage {
                 trajectories: 30,
@@ -616,6 +667,12 @@ pub fn train_agent(
     stages.stage("master", settings(recipe, data, master), || {
         master_stage(run, &source, recipe, progress)
     })?;
+    if recipe.dagger.rounds.rounds > 0 {
+        let dagger = json!(recipe.dagger);
+        stages.stage("dagger", settings(recipe, data, dagger), || {
+            dagger_stage(run, &source, recipe, progress)
+        })?;
+    }
     let policies = json!(recipe.policies);
     stages.stage("policies", settings(recipe, data, policies), || {
         policy_stage(run, &source, recipe, PolicyKind::seven(), recipe.policies)
@@ -919,6 +976,7 @@ fn master_stage(
         oem: None,
         resume: recipe.resume,
         snapshots: None,
+        dagger: None,
     };
     let master = train_master(source, run, &options, progress)?;
     if let Some(dir) = features {
@@ -939,6 +997,83 @@ fn master_stage(
                 percent(e.manipulate_recall)
             )
         }),
+    })
+}
+
+/// DAgger on the run's master: its rounds drive the master's trajectories and score a slice of
+/// the others; the expert trajectories' features are cached in the run while the rounds run.
+fn dagger_stage(
+    run: &Path,
+    source: &Source,
+    recipe: &AgentRecipe,
+    progress: &dyn Progress,
+) -> Result<Outcome, OrchestratorError> {
+    let stage = recipe.dagger;
+    let record = EncoderRecord::compact(run)?;
+    let encoder = record.open()?;
+    let trajectories = source.spread(recipe.master.trajectories)?;
+    let (pool, slice) = dagger_slice(source, &trajectories, stage.rounds.slice);
+    let expert = spread_over(&pool, stage.expert);
+    let labelled = nav_episodes(
+        source,
+        &expert,
+        NavPreset::Paper,
+        Reading::Subtasks,
+        progress,
+    )?;
+    let cache_dir = run.join(DAGGER_FEATURES);
+    let memory;
+    let cache;
+    let features: &dyn StateFeatures = if source.is_alfred() {
+        let identity = hash_of(&record).unwrap_or_default();
+        let config = cache_config(
+            source.split().unwrap_or("train"),
+            32,
+            identity,
+            encoder.channels(),
+            (0, recipe.seed),
+            CacheDtype::U8,
+        );
+        let mut writer = CacheWriter::open(&cache_dir, config)
+            .map_err(|e| level_error(&cache_dir, "the DAgger stage's expert features", e))?;
+        build_cache(source, &expert, &mut writer, &encoder, progress)?;
+        cache = FeatureCache::open(&cache_dir)
+            .map_err(|e| level_error(&cache_dir, "the DAgger stage's expert features", e))?;
+        &cache
+    } else {
+        memory = encode_episodes(source, &expert, &encoder, 0, recipe.seed, progress)?.0;
+        &memory
+    };
+    let data = ExpertData {
+        episodes: &labelled.episodes,
+        features,
+    };
+    let report = run_dagger(source, run, data, (&pool, &slice), &stage.rounds, progress)?;
+    if cache_dir.exists() {
+        std::fs::remove_dir_all(&cache_dir).map_err(|e| {
+            level_error(&cache_dir, "removing the DAgger stage's expert features", e)
+        })?;
+    }
+    let last = report.rounds.last();
+    Ok(Outcome {
+        checkpoints: vec![format!(
+            "{DAGGER_DIR}/{}",
+            hacr_master_policy::NAV_COMPONENT
+        )],
+        encoder_hash: hash_of(&record),
+        data: format!(
+            "{} rounds over {} trajectories: {} labelled states, beside {} expert trajectories",
+            report.rounds.len(),
+            pool.len(),
+            report.rounds.iter().map(|r| r.tally.states).sum::<usize>(),
+            labelled.episodes.len()
+        ),
+        figure: format!(
+            "slice GotoLocation SR {} teacher-forced, {} after DAgger ({} GotoLocations)",
+            percent(report.teacher_forced.sr),
+            last.map_or("-".into(), |r| percent(r.slice.sr)),
+            report.teacher_forced.evals
+        ),
     })
 }
 

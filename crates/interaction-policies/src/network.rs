@@ -8,10 +8,16 @@
 //! Tensor names follow the fields: `language.*` (hacr-language's encoder), `previous.weight`,
 //! `action.{init,key,query,filters,cell}.*` and `class.*` for the two streams (`stream.*` for
 //! the single one), `action_head.*`, `class_head.{hidden,out}.*`.
+//!
+//! Training builds the network over a `VarMap`, so every op on its weights records the graph
+//! a backward pass needs; inference builds it with [`PolicyNet::detached`], over the same
+//! weights as plain tensors, and records nothing.
 
-use candle_core::{DType, Tensor};
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Tensor};
 use candle_nn::rnn::{LSTMConfig, LSTMState, LSTM, RNN};
-use candle_nn::{Embedding, Linear, Module, VarBuilder};
+use candle_nn::{Embedding, Linear, Module, VarBuilder, VarMap};
 
 use hacr_language::{
     instruction_encoder, EncoderConfig, InstructionEncoder, LstmKernel, TokenBatch,
@@ -118,6 +124,23 @@ impl PolicyNet {
             )?,
             config: config.clone(),
         })
+    }
+
+    /// The network of `config` over `varmap`'s weights detached from autograd, for inference:
+    /// the same names, the same storage (a later update of a variable shows here), no
+    /// variable, so no op on the weights or on the state records a backward graph.
+    pub fn detached(config: &PolicyConfig, varmap: &VarMap) -> candle_core::Result<PolicyNet> {
+        let tensors: HashMap<String, Tensor> = varmap
+            .data()
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
+            .collect();
+        PolicyNet::new(
+            config,
+            VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu),
+        )
     }
 
     /// The configuration.

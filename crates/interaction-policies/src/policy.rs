@@ -1,6 +1,8 @@
 //! What the orchestrator calls: a policy gets an observation and answers an action and an
 //! object class, from a fresh state at every invocation. A trained network and an expert replay
-//! both implement it.
+//! both implement it. A trained network acts on its weights detached from autograd
+//! ([`PolicyNet::detached`](crate::PolicyNet::detached)): over a `VarMap`, every step would
+//! record a backward graph that the recurrent state keeps alive to the end of the invocation.
 
 use std::sync::Arc;
 
@@ -11,7 +13,7 @@ use hacr_types::{LowAction, ObjectClass, Observation};
 use hacr_vision::{Backbone, ChannelShuffle};
 
 use crate::network::DecoderState;
-use crate::{PolicyError, PolicyModel};
+use crate::{PolicyError, PolicyModel, PolicyNet};
 
 /// One step of a policy: an interaction action (any action for the flat baseline), or `Stop`,
 /// and the class of its target.
@@ -44,6 +46,8 @@ pub trait InteractionPolicy {
 #[derive(Debug, Clone)]
 pub struct LearnedPolicy {
     model: Arc<PolicyModel>,
+    /// The model's network over its detached weights (sharing the variables' storage).
+    net: Arc<PolicyNet>,
     encoder: Arc<Backbone>,
     state: Option<DecoderState>,
     previous: usize,
@@ -51,7 +55,7 @@ pub struct LearnedPolicy {
 
 impl LearnedPolicy {
     /// A policy over `model` reading features from `encoder`, whose channels must be the ones
-    /// it was trained on.
+    /// it was trained on. It acts on the model's weights detached from autograd.
     pub fn new(
         model: Arc<PolicyModel>,
         encoder: Arc<Backbone>,
@@ -65,8 +69,10 @@ impl LearnedPolicy {
             )));
         }
         let previous = model.config().kind.start_index();
+        let net = Arc::new(PolicyNet::detached(model.config(), &model.varmap)?);
         Ok(LearnedPolicy {
             model,
+            net,
             encoder,
             state: None,
             previous,
@@ -83,7 +89,7 @@ impl InteractionPolicy for LearnedPolicy {
     fn reset(&mut self, instruction: &str) -> Result<(), PolicyError> {
         let ids = self.model.vocab.encode(instruction);
         let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu)?;
-        self.state = Some(self.model.net.start(&tokens)?);
+        self.state = Some(self.net.start(&tokens)?);
         self.previous = self.model.config().kind.start_index();
         Ok(())
     }
@@ -99,7 +105,7 @@ impl InteractionPolicy for LearnedPolicy {
             .encode(&[&observation.rgb], ChannelShuffle::IDENTITY)?
             .reshape((1, config.channels, config.cells))?;
         let previous = Tensor::new(&[self.previous as u32], &Device::Cpu)?;
-        let out = self.model.net.step(state, &features, &previous, None)?;
+        let out = self.net.step(state, &features, &previous, None)?;
         let action = out
             .action
             .argmax(D::Minus1)?

@@ -11,7 +11,8 @@
 //!   [`NavModel`] trains it from [`NavEpisode`]s and [`StateFeatures`] resumably into
 //!   `<run>/master/` and loads it back checked.
 //! - [`Navigator`] (reset per episode, a decision per step, the executed action fed back) with
-//!   [`LearnedNavigator`].
+//!   [`LearnedNavigator`], which acts on the weights detached from autograd
+//!   ([`NavNet::detached`]).
 //!
 //! ```no_run
 //! use hacr_master_policy::Oem;

@@ -94,6 +94,7 @@ impl MasterStepBench {
                     },
                     subtask: usize::from(i >= half),
                     subgoal: 2 * usize::from(i >= half),
+                    executed: None,
                 })
                 .collect();
             episodes.push(NavEpisode {

@@ -11,9 +11,15 @@
 //! Tensor names follow the fields: `language.*` (hacr-language's encoder), `init`, `key`,
 //! `query`, `filters`, `object.{embedding,projection}`, `previous`, `cell.{weight,bias}`
 //! (`weight` = `[W_ih | W_hh]`, gate order i, f, g, o), `head`, `monitor.{subgoal,progress}`.
+//!
+//! Training builds the network over a `VarMap`, so every op on its weights records the graph
+//! a backward pass needs; inference builds it with [`NavNet::detached`], over the same weights
+//! as plain tensors, and records nothing.
 
-use candle_core::Tensor;
-use candle_nn::{Embedding, Init, Linear, Module, VarBuilder};
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{Embedding, Init, Linear, Module, VarBuilder, VarMap};
 
 use hacr_language::{
     instruction_encoder, lstm_cell_composed, EncoderConfig, FusedLstmCell, InstructionEncoder,
@@ -123,6 +129,23 @@ impl NavNet {
             progress_monitor: candle_nn::linear(head, 1, vb.pp("monitor.progress"))?,
             config: config.clone(),
         })
+    }
+
+    /// The network of `config` over `varmap`'s weights detached from autograd, for inference:
+    /// the same names, the same storage (a later update of a variable shows here), no
+    /// variable, so no op on the weights or on the state records a backward graph.
+    pub fn detached(config: &NavConfig, varmap: &VarMap) -> candle_core::Result<NavNet> {
+        let tensors: HashMap<String, Tensor> = varmap
+            .data()
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
+            .collect();
+        NavNet::new(
+            config,
+            VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu),
+        )
     }
 
     /// The configuration.
@@ -242,5 +265,5 @@ impl NavNet {
 
 /// A (N) class-index tensor.
 pub(crate) fn u32_tensor(values: &[u32]) -> candle_core::Result<Tensor> {
-    Tensor::from_vec(values.to_vec(), values.len(), &candle_core::Device::Cpu)
+    Tensor::from_vec(values.to_vec(), values.len(), &Device::Cpu)
 }

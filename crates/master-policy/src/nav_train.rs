@@ -39,6 +39,11 @@ pub struct NavStep {
     pub subtask: usize,
     /// The plan subgoal the state belongs to (ALFRED's `high_idx`).
     pub subgoal: usize,
+    /// The action that ran from this state when it was not the label (a DAgger state: the
+    /// master's own action, the teacher's being the label); the next step is fed it as its
+    /// previous action. `None`: the label ran (the expert's steps).
+    #[serde(default)]
+    pub executed: Option<NavAction>,
 }
 
 /// An expert episode as the master learns from it: its labelled steps (shared by its
@@ -111,8 +116,8 @@ pub struct StepInput {
     /// The subtask it reads: the step's own, so the step that emits MANIPULATE still reads
     /// subtask `j` and the next one reads `j + 1`.
     pub subtask: usize,
-    /// The previous action's index, teacher-forced: the label of the step before
-    /// (`NAV_START_INDEX` at the first).
+    /// The previous action's index: the action that ran at the step before (its label unless
+    /// [`NavStep::executed`] says otherwise; `NAV_START_INDEX` at the first).
     pub previous: usize,
     /// The label's head index.
     pub label: usize,
@@ -139,7 +144,7 @@ pub fn step_inputs(episode: &NavEpisode, config: &NavConfig) -> Vec<StepInput> {
                 subgoal_target: config.subgoal_target.value(s.subgoal, episode.subgoals),
                 progress_target: (i + 1) as f32 / n as f32,
             };
-            previous = input.label;
+            previous = s.executed.map_or(input.label, NavAction::index);
             input
         })
         .collect()

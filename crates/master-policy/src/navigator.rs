@@ -3,6 +3,10 @@
 //! back (P4: the action that ran, after loop escape or obstruction evasion changed it), and
 //! the subtask advanced after an interaction. An oracle navigator can stand in behind the same
 //! trait.
+//!
+//! [`LearnedNavigator`] runs the master's network over its weights detached from autograd
+//! ([`NavNet::detached`]): over a `VarMap`, every step would record a backward graph that the
+//! recurrent state keeps alive to the end of the episode.
 
 use candle_core::{DType, Device, Tensor};
 
@@ -11,7 +15,7 @@ use hacr_types::ObjectClass;
 
 use crate::nav_config::{NavAction, NAV_START_INDEX, NAV_STOP_INDEX};
 use crate::nav_net::{u32_tensor, NavState};
-use crate::{NavError, NavModel};
+use crate::{NavError, NavModel, NavNet};
 
 /// One step's decision.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +45,8 @@ pub trait Navigator {
 /// The trained master behind [`Navigator`].
 pub struct LearnedNavigator {
     model: NavModel,
+    /// The model's network over its detached weights, built at the first reset.
+    net: Option<NavNet>,
     state: Option<NavState>,
     subtasks: usize,
     subtask: usize,
@@ -57,10 +63,12 @@ impl std::fmt::Debug for LearnedNavigator {
 }
 
 impl LearnedNavigator {
-    /// Wraps a trained master.
+    /// Wraps a trained master; it acts on the master's weights detached from autograd, which
+    /// share the variables' storage.
     pub fn new(model: NavModel) -> LearnedNavigator {
         LearnedNavigator {
             model,
+            net: None,
             state: None,
             subtasks: 0,
             subtask: 0,
@@ -90,11 +98,12 @@ impl Navigator for LearnedNavigator {
         let refs: Vec<&[u32]> = ids.iter().map(Vec::as_slice).collect();
         let tokens = TokenBatch::new(&refs, 0, &Device::Cpu)?;
         let classes: Vec<u32> = objects.iter().map(|o| o.index() as u32).collect();
-        self.state = Some(self.model.net.start(
-            &tokens,
-            &u32_tensor(&classes)?,
-            &u32_tensor(&[0])?,
-        )?);
+        let net = match self.net.take() {
+            Some(net) => net,
+            None => NavNet::detached(self.model.config(), &self.model.varmap)?,
+        };
+        let net = self.net.insert(net);
+        self.state = Some(net.start(&tokens, &u32_tensor(&classes)?, &u32_tensor(&[0])?)?);
         self.subtasks = subtasks.len();
         self.subtask = 0;
         self.previous = NAV_START_INDEX;
@@ -102,16 +111,15 @@ impl Navigator for LearnedNavigator {
     }
 
     fn act(&mut self, views: &Tensor) -> Result<NavDecision, NavError> {
-        let state = self
-            .state
-            .as_mut()
-            .ok_or_else(|| NavError::Invalid("act before reset".into()))?;
-        let config = self.model.config();
+        let (Some(net), Some(state)) = (&self.net, self.state.as_mut()) else {
+            return Err(NavError::Invalid("act before reset".into()));
+        };
+        let config = net.config();
         let views = match config.views {
             crate::Views::Panoramic => views.clone(),
             crate::Views::EgoOnly => views.narrow(0, 0, 1)?,
         };
-        let out = self.model.net.step(
+        let out = net.step(
             state,
             &u32_tensor(&[self.subtask as u32])?,
             &views.unsqueeze(0)?.to_dtype(DType::F32)?,

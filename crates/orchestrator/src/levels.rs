@@ -137,12 +137,13 @@ fn need(run: &Option<PathBuf>, name: &str) -> Result<PathBuf, OrchestratorError>
 /// The master of `runs`, checked to have been trained with an object exactly when `config`
 /// gives it one (`--no-oem` needs a master trained with none).
 fn load_master(runs: &LevelRuns, config: &AgentConfig) -> Result<RunMaster, OrchestratorError> {
-    let run = need(&runs.master, "master")?;
+    // A run with DAgger rounds is evaluated with their master.
+    let run = hacr_episodes::nav_jobs::master_run(&need(&runs.master, "master")?);
     let master =
         RunMaster::load(&run).map_err(|e| level(&run.join("master"), "master")(e.to_string()))?;
     let blank = master.object_source == ObjectSource::Blank;
     if blank != config.no_oem {
-        let dir = runs.master.clone().unwrap_or_default().join("master");
+        let dir = run.join("master");
         return Err(level(&dir, "master")(if blank {
             "it was trained with no object (the no-OEM ablation): evaluate it with --no-oem".into()
         } else {

@@ -11,8 +11,9 @@
 //! types ([`generate_room`]), tasks and the expert planner ([`procedural_episode`],
 //! [`run_expert`]), traj_data export ([`export_episode`]), the `Environment` trait of hacr-types
 //! with ALFRED's episode budget ([`SimEnvironment`], [`SimEpisode`]), and ALFRED replica scenes
-//! rebuilt from trajectory files ([`floor_plans`], [`replica_world`]) with the recorded experts
-//! replayed in them ([`replay`], [`replay_with`], [`step_view`]).
+//! rebuilt from trajectory files ([`floor_plans`], [`replica_world`]; ALFRED's layouts of
+//! reachable positions add free cells, [`floor_plans_with_layouts`], [`read_layout`]) with the
+//! recorded experts replayed in them ([`replay`], [`replay_with`], [`step_view`]).
 //!
 //! ```
 //! use hacr_sim::{Grid, World};
@@ -41,6 +42,7 @@ mod env;
 mod expert;
 mod export;
 mod goals;
+mod layouts;
 mod mask_rule;
 mod metrics;
 mod procedural;
@@ -63,10 +65,13 @@ pub use expert::{
 };
 pub use export::{export_episode, write_episodes, ExportedEpisode};
 pub use goals::goal_progress;
+pub use layouts::{layout_cells, layout_file, read_layout, LayoutError, LayoutProblem};
 pub use mask_rule::resolve_mask;
 pub use metrics::{EpisodeResult, Metrics};
 pub use procedural::{generate_room, movable_half_size, object_id, ProceduralRoom, RoomType};
-pub use reach::{navigation_distance, shortest_path, within_reach, MIN_REACH_DISTANCE};
+pub use reach::{
+    navigation_distance, shortest_path, shortest_path_to, within_reach, MIN_REACH_DISTANCE,
+};
 pub use render::{
     panorama, panorama_rgb, render, render_instances, render_rgb, render_sight, side_by_side,
     Frame, Palette,
@@ -76,8 +81,8 @@ pub use replay::{
     ReplicaError, Replicas, POINT_TOLERANCE_PX,
 };
 pub use replica::{
-    camera_check, fixed_half_size, floor_plans, id_position, replica_world, start_pose,
-    CameraCheck, FixedBox, FloorPlan,
+    camera_check, fixed_half_size, floor_plans, floor_plans_with_layouts, free_cells_line,
+    id_position, replica_world, start_pose, CameraCheck, FixedBox, FloorPlan, LayoutUse,
 };
 pub use subgoal::SubgoalCondition;
 pub use visibility::{camera_axes, in_sight, is_visible, project, why_hidden, Hidden};

@@ -30,12 +30,24 @@ pub fn within_reach(world: &World, pose: Pose, goal: Pose) -> bool {
 /// [`LowAction::NAVIGATION`], so the path is the same on every run: the planner behind the
 /// oracle navigator.
 pub fn shortest_path(world: &World, from: Pose, to: Pose, limit: usize) -> Option<Vec<LowAction>> {
+    shortest_path_to(world, from, |pose| pose == to, limit)
+}
+
+/// The navigation actions of one shortest path from `from` to the nearest pose `is_goal`
+/// accepts (asked of each pose in order of distance, ties as in [`shortest_path`]), searching
+/// at most `limit` actions deep; empty when `from` is one, `None` when none is that near.
+pub fn shortest_path_to(
+    world: &World,
+    from: Pose,
+    mut is_goal: impl FnMut(Pose) -> bool,
+    limit: usize,
+) -> Option<Vec<LowAction>> {
     let mut parent: std::collections::HashMap<Pose, (Pose, LowAction)> =
         std::collections::HashMap::new();
     let mut seen = HashSet::from([from]);
     let mut queue = VecDeque::from([(from, 0usize)]);
     while let Some((pose, d)) = queue.pop_front() {
-        if pose == to {
+        if is_goal(pose) {
             let mut path = Vec::with_capacity(d);
             let mut at = pose;
             while let Some(&(before, action)) = parent.get(&at) {

@@ -9,6 +9,7 @@
 
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
+use std::path::Path;
 
 use hacr_alfred::Trajectory;
 use hacr_types::{
@@ -314,11 +315,29 @@ pub struct Replicas {
 }
 
 impl Replicas {
-    /// The replicas of `splits` (name, trajectories), floor plans rebuilt from all of them.
+    /// The replicas of `splits` (name, trajectories), floor plans rebuilt from all of them, their
+    /// free cells the ones some expert stood on.
     pub fn new(splits: impl IntoIterator<Item = (String, Vec<Trajectory>)>) -> Replicas {
         let splits: BTreeMap<String, Vec<Trajectory>> = splits.into_iter().collect();
         let plans = crate::replica::floor_plans(splits.values().flatten());
         Replicas { plans, splits }
+    }
+
+    /// The replicas of `splits` like [`Replicas::new`], each floor plan's free cells also
+    /// holding its layout's cells where the folder `layouts` has its file
+    /// ([`crate::floor_plans_with_layouts`]).
+    pub fn with_layouts(
+        splits: impl IntoIterator<Item = (String, Vec<Trajectory>)>,
+        layouts: &Path,
+    ) -> Replicas {
+        let splits: BTreeMap<String, Vec<Trajectory>> = splits.into_iter().collect();
+        let plans = crate::replica::floor_plans_with_layouts(splits.values().flatten(), layouts);
+        Replicas { plans, splits }
+    }
+
+    /// One line on where the floor plans' free cells come from ([`crate::free_cells_line`]).
+    pub fn free_cells_line(&self) -> String {
+        crate::replica::free_cells_line(self.plans.values())
     }
 
     /// The trajectories of `split`.

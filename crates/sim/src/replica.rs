@@ -3,6 +3,9 @@
 //!
 //! `floor_plans` reads every trajectory of a root (all splits) once and gathers per floor plan:
 //! - free cells: every cell an expert stood on (`init_action`, then the navigation actions);
+//!   `floor_plans_with_layouts` adds the cells of ALFRED's reachable positions of the floor plan
+//!   where the floor plan has a layout file (see [`crate::layouts`]), and says per plan which rule
+//!   held ([`LayoutUse`]);
 //! - fixed objects: every non-movable objectId a plan acts on, at the position its id encodes,
 //!   with a box estimated from the recorded interaction `bbox`es back-projected at the id's depth
 //!   (the union of what the sightings span, bounded by four times the class table
@@ -26,10 +29,12 @@
 //! simulator's camera, comparing the result with the recorded `point`.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
 
 use hacr_alfred::{InitPose, LowStep, Trajectory};
 use hacr_types::{LowAction, ObjectClass, Pose, FRAME_SIZE};
 
+use crate::layouts::{layout_cells, layout_file, read_layout};
 use crate::procedural::movable_half_size;
 use crate::render::open_top;
 use crate::visibility::{camera_axes, project};
@@ -159,19 +164,117 @@ fn object_pose<'t>(t: &'t Trajectory, id: &str) -> Option<&'t hacr_alfred::Objec
         .map(|(_, p)| p)
 }
 
+impl FloorPlan {
+    /// Adds the cells of layout `positions` (x, z) to the free cells; returns what they added.
+    fn add_layout(&mut self, positions: &[[f64; 2]]) -> LayoutUse {
+        let cells = layout_cells(positions);
+        let visited_outside = self.free.difference(&cells).count();
+        let before = self.free.len();
+        self.free.extend(&cells);
+        LayoutUse::Read {
+            positions: positions.len(),
+            cells: cells.len(),
+            added: self.free.len() - before,
+            visited_outside,
+        }
+    }
+}
+
+/// One line on the free cells of `plans`: how many read a layout (the cells it added) and
+/// which did not, and why.
+pub fn free_cells_line<'p>(plans: impl IntoIterator<Item = &'p FloorPlan>) -> String {
+    let (mut read, mut added, mut outside) = (0, 0, 0);
+    let (mut not_asked, mut no_file, mut refused) = (Vec::new(), Vec::new(), Vec::new());
+    for plan in plans {
+        match &plan.layout {
+            LayoutUse::Read {
+                added: a,
+                visited_outside: o,
+                ..
+            } => (read, added, outside) = (read + 1, added + a, outside + o),
+            LayoutUse::NotAsked => not_asked.push(plan.scene_num),
+            LayoutUse::NoFile => no_file.push(plan.scene_num),
+            LayoutUse::Refused(e) => refused.push(e.clone()),
+        }
+    }
+    let names = |scenes: &[i64]| {
+        let mut shown: Vec<String> = scenes
+            .iter()
+            .take(8)
+            .map(|s| format!("FloorPlan{s}"))
+            .collect();
+        if scenes.len() > 8 {
+            shown.push(format!("{} more", scenes.len() - 8));
+        }
+        shown.join(", ")
+    };
+    let mut parts = Vec::new();
+    if read > 0 {
+        parts.push(format!(
+            "{read} floor plan(s) visited + layout ({added} cells added, {outside} visited cells outside their layouts)"
+        ));
+    }
+    if !not_asked.is_empty() {
+        parts.push(format!(
+            "{} visited only (no layouts asked for)",
+            not_asked.len()
+        ));
+    }
+    if !no_file.is_empty() {
+        let n = no_file.len();
+        parts.push(format!(
+            "{n} visited only (no layout file: {})",
+            names(&no_file)
+        ));
+    }
+    if !refused.is_empty() {
+        let n = refused.len();
+        parts.push(format!(
+            "{n} visited only (layout refused; first: {})",
+            refused[0]
+        ));
+    }
+    format!("free cells: {}", parts.join("; "))
+}
+
 /// What the trajectories under a root tell about one floor plan.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FloorPlan {
     /// `scene_num`.
     pub scene_num: i64,
-    /// Every grid cell some expert stood on.
+    /// Every grid cell some expert stood on, and the layout's cells where one was read.
     pub free: BTreeSet<(i32, i32)>,
+    /// Whether `free` holds a layout's cells too, and why not.
+    pub layout: LayoutUse,
     /// Fixed objects (receptacles, appliances, lamps, faucets): every objectId of the floor plan
     /// some plan acts on whose class is not movable, with its box.
     pub fixed: BTreeMap<String, FixedBox>,
     /// For cells some recorded interaction looked across: the height the cell's obstacle must
     /// stay under for that line of sight to be clear. Other cells that are not free are walls.
     pub ceilings: BTreeMap<(i32, i32), f64>,
+}
+
+/// Which rule made a floor plan's free cells.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum LayoutUse {
+    /// No layouts folder was given: the cells some expert stood on.
+    #[default]
+    NotAsked,
+    /// The layouts folder has no file for the floor plan: the cells some expert stood on.
+    NoFile,
+    /// The layout file was refused (the error, in words): the cells some expert stood on.
+    Refused(String),
+    /// The union of the cells some expert stood on and the layout's cells.
+    Read {
+        /// Positions in the layout file.
+        positions: usize,
+        /// The layout's distinct cells.
+        cells: usize,
+        /// Cells no expert stood on (added to the visited ones).
+        added: usize,
+        /// Cells some expert stood on that the layout does not hold.
+        visited_outside: usize,
+    },
 }
 
 /// Where a fixed object stands and how large it is.
@@ -387,6 +490,29 @@ pub fn floor_plans<'a>(
     survey.estimate_fixed_boxes();
     survey.clear_lines_of_sight();
     survey.plans
+}
+
+/// The floor plans of `trajectories` like [`floor_plans`], each one's free cells also holding
+/// the cells of its layout file in the folder `layouts` (`FloorPlanN-layout.npy`) where there
+/// is one; a floor plan without a file, or whose file is refused, keeps the visited cells, and
+/// its [`FloorPlan::layout`] says so.
+pub fn floor_plans_with_layouts<'a>(
+    trajectories: impl IntoIterator<Item = &'a Trajectory>,
+    layouts: &Path,
+) -> BTreeMap<i64, FloorPlan> {
+    let mut plans = floor_plans(trajectories);
+    for plan in plans.values_mut() {
+        let path = layout_file(layouts, plan.scene_num);
+        plan.layout = if !path.is_file() {
+            LayoutUse::NoFile
+        } else {
+            match read_layout(&path) {
+                Ok(positions) => plan.add_layout(&positions),
+                Err(e) => LayoutUse::Refused(e.to_string()),
+            }
+        };
+    }
+    plans
 }
 
 /// What the recorded experts show of every floor plan, gathered trajectory by trajectory

@@ -22,6 +22,9 @@ pub enum TypesError {
         /// The names it takes, in words.
         expected: &'static str,
     },
+    /// A `FIELD=VALUE` setting that cannot be applied, in words naming it.
+    #[error("{0}")]
+    Setting(String),
     /// A run-length mask whose runs leave the 300x300 frame.
     #[error("mask run [{start}, {length}] leaves the {size}x{size} frame")]
     MaskOutOfFrame {

@@ -33,6 +33,7 @@ mod mask;
 mod masker;
 mod object;
 mod rng;
+mod settings;
 mod subgoal;
 mod table;
 mod task;
@@ -51,6 +52,7 @@ pub use object::{
     object_id_class, ObjectClass, ObjectProps, ObjectVocab, MOVABLE_RECEPTACLES, N_OBJECT_CLASSES,
 };
 pub use rng::SeededRng;
+pub use settings::with_settings;
 pub use subgoal::SubgoalKind;
 pub use table::{percent, Table};
 pub use task::{PddlParams, TaskDescription, TaskType};

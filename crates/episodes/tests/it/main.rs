@@ -1,5 +1,6 @@
 //! Integration tests of hacr-episodes, one binary.
 
+mod dagger;
 mod frames;
 mod masker;
 mod navigation;

@@ -32,6 +32,7 @@ fn training(episodes: Vec<usize>, preset: NavPreset) -> MasterTraining {
         oem: None,
         resume: false,
         snapshots: None,
+        dagger: None,
     }
 }
 

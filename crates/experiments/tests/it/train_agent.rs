@@ -52,7 +52,7 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
     let stages: Vec<&str> = report.stages.iter().map(|s| s.stage.as_str()).collect();
     assert_eq!(
         stages,
-        ["pcc", "oem", "encoder", "masker", "master", "policies"]
+        ["pcc", "oem", "encoder", "masker", "master", "dagger", "policies"]
     );
     assert!(report.stages.iter().all(|s| s.status == "trained"));
     let written = manifest(&run);
@@ -68,6 +68,32 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
         Some(&encoder)
     );
     assert_eq!(written.stages["policies"].checkpoints.len(), 7);
+    // The DAgger stage leaves its master beside the teacher-forced one, with the same encoder,
+    // and removes its expert features.
+    assert_eq!(written.stages["dagger"].checkpoints, ["dagger/master"]);
+    assert_eq!(
+        written.stages["dagger"].encoder_hash.as_ref(),
+        Some(&encoder)
+    );
+    assert!(!run.join(hacr_experiments::DAGGER_FEATURES).exists());
+    // eval-nav of the run scores its DAgger master with the teacher-forced one beside it.
+    let scoring = hacr_experiments::MasterScoring {
+        run: &run,
+        oem: None,
+        limit: Some(2),
+        first: None,
+        scenes: Vec::new(),
+        config: hacr_episodes::nav_eval::NavEvalConfig::default(),
+    };
+    let source = hacr_episodes::Source::procedural(1001);
+    let scores = hacr_experiments::score_master(&source, &scoring, &Silent).unwrap();
+    assert!(scores.settings.contains("dagger"), "{}", scores.settings);
+    let tf = scores
+        .teacher_forced
+        .as_ref()
+        .expect("the teacher-forced master beside");
+    assert_eq!(tf.overall.evals, scores.report.overall.evals);
+    assert!(scores.summary().contains("teacher-forced"));
     let table = report.table().to_string();
     assert!(table.contains("master") && table.contains("all"), "{table}");
     let before = checkpoints(&run);
@@ -147,6 +173,7 @@ fn a_stage_that_cannot_write_is_named_with_its_file_and_left_unfinished() {
             "trained",
             "trained",
             "trained",
+            "trained",
             "trained"
         ]
     );
@@ -203,6 +230,7 @@ fn a_killed_stage_resumes_to_the_uninterrupted_checkpoints() {
             "done before",
             "done before",
             "done before",
+            "trained",
             "trained",
             "trained"
         ]

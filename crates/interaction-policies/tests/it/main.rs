@@ -1,15 +1,17 @@
 //! Tests of the interaction policies: learning, acting through the trait, resuming, loading
-//! checks, the loss and the presets' tensors.
+//! checks, the loss, the presets' tensors and the detached network of inference.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use candle_core::{Device, Tensor, D};
 use hacr_interaction_policies::{
     ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyConfig, PolicyError, PolicyKind,
-    PolicyModel, PolicySample, PolicyStep, PolicyTrainConfig, Preset, RunFrames, Sizes,
+    PolicyModel, PolicyNet, PolicySample, PolicyStep, PolicyTrainConfig, Preset, RunFrames, Sizes,
+    StepOutput,
 };
-use hacr_language::Vocab;
+use hacr_language::{TokenBatch, Vocab};
 use hacr_types::{LowAction, ObjectClass, Observation, RgbFrame, SubgoalKind};
 use hacr_vision::{Backbone, ChannelShuffle, EncoderConfig, Sampling, VisualEncoder};
 
@@ -348,6 +350,82 @@ fn the_presets_build_the_streams_they_name() {
             && !parity.iter().any(|n| n.starts_with("class."))
     );
     assert!(paper.len() > parity.len());
+}
+
+/// The step `LearnedPolicy` reads from a step's logits: the best action, and the best class
+/// but background.
+fn read_step(model: &PolicyModel, out: &StepOutput) -> (usize, PolicyStep) {
+    let action = out.action.argmax(D::Minus1).unwrap().squeeze(0).unwrap();
+    let action = action.to_scalar::<u32>().unwrap() as usize;
+    let class = out
+        .class
+        .squeeze(0)
+        .unwrap()
+        .narrow(0, 1, hacr_types::N_OBJECT_CLASSES - 1)
+        .unwrap();
+    let class = class.argmax(D::Minus1).unwrap().to_scalar::<u32>().unwrap() as usize + 1;
+    let step = PolicyStep {
+        action: model.config().kind.actions()[action],
+        class: ObjectClass::from_index(class).unwrap(),
+    };
+    (action, step)
+}
+
+#[test]
+fn a_learned_policy_acts_on_detached_weights_as_the_varmap_network_scores() {
+    let encoder = Arc::new(encoder());
+    let data = samples(&encoder);
+    let instruction = "open the fridge take out the egg and close it";
+    let frames = [frame(10), frame(50), frame(90), frame(130)];
+    for preset in [Preset::Paper, Preset::McrParity] {
+        let m = model(preset, &data, 5);
+        let detached = PolicyNet::detached(m.config(), &m.varmap).unwrap();
+        let ids = m.vocab.encode(instruction);
+        let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu).unwrap();
+        let (mut tracked, mut plain) = (
+            m.net.start(&tokens).unwrap(),
+            detached.start(&tokens).unwrap(),
+        );
+        let mut previous = m.config().kind.start_index();
+        let mut want = Vec::new();
+        for f in &frames {
+            let (channels, cells) = (m.config().channels, m.config().cells);
+            let features = encoder
+                .encode(&[f], ChannelShuffle::IDENTITY)
+                .unwrap()
+                .reshape((1, channels, cells))
+                .unwrap();
+            let prev = Tensor::new(&[previous as u32], &Device::Cpu).unwrap();
+            let varmap_out = m.net.step(&mut tracked, &features, &prev, None).unwrap();
+            let detached_out = detached.step(&mut plain, &features, &prev, None).unwrap();
+            for (name, a, b) in [
+                ("action", &varmap_out.action, &detached_out.action),
+                ("class", &varmap_out.class, &detached_out.class),
+            ] {
+                let values = |t: &Tensor| t.to_vec2::<f32>().unwrap();
+                assert_eq!(values(a), values(b), "{preset:?}: {name}");
+                // Any op with a variable among its inputs records itself.
+                assert!(a.track_op() && !b.track_op(), "{preset:?}: {name}");
+            }
+            let (action, step) = read_step(&m, &varmap_out);
+            want.push(step);
+            previous = action;
+        }
+        let mut policy = LearnedPolicy::new(Arc::new(m), Arc::clone(&encoder)).unwrap();
+        policy.reset(instruction).unwrap();
+        let got: Vec<PolicyStep> = frames
+            .iter()
+            .map(|f| {
+                let observation = Observation {
+                    rgb: f.clone(),
+                    failure: None,
+                    instances: None,
+                };
+                policy.act(&observation).unwrap()
+            })
+            .collect();
+        assert_eq!(got, want, "{preset:?}");
+    }
 }
 
 #[test]

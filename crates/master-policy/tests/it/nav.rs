@@ -1,5 +1,6 @@
 //! The navigation policy: teacher forcing, subtask switching, the monitors' targets, padding,
-//! both cell kernels, gradients, resume and bad input, on small synthetic episodes.
+//! both cell kernels, the detached network of inference, gradients, resume and bad input, on
+//! small synthetic episodes.
 
 use std::collections::BTreeMap;
 
@@ -7,8 +8,8 @@ use candle_core::{DType, Device, Tensor};
 use hacr_language::{TokenBatch, Vocab};
 use hacr_master_policy::{
     step_inputs, CellKernel, LearnedNavigator, MemoryFeatures, NavAction, NavConfig, NavEpisode,
-    NavModel, NavPreset, NavSizes, NavStep, NavTrainConfig, Navigator, ObjectSource, SubgoalTarget,
-    MANIPULATE_INDEX, NAV_START_INDEX,
+    NavModel, NavNet, NavOutput, NavPreset, NavSizes, NavStep, NavTrainConfig, Navigator,
+    ObjectSource, SubgoalTarget, MANIPULATE_INDEX, NAV_START_INDEX, NAV_STOP_INDEX,
 };
 use hacr_types::{LowAction, ObjectClass, SeededRng};
 
@@ -21,6 +22,7 @@ fn mv(a: LowAction, state: usize, subtask: usize, subgoal: usize) -> NavStep {
         action: NavAction::Move(a),
         subtask,
         subgoal,
+        executed: None,
     }
 }
 
@@ -30,6 +32,7 @@ fn manipulate(state: usize, subtask: usize, subgoal: usize) -> NavStep {
         action: NavAction::Manipulate,
         subtask,
         subgoal,
+        executed: None,
     }
 }
 
@@ -108,6 +111,24 @@ fn teacher_forcing_feeds_the_previous_label_and_subtasks_switch_after_manipulate
 }
 
 #[test]
+fn a_dagger_state_feeds_the_action_that_ran_not_its_label() {
+    let mut e = episode("a", ["walk to the counter", "go to the fridge"]);
+    // At step 1 the master turned right where the teacher says MoveAhead (label 0).
+    e.steps[1].action = NavAction::Move(LowAction::MoveAhead);
+    e.steps[1].executed = Some(NavAction::Move(LowAction::RotateRight));
+    let inputs = step_inputs(&e, &config(NavPreset::Paper, CellKernel::Fused));
+    assert_eq!(
+        inputs[1].label,
+        NavAction::Move(LowAction::MoveAhead).index()
+    );
+    assert_eq!(
+        inputs[2].previous,
+        NavAction::Move(LowAction::RotateRight).index()
+    );
+    assert_eq!(inputs[1].previous, inputs[0].label);
+}
+
+#[test]
 fn the_monitors_targets_follow_the_preset() {
     let e = episode("a", ["walk to the counter", "go to the fridge"]);
     let paper = step_inputs(&e, &config(NavPreset::Paper, CellKernel::Fused));
@@ -164,9 +185,11 @@ fn the_fused_and_composed_cells_give_the_same_master() {
     );
 }
 
-/// The (B, 6) action logits of every step of `episodes` in one batch, row `row`'s kept.
+/// The (B, 6) action logits of every step of `episodes` in one batch through `net` (the
+/// model's own network or another over its weights), row `row`'s kept.
 fn batch_logits(
     model: &NavModel,
+    net: &NavNet,
     episodes: &[&NavEpisode],
     stacks: &[Tensor],
     row: usize,
@@ -190,8 +213,7 @@ fn batch_logits(
         })
         .collect();
     let u32s = |v: Vec<u32>| Tensor::from_vec(v.clone(), v.len(), &Device::Cpu).unwrap();
-    let mut state = model
-        .net
+    let mut state = net
         .start(&tokens, &u32s(objects), &u32s(offsets.clone()))
         .unwrap();
     let inputs: Vec<_> = episodes
@@ -223,8 +245,7 @@ fn batch_logits(
             })
             .collect();
         let views = Tensor::stack(&views, 0).unwrap();
-        let o = model
-            .net
+        let o = net
             .step(&mut state, &subtask, &views, &previous, None)
             .unwrap();
         if step < inputs[row].len() {
@@ -250,13 +271,137 @@ fn padding_in_the_language_and_in_the_sequence_changes_no_output() {
     let stacks = [f.stacks["a"][0].clone(), f.stacks["b"][0].clone()];
     for kernel in [CellKernel::Fused, CellKernel::Composed] {
         let model = NavModel::untrained(&config(NavPreset::Paper, kernel), vocab(), 2).unwrap();
-        let alone = batch_logits(&model, &[&short], &stacks[..1], 0);
-        let padded = batch_logits(&model, &[&short, &long], &stacks, 0);
+        let alone = batch_logits(&model, &model.net, &[&short], &stacks[..1], 0);
+        let padded = batch_logits(&model, &model.net, &[&short, &long], &stacks, 0);
         assert_eq!(alone.len(), 5);
         for (a, p) in alone.iter().zip(&padded) {
             for (x, y) in a.iter().zip(p) {
                 assert!((x - y).abs() < 1e-5, "{kernel:?}: {a:?} against {p:?}");
             }
+        }
+    }
+}
+
+/// Two episodes of different lengths and text lengths, and their feature stacks.
+fn two_episodes(seed: u64) -> ([NavEpisode; 2], [Tensor; 2]) {
+    let short = episode("a", ["walk to the counter", "go to the fridge"]);
+    let mut long = episode(
+        "b",
+        [
+            "walk to the counter and pick up the apple",
+            "turn around and go to the fridge then put the apple inside",
+        ],
+    );
+    long.steps.insert(0, mv(LowAction::RotateRight, 6, 0, 0));
+    let f = features(&["a", "b"], 8, seed);
+    let stacks = [f.stacks["a"][0].clone(), f.stacks["b"][0].clone()];
+    ([short, long], stacks)
+}
+
+/// The first step of episode `e` alone through `net`.
+fn first_step(model: &NavModel, net: &NavNet, e: &NavEpisode, stack: &Tensor) -> NavOutput {
+    let ids: Vec<Vec<u32>> = e.annotations[0]
+        .iter()
+        .map(|t| model.vocab.encode(t))
+        .collect();
+    let refs: Vec<&[u32]> = ids.iter().map(Vec::as_slice).collect();
+    let tokens = TokenBatch::new(&refs, 0, &Device::Cpu).unwrap();
+    let u32s = |v: &[u32]| Tensor::from_vec(v.to_vec(), v.len(), &Device::Cpu).unwrap();
+    let objects: Vec<u32> = e.objects.iter().map(|o| o.index() as u32).collect();
+    let mut state = net.start(&tokens, &u32s(&objects), &u32s(&[0])).unwrap();
+    let views = stack.get(e.steps[0].state).unwrap().unsqueeze(0).unwrap();
+    net.step(
+        &mut state,
+        &u32s(&[0]),
+        &views,
+        &u32s(&[NAV_START_INDEX as u32]),
+        None,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_detached_master_gives_the_varmap_masters_logits_and_records_no_graph() {
+    let (episodes, stacks) = two_episodes(8);
+    let cases = [
+        (NavPreset::Paper, CellKernel::Fused),
+        (NavPreset::Paper, CellKernel::Composed),
+        (NavPreset::McrParity, CellKernel::Fused),
+    ];
+    for (preset, kernel) in cases {
+        let model = NavModel::untrained(&config(preset, kernel), vocab(), 11).unwrap();
+        let detached = NavNet::detached(model.config(), &model.varmap).unwrap();
+        for row in 0..2 {
+            let batch = [&episodes[0], &episodes[1]];
+            assert_eq!(
+                batch_logits(&model, &detached, &batch, &stacks, row),
+                batch_logits(&model, &model.net, &batch, &stacks, row),
+                "{preset:?} {kernel:?} row {row}"
+            );
+        }
+        // Any op with a variable among its inputs records itself: outputs that record nothing
+        // were computed from no variable.
+        let tracked = first_step(&model, &model.net, &episodes[0], &stacks[0]);
+        let plain = first_step(&model, &detached, &episodes[0], &stacks[0]);
+        for (name, varmap, detached) in [
+            ("action", &tracked.action, &plain.action),
+            ("subgoal", &tracked.subgoal, &plain.subgoal),
+            ("progress", &tracked.progress, &plain.progress),
+        ] {
+            assert!(varmap.track_op(), "{preset:?} {kernel:?}: {name}");
+            assert!(!detached.track_op(), "{preset:?} {kernel:?}: {name}");
+            assert!(!detached.is_variable(), "{preset:?} {kernel:?}: {name}");
+        }
+    }
+}
+
+#[test]
+fn the_detached_master_shares_the_variables_storage() {
+    let (episodes, stacks) = two_episodes(9);
+    let model =
+        NavModel::untrained(&config(NavPreset::Paper, CellKernel::Fused), vocab(), 12).unwrap();
+    let detached = NavNet::detached(model.config(), &model.varmap).unwrap();
+    let logits = |net: &NavNet| {
+        first_step(&model, net, &episodes[1], &stacks[1])
+            .action
+            .to_vec2::<f32>()
+            .unwrap()
+    };
+    let before = logits(&detached);
+    // An update of a variable in place (what Adam does) shows in the detached network.
+    let bias = model.varmap.data().lock().unwrap()["head.bias"].clone();
+    bias.set(&(bias.as_tensor() + 1.5).unwrap()).unwrap();
+    let after = logits(&detached);
+    assert_eq!(after, logits(&model.net));
+    for (b, a) in before[0].iter().zip(&after[0]) {
+        assert!((a - b - 1.5).abs() < 1e-5, "{before:?} -> {after:?}");
+    }
+}
+
+/// The navigator's ranking of one step's logits: every action but STOP, best first, ties to the
+/// lower index.
+fn ranked(logits: &[f32]) -> Vec<NavAction> {
+    let mut order: Vec<usize> = (0..logits.len()).filter(|&i| i != NAV_STOP_INDEX).collect();
+    order.sort_by(|&a, &b| logits[b].total_cmp(&logits[a]).then(a.cmp(&b)));
+    order
+        .into_iter()
+        .map(|i| NavAction::from_index(i).unwrap())
+        .collect()
+}
+
+#[test]
+fn the_navigator_decides_as_the_varmap_master_scores() {
+    let (episodes, stacks) = two_episodes(10);
+    for preset in [NavPreset::Paper, NavPreset::McrParity] {
+        let model = NavModel::untrained(&config(preset, CellKernel::Fused), vocab(), 13).unwrap();
+        for (e, stack) in episodes.iter().zip(&stacks) {
+            let want: Vec<Vec<NavAction>> =
+                batch_logits(&model, &model.net, &[e], std::slice::from_ref(stack), 0)
+                    .iter()
+                    .map(|l| ranked(l))
+                    .collect();
+            assert_eq!(want.len(), e.steps.len());
+            assert_eq!(navigate(&model, e, stack), want, "{preset:?} {}", e.key);
         }
     }
 }

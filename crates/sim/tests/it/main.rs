@@ -5,6 +5,7 @@ mod export;
 mod fixtures;
 mod goals;
 mod invariants;
+mod layouts;
 mod metrics;
 mod procedural;
 mod render;

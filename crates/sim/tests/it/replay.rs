@@ -11,7 +11,7 @@ use hacr_types::{PddlParams, TaskType};
 use crate::fixtures::kitchen;
 
 /// A pick-and-place task in the hand-built kitchen: `object` into `receptacle`.
-fn place_task(world: &hacr_sim::World, object: ObjectHandle, receptacle: ObjectHandle) -> Task {
+pub fn place_task(world: &hacr_sim::World, object: ObjectHandle, receptacle: ObjectHandle) -> Task {
     let name = |h: ObjectHandle| world.object(h).class.name().to_string();
     Task {
         task_type: TaskType::PickAndPlaceSimple,
@@ -31,7 +31,7 @@ fn place_task(world: &hacr_sim::World, object: ObjectHandle, receptacle: ObjectH
 
 /// The expert's episode of `task` in the hand-built kitchen, exported as episode `index` of
 /// floor plan 7 (every episode of this fixture shares it).
-fn kitchen_episode(index: usize, task: impl Fn(&hacr_sim::World) -> Task) -> ExportedEpisode {
+pub fn kitchen_episode(index: usize, task: impl Fn(&hacr_sim::World) -> Task) -> ExportedEpisode {
     let (world, _) = kitchen();
     let task = task(&world);
     let episode = ProceduralEpisode {
@@ -50,7 +50,7 @@ fn kitchen_episode(index: usize, task: impl Fn(&hacr_sim::World) -> Task) -> Exp
 }
 
 /// Loads the train split of an ALFRED root holding `episodes`.
-fn load(episodes: &[ExportedEpisode]) -> (tempfile::TempDir, Vec<Trajectory>) {
+pub fn load(episodes: &[ExportedEpisode]) -> (tempfile::TempDir, Vec<Trajectory>) {
     let dir = tempfile::tempdir().unwrap();
     write_episodes(dir.path(), episodes).unwrap();
     let root = AlfredRoot::open(dir.path()).unwrap();
