@@ -19,7 +19,8 @@
 //! `round-<r>/labels/labels-<shard>.json` (the episodes' labels, written before their shard),
 //! `round-<r>/master/` (the fine-tuned master, resumed at its epoch), `round-<r>/round.json`
 //! (written last: the round is done), then `master/` (the last round's master, so `RUN/dagger`
-//! is a run folder whose master evaluations read) and `dagger.json` (every round's figures).
+//! is a run folder whose master evaluations read) and `dagger.json` (every round's figures);
+//! the rounds' features are removed once the last master is out.
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -413,6 +414,17 @@ pub fn run_dagger(
     }
     if config.rounds > 0 {
         publish_master(&round_dir(&dir, config.rounds), &dir)?;
+    }
+    // The rounds' states were for the fine-tuning; once the last master is out, their features
+    // go (the labels and figures stay).
+    for round in 1..=config.rounds {
+        let features = round_dir(&dir, round).join("features");
+        if features.exists() {
+            std::fs::remove_dir_all(&features).map_err(|e| EpisodeError::Write {
+                path: features.clone(),
+                message: format!("removing: {e}"),
+            })?;
+        }
     }
     let report = DaggerReport {
         config: *config,

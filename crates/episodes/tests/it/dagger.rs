@@ -83,10 +83,11 @@ fn a_killed_round_resumes_to_the_uninterrupted_weights_and_other_settings_are_re
     train_master(&source, whole.path(), &training(1), &Silent).unwrap();
     let killed = tempfile::tempdir().unwrap();
     train_master(&source, killed.path(), &training(1), &Silent).unwrap();
-    // As if killed while driving: the round unfinished, its shard of features and its master gone.
+    // As if killed while driving: the round unfinished, its features and its master gone.
     let round = killed.path().join(DAGGER_DIR).join("round-1");
+    // A finished round keeps its labels, not its features.
+    assert!(round.join("labels").is_dir() && !round.join("features").exists());
     std::fs::remove_file(round.join("round.json")).unwrap();
-    std::fs::remove_file(round.join("features").join("shard-00000.safetensors")).unwrap();
     std::fs::remove_dir_all(round.join("master")).unwrap();
     std::fs::remove_dir_all(killed.path().join(DAGGER_DIR).join("master")).unwrap();
     let report = train_master(&source, killed.path(), &training(1), &Silent).unwrap();
