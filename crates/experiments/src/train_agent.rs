@@ -286,13 +286,12 @@ impl AgentRecipe {
                 sizes: NavSizes::SMALL,
                 copies: 0,
             },
-            // Three rounds of 1,000 trajectories each, 1,500 expert trajectories beside them.
+            // Off: three rounds (`--set dagger.rounds=3`, 1,000 trajectories each, 1,500 expert
+            // trajectories beside them) raise the GotoLocation SR but not yet the whole agent's
+            // (docs/results/navigation.md).
             dagger: DaggerStage {
                 expert: 1500,
-                rounds: DaggerConfig {
-                    rounds: 3,
-                    ..DaggerConfig::default()
-                },
+                rounds: DaggerConfig::default(),
             },
             policies: LevelStage {
                 trajectories: 0,
