@@ -415,17 +415,7 @@ pub fn run_dagger(
     if config.rounds > 0 {
         publish_master(&round_dir(&dir, config.rounds), &dir)?;
     }
-    // The rounds' states were for the fine-tuning; once the last master is out, their features
-    // go (the labels and figures stay).
-    for round in 1..=config.rounds {
-        let features = round_dir(&dir, round).join("features");
-        if features.exists() {
-            std::fs::remove_dir_all(&features).map_err(|e| EpisodeError::Write {
-                path: features.clone(),
-                message: format!("removing: {e}"),
-            })?;
-        }
-    }
+    remove_round_features(&dir, config.rounds)?;
     let report = DaggerReport {
         config: *config,
         teacher_forced,
@@ -434,6 +424,21 @@ pub fn run_dagger(
     };
     write_json(&dir.join("dagger.json"), &report)?;
     Ok(report)
+}
+
+/// Removes the features of rounds 1 to `rounds` in `dir`: they were for the fine-tuning, and
+/// once the last master is out only the labels and figures stay.
+fn remove_round_features(dir: &Path, rounds: usize) -> Result<(), EpisodeError> {
+    for round in 1..=rounds {
+        let features = round_dir(dir, round).join("features");
+        if features.exists() {
+            std::fs::remove_dir_all(&features).map_err(|e| EpisodeError::Write {
+                path: features.clone(),
+                message: format!("removing: {e}"),
+            })?;
+        }
+    }
+    Ok(())
 }
 
 /// `run/dagger/round-<r>`.

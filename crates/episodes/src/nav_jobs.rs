@@ -321,24 +321,14 @@ pub fn train_master(
         )),
     )?;
     snapshots.finish(epochs.len())?;
-    let dagger = match &options.dagger {
-        Some(config) if config.rounds > 0 => {
-            let (pool, slice) = dagger_slice(source, &options.episodes, config.slice);
-            let expert = ExpertData {
-                episodes: &labelled.episodes,
-                features: features.features(),
-            };
-            Some(run_dagger(
-                source,
-                run,
-                expert,
-                (&pool, &slice),
-                config,
-                progress,
-            )?)
-        }
-        _ => None,
-    };
+    let dagger = dagger_rounds(
+        source,
+        run,
+        options,
+        &labelled,
+        features.features(),
+        progress,
+    )?;
     Ok(MasterTrainReport {
         dir,
         source: source.describe(),
@@ -355,6 +345,28 @@ pub fn train_master(
         skipped: labelled.skipped,
         dagger,
     })
+}
+
+/// The DAgger rounds `options` asks for, on the master just trained into `run`, the expert's
+/// side of the aggregate being its `labelled` episodes and their `features`.
+fn dagger_rounds(
+    source: &Source,
+    run: &Path,
+    options: &MasterTraining,
+    labelled: &NavEpisodes,
+    features: &dyn StateFeatures,
+    progress: &dyn Progress,
+) -> Result<Option<DaggerReport>, EpisodeError> {
+    let Some(config) = options.dagger.filter(|c| c.rounds > 0) else {
+        return Ok(None);
+    };
+    let (pool, slice) = dagger_slice(source, &options.episodes, config.slice);
+    let expert = ExpertData {
+        episodes: &labelled.episodes,
+        features,
+    };
+    let report = run_dagger(source, run, expert, (&pool, &slice), &config, progress)?;
+    Ok(Some(report))
 }
 
 /// The master's labelled episodes (with the OEM's predictions when its object source reads
