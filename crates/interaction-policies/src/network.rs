@@ -13,9 +13,7 @@
 //! a backward pass needs; inference builds it with [`PolicyNet::detached`], over the same
 //! weights as plain tensors, and records nothing.
 
-use std::collections::HashMap;
-
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Tensor};
 use candle_nn::rnn::{LSTMConfig, LSTMState, LSTM, RNN};
 use candle_nn::{Embedding, Linear, Module, VarBuilder, VarMap};
 
@@ -130,17 +128,7 @@ impl PolicyNet {
     /// the same names, the same storage (a later update of a variable shows here), no
     /// variable, so no op on the weights or on the state records a backward graph.
     pub fn detached(config: &PolicyConfig, varmap: &VarMap) -> candle_core::Result<PolicyNet> {
-        let tensors: HashMap<String, Tensor> = varmap
-            .data()
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .iter()
-            .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
-            .collect();
-        PolicyNet::new(
-            config,
-            VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu),
-        )
+        PolicyNet::new(config, hacr_nn::detached_var_builder(varmap))
     }
 
     /// The configuration.

@@ -16,9 +16,7 @@
 //! a backward pass needs; inference builds it with [`NavNet::detached`], over the same weights
 //! as plain tensors, and records nothing.
 
-use std::collections::HashMap;
-
-use candle_core::{DType, Device, Tensor};
+use candle_core::{Device, Tensor};
 use candle_nn::{Embedding, Init, Linear, Module, VarBuilder, VarMap};
 
 use hacr_language::{
@@ -135,17 +133,7 @@ impl NavNet {
     /// the same names, the same storage (a later update of a variable shows here), no
     /// variable, so no op on the weights or on the state records a backward graph.
     pub fn detached(config: &NavConfig, varmap: &VarMap) -> candle_core::Result<NavNet> {
-        let tensors: HashMap<String, Tensor> = varmap
-            .data()
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .iter()
-            .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
-            .collect();
-        NavNet::new(
-            config,
-            VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu),
-        )
+        NavNet::new(config, hacr_nn::detached_var_builder(varmap))
     }
 
     /// The configuration.

@@ -43,4 +43,4 @@ pub use epoch_loop::{EpochEnd, EpochLoop, StepAt, TrainSteps};
 pub use error::NnError;
 pub use ops::log_sigmoid;
 pub use schedule::EpochSchedule;
-pub use seeded::seeded_var_builder;
+pub use seeded::{detached_var_builder, seeded_var_builder};

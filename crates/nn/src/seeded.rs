@@ -93,3 +93,17 @@ pub fn seeded_var_builder(varmap: &VarMap, seed: u64, device: &Device) -> VarBui
         device.clone(),
     )
 }
+
+/// A `VarBuilder` over `varmap`'s weights detached from autograd, for inference: the same
+/// names and storage (a later update of a variable shows through), no variable, so no op on
+/// the weights records a backward graph.
+pub fn detached_var_builder(varmap: &VarMap) -> VarBuilder<'static> {
+    let tensors: std::collections::HashMap<String, candle_core::Tensor> = varmap
+        .data()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .iter()
+        .map(|(name, var)| (name.clone(), var.as_tensor().detach()))
+        .collect();
+    VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu)
+}
