@@ -924,6 +924,31 @@ fn masker_stage(
     })
 }
 
+/// Builds (or resumes) a stage's u8 feature cache of `episodes` by `encoder` (recorded as
+/// `record`) in `dir` (`what`, for errors) with `copies` shuffled copies seeded by `seed`. The
+/// master checks a cache against its split; which trajectories it holds is the stage's own
+/// setting, recorded in the run's manifest.
+fn stage_cache(
+    source: &Source,
+    episodes: &[usize],
+    record: &EncoderRecord,
+    encoder: &hacr_vision::Backbone,
+    (dir, what, copies, seed): (&Path, &str, usize, u64),
+    progress: &dyn Progress,
+) -> Result<(), OrchestratorError> {
+    let config = cache_config(
+        source.split().unwrap_or("train"),
+        32,
+        hash_of(record).unwrap_or_default(),
+        encoder.channels(),
+        (copies, seed),
+        CacheDtype::U8,
+    );
+    let mut writer = CacheWriter::open(dir, config).map_err(|e| level_error(dir, what, e))?;
+    build_cache(source, episodes, &mut writer, encoder, progress)?;
+    Ok(())
+}
+
 fn master_stage(
     run: &Path,
     source: &Source,
@@ -938,20 +963,9 @@ fn master_stage(
     let features = if source.is_alfred() {
         let dir = run.join(MASTER_FEATURES);
         let encoder = record.open()?;
-        let identity = hash_of(&record).unwrap_or_default();
-        let config = cache_config(
-            // The master checks the cache against its split; which trajectories it holds is the
-            // stage's own setting, recorded in the run's manifest.
-            source.split().unwrap_or("train"),
-            32,
-            identity,
-            encoder.channels(),
-            (stage.copies, recipe.seed),
-            CacheDtype::U8,
-        );
-        let mut writer = CacheWriter::open(&dir, config)
-            .map_err(|e| level_error(&dir, "the master's feature cache", e))?;
-        build_cache(source, &episodes, &mut writer, &encoder, progress)?;
+        let what = "the master's feature cache";
+        let cache = (dir.as_path(), what, stage.copies, recipe.seed);
+        stage_cache(source, &episodes, &record, &encoder, cache, progress)?;
         Some(dir)
     } else {
         None
@@ -1024,20 +1038,10 @@ fn dagger_stage(
     let memory;
     let cache;
     let features: &dyn StateFeatures = if source.is_alfred() {
-        let identity = hash_of(&record).unwrap_or_default();
-        let config = cache_config(
-            source.split().unwrap_or("train"),
-            32,
-            identity,
-            encoder.channels(),
-            (0, recipe.seed),
-            CacheDtype::U8,
-        );
-        let mut writer = CacheWriter::open(&cache_dir, config)
-            .map_err(|e| level_error(&cache_dir, "the DAgger stage's expert features", e))?;
-        build_cache(source, &expert, &mut writer, &encoder, progress)?;
-        cache = FeatureCache::open(&cache_dir)
-            .map_err(|e| level_error(&cache_dir, "the DAgger stage's expert features", e))?;
+        let what = "the DAgger stage's expert features";
+        let spec = (cache_dir.as_path(), what, 0, recipe.seed);
+        stage_cache(source, &expert, &record, &encoder, spec, progress)?;
+        cache = FeatureCache::open(&cache_dir).map_err(|e| level_error(&cache_dir, what, e))?;
         &cache
     } else {
         memory = encode_episodes(source, &expert, &encoder, 0, recipe.seed, progress)?.0;
