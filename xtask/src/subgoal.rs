@@ -57,6 +57,9 @@ pub struct TrainArgs {
     /// goal-only or blank (no language); recorded for the evaluations.
     #[arg(long, default_value = "subtasks")]
     reading: Reading,
+    /// The class heads read the object in hand (held at the start, then their own Pickups).
+    #[arg(long)]
+    memory: bool,
     /// Copy each finished epoch's checkpoints to DIR/epoch-<n>/, a run folder each.
     #[arg(long, value_name = "DIR")]
     epoch_snapshots: Option<PathBuf>,
@@ -120,6 +123,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         copies: args.copies + 1,
         encoder: args.encoder.record()?,
         reading: args.reading,
+        memory: args.memory,
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),
     };

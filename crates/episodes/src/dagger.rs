@@ -66,12 +66,6 @@ pub enum DaggerGoal {
     Interactable,
 }
 
-impl DaggerGoal {
-    fn is_expert_pose(&self) -> bool {
-        *self == DaggerGoal::ExpertPose
-    }
-}
-
 /// How the rounds run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DaggerConfig {
@@ -98,9 +92,9 @@ pub struct DaggerConfig {
     /// Seeds the annotation each episode is driven with, the teacher's draws, the loop escape
     /// module and the fine-tuning.
     pub seed: u64,
-    /// Where the teacher leads (left out of the settings' JSON when it is the expert's pose,
-    /// as before the field existed).
-    #[serde(default, skip_serializing_if = "DaggerGoal::is_expert_pose")]
+    /// Where the teacher leads (settings written before the field existed read as the
+    /// expert's pose).
+    #[serde(default)]
     pub goal: DaggerGoal,
 }
 

@@ -61,6 +61,15 @@ pub struct PolicySamples {
     pub skipped: Vec<Skipped>,
 }
 
+/// The class of the object the agent holds in `world` (background for none): what a policy
+/// with memory is told it carries when an invocation starts there.
+pub fn held_class(world: &World) -> ObjectClass {
+    world
+        .agent
+        .held
+        .map_or(ObjectClass::BACKGROUND, |h| world.object(h).class)
+}
+
 /// A run being collected during a walk; its frames are rendered at `side`, the side the
 /// encoder reads.
 struct OpenRun {
@@ -70,6 +79,7 @@ struct OpenRun {
     frames: Vec<RgbFrame>,
     actions: Vec<LowAction>,
     classes: Vec<ObjectClass>,
+    held: ObjectClass,
     problem: Option<String>,
 }
 
@@ -82,6 +92,7 @@ impl OpenRun {
             frames: Vec::new(),
             actions: Vec::new(),
             classes: Vec::new(),
+            held: held_class(state.world),
             problem: None,
         }
     }
@@ -281,6 +292,7 @@ fn encode_runs(
                 kind: run.kind,
                 actions: run.actions,
                 classes: run.classes,
+                held: run.held,
                 features,
             },
             instructions,
@@ -316,6 +328,7 @@ pub fn flat_samples(
             frames: Vec::new(),
             actions: Vec::new(),
             classes: Vec::new(),
+            held: ObjectClass::BACKGROUND,
             problem: None,
         };
         source
@@ -554,7 +567,7 @@ pub fn run_case<M: ObjectMasker>(
     let (mut env, mut observation) = case_environment(case, policy.max_steps(), max_failures)
         .map_err(|e| internal("reset", &e))?;
     policy
-        .reset(instruction)
+        .reset(instruction, held_class(&case.start))
         .map_err(|e| internal("policy reset", &e))?;
     let mut choice = InstanceChoice::new(0.0);
     let (mut steps, mut failures, mut no_instance) = (0, 0, 0);

@@ -214,6 +214,8 @@ pub struct SubgoalTraining {
     pub encoder: EncoderRecord,
     /// What the policies read for their instruction (the language ablations).
     pub reading: Reading,
+    /// The class heads read the object in hand ([`PolicyConfig::memory`]).
+    pub memory: bool,
     /// Continue each policy's folder after its last finished epoch.
     pub resume: bool,
     /// A folder each policy's finished epochs are copied to, as `epoch-<n>/subgoal-<type>/`
@@ -442,7 +444,8 @@ fn train_one(
         options.sizes,
         vocab.len(),
         encoder.channels(),
-    );
+    )
+    .with_memory(options.memory);
     let mut model = PolicyModel::untrained(&config, vocab, options.train.seed)?;
     let training_data = training_data([
         ("source", json!(source.describe())),

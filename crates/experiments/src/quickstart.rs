@@ -269,6 +269,7 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         copies: 2,
         encoder,
         reading: Reading::Subtasks,
+        memory: false,
         resume: config.resume,
         snapshots: None,
     }

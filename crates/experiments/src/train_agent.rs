@@ -1102,6 +1102,7 @@ fn policy_stage(
         copies: stage.copies,
         encoder: record.clone(),
         reading: Reading::Subtasks,
+        memory: false,
         resume: recipe.resume,
         snapshots: None,
     };

@@ -140,6 +140,11 @@ pub struct PolicyConfig {
     /// Actions one invocation may take before it is cut off (counted in the episode budget;
     /// the flat baseline's invocation is the episode, cut by the episode's limits).
     pub max_steps: usize,
+    /// Whether the class head reads the object in hand: the class the agent holds when the
+    /// invocation starts, then the class of the invocation's own last Pickup (so a Cool picks
+    /// back what it put in). Checkpoints written before the field existed read `false`.
+    #[serde(default)]
+    pub memory: bool,
 }
 
 impl PolicyConfig {
@@ -161,7 +166,14 @@ impl PolicyConfig {
             cells: hacr_vision::CELLS,
             dropout: 0.3,
             max_steps: if kind == PolicyKind::Flat { 1000 } else { 20 },
+            memory: false,
         }
+    }
+
+    /// The same configuration with the object in hand read by the class head, or not.
+    pub fn with_memory(mut self, memory: bool) -> PolicyConfig {
+        self.memory = memory;
+        self
     }
 
     /// Width of one stream's grounded view: one response per filter and cell.
@@ -182,6 +194,17 @@ impl PolicyConfig {
     /// Width of a head's input: the LSTM's output and its input.
     pub fn head_input(&self) -> usize {
         self.sizes.hidden + self.lstm_input()
+    }
+
+    /// Width of the class head's input: a head's input, and the object in hand's embedding
+    /// (as wide as the previous action's) with [`PolicyConfig::memory`].
+    pub fn class_input(&self) -> usize {
+        self.head_input()
+            + if self.memory {
+                self.sizes.action_embedding
+            } else {
+                0
+            }
     }
 }
 

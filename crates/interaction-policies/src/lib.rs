@@ -50,4 +50,6 @@ pub use config::{PolicyConfig, Preset, Sizes};
 pub use error::PolicyError;
 pub use network::{DecoderState, Dropout, PolicyNet, StepOutput};
 pub use policy::{ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyStep};
-pub use train::{PolicyEpoch, PolicyModel, PolicySample, PolicyTrainConfig, RunFrames, VOCAB_FILE};
+pub use train::{
+    in_hand_after, PolicyEpoch, PolicyModel, PolicySample, PolicyTrainConfig, RunFrames, VOCAB_FILE,
+};

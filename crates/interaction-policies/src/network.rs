@@ -7,7 +7,8 @@
 //!
 //! Tensor names follow the fields: `language.*` (hacr-language's encoder), `previous.weight`,
 //! `action.{init,key,query,filters,cell}.*` and `class.*` for the two streams (`stream.*` for
-//! the single one), `action_head.*`, `class_head.{hidden,out}.*`.
+//! the single one), `action_head.*`, `class_head.{hidden,out}.*`, and `held.weight` (the object
+//! in hand's embedding) with [`PolicyConfig::memory`].
 //!
 //! Training builds the network over a `VarMap`, so every op on its weights records the graph
 //! a backward pass needs; inference builds it with [`PolicyNet::detached`], over the same
@@ -82,6 +83,8 @@ pub use hacr_nn::decoder::Dropout;
 pub struct PolicyNet {
     language: InstructionEncoder,
     previous: Embedding,
+    /// The object in hand's embedding, with [`PolicyConfig::memory`].
+    held: Option<Embedding>,
     streams: Vec<Stream>,
     action_head: Linear,
     class_hidden: Linear,
@@ -109,12 +112,25 @@ impl PolicyNet {
         };
         let head = config.head_input();
         let actions = config.kind.actions().len();
+        let held = match config.memory {
+            true => Some(candle_nn::embedding(
+                N_OBJECT_CLASSES,
+                s.action_embedding,
+                vb.pp("held"),
+            )?),
+            false => None,
+        };
         Ok(PolicyNet {
             language: instruction_encoder(&encoder, vb.pp("language"))?,
             previous: candle_nn::embedding(actions + 1, s.action_embedding, vb.pp("previous"))?,
+            held,
             streams,
             action_head: candle_nn::linear(head, actions, vb.pp("action_head"))?,
-            class_hidden: candle_nn::linear(head, s.class_hidden, vb.pp("class_head.hidden"))?,
+            class_hidden: candle_nn::linear(
+                config.class_input(),
+                s.class_hidden,
+                vb.pp("class_head.hidden"),
+            )?,
             class_out: candle_nn::linear(
                 s.class_hidden,
                 N_OBJECT_CLASSES,
@@ -158,14 +174,16 @@ impl PolicyNet {
         })
     }
 
-    /// One step: `features` (B, channels, cells) of the current ego view and the previous
-    /// action's index (the kind's `start_index` at the first step) in, the logits out and `state`
-    /// advanced. `dropout` is given in training only.
+    /// One step: `features` (B, channels, cells) of the current ego view, the previous
+    /// action's index (the kind's `start_index` at the first step) and the object in hand's
+    /// class index (B; background for none; read with [`PolicyConfig::memory`] only) in, the
+    /// logits out and `state` advanced. `dropout` is given in training only.
     pub fn step(
         &self,
         state: &mut DecoderState,
         features: &Tensor,
         previous: &Tensor,
+        held: &Tensor,
         mut dropout: Option<&mut Dropout<'_>>,
     ) -> candle_core::Result<StepOutput> {
         let features = match dropout.as_deref_mut() {
@@ -184,10 +202,13 @@ impl PolicyNet {
             heads.push(Tensor::cat(&[next.h(), &input], 1)?);
             state.lstm[i] = next;
         }
-        let class_input = heads.last().expect("at least one stream");
+        let mut class_input = heads.last().expect("at least one stream").clone();
+        if let Some(embedding) = &self.held {
+            class_input = Tensor::cat(&[&class_input, &embedding.forward(held)?], 1)?;
+        }
         let class = self
             .class_out
-            .forward(&self.class_hidden.forward(class_input)?.relu()?)?;
+            .forward(&self.class_hidden.forward(&class_input)?.relu()?)?;
         Ok(StepOutput {
             action: self.action_head.forward(&heads[0])?,
             class,

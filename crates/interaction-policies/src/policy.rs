@@ -13,7 +13,7 @@ use hacr_types::{LowAction, ObjectClass, Observation};
 use hacr_vision::{Backbone, ChannelShuffle};
 
 use crate::network::DecoderState;
-use crate::{PolicyError, PolicyModel, PolicyNet};
+use crate::{in_hand_after, PolicyError, PolicyModel, PolicyNet};
 
 /// One step of a policy: an interaction action (any action for the flat baseline), or `Stop`,
 /// and the class of its target.
@@ -27,9 +27,10 @@ pub struct PolicyStep {
 
 /// An interaction policy as the orchestrator and the subgoal evaluation drive it.
 pub trait InteractionPolicy {
-    /// Starts an invocation on the subgoal's own instruction; nothing of an earlier invocation
-    /// is kept.
-    fn reset(&mut self, instruction: &str) -> Result<(), PolicyError>;
+    /// Starts an invocation on the subgoal's own instruction, holding an object of class `held`
+    /// (background for none: what the agent's own Pickups and Puts say it carries); nothing
+    /// of an earlier invocation is kept.
+    fn reset(&mut self, instruction: &str, held: ObjectClass) -> Result<(), PolicyError>;
 
     /// The next step given the current ego observation (the first call sees the frame the
     /// invocation starts on).
@@ -51,6 +52,8 @@ pub struct LearnedPolicy {
     encoder: Arc<Backbone>,
     state: Option<DecoderState>,
     previous: usize,
+    /// The object in hand, as the invocation started with it and its own Pickups changed it.
+    held: ObjectClass,
 }
 
 impl LearnedPolicy {
@@ -76,6 +79,7 @@ impl LearnedPolicy {
             encoder,
             state: None,
             previous,
+            held: ObjectClass::BACKGROUND,
         })
     }
 
@@ -86,11 +90,12 @@ impl LearnedPolicy {
 }
 
 impl InteractionPolicy for LearnedPolicy {
-    fn reset(&mut self, instruction: &str) -> Result<(), PolicyError> {
+    fn reset(&mut self, instruction: &str, held: ObjectClass) -> Result<(), PolicyError> {
         let ids = self.model.vocab.encode(instruction);
         let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu)?;
         self.state = Some(self.net.start(&tokens)?);
         self.previous = self.model.config().kind.start_index();
+        self.held = held;
         Ok(())
     }
 
@@ -105,7 +110,8 @@ impl InteractionPolicy for LearnedPolicy {
             .encode(&[&observation.rgb], ChannelShuffle::IDENTITY)?
             .reshape((1, config.channels, config.cells))?;
         let previous = Tensor::new(&[self.previous as u32], &Device::Cpu)?;
-        let out = self.net.step(state, &features, &previous, None)?;
+        let held = Tensor::new(&[self.held.index() as u32], &Device::Cpu)?;
+        let out = self.net.step(state, &features, &previous, &held, None)?;
         let action = out
             .action
             .argmax(D::Minus1)?
@@ -118,10 +124,12 @@ impl InteractionPolicy for LearnedPolicy {
             .narrow(0, 1, hacr_types::N_OBJECT_CLASSES - 1)?;
         let class = class.argmax(D::Minus1)?.to_scalar::<u32>()? as usize + 1;
         self.previous = action;
-        Ok(PolicyStep {
+        let step = PolicyStep {
             action: config.kind.actions()[action],
             class: ObjectClass::from_index(class).expect("an index of the 119 classes"),
-        })
+        };
+        self.held = in_hand_after(self.held, step.action, step.class);
+        Ok(step)
     }
 
     fn max_steps(&self) -> usize {
@@ -145,7 +153,7 @@ impl ExpertReplay {
 }
 
 impl InteractionPolicy for ExpertReplay {
-    fn reset(&mut self, _instruction: &str) -> Result<(), PolicyError> {
+    fn reset(&mut self, _instruction: &str, _held: ObjectClass) -> Result<(), PolicyError> {
         self.at = 0;
         Ok(())
     }

@@ -41,6 +41,9 @@ pub struct RunFrames {
     /// The class of each action's target (the receptacle for Put; background for a navigation
     /// action, which is then not labelled).
     pub classes: Vec<ObjectClass>,
+    /// The class of the object the agent holds when the run starts (background for none): the
+    /// object in hand a policy with [`PolicyConfig::memory`] reads.
+    pub held: ObjectClass,
     /// Per copy (copy 0 the original frames), `(actions + 1) x channels x cells` values.
     pub features: Vec<Vec<f32>>,
 }
@@ -83,6 +86,16 @@ impl RunFrames {
             )));
         }
         Ok(())
+    }
+}
+
+/// The object in hand a policy with [`PolicyConfig::memory`] reads after `action` on a target
+/// of `class`: the class a Pickup names, else `held` unchanged (a Put keeps the class it put
+/// down, so a Cool, Heat or Clean names it again at its last Pickup).
+pub fn in_hand_after(held: ObjectClass, action: LowAction, class: ObjectClass) -> ObjectClass {
+    match action {
+        LowAction::Pickup => class,
+        _ => held,
     }
 }
 
@@ -180,6 +193,8 @@ struct Batch {
     features: Tensor,
     /// (B, T) previous-action indices.
     previous: Tensor,
+    /// (B, T) class indices of the object in hand.
+    held: Tensor,
     /// (B, T) action labels.
     actions: Tensor,
     /// (B, T) class labels.
@@ -329,6 +344,7 @@ impl PolicyModel {
         let mut features = vec![0f32; b * t * frame];
         let kind = c.kind;
         let mut previous = vec![vec![kind.start_index() as u32; t]; b];
+        let mut held = vec![vec![0u32; t]; b];
         let mut actions = vec![vec![0u32; t]; b];
         let mut classes = vec![vec![0u32; t]; b];
         let mut valid = vec![0f32; b * t];
@@ -339,7 +355,12 @@ impl PolicyModel {
             let values = &run.features[copy];
             features[row * t * frame..row * t * frame + values.len()].copy_from_slice(values);
             let n = run.actions.len();
+            let mut hand = run.held;
             for step in 0..=n {
+                held[row][step] = hand.index() as u32;
+                if step < n {
+                    hand = in_hand_after(hand, run.actions[step], run.classes[step]);
+                }
                 let label = if step < n {
                     kind.action_index(run.actions[step]).expect("checked")
                 } else {
@@ -362,6 +383,7 @@ impl PolicyModel {
             tokens: TokenBatch::new(&ids, 0, &device)?,
             features: Tensor::from_vec(features, (b, t, c.channels, c.cells), &device)?,
             previous: index_tensor(&previous, &device)?,
+            held: index_tensor(&held, &device)?,
             actions: index_tensor(&actions, &device)?,
             classes: index_tensor(&classes, &device)?,
             valid: Tensor::from_vec(valid, (b, t), &device)?,
@@ -381,9 +403,14 @@ impl PolicyModel {
         for step in 0..t {
             let features = b.features.narrow(1, step, 1)?.squeeze(1)?;
             let previous = b.previous.narrow(1, step, 1)?.squeeze(1)?;
-            let out = self
-                .net
-                .step(&mut state, &features, &previous, dropout.as_deref_mut())?;
+            let held = b.held.narrow(1, step, 1)?.squeeze(1)?;
+            let out = self.net.step(
+                &mut state,
+                &features,
+                &previous,
+                &held,
+                dropout.as_deref_mut(),
+            )?;
             action_logits.push(out.action);
             class_logits.push(out.class);
         }

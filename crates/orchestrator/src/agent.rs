@@ -253,6 +253,9 @@ struct Run<'a> {
     loops: usize,
     evasions: usize,
     first_failure: Option<FirstFailure>,
+    /// The class of the object the agent carries by its own record: set by a Pickup that did
+    /// not fail (the class the policy asked for), cleared by a Put that did not.
+    held: ObjectClass,
     api_actions: Vec<ApiAction>,
     last_manipulate_missed: bool,
     last_failure_no_instance: bool,
@@ -346,6 +349,7 @@ impl<'a> Run<'a> {
             loops: 0,
             evasions: 0,
             first_failure: None,
+            held: ObjectClass::BACKGROUND,
             api_actions: Vec::new(),
             last_manipulate_missed: false,
             last_failure_no_instance: false,
@@ -919,7 +923,8 @@ impl<'a> Run<'a> {
         let case = aligned.and_then(|s| self.truth.interactions.get(&s));
         let preferred = self.preferred(p);
         let mut policy = self.policy_for(&item, case)?;
-        policy.reset(&item.text).map_err(internal("policy"))?;
+        let held = self.held;
+        policy.reset(&item.text, held).map_err(internal("policy"))?;
         let (end, steps) = self.run_policy(policy.as_mut(), p, case, &preferred)?;
         let condition_met = match case {
             Some(c) => match &c.condition {
@@ -936,6 +941,7 @@ impl<'a> Run<'a> {
             kind: item.kind.alfred_name().to_string(),
             subtask: item.subtask,
             link,
+            held: (held != ObjectClass::BACKGROUND).then(|| held.name().to_string()),
             steps,
             end,
             condition_met,
@@ -1017,6 +1023,11 @@ impl<'a> Run<'a> {
             };
             let failed = self.send(&sent, object_id, Some(p))?;
             steps += 1;
+            match step.action {
+                LowAction::Pickup if !failed => self.held = step.class,
+                LowAction::Put if !failed => self.held = ObjectClass::BACKGROUND,
+                _ => {}
+            }
             if failed {
                 self.interaction_failed(no_instance);
                 break if no_instance {
@@ -1099,7 +1110,7 @@ impl<'a> Run<'a> {
         let mut policy =
             LearnedPolicy::new(Arc::clone(model), encoder).map_err(internal("flat policy"))?;
         policy
-            .reset(&flat_text(description))
+            .reset(&flat_text(description), ObjectClass::BACKGROUND)
             .map_err(internal("flat policy"))?;
         // With no plan, `target` masks prefer the targets of every expert interaction.
         let preferred = self.preferred(usize::MAX);

@@ -73,6 +73,10 @@ pub struct InvocationRecord {
     pub subtask: usize,
     /// Its position in the MANIPULATE's chain (0 first).
     pub link: usize,
+    /// The class of the object the agent carried when it started, by the agent's own record
+    /// (its Pickups and Puts that did not fail), as the policy was told; `None` empty-handed.
+    #[serde(default)]
+    pub held: Option<String>,
     /// Actions it sent.
     pub steps: usize,
     /// How it ended.

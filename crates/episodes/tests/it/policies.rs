@@ -9,7 +9,7 @@ use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, Sub
 use hacr_episodes::{Silent, Source};
 use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
 use hacr_mask_rcnn_adapter::OracleMasker;
-use hacr_types::SubgoalKind;
+use hacr_types::{LowAction, ObjectClass, SubgoalKind};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
 use crate::replica_source;
@@ -69,6 +69,25 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
             heat[0].run.actions
         );
     }
+    // The object in hand: a Cool, Heat or Clean run starts holding what it puts in and picks
+    // back; a Pickup run starts empty-handed.
+    let mut changers = 0;
+    for (kind, list) in &built.samples {
+        for s in list {
+            let run = &s.run;
+            match kind {
+                SubgoalKind::Cool | SubgoalKind::Heat | SubgoalKind::Clean => {
+                    let pick = run.actions.iter().rposition(|a| *a == LowAction::Pickup);
+                    let picked = pick.map(|p| run.classes[p]);
+                    assert_eq!(picked, Some(run.held), "{} {:?}", run.key, run.actions);
+                    changers += 1;
+                }
+                SubgoalKind::Pickup => assert_eq!(run.held, ObjectClass::BACKGROUND),
+                _ => {}
+            }
+        }
+    }
+    assert!(changers > 0, "no Cool, Heat or Clean run in the episodes");
     // Only the asked types are built.
     let pickups = policy_samples(
         &source,
@@ -172,6 +191,7 @@ fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
         copies: 1,
         encoder: EncoderRecord::Untrained { seed },
         reading: Reading::Subtasks,
+        memory: false,
         resume: false,
         snapshots: None,
     }

@@ -74,6 +74,7 @@ fn samples(encoder: &Backbone) -> Vec<PolicySample> {
             kind: SubgoalKind::Pickup,
             actions: steps.iter().map(|(a, _)| *a).collect(),
             classes: steps.iter().map(|(_, c)| class(c)).collect(),
+            held: ObjectClass::BACKGROUND,
             features: vec![features],
         });
         for _ in 0..4 {
@@ -111,7 +112,7 @@ fn act_out(
     instruction: &str,
     frames: &[RgbFrame],
 ) -> Vec<PolicyStep> {
-    policy.reset(instruction).unwrap();
+    policy.reset(instruction, ObjectClass::BACKGROUND).unwrap();
     let mut steps = Vec::new();
     for f in frames {
         let observation = Observation {
@@ -189,6 +190,106 @@ fn a_trained_policy_tells_instructions_apart_and_acts_through_the_trait() {
         );
         assert_eq!(egg[3].action, LowAction::Stop);
     }
+}
+
+/// A Cool-like run: put the held object into the fridge, then take it back out. The
+/// instruction and the frames are the same whatever is held, so only the object in hand can
+/// name the class at the Pickup.
+fn cool_samples(encoder: &Backbone, held: &[&str]) -> Vec<PolicySample> {
+    let steps = [
+        (LowAction::Open, "Fridge"),
+        (LowAction::Put, "Fridge"),
+        (LowAction::Close, "Fridge"),
+        (LowAction::Open, "Fridge"),
+        (LowAction::Pickup, ""),
+        (LowAction::Close, "Fridge"),
+    ];
+    let frames: Vec<RgbFrame> = (0..=steps.len()).map(|s| frame(30 * s as u8)).collect();
+    let refs: Vec<&RgbFrame> = frames.iter().collect();
+    let features = encoder
+        .encode(&refs, ChannelShuffle::IDENTITY)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    held.iter()
+        .enumerate()
+        .map(|(i, name)| PolicySample {
+            run: Arc::new(RunFrames {
+                key: format!("cool-{i}"),
+                subgoal: 2,
+                kind: SubgoalKind::Cool,
+                actions: steps.iter().map(|(a, _)| *a).collect(),
+                classes: steps
+                    .iter()
+                    .map(|(_, c)| class(if c.is_empty() { name } else { c }))
+                    .collect(),
+                held: class(name),
+                features: vec![features.clone()],
+            }),
+            instruction: "chill it in the fridge".into(),
+        })
+        .collect()
+}
+
+#[test]
+fn a_policy_with_memory_picks_back_what_it_put_in_and_one_without_cannot() {
+    let encoder = encoder();
+    let held = ["Apple", "Tomato", "Potato"];
+    let data: Vec<PolicySample> = (0..4).flat_map(|_| cool_samples(&encoder, &held)).collect();
+    let frames: Vec<RgbFrame> = (0..=6).map(|s| frame(30 * s as u8)).collect();
+    let vocab = Vocab::build(data.iter().map(|s| s.instruction.as_str()), 1);
+    let mut named = Vec::new();
+    for memory in [true, false] {
+        let config = PolicyConfig::new(
+            PolicyKind::One(SubgoalKind::Cool),
+            Preset::Paper,
+            Sizes::TINY,
+            vocab.len(),
+            8,
+        )
+        .with_memory(memory);
+        let mut m = PolicyModel::untrained(&config, vocab.clone(), 3).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        m.train_into(
+            dir.path(),
+            &data,
+            TRAIN,
+            false,
+            &BTreeMap::new(),
+            |_, _, _, _| {},
+        )
+        .unwrap();
+        // The weights and the config read back hold the embedding of the object in hand.
+        let loaded = PolicyModel::load(dir.path(), config.kind).unwrap();
+        assert_eq!(loaded.config().memory, memory);
+        let mut policy = LearnedPolicy::new(Arc::new(loaded), Arc::new(self::encoder())).unwrap();
+        let mut right = 0;
+        for name in held {
+            policy.reset("chill it in the fridge", class(name)).unwrap();
+            let steps: Vec<PolicyStep> = frames
+                .iter()
+                .map(|f| {
+                    let observation = Observation {
+                        rgb: f.clone(),
+                        failure: None,
+                        instances: None,
+                    };
+                    policy.act(&observation).unwrap()
+                })
+                .collect();
+            assert_eq!(steps[4].action, LowAction::Pickup, "memory {memory}");
+            right += usize::from(steps[4].class == class(name));
+        }
+        named.push(right);
+    }
+    assert_eq!(named[0], 3, "with memory every held class is named back");
+    assert!(
+        named[1] <= 1,
+        "without memory one class at most: {}",
+        named[1]
+    );
 }
 
 fn copy_folder(from: &Path, to: &Path) {
@@ -396,8 +497,14 @@ fn a_learned_policy_acts_on_detached_weights_as_the_varmap_network_scores() {
                 .reshape((1, channels, cells))
                 .unwrap();
             let prev = Tensor::new(&[previous as u32], &Device::Cpu).unwrap();
-            let varmap_out = m.net.step(&mut tracked, &features, &prev, None).unwrap();
-            let detached_out = detached.step(&mut plain, &features, &prev, None).unwrap();
+            let held = Tensor::new(&[0u32], &Device::Cpu).unwrap();
+            let varmap_out = m
+                .net
+                .step(&mut tracked, &features, &prev, &held, None)
+                .unwrap();
+            let detached_out = detached
+                .step(&mut plain, &features, &prev, &held, None)
+                .unwrap();
             for (name, a, b) in [
                 ("action", &varmap_out.action, &detached_out.action),
                 ("class", &varmap_out.class, &detached_out.class),
@@ -412,7 +519,7 @@ fn a_learned_policy_acts_on_detached_weights_as_the_varmap_network_scores() {
             previous = action;
         }
         let mut policy = LearnedPolicy::new(Arc::new(m), Arc::clone(&encoder)).unwrap();
-        policy.reset(instruction).unwrap();
+        policy.reset(instruction, ObjectClass::BACKGROUND).unwrap();
         let got: Vec<PolicyStep> = frames
             .iter()
             .map(|f| {

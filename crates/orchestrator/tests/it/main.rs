@@ -102,6 +102,17 @@ fn every_oracle_solves_most_procedural_episodes_and_every_episode_counts() {
         assert_eq!(r.plan, r.plan_truth);
         assert!(r.invocations.iter().all(|i| i.condition_met == Some(true)));
         assert_eq!(r.satisfied, r.total);
+        // The agent's own record of what it carries: a Pickup starts empty-handed, a Put, Cool,
+        // Heat or Clean holding something.
+        for i in &r.invocations {
+            let carrying = matches!(
+                i.kind.as_str(),
+                "PutObject" | "CoolObject" | "HeatObject" | "CleanObject"
+            );
+            if carrying || i.kind == "PickupObject" {
+                assert_eq!(i.held.is_some(), carrying, "{i:?} in {}", r.key);
+            }
+        }
     }
 }
 
