@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use hacr_alfred::Reading;
+use hacr_episodes::perturb::Start;
 use hacr_episodes::policy_jobs::{train_subgoals, SubgoalTraining};
 use hacr_experiments::{
     policy_kinds, score_subgoals, score_subgoals_procedural, subgoal_kinds, ScoredPolicies,
@@ -60,6 +61,9 @@ pub struct TrainArgs {
     /// The class heads read the object in hand (held at the start, then their own Pickups).
     #[arg(long)]
     memory: bool,
+    /// Add a run from a perturbed start beside each expert run; the policies also move and look.
+    #[arg(long)]
+    perturbed: bool,
     /// Copy each finished epoch's checkpoints to DIR/epoch-<n>/, a run folder each.
     #[arg(long, value_name = "DIR")]
     epoch_snapshots: Option<PathBuf>,
@@ -99,6 +103,10 @@ pub struct EvalArgs {
     /// Annotations per subgoal (default: all, as ALFRED).
     #[arg(long)]
     annotations: Option<usize>,
+    /// Where subgoals start: expert (ALFRED's), perturbed or perturbed:SEED (up to 3 random
+    /// moves away; a start the expert cannot finish from is counted apart).
+    #[arg(long, default_value = "expert")]
+    start: Start,
     #[command(flatten)]
     output: Output,
 }
@@ -124,6 +132,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         encoder: args.encoder.record()?,
         reading: args.reading,
         memory: args.memory,
+        perturbed: args.perturbed,
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),
     };
@@ -160,6 +169,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         masker: &args.masker,
         episodes: source.spread_or(args.limit, 60)?,
         annotations: args.annotations,
+        start: args.start,
     };
     let report = watched(|bars| score_subgoals(&source, &scoring, bars))?;
     args.output.show(report.summary(), &report.to_json())

@@ -49,6 +49,7 @@ pub mod masker;
 pub mod nav_eval;
 pub mod nav_jobs;
 pub mod navigation;
+pub mod perturb;
 pub mod policies;
 pub mod policy_jobs;
 mod provenance;

@@ -30,6 +30,7 @@ use hacr_types::{
 };
 use hacr_vision::{Backbone, ChannelShuffle};
 
+use crate::perturb::Start;
 use crate::samples::each_episode;
 use crate::{skipped_lines, EpisodeError, Progress, Skipped, Source, State, WalkError};
 
@@ -211,6 +212,101 @@ pub fn policy_samples(
     });
     let (per_episode, skipped) = walked?;
     Ok(gather(per_episode, skipped))
+}
+
+/// Training runs from perturbed starts ([`crate::perturb::perturbed_case`]): for each subgoal
+/// of `kinds` in `episodes`, one run from a start drawn under `seed`, the expert's steps from
+/// there (its moves included, their classes background), with the ego frame before each and
+/// after the last; encoded and sampled as [`policy_samples`] does. A case whose start is
+/// refused, or whose expert's prefix fails, is left out with the reason. Such runs train only
+/// a policy that moves.
+#[allow(clippy::too_many_arguments)]
+pub fn perturbed_samples(
+    source: &Source,
+    episodes: &[usize],
+    kinds: &[SubgoalKind],
+    reading: Reading,
+    encoder: &Backbone,
+    copies: usize,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<PolicySamples, EpisodeError> {
+    progress.phase(
+        "rendering and encoding the experts' runs from perturbed starts",
+        episodes.len() as u64,
+    );
+    let walked = each_episode(source, episodes, progress, |k| {
+        let side = encoder.view_side();
+        let cases = subgoal_cases(source, k, kinds).map_err(WalkError::widen)?;
+        let runs = cases
+            .iter()
+            .map(|case| perturbed_run(case, seed, side))
+            .collect();
+        let goals = source.goals(k).map_err(WalkError::Episode)?;
+        let instructions = (0..goals.len())
+            .map(|a| {
+                cases.iter().fold(Vec::new(), |mut per_subgoal, case| {
+                    per_subgoal.resize(case.subgoal + 1, None);
+                    per_subgoal[case.subgoal] = case
+                        .instructions
+                        .get(a)
+                        .cloned()
+                        .flatten()
+                        .map(|t| reading.policy_text(&t, &goals[a]));
+                    per_subgoal
+                })
+            })
+            .collect();
+        let runs = EpisodeRuns {
+            key: source.key(k),
+            runs,
+            instructions,
+        };
+        encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
+    });
+    let (per_episode, skipped) = walked?;
+    Ok(gather(per_episode, skipped))
+}
+
+/// The run of `case` from its perturbed start, rendered at `side`; a refused start is the run's
+/// problem.
+fn perturbed_run(case: &SubgoalCase, seed: u64, side: usize) -> OpenRun {
+    let mut run = OpenRun {
+        side,
+        subgoal: case.subgoal,
+        kind: case.kind,
+        frames: Vec::new(),
+        actions: Vec::new(),
+        classes: Vec::new(),
+        held: held_class(&case.start),
+        problem: None,
+    };
+    let perturbed = match &case.prefix_failure {
+        Some(failure) => Err(format!("the expert's prefix failed at {failure}")),
+        None => crate::perturb::perturbed_case(case, seed),
+    };
+    let perturbed = match perturbed {
+        Ok(p) => p,
+        Err(why) => {
+            run.problem = Some(format!("perturbed start: {why}"));
+            return run;
+        }
+    };
+    let mut world = perturbed.start.clone();
+    let frame = |w: &World| hacr_sim::render_rgb(w, w.agent.pose, side, &w.palette());
+    for (step, target) in &perturbed.expert {
+        run.frames.push(frame(&world));
+        run.actions.push(step.action);
+        run.classes.push(step.class);
+        let action = match target {
+            Some(h) => Action::on_object(step.action, world.object(*h).id.clone()),
+            None => Action::plain(step.action),
+        };
+        // Checked by `perturbed_case`: every step succeeds.
+        let _ = world.step(&action);
+    }
+    run.frames.push(frame(&world));
+    run
 }
 
 /// The samples of every episode's encoded runs, one per annotation with an instruction; an
@@ -584,22 +680,30 @@ pub fn run_case<M: ObjectMasker>(
             }
             break SubgoalEnd::Stopped;
         }
-        let masks = masker
-            .instances(&observation, step.class)
-            .map_err(|e| internal("masker", &e))?;
-        let mask = choice.choose(step.class, &masks);
-        let world = env.oracle().map_err(|e| internal("world", &e))?;
-        if let Some(first) = step_miss(&step, expert).or_else(|| mask_miss(world, &mask, expert)) {
-            miss.get_or_insert(first);
-        }
-        actions.push(format!("{:?} {}", step.action, step.class.name()));
-        let result = env
-            .step(&masked_action(step.action, &mask))
-            .map_err(|e| internal("step", &e))?;
+        let (sent, no_mask) = if step.action.is_navigation() {
+            // A policy that moves: the step goes as it is.
+            miss = miss.or_else(|| step_miss(&step, expert));
+            actions.push(format!("{:?}", step.action));
+            (Action::plain(step.action), false)
+        } else {
+            let masks = masker
+                .instances(&observation, step.class)
+                .map_err(|e| internal("masker", &e))?;
+            let mask = choice.choose(step.class, &masks);
+            let world = env.oracle().map_err(|e| internal("world", &e))?;
+            if let Some(first) =
+                step_miss(&step, expert).or_else(|| mask_miss(world, &mask, expert))
+            {
+                miss.get_or_insert(first);
+            }
+            actions.push(format!("{:?} {}", step.action, step.class.name()));
+            (masked_action(step.action, &mask), mask.is_none())
+        };
+        let result = env.step(&sent).map_err(|e| internal("step", &e))?;
         steps += 1;
         if let Some(failure) = &result.observation.failure {
             failures += 1;
-            if mask.is_none() && *failure == ActionFailure::MaskSelectsNothing {
+            if no_mask && *failure == ActionFailure::MaskSelectsNothing {
                 no_instance += 1;
             }
         }
@@ -674,7 +778,9 @@ fn step_miss(
 ) -> Option<Miss> {
     match expert {
         Some((e, _)) if e.action != step.action => Some(Miss::WrongAction),
-        Some((e, _)) if e.class != step.class => Some(Miss::WrongClass),
+        Some((e, _)) if e.class != step.class && !e.action.is_navigation() => {
+            Some(Miss::WrongClass)
+        }
         None => Some(Miss::WrongAction),
         _ => None,
     }
@@ -724,6 +830,8 @@ pub struct SubgoalEvalOptions {
     /// What the policies read for their instruction: the reading they were trained with
     /// ([`crate::policy_jobs::RunPolicies::reading`]).
     pub reading: Reading,
+    /// Where each subgoal starts: ALFRED's (the expert's pose) or perturbed.
+    pub start: Start,
 }
 
 /// The figures of one group of invocations.
@@ -1078,6 +1186,13 @@ where
         Ok(c) => *c,
         Err(why) => {
             apart.push(not(format!("no condition: {why}")));
+            return Ok(());
+        }
+    };
+    let case = &match options.start.apply(case) {
+        Ok(c) => c,
+        Err(why) => {
+            apart.push(not(format!("the perturbed start is refused: {why}")));
             return Ok(());
         }
     };

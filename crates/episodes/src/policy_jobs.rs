@@ -20,7 +20,9 @@ use hacr_types::{fnv1a_64, percent, SubgoalKind, Table};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
 use crate::jobs::{require_trained, training_data, training_progress, write_left_out};
-use crate::policies::{flat_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase};
+use crate::policies::{
+    flat_samples, perturbed_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase,
+};
 use crate::snapshots::EpochSnapshots;
 use crate::{skipped_lines, EpisodeError, Progress, Skipped, Source};
 
@@ -216,6 +218,9 @@ pub struct SubgoalTraining {
     pub reading: Reading,
     /// The class heads read the object in hand ([`PolicyConfig::memory`]).
     pub memory: bool,
+    /// Beside each expert run, one from a perturbed start ([`crate::perturb`], drawn under
+    /// the training seed); the policies then move and look too ([`PolicyConfig::moves`]).
+    pub perturbed: bool,
     /// Continue each policy's folder after its last finished epoch.
     pub resume: bool,
     /// A folder each policy's finished epochs are copied to, as `epoch-<n>/subgoal-<type>/`
@@ -408,6 +413,25 @@ fn build_samples(
             progress,
         )?
     };
+    if options.perturbed && !kinds.is_empty() {
+        let perturbed = perturbed_samples(
+            source,
+            &options.episodes,
+            &kinds,
+            options.reading,
+            encoder,
+            options.copies,
+            options.train.seed,
+            progress,
+        )?;
+        built.runs += perturbed.runs;
+        built.frames += perturbed.frames;
+        built.left_out.extend(perturbed.left_out);
+        built.skipped.extend(perturbed.skipped);
+        for (kind, samples) in perturbed.samples {
+            built.samples.entry(kind).or_default().extend(samples);
+        }
+    }
     if !options.kinds.contains(&PolicyKind::Flat) {
         return Ok((built, Vec::new()));
     }
@@ -445,7 +469,8 @@ fn train_one(
         vocab.len(),
         encoder.channels(),
     )
-    .with_memory(options.memory);
+    .with_memory(options.memory)
+    .with_moves(options.perturbed);
     let mut model = PolicyModel::untrained(&config, vocab, options.train.seed)?;
     let training_data = training_data([
         ("source", json!(source.describe())),

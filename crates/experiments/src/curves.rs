@@ -250,6 +250,7 @@ fn subgoal_curve(
         max_failures: 10,
         annotations: None,
         reading: hacr_alfred::Reading::Subtasks,
+        start: hacr_episodes::perturb::Start::Expert,
     };
     let mut subgoal = Vec::new();
     for epoch in 1..=config.policy_epochs {

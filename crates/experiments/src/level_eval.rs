@@ -8,6 +8,7 @@ use std::path::Path;
 use hacr_alfred::Reading;
 use hacr_episodes::nav_eval::{eval_nav, NavEvalConfig, NavReport};
 use hacr_episodes::nav_jobs::{master_run, RunMaster};
+use hacr_episodes::perturb::Start;
 use hacr_episodes::policies::{
     eval_subgoals, expert_policy, Masking, SubgoalEvalOptions, SubgoalReport,
 };
@@ -88,6 +89,8 @@ pub struct SubgoalScoring<'a> {
     pub episodes: Vec<usize>,
     /// Annotations per subgoal (all for `None`, as ALFRED).
     pub annotations: Option<usize>,
+    /// Where each subgoal starts.
+    pub start: Start,
 }
 
 /// The masking `mode` names, with its name for the report.
@@ -115,11 +118,16 @@ pub fn score_subgoals(
     progress: &dyn Progress,
 ) -> Result<SubgoalReport, OrchestratorError> {
     let (masking, name) = masking(scoring.masker)?;
+    let name = match scoring.start {
+        Start::Expert => name,
+        start => format!("{name}; starts {}", start.describe()),
+    };
     let mut options = SubgoalEvalOptions {
         kinds: scoring.kinds.clone(),
         max_failures: 10,
         annotations: scoring.annotations,
         reading: Reading::Subtasks,
+        start: scoring.start,
     };
     let episodes = &scoring.episodes;
     Ok(match scoring.policies {
@@ -303,6 +311,7 @@ pub fn score_subgoals_procedural(
         masker: "target",
         episodes: (0..episodes).collect(),
         annotations: None,
+        start: Start::Expert,
     };
     score_subgoals(&Source::procedural(series), &scoring, progress)
 }

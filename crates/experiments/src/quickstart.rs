@@ -270,6 +270,7 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         encoder,
         reading: Reading::Subtasks,
         memory: false,
+        perturbed: false,
         resume: config.resume,
         snapshots: None,
     }

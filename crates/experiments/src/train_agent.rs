@@ -1103,6 +1103,7 @@ fn policy_stage(
         encoder: record.clone(),
         reading: Reading::Subtasks,
         memory: false,
+        perturbed: false,
         resume: recipe.resume,
         snapshots: None,
     };

@@ -5,7 +5,9 @@ use std::str::FromStr;
 use hacr_types::TypesError;
 use serde::{Deserialize, Serialize};
 
-use crate::PolicyKind;
+use hacr_types::LowAction;
+
+use crate::{PolicyKind, FLAT_ACTIONS};
 
 /// How the action and the object class are computed (hacr-model.md §9, §14).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -145,6 +147,11 @@ pub struct PolicyConfig {
     /// back what it put in). Checkpoints written before the field existed read `false`.
     #[serde(default)]
     pub memory: bool,
+    /// Whether the policy may also move and look (the flat baseline's actions, navigation
+    /// included), so from a start the master leaves it can step and look before it acts.
+    /// Checkpoints written before the field existed read `false`.
+    #[serde(default)]
+    pub moves: bool,
 }
 
 impl PolicyConfig {
@@ -167,7 +174,38 @@ impl PolicyConfig {
             dropout: 0.3,
             max_steps: if kind == PolicyKind::Flat { 1000 } else { 20 },
             memory: false,
+            moves: false,
         }
+    }
+
+    /// The same configuration with navigation actions in the head, or not.
+    pub fn with_moves(mut self, moves: bool) -> PolicyConfig {
+        self.moves = moves;
+        self
+    }
+
+    /// The actions the head answers over, STOP last: the kind's, or with
+    /// [`PolicyConfig::moves`] every low action.
+    pub fn actions(&self) -> &'static [LowAction] {
+        match self.moves {
+            true => &FLAT_ACTIONS,
+            false => self.kind.actions(),
+        }
+    }
+
+    /// The head index of `action`; `None` for an action outside [`PolicyConfig::actions`].
+    pub fn action_index(&self, action: LowAction) -> Option<usize> {
+        self.actions().iter().position(|&a| a == action)
+    }
+
+    /// Index of STOP in [`PolicyConfig::actions`].
+    pub fn stop_index(&self) -> usize {
+        self.actions().len() - 1
+    }
+
+    /// The previous-action input at the first step, when no action precedes it.
+    pub fn start_index(&self) -> usize {
+        self.actions().len()
     }
 
     /// The same configuration with the object in hand read by the class head, or not.

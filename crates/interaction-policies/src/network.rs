@@ -111,7 +111,7 @@ impl PolicyNet {
             vec![Stream::new(config, vb.pp("stream"))?]
         };
         let head = config.head_input();
-        let actions = config.kind.actions().len();
+        let actions = config.actions().len();
         let held = match config.memory {
             true => Some(candle_nn::embedding(
                 N_OBJECT_CLASSES,

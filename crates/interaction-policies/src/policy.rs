@@ -71,7 +71,7 @@ impl LearnedPolicy {
                 encoder.channels()
             )));
         }
-        let previous = model.config().kind.start_index();
+        let previous = model.config().start_index();
         let net = Arc::new(PolicyNet::detached(model.config(), &model.varmap)?);
         Ok(LearnedPolicy {
             model,
@@ -94,7 +94,7 @@ impl InteractionPolicy for LearnedPolicy {
         let ids = self.model.vocab.encode(instruction);
         let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu)?;
         self.state = Some(self.net.start(&tokens)?);
-        self.previous = self.model.config().kind.start_index();
+        self.previous = self.model.config().start_index();
         self.held = held;
         Ok(())
     }
@@ -125,7 +125,7 @@ impl InteractionPolicy for LearnedPolicy {
         let class = class.argmax(D::Minus1)?.to_scalar::<u32>()? as usize + 1;
         self.previous = action;
         let step = PolicyStep {
-            action: config.kind.actions()[action],
+            action: config.actions()[action],
             class: ObjectClass::from_index(class).expect("an index of the 119 classes"),
         };
         self.held = in_hand_after(self.held, step.action, step.class);

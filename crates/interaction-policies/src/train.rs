@@ -49,14 +49,10 @@ pub struct RunFrames {
 }
 
 impl RunFrames {
-    /// Checks the run's shape against `channels x cells` features and its actions against the
-    /// action head of `policy`.
-    pub fn check(
-        &self,
-        channels: usize,
-        cells: usize,
-        policy: PolicyKind,
-    ) -> Result<(), PolicyError> {
+    /// Checks the run's shape against the features `config` reads and its actions against
+    /// its action head.
+    pub fn check(&self, config: &PolicyConfig) -> Result<(), PolicyError> {
+        let (channels, cells, policy) = (config.channels, config.cells, config.kind);
         let name = || format!("run {} subgoal {}", self.key, self.subgoal);
         if self.actions.is_empty() || self.actions.len() != self.classes.len() {
             return Err(invalid(format!(
@@ -69,10 +65,11 @@ impl RunFrames {
         if let Some(a) = self
             .actions
             .iter()
-            .find(|&&a| policy.action_index(a).is_none())
+            .find(|&&a| config.action_index(a).is_none())
         {
+            let moves = if config.moves { "" } else { " without moves" };
             return Err(invalid(format!(
-                "{}: {a:?} is not an action of the {policy} policy",
+                "{}: {a:?} is not an action of the {policy} policy{moves}",
                 name()
             )));
         }
@@ -319,7 +316,7 @@ impl PolicyModel {
             )));
         }
         for s in samples {
-            s.run.check(config.channels, config.cells, config.kind)?;
+            s.run.check(config)?;
         }
         Ok(())
     }
@@ -342,8 +339,7 @@ impl PolicyModel {
             .unwrap_or(1);
         let b = chunk.len();
         let mut features = vec![0f32; b * t * frame];
-        let kind = c.kind;
-        let mut previous = vec![vec![kind.start_index() as u32; t]; b];
+        let mut previous = vec![vec![c.start_index() as u32; t]; b];
         let mut held = vec![vec![0u32; t]; b];
         let mut actions = vec![vec![0u32; t]; b];
         let mut classes = vec![vec![0u32; t]; b];
@@ -362,9 +358,9 @@ impl PolicyModel {
                     hand = in_hand_after(hand, run.actions[step], run.classes[step]);
                 }
                 let label = if step < n {
-                    kind.action_index(run.actions[step]).expect("checked")
+                    c.action_index(run.actions[step]).expect("checked")
                 } else {
-                    kind.stop_index()
+                    c.stop_index()
                 };
                 actions[row][step] = label as u32;
                 if step + 1 < t {

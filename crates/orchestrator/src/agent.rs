@@ -990,7 +990,7 @@ impl<'a> Run<'a> {
     ) -> Fallible<(InvocationEnd, usize)> {
         let mut choice = InstanceChoice::new(0.0);
         let cap = policy.max_steps();
-        let mut steps = 0usize;
+        let (mut steps, mut interactions) = (0usize, 0usize);
         let end = loop {
             if self.steps >= self.config.budget.max_steps
                 || self.failures >= self.config.budget.max_failures
@@ -1006,7 +1006,18 @@ impl<'a> Run<'a> {
             if step.action == LowAction::Stop {
                 break InvocationEnd::Stopped;
             }
-            let expert_target = case.and_then(|c| c.expert.get(steps)).and_then(|(_, t)| *t);
+            if step.action.is_navigation() {
+                // A policy that moves: the step goes as it is (a blocked one counts as a
+                // failed action against the budget).
+                steps += 1;
+                self.send(&Action::plain(step.action), None, Some(p))?;
+                continue;
+            }
+            // The expert's interactions line up with the policy's, its moves aside.
+            let expert_target = case
+                .and_then(|c| c.expert.get(interactions))
+                .and_then(|(_, t)| *t);
+            interactions += 1;
             let oracle_id = expert_target
                 .zip(case)
                 .map(|(h, c)| c.start.object(h).id.clone())

@@ -1,13 +1,14 @@
 //! The interaction policies' samples, the subgoal evaluation and the run's loading checks.
 
 use hacr_alfred::Reading;
+use hacr_episodes::perturb::{perturbed_case, Start};
 use hacr_episodes::policies::{
-    eval_subgoals, expert_policy, flat_samples, policy_samples, subgoal_cases, Masking, Miss,
-    SubgoalEnd, SubgoalEvalOptions,
+    eval_subgoals, expert_policy, flat_samples, perturbed_samples, policy_samples, subgoal_cases,
+    Masking, Miss, SubgoalEnd, SubgoalEvalOptions,
 };
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, SubgoalTraining};
 use hacr_episodes::{Silent, Source};
-use hacr_interaction_policies::{PolicyKind, PolicyTrainConfig, Preset, Sizes};
+use hacr_interaction_policies::{PolicyConfig, PolicyKind, PolicyTrainConfig, Preset, Sizes};
 use hacr_mask_rcnn_adapter::OracleMasker;
 use hacr_types::{LowAction, ObjectClass, SubgoalKind};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
@@ -134,6 +135,7 @@ fn the_experts_own_runs_meet_every_condition_and_the_conditions_do_not_hold_at_t
         max_failures: 10,
         annotations: None,
         reading: Reading::Subtasks,
+        start: Start::Expert,
     };
     // With the subgoal's own instances the expert meets every condition at its own length.
     let report = eval_subgoals(
@@ -176,6 +178,139 @@ fn the_experts_own_runs_meet_every_condition_and_the_conditions_do_not_hold_at_t
     assert!(oracle.mean_sr >= 0.8, "{}", oracle.mean_sr);
 }
 
+#[test]
+fn perturbed_starts_are_seeded_leave_the_experts_pose_and_the_expert_finishes_from_each() {
+    let source = replica_source("train");
+    let kinds = SubgoalKind::INTERACTIONS.to_vec();
+    let (mut drawn, mut refused, mut moved_on) = (0, 0, 0);
+    let mut differs = false;
+    for k in 0..source.count().unwrap() {
+        for case in subgoal_cases(&source, k, &kinds).unwrap() {
+            let (a, b) = (perturbed_case(&case, 1), perturbed_case(&case, 1));
+            match (&a, &b) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(
+                        a.start.agent.pose, b.start.agent.pose,
+                        "one seed, one start"
+                    );
+                    assert_eq!(a.expert, b.expert);
+                    assert_ne!(a.start.agent.pose, case.start.agent.pose);
+                    // Moves first, then the expert's own interactions unchanged.
+                    let moves = a.expert.len() - case.expert.len();
+                    assert_eq!(a.expert[moves..], case.expert[..]);
+                    assert!(a.expert[..moves].iter().all(|(s, t)| {
+                        s.action.is_navigation()
+                            && s.class == ObjectClass::BACKGROUND
+                            && t.is_none()
+                    }));
+                    moved_on += usize::from(moves > 0);
+                    drawn += 1;
+                    if let Ok(c) = perturbed_case(&case, 2) {
+                        differs |= c.start.agent.pose != a.start.agent.pose;
+                    }
+                }
+                (Err(x), Err(y)) => {
+                    assert_eq!(x, y);
+                    refused += 1;
+                }
+                _ => panic!("one seed gave a start and a refusal"),
+            }
+        }
+    }
+    assert!(
+        drawn > 10 && moved_on > 0 && differs,
+        "{drawn} {moved_on} {differs}"
+    );
+    // The expert's steps from every perturbed start meet the condition; refused starts are
+    // counted apart, never dropped.
+    let episodes: Vec<usize> = (0..source.count().unwrap()).collect();
+    let options = SubgoalEvalOptions {
+        kinds,
+        max_failures: 10,
+        annotations: Some(1),
+        reading: Reading::Subtasks,
+        start: Start::Perturbed { seed: 1 },
+    };
+    let report = eval_subgoals(
+        &source,
+        &episodes,
+        &options,
+        &expert_policy,
+        &Masking::<OracleMasker>::Target,
+        "test",
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(report.outcomes.len(), drawn);
+    assert!(
+        report.outcomes.iter().all(|o| o.success()),
+        "{:?}",
+        report.outcomes
+    );
+    let apart = report
+        .not_evaluated
+        .iter()
+        .filter(|n| n.reason.starts_with("the perturbed start is refused"))
+        .count();
+    assert_eq!(apart, refused);
+    assert_eq!(
+        "perturbed:7".parse::<Start>().unwrap(),
+        Start::Perturbed { seed: 7 }
+    );
+    assert!("sideways".parse::<Start>().is_err());
+}
+
+#[test]
+fn runs_from_perturbed_starts_move_before_they_act_and_train_only_a_policy_that_moves() {
+    let source = Source::procedural(1);
+    let episodes: Vec<usize> = (0..6).collect();
+    let kinds = [SubgoalKind::Pickup, SubgoalKind::Put];
+    let built = perturbed_samples(
+        &source,
+        &episodes,
+        &kinds,
+        Reading::Subtasks,
+        &encoder(),
+        1,
+        1,
+        &Silent,
+    )
+    .unwrap();
+    let runs: Vec<_> = built.samples.values().flatten().map(|s| &s.run).collect();
+    assert!(!runs.is_empty());
+    assert!(runs
+        .iter()
+        .any(|r| r.actions.iter().any(|a| a.is_navigation())));
+    for r in &runs {
+        assert_eq!(r.features[0].len(), (r.actions.len() + 1) * 64 * 49);
+        for (a, c) in r.actions.iter().zip(&r.classes) {
+            assert_eq!(
+                a.is_navigation(),
+                *c == ObjectClass::BACKGROUND,
+                "{:?}",
+                r.actions
+            );
+        }
+    }
+    let config = |moves| {
+        PolicyConfig::new(
+            PolicyKind::One(SubgoalKind::Pickup),
+            Preset::Paper,
+            Sizes::TINY,
+            10,
+            64,
+        )
+        .with_moves(moves)
+    };
+    let moving = runs
+        .iter()
+        .find(|r| r.actions.iter().any(|a| a.is_navigation()))
+        .unwrap();
+    let refused = moving.check(&config(false)).unwrap_err().to_string();
+    assert!(refused.contains("without moves"), "{refused}");
+    moving.check(&config(true)).unwrap();
+}
+
 fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
     SubgoalTraining {
         kinds,
@@ -192,6 +327,7 @@ fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
         encoder: EncoderRecord::Untrained { seed },
         reading: Reading::Subtasks,
         memory: false,
+        perturbed: false,
         resume: false,
         snapshots: None,
     }
@@ -218,6 +354,7 @@ fn a_run_trains_its_policies_and_an_evaluation_refuses_missing_ones_and_other_en
         max_failures: 10,
         annotations: Some(1),
         reading: Reading::Subtasks,
+        start: Start::Expert,
     };
     let factory = loaded.factory();
     let scored = eval_subgoals(
