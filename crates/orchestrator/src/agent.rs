@@ -50,6 +50,7 @@ use hacr_vision::{Backbone, ChannelShuffle};
 use crate::plan::{check_plan, constrained_plan};
 use crate::record::{
     ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord, LevelTimes,
+    MaskMisses, SMALL_TARGET_PIXELS,
 };
 use crate::truth::EpisodeTruth;
 use crate::{AgentConfig, PccGrammar};
@@ -256,6 +257,7 @@ struct Run<'a> {
     /// The class of the object the agent carries by its own record: set by a Pickup that did
     /// not fail (the class the policy asked for), cleared by a Put that did not.
     held: ObjectClass,
+    mask_misses: MaskMisses,
     api_actions: Vec<ApiAction>,
     last_manipulate_missed: bool,
     last_failure_no_instance: bool,
@@ -350,6 +352,7 @@ impl<'a> Run<'a> {
             evasions: 0,
             first_failure: None,
             held: ObjectClass::BACKGROUND,
+            mask_misses: MaskMisses::default(),
             api_actions: Vec::new(),
             last_manipulate_missed: false,
             last_failure_no_instance: false,
@@ -819,9 +822,29 @@ impl<'a> Run<'a> {
         let preferred = self.preferred(self.pointer);
         let found = self.instances(object, preferred)?;
         let min = self.config.gate_min_score;
-        Ok(found
+        let passed = found
             .iter()
-            .any(|m| m.class == object && (m.score > min || min <= 0.0)))
+            .any(|m| m.class == object && (m.score > min || min <= 0.0));
+        if self.masker.is_some() && !self.config.oracles.masks {
+            // A learned masker's answer against the simulator's own instances.
+            let shows = hacr_mask_rcnn_adapter::OracleMasker
+                .instances(&self.observation, object)
+                .map_err(internal("the simulator's instances"))?
+                .iter()
+                .any(|m| m.class == object);
+            self.mask_misses.gate_false_positive += usize::from(passed && !shows);
+            self.mask_misses.gate_false_negative += usize::from(!passed && shows);
+        }
+        Ok(passed)
+    }
+
+    /// Pixels of the current frame showing `handle` in the simulator's instances.
+    fn pixels_of(&self, handle: hacr_sim::ObjectHandle) -> usize {
+        let id = handle.instance_id();
+        self.observation
+            .instances
+            .as_ref()
+            .map_or(0, |f| f.ids.iter().filter(|&&i| i == id).count())
     }
 
     /// The instance ids of the expert's targets for plan item `p` first, then of every
@@ -1076,10 +1099,17 @@ impl<'a> Run<'a> {
             let frame = render(world, world.agent.pose, FRAME_SIZE, &world.palette());
             resolve_mask(world, m, &frame)
         });
-        if let (Some(got), Some(want)) = (resolved, expert_target) {
-            if got != want {
-                self.first_failure.get_or_insert(FirstFailure::OtherObject);
-            }
+        let wrong = matches!((resolved, expert_target), (Some(got), Some(want)) if got != want);
+        if wrong {
+            self.first_failure.get_or_insert(FirstFailure::OtherObject);
+        }
+        let missing = mask.is_none();
+        self.mask_misses.wrong_instance += usize::from(wrong);
+        self.mask_misses.no_instance += usize::from(missing);
+        if wrong || missing {
+            let pixels = expert_target.map_or(0, |h| self.pixels_of(h));
+            let small = pixels > 0 && pixels < SMALL_TARGET_PIXELS;
+            self.mask_misses.small_target += usize::from(small);
         }
         let object_id = resolved.map(|h| world.object(h).id.clone());
         self.timing.masker += since(started);
@@ -1210,6 +1240,7 @@ impl<'a> Run<'a> {
             loops: self.loops,
             evasions: self.evasions,
             first_failure: self.first_failure,
+            mask_misses: self.mask_misses,
             look_around: self.config.look_around,
             api_actions: self.api_actions,
             timing: self.timing,

@@ -452,6 +452,7 @@ fn crashed(
         loops: 0,
         evasions: 0,
         first_failure: None,
+        mask_misses: crate::MaskMisses::default(),
         look_around: config.look_around,
         api_actions: Vec::new(),
         timing: crate::LevelTimes::default(),
@@ -579,6 +580,39 @@ pub struct InvocationFigures {
     pub condition_met: usize,
 }
 
+/// The masker's misses of the episodes of one end reason.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct MaskMissRow {
+    /// Episodes of the end reason.
+    pub episodes: usize,
+    /// Their misses summed.
+    pub events: crate::MaskMisses,
+    /// Episodes with at least one of each miss, in [`crate::MaskMisses::NAMES`]' order.
+    pub episodes_with: [usize; 5],
+}
+
+/// The rows of [`EvalReport::mask_misses`]: per end reason, and `all`.
+fn mask_rows(records: &[EpisodeRecord]) -> BTreeMap<String, MaskMissRow> {
+    let mut rows: BTreeMap<String, MaskMissRow> = BTreeMap::new();
+    for r in records {
+        for key in [format!("{:?}", r.end), "all".to_string()] {
+            let row = rows.entry(key).or_default();
+            row.episodes += 1;
+            let m = r.mask_misses;
+            let e = &mut row.events;
+            e.gate_false_positive += m.gate_false_positive;
+            e.gate_false_negative += m.gate_false_negative;
+            e.wrong_instance += m.wrong_instance;
+            e.no_instance += m.no_instance;
+            e.small_target += m.small_target;
+            for (with, count) in row.episodes_with.iter_mut().zip(m.counts()) {
+                *with += usize::from(count > 0);
+            }
+        }
+    }
+    rows
+}
+
 /// An evaluation's report.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
@@ -598,6 +632,8 @@ pub struct EvalReport {
     pub first_failures: BTreeMap<String, usize>,
     /// Share of failed episodes whose first failure is the masker's.
     pub mask_first_share: f64,
+    /// The masker's misses per end reason (and `all`), against the simulator's instances.
+    pub mask_misses: BTreeMap<String, MaskMissRow>,
     /// Mean episode length (actions) of successes and of failures.
     pub mean_length: (f64, f64),
     /// Plans equal to the ground truth.
@@ -678,6 +714,7 @@ impl EvalReport {
             subgoals,
             first_failures,
             mask_first_share: mask_first as f64 / failed.max(1) as f64,
+            mask_misses: mask_rows(records),
             mean_length: (mean(len_ok, n_ok), mean(len_bad, n_bad)),
             exact_plans,
             per_episode: (loops as f64 / n, evasions as f64 / n, misses as f64 / n),
@@ -764,6 +801,21 @@ impl EvalReport {
         table
     }
 
+    /// The masker's misses per end reason: events, and in brackets the episodes with one.
+    pub fn mask_table(&self) -> Table {
+        let mut header = vec!["end reason", "episodes"];
+        header.extend(crate::MaskMisses::NAMES);
+        let mut table = Table::new(&header);
+        for (reason, row) in &self.mask_misses {
+            let mut cells = vec![reason.clone(), row.episodes.to_string()];
+            for (events, with) in row.events.counts().iter().zip(row.episodes_with) {
+                cells.push(format!("{events} ({with})"));
+            }
+            table.row(cells);
+        }
+        table
+    }
+
     /// Interaction invocations per subgoal type: STOP rate and the simulator's verdict.
     pub fn subgoal_table(&self) -> Table {
         let mut table = Table::new(&[
@@ -793,10 +845,11 @@ impl EvalReport {
         let (n, (wins, fails), (escapes, evasions, gates)) =
             (self.overall.episodes, self.mean_length, self.per_episode);
         let mut out = format!(
-            "{}\n{}\n{}\nexact plans {} of {n}; failed episodes whose first failure is a mask: {:.2}%; mean length {wins:.1} (successes) / {fails:.1} (failures) actions; per episode {escapes:.2} loop escapes, {evasions:.2} evasions, {gates:.2} gate misses\n",
+            "{}\n{}\n{}\nthe masker's misses against the simulator's instances (events, episodes with one in brackets):\n{}\nexact plans {} of {n}; failed episodes whose first failure is a mask: {:.2}%; mean length {wins:.1} (successes) / {fails:.1} (failures) actions; per episode {escapes:.2} loop escapes, {evasions:.2} evasions, {gates:.2} gate misses\n",
             self.table(),
             self.end_table(),
             self.subgoal_table(),
+            self.mask_table(),
             self.exact_plans,
             100.0 * self.mask_first_share,
         );
@@ -810,7 +863,7 @@ impl EvalReport {
     }
 
     /// `{"split", "episodes", "expected", "sr", "gc", "plw_sr", "plw_gc", "end_reasons",
-    /// "per_task_type", "subgoals", "first_failures", "mask_first_share", "mean_length",
+    /// "per_task_type", "subgoals", "first_failures", "mask_first_share", "mask_misses", "mean_length",
     /// "paper", "config"}`.
     pub fn to_json(&self) -> serde_json::Value {
         let ends: BTreeMap<String, usize> = self
@@ -835,6 +888,7 @@ impl EvalReport {
             "subgoals": self.subgoals,
             "first_failures": self.first_failures,
             "mask_first_share": self.mask_first_share,
+            "mask_misses": self.mask_misses,
             "mean_length": {"successes": self.mean_length.0, "failures": self.mean_length.1},
             "exact_plans": self.exact_plans,
             "per_episode": {"loops": self.per_episode.0, "evasions": self.per_episode.1, "gate_misses": self.per_episode.2},

@@ -55,6 +55,7 @@ pub use plan::{check_plan, constrained_plan};
 pub use plots::{length_svg, task_type_svg, write_plots, LENGTH_PLOT, TASK_TYPE_PLOT};
 pub use record::{
     ApiAction, EndReason, EpisodeRecord, FirstFailure, InvocationEnd, InvocationRecord, LevelTimes,
+    MaskMisses, SMALL_TARGET_PIXELS,
 };
 pub use truth::{EpisodeTruth, GotoTruth};
 pub use video::{draw_text, episode_frames, write_episode_gif};

@@ -190,6 +190,50 @@ impl LevelTimes {
     }
 }
 
+/// The target pixels under which an object counts as small (masker.md's 1,600, 29% of
+/// ALFRED's interactions).
+pub const SMALL_TARGET_PIXELS: usize = 1600;
+
+/// The masker's misses in one episode, each judged against the simulator's own instances: the
+/// attribution the learned masker's row is read by.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MaskMisses {
+    /// Gates a learned masker passed while the simulator's frame shows no instance of the
+    /// subtask's object.
+    pub gate_false_positive: usize,
+    /// Gates a learned masker turned back while the simulator's frame shows one.
+    pub gate_false_negative: usize,
+    /// Interactions whose chosen mask selects another object than the expert's target.
+    pub wrong_instance: usize,
+    /// Interactions for which no instance of the class was found.
+    pub no_instance: usize,
+    /// Of the wrong and missing instances, those whose expert target shows in the frame but
+    /// covers fewer than [`SMALL_TARGET_PIXELS`] pixels.
+    pub small_target: usize,
+}
+
+impl MaskMisses {
+    /// The counts in [`MaskMisses::NAMES`]' order.
+    pub fn counts(&self) -> [usize; 5] {
+        [
+            self.gate_false_positive,
+            self.gate_false_negative,
+            self.wrong_instance,
+            self.no_instance,
+            self.small_target,
+        ]
+    }
+
+    /// The names of [`MaskMisses::counts`].
+    pub const NAMES: [&'static str; 5] = [
+        "gate false positive",
+        "gate false negative",
+        "wrong instance",
+        "no instance",
+        "small target",
+    ];
+}
+
 /// Everything recorded of one episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
@@ -247,6 +291,9 @@ pub struct EpisodeRecord {
     pub evasions: usize,
     /// The first thing that went wrong, if anything did.
     pub first_failure: Option<FirstFailure>,
+    /// The masker's misses (episodes recorded before the field existed read none).
+    #[serde(default)]
+    pub mask_misses: MaskMisses,
     /// How the side views were paid for (reported with every result, P15).
     pub look_around: LookAround,
     /// Every action sent, in order.

@@ -117,6 +117,59 @@ fn every_oracle_solves_most_procedural_episodes_and_every_episode_counts() {
 }
 
 #[test]
+fn the_maskers_misses_are_counted_per_end_reason_against_the_simulators_instances() {
+    use hacr_mask_rcnn_adapter::segmenter::SegmenterConfig;
+    use hacr_mask_rcnn_adapter::{AnyMasker, LearnedMasker, OracleMasker};
+    let source = Source::procedural(SERIES);
+    // An untrained master asks for MANIPULATE where the object may not show.
+    let mut config = config("pcc,oem,interactions");
+    config.budget.max_steps = 60;
+    let mut totals = Vec::new();
+    for masker in [
+        AnyMasker::Oracle(OracleMasker),
+        AnyMasker::Learned(Box::new(
+            LearnedMasker::untrained(SegmenterConfig::default(), 3).unwrap(),
+        )),
+    ] {
+        let levels = Levels {
+            masker: Some(masker),
+            ..untrained_levels()
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("m.jsonl");
+        let outcome = run_eval(&job(&source, &levels, &config, &file, 4, None), &Silent).unwrap();
+        let rows = &outcome.report.mask_misses;
+        let all = &rows["all"];
+        assert_eq!(all.episodes, outcome.records.len());
+        let by_reason: usize = rows
+            .iter()
+            .filter(|(k, _)| *k != "all")
+            .map(|(_, r)| r.episodes)
+            .sum();
+        assert_eq!(by_reason, all.episodes);
+        let summed: usize = outcome
+            .records
+            .iter()
+            .map(|r| r.mask_misses.gate_false_negative)
+            .sum();
+        assert_eq!(all.events.gate_false_negative, summed);
+        assert!(outcome.report.summary().contains("gate false negative"));
+        totals.push(all.events);
+    }
+    // The simulator's own instances agree with themselves at every gate; an untrained masker
+    // does not.
+    let (oracle, untrained) = (totals[0], totals[1]);
+    assert_eq!(
+        (oracle.gate_false_positive, oracle.gate_false_negative),
+        (0, 0)
+    );
+    assert!(
+        untrained.gate_false_positive + untrained.gate_false_negative > 0,
+        "{untrained:?}"
+    );
+}
+
+#[test]
 fn an_episode_replays_exactly_and_a_missing_annotation_is_an_internal_end() {
     let source = Source::procedural(SERIES);
     let truth = EpisodeTruth::of(&source, 2).unwrap();
