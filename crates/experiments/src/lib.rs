@@ -60,6 +60,6 @@ pub use quickstart::{
 };
 pub use train_agent::{
     train_agent as train_levels, AgentData, AgentManifest, AgentRecipe, AgentReport, DaggerStage,
-    EncoderStage, LanguagePreset, LevelStage, MaskerStage, StageRecord, StageRow, AGENT_FORMAT,
-    AGENT_MANIFEST, DAGGER_FEATURES, MASTER_FEATURES,
+    EncoderStage, LanguagePreset, LevelStage, MaskerStage, PoliciesStage, StageRecord, StageRow,
+    AGENT_FORMAT, AGENT_MANIFEST, DAGGER_FEATURES, MASTER_FEATURES,
 };

@@ -20,6 +20,7 @@ use hacr_types::{percent, Table};
 
 use crate::{
     AgentData, AgentRecipe, DaggerStage, EncoderStage, LanguagePreset, LevelStage, MaskerStage,
+    PoliciesStage,
 };
 use hacr_orchestrator::{
     episodes_file, eval_items, load_levels, meta_file, run_eval, write_episode_gif, write_plots,
@@ -407,12 +408,12 @@ impl QuickstartConfig {
                 copies: 1,
             },
             dagger: DaggerStage::off(),
-            policies: LevelStage {
+            policies: PoliciesStage::plain(LevelStage {
                 trajectories: self.policy_episodes,
                 epochs: self.policy_epochs,
                 sizes: self.policy_sizes,
                 copies: 2,
-            },
+            }),
             flat: None,
             resume: self.resume,
         };

@@ -20,7 +20,7 @@ impl AgentRecipe {
         };
         match flat {
             true => {
-                let trajectories = recipe.policies.trajectories;
+                let trajectories = recipe.policies.level.trajectories;
                 recipe.with_flat(trajectories, FLAT_EPOCHS)
             }
             false => recipe,
@@ -61,10 +61,20 @@ mod tests {
     fn sets_change_the_fields_they_name() {
         let recipe = AgentRecipe::tiny();
         let changed = (recipe.clone())
-            .with_sets(&sets(&["master.epochs=6", "policies.sizes.hidden=24"]))
+            .with_sets(&sets(&[
+                "master.epochs=6",
+                "policies.sizes.hidden=24",
+                "policies.memory=true",
+                "dagger.goal=interactable",
+            ]))
             .unwrap();
         assert_eq!(changed.master.epochs, 6);
-        assert_eq!(changed.policies.sizes.hidden, 24);
+        assert_eq!(changed.policies.level.sizes.hidden, 24);
+        assert!(changed.policies.memory && !changed.policies.perturbed);
+        assert_eq!(
+            changed.dagger.rounds.goal,
+            hacr_episodes::dagger::DaggerGoal::Interactable
+        );
         assert_eq!(changed.encoder, recipe.encoder);
         assert_eq!(recipe.clone().with_sets(&[]).unwrap(), recipe);
     }
@@ -74,10 +84,10 @@ mod tests {
         assert_eq!(AgentRecipe::chosen(false, false), AgentRecipe::alfred());
         let tiny = AgentRecipe::chosen(true, true);
         let flat = tiny.flat.expect("a flat stage");
-        assert_eq!(flat.trajectories, AgentRecipe::tiny().policies.trajectories);
+        assert_eq!(flat.trajectories, AgentRecipe::tiny().policies.level.trajectories);
         assert_eq!(
             (flat.epochs, flat.sizes),
-            (3, AgentRecipe::tiny().policies.sizes)
+            (3, AgentRecipe::tiny().policies.level.sizes)
         );
         assert_eq!(tiny.master, AgentRecipe::tiny().master);
     }

@@ -169,7 +169,7 @@ pub struct AgentRecipe {
     /// DAgger rounds on the master (none with 0 rounds).
     pub dagger: DaggerStage,
     /// The seven interaction policies.
-    pub policies: LevelStage<Sizes>,
+    pub policies: PoliciesStage,
     /// The flat baseline (the policies' sizes), trained only when asked for.
     pub flat: Option<LevelStage<Sizes>>,
     /// Not a setting: whether an unfinished level continues from its checkpoint
@@ -219,6 +219,33 @@ pub struct MaskerStage {
     pub region_trajectories: usize,
     /// Epochs of the region classifier.
     pub region_epochs: usize,
+}
+
+/// The policies' stage: the level's trajectories, epochs, sizes and copies, and what the
+/// policies read and learn from beyond the expert's runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoliciesStage {
+    /// Trajectories, epochs, sizes and copies.
+    #[serde(flatten)]
+    pub level: LevelStage<Sizes>,
+    /// The class heads read the object in hand (`train-subgoal --memory`).
+    #[serde(default)]
+    pub memory: bool,
+    /// A run from a perturbed start beside each expert run; the policies move and look too
+    /// (`train-subgoal --perturbed`).
+    #[serde(default)]
+    pub perturbed: bool,
+}
+
+impl PoliciesStage {
+    /// The stage of `level` reading the expert's runs only, as before the switches existed.
+    pub fn plain(level: LevelStage<Sizes>) -> PoliciesStage {
+        PoliciesStage {
+            level,
+            memory: false,
+            perturbed: false,
+        }
+    }
 }
 
 /// The DAgger stage: the rounds, and the expert trajectories (of the master's) whose states join
@@ -293,12 +320,12 @@ impl AgentRecipe {
                 expert: 1500,
                 rounds: DaggerConfig::default(),
             },
-            policies: LevelStage {
+            policies: PoliciesStage::plain(LevelStage {
                 trajectories: 0,
                 epochs: 4,
                 sizes: Sizes::SMALL,
                 copies: 2,
-            },
+            }),
             flat: None,
             resume: true,
         }
@@ -338,12 +365,12 @@ impl AgentRecipe {
                     ..DaggerConfig::default()
                 },
             },
-            policies: LevelStage {
+            policies: PoliciesStage::plain(LevelStage {
                 trajectories: 30,
                 epochs: 1,
                 sizes: Sizes::TINY,
                 copies: 2,
-            },
+            }),
             ..AgentRecipe::alfred()
         }
     }
@@ -353,7 +380,7 @@ impl AgentRecipe {
         self.flat = Some(LevelStage {
             trajectories,
             epochs,
-            ..self.policies
+            ..self.policies.level
         });
         self
     }
@@ -484,6 +511,8 @@ fn first_difference(path: &str, a: &Value, b: &Value) -> Option<String> {
             })
         }
         _ if a == b => None,
+        // A switch added to a stage after it was recorded is absent there, and off.
+        (Value::Null, Value::Bool(false)) | (Value::Bool(false), Value::Null) => None,
         _ => Some(format!("{path}: {a} -> {b}")),
     }
 }
@@ -679,6 +708,7 @@ pub fn train_agent(
     })?;
     if let Some(flat) = recipe.flat {
         stages.stage("flat", settings(recipe, data, json!(flat)), || {
+            let flat = PoliciesStage::plain(flat);
             let (options, _) = policy_stage(run, &source, recipe, vec![PolicyKind::Flat], flat)?;
             policy_outcome(&run.join("flat"), &source, &options, progress)
         })?;
@@ -1086,9 +1116,15 @@ fn policy_stage(
     source: &Source,
     recipe: &AgentRecipe,
     kinds: Vec<PolicyKind>,
-    stage: LevelStage<Sizes>,
+    stage: PoliciesStage,
 ) -> Result<(SubgoalTraining, EncoderRecord), OrchestratorError> {
     let record = EncoderRecord::compact(run)?;
+    let (
+        PoliciesStage {
+            memory, perturbed, ..
+        },
+        stage,
+    ) = (stage, stage.level);
     let options = SubgoalTraining {
         kinds,
         preset: Preset::Paper,
@@ -1102,8 +1138,8 @@ fn policy_stage(
         copies: stage.copies,
         encoder: record.clone(),
         reading: Reading::Subtasks,
-        memory: false,
-        perturbed: false,
+        memory,
+        perturbed,
         resume: recipe.resume,
         snapshots: None,
     };
@@ -1156,4 +1192,26 @@ fn policy_outcome(
             percent(accuracy.iter().sum::<f64>() / accuracy.len().max(1) as f64)
         ),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_switch_absent_from_a_record_reads_as_off_and_any_other_change_is_named() {
+        let before = json!({"stage": {"epochs": 4}});
+        let off = json!({"stage": {"epochs": 4, "memory": false}});
+        let on = json!({"stage": {"epochs": 4, "memory": true}});
+        assert_eq!(first_difference("", &before, &off), None);
+        assert_eq!(
+            first_difference("", &before, &on).as_deref(),
+            Some("stage.memory: null -> true")
+        );
+        let more = json!({"stage": {"epochs": 6, "memory": false}});
+        assert_eq!(
+            first_difference("", &off, &more).as_deref(),
+            Some("stage.epochs: 4 -> 6")
+        );
+    }
 }
