@@ -680,25 +680,19 @@ pub fn run_case<M: ObjectMasker>(
             }
             break SubgoalEnd::Stopped;
         }
-        let (sent, no_mask) = if step.action.is_navigation() {
-            // A policy that moves: the step goes as it is.
-            miss = miss.or_else(|| step_miss(&step, expert));
-            actions.push(format!("{:?}", step.action));
-            (Action::plain(step.action), false)
-        } else {
-            let masks = masker
-                .instances(&observation, step.class)
-                .map_err(|e| internal("masker", &e))?;
-            let mask = choice.choose(step.class, &masks);
-            let world = env.oracle().map_err(|e| internal("world", &e))?;
-            if let Some(first) =
-                step_miss(&step, expert).or_else(|| mask_miss(world, &mask, expert))
-            {
-                miss.get_or_insert(first);
-            }
-            actions.push(format!("{:?} {}", step.action, step.class.name()));
-            (masked_action(step.action, &mask), mask.is_none())
-        };
+        let world = env.oracle().map_err(|e| internal("world", &e))?;
+        let aimed = aim(&step, expert, &observation, world, masker, &mut choice)
+            .map_err(|e| internal("masker", &e))?;
+        let Aimed {
+            action: sent,
+            no_mask,
+            miss: first,
+            text,
+        } = aimed;
+        if let Some(first) = first {
+            miss.get_or_insert(first);
+        }
+        actions.push(text);
         let result = env.step(&sent).map_err(|e| internal("step", &e))?;
         steps += 1;
         if let Some(failure) = &result.observation.failure {
@@ -730,6 +724,45 @@ pub fn run_case<M: ObjectMasker>(
         failures,
         expert_steps: case.expert.len(),
         actions,
+    })
+}
+
+/// A policy's step as it goes to the environment.
+struct Aimed {
+    action: Action,
+    /// No instance of the class was chosen.
+    no_mask: bool,
+    /// How the step departs from the expert's, if it does.
+    miss: Option<Miss>,
+    /// The step in words, for the outcome's actions.
+    text: String,
+}
+
+/// `step` aimed in `world`: a move as it is (a policy that moves), an interaction through
+/// `masker`'s instances of its class with ALFRED's choice rule.
+fn aim<M: ObjectMasker>(
+    step: &PolicyStep,
+    expert: Option<&(PolicyStep, Option<ObjectHandle>)>,
+    observation: &Observation,
+    world: &World,
+    masker: &mut M,
+    choice: &mut InstanceChoice,
+) -> Result<Aimed, M::Error> {
+    if step.action.is_navigation() {
+        return Ok(Aimed {
+            action: Action::plain(step.action),
+            no_mask: false,
+            miss: step_miss(step, expert),
+            text: format!("{:?}", step.action),
+        });
+    }
+    let masks = masker.instances(observation, step.class)?;
+    let mask = choice.choose(step.class, &masks);
+    Ok(Aimed {
+        miss: step_miss(step, expert).or_else(|| mask_miss(world, &mask, expert)),
+        text: format!("{:?} {}", step.action, step.class.name()),
+        no_mask: mask.is_none(),
+        action: masked_action(step.action, &mask),
     })
 }
 

@@ -62,6 +62,11 @@ pub struct QuickstartConfig {
     pub policy_epochs: usize,
     /// The policies' layer sizes.
     pub policy_sizes: Sizes,
+    /// The policies' class heads read the object in hand (`train-subgoal --memory`).
+    pub policy_memory: bool,
+    /// A run from a perturbed start beside each expert run; the policies move and look too
+    /// (`train-subgoal --perturbed`).
+    pub policy_perturbed: bool,
     /// Procedural episodes whose whole expert runs train the flat baseline (the paper's Table
     /// 2b; the policies' sizes), and its epochs; 0 epochs trains no flat baseline.
     pub flat_episodes: usize,
@@ -97,6 +102,8 @@ impl QuickstartConfig {
             policy_episodes: 500,
             policy_epochs: 3,
             policy_sizes: Sizes::SMALL,
+            policy_memory: true,
+            policy_perturbed: false,
             flat_episodes: 400,
             flat_epochs: 3,
             eval_episodes: 40,
@@ -270,8 +277,8 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         copies: 2,
         encoder,
         reading: Reading::Subtasks,
-        memory: false,
-        perturbed: false,
+        memory: config.policy_memory,
+        perturbed: config.policy_perturbed,
         resume: config.resume,
         snapshots: None,
     }
@@ -289,6 +296,9 @@ pub fn flat_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Subgo
             ..PolicyTrainConfig::default()
         },
         episodes: source.first(Some(config.flat_episodes), 0),
+        // The baseline as the paper has it: no memory, the expert's runs only.
+        memory: false,
+        perturbed: false,
         ..policy_training(config, encoder)
     }
 }
@@ -408,12 +418,16 @@ impl QuickstartConfig {
                 copies: 1,
             },
             dagger: DaggerStage::off(),
-            policies: PoliciesStage::plain(LevelStage {
-                trajectories: self.policy_episodes,
-                epochs: self.policy_epochs,
-                sizes: self.policy_sizes,
-                copies: 2,
-            }),
+            policies: PoliciesStage {
+                memory: self.policy_memory,
+                perturbed: self.policy_perturbed,
+                ..PoliciesStage::plain(LevelStage {
+                    trajectories: self.policy_episodes,
+                    epochs: self.policy_epochs,
+                    sizes: self.policy_sizes,
+                    copies: 2,
+                })
+            },
             flat: None,
             resume: self.resume,
         };

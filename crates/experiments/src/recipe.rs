@@ -84,7 +84,10 @@ mod tests {
         assert_eq!(AgentRecipe::chosen(false, false), AgentRecipe::alfred());
         let tiny = AgentRecipe::chosen(true, true);
         let flat = tiny.flat.expect("a flat stage");
-        assert_eq!(flat.trajectories, AgentRecipe::tiny().policies.level.trajectories);
+        assert_eq!(
+            flat.trajectories,
+            AgentRecipe::tiny().policies.level.trajectories
+        );
         assert_eq!(
             (flat.epochs, flat.sizes),
             (3, AgentRecipe::tiny().policies.level.sizes)
