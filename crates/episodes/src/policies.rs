@@ -201,13 +201,31 @@ pub fn policy_samples(
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<PolicySamples, EpisodeError> {
-    progress.phase(
-        "rendering and encoding the experts' runs",
-        episodes.len() as u64,
-    );
+    let phase = "rendering and encoding the experts' runs";
+    let collect = |k, side| collect_runs(source, k, kinds, reading, side);
+    encoded_samples(
+        source,
+        episodes,
+        (encoder, copies, seed),
+        phase,
+        progress,
+        collect,
+    )
+}
+
+/// The samples of the runs `collect(k, side)` gives for each of `episodes`, rendered at the
+/// encoder's side and encoded once per copy under `seed`, after `phase` is announced.
+fn encoded_samples(
+    source: &Source,
+    episodes: &[usize],
+    (encoder, copies, seed): (&Backbone, usize, u64),
+    phase: &str,
+    progress: &dyn Progress,
+    collect: impl Fn(usize, usize) -> Result<EpisodeRuns, WalkError<Infallible>> + Sync,
+) -> Result<PolicySamples, EpisodeError> {
+    progress.phase(phase, episodes.len() as u64);
     let walked = each_episode(source, episodes, progress, |k| {
-        let side = encoder.view_side();
-        let runs = collect_runs(source, k, kinds, reading, side).map_err(WalkError::widen)?;
+        let runs = collect(k, encoder.view_side()).map_err(WalkError::widen)?;
         encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
     });
     let (per_episode, skipped) = walked?;
@@ -231,41 +249,53 @@ pub fn perturbed_samples(
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<PolicySamples, EpisodeError> {
-    progress.phase(
-        "rendering and encoding the experts' runs from perturbed starts",
-        episodes.len() as u64,
-    );
-    let walked = each_episode(source, episodes, progress, |k| {
-        let side = encoder.view_side();
-        let cases = subgoal_cases(source, k, kinds).map_err(WalkError::widen)?;
-        let runs = cases
-            .iter()
-            .map(|case| perturbed_run(case, seed, side))
-            .collect();
-        let goals = source.goals(k).map_err(WalkError::Episode)?;
-        let instructions = (0..goals.len())
-            .map(|a| {
-                cases.iter().fold(Vec::new(), |mut per_subgoal, case| {
-                    per_subgoal.resize(case.subgoal + 1, None);
-                    per_subgoal[case.subgoal] = case
-                        .instructions
-                        .get(a)
-                        .cloned()
-                        .flatten()
-                        .map(|t| reading.policy_text(&t, &goals[a]));
-                    per_subgoal
-                })
+    let phase = "rendering and encoding the experts' runs from perturbed starts";
+    let collect = |k, side| perturbed_runs(source, k, kinds, reading, seed, side);
+    encoded_samples(
+        source,
+        episodes,
+        (encoder, copies, seed),
+        phase,
+        progress,
+        collect,
+    )
+}
+
+/// The runs of episode `k`'s subgoals of `kinds` from perturbed starts drawn under `seed`,
+/// rendered at `side`, with each annotation's instructions read as `reading` says.
+fn perturbed_runs(
+    source: &Source,
+    k: usize,
+    kinds: &[SubgoalKind],
+    reading: Reading,
+    seed: u64,
+    side: usize,
+) -> Result<EpisodeRuns, WalkError<Infallible>> {
+    let cases = subgoal_cases(source, k, kinds)?;
+    let runs = cases
+        .iter()
+        .map(|case| perturbed_run(case, seed, side))
+        .collect();
+    let goals = source.goals(k)?;
+    let instructions = (0..goals.len())
+        .map(|a| {
+            cases.iter().fold(Vec::new(), |mut per_subgoal, case| {
+                per_subgoal.resize(case.subgoal + 1, None);
+                per_subgoal[case.subgoal] = case
+                    .instructions
+                    .get(a)
+                    .cloned()
+                    .flatten()
+                    .map(|t| reading.policy_text(&t, &goals[a]));
+                per_subgoal
             })
-            .collect();
-        let runs = EpisodeRuns {
-            key: source.key(k),
-            runs,
-            instructions,
-        };
-        encode_runs(runs, encoder, copies.max(1), seed).map_err(WalkError::Visit)
-    });
-    let (per_episode, skipped) = walked?;
-    Ok(gather(per_episode, skipped))
+        })
+        .collect();
+    Ok(EpisodeRuns {
+        key: source.key(k),
+        runs,
+        instructions,
+    })
 }
 
 /// The run of `case` from its perturbed start, rendered at `side`; a refused start is the run's
