@@ -84,6 +84,19 @@ struct OpenRun {
     problem: Option<String>,
 }
 
+impl PolicySamples {
+    /// Adds `other`'s samples, runs, frames and left-outs to these.
+    pub fn absorb(&mut self, other: PolicySamples) {
+        self.runs += other.runs;
+        self.frames += other.frames;
+        self.left_out.extend(other.left_out);
+        self.skipped.extend(other.skipped);
+        for (kind, samples) in other.samples {
+            self.samples.entry(kind).or_default().extend(samples);
+        }
+    }
+}
+
 impl OpenRun {
     fn new(state: &State<'_>, side: usize) -> OpenRun {
         OpenRun {
@@ -188,8 +201,12 @@ fn collect_runs(
 /// The training samples of the subgoal types `kinds` from `episodes` of `source`: each run's
 /// frames encoded by `encoder` once per copy (copy 0 the original frames, the others with the
 /// trajectory's channel shuffles under `seed`), one sample per annotation with an instruction
-/// of its own for the subgoal, read as `reading` says. Every run and sample left out is listed
-/// with its reason.
+/// of its own for the subgoal, read as `reading` says. From `Start::Expert` the runs are the
+/// expert's own; from `Start::Perturbed` each subgoal's run starts where
+/// [`crate::perturb::perturbed_case`] draws it, the expert's steps from there (its moves
+/// included, their classes background, so they train only a policy that moves), and a case
+/// whose start is refused, or whose expert's prefix fails, is left out. Every run and sample
+/// left out is listed with its reason.
 #[allow(clippy::too_many_arguments)]
 pub fn policy_samples(
     source: &Source,
@@ -199,18 +216,22 @@ pub fn policy_samples(
     encoder: &Backbone,
     copies: usize,
     seed: u64,
+    start: Start,
     progress: &dyn Progress,
 ) -> Result<PolicySamples, EpisodeError> {
-    let phase = "rendering and encoding the experts' runs";
-    let collect = |k, side| collect_runs(source, k, kinds, reading, side);
-    encoded_samples(
-        source,
-        episodes,
-        (encoder, copies, seed),
-        phase,
-        progress,
-        collect,
-    )
+    let encoding = (encoder, copies, seed);
+    match start {
+        Start::Expert => {
+            let phase = "rendering and encoding the experts' runs";
+            let collect = |k, side| collect_runs(source, k, kinds, reading, side);
+            encoded_samples(source, episodes, encoding, phase, progress, collect)
+        }
+        Start::Perturbed { seed: draws } => {
+            let phase = "rendering and encoding the experts' runs from perturbed starts";
+            let collect = |k, side| perturbed_runs(source, k, kinds, reading, draws, side);
+            encoded_samples(source, episodes, encoding, phase, progress, collect)
+        }
+    }
 }
 
 /// The samples of the runs `collect(k, side)` gives for each of `episodes`, rendered at the
@@ -230,35 +251,6 @@ fn encoded_samples(
     });
     let (per_episode, skipped) = walked?;
     Ok(gather(per_episode, skipped))
-}
-
-/// Training runs from perturbed starts ([`crate::perturb::perturbed_case`]): for each subgoal
-/// of `kinds` in `episodes`, one run from a start drawn under `seed`, the expert's steps from
-/// there (its moves included, their classes background), with the ego frame before each and
-/// after the last; encoded and sampled as [`policy_samples`] does. A case whose start is
-/// refused, or whose expert's prefix fails, is left out with the reason. Such runs train only
-/// a policy that moves.
-#[allow(clippy::too_many_arguments)]
-pub fn perturbed_samples(
-    source: &Source,
-    episodes: &[usize],
-    kinds: &[SubgoalKind],
-    reading: Reading,
-    encoder: &Backbone,
-    copies: usize,
-    seed: u64,
-    progress: &dyn Progress,
-) -> Result<PolicySamples, EpisodeError> {
-    let phase = "rendering and encoding the experts' runs from perturbed starts";
-    let collect = |k, side| perturbed_runs(source, k, kinds, reading, seed, side);
-    encoded_samples(
-        source,
-        episodes,
-        (encoder, copies, seed),
-        phase,
-        progress,
-        collect,
-    )
 }
 
 /// The runs of episode `k`'s subgoals of `kinds` from perturbed starts drawn under `seed`,

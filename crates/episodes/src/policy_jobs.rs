@@ -20,9 +20,8 @@ use hacr_types::{fnv1a_64, percent, SubgoalKind, Table};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
 
 use crate::jobs::{require_trained, training_data, training_progress, write_left_out};
-use crate::policies::{
-    flat_samples, perturbed_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase,
-};
+use crate::perturb::Start;
+use crate::policies::{flat_samples, policy_samples, LeftOut, PolicySamples, SubgoalCase};
 use crate::snapshots::EpochSnapshots;
 use crate::{skipped_lines, EpisodeError, Progress, Skipped, Source};
 
@@ -399,10 +398,15 @@ fn build_samples(
         .into_iter()
         .filter(|k| options.kinds.iter().any(|p| p.covers(*k)))
         .collect();
-    let mut built = if kinds.is_empty() {
-        PolicySamples::default()
-    } else {
-        policy_samples(
+    let mut starts = vec![Start::Expert];
+    if options.perturbed {
+        starts.push(Start::Perturbed {
+            seed: options.train.seed,
+        });
+    }
+    let mut built = PolicySamples::default();
+    for start in starts.into_iter().filter(|_| !kinds.is_empty()) {
+        built.absorb(policy_samples(
             source,
             &options.episodes,
             &kinds,
@@ -410,32 +414,14 @@ fn build_samples(
             encoder,
             options.copies,
             options.train.seed,
+            start,
             progress,
-        )?
-    };
-    if options.perturbed && !kinds.is_empty() {
-        let perturbed = perturbed_samples(
-            source,
-            &options.episodes,
-            &kinds,
-            options.reading,
-            encoder,
-            options.copies,
-            options.train.seed,
-            progress,
-        )?;
-        built.runs += perturbed.runs;
-        built.frames += perturbed.frames;
-        built.left_out.extend(perturbed.left_out);
-        built.skipped.extend(perturbed.skipped);
-        for (kind, samples) in perturbed.samples {
-            built.samples.entry(kind).or_default().extend(samples);
-        }
+        )?);
     }
     if !options.kinds.contains(&PolicyKind::Flat) {
         return Ok((built, Vec::new()));
     }
-    let flat = flat_samples(
+    let mut flat = flat_samples(
         source,
         &options.episodes,
         encoder,
@@ -443,11 +429,12 @@ fn build_samples(
         options.train.seed,
         progress,
     )?;
-    built.runs += flat.runs;
-    built.frames += flat.frames;
-    built.left_out.extend(flat.left_out);
-    built.skipped.extend(flat.skipped);
-    Ok((built, flat.samples.into_values().flatten().collect()))
+    let samples = std::mem::take(&mut flat.samples)
+        .into_values()
+        .flatten()
+        .collect();
+    built.absorb(flat);
+    Ok((built, samples))
 }
 
 #[allow(clippy::too_many_arguments)]

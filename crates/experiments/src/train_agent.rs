@@ -320,12 +320,17 @@ impl AgentRecipe {
                 expert: 1500,
                 rounds: DaggerConfig::default(),
             },
-            policies: PoliciesStage::plain(LevelStage {
-                trajectories: 0,
-                epochs: 4,
-                sizes: Sizes::SMALL,
-                copies: 2,
-            }),
+            // The object in hand (issue 39): 96.38% mean subgoal SR against 93.45%, and the
+            // whole agent 41.59% against 39.51% (docs/results/policies.md).
+            policies: PoliciesStage {
+                memory: true,
+                ..PoliciesStage::plain(LevelStage {
+                    trajectories: 0,
+                    epochs: 4,
+                    sizes: Sizes::SMALL,
+                    copies: 2,
+                })
+            },
             flat: None,
             resume: true,
         }
@@ -365,12 +370,15 @@ impl AgentRecipe {
                     ..DaggerConfig::default()
                 },
             },
-            policies: PoliciesStage::plain(LevelStage {
-                trajectories: 30,
-                epochs: 1,
-                sizes: Sizes::TINY,
-                copies: 2,
-            }),
+            policies: PoliciesStage {
+                memory: true,
+                ..PoliciesStage::plain(LevelStage {
+                    trajectories: 30,
+                    epochs: 1,
+                    sizes: Sizes::TINY,
+                    copies: 2,
+                })
+            },
             ..AgentRecipe::alfred()
         }
     }

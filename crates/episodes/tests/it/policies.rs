@@ -3,8 +3,8 @@
 use hacr_alfred::Reading;
 use hacr_episodes::perturb::{perturbed_case, Start};
 use hacr_episodes::policies::{
-    eval_subgoals, expert_policy, flat_samples, perturbed_samples, policy_samples, subgoal_cases,
-    Masking, Miss, SubgoalEnd, SubgoalEvalOptions,
+    eval_subgoals, expert_policy, flat_samples, policy_samples, subgoal_cases, Masking, Miss,
+    SubgoalEnd, SubgoalEvalOptions,
 };
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, SubgoalTraining};
 use hacr_episodes::{Silent, Source};
@@ -32,6 +32,7 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
         &encoder(),
         2,
         1,
+        Start::Expert,
         &Silent,
     )
     .unwrap();
@@ -98,6 +99,7 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
         &encoder(),
         1,
         1,
+        Start::Expert,
         &Silent,
     )
     .unwrap();
@@ -265,7 +267,7 @@ fn runs_from_perturbed_starts_move_before_they_act_and_train_only_a_policy_that_
     let source = Source::procedural(1);
     let episodes: Vec<usize> = (0..6).collect();
     let kinds = [SubgoalKind::Pickup, SubgoalKind::Put];
-    let built = perturbed_samples(
+    let built = policy_samples(
         &source,
         &episodes,
         &kinds,
@@ -273,6 +275,7 @@ fn runs_from_perturbed_starts_move_before_they_act_and_train_only_a_policy_that_
         &encoder(),
         1,
         1,
+        Start::Perturbed { seed: 1 },
         &Silent,
     )
     .unwrap();
@@ -493,6 +496,7 @@ fn policies_read_their_reading_and_a_run_of_mixed_readings_is_refused() {
         &encoder(),
         1,
         1,
+        Start::Expert,
         &Silent,
     )
     .unwrap();
@@ -511,6 +515,7 @@ fn policies_read_their_reading_and_a_run_of_mixed_readings_is_refused() {
             &encoder(),
             1,
             1,
+            Start::Expert,
             &Silent,
         )
         .unwrap()

@@ -106,13 +106,23 @@ const TRAIN: PolicyTrainConfig = PolicyTrainConfig {
     seed: 7,
 };
 
-/// Runs `policy` from a fresh invocation on `frames` (one per step) until STOP.
+/// Runs `policy` from a fresh invocation on `frames` (one per step) until STOP, empty-handed.
 fn act_out(
     policy: &mut dyn InteractionPolicy,
     instruction: &str,
     frames: &[RgbFrame],
 ) -> Vec<PolicyStep> {
-    policy.reset(instruction, ObjectClass::BACKGROUND).unwrap();
+    act_out_holding(policy, instruction, ObjectClass::BACKGROUND, frames)
+}
+
+/// [`act_out`] from an invocation told the agent holds `held`.
+fn act_out_holding(
+    policy: &mut dyn InteractionPolicy,
+    instruction: &str,
+    held: ObjectClass,
+    frames: &[RgbFrame],
+) -> Vec<PolicyStep> {
+    policy.reset(instruction, held).unwrap();
     let mut steps = Vec::new();
     for f in frames {
         let observation = Observation {
@@ -267,19 +277,10 @@ fn a_policy_with_memory_picks_back_what_it_put_in_and_one_without_cannot() {
         let mut policy = LearnedPolicy::new(Arc::new(loaded), Arc::new(self::encoder())).unwrap();
         let mut right = 0;
         for name in held {
-            policy.reset("chill it in the fridge", class(name)).unwrap();
-            let steps: Vec<PolicyStep> = frames
-                .iter()
-                .map(|f| {
-                    let observation = Observation {
-                        rgb: f.clone(),
-                        failure: None,
-                        instances: None,
-                    };
-                    policy.act(&observation).unwrap()
-                })
-                .collect();
-            assert_eq!(steps[4].action, LowAction::Pickup, "memory {memory}");
+            let steps =
+                act_out_holding(&mut policy, "chill it in the fridge", class(name), &frames);
+            let pickup = steps.get(4).map(|s| s.action);
+            assert_eq!(pickup, Some(LowAction::Pickup), "memory {memory}");
             right += usize::from(steps[4].class == class(name));
         }
         named.push(right);
