@@ -113,6 +113,25 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
     );
 }
 
+/// The expert's own runs of `episodes` under `options`, with the subgoals' own instances.
+fn expert_with_targets(
+    source: &Source,
+    episodes: &[usize],
+    options: &SubgoalEvalOptions,
+) -> hacr_episodes::policies::SubgoalReport {
+    let targets = Masking::<OracleMasker>::Target;
+    eval_subgoals(
+        source,
+        episodes,
+        options,
+        &expert_policy,
+        &targets,
+        "test",
+        &Silent,
+    )
+    .unwrap()
+}
+
 #[test]
 fn the_experts_own_runs_meet_every_condition_and_the_conditions_do_not_hold_at_the_start() {
     let source = replica_source("train");
@@ -140,16 +159,7 @@ fn the_experts_own_runs_meet_every_condition_and_the_conditions_do_not_hold_at_t
         start: Start::Expert,
     };
     // With the subgoal's own instances the expert meets every condition at its own length.
-    let report = eval_subgoals(
-        &source,
-        &episodes,
-        &options,
-        &expert_policy,
-        &Masking::<OracleMasker>::Target,
-        "test",
-        &Silent,
-    )
-    .unwrap();
+    let report = expert_with_targets(&source, &episodes, &options);
     assert!(report.skipped.is_empty(), "{:?}", report.skipped);
     let misses: Vec<_> = report.outcomes.iter().filter(|o| !o.success()).collect();
     assert!(misses.is_empty(), "{misses:?}");
@@ -233,16 +243,7 @@ fn perturbed_starts_are_seeded_leave_the_experts_pose_and_the_expert_finishes_fr
         reading: Reading::Subtasks,
         start: Start::Perturbed { seed: 1 },
     };
-    let report = eval_subgoals(
-        &source,
-        &episodes,
-        &options,
-        &expert_policy,
-        &Masking::<OracleMasker>::Target,
-        "test",
-        &Silent,
-    )
-    .unwrap();
+    let report = expert_with_targets(&source, &episodes, &options);
     assert_eq!(report.outcomes.len(), drawn);
     assert!(
         report.outcomes.iter().all(|o| o.success()),

@@ -38,6 +38,18 @@ fn encoder() -> Backbone {
     Backbone::Compact(VisualEncoder::untrained(TINY_ENCODER, 3).unwrap())
 }
 
+/// The encoder's features of `frames`, flattened: one run's copy.
+fn features_of(encoder: &Backbone, frames: &[RgbFrame]) -> Vec<f32> {
+    let refs: Vec<&RgbFrame> = frames.iter().collect();
+    encoder
+        .encode(&refs, ChannelShuffle::IDENTITY)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap()
+}
+
 /// Two runs told apart by their instructions: take the apple (one step), or take the egg out
 /// of the fridge (open, pick up, close).
 fn samples(encoder: &Backbone) -> Vec<PolicySample> {
@@ -60,14 +72,7 @@ fn samples(encoder: &Backbone) -> Vec<PolicySample> {
         let frames: Vec<RgbFrame> = (0..=steps.len())
             .map(|s| frame((40 * s + 10 * i) as u8))
             .collect();
-        let refs: Vec<&RgbFrame> = frames.iter().collect();
-        let features = encoder
-            .encode(&refs, ChannelShuffle::IDENTITY)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1::<f32>()
-            .unwrap();
+        let features = features_of(encoder, &frames);
         let run = Arc::new(RunFrames {
             key: format!("traj-{i}"),
             subgoal: 1,
@@ -215,14 +220,7 @@ fn cool_samples(encoder: &Backbone, held: &[&str]) -> Vec<PolicySample> {
         (LowAction::Close, "Fridge"),
     ];
     let frames: Vec<RgbFrame> = (0..=steps.len()).map(|s| frame(30 * s as u8)).collect();
-    let refs: Vec<&RgbFrame> = frames.iter().collect();
-    let features = encoder
-        .encode(&refs, ChannelShuffle::IDENTITY)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap();
+    let features = features_of(encoder, &frames);
     held.iter()
         .enumerate()
         .map(|(i, name)| PolicySample {
