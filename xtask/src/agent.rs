@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use hacr_experiments::{prepare_eval, write_gifs, AgentEval};
 use hacr_orchestrator::{actseqs, merge_episodes, parse_shard, replay_actseqs_file, AgentConfig};
-use hacr_orchestrator::{HistoryRules, LevelRuns, LookAround, Oracles, PccGrammar};
+use hacr_orchestrator::{GateThreshold, HistoryRules, LevelRuns, LookAround, Oracles, PccGrammar};
 use hacr_orchestrator::{ReplayedEntry, RuleOverrides, Setting};
 
 use crate::common::{episodes, show, watched, write_json, Episodes, NavRules, Output, Preset};
@@ -63,9 +63,10 @@ pub struct EvalArgs {
     /// The history rules, off or WINDOW,MAX_MANIPULATE (paper off, mcr-parity 20,3).
     #[arg(long)]
     history_rules: Option<Setting<HistoryRules>>,
-    /// The gate's threshold on the masker's best score for the object (paper 0, mcr-parity 0.3).
+    /// The gate's threshold on the masker's best score for the object (paper 0, mcr-parity 0.3),
+    /// or calibrated:FILE, chosen on the gate events of another split's episodes file.
     #[arg(long)]
-    gate_min_score: Option<f32>,
+    gate_min_score: Option<GateThreshold>,
     /// An interaction step changing the ego features less than this fails, or off (paper off,
     /// mcr-parity 1.0).
     #[arg(long)]
@@ -152,13 +153,16 @@ pub struct MergeArgs {
     json: Option<PathBuf>,
 }
 
-/// The agent's configuration from the arguments.
-fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
+/// The agent's configuration from the arguments, for episodes of `split`.
+fn agent_config(args: &EvalArgs, split: Option<&str>) -> anyhow::Result<AgentConfig> {
+    let gate = args.gate_min_score.as_ref().map(|g| g.resolve(split));
+    let (gate_min_score, cal) = gate.transpose()?.unzip();
+    cal.flatten().inspect(|c| eprintln!("{}", c.summary()));
     let rules = RuleOverrides {
         pcc_grammar: args.pcc_grammar,
         manipulate_cooldown: args.manipulate_cooldown,
         history_rules: args.history_rules,
-        gate_min_score: args.gate_min_score,
+        gate_min_score,
         nochange_fail: args.nochange_fail,
         max_chain: args.max_chain,
     };
@@ -179,8 +183,8 @@ fn agent_config(args: &EvalArgs) -> anyhow::Result<AgentConfig> {
 /// Runs `eval`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     args.output.threads()?;
-    let config = agent_config(&args)?;
     let source = args.data.source()?;
+    let config = agent_config(&args, source.split())?;
     let pick = |own: &Option<PathBuf>| Some(own.clone().unwrap_or_else(|| args.run.clone()));
     let levels = LevelRuns {
         pcc: pick(&args.pcc),

@@ -61,6 +61,9 @@ pub struct TrainArgs {
     /// The class heads read the object in hand (held at the start, then their own Pickups).
     #[arg(long)]
     memory: bool,
+    /// The class heads read the plan's object: the OEM's class of the subtask.
+    #[arg(long)]
+    plan_object: bool,
     /// Add a run from a perturbed start beside each expert run; the policies also move and look.
     #[arg(long)]
     perturbed: bool,
@@ -132,6 +135,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         encoder: args.encoder.record()?,
         reading: args.reading,
         memory: args.memory,
+        plan_object: args.plan_object,
         perturbed: args.perturbed,
         resume: args.resume,
         snapshots: args.epoch_snapshots.clone(),

@@ -17,7 +17,8 @@ use serde::Serialize;
 
 use hacr_alfred::Reading;
 use hacr_interaction_policies::{
-    flat_text, ExpertReplay, InteractionPolicy, PolicyError, PolicySample, PolicyStep, RunFrames,
+    flat_text, ExpertReplay, InteractionPolicy, Invocation, PolicyError, PolicySample, PolicyStep,
+    RunFrames,
 };
 use hacr_mask_rcnn_adapter::{InstanceChoice, TargetMasker};
 use hacr_sim::{
@@ -81,6 +82,8 @@ struct OpenRun {
     actions: Vec<LowAction>,
     classes: Vec<ObjectClass>,
     held: ObjectClass,
+    /// The plan's object for the run's subtask.
+    object: ObjectClass,
     problem: Option<String>,
 }
 
@@ -98,7 +101,7 @@ impl PolicySamples {
 }
 
 impl OpenRun {
-    fn new(state: &State<'_>, side: usize) -> OpenRun {
+    fn new(state: &State<'_>, side: usize, object: ObjectClass) -> OpenRun {
         OpenRun {
             side,
             subgoal: state.subgoal,
@@ -107,6 +110,7 @@ impl OpenRun {
             actions: Vec::new(),
             classes: Vec::new(),
             held: held_class(state.world),
+            object,
             problem: None,
         }
     }
@@ -141,6 +145,30 @@ impl OpenRun {
     }
 }
 
+/// The plan's object of the subtask a walk is in: the target class of the first interaction
+/// after the last GotoLocation (what the OEM is trained to give for the subtask, and what its
+/// oracle gives the agent).
+#[derive(Debug, Default)]
+struct SubtaskObject {
+    last_goto: Option<Option<ObjectClass>>,
+}
+
+impl SubtaskObject {
+    /// Notes a GotoLocation's state.
+    fn see(&mut self, state: &State<'_>) {
+        if state.subgoal_kind == SubgoalKind::Goto && state.action.is_some() {
+            self.last_goto = Some(state.next_target);
+        }
+    }
+
+    /// The object of the subtask `state` is in (before any GotoLocation, the next target).
+    fn object(&self, state: &State<'_>) -> ObjectClass {
+        self.last_goto
+            .unwrap_or(state.next_target)
+            .unwrap_or(ObjectClass::BACKGROUND)
+    }
+}
+
 /// The runs of one episode, still as frames, and what was left out.
 struct EpisodeRuns {
     key: String,
@@ -159,7 +187,9 @@ fn collect_runs(
 ) -> Result<EpisodeRuns, WalkError<Infallible>> {
     let mut runs: Vec<OpenRun> = Vec::new();
     let mut open: Option<OpenRun> = None;
+    let mut subtask = SubtaskObject::default();
     source.walk(k, |state| {
+        subtask.see(state);
         if open.as_ref().is_some_and(|r| r.subgoal != state.subgoal) {
             let mut run = open.take().expect("checked");
             // The first frame after the run is where STOP is the label.
@@ -167,7 +197,7 @@ fn collect_runs(
             runs.push(run);
         }
         if let Some(action) = state.action.filter(|_| kinds.contains(&state.subgoal_kind)) {
-            open.get_or_insert_with(|| OpenRun::new(state, side))
+            open.get_or_insert_with(|| OpenRun::new(state, side, subtask.object(state)))
                 .push(state, action);
         }
         Ok(())
@@ -301,6 +331,7 @@ fn perturbed_run(case: &SubgoalCase, seed: u64, side: usize) -> OpenRun {
         actions: Vec::new(),
         classes: Vec::new(),
         held: held_class(&case.start),
+        object: case.object,
         problem: None,
     };
     let perturbed = match &case.prefix_failure {
@@ -411,6 +442,7 @@ fn encode_runs(
                 actions: run.actions,
                 classes: run.classes,
                 held: run.held,
+                object: run.object,
                 features,
             },
             instructions,
@@ -447,6 +479,7 @@ pub fn flat_samples(
             actions: Vec::new(),
             classes: Vec::new(),
             held: ObjectClass::BACKGROUND,
+            object: ObjectClass::BACKGROUND,
             problem: None,
         };
         source
@@ -503,6 +536,9 @@ pub struct SubgoalCase {
     pub kind: SubgoalKind,
     /// The world when the subgoal starts.
     pub start: World,
+    /// The plan's object for the subgoal's subtask: the target class of the first interaction
+    /// after its GotoLocation (what the OEM's oracle gives the agent).
+    pub object: ObjectClass,
     /// The expert's steps of the subgoal, with the objects they aim at.
     pub expert: Vec<(PolicyStep, Option<ObjectHandle>)>,
     /// The first failed step of the expert's prefix, when one failed.
@@ -515,6 +551,18 @@ pub struct SubgoalCase {
     pub goals: Vec<String>,
 }
 
+impl SubgoalCase {
+    /// The invocation of the case's policy on `instruction`: the object the expert's prefix left
+    /// in hand, and the subtask's object.
+    pub fn invocation<'a>(&self, instruction: &'a str) -> Invocation<'a> {
+        Invocation {
+            instruction,
+            held: held_class(&self.start),
+            object: self.object,
+        }
+    }
+}
+
 /// Walks episode `k` and returns its subgoals of `kinds`, each with the world it starts in.
 pub fn subgoal_cases(
     source: &Source,
@@ -524,7 +572,9 @@ pub fn subgoal_cases(
     let mut cases: Vec<SubgoalCase> = Vec::new();
     let mut first_failure: Option<String> = None;
     let key = source.key(k);
+    let mut subtask = SubtaskObject::default();
     source.walk(k, |state| {
+        subtask.see(state);
         let opens = cases.last().is_none_or(|c| c.subgoal != state.subgoal);
         if opens && kinds.contains(&state.subgoal_kind) && state.action.is_some() {
             cases.push(SubgoalCase {
@@ -533,6 +583,7 @@ pub fn subgoal_cases(
                 subgoal: state.subgoal,
                 kind: state.subgoal_kind,
                 start: state.world.clone(),
+                object: subtask.object(state),
                 expert: Vec::new(),
                 prefix_failure: first_failure.clone(),
                 condition: Err(String::new()),
@@ -685,7 +736,7 @@ pub fn run_case<M: ObjectMasker>(
     let (mut env, mut observation) = case_environment(case, policy.max_steps(), max_failures)
         .map_err(|e| internal("reset", &e))?;
     policy
-        .reset(instruction, held_class(&case.start))
+        .reset(case.invocation(instruction))
         .map_err(|e| internal("policy reset", &e))?;
     let mut choice = InstanceChoice::new(0.0);
     let (mut steps, mut failures, mut no_instance) = (0, 0, 0);
@@ -705,21 +756,15 @@ pub fn run_case<M: ObjectMasker>(
         let world = env.oracle().map_err(|e| internal("world", &e))?;
         let aimed = aim(&step, expert, &observation, world, masker, &mut choice)
             .map_err(|e| internal("masker", &e))?;
-        let Aimed {
-            action: sent,
-            no_mask,
-            miss: first,
-            text,
-        } = aimed;
-        if let Some(first) = first {
+        if let Some(first) = aimed.miss {
             miss.get_or_insert(first);
         }
-        actions.push(text);
-        let result = env.step(&sent).map_err(|e| internal("step", &e))?;
+        actions.push(aimed.text);
+        let result = env.step(&aimed.action).map_err(|e| internal("step", &e))?;
         steps += 1;
         if let Some(failure) = &result.observation.failure {
             failures += 1;
-            if no_mask && *failure == ActionFailure::MaskSelectsNothing {
+            if aimed.no_mask && *failure == ActionFailure::MaskSelectsNothing {
                 no_instance += 1;
             }
         }

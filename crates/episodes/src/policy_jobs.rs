@@ -217,6 +217,8 @@ pub struct SubgoalTraining {
     pub reading: Reading,
     /// The class heads read the object in hand ([`PolicyConfig::memory`]).
     pub memory: bool,
+    /// The class heads read the plan's object ([`PolicyConfig::plan_object`]).
+    pub plan_object: bool,
     /// Beside each expert run, one from a perturbed start ([`crate::perturb`], drawn under
     /// the training seed); the policies then move and look too ([`PolicyConfig::moves`]).
     pub perturbed: bool,
@@ -457,6 +459,7 @@ fn train_one(
         encoder.channels(),
     )
     .with_memory(options.memory)
+    .with_plan_object(options.plan_object)
     .with_moves(options.perturbed);
     let mut model = PolicyModel::untrained(&config, vocab, options.train.seed)?;
     let training_data = training_data([

@@ -64,6 +64,8 @@ pub struct QuickstartConfig {
     pub policy_sizes: Sizes,
     /// The policies' class heads read the object in hand (`train-subgoal --memory`).
     pub policy_memory: bool,
+    /// The policies' class heads read the plan's object (`train-subgoal --plan-object`).
+    pub policy_plan_object: bool,
     /// A run from a perturbed start beside each expert run; the policies move and look too
     /// (`train-subgoal --perturbed`).
     pub policy_perturbed: bool,
@@ -103,6 +105,7 @@ impl QuickstartConfig {
             policy_epochs: 3,
             policy_sizes: Sizes::SMALL,
             policy_memory: true,
+            policy_plan_object: false,
             policy_perturbed: false,
             flat_episodes: 400,
             flat_epochs: 3,
@@ -278,6 +281,7 @@ pub fn policy_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Sub
         encoder,
         reading: Reading::Subtasks,
         memory: config.policy_memory,
+        plan_object: config.policy_plan_object,
         perturbed: config.policy_perturbed,
         resume: config.resume,
         snapshots: None,
@@ -298,6 +302,7 @@ pub fn flat_training(config: &QuickstartConfig, encoder: EncoderRecord) -> Subgo
         episodes: source.first(Some(config.flat_episodes), 0),
         // The baseline as the paper has it: no memory, the expert's runs only.
         memory: false,
+        plan_object: false,
         perturbed: false,
         ..policy_training(config, encoder)
     }
@@ -420,6 +425,7 @@ impl QuickstartConfig {
             dagger: DaggerStage::off(),
             policies: PoliciesStage {
                 memory: self.policy_memory,
+                plan_object: self.policy_plan_object,
                 perturbed: self.policy_perturbed,
                 ..PoliciesStage::plain(LevelStage {
                     trajectories: self.policy_episodes,

@@ -65,12 +65,14 @@ mod tests {
                 "master.epochs=6",
                 "policies.sizes.hidden=24",
                 "policies.memory=true",
+                "policies.plan_object=false",
                 "dagger.goal=interactable",
             ]))
             .unwrap();
         assert_eq!(changed.master.epochs, 6);
         assert_eq!(changed.policies.level.sizes.hidden, 24);
         assert!(changed.policies.memory && !changed.policies.perturbed);
+        assert!(recipe.policies.plan_object && !changed.policies.plan_object);
         assert_eq!(
             changed.dagger.rounds.goal,
             hacr_episodes::dagger::DaggerGoal::Interactable

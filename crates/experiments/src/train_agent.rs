@@ -231,6 +231,10 @@ pub struct PoliciesStage {
     /// The class heads read the object in hand (`train-subgoal --memory`).
     #[serde(default)]
     pub memory: bool,
+    /// The class heads read the plan's object, the OEM's class of the subtask
+    /// (`train-subgoal --plan-object`).
+    #[serde(default)]
+    pub plan_object: bool,
     /// A run from a perturbed start beside each expert run; the policies move and look too
     /// (`train-subgoal --perturbed`).
     #[serde(default)]
@@ -243,6 +247,7 @@ impl PoliciesStage {
         PoliciesStage {
             level,
             memory: false,
+            plan_object: false,
             perturbed: false,
         }
     }
@@ -321,9 +326,11 @@ impl AgentRecipe {
                 rounds: DaggerConfig::default(),
             },
             // The object in hand (issue 39): 96.38% mean subgoal SR against 93.45%, and the
-            // whole agent 41.59% against 39.51% (docs/results/policies.md).
+            // whole agent 41.59% against 39.51%; with the plan's object too, 98.14% and the
+            // ladder row 93.54% against 84.15% (docs/results/policies.md).
             policies: PoliciesStage {
                 memory: true,
+                plan_object: true,
                 ..PoliciesStage::plain(LevelStage {
                     trajectories: 0,
                     epochs: 4,
@@ -372,6 +379,7 @@ impl AgentRecipe {
             },
             policies: PoliciesStage {
                 memory: true,
+                plan_object: true,
                 ..PoliciesStage::plain(LevelStage {
                     trajectories: 30,
                     epochs: 1,
@@ -1129,7 +1137,10 @@ fn policy_stage(
     let record = EncoderRecord::compact(run)?;
     let (
         PoliciesStage {
-            memory, perturbed, ..
+            memory,
+            plan_object,
+            perturbed,
+            ..
         },
         stage,
     ) = (stage, stage.level);
@@ -1147,6 +1158,7 @@ fn policy_stage(
         encoder: record.clone(),
         reading: Reading::Subtasks,
         memory,
+        plan_object,
         perturbed,
         resume: recipe.resume,
         snapshots: None,

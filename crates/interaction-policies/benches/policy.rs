@@ -25,6 +25,7 @@ fn samples(channels: usize) -> Vec<PolicySample> {
                 actions: vec![LowAction::Open, LowAction::Pickup, LowAction::Close],
                 classes: vec![fridge, apple, fridge],
                 held: ObjectClass::BACKGROUND,
+                object: ObjectClass::BACKGROUND,
                 features: vec![(0..4 * channels * 49)
                     .map(|k| ((k * 7 + i) % 13) as f32 / 13.0)
                     .collect()],

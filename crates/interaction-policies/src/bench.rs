@@ -110,7 +110,7 @@ pub fn bench_policies(
     let mut step_ms = Vec::with_capacity(steps);
     for step in 0..steps + 2 {
         if step % 8 == 0 {
-            policy.reset(&instruction, hacr_types::ObjectClass::BACKGROUND)?;
+            policy.reset(crate::Invocation::bare(&instruction))?;
         }
         let started = Instant::now();
         policy.act(&observation)?;

@@ -152,6 +152,12 @@ pub struct PolicyConfig {
     /// Checkpoints written before the field existed read `false`.
     #[serde(default)]
     pub moves: bool,
+    /// Whether the class head reads the plan's object: the class the OEM (or its oracle) gives
+    /// the subtask the invocation belongs to, so where the words leave the object open (Spoon
+    /// or Ladle, Knife or ButterKnife) the plan decides. Checkpoints written before the field
+    /// existed read `false`.
+    #[serde(default)]
+    pub plan_object: bool,
 }
 
 impl PolicyConfig {
@@ -175,6 +181,7 @@ impl PolicyConfig {
             max_steps: if kind == PolicyKind::Flat { 1000 } else { 20 },
             memory: false,
             moves: false,
+            plan_object: false,
         }
     }
 
@@ -214,6 +221,12 @@ impl PolicyConfig {
         self
     }
 
+    /// The same configuration with the plan's object read by the class head, or not.
+    pub fn with_plan_object(mut self, plan_object: bool) -> PolicyConfig {
+        self.plan_object = plan_object;
+        self
+    }
+
     /// Width of one stream's grounded view: one response per filter and cell.
     pub fn grounded(&self) -> usize {
         self.sizes.filters * self.cells
@@ -234,15 +247,12 @@ impl PolicyConfig {
         self.sizes.hidden + self.lstm_input()
     }
 
-    /// Width of the class head's input: a head's input, and the object in hand's embedding
-    /// (as wide as the previous action's) with [`PolicyConfig::memory`].
+    /// Width of the class head's input: a head's input, the object in hand's embedding with
+    /// [`PolicyConfig::memory`] and the plan's object's with [`PolicyConfig::plan_object`]
+    /// (each as wide as the previous action's).
     pub fn class_input(&self) -> usize {
-        self.head_input()
-            + if self.memory {
-                self.sizes.action_embedding
-            } else {
-                0
-            }
+        let embeddings = usize::from(self.memory) + usize::from(self.plan_object);
+        self.head_input() + embeddings * self.sizes.action_embedding
     }
 }
 

@@ -49,7 +49,7 @@ pub use bench::{bench_policies, resident_bytes, PolicyBench};
 pub use config::{PolicyConfig, Preset, Sizes};
 pub use error::PolicyError;
 pub use network::{DecoderState, Dropout, PolicyNet, StepOutput};
-pub use policy::{ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyStep};
+pub use policy::{ExpertReplay, InteractionPolicy, Invocation, LearnedPolicy, PolicyStep};
 pub use train::{
     in_hand_after, PolicyEpoch, PolicyModel, PolicySample, PolicyTrainConfig, RunFrames, VOCAB_FILE,
 };

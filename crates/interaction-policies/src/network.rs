@@ -7,8 +7,9 @@
 //!
 //! Tensor names follow the fields: `language.*` (hacr-language's encoder), `previous.weight`,
 //! `action.{init,key,query,filters,cell}.*` and `class.*` for the two streams (`stream.*` for
-//! the single one), `action_head.*`, `class_head.{hidden,out}.*`, and `held.weight` (the object
-//! in hand's embedding) with [`PolicyConfig::memory`].
+//! the single one), `action_head.*`, `class_head.{hidden,out}.*`, `held.weight` (the object
+//! in hand's embedding) with [`PolicyConfig::memory`] and `object.weight` (the plan's object's)
+//! with [`PolicyConfig::plan_object`].
 //!
 //! Training builds the network over a `VarMap`, so every op on its weights records the graph
 //! a backward pass needs; inference builds it with [`PolicyNet::detached`], over the same
@@ -85,6 +86,8 @@ pub struct PolicyNet {
     previous: Embedding,
     /// The object in hand's embedding, with [`PolicyConfig::memory`].
     held: Option<Embedding>,
+    /// The plan's object's embedding, with [`PolicyConfig::plan_object`].
+    object: Option<Embedding>,
     streams: Vec<Stream>,
     action_head: Linear,
     class_hidden: Linear,
@@ -112,18 +115,19 @@ impl PolicyNet {
         };
         let head = config.head_input();
         let actions = config.actions().len();
-        let held = match config.memory {
-            true => Some(candle_nn::embedding(
-                N_OBJECT_CLASSES,
-                s.action_embedding,
-                vb.pp("held"),
-            )?),
-            false => None,
+        let class_embedding = |on: bool, name: &str| match on {
+            true => {
+                candle_nn::embedding(N_OBJECT_CLASSES, s.action_embedding, vb.pp(name)).map(Some)
+            }
+            false => Ok(None),
         };
+        let held = class_embedding(config.memory, "held")?;
+        let object = class_embedding(config.plan_object, "object")?;
         Ok(PolicyNet {
             language: instruction_encoder(&encoder, vb.pp("language"))?,
             previous: candle_nn::embedding(actions + 1, s.action_embedding, vb.pp("previous"))?,
             held,
+            object,
             streams,
             action_head: candle_nn::linear(head, actions, vb.pp("action_head"))?,
             class_hidden: candle_nn::linear(
@@ -175,15 +179,16 @@ impl PolicyNet {
     }
 
     /// One step: `features` (B, channels, cells) of the current ego view, the previous
-    /// action's index (the kind's `start_index` at the first step) and the object in hand's
-    /// class index (B; background for none; read with [`PolicyConfig::memory`] only) in, the
-    /// logits out and `state` advanced. `dropout` is given in training only.
+    /// action's index (the kind's `start_index` at the first step), the object in hand's class
+    /// index (B; background for none; read with [`PolicyConfig::memory`] only) and the plan's
+    /// object's (B; read with [`PolicyConfig::plan_object`] only) in, the logits out and
+    /// `state` advanced. `dropout` is given in training only.
     pub fn step(
         &self,
         state: &mut DecoderState,
         features: &Tensor,
         previous: &Tensor,
-        held: &Tensor,
+        (held, object): (&Tensor, &Tensor),
         mut dropout: Option<&mut Dropout<'_>>,
     ) -> candle_core::Result<StepOutput> {
         let features = match dropout.as_deref_mut() {
@@ -203,8 +208,10 @@ impl PolicyNet {
             state.lstm[i] = next;
         }
         let mut class_input = heads.last().expect("at least one stream").clone();
-        if let Some(embedding) = &self.held {
-            class_input = Tensor::cat(&[&class_input, &embedding.forward(held)?], 1)?;
+        for (embedding, class) in [(&self.held, held), (&self.object, object)] {
+            if let Some(embedding) = embedding {
+                class_input = Tensor::cat(&[&class_input, &embedding.forward(class)?], 1)?;
+            }
         }
         let class = self
             .class_out

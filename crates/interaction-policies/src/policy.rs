@@ -25,12 +25,34 @@ pub struct PolicyStep {
     pub class: ObjectClass,
 }
 
+/// What an invocation starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Invocation<'a> {
+    /// The subgoal's own instruction.
+    pub instruction: &'a str,
+    /// The class of the object in hand (background for none): what the agent's own Pickups and
+    /// Puts say it carries.
+    pub held: ObjectClass,
+    /// The plan's object for the subtask (the OEM's class, or its oracle's; background for
+    /// none).
+    pub object: ObjectClass,
+}
+
+impl<'a> Invocation<'a> {
+    /// An invocation on `instruction` with empty hands and no plan object.
+    pub fn bare(instruction: &'a str) -> Invocation<'a> {
+        Invocation {
+            instruction,
+            held: ObjectClass::BACKGROUND,
+            object: ObjectClass::BACKGROUND,
+        }
+    }
+}
+
 /// An interaction policy as the orchestrator and the subgoal evaluation drive it.
 pub trait InteractionPolicy {
-    /// Starts an invocation on the subgoal's own instruction, holding an object of class `held`
-    /// (background for none: what the agent's own Pickups and Puts say it carries); nothing
-    /// of an earlier invocation is kept.
-    fn reset(&mut self, instruction: &str, held: ObjectClass) -> Result<(), PolicyError>;
+    /// Starts an invocation; nothing of an earlier invocation is kept.
+    fn reset(&mut self, invocation: Invocation<'_>) -> Result<(), PolicyError>;
 
     /// The next step given the current ego observation (the first call sees the frame the
     /// invocation starts on).
@@ -54,6 +76,8 @@ pub struct LearnedPolicy {
     previous: usize,
     /// The object in hand, as the invocation started with it and its own Pickups changed it.
     held: ObjectClass,
+    /// The plan's object of the invocation.
+    object: ObjectClass,
 }
 
 impl LearnedPolicy {
@@ -80,6 +104,7 @@ impl LearnedPolicy {
             state: None,
             previous,
             held: ObjectClass::BACKGROUND,
+            object: ObjectClass::BACKGROUND,
         })
     }
 
@@ -90,12 +115,13 @@ impl LearnedPolicy {
 }
 
 impl InteractionPolicy for LearnedPolicy {
-    fn reset(&mut self, instruction: &str, held: ObjectClass) -> Result<(), PolicyError> {
-        let ids = self.model.vocab.encode(instruction);
+    fn reset(&mut self, invocation: Invocation<'_>) -> Result<(), PolicyError> {
+        let ids = self.model.vocab.encode(invocation.instruction);
         let tokens = TokenBatch::new(&[ids.as_slice()], 0, &Device::Cpu)?;
         self.state = Some(self.net.start(&tokens)?);
         self.previous = self.model.config().start_index();
-        self.held = held;
+        self.held = invocation.held;
+        self.object = invocation.object;
         Ok(())
     }
 
@@ -111,7 +137,10 @@ impl InteractionPolicy for LearnedPolicy {
             .reshape((1, config.channels, config.cells))?;
         let previous = Tensor::new(&[self.previous as u32], &Device::Cpu)?;
         let held = Tensor::new(&[self.held.index() as u32], &Device::Cpu)?;
-        let out = self.net.step(state, &features, &previous, &held, None)?;
+        let object = Tensor::new(&[self.object.index() as u32], &Device::Cpu)?;
+        let out = self
+            .net
+            .step(state, &features, &previous, (&held, &object), None)?;
         let action = out
             .action
             .argmax(D::Minus1)?
@@ -153,7 +182,7 @@ impl ExpertReplay {
 }
 
 impl InteractionPolicy for ExpertReplay {
-    fn reset(&mut self, _instruction: &str, _held: ObjectClass) -> Result<(), PolicyError> {
+    fn reset(&mut self, _invocation: Invocation<'_>) -> Result<(), PolicyError> {
         self.at = 0;
         Ok(())
     }

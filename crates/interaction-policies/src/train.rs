@@ -44,6 +44,10 @@ pub struct RunFrames {
     /// The class of the object the agent holds when the run starts (background for none): the
     /// object in hand a policy with [`PolicyConfig::memory`] reads.
     pub held: ObjectClass,
+    /// The plan's object for the subtask the subgoal belongs to: the target class of the first
+    /// interaction after the subtask's GotoLocation (what the OEM is trained to give;
+    /// background for a flat run). A policy with [`PolicyConfig::plan_object`] reads it.
+    pub object: ObjectClass,
     /// Per copy (copy 0 the original frames), `(actions + 1) x channels x cells` values.
     pub features: Vec<Vec<f32>>,
 }
@@ -192,6 +196,8 @@ struct Batch {
     previous: Tensor,
     /// (B, T) class indices of the object in hand.
     held: Tensor,
+    /// (B) class indices of the plan's object.
+    object: Tensor,
     /// (B, T) action labels.
     actions: Tensor,
     /// (B, T) class labels.
@@ -250,8 +256,8 @@ impl PolicyModel {
     }
 
     /// Trains on `samples`, leaving `dir` a complete checkpoint after every epoch (weights,
-    /// config, vocabulary, optimizer state, `train_state.json`, the manifest last with
-    /// `training_data`). With `resume`, a run in `dir` of the same config, settings, sample
+    /// config, vocabulary, optimizer state, the manifest with `training_data`, and
+    /// `train_state.json` last). With `resume`, a run in `dir` of the same config, settings, sample
     /// count and vocabulary goes on after its last finished epoch to the weights an
     /// uninterrupted run gives; another is refused naming the file. `progress(epoch, step,
     /// steps, loss)` is called after every step. Returns every epoch (resumed ones included)
@@ -341,6 +347,7 @@ impl PolicyModel {
         let mut features = vec![0f32; b * t * frame];
         let mut previous = vec![vec![c.start_index() as u32; t]; b];
         let mut held = vec![vec![0u32; t]; b];
+        let mut object = vec![0u32; b];
         let mut actions = vec![vec![0u32; t]; b];
         let mut classes = vec![vec![0u32; t]; b];
         let mut valid = vec![0f32; b * t];
@@ -351,6 +358,7 @@ impl PolicyModel {
             let values = &run.features[copy];
             features[row * t * frame..row * t * frame + values.len()].copy_from_slice(values);
             let n = run.actions.len();
+            object[row] = run.object.index() as u32;
             let mut hand = run.held;
             for step in 0..=n {
                 held[row][step] = hand.index() as u32;
@@ -380,6 +388,7 @@ impl PolicyModel {
             features: Tensor::from_vec(features, (b, t, c.channels, c.cells), &device)?,
             previous: index_tensor(&previous, &device)?,
             held: index_tensor(&held, &device)?,
+            object: Tensor::from_vec(object, b, &device)?,
             actions: index_tensor(&actions, &device)?,
             classes: index_tensor(&classes, &device)?,
             valid: Tensor::from_vec(valid, (b, t), &device)?,
@@ -404,7 +413,7 @@ impl PolicyModel {
                 &mut state,
                 &features,
                 &previous,
-                &held,
+                (&held, &b.object),
                 dropout.as_deref_mut(),
             )?;
             action_logits.push(out.action);

@@ -1,8 +1,8 @@
 //! Training a text classifier end to end into a checkpoint folder, resumably, and loading it back.
 //!
 //! A component folder (`<run>/<component>/`) holds `model.safetensors`, `config.json`,
-//! `vocab.json`, `optimizer.safetensors`, `train_state.json` and, written last,
-//! `manifest.json`: hacr-nn's resumable checkpoint (the same files and `train_state.json`
+//! `vocab.json`, `optimizer.safetensors`, `manifest.json` and, written last,
+//! `train_state.json`: hacr-nn's resumable checkpoint (the same files and `train_state.json`
 //! format as every other trainer's) with the vocabulary beside it. After every epoch the folder
 //! is a complete checkpoint; `resume` continues from the last finished epoch and replays exactly
 //! what an uninterrupted run would have done.

@@ -162,8 +162,8 @@ impl LearnedMasker {
     }
 
     /// Trains as [`LearnedMasker::train`] does, leaving `dir` a complete checkpoint after every
-    /// epoch (weights, config, optimizer state, `train_state.json`, and the manifest last, with
-    /// `training_data` and the epoch's figures). With `resume` and a finished epoch in `dir`, it
+    /// epoch (weights, config, optimizer state, the manifest with `training_data` and the
+    /// epoch's figures, and `train_state.json` last). With `resume` and a finished epoch in `dir`, it
     /// loads them and goes on after the last finished epoch, giving the weights an uninterrupted
     /// run gives; a run of another configuration or on other samples is refused, naming what
     /// differs. Returns every epoch's figures (resumed ones included) and how many were resumed.

@@ -507,8 +507,8 @@ impl RegionHead {
     }
 
     /// Trains as [`RegionHead::train`] does, leaving `dir` a complete checkpoint after every
-    /// epoch (weights, config, optimizer state, `train_state.json`, and the manifest last, with
-    /// `training_data` and the epoch's figures). With `resume` and a finished epoch in `dir`, it
+    /// epoch (weights, config, optimizer state, the manifest with `training_data` and the
+    /// epoch's figures, and `train_state.json` last). With `resume` and a finished epoch in `dir`, it
     /// goes on after the last one and gives the weights an uninterrupted run gives; a run of
     /// another shape, other settings or another number of proposals is refused, naming what
     /// differs. Returns every epoch's figures (resumed ones included) and how many were resumed.

@@ -353,7 +353,7 @@ impl NavModel {
 
     /// Trains on `episodes` with features from `features` into `dir`, leaving a complete
     /// checkpoint after every epoch (weights, config, vocabulary, optimizer state,
-    /// `train_state.json`, the manifest last). With `resume`, a run in `dir` of the same
+    /// the manifest, and `train_state.json` last). With `resume`, a run in `dir` of the same
     /// config, settings, episode count and vocabulary goes on after its last finished epoch to
     /// the weights an uninterrupted run gives; another is refused naming the file.
     /// `progress(epoch, step, steps, loss)` is called after every step.

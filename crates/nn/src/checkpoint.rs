@@ -362,9 +362,11 @@ pub fn remove_manifest(dir: &Path) -> Result<(), NnError> {
     Ok(())
 }
 
-/// Writes a checkpoint a run can resume from: weights, `config`, the optimizer's state, `state`
-/// and the manifest. The old manifest is removed first and the new one written last, so a
-/// folder with a manifest always holds one matching set.
+/// Writes a checkpoint a run can resume from: the optimizer's state, weights, `config`, the
+/// manifest and `state`. The old train state and manifest are removed first, the manifest
+/// written after the weights and the train state last, so a folder with a manifest always
+/// holds one matching set, and a save cut off anywhere leaves no train state: a rerun finds
+/// nothing to resume and trains the run again from its start, to the same weights.
 pub fn save_resumable<T: Serialize, E: Serialize>(
     dir: &Path,
     varmap: &VarMap,
@@ -373,10 +375,20 @@ pub fn save_resumable<T: Serialize, E: Serialize>(
     state: &TrainState<T, E>,
     manifest: &Manifest,
 ) -> Result<(), NnError> {
-    remove_manifest(dir)?;
+    begin_save(dir)?;
     save_tensors(&dir.join(OPTIMIZER_FILE), &adam.state()?)?;
-    write_json(&dir.join(TRAIN_STATE_FILE), state)?;
-    save_checkpoint(dir, varmap, config, manifest)
+    save_checkpoint(dir, varmap, config, manifest)?;
+    write_json(&dir.join(TRAIN_STATE_FILE), state)
+}
+
+/// Removes the train state and the manifest before a resumable save writes anything, so a save
+/// cut off from here on leaves nothing a rerun resumes from.
+fn begin_save(dir: &Path) -> Result<(), NnError> {
+    let state = dir.join(TRAIN_STATE_FILE);
+    if state.exists() {
+        fs::remove_file(&state).map_err(io(&state))?;
+    }
+    remove_manifest(dir)
 }
 
 /// A resumable run's checkpoint folder and what each of its saves records: the component, the
@@ -456,7 +468,8 @@ where
     }
 
     /// Saves as [`EpochSaver::save`] does, with `vocab` beside the weights as `vocab.json` and
-    /// its hash in the manifest. The old manifest is removed before the vocabulary is written.
+    /// its hash in the manifest. The old train state and manifest are removed before the
+    /// vocabulary is written.
     pub fn save_with_vocabulary<E: Serialize + Clone, V: Vocabulary>(
         &self,
         varmap: &VarMap,
@@ -465,7 +478,7 @@ where
         metrics: BTreeMap<String, f64>,
         vocab: &V,
     ) -> Result<(), NnError> {
-        remove_manifest(self.dir)?;
+        begin_save(self.dir)?;
         vocab.write(&self.dir.join(VOCAB_FILE))?;
         self.save_hashed(varmap, adam, epochs, metrics, vocab.content_hash())
     }

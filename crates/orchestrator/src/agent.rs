@@ -33,7 +33,7 @@ use candle_core::{Device, Tensor};
 use hacr_alfred::Reading;
 use hacr_episodes::policies::SubgoalCase;
 use hacr_interaction_policies::{
-    flat_text, InteractionPolicy, LearnedPolicy, PolicyModel, PolicyStep,
+    flat_text, InteractionPolicy, Invocation, LearnedPolicy, PolicyModel, PolicyStep,
 };
 use hacr_loop_escape::{episode_seed, evade_obstruction, LoopDetector, LoopEscapeConfig};
 use hacr_mask_rcnn_adapter::{AnyMasker, InstanceChoice, TargetMasker};
@@ -53,7 +53,7 @@ use crate::record::{
     MaskMisses, SMALL_TARGET_PIXELS,
 };
 use crate::truth::EpisodeTruth;
-use crate::{AgentConfig, PccGrammar};
+use crate::{gate_passes, AgentConfig, GateScore, PccGrammar};
 
 /// The trained levels an agent is assembled from. A level left `None` must be replaced by its
 /// oracle in the [`AgentConfig`]; [`Levels::check`] says which is missing.
@@ -258,6 +258,9 @@ struct Run<'a> {
     /// not fail (the class the policy asked for), cleared by a Put that did not.
     held: ObjectClass,
     mask_misses: MaskMisses,
+    /// Every gate's best score with a masker other than the simulator's instances, and whether
+    /// the object showed.
+    gate_scores: Vec<GateScore>,
     api_actions: Vec<ApiAction>,
     last_manipulate_missed: bool,
     last_failure_no_instance: bool,
@@ -353,6 +356,7 @@ impl<'a> Run<'a> {
             first_failure: None,
             held: ObjectClass::BACKGROUND,
             mask_misses: MaskMisses::default(),
+            gate_scores: Vec::new(),
             api_actions: Vec::new(),
             last_manipulate_missed: false,
             last_failure_no_instance: false,
@@ -821,10 +825,12 @@ impl<'a> Run<'a> {
             .unwrap_or(ObjectClass::BACKGROUND);
         let preferred = self.preferred(self.pointer);
         let found = self.instances(object, preferred)?;
-        let min = self.config.gate_min_score;
-        let passed = found
+        let best = found
             .iter()
-            .any(|m| m.class == object && (m.score > min || min <= 0.0));
+            .filter(|m| m.class == object)
+            .map(|m| m.score)
+            .reduce(f32::max);
+        let passed = gate_passes(best, self.config.gate_min_score);
         if self.masker.is_some() && !self.config.oracles.masks {
             // A learned masker's answer against the simulator's own instances.
             let shows = hacr_mask_rcnn_adapter::OracleMasker
@@ -834,6 +840,9 @@ impl<'a> Run<'a> {
                 .any(|m| m.class == object);
             self.mask_misses.gate_false_positive += usize::from(passed && !shows);
             self.mask_misses.gate_false_negative += usize::from(!passed && shows);
+            if !matches!(self.masker, Some(AnyMasker::Oracle(_))) {
+                self.gate_scores.push(GateScore { score: best, shows });
+            }
         }
         Ok(passed)
     }
@@ -947,7 +956,18 @@ impl<'a> Run<'a> {
         let preferred = self.preferred(p);
         let mut policy = self.policy_for(&item, case)?;
         let held = self.held;
-        policy.reset(&item.text, held).map_err(internal("policy"))?;
+        // The plan's object: the OEM's class of the item's subtask (or its oracle's).
+        let object = self
+            .objects
+            .get(item.subtask)
+            .copied()
+            .unwrap_or(ObjectClass::BACKGROUND);
+        let invocation = Invocation {
+            instruction: &item.text,
+            held,
+            object,
+        };
+        policy.reset(invocation).map_err(internal("policy"))?;
         let (end, steps) = self.run_policy(policy.as_mut(), p, case, &preferred)?;
         let condition_met = match case {
             Some(c) => match &c.condition {
@@ -965,6 +985,7 @@ impl<'a> Run<'a> {
             subtask: item.subtask,
             link,
             held: (held != ObjectClass::BACKGROUND).then(|| held.name().to_string()),
+            object: (object != ObjectClass::BACKGROUND).then(|| object.name().to_string()),
             steps,
             end,
             condition_met,
@@ -1151,7 +1172,7 @@ impl<'a> Run<'a> {
         let mut policy =
             LearnedPolicy::new(Arc::clone(model), encoder).map_err(internal("flat policy"))?;
         policy
-            .reset(&flat_text(description), ObjectClass::BACKGROUND)
+            .reset(Invocation::bare(&flat_text(description)))
             .map_err(internal("flat policy"))?;
         // With no plan, `target` masks prefer the targets of every expert interaction.
         let preferred = self.preferred(usize::MAX);
@@ -1241,6 +1262,7 @@ impl<'a> Run<'a> {
             evasions: self.evasions,
             first_failure: self.first_failure,
             mask_misses: self.mask_misses,
+            gate_scores: self.gate_scores,
             look_around: self.config.look_around,
             api_actions: self.api_actions,
             timing: self.timing,

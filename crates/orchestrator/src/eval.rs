@@ -57,7 +57,8 @@ pub fn meta_file(episodes: &Path) -> PathBuf {
     episodes.with_extension("meta.json")
 }
 
-fn read_meta(path: &Path) -> Result<Option<EvalMeta>, OrchestratorError> {
+/// The metadata beside the episodes file `path`; `None` when there is none.
+pub(crate) fn read_meta(path: &Path) -> Result<Option<EvalMeta>, OrchestratorError> {
     let meta = meta_file(path);
     match std::fs::read_to_string(&meta) {
         Ok(text) => {
@@ -453,6 +454,7 @@ fn crashed(
         evasions: 0,
         first_failure: None,
         mask_misses: crate::MaskMisses::default(),
+        gate_scores: Vec::new(),
         look_around: config.look_around,
         api_actions: Vec::new(),
         timing: crate::LevelTimes::default(),

@@ -31,6 +31,7 @@ mod config;
 mod error;
 mod eval;
 mod export;
+mod gate;
 mod levels;
 mod plan;
 mod plots;
@@ -50,6 +51,7 @@ pub use eval::{
     PAPER_TABLE1_VALID, PAPER_TABLE5,
 };
 pub use export::{actseqs, replay_actseqs, replay_actseqs_file, ReplayedEntry};
+pub use gate::{gate_passes, GateCalibration, GateScore, GateThreshold};
 pub use levels::{load_levels, LevelRuns};
 pub use plan::{check_plan, constrained_plan};
 pub use plots::{length_svg, task_type_svg, write_plots, LENGTH_PLOT, TASK_TYPE_PLOT};

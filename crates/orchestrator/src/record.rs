@@ -77,6 +77,10 @@ pub struct InvocationRecord {
     /// (its Pickups and Puts that did not fail), as the policy was told; `None` empty-handed.
     #[serde(default)]
     pub held: Option<String>,
+    /// The plan's object the policy was told: the OEM's class of the subtask (or its
+    /// oracle's); `None` without one.
+    #[serde(default)]
+    pub object: Option<String>,
     /// Actions it sent.
     pub steps: usize,
     /// How it ended.
@@ -294,6 +298,10 @@ pub struct EpisodeRecord {
     /// The masker's misses (episodes recorded before the field existed read none).
     #[serde(default)]
     pub mask_misses: MaskMisses,
+    /// Every gate's score with a learned masker, what [`crate::GateCalibration`] chooses the
+    /// threshold on (none recorded with the simulator's instances).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gate_scores: Vec<crate::GateScore>,
     /// How the side views were paid for (reported with every result, P15).
     pub look_around: LookAround,
     /// Every action sent, in order.

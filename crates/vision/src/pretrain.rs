@@ -146,8 +146,8 @@ impl VisualEncoder {
     }
 
     /// Pre-trains as [`VisualEncoder::pretrain`] does, leaving `dir` a complete checkpoint after
-    /// every epoch (weights, config, optimizer state, `train_state.json`, the manifest last, with
-    /// `training_data` and the epoch's loss). With `resume` and a finished epoch in `dir`, it
+    /// every epoch (weights, config, optimizer state, the manifest with `training_data` and the
+    /// epoch's loss, and `train_state.json` last). With `resume` and a finished epoch in `dir`, it
     /// goes on after the last one, giving the weights an uninterrupted run gives; a run of other
     /// settings or on another number of frames is refused, naming the file. Returns every
     /// epoch's figures (resumed ones included) and how many were resumed.

@@ -8,7 +8,9 @@ use hacr_episodes::policies::{
 };
 use hacr_episodes::policy_jobs::{train_subgoals, EncoderRecord, RunPolicies, SubgoalTraining};
 use hacr_episodes::{Silent, Source};
-use hacr_interaction_policies::{PolicyConfig, PolicyKind, PolicyTrainConfig, Preset, Sizes};
+use hacr_interaction_policies::{
+    PolicyConfig, PolicyKind, PolicyTrainConfig, Preset, RunFrames, Sizes,
+};
 use hacr_mask_rcnn_adapter::OracleMasker;
 use hacr_types::{LowAction, ObjectClass, SubgoalKind};
 use hacr_vision::{Backbone, EncoderConfig, VisualEncoder};
@@ -90,6 +92,30 @@ fn every_run_gives_a_frame_per_action_and_the_stop_frame_and_one_sample_per_anno
         }
     }
     assert!(changers > 0, "no Cool, Heat or Clean run in the episodes");
+    // The plan's object: the target of the first interaction after the subtask's GotoLocation,
+    // so a run that opens a subtask names it at its first action; the cases the evaluation
+    // runs give each subgoal the same object as its training run.
+    let runs: Vec<&RunFrames> = built.samples.values().flatten().map(|s| &*s.run).collect();
+    assert!(runs.iter().all(|r| r.object != ObjectClass::BACKGROUND));
+    let opening = runs.iter().filter(|r| r.object == r.classes[0]).count();
+    assert!(
+        opening * 10 >= runs.len() * 9,
+        "{opening} of {}",
+        runs.len()
+    );
+    let mut matched = 0;
+    for k in 0..3 {
+        for case in subgoal_cases(&source, k, &kinds).unwrap() {
+            let run = runs
+                .iter()
+                .find(|r| r.key == case.key && r.subgoal == case.subgoal);
+            if let Some(run) = run {
+                assert_eq!(case.object, run.object, "{} {}", case.key, case.subgoal);
+                matched += 1;
+            }
+        }
+    }
+    assert!(matched > 3, "{matched} cases matched a run");
     // Only the asked types are built.
     let pickups = policy_samples(
         &source,
@@ -331,6 +357,7 @@ fn tiny_training(kinds: Vec<PolicyKind>, seed: u64) -> SubgoalTraining {
         encoder: EncoderRecord::Untrained { seed },
         reading: Reading::Subtasks,
         memory: false,
+        plan_object: false,
         perturbed: false,
         resume: false,
         snapshots: None,

@@ -7,9 +7,9 @@ use std::sync::Arc;
 
 use candle_core::{Device, Tensor, D};
 use hacr_interaction_policies::{
-    ExpertReplay, InteractionPolicy, LearnedPolicy, PolicyConfig, PolicyError, PolicyKind,
-    PolicyModel, PolicyNet, PolicySample, PolicyStep, PolicyTrainConfig, Preset, RunFrames, Sizes,
-    StepOutput,
+    ExpertReplay, InteractionPolicy, Invocation, LearnedPolicy, PolicyConfig, PolicyError,
+    PolicyKind, PolicyModel, PolicyNet, PolicySample, PolicyStep, PolicyTrainConfig, Preset,
+    RunFrames, Sizes, StepOutput,
 };
 use hacr_language::{TokenBatch, Vocab};
 use hacr_types::{LowAction, ObjectClass, Observation, RgbFrame, SubgoalKind};
@@ -80,6 +80,7 @@ fn samples(encoder: &Backbone) -> Vec<PolicySample> {
             actions: steps.iter().map(|(a, _)| *a).collect(),
             classes: steps.iter().map(|(_, c)| class(c)).collect(),
             held: ObjectClass::BACKGROUND,
+            object: ObjectClass::BACKGROUND,
             features: vec![features],
         });
         for _ in 0..4 {
@@ -117,17 +118,16 @@ fn act_out(
     instruction: &str,
     frames: &[RgbFrame],
 ) -> Vec<PolicyStep> {
-    act_out_holding(policy, instruction, ObjectClass::BACKGROUND, frames)
+    act_out_from(policy, Invocation::bare(instruction), frames)
 }
 
-/// [`act_out`] from an invocation told the agent holds `held`.
-fn act_out_holding(
+/// [`act_out`] from `invocation` (the object in hand and the plan's object as it says).
+fn act_out_from(
     policy: &mut dyn InteractionPolicy,
-    instruction: &str,
-    held: ObjectClass,
+    invocation: Invocation<'_>,
     frames: &[RgbFrame],
 ) -> Vec<PolicyStep> {
-    policy.reset(instruction, held).unwrap();
+    policy.reset(invocation).unwrap();
     let mut steps = Vec::new();
     for f in frames {
         let observation = Observation {
@@ -234,11 +234,45 @@ fn cool_samples(encoder: &Backbone, held: &[&str]) -> Vec<PolicySample> {
                     .map(|(_, c)| class(if c.is_empty() { name } else { c }))
                     .collect(),
                 held: class(name),
+                object: class("Fridge"),
                 features: vec![features.clone()],
             }),
             instruction: "chill it in the fridge".into(),
         })
         .collect()
+}
+
+/// A policy of `kind` trained on `data` with `switch` applied to its config, read back from
+/// its checkpoint folder (whose config must hold the switch, so `check` sees it).
+fn trained_with(
+    kind: SubgoalKind,
+    data: &[PolicySample],
+    switch: impl Fn(PolicyConfig) -> PolicyConfig,
+    check: impl Fn(&PolicyConfig),
+) -> LearnedPolicy {
+    let vocab = Vocab::build(data.iter().map(|s| s.instruction.as_str()), 1);
+    let config = PolicyConfig::new(
+        PolicyKind::One(kind),
+        Preset::Paper,
+        Sizes::TINY,
+        vocab.len(),
+        8,
+    );
+    let config = switch(config);
+    let mut m = PolicyModel::untrained(&config, vocab, 3).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    m.train_into(
+        dir.path(),
+        data,
+        TRAIN,
+        false,
+        &BTreeMap::new(),
+        |_, _, _, _| {},
+    )
+    .unwrap();
+    let loaded = PolicyModel::load(dir.path(), config.kind).unwrap();
+    check(loaded.config());
+    LearnedPolicy::new(Arc::new(loaded), Arc::new(self::encoder())).unwrap()
 }
 
 #[test]
@@ -247,36 +281,22 @@ fn a_policy_with_memory_picks_back_what_it_put_in_and_one_without_cannot() {
     let held = ["Apple", "Tomato", "Potato"];
     let data: Vec<PolicySample> = (0..4).flat_map(|_| cool_samples(&encoder, &held)).collect();
     let frames: Vec<RgbFrame> = (0..=6).map(|s| frame(30 * s as u8)).collect();
-    let vocab = Vocab::build(data.iter().map(|s| s.instruction.as_str()), 1);
     let mut named = Vec::new();
     for memory in [true, false] {
-        let config = PolicyConfig::new(
-            PolicyKind::One(SubgoalKind::Cool),
-            Preset::Paper,
-            Sizes::TINY,
-            vocab.len(),
-            8,
-        )
-        .with_memory(memory);
-        let mut m = PolicyModel::untrained(&config, vocab.clone(), 3).unwrap();
-        let dir = tempfile::tempdir().unwrap();
-        m.train_into(
-            dir.path(),
+        let mut policy = trained_with(
+            SubgoalKind::Cool,
             &data,
-            TRAIN,
-            false,
-            &BTreeMap::new(),
-            |_, _, _, _| {},
-        )
-        .unwrap();
-        // The weights and the config read back hold the embedding of the object in hand.
-        let loaded = PolicyModel::load(dir.path(), config.kind).unwrap();
-        assert_eq!(loaded.config().memory, memory);
-        let mut policy = LearnedPolicy::new(Arc::new(loaded), Arc::new(self::encoder())).unwrap();
+            |c| c.with_memory(memory),
+            |c| assert_eq!(c.memory, memory),
+        );
         let mut right = 0;
         for name in held {
-            let steps =
-                act_out_holding(&mut policy, "chill it in the fridge", class(name), &frames);
+            let invocation = Invocation {
+                held: class(name),
+                object: class("Fridge"),
+                ..Invocation::bare("chill it in the fridge")
+            };
+            let steps = act_out_from(&mut policy, invocation, &frames);
             let pickup = steps.get(4).map(|s| s.action);
             assert_eq!(pickup, Some(LowAction::Pickup), "memory {memory}");
             right += usize::from(steps[4].class == class(name));
@@ -289,6 +309,66 @@ fn a_policy_with_memory_picks_back_what_it_put_in_and_one_without_cannot() {
         "without memory one class at most: {}",
         named[1]
     );
+}
+
+/// A Pickup whose words leave the object open ("the utensil"): the frames and the instruction
+/// are the same for every class, so only the plan's object can name it.
+fn utensil_samples(encoder: &Backbone, objects: &[&str]) -> Vec<PolicySample> {
+    let frames: Vec<RgbFrame> = (0..2).map(|s| frame(50 * s as u8)).collect();
+    let features = features_of(encoder, &frames);
+    objects
+        .iter()
+        .enumerate()
+        .map(|(i, name)| PolicySample {
+            run: Arc::new(RunFrames {
+                key: format!("utensil-{i}"),
+                subgoal: 1,
+                kind: SubgoalKind::Pickup,
+                actions: vec![LowAction::Pickup],
+                classes: vec![class(name)],
+                held: ObjectClass::BACKGROUND,
+                object: class(name),
+                features: vec![features.clone()],
+            }),
+            instruction: "pick up the utensil".into(),
+        })
+        .collect()
+}
+
+#[test]
+fn a_policy_reading_the_plan_object_names_it_where_the_words_leave_it_open() {
+    let encoder = encoder();
+    let objects = ["Spoon", "Ladle", "Knife"];
+    let data: Vec<PolicySample> = (0..4)
+        .flat_map(|_| utensil_samples(&encoder, &objects))
+        .collect();
+    let frames: Vec<RgbFrame> = (0..2).map(|s| frame(50 * s as u8)).collect();
+    let mut named = Vec::new();
+    for plan_object in [true, false] {
+        let mut policy = trained_with(
+            SubgoalKind::Pickup,
+            &data,
+            |c| c.with_plan_object(plan_object),
+            |c| assert_eq!(c.plan_object, plan_object),
+        );
+        let mut right = 0;
+        for name in objects {
+            let invocation = Invocation {
+                object: class(name),
+                ..Invocation::bare("pick up the utensil")
+            };
+            let steps = act_out_from(&mut policy, invocation, &frames);
+            assert_eq!(
+                steps[0].action,
+                LowAction::Pickup,
+                "plan object {plan_object}"
+            );
+            right += usize::from(steps[0].class == class(name));
+        }
+        named.push(right);
+    }
+    assert_eq!(named[0], 3, "with the plan's object every class is named");
+    assert!(named[1] <= 1, "without it one class at most: {}", named[1]);
 }
 
 fn copy_folder(from: &Path, to: &Path) {
@@ -496,13 +576,13 @@ fn a_learned_policy_acts_on_detached_weights_as_the_varmap_network_scores() {
                 .reshape((1, channels, cells))
                 .unwrap();
             let prev = Tensor::new(&[previous as u32], &Device::Cpu).unwrap();
-            let held = Tensor::new(&[0u32], &Device::Cpu).unwrap();
+            let none = Tensor::new(&[0u32], &Device::Cpu).unwrap();
             let varmap_out = m
                 .net
-                .step(&mut tracked, &features, &prev, &held, None)
+                .step(&mut tracked, &features, &prev, (&none, &none), None)
                 .unwrap();
             let detached_out = detached
-                .step(&mut plain, &features, &prev, &held, None)
+                .step(&mut plain, &features, &prev, (&none, &none), None)
                 .unwrap();
             for (name, a, b) in [
                 ("action", &varmap_out.action, &detached_out.action),
@@ -518,7 +598,7 @@ fn a_learned_policy_acts_on_detached_weights_as_the_varmap_network_scores() {
             previous = action;
         }
         let mut policy = LearnedPolicy::new(Arc::new(m), Arc::clone(&encoder)).unwrap();
-        policy.reset(instruction, ObjectClass::BACKGROUND).unwrap();
+        policy.reset(Invocation::bare(instruction)).unwrap();
         let got: Vec<PolicyStep> = frames
             .iter()
             .map(|f| {

@@ -112,6 +112,8 @@ fn every_oracle_solves_most_procedural_episodes_and_every_episode_counts() {
             if carrying || i.kind == "PickupObject" {
                 assert_eq!(i.held.is_some(), carrying, "{i:?} in {}", r.key);
             }
+            // The OEM's oracle gives every subtask its object, and the policy is told it.
+            assert!(i.object.is_some(), "{i:?} in {}", r.key);
         }
     }
 }
@@ -155,6 +157,7 @@ fn the_maskers_misses_are_counted_per_end_reason_against_the_simulators_instance
         assert_eq!(all.events.gate_false_negative, summed);
         assert!(outcome.report.summary().contains("gate false negative"));
         totals.push(all.events);
+        gate_threshold_from(&file, &outcome.records);
     }
     // The simulator's own instances agree with themselves at every gate; an untrained masker
     // does not.
@@ -167,6 +170,45 @@ fn the_maskers_misses_are_counted_per_end_reason_against_the_simulators_instance
         untrained.gate_false_positive + untrained.gate_false_negative > 0,
         "{untrained:?}"
     );
+}
+
+/// The gate's threshold chosen on the episodes `file` holds: its gate events say at 0 what the
+/// records' counts say, and the file is refused as the calibration of its own split.
+fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]) {
+    use hacr_orchestrator::{gate_passes, meta_file, GateThreshold};
+    let events: Vec<_> = records.iter().flat_map(|r| r.gate_scores.clone()).collect();
+    let learned = records.iter().any(|r| !r.gate_scores.is_empty());
+    let counted: usize = records
+        .iter()
+        .map(|r| r.mask_misses.gate_false_positive)
+        .sum();
+    let passed_absent = events
+        .iter()
+        .filter(|e| gate_passes(e.score, 0.0) && !e.shows)
+        .count();
+    assert_eq!(passed_absent, counted);
+    let threshold = GateThreshold::Calibrated(file.to_path_buf());
+    // Procedural episodes carry no split: the calibration could be of the scored episodes.
+    let refused = threshold.resolve(None).unwrap_err().to_string();
+    assert!(refused.contains("being scored"), "{refused}");
+    if !learned {
+        return;
+    }
+    let meta = meta_file(file);
+    let text = std::fs::read_to_string(&meta).unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    value["split"] = "train".into();
+    std::fs::write(&meta, value.to_string()).unwrap();
+    let refused = threshold.resolve(Some("train")).unwrap_err().to_string();
+    assert!(refused.contains("train"), "{refused}");
+    let (min, calibration) = threshold.resolve(Some("valid_seen")).unwrap();
+    let calibration = calibration.unwrap();
+    assert_eq!(
+        (calibration.events, calibration.threshold),
+        (events.len(), min)
+    );
+    let wrong = calibration.false_positive + calibration.false_negative;
+    assert!(wrong <= calibration.at_zero.0 + calibration.at_zero.1);
 }
 
 #[test]

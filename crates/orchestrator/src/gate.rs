@@ -1,0 +1,236 @@
+//! The MANIPULATE gate's threshold on a learned masker's score, fixed or chosen on the gate's
+//! own events of another split's evaluation (issue 38: never on the split it is scored on).
+//!
+//! With a learned masker every gate records a [`GateScore`]: the masker's best score for the
+//! subtask's object (none when it found no instance of the class) and whether the simulator's
+//! frame shows one. [`GateCalibration::choose`] takes the threshold that makes the fewest wrong
+//! answers over those events; [`GateThreshold::resolve`] reads them from an episodes file and
+//! refuses a file of the split the agent is about to be scored on.
+
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::eval::{meta_file, read_episodes, read_meta};
+use crate::OrchestratorError;
+
+/// One gate of an episode run with a learned masker.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GateScore {
+    /// The masker's best score among its instances of the subtask's object; `None` when it
+    /// found none.
+    pub score: Option<f32>,
+    /// Whether the simulator's frame shows an instance of the object.
+    pub shows: bool,
+}
+
+/// Whether a gate with the masker's best score `score` passes at threshold `min` (a threshold
+/// of 0 or below passes any instance found).
+pub fn gate_passes(score: Option<f32>, min: f32) -> bool {
+    score.is_some_and(|s| s > min || min <= 0.0)
+}
+
+/// The threshold chosen on the gate events of an evaluation, and what it gives there.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GateCalibration {
+    /// The split the events come from.
+    pub split: String,
+    /// Gate events.
+    pub events: usize,
+    /// The threshold with the fewest wrong answers (the lowest of equals).
+    pub threshold: f32,
+    /// Passes where the object did not show, at the threshold.
+    pub false_positive: usize,
+    /// Turned-back gates where it showed, at the threshold.
+    pub false_negative: usize,
+    /// The same two at threshold 0 (any instance passes).
+    pub at_zero: (usize, usize),
+}
+
+impl GateCalibration {
+    /// The threshold of the fewest false answers over `events` of `split`. The thresholds
+    /// tried are 0 (any instance passes) and the midpoints between consecutive distinct scores
+    /// (a learned masker's scores span orders of magnitude, so no fixed grid fits); the lowest
+    /// of equals is kept.
+    pub fn choose(split: &str, events: &[GateScore]) -> Result<GateCalibration, OrchestratorError> {
+        if events.is_empty() {
+            return Err(OrchestratorError::Config(format!(
+                "no gate events of a learned masker on {split} to choose the gate's threshold on"
+            )));
+        }
+        let sorted = |shows: bool| {
+            let mut s: Vec<f32> = events
+                .iter()
+                .filter(|e| e.shows == shows)
+                .filter_map(|e| e.score)
+                .collect();
+            s.sort_by(f32::total_cmp);
+            s
+        };
+        let (absent, shown) = (sorted(false), sorted(true));
+        let unscored_shown = events
+            .iter()
+            .filter(|e| e.shows && e.score.is_none())
+            .count();
+        // Passing is a score above the threshold (any score at 0 or below).
+        let errors = |min: f32| {
+            let above = |s: &[f32]| match min <= 0.0 {
+                true => s.len(),
+                false => s.len() - s.partition_point(|&v| v <= min),
+            };
+            (above(&absent), unscored_shown + shown.len() - above(&shown))
+        };
+        let mut scores: Vec<f32> = absent.iter().chain(&shown).copied().collect();
+        scores.sort_by(f32::total_cmp);
+        scores.dedup();
+        let (mut best, mut best_errors) = (0.0, errors(0.0));
+        for pair in scores.windows(2) {
+            let min = (pair[0] + pair[1]) / 2.0;
+            let e = errors(min);
+            if min > 0.0 && e.0 + e.1 < best_errors.0 + best_errors.1 {
+                (best, best_errors) = (min, e);
+            }
+        }
+        Ok(GateCalibration {
+            split: split.to_string(),
+            events: events.len(),
+            threshold: best,
+            false_positive: best_errors.0,
+            false_negative: best_errors.1,
+            at_zero: errors(0.0),
+        })
+    }
+
+    /// One line for the log.
+    pub fn summary(&self) -> String {
+        format!(
+            "gate threshold {:.3e} chosen on {} gate events of {}: {} false passes and {} false \
+             turn-backs (at 0: {} and {})",
+            self.threshold,
+            self.events,
+            self.split,
+            self.false_positive,
+            self.false_negative,
+            self.at_zero.0,
+            self.at_zero.1
+        )
+    }
+}
+
+/// The gate's threshold as `eval --gate-min-score` takes it: a number, or
+/// `calibrated:FILE`, chosen on the gate events of the episodes file FILE (an evaluation with a
+/// learned masker of another split than the one scored, its `.meta.json` beside it).
+#[derive(Debug, Clone, PartialEq)]
+pub enum GateThreshold {
+    /// This threshold.
+    Fixed(f32),
+    /// Chosen on this episodes file's gate events.
+    Calibrated(PathBuf),
+}
+
+impl FromStr for GateThreshold {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<GateThreshold, String> {
+        if let Some(path) = s.strip_prefix("calibrated:") {
+            return Ok(GateThreshold::Calibrated(PathBuf::from(path)));
+        }
+        s.parse::<f32>()
+            .map(GateThreshold::Fixed)
+            .map_err(|_| format!("gate threshold {s:?}: give a number or calibrated:EPISODES_FILE"))
+    }
+}
+
+impl GateThreshold {
+    /// The threshold for an evaluation of split `scored` (`None` for procedural episodes),
+    /// with the calibration it came from. A calibration file of `scored` itself is refused,
+    /// naming it (procedural files always are: their series is not recorded).
+    pub fn resolve(
+        &self,
+        scored: Option<&str>,
+    ) -> Result<(f32, Option<GateCalibration>), OrchestratorError> {
+        match self {
+            GateThreshold::Fixed(min) => Ok((*min, None)),
+            GateThreshold::Calibrated(path) => {
+                let calibration = calibrate_on(path, scored)?;
+                Ok((calibration.threshold, Some(calibration)))
+            }
+        }
+    }
+}
+
+/// The calibration on the episodes file `path`, refused when its split is `scored`.
+fn calibrate_on(path: &Path, scored: Option<&str>) -> Result<GateCalibration, OrchestratorError> {
+    let meta = read_meta(path)?.ok_or_else(|| OrchestratorError::Episodes {
+        path: meta_file(path),
+        message: "missing: it names the split the gate events come from".into(),
+    })?;
+    let split = meta.split.as_deref();
+    if split == scored {
+        let name = split.unwrap_or("procedural episodes");
+        return Err(OrchestratorError::Episodes {
+            path: path.to_path_buf(),
+            message: format!(
+                "its gate events are of {name}, the episodes being scored: choose the gate's \
+                 threshold on another split's episodes"
+            ),
+        });
+    }
+    let events: Vec<GateScore> = read_episodes(path, false)?
+        .iter()
+        .flat_map(|r| r.gate_scores.iter().copied())
+        .collect();
+    GateCalibration::choose(split.unwrap_or("procedural episodes"), &events)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn event(score: Option<f32>, shows: bool) -> GateScore {
+        GateScore { score, shows }
+    }
+
+    #[test]
+    fn the_threshold_with_fewest_wrong_answers_is_chosen() {
+        // Low scores where the object is absent, high where it shows: 0.3 to 0.6 separate them.
+        let mut events = vec![event(None, false), event(Some(0.2), false)];
+        events.extend([0.1, 0.25, 0.3].map(|s| event(Some(s), false)));
+        events.extend([0.65, 0.8, 0.9].map(|s| event(Some(s), true)));
+        let c = GateCalibration::choose("train", &events).unwrap();
+        assert_eq!((c.false_positive, c.false_negative), (0, 0));
+        assert!(
+            (c.threshold - 0.475).abs() < 1e-6,
+            "between 0.3 and 0.65: {}",
+            c.threshold
+        );
+        assert_eq!(c.at_zero, (4, 0));
+        // Scores far below 0.01 are told apart as well; an overlap costs the fewest errors.
+        let tiny = [
+            (1e-7, false),
+            (2e-7, false),
+            (3e-5, true),
+            (1e-6, false),
+            (5e-5, true),
+        ];
+        let tiny: Vec<GateScore> = tiny.iter().map(|&(s, t)| event(Some(s), t)).collect();
+        let c = GateCalibration::choose("train", &tiny).unwrap();
+        assert!(c.threshold > 1e-6 && c.threshold < 3e-5, "{}", c.threshold);
+        assert_eq!(
+            (c.false_positive, c.false_negative, c.at_zero),
+            (0, 0, (3, 0))
+        );
+        assert!(!gate_passes(None, 0.0) && gate_passes(Some(0.01), 0.0));
+        assert!(GateCalibration::choose("train", &[]).is_err());
+        assert_eq!(
+            "0.4".parse::<GateThreshold>(),
+            Ok(GateThreshold::Fixed(0.4))
+        );
+        assert_eq!(
+            "calibrated:a/b.jsonl".parse::<GateThreshold>(),
+            Ok(GateThreshold::Calibrated("a/b.jsonl".into()))
+        );
+        assert!("high".parse::<GateThreshold>().is_err());
+    }
+}
