@@ -206,7 +206,7 @@ mod tests {
             c.threshold
         );
         assert_eq!(c.at_zero, (4, 0));
-        // Scores far below 0.01 are told apart as well; an overlap costs the fewest errors.
+        // Scores far below 0.01 are told apart as well: no fixed grid would.
         let tiny = [
             (1e-7, false),
             (2e-7, false),
