@@ -812,17 +812,21 @@ impl<'a> Run<'a> {
         found
     }
 
+    /// The OEM's class of subtask `j` (or its oracle's; background past the plan or without).
+    fn subtask_object(&self, j: usize) -> ObjectClass {
+        self.objects
+            .get(j)
+            .copied()
+            .unwrap_or(ObjectClass::BACKGROUND)
+    }
+
     /// The gate: does the masker find the subtask's object in view?
     fn gate(&mut self) -> Fallible<bool> {
         if self.config.no_oem {
             // No object to look for: every MANIPULATE goes through.
             return Ok(true);
         }
-        let object = self
-            .objects
-            .get(self.subtask)
-            .copied()
-            .unwrap_or(ObjectClass::BACKGROUND);
+        let object = self.subtask_object(self.subtask);
         let preferred = self.preferred(self.pointer);
         let found = self.instances(object, preferred)?;
         let best = found
@@ -956,12 +960,7 @@ impl<'a> Run<'a> {
         let preferred = self.preferred(p);
         let mut policy = self.policy_for(&item, case)?;
         let held = self.held;
-        // The plan's object: the OEM's class of the item's subtask (or its oracle's).
-        let object = self
-            .objects
-            .get(item.subtask)
-            .copied()
-            .unwrap_or(ObjectClass::BACKGROUND);
+        let object = self.subtask_object(item.subtask);
         let invocation = Invocation {
             instruction: &item.text,
             held,
