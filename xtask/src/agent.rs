@@ -63,8 +63,8 @@ pub struct EvalArgs {
     /// The history rules, off or WINDOW,MAX_MANIPULATE (paper off, mcr-parity 20,3).
     #[arg(long)]
     history_rules: Option<Setting<HistoryRules>>,
-    /// The gate's threshold on the masker's best score for the object (paper 0, mcr-parity 0.3),
-    /// or calibrated:FILE, chosen on the gate events of another split's episodes file.
+    /// The gate's threshold on the masker's presence score for the object (paper 0.02,
+    /// mcr-parity 0.3), or calibrated:FILE, chosen on another split's episodes file's gates.
     #[arg(long)]
     gate_min_score: Option<GateThreshold>,
     /// An interaction step changing the ego features less than this fails, or off (paper off,

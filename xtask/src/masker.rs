@@ -204,6 +204,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             seed: args.seed,
             class_weight_cap: args.class_weight_cap,
         },
+        navigation_every: 0,
         resume: args.resume,
         threads,
     };
@@ -227,6 +228,7 @@ pub fn train_regions(args: RegionArgs) -> anyhow::Result<()> {
     let options = RegionTraining {
         trajectories: args.trajectories,
         train,
+        navigation_every: 0,
         resume: args.resume,
         threads,
     };

@@ -40,6 +40,9 @@ pub struct SegmenterTraining {
     pub init: Option<PathBuf>,
     /// The optimisation.
     pub train: MaskerTrainConfig,
+    /// Also the frames of every this-many-th navigation state of each trajectory (0: the
+    /// interactions' alone).
+    pub navigation_every: usize,
     /// Continue the run in the folder after its last finished epoch.
     pub resume: bool,
     /// Threads, recorded in the manifest.
@@ -107,7 +110,8 @@ pub fn train_segmenter(
         ),
     };
     let started = Instant::now();
-    let samples = segmenter_samples(source, &chosen, masker.config().boundaries, progress);
+    let frames = (masker.config().boundaries, options.navigation_every);
+    let samples = segmenter_samples(source, &chosen, frames, progress);
     let render_s = started.elapsed().as_secs_f64();
     if samples.items.is_empty() {
         return Err(EpisodeError::Invalid(
@@ -121,6 +125,7 @@ pub fn train_segmenter(
     };
     let training_data = record.training_data([
         ("frames", json!(samples.items.len())),
+        ("navigation_every", json!(options.navigation_every)),
         ("train", json!(options.train)),
         ("threads", json!(options.threads)),
     ]);
@@ -185,6 +190,8 @@ pub struct RegionTraining {
     pub trajectories: usize,
     /// The optimisation.
     pub train: RegionTrainConfig,
+    /// Also the proposals of every this-many-th navigation state (0: the interactions' alone).
+    pub navigation_every: usize,
     /// Continue the run in the folder after its last finished epoch.
     pub resume: bool,
     /// Threads, recorded in the manifest.
@@ -253,7 +260,12 @@ pub fn train_regions(
     let seen = TrainedOn::read(&segmenter_dir, COMPONENT)?.episodes_of(source)?;
     let chosen = unseen_trajectories(source, &seen, options.trajectories)?;
     let started = Instant::now();
-    let set = region_set(source, &chosen, &masker, progress)?;
+    let set = region_set(
+        source,
+        &chosen,
+        (&masker, options.navigation_every),
+        progress,
+    )?;
     let propose_s = started.elapsed().as_secs_f64();
     if set.samples.is_empty() {
         return Err(EpisodeError::Invalid(
@@ -270,6 +282,7 @@ pub fn train_regions(
         ("proposals", json!(set.samples.len())),
         ("queries", json!(set.queries.len())),
         ("segmenter_episodes_left_out", json!(seen.len())),
+        ("navigation_every", json!(options.navigation_every)),
         ("train", json!(train)),
         ("threads", json!(options.threads)),
     ]);
@@ -777,6 +790,7 @@ mod tests {
             },
             init: None,
             train: MaskerTrainConfig::default(),
+            navigation_every: 0,
             resume: false,
             threads: 1,
         };

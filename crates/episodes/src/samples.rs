@@ -88,12 +88,23 @@ fn per_state<T: Send>(
     }
 }
 
-/// The segmenter's training frames: the ego view at every interaction of `episodes`, with its
-/// per-cell classes and, when `boundaries`, which cells border another instance of their class.
+/// Whether the masker trains on `state`'s ego view: every interaction's, and with
+/// `navigation_every` above 0 every that-many-th navigation state's too (views like those the
+/// agent's gate asks about, most of them without the object it looks for).
+fn masker_frame(state: &State<'_>, navigation_every: usize) -> bool {
+    state.interaction.is_some()
+        || (navigation_every > 0
+            && state.navigating()
+            && state.step.is_multiple_of(navigation_every))
+}
+
+/// The segmenter's training frames: the ego view at every interaction of `episodes` (and at
+/// every `navigation_every`-th navigation state, 0 for none), with its per-cell classes and,
+/// when `boundaries`, which cells border another instance of their class.
 pub fn segmenter_samples(
     source: &Source,
     episodes: &[usize],
-    boundaries: bool,
+    (boundaries, navigation_every): (bool, usize),
     progress: &dyn Progress,
 ) -> Built<SegSample> {
     per_state(
@@ -102,7 +113,9 @@ pub fn segmenter_samples(
         "rendering frames",
         progress,
         |_, state| {
-            state.interaction?;
+            if !masker_frame(state, navigation_every) {
+                return None;
+            }
             let frame = state.frame();
             let truth = frame.instance_frame(state.world);
             Some(SegSample::new(frame.into_rgb_frame(), &truth, boundaries))
@@ -123,23 +136,24 @@ pub struct RegionSet {
     pub skipped: Vec<Skipped>,
 }
 
-/// The proposals and choices of one interaction state.
+/// The proposals of one state the masker trains on ([`masker_frame`]), and the choice of an
+/// interaction's.
 fn state_regions(
-    masker: &LearnedMasker,
+    (masker, navigation_every): (&LearnedMasker, usize),
     state: &State<'_>,
     samples: &mut Vec<RegionSample>,
     queries: &mut Vec<RegionQuery>,
 ) -> Result<(), hacr_mask_rcnn_adapter::MaskerError> {
-    let Some(interaction) = state.interaction else {
+    if !masker_frame(state, navigation_every) {
         return Ok(());
-    };
+    }
     let frame = state.frame();
     let rgb = frame.rgb_frame();
     let (probs, regions) = masker.proposals(&rgb)?;
     let truth = frame.instance_frame(state.world);
     let first = samples.len();
     samples.extend(region_samples(&probs, &rgb, &regions, &cell_labels(&truth)));
-    if let Some(target) = interaction.target {
+    if let Some(target) = state.interaction.and_then(|i| i.target) {
         let selects = |m: &hacr_types::Mask| resolve_mask(state.world, m, &frame) == Some(target);
         let target = (target.instance_id(), state.world.object(target).class);
         queries.extend(region_query(
@@ -154,11 +168,12 @@ fn state_regions(
     Ok(())
 }
 
-/// [`RegionSet`] of `episodes`.
+/// [`RegionSet`] of `episodes`: the proposals at every interaction (and every
+/// `navigation_every`-th navigation state, 0 for none).
 pub fn region_set(
     source: &Source,
     episodes: &[usize],
-    masker: &LearnedMasker,
+    masker: (&LearnedMasker, usize),
     progress: &dyn Progress,
 ) -> Result<RegionSet, EpisodeError> {
     progress.phase("proposing regions", episodes.len() as u64);

@@ -415,6 +415,7 @@ impl QuickstartConfig {
                 epochs: self.masker_epochs,
                 region_trajectories: self.masker_episodes,
                 region_epochs: 4 * self.masker_epochs,
+                navigation_every: 0,
             },
             master: LevelStage {
                 trajectories: self.master_episodes,

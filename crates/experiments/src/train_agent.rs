@@ -219,6 +219,10 @@ pub struct MaskerStage {
     pub region_trajectories: usize,
     /// Epochs of the region classifier.
     pub region_epochs: usize,
+    /// Both also train on the frames of every this-many-th navigation state (0: the
+    /// interactions' alone, as before this setting).
+    #[serde(default)]
+    pub navigation_every: usize,
 }
 
 /// The policies' stage: the level's trajectories, epochs, sizes and copies, and what the
@@ -308,6 +312,7 @@ impl AgentRecipe {
                 epochs: 3,
                 region_trajectories: 1000,
                 region_epochs: 20,
+                navigation_every: 0,
             },
             // 4,600 of the 6,574 trajectories: their five views of every state, one byte a
             // value, take 3.5 GB, inside the 4 GB a stage may keep on disk (all of them: 5.0 GB).
@@ -359,6 +364,7 @@ impl AgentRecipe {
                 epochs: 1,
                 region_trajectories: 6,
                 region_epochs: 2,
+                navigation_every: 0,
             },
             master: LevelStage {
                 trajectories: 8,
@@ -527,8 +533,8 @@ fn first_difference(path: &str, a: &Value, b: &Value) -> Option<String> {
             })
         }
         _ if a == b => None,
-        // A switch added to a stage after it was recorded is absent there, and off.
-        (Value::Null, Value::Bool(false)) | (Value::Bool(false), Value::Null) => None,
+        // A switch or count added to a stage after it was recorded is absent there, and off.
+        (Value::Null, v) | (v, Value::Null) if *v == json!(false) || *v == json!(0) => None,
         _ => Some(format!("{path}: {a} -> {b}")),
     }
 }
@@ -927,6 +933,7 @@ fn masker_stage(
                 seed: recipe.seed,
                 ..MaskerTrainConfig::default()
             },
+            navigation_every: stage.navigation_every,
             resume: recipe.resume,
             threads: recipe.threads,
         },
@@ -942,6 +949,7 @@ fn masker_stage(
                 seed: recipe.seed,
                 ..RegionTrainConfig::default()
             },
+            navigation_every: stage.navigation_every,
             resume: recipe.resume,
             threads: recipe.threads,
         },
@@ -1224,6 +1232,13 @@ mod tests {
         let off = json!({"stage": {"epochs": 4, "memory": false}});
         let on = json!({"stage": {"epochs": 4, "memory": true}});
         assert_eq!(first_difference("", &before, &off), None);
+        let none = json!({"stage": {"epochs": 4, "every": 0}});
+        assert_eq!(first_difference("", &none, &before), None);
+        let some = json!({"stage": {"epochs": 4, "every": 8}});
+        assert_eq!(
+            first_difference("", &before, &some).as_deref(),
+            Some("stage.every: null -> 8")
+        );
         assert_eq!(
             first_difference("", &before, &on).as_deref(),
             Some("stage.memory: null -> true")

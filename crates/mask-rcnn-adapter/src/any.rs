@@ -89,15 +89,29 @@ impl ObjectMasker for AnyMasker {
         match self {
             AnyMasker::Oracle(m) => m.instances(observation, class),
             AnyMasker::Learned(m) => m.instances(observation, class),
-            AnyMasker::External(e) => {
-                if e.running.is_none() {
-                    e.running = Some(ExternalMasker::spawn(&e.command[0], &e.command[1..])?);
-                }
-                e.running
-                    .as_mut()
-                    .expect("started above")
-                    .instances(observation, class)
-            }
+            AnyMasker::External(e) => e.started()?.instances(observation, class),
         }
+    }
+
+    fn presence(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<Option<f32>, MaskerError> {
+        match self {
+            AnyMasker::Oracle(m) => m.presence(observation, class),
+            AnyMasker::Learned(m) => m.presence(observation, class),
+            AnyMasker::External(e) => e.started()?.presence(observation, class),
+        }
+    }
+}
+
+impl ExternalCommand {
+    /// The detector process, started on the first request.
+    fn started(&mut self) -> Result<&mut ExternalMasker, MaskerError> {
+        if self.running.is_none() {
+            self.running = Some(ExternalMasker::spawn(&self.command[0], &self.command[1..])?);
+        }
+        Ok(self.running.as_mut().expect("started above"))
     }
 }

@@ -11,14 +11,15 @@ use hacr_nn::checkpoint::{open_checkpoint, save_checkpoint, EpochSaver};
 use hacr_nn::{seeded_var_builder, EpochEnd, EpochLoop, NnError, StepAt, TrainSteps};
 use hacr_types::{
     InstanceFrame, Manifest, Mask, ObjectClass, ObjectMasker, Observation, RgbFrame, ScoredMask,
-    FRAME_SIZE,
+    FRAME_SIZE, N_OBJECT_CLASSES,
 };
 
 use crate::regions::{query_aims, region_features, RegionHead, AIM_POWER};
 use crate::segmenter::{
     balanced_weights, boundary_loss, boundary_probabilities, cell_boundaries, cell_labels,
     input_batch, input_pixels, instance_regions, loss, mean_scored, predictions, probabilities,
-    proposals, ranked_candidates, region_mask, Segmenter, SegmenterConfig, OUTPUT_SIZE,
+    proposals, ranked_candidates, region_mask, region_means, Segmenter, SegmenterConfig,
+    OUTPUT_SIZE,
 };
 use crate::MaskerError;
 
@@ -385,6 +386,37 @@ impl LearnedMasker {
         ))
     }
 
+    /// The highest probability of `class` among the frame's region proposals (the region
+    /// classifier's when there is one, else the region's mean probability), without the aim
+    /// that weighs which instance to act on; `None` without proposals. The evidence that the
+    /// class shows, for the MANIPULATE gate: a candidate's score, times its aim, is near 0
+    /// whether or not the object shows (docs/results/agent.md).
+    pub fn presence_in(
+        &self,
+        frame: &RgbFrame,
+        class: ObjectClass,
+    ) -> Result<Option<f32>, MaskerError> {
+        let (probs, regions) = self.proposals(frame)?;
+        let class_probs = match &self.regions {
+            Some(head) => {
+                let features: Vec<f32> = regions
+                    .iter()
+                    .flat_map(|r| region_features(&probs, frame, r))
+                    .collect();
+                head.predict(&features, regions.len())?.0
+            }
+            None => regions
+                .iter()
+                .flat_map(|r| region_means(&probs, r))
+                .collect(),
+        };
+        Ok(class_probs
+            .chunks(N_OBJECT_CLASSES)
+            .take(regions.len())
+            .map(|row| row[class.index()])
+            .reduce(f32::max))
+    }
+
     /// Per-cell class probabilities of a 300x300 frame (classes x 75 x 75).
     pub fn cell_probabilities(&self, frame: &RgbFrame) -> Result<Vec<f32>, MaskerError> {
         Ok(self.cell_outputs(frame)?.0)
@@ -431,6 +463,14 @@ impl ObjectMasker for LearnedMasker {
         class: ObjectClass,
     ) -> Result<(Vec<ScoredMask>, Vec<Mask>), MaskerError> {
         self.candidates_and_proposals(&observation.rgb, class)
+    }
+
+    fn presence(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<Option<f32>, MaskerError> {
+        self.presence_in(&observation.rgb, class)
     }
 }
 

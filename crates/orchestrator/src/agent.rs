@@ -9,13 +9,13 @@
 //!    §14 masks apply (cooldown, history rules), then the loop escape module and obstruction
 //!    evasion, and the executed action is fed back. With `--oracle nav` the planner's shortest
 //!    path to the expert's end pose of the subtask's GotoLocation stands in.
-//! 4. **MANIPULATE**: the gate asks the masker for the subtask's object in the ego view (best
-//!    score above `gate_min_score`); a miss costs 2 steps and navigation goes on. Otherwise the
-//!    policy of the plan's next item runs from a fresh state on its own instruction, chaining to
-//!    the next GotoLocation (up to `max_chain` links), each link recorded with the simulator's
-//!    verdict. When every link said STOP the subtask is done and the master reads the next one,
-//!    its LSTM state kept; a failed link leaves the subtask open and the next MANIPULATE starts
-//!    that link again from scratch.
+//! 4. **MANIPULATE**: the gate asks the masker for the subtask's object in the ego view (its
+//!    presence score above `gate_min_score`); a miss costs 2 steps and navigation goes on.
+//!    Otherwise the policy of the plan's next item runs from a fresh state on its own
+//!    instruction, chaining to the next GotoLocation (up to `max_chain` links), each link
+//!    recorded with the simulator's verdict. When every link said STOP the subtask is done and
+//!    the master reads the next one, its LSTM state kept; a failed link leaves the subtask open
+//!    and the next MANIPULATE starts that link again from scratch.
 //! 5. **Limits**: the budget counts every action (+1 per MANIPULATE, +2 per gate miss, the side
 //!    views when counted) and every failed action; the episode ends when the plan is done, at
 //!    a cap, or at an error, and the goal is evaluated on the final state.
@@ -820,20 +820,28 @@ impl<'a> Run<'a> {
             .unwrap_or(ObjectClass::BACKGROUND)
     }
 
-    /// The gate: does the masker find the subtask's object in view?
+    /// The gate: does the masker find the subtask's object in view? A learned masker answers
+    /// with its presence score against the gate's threshold; target masks with whether the
+    /// simulator's frame shows one.
     fn gate(&mut self) -> Fallible<bool> {
         if self.config.no_oem {
             // No object to look for: every MANIPULATE goes through.
             return Ok(true);
         }
         let object = self.subtask_object(self.subtask);
-        let preferred = self.preferred(self.pointer);
-        let found = self.instances(object, preferred)?;
-        let best = found
-            .iter()
-            .filter(|m| m.class == object)
-            .map(|m| m.score)
-            .reduce(f32::max);
+        let best = match (&mut self.masker, self.config.oracles.masks) {
+            (Some(m), false) => {
+                let started = std::time::Instant::now();
+                let presence = m.presence(&self.observation, object);
+                self.timing.masker += since(started);
+                presence.map_err(internal("masker"))?
+            }
+            _ => {
+                let preferred = self.preferred(self.pointer);
+                let found = self.instances(object, preferred)?;
+                found.iter().any(|m| m.class == object).then_some(1.0)
+            }
+        };
         let passed = gate_passes(best, self.config.gate_min_score);
         if self.masker.is_some() && !self.config.oracles.masks {
             // A learned masker's answer against the simulator's own instances.
@@ -845,7 +853,10 @@ impl<'a> Run<'a> {
             self.mask_misses.gate_false_positive += usize::from(passed && !shows);
             self.mask_misses.gate_false_negative += usize::from(!passed && shows);
             if !matches!(self.masker, Some(AnyMasker::Oracle(_))) {
-                self.gate_scores.push(GateScore { score: best, shows });
+                self.gate_scores.push(GateScore {
+                    presence: best,
+                    shows,
+                });
             }
         }
         Ok(passed)
@@ -1125,6 +1136,8 @@ impl<'a> Run<'a> {
         }
         let missing = mask.is_none();
         self.mask_misses.wrong_instance += usize::from(wrong);
+        let other_class = resolved.is_some_and(|got| world.object(got).class != step.class);
+        self.mask_misses.other_class += usize::from(wrong && other_class);
         self.mask_misses.no_instance += usize::from(missing);
         if wrong || missing {
             let pixels = expert_target.map_or(0, |h| self.pixels_of(h));

@@ -268,7 +268,7 @@ pub struct RuleOverrides {
     pub manipulate_cooldown: Option<usize>,
     /// The history rules, or off.
     pub history_rules: Option<Setting<HistoryRules>>,
-    /// The gate's threshold on the masker's best score.
+    /// The gate's threshold on the masker's presence score.
     pub gate_min_score: Option<f32>,
     /// The no-change threshold of an interaction step, or off.
     pub nochange_fail: Option<Setting<f64>>,
@@ -290,7 +290,7 @@ pub struct AgentConfig {
     pub manipulate_cooldown: usize,
     /// The history rules, or `None`.
     pub history_rules: Option<HistoryRules>,
-    /// The gate's threshold on the masker's best score for the subtask's object.
+    /// The gate's threshold on the masker's presence score for the subtask's object.
     pub gate_min_score: f32,
     /// An interaction step whose ego features change by less than this (L2) counts as failed;
     /// `None` turns the rule off.
@@ -331,7 +331,11 @@ impl AgentConfig {
             pcc_grammar: PccGrammar::Off,
             manipulate_cooldown: 0,
             history_rules: None,
-            gate_min_score: 0.0,
+            // The paper's gate passes any detection of the object, and a detector keeps weak
+            // ones out; hacr's learned masker always offers a candidate, so its presence score
+            // needs a floor: 0.02 gave the best SR of 0, 0.02, 0.1 and 0.3 on 150 train
+            // trajectories (docs/results/agent.md). The simulator's instances score 1.
+            gate_min_score: 0.02,
             nochange_fail: None,
             max_chain: None,
             obstruction_threshold: Some(1.0),

@@ -590,7 +590,7 @@ pub struct MaskMissRow {
     /// Their misses summed.
     pub events: crate::MaskMisses,
     /// Episodes with at least one of each miss, in [`crate::MaskMisses::NAMES`]' order.
-    pub episodes_with: [usize; 5],
+    pub episodes_with: [usize; 6],
 }
 
 /// The rows of [`EvalReport::mask_misses`]: per end reason, and `all`.
@@ -601,12 +601,7 @@ fn mask_rows(records: &[EpisodeRecord]) -> BTreeMap<String, MaskMissRow> {
             let row = rows.entry(key).or_default();
             row.episodes += 1;
             let m = r.mask_misses;
-            let e = &mut row.events;
-            e.gate_false_positive += m.gate_false_positive;
-            e.gate_false_negative += m.gate_false_negative;
-            e.wrong_instance += m.wrong_instance;
-            e.no_instance += m.no_instance;
-            e.small_target += m.small_target;
+            row.events.add(&m);
             for (with, count) in row.episodes_with.iter_mut().zip(m.counts()) {
                 *with += usize::from(count > 0);
             }

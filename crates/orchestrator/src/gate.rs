@@ -1,11 +1,13 @@
 //! The MANIPULATE gate's threshold on a learned masker's score, fixed or chosen on the gate's
 //! own events of another split's evaluation (issue 38: never on the split it is scored on).
 //!
-//! With a learned masker every gate records a [`GateScore`]: the masker's best score for the
-//! subtask's object (none when it found no instance of the class) and whether the simulator's
-//! frame shows one. [`GateCalibration::choose`] takes the threshold that makes the fewest wrong
-//! answers over those events; [`GateThreshold::resolve`] reads them from an episodes file and
-//! refuses a file of the split the agent is about to be scored on.
+//! With a learned masker every gate records a [`GateScore`]: the masker's presence score for the
+//! subtask's object ([`hacr_types::ObjectMasker::presence`]; none when it has no candidate) and
+//! whether the simulator's frame shows one. [`GateCalibration::choose`] takes the threshold that
+//! makes the fewest wrong answers over those events; [`GateThreshold::resolve`] reads them from
+//! an episodes file and refuses a file of the split the agent is about to be scored on. (The
+//! paper preset's own threshold was chosen by the agent's SR on train episodes instead: a false
+//! turn-back costs more than a false pass.)
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -18,15 +20,14 @@ use crate::OrchestratorError;
 /// One gate of an episode run with a learned masker.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GateScore {
-    /// The masker's best score among its instances of the subtask's object; `None` when it
-    /// found none.
-    pub score: Option<f32>,
+    /// The masker's presence score for the subtask's object; `None` when it had no candidate.
+    pub presence: Option<f32>,
     /// Whether the simulator's frame shows an instance of the object.
     pub shows: bool,
 }
 
-/// Whether a gate with the masker's best score `score` passes at threshold `min` (a threshold
-/// of 0 or below passes any instance found).
+/// Whether a gate with the masker's presence score `score` passes at threshold `min` (a
+/// threshold of 0 or below passes any candidate).
 pub fn gate_passes(score: Option<f32>, min: f32) -> bool {
     score.is_some_and(|s| s > min || min <= 0.0)
 }
@@ -63,7 +64,7 @@ impl GateCalibration {
             let mut s: Vec<f32> = events
                 .iter()
                 .filter(|e| e.shows == shows)
-                .filter_map(|e| e.score)
+                .filter_map(|e| e.presence)
                 .collect();
             s.sort_by(f32::total_cmp);
             s
@@ -71,7 +72,7 @@ impl GateCalibration {
         let (absent, shown) = (sorted(false), sorted(true));
         let unscored_shown = events
             .iter()
-            .filter(|e| e.shows && e.score.is_none())
+            .filter(|e| e.shows && e.presence.is_none())
             .count();
         // Passing is a score above the threshold (any score at 0 or below).
         let errors = |min: f32| {
@@ -181,6 +182,17 @@ fn calibrate_on(path: &Path, scored: Option<&str>) -> Result<GateCalibration, Or
         .iter()
         .flat_map(|r| r.gate_scores.iter().copied())
         .collect();
+    if !events.is_empty() && events.iter().all(|e| e.presence.is_none()) {
+        // Files written before the presence score recorded `score` instead, which reads as none.
+        return Err(OrchestratorError::Episodes {
+            path: path.to_path_buf(),
+            message: format!(
+                "none of its {} gate events has a presence score: rerun that evaluation with \
+                 this version to record them",
+                events.len()
+            ),
+        });
+    }
     GateCalibration::choose(split.unwrap_or("procedural episodes"), &events)
 }
 
@@ -189,7 +201,10 @@ mod tests {
     use super::*;
 
     fn event(score: Option<f32>, shows: bool) -> GateScore {
-        GateScore { score, shows }
+        GateScore {
+            presence: score,
+            shows,
+        }
     }
 
     #[test]

@@ -209,6 +209,11 @@ pub struct MaskMisses {
     pub gate_false_negative: usize,
     /// Interactions whose chosen mask selects another object than the expert's target.
     pub wrong_instance: usize,
+    /// Of the wrong instances, those whose object is of another class than the one asked for
+    /// (the masker named something else that class); the rest are another instance of the
+    /// right class, which may still do.
+    #[serde(default)]
+    pub other_class: usize,
     /// Interactions for which no instance of the class was found.
     pub no_instance: usize,
     /// Of the wrong and missing instances, those whose expert target shows in the frame but
@@ -218,24 +223,36 @@ pub struct MaskMisses {
 
 impl MaskMisses {
     /// The counts in [`MaskMisses::NAMES`]' order.
-    pub fn counts(&self) -> [usize; 5] {
+    pub fn counts(&self) -> [usize; 6] {
         [
             self.gate_false_positive,
             self.gate_false_negative,
             self.wrong_instance,
+            self.other_class,
             self.no_instance,
             self.small_target,
         ]
     }
 
     /// The names of [`MaskMisses::counts`].
-    pub const NAMES: [&'static str; 5] = [
+    pub const NAMES: [&'static str; 6] = [
         "gate false positive",
         "gate false negative",
         "wrong instance",
+        "of another class",
         "no instance",
         "small target",
     ];
+
+    /// Adds `other`'s counts to these.
+    pub fn add(&mut self, other: &MaskMisses) {
+        self.gate_false_positive += other.gate_false_positive;
+        self.gate_false_negative += other.gate_false_negative;
+        self.wrong_instance += other.wrong_instance;
+        self.other_class += other.other_class;
+        self.no_instance += other.no_instance;
+        self.small_target += other.small_target;
+    }
 }
 
 /// Everything recorded of one episode.

@@ -46,4 +46,22 @@ pub trait ObjectMasker {
         let regions = instances.iter().map(|i| i.mask.clone()).collect();
         Ok((instances, regions))
     }
+
+    /// How sure the masker is that an instance of `class` shows in the view, in [0, 1]; `None`
+    /// when it has no candidate at all. The agent's MANIPULATE gate compares it with a
+    /// threshold. A masker whose instance scores also weigh which instance to act on (so that
+    /// they say little about whether one shows) answers with the evidence for the class alone;
+    /// the default is the best score among [`ObjectMasker::instances`].
+    fn presence(
+        &mut self,
+        observation: &Observation,
+        class: ObjectClass,
+    ) -> Result<Option<f32>, Self::Error> {
+        Ok(self
+            .instances(observation, class)?
+            .iter()
+            .filter(|m| m.class == class)
+            .map(|m| m.score)
+            .reduce(f32::max))
+    }
 }

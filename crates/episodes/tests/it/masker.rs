@@ -99,6 +99,7 @@ fn a_tiny_segmenter_trains_into_a_run_folder_that_records_its_data() {
             batch: 8,
             ..MaskerTrainConfig::default()
         },
+        navigation_every: 0,
         resume: false,
         threads: 1,
     };

@@ -11,6 +11,8 @@ use hacr_vision::Sampling;
 struct Counted {
     interactions: usize,
     steps_of_three: usize,
+    /// Navigation states whose step is a multiple of three.
+    navigation_of_three: usize,
     /// The next target's class index of each navigation state, in order.
     navigation_targets: Vec<Option<u16>>,
 }
@@ -23,6 +25,7 @@ fn count(source: &Source, episodes: &[usize]) -> Counted {
                 counted.interactions += usize::from(state.interaction.is_some());
                 counted.steps_of_three += usize::from(state.step.is_multiple_of(3));
                 if state.navigating() {
+                    counted.navigation_of_three += usize::from(state.step.is_multiple_of(3));
                     counted
                         .navigation_targets
                         .push(state.next_target.map(|c| c.index() as u16));
@@ -40,7 +43,7 @@ const EPISODES: [usize; 2] = [0, 1];
 fn the_segmenter_gets_one_frame_per_interaction_state() {
     let source = Source::procedural(3);
     let counted = count(&source, &EPISODES);
-    let built = segmenter_samples(&source, &EPISODES, false, &Silent);
+    let built = segmenter_samples(&source, &EPISODES, (false, 0), &Silent);
     assert!(built.skipped.is_empty(), "{:?}", built.skipped);
     assert!(counted.interactions > 0);
     assert_eq!(built.items.len(), counted.interactions);
@@ -51,12 +54,31 @@ fn the_segmenter_gets_one_frame_per_interaction_state() {
         // An interaction frame shows some object.
         assert!(sample.labels.iter().any(|&l| l != 0));
     }
-    let with_boundaries = segmenter_samples(&source, &EPISODES, true, &Silent);
+    let with_boundaries = segmenter_samples(&source, &EPISODES, (true, 0), &Silent);
     assert_eq!(with_boundaries.items.len(), counted.interactions);
     assert!(with_boundaries
         .items
         .iter()
         .all(|s| s.boundaries.len() == OUTPUT_SIZE * OUTPUT_SIZE));
+}
+
+#[test]
+fn the_segmenter_adds_every_nth_navigation_frame_when_asked() {
+    let source = Source::procedural(3);
+    let counted = count(&source, &EPISODES);
+    let built = segmenter_samples(&source, &EPISODES, (false, 3), &Silent);
+    assert!(counted.navigation_of_three > 0);
+    assert_eq!(
+        built.items.len(),
+        counted.interactions + counted.navigation_of_three
+    );
+    // Some of the added views show no object at all, or another than an interaction's.
+    let plain = segmenter_samples(&source, &EPISODES, (false, 0), &Silent);
+    let interaction_labels: Vec<&Vec<u32>> = plain.items.iter().map(|s| &s.labels).collect();
+    assert!(built
+        .items
+        .iter()
+        .any(|s| !interaction_labels.contains(&&s.labels)));
 }
 
 #[test]
@@ -98,7 +120,7 @@ fn probe_frames_come_only_from_navigation_states() {
 fn an_episode_that_cannot_be_walked_is_listed_as_skipped() {
     let source = crate::replica_source("valid_seen");
     let past = source.count().unwrap();
-    let built = segmenter_samples(&source, &[past], false, &Silent);
+    let built = segmenter_samples(&source, &[past], (false, 0), &Silent);
     assert!(built.items.is_empty());
     assert_eq!(built.skipped.len(), 1);
     assert_eq!(built.skipped[0].key, format!("valid_seen#{past}"));

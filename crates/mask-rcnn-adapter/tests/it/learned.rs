@@ -84,6 +84,21 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
     let m = &found[0].mask;
     assert!(m.get(150, 90) && !m.get(10, 280));
     assert!(found[0].score > 0.5);
+    // Its presence score says whether an apple shows: high over the square, low on a frame
+    // without one, and low for a class the square is not.
+    let grey = RgbFrame {
+        size: FRAME_SIZE,
+        pixels: vec![[120u8, 120, 120]; FRAME_SIZE * FRAME_SIZE],
+    };
+    let mug = ObjectClass::from_name("Mug").unwrap();
+    let shown = masker.presence(&seen(&frame), apple).unwrap().unwrap();
+    assert!(shown > 0.5, "{shown}");
+    for (absent, what) in [
+        (masker.presence(&seen(&grey), apple).unwrap(), "no square"),
+        (masker.presence(&seen(&frame), mug).unwrap(), "a mug"),
+    ] {
+        assert!(absent.is_none_or(|p| p < 0.1), "{what}: {absent:?}");
+    }
     // Saved and loaded, it gives the same probabilities.
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("masker");
@@ -110,6 +125,11 @@ fn the_masker_learns_a_toy_scene_and_reloads_to_the_same_answers() {
         .all(|c| all.contains(&c.mask.pixels().to_vec())));
     assert!(rescored.windows(2).all(|w| w[0].score >= w[1].score));
     assert!(rescored.iter().all(|i| (0.0..=1.0).contains(&i.score)));
+    // With it, presence is its probability of the class, at least each candidate's score (its
+    // probability times an aim of at most 1).
+    let presence = loaded.presence(&seen(&frame), apple).unwrap().unwrap();
+    assert!((0.0..=1.0).contains(&presence));
+    assert!(rescored.iter().all(|c| c.score <= presence + 1e-6));
     // Given regions are scored as its own proposals are; a cell off the grid is refused.
     let given = proposals(&probs, None);
     let of_given = loaded.candidates_of_regions(&frame, apple, &given).unwrap();

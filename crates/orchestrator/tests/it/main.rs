@@ -155,9 +155,11 @@ fn the_maskers_misses_are_counted_per_end_reason_against_the_simulators_instance
             .map(|r| r.mask_misses.gate_false_negative)
             .sum();
         assert_eq!(all.events.gate_false_negative, summed);
+        // Instances of another class are some of the wrong ones.
+        assert!(all.events.other_class <= all.events.wrong_instance);
         assert!(outcome.report.summary().contains("gate false negative"));
         totals.push(all.events);
-        gate_threshold_from(&file, &outcome.records);
+        gate_threshold_from(&file, &outcome.records, config.gate_min_score);
     }
     // The simulator's own instances agree with themselves at every gate; an untrained masker
     // does not.
@@ -172,9 +174,10 @@ fn the_maskers_misses_are_counted_per_end_reason_against_the_simulators_instance
     );
 }
 
-/// The gate's threshold chosen on the episodes `file` holds: its gate events say at 0 what the
-/// records' counts say, and the file is refused as the calibration of its own split.
-fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]) {
+/// The gate's threshold chosen on the episodes `file` holds: its gate events say at the run's
+/// threshold `min` what the records' counts say, and the file is refused as the calibration of
+/// its own split.
+fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord], min: f32) {
     use hacr_orchestrator::{gate_passes, meta_file, GateThreshold};
     let events: Vec<_> = records.iter().flat_map(|r| r.gate_scores.clone()).collect();
     let learned = records.iter().any(|r| !r.gate_scores.is_empty());
@@ -184,7 +187,7 @@ fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]
         .sum();
     let passed_absent = events
         .iter()
-        .filter(|e| gate_passes(e.score, 0.0) && !e.shows)
+        .filter(|e| gate_passes(e.presence, min) && !e.shows)
         .count();
     assert_eq!(passed_absent, counted);
     let threshold = GateThreshold::Calibrated(file.to_path_buf());
@@ -209,6 +212,14 @@ fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]
     );
     let wrong = calibration.false_positive + calibration.false_negative;
     assert!(wrong <= calibration.at_zero.0 + calibration.at_zero.1);
+    // A file written before gates recorded a presence score is refused, not read as none.
+    let episodes = std::fs::read_to_string(file).unwrap();
+    std::fs::write(file, episodes.replace("\"presence\"", "\"score\"")).unwrap();
+    let refused = threshold
+        .resolve(Some("valid_seen"))
+        .unwrap_err()
+        .to_string();
+    assert!(refused.contains("presence score"), "{refused}");
 }
 
 #[test]
