@@ -307,12 +307,16 @@ impl AgentRecipe {
                 held_out: 100,
                 epochs: 6,
             },
+            // Every 8th navigation state's frame beside the interactions' (issue 38): 86.63%
+            // of valid_seen's interactions hit against 85.77%, the whole agent with this masker
+            // 15.37% SR against 13.41% (16.95% with its own calibrated gate), the stage 35.5
+            // minutes against 26.4 (docs/results/agent.md).
             masker: MaskerStage {
                 trajectories: 1000,
                 epochs: 3,
                 region_trajectories: 1000,
                 region_epochs: 20,
-                navigation_every: 0,
+                navigation_every: 8,
             },
             // 4,600 of the 6,574 trajectories: their five views of every state, one byte a
             // value, take 3.5 GB, inside the 4 GB a stage may keep on disk (all of them: 5.0 GB).

@@ -3,11 +3,10 @@
 //!
 //! With a learned masker every gate records a [`GateScore`]: the masker's presence score for the
 //! subtask's object ([`hacr_types::ObjectMasker::presence`]; none when it has no candidate) and
-//! whether the simulator's frame shows one. [`GateCalibration::choose`] takes the threshold that
-//! makes the fewest wrong answers over those events; [`GateThreshold::resolve`] reads them from
-//! an episodes file and refuses a file of the split the agent is about to be scored on. (The
-//! paper preset's own threshold was chosen by the agent's SR on train episodes instead: a false
-//! turn-back costs more than a false pass.)
+//! whether the simulator's frame shows one. [`GateCalibration::choose`] takes the highest
+//! threshold that still passes [`GATE_RECALL`] of the gates where the object shows;
+//! [`GateThreshold::resolve`] reads them from an episodes file and refuses a file of the split
+//! the agent is about to be scored on.
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -32,6 +31,12 @@ pub fn gate_passes(score: Option<f32>, min: f32) -> bool {
     score.is_some_and(|s| s > min || min <= 0.0)
 }
 
+/// The share of the gates where the object shows that a chosen threshold still passes: on 150
+/// train trajectories of runs/agent the threshold of the best SR among 0, 0.02, 0.1 and 0.3
+/// (0.02) passed 95.3% of them, where the one of the fewest wrong answers (0.42) passed 66%
+/// (docs/results/agent.md); a false turn-back costs more than a false pass.
+pub const GATE_RECALL: f64 = 0.95;
+
 /// The threshold chosen on the gate events of an evaluation, and what it gives there.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GateCalibration {
@@ -39,7 +44,7 @@ pub struct GateCalibration {
     pub split: String,
     /// Gate events.
     pub events: usize,
-    /// The threshold with the fewest wrong answers (the lowest of equals).
+    /// The threshold chosen.
     pub threshold: f32,
     /// Passes where the object did not show, at the threshold.
     pub false_positive: usize,
@@ -50,10 +55,12 @@ pub struct GateCalibration {
 }
 
 impl GateCalibration {
-    /// The threshold of the fewest false answers over `events` of `split`. The thresholds
-    /// tried are 0 (any instance passes) and the midpoints between consecutive distinct scores
-    /// (a learned masker's scores span orders of magnitude, so no fixed grid fits); the lowest
-    /// of equals is kept.
+    /// The highest threshold over `events` of `split` that still passes at least
+    /// [`GATE_RECALL`] of the gates where the object shows. The thresholds tried are 0 (any
+    /// candidate passes) and the midpoints between consecutive distinct scores of those gates
+    /// (a masker's scores span orders of magnitude, so no fixed grid fits). The events are best
+    /// recorded at threshold 0: a turned-back gate is asked again, so a higher one repeats the
+    /// gates it turns back.
     pub fn choose(split: &str, events: &[GateScore]) -> Result<GateCalibration, OrchestratorError> {
         if events.is_empty() {
             return Err(OrchestratorError::Config(format!(
@@ -82,23 +89,24 @@ impl GateCalibration {
             };
             (above(&absent), unscored_shown + shown.len() - above(&shown))
         };
-        let mut scores: Vec<f32> = absent.iter().chain(&shown).copied().collect();
-        scores.sort_by(f32::total_cmp);
-        scores.dedup();
-        let (mut best, mut best_errors) = (0.0, errors(0.0));
-        for pair in scores.windows(2) {
-            let min = (pair[0] + pair[1]) / 2.0;
-            let e = errors(min);
-            if min > 0.0 && e.0 + e.1 < best_errors.0 + best_errors.1 {
-                (best, best_errors) = (min, e);
-            }
-        }
+        let allowed =
+            ((1.0 - GATE_RECALL) * (shown.len() + unscored_shown) as f64).floor() as usize;
+        let mut distinct = shown.clone();
+        distinct.dedup();
+        let threshold = distinct
+            .windows(2)
+            .map(|pair| (pair[0] + pair[1]) / 2.0)
+            .take_while(|&min| errors(min).1 <= allowed)
+            .last()
+            .filter(|&min| min > 0.0)
+            .unwrap_or(0.0);
+        let (false_positive, false_negative) = errors(threshold);
         Ok(GateCalibration {
             split: split.to_string(),
             events: events.len(),
-            threshold: best,
-            false_positive: best_errors.0,
-            false_negative: best_errors.1,
+            threshold,
+            false_positive,
+            false_negative,
             at_zero: errors(0.0),
         })
     }
@@ -208,34 +216,29 @@ mod tests {
     }
 
     #[test]
-    fn the_threshold_with_fewest_wrong_answers_is_chosen() {
-        // Low scores where the object is absent, high where it shows: 0.3 to 0.6 separate them.
-        let mut events = vec![event(None, false), event(Some(0.2), false)];
-        events.extend([0.1, 0.25, 0.3].map(|s| event(Some(s), false)));
-        events.extend([0.65, 0.8, 0.9].map(|s| event(Some(s), true)));
+    fn the_highest_threshold_that_keeps_the_recall_is_chosen() {
+        // Twenty gates where the object shows, scoring 0.05 to 1.0, and absent ones below 0.3:
+        // one of the twenty may be turned back, so the threshold falls between 0.05 and 0.1.
+        let mut events: Vec<GateScore> = (1..=20)
+            .map(|i| event(Some(i as f32 * 0.05), true))
+            .collect();
+        events.extend([None, Some(0.02), Some(0.07), Some(0.2)].map(|s| event(s, false)));
         let c = GateCalibration::choose("train", &events).unwrap();
-        assert_eq!((c.false_positive, c.false_negative), (0, 0));
-        assert!(
-            (c.threshold - 0.475).abs() < 1e-6,
-            "between 0.3 and 0.65: {}",
-            c.threshold
-        );
-        assert_eq!(c.at_zero, (4, 0));
+        assert!((c.threshold - 0.075).abs() < 1e-6, "{}", c.threshold);
+        assert_eq!((c.false_positive, c.false_negative), (1, 1));
+        assert_eq!(c.at_zero, (3, 0));
+        // A gate where it shows without a score is a turn-back already: no threshold is left.
+        events.push(event(None, true));
+        let c = GateCalibration::choose("train", &events).unwrap();
+        assert_eq!((c.threshold, c.false_negative), (0.0, 1));
         // Scores far below 0.01 are told apart as well: no fixed grid would.
-        let tiny = [
-            (1e-7, false),
-            (2e-7, false),
-            (3e-5, true),
-            (1e-6, false),
-            (5e-5, true),
-        ];
-        let tiny: Vec<GateScore> = tiny.iter().map(|&(s, t)| event(Some(s), t)).collect();
+        let mut tiny: Vec<GateScore> = (1..=20)
+            .map(|i| event(Some(i as f32 * 1e-6), true))
+            .collect();
+        tiny.push(event(Some(1e-8), false));
         let c = GateCalibration::choose("train", &tiny).unwrap();
-        assert!(c.threshold > 1e-6 && c.threshold < 3e-5, "{}", c.threshold);
-        assert_eq!(
-            (c.false_positive, c.false_negative, c.at_zero),
-            (0, 0, (3, 0))
-        );
+        assert!(c.threshold > 1e-6 && c.threshold < 2e-6, "{}", c.threshold);
+        assert_eq!((c.false_positive, c.false_negative), (0, 1));
         assert!(!gate_passes(None, 0.0) && gate_passes(Some(0.01), 0.0));
         assert!(GateCalibration::choose("train", &[]).is_err());
         assert_eq!(

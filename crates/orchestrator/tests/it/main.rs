@@ -210,8 +210,12 @@ fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]
         (calibration.events, calibration.threshold),
         (events.len(), min)
     );
-    let wrong = calibration.false_positive + calibration.false_negative;
-    assert!(wrong <= calibration.at_zero.0 + calibration.at_zero.1);
+    // It turns back no more of the gates where the object shows than the recall allows, and
+    // passes no more where it does not than any candidate passing would.
+    let shown = events.iter().filter(|e| e.shows).count();
+    let allowed = ((1.0 - hacr_orchestrator::GATE_RECALL) * shown as f64).floor() as usize;
+    assert!(calibration.false_negative <= allowed.max(calibration.at_zero.1));
+    assert!(calibration.false_positive <= calibration.at_zero.0);
     // A file written before gates recorded a presence score is refused, not read as none.
     let episodes = std::fs::read_to_string(file).unwrap();
     std::fs::write(file, episodes.replace("\"presence\"", "\"score\"")).unwrap();
