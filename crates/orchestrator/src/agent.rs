@@ -829,12 +829,12 @@ impl<'a> Run<'a> {
             return Ok(true);
         }
         let object = self.subtask_object(self.subtask);
-        let best = match (&mut self.masker, self.config.oracles.masks) {
+        let presence = match (&mut self.masker, self.config.oracles.masks) {
             (Some(m), false) => {
                 let started = std::time::Instant::now();
-                let presence = m.presence(&self.observation, object);
+                let answer = m.presence(&self.observation, object);
                 self.timing.masker += since(started);
-                presence.map_err(internal("masker"))?
+                answer.map_err(internal("masker"))?
             }
             _ => {
                 let preferred = self.preferred(self.pointer);
@@ -842,7 +842,7 @@ impl<'a> Run<'a> {
                 found.iter().any(|m| m.class == object).then_some(1.0)
             }
         };
-        let passed = gate_passes(best, self.config.gate_min_score);
+        let passed = gate_passes(presence, self.config.gate_min_score);
         if self.masker.is_some() && !self.config.oracles.masks {
             // A learned masker's answer against the simulator's own instances.
             let shows = hacr_mask_rcnn_adapter::OracleMasker
@@ -853,10 +853,7 @@ impl<'a> Run<'a> {
             self.mask_misses.gate_false_positive += usize::from(passed && !shows);
             self.mask_misses.gate_false_negative += usize::from(!passed && shows);
             if !matches!(self.masker, Some(AnyMasker::Oracle(_))) {
-                self.gate_scores.push(GateScore {
-                    presence: best,
-                    shows,
-                });
+                self.gate_scores.push(GateScore { presence, shows });
             }
         }
         Ok(passed)
