@@ -309,7 +309,7 @@ impl AgentRecipe {
             },
             // Every 8th navigation state's frame beside the interactions' (issue 38): 86.63%
             // of valid_seen's interactions hit against 85.77%, the whole agent with this masker
-            // 15.37% SR against 13.41% (16.95% with its own calibrated gate), the stage 35.5
+            // 15.37% SR against 13.41% (16.95% with its own calibrated gate), the stage 28.5
             // minutes against 26.4 (docs/results/agent.md).
             masker: MaskerStage {
                 trajectories: 1000,
