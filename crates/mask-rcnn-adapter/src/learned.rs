@@ -370,10 +370,7 @@ impl LearnedMasker {
         let Some(head) = &self.regions else {
             return Ok(mean_scored(probs, regions, class, frame.size));
         };
-        let features: Vec<f32> = regions
-            .iter()
-            .flat_map(|r| region_features(probs, frame, r))
-            .collect();
+        let features = all_region_features(probs, frame, regions);
         let (class_probs, aim) = head.predict(&features, regions.len())?;
         let aim = aim.map(|a| query_aims(&features, &class_probs, &a, class, self.aim_power));
         Ok(ranked_candidates(
@@ -399,10 +396,7 @@ impl LearnedMasker {
         let (probs, regions) = self.proposals(frame)?;
         let class_probs = match &self.regions {
             Some(head) => {
-                let features: Vec<f32> = regions
-                    .iter()
-                    .flat_map(|r| region_features(&probs, frame, r))
-                    .collect();
+                let features = all_region_features(&probs, frame, &regions);
                 head.predict(&features, regions.len())?.0
             }
             None => regions
@@ -562,6 +556,14 @@ fn check_size(frame: &RgbFrame) -> Result<(), MaskerError> {
             got: frame.size,
         })
     }
+}
+
+/// The region classifier's input: each region's features, one after the other.
+fn all_region_features(probs: &[f32], frame: &RgbFrame, regions: &[Vec<usize>]) -> Vec<f32> {
+    regions
+        .iter()
+        .flat_map(|r| region_features(probs, frame, r))
+        .collect()
 }
 
 fn tensor(e: candle_core::Error) -> MaskerError {
