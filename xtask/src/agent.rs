@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use hacr_experiments::{prepare_eval, write_gifs, AgentEval};
+use hacr_experiments::{eval_gate, prepare_eval, write_gifs, AgentEval};
 use hacr_orchestrator::{actseqs, merge_episodes, parse_shard, replay_actseqs_file, AgentConfig};
 use hacr_orchestrator::{GateThreshold, HistoryRules, LevelRuns, LookAround, Oracles, PccGrammar};
 use hacr_orchestrator::{ReplayedEntry, RuleOverrides, Setting};
@@ -63,8 +63,8 @@ pub struct EvalArgs {
     /// The history rules, off or WINDOW,MAX_MANIPULATE (paper off, mcr-parity 20,3).
     #[arg(long)]
     history_rules: Option<Setting<HistoryRules>>,
-    /// The gate's threshold on the masker's presence score for the object (paper 0.02,
-    /// mcr-parity 0.3), or calibrated:FILE, chosen on another split's episodes file's gates.
+    /// The gate's threshold on the masker's presence score: a number, or calibrated:FILE (another
+    /// split's gates); default with --masker learned the run's own (RUN/gate), else paper 0.02.
     #[arg(long)]
     gate_min_score: Option<GateThreshold>,
     /// An interaction step changing the ego features less than this fails, or off (paper off,
@@ -155,9 +155,9 @@ pub struct MergeArgs {
 
 /// The agent's configuration from the arguments, for episodes of `split`.
 fn agent_config(args: &EvalArgs, split: Option<&str>) -> anyhow::Result<AgentConfig> {
-    let gate = args.gate_min_score.as_ref().map(|g| g.resolve(split));
-    let (gate_min_score, cal) = gate.transpose()?.unzip();
-    cal.flatten().inspect(|c| eprintln!("{}", c.summary()));
+    let asked = args.gate_min_score.as_ref();
+    let (gate_min_score, line) = eval_gate(asked, &args.run, &args.masker, split)?;
+    line.inspect(|l| eprintln!("{l}"));
     let rules = RuleOverrides {
         pcc_grammar: args.pcc_grammar,
         manipulate_cooldown: args.manipulate_cooldown,

@@ -8,9 +8,9 @@ use std::time::Instant;
 use hacr_episodes::{Progress, Source};
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_orchestrator::{
-    episodes_file, eval_items, load_levels, on_file, run_eval, write_episode_gif, write_plots,
-    AgentConfig, EpisodeRecord, EvalItem, EvalJob, EvalMeta, EvalOutcome, LevelRuns, Levels,
-    OnFile, OrchestratorError,
+    episodes_file, eval_items, load_levels, on_file, run_calibration, run_eval, write_episode_gif,
+    write_plots, AgentConfig, EpisodeRecord, EvalItem, EvalJob, EvalMeta, EvalOutcome,
+    GateThreshold, LevelRuns, Levels, OnFile, OrchestratorError,
 };
 
 /// An evaluation of the levels in run folders.
@@ -72,6 +72,27 @@ fn masker_spec(name: &str, run: &Path) -> String {
         "learned" => format!("learned:{}", run.display()),
         other => other.to_string(),
     }
+}
+
+/// The gate's threshold for an evaluation of `split` with `masker`, and a line saying where it
+/// came from: the one `asked` for (a number, or chosen on an episodes file); else, with the
+/// run's own masker, the one chosen on the run's own gate events (train-agent's gate stage);
+/// else `None`, the preset's.
+pub fn eval_gate(
+    asked: Option<&GateThreshold>,
+    run: &Path,
+    masker: &str,
+    split: Option<&str>,
+) -> Result<(Option<f32>, Option<String>), OrchestratorError> {
+    if let Some(asked) = asked {
+        let (min, calibration) = asked.resolve(split)?;
+        return Ok((Some(min), calibration.map(|c| c.summary())));
+    }
+    if masker != "learned" {
+        return Ok((None, None));
+    }
+    let (calibration, line) = run_calibration(run, split)?;
+    Ok((calibration.map(|c| c.threshold), Some(line)))
 }
 
 /// The folder of an evaluation inside the run: `eval-<split>` with the simulator's instances,

@@ -35,7 +35,7 @@ pub use ablations::{
     AblationRow, Change, Expect, SeedFigures, Variant, NOT_BUILT,
 };
 pub use agent_eval::{
-    eval_folder, prepare_eval, write_gifs, AgentEval, AgentEvalOutcome, PreparedEval,
+    eval_folder, eval_gate, prepare_eval, write_gifs, AgentEval, AgentEvalOutcome, PreparedEval,
 };
 pub use bench::{
     policies_json, policies_summary, policies_table, time_steps, KernelTimes, SimTimings,
@@ -60,6 +60,6 @@ pub use quickstart::{
 };
 pub use train_agent::{
     train_agent as train_levels, AgentData, AgentManifest, AgentRecipe, AgentReport, DaggerStage,
-    EncoderStage, LanguagePreset, LevelStage, MaskerStage, PoliciesStage, StageRecord, StageRow,
-    AGENT_FORMAT, AGENT_MANIFEST, DAGGER_FEATURES, MASTER_FEATURES,
+    EncoderStage, GateStage, LanguagePreset, LevelStage, MaskerStage, PoliciesStage, StageRecord,
+    StageRow, AGENT_FORMAT, AGENT_MANIFEST, DAGGER_FEATURES, MASTER_FEATURES,
 };

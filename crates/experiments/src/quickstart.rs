@@ -19,8 +19,8 @@ use hacr_master_policy::{NavPreset, NavSizes, NavTrainConfig, ObjectSource, View
 use hacr_types::{percent, Table};
 
 use crate::{
-    AgentData, AgentRecipe, DaggerStage, EncoderStage, LanguagePreset, LevelStage, MaskerStage,
-    PoliciesStage,
+    AgentData, AgentRecipe, DaggerStage, EncoderStage, GateStage, LanguagePreset, LevelStage,
+    MaskerStage, PoliciesStage,
 };
 use hacr_orchestrator::{
     episodes_file, eval_items, load_levels, meta_file, run_eval, write_episode_gif, write_plots,
@@ -435,6 +435,9 @@ impl QuickstartConfig {
                     copies: 2,
                 })
             },
+            // The quickstart scores procedural episodes, whose gate events of another series
+            // the run's calibration cannot tell from the scored one's (no split name).
+            gate: GateStage::default(),
             flat: None,
             resume: self.resume,
         };

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use crate::{prepare_eval, AgentEval};
 use hacr_alfred::{off_scenes, AlfredRoot, LoadOptions, Reading, Trajectory};
 use hacr_episodes::dagger::{dagger_slice, run_dagger, DaggerConfig, ExpertData, DAGGER_DIR};
 use hacr_episodes::expert::write_procedural_root;
@@ -31,7 +32,8 @@ use hacr_master_policy::{
     evaluate_oem, train_oem, NavPreset, NavSizes, NavTrainConfig, ObjectSource, Oem, OemConfig,
     StateFeatures, Views,
 };
-use hacr_orchestrator::OrchestratorError;
+use hacr_orchestrator::RUN_GATE_EPISODES;
+use hacr_orchestrator::{AgentConfig, GateCalibration, GateScore, LevelRuns, OrchestratorError};
 use hacr_pcc::{evaluate_pcc, train_pcc, Pcc, PccConfig};
 use hacr_sim::Replicas;
 use hacr_types::{percent, Table};
@@ -170,6 +172,9 @@ pub struct AgentRecipe {
     pub dagger: DaggerStage,
     /// The seven interaction policies.
     pub policies: PoliciesStage,
+    /// The gate's threshold chosen on the agent's own gate events on train trajectories.
+    #[serde(default)]
+    pub gate: GateStage,
     /// The flat baseline (the policies' sizes), trained only when asked for.
     pub flat: Option<LevelStage<Sizes>>,
     /// Not a setting: whether an unfinished level continues from its checkpoint
@@ -278,6 +283,16 @@ impl DaggerStage {
     }
 }
 
+/// The gate's stage: the finished agent with its own masker, every gate passing, run on
+/// trajectories of the training source; their gate events choose the threshold that
+/// `eval --masker learned` takes ([`hacr_orchestrator::run_calibration`]). Skipped without a
+/// masker or with 0 trajectories.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GateStage {
+    /// Trajectories spread over the training source (each annotation an episode).
+    pub trajectories: usize,
+}
+
 /// A learned level's stage: how many trajectories, epochs, sizes and augmentation copies.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LevelStage<S> {
@@ -347,6 +362,10 @@ impl AgentRecipe {
                     copies: 2,
                 })
             },
+            // The threshold of the highest SR among 0, 0.02, 0.1 and 0.3 on 150 trajectories
+            // passed 95% of the gates with the object in view (hacr-orchestrator's
+            // GATE_RECALL); 150 take about 9 minutes (docs/results/agent.md).
+            gate: GateStage { trajectories: 150 },
             flat: None,
             resume: true,
         }
@@ -397,6 +416,7 @@ impl AgentRecipe {
                     copies: 2,
                 })
             },
+            gate: GateStage { trajectories: 3 },
             ..AgentRecipe::alfred()
         }
     }
@@ -732,6 +752,11 @@ pub fn train_agent(
         policy_stage(run, &source, recipe, PolicyKind::seven(), recipe.policies)
             .and_then(|(options, _)| policy_outcome(run, &source, &options, progress))
     })?;
+    if recipe.masker.epochs > 0 && recipe.gate.trajectories > 0 {
+        stages.stage("gate", settings(recipe, data, json!(recipe.gate)), || {
+            gate_stage(run, &source, recipe, progress)
+        })?;
+    }
     if let Some(flat) = recipe.flat {
         stages.stage("flat", settings(recipe, data, json!(flat)), || {
             let flat = PoliciesStage::plain(flat);
@@ -1135,6 +1160,54 @@ fn dagger_stage(
             last.map_or("-".into(), |r| percent(r.slice.sr)),
             report.teacher_forced.evals
         ),
+    })
+}
+
+/// The agent of `run` with its own masker and every gate passing, run on the gate stage's
+/// trajectories into [`RUN_GATE_EPISODES`] (resumed after a kill like any evaluation), and the
+/// threshold its gate events give.
+fn gate_stage(
+    run: &Path,
+    source: &Source,
+    recipe: &AgentRecipe,
+    progress: &dyn Progress,
+) -> Result<Outcome, OrchestratorError> {
+    let mut config = AgentConfig::preset(hacr_orchestrator::Preset::Paper);
+    (config.gate_min_score, config.seed) = (0.0, recipe.seed);
+    let job = AgentEval {
+        run: run.to_path_buf(),
+        levels: LevelRuns::all_in(run),
+        masker: "learned".into(),
+        episodes: source.spread(recipe.gate.trajectories)?,
+        shard: None,
+        episodes_file: Some(run.join(RUN_GATE_EPISODES)),
+        resume: true,
+        workers: recipe.threads.max(1),
+    };
+    let done = prepare_eval(source, &job, &config)?.run(source, &config, progress)?;
+    let events: Vec<GateScore> = done
+        .outcome
+        .records
+        .iter()
+        .flat_map(|r| r.gate_scores.iter().copied())
+        .collect();
+    let split = source.split().unwrap_or("procedural episodes");
+    let figure = match events.is_empty() {
+        true => "no gate event: eval keeps the preset's threshold".to_string(),
+        false => GateCalibration::choose(split, &events)?.summary(),
+    };
+    let overall = &done.outcome.report.overall;
+    Ok(Outcome {
+        checkpoints: Vec::new(),
+        encoder_hash: None,
+        data: format!(
+            "{} episodes of {} trajectories of {}, SR {} with every gate passing",
+            done.outcome.records.len(),
+            job.episodes.len(),
+            source.describe(),
+            percent(overall.sr)
+        ),
+        figure,
     })
 }
 

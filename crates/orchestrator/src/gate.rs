@@ -169,6 +169,41 @@ impl GateThreshold {
     }
 }
 
+/// The episodes file of a run's own gate events, inside the run folder: train-agent's gate
+/// stage writes it, running the agent with its own masker on train trajectories.
+pub const RUN_GATE_EPISODES: &str = "gate/episodes.jsonl";
+
+/// The threshold of a run's own gate events ([`RUN_GATE_EPISODES`]) for an evaluation of split
+/// `scored` with the run's masker, and a line saying where it came from. `None` (the preset's
+/// threshold stands) when the run has no such file, when its events are of `scored` itself, or
+/// when it holds no gate event.
+pub fn run_calibration(
+    run: &Path,
+    scored: Option<&str>,
+) -> Result<(Option<GateCalibration>, String), OrchestratorError> {
+    let path = run.join(RUN_GATE_EPISODES);
+    let preset = |why: String| Ok((None, format!("{why}: the preset's gate threshold is used")));
+    let Some(meta) = read_meta(&path)? else {
+        return preset(format!("{} has no gate events of its own", run.display()));
+    };
+    if meta.split.as_deref() == scored {
+        let name = scored.unwrap_or("procedural episodes");
+        return preset(format!(
+            "{}'s gate events are of {name}, the episodes scored",
+            path.display()
+        ));
+    }
+    let has_events = read_episodes(&path, false)?
+        .iter()
+        .any(|r| !r.gate_scores.is_empty());
+    if !has_events {
+        return preset(format!("{} holds no gate event", path.display()));
+    }
+    let calibration = calibrate_on(&path, scored)?;
+    let line = format!("the run's own {}", calibration.summary());
+    Ok((Some(calibration), line))
+}
+
 /// The calibration on the episodes file `path`, refused when its split is `scored`.
 fn calibrate_on(path: &Path, scored: Option<&str>) -> Result<GateCalibration, OrchestratorError> {
     let meta = read_meta(path)?.ok_or_else(|| OrchestratorError::Episodes {

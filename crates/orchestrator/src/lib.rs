@@ -51,7 +51,8 @@ pub use eval::{
     PAPER_TABLE1_VALID, PAPER_TABLE5,
 };
 pub use export::{actseqs, replay_actseqs, replay_actseqs_file, ReplayedEntry};
-pub use gate::{gate_passes, GateCalibration, GateScore, GateThreshold, GATE_RECALL};
+pub use gate::{gate_passes, run_calibration, GateCalibration, GateScore, GateThreshold};
+pub use gate::{GATE_RECALL, RUN_GATE_EPISODES};
 pub use levels::{load_levels, LevelRuns};
 pub use plan::{check_plan, constrained_plan};
 pub use plots::{length_svg, task_type_svg, write_plots, LENGTH_PLOT, TASK_TYPE_PLOT};

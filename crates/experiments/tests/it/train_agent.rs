@@ -52,7 +52,7 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
     let stages: Vec<&str> = report.stages.iter().map(|s| s.stage.as_str()).collect();
     assert_eq!(
         stages,
-        ["pcc", "oem", "encoder", "masker", "master", "dagger", "policies"]
+        ["pcc", "oem", "encoder", "masker", "master", "dagger", "policies", "gate"]
     );
     assert!(report.stages.iter().all(|s| s.status == "trained"));
     let written = manifest(&run);
@@ -94,6 +94,36 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
         .expect("the teacher-forced master beside");
     assert_eq!(tf.overall.evals, scores.report.overall.evals);
     assert!(scores.summary().contains("teacher-forced"));
+    // The gate stage ran the agent with its own masker on the training series; an evaluation
+    // with the run's masker takes the threshold of those events, except on the series' kind
+    // itself, and one with the simulator's instances is left to the preset.
+    let gate = run.join(hacr_orchestrator::RUN_GATE_EPISODES);
+    let episodes = std::fs::read_to_string(&gate).unwrap();
+    assert_eq!(
+        episodes.lines().count(),
+        9,
+        "three annotations per trajectory"
+    );
+    assert!(written.stages["gate"]
+        .data
+        .contains("9 episodes of 3 trajectories"));
+    let (min, line) = hacr_experiments::eval_gate(None, &run, "learned", None).unwrap();
+    assert_eq!(min, None);
+    assert!(line.unwrap().contains("the episodes scored"));
+    let (min, line) =
+        hacr_experiments::eval_gate(None, &run, "learned", Some("valid_seen")).unwrap();
+    let line = line.unwrap();
+    match written.stages["gate"].figure.starts_with("no gate event") {
+        true => assert!(min.is_none() && line.contains("no gate event"), "{line}"),
+        false => assert!(
+            min.is_some() && line.contains("the run's own gate threshold"),
+            "{line}"
+        ),
+    }
+    assert_eq!(
+        hacr_experiments::eval_gate(None, &run, "oracle", Some("valid_seen")).unwrap(),
+        (None, None)
+    );
     let table = report.table().to_string();
     assert!(table.contains("master") && table.contains("all"), "{table}");
     let before = checkpoints(&run);
@@ -230,6 +260,7 @@ fn a_killed_stage_resumes_to_the_uninterrupted_checkpoints() {
             "done before",
             "done before",
             "done before",
+            "trained",
             "trained",
             "trained",
             "trained"
