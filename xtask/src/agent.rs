@@ -91,9 +91,12 @@ pub struct EvalArgs {
     /// The global seed every episode's random stream is drawn from.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Trajectories spread evenly over the split (default: all); procedural: the first N (30).
+    /// Trajectories spread evenly over the split or --scenes (default: all); procedural: N (30).
     #[arg(long)]
     limit: Option<usize>,
+    /// Only the trajectories of these floor plans (e.g. train-agent's --exclude-scenes).
+    #[arg(long, value_delimiter = ',')]
+    scenes: Vec<i64>,
     /// Episodes run at once.
     #[arg(long, default_value_t = 2)]
     workers: usize,
@@ -198,7 +201,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         run: args.run.clone(),
         levels,
         masker: args.masker.clone(),
-        episodes: source.spread_or(args.limit, 30)?,
+        episodes: source.spread_over_scenes(args.limit, &args.scenes, 30)?,
         shard: args.shard,
         episodes_file: args.episodes_file.clone(),
         resume: args.resume,

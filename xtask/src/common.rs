@@ -304,8 +304,7 @@ pub fn write_png(path: &Path, picture: &hacr_types::Picture) -> anyhow::Result<(
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
 }
 
-/// The full agent's sizes and the evaluations' parallelism, shared by `quickstart`,
-/// `ablations` and `curves`.
+/// The agent's sizes and the evaluations' parallelism of `quickstart`, `ablations`, `curves`.
 #[derive(Debug, clap::Args)]
 pub struct AgentSizes {
     /// The quickstart's smallest sizes (a few episodes, one epoch each): the same path in about

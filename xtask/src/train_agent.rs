@@ -13,16 +13,14 @@ pub struct Args {
     /// ALFRED root (json_2.1.0/ under it); falls back to ALFRED_ROOT. Not read with --tiny.
     #[arg(long)]
     alfred: Option<PathBuf>,
-    /// Run folder: every level's checkpoint, and RUN/train-agent.json (each stage's settings,
-    /// time and folders). A rerun continues it: finished stages are kept, an unfinished one
-    /// resumes at its last finished epoch, other settings for a started stage are refused.
+    /// Run folder: every level and RUN/train-agent.json (each stage's settings, time, folders); a
+    /// rerun keeps finished stages, resumes an unfinished one, refuses a started one's changes.
     #[arg(long, default_value = "runs/agent")]
     out: PathBuf,
     /// The same stages at test size on procedural episodes of series 1 (seconds, no data).
     #[arg(long)]
     tiny: bool,
-    /// Also train the flat baseline (the paper's Table 2b) into RUN/flat, over the policies'
-    /// trajectories, 3 epochs.
+    /// Also train the flat baseline (the paper's Table 2b) into RUN/flat (3 epochs).
     #[arg(long)]
     flat: bool,
     /// Leave the trajectories of these train floor plans (scene numbers, comma-separated) out

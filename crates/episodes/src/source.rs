@@ -357,6 +357,23 @@ impl Source {
         }
     }
 
+    /// `limit` episodes spread evenly over the trajectories of the floor plans `scenes` (all of
+    /// them for `None`), or over the whole source as [`Source::spread_or`] without `scenes`.
+    pub fn spread_over_scenes(
+        &self,
+        limit: Option<usize>,
+        scenes: &[i64],
+        default: usize,
+    ) -> Result<Vec<usize>, EpisodeError> {
+        match scenes.is_empty() {
+            true => self.spread_or(limit, default),
+            false => Ok(spread_over(
+                &self.of_scenes(scenes, None),
+                limit.unwrap_or(0),
+            )),
+        }
+    }
+
     /// `limit` episodes spread evenly over the source (all of a split for `None`); a procedural
     /// series gives its first `limit` (its first `default` for `None`).
     pub fn spread_or(

@@ -13,7 +13,7 @@ use hacr_episodes::policies::{
     eval_subgoals, expert_policy, Masking, SubgoalEvalOptions, SubgoalReport,
 };
 use hacr_episodes::policy_jobs::RunPolicies;
-use hacr_episodes::{skipped_lines, spread_over, Progress, Source};
+use hacr_episodes::{skipped_lines, Progress, Source};
 use hacr_interaction_policies::PolicyKind;
 use hacr_mask_rcnn_adapter::AnyMasker;
 use hacr_master_policy::Oem;
@@ -211,13 +211,9 @@ pub fn score_master(
     scoring: &MasterScoring<'_>,
     progress: &dyn Progress,
 ) -> Result<MasterScores, OrchestratorError> {
-    let episodes = match (scoring.first, scoring.scenes.is_empty()) {
-        (Some(n), _) => source.first(Some(n), n),
-        (None, true) => source.spread_or(scoring.limit, 30)?,
-        (None, false) => spread_over(
-            &source.of_scenes(&scoring.scenes, None),
-            scoring.limit.unwrap_or(0),
-        ),
+    let episodes = match scoring.first {
+        Some(n) => source.first(Some(n), n),
+        None => source.spread_over_scenes(scoring.limit, &scoring.scenes, 30)?,
     };
     let chosen = master_run(scoring.run);
     let master = RunMaster::load(&chosen)?;

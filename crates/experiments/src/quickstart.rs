@@ -50,6 +50,9 @@ pub struct QuickstartConfig {
     /// Epochs of the segmenter (the region classifier gets four times as many: it is cheap);
     /// 0 trains no masker (an agent scored with the simulator's instances only).
     pub masker_epochs: usize,
+    /// The masker also trains on the frame of every this-many-th navigation state (0: the
+    /// interactions' frames alone).
+    pub masker_navigation_every: usize,
     /// Procedural episodes the master imitates.
     pub master_episodes: usize,
     /// Epochs of the master.
@@ -98,6 +101,7 @@ impl QuickstartConfig {
             encoder_epochs: 4,
             masker_episodes: 200,
             masker_epochs: 4,
+            masker_navigation_every: 0,
             master_episodes: 400,
             master_epochs: 8,
             master_sizes: NavSizes::SMALL,
@@ -415,7 +419,7 @@ impl QuickstartConfig {
                 epochs: self.masker_epochs,
                 region_trajectories: self.masker_episodes,
                 region_epochs: 4 * self.masker_epochs,
-                navigation_every: 0,
+                navigation_every: self.masker_navigation_every,
             },
             master: LevelStage {
                 trajectories: self.master_episodes,
