@@ -156,10 +156,10 @@ pub struct MergeArgs {
     json: Option<PathBuf>,
 }
 
-/// The agent's configuration from the arguments, for episodes of `split`.
-fn agent_config(args: &EvalArgs, split: Option<&str>) -> anyhow::Result<AgentConfig> {
+/// The agent's configuration from the arguments, for the episodes `scored` (`Source::name`).
+fn agent_config(args: &EvalArgs, scored: &str) -> anyhow::Result<AgentConfig> {
     let asked = args.gate_min_score.as_ref();
-    let (gate_min_score, line) = eval_gate(asked, &args.run, &args.masker, split)?;
+    let (gate_min_score, line) = eval_gate(asked, &args.run, &args.masker, scored)?;
     line.inspect(|l| eprintln!("{l}"));
     let rules = RuleOverrides {
         pcc_grammar: args.pcc_grammar,
@@ -187,7 +187,7 @@ fn agent_config(args: &EvalArgs, split: Option<&str>) -> anyhow::Result<AgentCon
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     args.output.threads()?;
     let source = args.data.source()?;
-    let config = agent_config(&args, source.split())?;
+    let config = agent_config(&args, &source.name())?;
     let pick = |own: &Option<PathBuf>| Some(own.clone().unwrap_or_else(|| args.run.clone()));
     let levels = LevelRuns {
         pcc: pick(&args.pcc),

@@ -273,6 +273,23 @@ impl Source {
         }
     }
 
+    /// The procedural series (`None` for ALFRED's episodes).
+    pub fn series(&self) -> Option<u64> {
+        match self {
+            Source::Replicas { .. } => None,
+            Source::Procedural { seed } => Some(*seed),
+        }
+    }
+
+    /// The split, or `procedural series <seed>`: which episodes these are, for telling an
+    /// evaluation's episodes from another's.
+    pub fn name(&self) -> String {
+        match self {
+            Source::Replicas { split, .. } => split.clone(),
+            Source::Procedural { seed } => format!("procedural series {seed}"),
+        }
+    }
+
     /// Episodes available; `None` for a procedural series, which is as long as asked.
     pub fn count(&self) -> Option<usize> {
         match self {

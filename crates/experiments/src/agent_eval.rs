@@ -74,7 +74,7 @@ fn masker_spec(name: &str, run: &Path) -> String {
     }
 }
 
-/// The gate's threshold for an evaluation of `split` with `masker`, and a line saying where it
+/// The gate's threshold for an evaluation of the episodes `scored` (`Source::name`) with `masker`, and a line saying where it
 /// came from: the one `asked` for (a number, or chosen on an episodes file); else, with the
 /// run's own masker, the one chosen on the run's own gate events (train-agent's gate stage);
 /// else `None`, the preset's.
@@ -82,16 +82,16 @@ pub fn eval_gate(
     asked: Option<&GateThreshold>,
     run: &Path,
     masker: &str,
-    split: Option<&str>,
+    scored: &str,
 ) -> Result<(Option<f32>, Option<String>), OrchestratorError> {
     if let Some(asked) = asked {
-        let (min, calibration) = asked.resolve(split)?;
+        let (min, calibration) = asked.resolve(scored)?;
         return Ok((Some(min), calibration.map(|c| c.summary())));
     }
     if masker != "learned" {
         return Ok((None, None));
     }
-    let (calibration, line) = run_calibration(run, split)?;
+    let (calibration, line) = run_calibration(run, scored)?;
     Ok((calibration.map(|c| c.threshold), Some(line)))
 }
 

@@ -23,8 +23,9 @@ use crate::{
     MaskerStage, PoliciesStage,
 };
 use hacr_orchestrator::{
-    episodes_file, eval_items, load_levels, meta_file, run_eval, write_episode_gif, write_plots,
-    AgentConfig, EvalJob, EvalOutcome, LevelRuns, OrchestratorError, Preset,
+    episodes_file, eval_items, load_levels, meta_file, run_calibration, run_eval,
+    write_episode_gif, write_plots, AgentConfig, EvalJob, EvalOutcome, LevelRuns,
+    OrchestratorError, Preset,
 };
 
 /// How big the quickstart is: episodes and epochs per level.
@@ -53,6 +54,10 @@ pub struct QuickstartConfig {
     /// The masker also trains on the frame of every this-many-th navigation state (0: the
     /// interactions' frames alone).
     pub masker_navigation_every: usize,
+    /// Procedural episodes of the training series the agent with its own masker runs on, every
+    /// gate passing, whose gate events choose the learned masker's threshold (train-agent's
+    /// gate stage); 0: the preset's threshold.
+    pub gate_episodes: usize,
     /// Procedural episodes the master imitates.
     pub master_episodes: usize,
     /// Epochs of the master.
@@ -102,6 +107,7 @@ impl QuickstartConfig {
             masker_episodes: 200,
             masker_epochs: 4,
             masker_navigation_every: 0,
+            gate_episodes: 0,
             master_episodes: 400,
             master_epochs: 8,
             master_sizes: NavSizes::SMALL,
@@ -439,9 +445,9 @@ impl QuickstartConfig {
                     copies: 2,
                 })
             },
-            // The quickstart scores procedural episodes, whose gate events of another series
-            // the run's calibration cannot tell from the scored one's (no split name).
-            gate: GateStage::default(),
+            gate: GateStage {
+                trajectories: self.gate_episodes,
+            },
             flat: None,
             resume: self.resume,
         };
@@ -563,10 +569,16 @@ pub fn quickstart(
     let agent = quickstart_agent(config);
     let runs = LevelRuns::all_in(run);
     let (outcome, oracle_s) = evaluate_agent(&runs, None, &agent, config, &dir, progress)?;
+    // The learned masker's gate at the threshold the run's own gate events chose, if any.
+    let (calibration, _) = run_calibration(run, &eval_source.name())?;
+    let learned_agent = AgentConfig {
+        gate_min_score: calibration.map_or(agent.gate_min_score, |c| c.threshold),
+        ..agent.clone()
+    };
     let (learned_masker, learned_s) = evaluate_agent(
         &runs,
         Some(run),
-        &agent,
+        &learned_agent,
         config,
         &run.join("eval-procedural-learned-masker"),
         progress,

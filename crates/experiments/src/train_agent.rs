@@ -1191,10 +1191,9 @@ fn gate_stage(
         .iter()
         .flat_map(|r| r.gate_scores.iter().copied())
         .collect();
-    let split = source.split().unwrap_or("procedural episodes");
     let figure = match events.is_empty() {
         true => "no gate event: eval keeps the preset's threshold".to_string(),
-        false => GateCalibration::choose(split, &events)?.summary(),
+        false => GateCalibration::choose(&source.name(), &events)?.summary(),
     };
     let overall = &done.outcome.report.overall;
     Ok(Outcome {

@@ -35,6 +35,9 @@ pub fn episodes_file(dir: &Path, shard: Option<(usize, usize)>) -> PathBuf {
 pub struct EvalMeta {
     /// The split (`None` for procedural episodes).
     pub split: Option<String>,
+    /// The procedural series (`None` for ALFRED's, and in files written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub series: Option<u64>,
     /// Episodes the whole evaluation asks for (all shards together).
     pub expected: usize,
     /// How the agent ran.
@@ -46,8 +49,19 @@ impl EvalMeta {
     pub fn of(source: &Source, expected: usize, config: &AgentConfig) -> EvalMeta {
         EvalMeta {
             split: source.split().map(str::to_string),
+            series: source.series(),
             expected,
             config: config.clone(),
+        }
+    }
+
+    /// Which episodes these are, as [`Source::name`] says it; `None` for procedural episodes
+    /// of a file that did not keep their series.
+    pub fn episodes(&self) -> Option<String> {
+        match (&self.split, self.series) {
+            (Some(split), _) => Some(split.clone()),
+            (None, Some(seed)) => Some(format!("procedural series {seed}")),
+            (None, None) => None,
         }
     }
 }

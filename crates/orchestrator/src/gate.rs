@@ -152,12 +152,13 @@ impl FromStr for GateThreshold {
 }
 
 impl GateThreshold {
-    /// The threshold for an evaluation of split `scored` (`None` for procedural episodes),
-    /// with the calibration it came from. A calibration file of `scored` itself is refused,
-    /// naming it (procedural files always are: their series is not recorded).
+    /// The threshold for an evaluation of the episodes `scored` (a split, or `procedural
+    /// series N`: [`hacr_episodes::Source::name`]), with the calibration it came from. A
+    /// calibration file of `scored` itself is refused, naming it (and a procedural file that
+    /// did not keep its series).
     pub fn resolve(
         &self,
-        scored: Option<&str>,
+        scored: &str,
     ) -> Result<(f32, Option<GateCalibration>), OrchestratorError> {
         match self {
             GateThreshold::Fixed(min) => Ok((*min, None)),
@@ -173,21 +174,20 @@ impl GateThreshold {
 /// stage writes it, running the agent with its own masker on train trajectories.
 pub const RUN_GATE_EPISODES: &str = "gate/episodes.jsonl";
 
-/// The threshold of a run's own gate events ([`RUN_GATE_EPISODES`]) for an evaluation of split
-/// `scored` with the run's masker, and a line saying where it came from. `None` (the preset's
+/// The threshold of a run's own gate events ([`RUN_GATE_EPISODES`]) for an evaluation of the
+/// episodes `scored` with the run's masker, and a line saying where it came from. `None` (the preset's
 /// threshold stands) when the run has no such file, when its events are of `scored` itself, or
 /// when it holds no gate event.
 pub fn run_calibration(
     run: &Path,
-    scored: Option<&str>,
+    scored: &str,
 ) -> Result<(Option<GateCalibration>, String), OrchestratorError> {
     let path = run.join(RUN_GATE_EPISODES);
     let preset = |why: String| Ok((None, format!("{why}: the preset's gate threshold is used")));
     let Some(meta) = read_meta(&path)? else {
         return preset(format!("{} has no gate events of its own", run.display()));
     };
-    if meta.split.as_deref() == scored {
-        let name = scored.unwrap_or("procedural episodes");
+    if let Err(name) = other_episodes(&meta, scored) {
         return preset(format!(
             "{}'s gate events are of {name}, the episodes scored",
             path.display()
@@ -204,15 +204,23 @@ pub fn run_calibration(
     Ok((Some(calibration), line))
 }
 
-/// The calibration on the episodes file `path`, refused when its split is `scored`.
-fn calibrate_on(path: &Path, scored: Option<&str>) -> Result<GateCalibration, OrchestratorError> {
+/// Which episodes the events of `meta` are of, or, as the error, their name when they may be
+/// the episodes `scored` (the same split or series, or a procedural series not kept).
+fn other_episodes(meta: &crate::EvalMeta, scored: &str) -> Result<String, String> {
+    match meta.episodes() {
+        Some(of) if of != scored => Ok(of),
+        of => Err(of.unwrap_or_else(|| "procedural episodes of no recorded series".into())),
+    }
+}
+
+/// The calibration on the episodes file `path`, refused when its episodes are `scored`.
+fn calibrate_on(path: &Path, scored: &str) -> Result<GateCalibration, OrchestratorError> {
     let meta = read_meta(path)?.ok_or_else(|| OrchestratorError::Episodes {
         path: meta_file(path),
         message: "missing: it names the split the gate events come from".into(),
     })?;
-    let split = meta.split.as_deref();
-    if split == scored {
-        let name = split.unwrap_or("procedural episodes");
+    let of = other_episodes(&meta, scored);
+    if let Err(name) = &of {
         return Err(OrchestratorError::Episodes {
             path: path.to_path_buf(),
             message: format!(
@@ -236,7 +244,7 @@ fn calibrate_on(path: &Path, scored: Option<&str>) -> Result<GateCalibration, Or
             ),
         });
     }
-    GateCalibration::choose(split.unwrap_or("procedural episodes"), &events)
+    GateCalibration::choose(&of.unwrap_or_default(), &events)
 }
 
 #[cfg(test)]

@@ -107,11 +107,12 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
     assert!(written.stages["gate"]
         .data
         .contains("9 episodes of 3 trajectories"));
-    let (min, line) = hacr_experiments::eval_gate(None, &run, "learned", None).unwrap();
+    let (min, line) =
+        hacr_experiments::eval_gate(None, &run, "learned", "procedural series 1").unwrap();
     assert_eq!(min, None);
     assert!(line.unwrap().contains("the episodes scored"));
     let (min, line) =
-        hacr_experiments::eval_gate(None, &run, "learned", Some("valid_seen")).unwrap();
+        hacr_experiments::eval_gate(None, &run, "learned", "procedural series 1001").unwrap();
     let line = line.unwrap();
     match written.stages["gate"].figure.starts_with("no gate event") {
         true => assert!(min.is_none() && line.contains("no gate event"), "{line}"),
@@ -121,7 +122,7 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
         ),
     }
     assert_eq!(
-        hacr_experiments::eval_gate(None, &run, "oracle", Some("valid_seen")).unwrap(),
+        hacr_experiments::eval_gate(None, &run, "oracle", "valid_seen").unwrap(),
         (None, None)
     );
     let table = report.table().to_string();

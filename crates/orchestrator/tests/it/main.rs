@@ -191,8 +191,11 @@ fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]
         .count();
     assert_eq!(passed_absent, counted);
     let threshold = GateThreshold::Calibrated(file.to_path_buf());
-    // Procedural episodes carry no split: the calibration could be of the scored episodes.
-    let refused = threshold.resolve(None).unwrap_err().to_string();
+    // The calibration of the very series scored is refused.
+    let refused = threshold
+        .resolve(&Source::procedural(SERIES).name())
+        .unwrap_err()
+        .to_string();
     assert!(refused.contains("being scored"), "{refused}");
     if !learned {
         return;
@@ -202,9 +205,9 @@ fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]
     let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
     value["split"] = "train".into();
     std::fs::write(&meta, value.to_string()).unwrap();
-    let refused = threshold.resolve(Some("train")).unwrap_err().to_string();
+    let refused = threshold.resolve("train").unwrap_err().to_string();
     assert!(refused.contains("train"), "{refused}");
-    let (min, calibration) = threshold.resolve(Some("valid_seen")).unwrap();
+    let (min, calibration) = threshold.resolve("valid_seen").unwrap();
     let calibration = calibration.unwrap();
     assert_eq!(
         (calibration.events, calibration.threshold),
@@ -219,10 +222,7 @@ fn gate_threshold_from(file: &Path, records: &[hacr_orchestrator::EpisodeRecord]
     // A file written before gates recorded a presence score is refused, not read as none.
     let episodes = std::fs::read_to_string(file).unwrap();
     std::fs::write(file, episodes.replace("\"presence\"", "\"score\"")).unwrap();
-    let refused = threshold
-        .resolve(Some("valid_seen"))
-        .unwrap_err()
-        .to_string();
+    let refused = threshold.resolve("valid_seen").unwrap_err().to_string();
     assert!(refused.contains("presence score"), "{refused}");
 }
 
