@@ -1200,7 +1200,7 @@ fn gate_stage(
         checkpoints: Vec::new(),
         encoder_hash: None,
         data: format!(
-            "{} episodes of {} trajectories of {}, SR {} with every gate passing",
+            "{} episodes of {} {}, SR {} with every gate passing",
             done.outcome.records.len(),
             job.episodes.len(),
             source.describe(),

@@ -106,7 +106,7 @@ fn every_stage_lands_in_one_folder_and_a_rerun_keeps_them() {
     );
     assert!(written.stages["gate"]
         .data
-        .contains("9 episodes of 3 trajectories"));
+        .contains("9 episodes of 3 procedural episodes"));
     let (min, line) =
         hacr_experiments::eval_gate(None, &run, "learned", "procedural series 1").unwrap();
     assert_eq!(min, None);
