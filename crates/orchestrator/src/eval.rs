@@ -55,6 +55,16 @@ impl EvalMeta {
         }
     }
 
+    /// Whether a file's settings `self` are those of `now`: a procedural file written before
+    /// the series was kept is taken for the series of `now`, as it was then.
+    pub fn same_as(&self, now: &EvalMeta) -> bool {
+        let mut before = self.clone();
+        if before.split.is_none() && before.series.is_none() {
+            before.series = now.series;
+        }
+        before == *now
+    }
+
     /// Which episodes these are, as [`Source::name`] says it; `None` for procedural episodes
     /// of a file that did not keep their series.
     pub fn episodes(&self) -> Option<String> {
@@ -121,7 +131,7 @@ pub fn on_file(path: &Path, meta: &EvalMeta) -> Result<OnFile, OrchestratorError
         return Ok(OnFile::Nothing);
     }
     Ok(match read_meta(path)? {
-        Some(before) if &before == meta => OnFile::Same(done),
+        Some(before) if before.same_as(meta) => OnFile::Same(done),
         _ => OnFile::Other(done),
     })
 }
@@ -351,7 +361,7 @@ fn open_episodes(job: &EvalJob<'_>) -> Result<(Vec<EpisodeRecord>, EvalMeta), Or
     }
     let meta = EvalMeta::of(job.source, job.expected, job.config);
     match read_meta(path)? {
-        Some(before) if !done.is_empty() && before != meta => {
+        Some(before) if !done.is_empty() && !before.same_as(&meta) => {
             return Err(OrchestratorError::Episodes {
                 path: meta_file(path),
                 message: "the episodes so far were run with other settings (split, episode count or agent configuration): resume with the same ones, or remove the file".into(),
@@ -493,7 +503,7 @@ pub fn merge_episodes(files: &[PathBuf]) -> Result<EvalOutcome, OrchestratorErro
             message: "missing: the shard's settings are unknown".into(),
         })?;
         match &meta {
-            Some((m, first)) if *m != theirs => {
+            Some((m, first)) if !theirs.same_as(m) => {
                 return Err(OrchestratorError::Episodes {
                     path: meta_file(path),
                     message: format!(
@@ -910,5 +920,29 @@ impl EvalReport {
             },
             "config": self.config,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Preset;
+
+    #[test]
+    fn a_procedural_file_without_its_series_is_taken_for_the_series_scored() {
+        let config = AgentConfig::preset(Preset::Paper);
+        let now = EvalMeta::of(&Source::procedural(1001), 3, &config);
+        assert_eq!(now.episodes().as_deref(), Some("procedural series 1001"));
+        let old = EvalMeta {
+            series: None,
+            ..now.clone()
+        };
+        assert!(old.same_as(&now));
+        assert_eq!(old.episodes(), None);
+        let other = EvalMeta {
+            series: Some(7),
+            ..now.clone()
+        };
+        assert!(!other.same_as(&now) && !now.same_as(&other));
     }
 }
