@@ -106,7 +106,9 @@ impl QuickstartConfig {
             encoder_epochs: 4,
             masker_episodes: 200,
             masker_epochs: 4,
-            masker_navigation_every: 0,
+            // Every 8th navigation frame too (issue 38): with the gate chosen on the training
+            // series, 14.17% SR against 10.83% for the learned masker (docs/results/agent.md).
+            masker_navigation_every: 8,
             gate_episodes: 0,
             master_episodes: 400,
             master_epochs: 8,

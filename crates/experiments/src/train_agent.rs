@@ -364,7 +364,7 @@ impl AgentRecipe {
             },
             // The threshold of the highest SR among 0, 0.02, 0.1 and 0.3 on 150 trajectories
             // passed 95% of the gates with the object in view (hacr-orchestrator's
-            // GATE_RECALL); 150 take about 9 minutes (docs/results/agent.md).
+            // GATE_RECALL); 150 took 5.5 minutes in runs/agent2 (docs/results/agent.md).
             gate: GateStage { trajectories: 150 },
             flat: None,
             resume: true,
