@@ -74,10 +74,10 @@ fn masker_spec(name: &str, run: &Path) -> String {
     }
 }
 
-/// The gate's threshold for an evaluation of the episodes `scored` (`Source::name`) with `masker`, and a line saying where it
-/// came from: the one `asked` for (a number, or chosen on an episodes file); else, with the
-/// run's own masker, the one chosen on the run's own gate events (train-agent's gate stage);
-/// else `None`, the preset's.
+/// The gate's threshold for an evaluation of the episodes `scored` (`Source::name`) with
+/// `masker`, and a line saying where it came from: the one `asked` for (a number, or chosen on
+/// an episodes file); else, with the run's own masker, the one chosen on the run's own gate
+/// events (train-agent's gate stage); else `None`, the preset's.
 pub fn eval_gate(
     asked: Option<&GateThreshold>,
     run: &Path,

@@ -175,9 +175,9 @@ impl GateThreshold {
 pub const RUN_GATE_EPISODES: &str = "gate/episodes.jsonl";
 
 /// The threshold of a run's own gate events ([`RUN_GATE_EPISODES`]) for an evaluation of the
-/// episodes `scored` with the run's masker, and a line saying where it came from. `None` (the preset's
-/// threshold stands) when the run has no such file, when its events are of `scored` itself, or
-/// when it holds no gate event.
+/// episodes `scored` with the run's masker, and a line saying where it came from. `None` (the
+/// preset's threshold stands) when the run has no such file, when its events are of `scored`
+/// itself, or when it holds no gate event.
 pub fn run_calibration(
     run: &Path,
     scored: &str,
@@ -187,19 +187,21 @@ pub fn run_calibration(
     let Some(meta) = read_meta(&path)? else {
         return preset(format!("{} has no gate events of its own", run.display()));
     };
-    if let Err(name) = other_episodes(&meta, scored) {
-        return preset(format!(
-            "{}'s gate events are of {name}, the episodes scored",
-            path.display()
-        ));
-    }
-    let has_events = read_episodes(&path, false)?
-        .iter()
-        .any(|r| !r.gate_scores.is_empty());
-    if !has_events {
+    let of = match other_episodes(&meta, scored) {
+        Ok(of) => of,
+        Err(name) => {
+            let why = format!(
+                "{}'s gate events are of {name}, the episodes scored",
+                path.display()
+            );
+            return preset(why);
+        }
+    };
+    let events = gate_events(&path)?;
+    if events.is_empty() {
         return preset(format!("{} holds no gate event", path.display()));
     }
-    let calibration = calibrate_on(&path, scored)?;
+    let calibration = GateCalibration::choose(&of, &events)?;
     let line = format!("the run's own {}", calibration.summary());
     Ok((Some(calibration), line))
 }
@@ -229,6 +231,13 @@ fn calibrate_on(path: &Path, scored: &str) -> Result<GateCalibration, Orchestrat
             ),
         });
     }
+    let events = gate_events(path)?;
+    GateCalibration::choose(&of.unwrap_or_default(), &events)
+}
+
+/// The gate events of the episodes file `path`; a file written before gates recorded a
+/// presence score is refused, not read as scores of none.
+fn gate_events(path: &Path) -> Result<Vec<GateScore>, OrchestratorError> {
     let events: Vec<GateScore> = read_episodes(path, false)?
         .iter()
         .flat_map(|r| r.gate_scores.iter().copied())
@@ -244,7 +253,7 @@ fn calibrate_on(path: &Path, scored: &str) -> Result<GateCalibration, Orchestrat
             ),
         });
     }
-    GateCalibration::choose(&of.unwrap_or_default(), &events)
+    Ok(events)
 }
 
 #[cfg(test)]
